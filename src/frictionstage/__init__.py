@@ -5,34 +5,74 @@ Three Degrees of Freedom Friction Drive Stage" (see :data:`THESIS_CITATION`).
 """
 
 from frictionstage.drive import (
+    DRIVES,
+    DCDrive,
     DriveCoefficients,
     DriveSignal,
     EllipticalDrive,
+    HarmonicCoefficients,
+    HarmonicDrive,
+    SampledDrive,
     directions_for_twist,
 )
+from frictionstage.friction import (
+    FRICTION_LAWS,
+    FrictionLaw,
+    LawKernels,
+    register_friction_law,
+)
+from frictionstage.layout import EventKind, Mode, Status
+from frictionstage.modeloptions import ModelOptions
 from frictionstage.params import PRESETS, THESIS_CITATION, ParameterError, StageParameters
+from frictionstage.problem import DEFAULT_RTOL, Problem, SolverOptions, load_problem
 from frictionstage.simulate import (
-    DEFAULT_RTOL,
     SimulationError,
     SimulationOptions,
+    energy_balance_of,
     simulate,
+    solver_statistics_of,
     summary,
+    to_mat,
+    to_netcdf,
 )
+from frictionstage.stepping import Snapshot, Stepper
 
 __all__ = [
     "DEFAULT_RTOL",
+    "DRIVES",
+    "FRICTION_LAWS",
     "PRESETS",
     "THESIS_CITATION",
+    "DCDrive",
     "DriveCoefficients",
     "DriveSignal",
     "EllipticalDrive",
+    "EventKind",
+    "FrictionLaw",
+    "HarmonicCoefficients",
+    "HarmonicDrive",
+    "LawKernels",
+    "Mode",
+    "ModelOptions",
     "ParameterError",
+    "Problem",
+    "SampledDrive",
     "SimulationError",
     "SimulationOptions",
+    "Snapshot",
+    "SolverOptions",
     "StageParameters",
+    "Status",
+    "Stepper",
     "directions_for_twist",
+    "energy_balance_of",
+    "load_problem",
+    "register_friction_law",
     "simulate",
+    "solver_statistics_of",
     "summary",
+    "to_mat",
+    "to_netcdf",
 ]
 
-__version__ = "0.1.0"
+__version__ = "0.2.0"

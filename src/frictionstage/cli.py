@@ -1,270 +1,367 @@
 """Command-line tool: a thin layer over the library that only parses and prints.
 
-Every bad input ends in a one-line message naming the field and the reason, and exit
-code 2; output folders are written under a temporary name and renamed into place only when
-complete.
+Every command builds a :class:`~frictionstage.problem.Problem` the same way: the preset
+(``--preset``), then a problem file (``--params FILE.toml``: ``preset``, ``[parameters]``,
+``[model]``, ``[drive]``, ``[solver]``), then the flags.  Every command that writes an output
+folder writes the problem it ran into it as ``problem.toml``, so a run can be repeated from
+its own output (``simulate --params OUT/problem.toml``).  Every bad input ends in a one-line
+message naming the field and the reason, and exit code 2.
 """
 
 from __future__ import annotations
 
 import argparse
-import contextlib
 import json
 import math
-import os
-import shutil
+import re
 import sys
-import tempfile
-from collections.abc import Iterator, Sequence
+import tomllib
+from collections.abc import Sequence
 from pathlib import Path
+from typing import Any
 
-from frictionstage.params import (
-    PRESET_DRIVES,
-    PRESET_MODELS,
-    ParameterError,
-    StageParameters,
-)
+from frictionstage.params import ParameterError
 
 EXIT_INPUT = 2
 EXIT_FAILURE = 1
 
+# A number, negative or in e-notation too: argparse otherwise takes "-1e-4" for an option.
+_NUMBER = re.compile(r"^-(\d+\.?\d*|\.\d+)([eE][-+]?\d+)?$|^-(inf|nan)$", re.IGNORECASE)
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse with negative numbers in e-notation taken as values, and errors in one line."""
+
+    def __init__(self, *args: Any, **kwargs: Any) -> None:
+        super().__init__(*args, **kwargs)
+        self._negative_number_matcher = _NUMBER
+
+    def error(self, message: str) -> None:  # type: ignore[override]
+        self.exit(EXIT_INPUT, f"{self.prog}: error: {message} (see --help)\n")
+
+
+def _float(text: str) -> float:
+    try:
+        return float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
+
+
+def _int(text: str) -> int:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a whole number, got {text!r}") from None
+    if not value.is_integer():
+        raise argparse.ArgumentTypeError(f"expected a whole number, got {text!r}")
+    return int(value)
+
+
+def _friction_help() -> str:
+    from frictionstage.friction import FRICTION_LAWS
+
+    return "friction law: " + "; ".join(
+        f"{name} ({cls.summary})" for name, cls in FRICTION_LAWS.items()
+    )
+
+
+def _drive_choices() -> tuple[str, ...]:
+    from frictionstage.drive import DRIVES
+
+    return tuple(DRIVES)
+
 
 def _build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
+    from frictionstage.friction import FRICTION_LAWS
+    from frictionstage.modeloptions import KINEMATICS, NORMAL_CONTACTS, TRIPODS
+
+    parser = _Parser(
         prog="frictionstage",
         description="Simulate and analyse friction-drive X-Y-theta positioning stages.",
     )
-    sub = parser.add_subparsers(dest="command", required=True)
+    sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
 
-    sim = sub.add_parser("simulate", help="simulate the stage under an elliptical drive")
+    sim = sub.add_parser("simulate", help="simulate the stage under a drive")
     sim.add_argument(
         "--directions",
         nargs="+",
-        type=float,
-        required=True,
+        type=_float,
+        default=None,
         metavar="DEG",
-        help="ellipse-plane direction of actuators 1-3 [deg]",
+        help="ellipse-plane direction of each actuator [deg] (one per actuator)",
     )
     sim.add_argument(
-        "--duration", type=float, required=True, metavar="S", help="simulated time [s]"
-    )
-    sim.add_argument(
-        "--amplitude",
-        type=float,
+        "--duration",
+        type=_float,
         default=None,
-        metavar="V",
-        help="drive amplitude [V] (default: the preset's, 150 for the thesis)",
-    )
-    sim.add_argument(
-        "--frequency",
-        type=float,
-        default=None,
-        metavar="HZ",
-        help="drive frequency [Hz] (default: the preset's, 1000 for the thesis)",
-    )
-    sim.add_argument(
-        "--ellipse-ratio",
-        type=float,
-        default=None,
-        metavar="R",
-        help="horizontal/vertical tip amplitude ratio (default: the preset's, 2)",
-    )
-    _add_param_args(sim)
-    sim.add_argument(
-        "--rtol",
-        type=float,
-        default=None,
-        metavar="R",
-        help="relative tolerance (default: the converged default)",
-    )
-    sim.add_argument(
-        "--sample-interval",
-        type=float,
-        default=1e-6,
         metavar="S",
-        help="trajectory sample interval [s] (default 1e-6)",
+        help="simulated time [s] (default: the problem file's [run] duration)",
     )
+    sim.add_argument("--amplitude", type=_float, default=None, metavar="V",
+                     help="elliptical drive amplitude [V] (default: the preset's, 150 V)")  # fmt: skip
+    sim.add_argument("--frequency", type=_float, default=None, metavar="HZ",
+                     help="drive frequency [Hz] (default: the preset's, 1000 Hz)")  # fmt: skip
+    sim.add_argument("--ellipse-ratio", type=_float, default=None, metavar="R",
+                     help="elliptical drive: horizontal/vertical tip amplitude ratio")  # fmt: skip
+    sim.add_argument("--phase", type=_float, default=None, metavar="DEG",
+                     help="elliptical drive: phase of every actuator [deg]")  # fmt: skip
     sim.add_argument(
         "--drive",
-        choices=("elliptical", "dc"),
-        default="elliptical",
-        help="elliptical (equations 80-82) or dc: the fine mode, tips pressed by "
-        "--press-voltage and moved sideways by --lateral-amplitude at "
-        "--frequency (default 10 Hz)",
+        choices=_drive_choices(),
+        default=None,
+        help="elliptical (equations 80-82), dc (fine mode: --press-voltage, "
+        "--lateral-amplitude, --frequency, default 10 Hz), harmonic (a Fourier series: "
+        "give it in the problem file), samples (a waveform: --waveform FILE.csv)",
     )
-    sim.add_argument(
-        "--press-voltage",
-        type=float,
-        default=100.0,
-        metavar="V",
-        help="dc drive: common DC voltage pressing the tips up [V] (default 100)",
-    )
-    sim.add_argument(
-        "--lateral-amplitude",
-        type=float,
-        default=10.0,
-        metavar="V",
-        help="dc drive: voltage amplitude of the lateral tip motion [V] (default 10)",
-    )
+    sim.add_argument("--press-voltage", type=_float, default=None, metavar="V",
+                     help="dc drive: common DC voltage pressing the tips up [V] (default 100)")  # fmt: skip
+    sim.add_argument("--lateral-amplitude", type=_float, default=None, metavar="V",
+                     help="dc drive: voltage amplitude of the lateral tip motion [V] (10)")  # fmt: skip
+    sim.add_argument("--waveform", default=None, metavar="FILE.csv",
+                     help="samples drive: columns time_s, e_<element>_<actuator> [V], one "
+                     "period from t = 0 to T, the last row equal to the first")  # fmt: skip
+    sim.add_argument("--interpolation", default=None, choices=("quintic", "cubic"),
+                     help="samples drive: the periodic spline (default quintic)")  # fmt: skip
     sim.add_argument(
         "--external-load",
         nargs=3,
-        type=float,
+        type=_float,
         default=None,
         metavar=("FX", "FY", "TZ"),
         help="constant load on the stage [N, N, N m]",
     )
-    sim.add_argument(
-        "--friction",
-        default=None,
-        metavar="LAW",
-        help="friction law: thesis, regularized, stick-slip, lugre",
-    )
-    sim.add_argument("--kinematics", default=None, metavar="K", help="thesis or exact")
-    sim.add_argument("--tripod", default=None, metavar="T", help="linear or nonlinear")
-    sim.add_argument(
-        "--normal-contact", default=None, metavar="C", help="state, algebraic or preload"
-    )
-    sim.add_argument("--out", required=True, metavar="DIR", help="output folder")
+    _add_model_args(sim, FRICTION_LAWS, KINEMATICS, TRIPODS, NORMAL_CONTACTS)
+    _add_param_args(sim)
+    sim.add_argument("--rtol", type=_float, default=None, metavar="R",
+                     help="relative tolerance (default: the converged default)")  # fmt: skip
+    sim.add_argument("--sample-interval", type=_float, default=None, metavar="S",
+                     help="trajectory sample interval [s] (default 1e-6)")  # fmt: skip
+    sim.add_argument("--mat", action="store_true",
+                     help="also write trajectory.mat (MATLAB, the d77.m states in its order)")  # fmt: skip
+    _add_out_args(sim)
     _add_progress_args(sim)
 
     rep = sub.add_parser("reproduce", help="reproduce chapter 4 of the thesis (figures 9-32)")
-    rep.add_argument("--out", required=True, metavar="DIR", help="output folder")
+    _add_out_args(rep)
     _add_progress_args(rep)
 
     mv = sub.add_parser("move", help="closed-loop move to a pose on the full hybrid model")
-    mv.add_argument(
-        "--to",
-        nargs=3,
-        type=float,
-        required=True,
-        metavar=("X", "Y", "THETA"),
-        help="target pose [m, m, rad]",
-    )
-    mv.add_argument(
-        "--hold-cycles",
-        type=int,
-        default=20,
-        metavar="N",
-        help="cycles to hold inside the window (default 20)",
-    )
-    mv.add_argument(
-        "--max-cycles",
-        type=int,
-        default=400,
-        metavar="N",
-        help="give up after this many drive cycles (default 400)",
-    )
+    mv.add_argument("--to", nargs=3, type=_float, required=True, metavar=("X", "Y", "THETA"),
+                    help="target pose [m, m, rad]")  # fmt: skip
+    mv.add_argument("--hold-cycles", type=_int, default=20, metavar="N",
+                    help="cycles to hold inside the window (default 20)")  # fmt: skip
+    mv.add_argument("--max-cycles", type=_int, default=400, metavar="N",
+                    help="give up after this many drive cycles (default 400)")  # fmt: skip
     _add_loop_args(mv)
     _add_param_args(mv)
-    mv.add_argument("--out", required=True, metavar="DIR", help="output folder")
+    _add_out_args(mv)
 
     tr = sub.add_parser("track", help="closed-loop tracking of a circle")
-    tr.add_argument(
-        "--circle",
-        nargs=2,
-        type=float,
-        required=True,
-        metavar=("RADIUS", "PERIOD"),
-        help="circle radius [m] and period [s]",
-    )
-    tr.add_argument(
-        "--periods",
-        type=float,
-        default=1.0,
-        metavar="N",
-        help="number of periods to track (default 1)",
-    )
+    tr.add_argument("--circle", nargs=2, type=_float, required=True, metavar=("RADIUS", "PERIOD"),
+                    help="circle radius [m] and period [s]")  # fmt: skip
+    tr.add_argument("--periods", type=_float, default=1.0, metavar="N",
+                    help="number of periods to track (default 1)")  # fmt: skip
     _add_loop_args(tr)
     _add_param_args(tr)
-    tr.add_argument("--out", required=True, metavar="DIR", help="output folder")
+    _add_out_args(tr)
 
     ana = sub.add_parser("analyze", help="controllability analysis of an actuator layout")
     _add_param_args(ana)
     ana.add_argument(
         "--layout",
         nargs="+",
-        type=float,
+        type=_float,
         default=None,
         metavar="DEG",
-        help="actuator angles on their circle [deg] (three values), or six "
-        "values x1 y1 x2 y2 x3 y3 [m]",
+        help="actuator angles on their circle [deg] (one per actuator), or x y pairs [m]",
     )
-    ana.add_argument(
-        "--pose",
-        nargs=3,
-        type=float,
-        default=(0.0, 0.0, 0.0),
-        metavar=("X", "Y", "THETA"),
-        help="stage pose [m, m, rad]",
-    )
+    ana.add_argument("--pose", nargs=3, type=_float, default=(0.0, 0.0, 0.0),
+                     metavar=("X", "Y", "THETA"), help="stage pose [m, m, rad]")  # fmt: skip
     return parser
+
+
+def _add_model_args(p, laws, kinematics, tripods, contacts) -> None:
+    p.add_argument("--friction", default=None, metavar="LAW", choices=tuple(laws),
+                   help=_friction_help())  # fmt: skip
+    p.add_argument("--kinematics", default=None, choices=kinematics,
+                   help="thesis (eqs 58-59, 66) or exact (true lever arms)")  # fmt: skip
+    p.add_argument("--tripod", default=None, choices=tripods,
+                   help="linear (the constant Jacobian) or nonlinear (equations 1-3)")  # fmt: skip
+    p.add_argument("--normal-contact", default=None, choices=contacts,
+                   help="state (Fcz states), algebraic or preload")  # fmt: skip
 
 
 def _add_param_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--preset", default=None, metavar="NAME", help="parameter preset (thesis)")
-    p.add_argument("--params", default=None, metavar="FILE.toml", help="parameter file")
+    p.add_argument(
+        "--params",
+        default=None,
+        metavar="FILE.toml",
+        help="problem file: preset, [parameters], [model], [drive], [solver] (flags override it)",
+    )
     p.add_argument(
         "--set",
         action="append",
         default=[],
         metavar="NAME=VALUE",
-        help="override one parameter by name (repeatable)",
+        help="override a parameter by name or thesis symbol, or any problem field by dotted "
+        "path (drive.amplitude=120, model.friction=lugre); repeatable",
+    )
+
+
+def _add_out_args(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--out", required=True, metavar="DIR", help="output folder")
+    p.add_argument(
+        "--overwrite",
+        action="store_true",
+        help="write into a folder that holds other files (they are kept)",
     )
 
 
 def _add_loop_args(p: argparse.ArgumentParser) -> None:
-    p.add_argument(
-        "--sensor-resolution",
-        type=float,
-        default=1e-10,
-        metavar="M",
-        help="position sensor resolution [m] (default 1e-10)",
-    )
-    p.add_argument(
-        "--sensor-noise",
-        type=float,
-        default=0.0,
-        metavar="M",
-        help="RMS sensor noise on x and y [m] (default 0)",
-    )
-    p.add_argument(
-        "--frequency",
-        type=float,
-        default=1e3,
-        metavar="HZ",
-        help="drive frequency [Hz] (default 1000)",
-    )
-    p.add_argument(
-        "--max-amplitude",
-        type=float,
-        default=150.0,
-        metavar="V",
-        help="largest drive amplitude [V] (default 150)",
-    )
+    p.add_argument("--sensor-resolution", type=_float, default=1e-10, metavar="M",
+                   help="position sensor resolution [m] (default 1e-10)")  # fmt: skip
+    p.add_argument("--sensor-noise", type=_float, default=0.0, metavar="M_RMS",
+                   help="RMS sensor noise on x and y [m] (default 0)")  # fmt: skip
+    p.add_argument("--angle-noise", type=_float, default=0.0, metavar="RAD_RMS",
+                   help="RMS sensor noise on theta [rad] (default 0)")  # fmt: skip
+    p.add_argument("--seed", type=_int, default=0, metavar="N", help="sensor noise seed")
+    p.add_argument("--frequency", type=_float, default=None, metavar="HZ",
+                   help="drive frequency [Hz] (default: the preset's)")  # fmt: skip
+    p.add_argument("--max-amplitude", type=_float, default=None, metavar="V",
+                   help="largest drive amplitude [V] (default: the preset's)")  # fmt: skip
 
 
 def _add_progress_args(p: argparse.ArgumentParser) -> None:
     g = p.add_mutually_exclusive_group()
-    g.add_argument(
-        "--progress", dest="progress", action="store_true", default=None, help="show a progress bar"
-    )
-    g.add_argument(
-        "--no-progress", dest="progress", action="store_false", help="never show a progress bar"
-    )
+    g.add_argument("--progress", dest="progress", action="store_true", default=None,
+                   help="show a progress bar")  # fmt: skip
+    g.add_argument("--no-progress", dest="progress", action="store_false",
+                   help="never show a progress bar")  # fmt: skip
 
 
-def load_parameters(
-    preset: str | None, params_file: str | None, assignments: Sequence[str]
-) -> StageParameters:
-    """Preset, then parameter file, then ``--set`` overrides."""
-    params = StageParameters.preset(preset or "thesis")
-    if params_file is not None:
+# ---------------------------------------------------------------------- building a problem
+def _parse_set_value(path: str, text: str) -> Any:
+    """A ``--set`` value: a TOML literal (numbers, strings, lists), else the plain text."""
+    try:
+        return tomllib.loads(f"v = {text}")["v"]
+    except tomllib.TOMLDecodeError:
+        if "," in text:
+            return [_parse_set_value(path, part.strip()) for part in text.split(",")]
+        return text
+
+
+def _overrides(problem, assignments: Sequence[str]):
+    """``--set`` on top of a problem: parameters by name or symbol, others by path."""
+    from frictionstage.params import StageParameters
+
+    names: list[str] = []
+    paths: dict[str, Any] = {}
+    for item in assignments:
+        if "=" not in item:
+            raise ParameterError(f"--set {item!r}: expected NAME=VALUE")
+        key, _, text = item.partition("=")
+        key = key.strip()
+        if "." in key:
+            paths[key] = _parse_set_value(key, text.strip())
+        else:
+            StageParameters.resolve_name(key)  # names the field when unknown
+            names.append(item)
+    if names:
+        problem = problem.replace(parameters=problem.parameters.with_overrides(names))
+    if paths:
+        problem = problem.with_values(paths)
+    return problem
+
+
+def load_problem_args(args: argparse.Namespace):
+    """Preset, then problem file, then ``--set`` and the model-option flags.
+
+    Returns (problem, run table of the file).
+    """
+    from frictionstage.problem import Problem, load_problem
+
+    problem = Problem.from_preset(args.preset or "thesis")
+    run: dict[str, Any] = {}
+    if args.params is not None:
         # the file's values on top of the chosen preset (or of the file's own preset)
-        params = StageParameters.from_toml(params_file, base=params if preset else None)
-    return params.with_overrides(list(assignments))
+        problem, run = load_problem(args.params, base=problem if args.preset else None)
+    problem = _overrides(problem, args.set)
+    changes = {
+        name: getattr(args, name)
+        for name in ("friction", "kinematics", "tripod", "normal_contact")
+        if getattr(args, name, None) is not None
+    }
+    if getattr(args, "external_load", None) is not None:
+        changes["external_load"] = tuple(args.external_load)
+    if changes:
+        problem = problem.replace(model=problem.model.replace(**changes))
+    return problem, run
 
 
+_DRIVE_FLAGS = {
+    "amplitude": ("--amplitude", "amplitude"),
+    "ellipse_ratio": ("--ellipse-ratio", "ellipse_ratio"),
+    "phase": ("--phase", "phase_deg"),
+    "press_voltage": ("--press-voltage", "press_voltage"),
+    "lateral_amplitude": ("--lateral-amplitude", "lateral_amplitude"),
+    "waveform": ("--waveform", "waveform"),
+    "interpolation": ("--interpolation", "interpolation"),
+}
+_FLAGS_OF = {
+    "elliptical": ("amplitude", "ellipse_ratio", "phase", "frequency", "directions"),
+    "dc": ("press_voltage", "lateral_amplitude", "frequency", "directions"),
+    "samples": ("waveform", "interpolation"),
+    "harmonic": ("frequency",),
+}
+
+
+def _drive_from_flags(args: argparse.Namespace, problem):
+    """The drive of ``simulate``: the problem's, with the drive flags applied; a flag the
+    chosen drive does not use is refused, naming it."""
+    from frictionstage.drive import drive_from_mapping
+    from frictionstage.params import PRESET_DRIVES
+
+    current = problem.drive
+    kind = args.drive or current.kind
+    given = {
+        name: getattr(args, name)
+        for name in (*_DRIVE_FLAGS, "frequency", "directions")
+        if getattr(args, name, None) is not None
+    }
+    unused = [n for n in given if n not in _FLAGS_OF.get(kind, ())]
+    if unused:
+        flag = _DRIVE_FLAGS.get(unused[0], (f"--{unused[0]}", ""))[0]
+        raise ParameterError(
+            f"{flag}: not used by the {kind} drive (its settings: "
+            f"{', '.join('--' + f.replace('_', '-') for f in _FLAGS_OF.get(kind, ()))})"
+        )
+    if kind == current.kind and kind != "samples":
+        table = current.to_dict()
+    elif kind == "elliptical":
+        preset = PRESET_DRIVES.get(problem.preset or "thesis", PRESET_DRIVES["thesis"])
+        table = {"kind": kind, **preset}
+    elif kind == "dc":
+        table = {"kind": kind}
+    elif kind == "samples":
+        table = {"kind": kind}
+    else:
+        raise ParameterError(
+            f"--drive {kind}: give the {kind} drive in the problem file ([drive] kind = "
+            f"{kind!r} and its fields)"
+        )
+    if kind in ("elliptical", "dc") and "directions_deg" not in table:
+        table["directions_deg"] = [0.0] * problem.n_actuators
+    for name, value in given.items():
+        field = "directions_deg" if name == "directions" else _DRIVE_FLAGS.get(name, ("", name))[1]
+        table[field] = list(value) if isinstance(value, list) else value
+    if kind == "samples" and "waveform" not in table:
+        raise ParameterError("--waveform: the samples drive needs a CSV file of the waveform")
+    drive = drive_from_mapping(table, source="drive")
+    return problem.replace(drive=drive)
+
+
+# ---------------------------------------------------------------------- commands
 class TrajectoryWriter:
     """Streams trajectory chunks to a CSV file from a background thread.
 
@@ -319,153 +416,83 @@ class TrajectoryWriter:
             raise self._error
 
 
-def load_model_options(args: argparse.Namespace):
-    """Model options: the parameter file's ``[model]`` table, then the command-line flags."""
-    from frictionstage.modeloptions import ModelOptions
-
-    model = ModelOptions(**PRESET_MODELS.get(args.preset or "thesis", {}))
-    if args.params:
-        # the file's [model] table on top of the preset's options
-        model = ModelOptions.from_toml(args.params, base=model)
-    changes = {
-        name: getattr(args, name)
-        for name in ("friction", "kinematics", "tripod", "normal_contact")
-        if getattr(args, name, None) is not None
-    }
-    return model.replace(**changes) if changes else model
-
-
-@contextlib.contextmanager
-def atomic_folder(out: str | Path) -> Iterator[Path]:
-    """A temporary folder beside ``out`` that becomes ``out`` only if the block succeeds."""
-    out = Path(out)
-    parent = out.resolve().parent
-    if not parent.is_dir():
-        raise ParameterError(f"--out {str(out)!r}: parent folder does not exist")
-    if out.exists() and not out.is_dir():
-        raise ParameterError(f"--out {str(out)!r}: exists and is not a folder")
-    try:
-        tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.partial-", dir=parent))
-    except OSError as exc:
-        reason = exc.strerror or type(exc).__name__
-        raise ParameterError(f"--out {str(out)!r}: cannot write there ({reason})") from None
-    umask = os.umask(0)
-    os.umask(umask)
-    os.chmod(tmp, 0o777 & ~umask)  # mkdtemp makes it private; the result is a normal folder
-    try:
-        yield tmp
-    except BaseException:
-        shutil.rmtree(tmp, ignore_errors=True)
-        raise
-    if out.exists():
-        old = parent / f".{out.name}.old-{os.getpid()}"
-        out.rename(old)
-        tmp.rename(out)
-        shutil.rmtree(old, ignore_errors=True)
-    else:
-        tmp.rename(out)
-
-
 def _cmd_simulate(args: argparse.Namespace) -> int:
-    from frictionstage.drive import EllipticalDrive
-    from frictionstage.simulate import (
-        TRAJECTORY_COLUMNS,
-        SimulationOptions,
-        simulate,
-        summary,
-    )
+    from frictionstage.outputs import output_folder
+    from frictionstage.simulate import simulate, summary, to_mat, trajectory_units
+    from frictionstage.stepping import estimate_cost
 
-    if len(args.directions) != 3:
-        raise ParameterError(
-            f"directions: expected three angles in degrees (one per actuator), "
-            f"got {len(args.directions)}"
-        )
-    if not (math.isfinite(args.duration) and args.duration > 0):
-        raise ParameterError(f"duration: must be positive and finite, got {args.duration}")
-    params = load_parameters(args.preset, args.params, args.set)
-    model = load_model_options(args)
-    preset_drive = PRESET_DRIVES.get(args.preset or "thesis", PRESET_DRIVES["thesis"])
-
-    def setting(name: str) -> float:
-        value = getattr(args, name)
-        return preset_drive[name] if value is None else value
-
-    if args.drive == "dc":
-        from frictionstage.drive import DCDrive
-
-        drive = DCDrive(
-            tuple(args.directions),
-            press_voltage=args.press_voltage,
-            lateral_amplitude=args.lateral_amplitude,
-            frequency=args.frequency if args.frequency is not None else 10.0,
-        )
-    else:
-        drive = EllipticalDrive(
-            tuple(args.directions),
-            amplitude=setting("amplitude"),
-            ellipse_ratio=setting("ellipse_ratio"),
-            frequency=setting("frequency"),
-        )
-    if args.external_load is not None:
-        model = model.replace(external_load=tuple(args.external_load))
-    opts = {"sample_interval": args.sample_interval}
+    problem, run = load_problem_args(args)
+    problem = _drive_from_flags(args, problem)
+    solver_changes: dict[str, Any] = {}
     if args.rtol is not None:
-        opts["rtol"] = args.rtol
-    options = SimulationOptions(**opts)
-    n_samples = args.duration / args.sample_interval
+        solver_changes["rtol"] = args.rtol
+    if args.sample_interval is not None:
+        solver_changes["sample_interval"] = args.sample_interval
+    if solver_changes:
+        problem = problem.replace(solver=problem.solver.replace(**solver_changes))
+    duration = args.duration if args.duration is not None else run.get("duration")
+    if duration is None:
+        raise ParameterError("--duration: missing (give it, or [run] duration in the file)")
+    if isinstance(duration, bool) or not isinstance(duration, (int, float)):
+        raise ParameterError(f"duration: must be a number of seconds, got {duration!r}")
+    if not (math.isfinite(duration) and duration > 0):
+        raise ParameterError(f"duration: must be positive and finite, got {duration}")
+    dt = problem.solver.sample_interval
+    n_samples = duration / dt
     if n_samples > 5e8:
         raise ParameterError(
-            f"sample-interval: {args.sample_interval} s gives {n_samples:.3g} samples over "
-            f"{args.duration} s; choose a larger interval"
+            f"sample-interval: {dt} s gives {n_samples:.3g} samples over {duration} s; choose "
+            "a larger interval"
         )
     if n_samples > 1e7:
         print(
-            f"frictionstage simulate: note: {n_samples:.3g} samples at --sample-interval "
-            f"{args.sample_interval} s make a trajectory.csv of about "
-            f"{n_samples * 200 / 1e9:.0f} GB; a larger interval makes it smaller",
+            f"frictionstage simulate: note: {n_samples:.3g} samples at --sample-interval {dt} s "
+            f"make a trajectory.csv of about {n_samples * 200 / 1e9:.0f} GB; a larger interval "
+            "makes it smaller",
             file=sys.stderr,
         )
-    with atomic_folder(args.out) as tmp:
-        with TrajectoryWriter(tmp / "trajectory.csv", TRAJECTORY_COLUMNS) as writer:
+    if args.mat and n_samples > 2e7:
+        raise ParameterError(
+            f"--mat: {n_samples:.3g} samples do not fit a .mat file in memory; choose a larger "
+            "--sample-interval"
+        )
+    cost = estimate_cost(problem, duration)
+    if cost.refuse:
+        raise ParameterError(cost.message)
+    if cost.warn:
+        print(f"frictionstage simulate: note: {cost.message}", file=sys.stderr)
+    n_act = problem.n_actuators
+    with output_folder(args.out, overwrite=args.overwrite, command="simulate") as tmp:
+        problem.to_toml(tmp / "problem.toml", run={"duration": duration})
+        with TrajectoryWriter(tmp / "trajectory.csv", trajectory_units(n_act)) as writer:
             ds = simulate(
-                params,
-                drive,
-                args.duration,
-                options=options,
+                problem,
+                duration,
                 on_chunk=writer.put,
-                keep_samples=False,
+                keep_samples=args.mat,
                 progress=args.progress,
-                model=model,
             )
+        if args.mat:
+            to_mat(ds, tmp / "trajectory.mat")
         result = summary(ds)
-        result["solver"] = {
-            k: result["solver"][k]
-            for k in (
-                "steps",
-                "rhs_evaluations",
-                "events",
-                "rtol",
-                "wall_time_s",
-                "rejected_steps",
-                "free_flight_phases",
-                "method",
-            )
-        }
         with open(tmp / "summary.json", "w", encoding="utf-8") as fh:
             json.dump(result, fh, indent=2)
     final = result["final"]
+    direction = result["direction_deg"]
+    moved = "no motion" if direction is None else f"direction {direction:.6f} deg"
     print(
         f"x = {final['x_m']:.6e} m, y = {final['y_m']:.6e} m, theta = {final['theta_rad']:.6e} "
-        f"rad, direction {result['direction_deg']:.6f} deg; wrote {args.out}/summary.json, "
-        f"{args.out}/trajectory.csv"
+        f"rad, {moved}; wrote {args.out}/summary.json, {args.out}/trajectory.csv"
     )
+    for note in result["notes"]:
+        print(f"frictionstage simulate: note: {note}", file=sys.stderr)
     return 0
 
 
 def _cmd_reproduce(args: argparse.Namespace) -> int:
     from frictionstage.reproduce import reproduce
 
-    numbers = reproduce(args.out, progress=bool(args.progress))
+    numbers = reproduce(args.out, progress=bool(args.progress), overwrite=args.overwrite)
     print(f"wrote {args.out}/fig09.png ... fig32.png and {args.out}/report.md")
     verdicts = numbers.get("verdicts", {}) if isinstance(numbers, dict) else {}
     failed = [k for k, v in verdicts.items() if not v]
@@ -482,10 +509,7 @@ def _loop_outputs(ds, tmp: Path, summary_dict: dict) -> None:
 
     with open(tmp / "summary.json", "w", encoding="utf-8") as fh:
         json.dump(summary_dict, fh, indent=2)
-    cols = {
-        "cycle": ds.cycle.values,
-        "time_s": ds.time.values,
-    }
+    cols = {"cycle": ds.cycle.values, "time_s": ds.time.values}
     for name, var in (
         ("true", "true_pose"),
         ("measured", "measured_pose"),
@@ -494,18 +518,12 @@ def _loop_outputs(ds, tmp: Path, summary_dict: dict) -> None:
     ):
         for i, ax in enumerate(("x_m", "y_m", "theta_rad")):
             cols[f"{name}_{ax}"] = ds[var].values[:, i]
-    for j in range(3):
+    for j in range(ds.sizes["actuator"]):
         cols[f"direction_{j + 1}_deg"] = ds.direction_deg.values[:, j]
         cols[f"amplitude_{j + 1}_V"] = ds.amplitude_V.values[:, j]
     block = np.column_stack(list(cols.values()))
-    np.savetxt(
-        tmp / "trajectory.csv",
-        block,
-        fmt="%.15g",
-        delimiter=",",
-        header=",".join(cols),
-        comments="",
-    )
+    np.savetxt(tmp / "trajectory.csv", block, fmt="%.15g", delimiter=",", header=",".join(cols),
+               comments="")  # fmt: skip
     plot_loop_error(ds).savefig(tmp / "error.png")
     plot_loop_drive(ds).savefig(tmp / "drive.png")
 
@@ -513,55 +531,83 @@ def _loop_outputs(ds, tmp: Path, summary_dict: dict) -> None:
 def _sensor(args: argparse.Namespace):
     from frictionstage.control.closedloop import PositionSensor
 
-    return PositionSensor(resolution=args.sensor_resolution, noise_rms=args.sensor_noise)
+    return PositionSensor(
+        resolution=args.sensor_resolution,
+        noise_rms=args.sensor_noise,
+        angle_noise_rms=args.angle_noise,
+        seed=args.seed,
+    )
+
+
+def _loop_settings(args: argparse.Namespace, problem) -> tuple[float, float]:
+    from frictionstage.params import PRESET_DRIVES
+
+    preset = PRESET_DRIVES.get(problem.preset or "thesis", PRESET_DRIVES["thesis"])
+    frequency = args.frequency if args.frequency is not None else preset["frequency"]
+    amplitude = args.max_amplitude if args.max_amplitude is not None else preset["amplitude"]
+    for name, value in (("frequency", frequency), ("max-amplitude", amplitude)):
+        if not (math.isfinite(value) and value > 0):
+            raise ParameterError(f"--{name}: must be positive and finite, got {value}")
+    return float(frequency), float(amplitude)
 
 
 def _cmd_move(args: argparse.Namespace) -> int:
     from frictionstage.control.closedloop import move
+    from frictionstage.outputs import output_folder
 
-    params = load_parameters(args.preset, args.params, args.set)
+    problem, _ = load_problem_args(args)
     if args.max_cycles < 1:
-        raise ParameterError(f"max-cycles: must be at least 1, got {args.max_cycles}")
-    with atomic_folder(args.out) as tmp:
+        raise ParameterError(f"--max-cycles: must be at least 1, got {args.max_cycles}")
+    if args.hold_cycles < 0:
+        raise ParameterError(f"--hold-cycles: must not be negative, got {args.hold_cycles}")
+    frequency, amplitude = _loop_settings(args, problem)
+    with output_folder(args.out, overwrite=args.overwrite, command="move") as tmp:
         ds = move(
-            params,
+            problem,
             tuple(args.to),
             hold_cycles=args.hold_cycles,
             max_cycles=args.max_cycles,
             sensor=_sensor(args),
-            frequency=args.frequency,
-            max_amplitude=args.max_amplitude,
+            frequency=frequency,
+            max_amplitude=amplitude,
         )
+        problem.to_toml(tmp / "problem.toml")
         result = json.loads(ds.attrs["summary"])
         result["target"] = {"x_m": args.to[0], "y_m": args.to[1], "theta_rad": args.to[2]}
-        result["parameters"] = params.to_dict()
+        result["parameters"] = problem.parameters.to_dict()
         _loop_outputs(ds, tmp, result)
     fe = result["final_error"]
+    if result["settled"]:
+        head = f"settled after {result['settle_cycles']} cycles"
+    else:
+        head = f"did not settle within {result['cycles_run']} cycles"
     print(
-        f"settled: {result['settled']} after {result['settle_cycles']} cycles; final error "
-        f"x {fe['x_m']:.3e} m, y {fe['y_m']:.3e} m, theta {fe['theta_rad']:.3e} rad; "
-        f"wrote {args.out}/summary.json"
+        f"{head}; final error x {fe['x_m']:.3e} m, y {fe['y_m']:.3e} m, theta "
+        f"{fe['theta_rad']:.3e} rad; wrote {args.out}/summary.json"
     )
     return 0 if result["settled"] else EXIT_FAILURE
 
 
 def _cmd_track(args: argparse.Namespace) -> int:
     from frictionstage.control.closedloop import track_circle
+    from frictionstage.outputs import output_folder
 
-    params = load_parameters(args.preset, args.params, args.set)
+    problem, _ = load_problem_args(args)
     radius, period = args.circle
-    with atomic_folder(args.out) as tmp:
+    frequency, amplitude = _loop_settings(args, problem)
+    with output_folder(args.out, overwrite=args.overwrite, command="track") as tmp:
         ds = track_circle(
-            params,
+            problem,
             radius,
             period,
             n_periods=args.periods,
             sensor=_sensor(args),
-            frequency=args.frequency,
-            max_amplitude=args.max_amplitude,
+            frequency=frequency,
+            max_amplitude=amplitude,
         )
+        problem.to_toml(tmp / "problem.toml")
         result = json.loads(ds.attrs["summary"])
-        result["parameters"] = params.to_dict()
+        result["parameters"] = problem.parameters.to_dict()
         _loop_outputs(ds, tmp, result)
     print(
         f"RMS tracking error {result['rms_error_m']:.3e} m, peak {result['peak_error_m']:.3e} "
@@ -575,20 +621,22 @@ def _cmd_analyze(args: argparse.Namespace) -> int:
 
     from frictionstage.control import analyze_layout, format_analysis, layout_from_angles
 
-    params = load_parameters(args.preset, args.params, args.set)
+    problem, _ = load_problem_args(args)
+    params = problem.parameters
     positions = None
     if args.layout is not None:
-        if len(args.layout) == 3:
+        n = len(args.layout)
+        if n == params.n_actuators or (n != 2 * params.n_actuators and n < 6):
             positions = layout_from_angles(params.actuator_radius, args.layout)
-        elif len(args.layout) == 6:
-            positions = np.asarray(args.layout, dtype=float).reshape(3, 2)
+        elif n % 2 == 0:
+            positions = np.asarray(args.layout, dtype=float).reshape(-1, 2)
         else:
             raise ParameterError(
-                f"layout: expected three angles [deg] or six coordinates [m], "
-                f"got {len(args.layout)} values"
+                f"--layout: expected one angle per actuator [deg] or x y pairs [m], "
+                f"got {n} values"
             )
     if not all(math.isfinite(v) for v in args.pose):
-        raise ParameterError(f"pose: must be finite, got {list(args.pose)}")
+        raise ParameterError(f"--pose: must be finite, got {list(args.pose)}")
     result = analyze_layout(params, pose=tuple(args.pose), positions=positions)
     print(format_analysis(result))
     return EXIT_FAILURE if result.singular else 0
@@ -596,6 +644,8 @@ def _cmd_analyze(args: argparse.Namespace) -> int:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``frictionstage`` console script."""
+    from frictionstage.outputs import Terminated, install_signal_handlers
+
     parser = _build_parser()
     args = parser.parse_args(argv)
     handlers = {
@@ -605,6 +655,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         "track": _cmd_track,
         "analyze": _cmd_analyze,
     }
+    restore = install_signal_handlers()
     try:
         return handlers[args.command](args)
     except ParameterError as exc:
@@ -613,12 +664,17 @@ def main(argv: Sequence[str] | None = None) -> int:
     except KeyboardInterrupt:
         print(f"frictionstage {args.command}: interrupted; no output written", file=sys.stderr)
         return 130
+    except Terminated as exc:
+        print(f"frictionstage {args.command}: {exc}; no output written", file=sys.stderr)
+        return exc.code if isinstance(exc.code, int) else 143
     except Exception as exc:  # a one-line message, never a traceback
         from frictionstage.simulate import SimulationError
 
         kind = "simulation failed" if isinstance(exc, SimulationError) else "failed"
         print(f"frictionstage {args.command}: {kind}: {exc}", file=sys.stderr)
         return EXIT_FAILURE
+    finally:
+        restore()
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -1,102 +1,471 @@
-"""Drive signals: the voltages on the nine piezoelectric elements.
+"""Drive signals: the voltages on the piezoelectric elements, one drive as one unit.
 
-Every drive here is, per element, a sinusoid at its actuator's drive frequency plus a
-constant::
+A drive (:class:`DriveSignal`) gives the voltage ``e[j, i](t)`` of element ``i`` (0-2) of
+actuator ``j`` (0 to N-1).  Each kind of drive owns its compiled evaluation (a numba kernel that
+gives the three voltages of one actuator at a time, see :class:`CompiledDrive`) and its
+packed ``data`` vector (:meth:`DriveSignal.compiled`), its checks, its TOML form
+(:meth:`DriveSignal.to_dict`, :func:`drive_from_mapping`) and its period.  The kinds, by
+their registry name (:data:`DRIVES`):
 
-    e[j, i](t) = S[j, i] sin(w_j t) + C[j, i] cos(w_j t) + D[j, i]        [V]
+``elliptical``  :class:`EllipticalDrive`: the directional elliptical drive of thesis
+                equations 80-82 per actuator (direction, amplitude, ellipse ratio,
+                frequency, phase).
+``dc``          :class:`DCDrive`: the fine mode, tips pressed into contact by a DC voltage
+                and moved slowly sideways.
+``harmonic``    :class:`HarmonicDrive`: a Fourier series per element, any number of
+                harmonics of each actuator's fundamental, plus an offset.
+``samples``     :class:`SampledDrive`: a sampled periodic waveform (a CSV file with columns
+                ``time_s`` and ``e_<element>_<actuator>``), interpolated by a periodic
+                spline (quintic by default, C4; cubic on request, C2).
 
-for element ``i`` of actuator ``j``.  That form is what the compiled core evaluates, and what
-the exact solution of the free-flight phases uses.  :class:`EllipticalDrive` builds it from
-the readable settings of thesis equations 80-82 (direction of the ellipse plane, amplitude,
-ellipse ratio, frequency, phase).
+The first three are harmonic: their voltages are ``D + sum_k S_k sin(k w t) + C_k cos(k w
+t)`` (:class:`HarmonicCoefficients`), for which the phases with no tip in contact have a
+closed-form solution (:mod:`frictionstage.freeflight`).  A sampled waveform is integrated
+numerically throughout.
 """
 
 from __future__ import annotations
 
+import csv
 import math
 from abc import ABC, abstractmethod
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, ClassVar, NamedTuple
 
 import numpy as np
+from numba import njit
 
 from frictionstage.kinematics import thesis_jacobian
 from frictionstage.params import ParameterError, StageParameters, check_number
 
 __all__ = [
     "DriveSignal",
+    "CompiledDrive",
+    "HarmonicCoefficients",
     "DriveCoefficients",
-    "DCDrive",
     "EllipticalDrive",
+    "DCDrive",
+    "HarmonicDrive",
+    "SampledDrive",
+    "DRIVES",
+    "register_drive",
+    "drive_from_mapping",
     "directions_for_twist",
+    "harmonic_voltages",
+    "single_harmonic_voltages",
+    "sampled_voltages",
+    "evaluate_kernel",
 ]
 
+# ------------------------------------------------------------------ packed data of a harmonic
+# drive: [N, H, w (N), D (3N), S (3NH), C (3NH)], element i of actuator j at 3 j + i, its
+# harmonic k (0-based: frequency (k + 1) w_j) at (3 j + i) H + k.
+HD_N = 0
+HD_H = 1
+HD_W = 2
 
-@dataclass(frozen=True)
-class DriveCoefficients:
-    """The sinusoid-plus-constant form of a drive, arrays indexed ``[actuator, element]``.
+
+def _hd_offset(n: int) -> int:
+    """Offset of the offsets D in a harmonic drive's data (after N, H and the w_j)."""
+    return HD_W + n
+
+
+# ------------------------------------------------------------------ packed data of a sampled
+# drive: [N, M, period, ncoef, uniform, breakpoints (M + 1), coefficients (3N x M x ncoef)],
+# channel (j, i) at 3 j + i, segment m, the local power basis in (t - t_m) with the highest
+# power first (scipy's PPoly layout).
+SD_N = 0
+SD_M = 1
+SD_PERIOD = 2
+SD_NCOEF = 3
+SD_UNIFORM = 4
+SD_BREAKS = 5
+
+
+@njit
+def harmonic_voltages(t, dp, j, c0, c1, c2):  # pragma: no cover - compiled
+    """Voltages ``(e_1j, e_2j, e_3j)`` of actuator ``j`` of a harmonic drive at time ``t``
+    [s] (data as :data:`HD_N`).
+
+    The carry ``(c0, c1, c2)`` is ``(w, sin(w t), cos(w t))`` of the previous actuator of
+    the same evaluation (NaN first), so that actuators on one frequency share the sine.
+    """
+    n = int(dp[HD_N])
+    nh = int(dp[HD_H])
+    w = dp[HD_W + j]
+    if w == c0:
+        s1 = c1
+        co = c2
+    else:
+        s1 = math.sin(w * t)
+        co = math.cos(w * t)
+    off_d = HD_W + n
+    off_s = off_d + 3 * n
+    off_c = off_s + 3 * n * nh
+    ch = 3 * j
+    e1 = dp[off_d + ch]
+    e2 = dp[off_d + ch + 1]
+    e3 = dp[off_d + ch + 2]
+    sk = s1
+    ck = co
+    for k in range(nh):
+        e1 += dp[off_s + ch * nh + k] * sk + dp[off_c + ch * nh + k] * ck
+        e2 += dp[off_s + (ch + 1) * nh + k] * sk + dp[off_c + (ch + 1) * nh + k] * ck
+        e3 += dp[off_s + (ch + 2) * nh + k] * sk + dp[off_c + (ch + 2) * nh + k] * ck
+        # sin and cos of the next harmonic by the angle-addition recurrence
+        sk, ck = sk * co + ck * s1, ck * co - sk * s1
+    return e1, e2, e3, w, s1, co
+
+
+@njit
+def single_harmonic_voltages(t, dp, j, c0, c1, c2):  # pragma: no cover - compiled
+    """:func:`harmonic_voltages` for drives with one harmonic (elliptical, DC): the same
+    data, no loop over harmonics."""
+    n = int(dp[HD_N])
+    w = dp[HD_W + j]
+    if w == c0:
+        s1 = c1
+        co = c2
+    else:
+        s1 = math.sin(w * t)
+        co = math.cos(w * t)
+    off_d = HD_W + n + 3 * j
+    off_s = off_d + 3 * n
+    off_c = off_s + 3 * n
+    e1 = dp[off_d] + dp[off_s] * s1 + dp[off_c] * co
+    e2 = dp[off_d + 1] + dp[off_s + 1] * s1 + dp[off_c + 1] * co
+    e3 = dp[off_d + 2] + dp[off_s + 2] * s1 + dp[off_c + 2] * co
+    return e1, e2, e3, w, s1, co
+
+
+@njit
+def sampled_voltages(t, dp, j, c0, c1, c2):  # pragma: no cover - compiled
+    """Voltages ``(e_1j, e_2j, e_3j)`` of actuator ``j`` of a sampled periodic waveform at
+    time ``t`` [s].  The carry is ``(t, segment, offset in it)`` of the previous actuator
+    (NaN first), so the segment is found once per evaluation."""
+    n = int(dp[SD_N])
+    m = int(dp[SD_M])
+    ncoef = int(dp[SD_NCOEF])
+    off_c = SD_BREAKS + m + 1
+    if c0 == t:
+        seg = int(c1)
+        x = c2
+    else:
+        period = dp[SD_PERIOD]
+        tau = t - period * math.floor(t / period)
+        t0 = dp[SD_BREAKS]
+        if dp[SD_UNIFORM] != 0.0:
+            seg = int((tau - t0) / (dp[SD_BREAKS + m] - t0) * m)
+        else:
+            lo = 0
+            hi = m
+            while hi - lo > 1:
+                mid = (lo + hi) // 2
+                if dp[SD_BREAKS + mid] <= tau:
+                    lo = mid
+                else:
+                    hi = mid
+            seg = lo
+        if seg < 0:
+            seg = 0
+        if seg > m - 1:
+            seg = m - 1
+        x = tau - dp[SD_BREAKS + seg]
+    base = off_c + ((3 * j) * m + seg) * ncoef
+    stride = m * ncoef
+    e1 = 0.0
+    e2 = 0.0
+    e3 = 0.0
+    for q in range(ncoef):
+        e1 = e1 * x + dp[base + q]
+        e2 = e2 * x + dp[base + stride + q]
+        e3 = e3 * x + dp[base + 2 * stride + q]
+    return e1, e2, e3, t, float(seg), x
+
+
+def evaluate_kernel(kernel: Any, data: np.ndarray, t: float, n_actuators: int) -> np.ndarray:
+    """A drive kernel's ``(N, 3)`` voltages at time ``t``, from Python."""
+    out = np.empty((n_actuators, 3))
+    c0, c1, c2 = math.nan, 0.0, 0.0
+    for j in range(n_actuators):
+        e1, e2, e3, c0, c1, c2 = kernel(float(t), data, j, c0, c1, c2)
+        out[j] = (e1, e2, e3)
+    return out
+
+
+class CompiledDrive(NamedTuple):
+    """What the compiled core needs of a drive.
 
     Attributes
     ----------
-    sin_amplitude : ndarray, shape (3, 3)
-        ``S`` [V].
-    cos_amplitude : ndarray, shape (3, 3)
-        ``C`` [V].
-    offset : ndarray, shape (3, 3)
-        ``D`` [V].
-    angular_frequency : ndarray, shape (3,)
-        ``w_j = 2 pi f_j`` [rad/s].
+    kernel : numba function
+        ``kernel(t, data, j, c0, c1, c2) -> (e1, e2, e3, c0, c1, c2)``: the voltages of the
+        three elements of actuator ``j`` at time ``t``.  The three floats ``c`` are a carry
+        between the actuators of one evaluation (NaN, 0, 0 for the first; then what the
+        previous call returned), so that a kernel can share work between them.
+    data : ndarray
+        The drive's packed float64 data.
+    harmonic : HarmonicCoefficients or None
+        The harmonic form, where the drive has one (the free-flight phases are then solved
+        in closed form).
     """
 
+    kernel: Any
+    data: np.ndarray
+    harmonic: HarmonicCoefficients | None
+
+
+@dataclass(frozen=True, eq=False)
+class HarmonicCoefficients:
+    """A harmonic drive's voltages, ``e[j, i](t) = D + sum_k S_k sin(k w_j t) + C_k cos(k w_j
+    t)``, arrays indexed ``[actuator, element(, harmonic)]``.
+
+    Attributes
+    ----------
+    offset : ndarray, shape (N, 3)
+        ``D`` [V].
+    sin_amplitude : ndarray, shape (N, 3, H)
+        ``S_k`` [V] of harmonics ``k = 1..H``.
+    cos_amplitude : ndarray, shape (N, 3, H)
+        ``C_k`` [V].
+    angular_frequency : ndarray, shape (N,)
+        Fundamental ``w_j = 2 pi f_j`` [rad/s].
+    """
+
+    offset: np.ndarray
     sin_amplitude: np.ndarray
     cos_amplitude: np.ndarray
-    offset: np.ndarray
     angular_frequency: np.ndarray
 
+    def __post_init__(self) -> None:
+        off = np.array(self.offset, dtype=float)
+        sa = np.array(self.sin_amplitude, dtype=float)
+        ca = np.array(self.cos_amplitude, dtype=float)
+        w = np.array(self.angular_frequency, dtype=float)
+        if sa.ndim == 2:
+            sa = sa[..., None]
+        if ca.ndim == 2:
+            ca = ca[..., None]
+        n = w.shape[0] if w.ndim == 1 else -1
+        if off.shape != (n, 3) or sa.shape[:2] != (n, 3) or ca.shape != sa.shape:
+            raise ParameterError(
+                f"drive: inconsistent harmonic coefficients (offset {off.shape}, sin "
+                f"{sa.shape}, cos {ca.shape}, frequencies {w.shape})"
+            )
+        for name, arr in (("offset", off), ("sin_amplitude", sa), ("cos_amplitude", ca)):
+            if not np.all(np.isfinite(arr)):
+                raise ParameterError(f"{name}: must be finite")
+            arr.setflags(write=False)
+        if not (np.all(np.isfinite(w)) and np.all(w > 0)):
+            raise ParameterError(f"frequency: must be positive and finite, got {w.tolist()}")
+        w.setflags(write=False)
+        object.__setattr__(self, "offset", off)
+        object.__setattr__(self, "sin_amplitude", sa)
+        object.__setattr__(self, "cos_amplitude", ca)
+        object.__setattr__(self, "angular_frequency", w)
+
+    @property
+    def n_actuators(self) -> int:
+        return int(self.angular_frequency.shape[0])
+
+    @property
+    def n_harmonics(self) -> int:
+        return int(self.sin_amplitude.shape[2])
+
     def voltages(self, t: np.ndarray | float) -> np.ndarray:
-        """Element voltages at times ``t`` [s]: shape ``t.shape + (3, 3)`` [V]."""
-        t = np.asarray(t, dtype=float)[..., None, None]
-        w = self.angular_frequency[:, None]
-        return self.sin_amplitude * np.sin(w * t) + self.cos_amplitude * np.cos(w * t) + self.offset
+        """Element voltages at times ``t`` [s]: shape ``t.shape + (N, 3)`` [V]."""
+        t = np.asarray(t, dtype=float)[..., None, None, None]
+        k = np.arange(1, self.n_harmonics + 1)
+        phase = self.angular_frequency[:, None, None] * k * t  # (..., N, 1, H)
+        out = self.offset + np.sum(
+            self.sin_amplitude * np.sin(phase) + self.cos_amplitude * np.cos(phase), axis=-1
+        )
+        return out
+
+    def packed(self) -> np.ndarray:
+        """The packed data read by :func:`harmonic_voltages`."""
+        n, nh = self.n_actuators, self.n_harmonics
+        return np.concatenate(
+            [
+                [float(n), float(nh)],
+                self.angular_frequency,
+                self.offset.ravel(),
+                self.sin_amplitude.reshape(3 * n, nh).ravel(),
+                self.cos_amplitude.reshape(3 * n, nh).ravel(),
+            ]
+        )
+
+    def compiled(self) -> CompiledDrive:
+        kernel = single_harmonic_voltages if self.n_harmonics == 1 else harmonic_voltages
+        return CompiledDrive(kernel, self.packed(), self)
+
+
+#: The name used before drives had harmonics (a harmonic drive with H = 1).
+DriveCoefficients = HarmonicCoefficients
 
 
 class DriveSignal(ABC):
-    """Contract of a drive: voltages of the nine elements as sinusoid-plus-constant.
+    """Contract of a drive: the voltages of the ``3 N`` elements of ``N`` actuators.
 
-    Subclasses implement :meth:`coefficients`.  The period used for reporting per-cycle
-    quantities is :attr:`period`.
+    A drive is an immutable, validated value.  To add a kind of drive, subclass this (a
+    frozen dataclass), set :attr:`kind`, implement :attr:`n_actuators`, :attr:`period`,
+    :meth:`compiled` (a numba kernel and its packed data, and the harmonic form if there is
+    one), :meth:`to_dict` and :meth:`from_dict`, and decorate it with
+    :func:`register_drive`.
     """
 
+    kind: ClassVar[str]
+    summary: ClassVar[str] = ""
+
+    @property
     @abstractmethod
-    def coefficients(self, params: StageParameters) -> DriveCoefficients:
-        """The drive's coefficients for a stage with these parameters."""
+    def n_actuators(self) -> int:
+        """Number of actuators the drive is for."""
 
     @property
     @abstractmethod
     def period(self) -> float:
         """The drive period [s] (of the lowest actuator frequency)."""
 
+    @abstractmethod
+    def compiled(self, params: StageParameters) -> CompiledDrive:
+        """The kernel, its data and the harmonic form for a stage with these parameters."""
+
+    @abstractmethod
+    def to_dict(self) -> dict[str, Any]:
+        """The drive as a TOML-ready mapping with ``kind``."""
+
+    @classmethod
+    @abstractmethod
+    def from_dict(cls, data: Mapping[str, Any], base_dir: Path | None = None) -> DriveSignal:
+        """The drive from :meth:`to_dict`'s mapping (files relative to ``base_dir``)."""
+
+    def coefficients(self, params: StageParameters) -> HarmonicCoefficients:
+        """The harmonic form of the drive.
+
+        Raises
+        ------
+        ParameterError
+            If the drive has none (a sampled waveform).
+        """
+        harmonic = self.compiled(params).harmonic
+        if harmonic is None:
+            raise ParameterError(f"drive: a {self.kind!r} drive has no harmonic form")
+        return harmonic
+
     def voltages(self, params: StageParameters, t: np.ndarray | float) -> np.ndarray:
         """Element voltages ``e[..., j, i]`` at times ``t`` [V]."""
-        return self.coefficients(params).voltages(t)
+        comp = self.compiled(params)
+        if comp.harmonic is not None:
+            return comp.harmonic.voltages(t)
+        t = np.asarray(t, dtype=float)
+        out = np.empty(t.shape + (self.n_actuators, 3))
+        for idx in np.ndindex(t.shape):
+            out[idx] = evaluate_kernel(comp.kernel, comp.data, float(t[idx]), self.n_actuators)
+        return out
+
+    def fastest_angular_frequency(self, params: StageParameters) -> float:
+        """The highest angular frequency in the drive [rad/s] (sets the sampling of
+        free-flight scans and the cost estimate)."""
+        comp = self.compiled(params)
+        if comp.harmonic is not None:
+            h = comp.harmonic
+            return float(np.max(h.angular_frequency) * h.n_harmonics)
+        return 2.0 * math.pi / self.period
 
 
-def _per_actuator(name: str, value: float | Sequence[float], *, rule: str) -> tuple[float, ...]:
-    if isinstance(value, (int, float, np.floating, np.integer)) and not isinstance(value, bool):
-        items = (float(value),) * 3
-    else:
-        try:
-            items = tuple(float(v) for v in value)  # type: ignore[union-attr]
-        except (TypeError, ValueError):
-            raise ParameterError(
-                f"{name}: must be a number or three numbers, got {value!r}"
-            ) from None
-        if len(items) != 3:
-            raise ParameterError(f"{name}: needs one value per actuator (3), got {len(items)}")
-    items = tuple(check_number(name, v, rule) for v in items)
-    return items
+DRIVES: dict[str, type[DriveSignal]] = {}
+"""The registered drive kinds by name."""
 
 
+def register_drive(cls: type[DriveSignal]) -> type[DriveSignal]:
+    """Class decorator: add a :class:`DriveSignal` kind to :data:`DRIVES`."""
+    DRIVES[cls.kind] = cls
+    return cls
+
+
+def drive_from_mapping(
+    data: Mapping[str, Any], base_dir: Path | None = None, source: str = "drive"
+) -> DriveSignal:
+    """A drive from a mapping with ``kind`` (a TOML ``[drive]`` table).
+
+    Raises
+    ------
+    ParameterError
+        For an unknown kind (the message lists the valid ones), an unknown field or a bad
+        value (the message names it).
+    """
+    if not isinstance(data, Mapping):
+        raise ParameterError(f"{source}: expected a table, got {data!r}")
+    kind = data.get("kind", "elliptical")
+    if kind not in DRIVES:
+        raise ParameterError(
+            f"{source}: unknown drive kind {kind!r}; valid kinds: {', '.join(DRIVES)}"
+        )
+    try:
+        return DRIVES[kind].from_dict(data, base_dir)
+    except ParameterError as exc:
+        raise ParameterError(f"{source}: {exc}") from None
+
+
+def _check_fields(cls: type, data: Mapping[str, Any], allowed: Sequence[str]) -> dict:
+    unknown = [k for k in data if k not in (*allowed, "kind")]
+    if unknown:
+        raise ParameterError(
+            f"{unknown[0]}: not a field of a {cls.kind!r} drive; valid: {', '.join(allowed)}"
+        )
+    return {k: (tuple(v) if isinstance(v, list) else v) for k, v in data.items() if k != "kind"}
+
+
+def _is_number(value: Any) -> bool:
+    return isinstance(value, (int, float, np.floating, np.integer)) and not isinstance(
+        value, bool
+    )
+
+
+def _angles(name: str, value: Any) -> tuple[float, ...]:
+    if isinstance(value, (str, bytes)) or _is_number(value):
+        raise ParameterError(f"{name}: expected one angle in degrees per actuator, got {value!r}")
+    try:
+        items = tuple(value)
+    except TypeError:
+        raise ParameterError(
+            f"{name}: expected one angle in degrees per actuator, got {value!r}"
+        ) from None
+    if not items:
+        raise ParameterError(f"{name}: expected one angle in degrees per actuator, got none")
+    return tuple(check_number(name, v, "finite") for v in items)
+
+
+def _per_actuator(name: str, value: Any, n: int, *, rule: str) -> tuple[float, ...]:
+    """One value per actuator: a number (for all) or ``n`` numbers, each checked."""
+    if _is_number(value):
+        return (check_number(name, value, rule),) * n
+    if isinstance(value, (str, bytes)) or not isinstance(value, (Sequence, np.ndarray)):
+        raise ParameterError(f"{name}: must be a number or {n} numbers, got {value!r}")
+    items = tuple(value)
+    if len(items) != n:
+        raise ParameterError(f"{name}: needs one value per actuator ({n}), got {len(items)}")
+    return tuple(check_number(name, v, rule) for v in items)
+
+
+def _lateral_basis(params: StageParameters) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``J0^-1`` applied to the unit tip motions x, y and z (element voltages per unit)."""
+    jinv = np.linalg.inv(thesis_jacobian(params.element_positions(), params.tip_length))
+    return jinv[:, 0], jinv[:, 1], jinv[:, 2]
+
+
+def _check_count(drive: DriveSignal, params: StageParameters) -> None:
+    if drive.n_actuators != params.n_actuators:
+        raise ParameterError(
+            f"directions: the drive is for {drive.n_actuators} actuators, the stage has "
+            f"{params.n_actuators} (actuator_angles_deg)"
+        )
+
+
+@register_drive
 @dataclass(frozen=True)
 class EllipticalDrive(DriveSignal):
     """Directional elliptical drive of thesis equations 80-82, per actuator.
@@ -108,111 +477,131 @@ class EllipticalDrive(DriveSignal):
     with ``phi = 2 pi f_j t + phase_j``, so that at the top of the ellipse the tip moves in
     the direction ``theta_j``.  The element voltages are ``A_j J0^-1 [...]`` with ``J0`` the
     tripod Jacobian at zero elongation; for the thesis's element layout (0, 120, 240 deg)
-    they are exactly equations 80-82 (``r / rp`` and the ``pi/3`` terms come out of
-    ``J0^-1``).
+    they are exactly equations 80-82.
 
     Parameters
     ----------
-    directions_deg : three floats
-        Direction of each actuator's ellipse plane ``theta_j`` [deg].
-    amplitude : float or three floats
+    directions_deg : N floats
+        Direction of each actuator's ellipse plane ``theta_j`` [deg] (one per actuator).
+    amplitude : float or N floats
         Common-mode voltage amplitude ``A_j`` [V] (150 V in the thesis).
-    ellipse_ratio : float or three floats
+    ellipse_ratio : float or N floats
         Ratio of horizontal to vertical tip amplitude ``a_r`` [-] (2 in the thesis).
-    frequency : float or three floats
+    frequency : float or N floats
         Drive frequency ``f_j`` [Hz] (1 kHz in the thesis).
-    phase_deg : float or three floats
+    phase_deg : float or N floats
         Phase of each actuator's drive [deg] (0 in the thesis).
     """
 
-    directions_deg: tuple[float, float, float]
-    amplitude: float | tuple[float, float, float] = 150.0
-    ellipse_ratio: float | tuple[float, float, float] = 2.0
-    frequency: float | tuple[float, float, float] = 1e3
-    phase_deg: float | tuple[float, float, float] = 0.0
+    kind: ClassVar[str] = "elliptical"
+    summary: ClassVar[str] = "directional elliptical drive, equations 80-82"
+
+    directions_deg: tuple[float, ...]
+    amplitude: float | tuple[float, ...] = 150.0
+    ellipse_ratio: float | tuple[float, ...] = 2.0
+    frequency: float | tuple[float, ...] = 1e3
+    phase_deg: float | tuple[float, ...] = 0.0
     _checked: dict = field(default_factory=dict, init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
-        try:
-            directions = tuple(float(d) for d in self.directions_deg)
-        except (TypeError, ValueError):
-            raise ParameterError(
-                f"directions: expected three angles in degrees, got {self.directions_deg!r}"
-            ) from None
-        if len(directions) != 3:
-            raise ParameterError(
-                f"directions: expected three angles in degrees (one per actuator), "
-                f"got {len(directions)}"
-            )
-        if not all(math.isfinite(d) for d in directions):
-            raise ParameterError(f"directions: must be finite, got {list(directions)}")
+        directions = _angles("directions", self.directions_deg)
         object.__setattr__(self, "directions_deg", directions)
-        self._checked["amplitude"] = _per_actuator("amplitude", self.amplitude, rule="nonnegative")
-        self._checked["ellipse_ratio"] = _per_actuator(
-            "ellipse_ratio", self.ellipse_ratio, rule="nonnegative"
+        n = len(directions)
+        self._checked["amplitude"] = _per_actuator(
+            "amplitude", self.amplitude, n, rule="nonnegative"
         )
-        self._checked["frequency"] = _per_actuator("frequency", self.frequency, rule="positive")
-        self._checked["phase_deg"] = _per_actuator("phase_deg", self.phase_deg, rule="finite")
+        self._checked["ellipse_ratio"] = _per_actuator(
+            "ellipse_ratio", self.ellipse_ratio, n, rule="nonnegative"
+        )
+        self._checked["frequency"] = _per_actuator("frequency", self.frequency, n, rule="positive")
+        self._checked["phase_deg"] = _per_actuator("phase_deg", self.phase_deg, n, rule="finite")
 
     @property
-    def amplitudes(self) -> tuple[float, float, float]:
+    def n_actuators(self) -> int:
+        return len(self.directions_deg)
+
+    @property
+    def amplitudes(self) -> tuple[float, ...]:
         """Per-actuator amplitude [V]."""
         return self._checked["amplitude"]
 
     @property
-    def frequencies(self) -> tuple[float, float, float]:
+    def ellipse_ratios(self) -> tuple[float, ...]:
+        """Per-actuator ellipse ratio [-]."""
+        return self._checked["ellipse_ratio"]
+
+    @property
+    def frequencies(self) -> tuple[float, ...]:
         """Per-actuator frequency [Hz]."""
         return self._checked["frequency"]
+
+    @property
+    def phases_deg(self) -> tuple[float, ...]:
+        """Per-actuator phase [deg]."""
+        return self._checked["phase_deg"]
 
     @property
     def period(self) -> float:
         return 1.0 / min(self.frequencies)
 
-    def coefficients(self, params: StageParameters) -> DriveCoefficients:
-        jinv = np.linalg.inv(thesis_jacobian(params.element_positions(), params.tip_length))
-        S = np.empty((3, 3))
-        C = np.empty((3, 3))
-        for j in range(3):
-            amp = self._checked["amplitude"][j]
-            ratio = self._checked["ellipse_ratio"][j]
-            th = math.radians(self.directions_deg[j])
-            ph = math.radians(self._checked["phase_deg"][j])
-            common = jinv @ np.array([0.0, 0.0, 1.0])  # multiplies sin(phi)
-            lateral = jinv @ np.array([-ratio * math.cos(th), -ratio * math.sin(th), 0.0])
-            S[j] = amp * (common * math.cos(ph) - lateral * math.sin(ph))
-            C[j] = amp * (common * math.sin(ph) + lateral * math.cos(ph))
-        w = 2.0 * math.pi * np.asarray(self._checked["frequency"])
-        return DriveCoefficients(S, C, np.zeros((3, 3)), w)
+    def compiled(self, params: StageParameters) -> CompiledDrive:
+        _check_count(self, params)
+        ex, ey, ez = _lateral_basis(params)
+        n = self.n_actuators
+        amp = np.asarray(self.amplitudes)[:, None]
+        ratio = np.asarray(self.ellipse_ratios)[:, None]
+        th = np.radians(np.asarray(self.directions_deg))[:, None]
+        ph = np.radians(np.asarray(self.phases_deg))[:, None]
+        common = np.broadcast_to(ez, (n, 3))  # multiplies sin(phi)
+        lateral = -ratio * (np.cos(th) * ex + np.sin(th) * ey)  # multiplies cos(phi)
+        sin_a = amp * (common * np.cos(ph) - lateral * np.sin(ph))
+        cos_a = amp * (common * np.sin(ph) + lateral * np.cos(ph))
+        w = 2.0 * math.pi * np.asarray(self.frequencies)
+        return HarmonicCoefficients(np.zeros((n, 3)), sin_a, cos_a, w).compiled()
+
+    def to_dict(self) -> dict[str, Any]:
+        return {
+            "kind": self.kind,
+            "directions_deg": list(self.directions_deg),
+            "amplitude": _compact(self.amplitudes),
+            "ellipse_ratio": _compact(self.ellipse_ratios),
+            "frequency": _compact(self.frequencies),
+            "phase_deg": _compact(self.phases_deg),
+        }
+
+    @classmethod
+    def from_dict(cls, data: Mapping[str, Any], base_dir: Path | None = None) -> EllipticalDrive:
+        kw = _check_fields(
+            cls, data, ("directions_deg", "amplitude", "ellipse_ratio", "frequency", "phase_deg")
+        )
+        if "directions_deg" not in kw:
+            raise ParameterError("directions_deg: missing (one angle per actuator)")
+        return cls(**kw)
+
+
+def _compact(values: tuple[float, ...]) -> float | list[float]:
+    """One number where all actuators share it, else the list."""
+    return values[0] if len(set(values)) == 1 else list(values)
 
 
 def directions_for_twist(
     params: StageParameters, vx: float, vy: float, omega: float
-) -> tuple[tuple[float, float, float], tuple[float, float, float]]:
+) -> tuple[tuple[float, ...], tuple[float, ...]]:
     """Ellipse directions that push the stage with the twist ``(vx, vy, omega)``.
 
     Each actuator is steered along the stage velocity at its own position,
     ``(vx - b_j omega, vy + a_j omega)`` (equations 58-59).
 
-    Parameters
-    ----------
-    params : StageParameters
-        Gives the actuator positions ``(a_j, b_j)``.
-    vx, vy : float
-        Desired stage velocity [m/s] (only the direction and ratios matter).
-    omega : float
-        Desired angular velocity [rad/s].
-
     Returns
     -------
-    directions_deg : three floats
+    directions_deg : N floats
         Directions in [0, 360) [deg].
-    relative_speed : three floats
+    relative_speed : N floats
         Speed demanded at each actuator divided by the largest (0..1): a natural choice of
         relative amplitude.
     """
-    values = (vx, vy, omega)
-    if not all(math.isfinite(float(v)) for v in values):
-        raise ParameterError(f"twist: must be finite, got {values}")
+    values = tuple(check_number(name, v) for name, v in zip(("vx", "vy", "omega"), (vx, vy, omega)))
+    vx, vy, omega = values
     pos = params.actuator_positions()
     v = np.column_stack([vx - pos[:, 1] * omega, vy + pos[:, 0] * omega])
     speed = np.hypot(v[:, 0], v[:, 1])
@@ -223,6 +612,7 @@ def directions_for_twist(
     return tuple(float(a) for a in ang), tuple(float(s) for s in speed / speed.max())
 
 
+@register_drive
 @dataclass(frozen=True)
 class DCDrive(DriveSignal):
     """Fine (DC) drive: tips pressed into contact by a DC elongation, moved laterally, slowly.
@@ -241,50 +631,404 @@ class DCDrive(DriveSignal):
 
     Parameters
     ----------
-    directions_deg : three floats
+    directions_deg : N floats
         Direction of each tip's lateral motion [deg].
     press_voltage : float
         Common DC voltage [V].
-    lateral_amplitude : float or three floats
+    lateral_amplitude : float or N floats
         Voltage amplitude of the lateral motion [V].
     frequency : float
         Frequency of the lateral motion [Hz] (slow: well below the element resonance).
     """
 
-    directions_deg: tuple[float, float, float]
+    kind: ClassVar[str] = "dc"
+    summary: ClassVar[str] = "fine mode: tips pressed by a DC voltage, moved slowly sideways"
+
+    directions_deg: tuple[float, ...]
     press_voltage: float = 100.0
-    lateral_amplitude: float | tuple[float, float, float] = 10.0
+    lateral_amplitude: float | tuple[float, ...] = 10.0
     frequency: float = 10.0
+    _checked: dict = field(default_factory=dict, init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
-        EllipticalDrive(self.directions_deg)  # same checks of the directions
-        object.__setattr__(self, "directions_deg", tuple(float(d) for d in self.directions_deg))
-        _per_actuator("press_voltage", self.press_voltage, rule="finite")
-        _per_actuator("lateral_amplitude", self.lateral_amplitude, rule="nonnegative")
-        _per_actuator("frequency", self.frequency, rule="positive")
+        directions = _angles("directions", self.directions_deg)
+        object.__setattr__(self, "directions_deg", directions)
+        object.__setattr__(
+            self, "press_voltage", check_number("press_voltage", self.press_voltage, "finite")
+        )
+        object.__setattr__(self, "frequency", check_number("frequency", self.frequency, "positive"))
+        self._checked["lateral_amplitude"] = _per_actuator(
+            "lateral_amplitude", self.lateral_amplitude, len(directions), rule="nonnegative"
+        )
+
+    @property
+    def n_actuators(self) -> int:
+        return len(self.directions_deg)
 
     @property
     def period(self) -> float:
         return 1.0 / float(self.frequency)
 
     def tip_displacement(self, params: StageParameters, t: np.ndarray | float) -> np.ndarray:
-        """Quasi-static lateral tip displacement ``(..., 3 actuators, 2)`` [m] at times t."""
-        amp = np.asarray(
-            _per_actuator("lateral_amplitude", self.lateral_amplitude, rule="nonnegative")
-        )
+        """Quasi-static lateral tip displacement ``(..., N actuators, 2)`` [m] at times t."""
+        amp = np.asarray(self._checked["lateral_amplitude"])
         th = np.radians(np.asarray(self.directions_deg))
         s = np.sin(2 * math.pi * self.frequency * np.asarray(t, dtype=float))[..., None]
         scale = params.transformer_modulus * params.element_compliance * amp
         return np.stack([scale * np.cos(th) * s, scale * np.sin(th) * s], axis=-1)
 
-    def coefficients(self, params: StageParameters) -> DriveCoefficients:
-        jinv = np.linalg.inv(thesis_jacobian(params.element_positions(), params.tip_length))
-        amp = _per_actuator("lateral_amplitude", self.lateral_amplitude, rule="nonnegative")
-        S = np.empty((3, 3))
-        D = np.empty((3, 3))
-        for j in range(3):
-            th = math.radians(self.directions_deg[j])
-            S[j] = amp[j] * (jinv @ np.array([math.cos(th), math.sin(th), 0.0]))
-            D[j] = float(self.press_voltage) * (jinv @ np.array([0.0, 0.0, 1.0]))
-        w = np.full(3, 2.0 * math.pi * float(self.frequency))
-        return DriveCoefficients(S, np.zeros((3, 3)), D, w)
+    def compiled(self, params: StageParameters) -> CompiledDrive:
+        _check_count(self, params)
+        ex, ey, ez = _lateral_basis(params)
+        n = self.n_actuators
+        amp = np.asarray(self._checked["lateral_amplitude"])[:, None]
+        th = np.radians(np.asarray(self.directions_deg))[:, None]
+        sin_a = amp * (np.cos(th) * ex + np.sin(th) * ey)
+        offset = np.broadcast_to(self.press_voltage * ez, (n, 3))
+        w = np.full(n, 2.0 * math.pi * self.frequency)
+        return HarmonicCoefficients(offset, sin_a, np.zeros((n, 3)), w).compiled()
+
+    def to_dict(self) -> dict[str, Any]:
+        return {
+            "kind": self.kind,
+            "directions_deg": list(self.directions_deg),
+            "press_voltage": self.press_voltage,
+            "lateral_amplitude": _compact(self._checked["lateral_amplitude"]),
+            "frequency": self.frequency,
+        }
+
+    @classmethod
+    def from_dict(cls, data: Mapping[str, Any], base_dir: Path | None = None) -> DCDrive:
+        kw = _check_fields(
+            cls, data, ("directions_deg", "press_voltage", "lateral_amplitude", "frequency")
+        )
+        if "directions_deg" not in kw:
+            raise ParameterError("directions_deg: missing (one angle per actuator)")
+        return cls(**kw)
+
+
+def _array(name: str, value: Any, ndim: int) -> np.ndarray:
+    if isinstance(value, (str, bytes)):
+        raise ParameterError(f"{name}: expected nested lists of numbers, got {value!r}")
+    try:
+        arr = np.array(value, dtype=float)
+    except (TypeError, ValueError):
+        raise ParameterError(f"{name}: expected nested lists of numbers, got {value!r}") from None
+    if arr.ndim != ndim:
+        raise ParameterError(f"{name}: expected {ndim} levels of nesting, got shape {arr.shape}")
+    if not np.all(np.isfinite(arr)):
+        raise ParameterError(f"{name}: must be finite")
+    return arr
+
+
+@register_drive
+@dataclass(frozen=True, eq=False)
+class HarmonicDrive(DriveSignal):
+    """A Fourier series per element: ``e[j, i](t) = offsets[j][i] + sum_k sin_amplitudes[j][i]
+    [k] sin((k + 1) w_j t) + cos_amplitudes[j][i][k] cos((k + 1) w_j t)`` [V].
+
+    Any number of harmonics ``H`` of each actuator's fundamental ``f_j``.  The phases with no
+    tip in contact are still solved in closed form.
+
+    Parameters
+    ----------
+    sin_amplitudes : nested lists, shape (N, 3, H)
+        Sine amplitudes [V] of harmonics 1..H of each element.
+    cos_amplitudes : nested lists, shape (N, 3, H), optional
+        Cosine amplitudes [V] (default zero).
+    offsets : nested lists, shape (N, 3), optional
+        Constant voltages [V] (default zero).
+    frequency : float or N floats
+        Fundamental frequency ``f_j`` [Hz] of each actuator.
+    """
+
+    kind: ClassVar[str] = "harmonic"
+    summary: ClassVar[str] = "a Fourier series per element, any number of harmonics"
+
+    sin_amplitudes: Any
+    cos_amplitudes: Any = None
+    offsets: Any = None
+    frequency: float | tuple[float, ...] = 1e3
+    _coeffs: dict = field(default_factory=dict, init=False, repr=False, compare=False)
+
+    def __post_init__(self) -> None:
+        sa = _array("sin_amplitudes", self.sin_amplitudes, 3)
+        n, three, nh = sa.shape
+        if three != 3 or nh < 1 or n < 1:
+            raise ParameterError(
+                f"sin_amplitudes: expected shape (actuators, 3 elements, harmonics), got {sa.shape}"
+            )
+        ca = (
+            np.zeros_like(sa)
+            if self.cos_amplitudes is None
+            else _array("cos_amplitudes", self.cos_amplitudes, 3)
+        )
+        if ca.shape != sa.shape:
+            raise ParameterError(f"cos_amplitudes: expected shape {sa.shape}, got {ca.shape}")
+        off = np.zeros((n, 3)) if self.offsets is None else _array("offsets", self.offsets, 2)
+        if off.shape != (n, 3):
+            raise ParameterError(f"offsets: expected shape {(n, 3)}, got {off.shape}")
+        f = _per_actuator("frequency", self.frequency, n, rule="positive")
+        self._coeffs["value"] = HarmonicCoefficients(off, sa, ca, 2 * math.pi * np.asarray(f))
+        self._coeffs["frequency"] = f
+
+    @property
+    def n_actuators(self) -> int:
+        return self._coeffs["value"].n_actuators
+
+    @property
+    def n_harmonics(self) -> int:
+        return self._coeffs["value"].n_harmonics
+
+    @property
+    def period(self) -> float:
+        return 1.0 / min(self._coeffs["frequency"])
+
+    def compiled(self, params: StageParameters) -> CompiledDrive:
+        _check_count(self, params)
+        return self._coeffs["value"].compiled()
+
+    def to_dict(self) -> dict[str, Any]:
+        c = self._coeffs["value"]
+        return {
+            "kind": self.kind,
+            "frequency": _compact(self._coeffs["frequency"]),
+            "offsets": c.offset.tolist(),
+            "sin_amplitudes": c.sin_amplitude.tolist(),
+            "cos_amplitudes": c.cos_amplitude.tolist(),
+        }
+
+    @classmethod
+    def from_dict(cls, data: Mapping[str, Any], base_dir: Path | None = None) -> HarmonicDrive:
+        kw = _check_fields(cls, data, ("sin_amplitudes", "cos_amplitudes", "offsets", "frequency"))
+        if "sin_amplitudes" not in kw:
+            raise ParameterError("sin_amplitudes: missing")
+        return cls(**kw)
+
+    def __repr__(self) -> str:
+        return (
+            f"HarmonicDrive(actuators={self.n_actuators}, harmonics={self.n_harmonics}, "
+            f"frequency={self.frequency!r})"
+        )
+
+
+INTERPOLATIONS = {"cubic": 3, "quintic": 5}
+
+
+@register_drive
+@dataclass(frozen=True, eq=False)
+class SampledDrive(DriveSignal):
+    """A sampled periodic waveform, interpolated by a periodic spline.
+
+    The samples run from ``t = 0`` to ``t = T``; the last row equals the first and the
+    waveform repeats with period ``T``.  Between samples it is a periodic spline through
+    them: quintic (C4, error ``O(h^6)``: a sine sampled 100 times a period is reproduced to
+    about 1e-9) by default, or cubic (C2).  For clipped amplifier outputs, trapezoids, burst
+    drives and sawtooth stick-slip drives: sample corners finely, as any smooth interpolant
+    rounds them over about one sample interval.
+
+    Parameters
+    ----------
+    times : M + 1 floats
+        Sample times [s], strictly increasing from 0 to the period ``T``.
+    voltages : array, shape (M + 1, N, 3)
+        Element voltages [V] at the sample times, ``voltages[m, j, i]`` for element ``i``
+        of actuator ``j``; the last row equals the first.
+    interpolation : {"quintic", "cubic"}
+        The spline.
+    source : str, optional
+        The file the samples came from (reported, and used to write the problem file).
+    """
+
+    kind: ClassVar[str] = "samples"
+    summary: ClassVar[str] = "a sampled periodic waveform from CSV, spline-interpolated"
+
+    times: Any
+    voltages: Any
+    interpolation: str = "quintic"
+    source: str | None = None
+    _fit: dict = field(default_factory=dict, init=False, repr=False, compare=False)
+
+    def __post_init__(self) -> None:
+        t = _array("time_s", self.times, 1)
+        e = _array("voltages", self.voltages, 3)
+        if e.shape[0] != t.shape[0] or e.shape[2] != 3:
+            raise ParameterError(
+                f"voltages: expected shape ({t.shape[0]}, actuators, 3), got {e.shape}"
+            )
+        if self.interpolation not in INTERPOLATIONS:
+            raise ParameterError(
+                f"interpolation: must be one of {', '.join(INTERPOLATIONS)}, "
+                f"got {self.interpolation!r}"
+            )
+        k = INTERPOLATIONS[self.interpolation]
+        if t.shape[0] < k + 2:
+            raise ParameterError(
+                f"time_s: a periodic {self.interpolation} spline needs at least {k + 2} rows, "
+                f"got {t.shape[0]}"
+            )
+        if t[0] != 0.0:
+            raise ParameterError(f"time_s: the first sample must be at t = 0, got {t[0]}")
+        steps = np.diff(t)
+        if not np.all(steps > 0):
+            bad = int(np.argmin(steps > 0)) + 2
+            raise ParameterError(f"time_s: must increase strictly (row {bad})")
+        scale = max(float(np.max(np.abs(e))), 1e-300)
+        gap = np.abs(e[-1] - e[0])
+        if np.any(gap > 1e-9 * scale):
+            j, i = np.unravel_index(int(np.argmax(gap)), gap.shape)
+            raise ParameterError(
+                f"e_{i + 1}_{j + 1}: the last row must equal the first (the waveform is "
+                f"periodic), got {e[-1, j, i]} and {e[0, j, i]}"
+            )
+        e = e.copy()
+        e[-1] = e[0]
+        t.setflags(write=False)
+        e.setflags(write=False)
+        object.__setattr__(self, "times", t)
+        object.__setattr__(self, "voltages", e)
+
+    @classmethod
+    def from_csv(cls, path: str | Path, interpolation: str = "quintic") -> SampledDrive:
+        """Read a waveform: a header ``time_s, e_1_1, e_2_1, e_3_1, e_1_2, ...`` (element,
+        actuator; any column order), then one row per sample, in volts.
+
+        Raises
+        ------
+        ParameterError
+            Naming the file and the row or column at fault.
+        """
+        path = Path(path)
+        where = f"waveform {str(path)!r}"
+        try:
+            text = path.read_text(encoding="utf-8")
+        except FileNotFoundError:
+            raise ParameterError(f"{where}: no such file") from None
+        except UnicodeDecodeError as exc:
+            raise ParameterError(f"{where}: not UTF-8 text ({exc.reason})") from None
+        except OSError as exc:
+            raise ParameterError(f"{where}: cannot read ({exc.strerror})") from None
+        rows = [r for r in csv.reader(text.splitlines()) if r and any(c.strip() for c in r)]
+        if not rows:
+            raise ParameterError(f"{where}: empty")
+        header = [h.strip() for h in rows[0]]
+        if "time_s" not in header:
+            raise ParameterError(f"{where}: no time_s column (header {header})")
+        channels: dict[tuple[int, int], int] = {}
+        for col, name in enumerate(header):
+            if name == "time_s":
+                continue
+            parts = name.split("_")
+            if len(parts) != 3 or parts[0] != "e" or not all(p.isdigit() for p in parts[1:]):
+                raise ParameterError(
+                    f"{where}: column {name!r} is not time_s or e_<element>_<actuator>"
+                )
+            elem, act = int(parts[1]), int(parts[2])
+            if not 1 <= elem <= 3 or act < 1:
+                raise ParameterError(f"{where}: column {name!r}: elements are 1-3, actuators 1-N")
+            if (act, elem) in channels:
+                raise ParameterError(f"{where}: column {name!r} appears twice")
+            channels[(act, elem)] = col
+        n = max((a for a, _ in channels), default=0)
+        missing = [
+            f"e_{i}_{j}" for j in range(1, n + 1) for i in (1, 2, 3) if (j, i) not in channels
+        ]
+        if n == 0 or missing:
+            raise ParameterError(f"{where}: missing columns {missing or ['e_1_1']}")
+        data = np.empty((len(rows) - 1, len(header)))
+        for r, row in enumerate(rows[1:], start=2):
+            if len(row) != len(header):
+                raise ParameterError(
+                    f"{where}: row {r} has {len(row)} values, the header {len(header)}"
+                )
+            for c, cell in enumerate(row):
+                try:
+                    data[r - 2, c] = float(cell)
+                except ValueError:
+                    raise ParameterError(
+                        f"{where}: row {r}, column {header[c]!r}: not a number: {cell!r}"
+                    ) from None
+        if not np.all(np.isfinite(data)):
+            r, c = np.argwhere(~np.isfinite(data))[0]
+            raise ParameterError(f"{where}: row {r + 2}, column {header[c]!r}: not finite")
+        volts = np.empty((data.shape[0], n, 3))
+        for (act, elem), col in channels.items():
+            volts[:, act - 1, elem - 1] = data[:, col]
+        try:
+            return cls(data[:, header.index("time_s")], volts, interpolation, str(path))
+        except ParameterError as exc:
+            raise ParameterError(f"{where}: {exc}") from None
+
+    def to_csv(self, path: str | Path) -> None:
+        """Write the samples in the :meth:`from_csv` format."""
+        n = self.n_actuators
+        cols = ["time_s"] + [f"e_{i}_{j}" for j in range(1, n + 1) for i in (1, 2, 3)]
+        block = np.column_stack([self.times, self.voltages.reshape(len(self.times), 3 * n)])
+        np.savetxt(path, block, fmt="%.17g", delimiter=",", header=",".join(cols), comments="")
+
+    @property
+    def n_actuators(self) -> int:
+        return int(self.voltages.shape[1])
+
+    @property
+    def period(self) -> float:
+        return float(self.times[-1])
+
+    def _packed(self) -> np.ndarray:
+        if "data" not in self._fit:
+            from scipy.interpolate import PPoly, make_interp_spline
+
+            k = INTERPOLATIONS[self.interpolation]
+            n = self.n_actuators
+            m = len(self.times) - 1
+            y = self.voltages.reshape(m + 1, 3 * n)
+            spline = make_interp_spline(self.times, y, k=k, bc_type="periodic")
+            pp = PPoly.from_spline(spline)
+            # keep the intervals inside [0, T] (the periodic spline's extended knots lie
+            # outside)
+            breaks = pp.x
+            inside = np.flatnonzero((breaks[:-1] >= -1e-15 * self.period) & (
+                breaks[1:] <= self.period * (1 + 1e-15)
+            ))  # fmt: skip
+            coef = pp.c[:, inside, :]  # (k + 1, M, 3N)
+            bp = np.r_[breaks[inside], breaks[inside[-1] + 1]]
+            steps = np.diff(bp)
+            uniform = bool(np.ptp(steps) <= 1e-12 * steps.mean())
+            coefs = np.transpose(coef, (2, 1, 0)).ravel()  # channel, segment, power
+            self._fit["data"] = np.concatenate(
+                [[float(n), float(len(steps)), self.period, float(k + 1), float(uniform)], bp,
+                 coefs]
+            )  # fmt: skip
+        return self._fit["data"]
+
+    def compiled(self, params: StageParameters) -> CompiledDrive:
+        _check_count(self, params)
+        return CompiledDrive(sampled_voltages, self._packed(), None)
+
+    def fastest_angular_frequency(self, params: StageParameters) -> float:
+        """The sample rate's Nyquist frequency [rad/s]: the finest feature the spline holds."""
+        return math.pi / float(np.min(np.diff(self.times)))
+
+    def to_dict(self) -> dict[str, Any]:
+        return {
+            "kind": self.kind,
+            "waveform": self.source or "waveform.csv",
+            "interpolation": self.interpolation,
+        }
+
+    @classmethod
+    def from_dict(cls, data: Mapping[str, Any], base_dir: Path | None = None) -> SampledDrive:
+        kw = _check_fields(cls, data, ("waveform", "interpolation"))
+        if "waveform" not in kw:
+            raise ParameterError("waveform: missing (a CSV file of the samples)")
+        path = Path(str(kw["waveform"]))
+        if base_dir is not None and not path.is_absolute():
+            path = base_dir / path
+        return cls.from_csv(path, kw.get("interpolation", "quintic"))
+
+    def __repr__(self) -> str:
+        return (
+            f"SampledDrive(actuators={self.n_actuators}, samples={len(self.times)}, "
+            f"period={self.period!r}, interpolation={self.interpolation!r}, "
+            f"source={self.source!r})"
+        )

@@ -1,47 +1,146 @@
-"""Exact solution of the model while no tip is in contact (compiled).
+"""Exact solution of the model while no tip is in contact (compiled templates).
 
-With all three tips off the stage, equations 25-51 fall apart into linear, constant-
-coefficient pieces: each element is a damped oscillator driven by its sinusoidal voltage,
-``Ma u'' + ba u' + u / Cm = N e(t)`` with ``u = Cm Fcm`` (``z - Cm Fcm`` is a constant of
-the motion), and the stage coasts, ``Ms v' = -bs v``.  Their closed-form solution replaces
-numerical integration in these phases; the next contact start is the first upward crossing
-of the closed-form tip height ``za_j(t) - gap``, located by a scan that also catches an
-interior maximum (grazing contact), then refined to rounding.
+With every tip off the stage, equations 25-51 fall apart into linear, constant-coefficient
+pieces: each element is a damped oscillator driven by its voltage, ``Ma u'' + ba u' + u /
+Cm = N e(t)`` with ``u = Cm Fcm`` (``z - Cm Fcm`` is a constant of the motion), and the
+stage coasts, ``Ms v' = -bs v + F_load``.  For a harmonic drive (a Fourier series per
+element, :class:`~frictionstage.drive.HarmonicCoefficients`) the closed-form solution
+replaces numerical integration in these phases; the next contact start is the first upward
+crossing of the closed-form tip height ``za_j(t) - gap``, located by a scan that also
+catches an interior maximum (grazing contact), then refined to rounding.
 
-The energy quadratures follow in closed form too: in free flight the element damping work
-is ``ba int v^2`` (exact integrals of exponential products), the input work is that plus
-the change of the elements' stored energy, and the bearing work is the stage's loss of
-kinetic energy.
+The energy quadratures follow in closed form too: the element damping work is ``ba int
+v^2`` (exact integrals of exponential products), the input work is that plus the change of
+the elements' stored energy, and the bearing work is the external load's work minus the
+stage's gain of kinetic energy.
+
+These are templates compiled by :mod:`frictionstage.core`; the drive's harmonic form and
+the per-phase coefficients live in a :data:`FreeFlightWork` (made by
+:func:`make_free_flight_work`).
 """
 
 from __future__ import annotations
 
 import cmath
 import math
+from collections import namedtuple
 
 import numpy as np
-from numba import njit
 
-__all__ = ["free_prepare", "free_state", "free_scan"]
+from frictionstage.layout import (
+    I_FCM,
+    I_FCZ,
+    I_OMEGA,
+    I_V,
+    I_VX,
+    I_VY,
+    I_X,
+    I_Z,
+    N_ACT,
+    N_CORE,
+    P_BA,
+    P_BS,
+    P_BTH,
+    P_CM,
+    P_GAP,
+    P_INERTIA,
+    P_J31,
+    P_LOAD_X,
+    P_MA,
+    P_MS,
+    P_NMOD,
+    Q_BEARING,
+    Q_COULOMB,
+    Q_ELEMENT,
+    Q_INPUT,
+    Q_LEVER,
+    Q_VISCOUS,
+)
 
-# layout of the per-phase setup array `prep` (complex128)
-# per element e (0..8): Bt (particular solution phasor at t0), A1, A2 (homogeneous weights)
-# per actuator j: combined for the tip height: GB, GA1, GA2
-_NE = 9
+__all__ = [
+    "free_prepare",
+    "free_state",
+    "free_scan",
+    "tip_gap_free",
+    "FreeFlightWork",
+    "make_free_flight_work",
+]
+
+FreeFlightWork = namedtuple(
+    "FreeFlightWork",
+    [
+        # the drive's harmonic form: S, C (N, 3, H), D (N, 3), w (N)
+        "h_sin", "h_cos", "h_off", "h_w",
+        # the phase's solution: eigenvalues; per element the particular phasors (3N, H) and
+        # homogeneous weights (3N, 2); per actuator the same combined for the tip height
+        "lam", "bt", "a", "gb", "ga",
+        # per element z = zc + ..., the constant of the motion q; per actuator the tip
+        # height's constant part minus the gap
+        "zc", "q", "gc",
+        # scratch: exponents, factors and coefficients of v (H + 2), their integrals
+        "mu", "ex", "c", "isame", "iconj",
+        # the contact scan: per actuator
+        "gprev", "dprev", "gnow", "dnow", "lo", "hi", "ew", "mw",
+    ],
+)  # fmt: skip
 
 
-@njit(cache=True)
-def free_prepare(t0, y0, P, S, Cd, D, W, cprep, rprep):  # pragma: no cover - compiled
-    """Set up the closed-form solution from state ``y0`` at ``t0``.
+def make_free_flight_work(n_actuators: int, harmonic=None) -> FreeFlightWork:
+    """The free-flight buffers for a drive's harmonic form (or one dummy harmonic)."""
+    na = n_actuators
+    if harmonic is not None:
+        # writable copies: a stepper changes them with the drive
+        h_sin = np.array(harmonic.sin_amplitude, dtype=np.float64)
+        h_cos = np.array(harmonic.cos_amplitude, dtype=np.float64)
+        h_off = np.array(harmonic.offset, dtype=np.float64)
+        h_w = np.array(harmonic.angular_frequency, dtype=np.float64)
+    else:
+        h_sin = np.zeros((na, 3, 1))
+        h_cos = np.zeros((na, 3, 1))
+        h_off = np.zeros((na, 3))
+        h_w = np.ones(na)
+    nh = h_sin.shape[2]
+    c = np.complex128
+    return FreeFlightWork(
+        h_sin=h_sin,
+        h_cos=h_cos,
+        h_off=h_off,
+        h_w=h_w,
+        lam=np.zeros(2, c),
+        bt=np.zeros((3 * na, nh), c),
+        a=np.zeros((3 * na, 2), c),
+        gb=np.zeros((na, nh), c),
+        ga=np.zeros((na, 2), c),
+        zc=np.zeros(3 * na),
+        q=np.zeros(3 * na),
+        gc=np.zeros(na),
+        mu=np.zeros(nh + 2, c),
+        ex=np.zeros(nh + 2, c),
+        c=np.zeros(nh + 2, c),
+        isame=np.zeros((nh + 2, nh + 2), c),
+        iconj=np.zeros((nh + 2, nh + 2), c),
+        gprev=np.zeros(na),
+        dprev=np.zeros(na),
+        gnow=np.zeros(na),
+        dnow=np.zeros(na),
+        lo=np.zeros(na),
+        hi=np.zeros(na),
+        ew=np.zeros(na, c),
+        mw=np.zeros(na, c),
+    )
 
-    ``cprep`` (complex, 40) and ``rprep`` (real, 40) receive the coefficients.  Returns
-    False when the element oscillator is critically damped (repeated eigenvalue), where the
-    caller must integrate numerically instead.
+
+def free_prepare(t0, y0, P, ff):  # pragma: no cover - compiled
+    """Set up the closed-form solution from state ``y0`` at ``t0`` (into ``ff.*``).
+
+    The drive's harmonic form is in ``ff.h_sin``, ``ff.h_cos`` (N, 3, H), ``ff.h_off`` (N,
+    3) and ``ff.h_w`` (N,).  Returns False when the element oscillator is critically damped
+    (repeated eigenvalue), where the caller must integrate numerically instead.
     """
-    ma = P[2]
-    cm = P[3]
-    nmod = P[4]
-    ba = P[8]
+    ma = P[P_MA]
+    cm = P[P_CM]
+    nmod = P[P_NMOD]
+    ba = P[P_BA]
     k = 1.0 / cm
     disc = ba * ba - 4.0 * ma * k
     if abs(disc) <= 1e-9 * (ba * ba + 4.0 * ma * k):
@@ -53,65 +152,72 @@ def free_prepare(t0, y0, P, S, Cd, D, W, cprep, rprep):  # pragma: no cover - co
         sq = math.sqrt(disc)
         lam1 = complex((-ba + sq) / (2.0 * ma), 0.0)
         lam2 = complex((-ba - sq) / (2.0 * ma), 0.0)
-    cprep[36] = lam1
-    cprep[37] = lam2
-    for j in range(3):
-        w = W[j]
-        rot = cmath.exp(complex(0.0, w * t0))
-        den = complex(k - ma * w * w, ba * w)
-        gb = 0j
+    ff.lam[0] = lam1
+    ff.lam[1] = lam2
+    nh = ff.h_sin.shape[2]
+    for j in range(N_ACT):
+        w = ff.h_w[j]
         ga1 = 0j
         ga2 = 0j
         gconst = 0.0
+        for kk in range(nh):
+            ff.gb[j, kk] = 0j
         for i in range(3):
             e = 3 * j + i
-            v0 = y0[6 + e]
-            fcm0 = y0[15 + e]
-            z0 = y0[24 + e]
+            v0 = y0[I_V + e]
+            fcm0 = y0[I_FCM + e]
+            z0 = y0[I_Z + e]
             q = z0 - cm * fcm0  # constant of the motion
-            u_d = nmod * cm * D[j, i]
-            bt = nmod * complex(Cd[j, i], -S[j, i]) / den * rot
-            up0 = u_d + bt.real
-            upd0 = (complex(0.0, w) * bt).real
+            u_d = nmod * cm * ff.h_off[j, i]
+            up0 = u_d
+            upd0 = 0.0
+            jw = P[P_J31 + i]
+            for kk in range(nh):
+                kw = (kk + 1) * w
+                rot = cmath.exp(complex(0.0, kw * t0))
+                den = complex(k - ma * kw * kw, ba * kw)
+                bt = nmod * complex(ff.h_cos[j, i, kk], -ff.h_sin[j, i, kk]) / den * rot
+                ff.bt[e, kk] = bt
+                up0 += bt.real
+                upd0 += (complex(0.0, kw) * bt).real
+                ff.gb[j, kk] += jw * bt
             uh0 = cm * fcm0 - up0
             uhd0 = v0 - upd0
             a1 = (uhd0 - lam2 * uh0) / (lam1 - lam2)
             a2 = uh0 - a1
-            cprep[e] = bt
-            cprep[9 + e] = a1
-            cprep[18 + e] = a2
-            rprep[e] = q + u_d  # z = rprep[e] + Re(bt e^{i w tau}) + Re(a1 e^{l1 tau} + ...)
-            rprep[9 + e] = q
-            jw = P[24 + i]
-            gb += jw * bt
+            ff.a[e, 0] = a1
+            ff.a[e, 1] = a2
+            # z = zc + sum_k Re(bt_k e^{i k w tau}) + Re(a1 e^{l1 tau} + a2 e^{l2 tau})
+            ff.zc[e] = q + u_d
+            ff.q[e] = q
             ga1 += jw * a1
             ga2 += jw * a2
             gconst += jw * (q + u_d)
-        cprep[27 + j] = gb
-        cprep[30 + j] = ga1
-        cprep[33 + j] = ga2
-        rprep[18 + j] = gconst - P[11]
+        ff.ga[j, 0] = ga1
+        ff.ga[j, 1] = ga2
+        ff.gc[j] = gconst - P[P_GAP]
     return True
 
 
-@njit(cache=True)
-def _tip_gap(tau, j, W, cprep, rprep):  # pragma: no cover - compiled
+def tip_gap_free(tau, j, ff):  # pragma: no cover - compiled
     """(za_j - gap, d/dt za_j) at tau after the phase start."""
-    lam1 = cprep[36]
-    lam2 = cprep[37]
-    w = W[j]
+    lam1 = ff.lam[0]
+    lam2 = ff.lam[1]
+    w = ff.h_w[j]
     ew = cmath.exp(complex(0.0, w * tau))
-    e1 = cmath.exp(lam1 * tau)
-    e2 = cmath.exp(lam2 * tau)
-    gb = cprep[27 + j] * ew
-    ga1 = cprep[30 + j] * e1
-    ga2 = cprep[33 + j] * e2
-    g = rprep[18 + j] + gb.real + ga1.real + ga2.real
-    gd = (complex(0.0, w) * gb).real + (lam1 * ga1).real + (lam2 * ga2).real
+    ga1 = ff.ga[j, 0] * cmath.exp(lam1 * tau)
+    ga2 = ff.ga[j, 1] * cmath.exp(lam2 * tau)
+    g = ff.gc[j] + ga1.real + ga2.real
+    gd = (lam1 * ga1).real + (lam2 * ga2).real
+    ek = ew
+    for kk in range(ff.h_sin.shape[2]):
+        gb = ff.gb[j, kk] * ek
+        g += gb.real
+        gd += (complex(0.0, (kk + 1) * w) * gb).real
+        ek *= ew
     return g, gd
 
 
-@njit(cache=True)
 def _int_exp(nu, tau, e_nu):  # pragma: no cover - compiled
     """Integral of exp(nu s) for s in [0, tau], given e_nu = exp(nu tau)."""
     x = nu * tau
@@ -120,66 +226,71 @@ def _int_exp(nu, tau, e_nu):  # pragma: no cover - compiled
     return (e_nu - 1.0) / nu
 
 
-@njit(cache=True)
-def free_state(tau, t0, y0, P, W, cprep, rprep, out):  # pragma: no cover - compiled
+def free_state(tau, t0, y0, P, ff, out):  # pragma: no cover - compiled
     """The full state (with quadratures) at ``t0 + tau`` of a free-flight phase."""
-    ms = P[0]
-    inertia = P[1]
-    ma = P[2]
-    cm = P[3]
-    bs = P[6]
-    bth = P[7]
-    ba = P[8]
-    lam1 = cprep[36]
-    lam2 = cprep[37]
+    ms = P[P_MS]
+    inertia = P[P_INERTIA]
+    ma = P[P_MA]
+    cm = P[P_CM]
+    bs = P[P_BS]
+    bth = P[P_BTH]
+    ba = P[P_BA]
+    lam1 = ff.lam[0]
+    lam2 = ff.lam[1]
     e1 = cmath.exp(lam1 * tau)
     e2 = cmath.exp(lam2 * tau)
+    nh = ff.h_sin.shape[2]
+    nm = nh + 2
+    mus = ff.mu
+    ex = ff.ex
+    cs = ff.c
+    i_same = ff.isame
+    i_conj = ff.iconj
     d_el = 0.0
     e_el0 = 0.0
     e_el1 = 0.0
-    mus = np.empty(3, dtype=np.complex128)
-    ex = np.empty(3, dtype=np.complex128)
-    cs = np.empty(3, dtype=np.complex128)
-    # Integrals of exp((mu_m + mu_n) s) and exp((mu_m + conj mu_n) s), shared by the
-    # elements of one actuator.
-    i_same = np.empty((3, 3), dtype=np.complex128)
-    i_conj = np.empty((3, 3), dtype=np.complex128)
-    for j in range(3):
-        w = W[j]
-        iw = complex(0.0, w)
-        ew = cmath.exp(iw * tau)
-        if j == 0 or W[j] != W[j - 1]:
-            mus[0] = iw
-            mus[1] = lam1
-            mus[2] = lam2
-            ex[0] = ew
-            ex[1] = e1
-            ex[2] = e2
-            for m in range(3):
-                for n in range(3):
+    for j in range(N_ACT):
+        w = ff.h_w[j]
+        if j == 0 or w != ff.h_w[j - 1]:
+            # Integrals of exp((mu_m + mu_n) s) and exp((mu_m + conj mu_n) s), shared by the
+            # elements of actuators with this frequency.
+            ew = cmath.exp(complex(0.0, w * tau))
+            ek = ew
+            for kk in range(nh):
+                mus[kk] = complex(0.0, (kk + 1) * w)
+                ex[kk] = ek
+                ek *= ew
+            mus[nh] = lam1
+            mus[nh + 1] = lam2
+            ex[nh] = e1
+            ex[nh + 1] = e2
+            for m in range(nm):
+                for n in range(nm):
                     i_same[m, n] = _int_exp(mus[m] + mus[n], tau, ex[m] * ex[n])
                     i_conj[m, n] = _int_exp(
                         mus[m] + mus[n].conjugate(), tau, ex[m] * ex[n].conjugate()
                     )
         for i in range(3):
             e = 3 * j + i
-            bt = cprep[e]
-            a1 = cprep[9 + e]
-            a2 = cprep[18 + e]
-            z = rprep[e] + (bt * ew).real + (a1 * e1).real + (a2 * e2).real
-            v = (iw * bt * ew).real + (lam1 * a1 * e1).real + (lam2 * a2 * e2).real
-            q = rprep[9 + e]
-            u = z - q
-            out[6 + e] = v
-            out[15 + e] = u / cm
-            out[24 + e] = z
+            a1 = ff.a[e, 0]
+            a2 = ff.a[e, 1]
+            z = ff.zc[e] + (a1 * e1).real + (a2 * e2).real
+            v = (lam1 * a1 * e1).real + (lam2 * a2 * e2).real
+            for kk in range(nh):
+                term = ff.bt[e, kk] * ex[kk]
+                z += term.real
+                v += (mus[kk] * term).real
+                cs[kk] = mus[kk] * ff.bt[e, kk]
+            cs[nh] = lam1 * a1
+            cs[nh + 1] = lam2 * a2
+            u = z - ff.q[e]
+            out[I_V + e] = v
+            out[I_FCM + e] = u / cm
+            out[I_Z + e] = z
             # ba * int v^2 with v = sum_m Re(c_m exp(mu_m s)).
-            cs[0] = iw * bt
-            cs[1] = lam1 * a1
-            cs[2] = lam2 * a2
             acc = 0.0
-            for m in range(3):
-                for n in range(3):
+            for m in range(nm):
+                for n in range(nm):
                     acc += (
                         0.5
                         * (
@@ -187,48 +298,55 @@ def free_state(tau, t0, y0, P, W, cprep, rprep, out):  # pragma: no cover - comp
                         ).real
                     )
             d_el += ba * acc
-            v0 = y0[6 + e]
-            e_el0 += 0.5 * ma * v0 * v0 + 0.5 * cm * y0[15 + e] * y0[15 + e]
+            v0 = y0[I_V + e]
+            e_el0 += 0.5 * ma * v0 * v0 + 0.5 * cm * y0[I_FCM + e] * y0[I_FCM + e]
             e_el1 += 0.5 * ma * v * v + 0.5 * u * u / cm
-    # the stage coasts
-    kin0 = 0.5 * ms * (y0[0] * y0[0] + y0[1] * y0[1]) + 0.5 * inertia * y0[2] * y0[2]
+    # the stage coasts under the bearings and the external load
+    kin0 = 0.5 * ms * (y0[I_VX] ** 2 + y0[I_VY] ** 2) + 0.5 * inertia * y0[I_OMEGA] ** 2
+    load_work = 0.0
     for c in range(3):
-        rate = bs / ms if c < 2 else bth / inertia
-        v0 = y0[c]
-        if rate > 0.0:
-            out[c] = v0 * math.exp(-rate * tau)
-            out[33 + c] = y0[33 + c] - v0 * math.expm1(-rate * tau) / rate
+        mass = ms if c < 2 else inertia
+        damping = bs if c < 2 else bth
+        force = P[P_LOAD_X + c]
+        v0 = y0[I_VX + c]
+        if damping > 0.0:
+            rate = damping / mass
+            v_inf = force / damping
+            decay = math.expm1(-rate * tau)  # exp(-rate tau) - 1
+            out[I_VX + c] = v_inf + (v0 - v_inf) * (1.0 + decay)
+            dx = v_inf * tau - (v0 - v_inf) * decay / rate
         else:
-            out[c] = v0
-            out[33 + c] = y0[33 + c] + v0 * tau
-    kin1 = 0.5 * ms * (out[0] * out[0] + out[1] * out[1]) + 0.5 * inertia * out[2] * out[2]
-    for j in range(3):
-        out[3 + j] = y0[3 + j]
-    out[36] = y0[36] + d_el + (e_el1 - e_el0)
-    out[37] = y0[37] + d_el
-    out[38] = y0[38] + (kin0 - kin1)
-    out[39] = y0[39]
-    out[40] = y0[40]
-    out[41] = y0[41]
-    for k in range(42, y0.shape[0]):  # model-option states (bristles) are frozen off contact
+            out[I_VX + c] = v0 + force * tau / mass
+            dx = v0 * tau + 0.5 * force * tau * tau / mass
+        out[I_X + c] = y0[I_X + c] + dx
+        load_work += force * dx
+    kin1 = 0.5 * ms * (out[I_VX] ** 2 + out[I_VY] ** 2) + 0.5 * inertia * out[I_OMEGA] ** 2
+    for j in range(N_ACT):
+        out[I_FCZ + j] = y0[I_FCZ + j]
+    out[Q_INPUT] = y0[Q_INPUT] + d_el + (e_el1 - e_el0) + load_work
+    out[Q_ELEMENT] = y0[Q_ELEMENT] + d_el
+    out[Q_BEARING] = y0[Q_BEARING] + load_work + (kin0 - kin1)
+    out[Q_COULOMB] = y0[Q_COULOMB]
+    out[Q_VISCOUS] = y0[Q_VISCOUS]
+    out[Q_LEVER] = y0[Q_LEVER]
+    for k in range(N_CORE, y0.shape[0]):  # the friction law's states are frozen off contact
         out[k] = y0[k]
 
 
-@njit(cache=True)
-def _bracket_root(lo, hi, j, W, cprep, rprep):  # pragma: no cover - compiled
+def _bracket_root(lo, hi, j, ff):  # pragma: no cover - compiled
     """Upward crossing of za_j - gap in [lo, hi] (g(lo) < 0 <= g(hi)); returns a point on
     the contact side (g >= 0) within a few rounding steps of the root.
 
     Newton's method on the closed form (the slope is exact), kept inside the bracket, with
     bisection whenever a Newton step would leave it.
     """
-    glo, _ = _tip_gap(lo, j, W, cprep, rprep)
-    ghi, _ = _tip_gap(hi, j, W, cprep, rprep)
+    glo, _ = tip_gap_free(lo, j, ff)
+    ghi, _ = tip_gap_free(hi, j, ff)
     x = hi - ghi * (hi - lo) / (ghi - glo) if ghi != glo else 0.5 * (lo + hi)
     if not (lo < x < hi):
         x = 0.5 * (lo + hi)
     for _ in range(100):
-        g, d = _tip_gap(x, j, W, cprep, rprep)
+        g, d = tip_gap_free(x, j, ff)
         if g >= 0.0:
             hi = x
         else:
@@ -243,7 +361,7 @@ def _bracket_root(lo, hi, j, W, cprep, rprep):  # pragma: no cover - compiled
             # Converged: settle on the contact side.
             xs = xn
             for _ in range(16):
-                gs, _ = _tip_gap(xs, j, W, cprep, rprep)
+                gs, _ = tip_gap_free(xs, j, ff)
                 if gs >= 0.0:
                     return xs if xs < hi else hi
                 xs = np.nextafter(xs, np.inf)
@@ -252,22 +370,29 @@ def _bracket_root(lo, hi, j, W, cprep, rprep):  # pragma: no cover - compiled
     return hi
 
 
-@njit(cache=True)
-def _gaps_from(ew, e1, e2, W, cprep, rprep, g, gd):  # pragma: no cover - compiled
-    """Tip heights minus gap and their slopes from the three phase factors."""
-    lam1 = cprep[36]
-    lam2 = cprep[37]
-    for j in range(3):
-        w = W[j]
-        gb = cprep[27 + j] * ew[j]
-        ga1 = cprep[30 + j] * e1
-        ga2 = cprep[33 + j] * e2
-        g[j] = rprep[18 + j] + gb.real + ga1.real + ga2.real
-        gd[j] = (complex(0.0, w) * gb).real + (lam1 * ga1).real + (lam2 * ga2).real
+def _gaps_from(ew, e1, e2, ff, g, gd):  # pragma: no cover - compiled
+    """Tip heights minus gap and their slopes from the phase factors ``ew[j] = e^{i w_j
+    tau}``, ``e1 = e^{l1 tau}``, ``e2 = e^{l2 tau}``."""
+    lam1 = ff.lam[0]
+    lam2 = ff.lam[1]
+    nh = ff.h_sin.shape[2]
+    for j in range(N_ACT):
+        w = ff.h_w[j]
+        ga1 = ff.ga[j, 0] * e1
+        ga2 = ff.ga[j, 1] * e2
+        gj = ff.gc[j] + ga1.real + ga2.real
+        gdj = (lam1 * ga1).real + (lam2 * ga2).real
+        ek = ew[j]
+        for kk in range(nh):
+            gb = ff.gb[j, kk] * ek
+            gj += gb.real
+            gdj += (complex(0.0, (kk + 1) * w) * gb).real
+            ek *= ew[j]
+        g[j] = gj
+        gd[j] = gdj
 
 
-@njit(cache=True)
-def free_scan(tau_max, grid, W, cprep, rprep, simultaneity, roots):  # pragma: no cover
+def free_scan(tau_max, grid, ff, simultaneity, roots):  # pragma: no cover - compiled
     """First contact start within (0, tau_max] of a free-flight phase.
 
     Scans a grid of spacing ``grid``; between grid points a sign change of ``za - gap`` or
@@ -276,26 +401,26 @@ def free_scan(tau_max, grid, W, cprep, rprep, simultaneity, roots):  # pragma: n
     receives each actuator's root if it lies within ``simultaneity`` of the first (else -1).
     The grid's exponentials advance by multiplication (one complex product per factor).
     """
-    for j in range(3):
+    for j in range(N_ACT):
         roots[j] = -1.0
-    g_prev = np.empty(3)
-    d_prev = np.empty(3)
-    g_now = np.empty(3)
-    d_now = np.empty(3)
-    lo_b = np.empty(3)
-    hi_b = np.empty(3)
-    lam1 = cprep[36]
-    lam2 = cprep[37]
-    ew = np.empty(3, dtype=np.complex128)
-    mw = np.empty(3, dtype=np.complex128)
-    for j in range(3):
+    g_prev = ff.gprev
+    d_prev = ff.dprev
+    g_now = ff.gnow
+    d_now = ff.dnow
+    lo_b = ff.lo
+    hi_b = ff.hi
+    ew = ff.ew
+    mw = ff.mw
+    lam1 = ff.lam[0]
+    lam2 = ff.lam[1]
+    for j in range(N_ACT):
         ew[j] = 1.0 + 0j
-        mw[j] = cmath.exp(complex(0.0, W[j] * grid))
+        mw[j] = cmath.exp(complex(0.0, ff.h_w[j] * grid))
     e1 = 1.0 + 0j
     e2 = 1.0 + 0j
     m1 = cmath.exp(lam1 * grid)
     m2 = cmath.exp(lam2 * grid)
-    _gaps_from(ew, e1, e2, W, cprep, rprep, g_prev, d_prev)
+    _gaps_from(ew, e1, e2, ff, g_prev, d_prev)
     s_prev = 0.0
     nsteps = int(math.ceil(tau_max / grid))
     if nsteps < 1:
@@ -303,25 +428,25 @@ def free_scan(tau_max, grid, W, cprep, rprep, simultaneity, roots):  # pragma: n
     for kstep in range(1, nsteps + 1):
         if kstep == nsteps:
             s = tau_max
-            for j in range(3):
-                ew[j] = cmath.exp(complex(0.0, W[j] * s))
+            for j in range(N_ACT):
+                ew[j] = cmath.exp(complex(0.0, ff.h_w[j] * s))
             e1 = cmath.exp(lam1 * s)
             e2 = cmath.exp(lam2 * s)
         else:
             s = kstep * grid
             if kstep % 64 == 0:  # re-anchor against drift of the products
-                for j in range(3):
-                    ew[j] = cmath.exp(complex(0.0, W[j] * s))
+                for j in range(N_ACT):
+                    ew[j] = cmath.exp(complex(0.0, ff.h_w[j] * s))
                 e1 = cmath.exp(lam1 * s)
                 e2 = cmath.exp(lam2 * s)
             else:
-                for j in range(3):
+                for j in range(N_ACT):
                     ew[j] *= mw[j]
                 e1 *= m1
                 e2 *= m2
-        _gaps_from(ew, e1, e2, W, cprep, rprep, g_now, d_now)
+        _gaps_from(ew, e1, e2, ff, g_now, d_now)
         found = False
-        for j in range(3):
+        for j in range(N_ACT):
             g = g_now[j]
             d = d_now[j]
             lo_b[j] = -1.0
@@ -337,12 +462,12 @@ def free_scan(tau_max, grid, W, cprep, rprep, simultaneity, roots):  # pragma: n
                     m = 0.5 * (a + b)
                     if m <= a or m >= b:
                         break
-                    _, dm = _tip_gap(m, j, W, cprep, rprep)
+                    _, dm = tip_gap_free(m, j, ff)
                     if dm > 0.0:
                         a = m
                     else:
                         b = m
-                gmax, _ = _tip_gap(b, j, W, cprep, rprep)
+                gmax, _ = tip_gap_free(b, j, ff)
                 if gmax >= 0.0:
                     lo_b[j] = s_prev
                     hi_b[j] = b
@@ -354,24 +479,24 @@ def free_scan(tau_max, grid, W, cprep, rprep, simultaneity, roots):  # pragma: n
             # The first root; tips that cross within `simultaneity` of it switch with it
             # (checked at its two sides instead of solving for each root).
             first = -1.0
-            for j in range(3):
+            for j in range(N_ACT):
                 if hi_b[j] < 0.0:
                     continue
                 if first < 0.0:
-                    first = _bracket_root(lo_b[j], hi_b[j], j, W, cprep, rprep)
+                    first = _bracket_root(lo_b[j], hi_b[j], j, ff)
                     roots[j] = first
                     continue
-                ga, _ = _tip_gap(first - simultaneity, j, W, cprep, rprep)
-                gb, _ = _tip_gap(first + simultaneity, j, W, cprep, rprep)
+                ga, _ = tip_gap_free(first - simultaneity, j, ff)
+                gb, _ = tip_gap_free(first + simultaneity, j, ff)
                 if ga < 0.0 <= gb:
                     roots[j] = first
                 elif ga >= 0.0:
-                    r = _bracket_root(lo_b[j], min(hi_b[j], first), j, W, cprep, rprep)
+                    r = _bracket_root(lo_b[j], min(hi_b[j], first), j, ff)
                     roots[j] = r
                     first = r
                 else:
-                    roots[j] = _bracket_root(lo_b[j], hi_b[j], j, W, cprep, rprep)
-            for j in range(3):
+                    roots[j] = _bracket_root(lo_b[j], hi_b[j], j, ff)
+            for j in range(N_ACT):
                 if roots[j] >= 0.0 and roots[j] - first > simultaneity:
                     roots[j] = -1.0
             return first
@@ -380,9 +505,11 @@ def free_scan(tau_max, grid, W, cprep, rprep, simultaneity, roots):  # pragma: n
         a1 = abs(e1)
         a2 = abs(e2)
         quiet = True
-        for j in range(3):
-            peak = rprep[18 + j] + abs(cprep[27 + j])
-            trans = abs(cprep[30 + j]) * a1 + abs(cprep[33 + j]) * a2
+        for j in range(N_ACT):
+            peak = ff.gc[j]
+            for kk in range(ff.h_sin.shape[2]):
+                peak += abs(ff.gb[j, kk])
+            trans = abs(ff.ga[j, 0]) * a1 + abs(ff.ga[j, 1]) * a2
             if not (peak < 0.0 and trans < 1e-3 * (-peak)):
                 quiet = False
                 break

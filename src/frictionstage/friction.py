@@ -7,36 +7,34 @@ tangential force on the stage ``f`` [N].  The thesis's law (equations 17-18 and 
 
     f = mu Fz dv / |dv| + Rv dv                                              (52-57)
 
-Four laws are provided as small frozen dataclasses that validate themselves, chosen by name
-through :data:`FRICTION_LAWS` and :func:`friction_law`:
+A law is one unit: one class (:class:`FrictionLaw`) that owns its parameters (with units and
+checks), its compiled force kernel, its extra states and their names, their stored energy
+and, for laws with a true stick phase, its stick/slip event functions.  The registry
+:data:`FRICTION_LAWS` (filled by :func:`register_friction_law`) feeds the model options, the
+command line's choices and help, and the documentation table (:func:`laws_table`).  Adding a
+law is writing one such class; nothing else in the package changes:
 
 ``"thesis"``       :class:`ThesisFriction`, equations 52-57 with the 0/0 guard at ``dv = 0``.
 ``"regularized"``  :class:`RegularizedFriction`, ``|dv|`` replaced by
                    ``sqrt(|dv|^2 + v_reg^2)``; smooth, but it creeps (:func:`creep_velocity`).
 ``"stick-slip"``   :class:`StickSlipFriction`, kinetic and static coefficients; the stick phase
-                   is a constraint the integrator handles (:func:`in_cone`, :func:`cone_margin`,
+                   is a constraint the integrator handles (events on :func:`cone_margin` and
                    :func:`slip_margin`).
 ``"lugre"``        :class:`LuGreFriction`, the LuGre model (Canudas de Wit et al. 1995, see
-                   :data:`LUGRE_CITATION`) with a 2-D bristle state per contact.
+                   :data:`LUGRE_CITATION`) with a 2-D bristle state per contact and the
+                   velocity-dependent damping of Olsson et al. 1998 (:data:`OLSSON_CITATION`).
 
-The stage's compiled right-hand side calls :func:`friction_force`, a numba kernel selected by
-an integer :attr:`FrictionLaw.law_id` and a parameter vector :meth:`FrictionLaw.packed`
-(layout in :data:`FP_FIELDS`).  :func:`friction_force_reference` is an independent
-plain-numpy implementation that the tests compare it with.
-
-Two 1-DOF test benches (no stage model) exercise a law alone: :func:`mass_spring_bench` (a
-mass dragged over a fixed surface by a spring whose free end moves at constant velocity, the
-1995 paper's stick-slip example) and :func:`presliding_bench` / :func:`applied_force_bench`
-(a mass under a prescribed force).  They integrate with :func:`scipy.integrate.solve_ivp` and
-evaluate the law through :func:`friction_force`, so they validate the very code the stage
-calls; laws with a stick cone (thesis, stick-slip) are resolved there as 1-D
-stick/slip phases with exact events.
+:func:`friction_force_reference` is an independent plain-numpy implementation of the built-in
+laws that the tests compare the kernels with.  Two 1-DOF test benches (no stage model)
+exercise a law alone: :func:`mass_spring_bench` (the 1995 paper's stick-slip example) and
+:func:`presliding_bench` / :func:`applied_force_bench` (a mass under a prescribed force); they
+evaluate the law through its compiled kernel, so they validate the very code the stage calls.
 
 Examples
 --------
 >>> law = friction_law("regularized", mu=0.2, Rv=0.0, v_reg=1e-6)
->>> law.packed()[:4]
-array([2.e-01, 0.e+00, 0.e+00, 1.e-06])
+>>> law.packed()
+array([2.e-01, 0.e+00, 1.e-06])
 >>> round(creep_velocity(law, load=0.6, fz=5.0), 15)  # 1e-6 * 0.6 / sqrt(1.0 - 0.36)
 7.5e-07
 """
@@ -47,8 +45,8 @@ import dataclasses
 import math
 from abc import ABC, abstractmethod
 from collections.abc import Callable, Iterator, Mapping
-from dataclasses import dataclass
-from typing import Any, ClassVar
+from dataclasses import dataclass, field
+from typing import Any, ClassVar, NamedTuple
 
 import numpy as np
 from numba import njit
@@ -56,36 +54,26 @@ from numba import njit
 from frictionstage.params import ParameterError, StageParameters, check_number
 
 __all__ = [
-    "N_FRICTION_PARAMS",
-    "FP_FIELDS",
-    "FP_MU_K",
-    "FP_MU_S",
-    "FP_RV",
-    "FP_V_REG",
-    "FP_SIGMA0",
-    "FP_SIGMA1",
-    "FP_SIGMA2",
-    "FP_V_S",
-    "LAW_THESIS",
-    "LAW_REGULARIZED",
-    "LAW_STICK_SLIP",
-    "LAW_LUGRE",
     "LUGRE_CITATION",
     "LUGRE_1995_EXAMPLE",
+    "OLSSON_CITATION",
+    "MINDLIN_CITATION",
     "FrictionLaw",
+    "LawKernels",
     "ThesisFriction",
     "RegularizedFriction",
     "StickSlipFriction",
     "LuGreFriction",
     "FRICTION_LAWS",
+    "register_friction_law",
     "friction_law",
     "friction_law_from_stage",
+    "friction_law_from_mapping",
+    "laws_table",
     "creep_velocity",
     "in_cone",
     "cone_margin",
     "slip_margin",
-    "friction_force",
-    "cone_margin_kernel",
     "friction_force_reference",
     "BenchResult",
     "applied_force_bench",
@@ -93,29 +81,20 @@ __all__ = [
     "presliding_bench",
 ]
 
-# ---------------------------------------------------------------------------- packed layout
-N_FRICTION_PARAMS = 8
-"""Length of the packed parameter vector ``fp`` that :func:`friction_force` reads."""
-
-FP_MU_K, FP_MU_S, FP_RV, FP_V_REG, FP_SIGMA0, FP_SIGMA1, FP_SIGMA2, FP_V_S = range(8)
-FP_FIELDS = ("mu_k", "mu_s", "Rv", "v_reg", "sigma0", "sigma1", "sigma2", "v_s")
-"""Meaning of each entry of ``fp`` (unused entries are 0):
-
-0 ``mu_k``    kinetic / Coulomb coefficient (``mu`` of the thesis, ``mu_c`` of LuGre) [-]
-1 ``mu_s``    static coefficient (stick-slip, LuGre) [-]
-2 ``Rv``      viscous friction resistance (thesis, regularized, stick-slip) [kg/s]
-3 ``v_reg``   small-velocity scale: ``v_reg`` (regularized), ``v_stick`` (stick-slip) [m/s]
-4 ``sigma0``  LuGre bristle stiffness per unit normal force [1/m]
-5 ``sigma1``  LuGre bristle damping per unit normal force [s/m]
-6 ``sigma2``  LuGre viscous coefficient [N s/m]
-7 ``v_s``     LuGre Stribeck velocity [m/s]
-"""
-
-LAW_THESIS, LAW_REGULARIZED, LAW_STICK_SLIP, LAW_LUGRE = 0, 1, 2, 3
-
 LUGRE_CITATION = (
     "C. Canudas de Wit, H. Olsson, K. J. Astrom, P. Lischinsky, 'A new model for control of "
     "systems with friction', IEEE Transactions on Automatic Control 40(3), 419-425, 1995"
+)
+OLSSON_CITATION = (
+    "H. Olsson, K. J. Astrom, C. Canudas de Wit, M. Gafvert, P. Lischinsky, 'Friction models "
+    "and friction compensation', European Journal of Control 4(3), 176-195, 1998 (section 3.6: "
+    "a velocity-dependent damping sigma1(v) = sigma1 exp(-(v/v_d)^2) keeps the model "
+    "dissipative and the force near the Stribeck curve in sliding)"
+)
+MINDLIN_CITATION = (
+    "R. D. Mindlin, 'Compliance of elastic bodies in contact', J. Appl. Mech. 16, 259-268, "
+    "1949; K. L. Johnson, Contact Mechanics (Cambridge, 1985), eq. 7.39: the tangential "
+    "stiffness of an elastic contact is 2(1 - nu)/(2 - nu) times its normal stiffness"
 )
 
 LUGRE_1995_EXAMPLE: dict[str, float] = {
@@ -129,57 +108,283 @@ LUGRE_1995_EXAMPLE: dict[str, float] = {
 """The parameters of the 1995 paper's simulations (:data:`LUGRE_CITATION`), in its units."""
 
 
-def _require(name: str, value: Any, rule: str) -> float:
-    """``value`` as a float, or a :class:`ParameterError` naming ``name`` (see
-    :func:`frictionstage.params.check_number`)."""
-    return check_number(name, value, rule)
+def _p(default: Any, unit: str, doc: str, rule: str = "nonnegative") -> Any:
+    """A law parameter: a dataclass field with its unit, description and validation rule."""
+    return field(default=default, metadata={"unit": unit, "doc": doc, "rule": rule})
 
 
-# ---------------------------------------------------------------------------- the laws
+class LawKernels(NamedTuple):
+    """The compiled functions of a friction law (numba ``@njit`` functions).
+
+    ``force(fp, dvx, dvy, fz, fz_rate, y, iz, out) -> (fx, fy, stored_power, viscous_power)``
+        The tangential force on the stage [N] for the relative velocity ``dv`` [m/s] and the
+        normal force ``fz`` [N] (the caller keeps it >= 0; ``fz_rate`` is its rate [N/s]).
+        ``fp`` is :meth:`FrictionLaw.packed`.  A law with states reads this contact's states
+        at ``y[iz : iz + n_states]`` and writes their rates into ``out[iz : iz + n_states]``
+        (``iz`` is -1 for laws without states).  ``stored_power`` is the rate of the energy
+        stored in the law's states [W]; ``viscous_power`` is the part of the dissipation
+        that is viscous [W] (the rest of ``f . dv - stored_power`` is booked as Coulomb).
+        At zero slip the law must return finite values (``dv / |dv|`` is 0/0 there).
+    ``cone(fp, fx, fy, fz) -> margin``
+        Laws with a stick phase only: ``mu_s Fz - |f|`` [N], >= 0 while the force ``f``
+        that holds the slip at zero lies in the friction cone.
+    ``slip(fp, dvx, dvy) -> margin``
+        Laws with a stick phase only: ``|dv| - v_stick`` [m/s]; a slipping contact becomes
+        a stick candidate when it falls through zero.
+    """
+
+    force: Any
+    cone: Any = None
+    slip: Any = None
+
+
 class FrictionLaw(ABC):
     """Contract of a friction law for one 2-D point contact.
 
-    A law is an immutable, validated set of parameters (a frozen dataclass whose constructor
-    raises :class:`~frictionstage.params.ParameterError` naming a bad field).  It has:
+    A law is an immutable, validated set of parameters: a frozen dataclass whose fields are
+    made with units and rules (``field(metadata={"unit": ..., "doc": ..., "rule": ...})``,
+    rules as :func:`frictionstage.params.check_number`), so that a bad value fails at
+    construction with a :class:`~frictionstage.params.ParameterError` naming the field.  To
+    add a law, subclass this and implement:
 
-    - :attr:`name`, the registry key in :data:`FRICTION_LAWS`, and :attr:`law_id`, the integer
-      that selects its branch in the compiled kernel :func:`friction_force`;
-    - :attr:`n_states`, the number of internal states per contact it adds to the model
-      (0, or 2 for the LuGre bristle deflection ``z = (zx, zy)``);
-    - :meth:`packed`, its parameters as the float64 vector ``fp`` of length
-      :data:`N_FRICTION_PARAMS` (layout :data:`FP_FIELDS`, unused entries 0);
-    - :attr:`stick_coefficient`, the static coefficient of the friction cone when sticking is
-      a constraint (``None`` for smooth laws that never stick exactly).
+    - :attr:`name`, the registry key, and :attr:`summary`, one line for the help and docs;
+    - :meth:`kernels`, the compiled functions (:class:`LawKernels`);
+    - :meth:`packed`, the parameters as the float64 vector ``fp`` the kernels read;
+    - :attr:`state_names` (per contact; default none) and :meth:`stored_energy` if the law
+      has states (they are zero when a contact starts and frozen while it is off);
+    - :attr:`has_stick` and the ``cone`` and ``slip`` kernels if the stick phase is a
+      constraint (the integrator then switches between slip and stick as located events);
+    - optionally :meth:`stage_defaults`, the constructor arguments taken from the stage
+      (default: none).
 
-    The force law itself lives in :func:`friction_force` (compiled) and
-    :func:`friction_force_reference` (numpy), both keyed by :attr:`law_id`.
+    then decorate the class with :func:`register_friction_law`.  The compiled core is built
+    for the law the first time it is used and cached on disk; editing the law's source
+    rebuilds it.
     """
 
     name: ClassVar[str]
-    law_id: ClassVar[int]
-    n_states: ClassVar[int] = 0
+    summary: ClassVar[str] = ""
+    state_names: ClassVar[tuple[str, ...]] = ()
+    has_stick: ClassVar[bool] = False
+
+    def __post_init__(self) -> None:
+        for f in dataclasses.fields(self):  # type: ignore[arg-type]
+            rule = f.metadata.get("rule")
+            value = getattr(self, f.name)
+            if not rule or (value is None and f.default is None):
+                continue  # no rule: validate() checks it
+            object.__setattr__(self, f.name, check_number(f.name, value, rule))
+        self.validate()
+
+    def validate(self) -> None:
+        """Checks that involve several fields (raise ParameterError naming one)."""
+
+    @classmethod
+    @abstractmethod
+    def kernels(cls) -> LawKernels:
+        """The law's compiled functions."""
 
     @abstractmethod
     def packed(self) -> np.ndarray:
-        """The parameter vector ``fp`` (float64, length :data:`N_FRICTION_PARAMS`)."""
+        """The parameter vector ``fp`` (float64) that the kernels read."""
+
+    @property
+    def n_states(self) -> int:
+        """Internal states per contact."""
+        return len(self.state_names)
 
     @property
     def stick_coefficient(self) -> float | None:
-        """Static coefficient of the stick cone ``|f| <= mu_s Fz``, or ``None`` (smooth law)."""
+        """Static coefficient of the stick cone ``|f| <= mu_s Fz``, or ``None``."""
         return None
 
+    def stored_energy(self, fz: np.ndarray, states: np.ndarray) -> np.ndarray:
+        """Energy stored in the law's states [J]: ``fz`` (...,) and ``states`` (..., n)."""
+        return np.zeros(np.shape(fz))
+
     @classmethod
-    def _stage_defaults(cls, stage: StageParameters) -> dict[str, float]:
-        """Constructor arguments taken from the stage: its ``mu`` and ``Rv``."""
-        return {"mu": stage.friction_coefficient, "Rv": stage.viscous_friction}
+    def stage_defaults(cls, stage: StageParameters) -> dict[str, float]:
+        """Constructor arguments taken from the stage (default: none)."""
+        return {}
 
-    def _vector(self, **entries: float) -> np.ndarray:
-        fp = np.zeros(N_FRICTION_PARAMS)
-        for key, value in entries.items():
-            fp[FP_FIELDS.index(key)] = value
-        return fp
+    @classmethod
+    def from_stage(cls, stage: StageParameters, **overrides: Any) -> FrictionLaw:
+        """The law with the stage's values as defaults (:meth:`stage_defaults`)."""
+        return _construct(cls, {**cls.stage_defaults(stage), **overrides})
+
+    @classmethod
+    def parameters(cls) -> dict[str, dict[str, str]]:
+        """Unit and description of every parameter, keyed by name."""
+        return {
+            f.name: {"unit": f.metadata.get("unit", ""), "doc": f.metadata.get("doc", "")}
+            for f in dataclasses.fields(cls)  # type: ignore[arg-type]
+            if f.init
+        }
+
+    def to_dict(self) -> dict[str, Any]:
+        """``{"law": name, parameter: value, ...}`` (a TOML ``[model.friction]`` table)."""
+        out: dict[str, Any] = {"law": self.name}
+        for f in dataclasses.fields(self):  # type: ignore[arg-type]
+            if f.init and getattr(self, f.name) is not None:
+                value = getattr(self, f.name)
+                out[f.name] = float(value) if isinstance(value, (int, float)) else value
+        return out
+
+    def force(
+        self, dv: Any, fz: float, states: Any = None, fz_rate: float = 0.0
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """The kernel evaluated from Python: force [N] and state rates for one contact.
+
+        Parameters
+        ----------
+        dv : two floats
+            Relative velocity [m/s].
+        fz : float
+            Normal force [N].
+        states : n_states floats, optional
+            The law's states for this contact (zero if omitted).
+        fz_rate : float
+            Rate of the normal force [N/s].
+        """
+        n = self.n_states
+        y = np.zeros(max(n, 1))
+        if states is not None and n:
+            y[:n] = np.asarray(states, dtype=float)
+        out = np.zeros(max(n, 1))
+        fx, fy, _, _ = self.kernels().force(
+            self.packed(), float(dv[0]), float(dv[1]), float(fz), float(fz_rate), y,
+            0 if n else -1, out,
+        )  # fmt: skip
+        return np.array([fx, fy]), out[:n].copy()
 
 
+FRICTION_LAWS: dict[str, type[FrictionLaw]] = {}
+"""The registered friction laws by name (:func:`register_friction_law`)."""
+
+
+def register_friction_law(cls: type[FrictionLaw]) -> type[FrictionLaw]:
+    """Class decorator: add a :class:`FrictionLaw` to :data:`FRICTION_LAWS`.
+
+    Raises
+    ------
+    ParameterError
+        If the class does not implement the contract or its name is taken by another
+        class.
+    """
+    if not (isinstance(cls, type) and issubclass(cls, FrictionLaw)):
+        raise ParameterError(f"friction: {cls!r} is not a FrictionLaw subclass")
+    name = getattr(cls, "name", None)
+    if not isinstance(name, str) or not name:
+        raise ParameterError(f"friction: {cls.__name__} has no name")
+    if not dataclasses.is_dataclass(cls):
+        raise ParameterError(f"friction: {cls.__name__} must be a frozen dataclass")
+    kernels = cls.kernels()
+    if not isinstance(kernels, LawKernels) or kernels.force is None:
+        raise ParameterError(f"friction: {cls.__name__}.kernels() must give a force kernel")
+    if cls.has_stick and (kernels.cone is None or kernels.slip is None):
+        raise ParameterError(
+            f"friction: {cls.__name__} has a stick phase and needs cone and slip kernels"
+        )
+    known = FRICTION_LAWS.get(name)
+    if known is not None and known.__qualname__ != cls.__qualname__:
+        raise ParameterError(f"friction: the name {name!r} is taken by {known.__name__}")
+    FRICTION_LAWS[name] = cls
+    return cls
+
+
+# ---------------------------------------------------------------------------- kernels
+@njit
+def _thesis_force(fp, dvx, dvy, fz, fz_rate, y, iz, out):  # pragma: no cover - compiled
+    """Equations 52-57: ``mu Fz dv/|dv| + Rv dv``, the Coulomb part 0 at zero slip."""
+    mu = fp[0]
+    rv = fp[1]
+    speed = math.sqrt(dvx * dvx + dvy * dvy)
+    fx = rv * dvx
+    fy = rv * dvy
+    if speed > 0.0:  # dv/|dv| is 0/0 at zero slip: the Coulomb part is taken as 0 there
+        # Divide dv first: mu Fz / |dv| overflows for denormal slip (long idle phases).
+        coulomb = mu * fz
+        fx += coulomb * (dvx / speed)
+        fy += coulomb * (dvy / speed)
+    return fx, fy, 0.0, rv * (dvx * dvx + dvy * dvy)
+
+
+@njit
+def _regularized_force(fp, dvx, dvy, fz, fz_rate, y, iz, out):  # pragma: no cover
+    """``mu Fz dv / sqrt(|dv|^2 + v_reg^2) + Rv dv``."""
+    mu = fp[0]
+    rv = fp[1]
+    scale = math.hypot(math.hypot(dvx, dvy), fp[2])
+    fx = rv * dvx
+    fy = rv * dvy
+    if scale > 0.0:
+        coulomb = mu * fz
+        fx += coulomb * (dvx / scale)
+        fy += coulomb * (dvy / scale)
+    return fx, fy, 0.0, rv * (dvx * dvx + dvy * dvy)
+
+
+@njit
+def _stick_slip_force(fp, dvx, dvy, fz, fz_rate, y, iz, out):  # pragma: no cover
+    """The slip-phase force ``mu_k Fz dv/|dv| + Rv dv`` (the stick phase is a constraint)."""
+    mu = fp[0]
+    rv = fp[2]
+    speed = math.sqrt(dvx * dvx + dvy * dvy)
+    fx = rv * dvx
+    fy = rv * dvy
+    if speed > 0.0:
+        coulomb = mu * fz
+        fx += coulomb * (dvx / speed)
+        fy += coulomb * (dvy / speed)
+    return fx, fy, 0.0, rv * (dvx * dvx + dvy * dvy)
+
+
+@njit
+def _stick_slip_cone(fp, fx, fy, fz):  # pragma: no cover - compiled
+    """``mu_s Fz - |f|`` [N]."""
+    return fp[1] * fz - math.hypot(fx, fy)
+
+
+@njit
+def _stick_slip_slip(fp, dvx, dvy):  # pragma: no cover - compiled
+    """``|dv| - v_stick`` [m/s]."""
+    return math.hypot(dvx, dvy) - fp[3]
+
+
+@njit
+def _lugre_force(fp, dvx, dvy, fz, fz_rate, y, iz, out):  # pragma: no cover - compiled
+    """LuGre scaled by the normal force, with velocity-dependent bristle damping."""
+    mu_c = fp[0]
+    mu_s = fp[1]
+    v_s = fp[2]
+    sigma0 = fp[3]
+    sigma1 = fp[4]
+    sigma2 = fp[5]
+    inv_vd = fp[6]
+    zx = y[iz]
+    zy = y[iz + 1]
+    speed = math.hypot(dvx, dvy)
+    ratio = speed / v_s
+    mu_v = mu_c + (mu_s - mu_c) * math.exp(-ratio * ratio)
+    rate = sigma0 * speed / mu_v  # mu_v >= min(mu_c, mu_s) > 0: no 0/0
+    dzx = dvx - rate * zx
+    dzy = dvy - rate * zy
+    damping = sigma1
+    if inv_vd > 0.0:
+        q = speed * inv_vd
+        damping = sigma1 * math.exp(-q * q)
+    fx = fz * (sigma0 * zx + damping * dzx) + sigma2 * dvx
+    fy = fz * (sigma0 * zy + damping * dzy) + sigma2 * dvy
+    out[iz] = dzx
+    out[iz + 1] = dzy
+    zz = zx * zx + zy * zy
+    # Bristle energy Fz sigma0 |z|^2 / 2; its rate includes the normal force's own change.
+    stored = 0.5 * fz_rate * sigma0 * zz + fz * sigma0 * (zx * dzx + zy * dzy)
+    return fx, fy, stored, sigma2 * (dvx * dvx + dvy * dvy)
+
+
+# ---------------------------------------------------------------------------- the laws
+@register_friction_law
 @dataclass(frozen=True)
 class ThesisFriction(FrictionLaw):
     """The thesis's Coulomb plus viscous law (equations 17-18, 52-57).
@@ -187,11 +392,9 @@ class ThesisFriction(FrictionLaw):
     .. math:: f = \\mu F_z \\, dv / |dv| + R_v \\, dv, \\qquad f = R_v \\, dv \\ \\text{at}\\ dv = 0
 
     At zero slip the Coulomb direction ``dv/|dv|`` is 0/0; the law takes it as 0 (the thesis
-    code's ``NaN``-free reading), so ``f = Rv dv = 0`` there.  The Coulomb part has magnitude
-    ``mu Fz`` and the direction of ``dv`` for every ``dv != 0``.
-
-    For 1-D benches the set-valued (Filippov) closure of this law at ``dv = 0`` is used: the
-    contact sticks while ``|f_required| <= mu Fz`` (:attr:`stick_coefficient` is ``mu``).
+    code's ``NaN``-free reading), so ``f = Rv dv = 0`` there.  For 1-D benches the set-valued
+    (Filippov) closure at ``dv = 0`` is used: the contact sticks while
+    ``|f_required| <= mu Fz`` (:attr:`stick_coefficient` is ``mu``).
 
     Attributes
     ----------
@@ -202,40 +405,40 @@ class ThesisFriction(FrictionLaw):
     """
 
     name: ClassVar[str] = "thesis"
-    law_id: ClassVar[int] = LAW_THESIS
+    summary: ClassVar[str] = "Coulomb plus viscous, mu Fz dv/|dv| + Rv dv (eqs 52-57)"
 
-    mu: float = 0.2
-    Rv: float = 10.0
+    mu: float = _p(0.2, "1", "Coulomb friction coefficient")
+    Rv: float = _p(10.0, "kg/s", "viscous friction resistance")
 
-    def __post_init__(self) -> None:
-        object.__setattr__(self, "mu", _require("mu", self.mu, "nonnegative"))
-        object.__setattr__(self, "Rv", _require("Rv", self.Rv, "nonnegative"))
+    @classmethod
+    def kernels(cls) -> LawKernels:
+        return LawKernels(_thesis_force)
 
     def packed(self) -> np.ndarray:
-        """``fp`` with ``mu_k = mu`` and ``Rv``; see :data:`FP_FIELDS`."""
-        return self._vector(mu_k=self.mu, Rv=self.Rv)
+        """``[mu, Rv]``."""
+        return np.array([self.mu, self.Rv])
 
     @property
     def stick_coefficient(self) -> float:
         """``mu``: the cone of the law's set-valued closure at ``dv = 0``."""
         return self.mu
 
+    @classmethod
+    def stage_defaults(cls, stage: StageParameters) -> dict[str, float]:
+        return {"mu": stage.friction_coefficient, "Rv": stage.viscous_friction}
 
+
+@register_friction_law
 @dataclass(frozen=True)
 class RegularizedFriction(FrictionLaw):
     """The thesis's law with the Coulomb term smoothed at zero slip.
 
     .. math:: f = \\mu F_z \\, dv / \\sqrt{|dv|^2 + v_{reg}^2} + R_v \\, dv
 
-    Smooth (Lipschitz with constant ``mu Fz / v_reg + Rv``) and equal to the thesis law to
-    within ``mu Fz v_reg^2 / (2 |dv|^2)`` for ``|dv| >> v_reg``.  The price is **creep**: the
-    contact cannot hold a load.  Under a steady tangential load ``F < mu Fz`` with no viscous
-    part (``Rv = 0``) the contact slides at the constant speed
-
-    .. math:: |dv| = v_{reg} F / \\sqrt{(\\mu F_z)^2 - F^2}
-
-    (:func:`creep_velocity`, which also solves the ``Rv > 0`` case); a positioning stage
-    regularized this way drifts by that speed times the holding time.
+    Smooth and equal to the thesis law to within ``mu Fz v_reg^2 / (2 |dv|^2)`` for
+    ``|dv| >> v_reg``.  The price is **creep**: under a steady tangential load
+    ``F < mu Fz`` with ``Rv = 0`` the contact slides at ``|dv| = v_reg F / sqrt((mu Fz)^2 -
+    F^2)`` (:func:`creep_velocity`).
 
     Attributes
     ----------
@@ -248,40 +451,41 @@ class RegularizedFriction(FrictionLaw):
     """
 
     name: ClassVar[str] = "regularized"
-    law_id: ClassVar[int] = LAW_REGULARIZED
+    summary: ClassVar[str] = "thesis law smoothed at zero slip by v_reg (creeps under load)"
 
-    mu: float = 0.2
-    Rv: float = 10.0
-    v_reg: float = 1e-6
+    mu: float = _p(0.2, "1", "Coulomb friction coefficient")
+    Rv: float = _p(10.0, "kg/s", "viscous friction resistance")
+    v_reg: float = _p(1e-6, "m/s", "regularization velocity")
 
-    def __post_init__(self) -> None:
-        for name in ("mu", "Rv", "v_reg"):
-            object.__setattr__(self, name, _require(name, getattr(self, name), "nonnegative"))
+    @classmethod
+    def kernels(cls) -> LawKernels:
+        return LawKernels(_regularized_force)
 
     def packed(self) -> np.ndarray:
-        """``fp`` with ``mu_k = mu``, ``Rv`` and ``v_reg``; see :data:`FP_FIELDS`."""
-        return self._vector(mu_k=self.mu, Rv=self.Rv, v_reg=self.v_reg)
+        """``[mu, Rv, v_reg]``."""
+        return np.array([self.mu, self.Rv, self.v_reg])
+
+    @classmethod
+    def stage_defaults(cls, stage: StageParameters) -> dict[str, float]:
+        return {"mu": stage.friction_coefficient, "Rv": stage.viscous_friction}
 
 
+@register_friction_law
 @dataclass(frozen=True)
 class StickSlipFriction(FrictionLaw):
     """Coulomb friction with distinct static and kinetic coefficients, plus viscous friction.
 
-    In slip (``|dv| > 0``)::
-
-        f = mu_k Fz dv / |dv| + Rv dv
-
-    In stick (``dv = 0``) the tangential force is whatever the rest of the system requires
-    to keep ``dv = 0`` (a constraint force), as long as it lies in the friction cone
-    ``|f| <= mu_s Fz``.  The kernel :func:`friction_force` returns the slip-phase force; the
-    stick phase belongs to the integrator, which switches on two event functions:
+    In slip (``|dv| > 0``) ``f = mu_k Fz dv / |dv| + Rv dv``.  In stick (``dv = 0``) the
+    tangential force is whatever the rest of the system requires to keep ``dv = 0`` (a
+    constraint force), as long as it lies in the friction cone ``|f| <= mu_s Fz``.  The
+    integrator switches on two event functions:
 
     - stick -> slip when :func:`cone_margin` ``= mu_s Fz - |f_required|`` crosses zero
       downward (the required force leaves the cone, which also happens when ``Fz`` drops);
     - slip -> stick when :func:`slip_margin` ``= |dv| - v_stick`` crosses zero downward *and*
-      the force required to hold ``dv = 0`` is inside the cone (:func:`in_cone`); otherwise
-      the contact keeps slipping (in 2-D, ``|dv|`` passes near zero rather than through it,
-      hence the threshold).
+      the force required to hold ``dv = 0`` is inside the cone; otherwise the contact keeps
+      slipping (in 2-D, ``|dv|`` passes near zero rather than through it, hence the
+      threshold).
 
     Attributes
     ----------
@@ -297,104 +501,120 @@ class StickSlipFriction(FrictionLaw):
     """
 
     name: ClassVar[str] = "stick-slip"
-    law_id: ClassVar[int] = LAW_STICK_SLIP
+    summary: ClassVar[str] = "true stick: constraint force inside mu_s Fz, mu_k Fz in slip"
+    has_stick: ClassVar[bool] = True
 
-    mu_k: float = 0.2
-    mu_s: float | None = None
-    Rv: float = 10.0
-    v_stick: float = 1e-7
+    mu_k: float = _p(0.2, "1", "kinetic friction coefficient")
+    mu_s: float | None = _p(None, "1", "static friction coefficient (default 1.2 mu_k)")
+    Rv: float = _p(10.0, "kg/s", "viscous friction resistance")
+    v_stick: float = _p(1e-7, "m/s", "slip-to-stick velocity threshold")
 
     STATIC_RATIO: ClassVar[float] = 1.2
 
-    def __post_init__(self) -> None:
-        mu_k = _require("mu_k", self.mu_k, "nonnegative")
-        mu_s = self.STATIC_RATIO * mu_k if self.mu_s is None else self.mu_s
-        mu_s = _require("mu_s", mu_s, "nonnegative")
-        if mu_s < mu_k:
-            raise ParameterError(f"mu_s: must be >= mu_k ({mu_k}), got {mu_s}")
-        object.__setattr__(self, "mu_k", mu_k)
-        object.__setattr__(self, "mu_s", mu_s)
-        object.__setattr__(self, "Rv", _require("Rv", self.Rv, "nonnegative"))
-        object.__setattr__(self, "v_stick", _require("v_stick", self.v_stick, "nonnegative"))
+    def validate(self) -> None:
+        if self.mu_s is None:
+            object.__setattr__(self, "mu_s", self.STATIC_RATIO * self.mu_k)
+        if self.mu_s < self.mu_k:
+            raise ParameterError(f"mu_s: must be >= mu_k ({self.mu_k}), got {self.mu_s}")
 
     @classmethod
-    def _stage_defaults(cls, stage: StageParameters) -> dict[str, float]:
-        return {"mu_k": stage.friction_coefficient, "Rv": stage.viscous_friction}
+    def kernels(cls) -> LawKernels:
+        return LawKernels(_stick_slip_force, _stick_slip_cone, _stick_slip_slip)
 
     def packed(self) -> np.ndarray:
-        """``fp`` with ``mu_k``, ``mu_s``, ``Rv`` and ``v_stick`` (slot 3); see
-        :data:`FP_FIELDS`."""
-        return self._vector(mu_k=self.mu_k, mu_s=self.mu_s, Rv=self.Rv, v_reg=self.v_stick)
+        """``[mu_k, mu_s, Rv, v_stick]``."""
+        return np.array([self.mu_k, self.mu_s, self.Rv, self.v_stick])
 
     @property
     def stick_coefficient(self) -> float:
         """``mu_s``."""
         return float(self.mu_s)  # type: ignore[arg-type]
 
+    @classmethod
+    def stage_defaults(cls, stage: StageParameters) -> dict[str, float]:
+        return {"mu_k": stage.friction_coefficient, "Rv": stage.viscous_friction}
 
+
+@register_friction_law
 @dataclass(frozen=True)
 class LuGreFriction(FrictionLaw):
     """The LuGre model (:data:`LUGRE_CITATION`) in 2-D, scaled by the normal force.
 
-    Each contact carries a bristle deflection ``z = (zx, zy)`` [m] (:attr:`n_states` = 2)::
+    Each contact carries a bristle deflection ``z = (zx, zy)`` [m]::
 
-        mu(v)  = mu_c + (mu_s - mu_c) exp(-(v / v_s)^2),      v = |dv|
-        dz/dt  = dv - sigma0 v z / mu(v)
-        f      = Fz (sigma0 z + sigma1 dz/dt) + sigma2 dv
+        mu(v)      = mu_c + (mu_s - mu_c) exp(-(v / v_s)^2),      v = |dv|
+        dz/dt      = dv - sigma0 v z / mu(v)
+        sigma1(v)  = sigma1 exp(-(v / v_d)^2)                       (Olsson et al. 1998)
+        f          = Fz (sigma0 z + sigma1(v) dz/dt) + sigma2 dv
 
     ``sigma0`` [1/m] and ``sigma1`` [s/m] are per unit normal force and ``sigma2`` [N s/m] is
-    the viscous coefficient, so nothing is singular at ``Fz = 0`` (the bristles then carry no
-    force, ``f = sigma2 dv``).  For a constant normal force ``F_n`` this is exactly the 1995
-    model with ``sigma0_paper = F_n sigma0``, ``sigma1_paper = F_n sigma1``,
-    ``F_c = mu_c F_n``, ``F_s = mu_s F_n`` (:meth:`from_paper` converts).  At constant ``dv``
-    the bristle settles to ``z = mu(v) dv / (sigma0 v)`` and the force to the Stribeck curve
-    ``f_ss = Fz mu(v) dv/|dv| + sigma2 dv`` (:meth:`steady_state_force`).  A deflection that
-    starts with ``|z| <= mu_s / sigma0`` stays so.
+    the viscous coefficient, so nothing is singular at ``Fz = 0``.  For a constant normal
+    force ``F_n`` and constant damping (``damping_velocity`` infinite) this is exactly the
+    1995 model with ``sigma0_paper = F_n sigma0``, ``sigma1_paper = F_n sigma1``,
+    ``F_c = mu_c F_n``, ``F_s = mu_s F_n`` (:meth:`from_paper` converts).
+
+    With constant damping, a contact that starts sliding fast (the stage's tips touch down at
+    ~0.1 m/s relative to it) carries the damping force ``Fz sigma1 dv`` until the bristle has
+    built up: with the 1995 paper's ``sigma1`` that is many times the friction cone.  The
+    velocity-dependent damping of :data:`OLSSON_CITATION` removes it in sliding and keeps it
+    near zero slip, where it damps the pre-sliding oscillation; :meth:`for_stage` (the
+    default in the stage model) uses it, with ``sigma0`` from the contact's tangential
+    stiffness (:data:`MINDLIN_CITATION`) and ``sigma1`` at critical damping of the tip mass
+    on that stiffness.
 
     Attributes
     ----------
     mu_c : float
         Coulomb coefficient ``mu_c = F_c / F_n`` [-], > 0 (default 1.0).
     mu_s : float
-        Static coefficient ``mu_s = F_s / F_n >= mu_c`` [-]; default ``1.5 mu_c`` (the 1995
-        example's ratio ``F_s / F_c``).
+        Static coefficient ``mu_s >= mu_c`` [-]; default ``1.5 mu_c``.
     v_s : float
         Stribeck velocity ``v_s`` [m/s], > 0 (default 1e-3).
     sigma0 : float
         Bristle stiffness per unit normal force [1/m], > 0 (default 1e5).
     sigma1 : float
-        Bristle damping per unit normal force [s/m] (default ``sqrt(1e5)``).
+        Bristle damping at zero slip per unit normal force [s/m] (default ``sqrt(1e5)``).
     sigma2 : float
         Viscous coefficient [N s/m] (default 0.4).
+    damping_velocity : float
+        ``v_d`` of the velocity-dependent damping [m/s] (default infinite: constant damping,
+        as in the 1995 paper).
 
     The defaults are the 1995 example (:data:`LUGRE_1995_EXAMPLE`) at ``F_n = 1`` N.
     """
 
     name: ClassVar[str] = "lugre"
-    law_id: ClassVar[int] = LAW_LUGRE
-    n_states: ClassVar[int] = 2
+    summary: ClassVar[str] = (
+        "LuGre bristle model scaled by Fz (Canudas de Wit 1995), damping fading with slip"
+    )
+    state_names: ClassVar[tuple[str, ...]] = ("bristle_x", "bristle_y")
 
-    mu_c: float = 1.0
-    mu_s: float | None = None
-    v_s: float = 1e-3
-    sigma0: float = 1e5
-    sigma1: float = math.sqrt(1e5)
-    sigma2: float = 0.4
+    mu_c: float = _p(1.0, "1", "Coulomb coefficient", "positive")
+    mu_s: float | None = _p(None, "1", "static coefficient (default 1.5 mu_c)", "positive")
+    v_s: float = _p(1e-3, "m/s", "Stribeck velocity", "positive")
+    sigma0: float = _p(1e5, "1/m", "bristle stiffness per unit normal force", "positive")
+    sigma1: float = _p(math.sqrt(1e5), "s/m", "bristle damping per unit normal force")
+    sigma2: float = _p(0.4, "N s/m", "viscous coefficient")
+    damping_velocity: float = _p(math.inf, "m/s", "velocity scale of the bristle damping", "")
 
     STATIC_RATIO: ClassVar[float] = 1.5
+    POISSON_RATIO: ClassVar[float] = 0.3
 
-    def __post_init__(self) -> None:
-        mu_c = _require("mu_c", self.mu_c, "positive")
-        mu_s = self.STATIC_RATIO * mu_c if self.mu_s is None else self.mu_s
-        mu_s = _require("mu_s", mu_s, "positive")
-        if mu_s < mu_c:
-            raise ParameterError(f"mu_s: must be >= mu_c ({mu_c}), got {mu_s}")
-        object.__setattr__(self, "mu_c", mu_c)
-        object.__setattr__(self, "mu_s", mu_s)
-        object.__setattr__(self, "v_s", _require("v_s", self.v_s, "positive"))
-        object.__setattr__(self, "sigma0", _require("sigma0", self.sigma0, "positive"))
-        object.__setattr__(self, "sigma1", _require("sigma1", self.sigma1, "nonnegative"))
-        object.__setattr__(self, "sigma2", _require("sigma2", self.sigma2, "nonnegative"))
+    def validate(self) -> None:
+        if self.mu_s is None:
+            object.__setattr__(self, "mu_s", self.STATIC_RATIO * self.mu_c)
+        if self.mu_s < self.mu_c:
+            raise ParameterError(f"mu_s: must be >= mu_c ({self.mu_c}), got {self.mu_s}")
+        vd = self.damping_velocity
+        if isinstance(vd, bool) or not isinstance(vd, (int, float, np.floating, np.integer)):
+            raise ParameterError(f"damping_velocity: must be a number, got {vd!r}")
+        if not float(vd) > 0.0:  # also refuses NaN; infinity means constant damping
+            raise ParameterError(f"damping_velocity: must be positive, got {vd}")
+        object.__setattr__(self, "damping_velocity", float(vd))
+
+    @classmethod
+    def kernels(cls) -> LawKernels:
+        return LawKernels(_lugre_force)
 
     @classmethod
     def from_paper(
@@ -430,7 +650,7 @@ class LuGreFriction(FrictionLaw):
         >>> law.mu_c, law.mu_s, law.sigma0
         (0.1, 0.15, 10000.0)
         """
-        fn = _require("normal_force", normal_force, "positive")
+        fn = check_number("normal_force", normal_force, "positive")
         return cls(
             mu_c=Fc / fn,
             mu_s=Fs / fn,
@@ -441,25 +661,68 @@ class LuGreFriction(FrictionLaw):
         )
 
     @classmethod
-    def _stage_defaults(cls, stage: StageParameters) -> dict[str, float]:
-        return {"mu_c": stage.friction_coefficient, "sigma2": stage.viscous_friction}
+    def stage_defaults(cls, stage: StageParameters) -> dict[str, float]:
+        """Parameters derived from the stage (see :meth:`derive`)."""
+        return cls.derive(stage)
+
+    @classmethod
+    def derive(cls, stage: StageParameters, damping_ratio: float = 1.0) -> dict[str, float]:
+        """LuGre's stage parameters from the stage itself.
+
+        - ``mu_c`` is the stage's ``mu``, ``mu_s`` 1.5 times it, ``sigma2`` its ``Rv``;
+        - the bristle stiffness is the contact's tangential stiffness, ``k_t = 2 (1 - nu) /
+          (2 - nu) kz`` with ``nu = 0.3`` (:data:`MINDLIN_CITATION`), per unit of the
+          stage's characteristic contact force ``F_n = kz delta`` (the contact compressed by
+          one gap: 100 N on the thesis's stage, whose contacts peak at 134 N): ``sigma0 =
+          k_t / F_n``, about the 1995 paper's 1e5 per newton for the thesis's stage;
+        - the damping at zero slip is ``damping_ratio`` (default 1, critical) of the
+          bristle spring on the tip's lateral mass ``m_t`` (the element masses seen through
+          the tripod Jacobian): ``sigma1 = 2 zeta sqrt(k_t m_t) / F_n``;
+        - the damping fades with slip at ``v_d = v_s`` (:data:`OLSSON_CITATION`).
+
+        Returns the constructor arguments.
+        """
+        from frictionstage.kinematics import thesis_jacobian
+
+        zeta = check_number("damping_ratio", damping_ratio, "nonnegative")
+        nu = cls.POISSON_RATIO
+        k_t = 2.0 * (1.0 - nu) / (2.0 - nu) * stage.contact_stiffness
+        f_n = stage.contact_stiffness * stage.gap
+        jac = thesis_jacobian(stage.element_positions(), stage.tip_length)[:2]
+        # kinetic energy Ma |v_elements|^2 / 2 with the tip moving laterally: the elements'
+        # least-norm velocities, m_t = Ma / mean eigenvalue of J_lat J_lat^T
+        m_t = stage.element_mass / float(np.mean(np.linalg.eigvalsh(jac @ jac.T)))
+        v_s = 1e-3
+        return {
+            "mu_c": stage.friction_coefficient if stage.friction_coefficient > 0 else 1e-6,
+            "sigma2": stage.viscous_friction,
+            "v_s": v_s,
+            "sigma0": k_t / f_n,
+            "sigma1": 2.0 * zeta * math.sqrt(k_t * m_t) / f_n,
+            "damping_velocity": v_s,
+        }
 
     def packed(self) -> np.ndarray:
-        """``fp`` with ``mu_k = mu_c``, ``mu_s``, ``sigma0-2`` and ``v_s``; see
-        :data:`FP_FIELDS`."""
-        return self._vector(
-            mu_k=self.mu_c,
-            mu_s=self.mu_s,
-            sigma0=self.sigma0,
-            sigma1=self.sigma1,
-            sigma2=self.sigma2,
-            v_s=self.v_s,
+        """``[mu_c, mu_s, v_s, sigma0, sigma1, sigma2, 1/v_d]`` (``1/v_d`` 0: constant)."""
+        inv_vd = 0.0 if math.isinf(self.damping_velocity) else 1.0 / self.damping_velocity
+        return np.array(
+            [self.mu_c, self.mu_s, self.v_s, self.sigma0, self.sigma1, self.sigma2, inv_vd]
         )
+
+    def stored_energy(self, fz: np.ndarray, states: np.ndarray) -> np.ndarray:
+        """Bristle energy ``Fz sigma0 |z|^2 / 2`` [J]."""
+        z = np.asarray(states, dtype=float)
+        return 0.5 * np.asarray(fz) * self.sigma0 * np.sum(z * z, axis=-1)
 
     def stribeck_coefficient(self, speed: np.ndarray | float) -> np.ndarray:
         """``mu(v) = mu_c + (mu_s - mu_c) exp(-(v/v_s)^2)`` at slip speeds ``v >= 0`` [-]."""
         v = np.asarray(speed, dtype=float)
         return self.mu_c + (self.mu_s - self.mu_c) * np.exp(-((v / self.v_s) ** 2))
+
+    def damping(self, speed: np.ndarray | float) -> np.ndarray:
+        """``sigma1(v)`` [s/m] at slip speeds ``v >= 0``."""
+        v = np.asarray(speed, dtype=float)
+        return self.sigma1 * np.exp(-((v / self.damping_velocity) ** 2))
 
     def steady_state_force(self, velocity: np.ndarray | float, fz: float) -> np.ndarray:
         """The Stribeck curve ``f_ss(v) = Fz mu(|v|) sign(v) + sigma2 v`` [N] (1-D, signed)."""
@@ -468,7 +731,7 @@ class LuGreFriction(FrictionLaw):
 
     def paper_parameters(self, normal_force: float) -> dict[str, float]:
         """The 1995 paper's parameters of this law at normal force ``F_n`` [N]."""
-        fn = _require("normal_force", normal_force, "positive")
+        fn = check_number("normal_force", normal_force, "positive")
         return {
             "sigma0": self.sigma0 * fn,
             "sigma1": self.sigma1 * fn,
@@ -479,16 +742,7 @@ class LuGreFriction(FrictionLaw):
         }
 
 
-FRICTION_LAWS: dict[str, type[FrictionLaw]] = {
-    "thesis": ThesisFriction,
-    "regularized": RegularizedFriction,
-    "stick-slip": StickSlipFriction,
-    "lugre": LuGreFriction,
-}
-"""The friction laws by name."""
-
-
-def _law_class(name: str) -> type[FrictionLaw]:
+def _law_class(name: Any) -> type[FrictionLaw]:
     try:
         return FRICTION_LAWS[name]
     except (KeyError, TypeError):
@@ -499,7 +753,7 @@ def _law_class(name: str) -> type[FrictionLaw]:
 
 
 def _construct(cls: type[FrictionLaw], params: Mapping[str, Any]) -> FrictionLaw:
-    fields = [f.name for f in dataclasses.fields(cls)]  # type: ignore[arg-type]
+    fields = [f.name for f in dataclasses.fields(cls) if f.init]  # type: ignore[arg-type]
     unknown = [k for k in params if k not in fields]
     if unknown:
         raise ParameterError(
@@ -511,14 +765,6 @@ def _construct(cls: type[FrictionLaw], params: Mapping[str, Any]) -> FrictionLaw
 
 def friction_law(name: str, **params: Any) -> FrictionLaw:
     """The friction law called ``name`` with the given parameters (others at their defaults).
-
-    Parameters
-    ----------
-    name : str
-        One of :data:`FRICTION_LAWS`: ``"thesis"``, ``"regularized"``, ``"stick-slip"``,
-        ``"lugre"``.
-    **params
-        Fields of that law's class (e.g. ``mu``, ``Rv``, ``v_reg``).
 
     Raises
     ------
@@ -532,11 +778,12 @@ def friction_law(name: str, **params: Any) -> FrictionLaw:
 def friction_law_from_stage(
     name: str, stage_params: StageParameters, **overrides: Any
 ) -> FrictionLaw:
-    """The friction law ``name`` with the stage's ``mu`` and ``Rv`` as defaults.
+    """The friction law ``name`` with the stage's values as defaults.
 
     The stage's ``friction_coefficient`` (``mu``) sets the Coulomb coefficient (``mu``,
-    ``mu_k`` or ``mu_c``) and its ``viscous_friction`` (``Rv``) the viscous coefficient
-    (``Rv``, or ``sigma2`` for LuGre); ``overrides`` replace any of them.
+    ``mu_k`` or ``mu_c``) and its ``viscous_friction`` (``Rv``) the viscous coefficient;
+    LuGre derives its bristle parameters from the stage (:meth:`LuGreFriction.derive`);
+    ``overrides`` replace any of them.
 
     Examples
     --------
@@ -544,8 +791,34 @@ def friction_law_from_stage(
     >>> law.mu_k, law.mu_s, law.Rv
     (0.2, 0.24, 10.0)
     """
-    cls = _law_class(name)
-    return _construct(cls, {**cls._stage_defaults(stage_params), **overrides})
+    return _law_class(name).from_stage(stage_params, **overrides)
+
+
+def friction_law_from_mapping(
+    data: Mapping[str, Any], stage: StageParameters, source: str = "friction"
+) -> FrictionLaw:
+    """A law from a ``{"law": name, parameter: value}`` mapping (a ``[model.friction]``
+    table), with the stage's values for the parameters not given."""
+    if not isinstance(data, Mapping) or "law" not in data:
+        raise ParameterError(f"{source}: expected a table with law = NAME, got {data!r}")
+    params = {k: v for k, v in data.items() if k != "law"}
+    try:
+        return friction_law_from_stage(data["law"], stage, **params)
+    except ParameterError as exc:
+        raise ParameterError(f"{source}: {exc}") from None
+
+
+def laws_table() -> str:
+    """A markdown table of the registered laws, their parameters and units (for the docs)."""
+    lines = ["| law | what it is | parameters |", "|---|---|---|"]
+    for name, cls in FRICTION_LAWS.items():
+        params = ", ".join(
+            f"`{p}` [{meta['unit']}]" if meta["unit"] else f"`{p}`"
+            for p, meta in cls.parameters().items()
+        )
+        states = f" States per contact: {', '.join(cls.state_names)}." if cls.state_names else ""
+        lines.append(f"| `{name}` | {cls.summary}.{states} | {params} |")
+    return "\n".join(lines)
 
 
 # ---------------------------------------------------------------------------- helpers
@@ -554,15 +827,6 @@ def creep_velocity(law: FrictionLaw, load: float, fz: float) -> float:
 
     Solves ``mu Fz v / sqrt(v^2 + v_reg^2) + Rv v = |F|`` for ``v >= 0``; with ``Rv = 0``
     that is ``v = v_reg |F| / sqrt((mu Fz)^2 - F^2)``, infinite for ``|F| >= mu Fz``.
-
-    Parameters
-    ----------
-    law : RegularizedFriction
-        The law.
-    load : float
-        Tangential load the contact must carry ``F`` [N].
-    fz : float
-        Normal force ``Fz >= 0`` [N].
 
     Raises
     ------
@@ -575,7 +839,7 @@ def creep_velocity(law: FrictionLaw, load: float, fz: float) -> float:
             f"law: creep_velocity is defined for the regularized law, got {law.name!r}"
         )
     f = abs(float(load))
-    cap = law.mu * _require("fz", fz, "nonnegative")
+    cap = law.mu * check_number("fz", fz, "nonnegative")
     if f == 0.0:
         return 0.0
     if law.Rv == 0.0:
@@ -617,85 +881,15 @@ def cone_margin(force: np.ndarray, fz: np.ndarray | float, law: FrictionLaw) -> 
 
 
 def in_cone(force: np.ndarray, fz: np.ndarray | float, law: FrictionLaw) -> np.ndarray | bool:
-    """Whether ``|f| <= mu_s Fz`` (the boundary counts as inside).
-
-    Parameters are those of :func:`cone_margin`; returns a bool (or a bool array).
-    """
+    """Whether ``|f| <= mu_s Fz`` (the boundary counts as inside)."""
     out = cone_margin(force, fz, law) >= 0.0
     return bool(out) if np.ndim(out) == 0 else out
 
 
 def slip_margin(dv: np.ndarray, law: StickSlipFriction) -> np.ndarray:
-    """Slip-to-stick event function ``|dv| - v_stick`` [m/s] (stick candidate below 0).
-
-    Parameters
-    ----------
-    dv : array_like, shape (..., 2)
-        Relative tangential velocity [m/s].
-    law : StickSlipFriction
-        The law (its ``v_stick``).
-    """
+    """Slip-to-stick event function ``|dv| - v_stick`` [m/s] (stick candidate below 0)."""
     d = np.asarray(dv, dtype=float)
     return np.hypot(d[..., 0], d[..., 1]) - law.v_stick
-
-
-# ---------------------------------------------------------------------------- kernels
-@njit(cache=True)
-def friction_force(law_id, fp, dvx, dvy, fz, zx, zy):  # pragma: no cover - compiled
-    """Tangential contact force and bristle rate (compiled; called by the stage model).
-
-    Parameters
-    ----------
-    law_id : int
-        :attr:`FrictionLaw.law_id` (0 thesis, 1 regularized, 2 stick-slip, 3 LuGre).
-    fp : ndarray of float64, shape (8,)
-        :meth:`FrictionLaw.packed` (layout :data:`FP_FIELDS`).
-    dvx, dvy : float
-        Relative velocity ``dv = v_tip - v_stage`` [m/s].
-    fz : float
-        Normal force ``Fz`` [N] (taken as given; the caller keeps it >= 0).
-    zx, zy : float
-        LuGre bristle deflection [m] (ignored by the other laws).
-
-    Returns
-    -------
-    fx, fy : float
-        Force on the stage [N].
-    dzx, dzy : float
-        Bristle rate ``dz/dt`` [m/s] (LuGre; 0 for the other laws).  The stick-slip law
-        returns its slip-phase force.
-    """
-    speed = math.hypot(dvx, dvy)
-    if law_id == 3:
-        mu_c = fp[0]
-        ratio = speed / fp[7]
-        mu_v = mu_c + (fp[1] - mu_c) * math.exp(-ratio * ratio)
-        rate = fp[4] * speed / mu_v  # mu_v >= min(mu_c, mu_s) > 0: no 0/0
-        dzx = dvx - rate * zx
-        dzy = dvy - rate * zy
-        fx = fz * (fp[4] * zx + fp[5] * dzx) + fp[6] * dvx
-        fy = fz * (fp[4] * zy + fp[5] * dzy) + fp[6] * dvy
-        return fx, fy, dzx, dzy
-    if law_id == 1:
-        scale = math.hypot(speed, fp[3])
-    elif law_id == 0 or law_id == 2:
-        scale = speed
-    else:
-        raise ValueError("friction_force: unknown law_id")
-    fx = fp[2] * dvx
-    fy = fp[2] * dvy
-    if scale > 0.0:  # dv/|dv| is 0/0 at zero slip: the Coulomb part is taken as 0 there
-        # Divide dv first: mu Fz / |dv| overflows for denormal slip (long idle phases).
-        coulomb = fp[0] * fz
-        fx += coulomb * (dvx / scale)
-        fy += coulomb * (dvy / scale)
-    return fx, fy, 0.0, 0.0
-
-
-@njit(cache=True)
-def cone_margin_kernel(fp, fx, fy, fz):  # pragma: no cover - compiled
-    """Compiled :func:`cone_margin`: ``mu_s Fz - |f|`` [N] with ``mu_s = fp[1]``."""
-    return fp[1] * fz - math.hypot(fx, fy)
 
 
 def friction_force_reference(
@@ -704,12 +898,13 @@ def friction_force_reference(
     fz: np.ndarray | float,
     z: np.ndarray | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
-    """Plain-numpy friction force and bristle rate, vectorised (the kernel's reference).
+    """Plain-numpy friction force and state rate of the built-in laws, vectorised (the
+    kernels' reference).
 
     Parameters
     ----------
     law : FrictionLaw
-        The law.
+        A built-in law.
     dv : array_like, shape (..., 2)
         Relative velocity ``v_tip - v_stage`` [m/s].
     fz : array_like, broadcastable to ``dv.shape[:-1]``
@@ -732,7 +927,7 @@ def friction_force_reference(
     if isinstance(law, LuGreFriction):
         mu_v = law.stribeck_coefficient(speed)
         bristle_rate = dv - law.sigma0 * speed * z / mu_v
-        force = fz * (law.sigma0 * z + law.sigma1 * bristle_rate) + law.sigma2 * dv
+        force = fz * (law.sigma0 * z + law.damping(speed) * bristle_rate) + law.sigma2 * dv
         return force, bristle_rate
 
     if isinstance(law, RegularizedFriction):
@@ -807,16 +1002,26 @@ def _bench(
     """
     from scipy.integrate import solve_ivp  # imported here: slow to import
 
-    mass = _require("mass", mass, "positive")
-    fn = _require("normal_force", normal_force, "nonnegative")
-    duration = _require("duration", duration, "positive")
+    mass = check_number("mass", mass, "positive")
+    fn = check_number("normal_force", normal_force, "nonnegative")
+    duration = check_number("duration", duration, "positive")
     fp = law.packed()
-    lid = law.law_id
+    force_kernel = law.kernels().force
+    n_states = law.n_states
+    iz = 0 if n_states else -1
+    zbuf = np.zeros(max(n_states, 1))
+    dzbuf = np.zeros(max(n_states, 1))
+
+    def friction_1d(v: float, z: float) -> tuple[float, float]:
+        # the law along x only: dv = -v, bristle (if any) along x
+        zbuf[0] = z
+        fx = force_kernel(fp, -v, 0.0, fn, 0.0, zbuf, iz, dzbuf)[0]
+        return fx, (dzbuf[0] if n_states else 0.0)
     # (t, x, v, z, stuck) per phase; stuck marks samples where the cone holds the load.
     pieces: list[tuple[np.ndarray, ...]] = []
 
     def slip_rhs(t: float, y: np.ndarray) -> list[float]:
-        fx, _, dzx, _ = friction_force(lid, fp, -y[1], 0.0, fn, y[2], 0.0)
+        fx, dzx = friction_1d(y[1], y[2])
         return [y[1], (load(t, y[0]) + fx) / mass, dzx]
 
     cone = law.stick_coefficient
@@ -912,9 +1117,7 @@ def _bench(
     z = np.concatenate([p[3] for p in pieces])
     stuck = np.concatenate([p[4] for p in pieces])
     applied = np.array([load(ti, xi) for ti, xi in zip(t, x, strict=True)])
-    friction = np.array(
-        [friction_force(lid, fp, -vi, 0.0, fn, zi, 0.0)[0] for vi, zi in zip(v, z, strict=True)]
-    )
+    friction = np.array([friction_1d(vi, zi)[0] for vi, zi in zip(v, z, strict=True)])
     friction[stuck] = -applied[stuck]
     return BenchResult(t, x, v, friction, applied, z)
 
@@ -1007,7 +1210,7 @@ def mass_spring_bench(
     BenchResult
         ``applied_force`` is the spring force ``k (v_p t - x)`` [N].
     """
-    k = _require("stiffness", stiffness, "nonnegative")
+    k = check_number("stiffness", stiffness, "nonnegative")
     vp = float(pull_velocity)
     if not math.isfinite(vp):
         raise ParameterError(f"pull_velocity: must be finite, got {pull_velocity!r}")
@@ -1065,8 +1268,8 @@ def presliding_bench(
     BenchResult
         ``position`` [m] and ``applied_force`` [N] give the loop.
     """
-    amp = _require("force_amplitude", force_amplitude, "positive")
-    period = _require("period", period, "positive")
+    amp = check_number("force_amplitude", force_amplitude, "positive")
+    period = check_number("period", period, "positive")
 
     def triangle(t: float) -> float:
         return amp * _triangle((t / period) % 1.0)

@@ -1,11 +1,14 @@
 """Hybrid integrator: Dormand-Prince 8(5,3) with dense output and contact-event location.
 
 The stepping loop, the error control, the dense output and the location of every contact
-start and end run in compiled code (numba); Python only hands over buffers.  The contract:
+start and end run in compiled code (numba, built per model by :mod:`frictionstage.core`);
+Python only hands over buffers.  The contract:
 
 * each contact mode is integrated smoothly: the mode is constant inside a step, and a step
   in which any tip height ``za_j - gap`` changes sign in the direction that ends the current
-  mode is cut at the first such root, found on the 7th-order dense output to rounding;
+  mode is cut at the first such root, found on the 7th-order dense output to rounding (the
+  state at the switch is the dense output's, so the ``Fcz`` states, whose relation to the
+  tip height is a linear invariant of the method, end every contact at zero force);
 * a contact shorter than one step (a grazing contact, ``za - gap > 0`` only around an
   interior maximum) is found by checking each step for an interior extremum of
   ``za - gap`` (on a cubic Hermite estimate first, then on the dense output);
@@ -13,33 +16,68 @@ start and end run in compiled code (numba); Python only hands over buffers.  The
   at the same instant (in the thesis's cases the three tips touch and leave together);
 * after a switch the integrator restarts at the root with a fresh right-hand side
   evaluation;
+* while no tip is in contact and the drive is harmonic, the phase is solved in closed form
+  (:mod:`frictionstage.freeflight`);
+* a call ends at ``t_end`` without shortening the step that crosses it: the state at
+  ``t_end`` is taken from that step's dense output and the integrator's own state runs on,
+  so splitting a run into several calls (a controller's cycles, bounded output buffers)
+  gives the same steps, and the same result to rounding, as one call;
 * samples at a fixed interval are taken from the dense output, never interpolated
-  linearly, into a buffer that is handed back to Python whenever it fills, so long runs
-  stream in bounded memory.
+  linearly, into a buffer that is handed back to Python whenever it fills; the rest of a
+  step's samples follow at the next call.
 
-The error norm is the RMS over the 36 physical states of ``err / (atol + rtol |y|)``; the
-energy quadratures ride along without error control.
+The loop is written as named phases: :func:`free_flight_phase`, :func:`dop853_step`,
+:func:`contact_candidates`, :func:`dense_coefficients`, :func:`locate_switches`,
+:func:`take_samples` and :func:`switch_modes`, with the root finders
+(:func:`first_root`, :func:`hermite_extremum`) and :func:`error_norm` as their parts.
+
+The error norm is the RMS over the physical states (and the model options' own states) of
+``err / (atol + rtol |y|)``; the energy quadratures ride along without error control.
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from collections import namedtuple
 
 import numpy as np
-from numba import njit
 
-from frictionstage.freeflight import free_prepare, free_scan, free_state
-from frictionstage.model import (
-    N_STATES,
-    N_TOTAL,
-    rhs_general,
-    rhs_general_aux,
-    tripod_state,
+from frictionstage.freeflight import free_prepare, free_scan, free_state, make_free_flight_work
+from frictionstage.layout import (
+    EV_CONTACT_END,
+    EV_CONTACT_START,
+    EV_SLIP_START,
+    EV_STICK_START,
+    I_FCZ,
+    I_LAW,
+    I_V,
+    I_X,
+    I_Y,
+    I_Z,
+    MODE_FREE,
+    MODE_SLIP,
+    MODE_STICK,
+    N_ACT,
+    N_CORE,
+    N_LAW,
+    N_PHYS,
+    ST_BUFFER_FULL,
+    ST_DONE,
+    ST_EVENTS_FULL,
+    ST_NONFINITE,
+    ST_STEP_BUDGET,
+    ST_STEP_TOO_SMALL,
 )
-from frictionstage.model import rhs as rhs_thesis
+from frictionstage.model import contact_gap_fast, contact_gap_general, rhs_fast, rhs_general
 
-__all__ = ["Status", "IntegratorState", "advance", "STATUS_MESSAGES"]
+__all__ = [
+    "LoopConfig",
+    "Workspace",
+    "make_workspace",
+    "STATS",
+    "LOOP_FLOATS",
+    "LOOP_INTS",
+]
 
 
 def _load_dop853_coefficients():
@@ -96,68 +134,140 @@ def _sparsity(matrix: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 
 _AIDX, _ACNT = _sparsity(_A)
-# Reassociation and contraction only: NaN and infinity must still be seen.
-_FAST = {"reassoc", "contract", "arcp", "nsz"}
 _BIDX = np.array([s for s in range(_NS) if _B[s] != 0.0], dtype=np.int64)
 _E5IDX = np.array([s for s in range(_E5.shape[0]) if _E5[s] != 0.0], dtype=np.int64)
 _E3IDX = np.array([s for s in range(_E3.shape[0]) if _E3[s] != 0.0], dtype=np.int64)
 
-# Status codes returned by the compiled loop.
-DONE = 1
-BUFFER_FULL = 2
-EVENTS_FULL = 3
-STEP_TOO_SMALL = -1
-NONFINITE = -2
-MAX_STEPS = -3
+# Solver statistics (an int64 array carried by a run).
+SS_STEPS, SS_REJECTED, SS_RHS, SS_EVENTS, SS_DENSE, SS_FREE = range(6)
+STATS = ("steps", "rejected_steps", "rhs_evaluations", "events", "dense_outputs",
+         "free_flight_phases")  # fmt: skip
 
-STATUS_MESSAGES = {
-    DONE: "The integration reached the end time.",
-    STEP_TOO_SMALL: "The step size fell below its minimum: the problem may be ill-posed.",
-    NONFINITE: "The state became non-finite (NaN or infinity).",
-    MAX_STEPS: "The integration took more steps than allowed.",
-}
+# The loop's own scalars, kept in the workspace between calls (so a run split into calls
+# takes the same steps as one call).
+LS_T, LS_H, LS_H_START, LS_T_PREV, LS_H_PREV = range(5)
+LOOP_FLOATS = ("t", "h", "h_contact_start", "t_previous_step", "h_previous_step")
+LI_NEXT_SAMPLE, LI_REJECTED, LI_AFTER_START, LI_DENSE_VALID = range(4)
+LOOP_INTS = ("next_sample", "step_rejected", "after_contact_start", "dense_valid")
+
+LoopConfig = namedtuple(
+    "LoopConfig",
+    [
+        "P",  # packed stage parameters (frictionstage.layout P_*)
+        "FP",  # the friction law's packed parameters
+        "DP",  # the drive's packed data
+        "atol",  # absolute tolerance per state
+        "rtol",  # relative tolerance
+        "h_max",  # largest step [s]
+        "simultaneity",  # switches closer than this [s] are one instant
+        "free_grid",  # scan spacing of the free-flight contact search [s]
+        "t0_samples",  # sample k is at t0_samples + k dt_samples [s]
+        "dt_samples",
+        "sampling",  # whether to take samples at all
+        "step_budget",  # steps per call before handing back to Python
+    ],
+)
+
+RkWork = namedtuple("RkWork", ["K", "tmp", "ynew", "F", "ydense"])
+"""The Runge-Kutta step: the stages ``K``, a stage input, the new solution, the dense
+output's coefficients ``F`` and a dense value."""
+
+EventWork = namedtuple(
+    "EventWork",
+    ["cand", "roots", "froots", "Fg", "Fgd", "mode_trial", "jac_tmp", "scratch"],
+)
+"""Event location: candidates, contact and stick-slip roots (step fractions), the dense
+coefficients of the tip heights and their rates, a trial mode, scratch."""
+
+LastStep = namedtuple("LastStep", ["y_prev", "mode_prev"])
+"""The start of the last accepted step, for samples and end states that fall inside it."""
+
+RhsWork = namedtuple(
+    "RhsWork",
+    [
+        "volts",  # (N, 3) element voltages
+        "jac",  # (N, 3, 3) tripod Jacobian per actuator
+        "lever",  # (N, 2) the point whose stage velocity the contact sees
+        "arm",  # (N, 2) lever arm of the torque
+        "fx", "fy", "fz",  # tangential and normal force per contact [N]
+        "dvx", "dvy",  # slip per contact [m/s]
+        "stored", "viscous",  # the law's stored and viscous power per contact [W]
+        "base_acc",  # (3N) element accelerations without the sticking forces
+        "stick_index",  # (N) int: the sticking contacts
+    ],
+)  # fmt: skip
+"""The general right-hand side's per-contact quantities."""
+
+Workspace = namedtuple("Workspace", ["rk", "ev", "rw", "ff", "last", "ls_f", "ls_i"])
+"""All buffers of a run: :data:`RkWork`, :data:`EventWork`, the right-hand side's workspace
+(a one-element placeholder for the thesis model, whose right-hand side needs none, or a
+:data:`RhsWork`), the free flight's :data:`~frictionstage.freeflight.FreeFlightWork`,
+:data:`LastStep` and the loop's scalars (``LS_*``, ``LI_*``).  The phases take only the
+groups they use: every array a compiled function receives costs reference counting."""
 
 
-class Status:
-    """Integrator status codes (see :data:`STATUS_MESSAGES`)."""
+def make_workspace(n_states: int, n_actuators: int, harmonic=None, fast: bool = True) -> Workspace:
+    """Buffers of one run (reused across the calls of the compiled loop).
 
-    DONE = DONE
-    BUFFER_FULL = BUFFER_FULL
-    EVENTS_FULL = EVENTS_FULL
-    STEP_TOO_SMALL = STEP_TOO_SMALL
-    NONFINITE = NONFINITE
-    MAX_STEPS = MAX_STEPS
+    ``harmonic`` is the drive's :class:`~frictionstage.drive.HarmonicCoefficients` (or
+    None: the free-flight buffers then hold one dummy harmonic); ``fast`` selects the
+    thesis model's right-hand side workspace.
+    """
+    n, na = n_states, n_actuators
+    rk = RkWork(
+        K=np.zeros((_NEXT, n)),
+        tmp=np.zeros(n),
+        ynew=np.zeros(n),
+        F=np.zeros((_IPOW, n)),
+        ydense=np.zeros(n),
+    )
+    ev = EventWork(
+        cand=np.zeros(na, dtype=np.bool_),
+        roots=np.full(na, -1.0),
+        froots=np.full(na, -1.0),
+        Fg=np.zeros((na, _IPOW)),
+        Fgd=np.zeros((na, _IPOW)),
+        mode_trial=np.zeros(na, dtype=np.int64),
+        jac_tmp=np.zeros((3, 3)),
+        scratch=np.zeros(n),
+    )
+    rw = np.zeros(1) if fast else RhsWork(
+        volts=np.zeros((na, 3)),
+        jac=np.zeros((na, 3, 3)),
+        lever=np.zeros((na, 2)),
+        arm=np.zeros((na, 2)),
+        fx=np.zeros(na),
+        fy=np.zeros(na),
+        fz=np.zeros(na),
+        dvx=np.zeros(na),
+        dvy=np.zeros(na),
+        stored=np.zeros(na),
+        viscous=np.zeros(na),
+        base_acc=np.zeros(3 * na),
+        stick_index=np.zeros(na, dtype=np.int64),
+    )  # fmt: skip
+    return Workspace(
+        rk=rk,
+        ev=ev,
+        rw=rw,
+        ff=make_free_flight_work(na, harmonic),
+        last=LastStep(np.zeros(n), np.zeros(na, dtype=np.int64)),
+        ls_f=np.zeros(len(LOOP_FLOATS)),
+        ls_i=np.zeros(len(LOOP_INTS), dtype=np.int64),
+    )
 
 
-@dataclass
-class IntegratorState:
-    """What the compiled loop carries between calls (mutable, owned by one run)."""
-
-    t: float
-    y: np.ndarray  # (N_TOTAL,)
-    f: np.ndarray  # (N_TOTAL,) right-hand side at (t, y)
-    h: float
-    mode: np.ndarray  # (3,) int64
-    next_sample: int  # index k of the next sample time t0 + k dt
-    stats: np.ndarray  # (6,) int64: steps, rejected, rhs evaluations, events, dense, free phases
-    step_rejected: bool = False
+# Compile-time switches and bindings of the templates (frictionstage.core binds them per
+# model; these values, the thesis model, keep the templates readable and linted).
+RHS = rhs_fast
+STAGE_FAST = True  # the right-hand side reads only the states below I_Z and x, y
+GENERAL = False  # the general model's event functions (any option, stick events)
+STICK = False  # the friction law has a stick phase (stick/slip events)
+FREE_EXACT = True  # free-flight phases in closed form (harmonic drive, linear model)
 
 
-@njit(cache=True)
-def _g(y, j, P):  # pragma: no cover - compiled
-    """Tip height minus gap of actuator j."""
-    b = 24 + 3 * j
-    return P[24] * y[b] + P[25] * y[b + 1] + P[26] * y[b + 2] - P[11]
-
-
-@njit(cache=True)
-def _gdot(y, j, P):  # pragma: no cover - compiled
-    b = 6 + 3 * j
-    return P[24] * y[b] + P[25] * y[b + 1] + P[26] * y[b + 2]
-
-
-@njit(cache=True)
-def _dense_eval(x, y_old, F, out):  # pragma: no cover - compiled
+# ---------------------------------------------------------------------------- small parts
+def dense_eval(x, y_old, F, out):  # pragma: no cover - compiled
     """DOP853 dense output at the fraction x of the step (as SciPy's Dop853DenseOutput)."""
     n = y_old.shape[0]
     for k in range(n):
@@ -171,8 +281,8 @@ def _dense_eval(x, y_old, F, out):  # pragma: no cover - compiled
         out[k] = acc + y_old[k]
 
 
-@njit(cache=True)
-def _dense_scalar(x, g_old, Fg):  # pragma: no cover - compiled
+def dense_scalar(x, g_old, Fg):  # pragma: no cover - compiled
+    """The dense output of one scalar combination of the states (coefficients ``Fg``)."""
     acc = 0.0
     for i in range(_IPOW):
         acc += Fg[_IPOW - 1 - i]
@@ -183,8 +293,7 @@ def _dense_scalar(x, g_old, Fg):  # pragma: no cover - compiled
     return acc + g_old
 
 
-@njit(cache=True)
-def _hermite_extremum(g0, g1, d0, d1, h):  # pragma: no cover - compiled
+def hermite_extremum(g0, g1, d0, d1, h):  # pragma: no cover - compiled
     """Interior extrema of the cubic Hermite through (g0, d0), (g1, d1) on a step of h.
 
     Returns (has_max, max_value, has_min, min_value).
@@ -230,8 +339,7 @@ def _hermite_extremum(g0, g1, d0, d1, h):  # pragma: no cover - compiled
     return has_max, vmax, has_min, vmin
 
 
-@njit(cache=True)
-def _first_root(g_old, Fg, gd_old, Fgd, upward, nsub):  # pragma: no cover - compiled
+def first_root(g_old, Fg, gd_old, Fgd, upward, nsub):  # pragma: no cover - compiled
     """First crossing of the dense g on (0, 1] in the given direction, as a step fraction.
 
     ``upward``: a crossing from < 0 to >= 0 (contact start); otherwise from >= 0 to < 0.
@@ -239,23 +347,22 @@ def _first_root(g_old, Fg, gd_old, Fgd, upward, nsub):  # pragma: no cover - com
     crossing pair inside one sub-interval is not missed.  Returns -1 if none; otherwise
     the right end of the final bracket (on the new mode's side).
     """
-    # Sample points plus interior extrema of g.
     pts = np.empty(3 * nsub + 2)
     npts = 0
     pts[npts] = 0.0
     npts += 1
     prev_s = 0.0
-    prev_d = _dense_scalar(0.0, gd_old, Fgd)
+    prev_d = dense_scalar(0.0, gd_old, Fgd)
     for k in range(1, nsub + 1):
         s = k / nsub
-        d = _dense_scalar(s, gd_old, Fgd)
+        d = dense_scalar(s, gd_old, Fgd)
         if (prev_d > 0.0 and d < 0.0) or (prev_d < 0.0 and d > 0.0):
             lo = prev_s
             hi = s
             dlo = prev_d
             for _ in range(60):
                 mid = 0.5 * (lo + hi)
-                dm = _dense_scalar(mid, gd_old, Fgd)
+                dm = dense_scalar(mid, gd_old, Fgd)
                 if (dm > 0.0) == (dlo > 0.0):
                     lo = mid
                     dlo = dm
@@ -269,11 +376,11 @@ def _first_root(g_old, Fg, gd_old, Fgd, upward, nsub):  # pragma: no cover - com
         npts += 1
         prev_s = s
         prev_d = d
-    g_prev = _dense_scalar(0.0, g_old, Fg)
+    g_prev = dense_scalar(0.0, g_old, Fg)
     s_prev = 0.0
     for k in range(1, npts):
         s = pts[k]
-        gv = _dense_scalar(s, g_old, Fg)
+        gv = dense_scalar(s, g_old, Fg)
         crossed = (g_prev < 0.0 and gv >= 0.0) if upward else (g_prev >= 0.0 and gv < 0.0)
         if crossed:
             lo = s_prev
@@ -282,7 +389,7 @@ def _first_root(g_old, Fg, gd_old, Fgd, upward, nsub):  # pragma: no cover - com
                 mid = 0.5 * (lo + hi)
                 if mid <= lo or mid >= hi:
                     break
-                gm = _dense_scalar(mid, g_old, Fg)
+                gm = dense_scalar(mid, g_old, Fg)
                 new_side = (gm >= 0.0) if upward else (gm < 0.0)
                 if new_side:
                     hi = mid
@@ -294,8 +401,25 @@ def _first_root(g_old, Fg, gd_old, Fgd, upward, nsub):  # pragma: no cover - com
     return -1.0
 
 
-@njit(cache=True, fastmath=_FAST)
-def _stage_input_full(s, y, K, h, tmp):  # pragma: no cover - compiled
+def stage_input_fast(s, y, K, h, tmp):  # pragma: no cover - compiled
+    """tmp = y + h sum_m A[s, m] K[m] over the non-zero A[s, m], for the states the thesis
+    right-hand side reads (velocities, contact and element forces, the stage position; not
+    the elongations, the angle or the quadratures, whose entries of ``tmp`` are left as
+    they are)."""
+    for k in range(I_Z):
+        tmp[k] = y[k]
+    tmp[I_X] = y[I_X]
+    tmp[I_Y] = y[I_Y]
+    for q in range(_ACNT[s]):
+        m = _AIDX[s, q]
+        c = h * _A[s, m]
+        for k in range(I_Z):
+            tmp[k] += c * K[m, k]
+        tmp[I_X] += c * K[m, I_X]
+        tmp[I_Y] += c * K[m, I_Y]
+
+
+def stage_input_full(s, y, K, h, tmp):  # pragma: no cover - compiled
     """tmp = y + h sum_m A[s, m] K[m] over all states (the general model reads them all)."""
     n = y.shape[0]
     for k in range(n):
@@ -307,54 +431,24 @@ def _stage_input_full(s, y, K, h, tmp):  # pragma: no cover - compiled
             tmp[k] += c * K[m, k]
 
 
-@njit(cache=True, fastmath=_FAST)
-def _stage_input(s, y, K, h, tmp):  # pragma: no cover - compiled
-    """tmp = y + h sum_m A[s, m] K[m] over the non-zero A[s, m], for the states the
-    right-hand side reads.
-
-    The thesis model's right-hand side reads the velocities, contact and element forces
-    (0-23) and the stage position (33-34), not the elongations, the angle or the energy
-    quadratures: those entries of ``tmp`` are left as they are.
-    """
-    for k in range(24):
-        tmp[k] = y[k]
-    tmp[33] = y[33]
-    tmp[34] = y[34]
-    for q in range(_ACNT[s]):
-        m = _AIDX[s, q]
-        c = h * _A[s, m]
-        for k in range(24):
-            tmp[k] += c * K[m, k]
-        tmp[33] += c * K[m, 33]
-        tmp[34] += c * K[m, 34]
+def stage_input(s, y, K, h, tmp):  # pragma: no cover - compiled
+    """The stage inputs of the bound right-hand side."""
+    if STAGE_FAST:
+        stage_input_fast(s, y, K, h, tmp)
+    else:
+        stage_input_full(s, y, K, h, tmp)
 
 
-@njit(cache=True, fastmath=_FAST)
-def _error_norm(K, h, y, ynew, atol, rtol, e5, e3):  # pragma: no cover - compiled
-    """DOP853's combined 5th/3rd-order error estimate (as SciPy's), RMS over the states."""
-    for k in range(N_STATES):
-        e5[k] = 0.0
-        e3[k] = 0.0
-    for q in range(_E5IDX.shape[0]):
-        s = _E5IDX[q]
-        c = _E5[s]
-        for k in range(N_STATES):
-            e5[k] += c * K[s, k]
-    for q in range(_E3IDX.shape[0]):
-        s = _E3IDX[q]
-        c = _E3[s]
-        for k in range(N_STATES):
-            e3[k] += c * K[s, k]
+def error_norm(K, h, y, ynew, atol, rtol):  # pragma: no cover - compiled
+    """DOP853's combined 5th/3rd-order error estimate (as SciPy's), RMS over the physical
+    states and the model options' states (the quadratures are not controlled)."""
+    n = y.shape[0]
     err5 = 0.0
     err3 = 0.0
-    for k in range(N_STATES):
-        sc = atol[k] + rtol * max(abs(y[k]), abs(ynew[k]))
-        a = e5[k] / sc
-        b = e3[k] / sc
-        err5 += a * a
-        err3 += b * b
-    n = y.shape[0]
-    for k in range(N_TOTAL, n):  # model-option states (stage height, bristles)
+    count = 0
+    for k in range(n):
+        if N_PHYS <= k < N_CORE:
+            continue
         a5 = 0.0
         a3 = 0.0
         for q in range(_E5IDX.shape[0]):
@@ -364,89 +458,73 @@ def _error_norm(K, h, y, ynew, atol, rtol, e5, e3):  # pragma: no cover - compil
         sc = atol[k] + rtol * max(abs(y[k]), abs(ynew[k]))
         err5 += (a5 / sc) ** 2
         err3 += (a3 / sc) ** 2
+        count += 1
     if err5 == 0.0 and err3 == 0.0:
         return 0.0
     denom = err5 + 0.01 * err3
-    return abs(h) * err5 / math.sqrt(denom * (N_STATES + n - N_TOTAL))
+    return abs(h) * err5 / math.sqrt(denom * count)
 
 
-@njit(cache=True)
-def _reset_bristles(y, j, P):  # pragma: no cover - compiled
-    """A new contact starts with relaxed LuGre bristles."""
-    ib = int(P[45])
-    if ib >= 0:
-        y[ib + 2 * j] = 0.0
-        y[ib + 2 * j + 1] = 0.0
+def reset_law_states(y, j):  # pragma: no cover - compiled
+    """A new contact starts with the friction law's states at zero (relaxed bristles)."""
+    if N_LAW > 0:
+        for k in range(N_LAW):
+            y[I_LAW + N_LAW * j + k] = 0.0
 
 
-@njit(cache=True)
-def _friction_switch(tt, y, j, mode, P, S, Cd, D, W, scratch, aux):  # pragma: no cover
+def contact_gap(y, j, P, jac_tmp):  # pragma: no cover - compiled
+    """(tip height - gap, its rate) of actuator j for the bound model (``jac_tmp``: a 3x3
+    scratch for the nonlinear tripod)."""
+    if GENERAL:
+        return contact_gap_general(y, j, P, jac_tmp)
+    return contact_gap_fast(y, j, P)
+
+
+def friction_gap(tt, yv, j, mode, cfg, ev, rw):  # pragma: no cover - compiled
+    """Stick-slip switching function of actuator j's contact (laws with a stick phase).
+
+    Slipping: ``LAW_SLIP`` (``|dv| - v_stick``, falls through zero as the slip stops);
+    sticking: ``LAW_CONE`` (``mu_s Fz - |f|``, falls through zero as the force leaves the
+    cone).
+    """
+    RHS(tt, yv, mode, cfg.P, cfg.FP, cfg.DP, ev.scratch, rw)
+    if mode[j] == MODE_STICK:
+        return LAW_CONE(cfg.FP, rw.fx[j], rw.fy[j], rw.fz[j])
+    return LAW_SLIP(cfg.FP, rw.dvx[j], rw.dvy[j])
+
+
+def friction_switch(tt, y, j, mode, cfg, ev, rw):  # pragma: no cover - compiled
     """The contact state after a stick-slip event: stick if the force that holds the slip
     at zero lies inside the cone, slip otherwise."""
-    if mode[j] == 2:
-        return 1
-    trial = mode.copy()
-    trial[j] = 2
-    rhs_general_aux(tt, y, trial, P, S, Cd, D, W, scratch, aux)
-    if math.hypot(aux[j], aux[3 + j]) <= P[33] * aux[6 + j]:
-        return 2
-    return 1
+    if mode[j] == MODE_STICK:
+        return MODE_SLIP
+    trial = ev.mode_trial
+    for k in range(N_ACT):
+        trial[k] = mode[k]
+    trial[j] = MODE_STICK
+    RHS(tt, y, trial, cfg.P, cfg.FP, cfg.DP, ev.scratch, rw)
+    if LAW_CONE(cfg.FP, rw.fx[j], rw.fy[j], rw.fz[j]) >= 0.0:
+        return MODE_STICK
+    return MODE_SLIP
 
 
-@njit(cache=True)
-def _contact_gap(yv, j, P, jac):  # pragma: no cover - compiled
-    """(tip height - stage height - gap, its rate) for actuator j, any model option."""
-    b = 24 + 3 * j
-    bv = 6 + 3 * j
-    if P[29] == 1.0:
-        hgt = tripod_state(yv[b], yv[b + 1], yv[b + 2], P, jac)
-        rate = jac[2, 0] * yv[bv] + jac[2, 1] * yv[bv + 1] + jac[2, 2] * yv[bv + 2]
-    else:
-        hgt = P[24] * yv[b] + P[25] * yv[b + 1] + P[26] * yv[b + 2]
-        rate = P[24] * yv[bv] + P[25] * yv[bv + 1] + P[26] * yv[bv + 2]
-    izs = int(P[44])
-    if izs >= 0:
-        hgt -= yv[izs]
-        rate -= yv[izs + 1]
-    return hgt - P[11], rate
-
-
-@njit(cache=True)
-def _friction_gap(tt, yv, j, mode, P, S, Cd, D, W, scratch, aux):  # pragma: no cover
-    """Stick-slip switching function of actuator j's contact (stick-slip law only).
-
-    Slipping (mode 1): ``|dv| - v_stick`` (falls through zero as the slip stops);
-    sticking (mode 2): ``mu_s Fz - |f|`` (falls through zero as the force leaves the cone).
-    """
-    rhs_general_aux(tt, yv, mode, P, S, Cd, D, W, scratch, aux)
-    if mode[j] == 2:
-        return P[33] * aux[6 + j] - math.hypot(aux[j], aux[3 + j])
-    return math.hypot(aux[9 + j], aux[12 + j]) - P[35]
-
-
-@njit(cache=True)
-def _general_value(kind, j, x, t, h, y, F, mode, P, S, Cd, D, W, buf, jac, scratch, aux):
+def general_value(kind, j, x, t, h, y, mode, cfg, rk, ev, rw):  # pragma: no cover - compiled
     """Event function ``kind`` (0 contact, 1 stick-slip) of actuator j at step fraction x,
-    on the dense output; returns (value, rate) (rate only for contacts)."""  # noqa: D401
-    _dense_eval(x, y, F, buf)
+    on the dense output; returns (value, rate) (rate only for contacts)."""
+    dense_eval(x, y, rk.F, rk.ydense)
     if kind == 0:
-        return _contact_gap(buf, j, P, jac)
-    return _friction_gap(t + x * h, buf, j, mode, P, S, Cd, D, W, scratch, aux), 0.0
+        return contact_gap_general(rk.ydense, j, cfg.P, ev.jac_tmp)
+    return friction_gap(t + x * h, rk.ydense, j, mode, cfg, ev, rw), 0.0
 
 
-@njit(cache=True)
-def _general_root(
-    kind, j, upward, t, h, y, F, mode, P, S, Cd, D, W, buf, jac, scratch, aux, nsub
-):  # pragma: no cover - compiled
+def general_root(kind, j, upward, t, h, y, mode, cfg, rk, ev, rw, nsub):  # pragma: no cover
     """First crossing (fraction of the step, -1 if none) of an event function on the dense
     output: sampled, with interior extrema of the contact height located on its rate."""
-    g_prev, d_prev = _general_value(
-        kind, j, 0.0, t, h, y, F, mode, P, S, Cd, D, W, buf, jac, scratch, aux
-    )
+    g_prev, d_prev = general_value(kind, j, 0.0, t, h, y, mode, cfg, rk, ev, rw)
     s_prev = 0.0
     for k in range(1, nsub + 1):
         s = k / nsub
-        g, d = _general_value(kind, j, s, t, h, y, F, mode, P, S, Cd, D, W, buf, jac, scratch, aux)
+        g, d = general_value(kind, j, s, t, h, y, mode, cfg, rk, ev, rw)
         lo = -1.0
         hi = -1.0
         crossed = (g_prev < 0.0 and g >= 0.0) if upward else (g_prev >= 0.0 and g < 0.0)
@@ -460,16 +538,12 @@ def _general_root(
             b = s
             for _ in range(60):
                 mid = 0.5 * (a + b)
-                _, dm = _general_value(
-                    kind, j, mid, t, h, y, F, mode, P, S, Cd, D, W, buf, jac, scratch, aux
-                )
+                _, dm = general_value(kind, j, mid, t, h, y, mode, cfg, rk, ev, rw)
                 if (dm > 0.0) == upward:
                     a = mid
                 else:
                     b = mid
-            ge, _ = _general_value(
-                kind, j, b, t, h, y, F, mode, P, S, Cd, D, W, buf, jac, scratch, aux
-            )
+            ge, _ = general_value(kind, j, b, t, h, y, mode, cfg, rk, ev, rw)
             if (ge >= 0.0) if upward else (ge < 0.0):
                 lo = s_prev
                 hi = b
@@ -478,9 +552,7 @@ def _general_root(
                 mid = 0.5 * (lo + hi)
                 if mid <= lo or mid >= hi:
                     break
-                gm, _ = _general_value(
-                    kind, j, mid, t, h, y, F, mode, P, S, Cd, D, W, buf, jac, scratch, aux
-                )
+                gm, _ = general_value(kind, j, mid, t, h, y, mode, cfg, rk, ev, rw)
                 if (gm >= 0.0) if upward else (gm < 0.0):
                     hi = mid
                 else:
@@ -492,561 +564,518 @@ def _general_root(
     return -1.0
 
 
-@njit(cache=True)
-def _friction_candidates(
-    t, t_new, y, ynew, mode, P, S, Cd, D, W, scratch, aux, froots
-):  # pragma: no cover - compiled
-    """Mark (froots[j] = 0) the contacts whose stick-slip function changes sign in the
-    step; returns whether any did.  Only the stick-slip law has such events."""
-    found = False
-    for j in range(3):
+# ---------------------------------------------------------------------------- phases
+def free_flight_phase(t, t_end, y, f, mode, cfg, ws, out_t, out_y, out_mode, n_out, ev_t, ev_j,
+                      ev_kind, n_ev, stats):  # fmt: skip  # pragma: no cover - compiled
+    """A phase with no tip in contact, solved in closed form up to the next contact start,
+    ``t_end`` or the last sample that fits in the buffer; takes its samples and records the
+    contact starts.  Returns (t, n_out, n_ev, contact_started)."""
+    P = cfg.P
+    ff = ws.ff
+    ls_i = ws.ls_i
+    ydense = ws.rk.ydense
+    ynew = ws.rk.ynew
+    roots = ws.ev.roots
+    n = y.shape[0]
+    cap_out = out_t.shape[0]
+    t_lim = t_end
+    if cfg.sampling:
+        last_fit = cfg.t0_samples + (ls_i[LI_NEXT_SAMPLE] + (cap_out - n_out) - 1) * (
+            cfg.dt_samples
+        )
+        if t < last_fit < t_lim:
+            t_lim = last_fit
+    first = free_scan(t_lim - t, cfg.free_grid, ff, cfg.simultaneity, roots)
+    t_stop = t_lim if first < 0.0 else t + first
+    if t_stop <= t:
+        t_stop = np.nextafter(t, np.inf)
+    if cfg.sampling:
+        t_end_samples = t_end + 1e-9 * cfg.dt_samples
+        limit = t_stop if t_stop < t_end else t_end_samples
+        while n_out < cap_out:
+            ts = cfg.t0_samples + ls_i[LI_NEXT_SAMPLE] * cfg.dt_samples
+            if ts > limit:
+                break
+            free_state(ts - t, t, y, P, ff, ydense)
+            out_t[n_out] = ts
+            for k in range(n):
+                out_y[n_out, k] = ydense[k]
+            for j in range(N_ACT):
+                out_mode[n_out, j] = MODE_FREE
+            n_out += 1
+            ls_i[LI_NEXT_SAMPLE] += 1
+    free_state(t_stop - t, t, y, P, ff, ynew)
+    for k in range(n):
+        y[k] = ynew[k]
+    started = False
+    if first >= 0.0:
+        for j in range(N_ACT):
+            if roots[j] >= 0.0:
+                ev_t[n_ev] = t_stop
+                ev_j[n_ev] = j
+                ev_kind[n_ev] = EV_CONTACT_START
+                n_ev += 1
+                mode[j] = MODE_SLIP
+                reset_law_states(y, j)
+                stats[SS_EVENTS] += 1
+                started = True
+    RHS(t_stop, y, mode, P, cfg.FP, cfg.DP, f, ws.rw)
+    stats[SS_RHS] += 1
+    stats[SS_FREE] += 1
+    return t_stop, n_out, n_ev, started
+
+
+def dop853_step(t, h, y, f, mode, cfg, rk, rw, stats):  # pragma: no cover - compiled
+    """One DOP853 step of size h from (t, y) with ``f = RHS(t, y)``: the solution into
+    ``rk.ynew``, the stages into ``rk.K`` (``K[_NS]`` the right-hand side at the new point).
+    Returns (error norm, finite)."""
+    # (the tuples' arrays are bound once: each access in a loop costs a reference count)
+    K = rk.K
+    tmp = rk.tmp
+    ynew = rk.ynew
+    P = cfg.P
+    FP = cfg.FP
+    DP = cfg.DP
+    n = y.shape[0]
+    for k in range(n):
+        K[0, k] = f[k]
+    for s in range(1, _NS):
+        stage_input(s, y, K, h, tmp)
+        RHS(t + _C[s] * h, tmp, mode, P, FP, DP, K[s], rw)
+    for k in range(n):
+        ynew[k] = y[k]
+    for q in range(_BIDX.shape[0]):
+        m = _BIDX[q]
+        c = h * _B[m]
+        for k in range(n):
+            ynew[k] += c * K[m, k]
+    RHS(t + h, ynew, mode, P, FP, DP, K[_NS], rw)
+    stats[SS_RHS] += _NS
+    for k in range(n):
+        if not math.isfinite(ynew[k]):
+            return 1e10, False
+    return error_norm(K, h, y, ynew, cfg.atol, cfg.rtol), True
+
+
+def contact_candidates(h, y, ynew, mode, P, cand, jac_tmp):  # pragma: no cover - compiled
+    """Mark (``cand``) the actuators whose contact may switch within the accepted step: a
+    sign change of ``za - gap`` against the current mode at the step end, or an interior
+    extremum of its cubic Hermite estimate that comes near the gap (grazing contacts).
+    Returns whether any may."""
+    any_cand = False
+    for j in range(N_ACT):
+        g0, d0 = contact_gap(y, j, P, jac_tmp)
+        g1, d1 = contact_gap(ynew, j, P, jac_tmp)
+        has_max, vmax, has_min, vmin = hermite_extremum(g0, g1, d0, d1, h)
+        margin = 0.05 * (abs(g0) + abs(g1) + h * (abs(d0) + abs(d1)))
+        if mode[j] == MODE_FREE:
+            c = g1 >= 0.0 or (has_max and vmax > -margin)
+        else:
+            c = g1 < 0.0 or (has_min and vmin < margin)
+        cand[j] = c
+        any_cand = any_cand or c
+    return any_cand
+
+
+def friction_candidates(t, h, y, ynew, mode, cfg, ev, rw):  # pragma: no cover - compiled
+    """With a stick law, mark (``ev.froots[j] = 0``) the contacts whose stick-slip function
+    falls through zero in the step; returns whether any does."""
+    froots = ev.froots
+    for j in range(N_ACT):
         froots[j] = -1.0
-        if P[31] == 2.0 and mode[j] != 0:
-            fa = _friction_gap(t, y, j, mode, P, S, Cd, D, W, scratch, aux)
-            fb = _friction_gap(t_new, ynew, j, mode, P, S, Cd, D, W, scratch, aux)
-            if fb < 0.0 <= fa:
-                froots[j] = 0.0
-                found = True
+    found = False
+    if STICK:
+        for j in range(N_ACT):
+            if mode[j] != MODE_FREE:
+                fa = friction_gap(t, y, j, mode, cfg, ev, rw)
+                fb = friction_gap(t + h, ynew, j, mode, cfg, ev, rw)
+                if fb < 0.0 <= fa:
+                    froots[j] = 0.0
+                    found = True
     return found
 
 
-@njit(cache=True)
-def _general_roots(
-    any_cand,
-    fcand,
-    cand,
-    roots,
-    froots,
-    t,
-    h,
-    t_new,
-    y,
-    F,
-    mode,
-    P,
-    S,
-    Cd,
-    D,
-    W,
-    buf,
-    jac,
-    scratch,
-    aux,
-    simultaneity,
-):  # pragma: no cover - compiled
-    """Event roots of the general model on the dense output.
+def dense_coefficients(t, h, y, mode, cfg, rk, rw, stats):  # pragma: no cover - compiled
+    """The extra stages and the coefficients ``rk.F`` of the 7th-order dense output of the
+    accepted step (as SciPy's DOP853)."""
+    K = rk.K
+    F = rk.F
+    tmp = rk.tmp
+    ynew = rk.ynew
+    P = cfg.P
+    FP = cfg.FP
+    DP = cfg.DP
+    n = y.shape[0]
+    for s in range(_NS + 1, _NEXT):
+        stage_input(s, y, K, h, tmp)
+        RHS(t + _C[s] * h, tmp, mode, P, FP, DP, K[s], rw)
+    stats[SS_RHS] += _NEXT - _NS - 1
+    stats[SS_DENSE] += 1
+    for k in range(n):
+        dy = ynew[k] - y[k]
+        F[0, k] = dy
+        F[1, k] = h * K[0, k] - dy
+        F[2, k] = 2.0 * dy - h * (K[_NS, k] + K[0, k])
+        for r in range(_IPOW - 3):
+            acc = 0.0
+            for s in range(_NEXT):
+                acc += _D[r, s] * K[s, k]
+            F[3 + r, k] = h * acc
 
-    Returns (True, first root as a step fraction, number of switching contacts).
-    """
+
+def locate_switches(t, h, y, mode, cfg, rk, ev, rw):  # pragma: no cover - compiled
+    """The first switch in the step, on the dense output: its step fraction (2 if none) and
+    the number of actuators that switch there (``ev.roots``: contact roots, ``ev.froots``:
+    stick-slip roots; those beyond ``simultaneity`` of the first are cleared).  Candidates
+    are in ``ev.cand`` and ``ev.froots``."""
+    F = rk.F
+    P = cfg.P
+    cand = ev.cand
+    roots = ev.roots
+    froots = ev.froots
     s_first = 2.0
     n_switch = 0
-    if not (any_cand or fcand):
-        for j in range(3):
-            roots[j] = -1.0
-        return True, s_first, n_switch
-    for j in range(3):
+    for j in range(N_ACT):
         roots[j] = -1.0
-        if cand[j]:
-            roots[j] = _general_root(
-                0, j, mode[j] == 0, t, h, y, F, mode, P, S, Cd, D, W, buf, jac, scratch, aux, 16
-            )
-        if froots[j] >= 0.0:
-            froots[j] = _general_root(
-                1, j, False, t, h, y, F, mode, P, S, Cd, D, W, buf, jac, scratch, aux, 8
-            )
+    if GENERAL:
+        for j in range(N_ACT):
+            if cand[j]:
+                upward = mode[j] == MODE_FREE
+                roots[j] = general_root(0, j, upward, t, h, y, mode, cfg, rk, ev, rw, 16)
+            if froots[j] >= 0.0:
+                froots[j] = general_root(1, j, False, t, h, y, mode, cfg, rk, ev, rw, 8)
+    else:
+        known = -1.0
+        Fg = ev.Fg
+        Fgd = ev.Fgd
+        for j in range(N_ACT):
+            if not cand[j]:
+                continue
+            b = I_Z + 3 * j
+            bv = I_V + 3 * j
+            g0, gd0 = contact_gap_fast(y, j, P)
+            for r in range(_IPOW):
+                Fg[j, r] = P[P_J31] * F[r, b] + P[P_J31 + 1] * F[r, b + 1] + (
+                    P[P_J31 + 2] * F[r, b + 2]
+                )
+                Fgd[j, r] = P[P_J31] * F[r, bv] + P[P_J31 + 1] * F[r, bv + 1] + (
+                    P[P_J31 + 2] * F[r, bv + 2]
+                )
+            upward = mode[j] == MODE_FREE
+            if known >= 0.0:
+                # Tips switching with the one already found (the thesis's cases switch
+                # together to rounding): check its two sides instead of solving again.
+                ds_ = cfg.simultaneity / h
+                ga = dense_scalar(max(known - ds_, 0.0), g0, Fg[j])
+                gb = dense_scalar(min(known + ds_, 1.0), g0, Fg[j])
+                before = (ga < 0.0) if upward else (ga >= 0.0)
+                after = (gb >= 0.0) if upward else (gb < 0.0)
+                if before and after:
+                    roots[j] = known
+                    continue
+            roots[j] = first_root(g0, Fg[j], gd0, Fgd[j], upward, 16)
+            if roots[j] >= 0.0 and (known < 0.0 or roots[j] < known):
+                known = roots[j]
+    for j in range(N_ACT):
         if 0.0 <= roots[j] < s_first:
             s_first = roots[j]
         if 0.0 <= froots[j] < s_first:
             s_first = froots[j]
     if s_first <= 1.0:
-        for j in range(3):
-            if roots[j] >= 0.0 and (roots[j] - s_first) * h > simultaneity:
+        for j in range(N_ACT):
+            if roots[j] >= 0.0 and (roots[j] - s_first) * h > cfg.simultaneity:
                 roots[j] = -1.0
-            if froots[j] >= 0.0 and (froots[j] - s_first) * h > simultaneity:
+            if froots[j] >= 0.0 and (froots[j] - s_first) * h > cfg.simultaneity:
                 froots[j] = -1.0
             if roots[j] >= 0.0 or froots[j] >= 0.0:
                 n_switch += 1
-    return True, s_first, n_switch
+    return s_first, n_switch
 
 
-# The template's bindings; _specialise replaces them in each compiled copy (these module
-# values only keep the template readable and linted).
-RHS = rhs_thesis
-STAGE = _stage_input
-GENERAL = False
-
-
-def _advance_template(
-    t,
-    y,
-    f,
-    h,
-    mode,
-    t_end,
-    P,
-    S,
-    Cd,
-    D,
-    W,
-    rtol,
-    atol,
-    h_max,
-    t0_samples,
-    dt_samples,
-    next_sample,
-    out_t,
-    out_y,
-    out_mode,
-    n_out,
-    ev_t,
-    ev_j,
-    ev_kind,
-    n_ev,
-    stats,
-    step_rejected,
-    simultaneity,
-    max_steps,
-    free_exact,
-    free_grid,
-    restep_events,
-):  # pragma: no cover - compiled
-    """Integrate from t towards t_end until done or a buffer fills.
-
-    A template: :func:`_specialise` compiles it twice, with the globals ``RHS`` and
-    ``STAGE`` (the right-hand side and the stage-input function) and ``GENERAL`` bound to
-    the thesis fast path or the general model, so each compiled loop calls one right-hand
-    side directly and holds only its own event code.
-
-    Returns (status, t, h, next_sample, n_out, n_ev, step_rejected); y, f and mode are
-    updated in place.
-    """
-    # The last sample time t0 + N dt may round just above t_end: it still belongs to the run.
-    t_end_samples = t_end + 1e-9 * dt_samples
+def take_samples(t, h, t_upto, y, mode, t0_samples, dt_samples, F, ydense, ls_i, out_t, out_y,
+                 out_mode, n_out):  # fmt: skip  # pragma: no cover - compiled
+    """Samples in ``(t, t_upto]`` from the dense output ``F`` of the step (t, h) that starts
+    at ``y`` in ``mode``, while the buffer has room; returns the new sample count."""
     n = y.shape[0]
-    K = np.empty((_NEXT, n))
-    tmp = np.empty(n)
-    ynew = np.empty(n)
-    F = np.empty((_IPOW, n))
-    ydense = np.empty(n)
-    e5buf = np.empty(N_STATES)
-    e3buf = np.empty(N_STATES)
-    Fg = np.empty((3, _IPOW))
-    Fgd = np.empty((3, _IPOW))
-    g_old = np.empty(3)
-    gd_old = np.empty(3)
-    cand = np.zeros(3, dtype=np.bool_)
-    roots = np.empty(3)
-    cprep = np.zeros(40, dtype=np.complex128)
-    rprep = np.zeros(40)
-    jac_tmp = np.empty((3, 3))
-    scratch = np.empty(n)
-    aux = np.empty(15)
-    froots = np.full(3, -1.0)
+    cap_out = out_t.shape[0]
+    while n_out < cap_out:
+        ts = t0_samples + ls_i[LI_NEXT_SAMPLE] * dt_samples
+        if ts > t_upto:
+            break
+        dense_eval((ts - t) / h, y, F, ydense)
+        out_t[n_out] = ts
+        for k in range(n):
+            out_y[n_out, k] = ydense[k]
+        for j in range(N_ACT):
+            out_mode[n_out, j] = mode[j]
+        n_out += 1
+        ls_i[LI_NEXT_SAMPLE] += 1
+    return n_out
+
+
+def switch_modes(t, h, t_stop, y, f, mode, cfg, rk, ev, rw, ev_t, ev_j, ev_kind, n_ev,
+                 stats):  # fmt: skip  # pragma: no cover - compiled
+    """Move to the switch instant on the dense output, change the mode of every actuator
+    that switches there (recording the events) and restart there.  Returns the event
+    count."""
+    n = y.shape[0]
+    ydense = rk.ydense
+    roots = ev.roots
+    froots = ev.froots
+    dense_eval((t_stop - t) / h, y, rk.F, ydense)
+    for k in range(n):
+        y[k] = ydense[k]
+    for j in range(N_ACT):
+        if roots[j] >= 0.0:
+            ev_t[n_ev] = t_stop
+            ev_j[n_ev] = j
+            if mode[j] == MODE_FREE:
+                ev_kind[n_ev] = EV_CONTACT_START
+                mode[j] = MODE_SLIP
+                reset_law_states(y, j)
+            else:
+                ev_kind[n_ev] = EV_CONTACT_END
+                mode[j] = MODE_FREE
+            n_ev += 1
+            stats[SS_EVENTS] += 1
+        elif froots[j] >= 0.0 and STICK:
+            new_mode = friction_switch(t_stop, y, j, mode, cfg, ev, rw)
+            if new_mode != mode[j]:
+                ev_t[n_ev] = t_stop
+                ev_j[n_ev] = j
+                ev_kind[n_ev] = EV_STICK_START if new_mode == MODE_STICK else EV_SLIP_START
+                n_ev += 1
+                stats[SS_EVENTS] += 1
+                mode[j] = new_mode
+    RHS(t_stop, y, mode, cfg.P, cfg.FP, cfg.DP, f, rw)
+    stats[SS_RHS] += 1
+    return n_ev
+
+
+def _finish(y, mode, y_end, mode_end):  # pragma: no cover - compiled
+    for k in range(y.shape[0]):
+        y_end[k] = y[k]
+    for j in range(N_ACT):
+        mode_end[j] = mode[j]
+
+
+def _end_from_step(t_end, y_end, mode_end, F, last, ls_f):  # pragma: no cover - compiled
+    """The state at ``t_end`` from the dense output of the last step (which spans it)."""
+    t_prev = ls_f[LS_T_PREV]
+    h_prev = ls_f[LS_H_PREV]
+    dense_eval((t_end - t_prev) / h_prev, last.y_prev, F, y_end)
+    for j in range(N_ACT):
+        mode_end[j] = last.mode_prev[j]
+
+
+# ---------------------------------------------------------------------------- the loop
+def advance(y, f, mode, y_end, mode_end, t_end, cfg, ws, out_t, out_y, out_mode, ev_t, ev_j,
+            ev_kind, stats):  # fmt: skip  # pragma: no cover - compiled
+    """Integrate towards ``t_end``; returns ``(status, samples written, events written)``.
+
+    ``y``, ``f = RHS(t, y)`` and ``mode`` are the integrator's own state at ``ws.ls_f[LS_T]``
+    (updated in place; it may run past ``t_end``, see the module docstring); on
+    ``ST_DONE``, ``y_end`` and ``mode_end`` hold the state at ``t_end``.  A positive status
+    other than ``ST_DONE`` hands control back to Python with the run consistent (a buffer
+    is full or the step budget is spent): call again with the same ``t_end`` to go on.
+    Events may lie beyond ``t_end`` (a switch inside the step that crosses it); their
+    times say so.
+    """
+    P = cfg.P
+    rk = ws.rk
+    ev = ws.ev
+    rw = ws.rw
+    last = ws.last
+    ls_f = ws.ls_f
+    ls_i = ws.ls_i
+    K = rk.K
+    F = rk.F
+    ynew = rk.ynew
+    ydense = rk.ydense
+    y_prev = last.y_prev
+    mode_prev = last.mode_prev
+    cand = ev.cand
+    jac_tmp = ev.jac_tmp
+    t0_samples = cfg.t0_samples
+    dt_samples = cfg.dt_samples
+    t = ls_f[LS_T]
+    h = ls_f[LS_H]
+    h_contact_start = ls_f[LS_H_START]
+    step_rejected = ls_i[LI_REJECTED] != 0
+    after_start = ls_i[LI_AFTER_START] != 0
+    n = y.shape[0]
+    n_out = 0
+    n_ev = 0
     cap_out = out_t.shape[0]
     cap_ev = ev_t.shape[0]
-    steps_here = 0
-    h_contact_start = -1.0
-    after_start = False
+    # The last sample time t0 + N dt may round just above t_end: it still belongs to the run.
+    t_end_samples = t_end + 1e-9 * dt_samples
+    sample_limit = t_end_samples if cfg.sampling else -np.inf
     safety = 0.9
     min_factor = 0.2
     max_factor = 10.0
     exponent = -1.0 / 8.0
+    # ---- what falls inside the last step of an earlier call: its samples, the end state
+    if ls_i[LI_DENSE_VALID] != 0:
+        upto = t if t < sample_limit else sample_limit
+        n_out = take_samples(ls_f[LS_T_PREV], ls_f[LS_H_PREV], upto, y_prev, mode_prev,
+                             t0_samples, dt_samples, F, ydense, ls_i, out_t, out_y, out_mode,
+                             n_out)  # fmt: skip
+        if cfg.sampling and n_out == cap_out:
+            ts = t0_samples + ls_i[LI_NEXT_SAMPLE] * dt_samples
+            if ts <= upto:
+                return ST_BUFFER_FULL, n_out, n_ev
+        if t_end <= t:
+            _end_from_step(t_end, y_end, mode_end, F, last, ls_f)
+            return ST_DONE, n_out, n_ev
+    steps_here = 0
+    status = ST_DONE
     while True:
         if t >= t_end:
-            return DONE, t, h, next_sample, n_out, n_ev, step_rejected
-        if cap_out - n_out < 2:
-            return BUFFER_FULL, t, h, next_sample, n_out, n_ev, step_rejected
-        if cap_ev - n_ev < 4:
-            return EVENTS_FULL, t, h, next_sample, n_out, n_ev, step_rejected
-        if steps_here >= max_steps:
-            return MAX_STEPS, t, h, next_sample, n_out, n_ev, step_rejected
-        if free_exact and mode[0] == 0 and mode[1] == 0 and mode[2] == 0:
-            if free_prepare(t, y, P, S, Cd, D, W, cprep, rprep):
-                # ---- a free-flight phase, solved in closed form
-                t_lim = t_end
-                last_fit = t0_samples + (next_sample + (cap_out - n_out) - 1) * dt_samples
-                if t < last_fit < t_lim:
-                    t_lim = last_fit
-                first = free_scan(t_lim - t, free_grid, W, cprep, rprep, simultaneity, roots)
-                t_stop = t_lim if first < 0.0 else t + first
-                while n_out < cap_out:
-                    ts = t0_samples + next_sample * dt_samples
-                    if ts > (t_stop if t_stop < t_end else t_end_samples):
-                        break
-                    free_state(ts - t, t, y, P, W, cprep, rprep, ydense)
-                    out_t[n_out] = ts
-                    for k in range(n):
-                        out_y[n_out, k] = ydense[k]
-                    for j in range(3):
-                        out_mode[n_out, j] = 0
-                    n_out += 1
-                    next_sample += 1
-                free_state(t_stop - t, t, y, P, W, cprep, rprep, ynew)
-                for k in range(n):
-                    y[k] = ynew[k]
-                if first >= 0.0:
-                    for j in range(3):
-                        if roots[j] >= 0.0:
-                            ev_t[n_ev] = t_stop
-                            ev_j[n_ev] = j
-                            ev_kind[n_ev] = 1
-                            n_ev += 1
-                            mode[j] = 1
-                            _reset_bristles(y, j, P)
-                            stats[3] += 1
-                t = t_stop
-                RHS(t, y, mode, P, S, Cd, D, W, f)
-                stats[2] += 1
-                stats[5] += 1
-                step_rejected = False
-                if first >= 0.0:
-                    # Start the contact with the step that worked at the last contact start
-                    # (the drive is periodic), else a quarter of the last proposal.
-                    h = h_contact_start if h_contact_start > 0.0 else 0.25 * h
-                    after_start = True
-                continue
+            _finish(y, mode, y_end, mode_end)
+            status = ST_DONE
+            break
+        if cap_ev - n_ev < N_ACT + 1:
+            status = ST_EVENTS_FULL
+            break
+        if cfg.sampling and n_out >= cap_out:
+            status = ST_BUFFER_FULL
+            break
+        if steps_here >= cfg.step_budget:
+            status = ST_STEP_BUDGET
+            break
+        all_free = True
+        for j in range(N_ACT):
+            if mode[j] != MODE_FREE:
+                all_free = False
+        if FREE_EXACT and all_free and free_prepare(t, y, P, ws.ff):
+            # ---- a free-flight phase, solved in closed form
+            t, n_out, n_ev, started = free_flight_phase(
+                t, t_end, y, f, mode, cfg, ws, out_t, out_y, out_mode, n_out, ev_t, ev_j,
+                ev_kind, n_ev, stats,
+            )  # fmt: skip
+            ls_i[LI_DENSE_VALID] = 0
+            steps_here += 1
+            step_rejected = False
+            if started:
+                # Start the contact with the step that worked at the last contact start
+                # (the drive is periodic), else a quarter of the last proposal.
+                h = h_contact_start if h_contact_start > 0.0 else 0.25 * h
+                after_start = True
+            continue
         h_min = 10.0 * (np.nextafter(t, np.inf) - t)
-        if h > h_max:
-            h = h_max
+        if h > cfg.h_max:
+            h = cfg.h_max
         if h < h_min:
             h = h_min
-        # Keep the samples of one step within the buffer.
-        last_fit = t0_samples + (next_sample + (cap_out - n_out) - 1) * dt_samples
-        if t + h > last_fit and last_fit > t:
-            h = last_fit - t
-        t_new = t + h
-        if t_new > t_end:
-            t_new = t_end
-            h = t_new - t
         # ---- one DOP853 step
-        for k in range(n):
-            K[0, k] = f[k]
-        for s in range(1, _NS):
-            STAGE(s, y, K, h, tmp)
-            RHS(t + _C[s] * h, tmp, mode, P, S, Cd, D, W, K[s])
-        for k in range(n):
-            ynew[k] = y[k]
-        for q in range(_BIDX.shape[0]):
-            m = _BIDX[q]
-            c = h * _B[m]
-            for k in range(n):
-                ynew[k] += c * K[m, k]
-        RHS(t_new, ynew, mode, P, S, Cd, D, W, K[_NS])
-        stats[2] += _NS
-        finite = True
-        for k in range(n):
-            if not math.isfinite(ynew[k]):
-                finite = False
-                break
-        err = _error_norm(K, h, y, ynew, atol, rtol, e5buf, e3buf) if finite else 1e10
+        err, finite = dop853_step(t, h, y, f, mode, cfg, rk, rw, stats)
         steps_here += 1
         if err > 1.0:
             if not finite and h <= h_min:
-                return NONFINITE, t, h, next_sample, n_out, n_ev, step_rejected
+                status = ST_NONFINITE
+                break
             factor = safety * err**exponent if finite else min_factor
             if factor < min_factor:
                 factor = min_factor
             if h <= h_min:
-                return STEP_TOO_SMALL, t, h, next_sample, n_out, n_ev, step_rejected
+                status = ST_STEP_TOO_SMALL
+                break
             h *= factor
             step_rejected = True
-            stats[1] += 1
+            stats[SS_REJECTED] += 1
             continue
-        stats[0] += 1
+        stats[SS_STEPS] += 1
         if after_start:
             h_contact_start = h
             after_start = False
-        # ---- event detection on this accepted step
-        any_cand = False
-        for j in range(3):
-            if GENERAL:
-                g0, d0 = _contact_gap(y, j, P, jac_tmp)
-                g1, d1 = _contact_gap(ynew, j, P, jac_tmp)
-            else:
-                g0 = _g(y, j, P)
-                g1 = _g(ynew, j, P)
-                d0 = _gdot(y, j, P)
-                d1 = _gdot(ynew, j, P)
-            has_max, vmax, has_min, vmin = _hermite_extremum(g0, g1, d0, d1, h)
-            margin = 0.05 * (abs(g0) + abs(g1) + h * (abs(d0) + abs(d1)))
-            c = False
-            if mode[j] == 0:
-                c = g1 >= 0.0 or (has_max and vmax > -margin)
-            else:
-                c = g1 < 0.0 or (has_min and vmin < margin)
-            cand[j] = c
-            any_cand = any_cand or c
+        t_new = t + h
+        # ---- contact candidates and the dense output
+        any_cand = contact_candidates(h, y, ynew, mode, P, cand, jac_tmp)
         fcand = False
-        if GENERAL:
-            fcand = _friction_candidates(
-                t, t_new, y, ynew, mode, P, S, Cd, D, W, scratch, aux, froots
-            )
-        need_samples = t0_samples + next_sample * dt_samples <= (
-            t_new if t_new < t_end else t_end_samples
+        if STICK:
+            fcand = friction_candidates(t, h, y, ynew, mode, cfg, ev, rw)
+        need_samples = cfg.sampling and (
+            t0_samples + ls_i[LI_NEXT_SAMPLE] * dt_samples
+            <= (t_new if t_new < sample_limit else sample_limit)
         )
-        dense_ready = False
-        if any_cand or need_samples or fcand:
-            for s in range(_NS + 1, _NEXT):
-                STAGE(s, y, K, h, tmp)
-                RHS(t + _C[s] * h, tmp, mode, P, S, Cd, D, W, K[s])
-            stats[2] += _NEXT - _NS - 1
-            stats[4] += 1
-            for k in range(n):
-                dy = ynew[k] - y[k]
-                F[0, k] = dy
-                F[1, k] = h * K[0, k] - dy
-                F[2, k] = 2.0 * dy - h * (K[_NS, k] + K[0, k])
-                for r in range(_IPOW - 3):
-                    acc = 0.0
-                    for s in range(_NEXT):
-                        acc += _D[r, s] * K[s, k]
-                    F[3 + r, k] = h * acc
-            dense_ready = True
-        t_stop = t_new
-        n_switch = 0
-        s_first = 2.0
-        handled = False
-        if GENERAL:
-            handled, s_first, n_switch = _general_roots(
-                any_cand,
-                fcand,
-                cand,
-                roots,
-                froots,
-                t,
-                h,
-                t_new,
-                y,
-                F,
-                mode,
-                P,
-                S,
-                Cd,
-                D,
-                W,
-                ydense,
-                jac_tmp,
-                scratch,
-                aux,
-                simultaneity,
-            )
-        if handled:
-            if s_first <= 1.0:
-                t_stop = t + s_first * h
-                if t_stop > t_new:
-                    t_stop = t_new
-        elif any_cand:
-            known = -1.0
-            for j in range(3):
-                roots[j] = -1.0
-                if not cand[j]:
-                    continue
-                b = 24 + 3 * j
-                bv = 6 + 3 * j
-                g_old[j] = _g(y, j, P)
-                gd_old[j] = _gdot(y, j, P)
-                for r in range(_IPOW):
-                    Fg[j, r] = P[24] * F[r, b] + P[25] * F[r, b + 1] + P[26] * F[r, b + 2]
-                    Fgd[j, r] = P[24] * F[r, bv] + P[25] * F[r, bv + 1] + P[26] * F[r, bv + 2]
-                upward = mode[j] == 0
-                if known >= 0.0:
-                    # Tips switching with the one already found (the thesis's cases switch
-                    # together to rounding): check its two sides instead of solving again.
-                    ds_ = simultaneity / h
-                    ga = _dense_scalar(max(known - ds_, 0.0), g_old[j], Fg[j])
-                    gb = _dense_scalar(min(known + ds_, 1.0), g_old[j], Fg[j])
-                    before = (ga < 0.0) if upward else (ga >= 0.0)
-                    after = (gb >= 0.0) if upward else (gb < 0.0)
-                    if before and after:
-                        roots[j] = known
-                        continue
-                roots[j] = _first_root(g_old[j], Fg[j], gd_old[j], Fgd[j], upward, 16)
-                if roots[j] >= 0.0 and (known < 0.0 or roots[j] < known):
-                    known = roots[j]
-            for j in range(3):
-                if roots[j] >= 0.0 and roots[j] < s_first:
-                    s_first = roots[j]
-            if s_first <= 1.0:
-                t_stop = t + s_first * h
-                if t_stop > t_new:
-                    t_stop = t_new
-                for j in range(3):
-                    if roots[j] >= 0.0 and (roots[j] - s_first) * h <= simultaneity:
-                        n_switch += 1
-        # ---- samples in (t, t_stop] from the dense output
+        crosses_end = t_new > t_end
+        dense_ready = any_cand or fcand or need_samples or crosses_end
         if dense_ready:
-            while n_out < cap_out:
-                ts = t0_samples + next_sample * dt_samples
-                if ts > (t_stop if t_stop < t_end else t_end_samples):
-                    break
-                x = (ts - t) / h
-                _dense_eval(x, y, F, ydense)
-                out_t[n_out] = ts
-                for k in range(n):
-                    out_y[n_out, k] = ydense[k]
-                for j in range(3):
-                    out_mode[n_out, j] = mode[j]
-                n_out += 1
-                next_sample += 1
-        if n_switch > 0:
-            if restep_events and t_stop > t:
-                # A full Runge-Kutta step onto the switch instant: more accurate than the
-                # interpolant, whose error the step's error estimate does not control.
-                h_ev = t_stop - t
-                for s in range(1, _NS):
-                    STAGE(s, y, K, h_ev, tmp)
-                    RHS(t + _C[s] * h_ev, tmp, mode, P, S, Cd, D, W, K[s])
-                for k in range(n):
-                    ydense[k] = y[k]
-                for q in range(_BIDX.shape[0]):
-                    m = _BIDX[q]
-                    c = h_ev * _B[m]
-                    for k in range(n):
-                        ydense[k] += c * K[m, k]
-                stats[2] += _NS - 1
+            dense_coefficients(t, h, y, mode, cfg, rk, rw, stats)
+        # ---- switch location
+        s_first = 2.0
+        n_switch = 0
+        if any_cand or fcand:
+            s_first, n_switch = locate_switches(t, h, y, mode, cfg, rk, ev, rw)
+        t_stop = t_new
+        if s_first <= 1.0:
+            t_stop = t + s_first * h
+            if t_stop > t_new:
+                t_stop = t_new
+        # ---- this step serves samples and end states up to t_stop (now and later calls)
+        for k in range(n):
+            y_prev[k] = y[k]
+        for j in range(N_ACT):
+            mode_prev[j] = mode[j]
+        ls_f[LS_T_PREV] = t
+        ls_f[LS_H_PREV] = h
+        ls_i[LI_DENSE_VALID] = 1 if dense_ready else 0
+        if dense_ready and cfg.sampling:
+            upto = t_stop if t_stop < sample_limit else sample_limit
+            n_out = take_samples(t, h, upto, y, mode, t0_samples, dt_samples, F, ydense, ls_i,
+                                 out_t, out_y, out_mode, n_out)  # fmt: skip
+        reached_end = t_stop >= t_end
+        if reached_end:
+            if t_stop == t_end and n_switch == 0:
+                _finish(ynew, mode, y_end, mode_end)
             else:
-                _dense_eval((t_stop - t) / h, y, F, ydense)
-            for k in range(n):
-                y[k] = ydense[k]
-            for j in range(3):
-                if roots[j] >= 0.0 and (roots[j] - s_first) * h <= simultaneity:
-                    ev_t[n_ev] = t_stop
-                    ev_j[n_ev] = j
-                    ev_kind[n_ev] = 1 if mode[j] == 0 else 0
-                    n_ev += 1
-                    stats[3] += 1
-                    if mode[j] == 0:
-                        mode[j] = 1
-                        _reset_bristles(y, j, P)
-                    else:
-                        mode[j] = 0
-                elif froots[j] >= 0.0:
-                    new_mode = mode[j]
-                    if GENERAL:
-                        new_mode = _friction_switch(
-                            t_stop, y, j, mode, P, S, Cd, D, W, scratch, aux
-                        )
-                    if new_mode != mode[j]:
-                        ev_t[n_ev] = t_stop
-                        ev_j[n_ev] = j
-                        ev_kind[n_ev] = 2 if new_mode == 2 else 3
-                        n_ev += 1
-                        stats[3] += 1
-                        mode[j] = new_mode
+                dense_eval((t_end - t) / h, y, F, y_end)
+                for j in range(N_ACT):
+                    mode_end[j] = mode[j]
+        # ---- mode switch, or the whole step
+        if n_switch > 0:
+            n_ev = switch_modes(t, h, t_stop, y, f, mode, cfg, rk, ev, rw, ev_t, ev_j, ev_kind,
+                                n_ev, stats)  # fmt: skip
             t = t_stop
-            RHS(t, y, mode, P, S, Cd, D, W, f)
-            stats[2] += 1
             step_rejected = False
             # The new mode starts with a jump in the forces: restart with a short step.
             h = 0.25 * h
-            continue
-        # ---- accept the whole step
-        for k in range(n):
-            y[k] = ynew[k]
-            f[k] = K[_NS, k]
-        t = t_new
-        if err == 0.0:
-            factor = max_factor
         else:
-            factor = safety * err**exponent
-            if factor > max_factor:
+            for k in range(n):
+                y[k] = ynew[k]
+                f[k] = K[_NS, k]
+            t = t_new
+            if err == 0.0:
                 factor = max_factor
-        if step_rejected and factor > 1.0:
-            factor = 1.0
-        h *= factor
-        step_rejected = False
-
-
-def _specialise(name, rhs_fn, stage_fn, general):
-    """Compile :func:`_advance_template` with its right-hand side bound (see there)."""
-    import types as pytypes
-
-    scope = dict(globals())
-    scope.update(RHS=rhs_fn, STAGE=stage_fn, GENERAL=general)
-    fn = pytypes.FunctionType(_advance_template.__code__, scope, name)
-    fn.__qualname__ = name
-    fn.__module__ = __name__
-    fn.__doc__ = _advance_template.__doc__
-    # nogil: a streaming consumer (the CLI's CSV writer) can format while the loop runs.
-    return njit(cache=True, nogil=True)(fn)
-
-
-_advance_thesis = _specialise("_advance_thesis", rhs_thesis, _stage_input, False)
-_advance_general = _specialise("_advance_general", rhs_general, _stage_input_full, True)
-
-
-def advance(
-    state: IntegratorState,
-    t_end: float,
-    packed: np.ndarray,
-    coeffs: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray],
-    rtol: float,
-    atol: np.ndarray,
-    h_max: float,
-    t0_samples: float,
-    dt_samples: float,
-    out_t: np.ndarray,
-    out_y: np.ndarray,
-    out_mode: np.ndarray,
-    ev_t: np.ndarray,
-    ev_j: np.ndarray,
-    ev_kind: np.ndarray,
-    simultaneity: float,
-    max_steps: int,
-    free_exact: bool = True,
-    free_grid: float = 1.0,
-    restep_events: bool = True,
-) -> tuple[int, int, int]:
-    """Run the compiled loop once; returns (status, samples written, events written)."""
-    S, C, D, W = coeffs
-    loop = _advance_general if packed[27] != 0.0 else _advance_thesis
-    status, t, h, nxt, n_out, n_ev, rej = loop(
-        state.t,
-        state.y,
-        state.f,
-        state.h,
-        state.mode,
-        t_end,
-        packed,
-        S,
-        C,
-        D,
-        W,
-        rtol,
-        atol,
-        h_max,
-        t0_samples,
-        dt_samples,
-        state.next_sample,
-        out_t,
-        out_y,
-        out_mode,
-        0,
-        ev_t,
-        ev_j,
-        ev_kind,
-        0,
-        state.stats,
-        state.step_rejected,
-        simultaneity,
-        max_steps,
-        free_exact,
-        free_grid,
-        restep_events,
-    )
-    state.t = t
-    state.h = h
-    state.next_sample = nxt
-    state.step_rejected = rej
+            else:
+                factor = safety * err**exponent
+                if factor > max_factor:
+                    factor = max_factor
+            if step_rejected and factor > 1.0:
+                factor = 1.0
+            h *= factor
+            step_rejected = False
+        if reached_end:
+            status = ST_DONE
+            if cfg.sampling and n_out >= cap_out:
+                ts = t0_samples + ls_i[LI_NEXT_SAMPLE] * dt_samples
+                if ts <= sample_limit:
+                    status = ST_BUFFER_FULL  # the rest of the samples at the next call
+            break
+    ls_f[LS_T] = t
+    ls_f[LS_H] = h
+    ls_f[LS_H_START] = h_contact_start
+    ls_i[LI_REJECTED] = 1 if step_rejected else 0
+    ls_i[LI_AFTER_START] = 1 if after_start else 0
     return status, n_out, n_ev
 
 
-@njit(cache=True)
-def evaluate_rhs(t, y, mode, P, S, C, D, W):  # pragma: no cover - compiled
-    """The compiled right-hand side as a function returning a new array."""
-    out = np.empty(y.shape[0])
-    if P[27] != 0.0:
-        rhs_general(t, y, mode, P, S, C, D, W, out)
-    else:
-        rhs_thesis(t, y, mode, P, S, C, D, W, out)
-    return out
+def evaluate_rhs(t, y, mode, P, FP, DP, out, rw):  # pragma: no cover - compiled
+    """The bound right-hand side, as an entry point (initial derivative, tests)."""
+    RHS(t, y, mode, P, FP, DP, out, rw)
+
+
+# names used above that come from other template modules (bound by frictionstage.core)
+from frictionstage.layout import P_J31  # noqa: E402
+from frictionstage.model import LAW_CONE, LAW_SLIP  # noqa: E402

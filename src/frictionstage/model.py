@@ -1,31 +1,28 @@
-"""The dynamic model of thesis equations 25-66, as the thesis code ``d77.m`` computes it.
+"""The dynamic model of thesis equations 25-66 for N actuators, as ``d77.m`` computes it.
 
-State layout (0-based here; ``d77.m`` counts from 1)::
+State layout: :mod:`frictionstage.layout` (``d77.m``'s 36 states for three actuators, then
+six energy quadratures, then the model options' own states)::
 
-    0-2    stage velocities vx, vy, omega                 [m/s, m/s, rad/s]
-    3-5    normal contact forces Fcz of actuators 1-3     [N]
-    6-14   element velocities v, element i of actuator j at 6 + 3j + i      [m/s]
-    15-23  element compliance forces Fcm, same order      [N]
-    24-32  element elongations z, same order              [m]
-    33-35  stage pose x, y, theta                         [m, m, rad]
-
-After the 36 physical states come six energy quadratures (not part of the thesis model,
-integrated alongside it for the energy balance)::
-
-    36 electrical input work  sum N e v               [J]
-    37 element damping        sum ba v^2               [J]
-    38 bearing damping        bs (vx^2+vy^2) + b_theta omega^2        [J]
-    39 Coulomb friction       sum mu Fz |dv|           [J]
-    40 viscous friction       sum Rv |dv|^2            [J]
-    41 lever-arm mismatch     omega (x_s sum fy - y_s sum fx)         [J]
+    Q_INPUT   electrical input work  sum N e v  (+ the external load's work)     [J]
+    Q_ELEMENT element damping        sum ba v^2                                  [J]
+    Q_BEARING bearing damping        bs (vx^2+vy^2) + b_theta omega^2 (+ bz v_zs^2) [J]
+    Q_COULOMB friction dissipation that is not viscous                           [J]
+    Q_VISCOUS viscous friction                                                   [J]
+    Q_LEVER   lever-arm mismatch     omega sum (lever_j - arm_j) x f_j            [J]
 
 The last is the power lost between equations 58-59 (stage velocity at the fixed actuator
 position) and 66 (torque about the moving centre of mass): the thesis model's own
-inconsistency, of order ``x_s / r_a``.
+inconsistency, of order ``x_s / r_a`` (zero with ``kinematics="exact"``).
 
-Contact of actuator ``j`` holds while its tip height ``za_j = J31 z_1j + J32 z_2j + J33 z_3j``
-is at or above the gap.  The contact state (``mode``) is not decided in the right-hand side:
-the integrator locates each switch as an event and passes the mode in.
+Contact of actuator ``j`` holds while its tip height ``za_j = J31 z_1j + J32 z_2j + J33
+z_3j`` is at or above the gap.  The contact state (``mode``) is not decided in the
+right-hand side: the integrator locates each switch as an event and passes the mode in.
+
+The right-hand sides here (:func:`rhs_fast`, :func:`rhs_general`) are *templates*: plain
+functions written for numba, compiled by :mod:`frictionstage.core` once per model
+configuration with the layout constants, the model options and the friction law's and
+drive's kernels bound as compile-time globals.  :func:`rhs_reference` is an independent
+plain-numpy transcription of ``d77.m`` for the tests.
 """
 
 from __future__ import annotations
@@ -33,95 +30,217 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit
 
-from frictionstage.drive import DriveCoefficients
-from frictionstage.friction import friction_force
+from frictionstage.drive import DriveSignal, single_harmonic_voltages
+from frictionstage.friction import _thesis_force
 from frictionstage.kinematics import thesis_jacobian
+from frictionstage.layout import (
+    I_FCM,
+    I_FCZ,
+    I_LAW,
+    I_OMEGA,
+    I_THETA,
+    I_V,
+    I_VX,
+    I_VY,
+    I_VZS,
+    I_X,
+    I_Y,
+    I_Z,
+    I_ZS,
+    MODE_FREE,
+    MODE_STICK,
+    N_ACT,
+    N_LAW,
+    P_BA,
+    P_BAUMGARTE,
+    P_BS,
+    P_BTH,
+    P_BZ,
+    P_CM,
+    P_GAP,
+    P_GRAVITY,
+    P_INERTIA,
+    P_J,
+    P_J31,
+    P_KZ,
+    P_LOAD_T,
+    P_LOAD_X,
+    P_LOAD_Y,
+    P_MA,
+    P_MS,
+    P_NMOD,
+    P_POS,
+    P_PRELOAD,
+    P_RP,
+    Q_BEARING,
+    Q_COULOMB,
+    Q_ELEMENT,
+    Q_INPUT,
+    Q_LEVER,
+    Q_VISCOUS,
+    StateLayout,
+    n_packed,
+)
 from frictionstage.params import StageParameters
 
 __all__ = [
-    "N_STATES",
-    "N_TOTAL",
-    "STATE_NAMES",
     "pack_parameters",
-    "rhs",
+    "rhs_fast",
+    "rhs_general",
     "rhs_reference",
     "tip_heights",
     "stored_energy",
-    "idx_element",
+    "BAUMGARTE_RATE",
 ]
 
-N_STATES = 36
-N_QUAD = 6
-N_TOTAL = N_STATES + N_QUAD
+#: Rate of the stabilisation that keeps a sticking contact's slip at zero [1/s].
+BAUMGARTE_RATE = 2e4
 
-VX, VY, OMEGA = 0, 1, 2
-FCZ = 3
-V_ELEM = 6
-FCM = 15
-Z_ELEM = 24
-X, Y, THETA = 33, 34, 35
-Q_INPUT, Q_ELEMENT, Q_BEARING, Q_COULOMB, Q_VISCOUS, Q_LEVER = range(36, 42)
-
-# Packed parameter vector layout (see pack_parameters).
-P_MS, P_I, P_MA, P_CM, P_N, P_KZ, P_BS, P_BTH, P_BA, P_RV, P_MU, P_GAP = range(12)
-P_POS = 12  # a1, b1, a2, b2, a3, b3
-P_J = 18  # J row-major, 9 values
-# Model options (see frictionstage.modeloptions); P_GENERAL = 0 selects the thesis fast path.
-P_GENERAL, P_KIN, P_TRIPOD, P_CONTACT, P_LAW = 27, 28, 29, 30, 31
-P_FP = 32  # 8 friction-law parameters (frictionstage.friction.FP_FIELDS)
-P_G, P_FPRE, P_BZ = 40, 41, 42  # gravity, preload, vertical damping of the stage
-P_RP = 43  # tip length
-P_ZS, P_BRISTLE = 44, 45  # state offsets of (z_s, v_zs) and of the bristles, or -1
-P_BAUMGARTE = 46  # stick constraint stabilisation rate [1/s]
-P_LOAD = 47  # external load on the stage (Fx, Fy, Tz)
-N_PACKED = 50
-
-
-def idx_element(j: int, i: int) -> int:
-    """Offset of element ``i`` of actuator ``j`` (0-based) within a block of nine."""
-    return 3 * j + i
-
-
-def _state_names() -> tuple[str, ...]:
-    names = ["vx", "vy", "omega"] + [f"Fcz{j + 1}" for j in range(3)]
-    for block in ("v", "Fcm", "z"):
-        names += [f"{block}{i + 1}{j + 1}" for j in range(3) for i in range(3)]
-    names += ["x", "y", "theta"]
-    names += ["W_input", "D_element", "D_bearing", "D_coulomb", "D_viscous", "W_lever"]
-    return tuple(names)
-
-
-STATE_NAMES = _state_names()
+# Compile-time switches and kernels of the templates, bound per model configuration by
+# frictionstage.core; these module values (the thesis model) only keep the templates
+# readable, linted and runnable as plain Python.
+KIN_EXACT = False  # stage velocity and torque about the true lever arm r_j - r_s
+TRIPOD_NONLINEAR = False  # configuration-dependent Jacobian and exact tip height (eqs 1-3)
+CONTACT_KIND = 0  # 0: Fcz states, 1: algebraic kz (za - gap), 2: preload (stage height z_s)
+LAW_FORCE = _thesis_force
+LAW_CONE = None
+LAW_SLIP = None
+DRIVE = single_harmonic_voltages
 
 
 def pack_parameters(params: StageParameters, model=None) -> np.ndarray:
-    """The parameters (and model options) as the flat float64 vector the compiled
-    right-hand side reads."""
-    P = np.zeros(N_PACKED)
-    P[P_ZS] = -1.0
-    P[P_BRISTLE] = -1.0
-    if model is not None:
-        model.pack_into(P, params)
+    """The parameters the compiled model reads, as the flat float64 vector of
+    :mod:`frictionstage.layout` (slots ``P_*``)."""
+    n = params.n_actuators
+    P = np.zeros(n_packed(n))
     P[P_MS] = params.stage_mass
-    P[P_I] = params.stage_inertia
+    P[P_INERTIA] = params.stage_inertia
     P[P_MA] = params.element_mass
     P[P_CM] = params.element_compliance
-    P[P_N] = params.transformer_modulus
+    P[P_NMOD] = params.transformer_modulus
     P[P_KZ] = params.contact_stiffness
     P[P_BS] = params.bearing_damping
     P[P_BTH] = params.rotational_damping
     P[P_BA] = params.element_damping
-    P[P_RV] = params.viscous_friction
-    P[P_MU] = params.friction_coefficient
     P[P_GAP] = params.gap
-    P[P_POS : P_POS + 6] = params.actuator_positions().ravel()
+    P[P_GRAVITY] = params.gravity
+    P[P_PRELOAD] = params.preload
+    P[P_RP] = params.tip_length
+    P[P_BAUMGARTE] = BAUMGARTE_RATE
+    if model is not None:
+        P[P_BZ] = model.vertical_damping
+        P[P_LOAD_X : P_LOAD_T + 1] = model.external_load
     P[P_J : P_J + 9] = thesis_jacobian(params.element_positions(), params.tip_length).ravel()
+    P[P_POS : P_POS + 2 * n] = params.actuator_positions().ravel()
     return P
 
 
-@njit(cache=True)
+# ---------------------------------------------------------------------------- templates
+def rhs_fast(t, y, mode, P, FP, DP, out, rw):  # pragma: no cover - compiled
+    """Right-hand side of equations 25-66 with energy quadratures (the thesis model).
+
+    For the thesis's kinematics, linear tripod and ``Fcz`` states, with a memoryless
+    friction law (``LAW_FORCE``) and any drive (``DRIVE``); ``mode[j]`` is non-zero while
+    actuator ``j`` is in contact.  Reads only the states below ``I_Z`` and the stage
+    position (see :func:`frictionstage.integrate.stage_input_fast`).  ``rw`` (the general
+    model's workspace) is not used.
+    """
+    ms = P[P_MS]
+    inertia = P[P_INERTIA]
+    ma = P[P_MA]
+    cm = P[P_CM]
+    nmod = P[P_NMOD]
+    kz = P[P_KZ]
+    bs = P[P_BS]
+    bth = P[P_BTH]
+    ba = P[P_BA]
+    j11 = P[P_J]
+    j12 = P[P_J + 1]
+    j13 = P[P_J + 2]
+    j21 = P[P_J + 3]
+    j22 = P[P_J + 4]
+    j23 = P[P_J + 5]
+    j31 = P[P_J + 6]
+    j32 = P[P_J + 7]
+    j33 = P[P_J + 8]
+    inv_ma = 1.0 / ma
+    inv_cm = 1.0 / cm
+    c0 = math.nan  # the drive kernel's carry between actuators
+    c1 = 0.0
+    c2 = 0.0
+    vx = y[I_VX]
+    vy = y[I_VY]
+    om = y[I_OMEGA]
+    sum_fx = 0.0
+    sum_fy = 0.0
+    moment = 0.0
+    p_in = 0.0
+    d_el = 0.0
+    d_cou = 0.0
+    d_vis = 0.0
+    for j in range(N_ACT):
+        a = P[P_POS + 2 * j]
+        b = P[P_POS + 2 * j + 1]
+        base = I_V + 3 * j
+        v1 = y[base]
+        v2 = y[base + 1]
+        v3 = y[base + 2]
+        f1 = 0.0
+        f2 = 0.0
+        f3 = 0.0
+        if mode[j] != MODE_FREE:
+            vax = j11 * v1 + j12 * v2 + j13 * v3
+            vay = j21 * v1 + j22 * v2 + j23 * v3
+            vaz = j31 * v1 + j32 * v2 + j33 * v3
+            fz = y[I_FCZ + j]
+            dvx = vax - (vx - b * om)
+            dvy = vay - (vy + a * om)
+            fx, fy, stored, viscous = LAW_FORCE(FP, dvx, dvy, fz, kz * vaz, y, -1, out)
+            f1 = j11 * fx + j21 * fy + j31 * fz
+            f2 = j12 * fx + j22 * fy + j32 * fz
+            f3 = j13 * fx + j23 * fy + j33 * fz
+            out[I_FCZ + j] = kz * vaz
+            sum_fx += fx
+            sum_fy += fy
+            moment += a * fy - b * fx
+            d_cou += fx * dvx + fy * dvy - viscous - stored
+            d_vis += viscous
+        else:
+            out[I_FCZ + j] = 0.0
+        e1, e2, e3, c0, c1, c2 = DRIVE(t, DP, j, c0, c1, c2)
+        fc = I_FCM + 3 * j
+        out[base] = (-y[fc] - ba * v1 + nmod * e1 - f1) * inv_ma
+        out[base + 1] = (-y[fc + 1] - ba * v2 + nmod * e2 - f2) * inv_ma
+        out[base + 2] = (-y[fc + 2] - ba * v3 + nmod * e3 - f3) * inv_ma
+        out[fc] = v1 * inv_cm
+        out[fc + 1] = v2 * inv_cm
+        out[fc + 2] = v3 * inv_cm
+        zz = I_Z + 3 * j
+        out[zz] = v1
+        out[zz + 1] = v2
+        out[zz + 2] = v3
+        p_in += nmod * (e1 * v1 + e2 * v2 + e3 * v3)
+        d_el += ba * (v1 * v1 + v2 * v2 + v3 * v3)
+    xs = y[I_X]
+    ys = y[I_Y]
+    load_x = P[P_LOAD_X]
+    load_y = P[P_LOAD_Y]
+    load_t = P[P_LOAD_T]
+    out[I_VX] = (-bs * vx + sum_fx + load_x) / ms
+    out[I_VY] = (-bs * vy + sum_fy + load_y) / ms
+    out[I_OMEGA] = (-bth * om + (-xs * sum_fy + ys * sum_fx + moment) + load_t) / inertia
+    out[I_X] = vx
+    out[I_Y] = vy
+    out[I_THETA] = om
+    out[Q_INPUT] = p_in + load_x * vx + load_y * vy + load_t * om
+    out[Q_ELEMENT] = d_el
+    out[Q_BEARING] = bs * (vx * vx + vy * vy) + bth * om * om
+    out[Q_COULOMB] = d_cou
+    out[Q_VISCOUS] = d_vis
+    out[Q_LEVER] = om * (xs * sum_fy - ys * sum_fx)
+
+
 def tripod_state(z1, z2, z3, P, jac):  # pragma: no cover - compiled
     """Exact tripod Jacobian (into ``jac``, 3x3) and tip height of equations 1-3.
 
@@ -129,13 +248,13 @@ def tripod_state(z1, z2, z3, P, jac):  # pragma: no cover - compiled
     ``J = e_z (1,1,1)/3 + (rp/s) (I - n n^T / s^2) G`` with ``n = (a, b, 1)``, ``s = |n|``;
     height ``mean(z) - rp (a^2 + b^2) / (s (s + 1))`` (the rise of the tip above rest).
     """
-    rp = P[43]
-    al1 = P[18] / rp
-    al2 = P[19] / rp
-    al3 = P[20] / rp
-    be1 = P[21] / rp
-    be2 = P[22] / rp
-    be3 = P[23] / rp
+    rp = P[P_RP]
+    al1 = P[P_J] / rp
+    al2 = P[P_J + 1] / rp
+    al3 = P[P_J + 2] / rp
+    be1 = P[P_J + 3] / rp
+    be2 = P[P_J + 4] / rp
+    be3 = P[P_J + 5] / rp
     a = al1 * z1 + al2 * z2 + al3 * z3
     b = be1 * z1 + be2 * z2 + be3 * z3
     s2 = 1.0 + a * a + b * b
@@ -156,192 +275,189 @@ def tripod_state(z1, z2, z3, P, jac):  # pragma: no cover - compiled
     return (z1 + z2 + z3) / 3.0 - rp * (a * a + b * b) / (s * (s + 1.0))
 
 
-@njit(cache=True)
-def rhs_general(t, y, mode, P, S, C, D, W, out):  # pragma: no cover - compiled
-    """:func:`rhs_general_aux` without the contact quantities."""
-    aux = np.empty(15)
-    rhs_general_aux(t, y, mode, P, S, C, D, W, out, aux)
+def rhs_general(t, y, mode, P, FP, DP, out, rw):  # pragma: no cover - compiled
+    """Right-hand side with the model options (kinematics, tripod, normal contact, any
+    friction law, external load).
 
-
-@njit(cache=True)
-def rhs_general_aux(t, y, mode, P, S, C, D, W, out, aux):  # pragma: no cover - compiled
-    """Right-hand side with the model options of :class:`~frictionstage.modeloptions.
-    ModelOptions` (friction law, kinematics, tripod, normal contact).
-
-    ``mode[j]``: 0 free, 1 in contact and slipping, 2 in contact and sticking (stick-slip
-    law: the tangential force is the one that keeps the contact's slip at zero, found from
-    the linear system of the contact accelerations, with Baumgarte stabilisation).
-    ``aux`` receives per contact: tangential force x (0-2), y (3-5), normal force (6-8),
-    slip velocity x (9-11), y (12-14).
+    ``mode[j]``: 0 free, 1 in contact and slipping, 2 in contact and sticking (laws with a
+    stick phase: the tangential force is the one that keeps the contact's slip at zero,
+    found from the linear system of the contact accelerations, with Baumgarte
+    stabilisation).  ``rw`` is the right-hand side's workspace
+    (:class:`frictionstage.integrate.RhsWork`); after the call it holds per contact the
+    tangential force (``rw.fx``, ``rw.fy``), the normal force (``rw.fz``) and the slip
+    (``rw.dvx``, ``rw.dvy``).
     """
-    ms = P[0]
-    inertia = P[1]
-    ma = P[2]
-    cm = P[3]
-    nmod = P[4]
-    kz = P[5]
-    bs = P[6]
-    bth = P[7]
-    ba = P[8]
-    gap = P[11]
-    kin = int(P[28])
-    trip = int(P[29])
-    cont = int(P[30])
-    law = int(P[31])
-    fp = P[32:40]
-    rv_vis = P[32 + 6] if law == 3 else P[32 + 2]
-    izs = int(P[44])
-    ibr = int(P[45])
-    xs = y[33]
-    ys = y[34]
-    vx = y[0]
-    vy = y[1]
-    om = y[2]
-    zs = y[izs] if izs >= 0 else 0.0
-    vzs = y[izs + 1] if izs >= 0 else 0.0
-    jac = np.empty((3, 3, 3))
-    lever = np.empty((3, 2))  # the point whose stage velocity the contact sees
-    arm = np.empty((3, 2))  # lever arm of the torque (eq 66)
-    fx = np.zeros(3)
-    fy = np.zeros(3)
-    fz = np.zeros(3)
-    dvx = np.zeros(3)
-    dvy = np.zeros(3)
-    base_acc = np.empty(9)
-    vaz_all = np.zeros(3)
-    sw = 0.0
-    cw = 0.0
+    ms = P[P_MS]
+    inertia = P[P_INERTIA]
+    ma = P[P_MA]
+    cm = P[P_CM]
+    nmod = P[P_NMOD]
+    kz = P[P_KZ]
+    bs = P[P_BS]
+    bth = P[P_BTH]
+    ba = P[P_BA]
+    gap = P[P_GAP]
+    xs = y[I_X]
+    ys = y[I_Y]
+    vx = y[I_VX]
+    vy = y[I_VY]
+    om = y[I_OMEGA]
+    zs = 0.0
+    vzs = 0.0
+    if CONTACT_KIND == 2:
+        zs = y[I_ZS]
+        vzs = y[I_VZS]
+    e = rw.volts
+    c0 = math.nan  # the drive kernel's carry between actuators
+    c1 = 0.0
+    c2 = 0.0
+    for j in range(N_ACT):
+        e1, e2, e3, c0, c1, c2 = DRIVE(t, DP, j, c0, c1, c2)
+        e[j, 0] = e1
+        e[j, 1] = e2
+        e[j, 2] = e3
+    jac = rw.jac
+    lever = rw.lever  # the point whose stage velocity the contact sees
+    arm = rw.arm  # lever arm of the torque (eq 66)
+    fx = rw.fx
+    fy = rw.fy
+    fz = rw.fz
+    dvx = rw.dvx
+    dvy = rw.dvy
+    base_acc = rw.base_acc
+    stored = rw.stored
+    viscous = rw.viscous
     p_in = 0.0
     d_el = 0.0
     n_stick = 0
-    for j in range(3):
-        a = P[12 + 2 * j]
-        b = P[13 + 2 * j]
+    for j in range(N_ACT):
+        a = P[P_POS + 2 * j]
+        b = P[P_POS + 2 * j + 1]
         arm[j, 0] = a - xs
         arm[j, 1] = b - ys
-        if kin == 1:
+        if KIN_EXACT:
             lever[j, 0] = a - xs
             lever[j, 1] = b - ys
         else:
             lever[j, 0] = a
             lever[j, 1] = b
-        bz = 24 + 3 * j
-        if trip == 1:
+        bz = I_Z + 3 * j
+        if TRIPOD_NONLINEAR:
             height = tripod_state(y[bz], y[bz + 1], y[bz + 2], P, jac[j])
         else:
             for r in range(3):
                 for c in range(3):
-                    jac[j, r, c] = P[18 + 3 * r + c]
-            height = P[24] * y[bz] + P[25] * y[bz + 1] + P[26] * y[bz + 2]
-        base = 6 + 3 * j
+                    jac[j, r, c] = P[P_J + 3 * r + c]
+            height = P[P_J31] * y[bz] + P[P_J31 + 1] * y[bz + 1] + P[P_J31 + 2] * y[bz + 2]
+        base = I_V + 3 * j
         v1 = y[base]
         v2 = y[base + 1]
         v3 = y[base + 2]
         vax = jac[j, 0, 0] * v1 + jac[j, 0, 1] * v2 + jac[j, 0, 2] * v3
         vay = jac[j, 1, 0] * v1 + jac[j, 1, 1] * v2 + jac[j, 1, 2] * v3
         vaz = jac[j, 2, 0] * v1 + jac[j, 2, 1] * v2 + jac[j, 2, 2] * v3
-        vaz_all[j] = vaz
-        if ibr >= 0:
-            out[ibr + 2 * j] = 0.0
-            out[ibr + 2 * j + 1] = 0.0
-        if mode[j] != 0:
-            if cont == 0:
-                fz[j] = y[3 + j]
-            elif cont == 1:
+        iz = -1
+        if N_LAW > 0:
+            iz = I_LAW + N_LAW * j
+            for k in range(N_LAW):
+                out[iz + k] = 0.0  # frozen while the contact is off
+        fx[j] = 0.0
+        fy[j] = 0.0
+        fz[j] = 0.0
+        dvx[j] = 0.0
+        dvy[j] = 0.0
+        stored[j] = 0.0
+        viscous[j] = 0.0
+        if mode[j] != MODE_FREE:
+            if CONTACT_KIND == 0:
+                fz[j] = y[I_FCZ + j]
+                fz_rate = kz * vaz
+            elif CONTACT_KIND == 1:
                 fz[j] = kz * (height - gap)
+                fz_rate = kz * vaz
             else:
                 fz[j] = kz * (height - zs - gap)
-            out[3 + j] = kz * (vaz - vzs) if cont == 2 else kz * vaz
+                fz_rate = kz * (vaz - vzs)
+            out[I_FCZ + j] = fz_rate
             dvx[j] = vax - (vx - lever[j, 1] * om)
             dvy[j] = vay - (vy + lever[j, 0] * om)
-            if mode[j] == 2:
+            if mode[j] == MODE_STICK:
                 n_stick += 1
             else:
-                zx = y[ibr + 2 * j] if ibr >= 0 else 0.0
-                zy = y[ibr + 2 * j + 1] if ibr >= 0 else 0.0
-                f_x, f_y, dzx, dzy = friction_force(law, fp, dvx[j], dvy[j], fz[j], zx, zy)
+                f_x, f_y, st, vi = LAW_FORCE(FP, dvx[j], dvy[j], fz[j], fz_rate, y, iz, out)
                 fx[j] = f_x
                 fy[j] = f_y
-                if ibr >= 0:
-                    out[ibr + 2 * j] = dzx
-                    out[ibr + 2 * j + 1] = dzy
+                stored[j] = st
+                viscous[j] = vi
         else:
-            out[3 + j] = 0.0
-        if j == 0 or W[j] != W[j - 1]:
-            sw = math.sin(W[j] * t)
-            cw = math.cos(W[j] * t)
+            out[I_FCZ + j] = 0.0
+        fc = I_FCM + 3 * j
         for i in range(3):
-            e = S[j, i] * sw + C[j, i] * cw + D[j, i]
             v = y[base + i]
             # element acceleration without the tangential force of a sticking contact
             base_acc[3 * j + i] = (
-                -y[base + 9 + i]
+                -y[fc + i]
                 - ba * v
-                + nmod * e
+                + nmod * e[j, i]
                 - (jac[j, 0, i] * fx[j] + jac[j, 1, i] * fy[j] + jac[j, 2, i] * fz[j])
             ) / ma
-            out[base + 9 + i] = v / cm
-            out[base + 18 + i] = v
-            p_in += nmod * e * v
+            out[fc + i] = v / cm
+            out[bz + i] = v
+            p_in += nmod * e[j, i] * v
             d_el += ba * v * v
     if n_stick > 0:
-        _stick_forces(y, mode, P, jac, lever, arm, fx, fy, dvx, dvy, base_acc, om)
-        for j in range(3):
-            if mode[j] == 2:
+        stick_forces(y, mode, P, ws, om)
+        for j in range(N_ACT):
+            if mode[j] == MODE_STICK:
                 for i in range(3):
                     base_acc[3 * j + i] -= (jac[j, 0, i] * fx[j] + jac[j, 1, i] * fy[j]) / ma
-    for k in range(9):
-        out[6 + k] = base_acc[k]
-    sum_fx = fx[0] + fx[1] + fx[2]
-    sum_fy = fy[0] + fy[1] + fy[2]
+    for k in range(3 * N_ACT):
+        out[I_V + k] = base_acc[k]
+    sum_fx = 0.0
+    sum_fy = 0.0
     torque = 0.0
     mismatch = 0.0
     d_fric = 0.0
     d_vis = 0.0
-    for j in range(3):
-        if mode[j] == 0:
+    for j in range(N_ACT):
+        if mode[j] == MODE_FREE:
             continue
+        sum_fx += fx[j]
+        sum_fy += fy[j]
         torque += arm[j, 0] * fy[j] - arm[j, 1] * fx[j]
         mismatch += (lever[j, 0] - arm[j, 0]) * fy[j] - (lever[j, 1] - arm[j, 1]) * fx[j]
-        d_fric += fx[j] * dvx[j] + fy[j] * dvy[j]
-        if ibr >= 0:
-            # LuGre: part of the friction power is stored in the bristles, E_b = Fz sigma0
-            # |z|^2 / 2 (counted in the stored energy), whose rate includes the normal
-            # force's own change; what is dissipated is the rest.
-            zx = y[ibr + 2 * j]
-            zy = y[ibr + 2 * j + 1]
-            dfz = out[3 + j] if cont == 0 else (kz * (vaz_all[j] - vzs))
-            d_fric -= 0.5 * dfz * fp[4] * (zx * zx + zy * zy) + fz[j] * fp[4] * (
-                zx * out[ibr + 2 * j] + zy * out[ibr + 2 * j + 1]
-            )
-        d_vis += rv_vis * (dvx[j] * dvx[j] + dvy[j] * dvy[j])
-    out[0] = (-bs * vx + sum_fx + P[47]) / ms
-    out[1] = (-bs * vy + sum_fy + P[48]) / ms
-    out[2] = (-bth * om + torque + P[49]) / inertia
-    out[33] = vx
-    out[34] = vy
-    out[35] = om
+        # what the law stores (LuGre's bristles) is not dissipated
+        d_fric += fx[j] * dvx[j] + fy[j] * dvy[j] - stored[j] - viscous[j]
+        d_vis += viscous[j]
+    load_x = P[P_LOAD_X]
+    load_y = P[P_LOAD_Y]
+    load_t = P[P_LOAD_T]
+    out[I_VX] = (-bs * vx + sum_fx + load_x) / ms
+    out[I_VY] = (-bs * vy + sum_fy + load_y) / ms
+    out[I_OMEGA] = (-bth * om + torque + load_t) / inertia
+    out[I_X] = vx
+    out[I_Y] = vy
+    out[I_THETA] = om
     # the external load's work counts as input
-    out[36] = p_in + P[47] * vx + P[48] * vy + P[49] * om
-    out[37] = d_el
-    out[38] = bs * (vx * vx + vy * vy) + bth * om * om + (P[42] * vzs * vzs if izs >= 0 else 0.0)
-    out[39] = d_fric - d_vis
-    out[40] = d_vis
-    out[41] = om * mismatch
-    if izs >= 0:
-        out[izs] = vzs
-        out[izs + 1] = (fz[0] + fz[1] + fz[2] - ms * P[40] - P[41] - P[42] * vzs) / ms
-    for j in range(3):
-        aux[j] = fx[j]
-        aux[3 + j] = fy[j]
-        aux[6 + j] = fz[j]
-        aux[9 + j] = dvx[j]
-        aux[12 + j] = dvy[j]
+    out[Q_INPUT] = p_in + load_x * vx + load_y * vy + load_t * om
+    out[Q_ELEMENT] = d_el
+    bearing = bs * (vx * vx + vy * vy) + bth * om * om
+    if CONTACT_KIND == 2:
+        bearing += P[P_BZ] * vzs * vzs
+        out[I_ZS] = vzs
+        sum_fz = 0.0
+        for j in range(N_ACT):
+            sum_fz += fz[j]
+        out[I_VZS] = (sum_fz - ms * P[P_GRAVITY] - P[P_PRELOAD] - P[P_BZ] * vzs) / ms
+    out[Q_BEARING] = bearing
+    out[Q_COULOMB] = d_fric
+    out[Q_VISCOUS] = d_vis
+    out[Q_LEVER] = om * mismatch
 
 
-@njit(cache=True)
-def _stick_forces(y, mode, P, jac, lever, arm, fx, fy, dvx, dvy, base_acc, om):  # noqa: D417
-    """Tangential forces of the sticking contacts (into fx, fy) that hold their slip at zero.
+def stick_forces(y, mode, P, rw, om):  # pragma: no cover - compiled
+    """Tangential forces of the sticking contacts (into ``rw.fx``, ``rw.fy``) that hold
+    their slip at zero.
 
     The slip rate of contact j is linear in the unknown forces ``f_k``:
     ``d(dv_j)/dt = a_tip_j - a_stage_j``, with ``a_tip_j = Jlat_j base_acc_j - Jlat_j
@@ -349,31 +465,38 @@ def _stick_forces(y, mode, P, jac, lever, arm, fx, fy, dvx, dvy, base_acc, om): 
     setting it to ``-k dv_j`` (Baumgarte) gives a 2n x 2n linear system.  (With the
     nonlinear tripod the ``J' v`` term of the tip acceleration is left to the stabilisation.)
     """
-    ms = P[0]
-    inertia = P[1]
-    ma = P[2]
-    bs = P[6]
-    bth = P[7]
-    kin = int(P[28])
-    k_b = P[46]
-    idx = np.empty(3, dtype=np.int64)
+    ms = P[P_MS]
+    inertia = P[P_INERTIA]
+    ma = P[P_MA]
+    bs = P[P_BS]
+    bth = P[P_BTH]
+    k_b = P[P_BAUMGARTE]
+    jac = rw.jac
+    lever = rw.lever
+    arm = rw.arm
+    fx = rw.fx
+    fy = rw.fy
+    dvx = rw.dvx
+    dvy = rw.dvy
+    base_acc = rw.base_acc
+    idx = rw.stick_index
     n = 0
-    for j in range(3):
-        if mode[j] == 2:
+    for j in range(N_ACT):
+        if mode[j] == MODE_STICK:
             idx[n] = j
             n += 1
     # stage accelerations from the known (slipping) forces
     sfx = 0.0
     sfy = 0.0
     tq = 0.0
-    for j in range(3):
-        if mode[j] == 1:
+    for j in range(N_ACT):
+        if mode[j] != MODE_FREE and mode[j] != MODE_STICK:
             sfx += fx[j]
             sfy += fy[j]
             tq += arm[j, 0] * fy[j] - arm[j, 1] * fx[j]
-    ax0 = (-bs * y[0] + sfx + P[47]) / ms
-    ay0 = (-bs * y[1] + sfy + P[48]) / ms
-    al0 = (-bth * om + tq + P[49]) / inertia
+    ax0 = (-bs * y[I_VX] + sfx + P[P_LOAD_X]) / ms
+    ay0 = (-bs * y[I_VY] + sfy + P[P_LOAD_Y]) / ms
+    al0 = (-bth * om + tq + P[P_LOAD_T]) / inertia
     A = np.zeros((2 * n, 2 * n))
     rhs_v = np.zeros(2 * n)
     for p in range(n):
@@ -389,10 +512,10 @@ def _stick_forces(y, mode, P, jac, lever, arm, fx, fy, dvx, dvy, base_acc, om): 
         ty = lever[j, 0]
         asx = ax0 + al0 * tx
         asy = ay0 + al0 * ty
-        if kin == 1:
+        if KIN_EXACT:
             # d/dt of (-(b - ys) om, (a - xs) om): the lever shrinks as the stage moves
-            asx += y[1] * om
-            asy -= y[0] * om
+            asx += y[I_VY] * om
+            asy -= y[I_VX] * om
         rhs_v[2 * p] = atx - asx + k_b * dvx[j]
         rhs_v[2 * p + 1] = aty - asy + k_b * dvy[j]
         for q in range(n):
@@ -418,129 +541,51 @@ def _stick_forces(y, mode, P, jac, lever, arm, fx, fy, dvx, dvy, base_acc, om): 
         fy[j] = sol[2 * p + 1]
 
 
-@njit(cache=True, fastmath={"contract", "arcp"})
-def rhs(t, y, mode, P, S, C, D, W, out):  # pragma: no cover - compiled
-    """Right-hand side of equations 25-66 with energy quadratures, for a given contact mode.
-
-    ``y`` and ``out`` have length ``N_TOTAL``; ``mode[j]`` is 1 while actuator ``j`` is in
-    contact.  ``S, C, D`` (3x3) and ``W`` (3,) are the drive coefficients.
-    """
-    ms = P[0]
-    inertia = P[1]
-    ma = P[2]
-    cm = P[3]
-    nmod = P[4]
-    kz = P[5]
-    bs = P[6]
-    bth = P[7]
-    ba = P[8]
-    rv = P[9]
-    mu = P[10]
-    j11 = P[18]
-    j12 = P[19]
-    j13 = P[20]
-    j21 = P[21]
-    j22 = P[22]
-    j23 = P[23]
-    j31 = P[24]
-    j32 = P[25]
-    j33 = P[26]
-    inv_ma = 1.0 / ma
-    inv_cm = 1.0 / cm
-    vx = y[0]
-    vy = y[1]
-    om = y[2]
-    sum_fx = 0.0
-    sum_fy = 0.0
-    moment = 0.0
-    p_in = 0.0
-    d_el = 0.0
-    d_cou = 0.0
-    d_vis = 0.0
-    sw = 0.0
-    cw = 0.0
-    for j in range(3):
-        a = P[12 + 2 * j]
-        b = P[13 + 2 * j]
-        base = 6 + 3 * j
-        v1 = y[base]
-        v2 = y[base + 1]
-        v3 = y[base + 2]
-        f1 = 0.0
-        f2 = 0.0
-        f3 = 0.0
-        if mode[j] != 0:
-            vax = j11 * v1 + j12 * v2 + j13 * v3
-            vay = j21 * v1 + j22 * v2 + j23 * v3
-            vaz = j31 * v1 + j32 * v2 + j33 * v3
-            fz = y[3 + j]
-            dvx = vax - (vx - b * om)
-            dvy = vay - (vy + a * om)
-            vabs = math.sqrt(dvx * dvx + dvy * dvy)
-            cx = 0.0
-            cy = 0.0
-            if vabs > 0.0:  # the friction direction dv/|dv| is 0/0 at zero slip
-                cx = mu * fz * dvx / vabs
-                cy = mu * fz * dvy / vabs
-            fx = cx + rv * dvx
-            fy = cy + rv * dvy
-            f1 = j11 * fx + j21 * fy + j31 * fz
-            f2 = j12 * fx + j22 * fy + j32 * fz
-            f3 = j13 * fx + j23 * fy + j33 * fz
-            out[3 + j] = kz * vaz
-            sum_fx += fx
-            sum_fy += fy
-            moment += a * fy - b * fx
-            d_cou += cx * dvx + cy * dvy
-            d_vis += rv * (dvx * dvx + dvy * dvy)
-        else:
-            out[3 + j] = 0.0
-        if j == 0 or W[j] != W[j - 1]:
-            sw = math.sin(W[j] * t)
-            cw = math.cos(W[j] * t)
-        e1 = S[j, 0] * sw + C[j, 0] * cw + D[j, 0]
-        e2 = S[j, 1] * sw + C[j, 1] * cw + D[j, 1]
-        e3 = S[j, 2] * sw + C[j, 2] * cw + D[j, 2]
-        out[base] = (-y[base + 9] - ba * v1 + nmod * e1 - f1) * inv_ma
-        out[base + 1] = (-y[base + 10] - ba * v2 + nmod * e2 - f2) * inv_ma
-        out[base + 2] = (-y[base + 11] - ba * v3 + nmod * e3 - f3) * inv_ma
-        out[base + 9] = v1 * inv_cm
-        out[base + 10] = v2 * inv_cm
-        out[base + 11] = v3 * inv_cm
-        out[base + 18] = v1
-        out[base + 19] = v2
-        out[base + 20] = v3
-        p_in += nmod * (e1 * v1 + e2 * v2 + e3 * v3)
-        d_el += ba * (v1 * v1 + v2 * v2 + v3 * v3)
-    xs = y[33]
-    ys = y[34]
-    out[0] = (-bs * vx + sum_fx) / ms
-    out[1] = (-bs * vy + sum_fy) / ms
-    out[2] = (-bth * om + (-xs * sum_fy + ys * sum_fx + moment)) / inertia
-    out[33] = vx
-    out[34] = vy
-    out[35] = om
-    out[36] = p_in
-    out[37] = d_el
-    out[38] = bs * (vx * vx + vy * vy) + bth * om * om
-    out[39] = d_cou
-    out[40] = d_vis
-    out[41] = om * (xs * sum_fy - ys * sum_fx)
+def contact_gap_fast(y, j, P):  # pragma: no cover - compiled
+    """(tip height - gap, its rate) of actuator j on the thesis's linear tripod."""
+    b = I_Z + 3 * j
+    bv = I_V + 3 * j
+    g = P[P_J31] * y[b] + P[P_J31 + 1] * y[b + 1] + P[P_J31 + 2] * y[b + 2] - P[P_GAP]
+    gd = P[P_J31] * y[bv] + P[P_J31 + 1] * y[bv + 1] + P[P_J31 + 2] * y[bv + 2]
+    return g, gd
 
 
+def contact_gap_general(y, j, P, jac):  # pragma: no cover - compiled
+    """(tip height - stage height - gap, its rate) of actuator j, any model option."""
+    b = I_Z + 3 * j
+    bv = I_V + 3 * j
+    if TRIPOD_NONLINEAR:
+        hgt = tripod_state(y[b], y[b + 1], y[b + 2], P, jac)
+        rate = jac[2, 0] * y[bv] + jac[2, 1] * y[bv + 1] + jac[2, 2] * y[bv + 2]
+    else:
+        hgt = P[P_J31] * y[b] + P[P_J31 + 1] * y[b + 1] + P[P_J31 + 2] * y[b + 2]
+        rate = P[P_J31] * y[bv] + P[P_J31 + 1] * y[bv + 1] + P[P_J31 + 2] * y[bv + 2]
+    if CONTACT_KIND == 2:
+        hgt -= y[I_ZS]
+        rate -= y[I_VZS]
+    return hgt - P[P_GAP], rate
+
+
+# ---------------------------------------------------------------------------- reference
 def rhs_reference(
     t: float,
     x: np.ndarray,
     params: StageParameters,
-    drive: DriveCoefficients,
+    drive,
     mode: np.ndarray | None = None,
 ) -> np.ndarray:
-    """A plain transcription of ``d77.m`` (36 states), for checking the compiled core.
+    """A plain transcription of ``d77.m`` (generalised to N actuators), for checking the
+    compiled core.
 
-    With ``mode=None`` the contact switch is decided inside the right-hand side, as the
-    thesis's own ``ode45`` run did (``za_j >= delta``); otherwise ``mode`` gives it.
-    Returns the 36 derivatives.
+    ``x`` holds the ``6 + 10 N`` states (36 for three actuators).  ``drive`` is anything
+    with ``voltages(t) -> (N, 3)`` (a :class:`~frictionstage.drive.HarmonicCoefficients`)
+    or a :class:`~frictionstage.drive.DriveSignal`.  With ``mode=None`` the contact switch
+    is decided inside the right-hand side, as the thesis's own ``ode45`` run did (``za_j >=
+    delta``); otherwise ``mode`` gives it.  Returns the derivatives of the ``6 + 10 N``
+    states.
     """
+    n = params.n_actuators
+    lay = StateLayout(n)
     ms, inertia, ma = params.stage_mass, params.stage_inertia, params.element_mass
     cm, nmod, kz0 = params.element_compliance, params.transformer_modulus, params.contact_stiffness
     bs, bi, ba = params.bearing_damping, params.rotational_damping, params.element_damping
@@ -548,19 +593,19 @@ def rhs_reference(
     myu, delta = params.friction_coefficient, params.gap
     jac = thesis_jacobian(params.element_positions(), params.tip_length)
     pos = params.actuator_positions()
-    e = drive.voltages(t)  # e[j, i]
-    xdot = np.zeros(36)
-    fx = np.zeros(3)
-    fy = np.zeros(3)
-    for j in range(3):
+    e = drive.voltages(params, t) if isinstance(drive, DriveSignal) else drive.voltages(t)
+    xdot = np.zeros(lay.n_physical)
+    fx = np.zeros(n)
+    fy = np.zeros(n)
+    for j in range(n):
         a, b = pos[j]
-        v = x[6 + 3 * j : 9 + 3 * j]
-        z = x[24 + 3 * j : 27 + 3 * j]
+        v = x[lay.element_slice("v", j)]
+        z = x[lay.element_slice("z", j)]
         va = jac @ v
         za = jac[2] @ z
         contact = (za >= delta) if mode is None else bool(mode[j])
         if contact:
-            fz = x[3 + j]
+            fz = x[lay.fcz + j]
             del_vx = va[0] - (x[0] - b * x[2])
             del_vy = va[1] - (x[1] + a * x[2])
             vabs = math.hypot(del_vx, del_vy)
@@ -572,75 +617,91 @@ def rhs_reference(
         else:
             F = np.zeros(3)
             kz = 0.0
-        xdot[3 + j] = kz * va[2]
-        xdot[6 + 3 * j : 9 + 3 * j] = (-x[15 + 3 * j : 18 + 3 * j] - ba * v - F + nmod * e[j]) / ma
-        xdot[15 + 3 * j : 18 + 3 * j] = v / cm
-        xdot[24 + 3 * j : 27 + 3 * j] = v
+        xdot[lay.fcz + j] = kz * va[2]
+        xdot[lay.element_slice("v", j)] = (-x[lay.element_slice("fcm", j)] - ba * v - F + nmod * e[j]) / ma  # noqa: E501
+        xdot[lay.element_slice("fcm", j)] = v / cm
+        xdot[lay.element_slice("z", j)] = v
     xdot[0] = -(bs / ms * x[0]) + fx.sum() / ms
     xdot[1] = -(bs / ms * x[1]) + fy.sum() / ms
-    torque = -x[33] * fy.sum() + x[34] * fx.sum() + pos[:, 0] @ fy - pos[:, 1] @ fx
+    torque = -x[lay.x] * fy.sum() + x[lay.y] * fx.sum() + pos[:, 0] @ fy - pos[:, 1] @ fx
     xdot[2] = -(bi / inertia * x[2]) + torque / inertia
-    xdot[33:36] = x[0:3]
+    xdot[lay.x : lay.x + 3] = x[0:3]
     return xdot
 
 
-def tip_heights(y: np.ndarray, params: StageParameters) -> np.ndarray:
-    """Tip heights ``za_j = J3 . z_j`` above rest, shape ``y.shape[:-1] + (3,)`` [m]."""
+def tip_heights(y: np.ndarray, params: StageParameters, model=None) -> np.ndarray:
+    """Tip heights ``za_j`` above rest, shape ``y.shape[:-1] + (N,)`` [m] (the exact tripod
+    height with ``tripod="nonlinear"``, else ``J3 . z_j``)."""
+    n = params.n_actuators
+    lay = StateLayout(n)
+    y = np.asarray(y, dtype=float)
+    z = y[..., lay.z : lay.z + 3 * n].reshape(*y.shape[:-1], n, 3)
+    if model is not None and model.tripod == "nonlinear":
+        from frictionstage.kinematics import jacobian_and_height
+
+        return jacobian_and_height(params.element_positions(), params.tip_length, z)[1]
     j3 = thesis_jacobian(params.element_positions(), params.tip_length)[2]
-    z = np.asarray(y)[..., Z_ELEM : Z_ELEM + 9].reshape(*np.shape(y)[:-1], 3, 3)
     return z @ j3
+
+
+def normal_forces(
+    y: np.ndarray, mode: np.ndarray, params: StageParameters, model=None
+) -> np.ndarray:
+    """The applied normal contact forces, shape ``y.shape[:-1] + (N,)`` [N]: the ``Fcz``
+    state (thesis) or ``kz (za - [z_s] - gap)`` (algebraic, preload) while in contact, zero
+    otherwise."""
+    y = np.asarray(y, dtype=float)
+    lay = _layout_of(params, model)
+    contact_on = np.asarray(mode) != MODE_FREE
+    if model is None or model.normal_contact == "state":
+        force = y[..., lay.fcz : lay.fcz + lay.n_actuators]
+    else:
+        zs = y[..., lay.zs][..., None] if lay.vertical else 0.0
+        force = params.contact_stiffness * (tip_heights(y, params, model) - zs - params.gap)
+    return np.where(contact_on, force, 0.0)
+
+
+def _layout_of(params: StageParameters, model) -> StateLayout:
+    if model is None:
+        return StateLayout(params.n_actuators)
+    return model.layout(params)
 
 
 def stored_energy(
     y: np.ndarray, mode: np.ndarray, params: StageParameters, model=None
 ) -> np.ndarray:
-    """Energy stored in the model [J]: kinetic (stage, elements), element springs, contacts.
+    """Energy stored in the model [J]: kinetic (stage, elements), element springs, contacts
+    and the friction law's states.
 
     The thesis's contact spring ``Fcz^2 / (2 kz)`` counts only while in contact, as the
     model applies ``Fcz`` only then.  With the algebraic or preload normal contact it is
     ``kz (za - [z_s] - gap)^2 / 2``; with ``preload`` the stage's vertical kinetic energy and
-    the potential ``(Ms g + fp) z_s`` count too, and with LuGre the bristles'
-    ``Fz sigma0 |z|^2 / 2``.  ``y`` holds the 42 states (36 + quadratures) and any extras.
+    the potential ``(Ms g + fp) z_s`` count too, and a friction law with states adds its own
+    (LuGre's bristles ``Fz sigma0 |z|^2 / 2``).
     """
     y = np.asarray(y, dtype=float)
     mode = np.asarray(mode)
-    kin_stage = 0.5 * params.stage_mass * (y[..., VX] ** 2 + y[..., VY] ** 2)
-    kin_stage = kin_stage + 0.5 * params.stage_inertia * y[..., OMEGA] ** 2
-    kin_el = 0.5 * params.element_mass * np.sum(y[..., V_ELEM : V_ELEM + 9] ** 2, axis=-1)
-    spring = 0.5 * params.element_compliance * np.sum(y[..., FCM : FCM + 9] ** 2, axis=-1)
-    contact_on = mode != 0
-    if model is None or model.normal_contact == "state":
-        contact = np.sum(np.where(contact_on, y[..., FCZ : FCZ + 3] ** 2, 0.0), axis=-1) / (
-            2.0 * params.contact_stiffness
+    lay = _layout_of(params, model)
+    n = lay.n_actuators
+    kin_stage = 0.5 * params.stage_mass * (y[..., 0] ** 2 + y[..., 1] ** 2)
+    kin_stage = kin_stage + 0.5 * params.stage_inertia * y[..., 2] ** 2
+    kin_el = 0.5 * params.element_mass * np.sum(y[..., lay.element_slice("v")] ** 2, axis=-1)
+    spring = 0.5 * params.element_compliance * np.sum(
+        y[..., lay.element_slice("fcm")] ** 2, axis=-1
+    )
+    contact_on = mode != MODE_FREE
+    fz = normal_forces(y, mode, params, model)
+    contact = np.sum(np.where(contact_on, fz**2, 0.0), axis=-1) / (2.0 * params.contact_stiffness)
+    extra = 0.0
+    if lay.vertical:
+        zs = y[..., lay.zs]
+        vzs = y[..., lay.zs + 1]
+        load = params.stage_mass * params.gravity + params.preload
+        extra = 0.5 * params.stage_mass * vzs**2 + load * zs
+    if lay.law_states:
+        law = model.law(params)
+        states = y[..., lay.law : lay.law + lay.law_states * n].reshape(
+            *y.shape[:-1], n, lay.law_states
         )
-        extra = 0.0
-        fz = np.where(contact_on, y[..., FCZ : FCZ + 3], 0.0)
-    else:
-        heights = _heights(y, params, model)
-        zs = y[..., N_TOTAL] if model.has_vertical else 0.0
-        comp = heights - np.asarray(zs)[..., None] - params.gap
-        fz = np.where(contact_on, params.contact_stiffness * comp, 0.0)
-        contact = np.sum(
-            np.where(contact_on, 0.5 * params.contact_stiffness * comp**2, 0.0), axis=-1
-        )
-        extra = 0.0
-        if model.has_vertical:
-            vzs = y[..., N_TOTAL + 1]
-            load = params.stage_mass * params.gravity + params.preload
-            extra = 0.5 * params.stage_mass * vzs**2 + load * zs
-    if model is not None and model.law(params).n_states:
-        ib = N_TOTAL + 2 * model.has_vertical
-        z = y[..., ib : ib + 6].reshape(*y.shape[:-1], 3, 2)
-        sigma0 = model.law(params).packed()[4]
-        extra = extra + np.sum(0.5 * fz * sigma0 * np.sum(z**2, axis=-1), axis=-1)
+        extra = extra + np.sum(law.stored_energy(fz, states), axis=-1)
     return kin_stage + kin_el + spring + contact + extra
-
-
-def _heights(y: np.ndarray, params: StageParameters, model) -> np.ndarray:
-    """Tip heights of the three actuators, shape ``y.shape[:-1] + (3,)`` [m]."""
-    if model is not None and model.tripod == "nonlinear":
-        from frictionstage.kinematics import jacobian_and_height
-
-        z = y[..., Z_ELEM : Z_ELEM + 9].reshape(*y.shape[:-1], 3, 3)
-        return jacobian_and_height(params.element_positions(), params.tip_length, z)[1]
-    return tip_heights(y, params)

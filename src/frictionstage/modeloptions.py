@@ -1,13 +1,15 @@
-"""Model options beyond the thesis: friction law, kinematics, tripod and normal contact.
+"""Model options beyond the thesis: friction law, kinematics, tripod, normal contact, load.
 
 ``ModelOptions()`` is the thesis model exactly as ``d77.m`` computes it (and takes the
-compiled fast path).  Every option combines with every preset.
+compiled fast path).  Every option combines with every preset and any number of actuators.
 
 ==================  ==========================================================================
 option              values
 ==================  ==========================================================================
-``friction``        ``thesis`` (eqs 52-57), ``regularized``, ``stick-slip``, ``lugre``
-                    (:mod:`frictionstage.friction`)
+``friction``        a registered law (:data:`frictionstage.friction.FRICTION_LAWS`: ``thesis``
+                    (eqs 52-57), ``regularized``, ``stick-slip``, ``lugre``, and any law
+                    registered by the user), by name (its parameters from the stage) or as a
+                    configured :class:`~frictionstage.friction.FrictionLaw`
 ``kinematics``      ``thesis``: stage velocity at the fixed actuator position (eqs 58-59),
                     torque about the moving centre (eq 66); ``exact``: both use the true lever
                     arm ``r_j - r_s`` (the contact point moves on the stage's underside), so
@@ -20,16 +22,26 @@ option              values
                     events); ``preload``: the stage gets a vertical degree of freedom loaded by
                     its weight ``Ms g`` and the preload ``fp``, ``Fz = kz (za - z_s - gap)``,
                     with vertical damping ``vertical_damping``
+``external_load``   a constant load ``(Fx, Fy, Tz)`` on the stage (all models)
 ==================  ==========================================================================
 """
 
 from __future__ import annotations
 
+import dataclasses
+from collections.abc import Mapping
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
-from frictionstage.friction import FRICTION_LAWS, FrictionLaw, friction_law_from_stage
+from frictionstage.friction import (
+    FRICTION_LAWS,
+    FrictionLaw,
+    friction_law_from_mapping,
+    friction_law_from_stage,
+)
+from frictionstage.layout import StateLayout, state_layout
 from frictionstage.params import ParameterError, StageParameters
 
 __all__ = ["ModelOptions", "KINEMATICS", "TRIPODS", "NORMAL_CONTACTS"]
@@ -38,11 +50,17 @@ KINEMATICS = ("thesis", "exact")
 TRIPODS = ("linear", "nonlinear")
 NORMAL_CONTACTS = ("state", "algebraic", "preload")
 
-#: Rate of the stabilisation that keeps a sticking contact's slip at zero [1/s].
-BAUMGARTE_RATE = 2e4
+_OPTION_NAMES = (
+    "friction",
+    "kinematics",
+    "tripod",
+    "normal_contact",
+    "vertical_damping",
+    "external_load",
+)
 
 
-def _choice(name: str, value: str, valid: tuple[str, ...]) -> str:
+def _choice(name: str, value: Any, valid: tuple[str, ...]) -> str:
     if value not in valid:
         raise ParameterError(f"{name}: unknown option {value!r}; valid: {', '.join(valid)}")
     return value
@@ -54,20 +72,22 @@ class ModelOptions:
 
     Parameters
     ----------
-    friction : str or FrictionLaw
+    friction : str, mapping or FrictionLaw
         A law name (its parameters from the stage: ``mu = friction_coefficient``,
-        ``Rv = viscous_friction``) or a configured :class:`~frictionstage.friction.FrictionLaw`.
+        ``Rv = viscous_friction``, LuGre's bristles derived from the stage), a mapping
+        ``{"law": name, parameter: value, ...}`` (the others from the stage) or a configured
+        :class:`~frictionstage.friction.FrictionLaw`.
     kinematics : {"thesis", "exact"}
     tripod : {"linear", "nonlinear"}
     normal_contact : {"state", "algebraic", "preload"}
     vertical_damping : float
-        Damping of the stage's vertical motion with ``preload`` [kg/s] (``bz`` of ``s77.m``).
+        Damping of the stage's vertical motion with ``preload`` [kg/s].
     external_load : three floats
         A constant load on the stage ``(Fx [N], Fy [N], Tz [N m])`` (for example a spring
         or a process force), zero in the thesis.
     """
 
-    friction: str | FrictionLaw = "thesis"
+    friction: Any = "thesis"
     kinematics: str = "thesis"
     tripod: str = "linear"
     normal_contact: str = "state"
@@ -76,99 +96,142 @@ class ModelOptions:
     _law: dict = field(default_factory=dict, init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
-        if isinstance(self.friction, str):
-            if self.friction not in FRICTION_LAWS:
+        fr = self.friction
+        if isinstance(fr, str):
+            if fr not in FRICTION_LAWS:
                 raise ParameterError(
-                    f"friction: unknown law {self.friction!r}; valid: {', '.join(FRICTION_LAWS)}"
+                    f"friction: unknown law {fr!r}; valid: {', '.join(FRICTION_LAWS)}"
                 )
-        elif not isinstance(self.friction, FrictionLaw):
+        elif isinstance(fr, Mapping):
+            if "law" not in fr or fr["law"] not in FRICTION_LAWS:
+                raise ParameterError(
+                    f"friction: expected a table with law = one of {', '.join(FRICTION_LAWS)}, "
+                    f"got {dict(fr)!r}"
+                )
+            # the parameters are checked against the law now (with the thesis stage), so
+            # that a bad name or value is refused here, naming it
+            friction_law_from_mapping(fr, StageParameters())
+            object.__setattr__(self, "friction", dict(fr))
+        elif not isinstance(fr, FrictionLaw):
             raise ParameterError(
-                f"friction: expected a law name or a FrictionLaw, got {self.friction!r}"
+                f"friction: expected a law name, a table or a FrictionLaw, got {fr!r}"
             )
         _choice("kinematics", self.kinematics, KINEMATICS)
         _choice("tripod", self.tripod, TRIPODS)
         _choice("normal_contact", self.normal_contact, NORMAL_CONTACTS)
         v = self.vertical_damping
-        if isinstance(v, bool) or not (isinstance(v, (int, float)) and np.isfinite(v) and v >= 0):
+        if isinstance(v, bool) or not (
+            isinstance(v, (int, float, np.floating, np.integer)) and np.isfinite(v) and v >= 0
+        ):
             raise ParameterError(f"vertical_damping: must be finite and >= 0, got {v!r}")
-        try:
-            if isinstance(self.external_load, (str, bytes)):
-                raise TypeError
-            load = tuple(float(x) for x in self.external_load)
-        except (TypeError, ValueError):
-            raise ParameterError(
-                f"external_load: expected (Fx, Fy, Tz), got {self.external_load!r}"
-            ) from None
-        if len(load) != 3 or not all(np.isfinite(load)):
-            raise ParameterError(f"external_load: expected three finite numbers, got {load}")
-        object.__setattr__(self, "external_load", load)
+        object.__setattr__(self, "vertical_damping", float(v))
+        load = self.external_load
+        if isinstance(load, (str, bytes, Mapping)) or not hasattr(load, "__len__"):
+            raise ParameterError(f"external_load: expected (Fx, Fy, Tz), got {load!r}")
+        items = tuple(load)
+        if len(items) != 3 or any(
+            isinstance(x, bool) or not isinstance(x, (int, float, np.floating, np.integer))
+            for x in items
+        ):
+            raise ParameterError(f"external_load: expected three numbers (Fx, Fy, Tz), got {load!r}")
+        values = tuple(float(x) for x in items)
+        if not all(np.isfinite(values)):
+            raise ParameterError(f"external_load: must be finite, got {values}")
+        object.__setattr__(self, "external_load", values)
 
+    # ------------------------------------------------------------------ mappings
     @classmethod
     def from_mapping(
-        cls, data: dict, source: str = "model", base: ModelOptions | None = None
+        cls, data: Mapping[str, Any], source: str = "model", base: ModelOptions | None = None
     ) -> ModelOptions:
         """Options from a mapping of option names to values (a TOML ``[model]`` table)."""
-        valid = (
-            "friction",
-            "kinematics",
-            "tripod",
-            "normal_contact",
-            "vertical_damping",
-            "external_load",
-        )
-        unknown = [k for k in data if k not in valid]
+        if not isinstance(data, Mapping):
+            raise ParameterError(f"{source}: must be a table, got {data!r}")
+        unknown = [k for k in data if k not in _OPTION_NAMES]
         if unknown:
             raise ParameterError(
-                f"{source}: unknown option {unknown[0]!r}; valid: {', '.join(valid)}"
+                f"{source}: unknown option {unknown[0]!r}; valid: {', '.join(_OPTION_NAMES)}"
             )
         kwargs = dict(data)
         if "external_load" in kwargs and not isinstance(kwargs["external_load"], (list, tuple)):
             raise ParameterError(
                 f"{source}: external_load: expected [Fx, Fy, Tz], got {kwargs['external_load']!r}"
             )
-        return cls(**kwargs) if base is None else base.replace(**kwargs)
-
-    @classmethod
-    def from_toml(cls, path, base: ModelOptions | None = None) -> ModelOptions:
-        """The ``[model]`` table of a parameter file, on top of ``base`` (default: the thesis
-        model)."""
-        import tomllib
-        from pathlib import Path
-
         try:
-            data = tomllib.loads(Path(path).read_text(encoding="utf-8"))
-        except FileNotFoundError:
-            raise ParameterError(f"params file {str(path)!r}: no such file") from None
-        except tomllib.TOMLDecodeError as exc:
-            raise ParameterError(f"params file {str(path)!r}: malformed TOML ({exc})") from None
-        table = data.get("model", {})
-        if not isinstance(table, dict):
-            raise ParameterError(f"params file {str(path)!r}: [model] must be a table")
-        return cls.from_mapping(table, source=f"params file {str(path)!r} [model]", base=base)
+            return cls(**kwargs) if base is None else base.replace(**kwargs)
+        except ParameterError as exc:
+            raise ParameterError(f"{source}: {exc}") from None
 
-    def replace(self, **changes) -> ModelOptions:
+    def to_dict(self) -> dict[str, Any]:
+        """The options as a TOML-ready mapping (a configured law as a table)."""
+        fr = self.friction
+        if isinstance(fr, FrictionLaw):
+            fr = fr.to_dict()
+        return {
+            "friction": fr,
+            "kinematics": self.kinematics,
+            "tripod": self.tripod,
+            "normal_contact": self.normal_contact,
+            "vertical_damping": self.vertical_damping,
+            "external_load": list(self.external_load),
+        }
+
+    def replace(self, **changes: Any) -> ModelOptions:
         """A copy with some options changed (validated again)."""
-        import dataclasses
-
+        unknown = [k for k in changes if k not in _OPTION_NAMES]
+        if unknown:
+            raise ParameterError(
+                f"model: unknown option {unknown[0]!r}; valid: {', '.join(_OPTION_NAMES)}"
+            )
         return dataclasses.replace(self, **changes)
 
     # ------------------------------------------------------------------ derived
     def law(self, params: StageParameters) -> FrictionLaw:
-        """The friction law, configured from the stage where given by name."""
-        if isinstance(self.friction, FrictionLaw):
-            return self.friction
-        key = (self.friction, params.friction_coefficient, params.viscous_friction)
+        """The friction law, configured from the stage where given by name or table."""
+        fr = self.friction
+        if isinstance(fr, FrictionLaw):
+            return fr
+        key = (repr(fr), params)
         if key not in self._law:
-            self._law[key] = friction_law_from_stage(self.friction, params)
+            if isinstance(fr, str):
+                self._law[key] = friction_law_from_stage(fr, params)
+            else:
+                self._law[key] = friction_law_from_mapping(fr, params)
         return self._law[key]
 
     @property
     def friction_name(self) -> str:
-        return self.friction if isinstance(self.friction, str) else self.friction.name
+        fr = self.friction
+        if isinstance(fr, str):
+            return fr
+        if isinstance(fr, Mapping):
+            return str(fr["law"])
+        return fr.name
+
+    @property
+    def friction_class(self) -> type[FrictionLaw]:
+        fr = self.friction
+        return type(fr) if isinstance(fr, FrictionLaw) else FRICTION_LAWS[self.friction_name]
+
+    @property
+    def has_vertical(self) -> bool:
+        return self.normal_contact == "preload"
+
+    def layout(self, params: StageParameters) -> StateLayout:
+        """The state layout of this model on this stage."""
+        return state_layout(params.n_actuators, self.has_vertical, self.law(params).n_states)
+
+    def n_extra_states(self, params: StageParameters) -> int:
+        """States after the physical ones and the quadratures."""
+        return self.layout(params).n_extra
+
+    def extra_state_names(self, params: StageParameters) -> list[str]:
+        lay = self.layout(params)
+        return list(lay.names(self.friction_class.state_names)[lay.n_core :])
 
     @property
     def is_thesis(self) -> bool:
-        """True for the thesis model (the compiled fast path)."""
+        """True for the thesis model itself (any external load aside)."""
         return (
             self.friction_name == "thesis"
             and isinstance(self.friction, str)
@@ -177,61 +240,40 @@ class ModelOptions:
             and self.normal_contact == "state"
         )
 
-    @property
-    def has_vertical(self) -> bool:
-        return self.normal_contact == "preload"
-
-    def n_extra_states(self, params: StageParameters) -> int:
-        """States after the 36 of ``d77.m`` and the 6 quadratures."""
-        return 2 * self.has_vertical + self.law(params).n_states * 3
-
-    def extra_state_names(self, params: StageParameters) -> list[str]:
-        names: list[str] = []
-        if self.has_vertical:
-            names += ["z_s", "v_zs"]
-        if self.law(params).n_states:
-            for j in range(3):
-                names += [f"bristle_x{j + 1}", f"bristle_y{j + 1}"]
-        return names
+    def fast_path(self, params: StageParameters) -> bool:
+        """Whether the model runs on the compiled fast right-hand side: the thesis's
+        kinematics, tripod and contact states with a memoryless law without a stick
+        phase."""
+        cls = self.friction_class
+        return (
+            self.kinematics == "thesis"
+            and self.tripod == "linear"
+            and self.normal_contact == "state"
+            and not cls.state_names
+            and not cls.has_stick
+        )
 
     def closed_form_free_flight(self) -> bool:
         """Whether free-flight phases have the closed-form solution (a rigidly held stage
-        and the thesis's linear tip height)."""
-        return not self.has_vertical and self.tripod == "linear" and not any(self.external_load)
+        and the thesis's linear tip height; the drive must be harmonic too)."""
+        return not self.has_vertical and self.tripod == "linear"
 
-    def describe(self) -> dict[str, str]:
+    def describe(self) -> dict[str, Any]:
         """What ``summary.json`` reports under ``"model"``."""
-        out = {
+        out: dict[str, Any] = {
             "friction": self.friction_name,
             "kinematics": self.kinematics,
             "tripod": self.tripod,
             "normal_contact": self.normal_contact,
         }
+        if not isinstance(self.friction, str):
+            law = self.friction if isinstance(self.friction, FrictionLaw) else None
+            out["friction_parameters"] = (
+                law.to_dict() if law is not None else dict(self.friction)  # type: ignore[arg-type]
+            )
         if any(self.external_load):
             out["external_load"] = list(self.external_load)
         return out
-
-    def pack_into(self, P: np.ndarray, params: StageParameters) -> None:
-        """Write the options into the packed parameter vector (see model.py)."""
-        from frictionstage import model as m
-
-        law = self.law(params)
-        P[m.P_GENERAL] = 0.0 if self.is_thesis else 1.0
-        P[m.P_KIN] = float(KINEMATICS.index(self.kinematics))
-        P[m.P_TRIPOD] = float(TRIPODS.index(self.tripod))
-        P[m.P_CONTACT] = float(NORMAL_CONTACTS.index(self.normal_contact))
-        P[m.P_LAW] = float(law.law_id)
-        P[m.P_FP : m.P_FP + 8] = law.packed()
-        P[m.P_G] = params.gravity
-        P[m.P_FPRE] = params.preload
-        P[m.P_BZ] = self.vertical_damping
-        P[m.P_RP] = params.tip_length
-        offset = m.N_TOTAL
-        P[m.P_ZS] = float(offset) if self.has_vertical else -1.0
-        offset += 2 * self.has_vertical
-        P[m.P_BRISTLE] = float(offset) if law.n_states else -1.0
-        P[m.P_BAUMGARTE] = BAUMGARTE_RATE
-        P[m.P_LOAD : m.P_LOAD + 3] = self.external_load
 
     def check(self, params: StageParameters, drive=None) -> None:
         """Refuse combinations that have no meaning, naming the option and the reason."""
@@ -248,3 +290,4 @@ class ModelOptions:
                 "normal_contact: 'preload' needs a load pressing the stage onto the tips "
                 "(gravity or preload must be positive)"
             )
+        self.law(params)  # the law's parameters from this stage must be valid

@@ -24,6 +24,8 @@ from typing import Any
 
 import numpy as np
 
+from frictionstage.layout import MAX_ACTUATORS, MIN_ACTUATORS
+
 __all__ = [
     "ParameterError",
     "StageParameters",
@@ -58,7 +60,7 @@ def _p(default: Any, unit: str, symbol: str, doc: str, rule: str) -> Any:
 
 @dataclass(frozen=True)
 class StageParameters:
-    """Physical parameters of a three-actuator X-Y-theta friction-drive stage (SI units).
+    """Physical parameters of an X-Y-theta friction-drive stage on N tripod actuators (SI).
 
     The defaults are the thesis's values (section 4.1 and ``s77.m``); see
     :meth:`preset` for named sets.  All fields are keyword-only in practice; use
@@ -96,8 +98,10 @@ class StageParameters:
     actuator_radius : float
         Radius of the circle on which the three actuators stand, ``ra`` [m].
     actuator_angles_deg : tuple of float
-        Angular positions of actuators 1-3 on that circle [deg]; actuator ``j`` is at
-        ``(a_j, b_j) = ra (cos, sin)(angle_j)``.
+        Angular positions of the actuators [deg], one per actuator (3 to 6 of them);
+        actuator ``j`` is at ``(a_j, b_j) = ra_j (cos, sin)(angle_j)``.
+    actuator_radii : tuple of float or None
+        Per-actuator radius ``ra_j`` [m] (default: ``actuator_radius`` for all).
     element_angles_deg : tuple of float
         Angular positions of the three elements of each tripod on the circle of radius
         ``r`` [deg].
@@ -144,8 +148,8 @@ class StageParameters:
     actuator_radius: float = _p(
         0.08, "m", "ra", "radius of the circle of the three actuators", "positive"
     )
-    actuator_angles_deg: tuple[float, float, float] = _p(
-        (0.0, 120.0, 240.0), "deg", "-", "angular positions of actuators 1-3", "angles"
+    actuator_angles_deg: tuple[float, ...] = _p(
+        (0.0, 120.0, 240.0), "deg", "-", "angular positions of the actuators", "actuator_angles"
     )
     element_angles_deg: tuple[float, float, float] = _p(
         (0.0, 120.0, 240.0), "deg", "-", "angular positions of the elements of a tripod", "angles"
@@ -153,6 +157,9 @@ class StageParameters:
     gap: float = _p(10e-6, "m", "delta", "tip-to-stage gap at zero voltage", "positive")
     gravity: float = _p(9.81, "m/s^2", "g", "gravitational acceleration", "nonnegative")
     preload: float = _p(100.0, "N", "fp", "preload force", "nonnegative")
+    actuator_radii: tuple[float, ...] | None = _p(
+        None, "m", "-", "per-actuator radius (default: actuator_radius for all)", "radii"
+    )
 
     # ------------------------------------------------------------------ validation
     def __post_init__(self) -> None:
@@ -160,11 +167,28 @@ class StageParameters:
             value = getattr(self, f.name)
             rule = f.metadata["rule"]
             if rule == "angles":
-                object.__setattr__(self, f.name, _check_angles(f.name, value))
+                object.__setattr__(self, f.name, _check_angles(f.name, value, 3, 3))
+                continue
+            if rule == "actuator_angles":
+                object.__setattr__(
+                    self, f.name, _check_angles(f.name, value, MIN_ACTUATORS, MAX_ACTUATORS)
+                )
+                continue
+            if rule == "radii":
+                if value is not None:
+                    radii = _check_angles(f.name, value, 1, MAX_ACTUATORS)
+                    for r in radii:
+                        check_number(f.name, r, "positive")
+                    object.__setattr__(self, f.name, radii)
                 continue
             object.__setattr__(self, f.name, check_number(f.name, value, rule))
+        if self.actuator_radii is not None and len(self.actuator_radii) != self.n_actuators:
+            raise ParameterError(
+                f"actuator_radii: needs one radius per actuator ({self.n_actuators}), got "
+                f"{len(self.actuator_radii)}"
+            )
         _check_tripod_layout(self.element_angles_deg, self.element_radius)
-        _check_actuator_layout(self.actuator_angles_deg, self.actuator_radius)
+        _check_actuator_layout(self.actuator_positions(), self.actuator_angles_deg)
 
     # ------------------------------------------------------------------ construction
     @classmethod
@@ -248,10 +272,12 @@ class StageParameters:
         return self.replace(**changes)
 
     def to_dict(self) -> dict[str, Any]:
-        """Plain mapping of field name to value (angles as lists)."""
+        """Plain mapping of field name to value (angles as lists; unset radii left out)."""
         out: dict[str, Any] = {}
         for name in self.field_names():
             value = getattr(self, name)
+            if value is None:
+                continue
             out[name] = list(value) if isinstance(value, tuple) else value
         return out
 
@@ -338,10 +364,22 @@ class StageParameters:
         """Element stiffness ``km = 1/Cm`` [N/m]."""
         return 1.0 / self.element_compliance
 
+    @property
+    def n_actuators(self) -> int:
+        """Number of actuators ``N``."""
+        return len(self.actuator_angles_deg)
+
+    @property
+    def radii(self) -> np.ndarray:
+        """Radius of each actuator's position ``ra_j`` [m], shape (N,)."""
+        if self.actuator_radii is None:
+            return np.full(self.n_actuators, self.actuator_radius)
+        return np.asarray(self.actuator_radii, dtype=float)
+
     def actuator_positions(self) -> np.ndarray:
-        """Fixed positions ``(a_j, b_j)`` of actuators 1-3, shape (3, 2) [m]."""
+        """Fixed positions ``(a_j, b_j)`` of the actuators, shape (N, 2) [m]."""
         ang = np.deg2rad(np.asarray(self.actuator_angles_deg, dtype=float))
-        return self.actuator_radius * np.column_stack([np.cos(ang), np.sin(ang)])
+        return self.radii[:, None] * np.column_stack([np.cos(ang), np.sin(ang)])
 
     def element_positions(self) -> np.ndarray:
         """Positions ``(x_i, y_i)`` of the three elements of a tripod, shape (3, 2) [m]."""
@@ -366,14 +404,18 @@ def check_number(name: str, value: Any, rule: str = "finite") -> float:
     return v
 
 
-def _check_angles(name: str, value: Any) -> tuple[float, float, float]:
+def _check_angles(name: str, value: Any, least: int, most: int) -> tuple[float, ...]:
+    """A tuple of ``least`` to ``most`` finite numbers (the message names ``name``)."""
+    what = f"{least}" if least == most else f"{least} to {most}"
+    if isinstance(value, (str, bytes)):
+        raise ParameterError(f"{name}: must be {what} numbers, got {value!r}")
     try:
         items = tuple(value)
     except TypeError:
-        raise ParameterError(f"{name}: must be three angles in degrees, got {value!r}") from None
-    if len(items) != 3:
-        raise ParameterError(f"{name}: must be three angles in degrees, got {len(items)}")
-    return tuple(check_number(name, v, "finite") for v in items)  # type: ignore[return-value]
+        raise ParameterError(f"{name}: must be {what} numbers, got {value!r}") from None
+    if not least <= len(items) <= most:
+        raise ParameterError(f"{name}: must be {what} numbers, got {len(items)}")
+    return tuple(check_number(name, v, "finite") for v in items)
 
 
 def _check_tripod_layout(angles_deg: tuple[float, float, float], radius: float) -> None:
@@ -388,12 +430,11 @@ def _check_tripod_layout(angles_deg: tuple[float, float, float], radius: float) 
         )
 
 
-def _check_actuator_layout(angles_deg: tuple[float, float, float], radius: float) -> None:
-    ang = np.deg2rad(np.asarray(angles_deg))
-    pts = radius * np.column_stack([np.cos(ang), np.sin(ang)])
-    for i in range(3):
-        for j in range(i + 1, 3):
-            if np.hypot(*(pts[i] - pts[j])) < 1e-9 * radius:
+def _check_actuator_layout(pts: np.ndarray, angles_deg: tuple[float, ...]) -> None:
+    scale = float(np.max(np.hypot(pts[:, 0], pts[:, 1])))
+    for i in range(len(pts)):
+        for j in range(i + 1, len(pts)):
+            if np.hypot(*(pts[i] - pts[j])) < 1e-9 * scale:
                 raise ParameterError(
                     f"actuator_angles_deg: actuators {i + 1} and {j + 1} stand at the same place "
                     f"({list(angles_deg)})"
@@ -401,7 +442,7 @@ def _check_actuator_layout(angles_deg: tuple[float, float, float], radius: float
 
 
 def _parse_value(name: str, text: str) -> Any:
-    if name.endswith("_deg"):
+    if name.endswith("_deg") or name == "actuator_radii":
         parts = [s for s in text.replace(" ", "").split(",") if s]
         try:
             return tuple(float(s) for s in parts)

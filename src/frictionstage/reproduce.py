@@ -34,7 +34,10 @@ import numpy as np
 import xarray as xr
 
 from frictionstage.drive import DriveSignal
-from frictionstage.model import FCZ, THETA, X, Y
+from frictionstage.layout import I_FCZ as FCZ
+from frictionstage.layout import I_THETA as THETA
+from frictionstage.layout import I_X as X
+from frictionstage.layout import I_Y as Y
 from frictionstage.params import THESIS_CITATION, ParameterError, StageParameters
 from frictionstage.plots import plot_schematic, plot_time_response, plot_voltages, plot_xy
 from frictionstage.scenarios import (

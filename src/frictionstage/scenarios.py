@@ -34,7 +34,8 @@ import numpy as np
 from scipy.integrate import solve_ivp
 
 from frictionstage.drive import DriveSignal, EllipticalDrive
-from frictionstage.model import N_STATES, rhs_reference
+from frictionstage.layout import N_PHYS as N_STATES
+from frictionstage.model import rhs_reference
 from frictionstage.params import ParameterError, StageParameters
 
 __all__ = [

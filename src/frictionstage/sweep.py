@@ -1,37 +1,33 @@
-"""Parameter sweeps: many runs at once, summarised in one labelled dataset.
+"""Batch runs: many problems at once, summarised in one labelled dataset.
 
-:func:`grid` builds the Cartesian product of parameter and drive values;
-:func:`simulate_batch` runs a list of cases (serially, on a local process pool, or on a dask
-cluster) and returns one :class:`xarray.Dataset` with a ``run`` dimension.  Each run keeps
-only its summary (final pose and velocities, contact periods, energy residual, solver
-statistics), never its trajectory, so a sweep of thousands of runs stays small.
+:func:`grid` builds the Cartesian product of values of any problem fields (dotted paths
+such as ``"model.friction"``, ``"drive.amplitude"``, ``"parameters.contact_stiffness"``, or
+the short names of stage parameters and drive fields); :func:`simulate_batch` runs a list of
+problems (serially, on a local process pool, or on a dask cluster) and returns one
+:class:`xarray.Dataset` with a ``run`` dimension.  Each run keeps only its summary (final
+pose and velocities, contact periods, energy residual, solver statistics), never its
+trajectory.  For studies that outgrow this (resumable, fault tolerant, into a Zarr store),
+see ``frictionstage study``.
 
 Examples
 --------
->>> from frictionstage import StageParameters, EllipticalDrive
+>>> from frictionstage import Problem
 >>> from frictionstage.sweep import grid, simulate_batch
->>> cases = grid(
-...     StageParameters.preset("thesis"),
-...     EllipticalDrive((60, 60, 60)),
-...     contact_stiffness=[5e6, 1e7],
-...     amplitude=[100.0, 150.0],
-... )
+>>> base = Problem.from_preset("thesis").with_values({"drive.directions_deg": [60, 60, 60]})
+>>> cases = grid(base, {"parameters.contact_stiffness": [5e6, 1e7], "drive.amplitude": [100.0,
+...                     150.0]})
 >>> cases.shape
 (2, 2)
 >>> ds = simulate_batch(cases, 2e-3, processes=1)
 >>> ds.sizes["run"]
 4
->>> float(ds.sel(contact_stiffness=1e7, amplitude=150.0).x_m) > 0
+>>> float(ds.sel({"parameters.contact_stiffness": 1e7}).sel({"drive.amplitude": 150.0}).x_m) > 0
 True
->>> ds.unstack("run").x_m.dims
-('contact_stiffness', 'amplitude')
 """
 
 from __future__ import annotations
 
-import dataclasses
 import itertools
-import json
 import math
 import os
 import time
@@ -43,23 +39,16 @@ from typing import Any
 import numpy as np
 import xarray as xr
 
-from frictionstage.drive import DriveSignal, EllipticalDrive
+from frictionstage.drive import DriveSignal
+from frictionstage.modeloptions import ModelOptions
 from frictionstage.params import ParameterError, StageParameters
-from frictionstage.simulate import SimulationOptions, simulate
+from frictionstage.problem import SECTIONS, Problem, SolverOptions
+from frictionstage.simulate import as_problem, simulate, summary
 
-__all__ = ["Case", "Grid", "grid", "simulate_batch", "BACKENDS", "DRIVE_UNITS"]
+__all__ = ["Case", "Grid", "grid", "simulate_batch", "run_summary", "BACKENDS", "axis_path"]
 
 #: Where :func:`simulate_batch` can run the cases.
 BACKENDS = ("local", "dask")
-
-#: Units of the drive fields that can be swept (those of :class:`EllipticalDrive`).
-DRIVE_UNITS: dict[str, str] = {
-    "directions_deg": "deg",
-    "amplitude": "V",
-    "ellipse_ratio": "1",
-    "frequency": "Hz",
-    "phase_deg": "deg",
-}
 
 #: Final pose and velocity variables of the result, with units and long names.
 _FINAL_VARIABLES: dict[str, tuple[str, str]] = {
@@ -74,36 +63,40 @@ _FINAL_VARIABLES: dict[str, tuple[str, str]] = {
 
 @dataclass(frozen=True)
 class Case:
-    """One run of a sweep: a stage, a drive and the swept values that label it.
+    """One run of a batch: a problem and the values that label it.
 
     Attributes
     ----------
-    params : StageParameters
-        The stage.
-    drive : DriveSignal
-        The drive.
+    problem : Problem
+        What to run.
     values : mapping
-        Swept quantity name -> value for this run (the ``run`` coordinates of the result).
+        Varied path -> value for this run (the ``run`` coordinates of the result).
     """
 
-    params: StageParameters
-    drive: DriveSignal
+    problem: Problem
     values: Mapping[str, Any] = field(default_factory=dict)
+
+    @property
+    def params(self) -> StageParameters:
+        return self.problem.parameters
+
+    @property
+    def drive(self) -> DriveSignal:
+        return self.problem.drive  # type: ignore[return-value]
 
 
 @dataclass(frozen=True)
 class Grid(Sequence):
     """The Cartesian product built by :func:`grid`: a sequence of :class:`Case`.
 
-    The last axis varies fastest (C order), so per-run results reshape to :attr:`shape`;
-    ``ds.unstack("run")`` does it on the result of :func:`simulate_batch`.
+    The last axis varies fastest (C order), so per-run results reshape to :attr:`shape`.
 
     Attributes
     ----------
     cases : tuple of Case
         The runs, in product order.
     axes : dict
-        Swept name -> tuple of its values, in the order given.
+        Path -> tuple of its values, in the order given.
     """
 
     cases: tuple[Case, ...]
@@ -121,11 +114,32 @@ class Grid(Sequence):
         return self.cases[index]
 
 
-def _drive_fields(drive: DriveSignal) -> tuple[str, ...]:
-    """The public constructor fields of a dataclass drive (empty for other drives)."""
-    if not dataclasses.is_dataclass(drive):
-        return ()
-    return tuple(f.name for f in dataclasses.fields(drive) if f.init and not f.name.startswith("_"))
+def axis_path(name: str, problem: Problem) -> str:
+    """The dotted path of an axis name: a path as it is, a stage parameter's name or thesis
+    symbol as ``parameters.NAME``, a field of the problem's drive as ``drive.FIELD``, a model
+    option as ``model.OPTION``."""
+    if not isinstance(name, str) or not name:
+        raise ParameterError(f"{name!r}: an axis must be named by a string")
+    if "." in name:
+        section = name.split(".", 1)[0]
+        if section not in SECTIONS:
+            raise ParameterError(
+                f"{name}: unknown axis; paths start with one of {', '.join(SECTIONS)}"
+            )
+        return name
+    drive_fields = tuple(problem.drive.to_dict())  # type: ignore[union-attr]
+    if name in drive_fields and name != "kind":
+        return f"drive.{name}"
+    if name in ModelOptions().to_dict():
+        return f"model.{name}"
+    try:
+        return f"parameters.{StageParameters.resolve_name(name)}"
+    except ParameterError:
+        valid = ", ".join((*StageParameters.field_names(), *drive_fields))
+        raise ParameterError(
+            f"{name}: unknown sweep axis; valid names are dotted paths (parameters.NAME, "
+            f"model.OPTION, drive.FIELD, solver.OPTION) or the short names {valid}"
+        ) from None
 
 
 def _axis_values(name: str, values: Any) -> tuple[Any, ...]:
@@ -137,131 +151,106 @@ def _axis_values(name: str, values: Any) -> tuple[Any, ...]:
     return items
 
 
-def grid(base_params: StageParameters, base_drive: DriveSignal, **axes: Any) -> Grid:
-    """All combinations of the given values, on top of a base stage and drive.
+def grid(
+    base: Problem | StageParameters,
+    axes_or_drive: Mapping[str, Any] | DriveSignal | None = None,
+    **named_axes: Any,
+) -> Grid:
+    """All combinations of the given values, on top of a base problem.
 
     Parameters
     ----------
-    base_params : StageParameters
-        Values of the parameters that are not swept.
-    base_drive : DriveSignal
-        The drive whose fields are not swept.
-    **axes : list
-        ``name=[values]``, where ``name`` is a parameter of :class:`StageParameters` (field
-        name or thesis symbol, e.g. ``contact_stiffness`` or ``kz``) or a field of the drive
-        (``directions_deg``, ``amplitude``, ``ellipse_ratio``, ``frequency``,
-        ``phase_deg`` for :class:`EllipticalDrive`).  Per-actuator values are tuples, e.g.
+    base : Problem or StageParameters
+        The values of everything not varied (with ``StageParameters``, give the drive as
+        the second argument).
+    axes_or_drive : mapping or DriveSignal, optional
+        ``{path: [values]}`` (dotted paths, see :meth:`Problem.with_values`), or the base
+        drive when ``base`` is a ``StageParameters``.
+    **named_axes : list
+        More axes by short name: a stage parameter (field name or thesis symbol), a field of
+        the drive (``directions_deg``, ``amplitude``, ...) or a model option
+        (``friction``, ...).  Per-actuator values are tuples, e.g.
         ``directions_deg=[(60, 60, 60), (75, 135, 15)]``.
-
-    Returns
-    -------
-    Grid
-        The cases, last axis fastest.
 
     Raises
     ------
     ParameterError
-        For an unknown axis name (the message names it and lists the valid ones), an empty
-        axis, or a value that the stage or drive rejects (the message names the field).
+        For an unknown axis (the message names it and lists the valid ones), an empty axis,
+        or a value the problem rejects (the message names the path).
     """
-    if not isinstance(base_params, StageParameters):
-        raise ParameterError(
-            f"base_params: expected StageParameters, got {type(base_params).__name__}"
-        )
-    if not isinstance(base_drive, DriveSignal):
-        raise ParameterError(f"base_drive: expected a DriveSignal, got {type(base_drive).__name__}")
-    drive_fields = _drive_fields(base_drive)
-    param_axes: dict[str, tuple[Any, ...]] = {}
-    drive_axes: dict[str, tuple[Any, ...]] = {}
-    order: list[str] = []
+    axes: dict[str, Any] = {}
+    if isinstance(base, StageParameters):
+        if not isinstance(axes_or_drive, DriveSignal):
+            raise ParameterError(
+                "base_drive: with StageParameters as the base, give the drive as the second "
+                "argument"
+            )
+        base = Problem(parameters=base, drive=axes_or_drive)
+    elif not isinstance(base, Problem):
+        raise ParameterError(f"base: expected a Problem, got {type(base).__name__}")
+    elif isinstance(axes_or_drive, DriveSignal):
+        base = base.replace(drive=axes_or_drive)
+    elif axes_or_drive is not None:
+        if not isinstance(axes_or_drive, Mapping):
+            raise ParameterError(f"axes: expected a mapping of paths to values, got {axes_or_drive!r}")
+        axes.update(axes_or_drive)
+    axes.update(named_axes)
+    paths: dict[str, tuple[Any, ...]] = {}
     for given, values in axes.items():
-        if given in drive_fields:
-            name, target = given, drive_axes
-        else:
-            try:
-                name, target = StageParameters.resolve_name(given), param_axes
-            except ParameterError:
-                valid = ", ".join((*StageParameters.field_names(), *drive_fields))
-                raise ParameterError(
-                    f"{given}: unknown sweep axis; valid names are the stage parameters and "
-                    f"the drive's fields: {valid}"
-                ) from None
-        if name in order:
-            raise ParameterError(f"{given}: {name} is swept twice")
+        path = axis_path(given, base)
+        if path in paths:
+            raise ParameterError(f"{given}: {path} is varied twice")
         items = _axis_values(given, values)
-        # Check each value on its own first, so that the message names the axis it came from.
-        for v in items:
-            if target is param_axes:
-                base_params.replace(**{name: v})
-            else:
-                dataclasses.replace(base_drive, **{name: v})  # type: ignore[type-var]
-        target[name] = items
-        order.append(name)
-
-    all_axes = {name: (param_axes | drive_axes)[name] for name in order}
+        for v in items:  # each value on its own first: the message names its axis
+            try:
+                base.with_values({path: list(v) if isinstance(v, tuple) else v})
+            except ParameterError as exc:
+                raise ParameterError(f"{given}: {exc}") from None
+        paths[path] = items
     cases = []
-    for combo in itertools.product(*all_axes.values()):
-        values = dict(zip(order, combo, strict=True))
-        p_changes = {k: v for k, v in values.items() if k in param_axes}
-        d_changes = {k: v for k, v in values.items() if k in drive_axes}
-        params = base_params.replace(**p_changes) if p_changes else base_params
-        drive = (
-            dataclasses.replace(base_drive, **d_changes)  # type: ignore[type-var]
-            if d_changes
-            else base_drive
-        )
-        cases.append(Case(params, drive, values))
-    return Grid(tuple(cases), all_axes)
+    for combo in itertools.product(*paths.values()):
+        values = dict(zip(paths, combo, strict=True))
+        changes = {k: (list(v) if isinstance(v, tuple) else v) for k, v in values.items()}
+        cases.append(Case(base.with_values(changes) if changes else base, values))
+    return Grid(tuple(cases), paths)
 
 
 # ---------------------------------------------------------------------- the worker side
-def _run_case(task: tuple) -> dict[str, Any]:
-    """Run one case and return its summary (top level, so that it pickles).
-
-    Never raises: an error becomes the ``error`` entry, so one bad run cannot take the
-    others' results with it.
-    """
-    index, params, drive, duration, options = task
+def run_summary(problem: Problem, duration: float) -> dict[str, Any]:
+    """Run one problem and return the numbers a batch keeps (never raises: an error
+    becomes the ``error`` entry)."""
     wall0 = time.perf_counter()
     try:
-        ds = simulate(params, drive, duration, options=options, keep_samples=False)
+        run_problem = problem.with_values({"solver.sample_interval": float(duration)})
+        s = summary(simulate(run_problem, duration, keep_samples=False))
     except Exception as exc:  # noqa: BLE001 - any failure is reported per run
-        return {
-            "index": index,
-            "error": f"{type(exc).__name__}: {exc}",
-            "wall_time_s": time.perf_counter() - wall0,
-        }
-    wall = time.perf_counter() - wall0
-    solver = json.loads(ds.attrs["solver"])
-    energy = json.loads(ds.attrs["energy"])
+        return {"error": f"{type(exc).__name__}: {exc}", "wall_time_s": time.perf_counter() - wall0}
     return {
-        "index": index,
         "error": "",
-        "final": json.loads(ds.attrs["final"]),
-        "direction_deg": float(ds.attrs["direction_deg"]),
-        "contact_periods": json.loads(ds.attrs["contact_periods"]),
-        "peak_contact_force_N": json.loads(ds.attrs["peak_contact_force_N"]),
-        "energy_residual_J": energy["balance_residual_J"],
-        "unexplained_energy_residual_J": energy["unexplained_residual_J"],
-        "input_work_J": energy["input_work_J"],
-        "steps": solver["steps"],
-        "rhs_evaluations": solver["rhs_evaluations"],
-        "events": solver["events"],
-        "wall_time_s": wall,
+        "final": s["final"],
+        "direction_deg": s["direction_deg"],
+        "contact_periods": s["contact_periods"],
+        "peak_contact_force_N": s["peak_contact_force_N"],
+        "energy_residual_J": s["energy"]["balance_residual_J"],
+        "unexplained_energy_residual_J": s["energy"]["unexplained_residual_J"],
+        "input_work_J": s["energy"]["input_work_J"],
+        "steps": s["solver"]["steps"],
+        "rhs_evaluations": s["solver"]["rhs_evaluations"],
+        "events": s["solver"]["events"],
+        "wall_time_s": time.perf_counter() - wall0,
     }
+
+
+def _run_case(task: tuple) -> dict[str, Any]:
+    index, problem, duration = task
+    out = run_summary(problem, duration)
+    out["index"] = index
+    return out
 
 
 def _run_chunk(tasks: list[tuple]) -> list[dict[str, Any]]:
     """Several cases in one worker call (fewer round trips for short runs)."""
     return [_run_case(t) for t in tasks]
-
-
-def _warm_up() -> None:
-    """Load the compiled core in this process, so that forked workers inherit it."""
-    try:
-        simulate(StageParameters(), EllipticalDrive((60.0, 60.0, 60.0)), 1e-5, keep_samples=False)
-    except Exception:  # noqa: BLE001 - only a speed-up; the real runs report any failure
-        pass
 
 
 def _run_local(tasks: list[tuple], processes: int) -> list[dict[str, Any]]:
@@ -270,14 +259,9 @@ def _run_local(tasks: list[tuple], processes: int) -> list[dict[str, Any]]:
     workers = min(processes, len(tasks))
     if workers <= 1:
         return _run_chunk(tasks)
-    # A few chunks per worker: big enough that short runs are not dominated by the
-    # round trip, small enough to balance runs of unequal cost.
     size = max(1, math.ceil(len(tasks) / (4 * workers)))
     chunks = [tasks[i : i + size] for i in range(0, len(tasks), size)]
-    # The platform's default start method, without fixing it for the caller's program.
     method = mp.get_start_method(allow_none=True) or mp.get_all_start_methods()[0]
-    if method == "fork":
-        _warm_up()
     results: list[dict[str, Any]] = []
     with ProcessPoolExecutor(max_workers=workers, mp_context=mp.get_context(method)) as pool:
         futures = [pool.submit(_run_chunk, chunk) for chunk in chunks]
@@ -309,110 +293,99 @@ def _check_cases(cases: Any) -> tuple[list[Case], dict[str, tuple[Any, ...]] | N
         return list(cases.cases), cases.axes
     if isinstance(cases, (str, bytes)) or not isinstance(cases, Iterable):
         raise ParameterError(
-            f"cases: expected a list of (StageParameters, DriveSignal) pairs or a grid(), "
-            f"got {type(cases).__name__}"
+            f"cases: expected a list of problems (or (StageParameters, DriveSignal) pairs) or "
+            f"a grid(), got {type(cases).__name__}"
         )
     out = []
     for i, item in enumerate(cases):
         if isinstance(item, Case):
-            params, drive = item.params, item.drive
+            out.append(item)
+        elif isinstance(item, Problem):
+            out.append(Case(item))
         elif isinstance(item, (tuple, list)) and len(item) == 2:
-            params, drive = item
-            item = Case(params, drive)
+            try:
+                out.append(Case(as_problem(item[0], item[1])))
+            except ParameterError as exc:
+                raise ParameterError(f"cases[{i}]: {exc}") from None
         else:
-            raise ParameterError(
-                f"cases[{i}]: expected a (StageParameters, DriveSignal) pair, got {item!r}"
-            )
-        if not isinstance(params, StageParameters):
-            raise ParameterError(
-                f"cases[{i}]: params: expected StageParameters, got {type(params).__name__}"
-            )
-        if not isinstance(drive, DriveSignal):
-            raise ParameterError(
-                f"cases[{i}]: drive: expected a DriveSignal, got {type(drive).__name__}"
-            )
-        out.append(item)
+            raise ParameterError(f"cases[{i}]: expected a Problem, got {item!r}")
     if not out:
         raise ParameterError("cases: no cases to run")
     return out, None
 
 
 def _inferred_values(cases: list[Case]) -> dict[str, list[Any]]:
-    """Labels for a plain list of cases: its own ``values``, else what differs between runs."""
+    """Labels for a plain list of cases: their own ``values``, else the fields that differ."""
     labelled = [c for c in cases if c.values]
     if labelled:
         names = list(dict.fromkeys(k for c in cases for k in c.values))
         return {n: [c.values.get(n, "") for c in cases] for n in names}
+    flat = [_flatten(c.problem.to_dict()) for c in cases]
+    keys = list(dict.fromkeys(k for f in flat for k in f))
     out: dict[str, list[Any]] = {}
-    for name in StageParameters.field_names():
-        vals = [getattr(c.params, name) for c in cases]
+    for key in keys:
+        vals = [f.get(key, "") for f in flat]
         if any(v != vals[0] for v in vals):
-            out[name] = vals
-    kinds = {type(c.drive) for c in cases}
-    fields = _drive_fields(cases[0].drive)
-    if len(kinds) == 1 and fields:
-        for name in fields:
-            vals = [getattr(c.drive, name) for c in cases]
-            if any(v != vals[0] for v in vals):
-                out[name] = vals
-    elif len(kinds) > 1 or any(c.drive != cases[0].drive for c in cases):
-        out["drive"] = [repr(c.drive) for c in cases]
+            out[key] = vals
+    return out
+
+
+def _flatten(data: Mapping[str, Any], prefix: str = "") -> dict[str, Any]:
+    out: dict[str, Any] = {}
+    for k, v in data.items():
+        key = f"{prefix}{k}"
+        if isinstance(v, Mapping):
+            out.update(_flatten(v, key + "."))
+        else:
+            out[key] = tuple(v) if isinstance(v, list) else v
     return out
 
 
 def _label(value: Any) -> str:
     if isinstance(value, tuple):
-        return ",".join(f"{float(v):g}" for v in value)
+        return ",".join(f"{float(v):g}" if _is_number(v) else str(v) for v in value)
     return str(value)
 
 
+def _is_number(v: Any) -> bool:
+    return isinstance(v, (int, float, np.integer, np.floating)) and not isinstance(v, bool)
+
+
 def _coordinates(values: dict[str, list[Any]]) -> dict[str, tuple]:
-    """Coordinates on ``run``: numbers as floats, per-actuator tuples as text labels
-    ``"75,135,15"`` (selectable) plus the numbers on (run, actuator)."""
-    units = {n: d["unit"] for n, d in StageParameters.describe().items()} | DRIVE_UNITS
+    """Coordinates on ``run``: numbers as floats, anything else (per-actuator tuples,
+    friction laws) as text labels such as ``"75,135,15"``."""
+    units = {f"parameters.{n}": d["unit"] for n, d in StageParameters.describe().items()}
     coords: dict[str, tuple] = {}
     for name, vals in values.items():
         attrs = {"units": units[name]} if name in units else {}
-        attrs["long_name"] = f"swept {name.replace('_', ' ')}"
-        numeric = all(
-            isinstance(v, (int, float, np.integer, np.floating)) and not isinstance(v, bool)
-            for v in vals
-        )
-        if numeric:
+        attrs["long_name"] = f"varied {name}"
+        if all(_is_number(v) for v in vals):
             coords[name] = ("run", np.asarray(vals, dtype=float), attrs)
-            continue
-        coords[name] = ("run", np.asarray([_label(v) for v in vals], dtype=str), attrs)
-        try:
-            per = np.asarray(
-                [np.broadcast_to(np.asarray(v, dtype=float), (3,)) for v in vals], dtype=float
-            )
-        except (TypeError, ValueError):
-            continue
-        coords[f"{name}_per_actuator"] = (("run", "actuator"), per, dict(attrs))
+        else:
+            coords[name] = ("run", np.asarray([_label(v) for v in vals], dtype=str), attrs)
     return coords
 
 
 def simulate_batch(
-    cases: Grid | Sequence[Case | tuple[StageParameters, DriveSignal]],
+    cases: Grid | Sequence[Case | Problem | tuple[StageParameters, DriveSignal]],
     duration: float,
     *,
-    options: SimulationOptions | None = None,
+    options: SolverOptions | None = None,
     processes: int | None = None,
     backend: str = "local",
     address: str | None = None,
 ) -> xr.Dataset:
-    """Simulate many cases and return their summaries as one dataset with a ``run`` dimension.
+    """Simulate many problems and return their summaries as one dataset on ``run``.
 
     Parameters
     ----------
     cases : Grid or list
-        The result of :func:`grid`, or a list of ``(StageParameters, DriveSignal)`` pairs
-        or :class:`Case` objects.
+        The result of :func:`grid`, or a list of problems (or ``(StageParameters,
+        DriveSignal)`` pairs, or :class:`Case` objects).
     duration : float
         Simulated time of every run [s].
-    options : SimulationOptions, optional
-        Solver settings for every run.  The sample interval is replaced by ``duration``
-        (only the final state is kept; the solution does not depend on the sampling).
+    options : SolverOptions, optional
+        Solver settings replacing every problem's.
     processes : int, optional
         Worker processes (default ``os.cpu_count()``); ``1`` runs serially in this
         process with no pool.
@@ -426,34 +399,26 @@ def simulate_batch(
     Returns
     -------
     xarray.Dataset
-        On dimension ``run``: the final pose and velocities (``x_m`` ... ``omega_rad_s``),
-        ``direction_deg`` (of the final displacement), ``energy_residual_J``,
-        ``unexplained_energy_residual_J``, ``input_work_J``, ``solver_steps``,
-        ``rhs_evaluations``, ``contact_events``, ``wall_time_s`` and ``error`` (the
-        message of a failed run, ``""`` if it succeeded); on (run, actuator):
-        ``contact_periods`` and ``peak_contact_force_N``.  The swept values are
-        coordinates on ``run`` with an index, so ``ds.sel(contact_stiffness=1e7)`` works
-        and ``ds.unstack("run")`` gives the grid's shape; ``case`` numbers the runs.
-        Per-actuator swept values (``directions_deg``) are text labels such as
-        ``"75,135,15"``, with the numbers in ``directions_deg_per_actuator``.  A failed
-        run has NaN numbers and -1 counts.  To write NetCDF, drop the index first:
-        ``ds.reset_index("run").to_netcdf(path)``.
-
-    Raises
-    ------
-    ParameterError
-        Before any run, for invalid inputs (the message names the bad one) or a missing
-        dask.
+        On ``run``: the final pose and velocities (``x_m`` ... ``omega_rad_s``),
+        ``direction_deg``, ``energy_residual_J``, ``unexplained_energy_residual_J``,
+        ``input_work_J``, ``solver_steps``, ``rhs_evaluations``, ``contact_events``,
+        ``wall_time_s`` and ``error`` (empty if the run succeeded); on (run, actuator):
+        ``contact_periods`` and ``peak_contact_force_N``.  The varied values are
+        coordinates on ``run`` named by their paths, each with its own index
+        (``ds.sel({"drive.amplitude": 150.0})``); ``ds.set_xindex(list(axes)).unstack("run")``
+        gives a grid's shape.  A failed run has NaN numbers and -1 counts.  Writes to
+        NetCDF as it is.
     """
     case_list, axes = _check_cases(cases)
-    if isinstance(duration, bool) or not isinstance(duration, (int, float, np.floating)):
+    if isinstance(duration, bool) or not isinstance(duration, (int, float, np.floating, np.integer)):
         raise ParameterError(f"duration: must be a number of seconds, got {duration!r}")
     duration = float(duration)
     if not math.isfinite(duration) or duration <= 0.0:
         raise ParameterError(f"duration: must be positive and finite, got {duration}")
-    options = options if options is not None else SimulationOptions()
-    if not isinstance(options, SimulationOptions):
-        raise ParameterError(f"options: expected SimulationOptions, got {type(options).__name__}")
+    if options is not None:
+        if not isinstance(options, SolverOptions):
+            raise ParameterError(f"options: expected SolverOptions, got {type(options).__name__}")
+        case_list = [Case(c.problem.replace(solver=options), c.values) for c in case_list]
     if processes is not None and (
         isinstance(processes, bool) or not isinstance(processes, (int, np.integer)) or processes < 1
     ):
@@ -470,9 +435,7 @@ def simulate_batch(
                 "backend='dask': dask.distributed is not installed; "
                 "pip install frictionstage[distributed]"
             ) from None
-
-    run_options = dataclasses.replace(options, sample_interval=duration)
-    tasks = [(i, c.params, c.drive, duration, run_options) for i, c in enumerate(case_list)]
+    tasks = [(i, c.problem, duration) for i, c in enumerate(case_list)]
     n_workers = int(processes) if processes is not None else (os.cpu_count() or 1)
     wall0 = time.perf_counter()
     if backend == "dask":
@@ -480,35 +443,43 @@ def simulate_batch(
     else:
         results = _run_local(tasks, n_workers)
     wall = time.perf_counter() - wall0
-
     by_index = {r["index"]: r for r in results}
     ordered = [by_index[i] for i in range(len(tasks))]
     if axes is not None:
         values = {name: [c.values[name] for c in case_list] for name in axes}
     else:
         values = _inferred_values(case_list)
-    ds = _build_dataset(ordered, values)
+    n_act = max(c.problem.n_actuators for c in case_list)
+    ds = _build_dataset(ordered, values, n_act)
     ds.attrs.update(
         {
-            "title": "frictionstage sweep",
+            "title": "frictionstage batch",
             "duration_s": duration,
             "backend": backend,
             "processes": min(n_workers, len(tasks)) if backend == "local" else n_workers,
             "runs": len(tasks),
             "failed_runs": int(sum(1 for r in ordered if r["error"])),
             "total_wall_time_s": wall,
-            "options": json.dumps(dataclasses.asdict(options)),
+            "base_problem": case_list[0].problem.to_toml_string(),
         }
     )
     return ds
 
 
-def _build_dataset(results: list[dict[str, Any]], values: dict[str, list[Any]]) -> xr.Dataset:
+def _padded(values: list, n: int, fill: float) -> list:
+    return list(values) + [fill] * (n - len(values))
+
+
+def _build_dataset(
+    results: list[dict[str, Any]], values: dict[str, list[Any]], n_act: int
+) -> xr.Dataset:
     n = len(results)
     ok = [not r["error"] for r in results]
 
     def floats(get) -> np.ndarray:
-        return np.array([get(r) if good else np.nan for r, good in zip(results, ok, strict=True)])
+        return np.array(
+            [get(r) if good else np.nan for r, good in zip(results, ok, strict=True)], dtype=float
+        )
 
     def counts(key: str) -> np.ndarray:
         return np.array(
@@ -524,14 +495,14 @@ def _build_dataset(results: list[dict[str, Any]], values: dict[str, list[Any]]) 
         )
     data["direction_deg"] = (
         "run",
-        floats(lambda r: r["direction_deg"]),
-        {"units": "deg", "long_name": "direction of the final displacement atan2(y, x)"},
+        floats(lambda r: np.nan if r["direction_deg"] is None else r["direction_deg"]),
+        {"units": "deg", "long_name": "direction of the final displacement (NaN: no motion)"},
     )
     data["contact_periods"] = (
         ("run", "actuator"),
         np.array(
             [
-                r["contact_periods"] if good else [-1] * 3
+                _padded(r["contact_periods"], n_act, -1) if good else [-1] * n_act
                 for r, good in zip(results, ok, strict=True)
             ],
             dtype=np.int64,
@@ -542,28 +513,19 @@ def _build_dataset(results: list[dict[str, Any]], values: dict[str, list[Any]]) 
         ("run", "actuator"),
         np.array(
             [
-                r["peak_contact_force_N"] if good else [np.nan] * 3
+                _padded(r["peak_contact_force_N"], n_act, np.nan) if good else [np.nan] * n_act
                 for r, good in zip(results, ok, strict=True)
             ],
             dtype=float,
         ),
         {"units": "N", "long_name": "largest normal contact force of each actuator"},
     )
-    data["energy_residual_J"] = (
-        "run",
-        floats(lambda r: r["energy_residual_J"]),
-        {"units": "J", "long_name": "input work - dissipated - stored change"},
-    )
-    data["unexplained_energy_residual_J"] = (
-        "run",
-        floats(lambda r: r["unexplained_energy_residual_J"]),
-        {"units": "J", "long_name": "energy residual less the model's lever-arm mismatch"},
-    )
-    data["input_work_J"] = (
-        "run",
-        floats(lambda r: r["input_work_J"]),
-        {"units": "J", "long_name": "work done by the drive"},
-    )
+    for key, long_name in (
+        ("energy_residual_J", "input work - dissipated - stored change"),
+        ("unexplained_energy_residual_J", "energy residual less the model's lever-arm mismatch"),
+        ("input_work_J", "work done by the drive"),
+    ):
+        data[key] = ("run", floats(lambda r, k=key: r[k]), {"units": "J", "long_name": long_name})
     data["solver_steps"] = ("run", counts("steps"), {"long_name": "accepted solver steps"})
     data["rhs_evaluations"] = (
         "run",
@@ -583,9 +545,8 @@ def _build_dataset(results: list[dict[str, Any]], values: dict[str, list[Any]]) 
     )
     coords: dict[str, Any] = {"case": ("run", np.arange(n), {"long_name": "run number"})}
     coords |= _coordinates(values)
-    coords["actuator"] = [1, 2, 3]
+    coords["actuator"] = np.arange(1, n_act + 1)
     ds = xr.Dataset(data, coords=coords)
-    index_names = [name for name in values if ds[name].dims == ("run",)]
-    if index_names:
-        ds = ds.set_xindex(index_names)
+    for name in values:
+        ds = ds.set_xindex(name)
     return ds

@@ -1,9 +1,9 @@
-"""Closed-loop positioning on the full hybrid plant (the 36-state model with contact events).
+"""Closed-loop positioning on the full hybrid plant (the full model with contact events).
 
 The loop runs once per drive cycle: a position sensor samples the *true* pose, the
 controller turns the pose error into one (direction, amplitude) per actuator for the next
-cycle, and the full model is simulated over that cycle.  The controller sees only the
-sensor.
+cycle, and the plant (a :class:`~frictionstage.stepping.Stepper` on the plant's problem)
+advances over that cycle.  The controller sees only the sensor.
 
 Controller (an outer loop on the pose through the kinematic allocation, then a fine
 approach):
@@ -34,6 +34,7 @@ import xarray as xr
 from frictionstage.control.drivemap import DriveMap
 from frictionstage.drive import EllipticalDrive
 from frictionstage.params import ParameterError, StageParameters
+from frictionstage.problem import Problem
 
 __all__ = [
     "PositionSensor",
@@ -137,7 +138,7 @@ class CycleController:
     fine_gain: float = 0.6
     fine_band: float = 0.05
     deadband: float = 0.3
-    _directions: np.ndarray = field(default_factory=lambda: np.zeros(3), init=False, repr=False)
+    _directions: np.ndarray | None = field(default=None, init=False, repr=False)
     _previous: np.ndarray | None = field(default=None, init=False, repr=False)
 
     def _coast_times(self) -> np.ndarray:
@@ -158,6 +159,9 @@ class CycleController:
     ) -> tuple[np.ndarray, np.ndarray]:
         """Directions [deg] and amplitudes [V] for the next cycle."""
         measured = np.asarray(measured, dtype=float)
+        n = self.params.n_actuators
+        if self._directions is None:
+            self._directions = np.zeros(n)
         ff = np.zeros(3) if feedforward is None else np.asarray(feedforward, dtype=float)
         # Where the stage will come to rest on its own: with light bearing damping it keeps
         # coasting for several cycles (velocity estimated from the last two readings); with
@@ -171,7 +175,7 @@ class CycleController:
         # the rest of the error.
         error = np.asarray(target, dtype=float) - ff - rest
         if self.window.contains(error / self.deadband) and not np.any(ff):
-            return self._directions.copy(), np.zeros(3)
+            return self._directions.copy(), np.zeros(n)
         pos = self.params.actuator_positions() - measured[None, :2]
         dmap = self.drive_map
 
@@ -196,8 +200,22 @@ class CycleController:
         return directions, amplitudes
 
 
+def _plant_problem(plant: Problem | StageParameters, frequency: float, ellipse_ratio: float,
+                   max_amplitude: float) -> Problem:  # fmt: skip
+    """The plant's problem with an elliptical drive at this frequency (drive off)."""
+    if isinstance(plant, StageParameters):
+        plant = Problem(parameters=plant)
+    if not isinstance(plant, Problem):
+        raise ParameterError(f"plant: expected a Problem, got {type(plant).__name__}")
+    n = plant.n_actuators
+    drive = EllipticalDrive(
+        (0.0,) * n, amplitude=0.0, ellipse_ratio=ellipse_ratio, frequency=frequency
+    )
+    return plant.replace(drive=drive)
+
+
 def run_closed_loop(
-    params: StageParameters,
+    plant: Problem | StageParameters,
     target: Callable[[int], np.ndarray],
     n_cycles: int,
     *,
@@ -208,14 +226,20 @@ def run_closed_loop(
     max_amplitude: float = 150.0,
     feedforward: Callable[[int], np.ndarray] | None = None,
     stop: Callable[[int, np.ndarray], bool] | None = None,
-    rtol: float | None = None,
+    model: Problem | StageParameters | None = None,
 ) -> xr.Dataset:
     """Run the loop for up to ``n_cycles`` drive cycles on the full model.
 
     Parameters
     ----------
+    plant : Problem or StageParameters
+        The plant (its drive is replaced by the controller's elliptical drive).
     target : callable
         ``target(k)`` is the pose ``(x [m], y [m], theta [rad])`` wanted at the end of cycle k.
+    controller : CycleController, optional
+        Default: one calibrated on ``model``.
+    model : Problem or StageParameters, optional
+        The controller's model of the plant (default: the plant itself).
     feedforward : callable, optional
         ``feedforward(k)``: the reference's own motion over cycle k (tracking).
     stop : callable, optional
@@ -227,99 +251,92 @@ def run_closed_loop(
         On dimension ``cycle``: true pose, measured pose, target, true error, the commanded
         directions and amplitudes per actuator, and the contact periods per cycle.
     """
-    from frictionstage.simulate import SimulationOptions, simulate
+    from frictionstage.stepping import Stepper
 
-    if n_cycles < 1:
-        raise ParameterError(f"n_cycles: must be at least 1, got {n_cycles}")
+    if isinstance(n_cycles, bool) or not isinstance(n_cycles, (int, np.integer)) or n_cycles < 1:
+        raise ParameterError(f"n_cycles: must be a positive whole number, got {n_cycles!r}")
     sensor = sensor or PositionSensor()
+    plant_problem = _plant_problem(plant, frequency, ellipse_ratio, max_amplitude)
+    model_problem = plant_problem if model is None else _plant_problem(
+        model, frequency, ellipse_ratio, max_amplitude
+    )  # fmt: skip
     dmap = (
         controller.drive_map
         if controller is not None
         else DriveMap.calibrate(
-            params, frequency=frequency, ellipse_ratio=ellipse_ratio, max_amplitude=max_amplitude
+            model_problem,
+            frequency=frequency,
+            ellipse_ratio=ellipse_ratio,
+            max_amplitude=max_amplitude,
         )
     )
-    controller = controller or CycleController(params, dmap)
+    controller = controller or CycleController(model_problem.parameters, dmap)
     period = 1.0 / frequency
     rng = np.random.default_rng(sensor.seed)
-    opt_kw = {"sample_interval": period}
-    if rtol is not None:
-        opt_kw["rtol"] = rtol
-    options = SimulationOptions(**opt_kw)
-    y = np.zeros(36)
-    mode = np.zeros(3, dtype=np.int64)
-    rows: dict[str, list] = {
-        k: [] for k in ("true", "measured", "target", "error", "direction", "amplitude", "contacts")
-    }
-    errors: list[np.ndarray] = []
-    for k in range(n_cycles):
-        pose = y[33:36].copy()
+    stepper = Stepper(plant_problem)
+    n_act = plant_problem.n_actuators
+    cap = int(n_cycles) + 1
+    true = np.empty((cap, 3))
+    meas = np.empty((cap, 3))
+    goal_rows = np.empty((cap, 3))
+    dirs = np.empty((cap, n_act))
+    amps = np.empty((cap, n_act))
+    contacts = np.zeros((cap, n_act), dtype=np.int64)
+    rows = 0
+    errors = np.empty((cap, 3))
+    starts = stepper.contact_starts
+    for k in range(int(n_cycles)):
+        pose = stepper.pose
         measured = sensor.measure(pose, rng)
         goal = np.asarray(target(k), dtype=float)
         ff = feedforward(k) if feedforward is not None else None
         directions, amplitudes = controller.command(measured, goal, ff)
-        rows["true"].append(pose)
-        rows["measured"].append(measured)
-        rows["target"].append(goal)
-        rows["error"].append(pose - goal)
-        rows["direction"].append(directions)
-        rows["amplitude"].append(amplitudes)
-        errors.append(pose - goal)
-        if stop is not None and stop(k, np.array(errors)):
-            rows["contacts"].append(np.zeros(3, dtype=int))
+        true[rows] = pose
+        meas[rows] = measured
+        goal_rows[rows] = goal
+        dirs[rows] = directions
+        amps[rows] = amplitudes
+        errors[rows] = pose - goal
+        rows += 1
+        if stop is not None and stop(k, errors[:rows]):
             break
-        drive = EllipticalDrive(
-            tuple(directions),
-            amplitude=tuple(amplitudes),
-            ellipse_ratio=ellipse_ratio,
-            frequency=frequency,
-        )
-        ds = simulate(
-            params,
-            drive,
-            period,
-            options=options,
-            initial_state=y,
-            initial_mode=mode,
-            t0=k * period,
-            keep_samples=False,
-        )
-        y = ds.final_state.values.copy()
-        mode = np.asarray(json.loads(ds.attrs["final_mode"]), dtype=np.int64)
-        rows["contacts"].append(np.asarray(json.loads(ds.attrs["contact_periods"])))
+        stepper.set_elliptical(directions, amplitudes)
+        stepper.advance(period)
+        now = stepper.contact_starts
+        contacts[rows - 1] = now - starts
+        starts = now
     else:
         # The run used every cycle: record the pose the last cycle ended at (drive off).
-        pose = y[33:36].copy()
-        goal = np.asarray(target(n_cycles), dtype=float)
-        rows["true"].append(pose)
-        rows["measured"].append(sensor.measure(pose, rng))
-        rows["target"].append(goal)
-        rows["error"].append(pose - goal)
-        rows["direction"].append(rows["direction"][-1])
-        rows["amplitude"].append(np.zeros(3))
-        rows["contacts"].append(np.zeros(3, dtype=int))
-    n = len(rows["true"])
-    axes3 = ["x", "y", "theta"]
+        pose = stepper.pose
+        goal = np.asarray(target(int(n_cycles)), dtype=float)
+        true[rows] = pose
+        meas[rows] = sensor.measure(pose, rng)
+        goal_rows[rows] = goal
+        dirs[rows] = dirs[rows - 1]
+        amps[rows] = 0.0
+        errors[rows] = pose - goal
+        rows += 1
+    n = rows
     data = xr.Dataset(
         {
-            "true_pose": (("cycle", "axis"), np.array(rows["true"])),
-            "measured_pose": (("cycle", "axis"), np.array(rows["measured"])),
-            "target_pose": (("cycle", "axis"), np.array(rows["target"])),
+            "true_pose": (("cycle", "axis"), true[:n]),
+            "measured_pose": (("cycle", "axis"), meas[:n]),
+            "target_pose": (("cycle", "axis"), goal_rows[:n]),
             "error": (
                 ("cycle", "axis"),
-                np.array(rows["error"]),
+                true[:n] - goal_rows[:n],
                 {"long_name": "true pose minus target"},
             ),
-            "direction_deg": (("cycle", "actuator"), np.array(rows["direction"]), {"units": "deg"}),
-            "amplitude_V": (("cycle", "actuator"), np.array(rows["amplitude"]), {"units": "V"}),
-            "contact_periods": (("cycle", "actuator"), np.array(rows["contacts"][:n])),
+            "direction_deg": (("cycle", "actuator"), dirs[:n], {"units": "deg"}),
+            "amplitude_V": (("cycle", "actuator"), amps[:n], {"units": "V"}),
+            "contact_periods": (("cycle", "actuator"), contacts[:n]),
         },
         coords={
             "cycle": np.arange(n),
             "time": ("cycle", np.arange(n) * period, {"units": "s"}),
-            "axis": axes3,
+            "axis": ["x", "y", "theta"],
             "axis_units": ("axis", ["m", "m", "rad"]),
-            "actuator": [1, 2, 3],
+            "actuator": np.arange(1, n_act + 1),
         },
     )
     data.attrs.update(
@@ -328,7 +345,8 @@ def run_closed_loop(
             "window": json.dumps(controller.window.__dict__),
             "drive_map": json.dumps(dmap.describe()),
             "sensor": json.dumps(sensor.__dict__),
-            "parameters": json.dumps(params.to_dict()),
+            "plant": plant_problem.to_toml_string(),
+            "model": model_problem.to_toml_string(),
         }
     )
     return data
@@ -345,7 +363,7 @@ def _settled_from(errors: np.ndarray, window: Window) -> int | None:
 
 
 def move(
-    params: StageParameters,
+    params: Problem | StageParameters,
     to: tuple[float, float, float],
     *,
     hold_cycles: int = 20,
@@ -367,8 +385,9 @@ def move(
     if hold_cycles < 0:
         raise ParameterError(f"hold-cycles: must not be negative, got {hold_cycles}")
     window = window or Window()
-    dmap = DriveMap.calibrate(params, frequency=frequency, max_amplitude=max_amplitude)
-    controller = CycleController(params, dmap, window=window)
+    model = _plant_problem(params, frequency, 2.0, max_amplitude)
+    dmap = DriveMap.calibrate(model, frequency=frequency, max_amplitude=max_amplitude)
+    controller = CycleController(model.parameters, dmap, window=window)
 
     def stop(k: int, errors: np.ndarray) -> bool:
         start = _settled_from(errors, window)
@@ -417,7 +436,7 @@ def loop_summary(ds: xr.Dataset, window: Window, hold_cycles: int) -> dict:
 
 
 def track_circle(
-    params: StageParameters,
+    params: Problem | StageParameters,
     radius: float,
     period: float,
     *,
@@ -442,8 +461,9 @@ def track_circle(
         ph = 2 * math.pi * k * T / period
         return np.array([radius * (1 - math.cos(ph)), radius * math.sin(ph), 0.0])
 
-    dmap = DriveMap.calibrate(params, frequency=frequency, max_amplitude=max_amplitude)
-    controller = CycleController(params, dmap, deadband=1e-9)
+    model = _plant_problem(params, frequency, 2.0, max_amplitude)
+    dmap = DriveMap.calibrate(model, frequency=frequency, max_amplitude=max_amplitude)
+    controller = CycleController(model.parameters, dmap, deadband=1e-9)
     # The pose measured at the start of cycle k should reach ref(k + 1) by its end.
     ds = run_closed_loop(
         params,

@@ -20,6 +20,7 @@ import math
 import os
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -27,7 +28,7 @@ from frictionstage.params import ParameterError, StageParameters
 
 __all__ = ["DriveMap", "threshold_amplitude"]
 
-_VERSION = 2
+_VERSION = 3
 
 
 def threshold_amplitude(params: StageParameters, frequency: float) -> float:
@@ -112,28 +113,64 @@ class DriveMap:
     @classmethod
     def calibrate(
         cls,
-        params: StageParameters,
+        params: StageParameters | Any,
         *,
-        frequency: float = 1e3,
-        ellipse_ratio: float = 2.0,
+        frequency: float | None = None,
+        ellipse_ratio: float | None = None,
         max_amplitude: float = 150.0,
         points: int = 24,
         cache: bool = True,
     ) -> DriveMap:
-        """Identify the map from the full model (cached in memory and on disk)."""
+        """Identify the map from the full model (cached in memory and on disk).
+
+        Parameters
+        ----------
+        params : Problem or StageParameters
+            The model to calibrate on (a problem carries its model options; its drive's
+            frequency and ellipse ratio are the defaults of the next two).
+        frequency : float, optional
+            Drive frequency [Hz] (default: the problem's drive, else 1 kHz).
+        ellipse_ratio : float, optional
+            Ellipse ratio [-] (default: the problem's drive, else 2).
+        max_amplitude : float
+            Largest amplitude [V].
+        points : int
+            Calibration amplitudes above the threshold.
+        """
+        from frictionstage.drive import EllipticalDrive
+        from frictionstage.problem import Problem
+
+        if isinstance(params, Problem):
+            problem = params
+        elif isinstance(params, StageParameters):
+            problem = Problem(parameters=params)
+        else:
+            raise ParameterError(
+                f"params: expected a Problem or StageParameters, got {type(params).__name__}"
+            )
+        drive = problem.drive
+        if frequency is None:
+            frequency = (
+                min(drive.frequencies) if isinstance(drive, EllipticalDrive) else 1e3
+            )
+        if ellipse_ratio is None:
+            ellipse_ratio = (
+                drive.ellipse_ratios[0] if isinstance(drive, EllipticalDrive) else 2.0
+            )
         if not (math.isfinite(max_amplitude) and max_amplitude > 0):
             raise ParameterError(f"max_amplitude: must be positive, got {max_amplitude}")
         if not (math.isfinite(frequency) and frequency > 0):
             raise ParameterError(f"frequency: must be positive, got {frequency}")
-        if threshold_amplitude(params, frequency) >= max_amplitude:
+        p = problem.parameters
+        if threshold_amplitude(p, frequency) >= max_amplitude:
             raise ParameterError(
                 f"max_amplitude: {max_amplitude} V does not reach the gap; the threshold is "
-                f"{threshold_amplitude(params, frequency):.4g} V"
+                f"{threshold_amplitude(p, frequency):.4g} V"
             )
         if not cache:
-            return _identify(params, frequency, ellipse_ratio, max_amplitude, points)
+            return _identify(problem, frequency, ellipse_ratio, max_amplitude, points)
         return _cached(
-            params, float(frequency), float(ellipse_ratio), float(max_amplitude), int(points)
+            problem, float(frequency), float(ellipse_ratio), float(max_amplitude), int(points)
         )
 
 
@@ -143,10 +180,20 @@ def _cache_file(key: str) -> Path:
 
 
 @functools.lru_cache(maxsize=32)
-def _cached(params, frequency, ellipse_ratio, max_amplitude, points) -> DriveMap:
+def _cached(problem, frequency, ellipse_ratio, max_amplitude, points) -> DriveMap:
     blob = json.dumps(
-        [_VERSION, params.to_dict(), frequency, ellipse_ratio, max_amplitude, points],
+        [
+            _VERSION,
+            problem.parameters.to_dict(),
+            problem.model.to_dict(),
+            problem.solver.to_dict(),
+            frequency,
+            ellipse_ratio,
+            max_amplitude,
+            points,
+        ],
         sort_keys=True,
+        default=str,
     )
     key = hashlib.sha256(blob.encode()).hexdigest()[:20]
     path = _cache_file(key)
@@ -161,7 +208,7 @@ def _cached(params, frequency, ellipse_ratio, max_amplitude, points) -> DriveMap
         )
     except (OSError, ValueError, KeyError):
         pass
-    dmap = _identify(params, frequency, ellipse_ratio, max_amplitude, points)
+    dmap = _identify(problem, frequency, ellipse_ratio, max_amplitude, points)
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
         tmp = path.with_suffix(".tmp")
@@ -180,35 +227,37 @@ def _cached(params, frequency, ellipse_ratio, max_amplitude, points) -> DriveMap
     return dmap
 
 
-def _steady_step(params, directions, amplitude, frequency, ellipse_ratio, cycles=6):
+def _steady_step(problem, directions, amplitude, frequency, ellipse_ratio, cycles=6):
+    """The pose change over the last of ``cycles`` drive cycles from rest."""
     from frictionstage.drive import EllipticalDrive
-    from frictionstage.simulate import SimulationOptions, simulate
+    from frictionstage.stepping import Stepper
 
-    T = 1.0 / frequency
-    ds = simulate(
-        params,
-        EllipticalDrive(
-            directions, amplitude=amplitude, frequency=frequency, ellipse_ratio=ellipse_ratio
-        ),
-        cycles * T,
-        options=SimulationOptions(sample_interval=T),
+    drive = EllipticalDrive(
+        tuple(directions), amplitude=amplitude, frequency=frequency, ellipse_ratio=ellipse_ratio
     )
-    return np.diff(ds.states.values[:, 33:36], axis=0)[-1]
+    plant = Stepper(problem.replace(drive=drive))
+    plant.advance_cycles(cycles - 1)
+    before = plant.pose
+    plant.advance_cycles(1)
+    return plant.pose - before
 
 
-def _identify(params, frequency, ellipse_ratio, max_amplitude, points) -> DriveMap:
+def _identify(problem, frequency, ellipse_ratio, max_amplitude, points) -> DriveMap:
+    params = problem.parameters
+    n = params.n_actuators
     a_th = threshold_amplitude(params, frequency)
     u = np.linspace(0.0, 1.0, points + 1)[1:]
     amps = a_th + (max_amplitude - a_th) * u**2
     steps = [0.0]
     for a in amps:
-        d = _steady_step(params, (0.0, 0.0, 0.0), float(a), frequency, ellipse_ratio)
+        d = _steady_step(problem, (0.0,) * n, float(a), frequency, ellipse_ratio)
         steps.append(float(d[0]))
     steps = np.maximum.accumulate(np.asarray(steps))
     # tangential at each actuator: its angle on the circle plus 90 deg
     tangential = tuple((a + 90.0) % 360.0 for a in params.actuator_angles_deg)
-    rot = _steady_step(params, tangential, float(max_amplitude), frequency, ellipse_ratio)
-    kappa = float(rot[2] * params.actuator_radius / steps[-1])
+    rot = _steady_step(problem, tangential, float(max_amplitude), frequency, ellipse_ratio)
+    radius = float(np.mean(params.radii))
+    kappa = float(rot[2] * radius / steps[-1])
     return DriveMap(
         tuple([a_th, *amps.tolist()]), tuple(steps.tolist()), kappa, frequency, ellipse_ratio
     )

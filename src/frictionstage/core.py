@@ -1,0 +1,366 @@
+"""The compiled core: the model, free-flight and integrator templates, built per model.
+
+The right-hand sides (:mod:`frictionstage.model`), the free-flight solution
+(:mod:`frictionstage.freeflight`) and the stepping loop (:mod:`frictionstage.integrate`) are
+written as plain functions for numba.  :func:`build` compiles them together for one model
+configuration (:class:`CoreConfig`: the number of actuators, the friction law, the drive's
+kernel and the model options), with the layout constants, the switches and the law's and
+drive's kernels bound as compile-time globals.  Each compiled function then calls the others
+directly, numba folds the constants, and a model pays nothing for options it does not use.
+
+The entry points are cached on disk by numba under a name that carries a hash of every
+source file compiled into them (the templates, the law's module, the drive's module), so
+editing any of them rebuilds the core on its next use: there is no stale cache to wipe.
+Stale cache files of older versions are removed when a new version is written.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import inspect
+import re
+import threading
+import types
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numba
+from numba import njit
+
+from frictionstage import freeflight, integrate, layout, model
+from frictionstage.friction import FrictionLaw
+from frictionstage.layout import StateLayout, state_layout
+
+__all__ = ["CoreConfig", "Core", "build", "config_for", "source_hash", "TEMPLATE_MODULES"]
+
+#: The modules whose functions are compiled together, and the template functions of each.
+TEMPLATE_MODULES = {
+    freeflight: (
+        "free_prepare",
+        "tip_gap_free",
+        "_int_exp",
+        "free_state",
+        "_bracket_root",
+        "_gaps_from",
+        "free_scan",
+    ),
+    model: (
+        "rhs_fast",
+        "tripod_state",
+        "rhs_general",
+        "stick_forces",
+        "contact_gap_fast",
+        "contact_gap_general",
+    ),
+    integrate: (
+        "dense_eval",
+        "dense_scalar",
+        "hermite_extremum",
+        "first_root",
+        "stage_input_fast",
+        "stage_input_full",
+        "stage_input",
+        "error_norm",
+        "reset_law_states",
+        "contact_gap",
+        "friction_gap",
+        "friction_switch",
+        "general_value",
+        "general_root",
+        "free_flight_phase",
+        "dop853_step",
+        "contact_candidates",
+        "friction_candidates",
+        "dense_coefficients",
+        "locate_switches",
+        "take_samples",
+        "switch_modes",
+        "_finish",
+        "_end_from_step",
+        "advance",
+        "evaluate_rhs",
+    ),
+}
+
+#: The entry points (cached on disk); the other templates are compiled into them.
+ENTRY_POINTS = ("advance", "evaluate_rhs")
+
+#: Templates inlined into their callers (numba's IR inlining): the loop's phases, which take
+#: the workspace tuple (passing it through a call costs a reference count per array), and
+#: small helpers called in inner loops.  The others are functions of their own, taking
+#: arrays and scalars.
+INLINED = (
+    "free_flight_phase",
+    "dop853_step",
+    "contact_candidates",
+    "friction_candidates",
+    "dense_coefficients",
+    "locate_switches",
+    "take_samples",
+    "switch_modes",
+    "_finish",
+    "_end_from_step",
+    "contact_gap",
+    "reset_law_states",
+    "friction_gap",
+    "friction_switch",
+    "general_value",
+    "stage_input",
+    "tip_gap_free",
+    "_gaps_from",
+)
+
+# Reassociation and contraction only: NaN and infinity must still be seen.
+_FAST = {"reassoc", "contract", "arcp", "nsz"}
+#: fastmath flags of the arithmetic kernels.
+FASTMATH = {
+    "stage_input_fast": _FAST,
+    "stage_input_full": _FAST,
+    "error_norm": _FAST,
+    "rhs_fast": {"contract", "arcp"},
+}
+
+_CONTACT_KINDS = {"state": 0, "algebraic": 1, "preload": 2}
+
+
+@njit
+def _no_cone(fp, fx, fy, fz):  # pragma: no cover - compiled
+    """Stand-in cone margin of a law without a stick phase (never called)."""
+    return 1.0
+
+
+@njit
+def _no_slip(fp, dvx, dvy):  # pragma: no cover - compiled
+    """Stand-in slip margin of a law without a stick phase (never called)."""
+    return 1.0
+
+
+@dataclass(frozen=True)
+class CoreConfig:
+    """What a compiled core is specialised for.
+
+    Attributes
+    ----------
+    n_actuators : int
+        Number of actuators ``N``.
+    law : type
+        The friction law's class (:class:`~frictionstage.friction.FrictionLaw`).
+    drive_kernel : numba function
+        The drive's voltage kernel (:class:`~frictionstage.drive.CompiledDrive`).
+    kinematics_exact, tripod_nonlinear : bool
+        Model options.
+    contact : str
+        ``"state"``, ``"algebraic"`` or ``"preload"``.
+    free_exact : bool
+        Whether free-flight phases are solved in closed form.
+    """
+
+    n_actuators: int
+    law: type
+    drive_kernel: Any
+    kinematics_exact: bool = False
+    tripod_nonlinear: bool = False
+    contact: str = "state"
+    free_exact: bool = True
+
+    @property
+    def fast(self) -> bool:
+        """The thesis's kinematics, tripod and contact states with a memoryless law."""
+        return (
+            not self.kinematics_exact
+            and not self.tripod_nonlinear
+            and self.contact == "state"
+            and not self.law.state_names
+            and not self.law.has_stick
+        )
+
+    @property
+    def layout(self) -> StateLayout:
+        return state_layout(self.n_actuators, self.contact == "preload", len(self.law.state_names))
+
+    def tag(self) -> str:
+        """A readable name of the configuration (part of the cached functions' names)."""
+        drive = getattr(self.drive_kernel, "__name__", "drive")
+        flags = "".join(
+            (
+                "f" if self.fast else "g",
+                "k" if self.kinematics_exact else "",
+                "t" if self.tripod_nonlinear else "",
+                {"state": "", "algebraic": "a", "preload": "p"}[self.contact],
+                "x" if self.free_exact else "i",
+            )
+        )
+        text = f"n{self.n_actuators}_{self.law.name}_{drive}_{flags}"
+        return re.sub(r"[^0-9A-Za-z_]", "_", text)
+
+
+def config_for(params, model_options, compiled_drive, solver) -> CoreConfig:
+    """The :class:`CoreConfig` of a stage, model options, compiled drive and solver."""
+    return CoreConfig(
+        n_actuators=params.n_actuators,
+        law=model_options.friction_class,
+        drive_kernel=compiled_drive.kernel,
+        kinematics_exact=model_options.kinematics == "exact",
+        tripod_nonlinear=model_options.tripod == "nonlinear",
+        contact=model_options.normal_contact,
+        free_exact=(
+            solver.free_flight == "exact"
+            and compiled_drive.harmonic is not None
+            and model_options.closed_form_free_flight()
+        ),
+    )
+
+
+_FILE_HASHES: dict[tuple[str, float, int], str] = {}
+
+
+def _file_digest(path: str) -> str:
+    p = Path(path)
+    st = p.stat()
+    key = (str(p), st.st_mtime, st.st_size)
+    if key not in _FILE_HASHES:
+        _FILE_HASHES[key] = hashlib.sha256(p.read_bytes()).hexdigest()
+    return _FILE_HASHES[key]
+
+
+def _sources(config: CoreConfig) -> list[str | None]:
+    """The source files compiled into a core (None where one cannot be found)."""
+    files: list[str | None] = [inspect.getsourcefile(m) for m in (layout, *TEMPLATE_MODULES)]
+    files.append(__file__)
+    kernels = config.law.kernels()
+    for fn in (config.drive_kernel, kernels.force, kernels.cone, kernels.slip):
+        if fn is None:
+            continue
+        try:
+            files.append(inspect.getsourcefile(getattr(fn, "py_func", fn)))
+        except TypeError:
+            files.append(None)
+    try:
+        files.append(inspect.getsourcefile(config.law))
+    except TypeError:
+        files.append(None)
+    return files
+
+
+def source_hash(config: CoreConfig) -> str | None:
+    """A hash of every source file compiled into the core (None if one is not on disk,
+    e.g. a law defined interactively: that core is then not cached)."""
+    h = hashlib.sha256(numba.__version__.encode())
+    for path in sorted(set(_sources(config)), key=str):
+        if path is None or not Path(path).is_file():
+            return None
+        h.update(path.encode())
+        h.update(_file_digest(path).encode())
+    return h.hexdigest()[:16]
+
+
+@dataclass
+class Core:
+    """A compiled core: the entry points for one :class:`CoreConfig`."""
+
+    config: CoreConfig
+    advance: Any
+    evaluate_rhs: Any
+    functions: dict[str, Any]
+
+    @property
+    def layout(self) -> StateLayout:
+        return self.config.layout
+
+
+_CORES: dict[CoreConfig, Core] = {}
+_LOCK = threading.Lock()
+
+
+def build(config: CoreConfig) -> Core:
+    """The compiled core for ``config`` (built once per process, cached on disk)."""
+    with _LOCK:
+        core = _CORES.get(config)
+        if core is None:
+            core = _build(config)
+            _CORES[config] = core
+        return core
+
+
+def _inlined(kernel: Any) -> Any:
+    """A kernel recompiled to be inlined into its caller (its call would cost a reference
+    count per array argument and keep LLVM from optimising across it)."""
+    py_func = getattr(kernel, "py_func", None)
+    if py_func is None:
+        return kernel
+    return njit(inline="always")(py_func)
+
+
+def _bindings(config: CoreConfig) -> dict[str, Any]:
+    kernels = config.law.kernels()
+    values: dict[str, Any] = dict(config.layout.constants())
+    values.update(
+        KIN_EXACT=config.kinematics_exact,
+        TRIPOD_NONLINEAR=config.tripod_nonlinear,
+        CONTACT_KIND=_CONTACT_KINDS[config.contact],
+        LAW_FORCE=_inlined(kernels.force),
+        LAW_CONE=_inlined(kernels.cone) if kernels.cone is not None else _no_cone,
+        LAW_SLIP=_inlined(kernels.slip) if kernels.slip is not None else _no_slip,
+        DRIVE=_inlined(config.drive_kernel),
+        STAGE_FAST=config.fast,
+        GENERAL=not config.fast,
+        STICK=config.law.has_stick,
+        FREE_EXACT=config.free_exact,
+    )
+    return values
+
+
+def _build(config: CoreConfig) -> Core:
+    if not (isinstance(config.law, type) and issubclass(config.law, FrictionLaw)):
+        raise TypeError(f"law: expected a FrictionLaw class, got {config.law!r}")
+    scope: dict[str, Any] = {}
+    for module in TEMPLATE_MODULES:
+        for name, value in vars(module).items():
+            if name.startswith("__"):
+                continue
+            scope.setdefault(name, value)
+    scope.update(_bindings(config))
+    digest = source_hash(config)
+    tag = config.tag()
+    compiled: dict[str, Any] = {}
+    for module, names in TEMPLATE_MODULES.items():
+        for name in names:
+            template = getattr(module, name)
+            if name in compiled:
+                raise RuntimeError(f"template name {name!r} defined twice")
+            entry = name in ENTRY_POINTS
+            qualname = f"{name}__{tag}__{digest}" if entry and digest else name
+            fn = types.FunctionType(template.__code__, scope, qualname, template.__defaults__)
+            fn.__qualname__ = qualname
+            fn.__module__ = module.__name__
+            fn.__doc__ = template.__doc__
+            if entry:
+                # nogil: a streaming consumer (the CLI's CSV writer) can format while the
+                # loop runs
+                jitted = njit(cache=digest is not None, nogil=True)(fn)
+            elif name in INLINED:
+                jitted = njit(inline="always")(fn)
+            else:
+                jitted = njit(fastmath=FASTMATH.get(name, False))(fn)
+            compiled[name] = jitted
+            scope[name] = jitted
+    scope["RHS"] = compiled["rhs_fast"] if config.fast else compiled["rhs_general"]
+    if digest is not None:
+        _prune_stale(tag, digest)
+    return Core(config, compiled["advance"], compiled["evaluate_rhs"], compiled)
+
+
+def _prune_stale(tag: str, digest: str) -> None:
+    """Remove numba cache files of this configuration's older source versions."""
+    folder = Path(inspect.getsourcefile(integrate) or "").parent / "__pycache__"
+    if not folder.is_dir():
+        return
+    pattern = re.compile(rf"^integrate\.({'|'.join(ENTRY_POINTS)})__{re.escape(tag)}__(\w+)-")
+    try:
+        for path in folder.iterdir():
+            m = pattern.match(path.name)
+            if m and m.group(2) != digest:
+                path.unlink(missing_ok=True)
+    except OSError:
+        pass  # a read-only install keeps its files; they are never loaded again

@@ -1,0 +1,727 @@
+"""The stepping interface: advance the plant call by call, in the co-simulation style.
+
+A :class:`Stepper` is made from a :class:`~frictionstage.problem.Problem` and advanced by a
+time (:meth:`Stepper.advance`) or by drive cycles (:meth:`Stepper.advance_cycles`), like an
+FMU's ``doStep``.  Between calls you read the pose, the velocities, the contact state, the
+contact forces and the full state, change the drive (:meth:`Stepper.set_drive`, or the fast
+:meth:`Stepper.set_elliptical` for a per-cycle controller), and take and restore snapshots.
+This is the way to put your own controller around the plant::
+
+    from frictionstage import Problem, Stepper
+
+    plant = Stepper(Problem.from_preset("thesis"))
+    for k in range(100):
+        x, y, theta = plant.pose                  # or a sensor model of it
+        directions, amplitudes = my_controller(x, y, theta)
+        plant.set_elliptical(directions, amplitudes)
+        plant.advance_cycles(1)
+
+The integrator's own state runs on past the end of a call (the step that crosses it is not
+shortened; the state at the end comes from its dense output), so ten calls of 1 ms give the
+same result as one call of 10 ms, to rounding, while the drive is unchanged.  Changing the
+drive restarts the integrator at the end of the last call, with the new drive.
+:func:`frictionstage.simulate` runs on a stepper too.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from frictionstage.core import Core, build, config_for
+from frictionstage.drive import DriveSignal, EllipticalDrive, _hd_offset, _lateral_basis
+from frictionstage.integrate import (
+    LI_DENSE_VALID,
+    LS_H,
+    LS_T,
+    SS_REJECTED,
+    SS_STEPS,
+    STATS,
+    LoopConfig,
+    make_workspace,
+)
+from frictionstage.layout import MODE_SLIP, MODE_STICK, EventKind, Status
+from frictionstage.model import normal_forces, pack_parameters, tip_heights
+from frictionstage.params import ParameterError, check_number
+from frictionstage.problem import Problem
+
+__all__ = ["Stepper", "Snapshot", "SimulationError", "state_scales", "time_scales"]
+
+#: Steps the compiled loop takes before it hands control back to Python (so that Ctrl-C,
+#: SIGTERM and progress act within a fraction of a second).
+STEP_BUDGET = 20_000
+_EVENT_CAPACITY = 4096
+
+
+class SimulationError(RuntimeError):
+    """The integration could not finish; the message says where and why."""
+
+
+def state_scales(problem: Problem, layout) -> np.ndarray:
+    """Characteristic magnitude of every state, for absolute tolerances."""
+    params = problem.parameters
+    drive = problem.drive
+    comp = drive.compiled(params)  # type: ignore[union-attr]
+    if comp.harmonic is not None:
+        h = comp.harmonic
+        amp = float(
+            np.max(
+                np.sum(np.abs(h.sin_amplitude) + np.abs(h.cos_amplitude), axis=-1)
+                + np.abs(h.offset)
+            )
+        )
+    else:
+        t = np.linspace(0.0, drive.period, 257)  # type: ignore[union-attr]
+        amp = float(np.max(np.abs(drive.voltages(params, t))))  # type: ignore[union-attr]
+    w = drive.fastest_angular_frequency(params)  # type: ignore[union-attr]
+    z = max(params.transformer_modulus * amp * params.element_compliance, params.gap)
+    v = w * z
+    radius = float(np.max(params.radii))
+    # The stage moves far slower and less than the tips (the bearings and the intermittent
+    # contact take most of the motion away), so its states get a thousandth of the tips'
+    # scales: their error, not the elements', is what the results are about.
+    stage = 1e-3
+    n = layout.n_actuators
+    scale = np.ones(layout.n_total)
+    scale[0:2] = stage * v
+    scale[2] = stage * v / radius
+    scale[layout.fcz : layout.fcz + n] = params.contact_stiffness * z
+    scale[layout.element_slice("v")] = v
+    scale[layout.element_slice("fcm")] = z / params.element_compliance
+    scale[layout.element_slice("z")] = z
+    scale[layout.x : layout.x + 2] = stage * z
+    scale[layout.theta] = stage * z / radius
+    scale[layout.n_core :] = stage * z  # stage height (and its rate) and law states
+    return scale
+
+
+def time_scales(problem: Problem) -> dict[str, tuple[float, str]]:
+    """The model's time scales [s] and the parameters that set them.
+
+    Returns a mapping from a description to ``(seconds, parameters)``; the integrator's
+    step cannot be much longer than the shortest of them while a tip is in contact.
+    """
+    p = problem.parameters
+    out: dict[str, tuple[float, str]] = {}
+    out["drive period"] = (problem.period, "drive frequency")
+    out["element resonance"] = (
+        2 * math.pi * math.sqrt(p.element_mass * p.element_compliance),
+        "element_mass, element_compliance",
+    )
+    out["contact on the element"] = (
+        2 * math.pi * math.sqrt(p.element_mass / p.contact_stiffness),
+        "contact_stiffness, element_mass",
+    )
+    out["contact on the stage"] = (
+        2 * math.pi * math.sqrt(p.stage_mass / p.contact_stiffness),
+        "contact_stiffness, stage_mass",
+    )
+    if p.element_damping > 0:
+        out["element damping"] = (p.element_mass / p.element_damping, "element_mass, element_damping")
+    if p.bearing_damping > 0:
+        out["bearing damping"] = (p.stage_mass / p.bearing_damping, "stage_mass, bearing_damping")
+    if p.rotational_damping > 0:
+        out["rotational damping"] = (
+            p.stage_inertia / p.rotational_damping,
+            "stage_inertia, rotational_damping",
+        )
+    return out
+
+
+@dataclass(frozen=True)
+class Snapshot:
+    """A stepper's complete state at one instant (see :meth:`Stepper.snapshot`)."""
+
+    time: float
+    arrays: dict[str, np.ndarray]
+    drive: DriveSignal
+    drive_data: np.ndarray
+    contact_starts: np.ndarray
+    pending: tuple
+
+
+class Stepper:
+    """The plant, advanced call by call (see the module docstring).
+
+    Parameters
+    ----------
+    problem : Problem
+        The stage, drive, model and solver.
+    initial_state : array, optional
+        The model's states at ``t0`` (``6 + 10 N`` physical states and the model options'
+        own, as :attr:`state`); default: all zero, as ``s77.m`` (with the ``preload``
+        contact, the stage resting on the tips).
+    initial_mode : N ints, optional
+        Contact state at ``t0`` (0 free, 1 slipping, 2 sticking; default: decided from the
+        initial tip heights).
+    t0 : float
+        Start time [s] (the drive phase is taken at absolute time).
+    record_events : bool
+        Keep every contact event (time, actuator, kind) in :attr:`events`; otherwise only
+        their counts (bounded memory for long runs).
+    """
+
+    def __init__(
+        self,
+        problem: Problem,
+        *,
+        initial_state: Any = None,
+        initial_mode: Any = None,
+        t0: float = 0.0,
+        record_events: bool = False,
+    ) -> None:
+        if not isinstance(problem, Problem):
+            raise ParameterError(f"problem: expected a Problem, got {type(problem).__name__}")
+        t0 = check_number("t0", t0, "finite")
+        self._problem = problem
+        params = problem.parameters
+        model = problem.model
+        solver = problem.solver
+        self._law = model.law(params)
+        self._comp = problem.drive.compiled(params)  # type: ignore[union-attr]
+        self._config = config_for(params, model, self._comp, solver)
+        self._core: Core = build(self._config)
+        self.layout = self._config.layout
+        lay = self.layout
+        n = lay.n_total
+        self._P = pack_parameters(params, model)
+        self._FP = np.ascontiguousarray(self._law.packed(), dtype=np.float64)
+        self._DP = np.ascontiguousarray(self._comp.data, dtype=np.float64)
+        self._ws = make_workspace(n, lay.n_actuators, self._comp.harmonic, self._config.fast)
+        period = problem.period
+        self._period = period
+        self._atol = solver.rtol * state_scales(problem, lay)
+        self._h_max = solver.max_step_fraction * period
+        self._free_grid = self._scan_grid()
+        y, mode = self._initial(initial_state, initial_mode)
+        self._y = y
+        self._mode = mode
+        self._f = np.zeros(n)
+        self._y_end = y.copy()
+        self._mode_end = mode.copy()
+        self._t = t0
+        self._t0 = t0
+        self._start = (y.copy(), mode.copy())
+        self._stats = np.zeros(len(STATS), dtype=np.int64)
+        self._ws.ls_f[LS_T] = t0
+        self._ws.ls_f[LS_H] = min(1e-3 * period, self._h_max)
+        self._core.evaluate_rhs(t0, y, mode, self._P, self._FP, self._DP, self._f, self._ws.rw)
+        self._ev_t = np.empty(_EVENT_CAPACITY)
+        self._ev_j = np.empty(_EVENT_CAPACITY, dtype=np.int64)
+        self._ev_kind = np.empty(_EVENT_CAPACITY, dtype=np.int64)
+        self._dummy_t = np.empty(1)
+        self._dummy_y = np.empty((1, n))
+        self._dummy_mode = np.empty((1, lay.n_actuators), dtype=np.int64)
+        self._contact_starts = np.zeros(lay.n_actuators, dtype=np.int64)
+        self._pending: list[tuple[float, int, int]] = []
+        self._record = bool(record_events)
+        self._events: list[tuple[float, int, int]] = []
+        self._cfg = self._loop_config(False, 0.0, 1.0)
+        self._basis: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
+        self._elliptical: tuple[np.ndarray, np.ndarray] | None = None
+
+    # ------------------------------------------------------------------ set-up
+    def _initial(self, initial_state: Any, initial_mode: Any) -> tuple[np.ndarray, np.ndarray]:
+        lay = self.layout
+        params = self._problem.parameters
+        n_act = lay.n_actuators
+        y = np.zeros(lay.n_total)
+        default_mode = None
+        if initial_state is None and lay.vertical:
+            y, default_mode = self._resting_on_tips()
+        if initial_state is not None:
+            try:
+                s = np.asarray(initial_state, dtype=float)
+            except (TypeError, ValueError):
+                raise ParameterError("initial_state: must be an array of numbers") from None
+            want = lay.n_physical + lay.n_extra
+            if s.shape != (want,):
+                raise ParameterError(f"initial_state: expected {want} values, got shape {s.shape}")
+            if not np.all(np.isfinite(s)):
+                raise ParameterError("initial_state: must be finite")
+            y[: lay.n_physical] = s[: lay.n_physical]
+            y[lay.n_core :] = s[lay.n_physical :]
+        if initial_mode is None:
+            if default_mode is not None:
+                mode = default_mode
+            else:
+                za = tip_heights(y, params, self._problem.model)
+                if lay.vertical:
+                    za = za - y[lay.zs]
+                mode = (za >= params.gap).astype(np.int64) * MODE_SLIP
+        else:
+            try:
+                mode = np.array(initial_mode, dtype=np.int64)
+            except (TypeError, ValueError):
+                raise ParameterError(
+                    f"initial_mode: expected {n_act} values in 0-2, got {initial_mode!r}"
+                ) from None
+            if mode.shape != (n_act,) or not np.all((mode >= 0) & (mode <= MODE_STICK)):
+                raise ParameterError(
+                    f"initial_mode: expected {n_act} values in 0-2, got {initial_mode!r}"
+                )
+            if not self._law.has_stick:
+                mode = np.minimum(mode, MODE_SLIP)
+        return y, np.ascontiguousarray(mode, dtype=np.int64)
+
+    def _resting_on_tips(self) -> tuple[np.ndarray, np.ndarray]:
+        """Initial state with ``preload``: at rest on the tips under ``Ms g + fp``."""
+        lay = self.layout
+        params = self._problem.parameters
+        n = lay.n_actuators
+        y = np.zeros(lay.n_total)
+        load = params.stage_mass * params.gravity + params.preload
+        fz = load / n
+        # Each element carries J3_i fz = fz / 3: z_i = -Cm fz / 3 and Fcm_i = -fz / 3.
+        for j in range(n):
+            y[lay.fcz + j] = fz
+            y[lay.element_slice("fcm", j)] = -fz / 3.0
+            y[lay.element_slice("z", j)] = -params.element_compliance * fz / 3.0
+        za = -params.element_compliance * fz / 3.0
+        y[lay.zs] = za - params.gap - fz / params.contact_stiffness
+        mode = np.full(n, MODE_STICK if self._law.has_stick else MODE_SLIP, dtype=np.int64)
+        return y, mode
+
+    def _scan_grid(self) -> float:
+        """Scan spacing for contact starts in free flight: 1/8 of the fastest oscillation.
+
+        Two extrema of the tip height are then at least four grid intervals apart, so each
+        interval holds at most one and a grazing maximum shows as a sign change of the slope.
+        """
+        p = self._problem.parameters
+        ma, cm, ba = p.element_mass, p.element_compliance, p.element_damping
+        fastest = self._problem.drive.fastest_angular_frequency(p)  # type: ignore[union-attr]
+        disc = 4.0 * ma / cm - ba * ba
+        if disc > 0:
+            fastest = max(fastest, math.sqrt(disc) / (2.0 * ma))
+        return 2.0 * math.pi / fastest / 8.0
+
+    def _loop_config(self, sampling: bool, t0_samples: float, dt_samples: float) -> LoopConfig:
+        s = self._problem.solver
+        return LoopConfig(
+            self._P,
+            self._FP,
+            self._DP,
+            self._atol,
+            s.rtol,
+            self._h_max,
+            s.simultaneity,
+            self._free_grid,
+            float(t0_samples),
+            float(dt_samples),
+            bool(sampling),
+            STEP_BUDGET,
+        )
+
+    # ------------------------------------------------------------------ reading
+    @property
+    def problem(self) -> Problem:
+        """The problem (with the current drive)."""
+        self._sync_drive()
+        return self._problem
+
+    @property
+    def time(self) -> float:
+        """The time of the state [s]."""
+        return self._t
+
+    @property
+    def period(self) -> float:
+        """The drive period [s]."""
+        return self._period
+
+    @property
+    def full_state(self) -> np.ndarray:
+        """All states at :attr:`time`, with the energy quadratures (a copy)."""
+        return self._y_end.copy()
+
+    @property
+    def state(self) -> np.ndarray:
+        """The model's states at :attr:`time` (``6 + 10 N`` physical ones, then the model
+        options' own; no quadratures), as :class:`Stepper` takes them back (a copy)."""
+        return self._y_end[self.layout.physical_indices()]
+
+    @property
+    def pose(self) -> np.ndarray:
+        """``(x [m], y [m], theta [rad])``."""
+        return self._y_end[self.layout.pose_slice()].copy()
+
+    @property
+    def velocity(self) -> np.ndarray:
+        """``(vx [m/s], vy [m/s], omega [rad/s])``."""
+        return self._y_end[0:3].copy()
+
+    @property
+    def contact(self) -> np.ndarray:
+        """Contact state per actuator: 0 free, 1 slipping, 2 sticking."""
+        return self._mode_end.copy()
+
+    @property
+    def contact_forces(self) -> np.ndarray:
+        """Normal contact force per actuator [N]."""
+        return normal_forces(
+            self._y_end, self._mode_end, self._problem.parameters, self._problem.model
+        )
+
+    @property
+    def tip_heights(self) -> np.ndarray:
+        """Tip height above rest per actuator [m]."""
+        return tip_heights(self._y_end, self._problem.parameters, self._problem.model)
+
+    @property
+    def statistics(self) -> dict[str, int]:
+        """Solver statistics so far (steps, rejected steps, right-hand side evaluations,
+        events, dense outputs, free-flight phases)."""
+        return {name: int(v) for name, v in zip(STATS, self._stats, strict=True)}
+
+    @property
+    def contact_starts(self) -> np.ndarray:
+        """Contacts started per actuator so far."""
+        return self._contact_starts.copy()
+
+    @property
+    def events(self) -> list[tuple[float, int, EventKind]]:
+        """Contact events so far, ``(time [s], actuator (0-based), kind)``, if recorded."""
+        return [(t, j, EventKind(k)) for t, j, k in self._events]
+
+    @property
+    def start(self) -> tuple[np.ndarray, np.ndarray]:
+        """The full state and contact state the stepper started from (copies)."""
+        return self._start[0].copy(), self._start[1].copy()
+
+    # ------------------------------------------------------------------ advancing
+    def advance(self, duration: float) -> None:
+        """Advance by ``duration`` seconds (> 0)."""
+        d = check_number("duration", duration, "positive")
+        self.advance_to(self._t + d)
+
+    def advance_cycles(self, cycles: int = 1) -> None:
+        """Advance by a whole number of drive periods."""
+        if isinstance(cycles, bool) or not isinstance(cycles, (int, np.integer)) or cycles < 1:
+            raise ParameterError(f"cycles: must be a positive whole number, got {cycles!r}")
+        self.advance_to(self._t + int(cycles) * self._period)
+
+    def advance_to(
+        self,
+        t_end: float,
+        *,
+        sampler: Sampler | None = None,
+        progress: Callable[[float], None] | None = None,
+    ) -> None:
+        """Advance to the time ``t_end`` [s] (after :attr:`time`), optionally taking samples
+        into ``sampler``."""
+        t_end = check_number("t_end", t_end, "finite")
+        if not t_end > self._t:
+            raise ParameterError(f"t_end: must lie after the current time {self._t}, got {t_end}")
+        core = self._core
+        if sampler is None:
+            cfg = self._cfg
+            out_t, out_y, out_mode = self._dummy_t, self._dummy_y, self._dummy_mode
+        else:
+            cfg = self._loop_config(True, sampler.t0, sampler.interval)
+            out_t, out_y, out_mode = sampler.buffers(self.layout)
+        max_steps = self._problem.solver.max_steps
+        while True:
+            status, n_out, n_ev = core.advance(
+                self._y,
+                self._f,
+                self._mode,
+                self._y_end,
+                self._mode_end,
+                t_end,
+                cfg,
+                self._ws,
+                out_t,
+                out_y,
+                out_mode,
+                self._ev_t,
+                self._ev_j,
+                self._ev_kind,
+                self._stats,
+            )
+            if n_ev:
+                self._take_events(n_ev)
+            if n_out and sampler is not None:
+                sampler.take(n_out)
+            if status == Status.DONE:
+                break
+            if status < 0:
+                raise SimulationError(self._failure(Status(status)))
+            if self._stats[SS_STEPS] + self._stats[SS_REJECTED] > max_steps:
+                raise SimulationError(self._failure(Status.MAX_STEPS))
+            if progress is not None:
+                progress(float(self._ws.ls_f[LS_T]))
+        self._t = t_end
+        self._settle_events(t_end)
+
+    def _take_events(self, n_ev: int) -> None:
+        for t, j, k in zip(
+            self._ev_t[:n_ev].tolist(),
+            self._ev_j[:n_ev].tolist(),
+            self._ev_kind[:n_ev].tolist(),
+            strict=True,
+        ):
+            self._pending.append((t, j, k))
+
+    def _settle_events(self, t_end: float) -> None:
+        """Events up to ``t_end`` belong to this call; later ones (inside the step that
+        crossed it) wait for the call that reaches them."""
+        keep: list[tuple[float, int, int]] = []
+        for ev in self._pending:
+            if ev[0] <= t_end:
+                if ev[2] == EventKind.CONTACT_START:
+                    self._contact_starts[ev[1]] += 1
+                if self._record:
+                    self._events.append(ev)
+            else:
+                keep.append(ev)
+        self._pending = keep
+
+    def _failure(self, status: Status) -> str:
+        t = float(self._ws.ls_f[LS_T])
+        text = f"integration stopped at t = {t:.9g} s: {status.message}"
+        if status in (Status.MAX_STEPS, Status.STEP_TOO_SMALL):
+            scales = time_scales(self._problem)
+            name, (value, which) = min(scales.items(), key=lambda kv: kv[1][0])
+            text += (
+                f" The shortest time scale of the model is the {name}, {value:.3g} s "
+                f"(set by {which}); the drive period is {self._period:.3g} s."
+            )
+        return text
+
+    # ------------------------------------------------------------------ the drive
+    @property
+    def drive(self) -> DriveSignal:
+        """The current drive."""
+        self._sync_drive()
+        return self._problem.drive  # type: ignore[return-value]
+
+    def set_drive(self, drive: DriveSignal) -> None:
+        """Use ``drive`` from :attr:`time` on (the same kind of drive, for the same number
+        of actuators; the integrator restarts there unless the voltages are unchanged)."""
+        if not isinstance(drive, DriveSignal):
+            raise ParameterError(f"drive: expected a DriveSignal, got {type(drive).__name__}")
+        self._sync_drive()
+        params = self._problem.parameters
+        comp = drive.compiled(params)
+        if comp.kernel is not self._comp.kernel or (comp.harmonic is None) != (
+            self._comp.harmonic is None
+        ):
+            raise ParameterError(
+                f"drive: a stepper built for a {self.drive.kind!r} drive cannot switch to a "
+                f"{drive.kind!r} drive; make a new Stepper from the state"
+            )
+        self._problem.model.check(params, drive)
+        self._problem = self._problem.replace(drive=drive)
+        self._period = drive.period
+        self._basis = None
+        data = np.ascontiguousarray(comp.data, dtype=np.float64)
+        same_shape = data.shape == self._DP.shape
+        if same_shape and np.array_equal(data, self._DP):
+            self._comp = comp
+            return
+        self._comp = comp
+        if comp.harmonic is not None and (
+            comp.harmonic.sin_amplitude.shape != self._ws.ff.h_sin.shape
+        ):
+            self._ws = make_workspace(
+                self.layout.n_total, self.layout.n_actuators, comp.harmonic, self._config.fast
+            )
+            self._restore_loop_scalars()
+        elif comp.harmonic is not None:
+            self._ws.ff.h_sin[...] = comp.harmonic.sin_amplitude
+            self._ws.ff.h_cos[...] = comp.harmonic.cos_amplitude
+            self._ws.ff.h_off[...] = comp.harmonic.offset
+            self._ws.ff.h_w[...] = comp.harmonic.angular_frequency
+        if same_shape:
+            self._DP[...] = data
+        else:
+            self._DP = data
+        self._h_max = self._problem.solver.max_step_fraction * self._period
+        self._free_grid = self._scan_grid()
+        self._cfg = self._loop_config(False, 0.0, 1.0)
+        self._restart()
+
+    def set_elliptical(
+        self,
+        directions_deg: Sequence[float] | np.ndarray,
+        amplitudes: Sequence[float] | np.ndarray | float,
+    ) -> None:
+        """Set the directions [deg] and amplitudes [V] of an elliptical drive (the current
+        drive's ellipse ratio, frequency and phase), without building a drive object: the
+        fast path for a controller that changes the drive every cycle."""
+        drive = self._problem.drive
+        if not isinstance(drive, EllipticalDrive):
+            raise ParameterError("drive: set_elliptical needs an elliptical drive")
+        n = self.layout.n_actuators
+        th = np.asarray(directions_deg, dtype=float)
+        amp = np.broadcast_to(np.asarray(amplitudes, dtype=float), (n,))
+        if th.shape != (n,):
+            raise ParameterError(f"directions: expected {n} angles, got shape {th.shape}")
+        if not (np.all(np.isfinite(th)) and np.all(np.isfinite(amp)) and np.all(amp >= 0)):
+            raise ParameterError("directions, amplitudes: must be finite, amplitudes >= 0")
+        if self._basis is None:
+            self._basis = _lateral_basis(self._problem.parameters)
+            self._ratio = np.asarray(drive.ellipse_ratios)[:, None]
+            ph = np.radians(np.asarray(drive.phases_deg))[:, None]
+            self._cph = np.cos(ph)
+            self._sph = np.sin(ph)
+        ex, ey, ez = self._basis
+        rad = np.radians(th)[:, None]
+        lateral = -self._ratio * (np.cos(rad) * ex + np.sin(rad) * ey)
+        a = amp[:, None]
+        sin_a = a * (ez * self._cph - lateral * self._sph)
+        cos_a = a * (ez * self._sph + lateral * self._cph)
+        off = _hd_offset(n)
+        old_s = self._DP[off + 3 * n : off + 6 * n]
+        old_c = self._DP[off + 6 * n : off + 9 * n]
+        if np.array_equal(old_s, sin_a.ravel()) and np.array_equal(old_c, cos_a.ravel()):
+            return
+        old_s[...] = sin_a.ravel()
+        old_c[...] = cos_a.ravel()
+        self._ws.ff.h_sin[:, :, 0] = sin_a
+        self._ws.ff.h_cos[:, :, 0] = cos_a
+        self._elliptical = (th.copy(), amp.copy())
+        self._restart()
+
+    def _sync_drive(self) -> None:
+        """Make the problem's drive object match what :meth:`set_elliptical` set."""
+        if self._elliptical is None:
+            return
+        th, amp = self._elliptical
+        self._elliptical = None
+        old = self._problem.drive
+        drive = EllipticalDrive(
+            tuple(th.tolist()),
+            amplitude=tuple(amp.tolist()),
+            ellipse_ratio=old.ellipse_ratios,  # type: ignore[union-attr]
+            frequency=old.frequencies,  # type: ignore[union-attr]
+            phase_deg=old.phases_deg,  # type: ignore[union-attr]
+        )
+        self._problem = self._problem.replace(drive=drive)
+
+    def _restart(self) -> None:
+        """Start the integrator afresh at :attr:`time` from the reported state."""
+        self._y[...] = self._y_end
+        self._mode[...] = self._mode_end
+        self._ws.ls_f[LS_T] = self._t
+        self._ws.ls_i[LI_DENSE_VALID] = 0
+        self._pending = []
+        self._core.evaluate_rhs(
+            self._t, self._y, self._mode, self._P, self._FP, self._DP, self._f, self._ws.rw
+        )
+
+    def _restore_loop_scalars(self) -> None:
+        self._ws.ls_f[LS_T] = self._t
+        self._ws.ls_f[LS_H] = min(1e-3 * self._period, self._h_max)
+
+    # ------------------------------------------------------------------ snapshots
+    def snapshot(self) -> Snapshot:
+        """The complete state now (integrator included), for :meth:`restore`."""
+        self._sync_drive()
+        ws = self._ws
+        arrays = {
+            "y": self._y.copy(),
+            "f": self._f.copy(),
+            "mode": self._mode.copy(),
+            "y_end": self._y_end.copy(),
+            "mode_end": self._mode_end.copy(),
+            "stats": self._stats.copy(),
+            "ls_f": ws.ls_f.copy(),
+            "ls_i": ws.ls_i.copy(),
+            "y_prev": ws.last.y_prev.copy(),
+            "mode_prev": ws.last.mode_prev.copy(),
+            "F": ws.rk.F.copy(),
+        }
+        return Snapshot(
+            self._t,
+            arrays,
+            self.drive,
+            self._DP.copy(),
+            self._contact_starts.copy(),
+            tuple(self._pending),
+        )
+
+    def restore(self, snap: Snapshot) -> None:
+        """Return to a :meth:`snapshot` of this stepper."""
+        self._elliptical = None
+        if not isinstance(snap, Snapshot) or snap.arrays["y"].shape != self._y.shape:
+            raise ParameterError("snapshot: not a snapshot of this stepper")
+        if snap.drive_data.shape != self._DP.shape:
+            self.set_drive(snap.drive)
+        a = snap.arrays
+        self._y[...] = a["y"]
+        self._f[...] = a["f"]
+        self._mode[...] = a["mode"]
+        self._y_end[...] = a["y_end"]
+        self._mode_end[...] = a["mode_end"]
+        self._stats[...] = a["stats"]
+        ws = self._ws
+        ws.ls_f[...] = a["ls_f"]
+        ws.ls_i[...] = a["ls_i"]
+        ws.last.y_prev[...] = a["y_prev"]
+        ws.last.mode_prev[...] = a["mode_prev"]
+        ws.rk.F[...] = a["F"]
+        self._DP[...] = snap.drive_data
+        comp = snap.drive.compiled(self._problem.parameters)
+        if comp.harmonic is not None:
+            ws.ff.h_sin[...] = comp.harmonic.sin_amplitude
+            ws.ff.h_cos[...] = comp.harmonic.cos_amplitude
+            ws.ff.h_off[...] = comp.harmonic.offset
+            ws.ff.h_w[...] = comp.harmonic.angular_frequency
+        self._problem = self._problem.replace(drive=snap.drive)
+        self._period = snap.drive.period
+        self._t = snap.time
+        self._contact_starts[...] = snap.contact_starts
+        self._pending = list(snap.pending)
+        self._basis = None
+        self._h_max = self._problem.solver.max_step_fraction * self._period
+        self._free_grid = self._scan_grid()
+        self._cfg = self._loop_config(False, 0.0, 1.0)
+
+
+class Sampler:
+    """Samples at ``t0 + k interval`` from the dense output, handed over in chunks.
+
+    Parameters
+    ----------
+    t0 : float
+        Time of sample 0 [s].
+    interval : float
+        Sample interval [s].
+    capacity : int
+        Samples per chunk.
+    on_chunk : callable
+        ``on_chunk(t, y, mode)`` with the chunk's arrays (copies).
+    """
+
+    def __init__(
+        self,
+        t0: float,
+        interval: float,
+        capacity: int,
+        on_chunk: Callable[[np.ndarray, np.ndarray, np.ndarray], None],
+    ) -> None:
+        self.t0 = float(t0)
+        self.interval = float(interval)
+        self.capacity = int(capacity)
+        self.on_chunk = on_chunk
+        self._buffers: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
+
+    def buffers(self, layout) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        if self._buffers is None:
+            self._buffers = (
+                np.empty(self.capacity),
+                np.empty((self.capacity, layout.n_total)),
+                np.empty((self.capacity, layout.n_actuators), dtype=np.int64),
+            )
+        return self._buffers
+
+    def take(self, n: int) -> None:
+        t, y, mode = self._buffers  # type: ignore[misc]
+        self.on_chunk(t[:n].copy(), y[:n].copy(), mode[:n].copy())
+
