@@ -11,7 +11,7 @@ from matplotlib.figure import Figure
 
 from frictionstage.params import ParameterError, StageParameters
 from frictionstage.plots import plot_schematic, plot_time_response, plot_voltages, plot_xy
-from frictionstage.reproduce import _atomic_folder, reproduce
+from frictionstage.reproduce import reproduce
 from frictionstage.scenarios import THESIS_CASES, thesis_case, thesis_solver_run
 from frictionstage.simulate import simulate
 
@@ -151,19 +151,14 @@ def test_energy_balance_reported(reproduced):
     assert e["input_work_J"] > 0
 
 
-def test_atomic_folder_keeps_old_output_on_failure(tmp_path):
+def test_reproduce_refuses_a_folder_of_user_files_before_any_work(tmp_path):
     out = tmp_path / "out"
-    out.mkdir()
+    (out / "mydata").mkdir(parents=True)
     (out / "old.txt").write_text("old")
-    with pytest.raises(RuntimeError), _atomic_folder(out) as tmp:
-        (tmp / "new.txt").write_text("new")
-        raise RuntimeError("boom")
+    with pytest.raises(ParameterError, match=r"out_dir .*mydata/.*old\.txt.*--overwrite"):
+        reproduce(out)
+    assert sorted(p.name for p in out.iterdir()) == ["mydata", "old.txt"]
     assert sorted(p.name for p in tmp_path.iterdir()) == ["out"]
-    assert (out / "old.txt").exists()
-    with _atomic_folder(out) as tmp:
-        (tmp / "new.txt").write_text("new")
-    assert sorted(p.name for p in tmp_path.iterdir()) == ["out"]
-    assert [p.name for p in out.iterdir()] == ["new.txt"]
 
 
 def test_reproduce_rejects_a_file_as_output(tmp_path):

@@ -8,16 +8,13 @@ complete.
 from __future__ import annotations
 
 import argparse
-import contextlib
 import json
 import math
-import os
-import shutil
 import sys
-import tempfile
-from collections.abc import Iterator, Sequence
+from collections.abc import Sequence
 from pathlib import Path
 
+from frictionstage.outputs import output_folder
 from frictionstage.params import (
     PRESET_DRIVES,
     PRESET_MODELS,
@@ -335,37 +332,6 @@ def load_model_options(args: argparse.Namespace):
     return model.replace(**changes) if changes else model
 
 
-@contextlib.contextmanager
-def atomic_folder(out: str | Path) -> Iterator[Path]:
-    """A temporary folder beside ``out`` that becomes ``out`` only if the block succeeds."""
-    out = Path(out)
-    parent = out.resolve().parent
-    if not parent.is_dir():
-        raise ParameterError(f"--out {str(out)!r}: parent folder does not exist")
-    if out.exists() and not out.is_dir():
-        raise ParameterError(f"--out {str(out)!r}: exists and is not a folder")
-    try:
-        tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.partial-", dir=parent))
-    except OSError as exc:
-        reason = exc.strerror or type(exc).__name__
-        raise ParameterError(f"--out {str(out)!r}: cannot write there ({reason})") from None
-    umask = os.umask(0)
-    os.umask(umask)
-    os.chmod(tmp, 0o777 & ~umask)  # mkdtemp makes it private; the result is a normal folder
-    try:
-        yield tmp
-    except BaseException:
-        shutil.rmtree(tmp, ignore_errors=True)
-        raise
-    if out.exists():
-        old = parent / f".{out.name}.old-{os.getpid()}"
-        out.rename(old)
-        tmp.rename(out)
-        shutil.rmtree(old, ignore_errors=True)
-    else:
-        tmp.rename(out)
-
-
 def _cmd_simulate(args: argparse.Namespace) -> int:
     from frictionstage.drive import EllipticalDrive
     from frictionstage.simulate import (
@@ -425,7 +391,9 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
             f"{n_samples * 200 / 1e9:.0f} GB; a larger interval makes it smaller",
             file=sys.stderr,
         )
-    with atomic_folder(args.out) as tmp:
+    with output_folder(
+        args.out, overwrite=getattr(args, "overwrite", False), command="simulate"
+    ) as tmp:
         with TrajectoryWriter(tmp / "trajectory.csv", TRAJECTORY_COLUMNS) as writer:
             ds = simulate(
                 params,
@@ -465,7 +433,9 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
 def _cmd_reproduce(args: argparse.Namespace) -> int:
     from frictionstage.reproduce import reproduce
 
-    numbers = reproduce(args.out, progress=bool(args.progress))
+    numbers = reproduce(
+        args.out, progress=bool(args.progress), overwrite=getattr(args, "overwrite", False)
+    )
     print(f"wrote {args.out}/fig09.png ... fig32.png and {args.out}/report.md")
     verdicts = numbers.get("verdicts", {}) if isinstance(numbers, dict) else {}
     failed = [k for k, v in verdicts.items() if not v]
@@ -522,7 +492,9 @@ def _cmd_move(args: argparse.Namespace) -> int:
     params = load_parameters(args.preset, args.params, args.set)
     if args.max_cycles < 1:
         raise ParameterError(f"max-cycles: must be at least 1, got {args.max_cycles}")
-    with atomic_folder(args.out) as tmp:
+    with output_folder(
+        args.out, overwrite=getattr(args, "overwrite", False), command="move"
+    ) as tmp:
         ds = move(
             params,
             tuple(args.to),
@@ -550,7 +522,9 @@ def _cmd_track(args: argparse.Namespace) -> int:
 
     params = load_parameters(args.preset, args.params, args.set)
     radius, period = args.circle
-    with atomic_folder(args.out) as tmp:
+    with output_folder(
+        args.out, overwrite=getattr(args, "overwrite", False), command="track"
+    ) as tmp:
         ds = track_circle(
             params,
             radius,

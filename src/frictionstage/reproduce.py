@@ -17,15 +17,11 @@ True
 
 from __future__ import annotations
 
-import contextlib
 import datetime as _dt
 import math
 import os
 import shlex
-import shutil
 import sys
-import tempfile
-from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -35,7 +31,8 @@ import xarray as xr
 
 from frictionstage.drive import DriveSignal
 from frictionstage.model import FCZ, THETA, X, Y
-from frictionstage.params import THESIS_CITATION, ParameterError, StageParameters
+from frictionstage.outputs import check_output_folder, output_folder
+from frictionstage.params import THESIS_CITATION, StageParameters
 from frictionstage.plots import plot_schematic, plot_time_response, plot_voltages, plot_xy
 from frictionstage.scenarios import (
     THESIS_CASES,
@@ -124,35 +121,6 @@ class _Check:
 def _say(progress: bool, text: str) -> None:
     if progress:
         print(f"reproduce: {text}", file=sys.stderr, flush=True)
-
-
-@contextlib.contextmanager
-def _atomic_folder(out: Path) -> Iterator[Path]:
-    """A temporary folder beside ``out`` that replaces ``out`` only if the block succeeds."""
-    parent = out.resolve().parent
-    if not parent.is_dir():
-        raise ParameterError(f"out_dir {str(out)!r}: parent folder does not exist")
-    if out.exists() and not out.is_dir():
-        raise ParameterError(f"out_dir {str(out)!r}: exists and is not a folder")
-    tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.partial-", dir=parent))
-    try:
-        yield tmp
-    except BaseException:
-        shutil.rmtree(tmp, ignore_errors=True)
-        raise
-    if out.exists():
-        old = Path(tempfile.mkdtemp(prefix=f".{out.name}.old-", dir=parent))
-        old.rmdir()
-        out.rename(old)
-        try:
-            tmp.rename(out)
-        except BaseException:
-            old.rename(out)
-            shutil.rmtree(tmp, ignore_errors=True)
-            raise
-        shutil.rmtree(old, ignore_errors=True)
-    else:
-        tmp.rename(out)
 
 
 def _runs(mask: np.ndarray) -> list[tuple[int, int]]:
@@ -871,19 +839,23 @@ def reproduce(
     *,
     progress: bool = False,
     command: str | None = None,
+    overwrite: bool = False,
 ) -> dict[str, Any]:
     """Run the thesis's three cases and write figures 9-32 and ``report.md`` into ``out_dir``.
 
     Parameters
     ----------
     out_dir : path
-        Output folder; written under a temporary name beside it and renamed into place at the
-        end (an existing folder is replaced only after success).
+        Output folder, written by :func:`frictionstage.outputs.output_folder`: a new folder
+        appears only when complete; an existing one is written into only if it is empty or an
+        earlier frictionstage output, and never loses files frictionstage did not write.
     progress : bool
         Print what runs to standard error and show the simulations' progress bars.
     command : str, optional
         The command to name in the report (default: taken from ``sys.argv`` for the CLI, else
         the equivalent Python call).
+    overwrite : bool
+        Write into an existing folder that holds other files (they are kept).
 
     Returns
     -------
@@ -895,10 +867,7 @@ def reproduce(
         ``out_dir``, ``command`` and ``parameters``.
     """
     out = Path(out_dir)
-    if out.exists() and not out.is_dir():
-        raise ParameterError(f"out_dir {str(out)!r}: exists and is not a folder")
-    if not out.resolve().parent.is_dir():
-        raise ParameterError(f"out_dir {str(out)!r}: parent folder does not exist")
+    check_output_folder(out, overwrite=overwrite, flag="out_dir")  # before minutes of work
     command = _command(out, command)
     params = StageParameters.preset("thesis")
     options = SimulationOptions(sample_interval=SAMPLE_INTERVAL)
@@ -926,7 +895,7 @@ def reproduce(
     checks = _checks(all_runs, numbers, params)
 
     captions: dict[str, str] = {}
-    with _atomic_folder(out) as tmp:
+    with output_folder(out, overwrite=overwrite, command="reproduce", flag="out_dir") as tmp:
         for r in all_runs.values():
             case = r.case
             motion = case.title

@@ -154,14 +154,34 @@ def test_malformed_toml(tmp_path):
 
 def test_existing_output_replaced_only_on_success(tmp_path):
     out = tmp_path / "out"
-    out.mkdir()
-    (out / "keep.txt").write_text("old")
+    r = run("simulate", "--directions", "1", "2", "3", "--duration", "1e-4", "--out", str(out))
+    assert r.returncode == 0, r.stderr
+    first = (out / "summary.json").read_text()
     r = run("simulate", "--directions", "1", "2", "3", "--duration", "-1", "--out", str(out))
     assert r.returncode == 2
-    assert (out / "keep.txt").exists()
+    assert (out / "summary.json").read_text() == first
+    r = run("simulate", "--directions", "4", "5", "6", "--duration", "1e-4", "--out", str(out))
+    assert r.returncode == 0, r.stderr
+    assert (out / "summary.json").read_text() != first
+
+
+def test_folder_of_user_files_refused_and_kept(tmp_path):
+    out = tmp_path / "out"
+    (out / "chapter").mkdir(parents=True)
+    (out / "data.csv").write_text("1,2\n")
     r = run("simulate", "--directions", "1", "2", "3", "--duration", "1e-4", "--out", str(out))
-    assert r.returncode == 0
-    assert not (out / "keep.txt").exists() and (out / "summary.json").exists()
+    assert r.returncode == 2
+    assert "--out" in r.stderr and "data.csv" in r.stderr and "--overwrite" in r.stderr
+    assert sorted(p.name for p in out.iterdir()) == ["chapter", "data.csv"]
+
+
+def test_out_dot_writes_into_the_current_folder(tmp_path):
+    cwd = tmp_path / "here"
+    cwd.mkdir()
+    r = run("simulate", "--directions", "1", "2", "3", "--duration", "1e-4", "--out", ".", cwd=cwd)
+    assert r.returncode == 0, r.stderr
+    assert (cwd / "summary.json").exists() and (cwd / "trajectory.csv").exists()
+    assert [p.name for p in tmp_path.iterdir()] == ["here"]
 
 
 def test_analyze_prints_report():
