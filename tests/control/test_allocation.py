@@ -230,7 +230,8 @@ def test_singular_layout_is_refused():
         ([1, 0, 0], [1, np.inf, 1], {}, "normal_forces"),
         ([1, 0, 0], [1, 1, 1], {"mu": -0.1}, "mu"),
         ([1, 0, 0], [1, 1, 1], {"mu": np.nan}, "mu"),
-        ([1, 0, 0], [1, 1, 1], {"positions": [[0, 0]]}, "positions"),
+        ([1, 0, 0], [1, 1, 1], {"positions": [[0, 0, 1]]}, "positions"),
+        ([1, 0, 0], [1, 1], {"positions": [[0, 0], [1, 0], [0, 1]]}, "normal_forces"),
     ],
 )
 def test_bad_inputs_are_named(wrench, normal_forces, kwargs, name):

@@ -140,7 +140,9 @@ def test_layout_from_angles_reproduces_the_parameters_layout():
     with pytest.raises(ParameterError, match="radius"):
         layout_from_angles(-1.0, [0, 1, 2])
     with pytest.raises(ParameterError, match="angles_deg"):
-        layout_from_angles(1.0, [0, 1])
+        layout_from_angles(1.0, [])
+    with pytest.raises(ParameterError, match="radius"):
+        layout_from_angles([1.0, 2.0], [0, 1, 2])  # two radii for three actuators
     with pytest.raises(ParameterError, match="angles_deg"):
         layout_from_angles(1.0, [0, np.nan, 2])
 
@@ -289,7 +291,8 @@ def test_format_analysis_reports_the_findings():
 @pytest.mark.parametrize(
     ("kwargs", "name"),
     [
-        ({"positions": [[0, 0], [1, 1]]}, "positions"),
+        ({"positions": [[0, 0, 0], [1, 1, 1]]}, "positions"),
+        ({"positions": [0.0, 1.0]}, "positions"),
         ({"positions": [[0, 0], [1, np.nan], [0, 1]]}, "positions"),
         ({"pose": (0.0, np.inf, 0.0)}, "pose"),
         ({"pose": (0.0,)}, "pose"),

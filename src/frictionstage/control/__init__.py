@@ -2,13 +2,16 @@
 closed-loop positioning on the full hybrid model."""
 
 from frictionstage.control.allocation import (
+    ALLOCATION_METHODS,
     AllocationResult,
+    IllConditionedLayoutError,
     allocate_friction_limited,
     allocate_pseudoinverse,
     stack_forces,
     unstack_forces,
 )
 from frictionstage.control.analysis import (
+    MAX_POSE_DISTANCE,
     NEAR_SINGULAR_CONDITION,
     SINGULAR_RTOL,
     LayoutAnalysis,
@@ -45,9 +48,12 @@ __all__ = [
     "run_closed_loop",
     "threshold_amplitude",
     "track_circle",
+    "ALLOCATION_METHODS",
+    "MAX_POSE_DISTANCE",
     "NEAR_SINGULAR_CONDITION",
     "SINGULAR_RTOL",
     "AllocationResult",
+    "IllConditionedLayoutError",
     "LayoutAnalysis",
     "RankTest",
     "SingularLayoutError",

@@ -1,15 +1,21 @@
 """Force allocation: which tangential force each actuator must apply for a desired wrench.
 
 The planar wrench ``w = (Fx [N], Fy [N], Tz [N m])`` on the stage is ``E u`` (thesis equation
-75) with ``u = [fx1, fx2, fx3, fy1, fy2, fy3]`` [N].  Two allocations are offered:
+75) with ``u = [fx1 ... fxN, fy1 ... fyN]`` [N], for any number ``N`` of actuators.  Two
+allocations are offered:
 
 * :func:`allocate_pseudoinverse`: ``u = G w`` with ``G = E^T (E E^T)^-1`` (equation 77), the
   minimum-norm solution, blind to friction.
 * :func:`allocate_friction_limited`: the minimum-norm solution among those each actuator can
-  transmit by friction, ``|F_j| <= mu Fz_j`` (a second-order cone per actuator); when no such
-  solution exists, the closest achievable wrench, flagged infeasible.
+  transmit by friction, ``|F_j| <= mu Fz_j`` (a second-order cone per actuator), solved as a
+  conic programme (Clarabel); when no such solution exists, the closest achievable wrench,
+  flagged infeasible.
 
-Forces are returned as an array of shape (3, 2): row ``j`` is ``(fx_j, fy_j)`` of actuator
+Every path checks its answer: a result is called feasible only if ``E u`` reproduces the
+requested wrench to the tolerance, counting the rounding of evaluating ``E u`` itself, so an
+ill-conditioned layout or pose is reported, never returned as a wrong wrench.
+
+Forces are returned as an array of shape (N, 2): row ``j`` is ``(fx_j, fy_j)`` of actuator
 ``j + 1``.
 """
 
@@ -20,50 +26,80 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
-from scipy.optimize import OptimizeResult, minimize
 
 from frictionstage.control.analysis import (
+    SingularLayoutError,
+    _accurate_allocation,
+    _centroid_wrench_map,
     _check_params,
-    allocation_matrix,
+    _check_pose,
+    _check_positions,
+    _frame,
+    _is_singular,
+    _offset,
+    _singular_values,
+    _singularity_reason,
+    _unshift,
     gyration_radius,
     wrench_map,
 )
 from frictionstage.params import ParameterError, StageParameters
 
 __all__ = [
+    "ALLOCATION_METHODS",
     "AllocationResult",
+    "IllConditionedLayoutError",
     "allocate_friction_limited",
     "allocate_pseudoinverse",
     "stack_forces",
     "unstack_forces",
 ]
 
+#: Solvers of :func:`allocate_friction_limited`: ``auto`` is Clarabel, falling back on SLSQP
+#: if Clarabel is missing or stops without an answer.
+ALLOCATION_METHODS = ("auto", "clarabel", "slsqp")
+
+_EPS = float(np.finfo(float).eps)
+
+
+class IllConditionedLayoutError(SingularLayoutError):
+    """``E`` has rank 3, but at this condition number no floating-point forces reproduce the
+    wrench to the tolerance."""
+
 
 def stack_forces(forces: Any) -> np.ndarray:
-    """Per-actuator forces, shape (3, 2) [N], as the input vector ``u`` of equation 72.
+    """Per-actuator forces, shape (N, 2) [N], as the input vector ``u`` of equation 72.
 
     Returns
     -------
-    ndarray, shape (6,)
-        ``[fx1, fx2, fx3, fy1, fy2, fy3]`` [N].
+    ndarray, shape (2N,)
+        ``[fx1 ... fxN, fy1 ... fyN]`` [N].
     """
-    f = _check_array("forces", forces, (3, 2))
+    f = _check_array("forces", forces, (None, 2))
     return np.concatenate([f[:, 0], f[:, 1]])
 
 
 def unstack_forces(u: Any) -> np.ndarray:
-    """The input vector ``u = [fx1, fx2, fx3, fy1, fy2, fy3]`` [N] as forces of shape (3, 2)."""
-    v = _check_array("u", u, (6,))
-    return np.column_stack([v[:3], v[3:]])
+    """The input vector ``u = [fx1 ... fxN, fy1 ... fyN]`` [N] as forces of shape (N, 2)."""
+    v = _check_array("u", u, (None,))
+    if v.size % 2:
+        raise ParameterError(f"u: expected an even length 2N, got {v.size}")
+    n = v.size // 2
+    return np.column_stack([v[:n], v[n:]])
 
 
-def _check_array(name: str, value: Any, shape: tuple[int, ...]) -> np.ndarray:
+def _check_array(name: str, value: Any, shape: tuple[int | None, ...]) -> np.ndarray:
+    """``value`` as a finite float array of ``shape`` (``None``: any length >= 1)."""
+    shown = tuple("N" if s is None else s for s in shape)
     try:
         arr = np.array(value, dtype=float)
     except (TypeError, ValueError):
-        raise ParameterError(f"{name}: expected numbers of shape {shape}, got {value!r}") from None
-    if arr.shape != shape:
-        raise ParameterError(f"{name}: expected shape {shape}, got shape {arr.shape}")
+        raise ParameterError(f"{name}: expected numbers of shape {shown}, got {value!r}") from None
+    ok = arr.ndim == len(shape) and all(
+        (s is None and k >= 1) or k == s for k, s in zip(arr.shape, shape, strict=False)
+    )
+    if not ok:
+        raise ParameterError(f"{name}: expected shape {shown}, got shape {arr.shape}")
     if not np.all(np.isfinite(arr)):
         raise ParameterError(f"{name}: must be finite (no NaN or inf), got {arr.tolist()}")
     return arr
@@ -73,11 +109,82 @@ def _check_wrench(wrench: Any) -> np.ndarray:
     return _check_array("wrench", wrench, (3,))
 
 
+def _check_tol(tol: Any) -> float:
+    try:
+        value = float(tol)
+    except (TypeError, ValueError):
+        raise ParameterError(f"tol: expected a number, got {tol!r}") from None
+    if not (np.isfinite(value) and 0.0 < value < 1e-2):
+        raise ParameterError(f"tol: must be in (0, 0.01), got {value}")
+    return value
+
+
+class _Problem:
+    """Everything one allocation needs, validated and computed once."""
+
+    def __init__(
+        self,
+        wrench: Any,
+        params: StageParameters,
+        pose: Sequence[float],
+        positions: Any,
+        tol: Any,
+    ) -> None:
+        self.params = _check_params(params)
+        self.w = _check_wrench(wrench)
+        self.pose = _check_pose(pose)
+        self.pts = _check_positions(positions, self.params)
+        self.tol = _check_tol(tol)
+        self.n = self.pts.shape[0]
+        self.rho = gyration_radius(self.params)
+        self.frame = _frame(self.pts)
+        if _is_singular(self.frame, self.n, self.rho):
+            raise SingularLayoutError(_singularity_reason(self.pts))
+        self.d = _offset(self.pose, self.frame)
+        self.E = wrench_map(self.params, self.pose, self.pts)
+        self.G = _accurate_allocation(self.frame, self.d)
+        self.weight = np.array([1.0, 1.0, 1.0 / self.rho])
+        sv = _singular_values(self.n, self.frame.spread, float(np.hypot(*self.d)), self.rho)
+        self.condition = float(sv[0] / sv[-1]) if sv[-1] > 0 else float("inf")
+
+    def wrench_error(self, u: np.ndarray) -> tuple[float, float]:
+        """Weighted ``|W (E u - w)|`` and a bound on the rounding in evaluating it.
+
+        The bound, ``(2N + 2) eps (|E| |u| + |w|)`` per component, covers the dot products,
+        so a residual below the tolerance after adding it is a proven one.
+        """
+        achieved = self.E @ u
+        rounding = (2 * self.n + 2) * _EPS * (np.abs(self.E) @ np.abs(u) + np.abs(self.w))
+        return (
+            float(np.linalg.norm(self.weight * (achieved - self.w))),
+            float(np.linalg.norm(self.weight * rounding)),
+        )
+
+    def reproduces(self, u: np.ndarray) -> bool:
+        """Whether ``E u = w`` holds to ``tol`` relative to the weighted wrench, provably."""
+        if not np.all(np.isfinite(u)):
+            return False
+        error, rounding = self.wrench_error(u)
+        return error + rounding <= self.tol * float(np.linalg.norm(self.weight * self.w))
+
+    def accuracy_message(self, u: np.ndarray) -> str:
+        error, rounding = self.wrench_error(u)
+        size = float(np.linalg.norm(self.weight * self.w))
+        return (
+            f"the layout is too ill-conditioned at this pose (condition number "
+            f"{self.condition:.3g} of the dimensionless wrench map): forces reproduce the wrench "
+            f"only to a relative error of {(error + rounding) / size:.3g}, above tol = "
+            f"{self.tol:.3g}"
+        )
+
+
 def allocate_pseudoinverse(
     wrench: Any,
     params: StageParameters,
     pose: Sequence[float] = (0.0, 0.0, 0.0),
     positions: Any = None,
+    *,
+    tol: float = 1e-9,
 ) -> np.ndarray:
     """Minimum-norm actuator forces for a wrench, ``u = G w`` (thesis equation 77).
 
@@ -89,26 +196,33 @@ def allocate_pseudoinverse(
         Stage parameters (actuator layout).
     pose : sequence of float
         Stage pose ``(x_s [m], y_s [m], theta [rad])``.
-    positions : array_like, shape (3, 2), optional
+    positions : array_like, shape (N, 2), optional
         Actuator positions ``(a_j, b_j)`` [m]; default ``params.actuator_positions()``.
+    tol : float
+        Relative tolerance on ``E u = w`` (torque weighted by ``1/rho``) [-].
 
     Returns
     -------
-    ndarray, shape (3, 2)
-        ``(fx_j, fy_j)`` [N] of actuators 1-3; they minimise ``sum |F_j|^2`` among all forces
+    ndarray, shape (N, 2)
+        ``(fx_j, fy_j)`` [N] of actuators 1-N; they minimise ``sum |F_j|^2`` among all forces
         producing the wrench.  Friction limits are ignored (see
         :func:`allocate_friction_limited`).
 
     Raises
     ------
     ParameterError
-        If the wrench is not three finite numbers.
+        If the wrench is not three finite numbers or ``tol`` is not in (0, 0.01).
     SingularLayoutError
-        If the three actuators stand at one point.
+        If all actuators stand at one point.
+    IllConditionedLayoutError
+        If the forces do not reproduce the wrench to ``tol`` (condition number beyond about
+        ``tol / 1e-16``).
     """
-    w = _check_wrench(wrench)
-    G = allocation_matrix(params, pose, positions)
-    return unstack_forces(G @ w)
+    problem = _Problem(wrench, params, pose, positions, tol)
+    u = problem.G @ problem.w
+    if not problem.reproduces(u):
+        raise IllConditionedLayoutError(f"wrench: {problem.accuracy_message(u)}")
+    return unstack_forces(u)
 
 
 @dataclass(frozen=True, eq=False)
@@ -117,10 +231,11 @@ class AllocationResult:
 
     Attributes
     ----------
-    forces : ndarray, shape (3, 2)
-        ``(fx_j, fy_j)`` [N] of actuators 1-3, inside their friction cones.
+    forces : ndarray, shape (N, 2)
+        ``(fx_j, fy_j)`` [N] of actuators 1-N, inside their friction cones.
     feasible : bool
-        Whether the requested wrench is reproduced (``E u = w``) within the cones.
+        Whether the requested wrench is reproduced (``E u = w``, checked to ``tol``) within the
+        cones.
     achieved_wrench : ndarray, shape (3,)
         ``E u = (Fx [N], Fy [N], Tz [N m])`` of ``forces``; the closest achievable wrench when
         infeasible.
@@ -129,11 +244,13 @@ class AllocationResult:
     message : str
         What was solved and what came out.
     iterations : int
-        Total SLSQP iterations (0 when the minimum-norm solution already fits the cones).
+        Solver iterations (0 when the minimum-norm solution already fits the cones).
     active_cones : tuple of int
-        Actuators (numbered 1-3) whose force is at its friction limit ``mu Fz_j``.
-    cone_radii : ndarray, shape (3,)
+        Actuators (numbered from 1) whose force is at its friction limit ``mu Fz_j``.
+    cone_radii : ndarray, shape (N,)
         Friction limits ``mu Fz_j`` [N].
+    solver : str
+        ``"pseudo-inverse"`` (``G w`` fitted the cones), ``"clarabel"`` or ``"slsqp"``.
     """
 
     forces: np.ndarray
@@ -144,6 +261,7 @@ class AllocationResult:
     iterations: int
     active_cones: tuple[int, ...]
     cone_radii: np.ndarray
+    solver: str = ""
 
 
 def _frozen(array: np.ndarray) -> np.ndarray:
@@ -152,17 +270,246 @@ def _frozen(array: np.ndarray) -> np.ndarray:
     return out
 
 
-def _independent_rows(A: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """An equivalent system ``Q x = c`` with orthonormal rows (drops dependent equations).
+def _independent_rows(A: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarray, float]:
+    """An equivalent system ``Q x = c`` with orthonormal rows, and the part of ``b`` lost.
 
-    SLSQP fails on linearly dependent equality constraints ("singular matrix C"), which occur
-    when fewer than three actuators can push.  ``A x = b`` is assumed consistent.
+    Conic and SLSQP solvers both dislike dependent equations, which occur when fewer actuators
+    push than the wrench has components.  The third value is ``|b - A A^+ b|``: nonzero when
+    ``A x = b`` has no solution at all.
     """
     U, s, Vt = np.linalg.svd(A, full_matrices=False)
-    keep = s > 1e-12 * max(s[0], 1e-300)
-    return Vt[keep], (U[:, keep].T @ b) / s[keep]
+    keep = s > 1e-12 * max(float(s[0]) if s.size else 0.0, 1e-300)
+    coeff = U[:, keep].T @ b
+    lost = float(np.linalg.norm(b - U[:, keep] @ coeff))
+    return Vt[keep], coeff / s[keep], lost
 
 
+# ---------------------------------------------------------------------------- Clarabel
+class _ConeSolution:
+    """A solver's answer in scaled units: status word, point, iterations."""
+
+    def __init__(
+        self,
+        status: str,
+        z: np.ndarray | None,
+        iterations: int,
+        multiplier: np.ndarray | None = None,
+    ) -> None:
+        self.status = status
+        self.z = z
+        self.iterations = iterations
+        self.multiplier = multiplier  # of the wrench equations, in the polish's convention
+
+    @property
+    def solved(self) -> bool:
+        return self.status in ("Solved", "AlmostSolved") and self.z is not None
+
+    @property
+    def usable(self) -> bool:
+        """A point worth polishing and checking: solved, or stopped short with a finite point."""
+        return (
+            not self.infeasible
+            and self.z is not None
+            and bool(np.all(np.isfinite(self.z)))
+            and self.status not in ("DualInfeasible", "AlmostDualInfeasible")
+        )
+
+    @property
+    def infeasible(self) -> bool:
+        return self.status in ("PrimalInfeasible", "AlmostPrimalInfeasible")
+
+
+def _clarabel_solve(
+    P: np.ndarray,
+    q: np.ndarray,
+    A_eq: np.ndarray,
+    b_eq: np.ndarray,
+    radii: np.ndarray,
+    n_extra: int,
+    tol: float,
+    max_iterations: int,
+) -> _ConeSolution:
+    """``min 1/2 x^T P x + q^T x`` s.t. ``A_eq x = b_eq`` and ``|(z_j, z_(m+j))| <= r_j``.
+
+    The variables are ``x = [zx (m), zy (m), extra (n_extra)]``.
+    """
+    import clarabel
+    from scipy import sparse
+
+    m = radii.size
+    n_var = 2 * m + n_extra
+    # Each cone (r_j, zx_j, zy_j) = b - A x with b = (r_j, 0, 0).
+    cone_rows = np.zeros((3 * m, n_var))
+    cone_b = np.zeros(3 * m)
+    for j in range(m):
+        cone_rows[3 * j + 1, j] = -1.0
+        cone_rows[3 * j + 2, m + j] = -1.0
+        cone_b[3 * j] = radii[j]
+    A = sparse.csc_matrix(np.vstack([A_eq, cone_rows]))
+    b = np.concatenate([b_eq, cone_b])
+    cones = [clarabel.ZeroConeT(A_eq.shape[0])] + [clarabel.SecondOrderConeT(3)] * m
+    settings = clarabel.DefaultSettings()
+    settings.verbose = False
+    settings.max_iter = max_iterations
+    # Scaled units: the wrench and the cones are of order one, so absolute tolerances work.
+    accuracy = min(1e-10, tol / 10)
+    settings.tol_gap_abs = settings.tol_gap_rel = settings.tol_feas = accuracy
+    solver = clarabel.DefaultSolver(sparse.csc_matrix(np.triu(P)), q, A, b, cones, settings)
+    solution = solver.solve()
+    status = str(solution.status).split(".")[-1]
+    # Clarabel's KKT condition is P x + q + A^T y = 0, so for an actuator off its cone
+    # z_j = -(A_eq^T y_eq)_j / 2: the polish's eta is -y_eq / 2.
+    y_eq = -0.5 * np.array(solution.z, dtype=float)[: A_eq.shape[0]]
+    return _ConeSolution(status, np.array(solution.x, dtype=float), int(solution.iterations), y_eq)
+
+
+def _clarabel_min_norm(
+    Q: np.ndarray, c: np.ndarray, radii: np.ndarray, tol: float, max_iterations: int
+) -> _ConeSolution:
+    n_var = 2 * radii.size
+    return _clarabel_solve(
+        2.0 * np.eye(n_var), np.zeros(n_var), Q, c, radii, 0, tol, max_iterations
+    )
+
+
+def _clarabel_closest(
+    M: np.ndarray,
+    target: np.ndarray,
+    L_inv: np.ndarray,
+    radii: np.ndarray,
+    tol: float,
+    max_iterations: int,
+) -> _ConeSolution:
+    """``min |r|^2`` with ``r = L (M z - target)``, i.e. ``M z - L^-1 r = target``."""
+    n_z = 2 * radii.size
+    P = np.zeros((n_z + 3, n_z + 3))
+    P[n_z:, n_z:] = 2.0 * np.eye(3)
+    A_eq = np.hstack([M, -L_inv])
+    sol = _clarabel_solve(P, np.zeros(n_z + 3), A_eq, target, radii, 3, tol, max_iterations)
+    if sol.z is not None:
+        sol.z = sol.z[:n_z]
+    return sol
+
+
+# ---------------------------------------------------------------------------- polish
+# An interior-point answer is accurate in the objective, but the point itself only to about
+# the square root of that (the objective is strongly convex): some 1e-6.  Both problems have a
+# three-dimensional dual that Newton's method solves to rounding in a few steps from the
+# solver's answer; the primal forces follow from the dual in closed form.
+
+
+def _split(v: np.ndarray, m: int) -> tuple[np.ndarray, np.ndarray]:
+    return v[:m], v[m : 2 * m]
+
+
+def _polish_min_norm(
+    Q: np.ndarray, c: np.ndarray, radii: np.ndarray, eta: np.ndarray
+) -> np.ndarray | None:
+    """Minimum-norm forces in the cones with ``Q z = c``, by Newton on the dual.
+
+    The dual function ``phi(eta) = sum_j h_j(Q_j^T eta) - eta . c`` (``h_j`` quadratic inside
+    the disc of radius ``r_j``, linear outside) is convex and once differentiable; its
+    minimiser gives ``z_j = proj_j(Q_j^T eta)``, the projection onto actuator j's disc.
+    """
+    m = radii.size
+    k = Q.shape[0]
+
+    def primal(eta: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        vx, vy = _split(Q.T @ eta, m)
+        mag = np.hypot(vx, vy)
+        shrink = np.where(mag > radii, radii / np.maximum(mag, 1e-300), 1.0)
+        return np.concatenate([vx * shrink, vy * shrink]), vx, vy, mag
+
+    def phi(eta: np.ndarray) -> float:
+        _, vx, vy, mag = primal(eta)
+        inside = mag <= radii
+        h = np.where(inside, 0.5 * mag**2, radii * mag - 0.5 * radii**2)
+        return float(np.sum(h) - eta @ c)
+
+    size = max(float(np.linalg.norm(c)), 1e-300)
+    value = phi(eta)
+    for _ in range(40):
+        z, vx, vy, mag = primal(eta)
+        g = Q @ z - c
+        if np.linalg.norm(g) <= 4 * _EPS * size:
+            break
+        H = np.zeros((k, k))
+        for j in range(m):
+            Qj = Q[:, [j, m + j]]
+            if mag[j] <= radii[j]:
+                H += Qj @ Qj.T
+            elif mag[j] > 0:
+                unit = np.array([vx[j], vy[j]]) / mag[j]
+                H += (radii[j] / mag[j]) * (Qj @ (np.eye(2) - np.outer(unit, unit)) @ Qj.T)
+        H += 1e-14 * max(float(np.trace(H)), 1e-300) * np.eye(k)
+        step = -np.linalg.solve(H, g)
+        t = 1.0
+        while t > 1e-10:
+            trial = eta + t * step
+            trial_value = phi(trial)
+            if trial_value <= value + 1e-4 * t * float(g @ step):
+                break
+            t *= 0.5
+        else:
+            break  # no descent left: at rounding level
+        eta, value = trial, trial_value
+    z, *_ = primal(eta)
+    return z if np.all(np.isfinite(z)) else None
+
+
+def _polish_closest(
+    K: np.ndarray, k: np.ndarray, radii: np.ndarray, z0: np.ndarray
+) -> np.ndarray | None:
+    """The closest wrench, ``min |K z - k|`` over the cones, by Newton on the dual.
+
+    With ``zeta = k - K z`` the (negated) residual, optimality puts every actuator that is
+    used at its limit along ``K_j^T zeta``; ``zeta`` minimises the strongly convex
+    ``psi(zeta) = |zeta|^2 / 2 + sum_j r_j |K_j^T zeta| - k . zeta``.  Returns None where an
+    actuator's direction is undefined (an unused actuator), leaving the solver's answer.
+    """
+    m = radii.size
+
+    def primal(zeta: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        vx, vy = _split(K.T @ zeta, m)
+        mag = np.hypot(vx, vy)
+        unit = radii / np.maximum(mag, 1e-300)
+        return np.concatenate([vx * unit, vy * unit]), vx, vy, mag
+
+    def psi(zeta: np.ndarray) -> float:
+        _, _, _, mag = primal(zeta)
+        return float(0.5 * zeta @ zeta + radii @ mag - k @ zeta)
+
+    zeta = k - K @ z0
+    size = max(float(np.linalg.norm(k)), 1e-300)
+    value = psi(zeta)
+    for _ in range(40):
+        z, vx, vy, mag = primal(zeta)
+        if np.any(mag <= 1e-9 * max(float(np.max(mag)), 1e-300)):
+            return None
+        g = zeta + K @ z - k
+        if np.linalg.norm(g) <= 4 * _EPS * size:
+            break
+        H = np.eye(3)
+        for j in range(m):
+            Kj = K[:, [j, m + j]]
+            unit = np.array([vx[j], vy[j]]) / mag[j]
+            H += (radii[j] / mag[j]) * (Kj @ (np.eye(2) - np.outer(unit, unit)) @ Kj.T)
+        step = -np.linalg.solve(H, g)
+        t = 1.0
+        while t > 1e-10:
+            trial = zeta + t * step
+            trial_value = psi(trial)
+            if trial_value <= value + 1e-4 * t * float(g @ step):
+                break
+            t *= 0.5
+        else:
+            break
+        zeta, value = trial, trial_value
+    z, *_ = primal(zeta)
+    return z if np.all(np.isfinite(z)) else None
+
+
+# ---------------------------------------------------------------------------- SLSQP
 def _cone_constraint(radii: np.ndarray, n_extra: int) -> dict[str, Any]:
     """``r_j^2 - fx_j^2 - fy_j^2 >= 0`` for variables ``[fx (m), fy (m), extra...]``."""
     m = radii.size
@@ -193,7 +540,9 @@ def _slsqp(
     constraints: list[dict[str, Any]],
     bounds: list[tuple[float, float]],
     max_iterations: int,
-) -> OptimizeResult:
+):
+    from scipy.optimize import minimize
+
     return minimize(
         fun,
         x0,
@@ -205,23 +554,80 @@ def _slsqp(
     )
 
 
-def _min_norm(
-    M: np.ndarray, target: np.ndarray, radii: np.ndarray, z0: np.ndarray, max_iterations: int
-) -> tuple[np.ndarray, int, bool]:
-    """Minimise ``|z|^2`` subject to ``M z = target`` and the cones, from a feasible ``z0``."""
-    Q, c = _independent_rows(M, target)
-    bounds = [(-r, r) for r in np.concatenate([radii, radii])]
+def _slsqp_min_norm(
+    M: np.ndarray, target: np.ndarray, radii: np.ndarray, max_iterations: int
+) -> _ConeSolution:
+    """Largest ``t <= 1`` with ``t target`` achievable (feasibility), then the minimum norm."""
+    m = radii.size
+    Q, c, _ = _independent_rows(M, target)
+    box = [(-r, r) for r in np.concatenate([radii, radii])]
+    z_pinv = Q.T @ c
+    mags = np.hypot(z_pinv[:m], z_pinv[m:])
+    shrink = min(1.0, float(np.min(np.where(mags > 0, radii / np.maximum(mags, 1e-300), 1))))
+    x0 = np.concatenate([shrink * z_pinv, [shrink]])
+    Q1, c1, _ = _independent_rows(np.hstack([M, -target[:, None]]), np.zeros(M.shape[0]))
+    grad_t = np.zeros(2 * m + 1)
+    grad_t[-1] = -1.0
+    phase1 = _slsqp(
+        lambda x: -x[-1],
+        lambda x: grad_t,
+        x0,
+        [_linear_eq(Q1, c1), _cone_constraint(radii, 1)],
+        box + [(0.0, 1.0)],
+        max_iterations,
+    )
+    iterations = int(phase1.nit)
+    if not phase1.success:
+        return _ConeSolution(f"SLSQP: {phase1.message}", None, iterations)
+    t_max = float(phase1.x[-1])
+    if t_max < 1.0 - 1e-9:
+        return _ConeSolution("PrimalInfeasible", phase1.x[:-1], iterations)
     res = _slsqp(
         lambda z: float(z @ z),
         lambda z: 2.0 * z,
-        z0,
+        phase1.x[:-1] / max(t_max, 1e-300),
         [_linear_eq(Q, c), _cone_constraint(radii, 0)],
-        bounds,
+        box,
         max_iterations,
     )
-    return res.x, int(res.nit), bool(res.success)
+    iterations += int(res.nit)
+    # A point SLSQP stopped at ("positive directional derivative" at rounding level) is kept:
+    # the polish and the checks decide whether it is usable.
+    status = "Solved" if res.success else f"stopped ({res.message})"
+    return _ConeSolution(status, res.x, iterations)
 
 
+def _slsqp_closest(
+    M: np.ndarray, target: np.ndarray, L: np.ndarray, radii: np.ndarray, max_iterations: int
+) -> _ConeSolution:
+    K = L @ M
+    k = L @ target
+
+    def gap(z: np.ndarray) -> float:
+        r = K @ z - k
+        return float(r @ r)
+
+    res = _slsqp(
+        gap,
+        lambda z: 2.0 * K.T @ (K @ z - k),
+        np.zeros(2 * radii.size),
+        [_cone_constraint(radii, 0)],
+        [(-r, r) for r in np.concatenate([radii, radii])],
+        max_iterations,
+    )
+    status = "Solved" if res.success else f"stopped ({res.message})"
+    return _ConeSolution(status, res.x, int(res.nit))
+
+
+def _clarabel_available() -> bool:
+    try:
+        import clarabel  # noqa: F401
+    except ImportError:  # pragma: no cover - clarabel is a dependency
+        return False
+    return True
+
+
+# ---------------------------------------------------------------------------- friction cones
 def allocate_friction_limited(
     wrench: Any,
     normal_forces: Any,
@@ -232,46 +638,55 @@ def allocate_friction_limited(
     *,
     tol: float = 1e-9,
     max_iterations: int = 500,
+    method: str = "auto",
 ) -> AllocationResult:
     """Minimum-norm actuator forces for a wrench within the friction cones.
 
     Solves the second-order cone programme::
 
         minimise   sum_j |F_j|^2
-        subject to E u = w,   |F_j| <= mu Fz_j  (j = 1, 2, 3)
+        subject to E u = w,   |F_j| <= mu Fz_j  (j = 1 ... N)
 
-    If ``G w`` (equation 77) already lies inside every cone it is the answer.  Otherwise SLSQP
-    (scipy) first finds the largest ``t`` in ``[0, 1]`` for which ``t w`` is achievable (a
-    linear objective, so feasibility is decided accurately), then minimises the norm.  If
-    ``t < 1`` the wrench cannot be produced by friction; the result is then the closest
-    achievable wrench, minimising ``|W (E u - w)|^2`` over the cones with
-    ``W = diag(1, 1, 1/rho)``, ``rho = sqrt(I/Ms)`` (torque compared as an equivalent force,
-    i.e. the acceleration error measured at the radius of gyration), flagged infeasible.
+    If ``G w`` (equation 77) already lies inside every cone it is the answer.  Otherwise the
+    conic solver Clarabel solves the programme, posed in the actuators' centroid frame and in
+    scaled units (forces / the problem's force scale, torque / rho), so that it is well
+    conditioned; its answer is projected back onto ``E u = w``.  If the programme is infeasible
+    the wrench cannot be produced by friction: the result is then the closest achievable
+    wrench, minimising ``|W (E u - w)|^2`` over the cones with ``W = diag(1, 1, 1/rho)``,
+    ``rho = sqrt(I/Ms)`` (torque compared as an equivalent force, i.e. the acceleration error
+    measured at the radius of gyration), flagged infeasible.  ``method="slsqp"`` solves the same
+    problems with scipy's SLSQP (slower, and kept as the fallback).
+
+    Whatever the path, the result is called feasible only if ``E u`` reproduces ``w`` to
+    ``tol`` (relative to the weighted wrench, the rounding of ``E u`` included) and every force
+    lies in its cone to ``tol``.
 
     Parameters
     ----------
     wrench : array_like, shape (3,)
         Desired planar wrench ``(Fx [N], Fy [N], Tz [N m])``.
-    normal_forces : array_like, shape (3,)
-        Normal contact forces ``Fz_j`` of actuators 1-3 [N], not negative (0: no contact).
+    normal_forces : array_like, shape (N,)
+        Normal contact forces ``Fz_j`` of actuators 1-N [N], not negative (0: no contact).
     params : StageParameters
         Stage parameters (layout, ``Ms``, ``I``, ``friction_coefficient``).
     pose : sequence of float
         Stage pose ``(x_s [m], y_s [m], theta [rad])``.
-    positions : array_like, shape (3, 2), optional
+    positions : array_like, shape (N, 2), optional
         Actuator positions ``(a_j, b_j)`` [m]; default ``params.actuator_positions()``.
     mu : float, optional
         Friction coefficient [-]; default ``params.friction_coefficient``.
     tol : float
-        Relative tolerance on the wrench and the cones (relative to the largest of the
-        weighted wrench norm and the cone radii).
+        Relative tolerance on the wrench (relative to its weighted norm) and on the cones
+        (relative to the largest of the weighted wrench norm and the cone radii).
     max_iterations : int
-        Iteration limit of each SLSQP solve.
+        Iteration limit of each solve.
+    method : str
+        One of :data:`ALLOCATION_METHODS`.
 
     Returns
     -------
     AllocationResult
-        Forces, feasibility, achieved and residual wrench, message, iterations.
+        Forces, feasibility, achieved and residual wrench, message, iterations, solver.
 
     Raises
     ------
@@ -279,41 +694,49 @@ def allocate_friction_limited(
         If an argument is not finite, has the wrong shape, or a normal force or ``mu`` is
         negative; the message names the argument.
     SingularLayoutError
-        If the three actuators stand at one point.
+        If all actuators stand at one point.
     """
-    params = _check_params(params)
-    w = _check_wrench(wrench)
-    fz = _check_array("normal_forces", normal_forces, (3,))
+    problem = _Problem(wrench, params, pose, positions, tol)
+    n = problem.n
+    fz = _check_array("normal_forces", normal_forces, (None,))
+    if fz.size != n:
+        raise ParameterError(
+            f"normal_forces: expected one per actuator ({n}), got {fz.size} values"
+        )
     if np.any(fz < 0.0):
         raise ParameterError(f"normal_forces: must not be negative, got {fz.tolist()} N")
     if mu is None:
-        mu_value = params.friction_coefficient
+        mu_value = problem.params.friction_coefficient
     else:
         mu_value = float(_check_array("mu", mu, ()))
         if mu_value < 0.0:
             raise ParameterError(f"mu: must not be negative, got {mu_value}")
-    tol = float(tol)
-    if not (np.isfinite(tol) and 0.0 < tol < 1e-2):
-        raise ParameterError(f"tol: must be in (0, 0.01), got {tol}")
     if int(max_iterations) < 1:
         raise ParameterError(f"max_iterations: must be at least 1, got {max_iterations}")
     max_iterations = int(max_iterations)
+    if method not in ALLOCATION_METHODS:
+        raise ParameterError(
+            f"method: expected one of {', '.join(ALLOCATION_METHODS)}, got {method!r}"
+        )
 
-    E = wrench_map(params, pose, positions)
-    G = allocation_matrix(params, pose, positions)
+    w, E, weight, tol = problem.w, problem.E, problem.weight, problem.tol
     radii = mu_value * fz
-    weight = np.array([1.0, 1.0, 1.0 / gyration_radius(params)])
-    w_weighted = weight * w
-    scale = max(float(np.linalg.norm(w_weighted)), float(radii.max()), 1e-300)
-    abs_tol = tol * scale
+    scale = max(float(np.linalg.norm(weight * w)), float(radii.max()), 1e-300)
+    cone_slack = tol * scale
 
-    def result(u: np.ndarray, feasible: bool, message: str, iterations: int) -> AllocationResult:
+    def inside_cones(u: np.ndarray) -> bool:
+        f = unstack_forces(u)
+        return bool(np.all(np.hypot(f[:, 0], f[:, 1]) <= radii + cone_slack))
+
+    def result(
+        u: np.ndarray, feasible: bool, message: str, iterations: int, solver: str
+    ) -> AllocationResult:
         forces = unstack_forces(u)
         achieved = E @ u
         magnitude = np.hypot(forces[:, 0], forces[:, 1])
         active = tuple(
             int(j + 1)
-            for j in range(3)
+            for j in range(n)
             if radii[j] > 0.0 and magnitude[j] >= radii[j] - 1e-6 * scale
         )
         return AllocationResult(
@@ -325,114 +748,150 @@ def allocate_friction_limited(
             iterations=iterations,
             active_cones=active,
             cone_radii=_frozen(radii),
+            solver=solver,
         )
-
-    u_min_norm = G @ w
-    f_min_norm = unstack_forces(u_min_norm)
-    if np.all(np.hypot(f_min_norm[:, 0], f_min_norm[:, 1]) <= radii + 1e-12 * scale):
-        return result(
-            u_min_norm, True, "minimum-norm allocation G w lies inside every friction cone", 0
-        )
-
-    # Work in scaled units (forces / scale, torque / rho) so SLSQP's absolute tolerances fit.
-    pushing = np.flatnonzero(radii > 1e-14 * scale)
-    m = pushing.size
-    columns = np.concatenate([pushing, 3 + pushing])
-    M = (weight[:, None] * E[:, columns]) if m else np.zeros((3, 0))
-    target = w_weighted / scale
-    r_hat = radii[pushing] / scale
-
-    def expand(z: np.ndarray) -> np.ndarray:
-        u = np.zeros(6)
-        u[columns] = z * scale
-        return u
 
     describe = (
         f"wrench (Fx, Fy, Tz) = ({w[0]:.6g} N, {w[1]:.6g} N, {w[2]:.6g} N m) with friction "
         f"limits mu Fz = [{', '.join(f'{r:.6g}' for r in radii)}] N (mu = {mu_value:.6g})"
     )
+    u_min_norm = problem.G @ w
+    if not np.any(w):
+        return result(np.zeros(2 * n), True, "zero wrench: zero forces", 0, "pseudo-inverse")
+    if not problem.reproduces(u_min_norm):
+        # The best-conditioned formula already misses: no solver can do better in floats.
+        return result(
+            u_min_norm,
+            False,
+            f"not reproduced: {describe}: {problem.accuracy_message(u_min_norm)}",
+            0,
+            "pseudo-inverse",
+        )
+    if inside_cones(u_min_norm):
+        return result(
+            u_min_norm,
+            True,
+            "minimum-norm allocation G w lies inside every friction cone",
+            0,
+            "pseudo-inverse",
+        )
+
+    pushing = np.flatnonzero(radii > 1e-14 * scale)
+    m = pushing.size
     if m == 0:
         return result(
-            np.zeros(6),
+            np.zeros(2 * n),
             False,
             f"infeasible: {describe}: no actuator can transmit a tangential force",
             0,
+            "none",
         )
-
-    # Phase 1: the largest t in [0, 1] with t w achievable.  Start from the pseudo-inverse
-    # solution shrunk into the cones when the pushing actuators can produce w's direction.
-    iterations = 0
-    z_pinv = np.linalg.pinv(M) @ target
-    if np.linalg.norm(M @ z_pinv - target) <= 1e-12:
-        mags = np.hypot(z_pinv[:m], z_pinv[m:])
-        shrink = min(1.0, float(np.min(np.where(mags > 0, r_hat / np.maximum(mags, 1e-300), 1))))
-        x0 = np.concatenate([shrink * z_pinv, [shrink]])
-    else:
-        x0 = np.zeros(2 * m + 1)
-    Q1, c1 = _independent_rows(np.hstack([M, -target[:, None]]), np.zeros(3))
-    grad_t = np.zeros(2 * m + 1)
-    grad_t[-1] = -1.0
-    phase1 = _slsqp(
-        lambda x: -x[-1],
-        lambda x: grad_t,
-        x0,
-        [_linear_eq(Q1, c1), _cone_constraint(r_hat, 1)],
-        [(-r, r) for r in np.concatenate([r_hat, r_hat])] + [(0.0, 1.0)],
-        max_iterations,
+    columns = np.concatenate([pushing, n + pushing])
+    # Centroid frame and scaled units (see the docstring): E u = w  <=>  E_c u = T^-1 w.
+    E_c = _centroid_wrench_map(problem.frame)
+    M = weight[:, None] * E_c[:, columns]
+    target = weight * (_unshift(problem.d) @ w) / scale
+    r_hat = radii[pushing] / scale
+    # The pose-frame weighted residual is L (M z - target), L = W T(d) W^-1.
+    rho = problem.rho
+    L = np.array([[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [problem.d[1] / rho, -problem.d[0] / rho, 1.0]])
+    L_inv = np.array(
+        [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [-problem.d[1] / rho, problem.d[0] / rho, 1.0]]
     )
-    iterations += int(phase1.nit)
-    t_max = float(phase1.x[-1])
-    z_start = phase1.x[:-1]
 
-    if t_max >= 1.0 - tol:
-        # Feasible: minimum norm from the feasible point phase 1 found.
-        z, nit, ok = _min_norm(M, target, r_hat, z_start / max(t_max, 1e-300), max_iterations)
-        iterations += nit
-        # Polish E u = w exactly (the correction is of the order of SLSQP's tolerance).
-        z = z + np.linalg.pinv(M) @ (target - M @ z)
+    def expand(z: np.ndarray) -> np.ndarray:
+        u = np.zeros(2 * n)
+        u[columns] = z * scale
+        return u
+
+    Q, c, lost = _independent_rows(M, target)
+    consistent = lost <= tol * max(float(np.linalg.norm(target)), 1e-300)
+    use_clarabel = method in ("auto", "clarabel") and _clarabel_available()
+    solvers = (["clarabel"] if use_clarabel else []) + (
+        ["slsqp"] if method == "slsqp" or (method == "auto") else []
+    )
+    iterations = 0
+    notes: list[str] = []
+    K, k_target = L @ M, L @ target
+    for name in solvers:
+        if consistent:
+            if name == "clarabel":
+                sol = _clarabel_min_norm(Q, c, r_hat, tol, max_iterations)
+            else:
+                sol = _slsqp_min_norm(M, target, r_hat, max_iterations)
+            iterations += sol.iterations
+            if sol.usable:
+                eta = sol.multiplier if sol.multiplier is not None else Q @ sol.z
+                polished = _polish_min_norm(Q, c, r_hat, eta)
+                for z in (polished, sol.z + Q.T @ (c - Q @ sol.z)):
+                    if z is None:
+                        continue
+                    u = expand(z)
+                    if problem.reproduces(u) and inside_cones(u):
+                        forces = unstack_forces(u)
+                        at_limit = np.hypot(forces[:, 0], forces[:, 1]) >= radii - 1e-6 * scale
+                        active_list = [int(j + 1) for j in range(n) if at_limit[j] and radii[j] > 0]
+                        note = "" if sol.solved else f" ({name} {sol.status}; checked)"
+                        return result(
+                            u,
+                            True,
+                            f"friction-limited allocation: {describe} reproduced with the cones "
+                            f"of actuators {active_list} at their limit{note}",
+                            iterations,
+                            name,
+                        )
+                notes.append(f"{name}'s answer ({sol.status}) failed the check")
+                continue
+            if not sol.infeasible:
+                notes.append(f"{name} stopped: {sol.status}")
+                continue
+        # Infeasible (or no exact solution at all): the closest achievable wrench.
+        if name == "clarabel":
+            sol = _clarabel_closest(M, target, L_inv, r_hat, tol, max_iterations)
+        else:
+            sol = _slsqp_closest(M, target, L, r_hat, max_iterations)
+        iterations += sol.iterations
+        if not sol.usable:
+            notes.append(f"{name} stopped: {sol.status}")
+            continue
+        z = sol.z
+        polished = _polish_closest(K, k_target, r_hat, z)
+        if polished is not None and np.linalg.norm(K @ polished - k_target) <= np.linalg.norm(
+            K @ z - k_target
+        ) * (1 + 1e-12):
+            z = polished
         u = expand(z)
-        residual = np.linalg.norm(weight * (w - E @ u))
-        if residual <= abs_tol:
-            note = "" if ok else " (SLSQP stopped early; the norm may not be minimal)"
-            forces = unstack_forces(u)
-            n_active = np.hypot(forces[:, 0], forces[:, 1]) >= radii - 1e-6 * scale
-            active_list = [int(j + 1) for j in range(3) if n_active[j] and radii[j] > 0]
+        if not inside_cones(u):
+            notes.append(f"{name}'s closest wrench left the cones")
+            continue
+        achieved = E @ u
+        if problem.reproduces(u):  # on the edge of the cones: achievable after all
             return result(
                 u,
                 True,
-                f"friction-limited allocation: {describe} reproduced with the cones of "
-                f"actuators {active_list} at their limit{note}",
+                f"friction-limited allocation: {describe} reproduced at the edge of the cones",
                 iterations,
+                name,
             )
-        # Fall through to the closest-wrench solve if the polish could not close the gap.
-
-    # Infeasible: closest achievable wrench in the weighted norm.
-    def gap(z: np.ndarray) -> float:
-        r = M @ z - target
-        return float(r @ r)
-
-    phase2 = _slsqp(
-        gap,
-        lambda z: 2.0 * M.T @ (M @ z - target),
-        z_start,
-        [_cone_constraint(r_hat, 0)],
-        [(-r, r) for r in np.concatenate([r_hat, r_hat])],
-        max_iterations,
-    )
-    iterations += int(phase2.nit)
-    z_close = phase2.x
-    # Among the forces giving that closest wrench, take the smallest.
-    z_small, nit, ok = _min_norm(M, M @ z_close, r_hat, z_close, max_iterations)
-    iterations += nit
-    if ok and gap(z_small) <= gap(z_close) + tol**2:
-        z_close = z_small
-    u = expand(z_close)
-    achieved = E @ u
+        return result(
+            u,
+            False,
+            f"infeasible: {describe} cannot be produced within the friction cones |F_j| <= "
+            f"mu Fz_j; returning the closest achievable wrench ({achieved[0]:.6g} N, "
+            f"{achieved[1]:.6g} N, {achieved[2]:.6g} N m)",
+            iterations,
+            name,
+        )
+    # Every solver failed: report the cone-clipped minimum-norm forces, honestly infeasible.
+    f = unstack_forces(u_min_norm)
+    mags = np.hypot(f[:, 0], f[:, 1])
+    clip = np.where(mags > radii, radii / np.maximum(mags, 1e-300), 1.0)
+    u = stack_forces(f * clip[:, None])
     return result(
         u,
         False,
-        f"infeasible: {describe} cannot be produced within the friction cones |F_j| <= mu Fz_j "
-        f"(at most {t_max:.4g} of it along the same direction); returning the closest "
-        f"achievable wrench ({achieved[0]:.6g} N, {achieved[1]:.6g} N, {achieved[2]:.6g} N m)",
+        f"not solved: {describe}: {'; '.join(notes) or 'no solver available'}; returning the "
+        f"minimum-norm forces clipped to the cones",
         iterations,
+        "none",
     )

@@ -1,19 +1,21 @@
 """Controllability, observability and force allocation of the stage (thesis section 3.6).
 
-With the three actuators taken as ideal force sources, the stage obeys equations 67-69::
+With the actuators taken as ideal force sources, the stage obeys equations 67-69::
 
-    Ms x_s'' + bs x_s'         = fx1 + fx2 + fx3
-    Ms y_s'' + bs y_s'         = fy1 + fy2 + fy3
+    Ms x_s'' + bs x_s'         = fx1 + ... + fxN
+    Ms y_s'' + bs y_s'         = fy1 + ... + fyN
     I  theta'' + b_theta theta' = Tz
 
 with the torque about the centre of mass (equations 70-71)
-``Tz = sum_j d_j fx_j + d_(j+3) fy_j``, ``d_j = -(b_j - y_s)``, ``d_(j+3) = a_j - x_s``.  In
+``Tz = sum_j d_j fx_j + d_(j+N) fy_j``, ``d_j = -(b_j - y_s)``, ``d_(j+N) = a_j - x_s``.  In
 state form (equation 72), with ``X = [x_s, x_s', y_s, y_s', theta, theta']`` and
-``u = [fx1, fx2, fx3, fy1, fy2, fy3]``, ``dX/dt = A X + B(X) u``.
+``u = [fx1 ... fxN, fy1 ... fyN]``, ``dX/dt = A X + B(X) u``.  The thesis has ``N = 3``; every
+function here takes any number of actuators ``N`` at any positions ``(a_j, b_j)``.
 
-The wrench map ``E`` (equation 75) sends ``u`` to the planar wrench ``(Fx, Fy, Tz)``; the
-linearising feedback ``u = G v`` with ``G = E^T (E E^T)^-1`` (equations 76-77) decouples the
-stage into three damped double integrators (equation 79) whenever ``E`` has rank 3.
+The wrench map ``E`` (equation 75, 3 x 2N) sends ``u`` to the planar wrench ``(Fx, Fy, Tz)``;
+the linearising feedback ``u = G v`` with ``G = E^T (E E^T)^-1`` (equations 76-77), the
+pseudo-inverse of ``E``, decouples the stage into three damped double integrators (equation 79)
+whenever ``E`` has rank 3.
 
 Two corrections to the thesis, both checked by the tests:
 
@@ -28,24 +30,35 @@ Two corrections to the thesis, both checked by the tests:
   of rank 1: the mode ``lambda = 0`` (a constant position offset) never reaches a velocity
   sensor.  Only the position output gives rank 2.
 
-Singularity: ``E`` loses rank exactly when ``d1 = d2 = d3`` and ``d4 = d5 = d6``, i.e. when the
-three actuators stand at one point (the thesis's wording "same Y locations ... same X
-locations" means both at once).  Collinear actuators are *not* singular.  The condition does not
-depend on the pose, because moving the centre of mass shifts every ``d_k`` of a row equally.
+Singularity: ``E`` loses rank exactly when all actuators stand at one point (for three, the
+thesis's wording "same Y locations ... same X locations" means both at once).  Collinear
+actuators are *not* singular.  The rank does not depend on the pose, because moving the
+centre of mass changes the torque row by a multiple of the force rows.
+
+Numerics: everything is computed in the frame of the actuators' centroid ``c``, where the rows
+of ``E`` are orthogonal (``E_c E_c^T = diag(N, N, S^2)`` with ``S^2 = sum_j |p_j - c|^2``), and
+carried to the pose by the exact torque shift ``Tz = Tz_c - d_x Fy + d_y Fx``
+(``d = (x_s, y_s) - c``).  So ``G`` is accurate to rounding however clustered the layout or
+distant the pose, and the singular values of ``E`` have a closed form: no squared condition
+numbers (as ``(E E^T)^-1`` has), no overflow, and a diagnosis that tells a clustered layout
+from a far-away centre of mass.
 """
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any, NamedTuple
 
 import control
 import numpy as np
+from scipy.linalg import solve_triangular
 
 from frictionstage.params import ParameterError, StageParameters
 
 __all__ = [
+    "MAX_POSE_DISTANCE",
     "NEAR_SINGULAR_CONDITION",
     "SINGULAR_RTOL",
     "LayoutAnalysis",
@@ -68,12 +81,15 @@ __all__ = [
 #: within about 100 nm (RMS) of one point.
 NEAR_SINGULAR_CONDITION = 1e6
 
-#: Relative tolerance on the singular values of the dimensionless wrench map: a singular value
-#: below ``SINGULAR_RTOL * sigma_max`` counts as zero (the layout is singular, rank 2).
+#: Relative tolerance on the singular values of the dimensionless wrench map about the
+#: actuators' centroid: a spread below ``SINGULAR_RTOL`` times the largest singular value
+#: counts as zero (the layout is singular, rank 2).
 SINGULAR_RTOL = 1e-12
 
-_STATE_NAMES = ("x_s", "x_s'", "y_s", "y_s'", "theta", "theta'")
-_INPUT_NAMES = ("fx1", "fx2", "fx3", "fy1", "fy2", "fy3")
+#: Largest distance [m] of the pose from the actuators accepted.  Beyond it the SI matrices
+#: (``B``, ``A^k B``) leave the floating-point range; any real stage is some 100 orders of
+#: magnitude inside.
+MAX_POSE_DISTANCE = 1e100
 
 
 class SingularLayoutError(ParameterError):
@@ -81,17 +97,17 @@ class SingularLayoutError(ParameterError):
 
 
 class StateMatrices(NamedTuple):
-    """The matrices of thesis equations 72-77 at one pose (SI units).
+    """The matrices of thesis equations 72-77 at one pose (SI units), for ``N`` actuators.
 
     Attributes
     ----------
     A : ndarray, shape (6, 6)
         State matrix (equation 73) [1/s on the damping entries].
-    B : ndarray, shape (6, 6)
+    B : ndarray, shape (6, 2N)
         Physical input matrix ``B(X)`` [1/kg on force rows, m/(kg m^2) on the torque row].
-    E : ndarray, shape (3, 6)
+    E : ndarray, shape (3, 2N)
         Wrench map (equation 75): ``(Fx [N], Fy [N], Tz [N m]) = E u``.
-    G : ndarray, shape (6, 3)
+    G : ndarray, shape (2N, 3)
         Moore-Penrose pseudo-inverse of ``E``; equals ``E^T (E E^T)^-1`` (equation 77) when
         ``E`` has rank 3.  For a singular layout it is the least-squares inverse and
         ``E G != I``; use :func:`allocation_matrix` for a checked ``G``.
@@ -121,6 +137,11 @@ def _check_pose(pose: Any) -> tuple[float, float, float]:
         )
     if not np.all(np.isfinite(values)):
         raise ParameterError(f"pose: must be finite, got {values.tolist()}")
+    if max(abs(values[0]), abs(values[1])) > MAX_POSE_DISTANCE:
+        raise ParameterError(
+            f"pose: (x_s, y_s) must lie within {MAX_POSE_DISTANCE:g} m of the origin (beyond it "
+            f"the SI matrices overflow), got {values[:2].tolist()}"
+        )
     theta = float(values[2]) if values.size == 3 else 0.0
     return float(values[0]), float(values[1]), theta
 
@@ -132,14 +153,18 @@ def _check_positions(positions: Any, params: StageParameters) -> np.ndarray:
         pts = np.array(positions, dtype=float)
     except (TypeError, ValueError):
         raise ParameterError(
-            f"positions: expected a (3, 2) array of (a_j, b_j) in m, got {positions!r}"
+            f"positions: expected an (N, 2) array of (a_j, b_j) in m, got {positions!r}"
         ) from None
-    if pts.shape != (3, 2):
+    if pts.ndim != 2 or pts.shape[1] != 2 or pts.shape[0] < 1:
         raise ParameterError(
-            f"positions: expected shape (3, 2) of (a_j, b_j) in m, got shape {pts.shape}"
+            f"positions: expected shape (N, 2) of (a_j, b_j) in m, N >= 1, got shape {pts.shape}"
         )
     if not np.all(np.isfinite(pts)):
         raise ParameterError(f"positions: must be finite, got {pts.tolist()}")
+    if np.max(np.abs(pts)) > MAX_POSE_DISTANCE:
+        raise ParameterError(
+            f"positions: must lie within {MAX_POSE_DISTANCE:g} m of the origin, got {pts.tolist()}"
+        )
     return pts
 
 
@@ -150,46 +175,52 @@ def _frozen(array: np.ndarray) -> np.ndarray:
 
 
 # ---------------------------------------------------------------------------- geometry
-def layout_from_angles(radius: float, angles_deg: Sequence[float]) -> np.ndarray:
+def layout_from_angles(radius: Any, angles_deg: Sequence[float]) -> np.ndarray:
     """Actuator positions on a circle about the origin, as ``positions`` for this module.
 
     Parameters
     ----------
-    radius : float
+    radius : float or sequence of float
         Circle radius ``ra`` [m], finite and not negative (0 puts every actuator at the origin,
-        a singular layout).
-    angles_deg : sequence of 3 float
-        Angular positions of actuators 1-3 [deg].
+        a singular layout); or one radius per actuator [m].
+    angles_deg : sequence of float
+        Angular positions of actuators 1-N [deg], ``N >= 1``.
 
     Returns
     -------
-    ndarray, shape (3, 2)
-        ``(a_j, b_j) = radius (cos, sin)(angle_j)`` [m].
+    ndarray, shape (N, 2)
+        ``(a_j, b_j) = radius_j (cos, sin)(angle_j)`` [m].
 
     Raises
     ------
     ParameterError
-        If the radius or the angles are not finite, the radius is negative, or there are not
-        three angles.
+        If a radius or an angle is not finite, a radius is negative, there is no angle, or
+        the number of radii differs from the number of angles.
     """
-    try:
-        r = float(radius)
-    except (TypeError, ValueError):
-        raise ParameterError(f"radius: expected a number in m, got {radius!r}") from None
-    if not np.isfinite(r) or r < 0.0:
-        raise ParameterError(f"radius: must be finite and not negative, got {r}")
     try:
         ang = np.asarray(angles_deg, dtype=float).reshape(-1)
     except (TypeError, ValueError):
         raise ParameterError(
-            f"angles_deg: expected three angles in degrees, got {angles_deg!r}"
+            f"angles_deg: expected angles in degrees, one per actuator, got {angles_deg!r}"
         ) from None
-    if ang.size != 3:
-        raise ParameterError(f"angles_deg: expected three angles in degrees, got {ang.size}")
+    if ang.size < 1:
+        raise ParameterError("angles_deg: expected at least one angle in degrees, got none")
     if not np.all(np.isfinite(ang)):
         raise ParameterError(f"angles_deg: must be finite, got {ang.tolist()}")
+    try:
+        r = np.asarray(radius, dtype=float).reshape(-1)
+    except (TypeError, ValueError):
+        raise ParameterError(f"radius: expected a number in m, got {radius!r}") from None
+    if r.size == 1:
+        r = np.full(ang.size, r[0])
+    if r.size != ang.size:
+        raise ParameterError(
+            f"radius: expected one radius or one per actuator ({ang.size}), got {r.size}"
+        )
+    if not np.all(np.isfinite(r)) or np.any(r < 0.0):
+        raise ParameterError(f"radius: must be finite and not negative, got {r.tolist()}")
     rad = np.deg2rad(ang)
-    return r * np.column_stack([np.cos(rad), np.sin(rad)])
+    return r[:, None] * np.column_stack([np.cos(rad), np.sin(rad)])
 
 
 def gyration_radius(params: StageParameters) -> float:
@@ -201,6 +232,83 @@ def gyration_radius(params: StageParameters) -> float:
     """
     params = _check_params(params)
     return float(np.sqrt(params.stage_inertia / params.stage_mass))
+
+
+class _Frame(NamedTuple):
+    """The layout seen from its centroid (see the module notes on numerics)."""
+
+    centroid: np.ndarray  # (2,) [m]
+    deviations: np.ndarray  # (N, 2) p_j - c [m], exact differences of the given floats
+    spread: float  # S = sqrt(sum_j |p_j - c|^2) [m]
+    coincident: bool  # all actuators at one point (to rounding of the coordinates)
+
+
+def _frame(pts: np.ndarray) -> _Frame:
+    centroid = pts.mean(axis=0)
+    dev = pts - centroid
+    biggest = float(np.max(np.abs(dev)))
+    spread = biggest * float(np.sqrt(np.sum((dev / biggest) ** 2))) if biggest > 0 else 0.0
+    # A spread at the rounding level of the coordinates is no spread at all.
+    floor = 8.0 * np.finfo(float).eps * pts.shape[0] * float(np.max(np.abs(pts)))
+    return _Frame(centroid, dev, spread, spread <= floor)
+
+
+def _centroid_wrench_map(frame: _Frame) -> np.ndarray:
+    """``E`` about the centroid: orthogonal rows of norms ``sqrt(N), sqrt(N), S``."""
+    n = frame.deviations.shape[0]
+    one, zero = np.ones(n), np.zeros(n)
+    return np.array(
+        [
+            np.concatenate([one, zero]),
+            np.concatenate([zero, one]),
+            np.concatenate([-frame.deviations[:, 1], frame.deviations[:, 0]]) + 0.0,
+        ]
+    )
+
+
+def _offset(pose: tuple[float, float, float], frame: _Frame) -> np.ndarray:
+    """``d = (x_s, y_s) - c`` [m]: where the centre of mass stands relative to the centroid."""
+    return np.array([pose[0] - frame.centroid[0], pose[1] - frame.centroid[1]])
+
+
+def _shift(d: np.ndarray) -> np.ndarray:
+    """``T(d)``: wrench about the centroid -> wrench about the centre of mass at offset d."""
+    return np.array([[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [d[1], -d[0], 1.0]])
+
+
+def _unshift(d: np.ndarray) -> np.ndarray:
+    """``T(d)^-1``: wrench about the centre of mass -> wrench about the centroid."""
+    return np.array([[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [-d[1], d[0], 1.0]])
+
+
+def _singular_values(n: int, spread: float, distance: float, length: float) -> np.ndarray:
+    """Singular values of ``diag(1, 1, 1/length) E`` in closed form, largest first.
+
+    With ``sigma = spread / length`` and ``delta = distance / length``, the Gram matrix is
+    ``L diag(N, N, sigma^2) L^T`` with the unimodular shift ``L``; turned so that the offset
+    lies along one axis it splits into ``N`` and the 2 x 2 block
+    ``[[N, N delta], [N delta, N delta^2 + sigma^2]]`` of trace ``tau`` and determinant
+    ``N sigma^2``.  Every term is positive, so nothing cancels; the smaller eigenvalue comes
+    from the determinant.  ``length = 1`` gives the SI singular values.
+    """
+    sigma = spread / length
+    delta = distance / length
+    tau = n * (1.0 + delta * delta) + sigma * sigma
+    root_det = math.sqrt(n) * sigma
+    ratio = 2.0 * root_det / tau
+    big = math.sqrt(tau * (1.0 + math.sqrt(max(0.0, 1.0 - ratio * ratio))) / 2.0)
+    small = root_det / big
+    return np.array(sorted([math.sqrt(n), big, small], reverse=True))
+
+
+def _condition(sv: np.ndarray, singular: bool) -> float:
+    if singular or sv[-1] == 0.0:
+        return float("inf")
+    return float(sv[0] / sv[-1])
+
+
+def _is_singular(frame: _Frame, n: int, rho: float) -> bool:
+    return frame.coincident or frame.spread / rho <= SINGULAR_RTOL * math.sqrt(n)
 
 
 def wrench_map(
@@ -217,28 +325,65 @@ def wrench_map(
     pose : sequence of float
         Stage pose ``(x_s [m], y_s [m], theta [rad])``; ``theta`` does not enter, because the
         actuators stand at fixed ground positions ``(a_j, b_j)`` (equations 58-59, 66).
-    positions : array_like, shape (3, 2), optional
+    positions : array_like, shape (N, 2), optional
         Actuator positions ``(a_j, b_j)`` [m]; default ``params.actuator_positions()``.
 
     Returns
     -------
-    ndarray, shape (3, 6)
-        Rows ``[1 1 1 0 0 0]``, ``[0 0 0 1 1 1]``, ``[d1 ... d6]`` with ``d_j = -(b_j - y_s)``
-        and ``d_(j+3) = a_j - x_s`` [m]: ``(Fx [N], Fy [N], Tz [N m]) = E u`` for
-        ``u = [fx1, fx2, fx3, fy1, fy2, fy3]`` [N].
+    ndarray, shape (3, 2N)
+        Rows ``[1 ... 1 0 ... 0]``, ``[0 ... 0 1 ... 1]``, ``[d1 ... d2N]`` with
+        ``d_j = -(b_j - y_s)`` and ``d_(j+N) = a_j - x_s`` [m]:
+        ``(Fx [N], Fy [N], Tz [N m]) = E u`` for ``u = [fx1 ... fxN, fy1 ... fyN]`` [N].
     """
     params = _check_params(params)
     x_s, y_s, _ = _check_pose(pose)
     pts = _check_positions(positions, params)
     a, b = pts[:, 0], pts[:, 1]
+    n = pts.shape[0]
     return np.array(
         [
-            [1.0, 1.0, 1.0, 0.0, 0.0, 0.0],
-            [0.0, 0.0, 0.0, 1.0, 1.0, 1.0],
+            np.concatenate([np.ones(n), np.zeros(n)]),
+            np.concatenate([np.zeros(n), np.ones(n)]),
             # "+ 0.0" turns the -0.0 of an actuator on the axis into 0.0 for printing.
             np.concatenate([-(b - y_s), a - x_s]) + 0.0,
         ]
     )
+
+
+def _input_rows(params: StageParameters) -> np.ndarray:
+    """``R`` (6 x 3): ``B(X) = R E``; the wrench enters the velocity rows divided by Ms, I."""
+    R = np.zeros((6, 3))
+    R[1, 0] = R[3, 1] = 1.0 / params.stage_mass
+    R[5, 2] = 1.0 / params.stage_inertia
+    return R
+
+
+def _state_matrix(params: StageParameters) -> np.ndarray:
+    ms, inertia = params.stage_mass, params.stage_inertia
+    damping = (
+        -params.bearing_damping / ms,
+        -params.bearing_damping / ms,
+        -params.rotational_damping / inertia,
+    )
+    A = np.zeros((6, 6))
+    for k, e_k in enumerate(damping):
+        A[2 * k, 2 * k + 1] = 1.0
+        A[2 * k + 1, 2 * k + 1] = e_k
+    return A
+
+
+def _accurate_allocation(frame: _Frame, d: np.ndarray) -> np.ndarray:
+    """``G = pinv(E)`` of a regular layout, to rounding: QR about the centroid, then shifted.
+
+    Householder QR is backward stable column by column, and the columns of ``E_c^T`` are
+    orthogonal, so a clustered layout (a short third column) loses nothing; the shift to the
+    pose is exact algebra (``E = T(d) E_c`` so ``pinv(E) = pinv(E_c) T(d)^-1``, both inverses
+    having their columns in the row space of ``E``).
+    """
+    E_c = _centroid_wrench_map(frame)
+    Q, R = np.linalg.qr(E_c.T)
+    G_c = solve_triangular(R, Q.T).T  # Q R^-T
+    return G_c @ _unshift(d)
 
 
 def state_matrices(
@@ -256,7 +401,7 @@ def state_matrices(
         (``b_theta`` [N m s]) and the actuator layout.
     pose : sequence of float
         Stage pose ``(x_s [m], y_s [m], theta [rad])`` at which ``B(X)`` is evaluated.
-    positions : array_like, shape (3, 2), optional
+    positions : array_like, shape (N, 2), optional
         Actuator positions ``(a_j, b_j)`` [m]; default ``params.actuator_positions()``.
 
     Returns
@@ -264,9 +409,9 @@ def state_matrices(
     StateMatrices
         ``(A, B, E, G)``.  ``A`` (equation 73) has ones above the diagonal of each
         position-velocity pair and ``e1 = e2 = -bs/Ms``, ``e3 = -b_theta/I`` [1/s] on the
-        velocity diagonal.  ``B`` is the physically correct input matrix: rows 1 and 3 are the
-        force rows of ``E`` divided by ``Ms``, row 5 is the torque row divided by ``I``; the
-        thesis's equation 74 omits both divisions.  ``G`` is the pseudo-inverse of ``E``.
+        velocity diagonal.  ``B`` (6 x 2N) is the physically correct input matrix: rows 1 and 3
+        are the force rows of ``E`` divided by ``Ms``, row 5 is the torque row divided by ``I``;
+        the thesis's equation 74 omits both divisions.  ``G`` is the pseudo-inverse of ``E``.
 
     Notes
     -----
@@ -275,35 +420,32 @@ def state_matrices(
     ``v`` is an acceleration).  The diagonal scaling changes no rank.
     """
     params = _check_params(params)
-    E = wrench_map(params, pose, positions)
-    ms, inertia = params.stage_mass, params.stage_inertia
-    damping = (
-        -params.bearing_damping / ms,
-        -params.bearing_damping / ms,
-        -params.rotational_damping / inertia,
-    )
-    A = np.zeros((6, 6))
-    B = np.zeros((6, 6))
-    for k, (e_k, inv_mass) in enumerate(zip(damping, (1 / ms, 1 / ms, 1 / inertia), strict=True)):
-        A[2 * k, 2 * k + 1] = 1.0
-        A[2 * k + 1, 2 * k + 1] = e_k
-        B[2 * k + 1] = inv_mass * E[k]
-    G = np.linalg.pinv(E)
+    pose3 = _check_pose(pose)
+    pts = _check_positions(positions, params)
+    E = wrench_map(params, pose3, pts)
+    A = _state_matrix(params)
+    B = _input_rows(params) @ E
+    frame = _frame(pts)
+    if _is_singular(frame, pts.shape[0], gyration_radius(params)):
+        G = np.linalg.pinv(E)
+    else:
+        G = _accurate_allocation(frame, _offset(pose3, frame))
     return StateMatrices(A, B, E, G)
-
-
-def _svd_of_dimensionless(E: np.ndarray, rho: float) -> np.ndarray:
-    return np.linalg.svd(np.diag([1.0, 1.0, 1.0 / rho]) @ E, compute_uv=False)
 
 
 def _singularity_reason(pts: np.ndarray) -> str:
     centre = pts.mean(axis=0)
     layout = ", ".join(f"({a:.6g}, {b:.6g})" for a, b in pts)
+    n = pts.shape[0]
+    where = (
+        f"a single actuator at ({centre[0]:.6g}, {centre[1]:.6g}) m"
+        if n == 1
+        else f"all {n} actuators stand at one point ({centre[0]:.6g}, {centre[1]:.6g}) m"
+    )
     return (
-        f"actuator layout (a_j, b_j) = [{layout}] m is singular: all three actuators stand at "
-        f"one point ({centre[0]:.6g}, {centre[1]:.6g}) m (d1 = d2 = d3 and d4 = d5 = d6), so "
-        f"every force acts through that point, the torque is fixed by the net force, E has "
-        f"rank 2 and no G with E G = I3 exists"
+        f"actuator layout (a_j, b_j) = [{layout}] m is singular: {where} (every moment arm "
+        f"d_j the same), so every force acts through that point, the torque is fixed by the net "
+        f"force, E has rank 2 and no G with E G = I3 exists"
     )
 
 
@@ -314,35 +456,39 @@ def allocation_matrix(
 ) -> np.ndarray:
     """The allocation ``G = E^T (E E^T)^-1`` of thesis equations 76-77, checked.
 
+    ``G`` is formed without ``E E^T`` (whose condition number is the square of ``E``'s): by
+    QR in the actuators' centroid frame, then shifted exactly to the pose.  It is accurate to
+    rounding, relative to each column's size, at any condition number short of singular.
+
     Parameters
     ----------
     params : StageParameters
         Stage parameters (actuator layout; ``Ms`` and ``I`` set the rank tolerance's scale).
     pose : sequence of float
         Stage pose ``(x_s [m], y_s [m], theta [rad])``.
-    positions : array_like, shape (3, 2), optional
+    positions : array_like, shape (N, 2), optional
         Actuator positions ``(a_j, b_j)`` [m]; default ``params.actuator_positions()``.
 
     Returns
     -------
-    ndarray, shape (6, 3)
+    ndarray, shape (2N, 3)
         ``G`` with ``E G = I3``: ``u = G (Fx [N], Fy [N], Tz [N m])`` [N] is the minimum-norm
         actuator force vector producing that wrench.
 
     Raises
     ------
     SingularLayoutError
-        If ``E`` has rank 2 (to the relative tolerance :data:`SINGULAR_RTOL` on the
-        dimensionless wrench map), i.e. the three actuators stand at one point.
+        If ``E`` has rank 2 (the actuators' spread about their centroid is below
+        :data:`SINGULAR_RTOL` on the dimensionless wrench map), i.e. all actuators stand at one
+        point.
     """
     params = _check_params(params)
+    pose3 = _check_pose(pose)
     pts = _check_positions(positions, params)
-    E = wrench_map(params, pose, pts)
-    sv = _svd_of_dimensionless(E, gyration_radius(params))
-    if sv[-1] <= SINGULAR_RTOL * sv[0]:
+    frame = _frame(pts)
+    if _is_singular(frame, pts.shape[0], gyration_radius(params)):
         raise SingularLayoutError(_singularity_reason(pts))
-    # Solve (E E^T) X = E rather than inverting, then G = X^T.
-    return np.linalg.solve(E @ E.T, E).T
+    return _accurate_allocation(frame, _offset(pose3, frame))
 
 
 # ---------------------------------------------------------------------------- rank tests
@@ -420,16 +566,29 @@ def _distinct_eigenvalues(A: np.ndarray) -> list[complex]:
     return distinct
 
 
-def _controllability(A: np.ndarray, B: np.ndarray) -> RankTest:
+def _normalised(M: np.ndarray) -> np.ndarray:
+    """``M / |M|`` without squaring large entries (no overflow), zero stays zero."""
+    biggest = float(np.max(np.abs(M))) if M.size else 0.0
+    if biggest == 0.0:
+        return M
+    M = M / biggest
+    return M / np.linalg.norm(M)
+
+
+def _controllability(A: np.ndarray, B: np.ndarray, B_rank: np.ndarray | None = None) -> RankTest:
+    """Kalman and PBH tests of ``(A, B)``; ``B_rank`` (same column space) is used for the rank.
+
+    ``B_rank`` lets a caller pass a well-scaled basis of ``B``'s column space, e.g. when
+    ``B`` has rows of very different size at a far pose; controllability depends only on the
+    column space.
+    """
     tau, scale = _pair_scaling(A)
     T = np.diag(scale)
     A_hat = tau * T @ A @ np.linalg.inv(T)
-    B_hat = tau * T @ B
-    norm_b = np.linalg.norm(B_hat)
-    if norm_b > 0.0:
-        B_hat = B_hat / norm_b
+    B_hat = _normalised(tau * T @ (B if B_rank is None else B_rank))
     n = A.shape[0]
-    rank = int(np.linalg.matrix_rank(control.ctrb(A_hat, B_hat))) if norm_b > 0.0 else 0
+    nonzero = bool(np.any(B_hat))
+    rank = int(np.linalg.matrix_rank(control.ctrb(A_hat, B_hat))) if nonzero else 0
     pbh = tuple(
         (lam / tau, int(np.linalg.matrix_rank(np.hstack([A_hat - lam * np.eye(n), B_hat]))))
         for lam in _distinct_eigenvalues(A_hat)
@@ -441,12 +600,10 @@ def _observability(A: np.ndarray, C: np.ndarray) -> RankTest:
     tau, scale = _pair_scaling(A)
     T = np.diag(scale)
     A_hat = tau * T @ A @ np.linalg.inv(T)
-    C_hat = C @ np.linalg.inv(T)
-    norm_c = np.linalg.norm(C_hat)
-    if norm_c > 0.0:
-        C_hat = C_hat / norm_c
+    C_hat = _normalised(C @ np.linalg.inv(T))
     n = A.shape[0]
-    rank = int(np.linalg.matrix_rank(control.obsv(A_hat, C_hat))) if norm_c > 0.0 else 0
+    nonzero = bool(np.any(C_hat))
+    rank = int(np.linalg.matrix_rank(control.obsv(A_hat, C_hat))) if nonzero else 0
     pbh = tuple(
         (lam / tau, int(np.linalg.matrix_rank(np.vstack([A_hat - lam * np.eye(n), C_hat]))))
         for lam in _distinct_eigenvalues(A_hat)
@@ -491,31 +648,42 @@ class LayoutAnalysis:
     ----------
     pose : tuple of float
         ``(x_s [m], y_s [m], theta [rad])``.
-    positions : ndarray, shape (3, 2)
+    positions : ndarray, shape (N, 2)
         Actuator positions ``(a_j, b_j)`` [m].
     gyration_radius : float
         ``rho = sqrt(I/Ms)`` [m], the length that makes the wrench map dimensionless.
     state_matrix : ndarray, shape (6, 6)
         ``A`` (equation 73) [1/s].
-    input_matrix : ndarray, shape (6, 6)
+    input_matrix : ndarray, shape (6, 2N)
         Physical ``B(X)`` (equation 74 with ``1/Ms`` and ``1/I``).
-    wrench_map : ndarray, shape (3, 6)
+    wrench_map : ndarray, shape (3, 2N)
         ``E`` (equation 75).
-    allocation : ndarray, shape (6, 3)
+    allocation : ndarray, shape (2N, 3)
         ``G``: ``E^T (E E^T)^-1`` (equation 77), or the least-squares pseudo-inverse of ``E``
         if the layout is singular.
     allocation_check : ndarray, shape (3, 3)
-        ``E G``: the identity for a regular layout (equation 76), a projector of rank 2 for a
+        ``E G`` as evaluated in floating point: the identity to about ``1e-16`` times the
+        condition number for a regular layout (equation 76), a projector of rank 2 for a
         singular one.
     rank : int
-        Rank of ``E`` (tolerance :data:`SINGULAR_RTOL` relative to the largest singular value
-        of the dimensionless ``E``).
+        Rank of ``E``: 3, or 2 when the actuators' spread about their centroid is below
+        :data:`SINGULAR_RTOL` (dimensionless); it does not depend on the pose.
     singular_values : ndarray, shape (3,)
-        Singular values of the dimensionless wrench map ``diag(1, 1, 1/rho) E`` [-].
+        Singular values of the dimensionless wrench map ``diag(1, 1, 1/rho) E`` at this pose
+        [-] (closed form, see the module notes).
     condition_number : float
         Their ratio (``inf`` when singular) [-]; the basis of the near-singular flag.
     condition_number_si : float
         Condition number of ``E`` as written, in SI units (depends on the choice of metre).
+    layout_condition_number : float
+        Condition number of the dimensionless wrench map about the actuators' centroid [-]:
+        the layout's own conditioning, without the pose.
+    centroid : ndarray, shape (2,)
+        Centroid of the actuator positions [m].
+    pose_distance : float
+        Distance of the centre of mass ``(x_s, y_s)`` from the centroid [m].
+    actuator_spread : float
+        RMS distance of the actuators from their centroid [m].
     singular : bool
         ``rank < 3``: all actuators at one point; no ``G`` with ``E G = I`` exists.
     near_singular : bool
@@ -526,7 +694,7 @@ class LayoutAnalysis:
         A sentence on the layout's status and why.
     decoupled : bool
         Whether ``B(X) G`` has the block structure of equation 79 (each subsystem driven by its
-        own ``v_i`` only).
+        own ``v_i`` only): exactly when ``E G = I``, i.e. when ``E`` has rank 3.
     subsystems : tuple of SubsystemAnalysis
         The x, y and theta subsystems, from the diagonal blocks of ``(A, B(X) G)``.
     full_controllability : RankTest
@@ -555,11 +723,69 @@ class LayoutAnalysis:
     subsystems: tuple[SubsystemAnalysis, SubsystemAnalysis, SubsystemAnalysis]
     full_controllability: RankTest
     linearised_controllability: RankTest
+    layout_condition_number: float = float("nan")
+    centroid: np.ndarray | None = None
+    pose_distance: float = float("nan")
+    actuator_spread: float = float("nan")
 
     @property
     def regular(self) -> bool:
         """Neither singular nor near-singular."""
         return not (self.singular or self.near_singular)
+
+    @property
+    def n_actuators(self) -> int:
+        """Number of actuators ``N``."""
+        return int(self.positions.shape[0])
+
+
+def _input_space(singular: bool, d: np.ndarray) -> np.ndarray:
+    """Orthonormal basis (3 x rank) of the wrenches ``E`` can make at offset ``d``.
+
+    Regular: every wrench.  Singular: the forces through the common point, ``T(d) span(e1,
+    e2)``, i.e. ``(1, 0, d_y)`` and ``(0, 1, -d_x)``, scaled before the QR so a far pose
+    cannot overflow.
+    """
+    if not singular:
+        return np.eye(3)
+    size = max(1.0, float(np.max(np.abs(d))))
+    basis = np.array([[1.0, 0.0], [0.0, 1.0], [d[1], -d[0]]]) / size
+    return np.linalg.qr(basis)[0]
+
+
+def _layout_message(
+    singular: bool,
+    cond: float,
+    layout_cond: float,
+    threshold: float,
+    pts: np.ndarray,
+    frame: _Frame,
+    distance: float,
+    rho: float,
+) -> tuple[bool, str]:
+    n = pts.shape[0]
+    rms = frame.spread / math.sqrt(n)
+    if singular:
+        return False, _singularity_reason(pts)
+    if not cond > threshold:
+        return False, (
+            f"regular layout: E has rank 3, condition number {cond:.3g} (dimensionless, torque "
+            f"row divided by rho = {rho:.3g} m)"
+        )
+    if layout_cond > threshold:
+        return True, (
+            f"near-singular layout: condition number {cond:.3g} of the dimensionless wrench map "
+            f"exceeds {threshold:.3g}; the actuators lie within {rms:.3g} m (RMS) of one point "
+            f"against a radius of gyration of {rho:.3g} m, so torque demands need huge forces"
+        )
+    return True, (
+        f"ill-conditioned at this pose, not a layout fault: the actuators are spread "
+        f"{rms:.3g} m (RMS) about their centroid (condition number {layout_cond:.3g} there), "
+        f"but the centre of mass stands {distance:.3g} m from it ({distance / rho:.3g} radii "
+        f"of gyration), so a force with a prescribed torque about so distant a point needs "
+        f"torques about the actuators of the force times that distance: condition number "
+        f"{cond:.3g} exceeds {threshold:.3g}"
+    )
 
 
 def analyze_layout(
@@ -577,9 +803,10 @@ def analyze_layout(
         Stage parameters (``Ms``, ``I``, ``bs``, ``b_theta``, actuator layout).
     pose : sequence of float
         Stage pose ``(x_s [m], y_s [m], theta [rad])``.
-    positions : array_like, shape (3, 2), optional
-        Actuator positions ``(a_j, b_j)`` [m]; default ``params.actuator_positions()``.  See
-        :func:`layout_from_angles` for a layout given as angles on a circle.
+    positions : array_like, shape (N, 2), optional
+        Actuator positions ``(a_j, b_j)`` [m], any ``N >= 1``; default
+        ``params.actuator_positions()``.  See :func:`layout_from_angles` for a layout given as
+        angles on a circle.
     near_singular_threshold : float
         Condition number of the dimensionless wrench map above which a regular layout is
         flagged as near-singular [-].
@@ -597,42 +824,35 @@ def analyze_layout(
     params = _check_params(params)
     pose3 = _check_pose(pose)
     pts = _check_positions(positions, params)
-    threshold = float(near_singular_threshold)
+    try:
+        threshold = float(near_singular_threshold)
+    except (TypeError, ValueError):
+        raise ParameterError(
+            f"near_singular_threshold: expected a number, got {near_singular_threshold!r}"
+        ) from None
     if not threshold > 1.0:
         raise ParameterError(f"near_singular_threshold: must be above 1, got {threshold}")
 
+    n = pts.shape[0]
     A, B, E, G = state_matrices(params, pose3, pts)
     rho = gyration_radius(params)
-    sv = _svd_of_dimensionless(E, rho)
-    rank = int(np.sum(sv > SINGULAR_RTOL * sv[0]))
-    singular = rank < 3
-    cond = float("inf") if singular else float(sv[0] / sv[-1])
-    sv_si = np.linalg.svd(E, compute_uv=False)
-    cond_si = float("inf") if singular else float(sv_si[0] / sv_si[-1])
-    near_singular = (not singular) and cond > threshold
-
-    if singular:
-        message = _singularity_reason(pts)
-    elif near_singular:
-        spread = float(np.sqrt(np.mean(np.sum((pts - pts.mean(axis=0)) ** 2, axis=1))))
-        message = (
-            f"near-singular layout: condition number {cond:.3g} of the dimensionless wrench map "
-            f"exceeds {threshold:.3g}; the actuators lie within {spread:.3g} m (RMS) of one point "
-            f"against a radius of gyration of {rho:.3g} m, so torque demands need huge forces"
-        )
-    else:
-        message = (
-            f"regular layout: E has rank 3, condition number {cond:.3g} (dimensionless, torque "
-            f"row divided by rho = {rho:.3g} m)"
-        )
-
-    BG = B @ G
-    expected_blocks = np.zeros((6, 3))
-    for k in range(3):
-        expected_blocks[2 * k : 2 * k + 2, k] = BG[2 * k : 2 * k + 2, k]
-    decoupled = (not singular) and bool(
-        np.allclose(BG, expected_blocks, rtol=0.0, atol=1e-9 * np.max(np.abs(BG)))
+    frame = _frame(pts)
+    d = _offset(pose3, frame)
+    distance = float(np.hypot(d[0], d[1]))
+    singular = _is_singular(frame, n, rho)
+    rank = 2 if singular else 3
+    spread = 0.0 if frame.coincident else frame.spread
+    sv = _singular_values(n, spread, distance, rho)
+    cond = _condition(sv, singular)
+    cond_si = _condition(_singular_values(n, spread, distance, 1.0), singular)
+    layout_cond = _condition(_singular_values(n, spread, 0.0, rho), singular)
+    near_singular, message = _layout_message(
+        singular, cond, layout_cond, threshold, pts, frame, distance, rho
     )
+
+    R = _input_rows(params)
+    BG = R if not singular else B @ G  # E G = I exactly when E has rank 3
+    decoupled = not singular
 
     subsystems = []
     for k, name in enumerate(("x", "y", "theta")):
@@ -650,6 +870,9 @@ def analyze_layout(
             )
         )
 
+    # Controllability depends only on the column space of B(X) = R E, which is R times the
+    # wrenches E can make: pass that basis for the rank, so a far pose cannot swamp it.
+    B_space = R @ _input_space(singular, d)
     return LayoutAnalysis(
         pose=pose3,
         positions=_frozen(pts),
@@ -669,8 +892,12 @@ def analyze_layout(
         message=message,
         decoupled=decoupled,
         subsystems=(subsystems[0], subsystems[1], subsystems[2]),
-        full_controllability=_controllability(A, B),
-        linearised_controllability=_controllability(A, BG),
+        full_controllability=_controllability(A, B, B_space),
+        linearised_controllability=_controllability(A, B @ G, BG),
+        layout_condition_number=layout_cond,
+        centroid=_frozen(frame.centroid),
+        pose_distance=distance,
+        actuator_spread=spread / math.sqrt(n),
     )
 
 
@@ -697,6 +924,13 @@ def _fmt_test(test: RankTest, what: str) -> str:
     return text
 
 
+def _input_labels(n: int) -> str:
+    if n <= 4:
+        names = [f"fx{j + 1}" for j in range(n)] + [f"fy{j + 1}" for j in range(n)]
+        return " ".join(names)
+    return f"fx1 ... fx{n} fy1 ... fy{n}"
+
+
 def format_analysis(result: LayoutAnalysis) -> str:
     """A human-readable, multi-line report of a :class:`LayoutAnalysis`.
 
@@ -713,20 +947,22 @@ def format_analysis(result: LayoutAnalysis) -> str:
     if not isinstance(result, LayoutAnalysis):
         raise ParameterError(f"result: expected LayoutAnalysis, got {type(result).__name__}")
     x_s, y_s, theta = result.pose
+    n = result.n_actuators
     status = "SINGULAR" if result.singular else "NEAR-SINGULAR" if result.near_singular else "ok"
     lines = [
         "Layout analysis (thesis section 3.6, equations 67-79)",
         f"  pose (x_s, y_s, theta) = ({x_s:.6g} m, {y_s:.6g} m, {theta:.6g} rad)",
-        "  actuators (a_j, b_j) [m]: "
+        f"  {n} actuators (a_j, b_j) [m]: "
         + ", ".join(f"{j + 1}: ({a:.6g}, {b:.6g})" for j, (a, b) in enumerate(result.positions)),
         f"  radius of gyration rho = sqrt(I/Ms) = {result.gyration_radius:.4g} m",
         "",
-        "Wrench map E (eq. 75): (Fx [N], Fy [N], Tz [N m]) = E [fx1 fx2 fx3 fy1 fy2 fy3]",
+        f"Wrench map E (eq. 75): (Fx [N], Fy [N], Tz [N m]) = E [{_input_labels(n)}]",
         *_fmt_matrix(result.wrench_map, "    "),
         f"  rank {result.rank}/3; singular values of diag(1, 1, 1/rho) E: "
         + ", ".join(f"{s:.4g}" for s in result.singular_values),
         f"  condition number {result.condition_number:.4g} (dimensionless; "
-        f"{result.condition_number_si:.4g} in SI units); near-singular above "
+        f"{result.condition_number_si:.4g} in SI units; {result.layout_condition_number:.4g} "
+        f"about the actuators' centroid); near-singular above "
         f"{result.near_singular_threshold:.3g}",
         f"  status: {status}: {result.message}",
         "",
@@ -738,7 +974,10 @@ def format_analysis(result: LayoutAnalysis) -> str:
             f"{err:.3g}"
         )
     else:
-        lines.append(f"Allocation G = E^T (E E^T)^-1 (eq. 77): max |E G - I3| = {err:.3g}")
+        lines.append(
+            f"Allocation G = E^T (E E^T)^-1 (eq. 77, formed by QR): max |E G - I3| = {err:.3g} "
+            f"in floating point"
+        )
     lines.append(
         "  (B(X) G has 1/Ms, 1/Ms, 1/I where the thesis's eq. 79 has ones: its eq. 74 drops Ms "
         "and I; no rank changes)"
