@@ -21,6 +21,7 @@ Forces are returned as an array of shape (N, 2): row ``j`` is ``(fx_j, fy_j)`` o
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Any
@@ -60,6 +61,7 @@ __all__ = [
 ALLOCATION_METHODS = ("auto", "clarabel", "slsqp")
 
 _EPS = float(np.finfo(float).eps)
+_SPLIT = 134217729.0  # 2^27 + 1, Veltkamp's splitting constant for doubles
 
 
 class IllConditionedLayoutError(SingularLayoutError):
@@ -119,6 +121,50 @@ def _check_tol(tol: Any) -> float:
     return value
 
 
+def _two_products(x: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``x * y = p + e`` exactly, elementwise (Dekker's product with Veltkamp's split)."""
+    p = x * y
+    with np.errstate(over="ignore", invalid="ignore"):
+        cx, cy = _SPLIT * x, _SPLIT * y
+        x_hi, y_hi = cx - (cx - x), cy - (cy - y)
+        x_lo, y_lo = x - x_hi, y - y_hi
+        e = ((x_hi * y_hi - p) + x_hi * y_lo + x_lo * y_hi) + x_lo * y_lo
+    return p, e
+
+
+def _exact_residual(
+    pts: np.ndarray, pose: tuple[float, float, float], u: np.ndarray, w: np.ndarray
+) -> np.ndarray:
+    """``E(pose) u - w`` for floating-point data, computed exactly and rounded once.
+
+    The torque row is expanded, ``sum_j (a_j fy_j - b_j fx_j - x_s fy_j + y_s fx_j) - Tz``,
+    every product split into two floats that sum to it exactly, and everything added with
+    :func:`math.fsum` (exact).  So the check of ``E u = w`` does not depend on how
+    ill-conditioned ``E`` is: it is the true residual of the forces returned.
+    """
+    n = pts.shape[0]
+    fx, fy = u[:n], u[n:]
+    if not (np.all(np.isfinite(u)) and float(np.max(np.abs(u), initial=0.0)) < 1e290):
+        return np.full(3, np.inf)
+    a, b = pts[:, 0], pts[:, 1]
+    x_s, y_s = pose[0], pose[1]
+    parts = [
+        _two_products(a, fy),
+        _two_products(-b, fx),
+        _two_products(np.full(n, -x_s), fy),
+        _two_products(np.full(n, y_s), fx),
+    ]
+    terms = [t for p, e in parts for t in (p, e)]
+    torque = math.fsum(np.concatenate([*terms, [-w[2]]]).tolist())
+    return np.array(
+        [
+            math.fsum([*fx.tolist(), -w[0]]),
+            math.fsum([*fy.tolist(), -w[1]]),
+            torque,
+        ]
+    )
+
+
 class _Problem:
     """Everything one allocation needs, validated and computed once."""
 
@@ -142,39 +188,38 @@ class _Problem:
             raise SingularLayoutError(_singularity_reason(self.pts))
         self.d = _offset(self.pose, self.frame)
         self.E = wrench_map(self.params, self.pose, self.pts)
+        self.E_c = _centroid_wrench_map(self.frame)
+        self.w_c = _unshift(self.d) @ self.w  # the wrench about the centroid
         self.G = _accurate_allocation(self.frame, self.d)
         self.weight = np.array([1.0, 1.0, 1.0 / self.rho])
         sv = _singular_values(self.n, self.frame.spread, float(np.hypot(*self.d)), self.rho)
         self.condition = float(sv[0] / sv[-1]) if sv[-1] > 0 else float("inf")
 
-    def wrench_error(self, u: np.ndarray) -> tuple[float, float]:
-        """Weighted ``|W (E u - w)|`` and a bound on the rounding in evaluating it.
+    def residual(self, u: np.ndarray) -> np.ndarray:
+        """``E u - w`` [N, N, N m] of the floating-point forces ``u``, exactly, then rounded."""
+        return _exact_residual(self.pts, self.pose, u, self.w)
 
-        The bound, ``(2N + 2) eps (|E| |u| + |w|)`` per component, covers the dot products,
-        so a residual below the tolerance after adding it is a proven one.
-        """
-        achieved = self.E @ u
-        rounding = (2 * self.n + 2) * _EPS * (np.abs(self.E) @ np.abs(u) + np.abs(self.w))
-        return (
-            float(np.linalg.norm(self.weight * (achieved - self.w))),
-            float(np.linalg.norm(self.weight * rounding)),
-        )
+    def achieved(self, u: np.ndarray) -> np.ndarray:
+        """``E u`` [N, N, N m], from the exact residual."""
+        return self.w + self.residual(u)
+
+    def wrench_error(self, u: np.ndarray) -> float:
+        """Weighted ``|W (E u - w)|``, exact to rounding."""
+        return float(np.linalg.norm(self.weight * self.residual(u)))
 
     def reproduces(self, u: np.ndarray) -> bool:
         """Whether ``E u = w`` holds to ``tol`` relative to the weighted wrench, provably."""
         if not np.all(np.isfinite(u)):
             return False
-        error, rounding = self.wrench_error(u)
-        return error + rounding <= self.tol * float(np.linalg.norm(self.weight * self.w))
+        return self.wrench_error(u) <= self.tol * float(np.linalg.norm(self.weight * self.w))
 
     def accuracy_message(self, u: np.ndarray) -> str:
-        error, rounding = self.wrench_error(u)
         size = float(np.linalg.norm(self.weight * self.w))
+        error = self.wrench_error(u) / size if np.all(np.isfinite(u)) else float("inf")
         return (
             f"the layout is too ill-conditioned at this pose (condition number "
-            f"{self.condition:.3g} of the dimensionless wrench map): forces reproduce the wrench "
-            f"only to a relative error of {(error + rounding) / size:.3g}, above tol = "
-            f"{self.tol:.3g}"
+            f"{self.condition:.3g} of the dimensionless wrench map): its forces reproduce the "
+            f"wrench only to a relative error of {error:.3g}, above tol = {self.tol:.3g}"
         )
 
 
@@ -719,7 +764,7 @@ def allocate_friction_limited(
             f"method: expected one of {', '.join(ALLOCATION_METHODS)}, got {method!r}"
         )
 
-    w, E, weight, tol = problem.w, problem.E, problem.weight, problem.tol
+    w, weight, tol = problem.w, problem.weight, problem.tol
     radii = mu_value * fz
     scale = max(float(np.linalg.norm(weight * w)), float(radii.max()), 1e-300)
     cone_slack = tol * scale
@@ -732,7 +777,7 @@ def allocate_friction_limited(
         u: np.ndarray, feasible: bool, message: str, iterations: int, solver: str
     ) -> AllocationResult:
         forces = unstack_forces(u)
-        achieved = E @ u
+        achieved = problem.achieved(u)
         magnitude = np.hypot(forces[:, 0], forces[:, 1])
         active = tuple(
             int(j + 1)
@@ -788,9 +833,8 @@ def allocate_friction_limited(
         )
     columns = np.concatenate([pushing, n + pushing])
     # Centroid frame and scaled units (see the docstring): E u = w  <=>  E_c u = T^-1 w.
-    E_c = _centroid_wrench_map(problem.frame)
-    M = weight[:, None] * E_c[:, columns]
-    target = weight * (_unshift(problem.d) @ w) / scale
+    M = weight[:, None] * problem.E_c[:, columns]
+    target = weight * problem.w_c / scale
     r_hat = radii[pushing] / scale
     # The pose-frame weighted residual is L (M z - target), L = W T(d) W^-1.
     rho = problem.rho
@@ -843,8 +887,9 @@ def allocate_friction_limited(
                 notes.append(f"{name}'s answer ({sol.status}) failed the check")
                 continue
             if not sol.infeasible:
+                # Undecided (e.g. SLSQP's feasibility phase stopped): the closest-wrench
+                # solve below decides, since a zero gap means feasible.
                 notes.append(f"{name} stopped: {sol.status}")
-                continue
         # Infeasible (or no exact solution at all): the closest achievable wrench.
         if name == "clarabel":
             sol = _clarabel_closest(M, target, L_inv, r_hat, tol, max_iterations)
@@ -864,12 +909,18 @@ def allocate_friction_limited(
         if not inside_cones(u):
             notes.append(f"{name}'s closest wrench left the cones")
             continue
-        achieved = E @ u
-        if problem.reproduces(u):  # on the edge of the cones: achievable after all
+        achieved = problem.achieved(u)
+        if problem.reproduces(u):  # achievable after all: make it the minimum-norm answer
+            smallest = _polish_min_norm(Q, c, r_hat, Q @ z) if consistent else None
+            if smallest is not None:
+                u_small = expand(smallest)
+                if problem.reproduces(u_small) and inside_cones(u_small):
+                    u = u_small
             return result(
                 u,
                 True,
-                f"friction-limited allocation: {describe} reproduced at the edge of the cones",
+                f"friction-limited allocation: {describe} reproduced ({name}'s closest wrench "
+                f"has no gap; minimum norm from its dual)",
                 iterations,
                 name,
             )
