@@ -21,12 +21,14 @@ Forces are returned as an array of shape (N, 2): row ``j`` is ``(fx_j, fy_j)`` o
 
 from __future__ import annotations
 
+import functools
 import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
+from numba import njit
 
 from frictionstage.control.analysis import (
     SingularLayoutError,
@@ -42,7 +44,6 @@ from frictionstage.control.analysis import (
     _singularity_reason,
     _unshift,
     gyration_radius,
-    wrench_map,
 )
 from frictionstage.params import ParameterError, StageParameters
 
@@ -121,48 +122,72 @@ def _check_tol(tol: Any) -> float:
     return value
 
 
-def _two_products(x: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """``x * y = p + e`` exactly, elementwise (Dekker's product with Veltkamp's split)."""
-    p = x * y
-    with np.errstate(over="ignore", invalid="ignore"):
-        cx, cy = _SPLIT * x, _SPLIT * y
-        x_hi, y_hi = cx - (cx - x), cy - (cy - y)
-        x_lo, y_lo = x - x_hi, y - y_hi
-        e = ((x_hi * y_hi - p) + x_hi * y_lo + x_lo * y_hi) + x_lo * y_lo
-    return p, e
+@njit(cache=True, inline="always")
+def _two_sum(a, b):  # pragma: no cover - compiled
+    """``a + b = s + e`` exactly (Knuth)."""
+    s = a + b
+    bb = s - a
+    return s, (a - (s - bb)) + (b - bb)
+
+
+@njit(cache=True, inline="always")
+def _two_product(a, b):  # pragma: no cover - compiled
+    """``a * b = p + e`` exactly (Dekker, with Veltkamp's split)."""
+    p = a * b
+    ca = _SPLIT * a
+    a_hi = ca - (ca - a)
+    a_lo = a - a_hi
+    cb = _SPLIT * b
+    b_hi = cb - (cb - b)
+    b_lo = b - b_hi
+    return p, ((a_hi * b_hi - p) + a_hi * b_lo + a_lo * b_hi) + a_lo * b_lo
+
+
+@njit(cache=True)
+def _residual_kernel(a, b, x_s, y_s, u, w, out):  # pragma: no cover - compiled
+    """``E(pose) u - w`` in doubled precision (Ogita, Rump and Oishi's Dot2), into ``out``."""
+    n = a.size
+    for row in range(2):
+        s, c = -w[row], 0.0
+        for j in range(n):
+            s, e = _two_sum(s, u[row * n + j])
+            c += e
+        out[row] = s + c
+    # Torque row expanded: sum_j (a_j fy_j - b_j fx_j - x_s fy_j + y_s fx_j) - Tz.
+    s, c = -w[2], 0.0
+    for j in range(n):
+        fx, fy = u[j], u[n + j]
+        for x, y in ((a[j], fy), (-b[j], fx), (-x_s, fy), (y_s, fx)):
+            p, e1 = _two_product(x, y)
+            s, e2 = _two_sum(s, p)
+            c += e1 + e2
+    out[2] = s + c
 
 
 def _exact_residual(
     pts: np.ndarray, pose: tuple[float, float, float], u: np.ndarray, w: np.ndarray
 ) -> np.ndarray:
-    """``E(pose) u - w`` for floating-point data, computed exactly and rounded once.
+    """``E(pose) u - w`` for floating-point data, as if computed in twice the precision.
 
     The torque row is expanded, ``sum_j (a_j fy_j - b_j fx_j - x_s fy_j + y_s fx_j) - Tz``,
-    every product split into two floats that sum to it exactly, and everything added with
-    :func:`math.fsum` (exact).  So the check of ``E u = w`` does not depend on how
-    ill-conditioned ``E`` is: it is the true residual of the forces returned.
+    each product split exactly into two floats and everything summed with error-free
+    transformations (Dot2).  The result carries an error of at most about ``eps |r| +
+    (4N eps)^2 sum |terms|``, some 1e-30 of the terms: it is the true residual of the forces
+    returned, whatever the condition number of ``E`` below about 1e20.
     """
-    n = pts.shape[0]
-    fx, fy = u[:n], u[n:]
+    out = np.empty(3)
     if not (np.all(np.isfinite(u)) and float(np.max(np.abs(u), initial=0.0)) < 1e290):
         return np.full(3, np.inf)
-    a, b = pts[:, 0], pts[:, 1]
-    x_s, y_s = pose[0], pose[1]
-    parts = [
-        _two_products(a, fy),
-        _two_products(-b, fx),
-        _two_products(np.full(n, -x_s), fy),
-        _two_products(np.full(n, y_s), fx),
-    ]
-    terms = [t for p, e in parts for t in (p, e)]
-    torque = math.fsum(np.concatenate([*terms, [-w[2]]]).tolist())
-    return np.array(
-        [
-            math.fsum([*fx.tolist(), -w[0]]),
-            math.fsum([*fy.tolist(), -w[1]]),
-            torque,
-        ]
+    _residual_kernel(
+        np.ascontiguousarray(pts[:, 0]),
+        np.ascontiguousarray(pts[:, 1]),
+        float(pose[0]),
+        float(pose[1]),
+        np.ascontiguousarray(u, dtype=float),
+        np.ascontiguousarray(w, dtype=float),
+        out,
     )
+    return out
 
 
 class _Problem:
@@ -187,13 +212,22 @@ class _Problem:
         if _is_singular(self.frame, self.n, self.rho):
             raise SingularLayoutError(_singularity_reason(self.pts))
         self.d = _offset(self.pose, self.frame)
-        self.E = wrench_map(self.params, self.pose, self.pts)
+        n = self.n
+        self.E = np.empty((3, 2 * n))  # equation 75, as analysis.wrench_map builds it
+        self.E[0, :n], self.E[0, n:], self.E[1, :n], self.E[1, n:] = 1.0, 0.0, 0.0, 1.0
+        self.E[2, :n] = -(self.pts[:, 1] - self.pose[1])
+        self.E[2, n:] = self.pts[:, 0] - self.pose[0]
         self.E_c = _centroid_wrench_map(self.frame)
         self.w_c = _unshift(self.d) @ self.w  # the wrench about the centroid
         self.G = _accurate_allocation(self.frame, self.d)
         self.weight = np.array([1.0, 1.0, 1.0 / self.rho])
+        self.size = float(np.linalg.norm(self.weight * self.w))
+
+    @property
+    def condition(self) -> float:
+        """Condition number of the dimensionless wrench map at this pose (for messages)."""
         sv = _singular_values(self.n, self.frame.spread, float(np.hypot(*self.d)), self.rho)
-        self.condition = float(sv[0] / sv[-1]) if sv[-1] > 0 else float("inf")
+        return float(sv[0] / sv[-1]) if sv[-1] > 0 else float("inf")
 
     def residual(self, u: np.ndarray) -> np.ndarray:
         """``E u - w`` [N, N, N m] of the floating-point forces ``u``, exactly, then rounded."""
@@ -211,7 +245,19 @@ class _Problem:
         """Whether ``E u = w`` holds to ``tol`` relative to the weighted wrench, provably."""
         if not np.all(np.isfinite(u)):
             return False
-        return self.wrench_error(u) <= self.tol * float(np.linalg.norm(self.weight * self.w))
+        limit = self.tol * self.size
+        # First the floating-point residual with a bound on its rounding, (2N + 2) eps times
+        # the magnitudes summed: it decides all but the borderline cases, which get the exact
+        # residual.
+        r = self.E @ u - self.w
+        bound = (2 * self.n + 2) * _EPS * (np.abs(self.E) @ np.abs(u) + np.abs(self.w))
+        error = float(np.linalg.norm(self.weight * r))
+        slack = float(np.linalg.norm(self.weight * bound))
+        if error + slack <= limit:
+            return True
+        if error - slack > limit:
+            return False
+        return self.wrench_error(u) <= limit
 
     def accuracy_message(self, u: np.ndarray) -> str:
         size = float(np.linalg.norm(self.weight * self.w))
@@ -322,11 +368,20 @@ def _independent_rows(A: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndar
     push than the wrench has components.  The third value is ``|b - A A^+ b|``: nonzero when
     ``A x = b`` has no solution at all.
     """
+    Q, U, s = _row_basis(A.tobytes(), A.shape)
+    coeff = U.T @ b
+    lost = float(np.linalg.norm(b - U @ coeff))
+    return Q, coeff / s, lost
+
+
+@functools.lru_cache(maxsize=256)
+def _row_basis(data: bytes, shape: tuple[int, int]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """SVD pieces of ``A`` for :func:`_independent_rows`, cached: ``A`` depends on the layout
+    and on which actuators push, not on the pose or the wrench."""
+    A = np.frombuffer(data, dtype=float).reshape(shape)
     U, s, Vt = np.linalg.svd(A, full_matrices=False)
     keep = s > 1e-12 * max(float(s[0]) if s.size else 0.0, 1e-300)
-    coeff = U[:, keep].T @ b
-    lost = float(np.linalg.norm(b - U[:, keep] @ coeff))
-    return Vt[keep], coeff / s[keep], lost
+    return Vt[keep], U[:, keep], s[keep]
 
 
 # ---------------------------------------------------------------------------- Clarabel
@@ -364,6 +419,15 @@ class _ConeSolution:
         return self.status in ("PrimalInfeasible", "AlmostPrimalInfeasible")
 
 
+def _csc(D: np.ndarray):
+    """A small dense matrix as scipy CSC, built directly (the generic path costs ~0.1 ms)."""
+    from scipy import sparse
+
+    cols, rows = np.nonzero(D.T)  # column-major order, rows sorted within each column
+    indptr = np.searchsorted(cols, np.arange(D.shape[1] + 1))
+    return sparse.csc_matrix((D.T[cols, rows], rows, indptr), shape=D.shape)
+
+
 def _clarabel_solve(
     P: np.ndarray,
     q: np.ndarray,
@@ -379,7 +443,6 @@ def _clarabel_solve(
     The variables are ``x = [zx (m), zy (m), extra (n_extra)]``.
     """
     import clarabel
-    from scipy import sparse
 
     m = radii.size
     n_var = 2 * m + n_extra
@@ -390,7 +453,7 @@ def _clarabel_solve(
         cone_rows[3 * j + 1, j] = -1.0
         cone_rows[3 * j + 2, m + j] = -1.0
         cone_b[3 * j] = radii[j]
-    A = sparse.csc_matrix(np.vstack([A_eq, cone_rows]))
+    A = _csc(np.vstack([A_eq, cone_rows]))
     b = np.concatenate([b_eq, cone_b])
     cones = [clarabel.ZeroConeT(A_eq.shape[0])] + [clarabel.SecondOrderConeT(3)] * m
     settings = clarabel.DefaultSettings()
@@ -399,7 +462,7 @@ def _clarabel_solve(
     # Scaled units: the wrench and the cones are of order one, so absolute tolerances work.
     accuracy = min(1e-10, tol / 10)
     settings.tol_gap_abs = settings.tol_gap_rel = settings.tol_feas = accuracy
-    solver = clarabel.DefaultSolver(sparse.csc_matrix(np.triu(P)), q, A, b, cones, settings)
+    solver = clarabel.DefaultSolver(_csc(np.triu(P)), q, A, b, cones, settings)
     solution = solver.solve()
     status = str(solution.status).split(".")[-1]
     # Clarabel's KKT condition is P x + q + A^T y = 0, so for an actuator off its cone
@@ -447,59 +510,165 @@ def _split(v: np.ndarray, m: int) -> tuple[np.ndarray, np.ndarray]:
     return v[:m], v[m : 2 * m]
 
 
+def _dual_hessian(
+    Kx: np.ndarray, Ky: np.ndarray, vx: np.ndarray, vy: np.ndarray, weight: np.ndarray
+) -> np.ndarray:
+    """``sum_j weight_j K_j (I - v_j v_j^T / |v_j|^2) K_j^T`` with ``K_j = [Kx_j, Ky_j]``."""
+    mag = np.maximum(np.hypot(vx, vy), 1e-300)
+    along = Kx * (vx / mag) + Ky * (vy / mag)
+    return (Kx * weight) @ Kx.T + (Ky * weight) @ Ky.T - (along * weight) @ along.T
+
+
+@njit(cache=True)
+def _dual_phi(Qx, Qy, c, radii, eta, zx, zy):  # pragma: no cover - compiled
+    """Dual value at ``eta``; writes the primal forces (projections onto the discs) to zx, zy."""
+    k, m = Qx.shape
+    value = 0.0
+    for j in range(m):
+        vx = 0.0
+        vy = 0.0
+        for i in range(k):
+            vx += Qx[i, j] * eta[i]
+            vy += Qy[i, j] * eta[i]
+        mag = math.hypot(vx, vy)
+        if mag > radii[j]:
+            zx[j] = vx * radii[j] / mag
+            zy[j] = vy * radii[j] / mag
+            value += radii[j] * (mag - 0.5 * radii[j])
+        else:
+            zx[j] = vx
+            zy[j] = vy
+            value += 0.5 * mag * mag
+    for i in range(k):
+        value -= eta[i] * c[i]
+    return value
+
+
+@njit(cache=True)
+def _dual_gradient(Qx, Qy, c, zx, zy, g):  # pragma: no cover - compiled
+    k, m = Qx.shape
+    total = 0.0
+    for i in range(k):
+        acc = -c[i]
+        for j in range(m):
+            acc += Qx[i, j] * zx[j] + Qy[i, j] * zy[j]
+        g[i] = acc
+        total += acc * acc
+    return math.sqrt(total)
+
+
+@njit(cache=True)
+def _dual_newton(Qx, Qy, c, radii, eta, max_iterations):  # pragma: no cover - compiled
+    """Newton with backtracking on the dual of the minimum-norm programme (see
+    :func:`_polish_min_norm`).  Returns ``(zx, zy, converged, iterations)``; ``eta`` is
+    updated in place."""
+    k, m = Qx.shape
+    zx = np.empty(m)
+    zy = np.empty(m)
+    tzx = np.empty(m)
+    tzy = np.empty(m)
+    g = np.empty(k)
+    tg = np.empty(k)
+    trial = np.empty(k)
+    size = 0.0
+    for i in range(k):
+        size += c[i] * c[i]
+    size = max(math.sqrt(size), 1e-300)
+    value = _dual_phi(Qx, Qy, c, radii, eta, zx, zy)
+    g_norm = _dual_gradient(Qx, Qy, c, zx, zy, g)
+    previous = np.inf
+    slow = 0
+    for it in range(1, max_iterations + 1):
+        if g_norm <= 8 * _EPS * size:
+            return zx, zy, True, it - 1
+        # Newton converges fast on a feasible programme; an infeasible one leaves a gap that
+        # stops shrinking while eta runs away.  Two slow steps in a row: give up.
+        slow = slow + 1 if g_norm > 0.5 * previous else 0
+        if slow >= 2:
+            return zx, zy, False, it - 1
+        previous = g_norm
+        # Hessian: K K^T inside a disc, (r/|v|) K (I - v v^T/|v|^2) K^T outside.
+        H = np.zeros((k, k))
+        for j in range(m):
+            vx = 0.0
+            vy = 0.0
+            for i in range(k):
+                vx += Qx[i, j] * eta[i]
+                vy += Qy[i, j] * eta[i]
+            mag = math.hypot(vx, vy)
+            outside = mag > radii[j]
+            w = radii[j] / mag if outside else 1.0
+            ux = vx / mag if outside else 0.0
+            uy = vy / mag if outside else 0.0
+            for a in range(k):
+                pa = Qx[a, j] * ux + Qy[a, j] * uy
+                for b in range(k):
+                    pb = Qx[b, j] * ux + Qy[b, j] * uy
+                    H[a, b] += w * (Qx[a, j] * Qx[b, j] + Qy[a, j] * Qy[b, j] - pa * pb)
+        trace = 0.0
+        for a in range(k):
+            trace += H[a, a]
+        for a in range(k):
+            H[a, a] += 1e-14 * max(trace, 1e-300)
+        step = -np.linalg.solve(H, g)
+        slope = 0.0
+        for i in range(k):
+            slope += g[i] * step[i]
+        t = 1.0
+        accepted = False
+        while t > 1e-6:
+            for i in range(k):
+                trial[i] = eta[i] + t * step[i]
+            trial_value = _dual_phi(Qx, Qy, c, radii, trial, tzx, tzy)
+            trial_norm = _dual_gradient(Qx, Qy, c, tzx, tzy, tg)
+            # Armijo on phi; near the answer phi changes below its rounding, so a step that
+            # halves the gradient is taken as well.
+            if trial_value <= value + 1e-4 * t * slope or trial_norm <= 0.5 * g_norm:
+                accepted = True
+                break
+            t *= 0.5
+        if not accepted:
+            return zx, zy, False, it
+        for i in range(k):
+            eta[i] = trial[i]
+            g[i] = tg[i]
+        for j in range(m):
+            zx[j] = tzx[j]
+            zy[j] = tzy[j]
+        value = trial_value
+        g_norm = trial_norm
+    return zx, zy, g_norm <= 8 * _EPS * size, max_iterations
+
+
 def _polish_min_norm(
-    Q: np.ndarray, c: np.ndarray, radii: np.ndarray, eta: np.ndarray
-) -> np.ndarray | None:
+    Q: np.ndarray, c: np.ndarray, radii: np.ndarray, eta: np.ndarray, max_iterations: int = 40
+) -> tuple[np.ndarray | None, bool, int]:
     """Minimum-norm forces in the cones with ``Q z = c``, by Newton on the dual.
 
     The dual function ``phi(eta) = sum_j h_j(Q_j^T eta) - eta . c`` (``h_j`` quadratic inside
     the disc of radius ``r_j``, linear outside) is convex and once differentiable; its
-    minimiser gives ``z_j = proj_j(Q_j^T eta)``, the projection onto actuator j's disc.
+    minimiser gives ``z_j = proj_j(Q_j^T eta)``, the projection onto actuator j's disc.  If
+    the programme is infeasible, ``phi`` is unbounded below and the iteration does not
+    converge.  The loop is compiled (a few microseconds).
+
+    Returns
+    -------
+    z : ndarray or None
+        The forces (scaled units), inside the discs by construction.
+    converged : bool
+        Whether ``|Q z - c|`` reached rounding level.
+    iterations : int
+        Newton steps taken.
     """
     m = radii.size
-    k = Q.shape[0]
-
-    def primal(eta: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        vx, vy = _split(Q.T @ eta, m)
-        mag = np.hypot(vx, vy)
-        shrink = np.where(mag > radii, radii / np.maximum(mag, 1e-300), 1.0)
-        return np.concatenate([vx * shrink, vy * shrink]), vx, vy, mag
-
-    def phi(eta: np.ndarray) -> float:
-        _, vx, vy, mag = primal(eta)
-        inside = mag <= radii
-        h = np.where(inside, 0.5 * mag**2, radii * mag - 0.5 * radii**2)
-        return float(np.sum(h) - eta @ c)
-
-    size = max(float(np.linalg.norm(c)), 1e-300)
-    value = phi(eta)
-    for _ in range(40):
-        z, vx, vy, mag = primal(eta)
-        g = Q @ z - c
-        if np.linalg.norm(g) <= 4 * _EPS * size:
-            break
-        H = np.zeros((k, k))
-        for j in range(m):
-            Qj = Q[:, [j, m + j]]
-            if mag[j] <= radii[j]:
-                H += Qj @ Qj.T
-            elif mag[j] > 0:
-                unit = np.array([vx[j], vy[j]]) / mag[j]
-                H += (radii[j] / mag[j]) * (Qj @ (np.eye(2) - np.outer(unit, unit)) @ Qj.T)
-        H += 1e-14 * max(float(np.trace(H)), 1e-300) * np.eye(k)
-        step = -np.linalg.solve(H, g)
-        t = 1.0
-        while t > 1e-10:
-            trial = eta + t * step
-            trial_value = phi(trial)
-            if trial_value <= value + 1e-4 * t * float(g @ step):
-                break
-            t *= 0.5
-        else:
-            break  # no descent left: at rounding level
-        eta, value = trial, trial_value
-    z, *_ = primal(eta)
-    return z if np.all(np.isfinite(z)) else None
+    Qx = np.ascontiguousarray(Q[:, :m])
+    Qy = np.ascontiguousarray(Q[:, m:])
+    eta = np.array(eta, dtype=float)
+    zx, zy, converged, iterations = _dual_newton(
+        Qx, Qy, np.ascontiguousarray(c, dtype=float), radii, eta, max_iterations
+    )
+    z = np.concatenate([zx, zy])
+    return (z if np.all(np.isfinite(z)) else None), bool(converged), int(iterations)
 
 
 def _polish_closest(
@@ -513,44 +682,42 @@ def _polish_closest(
     actuator's direction is undefined (an unused actuator), leaving the solver's answer.
     """
     m = radii.size
+    Kx, Ky = K[:, :m], K[:, m:]
 
-    def primal(zeta: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        vx, vy = _split(K.T @ zeta, m)
+    def primal(zeta: np.ndarray):
+        vx, vy = zeta @ Kx, zeta @ Ky
         mag = np.hypot(vx, vy)
         unit = radii / np.maximum(mag, 1e-300)
-        return np.concatenate([vx * unit, vy * unit]), vx, vy, mag
-
-    def psi(zeta: np.ndarray) -> float:
-        _, _, _, mag = primal(zeta)
-        return float(0.5 * zeta @ zeta + radii @ mag - k @ zeta)
+        return vx * unit, vy * unit, vx, vy, mag
 
     zeta = k - K @ z0
     size = max(float(np.linalg.norm(k)), 1e-300)
-    value = psi(zeta)
+    zx, zy, vx, vy, mag = primal(zeta)
+    value = float(0.5 * zeta @ zeta + radii @ mag - k @ zeta)
     for _ in range(40):
-        z, vx, vy, mag = primal(zeta)
         if np.any(mag <= 1e-9 * max(float(np.max(mag)), 1e-300)):
             return None
-        g = zeta + K @ z - k
-        if np.linalg.norm(g) <= 4 * _EPS * size:
+        g = zeta + Kx @ zx + Ky @ zy - k
+        g_norm = float(np.linalg.norm(g))
+        if g_norm <= 8 * _EPS * size:
             break
-        H = np.eye(3)
-        for j in range(m):
-            Kj = K[:, [j, m + j]]
-            unit = np.array([vx[j], vy[j]]) / mag[j]
-            H += (radii[j] / mag[j]) * (Kj @ (np.eye(2) - np.outer(unit, unit)) @ Kj.T)
+        H = np.eye(3) + _dual_hessian(Kx, Ky, vx, vy, radii / mag)
         step = -np.linalg.solve(H, g)
         t = 1.0
-        while t > 1e-10:
+        while t > 1e-6:
             trial = zeta + t * step
-            trial_value = psi(trial)
-            if trial_value <= value + 1e-4 * t * float(g @ step):
+            tzx, tzy, tvx, tvy, tmag = primal(trial)
+            trial_value = float(0.5 * trial @ trial + radii @ tmag - k @ trial)
+            if trial_value <= value + 1e-4 * t * float(g @ step) or (
+                np.linalg.norm(trial + Kx @ tzx + Ky @ tzy - k) <= 0.5 * g_norm
+            ):
                 break
             t *= 0.5
         else:
             break
         zeta, value = trial, trial_value
-    z, *_ = primal(zeta)
+        zx, zy, vx, vy, mag = tzx, tzy, tvx, tvy, tmag
+    z = np.concatenate([zx, zy])
     return z if np.all(np.isfinite(z)) else None
 
 
@@ -796,6 +963,21 @@ def allocate_friction_limited(
             solver=solver,
         )
 
+    def feasible_result(
+        u: np.ndarray, how: str, iterations: int, solver: str = "dual-newton"
+    ) -> AllocationResult:
+        forces = unstack_forces(u)
+        at_limit = np.hypot(forces[:, 0], forces[:, 1]) >= radii - 1e-6 * scale
+        active_list = [int(j + 1) for j in range(n) if at_limit[j] and radii[j] > 0]
+        return result(
+            u,
+            True,
+            f"friction-limited allocation: {describe} reproduced with the cones of actuators "
+            f"{active_list} at their limit ({how})",
+            iterations,
+            solver,
+        )
+
     describe = (
         f"wrench (Fx, Fy, Tz) = ({w[0]:.6g} N, {w[1]:.6g} N, {w[2]:.6g} N m) with friction "
         f"limits mu Fz = [{', '.join(f'{r:.6g}' for r in radii)}] N (mu = {mu_value:.6g})"
@@ -857,39 +1039,51 @@ def allocate_friction_limited(
     iterations = 0
     notes: list[str] = []
     K, k_target = L @ M, L @ target
+    if consistent and method == "auto":
+        # Newton on the three-dimensional dual from the cone-free answer: a few steps when
+        # the request is feasible; no convergence (infeasible, or a hard case) hands over to
+        # the conic solver, which also certifies infeasibility.
+        z, converged, nit = _polish_min_norm(Q, c, r_hat, c.copy(), max_iterations=15)
+        iterations += nit
+        if converged and z is not None:
+            u = expand(z)
+            if problem.reproduces(u) and inside_cones(u):
+                return feasible_result(u, "dual Newton", iterations)
+
+    def min_norm_attempt(name: str) -> tuple[AllocationResult | None, bool]:
+        """The minimum-norm solve with solver ``name``: (feasible result or None, infeasible)."""
+        nonlocal iterations
+        if name == "clarabel":
+            sol = _clarabel_min_norm(Q, c, r_hat, tol, max_iterations)
+        else:
+            sol = _slsqp_min_norm(M, target, r_hat, max_iterations)
+        iterations += sol.iterations
+        if sol.usable:
+            eta = sol.multiplier if sol.multiplier is not None else c.copy()
+            polished, _, _ = _polish_min_norm(Q, c, r_hat, eta)
+            for z in (polished, sol.z + Q.T @ (c - Q @ sol.z)):
+                if z is None:
+                    continue
+                u = expand(z)
+                if problem.reproduces(u) and inside_cones(u):
+                    note = "" if sol.solved else f"; {name} {sol.status}, answer checked"
+                    return feasible_result(u, name + note, iterations, name), False
+            notes.append(f"{name}'s answer ({sol.status}) failed the check")
+        elif not sol.infeasible:
+            # Undecided (e.g. SLSQP's feasibility phase stopped): the closest-wrench solve
+            # decides, since a zero gap means feasible.
+            notes.append(f"{name} stopped: {sol.status}")
+        return None, sol.infeasible
+
     for name in solvers:
-        if consistent:
-            if name == "clarabel":
-                sol = _clarabel_min_norm(Q, c, r_hat, tol, max_iterations)
-            else:
-                sol = _slsqp_min_norm(M, target, r_hat, max_iterations)
-            iterations += sol.iterations
-            if sol.usable:
-                eta = sol.multiplier if sol.multiplier is not None else Q @ sol.z
-                polished = _polish_min_norm(Q, c, r_hat, eta)
-                for z in (polished, sol.z + Q.T @ (c - Q @ sol.z)):
-                    if z is None:
-                        continue
-                    u = expand(z)
-                    if problem.reproduces(u) and inside_cones(u):
-                        forces = unstack_forces(u)
-                        at_limit = np.hypot(forces[:, 0], forces[:, 1]) >= radii - 1e-6 * scale
-                        active_list = [int(j + 1) for j in range(n) if at_limit[j] and radii[j] > 0]
-                        note = "" if sol.solved else f" ({name} {sol.status}; checked)"
-                        return result(
-                            u,
-                            True,
-                            f"friction-limited allocation: {describe} reproduced with the cones "
-                            f"of actuators {active_list} at their limit{note}",
-                            iterations,
-                            name,
-                        )
-                notes.append(f"{name}'s answer ({sol.status}) failed the check")
-                continue
-            if not sol.infeasible:
-                # Undecided (e.g. SLSQP's feasibility phase stopped): the closest-wrench
-                # solve below decides, since a zero gap means feasible.
-                notes.append(f"{name} stopped: {sol.status}")
+        # After the dual Newton did not converge the request is most likely infeasible, so
+        # Clarabel goes straight to the closest wrench (one conic solve, not two).
+        tried = False
+        if consistent and not (name == "clarabel" and method == "auto"):
+            tried = True
+            found, _ = min_norm_attempt(name)
+            if found is not None:
+                return found
         # Infeasible (or no exact solution at all): the closest achievable wrench.
         if name == "clarabel":
             sol = _clarabel_closest(M, target, L_inv, r_hat, tol, max_iterations)
@@ -909,21 +1103,15 @@ def allocate_friction_limited(
         if not inside_cones(u):
             notes.append(f"{name}'s closest wrench left the cones")
             continue
-        achieved = problem.achieved(u)
-        if problem.reproduces(u):  # achievable after all: make it the minimum-norm answer
-            smallest = _polish_min_norm(Q, c, r_hat, Q @ z) if consistent else None
-            if smallest is not None:
-                u_small = expand(smallest)
-                if problem.reproduces(u_small) and inside_cones(u_small):
-                    u = u_small
-            return result(
-                u,
-                True,
-                f"friction-limited allocation: {describe} reproduced ({name}'s closest wrench "
-                f"has no gap; minimum norm from its dual)",
-                iterations,
-                name,
+        if problem.reproduces(u):  # achievable after all: find the minimum-norm answer
+            if consistent and not tried:
+                found, _ = min_norm_attempt(name)
+                if found is not None:
+                    return found
+            return feasible_result(
+                u, f"{name}'s closest wrench; minimum norm not confirmed", iterations, name
             )
+        achieved = problem.achieved(u)
         return result(
             u,
             False,

@@ -46,6 +46,7 @@ from a far-away centre of mass.
 
 from __future__ import annotations
 
+import functools
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -53,7 +54,6 @@ from typing import Any, NamedTuple
 
 import control
 import numpy as np
-from scipy.linalg import solve_triangular
 
 from frictionstage.params import ParameterError, StageParameters
 
@@ -380,10 +380,19 @@ def _accurate_allocation(frame: _Frame, d: np.ndarray) -> np.ndarray:
     pose is exact algebra (``E = T(d) E_c`` so ``pinv(E) = pinv(E_c) T(d)^-1``, both inverses
     having their columns in the row space of ``E``).
     """
-    E_c = _centroid_wrench_map(frame)
+    return _centroid_allocation(frame.deviations.tobytes(), frame.deviations.shape[0]) @ _unshift(d)
+
+
+@functools.lru_cache(maxsize=64)
+def _centroid_allocation(deviations: bytes, n: int) -> np.ndarray:
+    """``pinv(E_c)`` by QR, cached per layout: a controller allocates at a new pose every
+    cycle on the same actuators, and the pose enters only through the exact shift."""
+    dev = np.frombuffer(deviations, dtype=float).reshape(n, 2)
+    E_c = _centroid_wrench_map(_Frame(np.zeros(2), dev, 0.0, False))
     Q, R = np.linalg.qr(E_c.T)
-    G_c = solve_triangular(R, Q.T).T  # Q R^-T
-    return G_c @ _unshift(d)
+    G_c = np.linalg.solve(R, Q.T).T  # Q R^-T (R is 3 x 3 upper triangular)
+    G_c.setflags(write=False)
+    return G_c
 
 
 def state_matrices(
