@@ -97,14 +97,34 @@ def _build_parser() -> argparse.ArgumentParser:
         metavar="S",
         help="simulated time [s] (default: the problem file's [run] duration)",
     )
-    sim.add_argument("--amplitude", type=_float, default=None, metavar="V",
-                     help="elliptical drive amplitude [V] (default: the preset's, 150 V)")  # fmt: skip
-    sim.add_argument("--frequency", type=_float, default=None, metavar="HZ",
-                     help="drive frequency [Hz] (default: the preset's, 1000 Hz)")  # fmt: skip
-    sim.add_argument("--ellipse-ratio", type=_float, default=None, metavar="R",
-                     help="elliptical drive: horizontal/vertical tip amplitude ratio")  # fmt: skip
-    sim.add_argument("--phase", type=_float, default=None, metavar="DEG",
-                     help="elliptical drive: phase of every actuator [deg]")  # fmt: skip
+    sim.add_argument(
+        "--amplitude",
+        type=_float,
+        default=None,
+        metavar="V",
+        help="elliptical drive amplitude [V] (default: the preset's, 150 V)",
+    )
+    sim.add_argument(
+        "--frequency",
+        type=_float,
+        default=None,
+        metavar="HZ",
+        help="drive frequency [Hz] (default: the preset's, 1000 Hz)",
+    )
+    sim.add_argument(
+        "--ellipse-ratio",
+        type=_float,
+        default=None,
+        metavar="R",
+        help="elliptical drive: horizontal/vertical tip amplitude ratio",
+    )
+    sim.add_argument(
+        "--phase",
+        type=_float,
+        default=None,
+        metavar="DEG",
+        help="elliptical drive: phase of every actuator [deg]",
+    )
     sim.add_argument(
         "--drive",
         choices=_drive_choices(),
@@ -113,15 +133,33 @@ def _build_parser() -> argparse.ArgumentParser:
         "--lateral-amplitude, --frequency, default 10 Hz), harmonic (a Fourier series: "
         "give it in the problem file), samples (a waveform: --waveform FILE.csv)",
     )
-    sim.add_argument("--press-voltage", type=_float, default=None, metavar="V",
-                     help="dc drive: common DC voltage pressing the tips up [V] (default 100)")  # fmt: skip
-    sim.add_argument("--lateral-amplitude", type=_float, default=None, metavar="V",
-                     help="dc drive: voltage amplitude of the lateral tip motion [V] (10)")  # fmt: skip
-    sim.add_argument("--waveform", default=None, metavar="FILE.csv",
-                     help="samples drive: columns time_s, e_<element>_<actuator> [V], one "
-                     "period from t = 0 to T, the last row equal to the first")  # fmt: skip
-    sim.add_argument("--interpolation", default=None, choices=("quintic", "cubic"),
-                     help="samples drive: the periodic spline (default quintic)")  # fmt: skip
+    sim.add_argument(
+        "--press-voltage",
+        type=_float,
+        default=None,
+        metavar="V",
+        help="dc drive: common DC voltage pressing the tips up [V] (default 100)",
+    )
+    sim.add_argument(
+        "--lateral-amplitude",
+        type=_float,
+        default=None,
+        metavar="V",
+        help="dc drive: voltage amplitude of the lateral tip motion [V] (10)",
+    )
+    sim.add_argument(
+        "--waveform",
+        default=None,
+        metavar="FILE.csv",
+        help="samples drive: columns time_s, e_<element>_<actuator> [V], one "
+        "period from t = 0 to T, the last row equal to the first",
+    )
+    sim.add_argument(
+        "--interpolation",
+        default=None,
+        choices=("quintic", "cubic"),
+        help="samples drive: the periodic spline (default quintic)",
+    )
     sim.add_argument(
         "--external-load",
         nargs=3,
@@ -132,12 +170,25 @@ def _build_parser() -> argparse.ArgumentParser:
     )
     _add_model_args(sim, FRICTION_LAWS, KINEMATICS, TRIPODS, NORMAL_CONTACTS)
     _add_param_args(sim)
-    sim.add_argument("--rtol", type=_float, default=None, metavar="R",
-                     help="relative tolerance (default: the converged default)")  # fmt: skip
-    sim.add_argument("--sample-interval", type=_float, default=None, metavar="S",
-                     help="trajectory sample interval [s] (default 1e-6)")  # fmt: skip
-    sim.add_argument("--mat", action="store_true",
-                     help="also write trajectory.mat (MATLAB, the d77.m states in its order)")  # fmt: skip
+    sim.add_argument(
+        "--rtol",
+        type=_float,
+        default=None,
+        metavar="R",
+        help="relative tolerance (default: the converged default)",
+    )
+    sim.add_argument(
+        "--sample-interval",
+        type=_float,
+        default=None,
+        metavar="S",
+        help="trajectory sample interval [s] (default 1e-6)",
+    )
+    sim.add_argument(
+        "--mat",
+        action="store_true",
+        help="also write trajectory.mat (MATLAB, the d77.m states in its order)",
+    )
     _add_out_args(sim)
     _add_progress_args(sim)
 
@@ -146,21 +197,48 @@ def _build_parser() -> argparse.ArgumentParser:
     _add_progress_args(rep)
 
     mv = sub.add_parser("move", help="closed-loop move to a pose on the full hybrid model")
-    mv.add_argument("--to", nargs=3, type=_float, required=True, metavar=("X", "Y", "THETA"),
-                    help="target pose [m, m, rad]")  # fmt: skip
-    mv.add_argument("--hold-cycles", type=_int, default=20, metavar="N",
-                    help="cycles to hold inside the window (default 20)")  # fmt: skip
-    mv.add_argument("--max-cycles", type=_int, default=400, metavar="N",
-                    help="give up after this many drive cycles (default 400)")  # fmt: skip
+    mv.add_argument(
+        "--to",
+        nargs=3,
+        type=_float,
+        required=True,
+        metavar=("X", "Y", "THETA"),
+        help="target pose [m, m, rad]",
+    )
+    mv.add_argument(
+        "--hold-cycles",
+        type=_int,
+        default=20,
+        metavar="N",
+        help="cycles to hold inside the window (default 20)",
+    )
+    mv.add_argument(
+        "--max-cycles",
+        type=_int,
+        default=400,
+        metavar="N",
+        help="give up after this many drive cycles (default 400)",
+    )
     _add_loop_args(mv)
     _add_param_args(mv)
     _add_out_args(mv)
 
     tr = sub.add_parser("track", help="closed-loop tracking of a circle")
-    tr.add_argument("--circle", nargs=2, type=_float, required=True, metavar=("RADIUS", "PERIOD"),
-                    help="circle radius [m] and period [s]")  # fmt: skip
-    tr.add_argument("--periods", type=_float, default=1.0, metavar="N",
-                    help="number of periods to track (default 1)")  # fmt: skip
+    tr.add_argument(
+        "--circle",
+        nargs=2,
+        type=_float,
+        required=True,
+        metavar=("RADIUS", "PERIOD"),
+        help="circle radius [m] and period [s]",
+    )
+    tr.add_argument(
+        "--periods",
+        type=_float,
+        default=1.0,
+        metavar="N",
+        help="number of periods to track (default 1)",
+    )
     _add_loop_args(tr)
     _add_param_args(tr)
     _add_out_args(tr)
@@ -175,20 +253,39 @@ def _build_parser() -> argparse.ArgumentParser:
         metavar="DEG",
         help="actuator angles on their circle [deg] (one per actuator), or x y pairs [m]",
     )
-    ana.add_argument("--pose", nargs=3, type=_float, default=(0.0, 0.0, 0.0),
-                     metavar=("X", "Y", "THETA"), help="stage pose [m, m, rad]")  # fmt: skip
+    ana.add_argument(
+        "--pose",
+        nargs=3,
+        type=_float,
+        default=(0.0, 0.0, 0.0),
+        metavar=("X", "Y", "THETA"),
+        help="stage pose [m, m, rad]",
+    )
     return parser
 
 
 def _add_model_args(p, laws, kinematics, tripods, contacts) -> None:
-    p.add_argument("--friction", default=None, metavar="LAW", choices=tuple(laws),
-                   help=_friction_help())  # fmt: skip
-    p.add_argument("--kinematics", default=None, choices=kinematics,
-                   help="thesis (eqs 58-59, 66) or exact (true lever arms)")  # fmt: skip
-    p.add_argument("--tripod", default=None, choices=tripods,
-                   help="linear (the constant Jacobian) or nonlinear (equations 1-3)")  # fmt: skip
-    p.add_argument("--normal-contact", default=None, choices=contacts,
-                   help="state (Fcz states), algebraic or preload")  # fmt: skip
+    p.add_argument(
+        "--friction", default=None, metavar="LAW", choices=tuple(laws), help=_friction_help()
+    )
+    p.add_argument(
+        "--kinematics",
+        default=None,
+        choices=kinematics,
+        help="thesis (eqs 58-59, 66) or exact (true lever arms)",
+    )
+    p.add_argument(
+        "--tripod",
+        default=None,
+        choices=tripods,
+        help="linear (the constant Jacobian) or nonlinear (equations 1-3)",
+    )
+    p.add_argument(
+        "--normal-contact",
+        default=None,
+        choices=contacts,
+        help="state (Fcz states), algebraic or preload",
+    )
 
 
 def _add_param_args(p: argparse.ArgumentParser) -> None:
@@ -219,25 +316,52 @@ def _add_out_args(p: argparse.ArgumentParser) -> None:
 
 
 def _add_loop_args(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--sensor-resolution", type=_float, default=1e-10, metavar="M",
-                   help="position sensor resolution [m] (default 1e-10)")  # fmt: skip
-    p.add_argument("--sensor-noise", type=_float, default=0.0, metavar="M_RMS",
-                   help="RMS sensor noise on x and y [m] (default 0)")  # fmt: skip
-    p.add_argument("--angle-noise", type=_float, default=0.0, metavar="RAD_RMS",
-                   help="RMS sensor noise on theta [rad] (default 0)")  # fmt: skip
+    p.add_argument(
+        "--sensor-resolution",
+        type=_float,
+        default=1e-10,
+        metavar="M",
+        help="position sensor resolution [m] (default 1e-10)",
+    )
+    p.add_argument(
+        "--sensor-noise",
+        type=_float,
+        default=0.0,
+        metavar="M_RMS",
+        help="RMS sensor noise on x and y [m] (default 0)",
+    )
+    p.add_argument(
+        "--angle-noise",
+        type=_float,
+        default=0.0,
+        metavar="RAD_RMS",
+        help="RMS sensor noise on theta [rad] (default 0)",
+    )
     p.add_argument("--seed", type=_int, default=0, metavar="N", help="sensor noise seed")
-    p.add_argument("--frequency", type=_float, default=None, metavar="HZ",
-                   help="drive frequency [Hz] (default: the preset's)")  # fmt: skip
-    p.add_argument("--max-amplitude", type=_float, default=None, metavar="V",
-                   help="largest drive amplitude [V] (default: the preset's)")  # fmt: skip
+    p.add_argument(
+        "--frequency",
+        type=_float,
+        default=None,
+        metavar="HZ",
+        help="drive frequency [Hz] (default: the preset's)",
+    )
+    p.add_argument(
+        "--max-amplitude",
+        type=_float,
+        default=None,
+        metavar="V",
+        help="largest drive amplitude [V] (default: the preset's)",
+    )
 
 
 def _add_progress_args(p: argparse.ArgumentParser) -> None:
     g = p.add_mutually_exclusive_group()
-    g.add_argument("--progress", dest="progress", action="store_true", default=None,
-                   help="show a progress bar")  # fmt: skip
-    g.add_argument("--no-progress", dest="progress", action="store_false",
-                   help="never show a progress bar")  # fmt: skip
+    g.add_argument(
+        "--progress", dest="progress", action="store_true", default=None, help="show a progress bar"
+    )
+    g.add_argument(
+        "--no-progress", dest="progress", action="store_false", help="never show a progress bar"
+    )
 
 
 # ---------------------------------------------------------------------- building a problem
@@ -522,8 +646,14 @@ def _loop_outputs(ds, tmp: Path, summary_dict: dict) -> None:
         cols[f"direction_{j + 1}_deg"] = ds.direction_deg.values[:, j]
         cols[f"amplitude_{j + 1}_V"] = ds.amplitude_V.values[:, j]
     block = np.column_stack(list(cols.values()))
-    np.savetxt(tmp / "trajectory.csv", block, fmt="%.15g", delimiter=",", header=",".join(cols),
-               comments="")  # fmt: skip
+    np.savetxt(
+        tmp / "trajectory.csv",
+        block,
+        fmt="%.15g",
+        delimiter=",",
+        header=",".join(cols),
+        comments="",
+    )
     plot_loop_error(ds).savefig(tmp / "error.png")
     plot_loop_drive(ds).savefig(tmp / "drive.png")
 
@@ -632,8 +762,7 @@ def _cmd_analyze(args: argparse.Namespace) -> int:
             positions = np.asarray(args.layout, dtype=float).reshape(-1, 2)
         else:
             raise ParameterError(
-                f"--layout: expected one angle per actuator [deg] or x y pairs [m], "
-                f"got {n} values"
+                f"--layout: expected one angle per actuator [deg] or x y pairs [m], got {n} values"
             )
     if not all(math.isfinite(v) for v in args.pose):
         raise ParameterError(f"--pose: must be finite, got {list(args.pose)}")

@@ -145,7 +145,6 @@ def sampled_voltages(t, dp, j, c0, c1, c2):  # pragma: no cover - compiled
     """Voltages ``(e_1j, e_2j, e_3j)`` of actuator ``j`` of a sampled periodic waveform at
     time ``t`` [s].  The carry is ``(t, segment, offset in it)`` of the previous actuator
     (NaN first), so the segment is found once per evaluation."""
-    n = int(dp[SD_N])
     m = int(dp[SD_M])
     ncoef = int(dp[SD_NCOEF])
     off_c = SD_BREAKS + m + 1
@@ -420,9 +419,7 @@ def _check_fields(cls: type, data: Mapping[str, Any], allowed: Sequence[str]) ->
 
 
 def _is_number(value: Any) -> bool:
-    return isinstance(value, (int, float, np.floating, np.integer)) and not isinstance(
-        value, bool
-    )
+    return isinstance(value, (int, float, np.floating, np.integer)) and not isinstance(value, bool)
 
 
 def _angles(name: str, value: Any) -> tuple[float, ...]:
@@ -600,7 +597,10 @@ def directions_for_twist(
         Speed demanded at each actuator divided by the largest (0..1): a natural choice of
         relative amplitude.
     """
-    values = tuple(check_number(name, v) for name, v in zip(("vx", "vy", "omega"), (vx, vy, omega)))
+    values = tuple(
+        check_number(name, v)
+        for name, v in zip(("vx", "vy", "omega"), (vx, vy, omega), strict=True)
+    )
     vx, vy, omega = values
     pos = params.actuator_positions()
     v = np.column_stack([vx - pos[:, 1] * omega, vy + pos[:, 0] * omega])

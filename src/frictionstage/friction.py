@@ -176,7 +176,7 @@ class FrictionLaw(ABC):
             object.__setattr__(self, f.name, check_number(f.name, value, rule))
         self.validate()
 
-    def validate(self) -> None:
+    def validate(self) -> None:  # noqa: B027 - a hook with nothing to check by default
         """Checks that involve several fields (raise ParameterError naming one)."""
 
     @classmethod
@@ -1017,6 +1017,7 @@ def _bench(
         zbuf[0] = z
         fx = force_kernel(fp, -v, 0.0, fn, 0.0, zbuf, iz, dzbuf)[0]
         return fx, (dzbuf[0] if n_states else 0.0)
+
     # (t, x, v, z, stuck) per phase; stuck marks samples where the cone holds the load.
     pieces: list[tuple[np.ndarray, ...]] = []
 

@@ -48,7 +48,6 @@ from frictionstage.layout import (
     EV_CONTACT_START,
     EV_SLIP_START,
     EV_STICK_START,
-    I_FCZ,
     I_LAW,
     I_V,
     I_X,
@@ -68,7 +67,7 @@ from frictionstage.layout import (
     ST_STEP_BUDGET,
     ST_STEP_TOO_SMALL,
 )
-from frictionstage.model import contact_gap_fast, contact_gap_general, rhs_fast, rhs_general
+from frictionstage.model import contact_gap_fast, contact_gap_general, rhs_fast
 
 __all__ = [
     "LoopConfig",
@@ -755,11 +754,13 @@ def locate_switches(t, h, y, mode, cfg, rk, ev, rw):  # pragma: no cover - compi
             bv = I_V + 3 * j
             g0, gd0 = contact_gap_fast(y, j, P)
             for r in range(_IPOW):
-                Fg[j, r] = P[P_J31] * F[r, b] + P[P_J31 + 1] * F[r, b + 1] + (
-                    P[P_J31 + 2] * F[r, b + 2]
+                Fg[j, r] = (
+                    P[P_J31] * F[r, b] + P[P_J31 + 1] * F[r, b + 1] + (P[P_J31 + 2] * F[r, b + 2])
                 )
-                Fgd[j, r] = P[P_J31] * F[r, bv] + P[P_J31 + 1] * F[r, bv + 1] + (
-                    P[P_J31 + 2] * F[r, bv + 2]
+                Fgd[j, r] = (
+                    P[P_J31] * F[r, bv]
+                    + P[P_J31 + 1] * F[r, bv + 1]
+                    + (P[P_J31 + 2] * F[r, bv + 2])
                 )
             upward = mode[j] == MODE_FREE
             if known >= 0.0:

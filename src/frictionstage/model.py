@@ -406,7 +406,7 @@ def rhs_general(t, y, mode, P, FP, DP, out, rw):  # pragma: no cover - compiled
             p_in += nmod * e[j, i] * v
             d_el += ba * v * v
     if n_stick > 0:
-        stick_forces(y, mode, P, ws, om)
+        stick_forces(y, mode, P, rw, om)
         for j in range(N_ACT):
             if mode[j] == MODE_STICK:
                 for i in range(3):
@@ -618,7 +618,9 @@ def rhs_reference(
             F = np.zeros(3)
             kz = 0.0
         xdot[lay.fcz + j] = kz * va[2]
-        xdot[lay.element_slice("v", j)] = (-x[lay.element_slice("fcm", j)] - ba * v - F + nmod * e[j]) / ma  # noqa: E501
+        xdot[lay.element_slice("v", j)] = (
+            -x[lay.element_slice("fcm", j)] - ba * v - F + nmod * e[j]
+        ) / ma  # noqa: E501
         xdot[lay.element_slice("fcm", j)] = v / cm
         xdot[lay.element_slice("z", j)] = v
     xdot[0] = -(bs / ms * x[0]) + fx.sum() / ms
@@ -686,8 +688,8 @@ def stored_energy(
     kin_stage = 0.5 * params.stage_mass * (y[..., 0] ** 2 + y[..., 1] ** 2)
     kin_stage = kin_stage + 0.5 * params.stage_inertia * y[..., 2] ** 2
     kin_el = 0.5 * params.element_mass * np.sum(y[..., lay.element_slice("v")] ** 2, axis=-1)
-    spring = 0.5 * params.element_compliance * np.sum(
-        y[..., lay.element_slice("fcm")] ** 2, axis=-1
+    spring = (
+        0.5 * params.element_compliance * np.sum(y[..., lay.element_slice("fcm")] ** 2, axis=-1)
     )
     contact_on = mode != MODE_FREE
     fz = normal_forces(y, mode, params, model)

@@ -133,7 +133,9 @@ class ModelOptions:
             isinstance(x, bool) or not isinstance(x, (int, float, np.floating, np.integer))
             for x in items
         ):
-            raise ParameterError(f"external_load: expected three numbers (Fx, Fy, Tz), got {load!r}")
+            raise ParameterError(
+                f"external_load: expected three numbers (Fx, Fy, Tz), got {load!r}"
+            )
         values = tuple(float(x) for x in items)
         if not all(np.isfinite(values)):
             raise ParameterError(f"external_load: must be finite, got {values}")

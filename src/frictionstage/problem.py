@@ -34,7 +34,8 @@ it beside the problem.
 
 Examples
 --------
->>> p = Problem.from_preset("thesis").with_values({"drive.amplitude": 120.0, "parameters.gap": 1e-6})
+>>> p = Problem.from_preset("thesis")
+>>> p = p.with_values({"drive.amplitude": 120.0, "parameters.gap": 1e-6})
 >>> p.drive.amplitudes, p.parameters.gap
 ((120.0, 120.0, 120.0), 1e-06)
 >>> Problem.from_toml_string(p.to_toml_string()) == p
@@ -230,9 +231,7 @@ class Problem:
         for name, cls in checks:
             value = getattr(self, name)
             if not isinstance(value, cls):
-                raise ParameterError(
-                    f"{name}: expected {cls.__name__}, got {type(value).__name__}"
-                )
+                raise ParameterError(f"{name}: expected {cls.__name__}, got {type(value).__name__}")
         if self.preset is not None and self.preset not in PRESETS:
             raise ParameterError(
                 f"preset: unknown preset {self.preset!r}; valid presets: {', '.join(PRESETS)}"

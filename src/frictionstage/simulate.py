@@ -31,7 +31,7 @@ import xarray as xr
 
 from frictionstage.drive import DriveSignal
 from frictionstage.integrate import LI_NEXT_SAMPLE, STATS
-from frictionstage.layout import QUADRATURE_NAMES, EventKind, StateLayout, Status
+from frictionstage.layout import EventKind, StateLayout, Status
 from frictionstage.model import normal_forces, stored_energy, tip_heights
 from frictionstage.modeloptions import ModelOptions
 from frictionstage.params import ParameterError, StageParameters
@@ -325,8 +325,11 @@ def simulate(
         ``direction_deg``, ``energy`` (energy_term) and ``solver_statistics``
         (statistic); ``attrs`` hold the status, the duration and the problem as TOML.
     """
-    if isinstance(problem, Problem) and duration is None and drive is not None and not (
-        isinstance(drive, DriveSignal)
+    if (
+        isinstance(problem, Problem)
+        and duration is None
+        and drive is not None
+        and not (isinstance(drive, DriveSignal))
     ):
         duration, drive = drive, None
     pb = as_problem(problem, drive, options=options, model=model)
@@ -362,9 +365,7 @@ def run(
         nonlocal peak_force
         chunk = Chunk(t, y, mode, params, model)
         cols = chunk.columns()  # computed once, shared with on_chunk
-        forces = np.column_stack(
-            [cols[f"contact_force_{j + 1}_N"] for j in range(lay.n_actuators)]
-        )
+        forces = np.column_stack([cols[f"contact_force_{j + 1}_N"] for j in range(lay.n_actuators)])
         peak_force = np.maximum(peak_force, forces.max(axis=0))
         last[0] = (t[-1:], y[-1:], mode[-1:])
         if on_chunk is not None:

@@ -49,11 +49,22 @@ from frictionstage.model import normal_forces, pack_parameters, tip_heights
 from frictionstage.params import ParameterError, check_number
 from frictionstage.problem import Problem
 
-__all__ = ["Stepper", "Snapshot", "SimulationError", "state_scales", "time_scales"]
+__all__ = [
+    "Stepper",
+    "Snapshot",
+    "SimulationError",
+    "state_scales",
+    "time_scales",
+    "estimate_cost",
+    "CostEstimate",
+]
 
 #: Steps the compiled loop takes before it hands control back to Python (so that Ctrl-C,
 #: SIGTERM and progress act within a fraction of a second).
 STEP_BUDGET = 20_000
+#: A call whose mean step falls below this fraction of the model's fastest time scale has
+#: stalled (the steps collapse at a discontinuity the integrator cannot pass).
+STALL_FRACTION = 1e-4
 _EVENT_CAPACITY = 4096
 
 
@@ -121,7 +132,10 @@ def time_scales(problem: Problem) -> dict[str, tuple[float, str]]:
         "contact_stiffness, stage_mass",
     )
     if p.element_damping > 0:
-        out["element damping"] = (p.element_mass / p.element_damping, "element_mass, element_damping")
+        out["element damping"] = (
+            p.element_mass / p.element_damping,
+            "element_mass, element_damping",
+        )
     if p.bearing_damping > 0:
         out["bearing damping"] = (p.stage_mass / p.bearing_damping, "stage_mass, bearing_damping")
     if p.rotational_damping > 0:
@@ -130,6 +144,75 @@ def time_scales(problem: Problem) -> dict[str, tuple[float, str]]:
             "stage_inertia, rotational_damping",
         )
     return out
+
+
+#: Above this many estimated steps a run is refused; above WARN_STEPS it gets a note.
+REFUSE_STEPS = 2e10
+WARN_STEPS = 3e7
+#: Steps per second of wall time of the compiled core, for the estimate (this machine's
+#: order of magnitude: it only has to tell seconds from hours).
+STEPS_PER_SECOND = 3e5
+
+
+@dataclass(frozen=True)
+class CostEstimate:
+    """The expected cost of a run, from the model's time scales (see :func:`estimate_cost`).
+
+    Attributes
+    ----------
+    steps : float
+        Estimated integration steps.
+    seconds : float
+        Estimated wall time [s] (order of magnitude).
+    fastest : str
+        The fastest time scale and the parameters that set it.
+    warn, refuse : bool
+        Whether the run deserves a note, or is refused as absurdly long.
+    """
+
+    steps: float
+    seconds: float
+    fastest: str
+    warn: bool
+    refuse: bool
+
+    @property
+    def message(self) -> str:
+        what = "refused: " if self.refuse else ""
+        return (
+            f"{what}about {self.steps:.2g} integration steps (~{_duration_text(self.seconds)}); "
+            f"the fastest time scale is {self.fastest}"
+        )
+
+
+def _duration_text(seconds: float) -> str:
+    if seconds < 120:
+        return f"{seconds:.2g} s"
+    if seconds < 7200:
+        return f"{seconds / 60:.2g} min"
+    if seconds < 2 * 86400:
+        return f"{seconds / 3600:.2g} h"
+    return f"{seconds / 86400:.2g} days"
+
+
+def estimate_cost(problem: Problem, duration: float) -> CostEstimate:
+    """The expected number of steps and wall time of a run of ``duration`` seconds.
+
+    An explicit Runge-Kutta step cannot be much longer than the shortest time scale of the
+    model while a tip is in contact (the contact's and the elements' oscillations, the
+    dampings); at least eight steps are taken per drive period.  Phases with no tip in
+    contact cost nothing when they are solved in closed form.
+    """
+    duration = check_number("duration", duration, "positive")
+    scales = time_scales(problem)
+    name, (tau, which) = min(scales.items(), key=lambda kv: kv[1][0])
+    period = problem.period
+    # about 1.5 steps per unit of the fastest rate (the thesis's stage: 15 steps a cycle)
+    per_second = max(8.0 / period, 1.0 / (1.5 * tau / (2 * math.pi)))
+    steps = per_second * duration
+    seconds = steps / STEPS_PER_SECOND
+    fastest = f"the {name}, {tau:.3g} s (set by {which}; the drive period is {period:.3g} s)"
+    return CostEstimate(steps, seconds, fastest, steps > WARN_STEPS, steps > REFUSE_STEPS)
 
 
 @dataclass(frozen=True)
@@ -425,7 +508,10 @@ class Stepper:
             cfg = self._loop_config(True, sampler.t0, sampler.interval)
             out_t, out_y, out_mode = sampler.buffers(self.layout)
         max_steps = self._problem.solver.max_steps
+        tau_min = self._fastest_time_scale()
         while True:
+            t_before = float(self._ws.ls_f[LS_T])
+            steps_before = int(self._stats[SS_STEPS] + self._stats[SS_REJECTED])
             status, n_out, n_ev = core.advance(
                 self._y,
                 self._f,
@@ -451,8 +537,15 @@ class Stepper:
                 break
             if status < 0:
                 raise SimulationError(self._failure(Status(status)))
-            if self._stats[SS_STEPS] + self._stats[SS_REJECTED] > max_steps:
+            steps_now = int(self._stats[SS_STEPS] + self._stats[SS_REJECTED])
+            if steps_now > max_steps:
                 raise SimulationError(self._failure(Status.MAX_STEPS))
+            if status == Status.STEP_BUDGET:
+                mean_step = (float(self._ws.ls_f[LS_T]) - t_before) / max(
+                    steps_now - steps_before, 1
+                )
+                if mean_step < STALL_FRACTION * tau_min:
+                    raise SimulationError(self._stall(mean_step, tau_min))
             if progress is not None:
                 progress(float(self._ws.ls_f[LS_T]))
         self._t = t_end
@@ -480,6 +573,29 @@ class Stepper:
             else:
                 keep.append(ev)
         self._pending = keep
+
+    def _fastest_time_scale(self) -> float:
+        return min(v[0] for v in time_scales(self._problem).values())
+
+    def _stall(self, mean_step: float, tau_min: float) -> str:
+        """Why the step size collapsed, in words."""
+        t = float(self._ws.ls_f[LS_T])
+        scales = time_scales(self._problem)
+        name, (value, which) = min(scales.items(), key=lambda kv: kv[1][0])
+        text = (
+            f"integration stalled at t = {t:.9g} s: the steps shrank to {mean_step:.2g} s, "
+            f"{mean_step / value:.1g} of the model's fastest time scale (the {name}, "
+            f"{value:.3g} s, set by {which})"
+        )
+        in_contact = [j + 1 for j in range(self.layout.n_actuators) if self._mode[j] != 0]
+        if in_contact and not self._law.has_stick:
+            text += (
+                f"; actuator(s) {', '.join(map(str, in_contact))} in contact: at zero slip the "
+                f"{self._law.name!r} friction law's Coulomb force flips sign with the slip "
+                "(mu Fz dv/|dv|), a sliding mode an integrator cannot follow; a law with a "
+                "stick phase (friction = 'stick-slip' or 'lugre') can"
+            )
+        return text
 
     def _failure(self, status: Status) -> str:
         t = float(self._ws.ls_f[LS_T])
@@ -724,4 +840,3 @@ class Sampler:
     def take(self, n: int) -> None:
         t, y, mode = self._buffers  # type: ignore[misc]
         self.on_chunk(t[:n].copy(), y[:n].copy(), mode[:n].copy())
-

@@ -192,7 +192,9 @@ def grid(
         base = base.replace(drive=axes_or_drive)
     elif axes_or_drive is not None:
         if not isinstance(axes_or_drive, Mapping):
-            raise ParameterError(f"axes: expected a mapping of paths to values, got {axes_or_drive!r}")
+            raise ParameterError(
+                f"axes: expected a mapping of paths to values, got {axes_or_drive!r}"
+            )
         axes.update(axes_or_drive)
     axes.update(named_axes)
     paths: dict[str, tuple[Any, ...]] = {}
@@ -410,7 +412,9 @@ def simulate_batch(
         NetCDF as it is.
     """
     case_list, axes = _check_cases(cases)
-    if isinstance(duration, bool) or not isinstance(duration, (int, float, np.floating, np.integer)):
+    if isinstance(duration, bool) or not isinstance(
+        duration, (int, float, np.floating, np.integer)
+    ):
         raise ParameterError(f"duration: must be a number of seconds, got {duration!r}")
     duration = float(duration)
     if not math.isfinite(duration) or duration <= 0.0:

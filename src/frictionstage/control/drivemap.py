@@ -150,13 +150,9 @@ class DriveMap:
             )
         drive = problem.drive
         if frequency is None:
-            frequency = (
-                min(drive.frequencies) if isinstance(drive, EllipticalDrive) else 1e3
-            )
+            frequency = min(drive.frequencies) if isinstance(drive, EllipticalDrive) else 1e3
         if ellipse_ratio is None:
-            ellipse_ratio = (
-                drive.ellipse_ratios[0] if isinstance(drive, EllipticalDrive) else 2.0
-            )
+            ellipse_ratio = drive.ellipse_ratios[0] if isinstance(drive, EllipticalDrive) else 2.0
         if not (math.isfinite(max_amplitude) and max_amplitude > 0):
             raise ParameterError(f"max_amplitude: must be positive, got {max_amplitude}")
         if not (math.isfinite(frequency) and frequency > 0):
