@@ -34,22 +34,37 @@ from frictionstage.control.analysis import (
     wrench_map,
 )
 from frictionstage.control.closedloop import (
-    CycleController,
+    LoopSettings,
     PositionSensor,
     Window,
+    drive_limit,
     loop_summary,
+    make_controller,
     move,
     run_closed_loop,
     track_circle,
 )
+from frictionstage.control.controller import Command, Controller, PoseController
+from frictionstage.control.directions import Allocation, DirectionAllocator
 from frictionstage.control.drivemap import DriveMap, threshold_amplitude
+from frictionstage.control.reduced import AxisResponse, ReducedModel, identify
 
 __all__ = [
-    "CycleController",
+    "Allocation",
+    "AxisResponse",
+    "Command",
+    "Controller",
+    "DirectionAllocator",
     "DriveMap",
+    "LoopSettings",
+    "PoseController",
     "PositionSensor",
+    "ReducedModel",
     "Window",
+    "drive_limit",
+    "identify",
     "loop_summary",
+    "make_controller",
     "move",
     "run_closed_loop",
     "threshold_amplitude",

@@ -1,50 +1,91 @@
 """Closed-loop positioning on the full hybrid plant (the full model with contact events).
 
 The loop runs once per drive cycle: a position sensor samples the *true* pose, the
-controller turns the pose error into one (direction, amplitude) per actuator for the next
+controller turns the readings into one (direction, amplitude) per actuator for the next
 cycle, and the plant (a :class:`~frictionstage.stepping.Stepper` on the plant's problem)
 advances over that cycle.  The controller sees only the sensor.
 
-Controller (an outer loop on the pose through the kinematic allocation, then a fine
-approach):
+Plant and controller are kept apart: the plant is one :class:`~frictionstage.problem.Problem`,
+the controller's model another (by default the same), and the controller is calibrated on
+its own model only (:func:`frictionstage.control.reduced.identify`).  So a plant whose
+friction law, parameters or kinematics differ from what the controller believes is one
+argument away: ``move(plant, to, model=model)``.
 
-1. the desired per-cycle twist is the (predicted) pose error times a gain, scaled down as a
-   whole when one actuator would need more than the largest step;
-2. each actuator is steered along the displacement its contact point must make,
-   ``d_j = dxy + (dtheta / kappa) z x (r_j - r_s)`` (equations 58-59 about the current
-   centre; ``kappa`` is the calibrated ratio of the rotational to the translational step);
-3. its amplitude comes from the inverse of the calibrated drive map (per-cycle step versus
-   amplitude).  Near the threshold amplitude the tip barely reaches the gap and the step
-   becomes arbitrarily small: that is the fine-approach lever;
-4. inside the target window the drive is switched off (the thesis's friction has no force
-   without contact, and the bearings stop the stage), and it re-engages if the pose drifts
-   out.
+The controller is :class:`~frictionstage.control.controller.PoseController` (see its module
+for the method).  While it saturates the drive (the coarse phase) it may hold one drive for
+many cycles; the loop then advances the plant in one call and takes the pose at every cycle
+boundary from the integrator's dense output, so the records stay per cycle while the
+per-cycle Python work vanishes.  Every record is kept in preallocated arrays and turned
+into one :class:`xarray.Dataset` at the end.
 """
 
 from __future__ import annotations
 
 import json
 import math
+import time
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import asdict, dataclass
+from typing import Any
 
 import numpy as np
 import xarray as xr
 
-from frictionstage.control.drivemap import DriveMap
+from frictionstage.control.controller import PHASES, Command, Controller, PoseController
+from frictionstage.control.reduced import ReducedModel, identify
 from frictionstage.drive import EllipticalDrive
-from frictionstage.params import ParameterError, StageParameters
+from frictionstage.integrate import LI_NEXT_SAMPLE
+from frictionstage.params import PRESET_DRIVES, ParameterError, StageParameters, check_number
 from frictionstage.problem import Problem
 
 __all__ = [
     "PositionSensor",
-    "CycleController",
     "Window",
+    "LoopSettings",
     "run_closed_loop",
     "move",
     "track_circle",
     "loop_summary",
+    "drive_limit",
+    "make_controller",
+    "MAX_LOOP_CYCLES",
 ]
+
+#: Longest closed-loop run [cycles]: its per-cycle records take about 150 bytes per cycle
+#: (0.75 GB here) and a CSV row each.
+MAX_LOOP_CYCLES = 5_000_000
+#: Wall time per cycle assumed for the note on a long run's cost [s] (the full drive on the
+#: thesis's stage costs ~60 us a cycle here; a stiffer model costs more, see
+#: :func:`frictionstage.stepping.estimate_cost`).
+_DEFAULT_TRACK_MAX_ERROR = 1e-7
+_DEFAULT_TRACK_MAX_ANGLE_ERROR = 1e-6
+
+
+# ---------------------------------------------------------------------- checked arguments
+def _whole(name: str, value: Any, least: int = 0) -> int:
+    """A whole number (Python or NumPy integer; a float only if whole), at least ``least``."""
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer, float, np.floating)):
+        raise ParameterError(f"{name}: must be a whole number, got {value!r}")
+    if isinstance(value, (float, np.floating)):
+        if not (math.isfinite(value) and float(value).is_integer()):
+            raise ParameterError(f"{name}: must be a whole number, got {value!r}")
+    v = int(value)
+    if v < least:
+        raise ParameterError(f"{name}: must be at least {least}, got {v}")
+    return v
+
+
+def _pose(name: str, value: Any) -> np.ndarray:
+    """Three finite numbers ``(x [m], y [m], theta [rad])``."""
+    if isinstance(value, (str, bytes)) or value is None:
+        raise ParameterError(f"{name}: expected three numbers X Y THETA, got {value!r}")
+    try:
+        items = list(value)
+    except TypeError:
+        raise ParameterError(f"{name}: expected three numbers X Y THETA, got {value!r}") from None
+    if len(items) != 3:
+        raise ParameterError(f"{name}: expected three numbers X Y THETA, got {len(items)} values")
+    return np.array([check_number(name, v, "finite") for v in items])
 
 
 @dataclass(frozen=True)
@@ -54,6 +95,12 @@ class Window:
     x: float = 1e-9
     y: float = 1e-9
     theta: float = 1e-7
+
+    def __post_init__(self) -> None:
+        for name in ("x", "y", "theta"):
+            object.__setattr__(
+                self, name, check_number(f"window.{name}", getattr(self, name), "positive")
+            )
 
     def contains(self, error: np.ndarray) -> bool:
         return bool(
@@ -90,143 +137,210 @@ class PositionSensor:
 
     def __post_init__(self) -> None:
         for name in ("resolution", "angle_resolution"):
-            v = getattr(self, name)
-            if not (math.isfinite(v) and v > 0):
-                raise ParameterError(f"{name}: must be positive and finite, got {v}")
+            object.__setattr__(self, name, check_number(name, getattr(self, name), "positive"))
         for name in ("noise_rms", "angle_noise_rms"):
-            v = getattr(self, name)
-            if not (math.isfinite(v) and v >= 0):
-                raise ParameterError(f"{name}: must be finite and not negative, got {v}")
+            object.__setattr__(
+                self, name, check_number(name, getattr(self, name), "nonnegative")
+            )
+        object.__setattr__(self, "seed", _whole("seed", self.seed))
+
+    @property
+    def rms_error(self) -> tuple[float, float, float]:
+        """RMS error per axis, noise and quantisation together [m, m, rad]."""
+        q = self.resolution / math.sqrt(12.0)
+        qa = self.angle_resolution / math.sqrt(12.0)
+        xy = math.hypot(self.noise_rms, q)
+        return (xy, xy, math.hypot(self.angle_noise_rms, qa))
 
     def measure(self, pose: np.ndarray, rng: np.random.Generator) -> np.ndarray:
         """The sensor reading of the true pose ``(x, y, theta)``."""
-        noisy = np.array(pose, dtype=float)
-        if self.noise_rms > 0:
-            noisy[:2] += rng.normal(0.0, self.noise_rms, 2)
-        if self.angle_noise_rms > 0:
-            noisy[2] += rng.normal(0.0, self.angle_noise_rms)
+        return self.measure_many(np.asarray(pose, dtype=float)[None, :], rng)[0]
+
+    def measure_many(self, poses: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+        """Readings of consecutive poses (rows), drawing the noise in the same order as
+        that many calls of :meth:`measure`."""
+        noisy = np.array(poses, dtype=float)
+        if self.noise_rms > 0 or self.angle_noise_rms > 0:
+            z = rng.standard_normal((len(noisy), 3))
+            noisy[:, 0:2] += self.noise_rms * z[:, 0:2]
+            noisy[:, 2] += self.angle_noise_rms * z[:, 2]
         steps = np.array([self.resolution, self.resolution, self.angle_resolution])
         return np.round(noisy / steps) * steps
 
 
-@dataclass
-class CycleController:
-    """Per-cycle pose controller (see the module docstring).
+@dataclass(frozen=True)
+class LoopSettings:
+    """The drive the controller uses: frequency [Hz], largest amplitude [V], ellipse ratio."""
 
-    Parameters
-    ----------
-    params : StageParameters
-        The stage (actuator positions).
-    drive_map : DriveMap
-        Calibrated per-cycle step versus amplitude.
-    window : Window
-        The pose window in which the drive is switched off.
-    gain : float
-        Fraction of the error commanded per cycle far from the target.
-    fine_gain : float
-        Fraction commanded once the needed step is below ``fine_band`` times the largest.
-    fine_band : float
-        Where the fine approach starts, as a fraction of the largest step.
-    deadband : float
-        Fraction of the window inside which the drive is off.
-    """
+    frequency: float
+    max_amplitude: float
+    ellipse_ratio: float
 
-    params: StageParameters
-    drive_map: DriveMap
-    window: Window = field(default_factory=Window)
-    gain: float = 1.0
-    fine_gain: float = 0.6
-    fine_band: float = 0.05
-    deadband: float = 0.3
-    _directions: np.ndarray | None = field(default=None, init=False, repr=False)
-    _previous: np.ndarray | None = field(default=None, init=False, repr=False)
+    @property
+    def period(self) -> float:
+        return 1.0 / self.frequency
 
-    def _coast_times(self) -> np.ndarray:
-        """Bearing time constants [s], counted only where they outlast half a cycle."""
-        p = self.params
-        tau = np.array(
-            [
-                p.stage_mass / p.bearing_damping if p.bearing_damping > 0 else np.inf,
-                p.stage_mass / p.bearing_damping if p.bearing_damping > 0 else np.inf,
-                p.stage_inertia / p.rotational_damping if p.rotational_damping > 0 else np.inf,
-            ]
+
+def _as_problem(name: str, value: Any) -> Problem:
+    if isinstance(value, StageParameters):
+        return Problem(parameters=value)
+    if not isinstance(value, Problem):
+        raise ParameterError(
+            f"{name}: expected a Problem or StageParameters, got {type(value).__name__}"
         )
-        tau = np.minimum(tau, 1e3 * self.drive_map.period)
-        return np.where(tau > 0.5 * self.drive_map.period, tau, 0.0)
-
-    def command(
-        self, measured: np.ndarray, target: np.ndarray, feedforward: np.ndarray | None = None
-    ) -> tuple[np.ndarray, np.ndarray]:
-        """Directions [deg] and amplitudes [V] for the next cycle."""
-        measured = np.asarray(measured, dtype=float)
-        n = self.params.n_actuators
-        if self._directions is None:
-            self._directions = np.zeros(n)
-        ff = np.zeros(3) if feedforward is None else np.asarray(feedforward, dtype=float)
-        # Where the stage will come to rest on its own: with light bearing damping it keeps
-        # coasting for several cycles (velocity estimated from the last two readings); with
-        # the thesis's heavy damping it is at rest at every cycle boundary.
-        rest = measured.copy()
-        if self._previous is not None:
-            velocity = (measured - self._previous) / self.drive_map.period
-            rest += velocity * self._coast_times()
-        self._previous = measured
-        # The reference's own motion over the cycle is fed forward; the feedback acts on
-        # the rest of the error.
-        error = np.asarray(target, dtype=float) - ff - rest
-        if self.window.contains(error / self.deadband) and not np.any(ff):
-            return self._directions.copy(), np.zeros(n)
-        pos = self.params.actuator_positions() - measured[None, :2]
-        dmap = self.drive_map
-
-        def contact_steps(twist: np.ndarray) -> np.ndarray:
-            dth = twist[2] / dmap.rotation_factor
-            return np.column_stack([twist[0] - pos[:, 1] * dth, twist[1] + pos[:, 0] * dth])
-
-        full = contact_steps(error + ff)
-        need = np.hypot(full[:, 0], full[:, 1]).max()
-        gain = self.gain if need > self.fine_band * dmap.max_step else self.fine_gain
-        twist = ff + gain * error
-        d = contact_steps(twist)
-        mag = np.hypot(d[:, 0], d[:, 1])
-        if mag.max() > dmap.max_step:
-            d *= dmap.max_step / mag.max()
-            mag = np.hypot(d[:, 0], d[:, 1])
-        directions = self._directions.copy()
-        moving = mag > 0
-        directions[moving] = np.degrees(np.arctan2(d[moving, 1], d[moving, 0]))
-        amplitudes = np.array([dmap.amplitude_for_step(m) if m > 0 else 0.0 for m in mag])
-        self._directions = directions
-        return directions, amplitudes
+    return value
 
 
-def _plant_problem(plant: Problem | StageParameters, frequency: float, ellipse_ratio: float,
-                   max_amplitude: float) -> Problem:  # fmt: skip
-    """The plant's problem with an elliptical drive at this frequency (drive off)."""
-    if isinstance(plant, StageParameters):
-        plant = Problem(parameters=plant)
-    if not isinstance(plant, Problem):
-        raise ParameterError(f"plant: expected a Problem, got {type(plant).__name__}")
-    n = plant.n_actuators
-    drive = EllipticalDrive(
-        (0.0,) * n, amplitude=0.0, ellipse_ratio=ellipse_ratio, frequency=frequency
+def loop_problems(
+    plant: Problem | StageParameters,
+    model: Problem | StageParameters | None = None,
+    *,
+    frequency: float | None = None,
+    max_amplitude: float | None = None,
+    ellipse_ratio: float | None = None,
+) -> tuple[Problem, Problem, LoopSettings]:
+    """The plant's and the model's problems with the loop's elliptical drive, and the
+    drive settings (defaults: the model's elliptical drive, else its preset's)."""
+    plant_p = _as_problem("plant", plant)
+    model_p = plant_p if model is None else _as_problem("model", model)
+    if model_p.n_actuators != plant_p.n_actuators:
+        raise ParameterError(
+            f"model: has {model_p.n_actuators} actuators, the plant {plant_p.n_actuators}"
+        )
+    base = PRESET_DRIVES.get(model_p.preset or "thesis", PRESET_DRIVES["thesis"])
+    drive = model_p.drive
+    ell = drive if isinstance(drive, EllipticalDrive) else None
+    if frequency is None:
+        frequency = min(ell.frequencies) if ell else base["frequency"]
+    if max_amplitude is None:
+        max_amplitude = max(ell.amplitudes) if ell and max(ell.amplitudes) > 0 else base["amplitude"]
+    if ellipse_ratio is None:
+        ellipse_ratio = ell.ellipse_ratios[0] if ell else base["ellipse_ratio"]
+    settings = LoopSettings(
+        check_number("frequency", frequency, "positive"),
+        check_number("max_amplitude", max_amplitude, "positive"),
+        check_number("ellipse_ratio", ellipse_ratio, "positive"),
     )
-    return plant.replace(drive=drive)
+    n = plant_p.n_actuators
+
+    def with_drive(p: Problem) -> Problem:
+        d = EllipticalDrive(
+            (0.0,) * n,
+            amplitude=0.0,
+            ellipse_ratio=settings.ellipse_ratio,
+            frequency=settings.frequency,
+        )
+        return p.replace(drive=d)
+
+    return with_drive(plant_p), with_drive(model_p), settings
+
+
+def make_controller(
+    model: Problem,
+    settings: LoopSettings,
+    *,
+    window: Window | None = None,
+    sensor: PositionSensor | None = None,
+    tracking: bool = False,
+) -> PoseController:
+    """The project's controller, calibrated on ``model`` (its own reduced model)."""
+    window = window or Window()
+    sensor = sensor or PositionSensor()
+    reduced = identify(
+        model,
+        amplitude=settings.max_amplitude,
+        frequency=settings.frequency,
+        ellipse_ratio=settings.ellipse_ratio,
+    )
+    return PoseController(
+        reduced,
+        window=(window.x, window.y, window.theta),
+        noise=sensor.rms_error,
+        deadband=0.0 if tracking else 0.3,
+    )
+
+
+def drive_limit(reduced: ReducedModel, start: np.ndarray, goal: np.ndarray) -> float:
+    """Fewest cycles of full drive from ``start`` to ``goal`` on a straight line [cycles].
+
+    The wrench a cycle can give along the line's direction is the boundary of the reachable
+    set about the centre of the stage there (:meth:`DirectionAllocator.capacity`); it is
+    summed over 16 pieces of the path.  The translation and rotation per tip impulse are the
+    model's steady full-drive ones (every tip pushing alike), so for a stage that stops
+    within the cycle this is the drive's own limit; for one that coasts it is a lower bound.
+    """
+    alloc = reduced.allocator()
+    n = reduced.n_actuators
+    per_t = reduced.step_max / n if reduced.step_max > 0 else reduced.translation.eventual
+    per_r = reduced.rotation.eventual * (per_t / reduced.translation.eventual)
+    delta = np.asarray(goal, dtype=float) - np.asarray(start, dtype=float)
+    w = np.array([delta[0] / per_t, delta[1] / per_t, delta[2] / per_r])
+    total = float(np.linalg.norm(w))
+    if total == 0.0:
+        return 0.0
+    pieces = 16
+    cycles = 0.0
+    for i in range(pieces):
+        at = np.asarray(start, dtype=float) + (i + 0.5) / pieces * delta
+        cap, _ = alloc.capacity(w, (float(at[0]), float(at[1])))
+        cycles += total / pieces / cap
+    return cycles
+
+
+# ---------------------------------------------------------------------- the loop
+class _Records:
+    """Per-cycle records in preallocated arrays (row k: the start of cycle k)."""
+
+    def __init__(self, rows: int, n_act: int) -> None:
+        self.true = np.empty((rows, 3))
+        self.meas = np.empty((rows, 3))
+        self.goal = np.empty((rows, 3))
+        self.dirs = np.zeros((rows, n_act))
+        self.amps = np.zeros((rows, n_act))
+        self.contacts = np.zeros((rows, n_act), dtype=np.int64)
+        self.phase = np.zeros(rows, dtype=np.int8)
+
+
+def _reference_table(
+    reference: Any, n_cycles: int, horizon: int
+) -> tuple[np.ndarray | None, np.ndarray | None]:
+    """A fixed target (3,) or a table of ``n_cycles + 1 + horizon`` rows."""
+    if callable(reference):
+        rows = [np.asarray(reference(k), dtype=float) for k in range(n_cycles + 1)]
+        table = np.array(rows)
+        if table.shape != (n_cycles + 1, 3) or not np.all(np.isfinite(table)):
+            raise ParameterError("reference: reference(k) must give three finite numbers")
+    else:
+        arr = np.asarray(reference, dtype=float) if not isinstance(reference, str) else None
+        if arr is not None and arr.shape == (3,):
+            return _pose("reference", reference), None
+        if arr is None or arr.ndim != 2 or arr.shape[1] != 3 or len(arr) < n_cycles + 1:
+            raise ParameterError(
+                f"reference: expected a pose X Y THETA, a callable, or {n_cycles + 1} rows of "
+                f"three numbers, got {reference!r:.80}"
+            )
+        if not np.all(np.isfinite(arr)):
+            raise ParameterError("reference: must be finite")
+        table = arr[: n_cycles + 1]
+    pad = np.repeat(table[-1:], horizon + 1, axis=0)
+    return None, np.concatenate([table, pad])
 
 
 def run_closed_loop(
     plant: Problem | StageParameters,
-    target: Callable[[int], np.ndarray],
+    reference: Any,
     n_cycles: int,
     *,
-    controller: CycleController | None = None,
-    sensor: PositionSensor | None = None,
-    frequency: float = 1e3,
-    ellipse_ratio: float = 2.0,
-    max_amplitude: float = 150.0,
-    feedforward: Callable[[int], np.ndarray] | None = None,
-    stop: Callable[[int, np.ndarray], bool] | None = None,
     model: Problem | StageParameters | None = None,
+    controller: Controller | None = None,
+    sensor: PositionSensor | None = None,
+    window: Window | None = None,
+    frequency: float | None = None,
+    max_amplitude: float | None = None,
+    ellipse_ratio: float | None = None,
+    hold_cycles: int | None = None,
+    tracking: bool = False,
+    progress: Callable[[int, int], None] | None = None,
 ) -> xr.Dataset:
     """Run the loop for up to ``n_cycles`` drive cycles on the full model.
 
@@ -234,102 +348,205 @@ def run_closed_loop(
     ----------
     plant : Problem or StageParameters
         The plant (its drive is replaced by the controller's elliptical drive).
-    target : callable
-        ``target(k)`` is the pose ``(x [m], y [m], theta [rad])`` wanted at the end of cycle k.
-    controller : CycleController, optional
-        Default: one calibrated on ``model``.
+    reference : pose, callable or array
+        The pose wanted ``(x [m], y [m], theta [rad])``: one pose (a move), ``reference(k)``
+        for the start of cycle ``k``, or ``n_cycles + 1`` rows.
+    n_cycles : int
+        Most cycles to run.
     model : Problem or StageParameters, optional
         The controller's model of the plant (default: the plant itself).
-    feedforward : callable, optional
-        ``feedforward(k)``: the reference's own motion over cycle k (tracking).
-    stop : callable, optional
-        ``stop(k, true_errors_so_far)`` ends the run early when it returns True.
+    controller : Controller, optional
+        Default: a :class:`~frictionstage.control.controller.PoseController` calibrated on
+        ``model``.
+    sensor : PositionSensor, optional
+        Default: 0.1 nm and 1 nrad quantisation, no noise.
+    window : Window, optional
+        The target window (1 nm, 1 nm, 0.1 urad).
+    frequency, max_amplitude, ellipse_ratio : float, optional
+        The drive [Hz, V, -] (default: the model's elliptical drive, else its preset's).
+    hold_cycles : int, optional
+        End the run once the true error has stayed inside the window for this many cycles
+        (a move); default: run all cycles.
+    tracking : bool
+        A moving reference: the controller never switches the drive off.
+    progress : callable, optional
+        ``progress(cycles_done, n_cycles)`` after each call of the plant.
 
     Returns
     -------
     xarray.Dataset
-        On dimension ``cycle``: true pose, measured pose, target, true error, the commanded
-        directions and amplitudes per actuator, and the contact periods per cycle.
+        On dimension ``cycle`` (row k: the start of cycle k; the last row: after the last
+        cycle): true pose, measured pose, target, true error, the commanded directions and
+        amplitudes per actuator, contact periods per cycle and the controller's phase
+        (coarse, fine, hold).  ``attrs`` hold the plant, the model, the sensor, the window,
+        the controller and the wall time.
     """
-    from frictionstage.stepping import Stepper
+    from frictionstage.stepping import Sampler, Stepper
 
-    if isinstance(n_cycles, bool) or not isinstance(n_cycles, (int, np.integer)) or n_cycles < 1:
-        raise ParameterError(f"n_cycles: must be a positive whole number, got {n_cycles!r}")
-    sensor = sensor or PositionSensor()
-    plant_problem = _plant_problem(plant, frequency, ellipse_ratio, max_amplitude)
-    model_problem = plant_problem if model is None else _plant_problem(
-        model, frequency, ellipse_ratio, max_amplitude
-    )  # fmt: skip
-    dmap = (
-        controller.drive_map
-        if controller is not None
-        else DriveMap.calibrate(
-            model_problem,
-            frequency=frequency,
-            ellipse_ratio=ellipse_ratio,
-            max_amplitude=max_amplitude,
+    start_wall = time.perf_counter()
+    n_cycles = _whole("n_cycles", n_cycles, 1)
+    if n_cycles > MAX_LOOP_CYCLES:
+        raise ParameterError(
+            f"n_cycles: {n_cycles} cycles exceed the limit of {MAX_LOOP_CYCLES} of a closed-loop "
+            "run (its per-cycle records and CSV)"
         )
+    if hold_cycles is not None:
+        hold_cycles = _whole("hold_cycles", hold_cycles, 0)
+    sensor = sensor if sensor is not None else PositionSensor()
+    if not isinstance(sensor, PositionSensor):
+        raise ParameterError(f"sensor: expected a PositionSensor, got {type(sensor).__name__}")
+    window = window if window is not None else Window()
+    if not isinstance(window, Window):
+        raise ParameterError(f"window: expected a Window, got {type(window).__name__}")
+    plant_p, model_p, settings = loop_problems(
+        plant, model, frequency=frequency, max_amplitude=max_amplitude, ellipse_ratio=ellipse_ratio
     )
-    controller = controller or CycleController(model_problem.parameters, dmap)
-    period = 1.0 / frequency
+    if controller is None:
+        controller = make_controller(
+            model_p, settings, window=window, sensor=sensor, tracking=tracking
+        )
+    elif not isinstance(controller, Controller):
+        raise ParameterError(
+            f"controller: expected a Controller, got {type(controller).__name__}"
+        )
+    horizon = max(2, int(getattr(controller, "horizon", 2)))
+    target, table = _reference_table(reference, n_cycles, horizon)
+    period = settings.period
     rng = np.random.default_rng(sensor.seed)
-    stepper = Stepper(plant_problem)
-    n_act = plant_problem.n_actuators
-    cap = int(n_cycles) + 1
-    true = np.empty((cap, 3))
-    meas = np.empty((cap, 3))
-    goal_rows = np.empty((cap, 3))
-    dirs = np.empty((cap, n_act))
-    amps = np.empty((cap, n_act))
-    contacts = np.zeros((cap, n_act), dtype=np.int64)
-    rows = 0
-    errors = np.empty((cap, 3))
-    starts = stepper.contact_starts
-    for k in range(int(n_cycles)):
-        pose = stepper.pose
-        measured = sensor.measure(pose, rng)
-        goal = np.asarray(target(k), dtype=float)
-        ff = feedforward(k) if feedforward is not None else None
-        directions, amplitudes = controller.command(measured, goal, ff)
-        true[rows] = pose
-        meas[rows] = measured
-        goal_rows[rows] = goal
-        dirs[rows] = directions
-        amps[rows] = amplitudes
-        errors[rows] = pose - goal
-        rows += 1
-        if stop is not None and stop(k, errors[:rows]):
+    stepper = Stepper(plant_p)
+    t0 = stepper.time
+    n_act = plant_p.n_actuators
+    rec = _Records(n_cycles + 1, n_act)
+    win = window.as_array()
+    wx, wy, wt = window.x, window.y, window.theta
+
+    chunk_poses: list[np.ndarray] = []
+    pose_slice = stepper.layout.pose_slice()
+
+    def on_chunk(t: np.ndarray, y: np.ndarray, mode: np.ndarray) -> None:
+        chunk_poses.append(y[:, pose_slice])
+
+    pose = stepper.pose
+    measured = sensor.measure(pose, rng)
+    controller.reset(measured)
+    streak = 0  # cycles the true error has stayed inside the window
+    k = 0
+    stopped = False
+    last_dirs = np.zeros(n_act)
+    while k < n_cycles:
+        goal = target if target is not None else table[k]
+        rec.true[k] = pose
+        rec.meas[k] = measured
+        rec.goal[k] = goal
+        e0, e1, e2 = pose[0] - goal[0], pose[1] - goal[1], pose[2] - goal[2]
+        if abs(e0) <= wx and abs(e1) <= wy and abs(e2) <= wt:
+            streak += 1
+        else:
+            streak = 0
+        if hold_cycles is not None and streak > hold_cycles:
+            stopped = True
             break
-        stepper.set_elliptical(directions, amplitudes)
-        stepper.advance(period)
-        now = stepper.contact_starts
-        contacts[rows - 1] = now - starts
-        starts = now
-    else:
-        # The run used every cycle: record the pose the last cycle ended at (drive off).
-        pose = stepper.pose
-        goal = np.asarray(target(int(n_cycles)), dtype=float)
-        true[rows] = pose
-        meas[rows] = sensor.measure(pose, rng)
-        goal_rows[rows] = goal
-        dirs[rows] = dirs[rows - 1]
-        amps[rows] = 0.0
-        errors[rows] = pose - goal
-        rows += 1
-    n = rows
-    data = xr.Dataset(
+        rows = target if target is not None else table[k : k + horizon + 1]
+        cmd: Command = controller.command(k, measured, rows)
+        m = max(1, min(int(cmd.hold), n_cycles - k))
+        dirs = cmd.directions_deg
+        amps = cmd.amplitudes
+        stepper.set_elliptical(dirs, amps)
+        before = stepper.contact_starts
+        if m == 1:
+            stepper.advance_to(t0 + (k + 1) * period)
+            rec.dirs[k] = dirs
+            rec.amps[k] = amps
+            rec.phase[k] = cmd.phase
+            rec.contacts[k] = stepper.contact_starts - before
+            k += 1
+            pose = stepper.pose
+            measured = sensor.measure(pose, rng)
+        else:
+            chunk_poses.clear()
+            sampler = Sampler(t0 + (k + 1) * period, period, m + 1, on_chunk)
+            # the stepper counts samples across calls (as simulate() relies on): a new
+            # sampler starts at its own sample 0
+            stepper._ws.ls_i[LI_NEXT_SAMPLE] = 0
+            stepper.advance_to(t0 + (k + m) * period, sampler=sampler)
+            poses = np.concatenate(chunk_poses)[:m]
+            rec.dirs[k : k + m] = dirs
+            rec.amps[k : k + m] = amps
+            rec.phase[k : k + m] = cmd.phase
+            total = stepper.contact_starts - before
+            per = total // m
+            rec.contacts[k : k + m] = per
+            rec.contacts[k] += total - per * m
+            # the poses at the starts of cycles k+1 .. k+m-1, then the last one's end
+            inner = poses[: m - 1]
+            if len(inner):
+                goals = target if target is not None else table[k + 1 : k + m]
+                inside = np.all(np.abs(inner - goals) <= win, axis=1)
+                rec.true[k + 1 : k + m] = inner
+                rec.meas[k + 1 : k + m] = sensor.measure_many(inner, rng)
+                rec.goal[k + 1 : k + m] = goals
+                if inside.all():
+                    streak += len(inner)
+                else:
+                    streak = int(len(inner) - 1 - np.nonzero(~inside)[0][-1])
+                if hold_cycles is not None and streak > hold_cycles:
+                    # settled inside a held drive (rare): stop where the hold completed
+                    stop_at = k + int(len(inner)) - (streak - hold_cycles - 1)
+                    k = stop_at
+                    pose = rec.true[k]
+                    measured = rec.meas[k]
+                    stopped = True
+                    break
+            k += m
+            pose = stepper.pose
+            measured = sensor.measure(pose, rng)
+        last_dirs = np.asarray(dirs, dtype=float)
+        if progress is not None:
+            progress(k, n_cycles)
+    n_rows = k + 1
+    if not stopped:
+        # the last cycle's end: the pose after it (drive off in the record)
+        goal = target if target is not None else table[k]
+        rec.true[k] = pose
+        rec.meas[k] = measured
+        rec.goal[k] = goal
+        rec.dirs[k] = last_dirs
+        rec.amps[k] = 0.0
+        rec.phase[k] = 2
+    ds = _dataset(rec, n_rows, period, n_act)
+    ds.attrs.update(
         {
-            "true_pose": (("cycle", "axis"), true[:n]),
-            "measured_pose": (("cycle", "axis"), meas[:n]),
-            "target_pose": (("cycle", "axis"), goal_rows[:n]),
-            "error": (
-                ("cycle", "axis"),
-                true[:n] - goal_rows[:n],
-                {"long_name": "true pose minus target"},
+            "drive_period_s": period,
+            "drive_frequency_Hz": settings.frequency,
+            "max_amplitude_V": settings.max_amplitude,
+            "window": json.dumps({"x": window.x, "y": window.y, "theta": window.theta}),
+            "sensor": json.dumps(asdict(sensor)),
+            "controller": json.dumps(controller.describe(), default=float),
+            "plant": plant_p.to_toml_string(),
+            "model": model_p.to_toml_string(),
+            "plant_statistics": json.dumps(stepper.statistics),
+            "wall_time_s": time.perf_counter() - start_wall,
+        }
+    )
+    return ds
+
+
+def _dataset(rec: _Records, n: int, period: float, n_act: int) -> xr.Dataset:
+    err = rec.true[:n] - rec.goal[:n]
+    return xr.Dataset(
+        {
+            "true_pose": (("cycle", "axis"), rec.true[:n]),
+            "measured_pose": (("cycle", "axis"), rec.meas[:n]),
+            "target_pose": (("cycle", "axis"), rec.goal[:n]),
+            "error": (("cycle", "axis"), err, {"long_name": "true pose minus target"}),
+            "direction_deg": (("cycle", "actuator"), rec.dirs[:n], {"units": "deg"}),
+            "amplitude_V": (("cycle", "actuator"), rec.amps[:n], {"units": "V"}),
+            "contact_periods": (("cycle", "actuator"), rec.contacts[:n]),
+            "phase": (
+                "cycle",
+                rec.phase[:n],
+                {"flag_values": [0, 1, 2], "flag_meanings": " ".join(PHASES)},
             ),
-            "direction_deg": (("cycle", "actuator"), dirs[:n], {"units": "deg"}),
-            "amplitude_V": (("cycle", "actuator"), amps[:n], {"units": "V"}),
-            "contact_periods": (("cycle", "actuator"), contacts[:n]),
         },
         coords={
             "cycle": np.arange(n),
@@ -339,162 +556,240 @@ def run_closed_loop(
             "actuator": np.arange(1, n_act + 1),
         },
     )
-    data.attrs.update(
-        {
-            "drive_period_s": period,
-            "window": json.dumps(controller.window.__dict__),
-            "drive_map": json.dumps(dmap.describe()),
-            "sensor": json.dumps(sensor.__dict__),
-            "plant": plant_problem.to_toml_string(),
-            "model": model_problem.to_toml_string(),
-        }
-    )
-    return data
 
 
+# ---------------------------------------------------------------------- move
 def _settled_from(errors: np.ndarray, window: Window) -> int | None:
     inside = np.all(np.abs(errors) <= window.as_array()[None, :], axis=1)
     if not inside[-1]:
         return None
-    k = len(inside) - 1
-    while k > 0 and inside[k - 1]:
-        k -= 1
-    return k
+    outside = np.nonzero(~inside)[0]
+    return int(outside[-1] + 1) if len(outside) else 0
+
+
+def default_max_cycles(reduced: ReducedModel, start: np.ndarray, goal: np.ndarray) -> int:
+    """Cycles a move may take by default: 1.25 times the drive's limit plus the fine
+    approach (400 cycles, or three settling times of a coasting stage)."""
+    limit = drive_limit(reduced, start, goal)
+    settle = max(reduced.translation.cycles(1e-2), reduced.rotation.cycles(1e-2))
+    return int(math.ceil(1.25 * limit) + max(400, 3 * settle))
 
 
 def move(
-    params: Problem | StageParameters,
-    to: tuple[float, float, float],
+    plant: Problem | StageParameters,
+    to: Any,
     *,
+    model: Problem | StageParameters | None = None,
     hold_cycles: int = 20,
-    max_cycles: int = 400,
+    max_cycles: int | None = None,
     window: Window | None = None,
     sensor: PositionSensor | None = None,
-    frequency: float = 1e3,
-    max_amplitude: float = 150.0,
+    frequency: float | None = None,
+    max_amplitude: float | None = None,
+    ellipse_ratio: float | None = None,
+    progress: Callable[[int, int], None] | None = None,
 ) -> xr.Dataset:
     """Move the stage to the pose ``to`` and hold it there for ``hold_cycles`` cycles.
 
-    The run ends ``hold_cycles`` cycles after the true pose first enters the window for
-    good (or after ``max_cycles``).  The result is that of :func:`run_closed_loop` with
-    :func:`loop_summary` in ``attrs["summary"]``.
+    Parameters
+    ----------
+    plant : Problem or StageParameters
+        The plant.
+    to : three numbers
+        Target pose ``(x [m], y [m], theta [rad])``; the stage starts at rest at the origin.
+    model : Problem or StageParameters, optional
+        The controller's model (default: the plant).
+    hold_cycles : int
+        Cycles the true error must stay inside the window.
+    max_cycles : int, optional
+        Give up after this many cycles (default: :func:`default_max_cycles`).
+    window, sensor, frequency, max_amplitude, ellipse_ratio
+        As :func:`run_closed_loop`.
+
+    Returns
+    -------
+    xarray.Dataset
+        The result of :func:`run_closed_loop`, with :func:`loop_summary` (and the drive's
+        limit) in ``attrs["summary"]``.
     """
-    goal = np.asarray(to, dtype=float)
-    if goal.shape != (3,) or not np.all(np.isfinite(goal)):
-        raise ParameterError(f"to: expected three finite numbers X Y THETA, got {to!r}")
-    if hold_cycles < 0:
-        raise ParameterError(f"hold-cycles: must not be negative, got {hold_cycles}")
-    window = window or Window()
-    model = _plant_problem(params, frequency, 2.0, max_amplitude)
-    dmap = DriveMap.calibrate(model, frequency=frequency, max_amplitude=max_amplitude)
-    controller = CycleController(model.parameters, dmap, window=window)
-
-    def stop(k: int, errors: np.ndarray) -> bool:
-        start = _settled_from(errors, window)
-        return start is not None and k - start >= hold_cycles
-
+    goal = _pose("to", to)
+    hold_cycles = _whole("hold_cycles", hold_cycles, 0)
+    if max_cycles is not None:
+        max_cycles = _whole("max_cycles", max_cycles, 1)
+    window = window if window is not None else Window()
+    sensor = sensor if sensor is not None else PositionSensor()
+    plant_p, model_p, settings = loop_problems(
+        plant, model, frequency=frequency, max_amplitude=max_amplitude, ellipse_ratio=ellipse_ratio
+    )
+    controller = make_controller(model_p, settings, window=window, sensor=sensor)
+    start = np.zeros(3)
+    limit = drive_limit(controller.model, start, goal)
+    if max_cycles is None:
+        max_cycles = default_max_cycles(controller.model, start, goal)
+        if max_cycles > MAX_LOOP_CYCLES:
+            raise ParameterError(
+                f"to: a move of {np.linalg.norm(goal[:2]):.3g} m needs about {limit:.3g} cycles "
+                f"at full drive, beyond the limit of {MAX_LOOP_CYCLES} cycles of a closed-loop "
+                "run"
+            )
     ds = run_closed_loop(
-        params,
-        lambda k: goal,
+        plant_p,
+        goal,
         max_cycles,
+        model=model_p,
         controller=controller,
         sensor=sensor,
-        frequency=frequency,
-        max_amplitude=max_amplitude,
-        stop=stop,
+        window=window,
+        hold_cycles=hold_cycles,
+        progress=progress,
     )
-    ds.attrs["summary"] = json.dumps(loop_summary(ds, window, hold_cycles))
+    summary = loop_summary(ds, window, hold_cycles)
+    summary["target"] = {"x_m": goal[0], "y_m": goal[1], "theta_rad": goal[2]}
+    summary["drive_limit_cycles"] = limit
+    summary["max_cycles"] = max_cycles
+    if summary["settle_cycles"] is not None and limit > 0:
+        summary["settle_over_drive_limit"] = summary["settle_cycles"] / limit
+    ds.attrs["summary"] = json.dumps(summary)
     return ds
 
 
 def loop_summary(ds: xr.Dataset, window: Window, hold_cycles: int) -> dict:
-    """Final true error, whether and when it settled, and the worst error while holding."""
+    """Final true error, whether and when it settled, the phases, and the worst error while
+    holding; the plant, the model, the sensor and the controller."""
     errors = ds.error.values
     start = _settled_from(errors, window)
     settled = start is not None and len(errors) - 1 - start >= hold_cycles
     hold = errors[start:] if start is not None else errors[-1:]
     final = errors[-1]
-    return {
+    phase = ds.phase.values[:-1]
+    out = {
+        "settled": bool(settled),
+        "settle_cycles": int(start) if start is not None else None,
+        "hold_cycles": int(len(errors) - 1 - start) if start is not None else 0,
+        "cycles_run": int(len(errors) - 1),  # rows: the poses before each cycle and after the last
         "final_error": {
             "x_m": float(final[0]),
             "y_m": float(final[1]),
             "theta_rad": float(final[2]),
         },
-        "settled": bool(settled),
-        "settle_cycles": int(start) if start is not None else None,
-        "hold_cycles": int(len(errors) - 1 - start) if start is not None else 0,
         "max_error_while_holding": {
             "x_m": float(np.abs(hold[:, 0]).max()),
             "y_m": float(np.abs(hold[:, 1]).max()),
             "theta_rad": float(np.abs(hold[:, 2]).max()),
         },
         "window": {"x_m": window.x, "y_m": window.y, "theta_rad": window.theta},
-        "cycles_run": int(
-            len(errors) - 1
-        ),  # rows are the poses before each cycle and after the last
+        "phases": {name: int(np.count_nonzero(phase == i)) for i, name in enumerate(PHASES)},
+        "wall_time_s": float(ds.attrs.get("wall_time_s", float("nan"))),
+    }
+    out.update(_provenance(ds))
+    return out
+
+
+def _provenance(ds: xr.Dataset) -> dict:
+    """The plant, the model, the sensor and the controller, from the run's attributes."""
+    plant = Problem.from_toml_string(ds.attrs["plant"])
+    model = Problem.from_toml_string(ds.attrs["model"])
+    plant_d = plant.to_dict()
+    model_d = model.to_dict()
+    differ = {
+        f"{sec}.{k}": {"plant": plant_d[sec][k], "model": model_d[sec].get(k)}
+        for sec in ("parameters", "model")
+        for k in plant_d[sec]
+        if plant_d[sec][k] != model_d[sec].get(k)
+    }
+    return {
+        "plant": {"parameters": plant_d["parameters"], "model": plant_d["model"]},
+        "model": {"parameters": model_d["parameters"], "model": model_d["model"]},
+        "plant_differs_from_model": differ,
+        "sensor": json.loads(ds.attrs["sensor"]),
+        "controller": json.loads(ds.attrs["controller"]),
+        "drive": {
+            "frequency_Hz": ds.attrs["drive_frequency_Hz"],
+            "max_amplitude_V": ds.attrs["max_amplitude_V"],
+        },
     }
 
 
+# ---------------------------------------------------------------------- tracking
 def track_circle(
-    params: Problem | StageParameters,
+    plant: Problem | StageParameters,
     radius: float,
     period: float,
     *,
     n_periods: float = 1.0,
+    model: Problem | StageParameters | None = None,
     sensor: PositionSensor | None = None,
-    frequency: float = 1e3,
-    max_amplitude: float = 150.0,
+    frequency: float | None = None,
+    max_amplitude: float | None = None,
+    ellipse_ratio: float | None = None,
+    max_error: float = _DEFAULT_TRACK_MAX_ERROR,
+    max_angle_error: float = _DEFAULT_TRACK_MAX_ANGLE_ERROR,
+    progress: Callable[[int, int], None] | None = None,
 ) -> xr.Dataset:
     """Track a circle of ``radius`` [m] traversed in ``period`` [s], starting at the origin.
 
     The reference is ``x = R (1 - cos(2 pi t / P))``, ``y = R sin(2 pi t / P)``,
-    ``theta = 0``; the controller gets the reference's per-cycle motion as feedforward.
-    ``attrs["summary"]`` holds the RMS and peak tracking errors.
+    ``theta = 0``; the controller sees it ahead over its horizon.  ``attrs["summary"]``
+    holds the RMS and peak tracking errors and whether the peak stayed within ``max_error``
+    [m] (and theta within ``max_angle_error`` [rad]): ``"within_max_error"``.
     """
-    for name, v in (("radius", radius), ("period", period), ("n_periods", n_periods)):
-        if not (math.isfinite(v) and v > 0):
-            raise ParameterError(f"{name}: must be positive and finite, got {v}")
-    T = 1.0 / frequency
-    n_cycles = int(round(n_periods * period / T))
-
-    def ref(k: int) -> np.ndarray:
-        ph = 2 * math.pi * k * T / period
-        return np.array([radius * (1 - math.cos(ph)), radius * math.sin(ph), 0.0])
-
-    model = _plant_problem(params, frequency, 2.0, max_amplitude)
-    dmap = DriveMap.calibrate(model, frequency=frequency, max_amplitude=max_amplitude)
-    controller = CycleController(model.parameters, dmap, deadband=1e-9)
-    # The pose measured at the start of cycle k should reach ref(k + 1) by its end.
+    radius = check_number("radius", radius, "positive")
+    period = check_number("period", period, "positive")
+    n_periods = check_number("n_periods", n_periods, "positive")
+    max_error = check_number("max_error", max_error, "positive")
+    max_angle_error = check_number("max_angle_error", max_angle_error, "positive")
+    plant_p, model_p, settings = loop_problems(
+        plant, model, frequency=frequency, max_amplitude=max_amplitude, ellipse_ratio=ellipse_ratio
+    )
+    T = settings.period
+    cycles = n_periods * period / T
+    if cycles > MAX_LOOP_CYCLES:
+        raise ParameterError(
+            f"n_periods: {n_periods:g} periods of {period:g} s are {cycles:.3g} drive cycles, "
+            f"beyond the limit of {MAX_LOOP_CYCLES} cycles of a closed-loop run"
+        )
+    n_cycles = int(round(cycles))
+    if n_cycles < 1:
+        raise ParameterError(
+            f"period: {n_periods:g} period(s) of {period:g} s last {cycles:.3g} drive cycles at "
+            f"{settings.frequency:g} Hz; tracking needs at least one cycle"
+        )
+    k = np.arange(n_cycles + 1)
+    ph = 2 * math.pi * k * T / period
+    table = np.column_stack([radius * (1 - np.cos(ph)), radius * np.sin(ph), np.zeros_like(ph)])
     ds = run_closed_loop(
-        params,
-        lambda k: ref(k + 1),
+        plant_p,
+        table,
         n_cycles,
-        controller=controller,
+        model=model_p,
         sensor=sensor,
-        frequency=frequency,
-        max_amplitude=max_amplitude,
-        feedforward=lambda k: ref(k + 1) - ref(k),
+        tracking=True,
+        progress=progress,
     )
-    # Tracking error: the pose at the start of cycle k against the reference there (the
-    # loop's own `error` is against the goal of the cycle, one step ahead).
-    true = ds.true_pose.values
-    refs = np.array([ref(k) for k in range(len(true))])
-    err = true - refs
+    err = ds.error.values
     radial = np.hypot(err[:, 0], err[:, 1])
-    ds["target_pose"] = (("cycle", "axis"), refs)
-    ds["error"] = (("cycle", "axis"), err, {"long_name": "true pose minus reference"})
+    peak = float(radial.max())
+    peak_theta = float(np.abs(err[:, 2]).max())
     ds["tracking_error"] = ds["error"]
-    ds.attrs["summary"] = json.dumps(
-        {
-            "radius_m": radius,
-            "period_s": period,
-            "cycles": int(len(true) - 1),
-            "rms_error_m": float(np.sqrt(np.mean(radial**2))),
-            "peak_error_m": float(radial.max()),
-            "rms_error_after_first_5_cycles_m": float(np.sqrt(np.mean(radial[5:] ** 2)))
-            if len(radial) > 5
-            else float("nan"),
-            "peak_theta_error_rad": float(np.abs(err[:, 2]).max()),
-        }
-    )
+    within = peak <= max_error and peak_theta <= max_angle_error
+    summary = {
+        "radius_m": radius,
+        "period_s": period,
+        "periods": n_periods,
+        "cycles": int(len(err) - 1),
+        "rms_error_m": float(np.sqrt(np.mean(radial**2))),
+        "peak_error_m": peak,
+        "rms_error_after_first_5_cycles_m": float(np.sqrt(np.mean(radial[5:] ** 2)))
+        if len(radial) > 5
+        else float("nan"),
+        "rms_theta_error_rad": float(np.sqrt(np.mean(err[:, 2] ** 2))),
+        "peak_theta_error_rad": peak_theta,
+        "max_error_m": max_error,
+        "max_angle_error_rad": max_angle_error,
+        "within_max_error": bool(within),
+        "reference_speed_m_s": 2 * math.pi * radius / period,
+        "wall_time_s": float(ds.attrs["wall_time_s"]),
+    }
+    summary.update(_provenance(ds))
+    ds.attrs["summary"] = json.dumps(summary)
     return ds

@@ -1,0 +1,499 @@
+"""Per-cycle controllers of the stage: the contract and the robust pose controller.
+
+A controller sees only the sensor.  Once per drive cycle it gets the measured pose and the
+reference and answers with one (direction, amplitude) per actuator for the next cycle (a
+:class:`Command`); it may ask for the same drive to be held for several cycles (the loop
+then advances the plant in one call and tells the controller how many cycles passed).
+
+:class:`PoseController` is the project's controller.  Its method:
+
+1. **Lever**: every tip is driven at one amplitude (the largest), far above the contact
+   threshold, and only the push directions are steered
+   (:mod:`frictionstage.control.directions`).  The balanced null directions give exactly
+   zero wrench for any friction coefficient, transformer modulus, stiffness or gap; a small
+   wrench is a small, linear rotation of the directions.  Mismatch between the plant and
+   the model is then a gain error only (it was a threshold error, of volts, when the fine
+   approach used the amplitude near the threshold).
+2. **Reduced model**: per axis, the response of the pose to one cycle of wrench, identified
+   from the controller's own model (:mod:`frictionstage.control.reduced`): taps and a
+   geometric tail.  It covers a stage that stops within the cycle, one that coasts on
+   light bearings and one whose elements ring for tens of cycles.
+3. **Observer**: a Kalman filter per axis on the position (and, for a coasting stage, on a
+   velocity error), with the sensor's noise and a process noise proportional to the
+   commanded motion (the model's gain is trusted to 30 %): at rest it averages the noisy
+   readings, while moving it follows the sensor.
+4. **MPC**: per axis, the wrench sequence that minimises the predicted tracking error over
+   a horizon, the predicted rest position and the effort, from the observer's state and the
+   wrenches still acting (a fixed linear gain, computed once).  The three axes' wrench is
+   allocated to directions about the stage's current centre (the lever arms change with
+   the travel); beyond reach it is scaled down along its own direction, so the pose moves
+   on a straight line and the axes arrive together.
+5. **Coarse and fine**: while the wanted wrench is beyond reach the drive saturates
+   (coarse); for a stage that stops within the cycle the controller then holds the drive for
+   up to half of the saturated cycles still needed (re-planning after each hold).  Near the
+   target the wrench is within reach (fine).  Inside a dead band of the window, with the
+   observer confident and nothing left moving, the drive is switched off (hold), where the
+   model allows it; it comes back on when the estimate leaves a wider band.
+"""
+
+from __future__ import annotations
+
+import math
+from abc import ABC, abstractmethod
+from dataclasses import dataclass
+
+import numpy as np
+
+from frictionstage.control.reduced import AxisResponse, ReducedModel
+from frictionstage.params import ParameterError, check_number
+
+__all__ = ["Controller", "Command", "PoseController", "PHASES"]
+
+#: The phases of a cycle, as recorded by the loop.
+PHASES = ("coarse", "fine", "hold")
+COARSE, FINE, HOLD = 0, 1, 2
+
+
+@dataclass(frozen=True)
+class Command:
+    """The drive for the next cycle(s).
+
+    Attributes
+    ----------
+    directions_deg : tuple of float
+        Ellipse direction of each actuator [deg].
+    amplitudes : tuple of float
+        Amplitude of each actuator [V] (0: off).
+    hold : int
+        Cycles to keep this drive (1: decide again next cycle).
+    phase : int
+        :data:`PHASES` index: coarse (drive saturated), fine, hold (drive off or balanced).
+    """
+
+    directions_deg: tuple[float, ...]
+    amplitudes: tuple[float, ...]
+    hold: int = 1
+    phase: int = FINE
+
+
+class Controller(ABC):
+    """A per-cycle controller (the contract).
+
+    A controller must implement:
+
+    - ``reset(measured)``: start from the first sensor reading (called once per run);
+    - ``command(k, measured, reference)``: the :class:`Command` for cycle ``k`` from the
+      sensor reading at its start; ``reference`` is either one pose (a fixed target) or
+      an array whose row ``j`` is the pose wanted at the start of cycle ``k + j`` (rows 0
+      to ``horizon``).  Cycles passed since the last call: ``k`` minus the last call's
+      ``k`` (more than one after a held command).
+
+    and may set ``horizon`` (cycles of reference ahead it wants, default 2) and
+    ``describe()`` (a JSON-ready dict for the run's summary).
+    """
+
+    horizon: int = 2
+
+    @abstractmethod
+    def reset(self, measured: np.ndarray) -> None: ...
+
+    @abstractmethod
+    def command(self, k: int, measured: np.ndarray, reference: np.ndarray) -> Command: ...
+
+    def describe(self) -> dict:
+        return {"controller": type(self).__name__}
+
+
+def _trapezoid(t: np.ndarray, accel: float, speed: float) -> np.ndarray:
+    """Progress 0 -> 1 at times ``t`` [cycles] of a rest-to-rest move with the given
+    acceleration and speed limits [per cycle^2, per cycle]."""
+    if not math.isfinite(accel):
+        return np.ones_like(t)
+    t_acc = speed / accel
+    if accel * t_acc * t_acc >= 1.0:  # triangular: never reaches the speed limit
+        t_acc = math.sqrt(1.0 / accel)
+        t_flat = 0.0
+    else:
+        t_flat = (1.0 - accel * t_acc * t_acc) / (accel * t_acc)
+    total = 2 * t_acc + t_flat
+    s = np.empty_like(t)
+    up = t < t_acc
+    s[up] = 0.5 * accel * t[up] ** 2
+    flat = (~up) & (t < t_acc + t_flat)
+    s[flat] = 0.5 * accel * t_acc**2 + accel * t_acc * (t[flat] - t_acc)
+    down = (~up) & (~flat)
+    left = np.clip(total - t[down], 0.0, None)
+    s[down] = 1.0 - 0.5 * accel * left**2
+    return np.clip(s, 0.0, 1.0)
+
+
+# ---------------------------------------------------------------------- one axis
+class _Axis:
+    """Model memory, observer and MPC gain of one axis (scalar Python, per cycle).
+
+    The model: the position ``x``; the inputs of the last ``K - 1`` cycles, whose taps
+    (the push and the elements' ringing) are a known memory; and the tail ``c``, the
+    per-cycle displacement that coasts on (``c <- decay c + tail_start u_(k-K+1)``).  The
+    observer estimates ``x`` and ``c`` from the sensor (``c`` is the stage's velocity
+    beyond the ringing: it is trusted to the sensor, not to the model's memory).
+    """
+
+    def __init__(
+        self,
+        response: AxisResponse,
+        *,
+        horizon: int,
+        moves: int,
+        terminal: float,
+        effort: float,
+        noise: float,
+        uncertainty: float,
+    ) -> None:
+        self.resp = response
+        taps = list(response.taps)
+        self.h = np.array(taps)
+        self.h_rest = self.h[1:].copy()
+        self.decay = response.decay
+        self.n_past = len(taps) - 1
+        self.tail_in = response.tap(len(taps))  # tail_start: the oldest input's entry
+        self.eventual = response.eventual
+        n_max = horizon + len(taps) + 2
+        cum = [0.0]
+        for i in range(n_max):
+            cum.append(cum[-1] + response.tap(i))
+        self.cum = cum
+        self.R = noise * noise
+        self.eps = uncertainty
+        self.velocity_state = self.decay > 0.0
+        self._gain(horizon, moves, terminal, effort)
+        self.reset(0.0)
+
+    def _gain(self, hp: int, hc: int, terminal: float, effort: float) -> None:
+        """The MPC's first-move gain (see :class:`PoseController`)."""
+        cum = self.cum
+        e = self.eventual
+        g_c = self.decay
+        S = np.zeros((hp + 1, hc))
+        for j in range(1, hp + 1):
+            for lag in range(min(j, hc)):
+                S[j - 1, lag] = cum[j - lag]
+        S[hp, :] = e
+        L = self.n_past
+        phi_u = np.zeros((hp + 1, L))
+        for i in range(1, L + 1):
+            for j in range(1, hp + 1):
+                phi_u[j - 1, i - 1] = cum[i + j] - cum[i]
+            phi_u[hp, i - 1] = e - cum[i]
+        phi_c = np.empty(hp + 1)
+        for j in range(1, hp + 1):
+            phi_c[j - 1] = (1.0 - g_c**j) / (1.0 - g_c)
+        phi_c[hp] = 1.0 / (1.0 - g_c)
+        w = np.ones(hp + 1)
+        w[hp] = terminal
+        A = S.T @ (w[:, None] * S) + effort * e * e * np.eye(hc)
+        M = np.linalg.solve(A, S.T * w[None, :])
+        g = M[0]
+        self.g = g
+        self.k_x = float(g.sum())
+        self.v_u = g @ phi_u
+        self.v_c = float(g @ phi_c)
+        self.rest_c = 1.0 / (1.0 - g_c)
+        self.rest_u = np.array([e - self.cum[i] for i in range(1, L + 1)])
+
+    def reset(self, measured: float, repeated: float = 0.0) -> None:
+        """Start the observer at ``measured`` with the memory of ``repeated`` held long."""
+        self.x = float(measured)
+        self.past = np.full(self.n_past, float(repeated))
+        if repeated and self.decay > 0.0:
+            self.c = repeated * self.tail_in / (1.0 - self.decay)
+        else:
+            self.c = 0.0
+        self.P = [[self.R, 0.0], [0.0, (self.eps * self.c) ** 2]]
+        self.d_fir = 0.0
+        self.c_in = 0.0
+
+    def fir_step(self, u: float) -> float:
+        """The memory's displacement in this cycle for input ``u`` (the tail apart)."""
+        d = self.h[0] * u
+        if self.n_past:
+            d += float(np.dot(self.h_rest, self.past))
+        return d
+
+    def pending(self) -> float:
+        """Displacement still to come from past inputs and the tail."""
+        out = self.c * self.rest_c
+        if self.n_past:
+            out += float(np.dot(self.rest_u, self.past))
+        return out
+
+    def applied(self, u: float) -> None:
+        """Advance the memory by one cycle with the input ``u`` actually given (the tail
+        itself is advanced by the observer)."""
+        self.d_fir = self.fir_step(u)
+        if self.n_past:
+            oldest = float(self.past[-1])
+            self.past[1:] = self.past[:-1]
+            self.past[0] = u
+        else:
+            oldest = u
+        self.c_in = self.tail_in * oldest
+
+    def observe(self, y: float) -> None:
+        """Kalman update with the reading at the start of the cycle."""
+        d = self.d_fir
+        P = self.P
+        q_x = (self.eps * d) ** 2 + 1e-6 * self.R + 1e-36
+        if self.velocity_state:
+            g = self.decay
+            c = self.c
+            # the tail may be wrong by a fraction of what enters it and of what it carries
+            q_c = (self.eps * self.c_in) ** 2 + (self.eps * (1.0 - g) * (c + d)) ** 2
+            q_c += 1e-6 * self.R + 1e-36
+            x_pred = self.x + d + c
+            c_pred = g * c + self.c_in
+            p00 = P[0][0] + 2 * P[0][1] + P[1][1] + q_x
+            p01 = g * (P[0][1] + P[1][1])
+            p11 = g * g * P[1][1] + q_c
+            s = p00 + self.R
+            k0, k1 = p00 / s, p01 / s
+            nu = y - x_pred
+            self.x = x_pred + k0 * nu
+            self.c = c_pred + k1 * nu
+            self.P = [
+                [(1 - k0) * p00, (1 - k0) * p01],
+                [(1 - k0) * p01, p11 - k1 * p01],
+            ]
+        else:
+            x_pred = self.x + d
+            p = P[0][0] + q_x
+            k0 = p / (p + self.R)
+            self.x = x_pred + k0 * (y - x_pred)
+            self.P = [[(1 - k0) * p, 0.0], [0.0, 0.0]]
+
+    def control(self, reference: np.ndarray | float) -> float:
+        """The MPC's input for this cycle (before saturation)."""
+        if isinstance(reference, float):
+            r_term = self.k_x * reference
+        else:
+            # rows 1..Hp of the reference, and the last one for the rest position
+            r_term = float(np.dot(self.g[:-1], reference)) + self.g[-1] * float(reference[-1])
+        u = r_term - self.k_x * self.x - self.v_c * self.c
+        if self.n_past:
+            u -= float(np.dot(self.v_u, self.past))
+        return u
+
+
+# ---------------------------------------------------------------------- the controller
+class PoseController(Controller):
+    """The robust pose controller (see the module docstring).
+
+    Parameters
+    ----------
+    reduced : ReducedModel
+        The reduced model identified from the controller's model
+        (:func:`frictionstage.control.reduced.identify`).
+    window : (float, float, float)
+        The target window ``(x [m], y [m], theta [rad])``.
+    noise : (float, float, float)
+        The sensor's RMS error per axis (noise and quantisation) [m, m, rad].
+    deadband : float
+        Fraction of the window inside which the drive is switched off (0: never; tracking).
+    release : float
+        Fraction of the window beyond which the estimate brings the drive back on.
+    uncertainty : float
+        Relative error of the model's gain the observer allows for [-].
+    max_hold_travel : float
+        Longest travel of one held (coarse) drive [m].
+    governor : float
+        For a stage that coasts: the fraction of the drive's reach a move's reference profile
+        asks for (a trapezoid in acceleration and speed from the reduced model), leaving the
+        rest to the feedback (0: none, the MPC sees the target itself).
+    """
+
+    def __init__(
+        self,
+        reduced: ReducedModel,
+        *,
+        window: tuple[float, float, float] = (1e-9, 1e-9, 1e-7),
+        noise: tuple[float, float, float] = (3e-11, 3e-11, 3e-10),
+        deadband: float = 0.3,
+        release: float = 0.6,
+        uncertainty: float = 0.3,
+        max_hold_travel: float = 5e-3,
+        governor: float = 0.5,
+    ) -> None:
+        if not isinstance(reduced, ReducedModel):
+            raise ParameterError(
+                f"reduced: expected a ReducedModel, got {type(reduced).__name__}"
+            )
+        self.model = reduced
+        self.window = tuple(check_number("window", v, "positive") for v in window)
+        self.noise = tuple(check_number("noise", v, "positive") for v in noise)
+        self.deadband = check_number("deadband", deadband, "nonnegative")
+        self.release = check_number("release", release, "nonnegative")
+        self.uncertainty = check_number("uncertainty", uncertainty, "nonnegative")
+        self.max_hold_travel = check_number("max_hold_travel", max_hold_travel, "positive")
+        self.alloc = reduced.allocator()
+        self.n = reduced.n_actuators
+        self.coasting = reduced.coasts()
+        if self.coasting:
+            settle = max(reduced.translation.cycles(1e-2), reduced.rotation.cycles(1e-2))
+            hp = int(min(max(settle, 10), 160))
+            self._settings = dict(horizon=hp, moves=min(12, hp), terminal=4.0, effort=1e-3)
+        else:
+            self._settings = dict(horizon=2, moves=1, terminal=1.0, effort=0.05)
+        self.horizon = self._settings["horizon"]
+        self.axes = [
+            _Axis(
+                reduced.axis(i),
+                noise=self.noise[i],
+                uncertainty=self.uncertainty,
+                **self._settings,
+            )
+            for i in range(3)
+        ]
+        self.full = tuple(float(reduced.amplitude) for _ in range(self.n))
+        self.off = (0.0,) * self.n
+        self.null_deg = tuple(reduced.null_deg)
+        self.can_switch_off = reduced.drive_off != "forbidden"
+        self.min_strength = reduced.min_ratio
+        self.governor = governor if self.coasting else 0.0
+        # per-axis acceleration per tip impulse held [m or rad per cycle^2] over the first
+        # cycles of a push (the elements' ringing included), and the steady speed per tip
+        # impulse held [per cycle]
+        n_ref = int(min(max(2 * len(reduced.translation.taps), 16), 64))
+        self._accel = [
+            sum(reduced.axis(i).tap(m) for m in range(n_ref + 1)) / (n_ref + 1) for i in range(3)
+        ]
+        self._speed = [ax.eventual for ax in self.axes]
+        self._profile: tuple | None = None
+        self._phase = FINE
+        self._phi: tuple[float, ...] | None = None
+        self._k = -1
+        self._holding = False
+        self._last_u = (0.0, 0.0, 0.0)
+        self._last_dirs = self.null_deg
+
+    # ------------------------------------------------------------------ contract
+    def reset(self, measured: np.ndarray) -> None:
+        for i, ax in enumerate(self.axes):
+            ax.reset(float(measured[i]))
+        self._phi = None
+        self._k = -1
+        self._holding = False
+        self._last_u = (0.0, 0.0, 0.0)
+        self._last_dirs = self.null_deg
+        self._profile = None
+        self._phase = FINE
+
+    def describe(self) -> dict:
+        return {
+            "controller": type(self).__name__,
+            "method": "direction steering at fixed amplitude about the balanced null; "
+            "per-axis Kalman observer and MPC on the identified per-cycle reduced model; "
+            "coarse (saturated, held) and fine phases; drive off inside the dead band",
+            "reduced_model": self.model.describe(),
+            "coasting_model": self.coasting,
+            "mpc_horizon_cycles": self._settings["horizon"],
+            "deadband_fraction": self.deadband,
+            "gain_uncertainty": self.uncertainty,
+        }
+
+    def command(self, k: int, measured: np.ndarray, reference: np.ndarray) -> Command:
+        axes = self.axes
+        passed = k - self._k if self._k >= 0 else 0
+        self._k = k
+        if passed > 1:
+            # after a held drive: restart the observers at the reading, with the memory of
+            # the input held all along
+            for i, ax in enumerate(axes):
+                ax.reset(float(measured[i]), self._last_u[i])
+        elif passed == 1:
+            for i, ax in enumerate(axes):
+                ax.observe(float(measured[i]))
+        ref = np.asarray(reference, dtype=float)
+        fixed = ref.ndim == 1
+        final = ref if fixed else ref[-1]
+        # hold: drive off (or balanced) while the estimate sits inside the dead band
+        if self.deadband > 0:
+            inside = True
+            leave = False
+            for i, ax in enumerate(axes):
+                err = abs(ax.x - float(final[i]))
+                band = self.deadband * self.window[i]
+                if err > band or abs(ax.pending()) > 0.5 * band or ax.P[0][0] > band * band:
+                    inside = False
+                if err > self.release * self.window[i]:
+                    leave = True
+            if self._holding and not leave:
+                inside = True
+            self._holding = inside
+            if inside:
+                return self._give((0.0, 0.0, 0.0), self.null_deg, None, HOLD, 1)
+        # MPC per axis
+        if fixed and self.governor > 0:
+            rows = self._profiled(k, final)
+            u = [ax.control(rows[:, i]) for i, ax in enumerate(axes)]
+        elif fixed:
+            u = [ax.control(float(final[i])) for i, ax in enumerate(axes)]
+        else:
+            u = [ax.control(ref[1:, i]) for i, ax in enumerate(axes)]
+        centre = (axes[0].x, axes[1].x)
+        a = self.alloc.allocate(u, centre, self._phi, min_strength=self.min_strength)
+        dirs = tuple(math.degrees(p) for p in a.directions_rad)
+        phase = COARSE if a.saturated else FINE
+        hold = 1
+        if a.saturated and not self.coasting and a.scale > 0:
+            # cycles of saturated drive still needed; hold for half of them
+            needed = 1.0 / a.scale
+            step = self.model.step_max
+            cap_travel = max(1, int(self.max_hold_travel / step)) if step > 0 else 1
+            hold = int(max(1, min(needed * 0.5, cap_travel)))
+        amps = None
+        if any(s < 1.0 for s in a.strengths):
+            amps = tuple(self.model.amplitude_for_ratio(s) for s in a.strengths)
+        self._phi = a.directions_rad
+        return self._give(a.wrench, dirs, amps, phase, hold)
+
+    def _profiled(self, k: int, goal: np.ndarray) -> np.ndarray:
+        """The reference of a move for a coasting stage: rows ``k + 1 .. k + Hp`` of a
+        trapezoidal profile from where the move started to ``goal`` on a straight line.
+
+        Its acceleration and speed are ``governor`` times what the reduced model says a full
+        drive along the line gives; the profile is planned once per target.
+        """
+        key = tuple(float(v) for v in goal)
+        if self._profile is None or self._profile[0] != key:
+            start = np.array([ax.x for ax in self.axes])
+            delta = np.asarray(goal, dtype=float) - start
+            dist = float(np.max(np.abs(delta) / np.asarray(self.window)))
+            if dist <= 1.0:
+                a_s = v_s = np.inf
+            else:
+                centre = (float(start[0]), float(start[1]))
+                # wrench per unit of progress s: for acceleration, and at speed
+                per_a = [delta[i] / self._accel[i] for i in range(3)]
+                per_v = [delta[i] / self._speed[i] for i in range(3)]
+                cap_a, _ = self.alloc.capacity(per_a, centre)
+                cap_v, _ = self.alloc.capacity(per_v, centre)
+                a_s = self.governor * cap_a / math.sqrt(sum(v * v for v in per_a))
+                v_s = self.governor * cap_v / math.sqrt(sum(v * v for v in per_v))
+            self._profile = (key, k, start, delta, a_s, v_s)
+        _, k0, start, delta, a_s, v_s = self._profile
+        hp = self._settings["horizon"]
+        j = np.arange(k + 1 - k0, k + 1 - k0 + hp, dtype=float)
+        s_of = _trapezoid(j, a_s, v_s)
+        return start[None, :] + s_of[:, None] * delta[None, :]
+
+    def _give(self, wrench, dirs, amps, phase: int, hold: int) -> Command:
+        for i, ax in enumerate(self.axes):
+            ax.applied(float(wrench[i]))
+        self._last_u = tuple(float(v) for v in wrench)
+        self._phase = phase
+        if phase == HOLD:
+            amplitudes = self.off if self.can_switch_off else self.full
+            self._phi = None
+        else:
+            amplitudes = self.full if amps is None else amps
+        self._last_dirs = dirs
+        return Command(tuple(dirs), tuple(amplitudes), hold, phase)
