@@ -196,7 +196,15 @@ def _build_parser() -> argparse.ArgumentParser:
     _add_out_args(rep)
     _add_progress_args(rep)
 
-    mv = sub.add_parser("move", help="closed-loop move to a pose on the full hybrid model")
+    mv = sub.add_parser(
+        "move",
+        help="closed-loop move to a pose on the full hybrid model",
+        description="Closed-loop move on the full hybrid model. The controller has its own "
+        "model (--preset, --params, --set) and calibrates on it; the plant is that model "
+        "changed by --plant-params, --plant-set and the model-option flags (--friction, "
+        "--kinematics, --tripod, --normal-contact, --external-load). Exit status 1 if the "
+        "move does not settle.",
+    )
     mv.add_argument(
         "--to",
         nargs=3,
@@ -215,15 +223,23 @@ def _build_parser() -> argparse.ArgumentParser:
     mv.add_argument(
         "--max-cycles",
         type=_int,
-        default=400,
+        default=None,
         metavar="N",
-        help="give up after this many drive cycles (default 400)",
+        help="give up after this many drive cycles (default: 1.25 times the drive's own limit "
+        "for the travel, plus 400 for the fine approach)",
     )
-    _add_loop_args(mv)
+    _add_loop_args(mv, FRICTION_LAWS, KINEMATICS, TRIPODS, NORMAL_CONTACTS)
     _add_param_args(mv)
     _add_out_args(mv)
+    _add_progress_args(mv)
 
-    tr = sub.add_parser("track", help="closed-loop tracking of a circle")
+    tr = sub.add_parser(
+        "track",
+        help="closed-loop tracking of a circle",
+        description="Closed-loop tracking of a circle on the full hybrid model (plant and "
+        "controller's model as for move). Exit status 1 if the peak tracking error exceeds "
+        "--max-error (or theta's --max-angle-error).",
+    )
     tr.add_argument(
         "--circle",
         nargs=2,
@@ -239,9 +255,24 @@ def _build_parser() -> argparse.ArgumentParser:
         metavar="N",
         help="number of periods to track (default 1)",
     )
-    _add_loop_args(tr)
+    tr.add_argument(
+        "--max-error",
+        type=_float,
+        default=1e-7,
+        metavar="M",
+        help="largest acceptable x-y tracking error [m] (default 1e-7)",
+    )
+    tr.add_argument(
+        "--max-angle-error",
+        type=_float,
+        default=1e-6,
+        metavar="RAD",
+        help="largest acceptable theta tracking error [rad] (default 1e-6)",
+    )
+    _add_loop_args(tr, FRICTION_LAWS, KINEMATICS, TRIPODS, NORMAL_CONTACTS)
     _add_param_args(tr)
     _add_out_args(tr)
+    _add_progress_args(tr)
 
     ana = sub.add_parser("analyze", help="controllability analysis of an actuator layout")
     _add_param_args(ana)
@@ -315,42 +346,79 @@ def _add_out_args(p: argparse.ArgumentParser) -> None:
     )
 
 
-def _add_loop_args(p: argparse.ArgumentParser) -> None:
-    p.add_argument(
+def _add_loop_args(p: argparse.ArgumentParser, laws, kinematics, tripods, contacts) -> None:
+    """The closed loop's flags: the plant, the sensor and the drive."""
+    plant = p.add_argument_group(
+        "plant (the controller's model is --preset/--params/--set; these change the plant only)"
+    )
+    plant.add_argument(
+        "--plant-set",
+        action="append",
+        default=[],
+        metavar="NAME=VALUE",
+        help="change the plant only: a parameter by name or thesis symbol, or a problem field "
+        "by dotted path (model.friction=lugre); repeatable",
+    )
+    plant.add_argument(
+        "--plant-params",
+        default=None,
+        metavar="FILE.toml",
+        help="problem file applied to the plant only, on top of the model",
+    )
+    _add_model_args(plant, laws, kinematics, tripods, contacts)
+    plant.add_argument(
+        "--external-load",
+        nargs=3,
+        type=_float,
+        default=None,
+        metavar=("FX", "FY", "TZ"),
+        help="constant load on the plant [N, N, N m]",
+    )
+    sensor = p.add_argument_group("sensor")
+    sensor.add_argument(
         "--sensor-resolution",
         type=_float,
         default=1e-10,
         metavar="M",
         help="position sensor resolution [m] (default 1e-10)",
     )
-    p.add_argument(
+    sensor.add_argument(
+        "--angle-resolution",
+        type=_float,
+        default=1e-9,
+        metavar="RAD",
+        help="angle sensor resolution [rad] (default 1e-9)",
+    )
+    sensor.add_argument(
         "--sensor-noise",
         type=_float,
         default=0.0,
         metavar="M_RMS",
         help="RMS sensor noise on x and y [m] (default 0)",
     )
-    p.add_argument(
+    sensor.add_argument(
         "--angle-noise",
         type=_float,
         default=0.0,
         metavar="RAD_RMS",
         help="RMS sensor noise on theta [rad] (default 0)",
     )
-    p.add_argument("--seed", type=_int, default=0, metavar="N", help="sensor noise seed")
-    p.add_argument(
+    sensor.add_argument("--seed", type=_int, default=0, metavar="N", help="sensor noise seed")
+    drive = p.add_argument_group("drive")
+    drive.add_argument(
         "--frequency",
         type=_float,
         default=None,
         metavar="HZ",
-        help="drive frequency [Hz] (default: the preset's)",
+        help="drive frequency [Hz] (default: the model's drive, else its preset's)",
     )
-    p.add_argument(
+    drive.add_argument(
         "--max-amplitude",
         type=_float,
         default=None,
         metavar="V",
-        help="largest drive amplitude [V] (default: the preset's)",
+        help="drive amplitude the controller uses [V] (default: the model's drive, else its "
+        "preset's)",
     )
 
 
@@ -626,9 +694,20 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
     return 0
 
 
-def _loop_outputs(ds, tmp: Path, summary_dict: dict) -> None:
+def _write_table(path: Path, cols: dict) -> None:
+    """A CSV file of equal-length numeric columns, written in blocks (fast for long runs)."""
     import numpy as np
 
+    block = np.column_stack([np.asarray(v, dtype=float) for v in cols.values()])
+    row = ",".join(["%.15g"] * block.shape[1]) + "\n"
+    with open(path, "w", encoding="utf-8") as fh:
+        fh.write(",".join(cols) + "\n")
+        for i in range(0, len(block), 20_000):
+            part = block[i : i + 20_000]
+            fh.write((row * len(part)) % tuple(part.ravel().tolist()))
+
+
+def _loop_outputs(ds, tmp: Path, summary_dict: dict) -> None:
     from frictionstage.plots import plot_loop_drive, plot_loop_error
 
     with open(tmp / "summary.json", "w", encoding="utf-8") as fh:
@@ -645,15 +724,8 @@ def _loop_outputs(ds, tmp: Path, summary_dict: dict) -> None:
     for j in range(ds.sizes["actuator"]):
         cols[f"direction_{j + 1}_deg"] = ds.direction_deg.values[:, j]
         cols[f"amplitude_{j + 1}_V"] = ds.amplitude_V.values[:, j]
-    block = np.column_stack(list(cols.values()))
-    np.savetxt(
-        tmp / "trajectory.csv",
-        block,
-        fmt="%.15g",
-        delimiter=",",
-        header=",".join(cols),
-        comments="",
-    )
+    cols["phase"] = ds.phase.values
+    _write_table(tmp / "trajectory.csv", cols)
     plot_loop_error(ds).savefig(tmp / "error.png")
     plot_loop_drive(ds).savefig(tmp / "drive.png")
 
@@ -663,54 +735,91 @@ def _sensor(args: argparse.Namespace):
 
     return PositionSensor(
         resolution=args.sensor_resolution,
+        angle_resolution=args.angle_resolution,
         noise_rms=args.sensor_noise,
         angle_noise_rms=args.angle_noise,
         seed=args.seed,
     )
 
 
-def _loop_settings(args: argparse.Namespace, problem) -> tuple[float, float]:
-    from frictionstage.params import PRESET_DRIVES
-
-    preset = PRESET_DRIVES.get(problem.preset or "thesis", PRESET_DRIVES["thesis"])
-    frequency = args.frequency if args.frequency is not None else preset["frequency"]
-    amplitude = args.max_amplitude if args.max_amplitude is not None else preset["amplitude"]
-    for name, value in (("frequency", frequency), ("max-amplitude", amplitude)):
-        if not (math.isfinite(value) and value > 0):
+def _loop_settings(args: argparse.Namespace) -> tuple[float | None, float | None]:
+    """``--frequency`` and ``--max-amplitude`` (None: the model's drive decides)."""
+    for name, value in (("frequency", args.frequency), ("max-amplitude", args.max_amplitude)):
+        if value is not None and not (math.isfinite(value) and value > 0):
             raise ParameterError(f"--{name}: must be positive and finite, got {value}")
-    return float(frequency), float(amplitude)
+    return args.frequency, args.max_amplitude
+
+
+_PLANT_FLAGS = ("friction", "kinematics", "tripod", "normal_contact", "external_load")
+
+
+def _loop_problems(args: argparse.Namespace):
+    """The controller's model (preset, ``--params``, ``--set``) and the plant (the model, then
+    ``--plant-params``, ``--plant-set`` and the model-option flags)."""
+    from frictionstage.problem import load_problem
+
+    plain = argparse.Namespace(**{**vars(args), **dict.fromkeys(_PLANT_FLAGS)})
+    model, _ = load_problem_args(plain)
+    plant = model
+    if args.plant_params is not None:
+        plant, _ = load_problem(args.plant_params, base=plant)
+    try:
+        plant = _overrides(plant, args.plant_set)
+    except ParameterError as exc:
+        raise ParameterError(f"--plant-set: {exc}") from None
+    changes = {
+        name: getattr(args, name)
+        for name in ("friction", "kinematics", "tripod", "normal_contact")
+        if getattr(args, name, None) is not None
+    }
+    if args.external_load is not None:
+        changes["external_load"] = tuple(args.external_load)
+    if changes:
+        plant = plant.replace(model=plant.model.replace(**changes))
+    return model, plant
+
+
+def _note(command: str):
+    def note(text: str) -> None:
+        print(f"frictionstage {command}: note: {text}", file=sys.stderr)
+
+    return note
 
 
 def _cmd_move(args: argparse.Namespace) -> int:
     from frictionstage.control.closedloop import move
     from frictionstage.outputs import output_folder
 
-    problem, _ = load_problem_args(args)
-    if args.max_cycles < 1:
-        raise ParameterError(f"--max-cycles: must be at least 1, got {args.max_cycles}")
-    if args.hold_cycles < 0:
-        raise ParameterError(f"--hold-cycles: must not be negative, got {args.hold_cycles}")
-    frequency, amplitude = _loop_settings(args, problem)
+    model, plant = _loop_problems(args)
+    frequency, amplitude = _loop_settings(args)
+    sensor = _sensor(args)
     with output_folder(args.out, overwrite=args.overwrite, command="move") as tmp:
         ds = move(
-            problem,
+            plant,
             tuple(args.to),
+            model=model,
             hold_cycles=args.hold_cycles,
             max_cycles=args.max_cycles,
-            sensor=_sensor(args),
+            sensor=sensor,
             frequency=frequency,
             max_amplitude=amplitude,
+            progress=args.progress,
+            announce=_note("move"),
         )
-        problem.to_toml(tmp / "problem.toml")
+        plant.to_toml(tmp / "problem.toml")
+        model.to_toml(tmp / "model.toml")
         result = json.loads(ds.attrs["summary"])
-        result["target"] = {"x_m": args.to[0], "y_m": args.to[1], "theta_rad": args.to[2]}
-        result["parameters"] = problem.parameters.to_dict()
         _loop_outputs(ds, tmp, result)
     fe = result["final_error"]
+    ph = result["phases"]
+    phases = f"{ph['coarse']} coarse, {ph['fine']} fine, {ph['hold']} holding"
     if result["settled"]:
-        head = f"settled after {result['settle_cycles']} cycles"
+        head = (
+            f"settled after {result['settle_cycles']} cycles and held {result['hold_cycles']} "
+            f"({phases}; the drive's own limit is {result['drive_limit_cycles']:.0f})"
+        )
     else:
-        head = f"did not settle within {result['cycles_run']} cycles"
+        head = f"did not settle within {result['cycles_run']} cycles ({phases})"
     print(
         f"{head}; final error x {fe['x_m']:.3e} m, y {fe['y_m']:.3e} m, theta "
         f"{fe['theta_rad']:.3e} rad; wrote {args.out}/summary.json"
@@ -721,28 +830,41 @@ def _cmd_move(args: argparse.Namespace) -> int:
 def _cmd_track(args: argparse.Namespace) -> int:
     from frictionstage.control.closedloop import track_circle
     from frictionstage.outputs import output_folder
+    from frictionstage.plots import plot_track
 
-    problem, _ = load_problem_args(args)
+    model, plant = _loop_problems(args)
     radius, period = args.circle
-    frequency, amplitude = _loop_settings(args, problem)
+    frequency, amplitude = _loop_settings(args)
+    sensor = _sensor(args)
     with output_folder(args.out, overwrite=args.overwrite, command="track") as tmp:
         ds = track_circle(
-            problem,
+            plant,
             radius,
             period,
             n_periods=args.periods,
-            sensor=_sensor(args),
+            model=model,
+            sensor=sensor,
             frequency=frequency,
             max_amplitude=amplitude,
+            max_error=args.max_error,
+            max_angle_error=args.max_angle_error,
+            progress=args.progress,
+            announce=_note("track"),
         )
-        problem.to_toml(tmp / "problem.toml")
+        plant.to_toml(tmp / "problem.toml")
+        model.to_toml(tmp / "model.toml")
         result = json.loads(ds.attrs["summary"])
-        result["parameters"] = problem.parameters.to_dict()
         _loop_outputs(ds, tmp, result)
-    print(
-        f"RMS tracking error {result['rms_error_m']:.3e} m, peak {result['peak_error_m']:.3e} "
-        f"m over {result['cycles']} cycles; wrote {args.out}/summary.json"
+        plot_track(ds).savefig(tmp / "track.png")
+    line = (
+        f"RMS tracking error {result['rms_error_m']:.3e} m, peak {result['peak_error_m']:.3e} m "
+        f"(theta peak {result['peak_theta_error_rad']:.3e} rad) over {result['cycles']} cycles; "
+        f"wrote {args.out}/summary.json, {args.out}/track.png"
     )
+    print(line)
+    if not result["within_max_error"]:
+        print(f"frictionstage track: {result['verdict']}", file=sys.stderr)
+        return EXIT_FAILURE
     return 0
 
 

@@ -139,9 +139,7 @@ class PositionSensor:
         for name in ("resolution", "angle_resolution"):
             object.__setattr__(self, name, check_number(name, getattr(self, name), "positive"))
         for name in ("noise_rms", "angle_noise_rms"):
-            object.__setattr__(
-                self, name, check_number(name, getattr(self, name), "nonnegative")
-            )
+            object.__setattr__(self, name, check_number(name, getattr(self, name), "nonnegative"))
         object.__setattr__(self, "seed", _whole("seed", self.seed))
 
     @property
@@ -213,7 +211,9 @@ def loop_problems(
     if frequency is None:
         frequency = min(ell.frequencies) if ell else base["frequency"]
     if max_amplitude is None:
-        max_amplitude = max(ell.amplitudes) if ell and max(ell.amplitudes) > 0 else base["amplitude"]
+        max_amplitude = (
+            max(ell.amplitudes) if ell and max(ell.amplitudes) > 0 else base["amplitude"]
+        )
     if ellipse_ratio is None:
         ellipse_ratio = ell.ellipse_ratios[0] if ell else base["ellipse_ratio"]
     settings = LoopSettings(
@@ -257,6 +257,7 @@ def make_controller(
         window=(window.x, window.y, window.theta),
         noise=sensor.rms_error,
         deadband=0.0 if tracking else 0.3,
+        tracking=tracking,
     )
 
 
@@ -340,7 +341,7 @@ def run_closed_loop(
     ellipse_ratio: float | None = None,
     hold_cycles: int | None = None,
     tracking: bool = False,
-    progress: Callable[[int, int], None] | None = None,
+    progress: bool | None | Callable[[int, int], None] = False,
 ) -> xr.Dataset:
     """Run the loop for up to ``n_cycles`` drive cycles on the full model.
 
@@ -369,8 +370,9 @@ def run_closed_loop(
         (a move); default: run all cycles.
     tracking : bool
         A moving reference: the controller never switches the drive off.
-    progress : callable, optional
-        ``progress(cycles_done, n_cycles)`` after each call of the plant.
+    progress : bool, None or callable
+        Show a progress bar (None: when standard error is a terminal and the run is long),
+        or call ``progress(cycles_done, n_cycles)`` after each call of the plant.
 
     Returns
     -------
@@ -381,7 +383,7 @@ def run_closed_loop(
         (coarse, fine, hold).  ``attrs`` hold the plant, the model, the sensor, the window,
         the controller and the wall time.
     """
-    from frictionstage.stepping import Sampler, Stepper
+    from frictionstage.stepping import Stepper
 
     start_wall = time.perf_counter()
     n_cycles = _whole("n_cycles", n_cycles, 1)
@@ -406,10 +408,8 @@ def run_closed_loop(
             model_p, settings, window=window, sensor=sensor, tracking=tracking
         )
     elif not isinstance(controller, Controller):
-        raise ParameterError(
-            f"controller: expected a Controller, got {type(controller).__name__}"
-        )
-    horizon = max(2, int(getattr(controller, "horizon", 2)))
+        raise ParameterError(f"controller: expected a Controller, got {type(controller).__name__}")
+    horizon = max(1, int(getattr(controller, "horizon", 2)))
     target, table = _reference_table(reference, n_cycles, horizon)
     period = settings.period
     rng = np.random.default_rng(sensor.seed)
@@ -418,21 +418,84 @@ def run_closed_loop(
     n_act = plant_p.n_actuators
     rec = _Records(n_cycles + 1, n_act)
     win = window.as_array()
-    wx, wy, wt = window.x, window.y, window.theta
+    pose = stepper.pose
+    measured = sensor.measure(pose, rng)
+    controller.reset(measured)
+    last_dirs = np.zeros(n_act)
+    report, close_bar = _progress(progress, n_cycles)
+    try:
+        k, pose, measured, stopped, last_dirs = _loop(
+            stepper, controller, sensor, rng, rec, target, table, horizon, win, n_cycles,
+            hold_cycles, period, t0, pose, measured, report,
+        )  # fmt: skip
+    finally:
+        close_bar()
+    n_rows = k + 1
+    if not stopped:
+        # the last cycle's end: the pose after it (drive off in the record)
+        goal = target if target is not None else table[k]
+        rec.true[k] = pose
+        rec.meas[k] = measured
+        rec.goal[k] = goal
+    rec.dirs[k] = last_dirs
+    rec.amps[k] = 0.0
+    rec.phase[k] = 2
+    ds = _dataset(rec, n_rows, period, n_act)
+    ds.attrs.update(
+        {
+            "drive_period_s": period,
+            "drive_frequency_Hz": settings.frequency,
+            "max_amplitude_V": settings.max_amplitude,
+            "window": json.dumps({"x": window.x, "y": window.y, "theta": window.theta}),
+            "sensor": json.dumps(asdict(sensor)),
+            "controller": json.dumps(controller.describe(), default=float),
+            "plant": plant_p.to_toml_string(),
+            "model": model_p.to_toml_string(),
+            "plant_statistics": json.dumps(stepper.statistics),
+            "step_max_m": float(getattr(getattr(controller, "model", None), "step_max", 0.0)),
+            "wall_time_s": time.perf_counter() - start_wall,
+        }
+    )
+    return ds
 
+
+def _progress(progress: Any, total: int):
+    """A ``report(done, total)`` callable and a closer, for a bar, a callable or nothing."""
+    if callable(progress):
+        return progress, lambda: None
+    if progress is None:
+        import sys
+
+        progress = sys.stderr.isatty() and total >= 20_000
+    if not progress:
+        return None, lambda: None
+    from tqdm import tqdm
+
+    bar = tqdm(total=total, unit="cycle", unit_scale=True, desc="closed loop", leave=False)
+
+    def report(done: int, _total: int) -> None:
+        bar.update(done - bar.n)
+
+    return report, bar.close
+
+
+def _loop(stepper, controller, sensor, rng, rec, target, table, horizon, win, n_cycles,
+          hold_cycles, period, t0, pose, measured, progress):  # fmt: skip
+    """The cycles of :func:`run_closed_loop`; returns (rows - 1, last pose, last reading,
+    stopped by the hold, last directions)."""
+    from frictionstage.stepping import Sampler
+
+    wx, wy, wt = (float(v) for v in win)
     chunk_poses: list[np.ndarray] = []
     pose_slice = stepper.layout.pose_slice()
 
     def on_chunk(t: np.ndarray, y: np.ndarray, mode: np.ndarray) -> None:
         chunk_poses.append(y[:, pose_slice])
 
-    pose = stepper.pose
-    measured = sensor.measure(pose, rng)
-    controller.reset(measured)
     streak = 0  # cycles the true error has stayed inside the window
     k = 0
     stopped = False
-    last_dirs = np.zeros(n_act)
+    last_dirs = rec.dirs[0] * 0.0
     while k < n_cycles:
         goal = target if target is not None else table[k]
         rec.true[k] = pose
@@ -503,32 +566,7 @@ def run_closed_loop(
         last_dirs = np.asarray(dirs, dtype=float)
         if progress is not None:
             progress(k, n_cycles)
-    n_rows = k + 1
-    if not stopped:
-        # the last cycle's end: the pose after it (drive off in the record)
-        goal = target if target is not None else table[k]
-        rec.true[k] = pose
-        rec.meas[k] = measured
-        rec.goal[k] = goal
-        rec.dirs[k] = last_dirs
-        rec.amps[k] = 0.0
-        rec.phase[k] = 2
-    ds = _dataset(rec, n_rows, period, n_act)
-    ds.attrs.update(
-        {
-            "drive_period_s": period,
-            "drive_frequency_Hz": settings.frequency,
-            "max_amplitude_V": settings.max_amplitude,
-            "window": json.dumps({"x": window.x, "y": window.y, "theta": window.theta}),
-            "sensor": json.dumps(asdict(sensor)),
-            "controller": json.dumps(controller.describe(), default=float),
-            "plant": plant_p.to_toml_string(),
-            "model": model_p.to_toml_string(),
-            "plant_statistics": json.dumps(stepper.statistics),
-            "wall_time_s": time.perf_counter() - start_wall,
-        }
-    )
-    return ds
+    return k, pose, measured, stopped, last_dirs
 
 
 def _dataset(rec: _Records, n: int, period: float, n_act: int) -> xr.Dataset:
@@ -556,6 +594,37 @@ def _dataset(rec: _Records, n: int, period: float, n_act: int) -> xr.Dataset:
             "actuator": np.arange(1, n_act + 1),
         },
     )
+
+
+def expected_seconds(plant: Problem, settings: LoopSettings, cycles: float) -> float:
+    """Rough wall time of ``cycles`` closed-loop cycles on ``plant`` [s] (the integrator's
+    cost at the full drive, :func:`frictionstage.stepping.estimate_cost`)."""
+    from frictionstage.stepping import estimate_cost
+
+    n = plant.n_actuators
+    full = plant.replace(
+        drive=EllipticalDrive(
+            (0.0,) * n,
+            amplitude=settings.max_amplitude,
+            ellipse_ratio=settings.ellipse_ratio,
+            frequency=settings.frequency,
+        )
+    )
+    return estimate_cost(full, max(cycles, 1.0) * settings.period).seconds
+
+
+#: A run expected to take longer than this [s] is announced before it starts.
+ANNOUNCE_SECONDS = 10.0
+
+
+def _duration(seconds: float) -> str:
+    if seconds < 120:
+        return f"{seconds:.2g} s"
+    if seconds < 7200:
+        return f"{seconds / 60:.2g} min"
+    if seconds < 2 * 86400:
+        return f"{seconds / 3600:.2g} h"
+    return f"{seconds / 86400:.2g} days"
 
 
 # ---------------------------------------------------------------------- move
@@ -587,7 +656,8 @@ def move(
     frequency: float | None = None,
     max_amplitude: float | None = None,
     ellipse_ratio: float | None = None,
-    progress: Callable[[int, int], None] | None = None,
+    progress: bool | None | Callable[[int, int], None] = False,
+    announce: Callable[[str], None] | None = None,
 ) -> xr.Dataset:
     """Move the stage to the pose ``to`` and hold it there for ``hold_cycles`` cycles.
 
@@ -603,14 +673,23 @@ def move(
         Cycles the true error must stay inside the window.
     max_cycles : int, optional
         Give up after this many cycles (default: :func:`default_max_cycles`).
-    window, sensor, frequency, max_amplitude, ellipse_ratio
+    window, sensor, frequency, max_amplitude, ellipse_ratio, progress
         As :func:`run_closed_loop`.
+    announce : callable, optional
+        ``announce(text)`` is called before a run expected to last more than
+        :data:`ANNOUNCE_SECONDS`, with its expected cycles and wall time.
 
     Returns
     -------
     xarray.Dataset
         The result of :func:`run_closed_loop`, with :func:`loop_summary` (and the drive's
         limit) in ``attrs["summary"]``.
+
+    Raises
+    ------
+    ParameterError
+        One line naming the argument: a target that is not three finite numbers, a count
+        that is not a whole number, or a travel beyond :data:`MAX_LOOP_CYCLES`.
     """
     goal = _pose("to", to)
     hold_cycles = _whole("hold_cycles", hold_cycles, 0)
@@ -631,6 +710,13 @@ def move(
                 f"to: a move of {np.linalg.norm(goal[:2]):.3g} m needs about {limit:.3g} cycles "
                 f"at full drive, beyond the limit of {MAX_LOOP_CYCLES} cycles of a closed-loop "
                 "run"
+            )
+    if announce is not None:
+        seconds = expected_seconds(plant_p, settings, limit)
+        if seconds > ANNOUNCE_SECONDS:
+            announce(
+                f"about {limit:.3g} cycles at full drive for this travel, ~{_duration(seconds)} "
+                f"(at most {max_cycles} cycles)"
             )
     ds = run_closed_loop(
         plant_p,
@@ -724,14 +810,23 @@ def track_circle(
     ellipse_ratio: float | None = None,
     max_error: float = _DEFAULT_TRACK_MAX_ERROR,
     max_angle_error: float = _DEFAULT_TRACK_MAX_ANGLE_ERROR,
-    progress: Callable[[int, int], None] | None = None,
+    progress: bool | None | Callable[[int, int], None] = False,
+    announce: Callable[[str], None] | None = None,
 ) -> xr.Dataset:
     """Track a circle of ``radius`` [m] traversed in ``period`` [s], starting at the origin.
 
     The reference is ``x = R (1 - cos(2 pi t / P))``, ``y = R sin(2 pi t / P)``,
     ``theta = 0``; the controller sees it ahead over its horizon.  ``attrs["summary"]``
     holds the RMS and peak tracking errors and whether the peak stayed within ``max_error``
-    [m] (and theta within ``max_angle_error`` [rad]): ``"within_max_error"``.
+    [m] (and theta within ``max_angle_error`` [rad]): ``"within_max_error"`` and, in words,
+    ``"verdict"``.  ``announce`` is as for :func:`move`.
+
+    Raises
+    ------
+    ParameterError
+        One line naming the argument: a radius, period or count that is not a positive
+        finite number, a run shorter than one drive cycle or longer than
+        :data:`MAX_LOOP_CYCLES`.
     """
     radius = check_number("radius", radius, "positive")
     period = check_number("period", period, "positive")
@@ -754,6 +849,10 @@ def track_circle(
             f"period: {n_periods:g} period(s) of {period:g} s last {cycles:.3g} drive cycles at "
             f"{settings.frequency:g} Hz; tracking needs at least one cycle"
         )
+    if announce is not None:
+        seconds = expected_seconds(plant_p, settings, n_cycles)
+        if seconds > ANNOUNCE_SECONDS:
+            announce(f"{n_cycles} cycles, ~{_duration(seconds)}")
     k = np.arange(n_cycles + 1)
     ph = 2 * math.pi * k * T / period
     table = np.column_stack([radius * (1 - np.cos(ph)), radius * np.sin(ph), np.zeros_like(ph)])
@@ -772,6 +871,28 @@ def track_circle(
     peak_theta = float(np.abs(err[:, 2]).max())
     ds["tracking_error"] = ds["error"]
     within = peak <= max_error and peak_theta <= max_angle_error
+    if within:
+        verdict = (
+            f"tracked: peak error {peak:.3g} m within --max-error {max_error:.3g} m, theta "
+            f"{peak_theta:.3g} rad within {max_angle_error:.3g} rad"
+        )
+    else:
+        worst = []
+        if peak > max_error:
+            worst.append(f"peak error {peak:.3g} m exceeds --max-error {max_error:.3g} m")
+        if peak_theta > max_angle_error:
+            worst.append(
+                f"theta error {peak_theta:.3g} rad exceeds --max-angle-error "
+                f"{max_angle_error:.3g} rad"
+            )
+        speed = 2 * math.pi * radius / period
+        verdict = "tracking failed: " + "; ".join(worst)
+        reach = ds.attrs.get("step_max_m")
+        if reach:
+            verdict += (
+                f" (the reference moves {speed * T:.3g} m a cycle; the drive's largest step "
+                f"is {float(reach):.3g} m)"
+            )
     summary = {
         "radius_m": radius,
         "period_s": period,
@@ -787,6 +908,7 @@ def track_circle(
         "max_error_m": max_error,
         "max_angle_error_rad": max_angle_error,
         "within_max_error": bool(within),
+        "verdict": verdict,
         "reference_speed_m_s": 2 * math.pi * radius / period,
         "wall_time_s": float(ds.attrs["wall_time_s"]),
     }

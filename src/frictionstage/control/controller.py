@@ -165,6 +165,10 @@ class _Axis:
         self.R = noise * noise
         self.eps = uncertainty
         self.velocity_state = self.decay > 0.0
+        # a stage that stops within the cycle: the observer also estimates the plant's gain
+        # relative to the model's (an adaptive deadbeat); a coasting one carries the gain
+        # error in its velocity state instead
+        self.adaptive = not self.velocity_state
         self._gain(horizon, moves, terminal, effort)
         self.reset(0.0)
 
@@ -200,8 +204,20 @@ class _Axis:
         self.rest_c = 1.0 / (1.0 - g_c)
         self.rest_u = np.array([e - self.cum[i] for i in range(1, L + 1)])
 
-    def reset(self, measured: float, repeated: float = 0.0) -> None:
-        """Start the observer at ``measured`` with the memory of ``repeated`` held long."""
+    #: Bounds of the gain estimate relative to the model's.
+    GAIN_RANGE = (0.5, 2.0)
+    #: Per-cycle drift allowed to the gain estimate (RMS, relative).
+    GAIN_DRIFT = 2e-3
+
+    def reset(self, measured: float, repeated: float = 0.0, moved: float | None = None) -> None:
+        """Start the observer at ``measured`` with the memory of ``repeated`` held long.
+
+        ``moved``: after a held input, the displacement the model predicted for it (the
+        reading then tells the gain: see :meth:`held`).
+        """
+        if moved is None:
+            self.m = 1.0
+            self.Pm = self.eps * self.eps
         self.x = float(measured)
         self.past = np.full(self.n_past, float(repeated))
         if repeated and self.decay > 0.0:
@@ -211,6 +227,19 @@ class _Axis:
         self.P = [[self.R, 0.0], [0.0, (self.eps * self.c) ** 2]]
         self.d_fir = 0.0
         self.c_in = 0.0
+
+    def held(self, measured: float, start: float, predicted: float) -> None:
+        """The gain from a held input: the plant moved ``measured - start`` where the model
+        (times the current gain estimate) predicted ``predicted``."""
+        if not self.adaptive or predicted == 0.0:
+            return
+        sigma = math.sqrt(2.0 * self.R)
+        if abs(predicted) < 20.0 * sigma:
+            return
+        ratio = (measured - start) / predicted * self.m
+        lo, hi = self.GAIN_RANGE
+        self.m = min(hi, max(lo, ratio))
+        self.Pm = (sigma / abs(predicted)) ** 2 + (0.01) ** 2
 
     def fir_step(self, u: float) -> float:
         """The memory's displacement in this cycle for input ``u`` (the tail apart)."""
@@ -223,7 +252,7 @@ class _Axis:
         """Displacement still to come from past inputs and the tail."""
         out = self.c * self.rest_c
         if self.n_past:
-            out += float(np.dot(self.rest_u, self.past))
+            out += float(np.dot(self.rest_u, self.past)) * (self.m if self.adaptive else 1.0)
         return out
 
     def applied(self, u: float) -> None:
@@ -238,11 +267,12 @@ class _Axis:
             oldest = u
         self.c_in = self.tail_in * oldest
 
-    def observe(self, y: float) -> None:
-        """Kalman update with the reading at the start of the cycle."""
+    def observe(self, y: float, extra: float = 0.0) -> None:
+        """Kalman update with the reading at the start of the cycle (``extra``: more
+        process noise on the position, from the other axes' motion)."""
         d = self.d_fir
         P = self.P
-        q_x = (self.eps * d) ** 2 + 1e-6 * self.R + 1e-36
+        q_x = (self.eps * d) ** 2 + 1e-6 * self.R + 1e-36 + extra
         if self.velocity_state:
             g = self.decay
             c = self.c
@@ -263,6 +293,21 @@ class _Axis:
                 [(1 - k0) * p00, (1 - k0) * p01],
                 [(1 - k0) * p01, p11 - k1 * p01],
             ]
+        elif self.adaptive:
+            # state (x, m): x <- x + m d, m <- m (a slow random walk)
+            m = self.m
+            q_x = (0.05 * d) ** 2 + 1e-6 * self.R + 1e-36 + extra
+            p00 = P[0][0] + 2 * d * P[0][1] + d * d * self.Pm + q_x
+            p01 = P[0][1] + d * self.Pm
+            p11 = self.Pm + self.GAIN_DRIFT**2
+            s_ = p00 + self.R
+            k0, k1 = p00 / s_, p01 / s_
+            nu = y - (self.x + m * d)
+            self.x = self.x + m * d + k0 * nu
+            lo, hi = self.GAIN_RANGE
+            self.m = min(hi, max(lo, m + k1 * nu))
+            self.Pm = max(p11 - k1 * p01, 1e-8)
+            self.P = [[(1 - k0) * p00, (1 - k0) * p01], [(1 - k0) * p01, 0.0]]
         else:
             x_pred = self.x + d
             p = P[0][0] + q_x
@@ -279,8 +324,9 @@ class _Axis:
             r_term = float(np.dot(self.g[:-1], reference)) + self.g[-1] * float(reference[-1])
         u = r_term - self.k_x * self.x - self.v_c * self.c
         if self.n_past:
-            u -= float(np.dot(self.v_u, self.past))
-        return u
+            # the memory's displacement is the model's times the gain estimate
+            u -= float(np.dot(self.v_u, self.past)) * (self.m if self.adaptive else 1.0)
+        return u / self.m if self.adaptive else u
 
 
 # ---------------------------------------------------------------------- the controller
@@ -308,6 +354,9 @@ class PoseController(Controller):
         For a stage that coasts: the fraction of the drive's reach a move's reference profile
         asks for (a trapezoid in acceleration and speed from the reduced model), leaving the
         rest to the feedback (0: none, the MPC sees the target itself).
+    tracking : bool
+        Tune the MPC for a moving reference (a move at every step of the horizon, no rest
+        position) rather than for a move to rest.
     """
 
     def __init__(
@@ -321,11 +370,10 @@ class PoseController(Controller):
         uncertainty: float = 0.3,
         max_hold_travel: float = 5e-3,
         governor: float = 0.5,
+        tracking: bool = False,
     ) -> None:
         if not isinstance(reduced, ReducedModel):
-            raise ParameterError(
-                f"reduced: expected a ReducedModel, got {type(reduced).__name__}"
-            )
+            raise ParameterError(f"reduced: expected a ReducedModel, got {type(reduced).__name__}")
         self.model = reduced
         self.window = tuple(check_number("window", v, "positive") for v in window)
         self.noise = tuple(check_number("noise", v, "positive") for v in noise)
@@ -336,12 +384,21 @@ class PoseController(Controller):
         self.alloc = reduced.allocator()
         self.n = reduced.n_actuators
         self.coasting = reduced.coasts()
+        self.tracking = bool(tracking)
         if self.coasting:
             settle = max(reduced.translation.cycles(1e-2), reduced.rotation.cycles(1e-2))
             hp = int(min(max(settle, 10), 160))
-            self._settings = dict(horizon=hp, moves=min(12, hp), terminal=4.0, effort=1e-3)
+            if self.tracking:
+                # a move at every step of the horizon; no rest position to aim at
+                self._settings = dict(horizon=hp, moves=hp, terminal=0.0, effort=1e-3)
+            else:
+                self._settings = dict(horizon=hp, moves=min(12, hp), terminal=4.0, effort=1e-3)
         else:
-            self._settings = dict(horizon=2, moves=1, terminal=1.0, effort=0.05)
+            # the stage stops within the cycle: deadbeat on the next cycle's pose (a move
+            # keeps a little effort weight, which damps a gain error; tracking follows the
+            # reference's own motion at full gain)
+            effort = 1e-4 if self.tracking else 0.05
+            self._settings = dict(horizon=1, moves=1, terminal=1.0, effort=effort)
         self.horizon = self._settings["horizon"]
         self.axes = [
             _Axis(
@@ -368,6 +425,8 @@ class PoseController(Controller):
         self._speed = [ax.eventual for ax in self.axes]
         self._profile: tuple | None = None
         self._phase = FINE
+        self._held_from = [0.0, 0.0, 0.0]
+        self._Pt = np.diag([self.axes[0].R, self.axes[1].R, self.uncertainty**2])
         self._phi: tuple[float, ...] | None = None
         self._k = -1
         self._holding = False
@@ -385,6 +444,7 @@ class PoseController(Controller):
         self._last_dirs = self.null_deg
         self._profile = None
         self._phase = FINE
+        self._Pt = np.diag([self.axes[0].R, self.axes[1].R, self.uncertainty**2])
 
     def describe(self) -> dict:
         return {
@@ -406,11 +466,25 @@ class PoseController(Controller):
         if passed > 1:
             # after a held drive: restart the observers at the reading, with the memory of
             # the input held all along
+            predicted = []
             for i, ax in enumerate(axes):
-                ax.reset(float(measured[i]), self._last_u[i])
+                u = self._last_u[i]
+                predicted.append(ax.m * ax.eventual * u * passed)
+                ax.reset(float(measured[i]), u, moved=predicted[i])
+            start = self._held_from
+            axes[2].held(float(measured[2]), start[2], predicted[2])
+            if axes[0].adaptive:
+                self._held_translation(float(measured[0]), float(measured[1]), start[0],
+                                       start[1], predicted[0], predicted[1])  # fmt: skip
         elif passed == 1:
-            for i, ax in enumerate(axes):
-                ax.observe(float(measured[i]))
+            if axes[0].adaptive:
+                self._observe_translation(float(measured[0]), float(measured[1]))
+            else:
+                axes[0].observe(float(measured[0]))
+                axes[1].observe(float(measured[1]))
+            # the translation's cross-talk into the rotation (per radius of the stage)
+            cross = 0.02 * math.hypot(axes[0].d_fir, axes[1].d_fir) / self.model.rho
+            axes[2].observe(float(measured[2]), cross * cross)
         ref = np.asarray(reference, dtype=float)
         fixed = ref.ndim == 1
         final = ref if fixed else ref[-1]
@@ -437,7 +511,11 @@ class PoseController(Controller):
         elif fixed:
             u = [ax.control(float(final[i])) for i, ax in enumerate(axes)]
         else:
-            u = [ax.control(ref[1:, i]) for i, ax in enumerate(axes)]
+            hp = self._settings["horizon"]
+            rows = ref[1 : hp + 1]
+            if len(rows) < hp:
+                rows = np.concatenate([rows, np.repeat(ref[-1:], hp - len(rows), axis=0)])
+            u = [ax.control(rows[:, i]) for i, ax in enumerate(axes)]
         centre = (axes[0].x, axes[1].x)
         a = self.alloc.allocate(u, centre, self._phi, min_strength=self.min_strength)
         dirs = tuple(math.degrees(p) for p in a.directions_rad)
@@ -454,6 +532,50 @@ class PoseController(Controller):
             amps = tuple(self.model.amplitude_for_ratio(s) for s in a.strengths)
         self._phi = a.directions_rad
         return self._give(a.wrench, dirs, amps, phase, hold)
+
+    def _observe_translation(self, yx: float, yy: float) -> None:
+        """One Kalman update of x, y and their common gain (the stage's translation is
+        isotropic: whichever axis moves tells the gain of both)."""
+        ax, ay = self.axes[0], self.axes[1]
+        dx, dy = ax.d_fir, ay.d_fir
+        m = ax.m
+        P = self._Pt
+        F = np.array([[1.0, 0.0, dx], [0.0, 1.0, dy], [0.0, 0.0, 1.0]])
+        # what the gain does not explain scales with the whole motion (the cross-talk of a
+        # large step on one axis into the other), not with each axis's own
+        unexplained = (0.05 * math.hypot(dx, dy)) ** 2
+        q = np.array(
+            [
+                unexplained + 1e-6 * ax.R + 1e-36,
+                unexplained + 1e-6 * ay.R + 1e-36,
+                _Axis.GAIN_DRIFT**2,
+            ]
+        )
+        Pp = F @ P @ F.T + np.diag(q)
+        S = Pp[:2, :2] + np.diag([ax.R, ay.R])
+        K = Pp[:, :2] @ np.linalg.inv(S)
+        nu = np.array([yx - (ax.x + m * dx), yy - (ay.x + m * dy)])
+        z = np.array([ax.x + m * dx, ay.x + m * dy, m]) + K @ nu
+        self._Pt = (np.eye(3) - K @ np.array([[1.0, 0, 0], [0, 1.0, 0]])) @ Pp
+        lo, hi = _Axis.GAIN_RANGE
+        ax.x, ay.x = float(z[0]), float(z[1])
+        ax.m = ay.m = min(hi, max(lo, float(z[2])))
+        ax.P[0][0] = float(self._Pt[0, 0])
+        ay.P[0][0] = float(self._Pt[1, 1])
+
+    def _held_translation(self, mx: float, my: float, sx: float, sy: float, px: float,
+                          py: float) -> None:  # fmt: skip
+        """The common translation gain from a held input (see :meth:`_Axis.held`)."""
+        ax, ay = self.axes[0], self.axes[1]
+        size = math.hypot(px, py)
+        sigma = math.sqrt(2.0 * ax.R)
+        if size < 20.0 * sigma:
+            return
+        ratio = ((mx - sx) * px + (my - sy) * py) / (size * size) * ax.m
+        lo, hi = _Axis.GAIN_RANGE
+        ax.m = ay.m = min(hi, max(lo, ratio))
+        var = (sigma / size) ** 2 + 0.01**2
+        self._Pt = np.diag([ax.R, ay.R, var])
 
     def _profiled(self, k: int, goal: np.ndarray) -> np.ndarray:
         """The reference of a move for a coasting stage: rows ``k + 1 .. k + Hp`` of a
@@ -486,6 +608,7 @@ class PoseController(Controller):
         return start[None, :] + s_of[:, None] * delta[None, :]
 
     def _give(self, wrench, dirs, amps, phase: int, hold: int) -> Command:
+        self._held_from = [ax.x for ax in self.axes]
         for i, ax in enumerate(self.axes):
             ax.applied(float(wrench[i]))
         self._last_u = tuple(float(v) for v in wrench)

@@ -164,13 +164,17 @@ class DirectionAllocator:
                 # least-norm step: J^T (J J^T)^-1 r
                 g = [[sum(col[i] * col[k] for col in cols) for k in range(3)] for i in range(3)]
                 y = _solve3(g, (r0, r1, r2))
-                step = None if y is None else [c[0] * y[0] + c[1] * y[1] + c[2] * y[2] for c in cols]
+                step = (
+                    None if y is None else [c[0] * y[0] + c[1] * y[1] + c[2] * y[2] for c in cols]
+                )
             if step is None:
                 return None
             biggest = max(abs(v) for v in step)
             if not math.isfinite(biggest):
                 return None
-            damp = 1.0 if biggest <= 0.5 else 0.5 / biggest  # keep each step inside the linear range
+            damp = (
+                1.0 if biggest <= 0.5 else 0.5 / biggest
+            )  # keep each step inside the linear range
             for j in range(n):
                 phi[j] += damp * step[j]
         fx, fy, tz = self.wrench(phi, centre)
@@ -313,6 +317,9 @@ class DirectionAllocator:
                 if phi is not None:
                     return Allocation(tuple(phi), ones, (w0, w1, w2), False, 1.0)
         strengths = [math.hypot(ux, uy) * fraction for ux, uy in pushes]
+        # a tip within 2 % of full strength pushes at full strength: equal amplitudes keep
+        # the contacts simultaneous (each tip's own contact events cost integration steps)
+        strengths = [1.0 if v >= 0.98 else v for v in strengths]
         if fraction > 0.5 and min(strengths) >= min_strength * (1.0 - 1e-9):
             phi = tuple(math.atan2(uy, ux) for ux, uy in pushes)
             got = self._weighted_wrench(phi, strengths, centre)
