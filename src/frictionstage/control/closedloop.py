@@ -166,6 +166,19 @@ class PositionSensor:
         return np.round(noisy / steps) * steps
 
 
+def _checked_sensor_window(
+    sensor: PositionSensor | None, window: Window | None
+) -> tuple[PositionSensor, Window]:
+    """The sensor and the window, defaulted and type-checked (one-line errors)."""
+    sensor = sensor if sensor is not None else PositionSensor()
+    if not isinstance(sensor, PositionSensor):
+        raise ParameterError(f"sensor: expected a PositionSensor, got {type(sensor).__name__}")
+    window = window if window is not None else Window()
+    if not isinstance(window, Window):
+        raise ParameterError(f"window: expected a Window, got {type(window).__name__}")
+    return sensor, window
+
+
 @dataclass(frozen=True)
 class LoopSettings:
     """The drive the controller uses: frequency [Hz], largest amplitude [V], ellipse ratio."""
@@ -264,21 +277,33 @@ def make_controller(
 def drive_limit(reduced: ReducedModel, start: np.ndarray, goal: np.ndarray) -> float:
     """Fewest cycles of full drive from ``start`` to ``goal`` on a straight line [cycles].
 
-    The wrench a cycle can give along the line's direction is the boundary of the reachable
-    set about the centre of the stage there (:meth:`DirectionAllocator.capacity`); it is
-    summed over 16 pieces of the path.  The translation and rotation per tip impulse are the
-    model's steady full-drive ones (every tip pushing alike), so for a stage that stops
-    within the cycle this is the drive's own limit; for one that coasts it is a lower bound.
+    For a stage that stops within the cycle: the wrench a cycle can give along the line's
+    direction is the boundary of the reachable set about the centre of the stage there
+    (:meth:`DirectionAllocator.capacity`), summed over 16 pieces of the path, with the
+    model's steady full-drive translation and rotation per tip impulse: the drive's own
+    limit.  For a stage that coasts: the rest-to-rest trapezoid with the reduced model's
+    acceleration and steady speed at full drive along the line (a lower bound).
     """
     alloc = reduced.allocator()
+    delta = np.asarray(goal, dtype=float) - np.asarray(start, dtype=float)
+    if not np.any(delta):
+        return 0.0
+    if reduced.coasts():
+        centre = (float(start[0]), float(start[1]))
+        per_a = [delta[i] / reduced.acceleration(i) for i in range(3)]
+        per_v = [delta[i] / reduced.axis(i).eventual for i in range(3)]
+        cap_a, _ = alloc.capacity(per_a, centre)
+        cap_v, _ = alloc.capacity(per_v, centre)
+        accel = cap_a / float(np.linalg.norm(per_a))  # progress per cycle^2
+        speed = cap_v / float(np.linalg.norm(per_v))  # progress per cycle
+        if speed * speed / accel < 1.0:
+            return 1.0 / speed + speed / accel
+        return 2.0 / math.sqrt(accel)
     n = reduced.n_actuators
     per_t = reduced.step_max / n if reduced.step_max > 0 else reduced.translation.eventual
     per_r = reduced.rotation.eventual * (per_t / reduced.translation.eventual)
-    delta = np.asarray(goal, dtype=float) - np.asarray(start, dtype=float)
     w = np.array([delta[0] / per_t, delta[1] / per_t, delta[2] / per_r])
     total = float(np.linalg.norm(w))
-    if total == 0.0:
-        return 0.0
     pieces = 16
     cycles = 0.0
     for i in range(pieces):
@@ -342,6 +367,7 @@ def run_closed_loop(
     hold_cycles: int | None = None,
     tracking: bool = False,
     progress: bool | None | Callable[[int, int], None] = False,
+    initial_state: Any = None,
 ) -> xr.Dataset:
     """Run the loop for up to ``n_cycles`` drive cycles on the full model.
 
@@ -373,6 +399,9 @@ def run_closed_loop(
     progress : bool, None or callable
         Show a progress bar (None: when standard error is a terminal and the run is long),
         or call ``progress(cycles_done, n_cycles)`` after each call of the plant.
+    initial_state : array, optional
+        The plant's states at the start (as :class:`~frictionstage.stepping.Stepper`
+        takes them; default: at rest at the origin).
 
     Returns
     -------
@@ -394,12 +423,7 @@ def run_closed_loop(
         )
     if hold_cycles is not None:
         hold_cycles = _whole("hold_cycles", hold_cycles, 0)
-    sensor = sensor if sensor is not None else PositionSensor()
-    if not isinstance(sensor, PositionSensor):
-        raise ParameterError(f"sensor: expected a PositionSensor, got {type(sensor).__name__}")
-    window = window if window is not None else Window()
-    if not isinstance(window, Window):
-        raise ParameterError(f"window: expected a Window, got {type(window).__name__}")
+    sensor, window = _checked_sensor_window(sensor, window)
     plant_p, model_p, settings = loop_problems(
         plant, model, frequency=frequency, max_amplitude=max_amplitude, ellipse_ratio=ellipse_ratio
     )
@@ -413,7 +437,7 @@ def run_closed_loop(
     target, table = _reference_table(reference, n_cycles, horizon)
     period = settings.period
     rng = np.random.default_rng(sensor.seed)
-    stepper = Stepper(plant_p)
+    stepper = Stepper(plant_p, initial_state=initial_state)
     t0 = stepper.time
     n_act = plant_p.n_actuators
     rec = _Records(n_cycles + 1, n_act)
@@ -695,8 +719,7 @@ def move(
     hold_cycles = _whole("hold_cycles", hold_cycles, 0)
     if max_cycles is not None:
         max_cycles = _whole("max_cycles", max_cycles, 1)
-    window = window if window is not None else Window()
-    sensor = sensor if sensor is not None else PositionSensor()
+    sensor, window = _checked_sensor_window(sensor, window)
     plant_p, model_p, settings = loop_problems(
         plant, model, frequency=frequency, max_amplitude=max_amplitude, ellipse_ratio=ellipse_ratio
     )
@@ -833,6 +856,7 @@ def track_circle(
     n_periods = check_number("n_periods", n_periods, "positive")
     max_error = check_number("max_error", max_error, "positive")
     max_angle_error = check_number("max_angle_error", max_angle_error, "positive")
+    sensor, _ = _checked_sensor_window(sensor, None)
     plant_p, model_p, settings = loop_problems(
         plant, model, frequency=frequency, max_amplitude=max_amplitude, ellipse_ratio=ellipse_ratio
     )

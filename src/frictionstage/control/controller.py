@@ -418,10 +418,7 @@ class PoseController(Controller):
         # per-axis acceleration per tip impulse held [m or rad per cycle^2] over the first
         # cycles of a push (the elements' ringing included), and the steady speed per tip
         # impulse held [per cycle]
-        n_ref = int(min(max(2 * len(reduced.translation.taps), 16), 64))
-        self._accel = [
-            sum(reduced.axis(i).tap(m) for m in range(n_ref + 1)) / (n_ref + 1) for i in range(3)
-        ]
+        self._accel = [reduced.acceleration(i) for i in range(3)]
         self._speed = [ax.eventual for ax in self.axes]
         self._profile: tuple | None = None
         self._phase = FINE

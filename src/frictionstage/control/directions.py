@@ -109,7 +109,7 @@ class DirectionAllocator:
         radial = [math.atan2(p[1] - cy, p[0] - cx) for p in self.positions]
         # The null does not depend on the stage's position: with zero net force the torque
         # about any point is the same, so solve it once about the centroid.
-        null = self._newton((0.0, 0.0, 0.0), radial, (0.0, 0.0))
+        null = self._newton((0.0, 0.0, 0.0), radial, (0.0, 0.0), 40, 1e-15)
         if null is None:
             raise ValueError("positions: no balanced set of push directions for this layout")
         self.null = tuple(null)
@@ -137,6 +137,7 @@ class DirectionAllocator:
         start: Sequence[float],
         centre: tuple[float, float],
         iterations: int = _NEWTON_ITERATIONS,
+        tolerance: float = _RESIDUAL,
     ) -> list[float] | None:
         """Directions near ``start`` whose wrench is ``target`` (least change for N > 3)."""
         arms = self.lever_arms(centre)
@@ -155,7 +156,7 @@ class DirectionAllocator:
                 tz += (dx * s - dy * c) * inv
                 cols.append((-s, c, (dx * c + dy * s) * inv))
             r0, r1, r2 = t0 - fx, t1 - fy, t2 - tz
-            if abs(r0) + abs(r1) + abs(r2) <= _RESIDUAL:
+            if abs(r0) + abs(r1) + abs(r2) <= tolerance:
                 return phi
             if n == 3:
                 a = [[cols[k][i] for k in range(3)] for i in range(3)]
@@ -178,7 +179,7 @@ class DirectionAllocator:
             for j in range(n):
                 phi[j] += damp * step[j]
         fx, fy, tz = self.wrench(phi, centre)
-        if abs(t0 - fx) + abs(t1 - fy) + abs(t2 - tz) <= 1e3 * _RESIDUAL:
+        if abs(t0 - fx) + abs(t1 - fy) + abs(t2 - tz) <= 1e3 * tolerance:
             return phi
         return None
 
@@ -217,8 +218,10 @@ class DirectionAllocator:
         inv = 1.0 / self.rho
         # each M_j in the reduced coordinates (a, b): M_j^T c = p_j + a q_j + b r_j
         terms = []
+        rows = []
         for dx, dy in self.lever_arms(centre):
             m0, m1 = -dy * inv, dx * inv
+            rows.append((m0, m1))
 
             def mt(c, m0=m0, m1=m1):
                 return (c[0] + m0 * c[2], c[1] + m1 * c[2])
@@ -270,12 +273,16 @@ class DirectionAllocator:
             a, b = a + t * sa, b + t * sb
             f, ga, gb, haa, hab, hbb = trial
         pushes = []
-        for (px, py), (qx, qy), (rx, ry) in terms:
+        reach = 0.0
+        for ((px, py), (qx, qy), (rx, ry)), (m0, m1) in zip(terms, rows, strict=True):
             vx = px + a * qx + b * rx
             vy = py + a * qy + b * ry
             r = math.sqrt(vx * vx + vy * vy + eps2)
-            pushes.append((vx / r, vy / r))
-        return f, pushes
+            ux, uy = vx / r, vy / r
+            pushes.append((ux, uy))
+            # the wrench these pushes give, along d (the smoothed support overstates it)
+            reach += ux * d[0] + uy * d[1] + (m0 * ux + m1 * uy) * d[2]
+        return reach, pushes
 
     # ------------------------------------------------------------------ one cycle
     def allocate(

@@ -42,7 +42,7 @@ from frictionstage.problem import Problem
 
 __all__ = ["AxisResponse", "ReducedModel", "identify", "threshold_of"]
 
-_VERSION = 5
+_VERSION = 6
 #: Size of the identification pulse [tip impulses]: small enough to be linear, large
 #: enough to stand far above the integrator's tolerance.
 PULSE = 0.01
@@ -177,6 +177,14 @@ class ReducedModel:
     def coasts(self) -> bool:
         """Whether the stage keeps moving for cycles after a push (light bearings)."""
         return self.translation.cycles(1e-3) > 3 or self.rotation.cycles(1e-3) > 3
+
+    def acceleration(self, i: int) -> float:
+        """Axis ``i``'s gain in per-cycle displacement per cycle of a held unit wrench, over
+        the first cycles of a push (its ringing included) [m or rad per cycle^2]: the
+        acceleration of a stage that coasts."""
+        resp = self.axis(i)
+        n_ref = int(min(max(2 * len(self.translation.taps), 16), 64))
+        return sum(resp.tap(m) for m in range(n_ref + 1)) / (n_ref + 1)
 
     def amplitude_for_ratio(self, ratio: float) -> float:
         """The amplitude [V] whose tip impulse is ``ratio`` of the full one."""
@@ -483,10 +491,9 @@ def _identify(problem: Problem, amplitude: float) -> ReducedModel:
     drive_off = "rest"
     off_t = off_r = AxisResponse((0.0,), 0.0, 0.0)
     try:
-        n_off = max(len(translation.taps), 8)
-        off_series, w_off = probe.pulse((PULSE, 0.0, 0.0), "off", n_off)
-        off_t = _taps(off_series[:, 0], w_off[0] if w_off[0] else PULSE)
-        off_series, _ = probe.pulse((0.0, 0.0, PULSE), "off", max(len(rotation.taps), 8))
+        off_series = _length_for(probe, (PULSE, 0.0, 0.0), 0, "off")
+        off_t = _taps(off_series[:, 0], PULSE)
+        off_series = _length_for(probe, (0.0, 0.0, PULSE), 2, "off")
         off_r = _taps(off_series[:, 2], PULSE)
         if off_t.cycles() > 3 or off_r.cycles() > 3:
             drive_off = "coast"
