@@ -210,8 +210,9 @@ def loop_problems(
     max_amplitude: float | None = None,
     ellipse_ratio: float | None = None,
 ) -> tuple[Problem, Problem, LoopSettings]:
-    """The plant's and the model's problems with the loop's elliptical drive, and the
-    drive settings (defaults: the model's elliptical drive, else its preset's)."""
+    """The plant's and the model's problems with the loop's elliptical drive (at its full
+    amplitude), and the drive settings (defaults: the model's elliptical drive, else its
+    preset's)."""
     plant_p = _as_problem("plant", plant)
     model_p = plant_p if model is None else _as_problem("model", model)
     if model_p.n_actuators != plant_p.n_actuators:
@@ -237,9 +238,11 @@ def loop_problems(
     n = plant_p.n_actuators
 
     def with_drive(p: Problem) -> Problem:
+        # at the amplitude the loop runs at: a stepper scales its absolute tolerances by
+        # the drive it is built with (the elongation it makes)
         d = EllipticalDrive(
             (0.0,) * n,
-            amplitude=0.0,
+            amplitude=settings.max_amplitude,
             ellipse_ratio=settings.ellipse_ratio,
             frequency=settings.frequency,
         )
