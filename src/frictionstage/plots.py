@@ -507,10 +507,22 @@ def plot_loop_error(ds: xr.Dataset, *, title: str | None = None) -> Figure:
         ax.axhline(
             w["theta"], color="0.5", lw=0.8, ls="-.", label=f"theta window {w['theta']:.0e} rad"
         )
+        # from three decades under the window to the largest error: the decades of
+        # rounding below carry nothing (and cost the renderer its ticks)
+        low = 1e-3 * min(w["x"], w["theta"])
+        high = max(float(err.max()), w["theta"]) * 3.0
+        ax.set_ylim(low, high)
+    from matplotlib.ticker import FuncFormatter, LogLocator, NullFormatter
+
+    # decades only, labelled in plain text: minor labels and mathtext labels cost more than
+    # the rest of the figure, and more the fewer decades the data span
+    ax.yaxis.set_major_locator(LogLocator(base=10.0, numticks=12))
+    ax.yaxis.set_major_formatter(FuncFormatter(lambda v, _: f"1e{round(math.log10(v))}"))
+    ax.yaxis.set_minor_formatter(NullFormatter())
     ax.set_xlabel("Time [ms]")
     ax.set_ylabel("True pose error [m] / [rad]")
     ax.set_title(title or "Closed-loop pose error (true pose minus target)")
-    ax.grid(True, which="both", alpha=0.3)
+    ax.grid(True, which="major", alpha=0.3)
     ax.legend(fontsize=8, loc="upper right")
     fig.tight_layout()
     return fig
