@@ -5,17 +5,31 @@ python examples/closed_loop.py
 
 import json
 
-from frictionstage import EllipticalDrive, StageParameters
-from frictionstage.control import move
+from frictionstage import EllipticalDrive, Problem, StageParameters
+from frictionstage.control import PositionSensor, move
 from frictionstage.sweep import grid, simulate_batch
 
-params = StageParameters.preset("thesis")
-ds = move(params, (20e-6, 10e-6, 1e-4), hold_cycles=10)
-s = json.loads(ds.attrs["summary"])
-print(
-    "settled:", s["settled"], "after", s["settle_cycles"], "cycles; final error", s["final_error"]
+# The controller calibrates on its own model; the plant differs from it (a friction law
+# with true stick and a softer contact), and the sensor is noisy.
+model = Problem.from_preset("thesis")
+plant = model.with_values({"model.friction": "stick-slip", "parameters.contact_stiffness": 8e6})
+ds = move(
+    plant,
+    (20e-6, 10e-6, 1e-4),
+    model=model,
+    hold_cycles=10,
+    sensor=PositionSensor(noise_rms=0.2e-9, seed=1),
 )
+s = json.loads(ds.attrs["summary"])
+if s["settled"]:
+    print(
+        f"settled: True after {s['settle_cycles']} cycles ({s['phases']['coarse']} coarse, "
+        f"{s['phases']['fine']} fine); final error {s['final_error']}"
+    )
+else:
+    print(f"settled: False within {s['cycles_run']} cycles; final error {s['final_error']}")
 
+params = StageParameters.preset("thesis")
 runs = simulate_batch(
     grid(
         params,

@@ -67,8 +67,9 @@ def test_move_that_runs_out_of_cycles_exits_1(tmp_path):
     assert "None" not in r.stdout
     s = summary(out)
     assert s["settled"] is False and s["cycles_run"] == 5 and s["settle_cycles"] is None
-    # a long travel is announced with its expected cost before it starts
-    assert "note: about" in r.stderr and "cycles at full drive" in r.stderr
+    # told before it starts that the travel does not fit in the cycles allowed
+    assert "note: the travel needs about 4.66e+06 cycles" in r.stderr
+    assert "cannot settle" in r.stderr
 
 
 def test_track_failure_exits_1_and_says_so(tmp_path):

@@ -623,21 +623,40 @@ def _dataset(rec: _Records, n: int, period: float, n_act: int) -> xr.Dataset:
     )
 
 
-def expected_seconds(plant: Problem, settings: LoopSettings, cycles: float) -> float:
-    """Rough wall time of ``cycles`` closed-loop cycles on ``plant`` [s] (the integrator's
-    cost at the full drive, :func:`frictionstage.stepping.estimate_cost`)."""
-    from frictionstage.stepping import estimate_cost
+def expected_seconds(
+    plant: Problem, settings: LoopSettings, cycles: float, *, held: bool = True
+) -> float:
+    """Expected wall time of ``cycles`` closed-loop cycles on ``plant`` [s].
+
+    For a long run, ten cycles of the plant at full drive are timed on a throwaway stepper
+    (a few milliseconds): in one call for a drive held over many cycles (a move's coarse
+    phase), one call a cycle with the directions changed each time otherwise (tracking),
+    where the controller's own work is counted as half as much again; a short run takes the
+    integrator's own estimate (:func:`frictionstage.stepping.estimate_cost`).
+    """
+    from frictionstage.stepping import Stepper, estimate_cost
 
     n = plant.n_actuators
     full = plant.replace(
         drive=EllipticalDrive(
-            (0.0,) * n,
+            (45.0,) * n,
             amplitude=settings.max_amplitude,
             ellipse_ratio=settings.ellipse_ratio,
             frequency=settings.frequency,
         )
     )
-    return estimate_cost(full, max(cycles, 1.0) * settings.period).seconds
+    if cycles < 2_000:
+        return estimate_cost(full, max(cycles, 1.0) * settings.period).seconds
+    probe = Stepper(full)
+    probe.advance_cycles(2)
+    t = time.perf_counter()
+    if held:
+        probe.advance_cycles(10)
+        return (time.perf_counter() - t) / 10 * cycles
+    for k in range(10):
+        probe.set_elliptical([45.0 + (k % 2)] * n, settings.max_amplitude)
+        probe.advance_cycles(1)
+    return 1.5 * (time.perf_counter() - t) / 10 * cycles
 
 
 #: A run expected to take longer than this [s] is announced before it starts.
@@ -738,11 +757,15 @@ def move(
                 "run"
             )
     if announce is not None:
-        seconds = expected_seconds(plant_p, settings, limit)
+        if limit > max_cycles:
+            announce(
+                f"the travel needs about {limit:.3g} cycles at full drive, more than the "
+                f"{max_cycles} allowed (max_cycles): the move cannot settle"
+            )
+        seconds = expected_seconds(plant_p, settings, min(limit, max_cycles))
         if seconds > ANNOUNCE_SECONDS:
             announce(
-                f"about {limit:.3g} cycles at full drive for this travel, ~{_duration(seconds)} "
-                f"(at most {max_cycles} cycles)"
+                f"about {limit:.3g} cycles at full drive for this travel, ~{_duration(seconds)}"
             )
     ds = run_closed_loop(
         plant_p,
@@ -877,7 +900,7 @@ def track_circle(
             f"{settings.frequency:g} Hz; tracking needs at least one cycle"
         )
     if announce is not None:
-        seconds = expected_seconds(plant_p, settings, n_cycles)
+        seconds = expected_seconds(plant_p, settings, n_cycles, held=False)
         if seconds > ANNOUNCE_SECONDS:
             announce(f"{n_cycles} cycles, ~{_duration(seconds)}")
     k = np.arange(n_cycles + 1)
