@@ -47,18 +47,22 @@ __all__ = [
     "track_circle",
     "loop_summary",
     "drive_limit",
+    "default_max_cycles",
+    "expected_seconds",
     "make_controller",
+    "loop_problems",
     "MAX_LOOP_CYCLES",
+    "ANNOUNCE_SECONDS",
+    "TRACK_MAX_ERROR",
+    "TRACK_MAX_ANGLE_ERROR",
 ]
 
 #: Longest closed-loop run [cycles]: its per-cycle records take about 150 bytes per cycle
 #: (0.75 GB here) and a CSV row each.
 MAX_LOOP_CYCLES = 5_000_000
-#: Wall time per cycle assumed for the note on a long run's cost [s] (the full drive on the
-#: thesis's stage costs ~60 us a cycle here; a stiffer model costs more, see
-#: :func:`frictionstage.stepping.estimate_cost`).
-_DEFAULT_TRACK_MAX_ERROR = 1e-7
-_DEFAULT_TRACK_MAX_ANGLE_ERROR = 1e-6
+#: Default acceptance of a tracking run: peak x-y error [m] and theta error [rad].
+TRACK_MAX_ERROR = 1e-7
+TRACK_MAX_ANGLE_ERROR = 1e-6
 
 
 # ---------------------------------------------------------------------- checked arguments
@@ -857,8 +861,8 @@ def track_circle(
     frequency: float | None = None,
     max_amplitude: float | None = None,
     ellipse_ratio: float | None = None,
-    max_error: float = _DEFAULT_TRACK_MAX_ERROR,
-    max_angle_error: float = _DEFAULT_TRACK_MAX_ANGLE_ERROR,
+    max_error: float = TRACK_MAX_ERROR,
+    max_angle_error: float = TRACK_MAX_ANGLE_ERROR,
     progress: bool | None | Callable[[int, int], None] = False,
     announce: Callable[[str], None] | None = None,
 ) -> xr.Dataset:

@@ -18,10 +18,14 @@ then advances the plant in one call and tells the controller how many cycles pas
    from the controller's own model (:mod:`frictionstage.control.reduced`): taps and a
    geometric tail.  It covers a stage that stops within the cycle, one that coasts on
    light bearings and one whose elements ring for tens of cycles.
-3. **Observer**: a Kalman filter per axis on the position (and, for a coasting stage, on a
-   velocity error), with the sensor's noise and a process noise proportional to the
-   commanded motion (the model's gain is trusted to 30 %): at rest it averages the noisy
-   readings, while moving it follows the sensor.
+3. **Observer**: Kalman filters on the position of each axis, with the sensor's noise and a
+   process noise proportional to the commanded motion: at rest they average the noisy
+   readings, while moving they follow the sensor.  For a coasting stage they also carry
+   the tail (the stage's velocity beyond the elements' ringing), estimated from the sensor
+   rather than remembered from the inputs.  For a stage that stops within the cycle they
+   estimate the plant's gain relative to the model (one gain for x and y, whose response
+   is isotropic, one for theta; trusted to 30 % at the start), from every cycle's motion
+   and from each held drive, and the MPC divides by it: an adaptive deadbeat.
 4. **MPC**: per axis, the wrench sequence that minimises the predicted tracking error over
    a horizon, the predicted rest position and the effort, from the observer's state and the
    wrenches still acting (a fixed linear gain, computed once).  The three axes' wrench is
@@ -454,6 +458,10 @@ class PoseController(Controller):
             "mpc_horizon_cycles": self._settings["horizon"],
             "deadband_fraction": self.deadband,
             "gain_uncertainty": self.uncertainty,
+            "gain_estimate": {
+                "translation": float(self.axes[0].m),
+                "rotation": float(self.axes[2].m),
+            },
         }
 
     def command(self, k: int, measured: np.ndarray, reference: np.ndarray) -> Command:
