@@ -507,10 +507,11 @@ def plot_loop_error(ds: xr.Dataset, *, title: str | None = None) -> Figure:
         ax.axhline(
             w["theta"], color="0.5", lw=0.8, ls="-.", label=f"theta window {w['theta']:.0e} rad"
         )
-        # from three decades under the window to the largest error: the decades of
-        # rounding below carry nothing (and cost the renderer its ticks)
+        # from three decades under the window to 1 cm (or the largest error): the same
+        # scale for every run, so figures compare and cost the same to draw; the decades
+        # of rounding below carry nothing
         low = 1e-3 * min(w["x"], w["theta"])
-        high = max(float(err.max()), w["theta"]) * 3.0
+        high = max(1e-2, 3.0 * float(err.max()))
         ax.set_ylim(low, high)
     from matplotlib.ticker import FuncFormatter, LogLocator, NullFormatter
 
