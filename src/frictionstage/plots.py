@@ -564,39 +564,49 @@ def plot_loop_drive(ds: xr.Dataset, *, title: str | None = None) -> Figure:
 
 
 def plot_track(ds: xr.Dataset, *, title: str | None = None) -> Figure:
-    """Closed-loop tracking: the path against the reference [m], and the x-y and theta
-    tracking errors against time (log scale) with the acceptance limits."""
+    """Closed-loop tracking: the path against the reference (in um or mm), and the x-y and
+    theta tracking errors against time (log scale) with the acceptance limits."""
     import json
+    import textwrap
 
     fig = _new_figure((6.4, 7.2))
     ax1 = fig.add_subplot(2, 1, 1)
     ax2 = fig.add_subplot(2, 1, 2)
     ref = ds.target_pose.values
     true = ds.true_pose.values
-    ax1.plot(ref[:, 0], ref[:, 1], color="0.6", lw=2.0, label="reference")
-    ax1.plot(true[:, 0], true[:, 1], "k-", lw=0.8, label="stage (true pose)")
-    ax1.set_xlabel("x [m]")
-    ax1.set_ylabel("y [m]")
+    extent = float(np.max(np.abs(ref[:, :2]))) if len(ref) else 0.0
+    scale, unit = (1e6, "um") if extent < 1e-3 else (1e3, "mm")
+    ax1.plot(ref[:, 0] * scale, ref[:, 1] * scale, color="0.6", lw=2.0, label="reference")
+    ax1.plot(true[:, 0] * scale, true[:, 1] * scale, "k-", lw=0.8, label="stage (true pose)")
+    ax1.set_xlabel(f"x [{unit}]")
+    ax1.set_ylabel(f"y [{unit}]")
     ax1.set_aspect("equal", adjustable="datalim")
     ax1.grid(True, alpha=0.3)
     ax1.legend(fontsize=8)
     err = ds.error.values
     t_ms = ds.time.values * 1e3
     floor = 1e-15
-    ax2.semilogy(t_ms, np.maximum(np.hypot(err[:, 0], err[:, 1]), floor), "k-",
-                 label="x-y error [m]")  # fmt: skip
-    ax2.semilogy(t_ms, np.maximum(np.abs(err[:, 2]), floor), "k:", label="|theta error| [rad]")
+    xy = np.maximum(np.hypot(err[:, 0], err[:, 1]), floor)
+    th = np.maximum(np.abs(err[:, 2]), floor)
+    ax2.semilogy(t_ms, xy, "k-", label="x-y error [m]")
+    ax2.semilogy(t_ms, th, "k:", label="|theta error| [rad]")
     summary = json.loads(ds.attrs["summary"]) if "summary" in ds.attrs else {}
     if "max_error_m" in summary:
         ax2.axhline(summary["max_error_m"], color="0.5", lw=0.8,
                     label=f"max x-y error {summary['max_error_m']:.0e} m")  # fmt: skip
         ax2.axhline(summary["max_angle_error_rad"], color="0.5", lw=0.8, ls="-.",
                     label=f"max theta error {summary['max_angle_error_rad']:.0e} rad")  # fmt: skip
+        low = 1e-4 * summary["max_error_m"]
+        high = max(10.0 * summary["max_angle_error_rad"], 3.0 * float(max(xy.max(), th.max())))
+        ax2.set_ylim(low, high)
     ax2.set_xlabel("Time [ms]")
     ax2.set_ylabel("Tracking error [m] / [rad]")
-    ax2.grid(True, which="both", alpha=0.3)
+    ax2.grid(True, which="major", alpha=0.3)
     ax2.legend(fontsize=8, loc="upper right")
     verdict = summary.get("verdict", "")
-    ax1.set_title(title or ("Circle tracking" + (f"\n{verdict}" if verdict else "")), fontsize=9)
+    head = title or "Circle tracking"
+    if verdict:
+        head += "\n" + "\n".join(textwrap.wrap(verdict, 90))
+    ax1.set_title(head, fontsize=8)
     fig.tight_layout()
     return fig
