@@ -169,6 +169,39 @@ def test_sideways_and_rotation_far_from_the_actuators(thesis_problem):
     assert s_err[0] <= 1e-9 and s_err[1] <= 1e-9 and s_err[2] <= 1e-7
 
 
+def test_a_controller_of_ones_own(thesis_problem):
+    """The Controller contract: the loop runs any controller, holds its drives as asked
+    and records its phases."""
+    from frictionstage.control.controller import Command, Controller
+
+    class PushThenStop(Controller):
+        horizon = 1
+
+        def reset(self, measured):
+            self.calls = []
+
+        def command(self, k, measured, reference):
+            self.calls.append(k)
+            if k == 0:
+                return Command((0.0, 0.0, 0.0), (150.0,) * 3, hold=5, phase=0)
+            return Command((0.0, 120.0, -120.0), (0.0,) * 3, hold=1, phase=2)
+
+    c = PushThenStop()
+    ds = run_closed_loop(thesis_problem, (1e-3, 0.0, 0.0), 8, controller=c)
+    assert c.calls == [0, 5, 6, 7]  # one call for the five held cycles
+    x = ds.true_pose.values[:, 0]
+    assert np.all(np.diff(x[:6]) > 1e-6)
+    # the drive off: the decaying elements touch once more (nanometres), then nothing
+    assert 0 < x[6] - x[5] < 1e-8 and np.all(np.abs(np.diff(x[6:])) < 1e-12)
+    assert list(ds.phase.values[:6]) == [0] * 5 + [2]
+    assert json.loads(ds.attrs["controller"])["controller"] == "PushThenStop"
+
+
+def test_the_drive_map_refuses_a_preloaded_stage_at_once():
+    with pytest.raises(ParameterError, match="preload"):
+        DriveMap.calibrate(Problem.from_preset("realistic"), cache=False)
+
+
 # ---------------------------------------------------------------------- tracking
 def test_track_circle_short(thesis_problem):
     ds = track_circle(thesis_problem, 5e-6, 0.05, n_periods=0.5)

@@ -755,10 +755,11 @@ def move(
     if max_cycles is None:
         max_cycles = default_max_cycles(controller.model, start, goal)
         if max_cycles > MAX_LOOP_CYCLES:
+            seconds = expected_seconds(plant_p, settings, limit)
             raise ParameterError(
                 f"to: a move of {np.linalg.norm(goal[:2]):.3g} m needs about {limit:.3g} cycles "
-                f"at full drive, beyond the limit of {MAX_LOOP_CYCLES} cycles of a closed-loop "
-                "run"
+                f"at full drive (~{_duration(seconds)}), beyond the limit of {MAX_LOOP_CYCLES} "
+                "cycles of a closed-loop run"
             )
     if announce is not None:
         if limit > max_cycles:
@@ -893,9 +894,11 @@ def track_circle(
     T = settings.period
     cycles = n_periods * period / T
     if cycles > MAX_LOOP_CYCLES:
+        seconds = expected_seconds(plant_p, settings, cycles, held=False)
         raise ParameterError(
-            f"n_periods: {n_periods:g} periods of {period:g} s are {cycles:.3g} drive cycles, "
-            f"beyond the limit of {MAX_LOOP_CYCLES} cycles of a closed-loop run"
+            f"n_periods: {n_periods:g} periods of {period:g} s are {cycles:.3g} drive cycles "
+            f"(~{_duration(seconds)} of computing), beyond the limit of {MAX_LOOP_CYCLES} "
+            "cycles of a closed-loop run"
         )
     n_cycles = int(round(cycles))
     if n_cycles < 1:

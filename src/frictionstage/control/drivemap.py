@@ -158,6 +158,12 @@ class DriveMap:
         if not (math.isfinite(frequency) and frequency > 0):
             raise ParameterError(f"frequency: must be positive, got {frequency}")
         p = problem.parameters
+        if problem.model.normal_contact == "preload":
+            raise ParameterError(
+                "model: the drive map needs a contact threshold, and the tips of a preloaded "
+                "stage (normal_contact = 'preload') always touch; the closed loop identifies "
+                "a reduced model instead (frictionstage.control.reduced.identify)"
+            )
         if threshold_amplitude(p, frequency) >= max_amplitude:
             raise ParameterError(
                 f"max_amplitude: {max_amplitude} V does not reach the gap; the threshold is "
