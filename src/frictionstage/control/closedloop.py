@@ -870,10 +870,36 @@ def track_circle(
     """Track a circle of ``radius`` [m] traversed in ``period`` [s], starting at the origin.
 
     The reference is ``x = R (1 - cos(2 pi t / P))``, ``y = R sin(2 pi t / P)``,
-    ``theta = 0``; the controller sees it ahead over its horizon.  ``attrs["summary"]``
-    holds the RMS and peak tracking errors and whether the peak stayed within ``max_error``
-    [m] (and theta within ``max_angle_error`` [rad]): ``"within_max_error"`` and, in words,
-    ``"verdict"``.  ``announce`` is as for :func:`move`.
+    ``theta = 0``; the controller sees it ahead over its horizon.
+
+    Parameters
+    ----------
+    plant : Problem or StageParameters
+        The plant.
+    radius : float
+        Circle radius [m].
+    period : float
+        Time for one turn [s] (at least one drive cycle in all).
+    n_periods : float
+        Turns to track.
+    model : Problem or StageParameters, optional
+        The controller's model (default: the plant).
+    sensor, frequency, max_amplitude, ellipse_ratio, progress
+        As :func:`run_closed_loop`.
+    max_error : float
+        Largest acceptable x-y tracking error [m] (:data:`TRACK_MAX_ERROR`).
+    max_angle_error : float
+        Largest acceptable theta tracking error [rad] (:data:`TRACK_MAX_ANGLE_ERROR`).
+    announce : callable, optional
+        As for :func:`move`.
+
+    Returns
+    -------
+    xarray.Dataset
+        The result of :func:`run_closed_loop` (``error`` against the reference, also as
+        ``tracking_error``), with ``attrs["summary"]``: the RMS and peak errors, whether the
+        peaks stayed within the limits (``"within_max_error"``) and, in words, why
+        (``"verdict"``), the plant, the model and the sensor.
 
     Raises
     ------
