@@ -103,6 +103,17 @@ def test_standard_move_on_light_bearings(thesis_problem):
     assert s["controller"]["coasting_model"] is True
 
 
+@pytest.mark.parametrize("load", [(0.1, 0.0, 0.0), (0.5, 0.3, 0.01)])
+def test_standard_move_against_a_constant_load(thesis_problem, load):
+    """A load the controller's model does not know drifts the stage a window a cycle or
+    more with the drive off: the observer learns the drift (apart from the gain, which
+    cannot tell it from a small, steady input) and the controller cancels it."""
+    plant = thesis_problem.replace(model=thesis_problem.model.replace(external_load=load))
+    s = _summary(move(plant, STANDARD, model=thesis_problem))
+    _assert_settled(s, 150)
+    assert "model.external_load" in s["plant_differs_from_model"]
+
+
 def test_realistic_preset_settles():
     """A preloaded 30 kHz stage on light bearings whose elements ring for tens of cycles
     (and whose stickless friction cannot have the drive off: the hold keeps it balanced)."""

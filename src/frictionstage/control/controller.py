@@ -208,11 +208,6 @@ class _Axis:
         self.rest_c = 1.0 / (1.0 - g_c)
         self.rest_u = np.array([e - self.cum[i] for i in range(1, L + 1)])
 
-    #: Bounds of the gain estimate relative to the model's.
-    GAIN_RANGE = (0.5, 2.0)
-    #: Per-cycle drift allowed to the gain estimate (RMS, relative).
-    GAIN_DRIFT = 2e-3
-
     def reset(self, measured: float, repeated: float = 0.0, moved: float | None = None) -> None:
         """Start the observer at ``measured`` with the memory of ``repeated`` held long.
 
@@ -220,8 +215,9 @@ class _Axis:
         reading then tells the gain: see :meth:`held`).
         """
         if moved is None:
+            # set by the gain filter of an adaptive axis (see _GainFilter)
             self.m = 1.0
-            self.Pm = self.eps * self.eps
+            self.drift_used = 0.0
         self.x = float(measured)
         self.past = np.full(self.n_past, float(repeated))
         if repeated and self.decay > 0.0:
@@ -231,19 +227,6 @@ class _Axis:
         self.P = [[self.R, 0.0], [0.0, (self.eps * self.c) ** 2]]
         self.d_fir = 0.0
         self.c_in = 0.0
-
-    def held(self, measured: float, start: float, predicted: float) -> None:
-        """The gain from a held input: the plant moved ``measured - start`` where the model
-        (times the current gain estimate) predicted ``predicted``."""
-        if not self.adaptive or predicted == 0.0:
-            return
-        sigma = math.sqrt(2.0 * self.R)
-        if abs(predicted) < 20.0 * sigma:
-            return
-        ratio = (measured - start) / predicted * self.m
-        lo, hi = self.GAIN_RANGE
-        self.m = min(hi, max(lo, ratio))
-        self.Pm = (sigma / abs(predicted)) ** 2 + (0.01) ** 2
 
     def fir_step(self, u: float) -> float:
         """The memory's displacement in this cycle for input ``u`` (the tail apart)."""
@@ -273,7 +256,8 @@ class _Axis:
 
     def observe(self, y: float, extra: float = 0.0) -> None:
         """Kalman update with the reading at the start of the cycle (``extra``: more
-        process noise on the position, from the other axes' motion)."""
+        process noise on the position, from the other axes' motion); an adaptive axis is
+        observed by its :class:`_GainFilter` instead."""
         d = self.d_fir
         P = self.P
         q_x = (self.eps * d) ** 2 + 1e-6 * self.R + 1e-36 + extra
@@ -297,21 +281,6 @@ class _Axis:
                 [(1 - k0) * p00, (1 - k0) * p01],
                 [(1 - k0) * p01, p11 - k1 * p01],
             ]
-        elif self.adaptive:
-            # state (x, m): x <- x + m d, m <- m (a slow random walk)
-            m = self.m
-            q_x = (0.05 * d) ** 2 + 1e-6 * self.R + 1e-36 + extra
-            p00 = P[0][0] + 2 * d * P[0][1] + d * d * self.Pm + q_x
-            p01 = P[0][1] + d * self.Pm
-            p11 = self.Pm + self.GAIN_DRIFT**2
-            s_ = p00 + self.R
-            k0, k1 = p00 / s_, p01 / s_
-            nu = y - (self.x + m * d)
-            self.x = self.x + m * d + k0 * nu
-            lo, hi = self.GAIN_RANGE
-            self.m = min(hi, max(lo, m + k1 * nu))
-            self.Pm = max(p11 - k1 * p01, 1e-8)
-            self.P = [[(1 - k0) * p00, (1 - k0) * p01], [(1 - k0) * p01, 0.0]]
         else:
             x_pred = self.x + d
             p = P[0][0] + q_x
@@ -327,10 +296,129 @@ class _Axis:
             # rows 1..Hp of the reference, and the last one for the rest position
             r_term = float(np.dot(self.g[:-1], reference)) + self.g[-1] * float(reference[-1])
         u = r_term - self.k_x * self.x - self.v_c * self.c
+        if self.drift_used:
+            # a known drift moves the stage on its own: cancel it at full gain (the effort
+            # weight damps the feedback, not this)
+            u -= self.drift_used / self.eventual
         if self.n_past:
             # the memory's displacement is the model's times the gain estimate
             u -= float(np.dot(self.v_u, self.past)) * (self.m if self.adaptive else 1.0)
         return u / self.m if self.adaptive else u
+
+
+class _GainFilter:
+    """Kalman filter over axes that share one gain: their positions, the plant's gain
+    relative to the model's, and a drift per axis (for a stage that stops within the cycle).
+
+    State ``(p_1 .. p_k, m, b_1 .. b_k)``; per cycle ``p_i <- p_i + m d_i + b_i`` with ``d_i``
+    the model's displacement for the input given; ``m`` and ``b_i`` are slow random walks.
+    ``m`` scales the model (a plant stiffer, softer, of other friction: the adaptive
+    deadbeat); ``b_i`` is what moves the stage whatever the input (a constant load), told
+    apart from a gain error by not following the input.  The axes get ``m`` and, once it
+    stands out of its own uncertainty (four RMS), ``b_i`` to aim off by.
+    """
+
+    #: Bounds of the gain estimate relative to the model's.
+    GAIN_RANGE = (0.5, 2.0)
+    #: Per-cycle random walk of the gain estimate (RMS, relative).
+    GAIN_WALK = 2e-3
+
+    def __init__(
+        self, axes: list[_Axis], uncertainty: float, drift_prior: float, informative: float
+    ) -> None:
+        self.axes = axes
+        self.k = len(axes)
+        self.uncertainty = uncertainty
+        self.drift_prior = drift_prior
+        self.informative = informative
+        self.R = np.array([ax.R for ax in axes])
+        self.H = np.hstack([np.eye(self.k), np.zeros((self.k, self.k + 1))])
+        self.reset()
+
+    def reset(self) -> None:
+        k = self.k
+        self.z = np.zeros(2 * k + 1)
+        self.z[:k] = [ax.x for ax in self.axes]
+        self.z[k] = 1.0
+        self.P = np.diag([*self.R, self.uncertainty**2, *([self.drift_prior**2] * k)])
+        self.nis = np.ones(k)
+        self._publish()
+
+    def _publish(self) -> None:
+        k = self.k
+        lo, hi = self.GAIN_RANGE
+        self.z[k] = min(hi, max(lo, float(self.z[k])))
+        m = float(self.z[k])
+        for i, ax in enumerate(self.axes):
+            ax.x = float(self.z[i])
+            ax.P[0][0] = float(self.P[i, i])
+            ax.m = m
+            b = float(self.z[k + 1 + i])
+            ax.drift_used = b if b * b > 16.0 * float(self.P[k + 1 + i, k + 1 + i]) else 0.0
+
+    @property
+    def gain(self) -> float:
+        return float(self.z[self.k])
+
+    def observe(self, readings, extra) -> None:
+        """One predict-and-update with the readings at the start of the cycle."""
+        k = self.k
+        d = [ax.d_fir for ax in self.axes]
+        F = np.eye(2 * k + 1)
+        for i in range(k):
+            F[i, k] = d[i]
+            F[i, k + 1 + i] = 1.0
+        # what neither the gain nor a drift explains scales with the whole motion (the
+        # cross-talk of a large step on one axis into the other)
+        moved = math.sqrt(sum(v * v for v in d))
+        q = np.empty(2 * k + 1)
+        for i in range(k):
+            q[i] = (0.015 * moved) ** 2 + 1e-6 * self.R[i] + 1e-36 + extra[i]
+            q[k + 1 + i] = 1e-6 * self.R[i] + 1e-36
+        q[k] = self.GAIN_WALK**2
+        z = F @ self.z
+        Pp = F @ self.P @ F.T + np.diag(q)
+        nu = np.asarray(readings, dtype=float) - z[:k]
+        S = Pp[:k, :k] + np.diag(self.R)
+        # consistency: innovations persistently larger than the filter expects (a load
+        # beyond the drift's prior) widen the drift's uncertainty, so it is learnt
+        nis = nu * nu / np.diag(S)
+        self.nis = 0.8 * self.nis + 0.2 * nis
+        for i in range(k):
+            if self.nis[i] > 9.0:
+                Pp[k + 1 + i, k + 1 + i] += nu[i] * nu[i]
+                self.nis[i] = 1.0
+        S = Pp[:k, :k] + np.diag(self.R)
+        K = Pp[:, :k] @ np.linalg.inv(S)
+        if moved < self.informative:
+            # a small motion cannot tell a gain error from a drift (a load held against
+            # is a nearly constant input): the gain is taken as known this cycle, learnt
+            # from large motions only (the Joseph form keeps the covariance right)
+            K[k, :] = 0.0
+        self.z = z + K @ nu
+        A = np.eye(2 * k + 1) - K @ self.H
+        self.P = A @ Pp @ A.T + K @ np.diag(self.R) @ K.T
+        self._publish()
+
+    def held(self, readings, starts, predicted) -> None:
+        """After a held input: the readings restart the positions, and the motion against
+        the model's prediction (with the current gain) tells the gain."""
+        k = self.k
+        r = np.asarray(readings, dtype=float)
+        pred = np.asarray(predicted, dtype=float)
+        size = float(np.linalg.norm(pred))
+        sigma = math.sqrt(2.0 * float(self.R.max()))
+        self.z[:k] = r
+        self.P[:k, :] = 0.0
+        self.P[:, :k] = 0.0
+        self.P[:k, :k] = np.diag(self.R)
+        if size >= 20.0 * sigma:
+            moved = r - np.asarray(starts, dtype=float)
+            self.z[k] = float(moved @ pred) / (size * size) * self.gain
+            self.P[k, :] = 0.0
+            self.P[:, k] = 0.0
+            self.P[k, k] = (sigma / size) ** 2 + 0.01**2
+        self._publish()
 
 
 # ---------------------------------------------------------------------- the controller
@@ -427,11 +515,23 @@ class PoseController(Controller):
         self._profile: tuple | None = None
         self._phase = FINE
         self._held_from = [0.0, 0.0, 0.0]
-        self._Pt = np.diag([self.axes[0].R, self.axes[1].R, self.uncertainty**2])
+        self._filters: list[_GainFilter] = []
+        if self.axes[0].adaptive:
+            # the drift's prior: half a window a cycle (a load that moves the stage out of
+            # the window within two cycles; a larger one is learnt as well, it only takes a
+            # few cycles more, and a smaller prior keeps the noise out of the estimates)
+            # the gain is learnt from motions of a hundred windows and more
+            self._filters = [
+                _GainFilter(self.axes[:2], self.uncertainty, 0.5 * self.window[0],
+                            100.0 * self.window[0]),
+                _GainFilter(self.axes[2:], self.uncertainty, 0.5 * self.window[2],
+                            100.0 * self.window[2]),
+            ]  # fmt: skip
         self._phi: tuple[float, ...] | None = None
         self._k = -1
         self._holding = False
         self._last_u = (0.0, 0.0, 0.0)
+        self._prev_u = (0.0, 0.0, 0.0)
         self._last_dirs = self.null_deg
 
     # ------------------------------------------------------------------ contract
@@ -442,10 +542,12 @@ class PoseController(Controller):
         self._k = -1
         self._holding = False
         self._last_u = (0.0, 0.0, 0.0)
+        self._prev_u = (0.0, 0.0, 0.0)
         self._last_dirs = self.null_deg
         self._profile = None
         self._phase = FINE
-        self._Pt = np.diag([self.axes[0].R, self.axes[1].R, self.uncertainty**2])
+        for f in self._filters:
+            f.reset()
 
     def describe(self) -> dict:
         return {
@@ -477,19 +579,25 @@ class PoseController(Controller):
                 predicted.append(ax.m * ax.eventual * u * passed)
                 ax.reset(float(measured[i]), u, moved=predicted[i])
             start = self._held_from
-            axes[2].held(float(measured[2]), start[2], predicted[2])
-            if axes[0].adaptive:
-                self._held_translation(float(measured[0]), float(measured[1]), start[0],
-                                       start[1], predicted[0], predicted[1])  # fmt: skip
+            if self._filters:
+                trans, rot = self._filters
+                trans.held(measured[:2], start[:2], predicted[:2])
+                rot.held(measured[2:], start[2:], predicted[2:])
         elif passed == 1:
-            if axes[0].adaptive:
-                self._observe_translation(float(measured[0]), float(measured[1]))
-            else:
-                axes[0].observe(float(measured[0]))
-                axes[1].observe(float(measured[1]))
             # the translation's cross-talk into the rotation (per radius of the stage)
             cross = 0.02 * math.hypot(axes[0].d_fir, axes[1].d_fir) / self.model.rho
-            axes[2].observe(float(measured[2]), cross * cross)
+            if self._filters:
+                # a change of the drive leaves the elements ringing into the next contact:
+                # a few percent of the change, once (not a drift, not a gain)
+                pairs = zip(axes, self._last_u, self._prev_u, strict=True)
+                jump = [0.03 * ax.eventual * abs(a - b) for ax, a, b in pairs]
+                jt = jump[0] * jump[0] + jump[1] * jump[1]
+                trans, rot = self._filters
+                trans.observe(measured[:2], (jt, jt))
+                rot.observe(measured[2:], (cross * cross + jump[2] * jump[2],))
+            else:
+                for i in range(3):
+                    axes[i].observe(float(measured[i]), cross * cross if i == 2 else 0.0)
         ref = np.asarray(reference, dtype=float)
         fixed = ref.ndim == 1
         final = ref if fixed else ref[-1]
@@ -502,6 +610,10 @@ class PoseController(Controller):
                 band = self.deadband * self.window[i]
                 if err > band or abs(ax.pending()) > 0.5 * band or ax.P[0][0] > band * band:
                     inside = False
+                if ax.adaptive and ax.drift_used:
+                    # a load drifts the stage with the drive off: keep correcting
+                    inside = False
+                    leave = True
                 if err > self.release * self.window[i]:
                     leave = True
             if self._holding and not leave:
@@ -538,50 +650,6 @@ class PoseController(Controller):
         self._phi = a.directions_rad
         return self._give(a.wrench, dirs, amps, phase, hold)
 
-    def _observe_translation(self, yx: float, yy: float) -> None:
-        """One Kalman update of x, y and their common gain (the stage's translation is
-        isotropic: whichever axis moves tells the gain of both)."""
-        ax, ay = self.axes[0], self.axes[1]
-        dx, dy = ax.d_fir, ay.d_fir
-        m = ax.m
-        P = self._Pt
-        F = np.array([[1.0, 0.0, dx], [0.0, 1.0, dy], [0.0, 0.0, 1.0]])
-        # what the gain does not explain scales with the whole motion (the cross-talk of a
-        # large step on one axis into the other), not with each axis's own
-        unexplained = (0.05 * math.hypot(dx, dy)) ** 2
-        q = np.array(
-            [
-                unexplained + 1e-6 * ax.R + 1e-36,
-                unexplained + 1e-6 * ay.R + 1e-36,
-                _Axis.GAIN_DRIFT**2,
-            ]
-        )
-        Pp = F @ P @ F.T + np.diag(q)
-        S = Pp[:2, :2] + np.diag([ax.R, ay.R])
-        K = Pp[:, :2] @ np.linalg.inv(S)
-        nu = np.array([yx - (ax.x + m * dx), yy - (ay.x + m * dy)])
-        z = np.array([ax.x + m * dx, ay.x + m * dy, m]) + K @ nu
-        self._Pt = (np.eye(3) - K @ np.array([[1.0, 0, 0], [0, 1.0, 0]])) @ Pp
-        lo, hi = _Axis.GAIN_RANGE
-        ax.x, ay.x = float(z[0]), float(z[1])
-        ax.m = ay.m = min(hi, max(lo, float(z[2])))
-        ax.P[0][0] = float(self._Pt[0, 0])
-        ay.P[0][0] = float(self._Pt[1, 1])
-
-    def _held_translation(self, mx: float, my: float, sx: float, sy: float, px: float,
-                          py: float) -> None:  # fmt: skip
-        """The common translation gain from a held input (see :meth:`_Axis.held`)."""
-        ax, ay = self.axes[0], self.axes[1]
-        size = math.hypot(px, py)
-        sigma = math.sqrt(2.0 * ax.R)
-        if size < 20.0 * sigma:
-            return
-        ratio = ((mx - sx) * px + (my - sy) * py) / (size * size) * ax.m
-        lo, hi = _Axis.GAIN_RANGE
-        ax.m = ay.m = min(hi, max(lo, ratio))
-        var = (sigma / size) ** 2 + 0.01**2
-        self._Pt = np.diag([ax.R, ay.R, var])
-
     def _profiled(self, k: int, goal: np.ndarray) -> np.ndarray:
         """The reference of a move for a coasting stage: rows ``k + 1 .. k + Hp`` of a
         trapezoidal profile from where the move started to ``goal`` on a straight line.
@@ -616,6 +684,7 @@ class PoseController(Controller):
         self._held_from = [ax.x for ax in self.axes]
         for i, ax in enumerate(self.axes):
             ax.applied(float(wrench[i]))
+        self._prev_u = self._last_u
         self._last_u = tuple(float(v) for v in wrench)
         self._phase = phase
         if phase == HOLD:
