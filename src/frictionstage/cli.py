@@ -824,6 +824,8 @@ def _cmd_move(args: argparse.Namespace) -> int:
         f"{head}; final error x {fe['x_m']:.3e} m, y {fe['y_m']:.3e} m, theta "
         f"{fe['theta_rad']:.3e} rad; wrote {args.out}/summary.json"
     )
+    if result.get("fault"):
+        print(f"frictionstage move: controller fault: {result['fault']}", file=sys.stderr)
     return 0 if result["settled"] else EXIT_FAILURE
 
 

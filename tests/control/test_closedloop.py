@@ -114,6 +114,20 @@ def test_standard_move_against_a_constant_load(thesis_problem, load):
     assert "model.external_load" in s["plant_differs_from_model"]
 
 
+def test_a_model_that_does_not_describe_the_plant_stops_the_drive(thesis_problem):
+    """Light bearings on the plant only: it coasts where the model stops within the cycle
+    (a 30-fold gain). The first held drive is short; what it does trips a fault, the drive
+    goes off and the summary says why, instead of a run away."""
+    plant = thesis_problem.with_values({"parameters.bearing_damping": 100.0})
+    ds = move(plant, STANDARD, model=thesis_problem, max_cycles=60)
+    s = _summary(ds)
+    assert not s["settled"]
+    assert "does not describe this plant" in s["fault"]
+    assert s["phases"]["coarse"] <= 8
+    amps = ds.amplitude_V.values
+    assert np.all(amps[9:] == 0.0)  # off after the fault
+
+
 def test_realistic_preset_settles():
     """A preloaded 30 kHz stage on light bearings whose elements ring for tens of cycles
     (and whose stickless friction cannot have the drive off: the hold keeps it balanced)."""

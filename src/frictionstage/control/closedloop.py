@@ -819,6 +819,7 @@ def loop_summary(ds: xr.Dataset, window: Window, hold_cycles: int) -> dict:
         },
         "window": {"x_m": window.x, "y_m": window.y, "theta_rad": window.theta},
         "phases": {name: int(np.count_nonzero(phase == i)) for i, name in enumerate(PHASES)},
+        "fault": json.loads(ds.attrs["controller"]).get("fault"),
         "wall_time_s": float(ds.attrs.get("wall_time_s", float("nan"))),
     }
     out.update(_provenance(ds))

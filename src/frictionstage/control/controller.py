@@ -400,9 +400,10 @@ class _GainFilter:
         self.P = A @ Pp @ A.T + K @ np.diag(self.R) @ K.T
         self._publish()
 
-    def held(self, readings, starts, predicted) -> None:
+    def held(self, readings, starts, predicted) -> float | None:
         """After a held input: the readings restart the positions, and the motion against
-        the model's prediction (with the current gain) tells the gain."""
+        the model's prediction (with the current gain) tells the gain.  Returns that gain
+        (before its bounds), or None if the motion was too small to tell."""
         k = self.k
         r = np.asarray(readings, dtype=float)
         pred = np.asarray(predicted, dtype=float)
@@ -412,13 +413,16 @@ class _GainFilter:
         self.P[:k, :] = 0.0
         self.P[:, :k] = 0.0
         self.P[:k, :k] = np.diag(self.R)
+        raw = None
         if size >= 20.0 * sigma:
             moved = r - np.asarray(starts, dtype=float)
-            self.z[k] = float(moved @ pred) / (size * size) * self.gain
+            raw = float(moved @ pred) / (size * size) * self.gain
+            self.z[k] = raw
             self.P[k, :] = 0.0
             self.P[:, k] = 0.0
             self.P[k, k] = (sigma / size) ** 2 + 0.01**2
         self._publish()
+        return raw
 
 
 # ---------------------------------------------------------------------- the controller
@@ -450,6 +454,12 @@ class PoseController(Controller):
         Tune the MPC for a moving reference (a move at every step of the horizon, no rest
         position) rather than for a move to rest.
     """
+
+    #: A held drive that moves the plant this many times more (or less) than the model
+    #: predicts stops the controller (a fault: the model does not describe the plant).
+    FAULT_RATIO = 3.0
+    #: Longest held drive before a held drive has told the plant's gain [cycles].
+    FIRST_HOLD = 8
 
     def __init__(
         self,
@@ -515,6 +525,8 @@ class PoseController(Controller):
         self._profile: tuple | None = None
         self._phase = FINE
         self._held_from = [0.0, 0.0, 0.0]
+        self.fault: str | None = None
+        self._confirmed = False
         self._filters: list[_GainFilter] = []
         if self.axes[0].adaptive:
             # the drift's prior: half a window a cycle (a load that moves the stage out of
@@ -546,6 +558,8 @@ class PoseController(Controller):
         self._last_dirs = self.null_deg
         self._profile = None
         self._phase = FINE
+        self.fault = None
+        self._confirmed = False
         for f in self._filters:
             f.reset()
 
@@ -564,6 +578,7 @@ class PoseController(Controller):
                 "translation": float(self.axes[0].m),
                 "rotation": float(self.axes[2].m),
             },
+            "fault": self.fault,
         }
 
     def command(self, k: int, measured: np.ndarray, reference: np.ndarray) -> Command:
@@ -581,8 +596,21 @@ class PoseController(Controller):
             start = self._held_from
             if self._filters:
                 trans, rot = self._filters
-                trans.held(measured[:2], start[:2], predicted[:2])
-                rot.held(measured[2:], start[2:], predicted[2:])
+                for name, raw in (
+                    ("translation", trans.held(measured[:2], start[:2], predicted[:2])),
+                    ("rotation", rot.held(measured[2:], start[2:], predicted[2:])),
+                ):
+                    if raw is not None:
+                        self._confirmed = True
+                    if raw is not None and not 1.0 / self.FAULT_RATIO < raw < self.FAULT_RATIO:
+                        self.fault = (
+                            f"the plant's {name} moved {raw:.3g} times what the controller's "
+                            f"model predicts for a held drive: the model does not describe "
+                            f"this plant (beyond {self.FAULT_RATIO:g} times); the drive was "
+                            f"switched off at cycle {k}"
+                        )
+        if self.fault is not None:
+            return self._give((0.0, 0.0, 0.0), self.null_deg, None, HOLD, 1)
         elif passed == 1:
             # the translation's cross-talk into the rotation (per radius of the stage)
             cross = 0.02 * math.hypot(axes[0].d_fir, axes[1].d_fir) / self.model.rho
@@ -644,6 +672,10 @@ class PoseController(Controller):
             step = self.model.step_max
             cap_travel = max(1, int(self.max_hold_travel / step)) if step > 0 else 1
             hold = int(max(1, min(needed * 0.5, cap_travel)))
+            if not self._confirmed:
+                # the first held drive is short: it tells the plant's gain (or a fault)
+                # before a long one is trusted to the model
+                hold = min(hold, self.FIRST_HOLD)
         amps = None
         if any(s < 1.0 for s in a.strengths):
             amps = tuple(self.model.amplitude_for_ratio(s) for s in a.strengths)
