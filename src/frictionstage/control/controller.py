@@ -457,7 +457,7 @@ class PoseController(Controller):
 
     #: A held drive that moves the plant this many times more (or less) than the model
     #: predicts stops the controller (a fault: the model does not describe the plant).
-    FAULT_RATIO = 3.0
+    FAULT_RATIO = 10.0
     #: Longest held drive before a held drive has told the plant's gain [cycles].
     FIRST_HOLD = 8
 
