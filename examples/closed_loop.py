@@ -5,12 +5,12 @@ python examples/closed_loop.py
 
 import json
 
-from frictionstage import EllipticalDrive, StageParameters
+from frictionstage import Problem
 from frictionstage.control import move
 from frictionstage.sweep import grid, simulate_batch
 
-params = StageParameters.preset("thesis")
-ds = move(params, (20e-6, 10e-6, 1e-4), hold_cycles=10)
+thesis = Problem.from_preset("thesis")
+ds = move(thesis, (20e-6, 10e-6, 1e-4), hold_cycles=10)
 s = json.loads(ds.attrs["summary"])
 print(
     "settled:", s["settled"], "after", s["settle_cycles"], "cycles; final error", s["final_error"]
@@ -18,10 +18,8 @@ print(
 
 runs = simulate_batch(
     grid(
-        params,
-        EllipticalDrive((60, 60, 60)),
-        amplitude=[100.0, 150.0],
-        contact_stiffness=[5e6, 1e7],
+        thesis.with_values({"drive.directions_deg": [60, 60, 60]}),
+        {"drive.amplitude": [100.0, 150.0], "parameters.contact_stiffness": [5e6, 1e7]},
     ),
     3e-3,
     processes=1,

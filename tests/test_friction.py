@@ -15,7 +15,6 @@ from scipy.integrate import solve_ivp
 from frictionstage.friction import (
     FRICTION_LAWS,
     LUGRE_1995_EXAMPLE,
-    N_FRICTION_PARAMS,
     FrictionLaw,
     LuGreFriction,
     RegularizedFriction,
@@ -23,13 +22,12 @@ from frictionstage.friction import (
     ThesisFriction,
     applied_force_bench,
     cone_margin,
-    cone_margin_kernel,
     creep_velocity,
-    friction_force,
     friction_force_reference,
     friction_law,
     friction_law_from_stage,
     in_cone,
+    laws_table,
     mass_spring_bench,
     presliding_bench,
     slip_margin,
@@ -42,8 +40,9 @@ FC, FS, VS = 1.0, 1.5, 1e-3  # [N, N, m/s]
 
 
 def kernel(law, dv, fz, z=(0.0, 0.0)):
-    fx, fy, dzx, dzy = friction_force(law.law_id, law.packed(), dv[0], dv[1], fz, z[0], z[1])
-    return np.array([fx, fy]), np.array([dzx, dzy])
+    """The law's compiled kernel: force and bristle rate (zeros for memoryless laws)."""
+    f, rate = law.force(dv, fz, z if law.n_states else None)
+    return f, (rate if law.n_states else np.zeros(2))
 
 
 def paper_lugre(v, z):
@@ -69,7 +68,7 @@ ALL_LAWS = [
 # ---------------------------------------------------------------------------- kernel
 @pytest.mark.parametrize("law", ALL_LAWS, ids=lambda law: law.name)
 def test_kernel_matches_numpy_reference(law):
-    rng = np.random.default_rng(7 + law.law_id)
+    rng = np.random.default_rng(7 + list(FRICTION_LAWS).index(law.name))
     n = 300
     scale = 10.0 ** rng.uniform(-8, 0, size=(n, 1))
     dv = rng.normal(size=(n, 2)) * scale
@@ -79,7 +78,7 @@ def test_kernel_matches_numpy_reference(law):
     fz[::7] = 0.0  # lost contact
     z = rng.uniform(-1.0, 1.0, size=(n, 2)) * 1e-5
     ref_f, ref_dz = friction_force_reference(law, dv, fz, z)
-    got = np.array([friction_force(law.law_id, law.packed(), *d, f, *zz) for d, f, zz in
+    got = np.array([np.r_[kernel(law, d, f, zz)] .ravel() for d, f, zz in
                     zip(dv, fz, z, strict=True)])  # fmt: skip
     assert np.all(np.isfinite(got))
     np.testing.assert_allclose(got[:, :2], ref_f, rtol=1e-12, atol=1e-14)
@@ -96,11 +95,6 @@ def test_kernel_zero_and_denormal_slip(law):
     f, _ = kernel(law, (3e-310, -4e-310), 5.0)
     assert np.all(np.isfinite(f))
     assert np.hypot(*f) <= law.packed()[0] * 5.0 * (1 + 1e-12)
-
-
-def test_kernel_rejects_unknown_law_id():
-    with pytest.raises(ValueError):
-        friction_force(9, np.zeros(N_FRICTION_PARAMS), 1.0, 0.0, 1.0, 0.0, 0.0)
 
 
 def test_reference_broadcasts():
@@ -236,10 +230,9 @@ def test_lugre_steady_state_is_the_stribeck_curve(speed, sign):
     angle = 0.3
     unit = np.array([math.cos(angle), math.sin(angle)]) * sign
     dv = speed * unit
-    fp = law.packed()
 
     def bristle(t, z):
-        return friction_force(3, fp, dv[0], dv[1], fn, z[0], z[1])[2:]
+        return kernel(law, dv, fn, z)[1]
 
     # The bristle relaxes at the rate sigma0 |v| / g(v) >= 1e5 * 1e-5 / 1.5 per second.
     rate = SIGMA0 * speed / FS
@@ -357,7 +350,8 @@ def test_in_cone_boundary_cases():
     mask = in_cone(np.array([[0.0, 1.0], [0.0, 3.0], [2.0, 0.0]]), np.array([4.0, 4.0, 3.0]), law)
     np.testing.assert_array_equal(mask, [True, False, False])
     assert cone_margin([0.6, 0.8], 4.0, law) == pytest.approx(1.0)
-    assert cone_margin_kernel(law.packed(), 0.6, 0.8, 4.0) == pytest.approx(1.0)
+    assert law.kernels().cone(law.packed(), 0.6, 0.8, 4.0) == pytest.approx(1.0)
+    assert law.kernels().slip(law.packed(), 3e-7, 4e-7) == pytest.approx(5e-7 - 1e-7)
     assert slip_margin([3e-7, 4e-7], law) == pytest.approx(5e-7 - 1e-7)
     with pytest.raises(ParameterError, match="cone"):
         in_cone([0.0, 0.0], 1.0, LuGreFriction())
@@ -410,28 +404,31 @@ def test_unknown_law_lists_valid_names():
 
 
 def test_registry_and_packed_layout():
-    assert set(FRICTION_LAWS) == {"thesis", "regularized", "stick-slip", "lugre"}
-    ids = {cls.law_id for cls in FRICTION_LAWS.values()}
-    assert ids == {0, 1, 2, 3}
+    assert {"thesis", "regularized", "stick-slip", "lugre"} <= set(FRICTION_LAWS)
     for name, cls in FRICTION_LAWS.items():
+        if cls.__module__ != "frictionstage.friction":
+            continue  # a law registered by another test
         law = friction_law(name)
         assert isinstance(law, FrictionLaw) and type(law) is cls and law.name == name
-        fp = law.packed()
-        assert fp.dtype == np.float64 and fp.shape == (N_FRICTION_PARAMS,) == (8,)
+        assert law.packed().dtype == np.float64
+        assert cls.summary  # the CLI's help and the docs read it
     assert friction_law("lugre").n_states == 2
+    assert friction_law("lugre").state_names == ("bristle_x", "bristle_y")
     assert friction_law("thesis").n_states == 0
-    # [mu_k, mu_s, Rv, v_reg, sigma0, sigma1, sigma2, v_s]
-    np.testing.assert_array_equal(ThesisFriction(0.2, 10.0).packed(), [0.2, 0, 10, 0, 0, 0, 0, 0])
+    assert friction_law("stick-slip").has_stick and not friction_law("lugre").has_stick
+    np.testing.assert_array_equal(ThesisFriction(0.2, 10.0).packed(), [0.2, 10])
+    np.testing.assert_array_equal(RegularizedFriction(0.2, 10.0, 1e-6).packed(), [0.2, 10, 1e-6])
     np.testing.assert_array_equal(
-        RegularizedFriction(0.2, 10.0, 1e-6).packed(), [0.2, 0, 10, 1e-6, 0, 0, 0, 0]
-    )
-    np.testing.assert_array_equal(
-        StickSlipFriction(0.2, 0.3, 10.0, 1e-7).packed(), [0.2, 0.3, 10, 1e-7, 0, 0, 0, 0]
+        StickSlipFriction(0.2, 0.3, 10.0, 1e-7).packed(), [0.2, 0.3, 10, 1e-7]
     )
     np.testing.assert_array_equal(
         LuGreFriction(0.1, 0.15, 1e-3, 1e4, 31.0, 0.4).packed(),
-        [0.1, 0.15, 0, 0, 1e4, 31.0, 0.4, 1e-3],
+        [0.1, 0.15, 1e-3, 1e4, 31.0, 0.4, 0.0],
     )
+    table = laws_table()
+    for name in ("thesis", "regularized", "stick-slip", "lugre"):
+        assert f"`{name}`" in table
+    assert "`sigma1` [s/m]" in table
 
 
 def test_laws_from_stage_parameters():
@@ -445,5 +442,11 @@ def test_laws_from_stage_parameters():
     lugre = friction_law_from_stage("lugre", stage, sigma0=2e4)
     assert (lugre.mu_c, lugre.sigma2, lugre.sigma0) == (0.3, 7.0, 2e4)
     assert lugre.mu_s == pytest.approx(0.45)
+    # the bristle parameters derived from the stage: Mindlin's tangential stiffness per unit
+    # of the contact force kz * gap, critical damping of the tip's lateral mass
+    derived = friction_law_from_stage("lugre", stage)
+    k_t = 2 * 0.7 / 1.7 * stage.contact_stiffness
+    assert derived.sigma0 == pytest.approx(k_t / (stage.contact_stiffness * stage.gap))
+    assert derived.damping_velocity == derived.v_s
     with pytest.raises(ParameterError, match="valid laws"):
         friction_law_from_stage("dahl", stage)

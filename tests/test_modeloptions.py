@@ -1,6 +1,5 @@
 """Model options beyond the thesis: each checked against an independent expectation."""
 
-import json
 import math
 
 import numpy as np
@@ -12,12 +11,12 @@ from frictionstage.kinematics import jacobian_and_height, thesis_jacobian
 from frictionstage.modeloptions import ModelOptions
 
 
-def final(ds):
-    return json.loads(ds.attrs["final"])
+from frictionstage.simulate import energy_balance_of
+from frictionstage.simulate import final_pose as final
 
 
 def energy(ds):
-    return json.loads(ds.attrs["energy"])
+    return energy_balance_of(ds).as_dict()
 
 
 COMBINED = EllipticalDrive((75, 135, 15))
@@ -175,7 +174,7 @@ def test_dc_stick_mode_follows_the_tips(thesis):
         model=ModelOptions(friction="stick-slip"),
         options=SimulationOptions(sample_interval=1e-3),
     )
-    assert json.loads(ds.attrs["final_mode"]) == [2, 2, 2]  # sticking
+    assert ds.final_contact.values.tolist() == [2, 2, 2]  # sticking
     J = thesis_jacobian(thesis.element_positions(), thesis.tip_length)
     tip = ds.states.values[:, 24:27] @ J[0]
     x = ds.x_m.values
@@ -187,7 +186,7 @@ def test_dc_stick_mode_follows_the_tips(thesis):
 def test_lugre_states_reset_each_contact(thesis):
     ds = simulate(thesis, COMBINED, 3e-3, model=ModelOptions(friction="lugre"))
     assert "bristle_x1" in list(ds.state.values)
-    assert json.loads(ds.attrs["contact_periods"]) == [3, 3, 3]
+    assert ds.contact_periods.values.tolist() == [3, 3, 3]
 
 
 def test_bad_options():
@@ -236,5 +235,5 @@ def test_options_combine_with_presets(preset, options):
     )
     e = energy(ds)
     assert all(np.isfinite(list(final(ds).values())))
-    assert sum(json.loads(ds.attrs["contact_periods"])) > 0
+    assert sum(ds.contact_periods.values.tolist()) > 0
     assert abs(e["unexplained_residual_J"]) < 1e-6 * e["input_work_J"]

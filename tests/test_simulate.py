@@ -1,7 +1,6 @@
 """Physics and faithfulness of simulate(): against an independent reference, invariants,
 symmetry, energy balance, convergence."""
 
-import json
 import math
 
 import numpy as np
@@ -12,13 +11,16 @@ from frictionstage import (
     EllipticalDrive,
     ParameterError,
     SimulationOptions,
+    energy_balance_of,
     simulate,
+    solver_statistics_of,
 )
+from frictionstage.simulate import final_pose as final
 from reference import reference_run
 
 
-def final(ds):
-    return json.loads(ds.attrs["final"])
+def periods(ds):
+    return [int(v) for v in ds.contact_periods.values]
 
 
 @pytest.mark.parametrize("gap", [10e-6, 1e-6])
@@ -48,7 +50,7 @@ def test_agrees_with_independent_reference(thesis, case, gap):
 def test_linear_case_moves_at_60_degrees(thesis):
     ds = simulate(thesis, EllipticalDrive((60, 60, 60)), 3e-3)
     f = final(ds)
-    assert abs(ds.attrs["direction_deg"] - 60.0) < 1e-9
+    assert abs(float(ds.direction_deg) - 60.0) < 1e-9
     assert abs(f["theta_rad"]) < 1e-15
     assert np.abs(ds.theta_rad.values).max() < 1e-15
     assert f["x_m"] > 1e-6  # it does move
@@ -67,7 +69,7 @@ def test_all_tips_switch_together(thesis):
     ds = simulate(thesis, EllipticalDrive((75, 135, 15)), 3e-3)
     t = ds.event_time.values.reshape(-1, 3)
     assert np.all(np.ptp(t, axis=1) < 1e-13)
-    assert json.loads(ds.attrs["contact_periods"]) == [3, 3, 3]
+    assert periods(ds) == [3, 3, 3]
 
 
 def test_symmetry_120_degrees(thesis):
@@ -89,7 +91,7 @@ def test_energy_balance_closes(thesis, case):
     """Input = dissipation + stored change + the model's lever-arm mismatch (eq 58-59 vs 66)."""
     _, drive = case
     ds = simulate(thesis, drive, 3e-3)
-    e = json.loads(ds.attrs["energy"])
+    e = energy_balance_of(ds).as_dict()
     assert e["input_work_J"] > 1.0
     assert abs(e["unexplained_residual_J"]) < 1e-8 * e["input_work_J"]
     # the mismatch term is of order x_s / r_a of the friction work
@@ -108,7 +110,7 @@ def test_exact_free_flight_matches_integration(thesis):
     np.testing.assert_array_less(
         np.abs(a.states.values - b.states.values).max(axis=0), 1e-8 * scale + 1e-300
     )
-    ea, eb = json.loads(a.attrs["energy"]), json.loads(b.attrs["energy"])
+    ea, eb = energy_balance_of(a).as_dict(), energy_balance_of(b).as_dict()
     assert ea["input_work_J"] == pytest.approx(eb["input_work_J"], rel=1e-8)
     assert ea["element_damping_J"] == pytest.approx(eb["element_damping_J"], rel=1e-8)
 
@@ -136,9 +138,9 @@ def test_grazing_contact_is_found(thesis, free_flight):
             sample_interval=1e-3, max_step_fraction=1 / 2000, free_flight="integrate", rtol=1e-10
         ),
     )
-    n_fine = json.loads(fine.attrs["contact_periods"])
+    n_fine = periods(fine)
     assert min(n_fine) >= 5
-    assert json.loads(ds.attrs["contact_periods"]) == n_fine
+    assert periods(ds) == n_fine
     a, b = final(ds), final(fine)
     assert math.hypot(b["x_m"], b["y_m"]) > 1e-12  # a few nanometres or less, not zero
     assert math.hypot(a["x_m"] - b["x_m"], a["y_m"] - b["y_m"]) < 1e-3 * math.hypot(
@@ -148,8 +150,14 @@ def test_grazing_contact_is_found(thesis, free_flight):
 
 def test_no_contact_below_threshold(thesis):
     ds = simulate(thesis, EllipticalDrive((60, 60, 60), amplitude=30.0), 10e-3)
-    assert json.loads(ds.attrs["contact_periods"]) == [0, 0, 0]
+    assert periods(ds) == [0, 0, 0]
     assert final(ds)["x_m"] == 0.0
+    # no motion is reported as such, not as a direction of 0 deg
+    from frictionstage import summary
+
+    s = summary(ds)
+    assert s["direction_deg"] is None and math.isnan(float(ds.direction_deg))
+    assert any("no tip reached the stage" in note for note in s["notes"])
 
 
 def test_long_idle_is_fine(thesis):
@@ -187,14 +195,31 @@ def test_dataset_is_labelled_and_exports(thesis, tmp_path):
     assert ds.vx_m_s.attrs["units"] == "m/s"
     assert ds.time.attrs["units"] == "s"
     np.testing.assert_allclose(np.diff(ds.time.values), 1e-6, rtol=1e-9)
-    solver = json.loads(ds.attrs["solver"])
-    assert solver["steps"] > 0 and solver["rhs_evaluations"] > solver["steps"]
+    solver = solver_statistics_of(ds)
+    assert solver.steps > 0 and solver.rhs_evaluations > solver.steps
     path = tmp_path / "run.nc"
     ds.to_netcdf(path)
     import xarray as xr
 
     back = xr.open_dataset(path)
     np.testing.assert_array_equal(back.x_m.values, ds.x_m.values)
+    # the typed results survive the round trip
+    assert energy_balance_of(back) == energy_balance_of(ds)
+    assert solver_statistics_of(back) == solver_statistics_of(ds)
+
+
+def test_mat_export_has_the_d77_states(thesis, tmp_path):
+    from scipy.io import loadmat
+
+    from frictionstage import to_mat
+
+    ds = simulate(thesis, EllipticalDrive((75, 135, 15)), 2e-3)
+    to_mat(ds, tmp_path / "run.mat")
+    m = loadmat(tmp_path / "run.mat")
+    assert m["x"].shape == (ds.sizes["time"], 36)  # d77.m's 36 states, in its order
+    np.testing.assert_array_equal(m["x"][:, 33], ds.x_m.values)
+    np.testing.assert_array_equal(m["t"][:, 0], ds.time.values)
+    assert [str(n).strip() for n in m["state_names"].ravel()][:3] == ["vx", "vy", "omega"]
 
 
 @pytest.mark.parametrize(

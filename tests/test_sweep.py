@@ -8,7 +8,7 @@ import pytest
 from frictionstage.drive import EllipticalDrive
 from frictionstage.params import ParameterError
 from frictionstage.simulate import SimulationOptions, simulate
-from frictionstage.sweep import Case, grid, simulate_batch
+from frictionstage.sweep import Case, as_grid, grid, simulate_batch
 
 SHORT = 2e-3  # two drive cycles
 FINAL = ("x_m", "y_m", "theta_rad", "vx_m_s", "vy_m_s", "omega_rad_s")
@@ -33,7 +33,7 @@ def test_grid_shape_and_order(thesis):
     assert g[5].drive.amplitudes == (150.0, 150.0, 150.0)
 
 
-def test_batch_coordinates_select_and_unstack(thesis):
+def test_batch_coordinates_select_and_unstack(thesis, tmp_path):
     g = grid(thesis, EllipticalDrive((75, 135, 15)), amplitude=[100.0, 150.0], gap=[1e-5, 2e-5])
     ds = simulate_batch(g, SHORT, processes=1)
     assert ds.sizes == {"run": 4, "actuator": 3}
@@ -41,15 +41,21 @@ def test_batch_coordinates_select_and_unstack(thesis):
     np.testing.assert_array_equal(ds.amplitude, [100.0, 100.0, 150.0, 150.0])
     assert ds.amplitude.attrs["units"] == "V"
     assert ds.gap.attrs["units"] == "m"
-    one = ds.sel(amplitude=150.0, gap=1e-5)
+    one = ds.sel(amplitude=150.0).sel(gap=1e-5)  # each varied coordinate has an index
     direct = simulate(thesis, EllipticalDrive((75, 135, 15)), SHORT, keep_samples=False)
     assert float(one.x_m) == float(direct.x_m[-1])
     assert float(one.theta_rad) == float(direct.theta_rad[-1])
-    grid_view = ds.unstack("run")
+    grid_view = as_grid(ds)
     assert grid_view.x_m.dims == ("amplitude", "gap")
+    ds.to_netcdf(tmp_path / "batch.nc", engine="h5netcdf")  # no workaround needed
+    import xarray as xr
+
+    back = xr.open_dataset(tmp_path / "batch.nc", engine="h5netcdf")
+    np.testing.assert_array_equal(back.x_m.values, ds.x_m.values)
+    np.testing.assert_array_equal(back.amplitude.values, ds.amplitude.values)
     assert set(ds.error.values) == {""}
     assert (ds.contact_periods.sel(gap=1e-5) > 0).all()
-    assert (ds.contact_periods.sel(amplitude=100.0, gap=2e-5) == 0).all()  # out of reach
+    assert (ds.contact_periods.sel(amplitude=100.0).sel(gap=2e-5) == 0).all()  # out of reach
     assert (ds.solver_steps.sel(gap=1e-5) > 0).all()  # the others fly free: exact, no steps
     assert (ds.wall_time_s > 0).all()
     assert np.all(np.isfinite(ds.energy_residual_J))
@@ -82,7 +88,7 @@ def test_serial_and_pool_are_identical(thesis):
 class BrokenDrive(EllipticalDrive):
     """A drive that fails when the run asks for its voltages (top level: it must pickle)."""
 
-    def coefficients(self, params):
+    def compiled(self, params):
         raise RuntimeError("broken drive for the test")
 
 
@@ -117,8 +123,10 @@ def test_list_of_pairs_labels_what_differs(thesis):
         Case(thesis, EllipticalDrive((60, 60, 60), amplitude=120.0)),
     ]
     ds = simulate_batch(cases, 1e-3, processes=1)
-    assert "gap" in ds.coords and "amplitude" in ds.coords
-    assert "contact_stiffness" not in ds.coords
+    # what differs is labelled by its path in the problem
+    assert "parameters.gap" in ds.coords and "drive.amplitude" in ds.coords
+    assert "parameters.contact_stiffness" not in ds.coords
+    np.testing.assert_array_equal(ds["drive.amplitude"], [150.0, 150.0, 120.0])
 
 
 def test_bad_axis_name_is_named(thesis):
@@ -175,3 +183,19 @@ def test_rotating_drive_by_120_degrees_rotates_the_motion(thesis):
     theta = float(ds.theta_rad[0])
     assert float(ds.theta_rad[1]) == pytest.approx(theta, rel=1e-9)
     np.testing.assert_array_equal(ds.contact_periods[0], ds.contact_periods[1])
+
+
+def test_model_options_and_dotted_paths_are_axes(thesis):
+    """Any problem field varies, the friction law included (a batch of one friction law
+    against another shows the laws' difference)."""
+    from frictionstage import Problem
+
+    base = Problem(parameters=thesis, drive=EllipticalDrive((60, 60, 60)))
+    g = grid(base, {"model.friction": ["thesis", "stick-slip"], "drive.amplitude": [150.0]})
+    assert g.shape == (2, 1)
+    assert g[1].problem.model.friction_name == "stick-slip"
+    ds = simulate_batch(g, SHORT, processes=1)
+    assert list(ds["model.friction"].values) == ["thesis", "stick-slip"]
+    direct = simulate(g[1].problem, SHORT, keep_samples=False)
+    assert float(ds.x_m[1]) == float(direct.x_m[-1])
+    assert float(ds.x_m[0]) != float(ds.x_m[1])

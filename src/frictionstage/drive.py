@@ -38,6 +38,7 @@ import numpy as np
 from numba import njit
 
 from frictionstage.kinematics import thesis_jacobian
+from frictionstage.layout import MAX_ACTUATORS, MIN_ACTUATORS
 from frictionstage.params import ParameterError, StageParameters, check_number
 
 __all__ = [
@@ -301,8 +302,12 @@ class HarmonicCoefficients:
         return CompiledDrive(kernel, self.packed(), self)
 
 
-#: The name used before drives had harmonics (a harmonic drive with H = 1).
-DriveCoefficients = HarmonicCoefficients
+def DriveCoefficients(  # noqa: N802 - the name of the older class it stands for
+    sin_amplitude: Any, cos_amplitude: Any, offset: Any, angular_frequency: Any
+) -> HarmonicCoefficients:
+    """The sinusoid-plus-constant form of a drive in the older argument order: ``S``, ``C``
+    (N, 3), ``D`` (N, 3), ``w`` (N,); a :class:`HarmonicCoefficients` with one harmonic."""
+    return HarmonicCoefficients(offset, sin_amplitude, cos_amplitude, angular_frequency)
 
 
 class DriveSignal(ABC):
@@ -431,8 +436,11 @@ def _angles(name: str, value: Any) -> tuple[float, ...]:
         raise ParameterError(
             f"{name}: expected one angle in degrees per actuator, got {value!r}"
         ) from None
-    if not items:
-        raise ParameterError(f"{name}: expected one angle in degrees per actuator, got none")
+    if not MIN_ACTUATORS <= len(items) <= MAX_ACTUATORS:
+        raise ParameterError(
+            f"{name}: expected one angle in degrees per actuator ({MIN_ACTUATORS} to "
+            f"{MAX_ACTUATORS} actuators), got {len(items)}"
+        )
     return tuple(check_number(name, v, "finite") for v in items)
 
 

@@ -393,16 +393,15 @@ class Problem:
         """A copy with fields changed by dotted path, validated.
 
         Paths are ``parameters.NAME`` (a field or thesis symbol), ``model.OPTION`` (and
-        ``model.friction.PARAMETER`` for a law parameter), ``drive.FIELD``,
-        ``solver.OPTION`` and ``preset``.
+        ``model.friction.PARAMETER`` for a law parameter), ``drive.FIELD`` and
+        ``solver.OPTION``.  Sections no path touches are kept as they are.
 
         Raises
         ------
         ParameterError
             Naming the path, for an unknown path or a bad value.
         """
-        data = self.to_dict()
-        data.pop("preset", None)
+        by_section: dict[str, dict[str, Any]] = {}
         for path, value in values.items():
             if not isinstance(path, str) or not path:
                 raise ParameterError(f"{path!r}: a path must be a dotted name")
@@ -416,29 +415,54 @@ class Problem:
                     f"{path}: unknown path; valid: parameters.NAME, model.OPTION, drive.FIELD, "
                     "solver.OPTION"
                 )
-            value = value.item() if isinstance(value, np.generic) else value
-            if isinstance(value, np.ndarray):
+            if isinstance(value, np.generic):
+                value = value.item()
+            elif isinstance(value, np.ndarray):
                 value = value.tolist()
-            target = data[section]
-            if section == "parameters":
-                try:
-                    rest = StageParameters.resolve_name(rest)
-                except ParameterError as exc:
-                    raise ParameterError(f"{path}: {exc}") from None
-            if section == "model" and rest.startswith("friction."):
-                law_param = rest.split(".", 1)[1]
-                fr = target["friction"]
-                table = {"law": fr} if isinstance(fr, str) else dict(fr)
-                table[law_param] = value
-                target["friction"] = table
-                continue
-            if section == "model" and rest == "friction" and isinstance(target["friction"], dict):
-                target["friction"] = value
-                continue
-            if "." in rest:
-                raise ParameterError(f"{path}: unknown path")
-            target[rest] = value
-        return Problem.from_dict(data, base=self)
+            by_section.setdefault(section, {})[rest] = value
+        changes: dict[str, Any] = {}
+        if "parameters" in by_section:
+            table: dict[str, Any] = {}
+            for rest, value in by_section["parameters"].items():
+                if "." in rest:
+                    raise ParameterError(f"parameters.{rest}: unknown path")
+                table[rest] = tuple(value) if isinstance(value, list) else value
+            try:
+                changes["parameters"] = self.parameters.replace(**table)
+            except ParameterError as exc:
+                raise ParameterError(f"parameters: {exc}") from None
+        if "model" in by_section:
+            model_table = self.model.to_dict()
+            for rest, value in by_section["model"].items():
+                if rest.startswith("friction."):
+                    fr = model_table["friction"]
+                    law = {"law": fr} if isinstance(fr, str) else dict(fr)
+                    law[rest.split(".", 1)[1]] = value
+                    model_table["friction"] = law
+                elif "." in rest:
+                    raise ParameterError(f"model.{rest}: unknown path")
+                else:
+                    model_table[rest] = value
+            changes["model"] = ModelOptions.from_mapping(model_table, source="model")
+        if "solver" in by_section:
+            for rest in by_section["solver"]:
+                if "." in rest:
+                    raise ParameterError(f"solver.{rest}: unknown path")
+            changes["solver"] = SolverOptions.from_mapping(
+                by_section["solver"], source="solver", base=self.solver
+            )
+        if "drive" in by_section:
+            table = self.drive.to_dict()  # type: ignore[union-attr]
+            for rest, value in by_section["drive"].items():
+                if "." in rest:
+                    raise ParameterError(f"drive.{rest}: unknown path")
+                table[rest] = value
+            changes["drive"] = drive_from_mapping(table, source="drive")
+        elif "parameters" in changes and changes["parameters"].n_actuators != self.n_actuators:
+            changes["drive"] = _preset_drive(
+                self.preset or "thesis", changes["parameters"].n_actuators
+            )
+        return dataclasses.replace(self, **changes)
 
     def get(self, path: str) -> Any:
         """The value at a dotted path (see :meth:`with_values`)."""

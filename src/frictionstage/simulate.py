@@ -637,7 +637,7 @@ def to_mat(ds: xr.Dataset, path: str | Path) -> None:
     out: dict[str, Any] = {
         "t": ds["time"].values[:, None],
         "x": ds["states"].values,
-        "state_names": np.array(ds["state"].values.tolist(), dtype=object),
+        "state_names": np.array([str(v) for v in ds["state"].values]),
         "contact": ds["contact"].values.astype(np.int8),
         "event_time": ds["event_time"].values[:, None],
         "event_actuator": ds["event_actuator"].values[:, None],

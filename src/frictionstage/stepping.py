@@ -512,6 +512,8 @@ class Stepper:
         while True:
             t_before = float(self._ws.ls_f[LS_T])
             steps_before = int(self._stats[SS_STEPS] + self._stats[SS_REJECTED])
+            if max_steps - steps_before < STEP_BUDGET:
+                cfg = cfg._replace(step_budget=max(max_steps - steps_before + 1, 1))
             status, n_out, n_ev = core.advance(
                 self._y,
                 self._f,

@@ -45,7 +45,17 @@ from frictionstage.params import ParameterError, StageParameters
 from frictionstage.problem import SECTIONS, Problem, SolverOptions
 from frictionstage.simulate import as_problem, simulate, summary
 
-__all__ = ["Case", "Grid", "grid", "simulate_batch", "run_summary", "BACKENDS", "axis_path"]
+__all__ = [
+    "Case",
+    "Grid",
+    "grid",
+    "simulate_batch",
+    "run_summary",
+    "as_grid",
+    "BACKENDS",
+    "DRIVE_UNITS",
+    "axis_path",
+]
 
 #: Where :func:`simulate_batch` can run the cases.
 BACKENDS = ("local", "dask")
@@ -76,6 +86,14 @@ class Case:
     problem: Problem
     values: Mapping[str, Any] = field(default_factory=dict)
 
+    def __init__(self, problem: Any, drive: Any = None, values: Mapping[str, Any] | None = None):
+        if isinstance(drive, Mapping) and values is None:
+            drive, values = None, drive
+        if not isinstance(problem, Problem) or drive is not None:
+            problem = as_problem(problem, drive)
+        object.__setattr__(self, "problem", problem)
+        object.__setattr__(self, "values", dict(values or {}))
+
     @property
     def params(self) -> StageParameters:
         return self.problem.parameters
@@ -96,11 +114,14 @@ class Grid(Sequence):
     cases : tuple of Case
         The runs, in product order.
     axes : dict
-        Path -> tuple of its values, in the order given.
+        Axis name (as given; a thesis symbol as its field name) -> tuple of its values.
+    paths : dict
+        Axis name -> the problem field's dotted path.
     """
 
     cases: tuple[Case, ...]
     axes: dict[str, tuple[Any, ...]]
+    paths: dict[str, str] = field(default_factory=dict)
 
     @property
     def shape(self) -> tuple[int, ...]:
@@ -197,10 +218,11 @@ def grid(
             )
         axes.update(axes_or_drive)
     axes.update(named_axes)
-    paths: dict[str, tuple[Any, ...]] = {}
+    named: dict[str, tuple[Any, ...]] = {}
+    paths: dict[str, str] = {}
     for given, values in axes.items():
         path = axis_path(given, base)
-        if path in paths:
+        if path in paths.values():
             raise ParameterError(f"{given}: {path} is varied twice")
         items = _axis_values(given, values)
         for v in items:  # each value on its own first: the message names its axis
@@ -208,13 +230,27 @@ def grid(
                 base.with_values({path: list(v) if isinstance(v, tuple) else v})
             except ParameterError as exc:
                 raise ParameterError(f"{given}: {exc}") from None
-        paths[path] = items
+        label = _short_label(given, path)
+        named[label] = items
+        paths[label] = path
     cases = []
-    for combo in itertools.product(*paths.values()):
-        values = dict(zip(paths, combo, strict=True))
-        changes = {k: (list(v) if isinstance(v, tuple) else v) for k, v in values.items()}
+    for combo in itertools.product(*named.values()):
+        values = dict(zip(named, combo, strict=True))
+        changes = {
+            paths[k]: (list(v) if isinstance(v, tuple) else v) for k, v in values.items()
+        }
         cases.append(Case(base.with_values(changes) if changes else base, values))
-    return Grid(tuple(cases), paths)
+    return Grid(tuple(cases), named, paths)
+
+
+def _short_label(given: str, path: str) -> str:
+    """The coordinate name of an axis: a dotted path as given, a thesis symbol resolved to
+    the parameter's field name, other short names as given."""
+    if "." in given:
+        return given
+    if path.startswith("parameters."):
+        return path.split(".", 1)[1]
+    return given
 
 
 # ---------------------------------------------------------------------- the worker side
@@ -353,19 +389,57 @@ def _is_number(v: Any) -> bool:
     return isinstance(v, (int, float, np.integer, np.floating)) and not isinstance(v, bool)
 
 
-def _coordinates(values: dict[str, list[Any]]) -> dict[str, tuple]:
+#: Units of the drive fields that can be varied.
+DRIVE_UNITS: dict[str, str] = {
+    "directions_deg": "deg",
+    "amplitude": "V",
+    "ellipse_ratio": "1",
+    "frequency": "Hz",
+    "phase_deg": "deg",
+    "press_voltage": "V",
+    "lateral_amplitude": "V",
+}
+
+
+def _units_of(name: str) -> str | None:
+    field_name = name.split(".")[-1]
+    if name.startswith("drive.") or ("." not in name and field_name in DRIVE_UNITS):
+        return DRIVE_UNITS.get(field_name)
+    describe = StageParameters.describe()
+    if field_name in describe and (name.startswith("parameters.") or "." not in name):
+        return describe[field_name]["unit"]
+    return None
+
+
+def _coordinates(values: dict[str, list[Any]], n_act: int) -> dict[str, tuple]:
     """Coordinates on ``run``: numbers as floats, anything else (per-actuator tuples,
-    friction laws) as text labels such as ``"75,135,15"``."""
-    units = {f"parameters.{n}": d["unit"] for n, d in StageParameters.describe().items()}
+    friction laws) as text labels such as ``"75,135,15"``, per-actuator numbers also on
+    (run, actuator) as ``NAME_per_actuator``."""
     coords: dict[str, tuple] = {}
     for name, vals in values.items():
-        attrs = {"units": units[name]} if name in units else {}
-        attrs["long_name"] = f"varied {name}"
+        unit = _units_of(name)
+        attrs = {"units": unit} if unit else {}
+        attrs["long_name"] = f"varied {name.replace('_', ' ')}"
         if all(_is_number(v) for v in vals):
             coords[name] = ("run", np.asarray(vals, dtype=float), attrs)
-        else:
-            coords[name] = ("run", np.asarray([_label(v) for v in vals], dtype=str), attrs)
+            continue
+        coords[name] = ("run", np.asarray([_label(v) for v in vals], dtype=str), attrs)
+        try:
+            per = np.asarray(
+                [np.broadcast_to(np.asarray(v, dtype=float), (n_act,)) for v in vals], dtype=float
+            )
+        except (TypeError, ValueError):
+            continue
+        coords[f"{name}_per_actuator"] = (("run", "actuator"), per, dict(attrs))
     return coords
+
+
+def as_grid(ds: xr.Dataset) -> xr.Dataset:
+    """A batch result reshaped to its grid: one dimension per varied coordinate."""
+    names = [str(n) for n in ds.attrs.get("axes", "").split("\n") if n]
+    if not names:
+        raise ParameterError("ds: not the result of a grid (no axes recorded)")
+    return ds.drop_indexes(names).set_xindex(names).unstack("run")
 
 
 def simulate_batch(
@@ -465,6 +539,7 @@ def simulate_batch(
             "failed_runs": int(sum(1 for r in ordered if r["error"])),
             "total_wall_time_s": wall,
             "base_problem": case_list[0].problem.to_toml_string(),
+            "axes": "\n".join(values),
         }
     )
     return ds
@@ -548,7 +623,7 @@ def _build_dataset(
         {"long_name": "error message of a failed run (empty if it succeeded)"},
     )
     coords: dict[str, Any] = {"case": ("run", np.arange(n), {"long_name": "run number"})}
-    coords |= _coordinates(values)
+    coords |= _coordinates(values, n_act)
     coords["actuator"] = np.arange(1, n_act + 1)
     ds = xr.Dataset(data, coords=coords)
     for name in values:

@@ -17,7 +17,7 @@ def test_threshold_amplitude_is_where_contact_starts(thesis):
 
     def contacts(amp):
         ds = simulate(thesis, EllipticalDrive((0, 0, 0), amplitude=amp), 30e-3, options=opts)
-        return sum(json.loads(ds.attrs["contact_periods"]))
+        return int(ds.contact_periods.sum())
 
     # the start transient overshoots, so look only at whether contact persists
     assert contacts(0.99 * a_th) <= 3 * 3

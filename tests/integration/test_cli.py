@@ -367,12 +367,21 @@ def test_dc_drive_stick_follows_tips_and_load_stays_put(tmp_path):
 
 
 def test_params_file_on_top_of_preset_keeps_explicit_defaults(tmp_path):
-    from frictionstage.cli import load_parameters
+    import argparse
+
+    from frictionstage.cli import load_problem_args
 
     toml = tmp_path / "p.toml"
     toml.write_text("gap = 10e-6\n")  # the thesis value, on top of the realistic preset
-    assert load_parameters("realistic", str(toml), []).gap == 10e-6
-    assert load_parameters(None, str(toml), []).stage_mass == 1.0
+
+    def args(preset):
+        return argparse.Namespace(preset=preset, params=str(toml), set=[])
+
+    problem, _ = load_problem_args(args("realistic"))
+    assert problem.parameters.gap == 10e-6
+    assert problem.parameters.stage_mass == 0.5  # the realistic preset's
+    assert problem.model.normal_contact == "preload"  # with the preset's model options
+    assert load_problem_args(args(None))[0].parameters.stage_mass == 1.0
 
 
 def test_more_bad_inputs(tmp_path):

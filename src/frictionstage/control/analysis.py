@@ -1608,34 +1608,19 @@ def _known_invariants(lin: VoltageLinearisation) -> np.ndarray:
 CYCLE_PARAMETRISATIONS = ("directions-amplitudes", "voltage-amplitudes")
 
 
-class _ScaledElementDrive:
-    """A drive whose nine element voltages are those of ``base`` times ``factors[j, i]``.
+def _ScaledElementDrive(base: Any, factors: np.ndarray, params: StageParameters) -> Any:  # noqa: N802
+    """A drive whose element voltages are those of ``base`` times ``factors[j, i]``: each
+    element keeps its waveform and phase; only its amplitude changes."""
+    from frictionstage.drive import HarmonicDrive
 
-    Each element keeps its waveform and phase; only its amplitude changes.
-    """
-
-    def __new__(cls, base: Any, factors: np.ndarray):
-        from frictionstage.drive import DriveCoefficients, DriveSignal
-
-        class ScaledElementDrive(DriveSignal):
-            def __init__(self) -> None:
-                self.base = base
-                self.factors = np.array(factors, dtype=float)
-
-            @property
-            def period(self) -> float:
-                return base.period
-
-            def coefficients(self, params: StageParameters) -> DriveCoefficients:
-                c = base.coefficients(params)
-                return DriveCoefficients(
-                    c.sin_amplitude * self.factors,
-                    c.cos_amplitude * self.factors,
-                    c.offset * self.factors,
-                    c.angular_frequency,
-                )
-
-        return ScaledElementDrive()
+    c = base.coefficients(params)
+    f = np.asarray(factors, dtype=float)
+    return HarmonicDrive(
+        sin_amplitudes=c.sin_amplitude * f[..., None],
+        cos_amplitudes=c.cos_amplitude * f[..., None],
+        offsets=c.offset * f,
+        frequency=tuple(c.angular_frequency / (2 * math.pi)),
+    )
 
 
 @dataclass(frozen=True, eq=False)
@@ -1769,7 +1754,7 @@ def cycle_map(
         def run(k: int, h: float) -> np.ndarray:
             factors = np.ones((3, 3))
             factors[k // 3, k % 3] += h
-            return _cycle_step(params, _ScaledElementDrive(drive, factors), rtol)
+            return _cycle_step(params, _ScaledElementDrive(drive, factors, params), rtol)
 
     def jacobian(h: float) -> np.ndarray:
         return np.column_stack([(run(k, h) - run(k, -h)) / (2 * h) for k in range(len(inputs))])
