@@ -29,14 +29,15 @@ from typing import Any
 import numpy as np
 import xarray as xr
 
-from frictionstage.drive import DriveSignal
+from frictionstage.drive import DriveSignal, EllipticalDrive
 from frictionstage.layout import I_FCZ as FCZ
 from frictionstage.layout import I_THETA as THETA
 from frictionstage.layout import I_X as X
 from frictionstage.layout import I_Y as Y
 from frictionstage.outputs import check_output_folder, output_folder
-from frictionstage.params import THESIS_CITATION, StageParameters
+from frictionstage.params import THESIS_CITATION, ParameterError, StageParameters
 from frictionstage.plots import plot_schematic, plot_time_response, plot_voltages, plot_xy
+from frictionstage.problem import Problem
 from frictionstage.scenarios import (
     THESIS_CASES,
     THESIS_ODE45,
@@ -44,7 +45,7 @@ from frictionstage.scenarios import (
     ThesisSolverResult,
     thesis_solver_run,
 )
-from frictionstage.simulate import DEFAULT_RTOL, SimulationOptions, simulate, summary
+from frictionstage.simulate import simulate, summary
 
 __all__ = ["SAMPLE_INTERVAL", "THRESHOLDS", "reproduce"]
 
@@ -843,6 +844,7 @@ def reproduce(
     progress: bool = False,
     command: str | None = None,
     overwrite: bool = False,
+    problem: Problem | None = None,
 ) -> dict[str, Any]:
     """Run the thesis's three cases and write figures 9-32 and ``report.md`` into ``out_dir``.
 
@@ -859,6 +861,10 @@ def reproduce(
         the equivalent Python call).
     overwrite : bool
         Write into an existing folder that holds other files (they are kept).
+    problem : Problem, optional
+        The base problem (default: the thesis preset): its stage, model and solver
+        tolerance; each case sets the drive's directions.  The problems run are written
+        into the folder as ``problem_<case>.toml``.
 
     Returns
     -------
@@ -872,21 +878,34 @@ def reproduce(
     out = Path(out_dir)
     check_output_folder(out, overwrite=overwrite, flag="out_dir")  # before minutes of work
     command = _command(out, command)
-    params = StageParameters.preset("thesis")
-    options = SimulationOptions(sample_interval=SAMPLE_INTERVAL)
-    tight_options = SimulationOptions(rtol=DEFAULT_RTOL / 100, sample_interval=SAMPLE_INTERVAL)
+    if problem is None:
+        problem = Problem.from_preset("thesis")
+    if not isinstance(problem, Problem):
+        raise ParameterError(f"problem: expected a Problem, got {type(problem).__name__}")
+    params = problem.parameters
+    options = problem.solver.replace(sample_interval=SAMPLE_INTERVAL)
+    tight_options = options.replace(rtol=max(options.rtol / 100, 1e-14))
 
     all_runs: dict[str, _CaseRuns] = {}
+    problems: dict[str, Problem] = {}
     for name, case in THESIS_CASES.items():
         drive = case.drive()
+        if isinstance(problem.drive, EllipticalDrive) and problem.n_actuators == 3:
+            drive = EllipticalDrive(
+                case.directions_deg,
+                amplitude=problem.drive.amplitudes,
+                ellipse_ratio=problem.drive.ellipse_ratios,
+                frequency=problem.drive.frequencies,
+                phase_deg=problem.drive.phases_deg,
+            )
+        run_problem = problem.replace(drive=drive, solver=options)
+        problems[name] = run_problem
         _say(progress, f"{name}: converged run (rtol {options.rtol:g})")
-        ds = simulate(params, drive, case.duration, options=options, progress=progress)
+        ds = simulate(run_problem, case.duration, progress=progress)
         _say(progress, f"{name}: rtol tightened 100x")
         tight = simulate(
-            params,
-            drive,
+            run_problem.replace(solver=tight_options),
             case.duration,
-            options=tight_options,
             keep_samples=False,
             progress=progress,
         )
@@ -931,6 +950,10 @@ def reproduce(
         captions = dict(sorted(captions.items()))
         text = _report(numbers, checks, params, command, captions, str(out))
         (tmp / "report.md").write_text(text, encoding="utf-8")
+        for name, run_problem in problems.items():
+            run_problem.to_toml(
+                tmp / f"problem_{name}.toml", run={"duration": THESIS_CASES[name].duration}
+            )
 
     verdicts = {c.id: bool(c.passed) for c in checks}
     _say(progress, f"wrote {out} ({sum(verdicts.values())}/{len(verdicts)} checks pass)")

@@ -236,9 +236,7 @@ def grid(
     cases = []
     for combo in itertools.product(*named.values()):
         values = dict(zip(named, combo, strict=True))
-        changes = {
-            paths[k]: (list(v) if isinstance(v, tuple) else v) for k, v in values.items()
-        }
+        changes = {paths[k]: (list(v) if isinstance(v, tuple) else v) for k, v in values.items()}
         cases.append(Case(base.with_values(changes) if changes else base, values))
     return Grid(tuple(cases), named, paths)
 
