@@ -60,9 +60,7 @@ def test_rhs_for_more_actuators_matches_plain_transcription(thesis, angles):
     # the general right-hand side: the algebraic normal contact equals the Fcz state where
     # Fcz = kz (za - gap), which the states below are made to satisfy
     general = Stepper(
-        Problem(parameters=params, drive=drive).with_values(
-            {"model.normal_contact": "algebraic"}
-        )
+        Problem(parameters=params, drive=drive).with_values({"model.normal_contact": "algebraic"})
     )
     assert fast._config.fast and not general._config.fast
     lay = fast.layout

@@ -9,8 +9,6 @@ from frictionstage import EllipticalDrive, ParameterError, SimulationOptions, si
 from frictionstage.drive import DCDrive
 from frictionstage.kinematics import jacobian_and_height, thesis_jacobian
 from frictionstage.modeloptions import ModelOptions
-
-
 from frictionstage.simulate import energy_balance_of
 from frictionstage.simulate import final_pose as final
 

@@ -839,8 +839,8 @@ class SampledDrive(DriveSignal):
     ----------
     times : M + 1 floats
         Sample times [s], strictly increasing from 0 to the period ``T``.
-    voltages : array, shape (M + 1, N, 3)
-        Element voltages [V] at the sample times, ``voltages[m, j, i]`` for element ``i``
+    samples : array, shape (M + 1, N, 3)
+        Element voltages [V] at the sample times, ``samples[m, j, i]`` for element ``i``
         of actuator ``j``; the last row equals the first.
     interpolation : {"quintic", "cubic"}
         The spline.
@@ -852,17 +852,17 @@ class SampledDrive(DriveSignal):
     summary: ClassVar[str] = "a sampled periodic waveform from CSV, spline-interpolated"
 
     times: Any
-    voltages: Any
+    samples: Any
     interpolation: str = "quintic"
     source: str | None = None
     _fit: dict = field(default_factory=dict, init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
         t = _array("time_s", self.times, 1)
-        e = _array("voltages", self.voltages, 3)
+        e = _array("samples", self.samples, 3)
         if e.shape[0] != t.shape[0] or e.shape[2] != 3:
             raise ParameterError(
-                f"voltages: expected shape ({t.shape[0]}, actuators, 3), got {e.shape}"
+                f"samples: expected shape ({t.shape[0]}, actuators, 3), got {e.shape}"
             )
         if self.interpolation not in INTERPOLATIONS:
             raise ParameterError(
@@ -879,7 +879,7 @@ class SampledDrive(DriveSignal):
             raise ParameterError(f"time_s: the first sample must be at t = 0, got {t[0]}")
         steps = np.diff(t)
         if not np.all(steps > 0):
-            bad = int(np.argmin(steps > 0)) + 2
+            bad = int(np.argmin(steps > 0)) + 3  # the line in a file: a header, then rows
             raise ParameterError(f"time_s: must increase strictly (row {bad})")
         scale = max(float(np.max(np.abs(e))), 1e-300)
         gap = np.abs(e[-1] - e[0])
@@ -894,7 +894,7 @@ class SampledDrive(DriveSignal):
         t.setflags(write=False)
         e.setflags(write=False)
         object.__setattr__(self, "times", t)
-        object.__setattr__(self, "voltages", e)
+        object.__setattr__(self, "samples", e)
 
     @classmethod
     def from_csv(cls, path: str | Path, interpolation: str = "quintic") -> SampledDrive:
@@ -971,12 +971,12 @@ class SampledDrive(DriveSignal):
         """Write the samples in the :meth:`from_csv` format."""
         n = self.n_actuators
         cols = ["time_s"] + [f"e_{i}_{j}" for j in range(1, n + 1) for i in (1, 2, 3)]
-        block = np.column_stack([self.times, self.voltages.reshape(len(self.times), 3 * n)])
+        block = np.column_stack([self.times, self.samples.reshape(len(self.times), 3 * n)])
         np.savetxt(path, block, fmt="%.17g", delimiter=",", header=",".join(cols), comments="")
 
     @property
     def n_actuators(self) -> int:
-        return int(self.voltages.shape[1])
+        return int(self.samples.shape[1])
 
     @property
     def period(self) -> float:
@@ -984,29 +984,25 @@ class SampledDrive(DriveSignal):
 
     def _packed(self) -> np.ndarray:
         if "data" not in self._fit:
-            from scipy.interpolate import PPoly, make_interp_spline
+            from scipy.interpolate import make_interp_spline
 
             k = INTERPOLATIONS[self.interpolation]
             n = self.n_actuators
             m = len(self.times) - 1
-            y = self.voltages.reshape(m + 1, 3 * n)
+            y = self.samples.reshape(m + 1, 3 * n)
             spline = make_interp_spline(self.times, y, k=k, bc_type="periodic")
-            pp = PPoly.from_spline(spline)
-            # keep the intervals inside [0, T] (the periodic spline's extended knots lie
-            # outside)
-            breaks = pp.x
-            inside = np.flatnonzero((breaks[:-1] >= -1e-15 * self.period) & (
-                breaks[1:] <= self.period * (1 + 1e-15)
-            ))  # fmt: skip
-            coef = pp.c[:, inside, :]  # (k + 1, M, 3N)
-            bp = np.r_[breaks[inside], breaks[inside[-1] + 1]]
+            bp = np.asarray(self.times, dtype=float)
+            # local power basis on each interval: c_q = f^(k-q)(t_m) / (k-q)!, highest first
+            derivs = [spline(bp[:-1], nu=d) for d in range(k + 1)]  # each (M, 3N)
+            coef = np.stack(
+                [derivs[k - q] / math.factorial(k - q) for q in range(k + 1)], axis=0
+            )  # (k + 1, M, 3N)
             steps = np.diff(bp)
             uniform = bool(np.ptp(steps) <= 1e-12 * steps.mean())
             coefs = np.transpose(coef, (2, 1, 0)).ravel()  # channel, segment, power
             self._fit["data"] = np.concatenate(
-                [[float(n), float(len(steps)), self.period, float(k + 1), float(uniform)], bp,
-                 coefs]
-            )  # fmt: skip
+                [[float(n), float(m), self.period, float(k + 1), float(uniform)], bp, coefs]
+            )
         return self._fit["data"]
 
     def compiled(self, params: StageParameters) -> CompiledDrive:

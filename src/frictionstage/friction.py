@@ -293,11 +293,19 @@ def register_friction_law(cls: type[FrictionLaw]) -> type[FrictionLaw]:
 
 
 # ---------------------------------------------------------------------------- kernels
+# The packed parameters of each law (its packed() and its kernels read these slots).
+TH_MU, TH_RV = 0, 1  # thesis
+RG_MU, RG_RV, RG_VREG = 0, 1, 2  # regularized
+SS_MU_K, SS_MU_S, SS_RV, SS_V_STICK = 0, 1, 2, 3  # stick-slip
+LG_MU_C, LG_MU_S, LG_V_S, LG_SIGMA0, LG_SIGMA1, LG_SIGMA2, LG_INV_VD = range(7)  # LuGre
+LG_ZX, LG_ZY = 0, 1  # LuGre's states per contact: the bristle deflection
+
+
 @njit
 def _thesis_force(fp, dvx, dvy, fz, fz_rate, y, iz, out):  # pragma: no cover - compiled
     """Equations 52-57: ``mu Fz dv/|dv| + Rv dv``, the Coulomb part 0 at zero slip."""
-    mu = fp[0]
-    rv = fp[1]
+    mu = fp[TH_MU]
+    rv = fp[TH_RV]
     speed = math.sqrt(dvx * dvx + dvy * dvy)
     fx = rv * dvx
     fy = rv * dvy
@@ -312,9 +320,9 @@ def _thesis_force(fp, dvx, dvy, fz, fz_rate, y, iz, out):  # pragma: no cover - 
 @njit
 def _regularized_force(fp, dvx, dvy, fz, fz_rate, y, iz, out):  # pragma: no cover
     """``mu Fz dv / sqrt(|dv|^2 + v_reg^2) + Rv dv``."""
-    mu = fp[0]
-    rv = fp[1]
-    scale = math.hypot(math.hypot(dvx, dvy), fp[2])
+    mu = fp[RG_MU]
+    rv = fp[RG_RV]
+    scale = math.hypot(math.hypot(dvx, dvy), fp[RG_VREG])
     fx = rv * dvx
     fy = rv * dvy
     if scale > 0.0:
@@ -327,8 +335,8 @@ def _regularized_force(fp, dvx, dvy, fz, fz_rate, y, iz, out):  # pragma: no cov
 @njit
 def _stick_slip_force(fp, dvx, dvy, fz, fz_rate, y, iz, out):  # pragma: no cover
     """The slip-phase force ``mu_k Fz dv/|dv| + Rv dv`` (the stick phase is a constraint)."""
-    mu = fp[0]
-    rv = fp[2]
+    mu = fp[SS_MU_K]
+    rv = fp[SS_RV]
     speed = math.sqrt(dvx * dvx + dvy * dvy)
     fx = rv * dvx
     fy = rv * dvy
@@ -342,27 +350,27 @@ def _stick_slip_force(fp, dvx, dvy, fz, fz_rate, y, iz, out):  # pragma: no cove
 @njit
 def _stick_slip_cone(fp, fx, fy, fz):  # pragma: no cover - compiled
     """``mu_s Fz - |f|`` [N]."""
-    return fp[1] * fz - math.hypot(fx, fy)
+    return fp[SS_MU_S] * fz - math.hypot(fx, fy)
 
 
 @njit
 def _stick_slip_slip(fp, dvx, dvy):  # pragma: no cover - compiled
     """``|dv| - v_stick`` [m/s]."""
-    return math.hypot(dvx, dvy) - fp[3]
+    return math.hypot(dvx, dvy) - fp[SS_V_STICK]
 
 
 @njit
 def _lugre_force(fp, dvx, dvy, fz, fz_rate, y, iz, out):  # pragma: no cover - compiled
     """LuGre scaled by the normal force, with velocity-dependent bristle damping."""
-    mu_c = fp[0]
-    mu_s = fp[1]
-    v_s = fp[2]
-    sigma0 = fp[3]
-    sigma1 = fp[4]
-    sigma2 = fp[5]
-    inv_vd = fp[6]
-    zx = y[iz]
-    zy = y[iz + 1]
+    mu_c = fp[LG_MU_C]
+    mu_s = fp[LG_MU_S]
+    v_s = fp[LG_V_S]
+    sigma0 = fp[LG_SIGMA0]
+    sigma1 = fp[LG_SIGMA1]
+    sigma2 = fp[LG_SIGMA2]
+    inv_vd = fp[LG_INV_VD]
+    zx = y[iz + LG_ZX]
+    zy = y[iz + LG_ZY]
     speed = math.hypot(dvx, dvy)
     ratio = speed / v_s
     mu_v = mu_c + (mu_s - mu_c) * math.exp(-ratio * ratio)
@@ -375,8 +383,8 @@ def _lugre_force(fp, dvx, dvy, fz, fz_rate, y, iz, out):  # pragma: no cover - c
         damping = sigma1 * math.exp(-q * q)
     fx = fz * (sigma0 * zx + damping * dzx) + sigma2 * dvx
     fy = fz * (sigma0 * zy + damping * dzy) + sigma2 * dvy
-    out[iz] = dzx
-    out[iz + 1] = dzy
+    out[iz + LG_ZX] = dzx
+    out[iz + LG_ZY] = dzy
     zz = zx * zx + zy * zy
     # Bristle energy Fz sigma0 |z|^2 / 2; its rate includes the normal force's own change.
     stored = 0.5 * fz_rate * sigma0 * zz + fz * sigma0 * (zx * dzx + zy * dzy)
@@ -981,6 +989,7 @@ class BenchResult:
 
 
 _MAX_PHASES = 100_000
+B_X, B_V, B_Z = 0, 1, 2  # the 1-DOF benches' states: position, velocity, bristle
 
 
 def _bench(
@@ -1022,8 +1031,8 @@ def _bench(
     pieces: list[tuple[np.ndarray, ...]] = []
 
     def slip_rhs(t: float, y: np.ndarray) -> list[float]:
-        fx, dzx = friction_1d(y[1], y[2])
-        return [y[1], (load(t, y[0]) + fx) / mass, dzx]
+        fx, dzx = friction_1d(y[B_V], y[B_Z])
+        return [y[B_V], (load(t, y[B_X]) + fx) / mass, dzx]
 
     cone = law.stick_coefficient
     if cone is None:
@@ -1038,7 +1047,7 @@ def _bench(
         )
         if not sol.success:
             raise RuntimeError(f"bench integration failed: {sol.message}")
-        pieces.append((sol.t, sol.y[0], sol.y[1], sol.y[2], np.zeros(sol.t.size, bool)))
+        pieces.append((sol.t, sol.y[B_X], sol.y[B_V], sol.y[B_Z], np.zeros(sol.t.size, bool)))
     else:
         limit = cone * fn
         t0, x0, v0 = 0.0, 0.0, 0.0
@@ -1075,7 +1084,7 @@ def _bench(
                 direction = math.copysign(1.0, v0 if v0 != 0.0 else load(t0, x0))
 
             def stops(t: float, y: np.ndarray, s: float = direction) -> float:
-                return s * y[1]
+                return s * y[B_V]
 
             stops.terminal, stops.direction = True, -1  # type: ignore[attr-defined]
             sol = solve_ivp(
@@ -1094,8 +1103,8 @@ def _bench(
                 te, ye = sol.t_events[0][0], sol.y_events[0][0]
                 keep = (sol.t < te) & (sol.t > t0)  # t0 is the previous phase's last sample
                 times = np.r_[sol.t[keep], te]
-                pos = np.r_[sol.y[0][keep], ye[0]]
-                vel = np.r_[sol.y[1][keep], 0.0]
+                pos = np.r_[sol.y[B_X][keep], ye[B_X]]
+                vel = np.r_[sol.y[B_V][keep], 0.0]
                 t0, x0 = float(te), float(ye[0])
                 # Stick if the cone can hold the load; else reverse through zero.
                 v0 = 0.0
@@ -1108,7 +1117,13 @@ def _bench(
                 keep = sol.t > t0
                 n = int(keep.sum())
                 pieces.append(
-                    (sol.t[keep], sol.y[0][keep], sol.y[1][keep], np.zeros(n), np.zeros(n, bool))
+                    (
+                        sol.t[keep],
+                        sol.y[B_X][keep],
+                        sol.y[B_V][keep],
+                        np.zeros(n),
+                        np.zeros(n, bool),
+                    )
                 )
                 break
 

@@ -24,6 +24,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from enum import IntEnum
+from typing import ClassVar
 
 __all__ = [
     "Mode",
@@ -185,6 +186,14 @@ class StateLayout:
     vertical: bool = False
     law_states: int = 0
 
+    #: The stage velocities come first in every layout.
+    vx: ClassVar[int] = 0
+    vy: ClassVar[int] = 1
+    omega: ClassVar[int] = 2
+
+    def velocity_slice(self) -> slice:
+        return slice(self.vx, self.omega + 1)
+
     @property
     def fcz(self) -> int:
         return 3
@@ -282,9 +291,9 @@ class StateLayout:
         """The compile-time constants of this layout (names used by the compiled code)."""
         return {
             "N_ACT": self.n_actuators,
-            "I_VX": 0,
-            "I_VY": 1,
-            "I_OMEGA": 2,
+            "I_VX": self.vx,
+            "I_VY": self.vy,
+            "I_OMEGA": self.omega,
             "I_FCZ": self.fcz,
             "I_V": self.v,
             "I_FCM": self.fcm,

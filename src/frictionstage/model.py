@@ -606,8 +606,8 @@ def rhs_reference(
         contact = (za >= delta) if mode is None else bool(mode[j])
         if contact:
             fz = x[lay.fcz + j]
-            del_vx = va[0] - (x[0] - b * x[2])
-            del_vy = va[1] - (x[1] + a * x[2])
+            del_vx = va[0] - (x[lay.vx] - b * x[lay.omega])
+            del_vy = va[1] - (x[lay.vy] + a * x[lay.omega])
             vabs = math.hypot(del_vx, del_vy)
             coul = myu * fz / vabs if vabs > 0 else 0.0
             fx[j] = coul * del_vx + bx * del_vx
@@ -623,11 +623,11 @@ def rhs_reference(
         ) / ma  # noqa: E501
         xdot[lay.element_slice("fcm", j)] = v / cm
         xdot[lay.element_slice("z", j)] = v
-    xdot[0] = -(bs / ms * x[0]) + fx.sum() / ms
-    xdot[1] = -(bs / ms * x[1]) + fy.sum() / ms
+    xdot[lay.vx] = -(bs / ms * x[lay.vx]) + fx.sum() / ms
+    xdot[lay.vy] = -(bs / ms * x[lay.vy]) + fy.sum() / ms
     torque = -x[lay.x] * fy.sum() + x[lay.y] * fx.sum() + pos[:, 0] @ fy - pos[:, 1] @ fx
-    xdot[2] = -(bi / inertia * x[2]) + torque / inertia
-    xdot[lay.x : lay.x + 3] = x[0:3]
+    xdot[lay.omega] = -(bi / inertia * x[lay.omega]) + torque / inertia
+    xdot[lay.pose_slice()] = x[lay.velocity_slice()]
     return xdot
 
 
@@ -685,8 +685,8 @@ def stored_energy(
     mode = np.asarray(mode)
     lay = _layout_of(params, model)
     n = lay.n_actuators
-    kin_stage = 0.5 * params.stage_mass * (y[..., 0] ** 2 + y[..., 1] ** 2)
-    kin_stage = kin_stage + 0.5 * params.stage_inertia * y[..., 2] ** 2
+    kin_stage = 0.5 * params.stage_mass * (y[..., lay.vx] ** 2 + y[..., lay.vy] ** 2)
+    kin_stage = kin_stage + 0.5 * params.stage_inertia * y[..., lay.omega] ** 2
     kin_el = 0.5 * params.element_mass * np.sum(y[..., lay.element_slice("v")] ** 2, axis=-1)
     spring = (
         0.5 * params.element_compliance * np.sum(y[..., lay.element_slice("fcm")] ** 2, axis=-1)

@@ -94,6 +94,9 @@ class ModelOptions:
     vertical_damping: float = 1e4
     external_load: tuple[float, float, float] = (0.0, 0.0, 0.0)
     _law: dict = field(default_factory=dict, init=False, repr=False, compare=False)
+    # The law's class travels with the options when they are pickled (to a worker process),
+    # so that a law registered by the user's own module is imported and registered there.
+    _law_class: Any = field(default=None, init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
         fr = self.friction
@@ -116,6 +119,7 @@ class ModelOptions:
             raise ParameterError(
                 f"friction: expected a law name, a table or a FrictionLaw, got {fr!r}"
             )
+        object.__setattr__(self, "_law_class", self.friction_class)
         _choice("kinematics", self.kinematics, KINEMATICS)
         _choice("tripod", self.tripod, TRIPODS)
         _choice("normal_contact", self.normal_contact, NORMAL_CONTACTS)
@@ -213,7 +217,15 @@ class ModelOptions:
     @property
     def friction_class(self) -> type[FrictionLaw]:
         fr = self.friction
-        return type(fr) if isinstance(fr, FrictionLaw) else FRICTION_LAWS[self.friction_name]
+        if isinstance(fr, FrictionLaw):
+            return type(fr)
+        cls = FRICTION_LAWS.get(self.friction_name)
+        if cls is None and self._law_class is not None:  # unpickled in a worker process
+            cls = self._law_class
+            FRICTION_LAWS.setdefault(cls.name, cls)
+        if cls is None:
+            raise ParameterError(f"friction: unknown law {self.friction_name!r}")
+        return cls
 
     @property
     def has_vertical(self) -> bool:

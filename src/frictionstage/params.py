@@ -307,7 +307,10 @@ class StageParameters:
             if isinstance(value, list):
                 value = tuple(value)
             changes[name] = value
-        return base.replace(**changes)
+        try:
+            return base.replace(**changes)
+        except ParameterError as exc:
+            raise ParameterError(f"{source}: {exc}") from None
 
     @classmethod
     def from_toml(cls, path: str | Path, *, base: StageParameters | None = None) -> StageParameters:

@@ -302,6 +302,8 @@ class Problem:
         preset = data.pop("preset", None)
         if preset is not None and not isinstance(preset, str):
             raise ParameterError(f"{source}: preset: expected a name, got {preset!r}")
+        # the preset recorded: the file's own, else the explicit base's, else none
+        recorded = preset if preset is not None else (base.preset if base is not None else None)
         if base is None or preset is not None:
             base = cls.from_preset(preset or "thesis")
         param_table = data.pop("parameters", None)
@@ -352,7 +354,7 @@ class Problem:
             drive=drive,
             model=model,
             solver=solver,
-            preset=preset if preset is not None else base.preset,
+            preset=recorded,
         )
 
     def to_toml_string(self) -> str:

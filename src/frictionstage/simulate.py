@@ -187,9 +187,9 @@ def trajectory_columns(
         "x_m": y[:, lay.x],
         "y_m": y[:, lay.y],
         "theta_rad": y[:, lay.theta],
-        "vx_m_s": y[:, 0],
-        "vy_m_s": y[:, 1],
-        "omega_rad_s": y[:, 2],
+        "vx_m_s": y[:, lay.vx],
+        "vy_m_s": y[:, lay.vy],
+        "omega_rad_s": y[:, lay.omega],
     }
     force = normal_forces(y, mode, params, model)
     for j in range(lay.n_actuators):

@@ -306,6 +306,7 @@ class Stepper:
         self._cfg = self._loop_config(False, 0.0, 1.0)
         self._basis: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
         self._elliptical: tuple[np.ndarray, np.ndarray] | None = None
+        self._last_elliptical: tuple[np.ndarray, np.ndarray] | None = None
 
     # ------------------------------------------------------------------ set-up
     def _initial(self, initial_state: Any, initial_mode: Any) -> tuple[np.ndarray, np.ndarray]:
@@ -436,7 +437,7 @@ class Stepper:
     @property
     def velocity(self) -> np.ndarray:
         """``(vx [m/s], vy [m/s], omega [rad/s])``."""
-        return self._y_end[0:3].copy()
+        return self._y_end[self.layout.velocity_slice()].copy()
 
     @property
     def contact(self) -> np.ndarray:
@@ -637,6 +638,7 @@ class Stepper:
         self._problem = self._problem.replace(drive=drive)
         self._period = drive.period
         self._basis = None
+        self._last_elliptical = None
         data = np.ascontiguousarray(comp.data, dtype=np.float64)
         same_shape = data.shape == self._DP.shape
         if same_shape and np.array_equal(data, self._DP):
@@ -671,16 +673,27 @@ class Stepper:
     ) -> None:
         """Set the directions [deg] and amplitudes [V] of an elliptical drive (the current
         drive's ellipse ratio, frequency and phase), without building a drive object: the
-        fast path for a controller that changes the drive every cycle."""
+        fast path for a controller that changes the drive every cycle.  The same values
+        again change nothing (no restart)."""
         drive = self._problem.drive
         if not isinstance(drive, EllipticalDrive):
             raise ParameterError("drive: set_elliptical needs an elliptical drive")
         n = self.layout.n_actuators
-        th = np.asarray(directions_deg, dtype=float)
-        amp = np.broadcast_to(np.asarray(amplitudes, dtype=float), (n,))
-        if th.shape != (n,):
-            raise ParameterError(f"directions: expected {n} angles, got shape {th.shape}")
-        if not (np.all(np.isfinite(th)) and np.all(np.isfinite(amp)) and np.all(amp >= 0)):
+        try:
+            th = np.asarray(directions_deg, dtype=float).reshape(-1)
+            amp = np.asarray(amplitudes, dtype=float).reshape(-1)
+        except (TypeError, ValueError):
+            raise ParameterError("directions, amplitudes: must be numbers") from None
+        if amp.size == 1:
+            amp = np.full(n, amp[0])
+        if th.size != n:
+            raise ParameterError(f"directions: expected {n} angles, got {th.size}")
+        if amp.size != n:
+            raise ParameterError(f"amplitudes: expected {n} values, got {amp.size}")
+        last = self._last_elliptical
+        if last is not None and np.array_equal(last[0], th) and np.array_equal(last[1], amp):
+            return
+        if not (np.isfinite(th).all() and np.isfinite(amp).all() and (amp >= 0).all()):
             raise ParameterError("directions, amplitudes: must be finite, amplitudes >= 0")
         if self._basis is None:
             self._basis = _lateral_basis(self._problem.parameters)
@@ -695,15 +708,12 @@ class Stepper:
         sin_a = a * (ez * self._cph - lateral * self._sph)
         cos_a = a * (ez * self._sph + lateral * self._cph)
         off = _hd_offset(n)
-        old_s = self._DP[off + 3 * n : off + 6 * n]
-        old_c = self._DP[off + 6 * n : off + 9 * n]
-        if np.array_equal(old_s, sin_a.ravel()) and np.array_equal(old_c, cos_a.ravel()):
-            return
-        old_s[...] = sin_a.ravel()
-        old_c[...] = cos_a.ravel()
+        self._DP[off + 3 * n : off + 6 * n] = sin_a.ravel()
+        self._DP[off + 6 * n : off + 9 * n] = cos_a.ravel()
         self._ws.ff.h_sin[:, :, 0] = sin_a
         self._ws.ff.h_cos[:, :, 0] = cos_a
         self._elliptical = (th.copy(), amp.copy())
+        self._last_elliptical = self._elliptical
         self._restart()
 
     def _sync_drive(self) -> None:
@@ -797,6 +807,7 @@ class Stepper:
         self._contact_starts[...] = snap.contact_starts
         self._pending = list(snap.pending)
         self._basis = None
+        self._last_elliptical = None
         self._h_max = self._problem.solver.max_step_fraction * self._period
         self._free_grid = self._scan_grid()
         self._cfg = self._loop_config(False, 0.0, 1.0)

@@ -55,6 +55,7 @@ from typing import Any, NamedTuple
 import control
 import numpy as np
 
+from frictionstage.layout import StateLayout
 from frictionstage.params import ParameterError, StageParameters
 
 __all__ = [
@@ -1044,7 +1045,8 @@ def format_analysis(result: LayoutAnalysis) -> str:
 #: Names of the nine voltage inputs, ``e_ji`` of element ``i`` of actuator ``j``.
 VOLTAGE_INPUTS = tuple(f"e{j + 1}{i + 1}" for j in range(3) for i in range(3))
 
-_N36 = 36
+_N36 = StateLayout(3).n_physical
+_LAYOUT = StateLayout(3)  # the voltage analysis is of d77.m's three-actuator model
 _POSE = slice(33, 36)
 _VELOCITY = slice(0, 3)
 
@@ -1117,11 +1119,14 @@ def _slip_speeds(params: StageParameters, x: np.ndarray) -> np.ndarray:
 
     jac = thesis_jacobian(params.element_positions(), params.tip_length)
     pos = params.actuator_positions()
+    lay = _LAYOUT
     out = np.empty(3)
     for j in range(3):
         a, b = pos[j]
-        va = jac @ x[6 + 3 * j : 9 + 3 * j]
-        out[j] = math.hypot(va[0] - (x[0] - b * x[2]), va[1] - (x[1] + a * x[2]))
+        va = jac @ x[lay.element_slice("v", j)]
+        out[j] = math.hypot(
+            va[0] - (x[lay.vx] - b * x[lay.omega]), va[1] - (x[lay.vy] + a * x[lay.omega])
+        )
     return out
 
 
@@ -1129,15 +1134,16 @@ def _physical_scales(params: StageParameters, amplitude: float, frequency: float
     """Characteristic sizes from the drive (as the integrator's tolerances use them)."""
     z = max(params.transformer_modulus * amplitude * params.element_compliance, params.gap)
     v = 2 * math.pi * frequency * z
+    lay = _LAYOUT
     scale = np.empty(_N36)
-    scale[0:2] = 1e-3 * v
-    scale[2] = 1e-3 * v / params.actuator_radius
-    scale[3:6] = params.contact_stiffness * z
-    scale[6:15] = v
-    scale[15:24] = z / params.element_compliance
-    scale[24:33] = z
-    scale[33:35] = 1e-3 * z
-    scale[35] = 1e-3 * z / params.actuator_radius
+    scale[lay.vx] = scale[lay.vy] = 1e-3 * v
+    scale[lay.omega] = 1e-3 * v / params.actuator_radius
+    scale[lay.fcz : lay.fcz + 3] = params.contact_stiffness * z
+    scale[lay.element_slice("v")] = v
+    scale[lay.element_slice("fcm")] = z / params.element_compliance
+    scale[lay.element_slice("z")] = z
+    scale[lay.x] = scale[lay.y] = 1e-3 * z
+    scale[lay.theta] = 1e-3 * z / params.actuator_radius
     return scale
 
 
@@ -1229,7 +1235,9 @@ def linearise_voltages(
             - f(x0, _coefficients_with_offset(coeffs, -delta))
         ) / (2 * h_e)
     exact = np.zeros((_N36, 9))
-    exact[6:15, :] = np.eye(9) * params.transformer_modulus / params.element_mass
+    exact[_LAYOUT.element_slice("v"), :] = (
+        np.eye(9) * params.transformer_modulus / params.element_mass
+    )
     input_discrepancy = float(np.linalg.norm(B - exact) / np.linalg.norm(exact))
     return VoltageLinearisation(
         time=float(time),
@@ -1506,7 +1514,7 @@ def analyze_operating_point(
     """
     S = lin.scale
     # Time in units of the drive's 1/omega (the element scales are z and omega z).
-    tau = lin.scale[24] / lin.scale[6]
+    tau = lin.scale[_LAYOUT.z] / lin.scale[_LAYOUT.v]
     A = tau * (lin.A * S[None, :]) / S[:, None]
     B = tau * lin.B / S[:, None]
     V, _ = _krylov_subspace(A, B, rtol)
@@ -1588,17 +1596,18 @@ def _known_invariants(lin: VoltageLinearisation) -> np.ndarray:
 
     params = lin.params
     jac = thesis_jacobian(params.element_positions(), params.tip_length)
+    lay = _LAYOUT
     rows = []
     for e in range(9):
         y = np.zeros(_N36)
-        y[15 + e] = 1.0
-        y[24 + e] = -1.0 / params.element_compliance
+        y[lay.fcm + e] = 1.0
+        y[lay.z + e] = -1.0 / params.element_compliance
         rows.append(y)
     for j in range(3):
         y = np.zeros(_N36)
-        y[3 + j] = 1.0
+        y[lay.fcz + j] = 1.0
         if lin.mode[j]:
-            y[24 + 3 * j : 27 + 3 * j] = -params.contact_stiffness * jac[2]
+            y[lay.element_slice("z", j)] = -params.contact_stiffness * jac[2]
         rows.append(y)
     return np.array(rows)
 

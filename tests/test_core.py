@@ -1,0 +1,220 @@
+"""The compiled core: its phases' parts on known polynomials, the one table of named slots,
+and a cache that rebuilds when any source compiled into it changes."""
+
+import inspect
+import re
+import subprocess
+import sys
+import textwrap
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from frictionstage import core, integrate, layout
+from frictionstage.friction import FRICTION_LAWS
+
+SRC = Path(core.__file__).resolve().parent
+IPOW = 7
+
+
+def _basis(x):
+    """The DOP853 dense-output basis of integrate.dense_scalar: x, x(1-x), x^2(1-x), ..."""
+    out = []
+    for r in range(IPOW):
+        a, b = (r + 2) // 2, (r + 1) // 2  # powers of x and of (1 - x)
+        out.append(x**a * (1 - x) ** b)
+    return np.array(out)
+
+
+def _coefficients_for(poly):
+    """``(g_old, Fg)`` whose dense output is the polynomial ``poly`` (numpy, highest first,
+    degree <= 7) on [0, 1]."""
+    xs = np.linspace(0.0, 1.0, 30)
+    g0 = np.polyval(poly, 0.0)
+    A = np.array([_basis(x) for x in xs])
+    Fg, *_ = np.linalg.lstsq(A, np.polyval(poly, xs) - g0, rcond=None)
+    assert np.allclose(A @ Fg + g0, np.polyval(poly, xs), atol=1e-12)
+    return g0, Fg
+
+
+def _with_rate(poly):
+    return _coefficients_for(poly), _coefficients_for(np.polyder(poly))
+
+
+@pytest.mark.parametrize("compiled", [False, True], ids=["python", "compiled"])
+def test_first_root_on_known_polynomials(compiled, thesis):
+    if compiled:
+        from frictionstage import EllipticalDrive, Problem
+        from frictionstage.stepping import Stepper
+
+        first_root = Stepper(Problem(parameters=thesis, drive=EllipticalDrive((0, 0, 0))))
+        first_root = first_root._core.functions["first_root"]
+    else:
+        first_root = integrate.first_root
+    # an upward crossing at 0.3 (and a downward one at 0.8)
+    (g0, Fg), (d0, Fd) = _with_rate(np.poly([0.3, 0.8]) * -1.0)
+    assert first_root(g0, Fg, d0, Fd, True, 16) == pytest.approx(0.3, abs=1e-14)
+    assert first_root(g0, Fg, d0, Fd, False, 16) == pytest.approx(0.8, abs=1e-14)
+    # a grazing pair inside one of the 16 sub-intervals: found at its first root
+    (g0, Fg), (d0, Fd) = _with_rate(np.poly([0.5010, 0.5015]) * -1.0)
+    root = first_root(g0, Fg, d0, Fd, True, 16)
+    # (the slope there is 5e-4: the polynomial's representation, good to ~1e-15, places the
+    # root to ~1e-12)
+    assert root == pytest.approx(0.5010, abs=1e-10)
+    assert integrate.dense_scalar(root, g0, Fg) >= 0.0  # on the contact side
+    assert integrate.dense_scalar(np.nextafter(root, -1.0) - 1e-15, g0, Fg) < 0.0
+    # no crossing at all
+    (g0, Fg), (d0, Fd) = _with_rate(np.array([1.0, 0.0, 0.5]))  # x^2 + 0.5 > 0
+    assert first_root(g0, Fg, d0, Fd, True, 16) == -1.0
+    assert first_root(g0, Fg, d0, Fd, False, 16) == -1.0
+
+
+def test_hermite_extremum_of_a_known_cubic():
+    # g(s) = (s - 0.4)^2 (2 - s) - 0.1 on [0, 1]: a minimum at 0.4, a maximum at 22/15 (outside)
+    g = np.poly1d([-1.0, 2.8, -1.76, 0.32 - 0.1])
+    dg = g.deriv()
+    h = 2.0  # the step: derivatives are per unit time, s = t / h
+    has_max, vmax, has_min, vmin = integrate.hermite_extremum(g(0), g(1), dg(0) / h, dg(1) / h, h)
+    assert has_min and not has_max
+    assert vmin == pytest.approx(g(0.4), abs=1e-12)
+
+
+def test_error_norm_is_the_dop853_estimate():
+    rng = np.random.default_rng(1)
+    n = layout.N_ALL
+    K = rng.normal(size=(16, n))
+    y, ynew = rng.normal(size=n), rng.normal(size=n)
+    atol, rtol, h = np.full(n, 1e-6), 1e-8, 1e-4
+    e5 = integrate._E5 @ K[: integrate._E5.shape[0]]
+    e3 = integrate._E3 @ K[: integrate._E3.shape[0]]
+    sc = atol + rtol * np.maximum(np.abs(y), np.abs(ynew))
+    keep = np.r_[0 : layout.N_PHYS, layout.N_CORE : n]  # the quadratures are not controlled
+    err5 = np.sum((e5 / sc)[keep] ** 2)
+    err3 = np.sum((e3 / sc)[keep] ** 2)
+    expect = h * err5 / np.sqrt((err5 + 0.01 * err3) * keep.size)
+    assert integrate.error_norm(K, h, y, ynew, atol, rtol) == pytest.approx(expect, rel=1e-12)
+
+
+def test_layout_constants_are_the_three_actuator_table():
+    values = layout.state_layout(3).constants()
+    for name, value in values.items():
+        assert getattr(layout, name) == value, name
+    lay = layout.state_layout(4, vertical=True, law_states=2)
+    assert (lay.n_physical, lay.n_core, lay.zs, lay.law, lay.n_total) == (46, 52, 52, 54, 62)
+    assert lay.names(("bx", "by"))[-2:] == ("bx4", "by4")
+
+
+def test_no_raw_index_into_packed_vectors_in_src():
+    """Packed parameter vectors (P, fp, dp) and the compiled model's state vectors are read
+    through the named slots of frictionstage.layout (or of the law's and drive's own
+    tables), never by a bare number."""
+    packed = re.compile(r"\b(P|FP|fp|DP|dp)\[\s*-?\d")
+    state = re.compile(r"\b(y|y0|yv|out|ynew|tmp|xdot|x)\[\s*(\.\.\.,\s*)?\d+\s*(\]|\+|:)")
+    compiled = {"model.py", "integrate.py", "freeflight.py", "stepping.py", "simulate.py"}
+    offenders = []
+    for path in sorted(SRC.rglob("*.py")):
+        if path.name == "layout.py":
+            continue
+        for n, line in enumerate(path.read_text().splitlines(), 1):
+            code = line.split("#", 1)[0]
+            if packed.search(code) or (path.name in compiled and state.search(code)):
+                offenders.append(f"{path.relative_to(SRC)}:{n}: {line.strip()}")
+    assert offenders == []
+
+
+def test_cache_hash_covers_every_source_compiled_in(thesis):
+    from frictionstage import EllipticalDrive, Problem
+    from frictionstage.stepping import Stepper
+
+    stepper = Stepper(Problem(parameters=thesis, drive=EllipticalDrive((0, 0, 0))))
+    files = {Path(f).name for f in core._sources(stepper._config)}
+    for module in (*core.TEMPLATE_MODULES, layout, core):
+        assert Path(inspect.getsourcefile(module)).name in files
+    assert {"friction.py", "drive.py"} <= files
+    assert core.source_hash(stepper._config) is not None
+    assert FRICTION_LAWS["thesis"].__module__ == "frictionstage.friction"
+
+
+_LAW_MODULE = """
+import math
+from dataclasses import dataclass
+from typing import ClassVar
+
+import numpy as np
+from numba import njit
+
+from frictionstage import FrictionLaw, LawKernels, register_friction_law
+from frictionstage.friction import _p
+
+FACTOR = {factor}
+
+
+@njit
+def _force(fp, dvx, dvy, fz, fz_rate, y, iz, out):
+    speed = math.hypot(dvx, dvy)
+    fx = fp[1] * dvx
+    fy = fp[1] * dvy
+    if speed > 0.0:
+        fx += fp[0] * fz * dvx / speed
+        fy += fp[0] * fz * dvy / speed
+    return FACTOR * fx, FACTOR * fy, 0.0, 0.0
+
+
+@register_friction_law
+@dataclass(frozen=True)
+class Scaled(FrictionLaw):
+    name: ClassVar[str] = "scaled-thesis"
+    summary: ClassVar[str] = "the thesis law times a factor (a test law)"
+    mu: float = _p(0.2, "1", "Coulomb coefficient")
+    Rv: float = _p(10.0, "kg/s", "viscous resistance")
+
+    @classmethod
+    def kernels(cls):
+        return LawKernels(_force)
+
+    def packed(self):
+        return np.array([self.mu, self.Rv])
+"""
+
+_RUN = """
+import sys
+sys.path.insert(0, {folder!r})
+import scaled_law  # registers the law
+from frictionstage import EllipticalDrive, Problem, simulate
+from frictionstage.simulate import final_pose
+p = Problem(drive=EllipticalDrive((60, 60, 60))).with_values({{"model.friction": {law!r}}})
+if {law!r} == "thesis":
+    p = p.with_values({{"parameters.friction_coefficient": 0.4, "parameters.viscous_friction": 20.0}})
+print(repr(final_pose(simulate(p, 2e-3))["x_m"]))
+"""
+
+
+def test_editing_a_compiled_module_rebuilds_the_core(tmp_path):
+    """Edit the law's kernel between runs: the next process uses the new code (no stale
+    cache), and going back loads the first version from the cache."""
+    env_cache = tmp_path / "numba-cache"
+
+    def run(law="scaled-thesis"):
+        script = tmp_path / "run.py"
+        script.write_text(_RUN.format(folder=str(tmp_path), law=law))
+        r = subprocess.run(
+            [sys.executable, str(script)],
+            capture_output=True,
+            text=True,
+            timeout=600,
+            env={**__import__("os").environ, "NUMBA_CACHE_DIR": str(env_cache)},
+        )
+        assert r.returncode == 0, r.stderr
+        return float(r.stdout.strip().splitlines()[-1])
+
+    module = tmp_path / "scaled_law.py"
+    module.write_text(textwrap.dedent(_LAW_MODULE.format(factor="1.0")))
+    one = run()
+    module.write_text(textwrap.dedent(_LAW_MODULE.format(factor="2.0")))
+    two = run()
+    # twice the force is the thesis law with twice mu and Rv: the edit took effect
+    assert two != one
+    assert two == pytest.approx(run(law="thesis"), rel=1e-12)
+    module.write_text(textwrap.dedent(_LAW_MODULE.format(factor="1.0")))
+    assert run() == one

@@ -1,0 +1,115 @@
+"""The stepping interface: split calls equal one call, drive changes, snapshots."""
+
+import numpy as np
+import pytest
+
+from frictionstage import EllipticalDrive, ParameterError, Problem, Stepper, simulate
+from frictionstage.simulate import final_pose
+from frictionstage.stepping import state_scales
+
+COMBINED = (75.0, 135.0, 15.0)
+
+
+@pytest.fixture
+def problem(thesis):
+    return Problem(parameters=thesis, drive=EllipticalDrive(COMBINED))
+
+
+def test_ten_calls_of_1ms_equal_one_call_of_10ms(problem):
+    one = Stepper(problem)
+    one.advance(10e-3)
+    ten = Stepper(problem)
+    for _ in range(10):
+        ten.advance(1e-3)
+    assert ten.time == pytest.approx(one.time, abs=1e-17)  # ten additions round
+    # to rounding of each state's own size (its characteristic scale or its value)
+    scale = np.maximum(np.abs(one.full_state), state_scales(problem, one.layout))
+    np.testing.assert_array_less(np.abs(ten.full_state - one.full_state), 1e-12 * scale)
+    np.testing.assert_array_equal(ten.contact_starts, one.contact_starts)
+
+
+def test_calls_ending_inside_a_contact_phase_change_nothing(problem):
+    """Calls that end at odd times (inside contacts, between samples) give the same
+    trajectory: the integrator's own steps do not depend on where the calls end."""
+    one = Stepper(problem)
+    one.advance(3e-3)
+    odd = Stepper(problem)
+    t = 0.0
+    for dt in (0.17e-3, 0.4e-3, 0.0123e-3, 0.9e-3, 0.5e-3, 1.0077e-3):
+        odd.advance(dt)
+        t += dt
+    odd.advance(3e-3 - t)
+    np.testing.assert_allclose(odd.pose, one.pose, rtol=1e-11, atol=1e-20)
+    np.testing.assert_allclose(odd.velocity, one.velocity, rtol=1e-9, atol=1e-15)
+
+
+def test_stepper_equals_simulate(problem):
+    st = Stepper(problem)
+    st.advance_cycles(3)
+    f = final_pose(simulate(problem, 3e-3))
+    np.testing.assert_allclose(st.pose, [f["x_m"], f["y_m"], f["theta_rad"]], rtol=1e-12)
+
+
+def test_changing_the_drive_between_calls(problem):
+    """Half a run at one drive and half at another equals two simulate calls chained by
+    the state (restart at the switch)."""
+    st = Stepper(problem)
+    st.advance(2e-3)
+    st.set_elliptical((60.0, 60.0, 60.0), (140.0, 140.0, 140.0))
+    st.advance(2e-3)
+    first = simulate(problem, 2e-3, keep_samples=False)
+    second = simulate(
+        problem.replace(drive=EllipticalDrive((60, 60, 60), amplitude=140.0)),
+        2e-3,
+        initial_state=first.final_state.values,
+        initial_mode=first.final_contact.values,
+        t0=2e-3,
+        keep_samples=False,
+    )
+    scale = np.maximum(
+        np.abs(second.final_state.values),
+        state_scales(problem, st.layout)[st.layout.physical_indices()],
+    )
+    np.testing.assert_array_less(np.abs(st.state - second.final_state.values), 1e-9 * scale)
+    assert st.drive.directions_deg == (60.0, 60.0, 60.0)
+    assert st.drive.amplitudes == (140.0, 140.0, 140.0)
+    # the same drive again is no change at all (no restart)
+    snap = st.snapshot()
+    st.set_elliptical((60.0, 60.0, 60.0), (140.0, 140.0, 140.0))
+    st.advance(1e-3)
+    again = Stepper(problem)
+    again.restore(snap)
+    again.advance(1e-3)
+    np.testing.assert_array_equal(st.full_state, again.full_state)
+
+
+def test_snapshot_and_restore_replay_exactly(problem):
+    st = Stepper(problem)
+    st.advance(1.3e-3)
+    snap = st.snapshot()
+    st.advance(2e-3)
+    after = st.full_state
+    st.set_elliptical((0.0, 0.0, 0.0), (150.0, 150.0, 150.0))
+    st.advance(1e-3)
+    st.restore(snap)
+    assert st.time == pytest.approx(1.3e-3)
+    assert st.drive.directions_deg == COMBINED
+    st.advance(2e-3)
+    np.testing.assert_array_equal(st.full_state, after)
+
+
+def test_readings(problem):
+    st = Stepper(problem)
+    st.advance(0.3e-3)  # inside the first contact
+    assert st.contact.tolist() == [1, 1, 1]
+    forces = st.contact_forces
+    assert np.all(forces > 0)
+    np.testing.assert_allclose(forces, st.full_state[3:6])
+    assert st.state.shape == (36,)
+    assert st.statistics["steps"] > 0
+    with pytest.raises(ParameterError, match="duration"):
+        st.advance(-1.0)
+    with pytest.raises(ParameterError, match="cycles"):
+        st.advance_cycles(1.5)  # type: ignore[arg-type]
+    with pytest.raises(ParameterError, match="directions"):
+        st.set_elliptical((0.0, 0.0), (1.0, 1.0))
