@@ -185,7 +185,7 @@ from frictionstage import EllipticalDrive, Problem, simulate
 from frictionstage.simulate import final_pose
 p = Problem(drive=EllipticalDrive((60, 60, 60))).with_values({{"model.friction": {law!r}}})
 if {law!r} == "thesis":
-    p = p.with_values({{"parameters.friction_coefficient": 0.4, "parameters.viscous_friction": 20.0}})
+    p = p.with_values({{"parameters.mu": 0.4, "parameters.Rv": 20.0}})
 print(repr(final_pose(simulate(p, 2e-3))["x_m"]))
 """
 

@@ -158,8 +158,10 @@ def test_every_cli_output_repeats_from_its_problem_file(tmp_path):
         return r
 
     a, b = tmp_path / "a", tmp_path / "b"
-    cli("simulate", "--directions", "75", "135", "15", "--duration", "2e-3", "--friction",
-        "stick-slip", "--set", "gap=9e-6", "--set", "drive.amplitude=140", "--out", str(a))  # fmt: skip
+    flags = ["--friction", "stick-slip", "--set", "gap=9e-6", "--set", "drive.amplitude=140"]
+    cli(
+        "simulate", "--directions", "75", "135", "15", "--duration", "2e-3", *flags, "--out", str(a)
+    )
     cli("simulate", "--params", str(a / "problem.toml"), "--out", str(b))
     sa = json.loads((a / "summary.json").read_text())
     sb = json.loads((b / "summary.json").read_text())
