@@ -261,6 +261,15 @@ def _build_parser() -> argparse.ArgumentParser:
         metavar=("X", "Y", "THETA"),
         help="stage pose [m, m, rad]",
     )
+
+    fmu = sub.add_parser(
+        "export-fmu", help="write an FMI 2.0 co-simulation FMU of the stage (needs pythonfmu)"
+    )
+    _add_param_args(fmu)
+    fmu.add_argument("--out", required=True, metavar="FILE.fmu", help="the FMU file to write")
+    fmu.add_argument(
+        "--overwrite", action="store_true", help="replace an existing file that is not an FMU"
+    )
     return parser
 
 
@@ -771,6 +780,22 @@ def _cmd_analyze(args: argparse.Namespace) -> int:
     return EXIT_FAILURE if result.singular else 0
 
 
+def _cmd_export_fmu(args: argparse.Namespace) -> int:
+    from frictionstage.fmu import export_fmu, fmu_variables
+
+    problem, _ = load_problem_args(args)
+    path = export_fmu(problem, args.out, overwrite=args.overwrite)
+    n = problem.n_actuators
+    n_par = sum(v.causality == "parameter" for v in fmu_variables(problem))
+    print(
+        f"wrote {path}: FMI 2.0 co-simulation, {n} actuators; inputs direction_deg_1..{n}, "
+        f"amplitude_V_1..{n}; outputs x_m, y_m, theta_rad, vx_m_s, vy_m_s, omega_rad_s, "
+        f"contact_force_1..{n}_N; {n_par} parameters. It runs in the Python that loads it, "
+        "which needs frictionstage installed (see docs/fmu.md)"
+    )
+    return 0
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``frictionstage`` console script."""
     from frictionstage.outputs import Terminated, install_signal_handlers
@@ -783,6 +808,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         "move": _cmd_move,
         "track": _cmd_track,
         "analyze": _cmd_analyze,
+        "export-fmu": _cmd_export_fmu,
     }
     restore = install_signal_handlers()
     try:

@@ -546,6 +546,7 @@ class _SlaveBinding:
 
         self._slave = slave
         self._status = Fmi2Status
+        self._failure: str | None = None
         resources = Path(slave.resources)
         self._check_manifest(resources / MANIFEST_FILE)
         problem = Problem.from_toml(resources / PROBLEM_FILE)
@@ -593,6 +594,10 @@ class _SlaveBinding:
                 self._units[var.name] = var.fmi_unit
 
     # ----------------------------------------------------------------- FMI calls
+    # No exception may leave these: pythonfmu 0.7.0 answers one with fmi2Fatal and frees
+    # the Python object, and the host crashes when it frees the instance afterwards.  A
+    # failure is logged as an FMI error instead; one before the first step fails every
+    # step (fmi2Discard) with its reason.
     def setup_experiment(self, start_time: float) -> None:
         self._guard("setupExperiment", self.model.setup_experiment, start_time)
 
@@ -600,9 +605,12 @@ class _SlaveBinding:
         self._guard("exitInitializationMode", self.model.exit_initialization_mode)
 
     def do_step(self, current_time: float, step_size: float) -> bool:
+        if self._failure is not None:
+            self._slave.log(f"doStep: {self._failure}", self._status.error)
+            return False
         try:
             self.model.do_step(current_time, step_size)
-        except Exception as exc:  # the master gets fmi2Error and the reason in its log
+        except Exception as exc:
             self._slave.log(f"doStep: {exc}", self._status.error)
             return False
         return True
@@ -643,13 +651,12 @@ class _SlaveBinding:
 
     # ----------------------------------------------------------------- helpers
     def _guard(self, call: str, fn: Callable[..., None], *args: Any) -> None:
-        """Run ``fn``; on failure log the reason and raise (pythonfmu turns a raised
-        exception into fmi2Error)."""
+        """Run ``fn``; a failure is logged and remembered, never raised (see above)."""
         try:
             fn(*args)
         except Exception as exc:
-            self._slave.log(f"{call}: {exc}", self._status.error)
-            raise
+            self._failure = f"{call} failed: {exc}"
+            self._slave.log(self._failure, self._status.error)
 
     def _warn(self, message: str) -> None:
         self._slave.log(message, self._status.warning)
