@@ -7,7 +7,12 @@ or fmpy is missing (the ``test`` extra installs both).
 """
 
 import math
+import os
+import shutil
+import subprocess
+import sys
 import zipfile
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -27,9 +32,11 @@ from frictionstage.fmu import (
     export_fmu,
     fmu_variables,
     is_fmu,
+    python_environment,
 )
 from reference import reference_run
 
+HERE = Path(__file__).parent
 CASES = {"linear": (60.0, 60.0, 60.0), "combined": (75.0, 135.0, 15.0)}
 DURATION = 3e-3
 POSE_VELOCITY = ("x_m", "y_m", "theta_rad", "vx_m_s", "vy_m_s", "omega_rad_s")
@@ -282,8 +289,6 @@ class Slave:
     def close(self):
         self.fmu.terminate()
         self.fmu.freeInstance()
-        import shutil
-
         shutil.rmtree(self.unzipped, ignore_errors=True)
 
 
@@ -468,3 +473,49 @@ def test_cli_export_fmu(fmpy, tmp_path):
     assert main(["export-fmu", "--out", str(notes), "--overwrite"]) == 0
     assert is_fmu(notes)
     assert sorted(p.name for p in tmp_path.iterdir()) == ["notes.fmu", "stage.fmu"]
+
+
+def test_fmu_runs_in_a_host_that_is_not_python(fmpy, thesis_fmu, tmp_path):
+    """A C host (tests/fmu_host.c) loads the FMU's binary with the environment that
+    python_environment() gives, as Simulink, OpenModelica or Dymola would: the FMU starts
+    this Python itself, gives simulate's numbers, and the host exits cleanly."""
+    compiler = shutil.which("cc") or shutil.which("gcc")
+    env = python_environment()
+    if not sys.platform.startswith("linux") or compiler is None or "LD_PRELOAD" not in env:
+        pytest.skip("needs Linux, a C compiler and a shared libpython")
+    host = tmp_path / "fmu_host"
+    headers = Path(fmpy.__file__).parent / "c-code"
+    subprocess.run(
+        [compiler, "-O1", f"-I{headers}", "-o", str(host), str(HERE / "fmu_host.c"), "-ldl"],
+        check=True,
+        capture_output=True,
+        timeout=120,
+    )
+    unzipped = tmp_path / "stage"
+    with zipfile.ZipFile(thesis_fmu) as archive:
+        archive.extractall(unzipped)
+    md = fmpy.read_model_description(str(thesis_fmu))
+    vr = {v.name: v.valueReference for v in md.modelVariables}
+    inputs = [f"{vr[name]}={value}" for name, value in directions(CASES["combined"]).items()]
+    result = subprocess.run(
+        [
+            str(host),
+            str(unzipped / "binaries" / "linux64" / f"{md.coSimulation.modelIdentifier}.so"),
+            str(unzipped),
+            md.guid,
+            str(DURATION),
+            "1e-4",
+            ",".join(str(vr[name]) for name in POSE_VELOCITY),
+            *inputs,
+        ],
+        env={**os.environ, **env},
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+    assert result.returncode == 0, result.stderr[-2000:]
+    got = np.array([float(line) for line in result.stdout.split()])
+    problem = thesis_problem(CASES["combined"])
+    _, expected = simulated(problem, DURATION, 1e-4)
+    scale = scales(problem.parameters, expected)
+    assert np.all(np.abs(got - expected[-1]) <= 1e-9 * scale)

@@ -63,6 +63,7 @@ __all__ = [
     "export_fmu",
     "fmu_variables",
     "is_fmu",
+    "python_environment",
     "OUTPUT_NAMES",
 ]
 
@@ -548,6 +549,7 @@ class _SlaveBinding:
         self._status = Fmi2Status
         self._failure: str | None = None
         resources = Path(slave.resources)
+        _finalize_python_at_exit(resources)
         self._check_manifest(resources / MANIFEST_FILE)
         problem = Problem.from_toml(resources / PROBLEM_FILE)
         self.model = StageFmu(problem, log=self._warn)
@@ -678,6 +680,81 @@ class _SlaveBinding:
                 f"exported with frictionstage {exported}, running with {_version()}: "
                 "results may differ"
             )
+
+
+#: The FMU binaries whose Python shutdown is registered to run at exit (kept loaded).
+_EXIT_HOOKS: dict[str, Any] = {}
+
+
+def _finalize_python_at_exit(resources: Path) -> None:
+    """In a host that is not Python, shut down the FMU's Python when the host exits, before
+    the shared libraries are unloaded.
+
+    pythonfmu's Linux binary starts Python itself in such a host and shuts it down from its
+    own library destructor, which runs while the process's libraries are being unloaded;
+    with SciPy's Fortran runtime loaded (numba imports it) the process then aborts at exit
+    ("free(): corrupted unsorted chunks") after all results were delivered.  Registering the
+    binary's ``finalizePythonInterpreter`` as an exit handler (``__cxa_atexit``) shuts
+    Python down first.  It does nothing unless every instance was freed, and nothing in a
+    Python host (fmpy), whose interpreter is its own.
+    """
+    if not sys.platform.startswith("linux") or getattr(sys, "orig_argv", None):
+        return  # a Python process: its interpreter is not the FMU's to shut down
+    binary = resources.parent / "binaries" / "linux64" / f"{SLAVE_CLASS}.so"
+    key = str(binary)
+    if key in _EXIT_HOOKS:
+        return
+    import ctypes
+
+    try:
+        # RTLD_NOLOAD: only the copy the host loaded; the handle keeps it loaded until exit
+        library = ctypes.CDLL(key, mode=os.RTLD_NOLOAD)
+        finalize = ctypes.cast(library.finalizePythonInterpreter, ctypes.c_void_p)
+        libc = ctypes.CDLL(None)
+        register = libc.__cxa_atexit
+        register.argtypes = (ctypes.c_void_p, ctypes.c_void_p, ctypes.c_void_p)
+        register.restype = ctypes.c_int
+        if register(finalize, None, None) == 0:
+            _EXIT_HOOKS[key] = library
+    except (OSError, AttributeError):
+        return  # not pythonfmu's binary, or not glibc: leave the shutdown as it is
+
+
+def python_environment() -> dict[str, str]:
+    """Environment variables with which a host that is not Python (Simulink, OpenModelica,
+    Dymola) runs the FMU in this Python interpreter, with this frictionstage.
+
+    Returns
+    -------
+    dict
+        ``PYTHONHOME`` (this interpreter's installation), ``PYTHONPATH`` (its
+        site-packages, and the folder that holds frictionstage when that is elsewhere, as
+        in an editable install or a source checkout), and on Linux ``LD_PRELOAD`` (its
+        shared ``libpython``, which pythonfmu's Linux binary needs but does not link; absent
+        when this Python is statically linked), on Windows ``PATH`` (the folder of
+        ``python3.dll``, prepended).  Set them for the host's process, e.g. in the shell
+        that starts it.
+    """
+    import site
+    import sysconfig
+
+    import frictionstage
+
+    paths = [p for p in site.getsitepackages() if Path(p).is_dir()]
+    package_root = str(Path(frictionstage.__file__).resolve().parent.parent)
+    if package_root not in paths:
+        paths.append(package_root)
+    env = {"PYTHONHOME": sys.base_prefix, "PYTHONPATH": os.pathsep.join(paths)}
+    if sys.platform.startswith("linux"):
+        libdir = sysconfig.get_config_var("LIBDIR")
+        soname = sysconfig.get_config_var("INSTSONAME") or sysconfig.get_config_var("LDLIBRARY")
+        if sysconfig.get_config_var("Py_ENABLE_SHARED") and libdir and soname:
+            library = Path(libdir) / soname
+            if library.is_file():
+                env["LD_PRELOAD"] = str(library)
+    elif sys.platform == "win32":
+        env["PATH"] = os.pathsep.join([sys.base_prefix, os.environ.get("PATH", "")])
+    return env
 
 
 def _getter(model: StageFmu, name: str) -> Callable[[], float | int]:
