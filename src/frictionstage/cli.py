@@ -781,7 +781,7 @@ def _cmd_analyze(args: argparse.Namespace) -> int:
 
 
 def _cmd_export_fmu(args: argparse.Namespace) -> int:
-    from frictionstage.fmu import export_fmu, fmu_variables
+    from frictionstage.fmu import export_fmu, fmu_variables, python_environment
 
     problem, _ = load_problem_args(args)
     path = export_fmu(problem, args.out, overwrite=args.overwrite)
@@ -793,6 +793,11 @@ def _cmd_export_fmu(args: argparse.Namespace) -> int:
         f"contact_force_1..{n}_N; {n_par} parameters. It runs in the Python that loads it, "
         "which needs frictionstage installed (see docs/fmu.md)"
     )
+    env = python_environment()
+    if "PATH" in env:  # Windows: the folder of python3.dll first
+        env["PATH"] = f"{sys.base_prefix};%PATH%"
+    settings = " ".join(f"{k}={v}" for k, v in env.items())
+    print(f"outside Python (Simulink, OpenModelica, Dymola) start the tool with {settings}")
     return 0
 
 
