@@ -54,6 +54,7 @@ import numpy as np
 from frictionstage.drive import EllipticalDrive
 from frictionstage.params import ParameterError, StageParameters
 from frictionstage.problem import Problem
+from frictionstage.stepping import Stepper
 
 __all__ = [
     "FmuError",
@@ -151,10 +152,6 @@ class FmuVariable:
         return _FMI_UNITS.get(self.unit, self.unit)
 
 
-def _parameter_fields() -> dict[str, dict[str, str]]:
-    return StageParameters.describe()
-
-
 def _list_value(params: StageParameters, name: str) -> tuple[float, ...] | None:
     value = getattr(params, name)
     return tuple(value) if isinstance(value, tuple) else None
@@ -216,7 +213,7 @@ def fmu_variables(problem: Problem) -> tuple[FmuVariable, ...]:
                 f"normal contact force of actuator {j + 1} on the stage [N]",
             )
         )
-    for name, meta in _parameter_fields().items():
+    for name, meta in StageParameters.describe().items():
         symbol = f" ({meta['symbol']})" if meta["symbol"] != "-" else ""
         doc = f"{meta['doc']}{symbol} [{meta['unit']}]"
         value = getattr(params, name)
@@ -331,7 +328,8 @@ class StageFmu:
         self._outputs = np.zeros(len(OUTPUT_NAMES) + n)
         self._output_index = {name: k for k, name in enumerate(self.output_names)}
         self._start_time = 0.0
-        self.stepper = None
+        self._broken: str | None = None
+        self.stepper: Stepper | None = None
 
     # ------------------------------------------------------------------ variables
     @property
@@ -380,7 +378,7 @@ class StageFmu:
             self._amplitudes[j] = value
             return
         if name in self._values:
-            if self.initialized:
+            if self.initialized and value != self._values[name]:
                 self._log(
                     f"{name}: a parameter is fixed after initialization; the change to "
                     f"{value!r} is ignored (reset the FMU to change it)"
@@ -447,8 +445,6 @@ class StageFmu:
         """Build the problem from the parameters and the plant from the problem (the first
         use of a model configuration in a process compiles the core, about 20 s, unless it
         is cached on disk)."""
-        from frictionstage.stepping import Stepper
-
         problem = self.problem_from_values()
         self.stepper = Stepper(problem, t0=self._start_time)
         self._update_outputs()
@@ -469,6 +465,8 @@ class StageFmu:
         stepper = self.stepper
         if stepper is None:
             raise FmuError("doStep before the end of initialization (exitInitializationMode)")
+        if self._broken is not None:
+            raise FmuError(f"an earlier step failed ({self._broken}); restore a saved FMU state")
         current_time = float(current_time)
         step_size = float(step_size)
         if not (math.isfinite(current_time) and math.isfinite(step_size)) or step_size < 0:
@@ -478,7 +476,7 @@ class StageFmu:
         # The master's clock and ours may part by rounding (it may compute t0 + k h where we
         # add steps), never by more: a jump back needs a saved FMU state.
         now = stepper.time
-        if abs(current_time - now) > 1e-12 * abs(now) + 1e-9 * step_size + 1e-300:
+        if abs(current_time - now) > 1e-12 * abs(now) + 1e-9 * step_size:
             raise FmuError(
                 f"doStep at t = {current_time!r} s, but the FMU is at t = {now!r} s: a step "
                 "must start where the last one ended (restore a saved FMU state to go back)"
@@ -486,7 +484,12 @@ class StageFmu:
         stepper.set_elliptical(self._directions, self._amplitudes)
         t_end = current_time + step_size
         if t_end > stepper.time:
-            stepper.advance_to(t_end)
+            try:
+                stepper.advance_to(t_end)
+            except Exception as exc:
+                # the integrator may have run past the last communication point
+                self._broken = str(exc)
+                raise
         self._update_outputs()
 
     def _update_outputs(self) -> None:
@@ -515,13 +518,12 @@ class StageFmu:
         self._amplitudes[...] = state["amplitudes"]
         self._outputs[...] = state["outputs"]
         self._start_time = state["start_time"]
+        self._broken = None
         snapshot = state["stepper"]
         if snapshot is None:
             self.stepper = None
             return
         if self.stepper is None:
-            from frictionstage.stepping import Stepper
-
             self.stepper = Stepper(self.problem_from_values(), t0=self._start_time)
         self.stepper.restore(snapshot)
 
