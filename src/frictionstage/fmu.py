@@ -329,6 +329,9 @@ class StageFmu:
         self._output_index = {name: k for k, name in enumerate(self.output_names)}
         self._start_time = 0.0
         self._broken: str | None = None
+        # the inputs the plant runs with (set_elliptical costs tens of microseconds even
+        # when nothing changes)
+        self._applied = (self._directions.copy(), self._amplitudes.copy())
         self.stepper: Stepper | None = None
 
     # ------------------------------------------------------------------ variables
@@ -387,6 +390,19 @@ class StageFmu:
             self._values[name] = value
             return
         raise FmuError(f"{name}: not a parameter or input of this FMU")
+
+    def getter(self, name: str) -> Callable[[], float | int]:
+        """A function returning the value of ``name`` (what :meth:`get` returns, without
+        looking the name up on every call: a master reads the outputs every step)."""
+        if name in self._output_index:
+            outputs, k = self._outputs, self._output_index[name]
+            return lambda: float(outputs[k])
+        kind, j = self._input(name)
+        if kind:
+            values = self._directions if kind == "direction" else self._amplitudes
+            return lambda: float(values[j])
+        self.get(name)  # names an unknown variable
+        return lambda: self.get(name)
 
     def _input(self, name: str) -> tuple[str, int]:
         for prefix, kind in (("direction_deg_", "direction"), ("amplitude_V_", "amplitude")):
@@ -447,6 +463,7 @@ class StageFmu:
         is cached on disk)."""
         problem = self.problem_from_values()
         self.stepper = Stepper(problem, t0=self._start_time)
+        self._applied = (self._directions.copy(), self._amplitudes.copy())
         self._update_outputs()
 
     def do_step(self, current_time: float, step_size: float) -> None:
@@ -481,7 +498,14 @@ class StageFmu:
                 f"doStep at t = {current_time!r} s, but the FMU is at t = {now!r} s: a step "
                 "must start where the last one ended (restore a saved FMU state to go back)"
             )
-        stepper.set_elliptical(self._directions, self._amplitudes)
+        applied_directions, applied_amplitudes = self._applied
+        if not (
+            np.array_equal(self._directions, applied_directions)
+            and np.array_equal(self._amplitudes, applied_amplitudes)
+        ):
+            stepper.set_elliptical(self._directions, self._amplitudes)
+            applied_directions[...] = self._directions
+            applied_amplitudes[...] = self._amplitudes
         t_end = current_time + step_size
         if t_end > stepper.time:
             try:
@@ -526,6 +550,11 @@ class StageFmu:
         if self.stepper is None:
             self.stepper = Stepper(self.problem_from_values(), t0=self._start_time)
         self.stepper.restore(snapshot)
+        drive = self.stepper.drive  # the drive of the snapshot: what the inputs were
+        self._applied = (
+            np.array(drive.directions_deg, dtype=float),
+            np.array(drive.amplitudes, dtype=float),
+        )
 
 
 # ---------------------------------------------------------------------- the pythonfmu side
@@ -580,7 +609,7 @@ class _SlaveBinding:
         }
         self._units: dict[str, str] = {}
         for var in model.variables:
-            getter = _getter(model, var.name)
+            getter = model.getter(var.name)
             setter = _setter(model, var.name) if var.causality in ("parameter", "input") else None
             cls = Integer if var.kind == "integer" else Real
             slave.register_variable(
@@ -757,10 +786,6 @@ def python_environment() -> dict[str, str]:
     elif sys.platform == "win32":
         env["PATH"] = os.pathsep.join([sys.base_prefix, os.environ.get("PATH", "")])
     return env
-
-
-def _getter(model: StageFmu, name: str) -> Callable[[], float | int]:
-    return lambda: model.get(name)
 
 
 def _setter(model: StageFmu, name: str) -> Callable[[float], None]:
