@@ -313,20 +313,21 @@ def test_exported_fmu_is_valid_fmi2(fmpy, thesis_fmu):
     assert "resources/problem.toml" in names and "binaries/linux64/FrictionStage.so" in names
 
 
+@pytest.mark.parametrize("step", [1e-5, 1e-4])
 @pytest.mark.parametrize("case", list(CASES))
-def test_simulate_fmu_agrees_with_simulate_and_the_reference(fmpy, thesis_fmu, case):
+def test_simulate_fmu_agrees_with_simulate_and_the_reference(fmpy, thesis_fmu, case, step):
     """The acceptance check: fmpy runs 3 ms of the thesis's cases; the outputs agree with
     simulate (same problem and drive) to 1e-9 and with the SciPy reference to 1e-6."""
     problem = thesis_problem(CASES[case])
     result = fmpy.simulate_fmu(
         str(thesis_fmu),
         stop_time=DURATION,
-        output_interval=1e-4,
+        output_interval=step,
         start_values=directions(CASES[case]),
         output=list(POSE_VELOCITY),
     )
     got = np.column_stack([result[name] for name in POSE_VELOCITY])
-    times, expected = simulated(problem, DURATION, 1e-4)
+    times, expected = simulated(problem, DURATION, step)
     np.testing.assert_allclose(result["time"], times, rtol=0, atol=1e-15)
     scale = scales(problem.parameters, expected)
     assert np.all(np.abs(got - expected) <= 1e-9 * scale)
