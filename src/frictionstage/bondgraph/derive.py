@@ -192,7 +192,7 @@ class _Context:
         self.d.rates[state] = sp.sympify(expr)
 
     def define(self, name: str, expr: sp.Expr, role: str = "", common: bool = False) -> sp.Symbol:
-        sym = self.d.common[self.name] if common else self.d.new_aux(name)
+        sym = self.d.common[self.name] if common else self.d.new_aux(name + self.d.suffix)
         self.d.assign(sym, expr, self.name)
         self.d.aux_roles[sym] = role
         return sym
@@ -215,6 +215,9 @@ class _Derivation:
         self.rates: dict[sp.Symbol, sp.Expr] = {}
         self.aux_roles: dict[sp.Symbol, str] = {}
         self.names: set[str] = set(graph.ns.symbols)
+        # while a switched loop is solved case by case: the case's name suffix and switches
+        self.suffix = ""
+        self.case_sub: dict[sp.Symbol, sp.Expr] = {}
         self.switch_of: list[sp.Symbol | None] = []
         self.e_sym: list[sp.Symbol] = []
         self.f_sym: list[sp.Symbol] = []
@@ -302,6 +305,7 @@ def derive(graph: BondGraph | str, *, algebraic_loops: str = "solve") -> Derived
         for sym in (d.e_sym[k], d.f_sym[k]):
             if sym not in d.assigned:
                 raise GraphError(f"bond {b.number} ({b.tail} -> {b.head}): {sym} is not decided")
+    original = dict(d.assigned)
     ordered, loops = _order(d, algebraic_loops)
     switches = tuple(s.symbol for s in graph.switches)
     full: dict[sp.Symbol, sp.Expr] = {}
@@ -368,7 +372,7 @@ def derive(graph: BondGraph | str, *, algebraic_loops: str = "solve") -> Derived
         quadrature_rates=tuple(subst(q) for q in q_rates_aux),
         quadrature_senses=tuple(q_senses),
         element_power={k: subst(v) for k, v in element_power.items()},
-        structure_power=_structure_power(d, ordered, structure),
+        structure_power=_structure_power(d, original, structure),
         assignments=ordered,
         rates_aux=rates_aux,
         quadrature_rates_aux=tuple(q_rates_aux),
@@ -378,16 +382,22 @@ def derive(graph: BondGraph | str, *, algebraic_loops: str = "solve") -> Derived
     )
 
 
-def _structure_power(d: _Derivation, ordered, power: sp.Expr) -> sp.Expr:
+def _structure_power(d: _Derivation, original: dict, power: sp.Expr) -> sp.Expr:
     """The junction structure's power in the bond variables its neighbours decide.
 
-    Only the structure's own equations (junction sums, transformer maps) are substituted, so
-    the result is zero as a polynomial identity: power continuity by construction.
+    Only the structure's own equations (junction sums, transformer maps), as the nodes
+    wrote them, are substituted, so the result is zero as a polynomial identity: power
+    continuity by construction.  (The structure alone has no algebraic loop: a loop needs
+    a resistor.)
     """
-    own = {}
-    for sym, expr in ordered:
-        if d.g.nodes[d.owner[sym]].structure:
-            own[sym] = expr.xreplace(own)
+    eqs = {s: e for s, e in original.items() if d.g.nodes[d.owner[s]].structure}
+    syms = list(eqs)
+    symset = set(syms)
+    edges = [(s, dep) for s in syms for dep in eqs[s].free_symbols & symset]
+    own: dict = {}
+    for comp in strongly_connected_components((syms, edges)):
+        for sym in comp:
+            own[sym] = eqs[sym].xreplace(own)
     return sp.expand(power.xreplace(own))
 
 
@@ -405,17 +415,20 @@ def _idempotent(expr: sp.Expr, switches) -> sp.Expr:
 # ====================================================================================== ordering
 def _order(d: _Derivation, policy: str) -> tuple[list, list]:
     """Assignments in dependency order, with algebraic loops solved."""
-    syms = list(d.assigned)
+    loops: list = []
+    ordered = _order_eqs(d, dict(d.assigned), policy, loops)
+    switches = tuple(sw.symbol for sw in d.g.switches)
+    return [(sym, _idempotent(expr, switches)) for sym, expr in ordered], loops
+
+
+def _order_eqs(d: _Derivation, eqs: dict, policy: str, loops: list) -> list:
+    syms = list(eqs)
     symset = set(syms)
-    edges = []
-    for s in syms:
-        for dep in d.assigned[s].free_symbols & symset:
-            edges.append((s, dep))
+    edges = [(s, dep) for s in syms for dep in eqs[s].free_symbols & symset]
     ordered: list[tuple[sp.Symbol, sp.Expr]] = []
-    loops = []
     for comp in strongly_connected_components((syms, edges)):
-        if len(comp) == 1 and comp[0] not in d.assigned[comp[0]].free_symbols:
-            ordered.append((comp[0], d.assigned[comp[0]]))
+        if len(comp) == 1 and comp[0] not in eqs[comp[0]].free_symbols:
+            ordered.append((comp[0], eqs[comp[0]]))
             continue
         members = tuple(dict.fromkeys(d.owner[s] for s in comp))
         if policy == "error":
@@ -424,24 +437,52 @@ def _order(d: _Derivation, policy: str) -> tuple[list, list]:
                 f"solution (derive with algebraic_loops='solve', or add an I or C to break it)",
                 members,
             )
-        solution = _solve_loop(d, comp, members)
         loops.append(members)
-        ordered.extend(solution)
-    return ordered, loops
+        switches = sorted(
+            {x for s in comp for x in eqs[s].free_symbols if d.g.ns.kind_of(x) == "switch"},
+            key=lambda x: x.name,
+        )
+        if not switches:
+            ordered.extend(_solve_loop(d, comp, members, eqs))
+            continue
+        # A switched bond in the loop: solve it for each position of its switches (an open
+        # switch may break the loop or change it), and select by the mode.
+        cases = []
+        suffix, case_sub = d.suffix, d.case_sub
+        for values in itertools.product((1, 0), repeat=len(switches)):
+            sub = {sw: sp.Integer(v) for sw, v in zip(switches, values, strict=True)}
+            ceqs = {s: _idempotent(eqs[s].xreplace(sub), switches) for s in comp}
+            d.suffix = suffix + "_" + "".join(str(v) for v in values)
+            d.case_sub = {**case_sub, **sub}
+            inner: list = []
+            full: dict = {}
+            for sym, expr in _order_eqs(d, ceqs, policy, inner):
+                full[sym] = expr.xreplace(full)
+            cond = sp.And(*[sp.Eq(sw, v) for sw, v in sub.items()])
+            cases.append((cond, full))
+        d.suffix, d.case_sub = suffix, case_sub
+        for sym in comp:
+            if any(sym not in full for _, full in cases):
+                continue  # a resistor's internal variable, replaced by its resolvent
+            pieces = [(full[sym], cond) for cond, full in cases[:-1]]
+            pieces.append((cases[-1][1][sym], True))
+            ordered.append((sym, sp.Piecewise(*pieces)))
+    return ordered
 
 
 def _describe(d: _Derivation, members) -> str:
     return ", ".join(f"{d.g.nodes[m].kind} {m!r}" for m in members)
 
 
-def _solve_loop(d: _Derivation, comp: list[sp.Symbol], members: tuple[str, ...]) -> list:
+def _solve_loop(d: _Derivation, comp: list[sp.Symbol], members: tuple[str, ...],
+                eqs: dict) -> list:
     """Solve one algebraic loop; returns ordered ``(symbol, expression)`` pairs."""
     nonlinear = [
         m for m in members
         if d.g.nodes[m].role == "resistor" and not getattr(d.g.nodes[m], "linear", True)
     ]
     if not nonlinear:
-        sol = _linear_solve(d, comp, comp, members)
+        sol = _linear_solve(d, comp, comp, members, eqs)
         return [(s, sol[s]) for s in comp]
     resolvable = [m for m in nonlinear if getattr(d.g.nodes[m], "coulomb", False)]
     if len(nonlinear) > 1 or not resolvable:
@@ -457,13 +498,15 @@ def _solve_loop(d: _Derivation, comp: list[sp.Symbol], members: tuple[str, ...])
     tear = [d.e_sym[t.bond] for t in r_terms]
     internal = [s for s in comp if d.owner[s] == r_name and s not in tear]
     unknowns = [s for s in comp if s not in tear and s not in internal]
-    sol = _linear_solve(d, comp, unknowns, members)
+    sol = _linear_solve(d, comp, unknowns, members, eqs)
     ctx = _Context(d, r_name)
     # the resistor's flows as a + B e: B must be -beta * identity (isotropic)
     flows = []
+    switches = tuple(sw.symbol for sw in d.g.switches)
     for t in r_terms:
         sign = 1 if t.end == "head" else -1
-        flows.append(sp.sympify(sign * d.flow_at(t)).xreplace(sol))
+        flow = sp.sympify(sign * d.flow_at(t)).xreplace(d.case_sub).xreplace(sol)
+        flows.append(_idempotent(flow, switches))
     B = sp.Matrix([[sp.diff(f, e) for e in tear] for f in flows])
     a = [f.xreplace({e: 0 for e in tear}) for f in flows]
     beta = sp.simplify(-B[0, 0])
@@ -480,12 +523,12 @@ def _solve_loop(d: _Derivation, comp: list[sp.Symbol], members: tuple[str, ...])
     out = []
     a_syms = {}
     for t, ai in zip(r_terms, a, strict=True):
-        sym = d.new_aux(f"{r_name}_a_{t.port or 'f'}")
+        sym = d.new_aux(f"{r_name}_a_{t.port or 'f'}{d.suffix}")
         d.owner[sym] = r_name
         d.aux_roles[sym] = "loop drive"
         out.append((sym, ai))
         a_syms[t.port] = sym
-    beta_sym = d.new_aux(f"{r_name}_beta")
+    beta_sym = d.new_aux(f"{r_name}_beta{d.suffix}")
     d.owner[beta_sym] = r_name
     d.aux_roles[beta_sym] = "loop compliance"
     out.append((beta_sym, beta))
@@ -493,21 +536,19 @@ def _solve_loop(d: _Derivation, comp: list[sp.Symbol], members: tuple[str, ...])
     _, efforts = r_el.resolvent(ctx, a_syms, beta_sym)
     for sym in d.assigned:
         if sym not in before:  # the resolvent's own intermediate variables
-            out.append((sym, d.assigned[sym]))
-    tear_values = {}
+            out.append((sym, d.assigned[sym].xreplace(d.case_sub)))
     for t, e in zip(r_terms, tear, strict=True):
-        tear_values[e] = efforts[t.port]
-        out.append((e, efforts[t.port]))
+        out.append((e, efforts[t.port].xreplace(d.case_sub)))
     for s in unknowns:
         out.append((s, sp.sympify(sol[s]).xreplace({})))
     return out
 
 
-def _linear_solve(d: _Derivation, comp, unknowns, members) -> dict:
+def _linear_solve(d: _Derivation, comp, unknowns, members, eqs: dict) -> dict:
     """Solve the loop equations ``s = expr(s, ...)`` for ``unknowns`` (linear in them)."""
-    eqs = [s - d.assigned[s] for s in comp if s in unknowns]
+    lin = [s - eqs[s] for s in comp if s in unknowns]
     try:
-        A, b = sp.linear_eq_to_matrix(eqs, unknowns)
+        A, b = sp.linear_eq_to_matrix(lin, unknowns)
     except (sp.PolynomialError, ValueError):
         A = None
     if A is None or any(A.has(u) for u in unknowns):

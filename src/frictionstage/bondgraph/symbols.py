@@ -105,8 +105,9 @@ class Namespace:
 
     def kind_of(self, sym: sp.Symbol) -> str | None:
         """The kind of a global symbol, or None for a local one."""
-        name = sym.name
-        if self.symbols.get(name) is sym:
+        name = getattr(sym, "name", None)
+        # equality, not identity: sympy's cache may hand back an equal symbol object
+        if name is not None and self.symbols.get(name) == sym:
             return self.kinds[name]
         return None
 
