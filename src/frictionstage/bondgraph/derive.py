@@ -116,6 +116,7 @@ class DerivedModel:
     equation_numbers: dict
     aux_roles: dict = field(default_factory=dict)
     solved_loops: list = field(default_factory=list)
+    labelled: frozenset = frozenset()
 
     @property
     def n_states(self) -> int:
@@ -221,15 +222,22 @@ class _Derivation:
         self.switch_of: list[sp.Symbol | None] = []
         self.e_sym: list[sp.Symbol] = []
         self.f_sym: list[sp.Symbol] = []
+        self.labelled: set[sp.Symbol] = set()
         for b in graph.bonds:
             self.e_sym.append(self.new_aux(b.effort_label or f"e{b.number}"))
             self.f_sym.append(self.new_aux(b.flow_label or f"f{b.number}"))
             self.switch_of.append(graph.ns.symbols[b.switch] if b.switch else None)
+            if b.effort_label:
+                self.labelled.add(self.e_sym[-1])
+            if b.flow_label:
+                self.labelled.add(self.f_sym[-1])
         self.common: dict[str, sp.Symbol] = {}
         for name, el in graph.nodes.items():
             if el.kind in ("0", "1"):
                 default = f"e_{name}" if el.kind == "0" else f"f_{name}"
                 self.common[name] = self.new_aux(getattr(el, "common_name", None) or default)
+                if getattr(el, "common_name", None):
+                    self.labelled.add(self.common[name])
 
     def new_aux(self, name: str) -> sp.Symbol:
         clean = re.sub(r"\W", "_", name)
@@ -379,6 +387,7 @@ def derive(graph: BondGraph | str, *, algebraic_loops: str = "solve") -> Derived
         equation_numbers=dict(graph.equation_numbers),
         aux_roles=dict(d.aux_roles),
         solved_loops=loops,
+        labelled=frozenset(d.labelled),
     )
 
 

@@ -210,6 +210,11 @@ class BondGraph:
                 out[k] = float(p.source[1])
         return out
 
+    def latex_name(self, name: str) -> str:
+        """A name for a drawing: the description's LaTeX as mathtext, else the name."""
+        tex = self.latex.get(name)
+        return f"${tex}$" if tex else name
+
     def node_terminals(self, name: str) -> list[Terminal]:
         return self.terminals[name]
 
