@@ -128,6 +128,17 @@ def _build_parser() -> argparse.ArgumentParser:
     sim.add_argument("--out", required=True, metavar="DIR", help="output folder")
     _add_progress_args(sim)
 
+    bg = sub.add_parser(
+        "bondgraph", help="draw a bond graph and write its derived state equations"
+    )
+    bg.add_argument(
+        "--graph",
+        default="stage",
+        metavar="G",
+        help="stage (default), figure7, stage_exact, stage_tip_compliance, or a TOML file",
+    )
+    bg.add_argument("--out", required=True, metavar="DIR", help="output folder")
+
     rep = sub.add_parser("reproduce", help="reproduce chapter 4 of the thesis (figures 9-32)")
     rep.add_argument("--out", required=True, metavar="DIR", help="output folder")
     _add_progress_args(rep)
@@ -462,6 +473,16 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_bondgraph(args: argparse.Namespace) -> int:
+    from frictionstage.bondgraph import write_bondgraph_report
+
+    with atomic_folder(args.out) as tmp:
+        paths = write_bondgraph_report(tmp, graph=args.graph)
+    for kind, path in paths.items():
+        print(f"{kind}: {Path(args.out) / path.name}")
+    return 0
+
+
 def _cmd_reproduce(args: argparse.Namespace) -> int:
     from frictionstage.reproduce import reproduce
 
@@ -604,6 +625,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         "move": _cmd_move,
         "track": _cmd_track,
         "analyze": _cmd_analyze,
+        "bondgraph": _cmd_bondgraph,
     }
     try:
         return handlers[args.command](args)

@@ -15,11 +15,16 @@ from collections.abc import Mapping
 import sympy as sp
 from sympy.parsing.sympy_parser import parse_expr, standard_transformations
 
+from frictionstage.params import ParameterError
+
 __all__ = ["GraphError", "Namespace", "FUNCTIONS"]
 
 
-class GraphError(ValueError):
-    """A bond-graph description that is invalid; the message names the element and why."""
+class GraphError(ParameterError):
+    """A bond-graph description that is invalid; the message names the element and why.
+
+    A :class:`~frictionstage.params.ParameterError` (so the command line reports it as a bad
+    input, in one line)."""
 
 
 #: Functions an expression may call.
