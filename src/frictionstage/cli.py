@@ -128,9 +128,7 @@ def _build_parser() -> argparse.ArgumentParser:
     sim.add_argument("--out", required=True, metavar="DIR", help="output folder")
     _add_progress_args(sim)
 
-    bg = sub.add_parser(
-        "bondgraph", help="draw a bond graph and write its derived state equations"
-    )
+    bg = sub.add_parser("bondgraph", help="draw a bond graph and write its derived state equations")
     bg.add_argument(
         "--graph",
         default="stage",

@@ -22,8 +22,8 @@ Shipped descriptions (:data:`BUILTIN_GRAPHS`): ``figure7`` (the thesis's Figure 
 
 from frictionstage.bondgraph.bgt import from_bondgraphtools, to_bondgraphtools
 from frictionstage.bondgraph.causality import (
-    Causality,
     CausalConflictError,
+    Causality,
     CausalityError,
     DerivativeCausalityError,
     assign_causality,

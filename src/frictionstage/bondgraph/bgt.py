@@ -34,8 +34,13 @@ def _bgt():
     return bgt
 
 
-def to_bondgraphtools(graph: BondGraph, nodes: Iterable[str] | None = None, *,
-                      name: str | None = None, values: dict[str, float] | None = None):
+def to_bondgraphtools(
+    graph: BondGraph,
+    nodes: Iterable[str] | None = None,
+    *,
+    name: str | None = None,
+    values: dict[str, float] | None = None,
+):
     """A BondGraphTools model of ``nodes`` of ``graph`` (default: all).
 
     Parameters are the graph's sympy symbols (so the relations stay symbolic), or numbers
@@ -77,15 +82,15 @@ def to_bondgraphtools(graph: BondGraph, nodes: Iterable[str] | None = None, *,
             comps[n] = bgt.new("C", name=n, value=num(el.compliance))
         elif el.kind == "R":
             if not el.linear or el.signals or not el.parameters_only(el.resistance, graph.ns):
-                raise GraphError(f"R {n!r}: only constant linear resistances go to "
-                                 f"BondGraphTools")
+                raise GraphError(f"R {n!r}: only constant linear resistances go to BondGraphTools")
             comps[n] = bgt.new("R", name=n, value=num(el.resistance))
         elif el.kind in ("Se", "Sf"):
             value = el.value
             is_input = graph.ns.kind_of(value) == "input" if isinstance(value, sp.Symbol) else False
             if not is_input and not el.parameters_only(value, graph.ns):
-                raise GraphError(f"{el.kind} {n!r}: a modulated source has no BondGraphTools "
-                                 f"equivalent")
+                raise GraphError(
+                    f"{el.kind} {n!r}: a modulated source has no BondGraphTools equivalent"
+                )
             comps[n] = bgt.new(el.kind, name=n, value=None if is_input else num(value))
         elif el.kind == "TF":
             comps[n] = bgt.new("TF", name=n, value=num(el.modulus[0, 0]))
@@ -97,8 +102,10 @@ def to_bondgraphtools(graph: BondGraph, nodes: Iterable[str] | None = None, *,
             continue
         if b.switch:
             raise GraphError(f"bond {b.number}: BondGraphTools has no switched bonds")
-        bgt.connect(_port(graph, comps, b.tail, b.tail_port, tail=True),
-                    _port(graph, comps, b.head, b.head_port, tail=False))
+        bgt.connect(
+            _port(graph, comps, b.tail, b.tail_port, tail=True),
+            _port(graph, comps, b.head, b.head_port, tail=False),
+        )
     return model
 
 
@@ -125,8 +132,17 @@ def from_bondgraphtools(model, *, name: str | None = None) -> BondGraph:
     become inputs ``u_<name>``.
     """
     nodes, bonds, params = [], [], {}
-    kinds = {"base/0": "0", "base/1": "1", "base/R": "R", "base/C": "C", "base/I": "I",
-             "base/Se": "Se", "base/Sf": "Sf", "base/TF": "TF", "base/GY": "GY"}
+    kinds = {
+        "base/0": "0",
+        "base/1": "1",
+        "base/R": "R",
+        "base/C": "C",
+        "base/I": "I",
+        "base/Se": "Se",
+        "base/Sf": "Sf",
+        "base/TF": "TF",
+        "base/GY": "GY",
+    }
 
     def param(comp, key, value):
         if value is None:
@@ -145,17 +161,25 @@ def from_bondgraphtools(model, *, name: str | None = None) -> BondGraph:
     for comp in model.components:
         kind = kinds.get(comp.template)
         if kind is None:
-            raise GraphError(f"BondGraphTools component {comp.name!r} ({comp.template}) "
-                             f"is not a base component this layer reads")
+            raise GraphError(
+                f"BondGraphTools component {comp.name!r} ({comp.template}) "
+                f"is not a base component this layer reads"
+            )
         spec = {"name": comp.name, "kind": kind}
-        p = {k: (v["value"] if isinstance(v, dict) else v) for k, v in
-             (getattr(comp, "params", None) or {}).items()}
+        p = {
+            k: (v["value"] if isinstance(v, dict) else v)
+            for k, v in (getattr(comp, "params", None) or {}).items()
+        }
         if kind == "I":
-            spec.update(mass=param(comp, "L", p.get("L")), state=f"p_{comp.name}",
-                        state_variable="momentum")
+            spec.update(
+                mass=param(comp, "L", p.get("L")), state=f"p_{comp.name}", state_variable="momentum"
+            )
         elif kind == "C":
-            spec.update(compliance=param(comp, "C", p.get("C")), state=f"q_{comp.name}",
-                        state_variable="displacement")
+            spec.update(
+                compliance=param(comp, "C", p.get("C")),
+                state=f"q_{comp.name}",
+                state_variable="displacement",
+            )
         elif kind == "R":
             spec.update(resistance=param(comp, "r", p.get("r")))
         elif kind in ("Se", "Sf"):
@@ -192,7 +216,7 @@ def _endpoint(port, index) -> str:
 
 def _check_orientation(model, graph, bond) -> None:
     """Our 1-junction signs come from bond directions; BondGraphTools' from its ports."""
-    for (tail, head) in model.bonds:
+    for tail, head in model.bonds:
         for port, end in ((tail, "tail"), (head, "head")):
             comp = port.component
             if comp.template != "base/1" or comp.name not in (bond.tail, bond.head):

@@ -87,6 +87,11 @@ def assign_causality(graph: BondGraph) -> Causality:
     return _Scap(graph).run()
 
 
+def _what(graph: BondGraph, name: str) -> str:
+    kind = graph.nodes[name].kind
+    return f"{kind}-junction {name!r}" if kind in ("0", "1") else f"{kind} {name!r}"
+
+
 class _Scap:
     def __init__(self, graph: BondGraph) -> None:
         self.g = graph
@@ -120,7 +125,8 @@ class _Scap:
             terms = self.g.terminals[name]
             values = [self._value(t) for t in terms]
             dom = [
-                p for p in self.domains[name]
+                p
+                for p in self.domains[name]
                 if all(v is None or v == pv for v, pv in zip(values, p, strict=True))
             ]
             if not dom:
@@ -147,19 +153,25 @@ class _Scap:
         el = self.g.nodes[name]
         terms = self.g.terminals[name]
         involved = []
+        names = [name]
         for t in terms:
             if self.writer[t.bond] is None:
                 continue
             b = self.g.bonds[t.bond]
-            involved.append(f"bond {b.number} ({b.tail} -> {b.head}) decided by {self.cause[t.bond]!r}")
-        causes = tuple(dict.fromkeys([name] + [self.cause[t.bond] for t in terms
-                                               if self.writer[t.bond] is not None]))
+            cause, via = self.cause[t.bond], self.via[t.bond]
+            text = f"bond {b.number} ({b.tail} -> {b.head}) decided by {cause!r}"
+            if via and via not in (cause, name):
+                text += f" through {_what(self.g, via)}"
+                names.append(via)
+            involved.append(text)
+            names.append(cause)
+        causes = tuple(dict.fromkeys(names))
         what = {
             "0": "a 0-junction needs exactly one bond bringing the effort in",
             "1": "a 1-junction needs exactly one bond bringing the flow in",
         }.get(el.kind, "its causal options are exhausted")
         raise CausalConflictError(
-            f"causal conflict at {el.kind} {name!r} ({what}): " + "; ".join(involved),
+            f"causal conflict at {_what(self.g, name)} ({what}): " + "; ".join(involved),
             causes,
         )
 
@@ -186,11 +198,10 @@ class _Scap:
                 t = terms[0]
                 culprit = self.cause[t.bond]
                 path = self.via[t.bond]
-                culprit_el = g.nodes.get(culprit)
-                who = f"{culprit_el.kind} {culprit!r}" if culprit_el else repr(culprit)
+                who = _what(g, culprit) if culprit in g.nodes else repr(culprit)
                 raise DerivativeCausalityError(
                     f"derivative causality on {el.kind} {name!r}: its bond is decided by {who} "
-                    f"through {g.nodes[path].kind} {path!r}; the state of {name!r} would not "
+                    f"through {_what(g, path)}; the state of {name!r} would not "
                     f"be independent (remove it, or add a compliance/inertia between them)",
                     tuple(dict.fromkeys((name, culprit, path))),
                 )

@@ -75,7 +75,6 @@ class _Printer(PythonCodePrinter):
         return repr(float(expr))
 
 
-
 def _ident(prefix: str, name: str) -> str:
     return prefix + re.sub(r"\W", "_", name)
 
@@ -100,8 +99,9 @@ def _prepare(derived: DerivedModel, outputs: list[sp.Expr]):
     kept: list[tuple[sp.Symbol, sp.Expr]] = []
     for sym, expr in derived.assignments:
         expr = expr.xreplace(alias)
-        if expr.is_Atom or (expr.is_Mul and len(expr.args) == 2 and expr.args[0] == -1
-                            and expr.args[1].is_Atom):
+        if expr.is_Atom or (
+            expr.is_Mul and len(expr.args) == 2 and expr.args[0] == -1 and expr.args[1].is_Atom
+        ):
             alias[sym] = expr
         else:
             kept.append((sym, expr))
@@ -197,8 +197,13 @@ def generate_guard_source(derived: DerivedModel, name: str = "guards") -> str:
     for o in outputs:
         used |= o.free_symbols
     pr = _Printer(names)
-    lines = ["import math", "", "", f"def {name}(t, y, par, out):",
-             f'    """Contact guards of {derived.name!r}: on while >= 0 (generated)."""']
+    lines = [
+        "import math",
+        "",
+        "",
+        f"def {name}(t, y, par, out):",
+        f'    """Contact guards of {derived.name!r}: on while >= 0 (generated)."""',
+    ]
     lines += _header(derived, names, used, inputs=False, switches=False)
     for k, expr in enumerate(outputs):
         lines.append(f"    out[{k}] = {pr.doprint(expr)}")
@@ -212,8 +217,13 @@ def generate_energy_source(derived: DerivedModel, name: str = "energy") -> str:
     names = _base_names(derived)
     used = derived.energy.free_symbols
     pr = _Printer(names)
-    lines = ["import math", "", "", f"def {name}(y, par):",
-             f'    """Stored energy of {derived.name!r} [J] (generated)."""']
+    lines = [
+        "import math",
+        "",
+        "",
+        f"def {name}(y, par):",
+        f'    """Stored energy of {derived.name!r} [J] (generated)."""',
+    ]
     lines += _header(derived, names, used, inputs=False, switches=False)
     lines.append(f"    return {pr.doprint(derived.energy)}")
     return "\n".join(lines) + "\n"

@@ -134,8 +134,7 @@ class DerivedModel:
 
     def in_mode(self, expr: sp.Expr, mode) -> sp.Expr:
         """``expr`` with the switches set: ``mode[k]`` nonzero switches ``switch_names[k]`` on."""
-        sub = {s: sp.Integer(1 if m else 0) for s, m in zip(self.switch_symbols, mode,
-                                                              strict=True)}
+        sub = {s: sp.Integer(1 if m else 0) for s, m in zip(self.switch_symbols, mode, strict=True)}
         return _idempotent(sp.sympify(expr).xreplace(sub), ())
 
     def state_index(self, name: str) -> int:
@@ -144,8 +143,7 @@ class DerivedModel:
     def balance_rate(self) -> sp.Expr:
         """``dE/dt - (delivered - absorbed)``: zero when the quadrature groups cover every
         source and resistor (and they do for the shipped graphs)."""
-        de = sum(sp.diff(self.energy, x) * r for x, r in zip(self.states, self.rates,
-                                                              strict=True))
+        de = sum(sp.diff(self.energy, x) * r for x, r in zip(self.states, self.rates, strict=True))
         net = 0
         for rate, sense in zip(self.quadrature_rates, self.quadrature_senses, strict=True):
             net += rate if sense == "delivered" else -rate
@@ -325,8 +323,9 @@ def derive(graph: BondGraph | str, *, algebraic_loops: str = "solve") -> Derived
 
     state_infos = [s for el in graph.nodes.values() for s in el.states]
     by_name = {s.name: s for s in state_infos}
-    names = list(graph.state_order) + [s.name for s in state_infos
-                                       if s.name not in graph.state_order]
+    names = list(graph.state_order) + [
+        s.name for s in state_infos if s.name not in graph.state_order
+    ]
     states = tuple(by_name[n].symbol for n in names)
     rates_aux = tuple(d.rates[x] for x in states)
     rates = tuple(subst(r) for r in rates_aux)
@@ -483,11 +482,11 @@ def _describe(d: _Derivation, members) -> str:
     return ", ".join(f"{d.g.nodes[m].kind} {m!r}" for m in members)
 
 
-def _solve_loop(d: _Derivation, comp: list[sp.Symbol], members: tuple[str, ...],
-                eqs: dict) -> list:
+def _solve_loop(d: _Derivation, comp: list[sp.Symbol], members: tuple[str, ...], eqs: dict) -> list:
     """Solve one algebraic loop; returns ordered ``(symbol, expression)`` pairs."""
     nonlinear = [
-        m for m in members
+        m
+        for m in members
         if d.g.nodes[m].role == "resistor" and not getattr(d.g.nodes[m], "linear", True)
     ]
     if not nonlinear:
@@ -519,11 +518,15 @@ def _solve_loop(d: _Derivation, comp: list[sp.Symbol], members: tuple[str, ...],
     B = sp.Matrix([[sp.diff(f, e) for e in tear] for f in flows])
     a = [f.xreplace({e: 0 for e in tear}) for f in flows]
     beta = sp.simplify(-B[0, 0])
-    off = [sp.simplify(B[i, k] + (beta if i == k else 0)) for i in range(len(tear))
-           for k in range(len(tear))]
+    off = [
+        sp.simplify(B[i, k] + (beta if i == k else 0))
+        for i in range(len(tear))
+        for k in range(len(tear))
+    ]
     rest = [sp.simplify(sum(sp.diff(f, e) * e for e in tear) + 0) for f in flows]
-    if any(o != 0 for o in off) or any(sp.simplify(fl - ai - ri) != 0 for fl, ai, ri in
-                                       zip(flows, a, rest, strict=True)):
+    if any(o != 0 for o in off) or any(
+        sp.simplify(fl - ai - ri) != 0 for fl, ai, ri in zip(flows, a, rest, strict=True)
+    ):
         raise AlgebraicLoopError(
             f"algebraic loop through {_describe(d, members)}: the flows of {r_name!r} are not "
             f"'a - beta * effort' with a scalar beta (an anisotropic or nonlinear loop)",
@@ -571,12 +574,12 @@ def _linear_solve(d: _Derivation, comp, unknowns, members, eqs: dict) -> dict:
     for values in itertools.product((0, 1), repeat=len(switches)):
         if sp.simplify(det.xreplace(dict(zip(switches, values, strict=True)))) == 0:
             raise AlgebraicLoopError(
-                f"algebraic loop through {_describe(d, members)} is singular in some contact "
-                f"mode",
+                f"algebraic loop through {_describe(d, members)} is singular in some contact mode",
                 members,
             )
     if det == 0:
-        raise AlgebraicLoopError(f"algebraic loop through {_describe(d, members)} is singular",
-                                 members)
+        raise AlgebraicLoopError(
+            f"algebraic loop through {_describe(d, members)} is singular", members
+        )
     x = A.LUsolve(b)
     return {u: sp.cancel(v) for u, v in zip(unknowns, x, strict=True)}

@@ -114,11 +114,24 @@ def draw_graph(graph: BondGraph, causality: Causality | None = None, *, title: s
     ax.axis("off")
     ax.set_gid("bondgraph")
     for name, el in graph.nodes.items():
-        color = {"junction": "#222222", "transformer": "#7a3b00", "storage": "#00397a",
-                 "resistor": "#7a0040", "source": "#2f6b00", "detector": "#555555"}[el.role]
-        t = ax.text(*pos[name], labels[name], ha="center", va="center", fontsize=_FONT,
-                    color=color, fontweight="bold" if el.kind in ("0", "1") else "normal",
-                    zorder=3)
+        color = {
+            "junction": "#222222",
+            "transformer": "#7a3b00",
+            "storage": "#00397a",
+            "resistor": "#7a0040",
+            "source": "#2f6b00",
+            "detector": "#555555",
+        }[el.role]
+        t = ax.text(
+            *pos[name],
+            labels[name],
+            ha="center",
+            va="center",
+            fontsize=_FONT,
+            color=color,
+            fontweight="bold" if el.kind in ("0", "1") else "normal",
+            zorder=3,
+        )
         t.set_gid(f"node-{name}")
     barb = 0.32
     stroke = 0.24
@@ -138,30 +151,52 @@ def draw_graph(graph: BondGraph, causality: Causality | None = None, *, title: s
         line.set_gid(f"bond-{b.number}")
         tip = c
         back = tip - u * barb + n * barb * 0.55
-        (ha,) = ax.plot([tip[0], back[0]], [tip[1], back[1]], "-", color="black", lw=0.9,
-                        zorder=2)
+        (ha,) = ax.plot([tip[0], back[0]], [tip[1], back[1]], "-", color="black", lw=0.9, zorder=2)
         ha.set_gid(f"halfarrow-{b.number}")
         end = c if causality.stroke_end(k) == "head" else a
         s0, s1 = end + n * stroke, end - n * stroke
-        (st,) = ax.plot([s0[0], s1[0]], [s0[1], s1[1]], "-", color="#c00000", lw=1.4,
-                        zorder=2)
+        (st,) = ax.plot([s0[0], s1[0]], [s0[1], s1[1]], "-", color="#c00000", lw=1.4, zorder=2)
         st.set_gid(f"stroke-{b.number}")
         mid = 0.5 * (a + c)
         off = -n * 0.24
-        tl = ax.text(*(mid + off), str(b.number), ha="center", va="center",
-                     fontsize=_FONT - 2, color="#0050c8", zorder=4)
+        tl = ax.text(
+            *(mid + off),
+            str(b.number),
+            ha="center",
+            va="center",
+            fontsize=_FONT - 2,
+            color="#0050c8",
+            zorder=4,
+        )
         tl.set_gid(f"bondlabel-{b.number}")
         if b.switch:
-            sl = ax.text(*(mid + n * 0.3), graph.latex_name(b.switch), ha="center",
-                         va="center", fontsize=_FONT - 2.5, color="#777777", zorder=4)
+            sl = ax.text(
+                *(mid + n * 0.3),
+                graph.latex_name(b.switch),
+                ha="center",
+                va="center",
+                fontsize=_FONT - 2.5,
+                color="#777777",
+                zorder=4,
+            )
             sl.set_gid(f"switchlabel-{b.number}")
     ax.text(
-        x0 + 0.2, y0 + 0.35,
+        x0 + 0.2,
+        y0 + 0.35,
         "half-arrow: positive power direction; red stroke: the end that receives the effort "
         "(causality); dashed: switched contact bond; dotted: flow detector (displacement "
         "state); blue: bond numbers (e<n>, f<n> in the equations)",
-        fontsize=_FONT - 1.5, color="#444444", ha="left", va="bottom",
+        fontsize=_FONT - 1.5,
+        color="#444444",
+        ha="left",
+        va="bottom",
     )
-    ax.text(x0 + 0.2, y1 - 0.3, title if title is not None else graph.title,
-            fontsize=_FONT + 3, ha="left", va="top")
+    ax.text(
+        x0 + 0.2,
+        y1 - 0.3,
+        title if title is not None else graph.title,
+        fontsize=_FONT + 3,
+        ha="left",
+        va="top",
+    )
     return fig

@@ -164,9 +164,29 @@ def _position(value: object, where: str) -> tuple[float, float] | None:
 
 
 _SAFE = (
-    ast.Expression, ast.BinOp, ast.UnaryOp, ast.Constant, ast.IfExp, ast.Compare,
-    ast.Add, ast.Sub, ast.Mult, ast.Div, ast.Pow, ast.USub, ast.UAdd, ast.Eq, ast.NotEq,
-    ast.Lt, ast.Gt, ast.LtE, ast.GtE, ast.Mod, ast.Dict, ast.Subscript, ast.Load,
+    ast.Expression,
+    ast.BinOp,
+    ast.UnaryOp,
+    ast.Constant,
+    ast.IfExp,
+    ast.Compare,
+    ast.Add,
+    ast.Sub,
+    ast.Mult,
+    ast.Div,
+    ast.Pow,
+    ast.USub,
+    ast.UAdd,
+    ast.Eq,
+    ast.NotEq,
+    ast.Lt,
+    ast.Gt,
+    ast.LtE,
+    ast.GtE,
+    ast.Mod,
+    ast.Dict,
+    ast.Subscript,
+    ast.Load,
 )
 
 
@@ -233,8 +253,11 @@ def _source_value(el: Element, spec: dict, ns: Namespace, key: str) -> sp.Expr:
     if "input" in spec:
         return ns.add(spec["input"], "input", where=el.where)
     return el._parse(
-        ns, spec[key], key, local=el._local(), allow=("parameter", "constant", "state", "time",
-                                                      "input")
+        ns,
+        spec[key],
+        key,
+        local=el._local(),
+        allow=("parameter", "constant", "state", "time", "input"),
     )
 
 
@@ -292,7 +315,10 @@ class Inertia(Element):
         else:
             self.mass = None
             self.law = self._parse(
-                ns, spec["flow"], "flow", local={"p": self.p_local},
+                ns,
+                spec["flow"],
+                "flow",
+                local={"p": self.p_local},
                 allow=("parameter", "constant"),
             ).xreplace({self.p_local: self.x})
 
@@ -418,9 +444,7 @@ class Resistor(Element):
         self.port_names = tuple(spec.get("ports", ("",)))
         if not self.port_names or len(set(self.port_names)) != len(self.port_names):
             raise GraphError(f"{self.where}: ports must be distinct names")
-        self.flow_locals = {
-            p: sp.Dummy(f"f_{p}" if p else "f", real=True) for p in self.port_names
-        }
+        self.flow_locals = {p: sp.Dummy(f"f_{p}" if p else "f", real=True) for p in self.port_names}
         local_names = {(f"f_{p}" if p else "f"): s for p, s in self.flow_locals.items()}
         allow = ("parameter", "constant", "state", "time", "input")
         self.linear = False
@@ -442,16 +466,24 @@ class Resistor(Element):
             self.laws = {"": self.resistance * self.flow_locals[""]}
         elif mode == "effort":
             self.laws = {
-                "": self._parse(ns, spec["effort"], "effort", local=self._local(local_names),
-                                allow=allow)
+                "": self._parse(
+                    ns, spec["effort"], "effort", local=self._local(local_names), allow=allow
+                )
             }
         elif mode == "efforts":
             laws = spec["efforts"]
             if not isinstance(laws, dict) or set(laws) != set(self.port_names):
-                raise GraphError(f"{self.where}: 'efforts' needs one law per port {self.port_names}")
+                raise GraphError(
+                    f"{self.where}: 'efforts' needs one law per port {self.port_names}"
+                )
             self.laws = {
-                p: self._parse(ns, laws[p], f"effort of port {p!r}",
-                               local=self._local(local_names), allow=allow)
+                p: self._parse(
+                    ns,
+                    laws[p],
+                    f"effort of port {p!r}",
+                    local=self._local(local_names),
+                    allow=allow,
+                )
                 for p in self.port_names
             }
         else:
@@ -462,8 +494,9 @@ class Resistor(Element):
                     raise GraphError(f"{self.where}: the coulomb law needs {key!r}")
             self.coulomb = True
             self.mu = self._parse(ns, spec["mu"], "mu", local=self._local(), allow=allow)
-            self.normal = self._parse(ns, spec["normal"], "normal", local=self._local(),
-                                      allow=allow)
+            self.normal = self._parse(
+                ns, spec["normal"], "normal", local=self._local(), allow=allow
+            )
             self.laws = None
 
     def ports(self):
@@ -496,7 +529,8 @@ class Resistor(Element):
     def coulomb_efforts(self, ctx, flows: dict[str, sp.Expr]) -> dict[str, sp.Expr]:
         """``mu N f_k / |f|``, 0 at ``|f| = 0`` (the thesis code's 0/0 taken as 0)."""
         speed = ctx.define(
-            f"{self.name}_slip", sp.sqrt(sum(flows[p] ** 2 for p in self.port_names)),
+            f"{self.name}_slip",
+            sp.sqrt(sum(flows[p] ** 2 for p in self.port_names)),
             role="slip speed",
         )
         mu_n = ctx.resolve(self.mu) * ctx.resolve(self.normal)
@@ -514,10 +548,14 @@ class Resistor(Element):
         """
         if not self.coulomb:
             raise NotImplementedError
-        mu_n = ctx.define(f"{self.name}_muN", ctx.resolve(self.mu) * ctx.resolve(self.normal),
-                          role="friction limit")
-        amag = ctx.define(f"{self.name}_drive", sp.sqrt(sum(v**2 for v in a.values())),
-                          role="driving slip")
+        mu_n = ctx.define(
+            f"{self.name}_muN",
+            ctx.resolve(self.mu) * ctx.resolve(self.normal),
+            role="friction limit",
+        )
+        amag = ctx.define(
+            f"{self.name}_drive", sp.sqrt(sum(v**2 for v in a.values())), role="driving slip"
+        )
         slip = sp.And(amag > beta * mu_n, amag > 0)
         flows = {p: sp.Piecewise((a[p] * (1 - beta * mu_n / amag), slip), (0, True)) for p in a}
         efforts = {p: sp.Piecewise((mu_n * a[p] / amag, slip), (a[p] / beta, True)) for p in a}
@@ -555,10 +593,14 @@ class Transformer(Element):
             raise GraphError(f"{self.where}: ports_a and ports_b must be distinct, non-empty")
         if "modulus" not in spec:
             raise GraphError(f"{self.where}: needs a 'modulus'")
-        allow = ("parameter", "constant") if self.kind == "TF" else (
-            "parameter", "constant", "state", "time", "input")
-        self.modulus = _matrix(self, ns, spec["modulus"], len(self.ports_b), len(self.ports_a),
-                               allow)
+        allow = (
+            ("parameter", "constant")
+            if self.kind == "TF"
+            else ("parameter", "constant", "state", "time", "input")
+        )
+        self.modulus = _matrix(
+            self, ns, spec["modulus"], len(self.ports_b), len(self.ports_a), allow
+        )
         self.modulus_text = spec["modulus"] if isinstance(spec["modulus"], str) else None
 
     def ports(self):
@@ -622,8 +664,13 @@ class Gyrator(Element):
         super().__init__(name, spec, ns)
         if "modulus" not in spec:
             raise GraphError(f"{self.where}: needs a 'modulus'")
-        self.modulus = self._parse(ns, spec["modulus"], "modulus", local=self._local(),
-                                   allow=("parameter", "constant", "state", "time", "input"))
+        self.modulus = self._parse(
+            ns,
+            spec["modulus"],
+            "modulus",
+            local=self._local(),
+            allow=("parameter", "constant", "state", "time", "input"),
+        )
 
     def ports(self):
         return ("a", "b")
@@ -652,11 +699,15 @@ def _matrix(el, ns, value, rows, cols, allow) -> sp.Matrix:
     elif isinstance(value, list):
         if all(isinstance(r, list) for r in value):
             M = sp.Matrix(
-                [[el._parse(ns, v, "modulus", local=el._local(), allow=allow) for v in r]
-                 for r in value]
+                [
+                    [el._parse(ns, v, "modulus", local=el._local(), allow=allow) for v in r]
+                    for r in value
+                ]
             )
         else:
-            raise GraphError(f"{el.where}: modulus must be a scalar, a list of rows or a matrix name")
+            raise GraphError(
+                f"{el.where}: modulus must be a scalar, a list of rows or a matrix name"
+            )
     else:
         M = sp.Matrix([[el._parse(ns, value, "modulus", local=el._local(), allow=allow)]])
     if M.shape != (rows, cols):
@@ -698,8 +749,9 @@ class ZeroJunction(Junction):
     def constitute(self, ctx):
         terms = ctx.terms
         inn = next(t for t in terms if not ctx.writes_e(t))
-        e0 = ctx.define(self.common_name or f"e_{self.name}", ctx.e(inn), role="common effort",
-                        common=True)
+        e0 = ctx.define(
+            self.common_name or f"e_{self.name}", ctx.e(inn), role="common effort", common=True
+        )
         total = 0
         for t in terms:
             if t is not inn:
@@ -720,8 +772,9 @@ class OneJunction(Junction):
     def constitute(self, ctx):
         terms = ctx.terms
         inn = next(t for t in terms if ctx.writes_e(t))
-        f1 = ctx.define(self.common_name or f"f_{self.name}", ctx.f(inn), role="common flow",
-                        common=True)
+        f1 = ctx.define(
+            self.common_name or f"f_{self.name}", ctx.f(inn), role="common flow", common=True
+        )
         total = 0
         for t in terms:
             if t is not inn:

@@ -337,8 +337,18 @@ def _substitute(value: Any, env: dict[str, str]) -> Any:
 
 def _build(data: dict, origin: str) -> BondGraph:
     known = {
-        "name", "title", "constants", "parameters", "node", "bond", "switch", "quadrature",
-        "state_order", "equation_numbers", "latex", "doc",
+        "name",
+        "title",
+        "constants",
+        "parameters",
+        "node",
+        "bond",
+        "switch",
+        "quadrature",
+        "state_order",
+        "equation_numbers",
+        "latex",
+        "doc",
     }
     unknown = set(data) - known
     if unknown:
@@ -373,7 +383,9 @@ def _build(data: dict, origin: str) -> BondGraph:
     for s in switches_raw:
         guard = s.get("guard")
         g = (
-            ns.parse(guard, f"switch {s['name']!r}: guard", allow=("parameter", "constant", "state"))
+            ns.parse(
+                guard, f"switch {s['name']!r}: guard", allow=("parameter", "constant", "state")
+            )
             if guard is not None
             else None
         )
@@ -458,13 +470,22 @@ def _parameters(table: dict, ns: Namespace, origin: str) -> list[ParameterSpec]:
             else:
                 raise GraphError(f"{where}: a table needs 'value' or 'field'")
         if isinstance(value, (int, float)) and not isinstance(value, bool):
-            out.append(ParameterSpec(name, ns.add(name, "parameter", where=where),
-                                     ("value", float(value)), unit, doc))
+            out.append(
+                ParameterSpec(
+                    name, ns.add(name, "parameter", where=where), ("value", float(value)), unit, doc
+                )
+            )
         elif isinstance(value, str) and value in fields:
             m = meta.get(value, {})
-            out.append(ParameterSpec(name, ns.add(name, "parameter", where=where),
-                                     ("field", value), unit or m.get("unit", ""),
-                                     doc or m.get("doc", "")))
+            out.append(
+                ParameterSpec(
+                    name,
+                    ns.add(name, "parameter", where=where),
+                    ("field", value),
+                    unit or m.get("unit", ""),
+                    doc or m.get("doc", ""),
+                )
+            )
         elif isinstance(value, str) and value in DERIVED_PARAMETERS:
             shape, _, ddoc = DERIVED_PARAMETERS[value]
             syms = []
@@ -472,8 +493,9 @@ def _parameters(table: dict, ns: Namespace, origin: str) -> list[ParameterSpec]:
                 sub = "".join(str(i + 1) for i in idx)
                 s = ns.add(f"{name}{sub}", "parameter", where=where)
                 syms.append(s)
-                out.append(ParameterSpec(f"{name}{sub}", s, ("derived", value, idx), unit,
-                                         doc or ddoc))
+                out.append(
+                    ParameterSpec(f"{name}{sub}", s, ("derived", value, idx), unit, doc or ddoc)
+                )
             if len(shape) == 2:
                 ns.matrices[name] = sp.Matrix(shape[0], shape[1], syms)
             else:

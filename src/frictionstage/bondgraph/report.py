@@ -20,8 +20,13 @@ from frictionstage.bondgraph.codegen import generate_rhs_source
 from frictionstage.bondgraph.derive import DerivedModel, derive
 from frictionstage.bondgraph.graph import BondGraph, load_graph
 
-__all__ = ["Equation", "equations_latex", "equations_markdown", "readable_equations",
-           "write_bondgraph_report"]
+__all__ = [
+    "Equation",
+    "equations_latex",
+    "equations_markdown",
+    "readable_equations",
+    "write_bondgraph_report",
+]
 
 #: Intermediate variables kept by name in the document (roles set by the elements).
 _KEEP_ROLES = {"slip speed", "loop drive", "loop compliance", "friction limit", "driving slip"}
@@ -45,21 +50,14 @@ def _relabel(derived: DerivedModel):
     for sym, expr in derived.assignments:
         if sym in keep and isinstance(expr, sp.Symbol) and expr not in keep:
             canonical[expr] = sym
-    pairs = []
+    # a labelled symbol that aliased a raw one now carries the raw one's definition (the
+    # alias itself, ``label = label`` after renaming, is dropped)
+    defs: dict[sp.Symbol, sp.Expr] = {}
     for sym, expr in derived.assignments:
         sym2 = canonical.get(sym, sym)
         expr2 = expr.xreplace(canonical)
-        if expr2 == sym2:
-            continue
-        if sym2 in canonical.values() and sym in canonical:
-            pass
-        pairs.append((sym2, expr2))
-    # a labelled symbol that aliased a raw one now carries the raw one's definition
-    defs: dict[sp.Symbol, sp.Expr] = {}
-    for sym, expr in pairs:
-        if sym in defs and isinstance(expr, sp.Symbol):
-            continue
-        defs[sym] = expr
+        if expr2 != sym2:
+            defs[sym2] = expr2
     return defs, keep, canonical
 
 
@@ -92,16 +90,18 @@ def readable_equations(derived: DerivedModel, mode=None) -> list[Equation]:
             inline[sym] = expr
     numbers = derived.equation_numbers
     out: list[Equation] = []
-    for name, x, rate in zip(derived.state_names, derived.states, derived.rates_aux,
-                             strict=True):
+    for name, rate in zip(derived.state_names, derived.rates_aux, strict=True):
         rhs = sp.sympify(rate).xreplace(canonical).xreplace(inline)
         if mode is not None:
             rhs = derived.in_mode(rhs, mode)
         coef = _coefficient(derived, name)
         t = derived.graph.ns.symbols["t"]
         lhs = coef * sp.Derivative(sp.Function(name)(t), t)
-        out.append(Equation(name, lhs, sp.expand(coef * rhs) if coef != 1 else rhs,
-                            numbers.get(name), "state"))
+        out.append(
+            Equation(
+                name, lhs, sp.expand(coef * rhs) if coef != 1 else rhs, numbers.get(name), "state"
+            )
+        )
     for sym, expr in kept:
         out.append(Equation(sym.name, sym, expr, numbers.get(sym.name), "where"))
     return out
@@ -168,7 +168,7 @@ def _lines(derived: DerivedModel, mode) -> tuple[list[str], list[str]]:
     eqs = readable_equations(derived, mode)
     states = [e for e in eqs if e.kind == "state"]
     where = [e for e in eqs if e.kind == "where"]
-    where.sort(key=lambda e: (e.number if e.number is not None else math.inf))
+    where.sort(key=lambda e: e.number if e.number is not None else math.inf)
     state_lines = []
     for e in states:
         tag = f" \\tag{{{e.number}}}" if e.number is not None else ""
@@ -217,25 +217,44 @@ def equations_markdown(derived: DerivedModel) -> str:
         out += ["## where", ""]
         for line in where_lines:
             out += ["$$", line, "$$", ""]
-    out += ["## Stored energy and power", "",
-            "$$", f"E = {sp.latex(derived.energy, symbol_names=names)}", "$$", "",
-            "Power groups (integrated as quadratures, in this order); the balance is "
-            "$dE/dt = \\sum \\text{delivered} - \\sum \\text{absorbed}$, and the junction "
-            "structure's own power is identically zero.", ""]
-    for qname, sense, rate in zip(derived.quadrature_names, derived.quadrature_senses,
-                                  derived.quadrature_rates, strict=True):
+    out += [
+        "## Stored energy and power",
+        "",
+        "$$",
+        f"E = {sp.latex(derived.energy, symbol_names=names)}",
+        "$$",
+        "",
+        "Power groups (integrated as quadratures, in this order); the balance is "
+        "$dE/dt = \\sum \\text{delivered} - \\sum \\text{absorbed}$, and the junction "
+        "structure's own power is identically zero.",
+        "",
+    ]
+    for qname, sense, rate in zip(
+        derived.quadrature_names, derived.quadrature_senses, derived.quadrature_rates, strict=True
+    ):
         n_terms = len(sp.Add.make_args(sp.expand(rate))) if rate != 0 else 0
         out.append(f"- `{qname}` ({sense}): {n_terms} terms")
-    out += ["", "## States", "", "| # | state | element | variable | thesis eq. |",
-            "|---|---|---|---|---|"]
+    out += [
+        "",
+        "## States",
+        "",
+        "| # | state | element | variable | thesis eq. |",
+        "|---|---|---|---|---|",
+    ]
     for k, name in enumerate(derived.state_names):
         info = derived.state_info[name]
         num = derived.equation_numbers.get(name, "")
-        out.append(f"| {k} | `{name}` | {g.nodes[info.element].kind} `{info.element}` | "
-                   f"{info.variable} | {num} |")
-    out += ["", "## Bonds", "",
-            "| bond | from | to | switch | causal stroke at | effort | flow |",
-            "|---|---|---|---|---|---|---|"]
+        out.append(
+            f"| {k} | `{name}` | {g.nodes[info.element].kind} `{info.element}` | "
+            f"{info.variable} | {num} |"
+        )
+    out += [
+        "",
+        "## Bonds",
+        "",
+        "| bond | from | to | switch | causal stroke at | effort | flow |",
+        "|---|---|---|---|---|---|---|",
+    ]
     for k, b in enumerate(g.bonds):
         stroke = b.head if derived.causality.stroke_end(k) == "head" else b.tail
         tail = f"{b.tail}.{b.tail_port}" if b.tail_port else b.tail
@@ -245,8 +264,12 @@ def equations_markdown(derived: DerivedModel) -> str:
             f"`{b.effort_label or f'e{b.number}'}` | `{b.flow_label or f'f{b.number}'}` |"
         )
     if derived.causality.arbitrary:
-        out += ["", "Resistors given resistance causality by choice (SCAP step 3): "
-                + ", ".join(f"`{n}`" for n in derived.causality.arbitrary) + "."]
+        out += [
+            "",
+            "Resistors given resistance causality by choice (SCAP step 3): "
+            + ", ".join(f"`{n}`" for n in derived.causality.arbitrary)
+            + ".",
+        ]
     if derived.solved_loops:
         out += ["", "Algebraic loops solved in closed form:"]
         for members in derived.solved_loops:

@@ -124,8 +124,9 @@ def simulate_graph(
     y = np.zeros(n) if initial_state is None else np.asarray(initial_state, float).copy()
     if y.shape[0] == d.n_states:
         y = np.concatenate([y, np.zeros(d.n_quadratures)])
-    scale = np.array([d.state_info[s].scale or 1.0 for s in d.state_names] +
-                     [1e-3] * d.n_quadratures)
+    scale = np.array(
+        [d.state_info[s].scale or 1.0 for s in d.state_names] + [1e-3] * d.n_quadratures
+    )
     atol = rtol * scale
     n_sw = len(d.switch_names)
     g = np.zeros(max(n_sw, 1))
@@ -162,9 +163,17 @@ def simulate_graph(
     ts, ys, switches = [], [], []
     while t < duration:
         sel = t_eval[(t_eval > t) | ((t_eval == t) & (t == 0.0))]
-        sol = solve_ivp(rhs, (t, duration), y, method="DOP853", rtol=rtol, atol=atol,
-                        max_step=max_step, events=[make_event(j) for j in range(n_sw)],
-                        dense_output=True)
+        sol = solve_ivp(
+            rhs,
+            (t, duration),
+            y,
+            method="DOP853",
+            rtol=rtol,
+            atol=atol,
+            max_step=max_step,
+            events=[make_event(j) for j in range(n_sw)],
+            dense_output=True,
+        )
         if sol.status < 0:
             raise RuntimeError(f"simulate_graph: {sol.message} at t = {sol.t[-1]:.6g} s")
         t_stop = sol.t[-1]

@@ -96,11 +96,13 @@ class Namespace:
         """A named number of the description, substituted wherever it is used."""
         self.add(name, "constant", where=where)
         try:
-            self.constants[name] = sp.nsimplify(value) if isinstance(value, int) else sp.sympify(
-                value
+            self.constants[name] = (
+                sp.nsimplify(value) if isinstance(value, int) else sp.sympify(value)
             )
         except (sp.SympifyError, TypeError):
-            raise GraphError(f"{where}: constant {name!r} must be a number, got {value!r}") from None
+            raise GraphError(
+                f"{where}: constant {name!r} must be a number, got {value!r}"
+            ) from None
         if not self.constants[name].is_number:
             raise GraphError(f"{where}: constant {name!r} must be a number, got {value!r}")
 
@@ -177,7 +179,10 @@ class Namespace:
                 raise GraphError(f"{where}: {kind} {sym.name!r} is not allowed here ({text!r})")
         if self.constants:
             expr = expr.xreplace(
-                {self.symbols[n]: v for n, v in self.constants.items() if self.symbols[n] in
-                 expr.free_symbols}
+                {
+                    self.symbols[n]: v
+                    for n, v in self.constants.items()
+                    if self.symbols[n] in expr.free_symbols
+                }
             )
         return expr
