@@ -13,6 +13,7 @@ thesis are the co-energy ones (``v = p / M``, ``F = q / C``), which the tests ac
 from __future__ import annotations
 
 from collections.abc import Iterable
+from typing import Any
 
 import sympy as sp
 
@@ -40,7 +41,7 @@ def to_bondgraphtools(
     *,
     name: str | None = None,
     values: dict[str, float] | None = None,
-):
+) -> Any:
     """A BondGraphTools model of ``nodes`` of ``graph`` (default: all).
 
     Parameters are the graph's sympy symbols (so the relations stay symbolic), or numbers
@@ -123,7 +124,7 @@ def _port(graph, comps, node, port, *, tail):
     return comp
 
 
-def from_bondgraphtools(model, *, name: str | None = None) -> BondGraph:
+def from_bondgraphtools(model: Any, *, name: str | None = None) -> BondGraph:
     """Read a BondGraphTools model (atomic base components only) as a :class:`BondGraph`.
 
     I and C get their energy variables as states (``p_<name>``, ``q_<name>``), numeric

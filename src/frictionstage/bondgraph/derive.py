@@ -17,13 +17,19 @@ from __future__ import annotations
 
 import itertools
 import re
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
 import sympy as sp
 from sympy.utilities.iterables import strongly_connected_components
 
-from frictionstage.bondgraph.causality import Causality, CausalityError, assign_causality
+from frictionstage.bondgraph.causality import (
+    Causality,
+    CausalityError,
+    _what,
+    assign_causality,
+)
 from frictionstage.bondgraph.graph import BondGraph, Terminal, load_graph
 from frictionstage.bondgraph.symbols import GraphError
 from frictionstage.params import StageParameters
@@ -85,6 +91,12 @@ class DerivedModel:
         The rates and quadrature powers in terms of those intermediate variables.
     equation_numbers : dict
         Thesis equation numbers of states and labelled variables.
+    aux_roles : dict
+        Intermediate variables an element defined, with what they are (``slip speed`` ...).
+    solved_loops : list of tuple of str
+        The elements of each algebraic loop that was solved in closed form.
+    labelled : frozenset of sympy.Symbol
+        Variables the description names (bond labels, junction ``common`` names).
     """
 
     name: str
@@ -132,7 +144,7 @@ class DerivedModel:
         """The ``par`` vector for a stage (default the thesis preset), with overrides by name."""
         return self.graph.parameter_values(params, **overrides)
 
-    def in_mode(self, expr: sp.Expr, mode) -> sp.Expr:
+    def in_mode(self, expr: sp.Expr, mode: Sequence[int]) -> sp.Expr:
         """``expr`` with the switches set: ``mode[k]`` nonzero switches ``switch_names[k]`` on."""
         sub = {s: sp.Integer(1 if m else 0) for s, m in zip(self.switch_symbols, mode, strict=True)}
         return _idempotent(sp.sympify(expr).xreplace(sub), ())
@@ -479,7 +491,7 @@ def _order_eqs(d: _Derivation, eqs: dict, policy: str, loops: list) -> list:
 
 
 def _describe(d: _Derivation, members) -> str:
-    return ", ".join(f"{d.g.nodes[m].kind} {m!r}" for m in members)
+    return ", ".join(_what(d.g, m) for m in members)
 
 
 def _solve_loop(d: _Derivation, comp: list[sp.Symbol], members: tuple[str, ...], eqs: dict) -> list:

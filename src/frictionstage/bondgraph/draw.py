@@ -18,11 +18,15 @@ from __future__ import annotations
 
 import math
 from collections import deque
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from frictionstage.bondgraph.causality import Causality, assign_causality
 from frictionstage.bondgraph.graph import BondGraph
+
+if TYPE_CHECKING:
+    from matplotlib.figure import Figure
 
 __all__ = ["draw_graph", "layout"]
 
@@ -76,7 +80,9 @@ def _clip(p: np.ndarray, u: np.ndarray, size: tuple[float, float]) -> np.ndarray
     return p + u * min(tx, ty)
 
 
-def draw_graph(graph: BondGraph, causality: Causality | None = None, *, title: str | None = None):
+def draw_graph(
+    graph: BondGraph, causality: Causality | None = None, *, title: str | None = None
+) -> Figure:
     """Draw ``graph`` (with its causality; assigned if not given) and return the figure.
 
     Parameters

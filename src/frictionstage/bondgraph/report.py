@@ -11,6 +11,7 @@ prints the contact case.
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -61,7 +62,7 @@ def _relabel(derived: DerivedModel):
     return defs, keep, canonical
 
 
-def readable_equations(derived: DerivedModel, mode=None) -> list[Equation]:
+def readable_equations(derived: DerivedModel, mode: Sequence[int] | None = None) -> list[Equation]:
     """State equations and labelled definitions, in the description's names.
 
     Parameters

@@ -21,7 +21,7 @@ from frictionstage.params import StageParameters
 
 __all__ = ["GraphRun", "simulate_graph"]
 
-_COMPILED: dict[int, CompiledModel] = {}
+_BY_NAME: dict[str, CompiledModel] = {}
 
 
 @dataclass
@@ -72,14 +72,19 @@ class GraphRun:
 
 
 def _compiled(model: DerivedModel | CompiledModel | str) -> CompiledModel:
+    """Compile once: a derived model keeps its compiled functions, a built-in name its model."""
     if isinstance(model, CompiledModel):
         return model
     if not isinstance(model, DerivedModel):
-        model = derive(model)
-    key = id(model)
-    if key not in _COMPILED:
-        _COMPILED[key] = compile_model(model)
-    return _COMPILED[key]
+        key = str(model)
+        if key not in _BY_NAME:
+            _BY_NAME[key] = compile_model(derive(model))
+        return _BY_NAME[key]
+    compiled = model.__dict__.get("_compiled")
+    if compiled is None:
+        compiled = compile_model(model)
+        model.__dict__["_compiled"] = compiled
+    return compiled
 
 
 def simulate_graph(
