@@ -192,6 +192,15 @@ def _build_parser() -> argparse.ArgumentParser:
     _add_out_args(sim)
     _add_progress_args(sim)
 
+    bg = sub.add_parser("bondgraph", help="draw a bond graph and write its derived state equations")
+    bg.add_argument(
+        "--graph",
+        default="stage",
+        metavar="G",
+        help="stage (default), figure7, stage_exact, stage_tip_compliance, or a TOML file",
+    )
+    _add_out_args(bg)
+
     rep = sub.add_parser("reproduce", help="reproduce chapter 4 of the thesis (figures 9-32)")
     _add_out_args(rep)
     _add_progress_args(rep)
@@ -622,6 +631,17 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_bondgraph(args: argparse.Namespace) -> int:
+    from frictionstage.bondgraph import write_bondgraph_report
+    from frictionstage.outputs import output_folder
+
+    with output_folder(args.out, overwrite=args.overwrite, command="bondgraph") as tmp:
+        paths = write_bondgraph_report(tmp, graph=args.graph)
+    for kind, path in paths.items():
+        print(f"{kind}: {Path(args.out) / path.name}")
+    return 0
+
+
 def _cmd_reproduce(args: argparse.Namespace) -> int:
     from frictionstage.reproduce import reproduce
 
@@ -814,6 +834,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         "track": _cmd_track,
         "analyze": _cmd_analyze,
         "export-fmu": _cmd_export_fmu,
+        "bondgraph": _cmd_bondgraph,
     }
     restore = install_signal_handlers()
     try:
