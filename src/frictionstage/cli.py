@@ -304,6 +304,14 @@ def _add_model_args(p, laws, kinematics, tripods, contacts) -> None:
         choices=contacts,
         help="state (Fcz states), algebraic or preload",
     )
+    p.add_argument(
+        "--model",
+        dest="equations",
+        default=None,
+        choices=("hand", "bondgraph"),
+        help="the equations: hand (the derivation of frictionstage.model, default) or "
+        "bondgraph (derived from the stage's bond graph)",
+    )
 
 
 def _add_param_args(p: argparse.ArgumentParser) -> None:
@@ -431,7 +439,7 @@ def load_problem_args(args: argparse.Namespace):
     problem = _overrides(problem, args.set)
     changes = {
         name: getattr(args, name)
-        for name in ("friction", "kinematics", "tripod", "normal_contact")
+        for name in ("friction", "kinematics", "tripod", "normal_contact", "equations")
         if getattr(args, name, None) is not None
     }
     if getattr(args, "external_load", None) is not None:

@@ -52,6 +52,7 @@ TEMPLATE_MODULES = {
         "stick_forces",
         "contact_gap_fast",
         "contact_gap_general",
+        "rhs_bondgraph",
     ),
     integrate: (
         "dense_eval",
@@ -163,12 +164,14 @@ class CoreConfig:
     tripod_nonlinear: bool = False
     contact: str = "state"
     free_exact: bool = True
+    graph: str | None = None  # a bond graph whose right-hand side replaces the hand one
 
     @property
     def fast(self) -> bool:
         """The thesis's kinematics, tripod and contact states with a memoryless law."""
         return (
-            not self.kinematics_exact
+            self.graph is None
+            and not self.kinematics_exact
             and not self.tripod_nonlinear
             and self.contact == "state"
             and not self.law.state_names
@@ -184,7 +187,7 @@ class CoreConfig:
         drive = getattr(self.drive_kernel, "__name__", "drive")
         flags = "".join(
             (
-                "f" if self.fast else "g",
+                ("b" + self.graph) if self.graph else ("f" if self.fast else "g"),
                 "k" if self.kinematics_exact else "",
                 "t" if self.tripod_nonlinear else "",
                 {"state": "", "algebraic": "a", "preload": "p"}[self.contact],
@@ -197,6 +200,17 @@ class CoreConfig:
 
 def config_for(params, model_options, compiled_drive, solver) -> CoreConfig:
     """The :class:`CoreConfig` of a stage, model options, compiled drive and solver."""
+    if model_options.equations == "bondgraph":
+        from frictionstage.bondgraph.plug import graph_for
+
+        return CoreConfig(
+            n_actuators=params.n_actuators,
+            law=model_options.friction_class,
+            drive_kernel=compiled_drive.kernel,
+            kinematics_exact=model_options.kinematics == "exact",
+            free_exact=False,  # the graph's own equations throughout
+            graph=graph_for(model_options.kinematics),
+        )
     return CoreConfig(
         n_actuators=params.n_actuators,
         law=model_options.friction_class,
@@ -229,7 +243,12 @@ def _sources(config: CoreConfig) -> list[str | None]:
     files: list[str | None] = [inspect.getsourcefile(m) for m in (layout, *TEMPLATE_MODULES)]
     files.append(__file__)
     kernels = config.law.kernels()
-    for fn in (config.drive_kernel, kernels.force, kernels.cone, kernels.slip):
+    extra = []
+    if config.graph is not None:
+        from frictionstage.bondgraph.plug import graph_rhs
+
+        extra.append(graph_rhs(config.graph))
+    for fn in (config.drive_kernel, kernels.force, kernels.cone, kernels.slip, *extra):
         if fn is None:
             continue
         try:
@@ -304,7 +323,7 @@ def _bindings(config: CoreConfig) -> dict[str, Any]:
         LAW_SLIP=_inlined(kernels.slip) if kernels.slip is not None else _no_slip,
         DRIVE=_inlined(config.drive_kernel),
         STAGE_FAST=config.fast,
-        GENERAL=not config.fast,
+        GENERAL=not config.fast and config.graph is None,
         STICK=config.law.has_stick,
         FREE_EXACT=config.free_exact,
     )
@@ -321,6 +340,9 @@ def _build(config: CoreConfig) -> Core:
                 continue
             scope.setdefault(name, value)
     scope.update(_bindings(config))
+    # numba names the compiled functions' environment after the globals' module: a real
+    # one, so that a function loaded from the cache can rebuild it
+    scope["__name__"] = integrate.__name__
     digest = source_hash(config)
     tag = config.tag()
     compiled: dict[str, Any] = {}
@@ -345,7 +367,13 @@ def _build(config: CoreConfig) -> Core:
                 jitted = njit(fastmath=FASTMATH.get(name, False))(fn)
             compiled[name] = jitted
             scope[name] = jitted
-    scope["RHS"] = compiled["rhs_fast"] if config.fast else compiled["rhs_general"]
+    if config.graph is not None:
+        from frictionstage.bondgraph.plug import graph_rhs
+
+        scope["GRAPH_RHS"] = graph_rhs(config.graph)
+        scope["RHS"] = compiled["rhs_bondgraph"]
+    else:
+        scope["RHS"] = compiled["rhs_fast"] if config.fast else compiled["rhs_general"]
     if digest is not None:
         _prune_stale(tag, digest)
     return Core(config, compiled["advance"], compiled["evaluate_rhs"], compiled)

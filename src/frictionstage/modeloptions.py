@@ -44,9 +44,12 @@ from frictionstage.friction import (
 from frictionstage.layout import StateLayout, state_layout
 from frictionstage.params import ParameterError, StageParameters
 
-__all__ = ["ModelOptions", "KINEMATICS", "TRIPODS", "NORMAL_CONTACTS"]
+__all__ = ["ModelOptions", "KINEMATICS", "TRIPODS", "NORMAL_CONTACTS", "EQUATIONS"]
 
 KINEMATICS = ("thesis", "exact")
+#: Where the equations come from: the hand derivation of frictionstage.model, or the
+#: stage's bond graph (frictionstage.bondgraph), derived and compiled as a model of its own.
+EQUATIONS = ("hand", "bondgraph")
 TRIPODS = ("linear", "nonlinear")
 NORMAL_CONTACTS = ("state", "algebraic", "preload")
 
@@ -57,6 +60,7 @@ _OPTION_NAMES = (
     "normal_contact",
     "vertical_damping",
     "external_load",
+    "equations",
 )
 
 
@@ -85,6 +89,10 @@ class ModelOptions:
     external_load : three floats
         A constant load on the stage ``(Fx [N], Fy [N], Tz [N m])`` (for example a spring
         or a process force), zero in the thesis.
+    equations : {"hand", "bondgraph"}
+        ``hand``: the equations of :mod:`frictionstage.model`; ``bondgraph``: derived from
+        the stage's bond graph (:mod:`frictionstage.bondgraph`, the thesis's model with
+        either kinematics, three actuators) and compiled as a model of its own.
     """
 
     friction: Any = "thesis"
@@ -93,6 +101,7 @@ class ModelOptions:
     normal_contact: str = "state"
     vertical_damping: float = 1e4
     external_load: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    equations: str = "hand"
     _law: dict = field(default_factory=dict, init=False, repr=False, compare=False)
     # The law's class travels with the options when they are pickled (to a worker process),
     # so that a law registered by the user's own module is imported and registered there.
@@ -123,6 +132,7 @@ class ModelOptions:
         _choice("kinematics", self.kinematics, KINEMATICS)
         _choice("tripod", self.tripod, TRIPODS)
         _choice("normal_contact", self.normal_contact, NORMAL_CONTACTS)
+        _choice("equations", self.equations, EQUATIONS)
         v = self.vertical_damping
         if isinstance(v, bool) or not (
             isinstance(v, (int, float, np.floating, np.integer)) and np.isfinite(v) and v >= 0
@@ -180,6 +190,7 @@ class ModelOptions:
             "normal_contact": self.normal_contact,
             "vertical_damping": self.vertical_damping,
             "external_load": list(self.external_load),
+            "equations": self.equations,
         }
 
     def replace(self, **changes: Any) -> ModelOptions:
@@ -263,6 +274,7 @@ class ModelOptions:
             self.kinematics == "thesis"
             and self.tripod == "linear"
             and self.normal_contact == "state"
+            and self.equations == "hand"
             and not cls.state_names
             and not cls.has_stick
         )
@@ -287,6 +299,8 @@ class ModelOptions:
             )
         if any(self.external_load):
             out["external_load"] = list(self.external_load)
+        if self.equations != "hand":
+            out["equations"] = self.equations
         return out
 
     def check(self, params: StageParameters, drive=None) -> None:
@@ -305,3 +319,22 @@ class ModelOptions:
                 "(gravity or preload must be positive)"
             )
         self.law(params)  # the law's parameters from this stage must be valid
+        if self.equations == "bondgraph":
+            if params.n_actuators != 3:
+                raise ParameterError(
+                    "equations: the stage's bond graph has three actuators, the stage "
+                    f"{params.n_actuators}"
+                )
+            others = {
+                "friction": (self.friction, "thesis"),
+                "tripod": (self.tripod, "linear"),
+                "normal_contact": (self.normal_contact, "state"),
+            }
+            for name, (value, needed) in others.items():
+                if value != needed:
+                    raise ParameterError(
+                        f"equations: the stage's bond graph is the thesis's model; {name} "
+                        f"must be {needed!r} with it, got {value!r}"
+                    )
+            if any(self.external_load):
+                raise ParameterError("equations: the stage's bond graph has no external load")

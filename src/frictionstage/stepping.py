@@ -272,7 +272,12 @@ class Stepper:
         lay = self.layout
         n = lay.n_total
         self._P = pack_parameters(params, model)
-        self._FP = np.ascontiguousarray(self._law.packed(), dtype=np.float64)
+        if self._config.graph is not None:
+            from frictionstage.bondgraph.plug import graph_parameters
+
+            self._FP = graph_parameters(self._config.graph, params)
+        else:
+            self._FP = np.ascontiguousarray(self._law.packed(), dtype=np.float64)
         self._DP = np.ascontiguousarray(self._comp.data, dtype=np.float64)
         self._ws = make_workspace(n, lay.n_actuators, self._comp.harmonic, self._config.fast)
         period = problem.period
