@@ -7,11 +7,15 @@ import pytest
 import sympy as sp
 from hand_model import d77_symbolic
 
+from coretools import core_rhs
 from frictionstage import EllipticalDrive
 from frictionstage.bondgraph import derive
-from frictionstage.integrate import evaluate_rhs
-from frictionstage.model import N_STATES, STATE_NAMES, pack_parameters, rhs_reference
+from frictionstage.layout import N_PHYS as N_STATES
+from frictionstage.layout import state_layout
+from frictionstage.model import rhs_reference
 from frictionstage.modeloptions import ModelOptions
+
+STATE_NAMES = state_layout(3).names()
 
 MODES = list(itertools.product((0, 1), repeat=3))
 SCALE = np.r_[[1e-3] * 3, [100.0] * 3, [0.1] * 9, [1e3] * 9, [1e-5] * 9, [1e-5] * 3]
@@ -77,7 +81,7 @@ def test_compiled_rhs_equals_rhs_reference(stage_model, stage_compiled, thesis, 
     par = stage_model.parameter_values(thesis)
     m = np.array(mode, dtype=np.int64)
     out = np.empty(stage_model.n_states + stage_model.n_quadratures)
-    arrays = (coeffs.sin_amplitude, coeffs.cos_amplitude, coeffs.offset, coeffs.angular_frequency)
+    core_f = core_rhs(thesis, EllipticalDrive((75, 135, 15)))
     for _ in range(10):
         y = rng.normal(size=N_STATES) * SCALE
         t = rng.uniform(0, 3e-3)
@@ -85,7 +89,7 @@ def test_compiled_rhs_equals_rhs_reference(stage_model, stage_compiled, thesis, 
         ref = rhs_reference(t, y, thesis, coeffs, m)
         np.testing.assert_allclose(out[:N_STATES], ref, rtol=1e-12, atol=1e-13 * np.abs(ref).max())
         # the quadratures are frictionstage.model's six, in its order
-        core = evaluate_rhs(t, np.r_[y, np.zeros(6)], m, pack_parameters(thesis), *arrays)
+        core = core_f(t, np.r_[y, np.zeros(6)], m)
         np.testing.assert_allclose(
             out[N_STATES:], core[N_STATES:], rtol=1e-11, atol=1e-12 * np.abs(core[N_STATES:]).max()
         )
@@ -97,9 +101,8 @@ def test_exact_variant_equals_the_cores_exact_kinematics(thesis):
 
     cm = compile_model(exact)
     model = ModelOptions(kinematics="exact")
-    P = pack_parameters(thesis, model)
     coeffs = EllipticalDrive((75, 135, 15)).coefficients(thesis)
-    arrays = (coeffs.sin_amplitude, coeffs.cos_amplitude, coeffs.offset, coeffs.angular_frequency)
+    core_f = core_rhs(thesis, EllipticalDrive((75, 135, 15)), model)
     par = exact.parameter_values(thesis)
     rng = np.random.default_rng(7)
     out = np.empty(exact.n_states + exact.n_quadratures)
@@ -110,7 +113,7 @@ def test_exact_variant_equals_the_cores_exact_kinematics(thesis):
             y[33:35] = rng.normal(size=2) * 5e-3  # a travel that makes the arm matter
             t = rng.uniform(0, 3e-3)
             cm.rhs(t, y, m, coeffs.voltages(t), par, out)
-            core = evaluate_rhs(t, np.r_[y, np.zeros(6)], m, P, *arrays)
+            core = core_f(t, np.r_[y, np.zeros(6)], m)
             np.testing.assert_allclose(
                 out[:N_STATES],
                 core[:N_STATES],
