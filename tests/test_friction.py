@@ -450,3 +450,36 @@ def test_laws_from_stage_parameters():
     assert derived.damping_velocity == derived.v_s
     with pytest.raises(ParameterError, match="valid laws"):
         friction_law_from_stage("dahl", stage)
+
+
+def test_lugre_on_the_stage_stays_near_the_cone(thesis):
+    """LuGre with its stage-derived parameters (damping fading with slip, Olsson et al.
+    1998): the friction force, less its viscous part, never leaves the cone mu_s Fz, and
+    the result does not hinge on sigma1."""
+    from frictionstage import EllipticalDrive, Problem, simulate
+    from frictionstage.simulate import contact_slip, final_pose, tangential_forces
+
+    pb = Problem(parameters=thesis, drive=EllipticalDrive((75, 135, 15))).with_values(
+        {"model.friction": "lugre"}
+    )
+    ds = simulate(pb, 3e-3)
+    law = pb.model.law(thesis)
+    f = tangential_forces(ds).values
+    dv = contact_slip(ds).values
+    fz = np.stack([ds[f"contact_force_{j}_N"].values for j in (1, 2, 3)], axis=1)
+    on = (ds.contact.values == 1) & (fz > 1e-6)
+    bristle = np.hypot(f[..., 0], f[..., 1]) - law.sigma2 * np.hypot(dv[..., 0], dv[..., 1])
+    assert on.sum() > 100
+    assert np.all(bristle[on] <= 1.0001 * law.mu_s * fz[on])
+    x = final_pose(ds)["x_m"]
+    for factor in (0.1, 10.0):
+        other = pb.with_values({"model.friction.sigma1": law.sigma1 * factor})
+        assert final_pose(simulate(other, 3e-3))["x_m"] == pytest.approx(x, rel=1e-3)
+    # the 1995 paper's constant damping, by contrast, drives the force far out of the cone
+    paper = pb.with_values(
+        {"model.friction.sigma1": math.sqrt(1e5), "model.friction.damping_velocity": math.inf}
+    )
+    ds_paper = simulate(paper, 3e-3)
+    f_paper = np.hypot(*np.moveaxis(tangential_forces(ds_paper).values, -1, 0))
+    fz_paper = np.stack([ds_paper[f"contact_force_{j}_N"].values for j in (1, 2, 3)], axis=1)
+    assert np.nanmax(f_paper / np.maximum(law.mu_s * fz_paper, 1e-12)) > 10

@@ -816,16 +816,20 @@ def friction_law_from_mapping(
         raise ParameterError(f"{source}: {exc}") from None
 
 
-def laws_table() -> str:
-    """A markdown table of the registered laws, their parameters and units (for the docs)."""
+def laws_table(builtin_only: bool = False) -> str:
+    """A markdown table of the registered laws, their parameters and units (for the docs:
+    ``docs/friction_laws.md`` holds the built-in ones)."""
     lines = ["| law | what it is | parameters |", "|---|---|---|"]
     for name, cls in FRICTION_LAWS.items():
+        if builtin_only and cls.__module__ != __name__:
+            continue
         params = ", ".join(
             f"`{p}` [{meta['unit']}]" if meta["unit"] else f"`{p}`"
             for p, meta in cls.parameters().items()
         )
         states = f" States per contact: {', '.join(cls.state_names)}." if cls.state_names else ""
-        lines.append(f"| `{name}` | {cls.summary}.{states} | {params} |")
+        summary = cls.summary.replace("|", "\\|")  # a bar would end the table cell
+        lines.append(f"| `{name}` | {summary}.{states} | {params} |")
     return "\n".join(lines)
 
 

@@ -56,6 +56,9 @@ __all__ = [
     "to_netcdf",
     "to_mat",
     "as_problem",
+    "problem_of",
+    "contact_slip",
+    "tangential_forces",
 ]
 
 #: The name used before the problem description (the solver options of a problem).
@@ -613,6 +616,76 @@ def summary(ds: xr.Dataset) -> dict:
     lay = pb.model.layout(pb.parameters)
     out["state_count"] = lay.n_physical + lay.n_extra
     return out
+
+
+def contact_slip(ds: xr.Dataset) -> xr.DataArray:
+    """The slip ``dv = v_tip - v_stage`` at each contact [m/s], on (time, actuator, xy),
+    from the sampled states (the model's kinematics and tripod)."""
+    from frictionstage.kinematics import jacobian_and_height, thesis_jacobian
+
+    pb = problem_of(ds)
+    params, model = pb.parameters, pb.model
+    lay = model.layout(params)
+    n = lay.n_actuators
+    names = list(ds["state"].values)
+    full = np.zeros((ds.sizes["time"], lay.n_total))
+    full[:, lay.physical_indices()] = ds["states"].values
+    assert len(names) == len(lay.physical_indices())
+    v = full[:, lay.element_slice("v")].reshape(-1, n, 3)
+    if model.tripod == "nonlinear":
+        z = full[:, lay.element_slice("z")].reshape(-1, n, 3)
+        jac = jacobian_and_height(params.element_positions(), params.tip_length, z)[0]
+        tip = np.einsum("tjrc,tjc->tjr", jac[..., :2, :], v)
+    else:
+        j0 = thesis_jacobian(params.element_positions(), params.tip_length)[:2]
+        tip = v @ j0.T
+    pos = params.actuator_positions()[None, :, :]
+    if model.kinematics == "exact":
+        pos = pos - full[:, None, lay.x : lay.y + 1]
+    om = full[:, None, lay.omega]
+    stage = np.stack(
+        [full[:, None, lay.vx] - pos[..., 1] * om, full[:, None, lay.vy] + pos[..., 0] * om],
+        axis=-1,
+    )
+    return xr.DataArray(
+        tip - stage,
+        dims=("time", "actuator", "xy"),
+        coords={"time": ds.time, "actuator": ds.actuator, "xy": ["x", "y"]},
+        attrs={"units": "m/s", "long_name": "slip at the contact, tip minus stage"},
+    )
+
+
+def tangential_forces(ds: xr.Dataset) -> xr.DataArray:
+    """The friction force on the stage at each contact [N], on (time, actuator, xy), from
+    the sampled states through the friction law (zero off contact; NaN while a contact
+    sticks, where the force is the constraint's)."""
+    pb = problem_of(ds)
+    params, model = pb.parameters, pb.model
+    law = model.law(params)
+    lay = model.layout(params)
+    n = lay.n_actuators
+    slip = contact_slip(ds).values
+    full = np.zeros((ds.sizes["time"], lay.n_total))
+    full[:, lay.physical_indices()] = ds["states"].values
+    mode = ds["contact"].values
+    fz = normal_forces(full, mode, params, model)
+    states = None
+    if lay.law_states:
+        states = full[:, lay.law : lay.law + lay.law_states * n].reshape(-1, n, lay.law_states)
+    out = np.zeros_like(slip)
+    for k in range(slip.shape[0]):
+        for j in range(n):
+            if mode[k, j] == 1:
+                z = None if states is None else states[k, j]
+                out[k, j] = law.force(slip[k, j], fz[k, j], z)[0]
+            elif mode[k, j] == 2:
+                out[k, j] = np.nan
+    return xr.DataArray(
+        out,
+        dims=("time", "actuator", "xy"),
+        coords={"time": ds.time, "actuator": ds.actuator, "xy": ["x", "y"]},
+        attrs={"units": "N", "long_name": "friction force on the stage"},
+    )
 
 
 def problem_of(ds: xr.Dataset) -> Problem:
