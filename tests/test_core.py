@@ -93,7 +93,9 @@ def test_error_norm_is_the_dop853_estimate():
     err5 = np.sum((e5 / sc)[keep] ** 2)
     err3 = np.sum((e3 / sc)[keep] ** 2)
     expect = h * err5 / np.sqrt((err5 + 0.01 * err3) * keep.size)
-    assert integrate.error_norm(K, h, y, ynew, atol, rtol) == pytest.approx(expect, rel=1e-12)
+    e5s, e3s = np.zeros(n), np.zeros(n)
+    got = integrate.error_norm(K, h, y, ynew, atol, rtol, e5s, e3s)
+    assert got == pytest.approx(expect, rel=1e-12)
 
 
 def test_layout_constants_are_the_three_actuator_table():

@@ -449,7 +449,7 @@ def test_laws_from_stage_parameters():
     assert derived.sigma0 == pytest.approx(k_t / (stage.contact_stiffness * stage.gap))
     assert derived.damping_velocity == derived.v_s
     with pytest.raises(ParameterError, match="valid laws"):
-        friction_law_from_stage("dahl", stage)
+        friction_law_from_stage("no-such-law", stage)
 
 
 def test_lugre_on_the_stage_stays_near_the_cone(thesis):

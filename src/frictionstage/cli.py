@@ -401,6 +401,23 @@ def _parse_set_value(path: str, text: str) -> Any:
         return text
 
 
+def _set_names(assignments: Sequence[str]) -> list[str]:
+    """The field names ``--set`` changes (parameters resolved from thesis symbols)."""
+    from frictionstage.params import StageParameters
+
+    out = []
+    for item in assignments:
+        key = item.partition("=")[0].strip()
+        if "." in key:
+            out.append(key.rsplit(".", 1)[-1])
+        elif key:
+            try:
+                out.append(StageParameters.resolve_name(key))
+            except ParameterError:
+                pass
+    return out
+
+
 def _overrides(problem, assignments: Sequence[str]):
     """``--set`` on top of a problem: parameters by name or symbol, others by path."""
     from frictionstage.params import StageParameters
@@ -446,6 +463,10 @@ def load_problem_args(args: argparse.Namespace):
         changes["external_load"] = tuple(args.external_load)
     if changes:
         problem = problem.replace(model=problem.model.replace(**changes))
+    unused = problem.model.unused_parameters()
+    for name in _set_names(args.set):
+        if name in unused:
+            raise ParameterError(f"--set {name}: {unused[name]}; the change would have no effect")
     return problem, run
 
 
@@ -834,7 +855,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     from frictionstage.outputs import Terminated, install_signal_handlers
 
     parser = _build_parser()
-    args = parser.parse_args(argv)
+    try:
+        args = parser.parse_args(argv)
+    except SystemExit as exc:  # a usage error (or --help): its one-line message is printed
+        return exc.code if isinstance(exc.code, int) else EXIT_INPUT
     handlers = {
         "simulate": _cmd_simulate,
         "reproduce": _cmd_reproduce,

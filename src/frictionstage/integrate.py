@@ -167,9 +167,9 @@ LoopConfig = namedtuple(
     ],
 )
 
-RkWork = namedtuple("RkWork", ["K", "tmp", "ynew", "F", "ydense"])
+RkWork = namedtuple("RkWork", ["K", "tmp", "ynew", "F", "ydense", "e5", "e3"])
 """The Runge-Kutta step: the stages ``K``, a stage input, the new solution, the dense
-output's coefficients ``F`` and a dense value."""
+output's coefficients ``F``, a dense value, the error estimates' scratch."""
 
 EventWork = namedtuple(
     "EventWork",
@@ -219,6 +219,8 @@ def make_workspace(n_states: int, n_actuators: int, harmonic=None, fast: bool = 
         ynew=np.zeros(n),
         F=np.zeros((_IPOW, n)),
         ydense=np.zeros(n),
+        e5=np.zeros(n),
+        e3=np.zeros(n),
     )
     ev = EventWork(
         cand=np.zeros(na, dtype=np.bool_),
@@ -438,30 +440,43 @@ def stage_input(s, y, K, h, tmp):  # pragma: no cover - compiled
         stage_input_full(s, y, K, h, tmp)
 
 
-def error_norm(K, h, y, ynew, atol, rtol):  # pragma: no cover - compiled
+def error_norm(K, h, y, ynew, atol, rtol, e5, e3):  # pragma: no cover - compiled
     """DOP853's combined 5th/3rd-order error estimate (as SciPy's), RMS over the physical
-    states and the model options' states (the quadratures are not controlled)."""
+    states and the model options' states (the quadratures are not controlled); ``e5`` and
+    ``e3`` are scratch vectors of the state's length."""
     n = y.shape[0]
+    for k in range(n):
+        e5[k] = 0.0
+        e3[k] = 0.0
+    # stage by stage over contiguous rows (vectorised), then one pass over the states
+    for q in range(_E5IDX.shape[0]):
+        s = _E5IDX[q]
+        c = _E5[s]
+        for k in range(n):
+            e5[k] += c * K[s, k]
+    for q in range(_E3IDX.shape[0]):
+        s = _E3IDX[q]
+        c = _E3[s]
+        for k in range(n):
+            e3[k] += c * K[s, k]
     err5 = 0.0
     err3 = 0.0
-    count = 0
-    for k in range(n):
-        if N_PHYS <= k < N_CORE:
-            continue
-        a5 = 0.0
-        a3 = 0.0
-        for q in range(_E5IDX.shape[0]):
-            a5 += _E5[_E5IDX[q]] * K[_E5IDX[q], k]
-        for q in range(_E3IDX.shape[0]):
-            a3 += _E3[_E3IDX[q]] * K[_E3IDX[q], k]
+    for k in range(N_PHYS):
         sc = atol[k] + rtol * max(abs(y[k]), abs(ynew[k]))
-        err5 += (a5 / sc) ** 2
-        err3 += (a3 / sc) ** 2
-        count += 1
+        a = e5[k] / sc
+        b = e3[k] / sc
+        err5 += a * a
+        err3 += b * b
+    for k in range(N_CORE, n):
+        sc = atol[k] + rtol * max(abs(y[k]), abs(ynew[k]))
+        a = e5[k] / sc
+        b = e3[k] / sc
+        err5 += a * a
+        err3 += b * b
     if err5 == 0.0 and err3 == 0.0:
         return 0.0
     denom = err5 + 0.01 * err3
-    return abs(h) * err5 / math.sqrt(denom * count)
+    return abs(h) * err5 / math.sqrt(denom * (N_PHYS + n - N_CORE))
 
 
 def reset_law_states(y, j):  # pragma: no cover - compiled
@@ -653,7 +668,7 @@ def dop853_step(t, h, y, f, mode, cfg, rk, rw, stats):  # pragma: no cover - com
     for k in range(n):
         if not math.isfinite(ynew[k]):
             return 1e10, False
-    return error_norm(K, h, y, ynew, cfg.atol, cfg.rtol), True
+    return error_norm(K, h, y, ynew, cfg.atol, cfg.rtol, rk.e5, rk.e3), True
 
 
 def contact_candidates(h, y, ynew, mode, P, cand, jac_tmp):  # pragma: no cover - compiled
@@ -1015,12 +1030,13 @@ def advance(y, f, mode, y_end, mode_end, t_end, cfg, ws, out_t, out_y, out_mode,
             if t_stop > t_new:
                 t_stop = t_new
         # ---- this step serves samples and end states up to t_stop (now and later calls)
-        for k in range(n):
-            y_prev[k] = y[k]
-        for j in range(N_ACT):
-            mode_prev[j] = mode[j]
-        ls_f[LS_T_PREV] = t
-        ls_f[LS_H_PREV] = h
+        if dense_ready:
+            for k in range(n):
+                y_prev[k] = y[k]
+            for j in range(N_ACT):
+                mode_prev[j] = mode[j]
+            ls_f[LS_T_PREV] = t
+            ls_f[LS_H_PREV] = h
         ls_i[LI_DENSE_VALID] = 1 if dense_ready else 0
         if dense_ready and cfg.sampling:
             upto = t_stop if t_stop < sample_limit else sample_limit

@@ -303,6 +303,17 @@ class ModelOptions:
             out["equations"] = self.equations
         return out
 
+    def unused_parameters(self) -> dict[str, str]:
+        """Stage parameters and options that do not enter this model, with the reason (an
+        explicit change of one is refused by the command line: it would have no effect)."""
+        out: dict[str, str] = {}
+        if not self.has_vertical:
+            why = "does not enter the model unless normal_contact = 'preload'"
+            out["gravity"] = why
+            out["preload"] = why
+            out["vertical_damping"] = why
+        return out
+
     def check(self, params: StageParameters, drive=None) -> None:
         """Refuse combinations that have no meaning, naming the option and the reason."""
         from frictionstage.drive import DCDrive

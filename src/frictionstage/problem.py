@@ -432,7 +432,7 @@ class Problem:
             try:
                 changes["parameters"] = self.parameters.replace(**table)
             except ParameterError as exc:
-                raise ParameterError(f"parameters: {exc}") from None
+                raise _at_path("parameters", exc) from None
         if "model" in by_section:
             model_table = self.model.to_dict()
             for rest, value in by_section["model"].items():
@@ -445,21 +445,30 @@ class Problem:
                     raise ParameterError(f"model.{rest}: unknown path")
                 else:
                     model_table[rest] = value
-            changes["model"] = ModelOptions.from_mapping(model_table, source="model")
+            try:
+                changes["model"] = ModelOptions.from_mapping(model_table, source="model")
+            except ParameterError as exc:
+                raise _at_path("model", exc) from None
         if "solver" in by_section:
             for rest in by_section["solver"]:
                 if "." in rest:
                     raise ParameterError(f"solver.{rest}: unknown path")
-            changes["solver"] = SolverOptions.from_mapping(
-                by_section["solver"], source="solver", base=self.solver
-            )
+            try:
+                changes["solver"] = SolverOptions.from_mapping(
+                    by_section["solver"], source="solver", base=self.solver
+                )
+            except ParameterError as exc:
+                raise _at_path("solver", exc) from None
         if "drive" in by_section:
             table = self.drive.to_dict()  # type: ignore[union-attr]
             for rest, value in by_section["drive"].items():
                 if "." in rest:
                     raise ParameterError(f"drive.{rest}: unknown path")
                 table[rest] = value
-            changes["drive"] = drive_from_mapping(table, source="drive")
+            try:
+                changes["drive"] = drive_from_mapping(table, source="drive")
+            except ParameterError as exc:
+                raise _at_path("drive", exc) from None
         elif "parameters" in changes and changes["parameters"].n_actuators != self.n_actuators:
             changes["drive"] = _preset_drive(
                 self.preset or "thesis", changes["parameters"].n_actuators
@@ -500,6 +509,18 @@ class Problem:
 
     def __hash__(self) -> int:
         return hash(self.to_toml_string())
+
+
+def _at_path(section: str, exc: ParameterError) -> ParameterError:
+    """``section: field: reason`` (or ``field: reason``) as ``section.field: reason``."""
+    text = str(exc)
+    prefix = f"{section}: "
+    while text.startswith(prefix):
+        text = text[len(prefix) :]
+    head, sep, rest = text.partition(": ")
+    if sep and " " not in head and "." not in head:
+        return ParameterError(f"{section}.{head}: {rest}")
+    return ParameterError(f"{section}: {text}")
 
 
 def load_problem(
