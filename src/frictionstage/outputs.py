@@ -56,9 +56,11 @@ __all__ = [
     "MANIFEST_NAME",
     "Terminated",
     "check_output_folder",
+    "folder_lock",
     "install_signal_handlers",
     "output_folder",
     "read_manifest",
+    "record_files",
 ]
 
 #: Name of the manifest file that marks a frictionstage output folder.
@@ -677,3 +679,52 @@ def _commit(
         _commit_in_place(staging, again.path, command, label)
     except OSError as exc:
         raise ParameterError(f"{label}: cannot write there ({_reason(exc)})") from None
+
+
+# ---------------------------------------------------------------------------- in place
+# A study's store is written in place as its cases finish (so that an interrupted study keeps
+# them): it is created through output_folder, then held by the same lock while it is written,
+# and its manifest is brought up to date with what it holds.
+@contextlib.contextmanager
+def folder_lock(out: str | Path, *, command: str = "", flag: str = "--out") -> Iterator[Path]:
+    """Hold the lock :func:`output_folder` takes for ``out``, without staging anything.
+
+    For a folder that is written in place while the work goes on (a study's store, written
+    case batch by case batch).  Whether the folder may be written is the caller's check.
+
+    Parameters
+    ----------
+    out : str or Path
+        The folder (existing or not).
+    command : str
+        Recorded in the lock, so that a second writer's message names the holder.
+    flag : str
+        How error messages name the folder.
+
+    Yields
+    ------
+    Path
+        The folder, absolute, with symbolic links resolved.
+
+    Raises
+    ------
+    ParameterError
+        Another frictionstage run holds the lock, or the folder cannot be written.
+    """
+    target = _inspect(out, True, flag)
+    with _locked(target, command, flag):
+        yield target.path
+
+
+def record_files(folder: str | Path, command: str) -> None:
+    """Rewrite the manifest of a folder written in place to name every file it holds now
+    (after :func:`folder_lock`; frictionstage's own lock file and debris are left out)."""
+    folder = Path(folder)
+    files = [
+        rel
+        for rel in _written_files(folder)
+        if rel not in _OWN_NAMES
+        and not rel.split("/")[-1].startswith(_TMP_FILE_PREFIX)
+        and not rel.startswith(_STAGING_PREFIX)
+    ]
+    _write_manifest(folder, command, files)

@@ -1,0 +1,401 @@
+"""What a study keeps of each case: the outputs, the status codes and the derived-output hook.
+
+Each case is one run of :class:`~frictionstage.stepping.Stepper` from rest to the case's
+duration, the same integration as :func:`frictionstage.simulate` of the case's problem with
+``solver.sample_interval = duration`` (bit for bit: tests/study/test_results.py), without
+building a trajectory dataset.  A case keeps the outputs of :data:`OUTPUTS` (final pose and
+velocities, direction, contact periods per actuator, energy balance, solver statistics, wall
+time), a :class:`CaseStatus` and an error message.
+
+Derived outputs
+---------------
+A derived output is a number computed from a finished case, in the worker, and stored beside
+the others.  Register one by name::
+
+    from frictionstage.study import register_derived
+
+    @register_derived("speed_m_s", units="m/s", long_name="mean speed over the run")
+    def speed(case):            # case: CaseResult (problem, duration, outputs)
+        return math.hypot(case.outputs["x_m"], case.outputs["y_m"]) / case.duration
+
+and name it in the study file: ``[study] derived = ["speed_m_s"]``.  A function in any
+importable module is named ``"package.module:function"`` (its name is the output's name; give
+it ``units`` and ``long_name`` attributes, or decorate it with :func:`derived_output`).  The
+workers import the module, so on a cluster it must be installed there too.  Built in:
+``per_cycle_step_m`` and ``per_cycle_rotation_rad``.
+"""
+
+from __future__ import annotations
+
+import importlib
+import math
+import time
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass
+from enum import IntEnum
+from typing import Any
+
+import numpy as np
+
+from frictionstage.params import ParameterError
+from frictionstage.problem import Problem
+
+__all__ = [
+    "CaseStatus",
+    "Output",
+    "OUTPUTS",
+    "CaseResult",
+    "DerivedOutput",
+    "DERIVED",
+    "register_derived",
+    "derived_output",
+    "resolve_derived",
+    "run_case",
+]
+
+
+class CaseStatus(IntEnum):
+    """The status code of a case in the store (``status``); :attr:`message` says it."""
+
+    PENDING = -1
+    OK = 0
+    INVALID = 1
+    SIMULATION_FAILED = 2
+    ERROR = 3
+    WORKER_LOST = 4
+
+    @property
+    def message(self) -> str:
+        return _STATUS_TEXT[self]
+
+    @property
+    def finished(self) -> bool:
+        """Whether the case has its final answer (success or failure)."""
+        return self is not CaseStatus.PENDING
+
+
+_STATUS_TEXT = {
+    CaseStatus.PENDING: "not computed yet",
+    CaseStatus.OK: "finished",
+    CaseStatus.INVALID: "the case's values make an invalid problem (see error)",
+    CaseStatus.SIMULATION_FAILED: "the simulation could not finish (see error)",
+    CaseStatus.ERROR: "the run raised an unexpected error (see error)",
+    CaseStatus.WORKER_LOST: "the worker process died every time it ran this case",
+}
+
+
+@dataclass(frozen=True)
+class Output:
+    """One stored output variable.
+
+    Attributes
+    ----------
+    name : str
+        Variable name in the store.
+    kind : {"float", "int", "str"}
+        float64 (missing: NaN), int64 (missing: -1) or text (missing: "").
+    units : str
+        Unit ("" for counts and text).
+    long_name : str
+        What it is.
+    per_actuator : bool
+        On ``(case, actuator)`` instead of ``case``.
+    """
+
+    name: str
+    kind: str
+    units: str
+    long_name: str
+    per_actuator: bool = False
+
+    @property
+    def fill(self) -> Any:
+        return {"float": math.nan, "int": -1, "str": ""}[self.kind]
+
+
+#: The outputs of every case, in store order (the derived outputs follow).
+OUTPUTS: tuple[Output, ...] = (
+    Output("x_m", "float", "m", "final stage x displacement x_s"),
+    Output("y_m", "float", "m", "final stage y displacement y_s"),
+    Output("theta_rad", "float", "rad", "final stage rotation theta_s"),
+    Output("vx_m_s", "float", "m/s", "final stage x velocity v_sx"),
+    Output("vy_m_s", "float", "m/s", "final stage y velocity v_sy"),
+    Output("omega_rad_s", "float", "rad/s", "final stage angular velocity"),
+    Output("direction_deg", "float", "deg", "direction of the displacement (NaN: no motion)"),
+    Output("contact_periods", "int", "", "contact periods of each actuator", per_actuator=True),
+    Output("energy_residual_J", "float", "J", "input work - dissipated - stored change"),
+    Output(
+        "unexplained_energy_residual_J",
+        "float",
+        "J",
+        "energy residual less the thesis model's lever-arm mismatch",
+    ),
+    Output("input_work_J", "float", "J", "work done by the drive"),
+    Output("solver_steps", "int", "", "accepted integration steps"),
+    Output("rejected_steps", "int", "", "rejected integration steps"),
+    Output("rhs_evaluations", "int", "", "right-hand side evaluations"),
+    Output("contact_events", "int", "", "located contact switches"),
+    Output("free_flight_phases", "int", "", "phases solved in closed form (no tip in contact)"),
+    Output("wall_time_s", "float", "s", "wall time of the run in its worker"),
+    Output("attempts", "int", "", "times the case was started (more than 1: retried)"),
+    Output("status", "int", "", "0 ok; see the flag meanings"),
+    Output("error", "str", "", "error message of a failed case (empty if it succeeded)"),
+)
+
+
+# ---------------------------------------------------------------------------- derived
+@dataclass(frozen=True)
+class CaseResult:
+    """What a derived-output function sees of a finished case.
+
+    Attributes
+    ----------
+    problem : Problem
+        The case's problem.
+    duration : float
+        Its simulated time [s].
+    outputs : mapping
+        The outputs of :data:`OUTPUTS` by name (``contact_periods`` as a list).
+    """
+
+    problem: Problem
+    duration: float
+    outputs: Mapping[str, Any]
+
+    @property
+    def cycles(self) -> float:
+        """Drive cycles in the run (duration / period)."""
+        return self.duration / self.problem.period
+
+
+@dataclass(frozen=True)
+class DerivedOutput:
+    """A derived output: ``function(case: CaseResult) -> float`` with its unit."""
+
+    name: str
+    function: Callable[[CaseResult], float]
+    units: str = ""
+    long_name: str = ""
+
+    def output(self) -> Output:
+        return Output(self.name, "float", self.units, self.long_name or self.name)
+
+
+#: Registered derived outputs, by name.
+DERIVED: dict[str, DerivedOutput] = {}
+
+
+def derived_output(
+    name: str | None = None, *, units: str = "", long_name: str = ""
+) -> Callable[[Callable[[CaseResult], float]], DerivedOutput]:
+    """Decorator: make a function a :class:`DerivedOutput` (without registering it)."""
+
+    def wrap(fn: Callable[[CaseResult], float]) -> DerivedOutput:
+        return DerivedOutput(name or fn.__name__, fn, units, long_name or (fn.__doc__ or ""))
+
+    return wrap
+
+
+def register_derived(
+    name: str, *, units: str = "", long_name: str = ""
+) -> Callable[[Callable[[CaseResult], float]], Callable[[CaseResult], float]]:
+    """Decorator: register a derived output under ``name`` (see the module docstring)."""
+    if not isinstance(name, str) or not name.isidentifier():
+        raise ParameterError(f"derived output name: must be an identifier, got {name!r}")
+    if any(o.name == name for o in OUTPUTS):
+        raise ParameterError(f"derived output {name!r}: the name of a built-in output")
+
+    def wrap(fn: Callable[[CaseResult], float]) -> Callable[[CaseResult], float]:
+        DERIVED[name] = DerivedOutput(name, fn, units, long_name)
+        return fn
+
+    return wrap
+
+
+def resolve_derived(ref: str) -> DerivedOutput:
+    """The derived output named ``ref``: a registered name or ``"module:attribute"``.
+
+    Raises
+    ------
+    ParameterError
+        For an unknown name, a module that cannot be imported or a missing attribute.
+    """
+    if ref in DERIVED:
+        return DERIVED[ref]
+    if ":" not in ref:
+        raise ParameterError(
+            f"{ref!r}: unknown derived output; registered: {', '.join(DERIVED) or 'none'}, "
+            "or name a function as 'module:function'"
+        )
+    module_name, _, attr = ref.partition(":")
+    try:
+        module = importlib.import_module(module_name)
+    except ImportError as exc:
+        raise ParameterError(f"{ref!r}: cannot import {module_name!r} ({exc})") from None
+    obj = getattr(module, attr, None)
+    if obj is None:
+        raise ParameterError(f"{ref!r}: {module_name!r} has no {attr!r}")
+    if isinstance(obj, DerivedOutput):
+        return obj
+    if not callable(obj):
+        raise ParameterError(f"{ref!r}: not a function")
+    return DerivedOutput(
+        attr, obj, getattr(obj, "units", ""), getattr(obj, "long_name", obj.__doc__ or "")
+    )
+
+
+@register_derived(
+    "per_cycle_step_m", units="m", long_name="stage displacement per drive cycle |(x, y)| / cycles"
+)
+def _per_cycle_step(case: CaseResult) -> float:
+    return math.hypot(case.outputs["x_m"], case.outputs["y_m"]) / case.cycles
+
+
+@register_derived(
+    "per_cycle_rotation_rad", units="rad", long_name="stage rotation per drive cycle theta / cycles"
+)
+def _per_cycle_rotation(case: CaseResult) -> float:
+    return case.outputs["theta_rad"] / case.cycles
+
+
+# ---------------------------------------------------------------------------- one case
+_WARM: set[Any] = set()
+
+
+def warm_up(problem: Problem) -> float:
+    """Compile (or load from the disk cache) the core of a problem's model configuration
+    once per process, with a one-period run; returns the seconds it took (0 when warm)."""
+    from frictionstage.core import config_for
+    from frictionstage.stepping import Stepper
+
+    config = config_for(
+        problem.parameters,
+        problem.model,
+        problem.drive.compiled(problem.parameters),  # type: ignore[union-attr]
+        problem.solver,
+    )
+    if config in _WARM:
+        return 0.0
+    t0 = time.perf_counter()
+    try:
+        Stepper(problem).advance(problem.period)
+    except Exception:  # noqa: BLE001 - the case itself reports what is wrong
+        pass
+    _WARM.add(config)
+    return time.perf_counter() - t0
+
+
+def _final_outputs(problem: Problem, duration: float) -> dict[str, Any]:
+    """Run from rest for ``duration`` and return the outputs of :data:`OUTPUTS`."""
+    from frictionstage.simulate import energy_balance
+    from frictionstage.stepping import Sampler, Stepper
+
+    stepper = Stepper(problem)
+    y0, mode0 = stepper.start
+    wall0 = time.perf_counter()
+    if problem.solver.sample_interval < duration:
+        # As simulate samples: the samples split closed-form phases, so the numbers are
+        # those of simulate at this interval, to the last bit.
+        from frictionstage.integrate import LI_NEXT_SAMPLE
+
+        sampler = Sampler(0.0, problem.solver.sample_interval, 2_000, lambda t, y, m: None)
+        stepper._ws.ls_i[LI_NEXT_SAMPLE] = 1  # as simulate.run: sample 0 is the start
+        stepper.advance_to(duration, sampler=sampler)
+    else:
+        stepper.advance_to(duration)
+    wall = time.perf_counter() - wall0
+    lay = stepper.layout
+    y = stepper.full_state
+    mode = stepper.contact
+    energy = energy_balance(y0, mode0, y, mode, problem.parameters, problem.model)
+    periods = stepper.contact_starts + (mode0 != 0)
+    x, yy = float(y[lay.x]), float(y[lay.y])
+    moved = math.hypot(x, yy) > 0.0 and int(np.sum(periods)) > 0
+    pose = stepper.pose
+    vel = stepper.velocity
+    stats = stepper.statistics
+    return {
+        "x_m": float(pose[0]),
+        "y_m": float(pose[1]),
+        "theta_rad": float(pose[2]),
+        "vx_m_s": float(vel[0]),
+        "vy_m_s": float(vel[1]),
+        "omega_rad_s": float(vel[2]),
+        "direction_deg": math.degrees(math.atan2(yy, x)) if moved else math.nan,
+        "contact_periods": [int(v) for v in periods],
+        "energy_residual_J": energy.balance_residual_J,
+        "unexplained_energy_residual_J": energy.unexplained_residual_J,
+        "input_work_J": energy.input_work_J,
+        "solver_steps": stats["steps"],
+        "rejected_steps": stats["rejected_steps"],
+        "rhs_evaluations": stats["rhs_evaluations"],
+        "contact_events": stats["events"],
+        "free_flight_phases": stats["free_flight_phases"],
+        "wall_time_s": wall,
+    }
+
+
+def run_case(
+    base: Problem,
+    changes: Mapping[str, Any],
+    duration: float,
+    *,
+    sample_interval_explicit: bool = False,
+    derived: tuple[DerivedOutput, ...] = (),
+) -> dict[str, Any]:
+    """Run one case and return its outputs, ``status`` and ``error`` (never raises for a
+    bad case: the failure is the result).
+
+    Parameters
+    ----------
+    base : Problem
+        The study's base problem.
+    changes : mapping
+        Dotted path -> value for this case.
+    duration : float
+        Simulated time [s].
+    sample_interval_explicit : bool
+        Keep the problem's ``solver.sample_interval`` (else sample only at the end).
+    derived : tuple of DerivedOutput
+        Derived outputs to compute.
+
+    Returns
+    -------
+    dict
+        The outputs of :data:`OUTPUTS` and of ``derived`` by name (missing ones absent),
+        ``status`` (a :class:`CaseStatus` value), ``error`` and ``setup_s`` (compilation or
+        cache loading before the run, not part of ``wall_time_s``).
+    """
+    from frictionstage.stepping import SimulationError
+
+    t0 = time.perf_counter()
+    setup = 0.0
+    try:
+        if not sample_interval_explicit:
+            changes = {**changes, "solver.sample_interval": float(duration)}
+        problem = base.with_values(changes) if changes else base
+        setup = warm_up(problem)
+        out = _final_outputs(problem, float(duration))
+        case = CaseResult(problem, float(duration), out)
+        for d in derived:
+            value = d.function(case)
+            out[d.name] = float(value) if value is not None else math.nan
+    except ParameterError as exc:
+        return _failed(CaseStatus.INVALID, str(exc), t0, setup)
+    except SimulationError as exc:
+        return _failed(CaseStatus.SIMULATION_FAILED, str(exc), t0, setup)
+    except Exception as exc:  # noqa: BLE001 - any failure is this case's result
+        return _failed(CaseStatus.ERROR, f"{type(exc).__name__}: {exc}", t0, setup)
+    out["status"] = int(CaseStatus.OK)
+    out["error"] = ""
+    out["setup_s"] = setup
+    return out
+
+
+def _failed(status: CaseStatus, message: str, t0: float, setup: float) -> dict[str, Any]:
+    return {
+        "status": int(status),
+        "error": message.splitlines()[0] if message else status.message,
+        "wall_time_s": time.perf_counter() - t0 - setup,
+        "setup_s": setup,
+    }

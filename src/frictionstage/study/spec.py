@@ -1,0 +1,691 @@
+"""The study file: a base problem, the axes and the sampling; the cases, generated lazily.
+
+A study file is TOML::
+
+    title = "amplitude and friction"      # optional, shown in the report
+
+    [problem]                              # a problem table (see frictionstage.problem)
+    preset = "thesis"
+    [problem.drive]
+    kind = "elliptical"
+    directions_deg = [60, 60, 60]
+
+    [study]
+    duration = 0.02                        # [s]; or give "duration" as an axis
+    sampling = "grid"                      # or "random" / "latin-hypercube" (n = ..., seed = ...)
+    derived = ["per_cycle_step_m"]         # optional extra outputs (frictionstage.study.results)
+
+    [axes]                                 # dotted paths (Problem.with_values) or "duration"
+    "drive.amplitude" = [100.0, 125.0, 150.0]
+    "model.friction" = ["thesis", "lugre"]
+
+    [[zip]]                                # fields varied together: one design dimension
+    "drive.frequency" = [1000.0, 2000.0]
+    "parameters.contact_stiffness" = [1e7, 2e7]
+
+An axis value is, for ``sampling = "grid"``, a list of values or a table ``{values = [...]}``
+or ``{start = A, stop = B, num = K, scale = "linear" | "log"}``.  For ``"random"`` and
+``"latin-hypercube"`` it is a range: ``[low, high]``, ``{low = A, high = B, scale = ...}``,
+``{relative = r}`` (the base value times ``1 - r`` to ``1 + r``), or a discrete choice: a list of
+names (``["thesis", "lugre"]``) or ``{values = [...]}``.  The fields of a ``[[zip]]`` group
+share one position on the grid, or one random variate.
+
+The cases are never built in memory: :meth:`Study.case_values` computes the values of case
+``i`` from ``i`` (grid: the mixed-radix digits of ``i``, last axis fastest; random: blocks of
+variates drawn from ``(seed, block)``; latin hypercube: one permutation of the strata per
+group, drawn from ``seed``, plus the block variates as the position within each stratum).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import math
+import tomllib
+from collections.abc import Iterator, Mapping, Sequence
+from dataclasses import dataclass, field
+from functools import cached_property
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from frictionstage.params import ParameterError, StageParameters
+from frictionstage.problem import SECTIONS, Problem
+
+__all__ = [
+    "SAMPLINGS",
+    "DURATION_AXIS",
+    "Axis",
+    "Group",
+    "Study",
+    "load_study",
+    "parse_study",
+]
+
+#: How the cases are placed in the space of the axes.
+SAMPLINGS = ("grid", "random", "latin-hypercube")
+#: The axis name that varies the simulated time of each case.
+DURATION_AXIS = "duration"
+#: Random variates are drawn in blocks of this many cases, each block from ``(seed, block)``,
+#: so that any case's values are found without drawing those of the cases before it.
+VARIATE_BLOCK = 4096
+#: Format of the canonical description (its fingerprint identifies a store's study).
+SPEC_FORMAT = 1
+
+_STUDY_KEYS = ("duration", "sampling", "n", "seed", "derived")
+_TOP_KEYS = ("title", "problem", "study", "axes", "zip")
+
+
+def _is_number(v: Any) -> bool:
+    return isinstance(v, (int, float, np.integer, np.floating)) and not isinstance(v, bool)
+
+
+def _plain(value: Any) -> Any:
+    """A TOML/JSON-ready value: tuples and arrays as lists, NumPy scalars as Python ones."""
+    if isinstance(value, np.generic):
+        return value.item()
+    if isinstance(value, (tuple, list, np.ndarray)):
+        return [_plain(v) for v in value]
+    return value
+
+
+def label(value: Any) -> str:
+    """The text label of a value that is not a plain number (``"75,135,15"``, ``"lugre"``)."""
+    if isinstance(value, (tuple, list)):
+        return ",".join(f"{float(v):g}" if _is_number(v) else str(v) for v in value)
+    return str(value)
+
+
+# ---------------------------------------------------------------------------- axes
+@dataclass(frozen=True)
+class Axis:
+    """One varied field.
+
+    Attributes
+    ----------
+    name : str
+        The name as the study file gives it; the store's coordinate carries this name.
+    path : str
+        The resolved dotted path (``parameters.NAME`` with the field name for a thesis
+        symbol), or ``"duration"``.
+    values : tuple or None
+        The values of a grid axis or the choices of a discrete random axis.
+    low, high : float or None
+        The range of a continuous random axis.
+    scale : {"linear", "log"}
+        How a range is filled (``"log"``: uniform in the logarithm).
+    """
+
+    name: str
+    path: str
+    values: tuple[Any, ...] | None = None
+    low: float | None = None
+    high: float | None = None
+    scale: str = "linear"
+
+    @property
+    def is_range(self) -> bool:
+        return self.values is None
+
+    @property
+    def numeric(self) -> bool:
+        """Whether the coordinate is a number (otherwise a text label)."""
+        return self.is_range or all(_is_number(v) for v in self.values)  # type: ignore[union-attr]
+
+    @cached_property
+    def _coords(self) -> np.ndarray:
+        assert self.values is not None
+        if self.numeric:
+            return np.asarray([float(v) for v in self.values], dtype=float)
+        return np.asarray([label(v) for v in self.values], dtype=object)
+
+    def coordinates_at(self, positions: np.ndarray) -> np.ndarray:
+        """Coordinates of the values at the given positions of :attr:`values`."""
+        return self._coords[positions]
+
+    def coordinates_from_variates(self, u: np.ndarray) -> np.ndarray:
+        """Coordinates of random values, from variates ``u`` in [0, 1)."""
+        if self.values is not None:
+            return self.coordinates_at(self.positions_from_variates(u))
+        lo, hi = float(self.low), float(self.high)  # type: ignore[arg-type]
+        if self.scale == "log":
+            return np.exp(math.log(lo) + u * (math.log(hi) - math.log(lo)))
+        return lo + u * (hi - lo)
+
+    def positions_from_variates(self, u: np.ndarray) -> np.ndarray:
+        assert self.values is not None
+        k = len(self.values)
+        return np.minimum((u * k).astype(np.int64), k - 1)
+
+    def value_at(self, position: int) -> Any:
+        """The value (as the problem takes it) at a position of :attr:`values`."""
+        return _plain(self.values[position])  # type: ignore[index]
+
+    def canonical(self) -> dict[str, Any]:
+        out: dict[str, Any] = {"name": self.name, "path": self.path}
+        if self.values is not None:
+            out["values"] = _plain(self.values)
+        else:
+            out.update(low=self.low, high=self.high, scale=self.scale)
+        return out
+
+
+@dataclass(frozen=True)
+class Group:
+    """One dimension of the design: a single axis, or the axes of a ``[[zip]]`` group."""
+
+    axes: tuple[Axis, ...]
+    zipped: bool = False
+
+    @property
+    def length(self) -> int:
+        """Number of grid positions (the values of each of its axes)."""
+        return len(self.axes[0].values or ())
+
+
+# ---------------------------------------------------------------------------- the study
+@dataclass(frozen=True, eq=False)
+class Study:
+    """A validated study: the base problem, the design, the duration and the outputs.
+
+    Build it with :func:`load_study` (a file) or :func:`parse_study` (a mapping).
+
+    Attributes
+    ----------
+    problem : Problem
+        The base problem; every case is ``problem.with_values(case values)``.
+    groups : tuple of Group
+        The design's dimensions, in the file's order (``[axes]``, then ``[[zip]]``).
+    sampling : str
+        One of :data:`SAMPLINGS`.
+    n : int
+        Number of random or latin-hypercube cases (grid: the product of the lengths).
+    seed : int
+        Seed of the random variates.
+    duration : float or None
+        Simulated time of each case [s] (None when ``duration`` is an axis).
+    derived : tuple of str
+        Derived outputs (names in :data:`frictionstage.study.results.DERIVED` or
+        ``"module:function"`` references).
+    sample_interval_explicit : bool
+        Whether the study sets ``solver.sample_interval`` (then each run samples at it, as
+        ``simulate`` would; otherwise only the final state is sampled, which is cheaper and
+        equal to a run with ``solver.sample_interval = duration``).
+    title : str
+        Shown in the report.
+    source_text : str
+        The study file as given (empty for a mapping).
+    source_path : str
+        Where it was read from (empty for a mapping).
+    """
+
+    problem: Problem
+    groups: tuple[Group, ...]
+    sampling: str = "grid"
+    n: int = 0
+    seed: int = 0
+    duration: float | None = None
+    derived: tuple[str, ...] = ()
+    sample_interval_explicit: bool = False
+    title: str = ""
+    source_text: str = field(default="", repr=False)
+    source_path: str = ""
+
+    # ------------------------------------------------------------------ shape
+    @property
+    def axes(self) -> tuple[Axis, ...]:
+        """Every axis, flat, in design order."""
+        return tuple(a for g in self.groups for a in g.axes)
+
+    @property
+    def axis_names(self) -> tuple[str, ...]:
+        return tuple(a.name for a in self.axes)
+
+    @property
+    def shape(self) -> tuple[int, ...]:
+        """Grid: the length of each group; random sampling: ``(n,)``."""
+        if self.sampling == "grid":
+            return tuple(g.length for g in self.groups)
+        return (self.n,)
+
+    @property
+    def n_cases(self) -> int:
+        return int(math.prod(self.shape)) if self.groups else 1
+
+    @property
+    def n_actuators(self) -> int:
+        """The most actuators of any case (the size of the per-actuator outputs)."""
+        n = self.problem.n_actuators
+        for a in self.axes:
+            if a.path == "parameters.actuator_angles_deg" and a.values is not None:
+                n = max([n, *(len(v) for v in a.values)])
+        return n
+
+    # ------------------------------------------------------------------ the cases
+    def case_values(self, index: int) -> dict[str, Any]:
+        """The values of case ``index``, by axis name, as :meth:`Problem.with_values` takes
+        them (``"duration"`` included when it is an axis)."""
+        if not 0 <= index < self.n_cases:
+            raise IndexError(f"case {index} outside 0..{self.n_cases - 1}")
+        out: dict[str, Any] = {}
+        if self.sampling == "grid":
+            digits = np.unravel_index(index, self.shape) if self.groups else ()
+            for group, pos in zip(self.groups, digits, strict=True):
+                for axis in group.axes:
+                    out[axis.name] = axis.value_at(int(pos))
+            return out
+        u = self._variates(index, index + 1)[0]
+        for group, ug in zip(self.groups, u, strict=True):
+            for axis in group.axes:
+                if axis.values is not None:
+                    pos = int(axis.positions_from_variates(np.array([ug]))[0])
+                    out[axis.name] = axis.value_at(pos)
+                else:
+                    out[axis.name] = float(axis.coordinates_from_variates(np.array([ug]))[0])
+        return out
+
+    def coordinates(self, start: int, stop: int) -> dict[str, np.ndarray]:
+        """The coordinates of cases ``start`` to ``stop - 1``, by axis name (numbers as
+        float64, anything else as text labels)."""
+        idx = np.arange(start, stop)
+        out: dict[str, np.ndarray] = {}
+        if self.sampling == "grid":
+            digits = np.unravel_index(idx, self.shape) if self.groups else ()
+            for group, pos in zip(self.groups, digits, strict=True):
+                for axis in group.axes:
+                    out[axis.name] = axis.coordinates_at(pos)
+            return out
+        u = self._variates(start, stop)
+        for g, group in enumerate(self.groups):
+            for axis in group.axes:
+                out[axis.name] = axis.coordinates_from_variates(u[:, g])
+        return out
+
+    def split(self, index: int, values: Mapping[str, Any]) -> tuple[dict[str, Any], float]:
+        """The problem changes (by resolved path) and the duration of a case."""
+        changes: dict[str, Any] = {}
+        duration = self.duration
+        for axis in self.axes:
+            if axis.path == DURATION_AXIS:
+                duration = float(values[axis.name])
+            else:
+                changes[axis.path] = values[axis.name]
+        assert duration is not None
+        return changes, duration
+
+    def case_problem(self, index: int) -> tuple[Problem, float]:
+        """The problem and duration of case ``index`` (validated: may raise ParameterError)."""
+        changes, duration = self.split(index, self.case_values(index))
+        return (self.problem.with_values(changes) if changes else self.problem), duration
+
+    def _variates(self, start: int, stop: int) -> np.ndarray:
+        """Variates in [0, 1) of cases ``start..stop-1``, one column per group."""
+        k = len(self.groups)
+        out = np.empty((stop - start, k))
+        first, last = start // VARIATE_BLOCK, (stop - 1) // VARIATE_BLOCK
+        for block in range(first, last + 1):
+            u = self._block(block)
+            lo = max(start, block * VARIATE_BLOCK)
+            hi = min(stop, (block + 1) * VARIATE_BLOCK)
+            out[lo - start : hi - start] = u[lo - block * VARIATE_BLOCK : hi - block * VARIATE_BLOCK]
+        if self.sampling == "latin-hypercube":
+            idx = np.arange(start, stop)
+            for g in range(k):
+                out[:, g] = (self._strata(g)[idx] + out[:, g]) / self.n
+        return out
+
+    def _block(self, block: int) -> np.ndarray:
+        cache = self.__dict__.setdefault("_block_cache", {})
+        if block not in cache:
+            if len(cache) > 8:
+                cache.clear()
+            rng = np.random.default_rng([self.seed, block])
+            cache[block] = rng.random((VARIATE_BLOCK, len(self.groups)))
+        return cache[block]
+
+    def _strata(self, group: int) -> np.ndarray:
+        """The latin hypercube's stratum of every case for one group (a permutation of n;
+        4 bytes per case, the only per-case memory a study holds)."""
+        cache = self.__dict__.setdefault("_strata_cache", {})
+        if group not in cache:
+            rng = np.random.default_rng([self.seed, self.n, group, 1])
+            cache[group] = rng.permutation(self.n).astype(np.int32)
+        return cache[group]
+
+    # ------------------------------------------------------------------ identity
+    def canonical(self) -> dict[str, Any]:
+        """Everything that decides the results, as plain data (the store keeps it)."""
+        return {
+            "format": SPEC_FORMAT,
+            "problem": self.problem.to_dict(),
+            "sampling": self.sampling,
+            "n": self.n_cases,
+            "seed": self.seed if self.sampling != "grid" else None,
+            "duration": self.duration,
+            "groups": [
+                {"zip": g.zipped, "axes": [a.canonical() for a in g.axes]} for g in self.groups
+            ],
+            "derived": list(self.derived),
+            "sample_interval_explicit": self.sample_interval_explicit,
+        }
+
+    @cached_property
+    def fingerprint(self) -> str:
+        """SHA-256 of :meth:`canonical` (two study files with the same fingerprint give the
+        same cases)."""
+        text = json.dumps(self.canonical(), sort_keys=True, separators=(",", ":"))
+        return hashlib.sha256(text.encode()).hexdigest()
+
+    def iter_values(self, indices: Sequence[int] | Iterator[int]) -> Iterator[tuple[int, dict]]:
+        for i in indices:
+            yield int(i), self.case_values(int(i))
+
+
+# ---------------------------------------------------------------------------- parsing
+def _resolve_path(name: Any, problem: Problem, where: str) -> str:
+    if not isinstance(name, str) or not name:
+        raise ParameterError(f"{where}: an axis must be named by a dotted path, got {name!r}")
+    if name == DURATION_AXIS:
+        return name
+    section, _, rest = name.partition(".")
+    if section not in SECTIONS or not rest:
+        raise ParameterError(
+            f"{where} {name!r}: unknown axis; an axis is a dotted path parameters.NAME, "
+            "model.OPTION, drive.FIELD, solver.OPTION, or duration"
+        )
+    if section == "parameters":
+        try:
+            return f"parameters.{StageParameters.resolve_name(rest)}"
+        except ParameterError as exc:
+            raise ParameterError(f"{where} {name!r}: {exc}") from None
+    return name
+
+
+def _check_value(problem: Problem, path: str, value: Any, where: str) -> None:
+    """Reject a value the problem (or the duration) does not take, naming the axis."""
+    if path == DURATION_AXIS:
+        if not _is_number(value) or not math.isfinite(float(value)) or float(value) <= 0:
+            raise ParameterError(f"{where}: duration must be positive seconds, got {value!r}")
+        return
+    try:
+        problem.with_values({path: _plain(value)})
+    except ParameterError as exc:
+        raise ParameterError(f"{where}: {exc}") from None
+
+
+def _grid_values(spec: Any, where: str) -> tuple[Any, ...]:
+    if isinstance(spec, Mapping):
+        keys = set(spec)
+        if keys == {"values"}:
+            spec = spec["values"]
+        elif keys <= {"start", "stop", "num", "scale"} and {"start", "stop", "num"} <= keys:
+            start, stop, num = spec["start"], spec["stop"], spec["num"]
+            scale = spec.get("scale", "linear")
+            if not (_is_number(start) and _is_number(stop)):
+                raise ParameterError(f"{where}: start and stop must be numbers")
+            if isinstance(num, bool) or not isinstance(num, int) or num < 1:
+                raise ParameterError(f"{where}: num must be a positive whole number, got {num!r}")
+            if scale == "log":
+                if start <= 0 or stop <= 0:
+                    raise ParameterError(f"{where}: a log scale needs positive start and stop")
+                return tuple(float(v) for v in np.geomspace(start, stop, num))
+            if scale != "linear":
+                raise ParameterError(f"{where}: scale must be 'linear' or 'log', got {scale!r}")
+            return tuple(float(v) for v in np.linspace(start, stop, num))
+        else:
+            raise ParameterError(
+                f"{where}: a grid axis is a list of values, {{values = [...]}} or "
+                f"{{start, stop, num, scale}}; got keys {sorted(keys)}"
+            )
+    if isinstance(spec, (str, bytes)) or not isinstance(spec, (list, tuple)):
+        raise ParameterError(f"{where}: expected a list of values, got {spec!r}")
+    if not spec:
+        raise ParameterError(f"{where}: the axis has no values")
+    return tuple(tuple(v) if isinstance(v, list) else v for v in spec)
+
+
+def _range(spec: Any, problem: Problem, path: str, where: str) -> dict[str, Any]:
+    """A random axis: ``{"low", "high", "scale"}`` or ``{"values"}`` (a discrete choice)."""
+    if isinstance(spec, Mapping):
+        keys = set(spec)
+        if keys == {"values"}:
+            return {"values": _grid_values(spec["values"], where)}
+        if keys == {"relative"}:
+            r = spec["relative"]
+            if not _is_number(r) or not 0 < r < 1:
+                raise ParameterError(f"{where}: relative must lie in (0, 1), got {r!r}")
+            if path == DURATION_AXIS:
+                raise ParameterError(f"{where}: give the duration's range as [low, high]")
+            base = problem.get(path)
+            if not _is_number(base) or base == 0:
+                raise ParameterError(
+                    f"{where}: a relative spread needs a nonzero number as the base value, "
+                    f"got {base!r}"
+                )
+            lo, hi = sorted((base * (1 - r), base * (1 + r)))
+            return {"low": float(lo), "high": float(hi), "scale": "linear"}
+        if keys <= {"low", "high", "scale"} and {"low", "high"} <= keys:
+            spec = dict(spec)
+            scale = spec.get("scale", "linear")
+        else:
+            raise ParameterError(
+                f"{where}: a random axis is [low, high], {{low, high, scale}}, {{relative = r}}, "
+                f"{{values = [...]}} or a list of names; got keys {sorted(keys)}"
+            )
+        lo, hi = spec["low"], spec["high"]
+    elif isinstance(spec, list) and spec and not all(_is_number(v) for v in spec):
+        return {"values": _grid_values(spec, where)}
+    elif isinstance(spec, list) and len(spec) == 2:
+        lo, hi = spec
+        scale = "linear"
+    else:
+        raise ParameterError(
+            f"{where}: with random sampling an axis is a range [low, high] (or "
+            f"{{values = [...]}} for a choice), got {spec!r}"
+        )
+    if not (_is_number(lo) and _is_number(hi)) or not (math.isfinite(lo) and math.isfinite(hi)):
+        raise ParameterError(f"{where}: low and high must be finite numbers, got {lo!r}, {hi!r}")
+    if not lo < hi:
+        raise ParameterError(f"{where}: low must be below high, got [{lo}, {hi}]")
+    if scale not in ("linear", "log"):
+        raise ParameterError(f"{where}: scale must be 'linear' or 'log', got {scale!r}")
+    if scale == "log" and lo <= 0:
+        raise ParameterError(f"{where}: a log scale needs a positive range, got [{lo}, {hi}]")
+    return {"low": float(lo), "high": float(hi), "scale": scale}
+
+
+def _axis(name: str, spec: Any, problem: Problem, sampling: str, where: str) -> Axis:
+    path = _resolve_path(name, problem, where)
+    where = f"{where} {name!r}"
+    if sampling == "grid":
+        values = _grid_values(spec, where)
+        for v in values:
+            _check_value(problem, path, v, where)
+        return Axis(name, path, values=values)
+    info = _range(spec, problem, path, where)
+    if "values" in info:
+        for v in info["values"]:
+            _check_value(problem, path, v, where)
+        return Axis(name, path, values=info["values"])
+    for v in (info["low"], info["high"]):
+        _check_value(problem, path, v, where)
+    return Axis(name, path, low=info["low"], high=info["high"], scale=info["scale"])
+
+
+def parse_study(
+    data: Mapping[str, Any],
+    *,
+    base_dir: str | Path | None = None,
+    source: str = "study",
+    source_text: str = "",
+) -> Study:
+    """A :class:`Study` from the mapping of a study file (see the module docstring).
+
+    Raises
+    ------
+    ParameterError
+        One line naming the table and key: an unknown key, a bad axis or value, a missing
+        duration, zipped lists of different lengths, a field varied twice.
+    """
+    from frictionstage.study.results import resolve_derived
+
+    if not isinstance(data, Mapping):
+        raise ParameterError(f"{source}: expected a table, got {data!r}")
+    unknown = [k for k in data if k not in _TOP_KEYS]
+    if unknown:
+        raise ParameterError(
+            f"{source}: unknown key {unknown[0]!r}; valid: {', '.join(_TOP_KEYS)} "
+            "([problem], [study], [axes], [[zip]])"
+        )
+    title = data.get("title", "")
+    if not isinstance(title, str):
+        raise ParameterError(f"{source}: title must be text, got {title!r}")
+    table = data.get("problem", {})
+    if not isinstance(table, Mapping):
+        raise ParameterError(f"{source} [problem]: must be a table")
+    problem = Problem.from_dict(table, base_dir=base_dir, source=f"{source} [problem]")
+    solver_table = table.get("solver", {})
+    explicit_si = isinstance(solver_table, Mapping) and "sample_interval" in solver_table
+
+    st = data.get("study", {})
+    if not isinstance(st, Mapping):
+        raise ParameterError(f"{source} [study]: must be a table")
+    bad = [k for k in st if k not in _STUDY_KEYS]
+    if bad:
+        raise ParameterError(
+            f"{source} [study]: unknown key {bad[0]!r}; valid: {', '.join(_STUDY_KEYS)}"
+        )
+    sampling = st.get("sampling", "grid")
+    if sampling not in SAMPLINGS:
+        raise ParameterError(
+            f"{source} [study] sampling: must be one of {', '.join(SAMPLINGS)}, got {sampling!r}"
+        )
+    n = st.get("n")
+    seed = st.get("seed", 0)
+    if sampling == "grid":
+        if n is not None:
+            raise ParameterError(
+                f"{source} [study] n: a grid has as many cases as its axes give; n is for "
+                "random and latin-hypercube sampling"
+            )
+        n = 0
+    else:
+        if isinstance(n, bool) or not isinstance(n, int) or n < 1:
+            raise ParameterError(
+                f"{source} [study] n: {sampling} sampling needs the number of cases, a positive "
+                f"whole number, got {n!r}"
+            )
+        if n > 2**31 - 1:
+            raise ParameterError(f"{source} [study] n: at most 2**31 - 1 cases, got {n}")
+    if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
+        raise ParameterError(f"{source} [study] seed: must be a whole number >= 0, got {seed!r}")
+
+    groups: list[Group] = []
+    seen: dict[str, str] = {}
+
+    def add(group: Group) -> None:
+        for a in group.axes:
+            if a.path in seen:
+                raise ParameterError(
+                    f"{source}: {a.name!r} varies {a.path}, which {seen[a.path]!r} varies already"
+                )
+            seen[a.path] = a.name
+        groups.append(group)
+
+    axes = data.get("axes", {})
+    if not isinstance(axes, Mapping):
+        raise ParameterError(f"{source} [axes]: must be a table of path = values")
+    for name, spec in axes.items():
+        add(Group((_axis(name, spec, problem, sampling, f"{source} [axes]"),)))
+    zips = data.get("zip", [])
+    if isinstance(zips, Mapping):
+        zips = [zips]
+    if not isinstance(zips, list):
+        raise ParameterError(f"{source} [[zip]]: must be tables of path = values")
+    for k, z in enumerate(zips):
+        where = f"{source} [[zip]] #{k + 1}"
+        if not isinstance(z, Mapping) or not z:
+            raise ParameterError(f"{where}: must be a table of path = values")
+        members = tuple(_axis(name, spec, problem, sampling, where) for name, spec in z.items())
+        lengths = {a.name: len(a.values) for a in members if a.values is not None}
+        if sampling == "grid" and len(set(lengths.values())) > 1:
+            raise ParameterError(
+                f"{where}: zipped axes need lists of one length, got "
+                + ", ".join(f"{k} {v}" for k, v in lengths.items())
+            )
+        add(Group(members, zipped=True))
+
+    duration = st.get("duration")
+    if DURATION_AXIS in seen:
+        if duration is not None:
+            raise ParameterError(
+                f"{source} [study] duration: duration is an axis; leave it out of [study]"
+            )
+    else:
+        if duration is None:
+            raise ParameterError(
+                f"{source} [study] duration: missing (the simulated time of each case [s], or "
+                "an axis named duration)"
+            )
+        _check_value(problem, DURATION_AXIS, duration, f"{source} [study]")
+        duration = float(duration)
+
+    derived = st.get("derived", [])
+    if isinstance(derived, str):
+        derived = [derived]
+    if not isinstance(derived, list) or not all(isinstance(d, str) for d in derived):
+        raise ParameterError(f"{source} [study] derived: must be a list of names")
+    for ref in derived:
+        try:
+            out = resolve_derived(ref)
+        except ParameterError as exc:
+            raise ParameterError(f"{source} [study] derived: {exc}") from None
+        if out.name in seen.values():
+            raise ParameterError(f"{source} [study] derived: {out.name!r} is also an axis name")
+    study = Study(
+        problem=problem,
+        groups=tuple(groups),
+        sampling=sampling,
+        n=int(n),
+        seed=int(seed),
+        duration=duration,
+        derived=tuple(derived),
+        sample_interval_explicit=explicit_si or "solver.sample_interval" in seen,
+        title=title,
+        source_text=source_text,
+        source_path="",
+    )
+    if sampling != "grid" and not groups:
+        raise ParameterError(f"{source} [axes]: {sampling} sampling needs at least one axis")
+    return study
+
+
+def load_study(path: str | Path) -> Study:
+    """The study in a TOML file.
+
+    Raises
+    ------
+    ParameterError
+        Naming the file: missing, unreadable, malformed TOML, or a bad entry (see
+        :func:`parse_study`).
+    """
+    path = Path(path)
+    where = f"study file {str(path)!r}"
+    try:
+        text = path.read_bytes().decode("utf-8")
+    except FileNotFoundError:
+        raise ParameterError(f"{where}: no such file") from None
+    except IsADirectoryError:
+        raise ParameterError(f"{where}: is a folder, not a file") from None
+    except UnicodeDecodeError:
+        raise ParameterError(f"{where}: not UTF-8 text") from None
+    except OSError as exc:
+        raise ParameterError(f"{where}: cannot read ({exc.strerror})") from None
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise ParameterError(f"{where}: malformed TOML ({exc})") from None
+    study = parse_study(data, base_dir=path.parent, source=where, source_text=text)
+    object.__setattr__(study, "source_path", str(path))
+    return study

@@ -1,0 +1,442 @@
+"""The study's store: a Zarr (format 3) group that ``xarray.open_zarr`` opens, written as
+cases finish.
+
+Layout of ``STORE/``::
+
+    zarr.json             the group, its consolidated metadata and attributes
+    case/, actuator/      the dimensions' coordinates
+    drive.amplitude/ ...  one coordinate per axis, on ``case``, named exactly as the axis
+    x_m/ ... error/       the outputs (frictionstage.study.results.OUTPUTS, then derived)
+    study.json            the study, its fingerprint, the counts and the history of runs
+    study.toml            the study file as given
+    report.html           the report (frictionstage.study.report)
+    .frictionstage.json   the manifest of an output folder (frictionstage.outputs)
+
+The store is created complete (every coordinate written, every output at its fill value, the
+metadata consolidated) through :func:`frictionstage.outputs.output_folder`, so it appears
+only once it can be opened.  Then results are written in batches: the outputs first and
+``status`` last, each chunk file replaced atomically (Zarr writes a temporary file and renames
+it), so a case counts as finished exactly when its status is written.  A store is opened
+again only for the same study (the same :attr:`~frictionstage.study.spec.Study.fingerprint`),
+and only by one writer at a time (the output folder's lock).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import datetime as _dt
+import json
+import os
+import warnings
+from collections.abc import Iterator
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from frictionstage.outputs import (
+    folder_lock,
+    output_folder,
+    read_manifest,
+    record_files,
+)
+from frictionstage.params import ParameterError
+from frictionstage.study.results import OUTPUTS, CaseStatus, Output, resolve_derived
+from frictionstage.study.spec import Study
+
+__all__ = [
+    "StudyStore",
+    "STUDY_JSON",
+    "STUDY_FILE",
+    "REPORT_FILE",
+    "COMMAND",
+    "read_study_json",
+    "store_outputs",
+]
+
+STUDY_JSON = "study.json"
+STUDY_FILE = "study.toml"
+REPORT_FILE = "report.html"
+#: The command recorded in the manifest and the lock.
+COMMAND = "study"
+#: Cases per chunk along ``case`` (at most).
+CHUNK_CASES = 16384
+#: The history of runs kept in study.json.
+MAX_RUNS_KEPT = 50
+_TMP_PREFIX = ".frictionstage-tmp-"
+
+
+def _version() -> str:
+    from frictionstage import __version__
+
+    return __version__
+
+
+def _now() -> str:
+    return _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds")
+
+
+def _zarr():
+    try:
+        import zarr
+    except ImportError:  # pragma: no cover - a dependency of the package
+        raise ParameterError("the study store needs zarr: pip install 'zarr>=3'") from None
+    return zarr
+
+
+@contextlib.contextmanager
+def _quiet_zarr() -> Iterator[None]:
+    # Consolidated metadata is not (yet) part of the Zarr 3 specification; zarr says so on
+    # every write.  xarray reads it, and it is what makes open_zarr fast and warning-free.
+    with warnings.catch_warnings():
+        warnings.filterwarnings("ignore", message=".*[Cc]onsolidated metadata.*")
+        yield
+
+
+def read_study_json(store: str | Path) -> dict[str, Any] | None:
+    """The store's ``study.json``, or None if it has none (or a broken one)."""
+    try:
+        with open(Path(store) / STUDY_JSON, encoding="utf-8") as fh:
+            data = json.load(fh)
+    except (OSError, ValueError):
+        return None
+    return data if isinstance(data, dict) and data.get("tool") == "frictionstage" else None
+
+
+def _write_json(path: Path, data: dict[str, Any]) -> None:
+    tmp = path.parent / f"{_TMP_PREFIX}{os.getpid()}-{path.name}"
+    with open(tmp, "w", encoding="utf-8") as fh:
+        json.dump(data, fh, indent=2, default=_json_default)
+        fh.write("\n")
+    os.replace(tmp, path)
+
+
+def _json_default(value: Any) -> Any:
+    if isinstance(value, np.generic):
+        return value.item()
+    if isinstance(value, (tuple, set)):
+        return list(value)
+    raise TypeError(f"not JSON: {type(value).__name__}")
+
+
+def store_outputs(study: Study) -> tuple[Output, ...]:
+    """The outputs a store of ``study`` holds: :data:`OUTPUTS` and the derived ones."""
+    derived = tuple(resolve_derived(ref).output() for ref in study.derived)
+    return (*OUTPUTS[:-3], *derived, *OUTPUTS[-3:])
+
+
+def _differences(old: dict[str, Any], new: dict[str, Any]) -> str:
+    names = {
+        "problem": "the base problem",
+        "sampling": "the sampling",
+        "n": "the number of cases",
+        "seed": "the seed",
+        "duration": "the duration",
+        "groups": "the axes",
+        "derived": "the derived outputs",
+        "sample_interval_explicit": "the sampling of the runs",
+        "format": "the store format",
+    }
+    diff = [names.get(k, k) for k in names if old.get(k) != new.get(k)]
+    return ", ".join(diff) or "its fingerprint"
+
+
+class StudyStore:
+    """A study's store, open for writing (see the module docstring).
+
+    Use :meth:`open` (creates the store or reopens the same study's), then hold
+    :meth:`locked` while writing.
+    """
+
+    def __init__(self, path: Path, study: Study, *, created: bool) -> None:
+        self.path = path
+        self.study = study
+        self.created = created
+        self.outputs = store_outputs(study)
+        zarr = _zarr()
+        with _quiet_zarr():
+            self._group = zarr.open_group(str(path), mode="r+", zarr_format=3)
+        self._arrays = {o.name: self._group[o.name] for o in self.outputs}
+        self._info = read_study_json(path) or {}
+        self._chunk = int(self._arrays["status"].chunks[0])
+
+    # ------------------------------------------------------------------ opening
+    @classmethod
+    def open(cls, out: str | Path, study: Study, *, flag: str = "--out") -> StudyStore:
+        """The store at ``out`` for ``study``: created if ``out`` is missing or an empty
+        folder, reopened if it holds the same study.
+
+        Raises
+        ------
+        ParameterError
+            One line naming ``flag``: ``out`` holds another study, is not a study store, is
+            damaged, or cannot be written.
+        """
+        path = Path(out)
+        label = f"{flag} {str(out)!r}"
+        if path.is_dir() and any(path.iterdir()):
+            cls._check_existing(path, study, label)
+            return cls(Path(os.path.realpath(path)), study, created=False)
+        if path.exists() and not path.is_dir():
+            raise ParameterError(f"{label}: exists and is not a folder")
+        with output_folder(out, command=COMMAND, flag=flag) as tmp:
+            _initialise(tmp, study)
+        return cls(Path(os.path.realpath(path)), study, created=True)
+
+    @staticmethod
+    def _check_existing(path: Path, study: Study, label: str) -> None:
+        manifest = read_manifest(path)
+        info = read_study_json(path)
+        if manifest is None or manifest.get("command") != COMMAND or info is None:
+            raise ParameterError(
+                f"{label}: is not empty and not a frictionstage study store (no "
+                f"{STUDY_JSON}); give a new or empty folder"
+            )
+        if info.get("fingerprint") != study.fingerprint:
+            made = info.get("study_file") or "another study file"
+            raise ParameterError(
+                f"{label}: holds a different study (it differs in "
+                f"{_differences(info.get('study', {}), study.canonical())}; the store was made "
+                f"from {made!r}); give another --out, or delete the store to start again"
+            )
+        if not (path / "zarr.json").is_file() or not (path / "status").is_dir():
+            raise ParameterError(
+                f"{label}: the study store is damaged (its Zarr metadata is missing); delete "
+                "it to start again"
+            )
+
+    @contextlib.contextmanager
+    def locked(self) -> Iterator[StudyStore]:
+        """Hold the store's lock (a second writer fails at once) and clean our debris."""
+        with folder_lock(self.path, command=COMMAND):
+            self._remove_debris()
+            yield self
+
+    def _remove_debris(self) -> None:
+        """Temporary files of writes that an interrupt or a kill cut short."""
+        for root, _dirs, names in os.walk(self.path):
+            for name in names:
+                if name.endswith(".partial") or name.startswith(_TMP_PREFIX):
+                    with contextlib.suppress(OSError):
+                        os.unlink(os.path.join(root, name))
+
+    # ------------------------------------------------------------------ reading
+    @property
+    def n_cases(self) -> int:
+        return self.study.n_cases
+
+    def statuses(self, start: int, stop: int) -> np.ndarray:
+        return np.asarray(self._arrays["status"][start:stop])
+
+    def iter_chunks(self) -> Iterator[tuple[int, int]]:
+        n = self.n_cases
+        for start in range(0, n, self._chunk):
+            yield start, min(n, start + self._chunk)
+
+    def counts(self) -> dict[str, int]:
+        """Cases by state: ``ok``, ``failed`` and ``pending`` (one pass over ``status``)."""
+        ok = failed = 0
+        for start, stop in self.iter_chunks():
+            s = self.statuses(start, stop)
+            ok += int(np.count_nonzero(s == CaseStatus.OK))
+            failed += int(np.count_nonzero(s > 0))
+        return {"ok": ok, "failed": failed, "pending": self.n_cases - ok - failed}
+
+    def iter_todo(self, *, retry_failed: bool = False) -> Iterator[int]:
+        """The cases still to compute, in order, read chunk by chunk (pending ones, and the
+        failed ones with ``retry_failed``)."""
+        for start, stop in self.iter_chunks():
+            s = self.statuses(start, stop)
+            todo = (s == CaseStatus.PENDING) | ((s > 0) if retry_failed else False)
+            for i in np.flatnonzero(todo):
+                yield start + int(i)
+
+    # ------------------------------------------------------------------ writing
+    def write(self, results: list[dict[str, Any]]) -> None:
+        """Write finished cases (dicts with ``index`` and outputs); ``status`` goes last, so a
+        case is finished in the store only once everything else of it is written."""
+        if not results:
+            return
+        results = sorted(results, key=lambda r: r["index"])
+        idx = np.fromiter((r["index"] for r in results), dtype=np.int64, count=len(results))
+        if len(np.unique(idx)) != len(idx):
+            last = {r["index"]: r for r in results}
+            results = [last[i] for i in sorted(last)]
+            idx = np.asarray(sorted(last), dtype=np.int64)
+        n_act = self.study.n_actuators
+        contiguous = bool(idx[-1] - idx[0] == len(idx) - 1)
+        where = slice(int(idx[0]), int(idx[-1]) + 1) if contiguous else idx
+        with _quiet_zarr():
+            for out in self.outputs:
+                if out.name == "status":
+                    continue
+                self._set(out.name, where, _column(out, results, n_act), contiguous)
+            self._set(
+                "status",
+                where,
+                np.asarray([r["status"] for r in results], dtype=np.int8),
+                contiguous,
+            )
+
+    def _set(self, name: str, where: Any, values: np.ndarray, contiguous: bool) -> None:
+        arr = self._arrays[name]
+        if contiguous:
+            arr[where] = values
+        elif values.ndim == 2:
+            arr.oindex[where, :] = values
+        else:
+            arr.oindex[where] = values
+
+    def write_info(self, **fields: Any) -> dict[str, Any]:
+        """Update ``study.json`` (atomically) with ``fields``; returns its content."""
+        self._info.update(fields)
+        runs = self._info.get("runs")
+        if isinstance(runs, list) and len(runs) > MAX_RUNS_KEPT:
+            self._info["runs"] = runs[-MAX_RUNS_KEPT:]
+        _write_json(self.path / STUDY_JSON, self._info)
+        return dict(self._info)
+
+    @property
+    def info(self) -> dict[str, Any]:
+        return dict(self._info)
+
+    def record_files(self) -> None:
+        """Bring the output folder's manifest up to date with the store's files."""
+        record_files(self.path, COMMAND)
+
+
+def _column(out: Output, results: list[dict[str, Any]], n_act: int) -> np.ndarray:
+    fill = out.fill
+    if out.per_actuator:
+        rows = []
+        for r in results:
+            v = list(r.get(out.name) or [])
+            rows.append((v + [fill] * n_act)[:n_act] if v else [fill] * n_act)
+        return np.asarray(rows, dtype=np.int64 if out.kind == "int" else float)
+    vals = [r.get(out.name, fill) for r in results]
+    if out.kind == "float":
+        return np.asarray([fill if v is None else v for v in vals], dtype=float)
+    if out.kind == "int":
+        dtype = np.int8 if out.name in ("status", "attempts") else np.int64
+        return np.asarray(vals, dtype=dtype)
+    return np.asarray([str(v) for v in vals], dtype=object)
+
+
+# ---------------------------------------------------------------------------- creation
+def _chunk_size(n: int) -> int:
+    return max(1, min(n, CHUNK_CASES))
+
+
+def _status_attrs() -> dict[str, Any]:
+    codes = list(CaseStatus)
+    return {
+        "long_name": "status of the case",
+        "flag_values": [int(c) for c in codes],
+        "flag_meanings": " ".join(c.name.lower() for c in codes),
+        "description": "; ".join(f"{int(c)} {c.name.lower()}: {c.message}" for c in codes),
+    }
+
+
+def _initialise(folder: Path, study: Study) -> None:
+    """Write the complete empty store of ``study`` into ``folder``."""
+    zarr = _zarr()
+    n = study.n_cases
+    n_act = study.n_actuators
+    chunk = _chunk_size(n)
+    axis_names = list(study.axis_names)
+    coord_attr = " ".join(axis_names)
+    with _quiet_zarr():
+        group = zarr.open_group(str(folder), mode="w", zarr_format=3)
+        group.attrs.update(
+            {
+                "title": study.title or "frictionstage study",
+                "tool": f"frictionstage {_version()}",
+                "fingerprint": study.fingerprint,
+                "sampling": study.sampling,
+                "axes": axis_names,
+                "created": _now(),
+            }
+        )
+        case = group.create_array(
+            "case", shape=(n,), chunks=(chunk,), dtype="int64", dimension_names=("case",),
+            attributes={"long_name": "case number"},
+        )  # fmt: skip
+        act = group.create_array(
+            "actuator", shape=(n_act,), chunks=(n_act,), dtype="int64",
+            dimension_names=("actuator",), attributes={"long_name": "actuator number"},
+        )  # fmt: skip
+        act[:] = np.arange(1, n_act + 1)
+        units = _axis_units(study)
+        coords = {}
+        for axis in study.axes:
+            attrs = {"long_name": f"varied {axis.path}"}
+            if units.get(axis.name):
+                attrs["units"] = units[axis.name]
+            coords[axis.name] = group.create_array(
+                axis.name, shape=(n,), chunks=(chunk,),
+                dtype="float64" if axis.numeric else str, dimension_names=("case",),
+                attributes=attrs,
+            )  # fmt: skip
+        for out in store_outputs(study):
+            attrs: dict[str, Any] = {"long_name": out.long_name}
+            if out.units:
+                attrs["units"] = out.units
+            if out.name == "status":
+                attrs.update(_status_attrs())
+            if coord_attr:
+                attrs["coordinates"] = coord_attr
+            dtype = {"float": "float64", "int": "int64", "str": str}[out.kind]
+            if out.name in ("status", "attempts"):
+                dtype = "int8"
+            shape, chunks, dims = (n,), (chunk,), ("case",)
+            if out.per_actuator:
+                shape, chunks, dims = (n, n_act), (chunk, n_act), ("case", "actuator")
+            group.create_array(
+                out.name, shape=shape, chunks=chunks, dtype=dtype, fill_value=out.fill,
+                dimension_names=dims, attributes=attrs,
+            )  # fmt: skip
+        for start in range(0, n, chunk):
+            stop = min(n, start + chunk)
+            case[start:stop] = np.arange(start, stop)
+            for name, values in study.coordinates(start, stop).items():
+                coords[name][start:stop] = values
+        zarr.consolidate_metadata(str(folder))
+    (folder / STUDY_FILE).write_text(study.source_text or "", encoding="utf-8")
+    info = {
+        "tool": "frictionstage",
+        "version": _version(),
+        "format": 1,
+        "title": study.title,
+        "fingerprint": study.fingerprint,
+        "study_file": study.source_path,
+        "study": study.canonical(),
+        "axes": list(study.axis_names),
+        "sampling": study.sampling,
+        "cases_total": n,
+        "cases_ok": 0,
+        "cases_failed": 0,
+        "cases_pending": n,
+        "cases_computed_this_run": 0,
+        "cases_reused": 0,
+        "cases_failed_this_run": 0,
+        "state": "created",
+        "created": _now(),
+        "outputs": {
+            o.name: {"units": o.units, "long_name": o.long_name} for o in store_outputs(study)
+        },
+        "status_codes": {int(c): c.message for c in CaseStatus},
+        "runs": [],
+    }
+    _write_json(folder / STUDY_JSON, info)
+
+
+def _axis_units(study: Study) -> dict[str, str]:
+    from frictionstage.params import StageParameters
+
+    units = {f"parameters.{k}": d["unit"] for k, d in StageParameters.describe().items()}
+    units["duration"] = "s"
+    units.update(
+        {"drive.amplitude": "V", "drive.frequency": "Hz", "drive.directions_deg": "deg"}
+    )
+    return {a.name: units.get(a.path, "") for a in study.axes}
+
