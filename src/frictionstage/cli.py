@@ -261,6 +261,44 @@ def _build_parser() -> argparse.ArgumentParser:
         metavar=("X", "Y", "THETA"),
         help="stage pose [m, m, rad]",
     )
+
+    stu = sub.add_parser(
+        "study",
+        help="a sweep or Monte Carlo study into a resumable Zarr store, with a report",
+        description="Run every case of a study file (a [problem], the [axes], the [study] "
+        "sampling) into the Zarr store STORE, written as cases finish; running the same "
+        "command again resumes.  See docs/studies.md.",
+    )
+    stu.add_argument("study_file", metavar="STUDY.toml", help="the study file")
+    stu.add_argument("--out", required=True, metavar="STORE", help="the store (a folder)")
+    stu.add_argument(
+        "--scheduler",
+        default="local",
+        metavar="WHERE",
+        help="local (a process pool, the default), dask-local (a dask LocalCluster) or the "
+        "address of a running dask scheduler (tcp://HOST:8786)",
+    )
+    stu.add_argument(
+        "--workers", type=_int, default=None, metavar="N",
+        help="worker processes for local and dask-local (default: the CPU count)",
+    )  # fmt: skip
+    stu.add_argument(
+        "--retries", type=_int, default=2, metavar="N",
+        help="times a case whose worker died is run again before it fails (default 2)",
+    )  # fmt: skip
+    stu.add_argument(
+        "--worker-timeout", type=_float, default=60.0, metavar="S",
+        help="give up after this long without any worker [s] (default 60)",
+    )  # fmt: skip
+    stu.add_argument(
+        "--task-seconds", type=_float, default=1.0, metavar="S",
+        help="work per task: cases are batched to about this [s] (default 1)",
+    )  # fmt: skip
+    stu.add_argument(
+        "--retry-failed", action="store_true", help="compute the failed cases of a store again"
+    )
+    stu.add_argument("--no-report", action="store_true", help="do not write STORE/report.html")
+    _add_progress_args(stu)
     return parser
 
 
@@ -771,6 +809,38 @@ def _cmd_analyze(args: argparse.Namespace) -> int:
     return EXIT_FAILURE if result.singular else 0
 
 
+def _cmd_study(args: argparse.Namespace) -> int:
+    from frictionstage.study import StudyError, StudyInterrupted, run_study
+
+    try:
+        run = run_study(
+            args.study_file,
+            args.out,
+            scheduler=args.scheduler,
+            workers=args.workers,
+            retries=args.retries,
+            worker_timeout=args.worker_timeout,
+            task_seconds=args.task_seconds,
+            retry_failed=args.retry_failed,
+            progress=args.progress,
+            report=not args.no_report,
+        )
+    except StudyInterrupted as exc:
+        print(f"frictionstage study: {exc}", file=sys.stderr)
+        return exc.exit_status
+    except StudyError as exc:
+        print(f"frictionstage study: {exc}", file=sys.stderr)
+        return EXIT_FAILURE
+    print(
+        f"study: {run.cases_total} cases in {str(run.store)!r}: {run.cases_computed_this_run} "
+        f"computed in this run, {run.cases_reused} reused, {run.cases_failed} failed "
+        f"({run.wall_time_s:.1f} s, {run.scheduler})"
+    )
+    if run.report is not None:
+        print(f"report: {run.report}")
+    return 0
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``frictionstage`` console script."""
     from frictionstage.outputs import Terminated, install_signal_handlers
@@ -783,6 +853,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         "move": _cmd_move,
         "track": _cmd_track,
         "analyze": _cmd_analyze,
+        "study": _cmd_study,
     }
     restore = install_signal_handlers()
     try:

@@ -326,9 +326,10 @@ class Study:
         first, last = start // VARIATE_BLOCK, (stop - 1) // VARIATE_BLOCK
         for block in range(first, last + 1):
             u = self._block(block)
-            lo = max(start, block * VARIATE_BLOCK)
-            hi = min(stop, (block + 1) * VARIATE_BLOCK)
-            out[lo - start : hi - start] = u[lo - block * VARIATE_BLOCK : hi - block * VARIATE_BLOCK]
+            first_case = block * VARIATE_BLOCK
+            lo = max(start, first_case)
+            hi = min(stop, first_case + VARIATE_BLOCK)
+            out[lo - start : hi - start] = u[lo - first_case : hi - first_case]
         if self.sampling == "latin-hypercube":
             idx = np.arange(start, stop)
             for g in range(k):

@@ -435,8 +435,5 @@ def _axis_units(study: Study) -> dict[str, str]:
 
     units = {f"parameters.{k}": d["unit"] for k, d in StageParameters.describe().items()}
     units["duration"] = "s"
-    units.update(
-        {"drive.amplitude": "V", "drive.frequency": "Hz", "drive.directions_deg": "deg"}
-    )
+    units.update({"drive.amplitude": "V", "drive.frequency": "Hz", "drive.directions_deg": "deg"})
     return {a.name: units.get(a.path, "") for a in study.axes}
-
