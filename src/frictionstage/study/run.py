@@ -58,6 +58,8 @@ MAX_BATCH = 10_000
 FLUSH_SECONDS = 2.0
 #: ... or when this many are waiting.
 FLUSH_CASES = 1_000
+#: Up to this many cases, study.json's counts are brought up to date at every write.
+LIVE_COUNT_CASES = 200_000
 #: Per-case cost of the driver and worker around a run (building the case's problem) [s].
 CASE_OVERHEAD_S = 1.5e-3
 
@@ -324,8 +326,11 @@ class _Driver:
         self.store.write(self.buffer)
         self.buffer = []
         self._last_flush = now
+        live: dict[str, int] = {}
+        if self.store.n_cases <= LIVE_COUNT_CASES:  # else only at the end: a full pass
+            live = {f"cases_{k}": v for k, v in self.store.counts().items()}
         self.store.write_info(
-            cases_computed_this_run=self.computed, cases_failed_this_run=self.failed
+            **live, cases_computed_this_run=self.computed, cases_failed_this_run=self.failed
         )
 
     # ------------------------------------------------------------------ the loop

@@ -141,11 +141,29 @@ def _die_with_parent(parent_pid: int) -> None:
         os._exit(1)
 
 
+@contextlib.contextmanager
+def _sigint_ignored():
+    """Start a worker with SIGINT ignored: the disposition survives exec, and Python leaves
+    an ignored SIGINT alone, so a Ctrl-C to the whole process group never reaches the worker,
+    not even while it imports."""
+    import threading
+
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    previous = signal.signal(signal.SIGINT, signal.SIG_IGN)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, previous)
+
+
 def _worker_main(conn: Connection, parent_pid: int) -> None:
     """A local pool worker: run the jobs it is sent, reporting each case at once."""
     _die_with_parent(parent_pid)
-    signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C reaches the whole group: the
-    # driver keeps what is finished and stops the workers itself
+    # Ctrl-C reaches the whole process group: the driver keeps what is finished and stops
+    # the workers itself (SIGINT is ignored from the start, see _sigint_ignored).
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
     import frictionstage.study.results  # noqa: F401 - the imports, before saying ready
 
     try:
@@ -223,7 +241,8 @@ class LocalPool(Scheduler):
             name="frictionstage-study-worker",
             daemon=True,
         )
-        proc.start()
+        with _sigint_ignored():
+            proc.start()
         child.close()
         return _Slot(proc, parent, time.monotonic(), pid=proc.pid)
 
@@ -415,9 +434,7 @@ class DaskScheduler(Scheduler):
             self._client = distributed.Client(self._cluster, timeout=f"{self.timeout}s")
         else:
             try:
-                self._client = distributed.Client(
-                    self.address, timeout=f"{self.timeout}s", set_as_default=False
-                )
+                self._client = distributed.Client(self.address, timeout=f"{self.timeout}s")
             except (OSError, TimeoutError) as exc:
                 raise StudyError(
                     f"cannot reach the dask scheduler at {self.address} within "

@@ -1,0 +1,91 @@
+"""One case of a study against an independent ``simulate`` of the same problem; status codes;
+derived outputs."""
+
+import math
+
+import numpy as np
+import pytest
+
+from frictionstage import Problem, simulate, summary
+from frictionstage.study import CaseStatus, derived_output, run_case
+from frictionstage.study.results import DERIVED, resolve_derived
+
+BASE = Problem.from_preset("thesis").with_values({"drive.directions_deg": [75, 135, 15]})
+FINAL = ("x_m", "y_m", "theta_rad", "vx_m_s", "vy_m_s", "omega_rad_s")
+
+
+@pytest.mark.parametrize("law", ["thesis", "lugre"])
+def test_case_equals_simulate_bit_for_bit(law):
+    duration = 5e-3
+    changes = {"model.friction": law, "drive.amplitude": 140.0}
+    out = run_case(BASE, changes, duration)
+    assert out["status"] == CaseStatus.OK and out["error"] == ""
+    problem = BASE.with_values({**changes, "solver.sample_interval": duration})
+    ds = simulate(problem, duration, keep_samples=False)
+    s = summary(ds)
+    for name in FINAL:
+        assert out[name] == s["final"][name], name
+    assert out["direction_deg"] == s["direction_deg"]
+    assert out["contact_periods"] == s["contact_periods"]
+    assert out["energy_residual_J"] == s["energy"]["balance_residual_J"]
+    assert out["unexplained_energy_residual_J"] == s["energy"]["unexplained_residual_J"]
+    assert out["solver_steps"] == s["solver"]["steps"]
+    assert out["rhs_evaluations"] == s["solver"]["rhs_evaluations"]
+    assert out["contact_events"] == s["solver"]["events"]
+    # The default sampling (1 us) splits the closed-form phases: equal to rounding.
+    fine = summary(simulate(BASE.with_values(changes), duration, keep_samples=False))
+    for name in ("x_m", "y_m"):
+        assert out[name] == pytest.approx(fine["final"][name], rel=1e-12)
+
+
+def test_explicit_sample_interval_is_kept():
+    duration = 3e-3
+    problem = BASE.with_values({"solver.sample_interval": 1e-5})
+    out = run_case(problem, {}, duration, sample_interval_explicit=True)
+    ds = simulate(problem, duration, keep_samples=False)
+    assert out["x_m"] == float(ds.x_m[-1])
+    stats = ds.solver_statistics.sel(statistic="free_flight_phases")
+    assert out["free_flight_phases"] == int(stats)
+
+
+def test_failures_become_status_codes():
+    bad_value = run_case(BASE, {"parameters.gap": -1.0}, 1e-3)
+    assert bad_value["status"] == CaseStatus.INVALID
+    assert bad_value["error"].startswith("gap:") or "gap" in bad_value["error"]
+    # (the step limit is checked between calls of the compiled loop: a run long enough)
+    failed = run_case(BASE, {"solver.max_steps": 5}, 2.0)
+    assert failed["status"] == CaseStatus.SIMULATION_FAILED
+    assert "more steps than allowed" in failed["error"]
+
+    @derived_output("broken", units="m")
+    def broken(case):
+        raise ZeroDivisionError("on purpose")
+
+    err = run_case(BASE, {}, 1e-3, derived=(broken,))
+    assert err["status"] == CaseStatus.ERROR
+    assert err["error"] == "ZeroDivisionError: on purpose"
+    assert "x_m" not in err  # a failed case keeps no half result
+
+
+def test_derived_outputs():
+    duration = 4e-3
+    out = run_case(
+        BASE, {}, duration, derived=(DERIVED["per_cycle_step_m"], DERIVED["per_cycle_rotation_rad"])
+    )
+    cycles = duration * BASE.drive.frequency
+    assert cycles == pytest.approx(4.0)
+    assert out["per_cycle_step_m"] == pytest.approx(math.hypot(out["x_m"], out["y_m"]) / cycles)
+    assert out["per_cycle_rotation_rad"] == pytest.approx(out["theta_rad"] / cycles)
+    hook = resolve_derived("study_hooks:slow")
+    assert hook.name == "slow"
+    with pytest.raises(Exception, match="cannot import"):
+        resolve_derived("no_such_module_xyz:f")
+    with pytest.raises(Exception, match="has no"):
+        resolve_derived("study_hooks:missing")
+
+
+def test_status_codes_have_messages():
+    assert [int(c) for c in CaseStatus] == [-1, 0, 1, 2, 3, 4]
+    assert all(c.message for c in CaseStatus)
+    assert not CaseStatus.PENDING.finished and CaseStatus.WORKER_LOST.finished
+    assert np.int8(CaseStatus.WORKER_LOST) == 4
