@@ -204,8 +204,10 @@ def test_sample_interval_explicit_only_when_given():
         ({"study": {"duration": 1e-3, "sampling": "sobol"}}, r"sampling: must be one of"),
         ({"study": {"duration": 1e-3, "sampling": "random"}}, r"needs the number of cases"),
         (
-            {"study": {"duration": 1e-3, "sampling": "random", "n": 4},
-             "axes": {"drive.amplitude": [150.0, 100.0]}},
+            {
+                "study": {"duration": 1e-3, "sampling": "random", "n": 4},
+                "axes": {"drive.amplitude": [150.0, 100.0]},
+            },
             r"low must be below high",
         ),  # fmt: skip
         ({"study": {"duration": 1e-3, "derived": ["nope"]}}, r"unknown derived output"),

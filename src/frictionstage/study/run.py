@@ -244,9 +244,9 @@ class _Driver:
         return bool(self.retry_queue) or not self._exhausted
 
     # ------------------------------------------------------------------ results
-    def _record(self, result: dict[str, Any]) -> None:
+    def _record(self, result: dict[str, Any], attempts: int | None = None) -> None:
         index = result["index"]
-        result["attempts"] = self.deaths.get(index, 0) + 1
+        result["attempts"] = self.deaths.get(index, 0) + 1 if attempts is None else attempts
         self.buffer.append(result)
         self.computed += 1
         bad = result["status"] != CaseStatus.OK
@@ -304,9 +304,9 @@ class _Driver:
                     "index": ev.suspect,
                     "status": int(CaseStatus.WORKER_LOST),
                     "error": f"{ev.reason}; the worker died {n} times running this case",
-                }
+                },
+                attempts=n,
             )
-            self.deaths[ev.suspect] = n - 1  # attempts = deaths
             self.progress.note(f"study: case {ev.suspect} failed: its worker died {n} times")
         else:
             self.retry_queue.appendleft((ev.suspect, True))

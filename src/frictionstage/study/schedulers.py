@@ -378,6 +378,23 @@ def _dask():
     return dask, distributed
 
 
+def _ignore_sigint_plugin() -> Any:
+    """A dask worker plugin: Ctrl-C in the driver's terminal reaches the LocalCluster's
+    workers too (one process group); the driver stops them itself."""
+    from distributed.diagnostics.plugin import WorkerPlugin
+
+    class IgnoreSigint(WorkerPlugin):
+        name = "frictionstage-ignore-sigint"
+
+        def setup(self, worker: Any) -> None:
+            import threading
+
+            if threading.current_thread() is threading.main_thread():
+                signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+    return IgnoreSigint()
+
+
 class DaskScheduler(Scheduler):
     """Jobs as tasks on a dask.distributed cluster (see the module docstring).
 
@@ -421,7 +438,10 @@ class DaskScheduler(Scheduler):
     def start(self) -> None:
         dask, distributed = _dask()
         if self.address is None:
-            with dask.config.set({"distributed.scheduler.allowed-failures": self.allowed_failures}):
+            config = {"distributed.scheduler.allowed-failures": self.allowed_failures}
+            # Workers started now inherit an ignored SIGINT (see _sigint_ignored); the plugin
+            # below keeps it so in workers the nannies start again later.
+            with dask.config.set(config), _sigint_ignored():
                 self._cluster = distributed.LocalCluster(
                     n_workers=self.workers,
                     threads_per_worker=1,
@@ -432,6 +452,7 @@ class DaskScheduler(Scheduler):
                     silence_logs=logging.CRITICAL,
                 )
             self._client = distributed.Client(self._cluster, timeout=f"{self.timeout}s")
+            self._client.register_plugin(_ignore_sigint_plugin())
         else:
             try:
                 self._client = distributed.Client(self.address, timeout=f"{self.timeout}s")

@@ -61,6 +61,11 @@ REPORT_FILE = "report.html"
 COMMAND = "study"
 #: Cases per chunk along ``case`` (at most).
 CHUNK_CASES = 16384
+#: Error messages are kept to this many characters (fixed-width text, as xarray itself writes
+#: text to Zarr; it reads back as NumPy ``<U`` arrays that every xarray operation takes).
+ERROR_CHARS = 300
+#: Cases per chunk of the ``error`` variable (fixed-width text is large before compression).
+ERROR_CHUNK_CASES = 2048
 #: The history of runs kept in study.json.
 MAX_RUNS_KEPT = 50
 _TMP_PREFIX = ".frictionstage-tmp-"
@@ -88,8 +93,11 @@ def _zarr():
 def _quiet_zarr() -> Iterator[None]:
     # Consolidated metadata is not (yet) part of the Zarr 3 specification; zarr says so on
     # every write.  xarray reads it, and it is what makes open_zarr fast and warning-free.
+    # Fixed-width text has no Zarr 3 specification yet either (zarr warns when it writes it;
+    # reading it is silent).
     with warnings.catch_warnings():
         warnings.filterwarnings("ignore", message=".*[Cc]onsolidated metadata.*")
+        warnings.filterwarnings("ignore", message=".*does not have a Zarr V3 specification.*")
         yield
 
 
@@ -319,7 +327,7 @@ def _column(out: Output, results: list[dict[str, Any]], n_act: int) -> np.ndarra
     if out.kind == "int":
         dtype = np.int8 if out.name in ("status", "attempts") else np.int64
         return np.asarray(vals, dtype=dtype)
-    return np.asarray([str(v) for v in vals], dtype=object)
+    return np.asarray([str(v)[:ERROR_CHARS] for v in vals], dtype=f"<U{ERROR_CHARS}")
 
 
 # ---------------------------------------------------------------------------- creation
@@ -372,9 +380,11 @@ def _initialise(folder: Path, study: Study) -> None:
             attrs = {"long_name": f"varied {axis.path}"}
             if units.get(axis.name):
                 attrs["units"] = units[axis.name]
+            dtype = "float64"
+            if not axis.numeric:
+                dtype = f"<U{max(1, max(len(str(v)) for v in axis.coordinates_at(slice(None))))}"
             coords[axis.name] = group.create_array(
-                axis.name, shape=(n,), chunks=(chunk,),
-                dtype="float64" if axis.numeric else str, dimension_names=("case",),
+                axis.name, shape=(n,), chunks=(chunk,), dtype=dtype, dimension_names=("case",),
                 attributes=attrs,
             )  # fmt: skip
         for out in store_outputs(study):
@@ -385,10 +395,12 @@ def _initialise(folder: Path, study: Study) -> None:
                 attrs.update(_status_attrs())
             if coord_attr:
                 attrs["coordinates"] = coord_attr
-            dtype = {"float": "float64", "int": "int64", "str": str}[out.kind]
+            dtype = {"float": "float64", "int": "int64", "str": f"<U{ERROR_CHARS}"}[out.kind]
             if out.name in ("status", "attempts"):
                 dtype = "int8"
             shape, chunks, dims = (n,), (chunk,), ("case",)
+            if out.kind == "str":
+                chunks = (max(1, min(n, ERROR_CHUNK_CASES)),)
             if out.per_actuator:
                 shape, chunks, dims = (n, n_act), (chunk, n_act), ("case", "actuator")
             group.create_array(
@@ -399,7 +411,7 @@ def _initialise(folder: Path, study: Study) -> None:
             stop = min(n, start + chunk)
             case[start:stop] = np.arange(start, stop)
             for name, values in study.coordinates(start, stop).items():
-                coords[name][start:stop] = values
+                coords[name][start:stop] = np.asarray(values, dtype=coords[name].dtype)
         zarr.consolidate_metadata(str(folder))
     (folder / STUDY_FILE).write_text(study.source_text or "", encoding="utf-8")
     info = {
