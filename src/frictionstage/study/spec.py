@@ -41,6 +41,7 @@ from __future__ import annotations
 import hashlib
 import json
 import math
+import re
 import tomllib
 from collections.abc import Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
@@ -309,8 +310,14 @@ class Study:
         for axis in self.axes:
             if axis.path == DURATION_AXIS:
                 duration = float(values[axis.name])
+                continue
+            field, element = split_element(axis.path)
+            if element is None:
+                changes[field] = values[axis.name]
             else:
-                changes[axis.path] = values[axis.name]
+                if field not in changes:
+                    changes[field] = base_sequence(self.problem, field, axis.path)
+                changes[field][element] = values[axis.name]
         assert duration is not None
         return changes, duration
 
@@ -384,11 +391,47 @@ class Study:
 
 
 # ---------------------------------------------------------------------------- parsing
+_ELEMENT = re.compile(r"^(?P<field>.+)\[(?P<index>\d+)\]$")
+
+
+def split_element(path: str) -> tuple[str, int | None]:
+    """``"parameters.actuator_radii[1]"`` -> ``("parameters.actuator_radii", 1)``."""
+    m = _ELEMENT.match(path)
+    if m is None:
+        return path, None
+    return m.group("field"), int(m.group("index"))
+
+
+def base_sequence(problem: Problem, field: str, where: str) -> list[Any]:
+    """The base problem's value of a per-actuator field, as a list to change elements of
+    (``actuator_radii`` left to default: ``actuator_radius`` for every actuator)."""
+    try:
+        value = problem.get(field)
+    except ParameterError:
+        if field != "parameters.actuator_radii":  # the one field a problem file may leave out
+            raise ParameterError(f"{where}: {field}: unknown path") from None
+        value = None
+    if value is None and field == "parameters.actuator_radii":
+        value = [problem.parameters.actuator_radius] * problem.n_actuators
+    if not isinstance(value, (list, tuple)):
+        raise ParameterError(f"{where}: {field} is not a list of values, got {value!r}")
+    return list(value)
+
+
 def _resolve_path(name: Any, problem: Problem, where: str) -> str:
     if not isinstance(name, str) or not name:
         raise ParameterError(f"{where}: an axis must be named by a dotted path, got {name!r}")
     if name == DURATION_AXIS:
         return name
+    field, element = split_element(name)
+    if element is not None:
+        path = _resolve_path(field, problem, where)
+        size = len(base_sequence(problem, path, f"{where} {name!r}"))
+        if element >= size:
+            raise ParameterError(
+                f"{where} {name!r}: element {element} of {path}, which has {size} (from 0)"
+            )
+        return f"{path}[{element}]"
     section, _, rest = name.partition(".")
     if section not in SECTIONS or not rest:
         raise ParameterError(
@@ -409,8 +452,14 @@ def _check_value(problem: Problem, path: str, value: Any, where: str) -> None:
         if not _is_number(value) or not math.isfinite(float(value)) or float(value) <= 0:
             raise ParameterError(f"{where}: duration must be positive seconds, got {value!r}")
         return
+    field, element = split_element(path)
+    value = _plain(value)
+    if element is not None:
+        seq = base_sequence(problem, field, where)
+        seq[element] = value
+        value = seq
     try:
-        problem.with_values({path: _plain(value)})
+        problem.with_values({field: value})
     except ParameterError as exc:
         raise ParameterError(f"{where}: {exc}") from None
 
@@ -458,7 +507,12 @@ def _range(spec: Any, problem: Problem, path: str, where: str) -> dict[str, Any]
                 raise ParameterError(f"{where}: relative must lie in (0, 1), got {r!r}")
             if path == DURATION_AXIS:
                 raise ParameterError(f"{where}: give the duration's range as [low, high]")
-            base = problem.get(path)
+            field, element = split_element(path)
+            base = (
+                problem.get(field)
+                if element is None
+                else base_sequence(problem, field, where)[element]
+            )
             if not _is_number(base) or base == 0:
                 raise ParameterError(
                     f"{where}: a relative spread needs a nonzero number as the base value, "
@@ -587,9 +641,15 @@ def parse_study(
 
     def add(group: Group) -> None:
         for a in group.axes:
-            if a.path in seen:
+            field, element = split_element(a.path)
+            clash = a.path if a.path in seen else None
+            if element is not None and field in seen:
+                clash = field
+            if element is None:
+                clash = clash or next((p for p in seen if split_element(p)[0] == field), None)
+            if clash is not None:
                 raise ParameterError(
-                    f"{source}: {a.name!r} varies {a.path}, which {seen[a.path]!r} varies already"
+                    f"{source}: {a.name!r} varies {a.path}, which {seen[clash]!r} varies already"
                 )
             seen[a.path] = a.name
         groups.append(group)
