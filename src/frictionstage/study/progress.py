@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 import sys
 import time
 from typing import IO, Any
@@ -61,9 +62,14 @@ class Progress:
         if bar:
             from tqdm import tqdm
 
+            # a terminal that reports no width (some ptys) would get an empty bar
+            try:
+                width = os.get_terminal_size(self.stream.fileno()).columns
+            except (AttributeError, OSError, ValueError):
+                width = 0
             self._bar = tqdm(
                 total=total, initial=done, unit="case", desc="study", file=self.stream,
-                dynamic_ncols=True, smoothing=0.1,
+                dynamic_ncols=width > 0, ncols=None if width > 0 else 100, smoothing=0.1,
             )  # fmt: skip
 
     @property
