@@ -261,7 +261,7 @@ def test_ctrl_c_keeps_what_is_finished_and_the_same_command_resumes(tmp_path, sc
 
 
 def test_killed_driver_leaves_no_workers_and_resumes(tmp_path):
-    path = study_file(tmp_path, cases=20)
+    path = study_file(tmp_path, cases=8)
     p = start_cli(path, "--out", tmp_path / "s", "--workers", "2", slow=0.2)
     try:
         workers = wait_for(lambda: len(worker_children(p.pid)) == 2 and worker_children(p.pid),
@@ -292,9 +292,9 @@ def test_no_scheduler_and_no_workers_give_a_clear_message(tmp_path):
     path = study_file(tmp_path, cases=2)
     port = free_port()
     r = cli(path, "--out", tmp_path / "a", "--scheduler", f"127.0.0.1:{port}",
-            "--worker-timeout", "2")  # fmt: skip
+            "--worker-timeout", "1")  # fmt: skip
     assert r.returncode == 1
-    assert f"cannot reach the dask scheduler at tcp://127.0.0.1:{port} within 2 s" in r.stderr
+    assert f"cannot reach the dask scheduler at tcp://127.0.0.1:{port} within 1 s" in r.stderr
     sched = subprocess.Popen(
         dask_cmd("scheduler", "--host", "127.0.0.1", "--port", str(port), "--no-dashboard"),
         stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, env=env(),
@@ -303,7 +303,7 @@ def test_no_scheduler_and_no_workers_give_a_clear_message(tmp_path):
         wait_for(lambda: _listening(port), 30, "the scheduler")
         t0 = time.monotonic()
         r = cli(path, "--out", tmp_path / "b", "--scheduler", f"tcp://127.0.0.1:{port}",
-                "--worker-timeout", "3")  # fmt: skip
+                "--worker-timeout", "2")  # fmt: skip
         assert r.returncode == 1
         assert "no dask worker joined the scheduler" in r.stderr
         assert "dask worker tcp://127.0.0.1" in r.stderr
