@@ -8,8 +8,8 @@ scheduler, retries the cases of dead workers, writes results as they come, and s
 2. start the scheduler (:func:`~frictionstage.study.schedulers.make_scheduler`) and wait for
    a worker, giving up with a clear message after ``worker_timeout`` seconds;
 3. form jobs of about ``task_seconds`` of work each (the per-case cost is estimated from the
-   model's time scales, then measured), at most two per worker in flight, so memory and
-   the scheduler's queue stay bounded however many cases there are;
+   model's time scales, then measured), at most two per worker in flight (one on dask), so
+   memory and the scheduler's queue stay bounded however many cases there are;
 4. write finished cases to the store every two seconds (or every thousand cases), with the
    counts in ``study.json``;
 5. when a worker dies, keep what it finished, and run the case it was running again on its
@@ -303,11 +303,11 @@ class _Driver:
                 {
                     "index": ev.suspect,
                     "status": int(CaseStatus.WORKER_LOST),
-                    "error": f"{ev.reason}; the worker died {n} times running this case",
+                    "error": f"{ev.reason}; the worker died {_times(n)} running this case",
                 },
                 attempts=n,
             )
-            self.progress.note(f"study: case {ev.suspect} failed: its worker died {n} times")
+            self.progress.note(f"study: case {ev.suspect} failed: its worker died {_times(n)}")
         else:
             self.retry_queue.appendleft((ev.suspect, True))
             self.retried += 1
@@ -349,7 +349,7 @@ class _Driver:
 
     def loop(self) -> None:
         while True:
-            window = max(2, 2 * self.scheduler.n_workers())
+            window = self.scheduler.window()
             while len(self.tasks) < window and self._more_to_do():
                 job = self._next_job()
                 if job is None:
@@ -360,6 +360,10 @@ class _Driver:
             self.handle(self.scheduler.poll(0.2))
             self.flush()
             self._watch_workers()
+
+
+def _times(n: int) -> str:
+    return "once" if n == 1 else f"{n} times"
 
 
 def _now() -> str:

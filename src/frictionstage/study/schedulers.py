@@ -127,6 +127,10 @@ class Scheduler:
     def describe(self) -> str:
         return self.name
 
+    def window(self) -> int:
+        """How many jobs to keep submitted (the driver's bound on work in flight)."""
+        return max(2, 2 * self.n_workers())
+
 
 # ---------------------------------------------------------------------------- local pool
 def _die_with_parent(parent_pid: int) -> None:
@@ -438,7 +442,13 @@ class DaskScheduler(Scheduler):
     def start(self) -> None:
         dask, distributed = _dask()
         if self.address is None:
-            config = {"distributed.scheduler.allowed-failures": self.allowed_failures}
+            # One task at a time per (one-thread) worker: a task queued on a worker that dies
+            # is counted as a suspect too, so none waits there (a running cluster: set
+            # DASK_DISTRIBUTED__SCHEDULER__WORKER_SATURATION=1.0 on its scheduler).
+            config = {
+                "distributed.scheduler.allowed-failures": self.allowed_failures,
+                "distributed.scheduler.worker-saturation": 1.0,
+            }
             # Workers started now inherit an ignored SIGINT (see _sigint_ignored); the plugin
             # below keeps it so in workers the nannies start again later.
             with dask.config.set(config), _sigint_ignored():
@@ -481,6 +491,12 @@ class DaskScheduler(Scheduler):
             self._n_checked = now
         return self._n_workers
 
+    def window(self) -> int:
+        # One job per worker: a worker holds no queued job that its death would count
+        # against (dask blames every task a dead worker held, KilledWorker after
+        # allowed-failures; a job takes about a second, the round trip milliseconds).
+        return max(1, self.n_workers())
+
     def submit(self, job: Job) -> None:
         fut = self._client.submit(
             run_job, job, pure=False, key=f"frictionstage-study-{job.task_id}-{os.getpid()}"
@@ -513,7 +529,7 @@ class DaskScheduler(Scheduler):
             if isinstance(exc, distributed.KilledWorker):
                 allowed = int(getattr(exc, "allowed_failures", 0) or 0)
                 suspect = job.cases[0][0] if len(job.cases) == 1 else None
-                reason = f"{allowed + 1} dask worker(s) died while running it"
+                reason = "KilledWorker: the dask workers running it died"
                 events.append(JobLost(job.task_id, suspect, allowed + 1, reason))
                 continue
             raise StudyError(
