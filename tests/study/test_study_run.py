@@ -228,9 +228,9 @@ def test_killed_worker_loses_nothing_and_its_case_is_retried(tmp_path):
 
 @pytest.mark.parametrize("scheduler", ["local", "dask-local"])
 def test_ctrl_c_keeps_what_is_finished_and_the_same_command_resumes(tmp_path, scheduler):
-    path = study_file(tmp_path, cases=40)
+    path = study_file(tmp_path, cases=24)
     args = [path, "--out", tmp_path / "s", "--scheduler", scheduler, "--workers", "2"]
-    p = start_cli(*args, slow=0.2)
+    p = start_cli(*args, slow=0.3)  # ~3.6 s of work: the first results are written at 2 s
     try:
         wait_for(lambda: cases_ok(tmp_path / "s") >= 4, 90, "first results", p)
         family = psutil.Process(p.pid).children(recursive=True)
@@ -245,7 +245,7 @@ def test_ctrl_c_keeps_what_is_finished_and_the_same_command_resumes(tmp_path, sc
     assert not gone(family), "processes left behind"
     before = xr.open_zarr(tmp_path / "s").load()
     done_before = int((before.status.values == 0).sum())
-    assert 4 <= done_before < 40
+    assert 4 <= done_before < 24
     info = read_study_json(tmp_path / "s")
     assert info["state"] == "interrupted" and info["cases_ok"] == done_before
 
@@ -253,7 +253,7 @@ def test_ctrl_c_keeps_what_is_finished_and_the_same_command_resumes(tmp_path, sc
     assert r.returncode == 0, r.stderr
     info = read_study_json(tmp_path / "s")
     assert info["cases_reused"] == done_before
-    assert info["cases_computed_this_run"] == 40 - done_before
+    assert info["cases_computed_this_run"] == 24 - done_before
     assert info["state"] == "complete"
     after = check_against_direct_runs(tmp_path / "s", path)
     finished = before.status.values == 0
