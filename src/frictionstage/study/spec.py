@@ -461,7 +461,9 @@ def _check_value(problem: Problem, path: str, value: Any, where: str) -> None:
     try:
         problem.with_values({field: value})
     except ParameterError as exc:
-        raise ParameterError(f"{where}: {exc}") from None
+        text = str(exc)
+        text = text.removeprefix(f"{field}: ")  # the axis is named already
+        raise ParameterError(f"{where}: {text}") from None
 
 
 def _grid_values(spec: Any, where: str) -> tuple[Any, ...]:
