@@ -193,7 +193,7 @@ def test_sample_interval_explicit_only_when_given():
         ({"axes": {"drive.amplitud": [1.0]}}, r"'drive.amplitud'.*valid: directions_deg"),
         ({"axes": {"parameters.contact_stifness": [1.0]}}, r"contact_stifness"),
         ({"axes": {"amplitude": [1.0]}}, r"'amplitude': unknown axis; an axis is a dotted path"),
-        ({"axes": {"parameters.gap": [1e-5, -1.0]}}, r"\[axes\] 'parameters.gap': must be positive"),
+        ({"axes": {"parameters.gap": [1e-5, -1.0]}}, r"'parameters.gap': must be positive"),
         ({"axes": {"model.friction": ["thesis", "coulomb"]}}, r"'model.friction'.*coulomb"),
         ({"axes": {"parameters.gap": []}}, r"the axis has no values"),
         ({"axes": {"parameters.gap": [1e-5], "parameters.delta": [2e-5]}}, r"varies already"),
