@@ -270,6 +270,34 @@ def _build_parser() -> argparse.ArgumentParser:
         metavar=("X", "Y", "THETA"),
         help="stage pose [m, m, rad]",
     )
+    ana.add_argument(
+        "--voltages",
+        action="store_true",
+        help="the thesis's open question (section 3.6): controllability and observability with "
+        "the element voltages as inputs, about in-contact operating points of the hybrid model "
+        "and on the per-cycle map, for the problem's elliptical drive",
+    )
+    ana.add_argument(
+        "--directions", nargs="+", type=_float, default=None, metavar="DEG",
+        help="with --voltages: the drive's ellipse-plane directions [deg] (one per actuator)",
+    )  # fmt: skip
+    ana.add_argument(
+        "--amplitude", type=_float, default=None, metavar="V",
+        help="with --voltages: the drive amplitude [V] (default: the preset's, 150 V)",
+    )  # fmt: skip
+    ana.add_argument(
+        "--frequency", type=_float, default=None, metavar="HZ",
+        help="with --voltages: the drive frequency [Hz] (default: the preset's, 1000 Hz)",
+    )  # fmt: skip
+    ana.set_defaults(drive=None)
+    ana.add_argument(
+        "--horizon", type=_float, default=0.25, metavar="PERIODS",
+        help="Gramian horizon for --voltages [drive periods] (default 0.25)",
+    )  # fmt: skip
+    ana.add_argument(
+        "--no-cycle-maps", action="store_true",
+        help="with --voltages: skip the per-cycle maps (some 70 one-period runs)",
+    )  # fmt: skip
 
     fmu = sub.add_parser(
         "export-fmu", help="write an FMI 2.0 co-simulation FMU of the stage (needs pythonfmu)"
@@ -862,9 +890,41 @@ def _cmd_analyze(args: argparse.Namespace) -> int:
             )
     if not all(math.isfinite(v) for v in args.pose):
         raise ParameterError(f"--pose: must be finite, got {list(args.pose)}")
+    if args.voltages:
+        return _analyze_voltages(args, _drive_from_flags(args, problem))
+    for flag in ("directions", "amplitude", "frequency"):
+        if getattr(args, flag) is not None:
+            raise ParameterError(
+                f"--{flag}: only with --voltages (the layout analysis has no drive)"
+            )
     result = analyze_layout(params, pose=tuple(args.pose), positions=positions)
     print(format_analysis(result))
     return EXIT_FAILURE if result.singular else 0
+
+
+def _analyze_voltages(args: argparse.Namespace, problem) -> int:
+    from frictionstage.control.analysis import analyze_voltages, format_voltage_analysis
+    from frictionstage.drive import EllipticalDrive
+
+    if args.layout is not None:
+        raise ParameterError("--layout: not with --voltages (it analyses the problem's stage)")
+    if not isinstance(problem.drive, EllipticalDrive):
+        raise ParameterError(
+            f"--voltages: needs an elliptical drive, the problem has {problem.drive.kind!r}"
+        )
+    if problem.parameters.n_actuators != 3:
+        raise ParameterError(
+            "--voltages: the voltage-input linearisation is written for three tripods, the "
+            f"stage has {problem.parameters.n_actuators}"
+        )
+    result = analyze_voltages(
+        problem.parameters,
+        problem.drive,
+        horizon=args.horizon,
+        cycle_maps=not args.no_cycle_maps,
+    )
+    print(format_voltage_analysis(result))
+    return 0
 
 
 def _cmd_export_fmu(args: argparse.Namespace) -> int:

@@ -193,6 +193,30 @@ def test_analyze_prints_report():
     assert "Traceback" not in r.stderr
 
 
+def test_analyze_voltages_reports_ranks_for_the_given_drive(tmp_path):
+    r = run("analyze", "--voltages", "--directions", "75", "135", "15", "--no-cycle-maps")
+    assert r.returncode == 0, r.stderr
+    assert "directions 75, 135, 15 deg" in r.stdout
+    # all tips in contact: the pose is reachable in all three directions
+    row = next(line for line in r.stdout.splitlines() if "all three tips in contact" in line)
+    assert row.split()[11] == "3"  # the pose column
+    assert "2. The per-cycle map" not in r.stdout
+    dc = tmp_path / "dc.toml"
+    dc.write_text(
+        'preset = "thesis"\n[model]\nfriction = "stick-slip"\n'
+        '[drive]\nkind = "dc"\ndirections_deg = [0.0, 0.0, 0.0]\n'
+    )
+    for bad, name in [
+        (["--horizon", "-1"], "horizon"),
+        (["--params", str(dc)], "elliptical"),
+        (["--directions", "0", "0"], "directions"),
+        (["--layout", "0", "120", "240"], "--layout"),
+    ]:
+        r = run("analyze", "--voltages", *bad)
+        assert r.returncode != 0
+        assert name in r.stderr and "Traceback" not in r.stderr
+
+
 def test_move_writes_summary_and_plots(tmp_path):
     out = tmp_path / "move"
     r = run("move", "--to", "4e-6", "2e-6", "1e-5", "--hold-cycles", "5", "--out", str(out))
