@@ -352,7 +352,13 @@ def _build(config: CoreConfig) -> Core:
             if name in compiled:
                 raise RuntimeError(f"template name {name!r} defined twice")
             entry = name in ENTRY_POINTS
-            qualname = f"{name}__{tag}__{digest}" if entry and digest else name
+            # Every function, not only the entry points, gets a name unique to this
+            # configuration: numba names a compiled function's symbol by its qualified name
+            # and a per-process counter, so two cores cached by different processes could
+            # otherwise both define the same symbol with different code, and a process that
+            # loads both would call one core's function from the other (wrong results,
+            # heap corruption).
+            qualname = f"{name}__{tag}__{digest}" if digest else f"{name}__{tag}"
             fn = types.FunctionType(template.__code__, scope, qualname, template.__defaults__)
             fn.__qualname__ = qualname
             fn.__module__ = module.__name__
