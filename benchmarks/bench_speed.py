@@ -140,6 +140,29 @@ def subprocess_json(code: str) -> tuple[dict, float]:
     return json.loads(done.stdout.strip().splitlines()[-1]), wall
 
 
+def whole_process(duration: float, repeats: int = 3) -> float:
+    """Best wall time of the command-line tool simulating ``duration`` seconds of the
+    combined case with 1 ms samples (a fresh process each time, compiled core cached)."""
+    import tempfile
+
+    best = math.inf
+    for _ in range(repeats):
+        with tempfile.TemporaryDirectory() as tmp:
+            cmd = [
+                sys.executable, "-m", "frictionstage.cli", "simulate",
+                "--directions", *(f"{d:g}" for d in DIRECTIONS),
+                "--duration", f"{duration:g}", "--sample-interval", "1e-3",
+                "--out", str(Path(tmp) / "run"),
+            ]  # fmt: skip
+            t = time.perf_counter()
+            done = subprocess.run(cmd, capture_output=True, text=True, check=False, cwd=ROOT)
+            wall = time.perf_counter() - t
+            if done.returncode != 0:
+                raise RuntimeError(f"frictionstage simulate failed:\n{done.stderr}")
+        best = min(best, wall)
+    return best
+
+
 FIRST_RESULT = """
 import time
 t = time.perf_counter()
@@ -318,6 +341,21 @@ def main(argv: list[str] | None = None) -> int:
     verdict = "ok" if w10 / w1 <= 11 else "NOT LINEAR"
     print(
         f"  1 s: {w1:.3f} s wall; 10 s: {w10:.3f} s wall; ratio {w10 / w1:.2f} (<= 11: {verdict})"
+    )
+    print()
+
+    print(
+        "whole process: `frictionstage simulate --directions 75 135 15 --duration D "
+        "--sample-interval 1e-3 --out DIR` (best of 3):"
+    )
+    w_short = whole_process(1e-3)
+    w_long = whole_process(10.0)
+    cycles = (10.0 - 1e-3) / PERIOD
+    rate = cycles / (w_long - w_short)
+    print(
+        f"  1 ms run {w_short:.2f} s, 10 s run {w_long:.2f} s: {rate:,.0f} cycles/s for the "
+        f"difference ({cycles:.0f} cycles), {naive_per_cycle * rate:,.0f} times the naive "
+        "baseline's per-cycle rate measured above"
     )
     print()
 

@@ -10,20 +10,40 @@ the thesis's law made integrable (regularised).
 
 from __future__ import annotations
 
-import json
 import math
 import time
 
 import numpy as np
 
-from frictionstage import EllipticalDrive, SimulationOptions, StageParameters, simulate
+from frictionstage import (
+    EllipticalDrive,
+    ModelOptions,
+    Problem,
+    SolverOptions,
+    StageParameters,
+    energy_balance_of,
+    simulate,
+)
 from frictionstage.drive import DCDrive
 from frictionstage.kinematics import thesis_jacobian, tip_position
-from frictionstage.modeloptions import ModelOptions
+from frictionstage.layout import state_layout
+from frictionstage.simulate import final_pose as final
+
+LAYOUT = state_layout(3)
 
 
-def final(ds):
-    return json.loads(ds.attrs["final"])
+def elongations(ds, j: int = 1) -> np.ndarray:
+    """The sampled elongations z_1j, z_2j, z_3j of actuator j [m], (time, 3)."""
+    return ds.states.sel(state=[f"z{i}{j}" for i in (1, 2, 3)]).values
+
+
+def problem(params, drive, model=None, sample_interval=1e-3) -> Problem:
+    return Problem(
+        parameters=params,
+        drive=drive,
+        model=model or ModelOptions(),
+        solver=SolverOptions(sample_interval=sample_interval),
+    )
 
 
 def kinematics_table(params: StageParameters) -> None:
@@ -34,34 +54,28 @@ def kinematics_table(params: StageParameters) -> None:
         f"{'thesis energy mismatch / input':>30}"
     )
     drive = EllipticalDrive((75, 135, 15))
-    opts = SimulationOptions(sample_interval=1e-3)
     for x0 in (0.0, 1e-3, 1e-2, 5e-2, 1e-1, 2e-1):
-        start = np.zeros(36)
-        start[33] = x0
-        th = simulate(params, drive, 0.01, options=opts, initial_state=start)
+        start = np.zeros(LAYOUT.n_physical)
+        start[LAYOUT.x] = x0
+        th = simulate(problem(params, drive), 0.01, initial_state=start)
         ex = simulate(
-            params,
-            drive,
-            0.01,
-            options=opts,
-            initial_state=start,
-            model=ModelOptions(kinematics="exact"),
+            problem(params, drive, ModelOptions(kinematics="exact")), 0.01, initial_state=start
         )
         a, b = final(th), final(ex)
         dpose = math.hypot(a["x_m"] - b["x_m"], a["y_m"] - b["y_m"])
         dth = abs(a["theta_rad"] - b["theta_rad"]) / abs(b["theta_rad"])
-        e = json.loads(th.attrs["energy"])
+        e = energy_balance_of(th)
         print(
             f"   {x0:8.3g} | {dpose:12.3e} | {dth:15.3e} | "
-            f"{e['lever_arm_mismatch_J'] / e['input_work_J']:30.3e}"
+            f"{e.lever_arm_mismatch_J / e.input_work_J:30.3e}"
         )
 
 
 def tripod_table(params: StageParameters) -> None:
     print("\n2. tripod: linear (constant J of s77.m) vs nonlinear (equations 1-3)")
     drive = EllipticalDrive((75, 135, 15))
-    ds = simulate(params, drive, 3e-3, options=SimulationOptions(sample_interval=1e-6))
-    z = ds.states.values[:, 24:27]
+    ds = simulate(problem(params, drive, sample_interval=1e-6), 3e-3)
+    z = elongations(ds)
     exact = tip_position(params.element_positions(), params.tip_length, z)
     rest = tip_position(params.element_positions(), params.tip_length, np.zeros(3))
     linear = z @ thesis_jacobian(params.element_positions(), params.tip_length).T
@@ -73,11 +87,8 @@ def tripod_table(params: StageParameters) -> None:
         f"{dev[0]:.3e}, {dev[1]:.3e}, {dev[2]:.3e} m"
     )
     for duration in (3e-3, 0.1):
-        opts = SimulationOptions(sample_interval=1e-3)
-        a = final(simulate(params, drive, duration, options=opts))
-        b = final(
-            simulate(params, drive, duration, options=opts, model=ModelOptions(tripod="nonlinear"))
-        )
+        a = final(simulate(problem(params, drive), duration))
+        b = final(simulate(problem(params, drive, ModelOptions(tripod="nonlinear")), duration))
         rel = math.hypot(a["x_m"] - b["x_m"], a["y_m"] - b["y_m"]) / math.hypot(a["x_m"], a["y_m"])
         print(
             f"   after {duration * 1e3:5.0f} ms: pose differs by "
@@ -90,14 +101,9 @@ def contact_table(params: StageParameters) -> None:
     print("\n3. normal contact: thesis state form (dFcz/dt = kz v_az) vs algebraic kz (za - gap)")
     for dirs in ((60, 60, 60), (90, 210, 330), (75, 135, 15)):
         drive = EllipticalDrive(dirs)
-        a = simulate(params, drive, 20e-3, options=SimulationOptions(sample_interval=1e-5))
-        b = simulate(
-            params,
-            drive,
-            20e-3,
-            options=SimulationOptions(sample_interval=1e-5),
-            model=ModelOptions(normal_contact="algebraic"),
-        )
+        a = simulate(problem(params, drive, sample_interval=1e-5), 20e-3)
+        algebraic = ModelOptions(normal_contact="algebraic")
+        b = simulate(problem(params, drive, algebraic, sample_interval=1e-5), 20e-3)
         df = np.abs(a.contact_force_1_N.values - b.contact_force_1_N.values).max()
         fa, fb = final(a), final(b)
         dp = math.hypot(fa["x_m"] - fb["x_m"], fa["y_m"] - fb["y_m"])
@@ -114,14 +120,8 @@ def dc_table(params: StageParameters) -> None:
     J = thesis_jacobian(params.element_positions(), params.tip_length)
     for law in ("stick-slip", "lugre", "regularized"):
         t0 = time.perf_counter()
-        ds = simulate(
-            params,
-            drive,
-            0.025,
-            model=ModelOptions(friction=law),
-            options=SimulationOptions(sample_interval=1e-3),
-        )
-        tip = ds.states.values[:, 24:27] @ J[0]
+        ds = simulate(problem(params, drive, ModelOptions(friction=law)), 0.025)
+        tip = elongations(ds) @ J[0]
         x = ds.x_m.values
         k = 2
         lag = np.abs((x[k:] - x[k]) - (tip[k:] - tip[k])).max()

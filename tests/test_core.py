@@ -70,6 +70,30 @@ def test_first_root_on_known_polynomials(compiled, thesis):
     assert first_root(g0, Fg, d0, Fd, False, 16) == -1.0
 
 
+def test_solve_in_place_matches_lapack_and_flags_a_singular_system():
+    from frictionstage import model
+
+    rng = np.random.default_rng(7)
+    for m in (1, 2, 6, 12):
+        A = rng.normal(size=(12, 12))
+        A[:m, :m] += np.diag(np.full(m, 0.1))  # some need pivoting: no dominant diagonal
+        b = rng.normal(size=12)
+        expect = np.linalg.solve(A[:m, :m], b[:m])
+        A_work, b_work = A.copy(), b.copy()
+        model.solve_in_place(A_work, b_work, m)
+        assert np.allclose(b_work[:m], expect, rtol=1e-10, atol=1e-12)
+        assert np.array_equal(b_work[m:], b[m:])  # the rest of the buffer is untouched
+    # a zero first column needs a row swap, and a singular matrix gives NaN
+    A = np.array([[0.0, 1.0], [2.0, 0.0]])
+    b = np.array([3.0, 4.0])
+    model.solve_in_place(A, b, 2)
+    assert np.allclose(b, [2.0, 3.0])
+    A = np.array([[1.0, 2.0], [2.0, 4.0]])
+    b = np.array([1.0, 1.0])
+    model.solve_in_place(A, b, 2)
+    assert np.isnan(b).all()
+
+
 def test_hermite_extremum_of_a_known_cubic():
     # g(s) = (s - 0.4)^2 (2 - s) - 0.1 on [0, 1]: a minimum at 0.4, a maximum at 22/15 (outside)
     g = np.poly1d([-1.0, 2.8, -1.76, 0.32 - 0.1])

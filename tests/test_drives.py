@@ -104,17 +104,21 @@ def _sampled_from(drive, params, rows):
     return t, volts
 
 
+@pytest.mark.parametrize("rows", [201, 10001])
 @pytest.mark.parametrize("directions", [LINEAR, COMBINED], ids=["linear", "combined"])
-def test_sampled_equations_80_82_reproduce_the_elliptical_drive(thesis, tmp_path, directions):
+def test_sampled_equations_80_82_reproduce_the_elliptical_drive(thesis, tmp_path, directions, rows):
     """Eqs 80-82 sampled over one period, written to CSV and read back: within 1e-6
-    relative of the elliptical drive after 3 ms."""
+    relative of the elliptical drive after 3 ms, however finely sampled (the tolerances
+    follow the waveform's rate, not its sample rate)."""
     ell = EllipticalDrive(directions)
-    t, volts = _sampled_from(ell, thesis, 201)
+    t, volts = _sampled_from(ell, thesis, rows)
     SampledDrive(t, volts).to_csv(tmp_path / "wave.csv")
     sampled = SampledDrive.from_csv(tmp_path / "wave.csv")
     ref = _pose(simulate(Problem(parameters=thesis, drive=ell), 3e-3))
     got = _pose(simulate(Problem(parameters=thesis, drive=sampled), 3e-3))
-    assert _relerr(got, ref, thesis.actuator_radius) < 1e-6
+    # (measured 3e-9 at both sample counts; 1e-6 with 10001 rows when the velocity
+    # tolerance followed the Nyquist frequency)
+    assert _relerr(got, ref, thesis.actuator_radius) < 1e-7
 
 
 def test_spline_passes_through_the_samples_and_is_smooth(thesis):

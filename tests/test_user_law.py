@@ -134,3 +134,46 @@ def test_closed_loop_move_on_a_dahl_plant(dahl_problem):
     s = json.loads(ds.attrs["summary"])
     assert "dahl" in ds.attrs["plant"]
     assert s["settled"], s
+
+
+@njit
+def _dahl_force_allocating(fp, dvx, dvy, fz, fz_rate, y, iz, out):  # pragma: no cover
+    # the same law, written with a temporary array: the core is compiled without numba's
+    # reference-counted runtime, so this kernel needs the core rebuilt with it
+    z = np.empty(2)
+    z[0] = y[iz + DAHL_ZX]
+    z[1] = y[iz + DAHL_ZY]
+    mu = fp[DAHL_MU]
+    sigma0 = fp[DAHL_SIGMA0]
+    speed = math.hypot(dvx, dvy)
+    dzx = dvx - sigma0 * speed * z[0] / mu
+    dzy = dvy - sigma0 * speed * z[1] / mu
+    out[iz + DAHL_ZX] = dzx
+    out[iz + DAHL_ZY] = dzy
+    zz = z[0] * z[0] + z[1] * z[1]
+    stored = 0.5 * fz_rate * sigma0 * zz + fz * sigma0 * (z[0] * dzx + z[1] * dzy)
+    return fz * sigma0 * z[0], fz * sigma0 * z[1], stored, 0.0
+
+
+@register_friction_law
+@dataclass(frozen=True)
+class AllocatingDahlFriction(DahlFriction):
+    """Dahl's law with a kernel that creates an array (a test law)."""
+
+    name: ClassVar[str] = "dahl-allocating"
+
+    @classmethod
+    def kernels(cls) -> LawKernels:
+        return LawKernels(_dahl_force_allocating)
+
+
+def test_a_kernel_that_creates_arrays_runs_on_a_core_with_numba_runtime(dahl_problem):
+    from frictionstage.stepping import Stepper
+
+    plain = Stepper(dahl_problem)
+    allocating = Stepper(dahl_problem.with_values({"model.friction": "dahl-allocating"}))
+    assert not plain._core.runtime
+    assert allocating._core.runtime
+    plain.advance(2e-3)
+    allocating.advance(2e-3)
+    np.testing.assert_allclose(allocating.state, plain.state, rtol=1e-12, atol=1e-300)

@@ -12,6 +12,12 @@ The entry points are cached on disk by numba under a name that carries a hash of
 source file compiled into them (the templates, the law's module, the drive's module), so
 editing any of them rebuilds the core on its next use: there is no stale cache to wipe.
 Stale cache files of older versions are removed when a new version is written.
+
+The core allocates nothing: every buffer is made once in Python.  It is therefore compiled
+without numba's reference-counted runtime (NRT), whose reference counts on the arrays passed
+through the loop's phases cost about a third of the loop's time.  A user's kernel that
+creates arrays cannot compile so; the core of such a configuration is built again with the
+runtime on its first call (slower, same results).
 """
 
 from __future__ import annotations
@@ -50,6 +56,7 @@ TEMPLATE_MODULES = {
         "tripod_state",
         "rhs_general",
         "stick_forces",
+        "solve_in_place",
         "contact_gap_fast",
         "contact_gap_general",
         "rhs_bondgraph",
@@ -58,6 +65,7 @@ TEMPLATE_MODULES = {
         "dense_eval",
         "dense_scalar",
         "hermite_extremum",
+        "_crossing",
         "first_root",
         "stage_input_fast",
         "stage_input_full",
@@ -276,20 +284,64 @@ def source_hash(config: CoreConfig) -> str | None:
 
 @dataclass
 class Core:
-    """A compiled core: the entry points for one :class:`CoreConfig`."""
+    """A compiled core: the entry points for one :class:`CoreConfig`.
+
+    ``advance`` and ``evaluate_rhs`` are called like the compiled functions; ``runtime``
+    says whether numba's reference-counted runtime is compiled in (only for kernels that
+    create arrays, see the module docstring).
+    """
 
     config: CoreConfig
-    advance: Any
-    evaluate_rhs: Any
     functions: dict[str, Any]
+    runtime: bool = False
+
+    def __post_init__(self) -> None:
+        self.advance = _Entry(self, "advance")
+        self.evaluate_rhs = _Entry(self, "evaluate_rhs")
 
     @property
     def layout(self) -> StateLayout:
         return self.config.layout
 
+    def _with_runtime(self) -> None:
+        """Rebuild this core's functions with numba's runtime (a kernel creates arrays)."""
+        self.functions = _build(self.config, runtime=True).functions
+        self.runtime = True
+
+
+#: Parts of numba's message when a function that needs its runtime is compiled without it.
+_NEEDS_RUNTIME = ("Only accept returning of array passed", "NRT", "reference count")
+
+
+class _Entry:
+    """An entry point of a :class:`Core`: the compiled function, rebuilt with numba's
+    runtime if it cannot compile without it."""
+
+    __slots__ = ("_core", "_name")
+
+    def __init__(self, core: Core, name: str) -> None:
+        self._core = core
+        self._name = name
+
+    def __call__(self, *args: Any) -> Any:
+        core = self._core
+        try:
+            return core.functions[self._name](*args)
+        except numba.core.errors.TypingError as exc:
+            if core.runtime or not any(s in str(exc) for s in _NEEDS_RUNTIME):
+                raise
+        with _LOCK:
+            if not core.runtime:
+                core._with_runtime()
+        return core.functions[self._name](*args)
+
+    @property
+    def signatures(self) -> list:
+        return self._core.functions[self._name].signatures
+
 
 _CORES: dict[CoreConfig, Core] = {}
-_LOCK = threading.Lock()
+_LOCK = threading.RLock()
 
 
 def build(config: CoreConfig) -> Core:
@@ -330,7 +382,7 @@ def _bindings(config: CoreConfig) -> dict[str, Any]:
     return values
 
 
-def _build(config: CoreConfig) -> Core:
+def _build(config: CoreConfig, runtime: bool = False) -> Core:
     if not (isinstance(config.law, type) and issubclass(config.law, FrictionLaw)):
         raise TypeError(f"law: expected a FrictionLaw class, got {config.law!r}")
     scope: dict[str, Any] = {}
@@ -344,7 +396,7 @@ def _build(config: CoreConfig) -> Core:
     # one, so that a function loaded from the cache can rebuild it
     scope["__name__"] = integrate.__name__
     digest = source_hash(config)
-    tag = config.tag()
+    tag = config.tag() + ("_nrt" if runtime else "")
     compiled: dict[str, Any] = {}
     for module, names in TEMPLATE_MODULES.items():
         for name in names:
@@ -366,11 +418,11 @@ def _build(config: CoreConfig) -> Core:
             if entry:
                 # nogil: a streaming consumer (the CLI's CSV writer) can format while the
                 # loop runs
-                jitted = njit(cache=digest is not None, nogil=True)(fn)
+                jitted = njit(cache=digest is not None, nogil=True, _nrt=runtime)(fn)
             elif name in INLINED:
-                jitted = njit(inline="always")(fn)
+                jitted = njit(inline="always", _nrt=runtime)(fn)
             else:
-                jitted = njit(fastmath=FASTMATH.get(name, False))(fn)
+                jitted = njit(fastmath=FASTMATH.get(name, False), _nrt=runtime)(fn)
             compiled[name] = jitted
             scope[name] = jitted
     if config.graph is not None:
@@ -382,7 +434,7 @@ def _build(config: CoreConfig) -> Core:
         scope["RHS"] = compiled["rhs_fast"] if config.fast else compiled["rhs_general"]
     if digest is not None:
         _prune_stale(tag, digest)
-    return Core(config, compiled["advance"], compiled["evaluate_rhs"], compiled)
+    return Core(config, compiled, runtime)
 
 
 def _prune_stale(tag: str, digest: str) -> None:

@@ -193,6 +193,7 @@ RhsWork = namedtuple(
         "stored", "viscous",  # the law's stored and viscous power per contact [W]
         "base_acc",  # (3N) element accelerations without the sticking forces
         "stick_index",  # (N) int: the sticking contacts
+        "stick_matrix", "stick_rhs",  # (2N, 2N), (2N): the sticking forces' linear system
     ],
 )  # fmt: skip
 """The general right-hand side's per-contact quantities."""
@@ -246,6 +247,8 @@ def make_workspace(n_states: int, n_actuators: int, harmonic=None, fast: bool = 
         viscous=np.zeros(na),
         base_acc=np.zeros(3 * na),
         stick_index=np.zeros(na, dtype=np.int64),
+        stick_matrix=np.zeros((2 * na, 2 * na)),
+        stick_rhs=np.zeros(2 * na),
     )  # fmt: skip
     return Workspace(
         rk=rk,
@@ -340,23 +343,41 @@ def hermite_extremum(g0, g1, d0, d1, h):  # pragma: no cover - compiled
     return has_max, vmax, has_min, vmin
 
 
+def _crossing(lo, hi, g_lo, g_hi, upward, g_old, Fg):  # pragma: no cover - compiled
+    """The crossing of the dense g on [lo, hi] (g_lo, g_hi its end values) in the given
+    direction, bisected to rounding: the right end of the final bracket, or -1 if none."""
+    crossed = (g_lo < 0.0 and g_hi >= 0.0) if upward else (g_lo >= 0.0 and g_hi < 0.0)
+    if not crossed:
+        return -1.0
+    for _ in range(200):
+        mid = 0.5 * (lo + hi)
+        if mid <= lo or mid >= hi:
+            break
+        gm = dense_scalar(mid, g_old, Fg)
+        new_side = (gm >= 0.0) if upward else (gm < 0.0)
+        if new_side:
+            hi = mid
+        else:
+            lo = mid
+    return hi
+
+
 def first_root(g_old, Fg, gd_old, Fgd, upward, nsub):  # pragma: no cover - compiled
     """First crossing of the dense g on (0, 1] in the given direction, as a step fraction.
 
     ``upward``: a crossing from < 0 to >= 0 (contact start); otherwise from >= 0 to < 0.
-    Interior extrema (sign changes of the dense derivative) are located first so that a
-    crossing pair inside one sub-interval is not missed.  Returns -1 if none; otherwise
-    the right end of the final bracket (on the new mode's side).
+    Each of the ``nsub`` sub-intervals is split first at an interior extremum (a sign
+    change of the dense derivative, bisected) so that a crossing pair inside one
+    sub-interval is not missed.  Returns -1 if none; otherwise the right end of the final
+    bracket (on the new mode's side).
     """
-    pts = np.empty(3 * nsub + 2)
-    npts = 0
-    pts[npts] = 0.0
-    npts += 1
     prev_s = 0.0
     prev_d = dense_scalar(0.0, gd_old, Fgd)
+    g_prev = dense_scalar(0.0, g_old, Fg)
     for k in range(1, nsub + 1):
         s = k / nsub
         d = dense_scalar(s, gd_old, Fgd)
+        start = prev_s
         if (prev_d > 0.0 and d < 0.0) or (prev_d < 0.0 and d > 0.0):
             lo = prev_s
             hi = s
@@ -371,34 +392,20 @@ def first_root(g_old, Fg, gd_old, Fgd, upward, nsub):  # pragma: no cover - comp
                     hi = mid
                 if hi - lo < 1e-15:
                     break
-            pts[npts] = 0.5 * (lo + hi)
-            npts += 1
-        pts[npts] = s
-        npts += 1
+            m = 0.5 * (lo + hi)
+            gm = dense_scalar(m, g_old, Fg)
+            root = _crossing(prev_s, m, g_prev, gm, upward, g_old, Fg)
+            if root >= 0.0:
+                return root
+            start = m
+            g_prev = gm
+        gv = dense_scalar(s, g_old, Fg)
+        root = _crossing(start, s, g_prev, gv, upward, g_old, Fg)
+        if root >= 0.0:
+            return root
+        g_prev = gv
         prev_s = s
         prev_d = d
-    g_prev = dense_scalar(0.0, g_old, Fg)
-    s_prev = 0.0
-    for k in range(1, npts):
-        s = pts[k]
-        gv = dense_scalar(s, g_old, Fg)
-        crossed = (g_prev < 0.0 and gv >= 0.0) if upward else (g_prev >= 0.0 and gv < 0.0)
-        if crossed:
-            lo = s_prev
-            hi = s
-            for _ in range(200):
-                mid = 0.5 * (lo + hi)
-                if mid <= lo or mid >= hi:
-                    break
-                gm = dense_scalar(mid, g_old, Fg)
-                new_side = (gm >= 0.0) if upward else (gm < 0.0)
-                if new_side:
-                    hi = mid
-                else:
-                    lo = mid
-            return hi
-        g_prev = gv
-        s_prev = s
     return -1.0
 
 

@@ -498,6 +498,8 @@ def stick_forces(y, mode, P, rw, om):  # pragma: no cover - compiled
     dvy = rw.dvy
     base_acc = rw.base_acc
     idx = rw.stick_index
+    A = rw.stick_matrix
+    rhs_v = rw.stick_rhs
     n = 0
     for j in range(N_ACT):
         if mode[j] == MODE_STICK:
@@ -515,8 +517,10 @@ def stick_forces(y, mode, P, rw, om):  # pragma: no cover - compiled
     ax0 = (-bs * y[I_VX] + sfx + P[P_LOAD_X]) / ms
     ay0 = (-bs * y[I_VY] + sfy + P[P_LOAD_Y]) / ms
     al0 = (-bth * om + tq + P[P_LOAD_T]) / inertia
-    A = np.zeros((2 * n, 2 * n))
-    rhs_v = np.zeros(2 * n)
+    for r in range(2 * n):
+        rhs_v[r] = 0.0
+        for c in range(2 * n):
+            A[r, c] = 0.0
     for p in range(n):
         j = idx[p]
         # tip acceleration with the sticking force set to zero
@@ -552,11 +556,43 @@ def stick_forces(y, mode, P, rw, om):  # pragma: no cover - compiled
                 for i in range(3):
                     acc += jac[j, r, i] * jac[j, c, i]
                 A[2 * p + r, 2 * p + c] += acc / ma
-    sol = np.linalg.solve(A, rhs_v)
+    solve_in_place(A, rhs_v, 2 * n)
     for p in range(n):
         j = idx[p]
-        fx[j] = sol[2 * p]
-        fy[j] = sol[2 * p + 1]
+        fx[j] = rhs_v[2 * p]
+        fy[j] = rhs_v[2 * p + 1]
+
+
+def solve_in_place(A, b, m):  # pragma: no cover - compiled
+    """Solve ``A[:m, :m] x = b[:m]`` by Gaussian elimination with partial pivoting, in
+    place: ``x`` into ``b[:m]``, ``A`` overwritten (the core allocates nothing).  A zero
+    pivot leaves NaN in ``b``, which the step's finiteness check rejects."""
+    for c in range(m):
+        piv = c
+        big = abs(A[c, c])
+        for r in range(c + 1, m):
+            if abs(A[r, c]) > big:
+                big = abs(A[r, c])
+                piv = r
+        if big == 0.0:
+            for r in range(m):
+                b[r] = math.nan
+            return
+        if piv != c:
+            for k in range(c, m):
+                A[c, k], A[piv, k] = A[piv, k], A[c, k]
+            b[c], b[piv] = b[piv], b[c]
+        for r in range(c + 1, m):
+            f = A[r, c] / A[c, c]
+            if f != 0.0:
+                for k in range(c, m):
+                    A[r, k] -= f * A[c, k]
+                b[r] -= f * b[c]
+    for c in range(m - 1, -1, -1):
+        acc = b[c]
+        for k in range(c + 1, m):
+            acc -= A[c, k] * b[k]
+        b[c] = acc / A[c, c]
 
 
 def contact_gap_fast(y, j, P):  # pragma: no cover - compiled

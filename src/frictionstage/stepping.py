@@ -85,10 +85,15 @@ def state_scales(problem: Problem, layout) -> np.ndarray:
                 + np.abs(h.offset)
             )
         )
+        w = drive.fastest_angular_frequency(params)  # type: ignore[union-attr]
     else:
-        t = np.linspace(0.0, drive.period, 257)  # type: ignore[union-attr]
-        amp = float(np.max(np.abs(drive.voltages(params, t))))  # type: ignore[union-attr]
-    w = drive.fastest_angular_frequency(params)  # type: ignore[union-attr]
+        # A waveform: its rate sets the velocity scale (the sample rate's Nyquist frequency
+        # would loosen the velocities' tolerance with every extra sample).
+        t = np.linspace(0.0, drive.period, 4097)  # type: ignore[union-attr]
+        e = drive.voltages(params, t)  # type: ignore[union-attr]
+        amp = float(np.max(np.abs(e)))
+        rate = float(np.max(np.abs(np.diff(e, axis=0)))) / (t[1] - t[0])
+        w = rate / amp if amp > 0.0 else 2.0 * math.pi / drive.period  # type: ignore[union-attr]
     z = max(params.transformer_modulus * amp * params.element_compliance, params.gap)
     v = w * z
     radius = float(np.max(params.radii))
