@@ -5,7 +5,7 @@ python examples/closed_loop.py
 
 import json
 
-from frictionstage import EllipticalDrive, Problem, StageParameters
+from frictionstage import Problem
 from frictionstage.control import PositionSensor, move
 from frictionstage.sweep import grid, simulate_batch
 
@@ -29,13 +29,10 @@ if s["settled"]:
 else:
     print(f"settled: False within {s['cycles_run']} cycles; final error {s['final_error']}")
 
-params = StageParameters.preset("thesis")
 runs = simulate_batch(
     grid(
-        params,
-        EllipticalDrive((60, 60, 60)),
-        amplitude=[100.0, 150.0],
-        contact_stiffness=[5e6, 1e7],
+        model.with_values({"drive.directions_deg": [60, 60, 60]}),
+        {"drive.amplitude": [100.0, 150.0], "parameters.contact_stiffness": [5e6, 1e7]},
     ),
     3e-3,
     processes=1,

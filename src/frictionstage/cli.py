@@ -192,6 +192,15 @@ def _build_parser() -> argparse.ArgumentParser:
     _add_out_args(sim)
     _add_progress_args(sim)
 
+    bg = sub.add_parser("bondgraph", help="draw a bond graph and write its derived state equations")
+    bg.add_argument(
+        "--graph",
+        default="stage",
+        metavar="G",
+        help="stage (default), figure7, stage_exact, stage_tip_compliance, or a TOML file",
+    )
+    _add_out_args(bg)
+
     rep = sub.add_parser("reproduce", help="reproduce chapter 4 of the thesis (figures 9-32)")
     _add_out_args(rep)
     _add_progress_args(rep)
@@ -292,6 +301,81 @@ def _build_parser() -> argparse.ArgumentParser:
         metavar=("X", "Y", "THETA"),
         help="stage pose [m, m, rad]",
     )
+    ana.add_argument(
+        "--voltages",
+        action="store_true",
+        help="the thesis's open question (section 3.6): controllability and observability with "
+        "the element voltages as inputs, about in-contact operating points of the hybrid model "
+        "and on the per-cycle map, for the problem's elliptical drive",
+    )
+    ana.add_argument(
+        "--directions", nargs="+", type=_float, default=None, metavar="DEG",
+        help="with --voltages: the drive's ellipse-plane directions [deg] (one per actuator)",
+    )  # fmt: skip
+    ana.add_argument(
+        "--amplitude", type=_float, default=None, metavar="V",
+        help="with --voltages: the drive amplitude [V] (default: the preset's, 150 V)",
+    )  # fmt: skip
+    ana.add_argument(
+        "--frequency", type=_float, default=None, metavar="HZ",
+        help="with --voltages: the drive frequency [Hz] (default: the preset's, 1000 Hz)",
+    )  # fmt: skip
+    ana.set_defaults(drive=None)
+    ana.add_argument(
+        "--horizon", type=_float, default=0.25, metavar="PERIODS",
+        help="Gramian horizon for --voltages [drive periods] (default 0.25)",
+    )  # fmt: skip
+    ana.add_argument(
+        "--no-cycle-maps", action="store_true",
+        help="with --voltages: skip the per-cycle maps (some 70 one-period runs)",
+    )  # fmt: skip
+
+    fmu = sub.add_parser(
+        "export-fmu", help="write an FMI 2.0 co-simulation FMU of the stage (needs pythonfmu)"
+    )
+    _add_param_args(fmu)
+    fmu.add_argument("--out", required=True, metavar="FILE.fmu", help="the FMU file to write")
+    fmu.add_argument(
+        "--overwrite", action="store_true", help="replace an existing file that is not an FMU"
+    )
+
+    stu = sub.add_parser(
+        "study",
+        help="a sweep or Monte Carlo study into a resumable Zarr store, with a report",
+        description="Run every case of a study file (a [problem], the [axes], the [study] "
+        "sampling) into the Zarr store STORE, written as cases finish; running the same "
+        "command again resumes.  See docs/studies.md.",
+    )
+    stu.add_argument("study_file", metavar="STUDY.toml", help="the study file")
+    stu.add_argument("--out", required=True, metavar="STORE", help="the store (a folder)")
+    stu.add_argument(
+        "--scheduler",
+        default="local",
+        metavar="WHERE",
+        help="local (a process pool, the default), dask-local (a dask LocalCluster) or the "
+        "address of a running dask scheduler (tcp://HOST:8786)",
+    )
+    stu.add_argument(
+        "--workers", type=_int, default=None, metavar="N",
+        help="worker processes for local and dask-local (default: the CPU count)",
+    )  # fmt: skip
+    stu.add_argument(
+        "--retries", type=_int, default=2, metavar="N",
+        help="times a case whose worker died is run again before it fails (default 2)",
+    )  # fmt: skip
+    stu.add_argument(
+        "--worker-timeout", type=_float, default=60.0, metavar="S",
+        help="give up after this long without any worker [s] (default 60)",
+    )  # fmt: skip
+    stu.add_argument(
+        "--task-seconds", type=_float, default=1.0, metavar="S",
+        help="work per task: cases are batched to about this [s] (default 1)",
+    )  # fmt: skip
+    stu.add_argument(
+        "--retry-failed", action="store_true", help="compute the failed cases of a store again"
+    )
+    stu.add_argument("--no-report", action="store_true", help="do not write STORE/report.html")
+    _add_progress_args(stu)
     return parser
 
 
@@ -316,6 +400,14 @@ def _add_model_args(p, laws, kinematics, tripods, contacts) -> None:
         default=None,
         choices=contacts,
         help="state (Fcz states), algebraic or preload",
+    )
+    p.add_argument(
+        "--model",
+        dest="equations",
+        default=None,
+        choices=("hand", "bondgraph"),
+        help="the equations: hand (the derivation of frictionstage.model, default) or "
+        "bondgraph (derived from the stage's bond graph)",
     )
 
 
@@ -443,6 +535,23 @@ def _parse_set_value(path: str, text: str) -> Any:
         return text
 
 
+def _set_names(assignments: Sequence[str]) -> list[str]:
+    """The field names ``--set`` changes (parameters resolved from thesis symbols)."""
+    from frictionstage.params import StageParameters
+
+    out = []
+    for item in assignments:
+        key = item.partition("=")[0].strip()
+        if "." in key:
+            out.append(key.rsplit(".", 1)[-1])
+        elif key:
+            try:
+                out.append(StageParameters.resolve_name(key))
+            except ParameterError:
+                pass
+    return out
+
+
 def _overrides(problem, assignments: Sequence[str]):
     """``--set`` on top of a problem: parameters by name or symbol, others by path."""
     from frictionstage.params import StageParameters
@@ -481,13 +590,17 @@ def load_problem_args(args: argparse.Namespace):
     problem = _overrides(problem, args.set)
     changes = {
         name: getattr(args, name)
-        for name in ("friction", "kinematics", "tripod", "normal_contact")
+        for name in ("friction", "kinematics", "tripod", "normal_contact", "equations")
         if getattr(args, name, None) is not None
     }
     if getattr(args, "external_load", None) is not None:
         changes["external_load"] = tuple(args.external_load)
     if changes:
         problem = problem.replace(model=problem.model.replace(**changes))
+    unused = problem.model.unused_parameters()
+    for name in _set_names(args.set):
+        if name in unused:
+            raise ParameterError(f"--set {name}: {unused[name]}; the change would have no effect")
     return problem, run
 
 
@@ -678,6 +791,17 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
     )
     for note in result["notes"]:
         print(f"frictionstage simulate: note: {note}", file=sys.stderr)
+    return 0
+
+
+def _cmd_bondgraph(args: argparse.Namespace) -> int:
+    from frictionstage.bondgraph import write_bondgraph_report
+    from frictionstage.outputs import output_folder
+
+    with output_folder(args.out, overwrite=args.overwrite, command="bondgraph") as tmp:
+        paths = write_bondgraph_report(tmp, graph=args.graph)
+    for kind, path in paths.items():
+        print(f"{kind}: {Path(args.out) / path.name}")
     return 0
 
 
@@ -890,9 +1014,94 @@ def _cmd_analyze(args: argparse.Namespace) -> int:
             )
     if not all(math.isfinite(v) for v in args.pose):
         raise ParameterError(f"--pose: must be finite, got {list(args.pose)}")
+    if args.voltages:
+        return _analyze_voltages(args, _drive_from_flags(args, problem))
+    for flag in ("directions", "amplitude", "frequency"):
+        if getattr(args, flag) is not None:
+            raise ParameterError(
+                f"--{flag}: only with --voltages (the layout analysis has no drive)"
+            )
     result = analyze_layout(params, pose=tuple(args.pose), positions=positions)
     print(format_analysis(result))
     return EXIT_FAILURE if result.singular else 0
+
+
+def _analyze_voltages(args: argparse.Namespace, problem) -> int:
+    from frictionstage.control.analysis import analyze_voltages, format_voltage_analysis
+    from frictionstage.drive import EllipticalDrive
+
+    if args.layout is not None:
+        raise ParameterError("--layout: not with --voltages (it analyses the problem's stage)")
+    if not isinstance(problem.drive, EllipticalDrive):
+        raise ParameterError(
+            f"--voltages: needs an elliptical drive, the problem has {problem.drive.kind!r}"
+        )
+    if problem.parameters.n_actuators != 3:
+        raise ParameterError(
+            "--voltages: the voltage-input linearisation is written for three tripods, the "
+            f"stage has {problem.parameters.n_actuators}"
+        )
+    result = analyze_voltages(
+        problem.parameters,
+        problem.drive,
+        horizon=args.horizon,
+        cycle_maps=not args.no_cycle_maps,
+    )
+    print(format_voltage_analysis(result))
+    return 0
+
+
+def _cmd_export_fmu(args: argparse.Namespace) -> int:
+    from frictionstage.fmu import export_fmu, fmu_variables, python_environment
+
+    problem, _ = load_problem_args(args)
+    path = export_fmu(problem, args.out, overwrite=args.overwrite)
+    n = problem.n_actuators
+    n_par = sum(v.causality == "parameter" for v in fmu_variables(problem))
+    print(
+        f"wrote {path}: FMI 2.0 co-simulation, {n} actuators; inputs direction_deg_1..{n}, "
+        f"amplitude_V_1..{n}; outputs x_m, y_m, theta_rad, vx_m_s, vy_m_s, omega_rad_s, "
+        f"contact_force_1..{n}_N; {n_par} parameters. It runs in the Python that loads it, "
+        "which needs frictionstage installed (see docs/fmu.md)"
+    )
+    env = python_environment()
+    if "PATH" in env:  # Windows: the folder of python3.dll first
+        env["PATH"] = f"{sys.base_prefix};%PATH%"
+    settings = " ".join(f"{k}={v}" for k, v in env.items())
+    print(f"outside Python (Simulink, OpenModelica, Dymola) start the tool with {settings}")
+    return 0
+
+
+def _cmd_study(args: argparse.Namespace) -> int:
+    from frictionstage.study import StudyError, StudyInterrupted, run_study
+
+    try:
+        run = run_study(
+            args.study_file,
+            args.out,
+            scheduler=args.scheduler,
+            workers=args.workers,
+            retries=args.retries,
+            worker_timeout=args.worker_timeout,
+            task_seconds=args.task_seconds,
+            retry_failed=args.retry_failed,
+            progress=args.progress,
+            report=not args.no_report,
+        )
+    except StudyInterrupted as exc:
+        print(f"frictionstage study: {exc}", file=sys.stderr)
+        return exc.exit_status
+    except StudyError as exc:
+        print(f"frictionstage study: {exc}", file=sys.stderr)
+        return EXIT_FAILURE
+    print(
+        f"study: {run.cases_total} cases in {str(run.store)!r}: {run.cases_computed_this_run} "
+        f"computed in this run, {run.cases_reused} reused, {run.cases_failed} failed "
+        f"({run.wall_time_s:.1f} s, {run.scheduler})"
+    )
+    if run.report is not None:
+        print(f"report: {run.report}")
+    return 0
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -900,13 +1109,19 @@ def main(argv: Sequence[str] | None = None) -> int:
     from frictionstage.outputs import Terminated, install_signal_handlers
 
     parser = _build_parser()
-    args = parser.parse_args(argv)
+    try:
+        args = parser.parse_args(argv)
+    except SystemExit as exc:  # a usage error (or --help): its one-line message is printed
+        return exc.code if isinstance(exc.code, int) else EXIT_INPUT
     handlers = {
         "simulate": _cmd_simulate,
         "reproduce": _cmd_reproduce,
         "move": _cmd_move,
         "track": _cmd_track,
         "analyze": _cmd_analyze,
+        "export-fmu": _cmd_export_fmu,
+        "bondgraph": _cmd_bondgraph,
+        "study": _cmd_study,
     }
     restore = install_signal_handlers()
     try:

@@ -167,9 +167,9 @@ LoopConfig = namedtuple(
     ],
 )
 
-RkWork = namedtuple("RkWork", ["K", "tmp", "ynew", "F", "ydense"])
+RkWork = namedtuple("RkWork", ["K", "tmp", "ynew", "F", "ydense", "e5", "e3"])
 """The Runge-Kutta step: the stages ``K``, a stage input, the new solution, the dense
-output's coefficients ``F`` and a dense value."""
+output's coefficients ``F``, a dense value, the error estimates' scratch."""
 
 EventWork = namedtuple(
     "EventWork",
@@ -193,6 +193,7 @@ RhsWork = namedtuple(
         "stored", "viscous",  # the law's stored and viscous power per contact [W]
         "base_acc",  # (3N) element accelerations without the sticking forces
         "stick_index",  # (N) int: the sticking contacts
+        "stick_matrix", "stick_rhs",  # (2N, 2N), (2N): the sticking forces' linear system
     ],
 )  # fmt: skip
 """The general right-hand side's per-contact quantities."""
@@ -219,6 +220,8 @@ def make_workspace(n_states: int, n_actuators: int, harmonic=None, fast: bool = 
         ynew=np.zeros(n),
         F=np.zeros((_IPOW, n)),
         ydense=np.zeros(n),
+        e5=np.zeros(n),
+        e3=np.zeros(n),
     )
     ev = EventWork(
         cand=np.zeros(na, dtype=np.bool_),
@@ -244,6 +247,8 @@ def make_workspace(n_states: int, n_actuators: int, harmonic=None, fast: bool = 
         viscous=np.zeros(na),
         base_acc=np.zeros(3 * na),
         stick_index=np.zeros(na, dtype=np.int64),
+        stick_matrix=np.zeros((2 * na, 2 * na)),
+        stick_rhs=np.zeros(2 * na),
     )  # fmt: skip
     return Workspace(
         rk=rk,
@@ -338,23 +343,41 @@ def hermite_extremum(g0, g1, d0, d1, h):  # pragma: no cover - compiled
     return has_max, vmax, has_min, vmin
 
 
+def _crossing(lo, hi, g_lo, g_hi, upward, g_old, Fg):  # pragma: no cover - compiled
+    """The crossing of the dense g on [lo, hi] (g_lo, g_hi its end values) in the given
+    direction, bisected to rounding: the right end of the final bracket, or -1 if none."""
+    crossed = (g_lo < 0.0 and g_hi >= 0.0) if upward else (g_lo >= 0.0 and g_hi < 0.0)
+    if not crossed:
+        return -1.0
+    for _ in range(200):
+        mid = 0.5 * (lo + hi)
+        if mid <= lo or mid >= hi:
+            break
+        gm = dense_scalar(mid, g_old, Fg)
+        new_side = (gm >= 0.0) if upward else (gm < 0.0)
+        if new_side:
+            hi = mid
+        else:
+            lo = mid
+    return hi
+
+
 def first_root(g_old, Fg, gd_old, Fgd, upward, nsub):  # pragma: no cover - compiled
     """First crossing of the dense g on (0, 1] in the given direction, as a step fraction.
 
     ``upward``: a crossing from < 0 to >= 0 (contact start); otherwise from >= 0 to < 0.
-    Interior extrema (sign changes of the dense derivative) are located first so that a
-    crossing pair inside one sub-interval is not missed.  Returns -1 if none; otherwise
-    the right end of the final bracket (on the new mode's side).
+    Each of the ``nsub`` sub-intervals is split first at an interior extremum (a sign
+    change of the dense derivative, bisected) so that a crossing pair inside one
+    sub-interval is not missed.  Returns -1 if none; otherwise the right end of the final
+    bracket (on the new mode's side).
     """
-    pts = np.empty(3 * nsub + 2)
-    npts = 0
-    pts[npts] = 0.0
-    npts += 1
     prev_s = 0.0
     prev_d = dense_scalar(0.0, gd_old, Fgd)
+    g_prev = dense_scalar(0.0, g_old, Fg)
     for k in range(1, nsub + 1):
         s = k / nsub
         d = dense_scalar(s, gd_old, Fgd)
+        start = prev_s
         if (prev_d > 0.0 and d < 0.0) or (prev_d < 0.0 and d > 0.0):
             lo = prev_s
             hi = s
@@ -369,34 +392,20 @@ def first_root(g_old, Fg, gd_old, Fgd, upward, nsub):  # pragma: no cover - comp
                     hi = mid
                 if hi - lo < 1e-15:
                     break
-            pts[npts] = 0.5 * (lo + hi)
-            npts += 1
-        pts[npts] = s
-        npts += 1
+            m = 0.5 * (lo + hi)
+            gm = dense_scalar(m, g_old, Fg)
+            root = _crossing(prev_s, m, g_prev, gm, upward, g_old, Fg)
+            if root >= 0.0:
+                return root
+            start = m
+            g_prev = gm
+        gv = dense_scalar(s, g_old, Fg)
+        root = _crossing(start, s, g_prev, gv, upward, g_old, Fg)
+        if root >= 0.0:
+            return root
+        g_prev = gv
         prev_s = s
         prev_d = d
-    g_prev = dense_scalar(0.0, g_old, Fg)
-    s_prev = 0.0
-    for k in range(1, npts):
-        s = pts[k]
-        gv = dense_scalar(s, g_old, Fg)
-        crossed = (g_prev < 0.0 and gv >= 0.0) if upward else (g_prev >= 0.0 and gv < 0.0)
-        if crossed:
-            lo = s_prev
-            hi = s
-            for _ in range(200):
-                mid = 0.5 * (lo + hi)
-                if mid <= lo or mid >= hi:
-                    break
-                gm = dense_scalar(mid, g_old, Fg)
-                new_side = (gm >= 0.0) if upward else (gm < 0.0)
-                if new_side:
-                    hi = mid
-                else:
-                    lo = mid
-            return hi
-        g_prev = gv
-        s_prev = s
     return -1.0
 
 
@@ -438,30 +447,43 @@ def stage_input(s, y, K, h, tmp):  # pragma: no cover - compiled
         stage_input_full(s, y, K, h, tmp)
 
 
-def error_norm(K, h, y, ynew, atol, rtol):  # pragma: no cover - compiled
+def error_norm(K, h, y, ynew, atol, rtol, e5, e3):  # pragma: no cover - compiled
     """DOP853's combined 5th/3rd-order error estimate (as SciPy's), RMS over the physical
-    states and the model options' states (the quadratures are not controlled)."""
+    states and the model options' states (the quadratures are not controlled); ``e5`` and
+    ``e3`` are scratch vectors of the state's length."""
     n = y.shape[0]
+    for k in range(n):
+        e5[k] = 0.0
+        e3[k] = 0.0
+    # stage by stage over contiguous rows (vectorised), then one pass over the states
+    for q in range(_E5IDX.shape[0]):
+        s = _E5IDX[q]
+        c = _E5[s]
+        for k in range(n):
+            e5[k] += c * K[s, k]
+    for q in range(_E3IDX.shape[0]):
+        s = _E3IDX[q]
+        c = _E3[s]
+        for k in range(n):
+            e3[k] += c * K[s, k]
     err5 = 0.0
     err3 = 0.0
-    count = 0
-    for k in range(n):
-        if N_PHYS <= k < N_CORE:
-            continue
-        a5 = 0.0
-        a3 = 0.0
-        for q in range(_E5IDX.shape[0]):
-            a5 += _E5[_E5IDX[q]] * K[_E5IDX[q], k]
-        for q in range(_E3IDX.shape[0]):
-            a3 += _E3[_E3IDX[q]] * K[_E3IDX[q], k]
+    for k in range(N_PHYS):
         sc = atol[k] + rtol * max(abs(y[k]), abs(ynew[k]))
-        err5 += (a5 / sc) ** 2
-        err3 += (a3 / sc) ** 2
-        count += 1
+        a = e5[k] / sc
+        b = e3[k] / sc
+        err5 += a * a
+        err3 += b * b
+    for k in range(N_CORE, n):
+        sc = atol[k] + rtol * max(abs(y[k]), abs(ynew[k]))
+        a = e5[k] / sc
+        b = e3[k] / sc
+        err5 += a * a
+        err3 += b * b
     if err5 == 0.0 and err3 == 0.0:
         return 0.0
     denom = err5 + 0.01 * err3
-    return abs(h) * err5 / math.sqrt(denom * count)
+    return abs(h) * err5 / math.sqrt(denom * (N_PHYS + n - N_CORE))
 
 
 def reset_law_states(y, j):  # pragma: no cover - compiled
@@ -653,7 +675,7 @@ def dop853_step(t, h, y, f, mode, cfg, rk, rw, stats):  # pragma: no cover - com
     for k in range(n):
         if not math.isfinite(ynew[k]):
             return 1e10, False
-    return error_norm(K, h, y, ynew, cfg.atol, cfg.rtol), True
+    return error_norm(K, h, y, ynew, cfg.atol, cfg.rtol, rk.e5, rk.e3), True
 
 
 def contact_candidates(h, y, ynew, mode, P, cand, jac_tmp):  # pragma: no cover - compiled
@@ -1015,12 +1037,13 @@ def advance(y, f, mode, y_end, mode_end, t_end, cfg, ws, out_t, out_y, out_mode,
             if t_stop > t_new:
                 t_stop = t_new
         # ---- this step serves samples and end states up to t_stop (now and later calls)
-        for k in range(n):
-            y_prev[k] = y[k]
-        for j in range(N_ACT):
-            mode_prev[j] = mode[j]
-        ls_f[LS_T_PREV] = t
-        ls_f[LS_H_PREV] = h
+        if dense_ready:
+            for k in range(n):
+                y_prev[k] = y[k]
+            for j in range(N_ACT):
+                mode_prev[j] = mode[j]
+            ls_f[LS_T_PREV] = t
+            ls_f[LS_H_PREV] = h
         ls_i[LI_DENSE_VALID] = 1 if dense_ready else 0
         if dense_ready and cfg.sampling:
             upto = t_stop if t_stop < sample_limit else sample_limit

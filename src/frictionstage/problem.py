@@ -302,6 +302,8 @@ class Problem:
         preset = data.pop("preset", None)
         if preset is not None and not isinstance(preset, str):
             raise ParameterError(f"{source}: preset: expected a name, got {preset!r}")
+        # the preset recorded: the file's own, else the explicit base's, else none
+        recorded = preset if preset is not None else (base.preset if base is not None else None)
         if base is None or preset is not None:
             base = cls.from_preset(preset or "thesis")
         param_table = data.pop("parameters", None)
@@ -352,7 +354,7 @@ class Problem:
             drive=drive,
             model=model,
             solver=solver,
-            preset=preset if preset is not None else base.preset,
+            preset=recorded,
         )
 
     def to_toml_string(self) -> str:
@@ -393,16 +395,15 @@ class Problem:
         """A copy with fields changed by dotted path, validated.
 
         Paths are ``parameters.NAME`` (a field or thesis symbol), ``model.OPTION`` (and
-        ``model.friction.PARAMETER`` for a law parameter), ``drive.FIELD``,
-        ``solver.OPTION`` and ``preset``.
+        ``model.friction.PARAMETER`` for a law parameter), ``drive.FIELD`` and
+        ``solver.OPTION``.  Sections no path touches are kept as they are.
 
         Raises
         ------
         ParameterError
             Naming the path, for an unknown path or a bad value.
         """
-        data = self.to_dict()
-        data.pop("preset", None)
+        by_section: dict[str, dict[str, Any]] = {}
         for path, value in values.items():
             if not isinstance(path, str) or not path:
                 raise ParameterError(f"{path!r}: a path must be a dotted name")
@@ -416,29 +417,63 @@ class Problem:
                     f"{path}: unknown path; valid: parameters.NAME, model.OPTION, drive.FIELD, "
                     "solver.OPTION"
                 )
-            value = value.item() if isinstance(value, np.generic) else value
-            if isinstance(value, np.ndarray):
+            if isinstance(value, np.generic):
+                value = value.item()
+            elif isinstance(value, np.ndarray):
                 value = value.tolist()
-            target = data[section]
-            if section == "parameters":
-                try:
-                    rest = StageParameters.resolve_name(rest)
-                except ParameterError as exc:
-                    raise ParameterError(f"{path}: {exc}") from None
-            if section == "model" and rest.startswith("friction."):
-                law_param = rest.split(".", 1)[1]
-                fr = target["friction"]
-                table = {"law": fr} if isinstance(fr, str) else dict(fr)
-                table[law_param] = value
-                target["friction"] = table
-                continue
-            if section == "model" and rest == "friction" and isinstance(target["friction"], dict):
-                target["friction"] = value
-                continue
-            if "." in rest:
-                raise ParameterError(f"{path}: unknown path")
-            target[rest] = value
-        return Problem.from_dict(data, base=self)
+            by_section.setdefault(section, {})[rest] = value
+        changes: dict[str, Any] = {}
+        if "parameters" in by_section:
+            table: dict[str, Any] = {}
+            for rest, value in by_section["parameters"].items():
+                if "." in rest:
+                    raise ParameterError(f"parameters.{rest}: unknown path")
+                table[rest] = tuple(value) if isinstance(value, list) else value
+            try:
+                changes["parameters"] = self.parameters.replace(**table)
+            except ParameterError as exc:
+                raise _at_path("parameters", exc) from None
+        if "model" in by_section:
+            model_table = self.model.to_dict()
+            for rest, value in by_section["model"].items():
+                if rest.startswith("friction."):
+                    fr = model_table["friction"]
+                    law = {"law": fr} if isinstance(fr, str) else dict(fr)
+                    law[rest.split(".", 1)[1]] = value
+                    model_table["friction"] = law
+                elif "." in rest:
+                    raise ParameterError(f"model.{rest}: unknown path")
+                else:
+                    model_table[rest] = value
+            try:
+                changes["model"] = ModelOptions.from_mapping(model_table, source="model")
+            except ParameterError as exc:
+                raise _at_path("model", exc) from None
+        if "solver" in by_section:
+            for rest in by_section["solver"]:
+                if "." in rest:
+                    raise ParameterError(f"solver.{rest}: unknown path")
+            try:
+                changes["solver"] = SolverOptions.from_mapping(
+                    by_section["solver"], source="solver", base=self.solver
+                )
+            except ParameterError as exc:
+                raise _at_path("solver", exc) from None
+        if "drive" in by_section:
+            table = self.drive.to_dict()  # type: ignore[union-attr]
+            for rest, value in by_section["drive"].items():
+                if "." in rest:
+                    raise ParameterError(f"drive.{rest}: unknown path")
+                table[rest] = value
+            try:
+                changes["drive"] = drive_from_mapping(table, source="drive")
+            except ParameterError as exc:
+                raise _at_path("drive", exc) from None
+        elif "parameters" in changes and changes["parameters"].n_actuators != self.n_actuators:
+            changes["drive"] = _preset_drive(
+                self.preset or "thesis", changes["parameters"].n_actuators
+            )
+        return dataclasses.replace(self, **changes)
 
     def get(self, path: str) -> Any:
         """The value at a dotted path (see :meth:`with_values`)."""
@@ -474,6 +509,18 @@ class Problem:
 
     def __hash__(self) -> int:
         return hash(self.to_toml_string())
+
+
+def _at_path(section: str, exc: ParameterError) -> ParameterError:
+    """``section: field: reason`` (or ``field: reason``) as ``section.field: reason``."""
+    text = str(exc)
+    prefix = f"{section}: "
+    while text.startswith(prefix):
+        text = text[len(prefix) :]
+    head, sep, rest = text.partition(": ")
+    if sep and " " not in head and "." not in head:
+        return ParameterError(f"{section}.{head}: {rest}")
+    return ParameterError(f"{section}: {text}")
 
 
 def load_problem(

@@ -193,6 +193,30 @@ def test_analyze_prints_report():
     assert "Traceback" not in r.stderr
 
 
+def test_analyze_voltages_reports_ranks_for_the_given_drive(tmp_path):
+    r = run("analyze", "--voltages", "--directions", "75", "135", "15", "--no-cycle-maps")
+    assert r.returncode == 0, r.stderr
+    assert "directions 75, 135, 15 deg" in r.stdout
+    # all tips in contact: the pose is reachable in all three directions
+    row = next(line for line in r.stdout.splitlines() if "all three tips in contact" in line)
+    assert row.split()[11] == "3"  # the pose column
+    assert "2. The per-cycle map" not in r.stdout
+    dc = tmp_path / "dc.toml"
+    dc.write_text(
+        'preset = "thesis"\n[model]\nfriction = "stick-slip"\n'
+        '[drive]\nkind = "dc"\ndirections_deg = [0.0, 0.0, 0.0]\n'
+    )
+    for bad, name in [
+        (["--horizon", "-1"], "horizon"),
+        (["--params", str(dc)], "elliptical"),
+        (["--directions", "0", "0"], "directions"),
+        (["--layout", "0", "120", "240"], "--layout"),
+    ]:
+        r = run("analyze", "--voltages", *bad)
+        assert r.returncode != 0
+        assert name in r.stderr and "Traceback" not in r.stderr
+
+
 def test_move_writes_summary_and_plots(tmp_path):
     out = tmp_path / "move"
     r = run("move", "--to", "4e-6", "2e-6", "1e-5", "--hold-cycles", "5", "--out", str(out))
@@ -367,12 +391,21 @@ def test_dc_drive_stick_follows_tips_and_load_stays_put(tmp_path):
 
 
 def test_params_file_on_top_of_preset_keeps_explicit_defaults(tmp_path):
-    from frictionstage.cli import load_parameters
+    import argparse
+
+    from frictionstage.cli import load_problem_args
 
     toml = tmp_path / "p.toml"
     toml.write_text("gap = 10e-6\n")  # the thesis value, on top of the realistic preset
-    assert load_parameters("realistic", str(toml), []).gap == 10e-6
-    assert load_parameters(None, str(toml), []).stage_mass == 1.0
+
+    def args(preset):
+        return argparse.Namespace(preset=preset, params=str(toml), set=[])
+
+    problem, _ = load_problem_args(args("realistic"))
+    assert problem.parameters.gap == 10e-6
+    assert problem.parameters.stage_mass == 0.5  # the realistic preset's
+    assert problem.model.normal_contact == "preload"  # with the preset's model options
+    assert load_problem_args(args(None))[0].parameters.stage_mass == 1.0
 
 
 def test_more_bad_inputs(tmp_path):
