@@ -105,6 +105,8 @@ def test_law_parameters_are_checked_against_the_law():
         ({"solver.max_steps": 2.5}, "max_steps: must be a whole number"),
         ({"weather.today": 1}, "weather.today: unknown path"),
         ({"parameters.gap.x": 1}, "unknown path"),
+        # (found by hypothesis: a law parameter after the law was set to nothing)
+        ({"model.friction": None, "model.friction.sigma1": 1.0}, "model.friction: expected"),
     ],
 )
 def test_bad_paths_and_values_are_named(values, match):

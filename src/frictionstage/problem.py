@@ -438,7 +438,15 @@ class Problem:
             for rest, value in by_section["model"].items():
                 if rest.startswith("friction."):
                     fr = model_table["friction"]
-                    law = {"law": fr} if isinstance(fr, str) else dict(fr)
+                    if isinstance(fr, str):
+                        law = {"law": fr}
+                    elif isinstance(fr, Mapping):
+                        law = dict(fr)
+                    else:
+                        raise ParameterError(
+                            f"model.friction: expected a law name or a table of the law and "
+                            f"its parameters, got {fr!r}"
+                        )
                     law[rest.split(".", 1)[1]] = value
                     model_table["friction"] = law
                 elif "." in rest:
