@@ -544,6 +544,7 @@ class Stepper:
             )
             if n_ev:
                 self._take_events(n_ev)
+                self._settle_events(t_end)  # counted now: memory stays bounded
             if n_out and sampler is not None:
                 sampler.take(n_out)
             if status == Status.DONE:
