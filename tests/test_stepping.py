@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from frictionstage import EllipticalDrive, ParameterError, Problem, Stepper, simulate
+from frictionstage import EllipticalDrive, EventKind, ParameterError, Problem, Stepper, simulate
 from frictionstage.simulate import final_pose
 from frictionstage.stepping import state_scales
 
@@ -96,6 +96,35 @@ def test_snapshot_and_restore_replay_exactly(problem):
     assert st.drive.directions_deg == COMBINED
     st.advance(2e-3)
     np.testing.assert_array_equal(st.full_state, after)
+
+
+def test_recorded_events_follow_calls_snapshots_and_simulate(problem):
+    """Events are recorded in order, the same whether the run is one call or many, and a
+    restore forgets the events after its snapshot; the event list of ``simulate`` is the
+    stepper's."""
+    one = Stepper(problem, record_events=True)
+    one.advance(3e-3)
+    many = Stepper(problem, record_events=True)
+    for _ in range(6):
+        many.advance(0.5e-3)
+    t1, j1, k1 = one.event_arrays()
+    t6, j6, k6 = many.event_arrays()
+    assert t1.size == 18  # each of the three tips touches and lifts off three times
+    np.testing.assert_allclose(t6, t1, rtol=1e-12)
+    np.testing.assert_array_equal(j6, j1)
+    np.testing.assert_array_equal(k6, k1)
+    assert np.all(np.diff(t1) >= 0.0) and t1[-1] <= 3e-3
+    starts = np.bincount(j1[k1 == int(EventKind.CONTACT_START)], minlength=3)
+    np.testing.assert_array_equal(starts, one.contact_starts)
+    snap = many.snapshot()
+    many.advance(2e-3)
+    assert many.event_arrays()[0].size > 18
+    many.restore(snap)
+    np.testing.assert_array_equal(many.event_arrays()[0], t6)
+    assert [e[2] for e in one.events[:2]] == [EventKind(k) for k in k1[:2]]
+    ds = simulate(problem, 3e-3)
+    np.testing.assert_allclose(ds.event_time.values, t1, rtol=1e-12)
+    np.testing.assert_array_equal(ds.event_actuator.values, j1 + 1)
 
 
 def test_readings(problem):

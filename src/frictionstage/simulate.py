@@ -400,7 +400,7 @@ def run(
     energy = energy_balance(y_start, mode_start, final_y, final_mode, params, model)
     stats = SolverStatistics(**stepper.statistics, rtol=solver.rtol, wall_time_s=wall)
     periods = stepper.contact_starts + (mode_start != 0)
-    events = stepper.events if keep_samples else []
+    events = stepper.event_arrays()  # (empty unless keep_samples)
     return _build_dataset(
         pb, lay, t_all, y_all, m_all, events, stats, energy, periods, peak_force, final_y,
         final_mode, duration, y_start,
@@ -444,7 +444,7 @@ def _build_dataset(
     t: np.ndarray,
     y: np.ndarray,
     mode: np.ndarray,
-    events: list,
+    events: tuple[np.ndarray, np.ndarray, np.ndarray],
     stats: SolverStatistics,
     energy: EnergyBalance,
     periods: np.ndarray,
@@ -474,16 +474,16 @@ def _build_dataset(
         mode.astype(np.int8),
         {"long_name": "0 free, 1 in contact (slipping), 2 in contact and sticking"},
     )
-    ev = np.array([e[0] for e in events], dtype=float)
-    data_vars["event_time"] = ("event", ev, {"units": "s"})
+    ev_t, ev_j, ev_k = events
+    data_vars["event_time"] = ("event", np.asarray(ev_t, dtype=float), {"units": "s"})
     data_vars["event_actuator"] = (
         "event",
-        np.array([e[1] + 1 for e in events], dtype=np.int64),
+        np.asarray(ev_j, dtype=np.int64) + 1,
         {"long_name": f"actuator 1-{n}"},
     )
     data_vars["event_kind"] = (
         "event",
-        np.array([int(e[2]) for e in events], dtype=np.int8),
+        np.asarray(ev_k, dtype=np.int8),
         {"long_name": ", ".join(f"{int(k)} {k.description}" for k in EventKind)},
     )
     data_vars["final_state"] = ("state", final_y[phys], {"long_name": "state at the end"})

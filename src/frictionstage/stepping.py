@@ -220,6 +220,9 @@ def estimate_cost(problem: Problem, duration: float) -> CostEstimate:
     return CostEstimate(steps, seconds, fastest, steps > WARN_STEPS, steps > REFUSE_STEPS)
 
 
+_NO_EVENTS = (np.empty(0), np.empty(0, dtype=np.int64), np.empty(0, dtype=np.int64))
+
+
 @dataclass(frozen=True)
 class Snapshot:
     """A stepper's complete state at one instant (see :meth:`Stepper.snapshot`)."""
@@ -229,7 +232,8 @@ class Snapshot:
     drive: DriveSignal
     drive_data: np.ndarray
     contact_starts: np.ndarray
-    pending: tuple
+    pending: tuple  # (times, actuators, kinds) of events past the snapshot's time
+    recorded: int = 0  # events recorded up to the snapshot
 
 
 class Stepper:
@@ -310,9 +314,11 @@ class Stepper:
         self._dummy_y = np.empty((1, n))
         self._dummy_mode = np.empty((1, lay.n_actuators), dtype=np.int64)
         self._contact_starts = np.zeros(lay.n_actuators, dtype=np.int64)
-        self._pending: list[tuple[float, int, int]] = []
+        # events found by the loop past the current call's end: (times, actuators, kinds)
+        self._pending = _NO_EVENTS
         self._record = bool(record_events)
-        self._events: list[tuple[float, int, int]] = []
+        self._recorded: list[tuple[np.ndarray, np.ndarray, np.ndarray]] = []
+        self._n_recorded = 0
         self._cfg = self._loop_config(False, 0.0, 1.0)
         self._basis: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
         self._elliptical: tuple[np.ndarray, np.ndarray] | None = None
@@ -480,7 +486,21 @@ class Stepper:
     @property
     def events(self) -> list[tuple[float, int, EventKind]]:
         """Contact events so far, ``(time [s], actuator (0-based), kind)``, if recorded."""
-        return [(t, j, EventKind(k)) for t, j, k in self._events]
+        t, j, k = self.event_arrays()
+        kinds = {int(e): e for e in EventKind}
+        return [
+            (ti, ji, kinds[ki])
+            for ti, ji, ki in zip(t.tolist(), j.tolist(), k.tolist(), strict=True)
+        ]
+
+    def event_arrays(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The recorded contact events as arrays: times [s], actuators (0-based) and kinds
+        (:class:`EventKind` values)."""
+        if not self._recorded:
+            return _NO_EVENTS
+        if len(self._recorded) > 1:
+            self._recorded = [tuple(np.concatenate(c) for c in zip(*self._recorded, strict=True))]
+        return tuple(a.copy() for a in self._recorded[0])  # type: ignore[return-value]
 
     @property
     def start(self) -> tuple[np.ndarray, np.ndarray]:
@@ -566,27 +586,27 @@ class Stepper:
         self._settle_events(t_end)
 
     def _take_events(self, n_ev: int) -> None:
-        for t, j, k in zip(
-            self._ev_t[:n_ev].tolist(),
-            self._ev_j[:n_ev].tolist(),
-            self._ev_kind[:n_ev].tolist(),
-            strict=True,
-        ):
-            self._pending.append((t, j, k))
+        t, j, k = self._pending
+        self._pending = (
+            np.concatenate((t, self._ev_t[:n_ev])),
+            np.concatenate((j, self._ev_j[:n_ev])),
+            np.concatenate((k, self._ev_kind[:n_ev])),
+        )
 
     def _settle_events(self, t_end: float) -> None:
         """Events up to ``t_end`` belong to this call; later ones (inside the step that
         crossed it) wait for the call that reaches them."""
-        keep: list[tuple[float, int, int]] = []
-        for ev in self._pending:
-            if ev[0] <= t_end:
-                if ev[2] == EventKind.CONTACT_START:
-                    self._contact_starts[ev[1]] += 1
-                if self._record:
-                    self._events.append(ev)
-            else:
-                keep.append(ev)
-        self._pending = keep
+        t, j, k = self._pending
+        if t.size == 0:
+            return
+        now = t <= t_end
+        starts = j[now & (k == int(EventKind.CONTACT_START))]
+        np.add.at(self._contact_starts, starts, 1)
+        if self._record and now.any():
+            self._recorded.append((t[now], j[now], k[now]))
+            self._n_recorded += int(now.sum())
+        later = ~now
+        self._pending = (t[later], j[later], k[later])
 
     def _fastest_time_scale(self) -> float:
         return min(v[0] for v in time_scales(self._problem).values())
@@ -749,7 +769,7 @@ class Stepper:
         self._mode[...] = self._mode_end
         self._ws.ls_f[LS_T] = self._t
         self._ws.ls_i[LI_DENSE_VALID] = 0
-        self._pending = []
+        self._pending = _NO_EVENTS
         self._core.evaluate_rhs(
             self._t, self._y, self._mode, self._P, self._FP, self._DP, self._f, self._ws.rw
         )
@@ -782,7 +802,8 @@ class Stepper:
             self.drive,
             self._DP.copy(),
             self._contact_starts.copy(),
-            tuple(self._pending),
+            tuple(a.copy() for a in self._pending),
+            self._n_recorded,
         )
 
     def restore(self, snap: Snapshot) -> None:
@@ -816,7 +837,12 @@ class Stepper:
         self._period = snap.drive.period
         self._t = snap.time
         self._contact_starts[...] = snap.contact_starts
-        self._pending = list(snap.pending)
+        self._pending = tuple(a.copy() for a in snap.pending)  # type: ignore[assignment]
+        if self._n_recorded > snap.recorded:  # forget the events after the snapshot
+            t, j, k = self.event_arrays()
+            n = snap.recorded
+            self._recorded = [(t[:n], j[:n], k[:n])] if n else []
+            self._n_recorded = n
         self._basis = None
         self._last_elliptical = None
         self._h_max = self._problem.solver.max_step_fraction * self._period
