@@ -789,10 +789,14 @@ def _slsqp_min_norm(
         max_iterations,
     )
     iterations = int(phase1.nit)
-    if not phase1.success:
-        return _ConeSolution(f"SLSQP: {phase1.message}", None, iterations)
     t_max = float(phase1.x[-1])
-    if t_max < 1.0 - 1e-9:
+    # SLSQP's feasibility phase can stop (a "positive directional derivative" in its line
+    # search, seen with scipy 1.17) at or just short of t = 1 on a feasible request: then the
+    # minimum-norm solve runs and the caller's checks decide.  Only a clear shortfall of a
+    # converged phase is taken as infeasible.
+    if not phase1.success and t_max < 1.0 - 1e-6:
+        return _ConeSolution(f"SLSQP: {phase1.message}", None, iterations)
+    if t_max < 1.0 - 1e-6:
         return _ConeSolution("PrimalInfeasible", phase1.x[:-1], iterations)
     res = _slsqp(
         lambda z: float(z @ z),

@@ -224,7 +224,7 @@ class _Axis:
             self.c = repeated * self.tail_in / (1.0 - self.decay)
         else:
             self.c = 0.0
-        self.P = [[self.R, 0.0], [0.0, (self.eps * self.c) ** 2]]
+        self.cov = [[self.R, 0.0], [0.0, (self.eps * self.c) ** 2]]
         self.d_fir = 0.0
         self.c_in = 0.0
 
@@ -259,7 +259,7 @@ class _Axis:
         process noise on the position, from the other axes' motion); an adaptive axis is
         observed by its :class:`_GainFilter` instead."""
         d = self.d_fir
-        P = self.P
+        cov = self.cov
         q_x = (self.eps * d) ** 2 + 1e-6 * self.R + 1e-36 + extra
         if self.velocity_state:
             g = self.decay
@@ -269,24 +269,24 @@ class _Axis:
             q_c += 1e-6 * self.R + 1e-36
             x_pred = self.x + d + c
             c_pred = g * c + self.c_in
-            p00 = P[0][0] + 2 * P[0][1] + P[1][1] + q_x
-            p01 = g * (P[0][1] + P[1][1])
-            p11 = g * g * P[1][1] + q_c
+            p00 = cov[0][0] + 2 * cov[0][1] + cov[1][1] + q_x
+            p01 = g * (cov[0][1] + cov[1][1])
+            p11 = g * g * cov[1][1] + q_c
             s = p00 + self.R
             k0, k1 = p00 / s, p01 / s
             nu = y - x_pred
             self.x = x_pred + k0 * nu
             self.c = c_pred + k1 * nu
-            self.P = [
+            self.cov = [
                 [(1 - k0) * p00, (1 - k0) * p01],
                 [(1 - k0) * p01, p11 - k1 * p01],
             ]
         else:
             x_pred = self.x + d
-            p = P[0][0] + q_x
+            p = cov[0][0] + q_x
             k0 = p / (p + self.R)
             self.x = x_pred + k0 * (y - x_pred)
-            self.P = [[(1 - k0) * p, 0.0], [0.0, 0.0]]
+            self.cov = [[(1 - k0) * p, 0.0], [0.0, 0.0]]
 
     def control(self, reference: np.ndarray | float) -> float:
         """The MPC's input for this cycle (before saturation)."""
@@ -340,7 +340,7 @@ class _GainFilter:
         self.z = np.zeros(2 * k + 1)
         self.z[:k] = [ax.x for ax in self.axes]
         self.z[k] = 1.0
-        self.P = np.diag([*self.R, self.uncertainty**2, *([self.drift_prior**2] * k)])
+        self.cov = np.diag([*self.R, self.uncertainty**2, *([self.drift_prior**2] * k)])
         self.nis = np.ones(k)
         self._publish()
 
@@ -351,10 +351,10 @@ class _GainFilter:
         m = float(self.z[k])
         for i, ax in enumerate(self.axes):
             ax.x = float(self.z[i])
-            ax.P[0][0] = float(self.P[i, i])
+            ax.cov[0][0] = float(self.cov[i, i])
             ax.m = m
             b = float(self.z[k + 1 + i])
-            ax.drift_used = b if b * b > 16.0 * float(self.P[k + 1 + i, k + 1 + i]) else 0.0
+            ax.drift_used = b if b * b > 16.0 * float(self.cov[k + 1 + i, k + 1 + i]) else 0.0
 
     @property
     def gain(self) -> float:
@@ -377,7 +377,7 @@ class _GainFilter:
             q[k + 1 + i] = 1e-6 * self.R[i] + 1e-36
         q[k] = self.GAIN_WALK**2
         z = F @ self.z
-        Pp = F @ self.P @ F.T + np.diag(q)
+        Pp = F @ self.cov @ F.T + np.diag(q)
         nu = np.asarray(readings, dtype=float) - z[:k]
         S = Pp[:k, :k] + np.diag(self.R)
         # consistency: innovations persistently larger than the filter expects (a load
@@ -397,7 +397,7 @@ class _GainFilter:
             K[k, :] = 0.0
         self.z = z + K @ nu
         A = np.eye(2 * k + 1) - K @ self.H
-        self.P = A @ Pp @ A.T + K @ np.diag(self.R) @ K.T
+        self.cov = A @ Pp @ A.T + K @ np.diag(self.R) @ K.T
         self._publish()
 
     def held(self, readings, starts, predicted) -> float | None:
@@ -410,17 +410,17 @@ class _GainFilter:
         size = float(np.linalg.norm(pred))
         sigma = math.sqrt(2.0 * float(self.R.max()))
         self.z[:k] = r
-        self.P[:k, :] = 0.0
-        self.P[:, :k] = 0.0
-        self.P[:k, :k] = np.diag(self.R)
+        self.cov[:k, :] = 0.0
+        self.cov[:, :k] = 0.0
+        self.cov[:k, :k] = np.diag(self.R)
         raw = None
         if size >= 20.0 * sigma:
             moved = r - np.asarray(starts, dtype=float)
             raw = float(moved @ pred) / (size * size) * self.gain
             self.z[k] = raw
-            self.P[k, :] = 0.0
-            self.P[:, k] = 0.0
-            self.P[k, k] = (sigma / size) ** 2 + 0.01**2
+            self.cov[k, :] = 0.0
+            self.cov[:, k] = 0.0
+            self.cov[k, k] = (sigma / size) ** 2 + 0.01**2
         self._publish()
         return raw
 
@@ -636,7 +636,7 @@ class PoseController(Controller):
             for i, ax in enumerate(axes):
                 err = abs(ax.x - float(final[i]))
                 band = self.deadband * self.window[i]
-                if err > band or abs(ax.pending()) > 0.5 * band or ax.P[0][0] > band * band:
+                if err > band or abs(ax.pending()) > 0.5 * band or ax.cov[0][0] > band * band:
                     inside = False
                 if ax.adaptive and ax.drift_used:
                     # a load drifts the stage with the drive off: keep correcting
