@@ -129,6 +129,15 @@ CASES = {
     "stick-slip plant": ({"model.friction": "stick-slip"}, {}, None),
     "LuGre plant": ({"model.friction": "lugre"}, {}, None),
     "bearing damping 100 kg/s": ({}, {"parameters.bearing_damping": 100.0}, None),
+    # the plant only: the model (1e4 kg/s) is re-fitted after the first held drive
+    "plant bearings 30 kg/s": ({"parameters.bearing_damping": 30.0}, {}, None),
+    "plant bearings 100 kg/s": ({"parameters.bearing_damping": 100.0}, {}, None),
+    "plant bearings 100, 0.5 nm": (
+        {"parameters.bearing_damping": 100.0},
+        {},
+        PositionSensor(noise_rms=0.5e-9, seed=1),
+    ),
+    "plant bearings 1000 kg/s": ({"parameters.bearing_damping": 1000.0}, {}, None),
 }
 
 

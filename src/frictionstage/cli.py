@@ -496,6 +496,13 @@ def _add_loop_args(p: argparse.ArgumentParser, laws, kinematics, tripods, contac
         help="RMS sensor noise on theta [rad] (default 0)",
     )
     sensor.add_argument("--seed", type=_int, default=0, metavar="N", help="sensor noise seed")
+    p.add_argument(
+        "--no-refit",
+        action="store_true",
+        help="when a held drive shows that the controller's model does not describe the plant "
+        "(ten times off), stop the drive instead of fitting the model's damping to it and "
+        "going on (see docs)",
+    )
     drive = p.add_argument_group("drive")
     drive.add_argument(
         "--frequency",
@@ -836,6 +843,9 @@ def _loop_outputs(ds, tmp: Path, summary_dict: dict) -> None:
 
     with open(tmp / "summary.json", "w", encoding="utf-8") as fh:
         json.dump(summary_dict, fh, indent=2)
+    if "model_refit" in ds.attrs:
+        # the controller's model as re-fitted during the run
+        (tmp / "fitted_model.toml").write_text(json.loads(ds.attrs["model_refit"])["model"])
     cols = {"cycle": ds.cycle.values, "time_s": ds.time.values}
     for name, var in (
         ("true", "true_pose"),
@@ -929,6 +939,7 @@ def _cmd_move(args: argparse.Namespace) -> int:
             max_amplitude=amplitude,
             progress=args.progress,
             announce=_note("move"),
+            refit=not args.no_refit,
         )
         plant.to_toml(tmp / "problem.toml")
         model.to_toml(tmp / "model.toml")
@@ -948,9 +959,26 @@ def _cmd_move(args: argparse.Namespace) -> int:
         f"{head}; final error x {fe['x_m']:.3e} m, y {fe['y_m']:.3e} m, theta "
         f"{fe['theta_rad']:.3e} rad; wrote {args.out}/summary.json"
     )
+    _print_refit("move", result)
     if result.get("fault"):
         print(f"frictionstage move: controller fault: {result['fault']}", file=sys.stderr)
     return 0 if result["settled"] else EXIT_FAILURE
+
+
+def _print_refit(command: str, result: dict) -> None:
+    refit = result.get("model_refit")
+    if not refit:
+        return
+    changed = ", ".join(
+        f"{name.split('.')[-1]} {c['from']:.4g} -> {c['to']:.4g}"
+        for name, c in refit["changed"].items()
+    )
+    print(
+        f"frictionstage {command}: note: at cycle {refit['cycle']} {refit['fault'].split(':')[0]}; "
+        f"the controller's model was re-fitted to that held drive ({changed}) and "
+        f"re-identified in {refit['seconds']:.2f} s (fitted_model.toml)",
+        file=sys.stderr,
+    )
 
 
 def _cmd_track(args: argparse.Namespace) -> int:
@@ -976,6 +1004,7 @@ def _cmd_track(args: argparse.Namespace) -> int:
             max_angle_error=args.max_angle_error,
             progress=args.progress,
             announce=_note("track"),
+            refit=not args.no_refit,
         )
         plant.to_toml(tmp / "problem.toml")
         model.to_toml(tmp / "model.toml")
@@ -988,6 +1017,7 @@ def _cmd_track(args: argparse.Namespace) -> int:
         f"wrote {args.out}/summary.json, {args.out}/track.png"
     )
     print(line)
+    _print_refit("track", result)
     if not result["within_max_error"]:
         print(f"frictionstage track: {result['verdict']}", file=sys.stderr)
         return EXIT_FAILURE

@@ -116,16 +116,78 @@ def test_standard_move_against_a_constant_load(thesis_problem, load):
 
 def test_a_model_that_does_not_describe_the_plant_stops_the_drive(thesis_problem):
     """Light bearings on the plant only: it coasts where the model stops within the cycle
-    (a 30-fold gain). The first held drive is short; what it does trips a fault, the drive
-    goes off and the summary says why, instead of a run away."""
+    (a 30-fold gain). The first held drive is short; what it does trips a fault. Without a
+    re-fit of the model the drive goes off and the summary says why, instead of a run away."""
     plant = thesis_problem.with_values({"parameters.bearing_damping": 100.0})
-    ds = move(plant, STANDARD, model=thesis_problem, max_cycles=60)
+    ds = move(plant, STANDARD, model=thesis_problem, max_cycles=60, refit=False)
     s = _summary(ds)
     assert not s["settled"]
     assert "does not describe this plant" in s["fault"]
+    assert s["model_refit"] is None
     assert s["phases"]["coarse"] <= 8
     amps = ds.amplitude_V.values
     assert np.all(amps[9:] == 0.0)  # off after the fault
+
+
+@pytest.mark.parametrize("damping", [30.0, 100.0, 1000.0])
+def test_light_bearings_on_the_plant_only_are_fitted_and_settle(thesis_problem, damping):
+    """The same fault, re-fitted: the model's bearing damping is fitted to the held drive
+    (it finds the plant's own value, which the controller never sees), the controller is
+    re-identified, warm-started from the run so far, and the move settles."""
+    plant = thesis_problem.with_values({"parameters.bearing_damping": damping})
+    ds = move(plant, STANDARD, model=thesis_problem)
+    s = _summary(ds)
+    _assert_settled(s, 150)
+    refit = s["model_refit"]
+    assert "does not describe this plant" in refit["fault"]
+    fitted = refit["changed"]["parameters.bearing_damping"]
+    assert fitted["from"] == thesis_problem.parameters.bearing_damping
+    assert fitted["to"] == pytest.approx(damping, rel=0.02)
+    assert "parameters.rotational_damping" not in refit["changed"]  # its motion was right
+    assert s["fault"] is None
+    if damping <= 100.0:
+        assert s["controller"]["coasting_model"] is True  # the controller on the fitted model
+    # the model of record is still the one given; the fitted one is kept beside it
+    fitted_model = Problem.from_toml_string(json.loads(ds.attrs["model_refit"])["model"])
+    assert fitted_model.parameters.bearing_damping == pytest.approx(damping, rel=0.02)
+
+
+def test_light_bearings_on_the_plant_with_a_noisy_sensor(thesis_problem):
+    plant = thesis_problem.with_values({"parameters.bearing_damping": 100.0})
+    sensor = PositionSensor(noise_rms=5e-10, seed=1)
+    s = _summary(move(plant, STANDARD, model=thesis_problem, sensor=sensor))
+    _assert_settled(s, 150)
+    assert s["model_refit"]["changed"]["parameters.bearing_damping"]["to"] == pytest.approx(
+        100.0, rel=0.05
+    )
+
+
+def test_refit_damping_refuses_what_no_damping_explains(thesis_problem):
+    """A held drive that moved the stage backwards (or a thousand-fold beyond any damping's
+    reach) is not fitted: the fault stands."""
+    from frictionstage.control.closedloop import loop_problems, refit_damping
+
+    _, model, settings = loop_problems(thesis_problem)
+    dirs = np.tile([60.0, 15.0, 0.0], (8, 1))
+    amps = np.full((8, 3), 150.0)
+    hold = {
+        "start_cycle": 0,
+        "cycles": 8,
+        "start_reading": np.zeros(3),
+        "ratios": {"translation": 30.0, "rotation": 1.0},
+    }
+    backwards = dict(hold, end_reading=np.array([-3e-4, -1.5e-4, 6e-5]))
+    assert refit_damping(model, backwards, dirs, amps, settings.period) is None
+    far = dict(hold, end_reading=np.array([3.0, 1.5, 6e-5]))
+    assert refit_damping(model, far, dirs, amps, settings.period) is None
+    # the same hold with the motion of a plant on 100 kg/s bearings is fitted
+    plant = model.with_values({"parameters.bearing_damping": 100.0})
+    st = Stepper(plant)
+    st.set_elliptical(tuple(dirs[0]), tuple(amps[0]))
+    st.advance_to(st.time + 8 * settings.period)
+    fit = refit_damping(model, dict(hold, end_reading=st.pose), dirs, amps, settings.period)
+    assert fit is not None
+    assert fit[1]["parameters.bearing_damping"]["to"] == pytest.approx(100.0, rel=1e-3)
 
 
 def test_realistic_preset_settles():

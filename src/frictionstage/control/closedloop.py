@@ -17,6 +17,12 @@ many cycles; the loop then advances the plant in one call and takes the pose at 
 boundary from the integrator's dense output, so the records stay per cycle while the
 per-cycle Python work vanishes.  Every record is kept in preallocated arrays and turned
 into one :class:`xarray.Dataset` at the end.
+
+When a held drive shows that the model does not describe the plant at all (the controller's
+fault: ten times more or less motion than predicted, a plant on far lighter bearings, say),
+the loop fits the model's damping to that held drive (:func:`refit_damping`), re-identifies
+the reduced model and goes on with a controller warm-started from the run so far
+(``refit=False``: the drive stays off instead).
 """
 
 from __future__ import annotations
@@ -50,6 +56,7 @@ __all__ = [
     "default_max_cycles",
     "expected_seconds",
     "make_controller",
+    "refit_damping",
     "loop_problems",
     "MAX_LOOP_CYCLES",
     "ANNOUNCE_SECONDS",
@@ -320,6 +327,117 @@ def drive_limit(reduced: ReducedModel, start: np.ndarray, goal: np.ndarray) -> f
     return cycles
 
 
+# ---------------------------------------------------------------------- model re-fit
+#: The damping a re-fit of the controller's model may change, per group of axes: the field
+#: and the axes whose held-drive motion it is fitted to.
+REFIT_FIELDS = (
+    ("translation", "parameters.bearing_damping", slice(0, 2)),
+    ("rotation", "parameters.rotational_damping", slice(2, 3)),
+)
+#: Most cycles a re-fit replays on the model (a fault later in a run is not re-fitted): as
+#: far as the controller keeps its history.
+REFIT_MAX_CYCLES = PoseController.HISTORY_CYCLES
+#: A group is re-fitted when its held-drive motion is off the model's by more than this
+#: factor (within it, the controller's gain estimate takes it up).
+REFIT_RATIO = 2.0
+
+
+def _replay(model: Problem, dirs: np.ndarray, amps: np.ndarray, period: float, start: int):
+    """The model's pose at the start of cycle ``start`` and after the last of the recorded
+    commands (one row per cycle), from rest at the origin."""
+    from frictionstage.stepping import Stepper
+
+    st = Stepper(model)
+    t0 = st.time
+    at_start = st.pose
+    for j in range(len(dirs)):
+        if j == start:
+            at_start = st.pose
+        st.set_elliptical(tuple(dirs[j]), tuple(amps[j]))
+        st.advance_to(t0 + (j + 1) * period)
+    return at_start, st.pose
+
+
+def refit_damping(
+    model: Problem, hold: dict, dirs: np.ndarray, amps: np.ndarray, period: float
+) -> tuple[Problem, dict] | None:
+    """The controller's model with its bearing and rotational damping fitted to a held drive
+    that tripped the controller's fault.
+
+    The model's lightest assumption about a stage is how it stops: a model with heavy
+    bearings stops within the cycle, a plant on light bearings coasts for tens of cycles and
+    moves tens of times farther under a held drive.  Each group of axes (translation,
+    rotation) whose motion is off by more than :data:`REFIT_RATIO` gets the damping (on a log
+    scale, within four decades of the model's) with which the model, replaying the same
+    commands from rest, moves as far over the hold as the plant's readings did.
+
+    Parameters
+    ----------
+    model : Problem
+        The controller's model (with the loop's drive).
+    hold : dict
+        :attr:`~frictionstage.control.controller.PoseController.fault_hold`.
+    dirs, amps : array (k, n_actuators)
+        The commands of cycles ``0 .. k - 1`` [deg, V]; the hold ends at cycle ``k``.
+    period : float
+        The drive period [s].
+
+    Returns
+    -------
+    (Problem, dict) or None
+        The fitted model and what changed (field: ``{"from", "to", "ratio_before",
+        "ratio_after"}``), or None when no damping in range explains the motion.
+    """
+    from scipy.optimize import brentq
+
+    k = len(dirs)
+    k0 = int(hold["start_cycle"])
+    if k > REFIT_MAX_CYCLES or hold["start_cycle"] + hold["cycles"] != k:
+        return None
+    moved = np.asarray(hold["end_reading"]) - np.asarray(hold["start_reading"])
+
+    def ratio(problem: Problem, axes: slice) -> float:
+        a, b = _replay(problem, dirs, amps, period, k0)
+        d = moved[axes]
+        return float(np.dot((b - a)[axes], d) / np.dot(d, d))
+
+    fitted = model
+    changes: dict[str, dict] = {}
+    for name, field, axes in REFIT_FIELDS:
+        raw = hold["ratios"].get(name)
+        if raw is None or 1.0 / REFIT_RATIO < raw < REFIT_RATIO:
+            continue
+        if float(np.dot(moved[axes], moved[axes])) == 0.0:
+            return None
+        b0 = float(fitted.get(field))
+        if b0 <= 0.0:
+            return None
+        base = fitted
+
+        def gap(log_b: float, base: Problem = base, field: str = field, axes=axes) -> float:
+            r = ratio(base.with_values({field: math.exp(log_b)}), axes)
+            return math.log(r) if r > 0 else -50.0
+
+        lo, hi = math.log(b0) - 4 * math.log(10.0), math.log(b0) + 4 * math.log(10.0)
+        before = gap(math.log(b0))
+        g_lo, g_hi = gap(lo), gap(hi)
+        if not (g_lo > 0.0 > g_hi):
+            return None
+        log_b = brentq(gap, lo, hi, args=(), xtol=1e-4, rtol=1e-6, maxiter=60)
+        value = float(f"{math.exp(log_b):.4g}")
+        fitted = base.with_values({field: value})
+        changes[field] = {"from": b0, "to": value, "ratio_before": math.exp(before)}
+    if not changes:
+        return None
+    for _name, field, axes in REFIT_FIELDS:
+        if field in changes:
+            after = ratio(fitted, axes)
+            changes[field]["ratio_after"] = after
+            if not 0.8 < after < 1.25:
+                return None
+    return fitted, changes
+
+
 # ---------------------------------------------------------------------- the loop
 class _Records:
     """Per-cycle records in preallocated arrays (row k: the start of cycle k)."""
@@ -375,6 +493,7 @@ def run_closed_loop(
     tracking: bool = False,
     progress: bool | None | Callable[[int, int], None] = False,
     initial_state: Any = None,
+    refit: bool = True,
 ) -> xr.Dataset:
     """Run the loop for up to ``n_cycles`` drive cycles on the full model.
 
@@ -409,6 +528,12 @@ def run_closed_loop(
     initial_state : array, optional
         The plant's states at the start (as :class:`~frictionstage.stepping.Stepper`
         takes them; default: at rest at the origin).
+    refit : bool
+        When a :class:`~frictionstage.control.controller.PoseController` stops on a fault
+        (a held drive moved the plant ten times more or less than its model predicts), fit
+        the model's damping to that held drive (:func:`refit_damping`), re-identify, and go
+        on with a controller on the fitted model, warm-started from the run so far.  The
+        summary records it (``attrs["model_refit"]``).  Off: the drive stays off.
 
     Returns
     -------
@@ -454,10 +579,44 @@ def run_closed_loop(
     controller.reset(measured)
     last_dirs = np.zeros(n_act)
     report, close_bar = _progress(progress, n_cycles)
+    refits: list[dict] = []
+    on_fault = None
+    if refit and isinstance(controller, PoseController) and initial_state is None:
+
+        def on_fault(ctrl: PoseController, k: int) -> PoseController | None:
+            hold = ctrl.fault_hold
+            history = ctrl.history
+            covered = sum(min(n, k - k0) for k0, n, _ in history if k0 < k)
+            if refits or hold is None or covered != k:
+                return None  # a fault past the controller's history is not re-fitted
+            t_fit = time.perf_counter()
+            fit = refit_damping(model_p, hold, rec.dirs[:k], rec.amps[:k], period)
+            if fit is None:
+                return None
+            fitted, changes = fit
+            reduced = identify(
+                fitted,
+                amplitude=settings.max_amplitude,
+                frequency=settings.frequency,
+                ellipse_ratio=settings.ellipse_ratio,
+            )
+            new = ctrl.with_model(reduced)
+            new.warm_start(rec.meas[: k + 1], history)
+            refits.append(
+                {
+                    "cycle": k,
+                    "fault": ctrl.fault,
+                    "changed": changes,
+                    "model": fitted.to_toml_string(),
+                    "seconds": time.perf_counter() - t_fit,
+                }
+            )
+            return new
+
     try:
-        k, pose, measured, stopped, last_dirs = _loop(
+        k, pose, measured, stopped, last_dirs, controller = _loop(
             stepper, controller, sensor, rng, rec, target, table, horizon, win, n_cycles,
-            hold_cycles, period, t0, pose, measured, report,
+            hold_cycles, period, t0, pose, measured, report, on_fault,
         )  # fmt: skip
     finally:
         close_bar()
@@ -487,6 +646,8 @@ def run_closed_loop(
             "wall_time_s": time.perf_counter() - start_wall,
         }
     )
+    if refits:
+        ds.attrs["model_refit"] = json.dumps(refits[0], default=float)
     return ds
 
 
@@ -511,9 +672,10 @@ def _progress(progress: Any, total: int):
 
 
 def _loop(stepper, controller, sensor, rng, rec, target, table, horizon, win, n_cycles,
-          hold_cycles, period, t0, pose, measured, progress):  # fmt: skip
+          hold_cycles, period, t0, pose, measured, progress, on_fault=None):  # fmt: skip
     """The cycles of :func:`run_closed_loop`; returns (rows - 1, last pose, last reading,
-    stopped by the hold, last directions)."""
+    stopped by the hold, last directions, the controller at the end).  ``on_fault(ctrl,
+    k)``: a controller to go on with after a fault, or None."""
     from frictionstage.stepping import Sampler
 
     wx, wy, wt = (float(v) for v in win)
@@ -542,6 +704,12 @@ def _loop(stepper, controller, sensor, rng, rec, target, table, horizon, win, n_
             break
         rows = target if target is not None else table[k : k + horizon + 1]
         cmd: Command = controller.command(k, measured, rows)
+        if on_fault is not None and getattr(controller, "fault", None) is not None:
+            replacement = on_fault(controller, k)
+            on_fault = None
+            if replacement is not None:
+                controller = replacement
+                cmd = controller.command(k, measured, rows)
         m = max(1, min(int(cmd.hold), n_cycles - k))
         dirs = cmd.directions_deg
         amps = cmd.amplitudes
@@ -597,7 +765,7 @@ def _loop(stepper, controller, sensor, rng, rec, target, table, horizon, win, n_
         last_dirs = np.asarray(dirs, dtype=float)
         if progress is not None:
             progress(k, n_cycles)
-    return k, pose, measured, stopped, last_dirs
+    return k, pose, measured, stopped, last_dirs, controller
 
 
 def _dataset(rec: _Records, n: int, period: float, n_act: int) -> xr.Dataset:
@@ -708,6 +876,7 @@ def move(
     ellipse_ratio: float | None = None,
     progress: bool | None | Callable[[int, int], None] = False,
     announce: Callable[[str], None] | None = None,
+    refit: bool = True,
 ) -> xr.Dataset:
     """Move the stage to the pose ``to`` and hold it there for ``hold_cycles`` cycles.
 
@@ -723,7 +892,7 @@ def move(
         Cycles the true error must stay inside the window.
     max_cycles : int, optional
         Give up after this many cycles (default: :func:`default_max_cycles`).
-    window, sensor, frequency, max_amplitude, ellipse_ratio, progress
+    window, sensor, frequency, max_amplitude, ellipse_ratio, progress, refit
         As :func:`run_closed_loop`.
     announce : callable, optional
         ``announce(text)`` is called before a run expected to last more than
@@ -782,6 +951,7 @@ def move(
         window=window,
         hold_cycles=hold_cycles,
         progress=progress,
+        refit=refit,
     )
     summary = loop_summary(ds, window, hold_cycles)
     summary["target"] = {"x_m": goal[0], "y_m": goal[1], "theta_rad": goal[2]}
@@ -820,10 +990,20 @@ def loop_summary(ds: xr.Dataset, window: Window, hold_cycles: int) -> dict:
         "window": {"x_m": window.x, "y_m": window.y, "theta_rad": window.theta},
         "phases": {name: int(np.count_nonzero(phase == i)) for i, name in enumerate(PHASES)},
         "fault": json.loads(ds.attrs["controller"]).get("fault"),
+        "model_refit": _refit_summary(ds),
         "wall_time_s": float(ds.attrs.get("wall_time_s", float("nan"))),
     }
     out.update(_provenance(ds))
     return out
+
+
+def _refit_summary(ds: xr.Dataset) -> dict | None:
+    """The re-fit of the controller's model during the run, if any (without its TOML)."""
+    if "model_refit" not in ds.attrs:
+        return None
+    info = json.loads(ds.attrs["model_refit"])
+    info.pop("model", None)
+    return info
 
 
 def _provenance(ds: xr.Dataset) -> dict:
@@ -867,6 +1047,7 @@ def track_circle(
     max_angle_error: float = TRACK_MAX_ANGLE_ERROR,
     progress: bool | None | Callable[[int, int], None] = False,
     announce: Callable[[str], None] | None = None,
+    refit: bool = True,
 ) -> xr.Dataset:
     """Track a circle of ``radius`` [m] traversed in ``period`` [s], starting at the origin.
 
@@ -893,6 +1074,8 @@ def track_circle(
         Largest acceptable theta tracking error [rad] (:data:`TRACK_MAX_ANGLE_ERROR`).
     announce : callable, optional
         As for :func:`move`.
+    refit : bool
+        As for :func:`run_closed_loop`.
 
     Returns
     -------
@@ -948,6 +1131,7 @@ def track_circle(
         sensor=sensor,
         tracking=True,
         progress=progress,
+        refit=refit,
     )
     err = ds.error.values
     radial = np.hypot(err[:, 0], err[:, 1])
@@ -994,6 +1178,7 @@ def track_circle(
         "within_max_error": bool(within),
         "verdict": verdict,
         "reference_speed_m_s": 2 * math.pi * radius / period,
+        "model_refit": _refit_summary(ds),
         "wall_time_s": float(ds.attrs["wall_time_s"]),
     }
     summary.update(_provenance(ds))

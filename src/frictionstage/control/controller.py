@@ -460,6 +460,8 @@ class PoseController(Controller):
     FAULT_RATIO = 10.0
     #: Longest held drive before a held drive has told the plant's gain [cycles].
     FIRST_HOLD = 8
+    #: Cycles at the start of a run whose commands are kept in :attr:`history`.
+    HISTORY_CYCLES = 2000
 
     def __init__(
         self,
@@ -483,6 +485,16 @@ class PoseController(Controller):
         self.release = check_number("release", release, "nonnegative")
         self.uncertainty = check_number("uncertainty", uncertainty, "nonnegative")
         self.max_hold_travel = check_number("max_hold_travel", max_hold_travel, "positive")
+        self._options = dict(
+            window=self.window,
+            noise=self.noise,
+            deadband=self.deadband,
+            release=self.release,
+            uncertainty=self.uncertainty,
+            max_hold_travel=self.max_hold_travel,
+            governor=governor,
+            tracking=bool(tracking),
+        )
         self.alloc = reduced.allocator()
         self.n = reduced.n_actuators
         self.coasting = reduced.coasts()
@@ -526,7 +538,16 @@ class PoseController(Controller):
         self._phase = FINE
         self._held_from = [0.0, 0.0, 0.0]
         self.fault: str | None = None
+        #: The held drive that tripped the fault: its start cycle, length, directions,
+        #: amplitudes, the readings at its start and end, and the motion over the model's
+        #: prediction per group ("translation", "rotation"); None without a fault.
+        self.fault_hold: dict | None = None
         self._confirmed = False
+        # (cycle, cycles held, wrench) of the commands of the first HISTORY_CYCLES cycles (a
+        # rebuilt controller replays them: see warm_start)
+        self._history: list[tuple[int, int, tuple[float, float, float]]] = []
+        self._last_amps: tuple[float, ...] = (0.0,) * self.n
+        self._held_reading = np.zeros(3)
         self._filters: list[_GainFilter] = []
         if self.axes[0].adaptive:
             # the drift's prior: half a window a cycle (a load that moves the stage out of
@@ -559,9 +580,59 @@ class PoseController(Controller):
         self._profile = None
         self._phase = FINE
         self.fault = None
+        self.fault_hold = None
         self._confirmed = False
+        self._history = []
+        self._held_reading = np.asarray(measured, dtype=float).copy()
         for f in self._filters:
             f.reset()
+
+    def with_model(self, reduced: ReducedModel) -> PoseController:
+        """A controller with these settings on another reduced model (not yet started)."""
+        return PoseController(reduced, **self._options)
+
+    def warm_start(self, readings: np.ndarray, history: list) -> None:
+        """Start from a run's past instead of at rest: the readings at the starts of
+        cycles ``0 .. k`` (``k + 1`` rows) and the wrenches given, as
+        :attr:`history` holds them (``(cycle, cycles held, wrench)``).  The observer runs
+        through every cycle; the next :meth:`command` is for cycle ``k``."""
+        readings = np.asarray(readings, dtype=float)
+        k = len(readings) - 1
+        self.reset(readings[0])
+        for k0, held, wrench in history:
+            for j in range(k0, min(k0 + held, k)):
+                for i, ax in enumerate(self.axes):
+                    ax.applied(float(wrench[i]))
+                self._prev_u = self._last_u
+                self._last_u = tuple(float(v) for v in wrench)
+                self._observe(readings[j + 1])
+        self._history = [h for h in history if h[0] < k]
+        self._k = k
+
+    @property
+    def history(self) -> list:
+        """``(cycle, cycles held, wrench)`` of the commands given in the first
+        :data:`HISTORY_CYCLES` cycles."""
+        return list(self._history)
+
+    def _observe(self, measured: np.ndarray) -> None:
+        """The observers' update with the reading at the start of a cycle that follows a
+        one-cycle command."""
+        axes = self.axes
+        # the translation's cross-talk into the rotation (per radius of the stage)
+        cross = 0.02 * math.hypot(axes[0].d_fir, axes[1].d_fir) / self.model.rho
+        if self._filters:
+            # a change of the drive leaves the elements ringing into the next contact:
+            # a few percent of the change, once (not a drift, not a gain)
+            pairs = zip(axes, self._last_u, self._prev_u, strict=True)
+            jump = [0.03 * ax.eventual * abs(a - b) for ax, a, b in pairs]
+            jt = jump[0] * jump[0] + jump[1] * jump[1]
+            trans, rot = self._filters
+            trans.observe(measured[:2], (jt, jt))
+            rot.observe(measured[2:], (cross * cross + jump[2] * jump[2],))
+        else:
+            for i in range(3):
+                axes[i].observe(float(measured[i]), cross * cross if i == 2 else 0.0)
 
     def describe(self) -> dict:
         return {
@@ -596,10 +667,12 @@ class PoseController(Controller):
             start = self._held_from
             if self._filters:
                 trans, rot = self._filters
+                ratios = {}
                 for name, raw in (
                     ("translation", trans.held(measured[:2], start[:2], predicted[:2])),
                     ("rotation", rot.held(measured[2:], start[2:], predicted[2:])),
                 ):
+                    ratios[name] = raw
                     if raw is not None:
                         self._confirmed = True
                     if raw is not None and not 1.0 / self.FAULT_RATIO < raw < self.FAULT_RATIO:
@@ -609,23 +682,21 @@ class PoseController(Controller):
                             f"this plant (beyond {self.FAULT_RATIO:g} times); the drive was "
                             f"switched off at cycle {k}"
                         )
+                if self.fault is not None:
+                    self.fault_hold = {
+                        "start_cycle": k - passed,
+                        "cycles": passed,
+                        "directions_deg": tuple(self._last_dirs),
+                        "amplitudes_V": tuple(self._last_amps),
+                        "start_reading": self._held_reading.copy(),
+                        "end_reading": np.asarray(measured, dtype=float).copy(),
+                        "ratios": ratios,
+                    }
+        self._held_reading = np.asarray(measured, dtype=float).copy()
         if self.fault is not None:
             return self._give((0.0, 0.0, 0.0), self.null_deg, None, HOLD, 1)
         elif passed == 1:
-            # the translation's cross-talk into the rotation (per radius of the stage)
-            cross = 0.02 * math.hypot(axes[0].d_fir, axes[1].d_fir) / self.model.rho
-            if self._filters:
-                # a change of the drive leaves the elements ringing into the next contact:
-                # a few percent of the change, once (not a drift, not a gain)
-                pairs = zip(axes, self._last_u, self._prev_u, strict=True)
-                jump = [0.03 * ax.eventual * abs(a - b) for ax, a, b in pairs]
-                jt = jump[0] * jump[0] + jump[1] * jump[1]
-                trans, rot = self._filters
-                trans.observe(measured[:2], (jt, jt))
-                rot.observe(measured[2:], (cross * cross + jump[2] * jump[2],))
-            else:
-                for i in range(3):
-                    axes[i].observe(float(measured[i]), cross * cross if i == 2 else 0.0)
+            self._observe(measured)
         ref = np.asarray(reference, dtype=float)
         fixed = ref.ndim == 1
         final = ref if fixed else ref[-1]
@@ -718,6 +789,8 @@ class PoseController(Controller):
             ax.applied(float(wrench[i]))
         self._prev_u = self._last_u
         self._last_u = tuple(float(v) for v in wrench)
+        if self._k < self.HISTORY_CYCLES and self.fault is None:
+            self._history.append((self._k, int(hold), self._last_u))
         self._phase = phase
         if phase == HOLD:
             amplitudes = self.off if self.can_switch_off else self.full
@@ -725,4 +798,5 @@ class PoseController(Controller):
         else:
             amplitudes = self.full if amps is None else amps
         self._last_dirs = dirs
+        self._last_amps = tuple(float(a) for a in amplitudes)
         return Command(tuple(dirs), tuple(amplitudes), hold, phase)
