@@ -18,8 +18,7 @@ import pytest
 import xarray as xr
 
 import frictionstage
-from frictionstage import simulate
-from frictionstage.study import CaseStatus, load_study, read_study_json, run_case
+from frictionstage.study import CaseStatus, read_study_json
 
 HERE = Path(__file__).resolve().parent
 ISSUE_STUDY = HERE.parents[1] / "examples" / "study.toml"
@@ -106,14 +105,66 @@ derived = ["study_hooks:{hook}"]
     return path
 
 
+# A process that compiles a core itself and one that loads it from numba's cache can differ
+# in the last bits (seen: 1.434851129697268e-05 against ...241e-05, 2e-14 relative, for one
+# LuGre case). The study's workers and the independent runs they are compared with bit for
+# bit must therefore run the same machine code: the cores are compiled once, in a process of
+# their own, before any study starts, and the independent runs are made in a fresh process.
+_WARM = """
+from frictionstage import Problem, simulate
+for law in ("thesis", "lugre"):
+    p = Problem.from_preset("thesis").with_values(
+        {"model.friction": law, "drive.directions_deg": [60, 60, 60]})
+    simulate(p, 1e-3)
+"""
+
+_DIRECT = """
+import json, sys
+from frictionstage.study import load_study, run_case
+study = load_study(sys.argv[1])
+out = []
+for i in range(study.n_cases):
+    changes, duration = study.split(i, study.case_values(i))
+    direct = run_case(study.problem, changes, duration)
+    out.append({name: float(direct[name]) for name in sys.argv[2:]})
+print(json.dumps(out))
+"""
+
+_ISSUE_CASE = """
+import json, sys
+from frictionstage import simulate
+from frictionstage.study import load_study
+problem = load_study(sys.argv[1]).problem.with_values(
+    {"drive.amplitude": 125.0, "parameters.friction_coefficient": 0.2, "model.friction": "lugre"}
+)
+exact = simulate(problem.with_values({"solver.sample_interval": 0.02}), 0.02)
+default = simulate(problem, 0.02, keep_samples=False)
+print(json.dumps({"exact": [float(exact[v][-1]) for v in ("x_m", "y_m", "theta_rad")],
+                  "default_x": float(default.x_m[-1])}))
+"""
+
+
+def fresh_python(script, *args):
+    """Run ``script`` in a fresh process; its JSON output."""
+    r = subprocess.run(
+        [sys.executable, "-c", script, *map(str, args)],
+        capture_output=True, text=True, timeout=600, env=env(),
+    )  # fmt: skip
+    assert r.returncode == 0, r.stderr
+    return json.loads(r.stdout) if r.stdout.strip() else None
+
+
+@pytest.fixture(scope="module", autouse=True)
+def compiled_cores():
+    fresh_python(_WARM)
+
+
 def check_against_direct_runs(store, study_path):
-    """Every finished case equals an independent run of its problem (no hook, in process)."""
-    study = load_study(study_path)
+    """Every finished case equals an independent run of its problem (no hook, no study
+    machinery, in a fresh process)."""
     ds = xr.open_zarr(store).load()
     assert (ds.status.values == CaseStatus.OK).all(), ds.error.values
-    for i in range(study.n_cases):
-        changes, duration = study.split(i, study.case_values(i))
-        direct = run_case(study.problem, changes, duration)
+    for i, direct in enumerate(fresh_python(_DIRECT, study_path, *FINAL)):
         for name in FINAL:
             assert ds[name].values[i] == direct[name], (i, name)
     return ds
@@ -155,16 +206,10 @@ def test_issue_study_on_local_and_dask_local_is_identical(issue_stores):
         & (local["model.friction"] == "lugre"),
         drop=True,
     ).squeeze("case")
-    study = load_study(ISSUE_STUDY)
-    problem = study.problem.with_values(
-        {"drive.amplitude": 125.0, "parameters.friction_coefficient": 0.2,
-         "model.friction": "lugre"}
-    )  # fmt: skip
-    exact = simulate(problem.with_values({"solver.sample_interval": 0.02}), 0.02)
-    assert float(sel.x_m) == float(exact.x_m[-1]) and float(sel.y_m) == float(exact.y_m[-1])
-    assert float(sel.theta_rad) == float(exact.theta_rad[-1])
-    default = simulate(problem, 0.02, keep_samples=False)  # 1 us samples: equal to rounding
-    assert float(sel.x_m) == pytest.approx(float(default.x_m[-1]), rel=1e-12)
+    ref = fresh_python(_ISSUE_CASE, ISSUE_STUDY)
+    assert [float(sel.x_m), float(sel.y_m), float(sel.theta_rad)] == ref["exact"]
+    # with the default 1 us samples: equal to rounding
+    assert float(sel.x_m) == pytest.approx(ref["default_x"], rel=1e-12)
     info = json.loads((root / "local" / "study.json").read_text())
     assert info["cases_total"] == 12 and info["cases_computed_this_run"] == 12
     assert info["cases_reused"] == 0 and info["cases_failed"] == 0
