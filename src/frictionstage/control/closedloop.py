@@ -423,7 +423,7 @@ def refit_damping(
         g_lo, g_hi = gap(lo), gap(hi)
         if not (g_lo > 0.0 > g_hi):
             return None
-        log_b = brentq(gap, lo, hi, args=(), xtol=1e-4, rtol=1e-6, maxiter=60)
+        log_b = brentq(gap, lo, hi, xtol=1e-4, rtol=1e-6, maxiter=60)
         value = float(f"{math.exp(log_b):.4g}")
         fitted = base.with_values({field: value})
         changes[field] = {"from": b0, "to": value, "ratio_before": math.exp(before)}
