@@ -236,7 +236,11 @@ def test_editing_a_compiled_module_rebuilds_the_core(tmp_path):
 
     module = tmp_path / "scaled_law.py"
     module.write_text(textwrap.dedent(_LAW_MODULE.format(factor="1.0")))
+    compiled = run()
+    # A process that compiles a core and one that loads it from the cache may differ in
+    # the last bits (docs/studies.md): compare loads with loads.
     one = run()
+    assert one == pytest.approx(compiled, rel=1e-12)
     module.write_text(textwrap.dedent(_LAW_MODULE.format(factor="2.0")))
     two = run()
     # twice the force is the thesis law with twice mu and Rv: the edit took effect

@@ -730,7 +730,7 @@ class TrajectoryWriter:
 
 def _cmd_simulate(args: argparse.Namespace) -> int:
     from frictionstage.outputs import output_folder
-    from frictionstage.simulate import simulate, summary, to_mat, trajectory_units
+    from frictionstage.simulate import simulate_result, to_mat, trajectory_units
     from frictionstage.stepping import estimate_cost
 
     problem, run = load_problem_args(args)
@@ -777,7 +777,7 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
     with output_folder(args.out, overwrite=args.overwrite, command="simulate") as tmp:
         problem.to_toml(tmp / "problem.toml", run={"duration": duration})
         with TrajectoryWriter(tmp / "trajectory.csv", trajectory_units(n_act)) as writer:
-            ds = simulate(
+            outcome = simulate_result(
                 problem,
                 duration,
                 on_chunk=writer.put,
@@ -785,8 +785,8 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
                 progress=args.progress,
             )
         if args.mat:
-            to_mat(ds, tmp / "trajectory.mat")
-        result = summary(ds)
+            to_mat(outcome.to_dataset(), tmp / "trajectory.mat")
+        result = outcome.summary()
         with open(tmp / "summary.json", "w", encoding="utf-8") as fh:
             json.dump(result, fh, indent=2)
     final = result["final"]

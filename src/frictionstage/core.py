@@ -25,8 +25,11 @@ from __future__ import annotations
 import hashlib
 import inspect
 import re
+import sys
 import threading
+import time
 import types
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -38,7 +41,16 @@ from frictionstage import freeflight, integrate, layout, model
 from frictionstage.friction import FrictionLaw
 from frictionstage.layout import StateLayout, state_layout
 
-__all__ = ["CoreConfig", "Core", "build", "config_for", "source_hash", "TEMPLATE_MODULES"]
+__all__ = [
+    "CoreConfig",
+    "Core",
+    "build",
+    "cache_folder",
+    "compile_notice",
+    "config_for",
+    "source_hash",
+    "TEMPLATE_MODULES",
+]
 
 #: The modules whose functions are compiled together, and the template functions of each.
 TEMPLATE_MODULES = {
@@ -94,6 +106,32 @@ TEMPLATE_MODULES = {
 
 #: The entry points (cached on disk); the other templates are compiled into them.
 ENTRY_POINTS = ("advance", "evaluate_rhs")
+
+#: Templates that depend on the number of actuators alone (no law, drive or model option,
+#: directly or through what they call; a test checks it): compiled once per number of
+#: actuators and shared by every core of that number, each cached on disk on its own, so
+#: that a further configuration compiles only what is its own (the free flight's closed
+#: form is about half of a core's compile).
+SHARED = (
+    "free_prepare",
+    "tip_gap_free",
+    "_int_exp",
+    "free_state",
+    "_bracket_root",
+    "_gaps_from",
+    "free_scan",
+    "tripod_state",
+    "solve_in_place",
+    "contact_gap_fast",
+    "dense_eval",
+    "dense_scalar",
+    "hermite_extremum",
+    "_crossing",
+    "first_root",
+    "stage_input_fast",
+    "stage_input_full",
+    "error_norm",
+)
 
 #: Templates inlined into their callers (numba's IR inlining): the loop's phases, which take
 #: the workspace tuple (passing it through a call costs a reference count per array), and
@@ -189,6 +227,23 @@ class CoreConfig:
     @property
     def layout(self) -> StateLayout:
         return state_layout(self.n_actuators, self.contact == "preload", len(self.law.state_names))
+
+    def describe(self) -> str:
+        """The configuration in words (for the compile notice)."""
+        parts = [f"{self.n_actuators} actuators", f"friction law {self.law.name}"]
+        drive = getattr(self.drive_kernel, "__name__", "a drive")
+        parts.append(f"drive kernel {drive}")
+        if self.graph:
+            parts.append(f"bond graph {self.graph}")
+        if self.kinematics_exact:
+            parts.append("exact kinematics")
+        if self.tripod_nonlinear:
+            parts.append("nonlinear tripod")
+        if self.contact != "state":
+            parts.append(f"{self.contact} normal contact")
+        if not self.free_exact:
+            parts.append("free flight integrated")
+        return ", ".join(parts)
 
     def tag(self) -> str:
         """A readable name of the configuration (part of the cached functions' names)."""
@@ -294,6 +349,11 @@ class Core:
     config: CoreConfig
     functions: dict[str, Any]
     runtime: bool = False
+    #: CPU time [s] spent compiling this core's entry points in this process (0 when they
+    #: came from numba's disk cache), and spent loading them from that cache.
+    compile_s: float = 0.0
+    load_s: float = 0.0
+    announced: bool = False
 
     def __post_init__(self) -> None:
         self.advance = _Entry(self, "advance")
@@ -302,6 +362,23 @@ class Core:
     @property
     def layout(self) -> StateLayout:
         return self.config.layout
+
+    def typed_entry(self, name: str, args: tuple) -> Callable[..., Any] | None:
+        """The compiled function of entry point ``name`` for the types of ``args``, called
+        without numba's dispatch (which types every argument on each call: about 10 us for
+        the loop's nested tuples), or None if it is not loaded for those types.
+
+        A caller that keeps it must pass arguments of exactly these types on every call
+        (the same arrays, or arrays of the same dtype, dimensions and layout): the function
+        reads them as it was compiled to.
+        """
+        fn = self.functions[name]
+        try:
+            sig = tuple(numba.typeof(a) for a in args)
+        except ValueError:
+            return None
+        cres = fn.overloads.get(sig)
+        return None if cres is None else cres.entry_point
 
     def _with_runtime(self) -> None:
         """Rebuild this core's functions with numba's runtime (a kernel creates arrays)."""
@@ -313,27 +390,100 @@ class Core:
 _NEEDS_RUNTIME = ("Only accept returning of array passed", "NRT", "reference count")
 
 
+def cache_folder(core: Core) -> str | None:
+    """The folder numba caches this core's entry points in (None: not cached).
+
+    It is ``__pycache__`` beside :mod:`frictionstage.integrate`, or below
+    ``NUMBA_CACHE_DIR`` when that is set (or when the package's folder is read-only, numba's
+    user-wide cache folder)."""
+    cache = getattr(core.functions["advance"], "_cache", None)
+    return getattr(cache, "cache_path", None)
+
+
+def _default_compile_notice(core: Core, name: str) -> None:
+    folder = cache_folder(core)
+    where = f"cached in {folder}" if folder else "not cached: a source is not on disk"
+    print(
+        f"frictionstage: note: compiling the simulation core for {core.config.describe()}; "
+        f"this happens once per configuration and takes about half a minute of CPU; the "
+        f"result is {where}",
+        file=sys.stderr,
+        flush=True,
+    )
+
+
+#: Called as ``compile_notice(core, entry_point_name)`` just before an entry point is
+#: compiled (not when it is loaded from numba's disk cache); the default says so on
+#: standard error.  Set it to None to say nothing.
+compile_notice: Callable[[Core, str], None] | None = _default_compile_notice
+
+
+class _CompileWatch(numba.core.event.Listener):
+    """Tells :data:`compile_notice` when numba starts compiling the watched dispatcher."""
+
+    def __init__(self, core: Core, name: str) -> None:
+        self.core = core
+        self.name = name
+        self.dispatcher = core.functions[name]
+        self.compiled = False
+
+    def on_start(self, event: Any) -> None:
+        data = event.data or {}
+        if data.get("dispatcher") is self.dispatcher and not self.compiled:
+            self.compiled = True
+            if compile_notice is not None and not self.core.announced:
+                self.core.announced = True
+                compile_notice(self.core, self.name)
+
+    def on_end(self, event: Any) -> None:
+        pass
+
+
 class _Entry:
     """An entry point of a :class:`Core`: the compiled function, rebuilt with numba's
-    runtime if it cannot compile without it."""
+    runtime if it cannot compile without it.  The first call, which loads the function
+    from numba's cache or compiles it, is timed (:attr:`Core.compile_s`, :attr:`Core.load_s`)
+    and a compile is announced (:data:`compile_notice`)."""
 
-    __slots__ = ("_core", "_name")
+    __slots__ = ("_core", "_name", "_ready")
 
     def __init__(self, core: Core, name: str) -> None:
         self._core = core
         self._name = name
+        self._ready: Any = None  # the dispatcher, once it has been loaded or compiled
+
+    def _call(self, *args: Any) -> Any:
+        ready = self._ready
+        if ready is not None:
+            return ready(*args)
+        core = self._core
+        fn = core.functions[self._name]
+        watch = _CompileWatch(core, self._name)
+        t0 = time.process_time()
+        try:
+            with numba.core.event.install_listener("numba:compile", watch):
+                out = fn(*args)
+            self._ready = fn
+            return out
+        finally:
+            spent = time.process_time() - t0
+            if watch.compiled:
+                core.compile_s += spent
+            else:
+                core.load_s += spent
 
     def __call__(self, *args: Any) -> Any:
         core = self._core
         try:
-            return core.functions[self._name](*args)
+            return self._call(*args)
         except numba.core.errors.TypingError as exc:
             if core.runtime or not any(s in str(exc) for s in _NEEDS_RUNTIME):
                 raise
         with _LOCK:
             if not core.runtime:
                 core._with_runtime()
-        return core.functions[self._name](*args)
+        self._ready = None
+        return self._call(*args)
 
     @property
     def signatures(self) -> list:
@@ -382,24 +532,82 @@ def _bindings(config: CoreConfig) -> dict[str, Any]:
     return values
 
 
-def _build(config: CoreConfig, runtime: bool = False) -> Core:
-    if not (isinstance(config.law, type) and issubclass(config.law, FrictionLaw)):
-        raise TypeError(f"law: expected a FrictionLaw class, got {config.law!r}")
+def _template_scope() -> dict[str, Any]:
     scope: dict[str, Any] = {}
     for module in TEMPLATE_MODULES:
         for name, value in vars(module).items():
             if name.startswith("__"):
                 continue
             scope.setdefault(name, value)
-    scope.update(_bindings(config))
     # numba names the compiled functions' environment after the globals' module: a real
     # one, so that a function loaded from the cache can rebuild it
     scope["__name__"] = integrate.__name__
-    digest = source_hash(config)
-    tag = config.tag() + ("_nrt" if runtime else "")
-    compiled: dict[str, Any] = {}
+    return scope
+
+
+def _specialise(template: Any, scope: dict, qualname: str, module: Any) -> Any:
+    fn = types.FunctionType(template.__code__, scope, qualname, template.__defaults__)
+    fn.__qualname__ = qualname
+    fn.__module__ = module.__name__
+    fn.__doc__ = template.__doc__
+    return fn
+
+
+def _shared_hash() -> str:
+    """A hash of the sources the shared templates are compiled from."""
+    h = hashlib.sha256(numba.__version__.encode())
+    for m in (layout, *TEMPLATE_MODULES):
+        path = inspect.getsourcefile(m) or ""
+        h.update(path.encode())
+        h.update(_file_digest(path).encode())
+    h.update(_file_digest(__file__).encode())
+    return h.hexdigest()[:16]
+
+
+_SHARED_CORES: dict[tuple[int, bool], dict[str, Any]] = {}
+
+
+def _shared(n_actuators: int, runtime: bool) -> dict[str, Any]:
+    """The :data:`SHARED` templates compiled for ``n_actuators`` (once per process; each
+    cached on disk, so a later process loads them instead of compiling)."""
+    key = (n_actuators, runtime)
+    done = _SHARED_CORES.get(key)
+    if done is not None:
+        return done
+    scope = _template_scope()
+    scope.update(state_layout(n_actuators).constants())
+    digest = _shared_hash()
+    tag = f"n{n_actuators}" + ("_nrt" if runtime else "")
+    out: dict[str, Any] = {}
     for module, names in TEMPLATE_MODULES.items():
         for name in names:
+            if name not in SHARED:
+                continue
+            fn = _specialise(getattr(module, name), scope, f"{name}__{tag}__{digest}", module)
+            if name in INLINED:
+                jitted = njit(inline="always", _nrt=runtime)(fn)
+            else:
+                jitted = njit(cache=True, fastmath=FASTMATH.get(name, False), _nrt=runtime)(fn)
+            out[name] = jitted
+            scope[name] = jitted
+    _SHARED_CORES[key] = out
+    return out
+
+
+def _build(config: CoreConfig, runtime: bool = False) -> Core:
+    if not (isinstance(config.law, type) and issubclass(config.law, FrictionLaw)):
+        raise TypeError(f"law: expected a FrictionLaw class, got {config.law!r}")
+    scope = _template_scope()
+    scope.update(_bindings(config))
+    shared = _shared(config.n_actuators, runtime)
+    scope.update(shared)
+    digest = source_hash(config)
+    tag = config.tag() + ("_nrt" if runtime else "")
+    compiled: dict[str, Any] = dict(shared)
+    for module, names in TEMPLATE_MODULES.items():
+        for name in names:
+            if name in SHARED:
+                continue
             template = getattr(module, name)
             if name in compiled:
                 raise RuntimeError(f"template name {name!r} defined twice")
@@ -411,10 +619,7 @@ def _build(config: CoreConfig, runtime: bool = False) -> Core:
             # loads both would call one core's function from the other (wrong results,
             # heap corruption).
             qualname = f"{name}__{tag}__{digest}" if digest else f"{name}__{tag}"
-            fn = types.FunctionType(template.__code__, scope, qualname, template.__defaults__)
-            fn.__qualname__ = qualname
-            fn.__module__ = module.__name__
-            fn.__doc__ = template.__doc__
+            fn = _specialise(template, scope, qualname, module)
             if entry:
                 # nogil: a streaming consumer (the CLI's CSV writer) can format while the
                 # loop runs
@@ -432,14 +637,18 @@ def _build(config: CoreConfig, runtime: bool = False) -> Core:
         scope["RHS"] = compiled["rhs_bondgraph"]
     else:
         scope["RHS"] = compiled["rhs_fast"] if config.fast else compiled["rhs_general"]
+    core = Core(config, compiled, runtime)
     if digest is not None:
-        _prune_stale(tag, digest)
-    return Core(config, compiled, runtime)
+        _prune_stale(tag, digest, cache_folder(core))
+    return core
 
 
-def _prune_stale(tag: str, digest: str) -> None:
-    """Remove numba cache files of this configuration's older source versions."""
-    folder = Path(inspect.getsourcefile(integrate) or "").parent / "__pycache__"
+def _prune_stale(tag: str, digest: str, cache_path: str | None) -> None:
+    """Remove numba cache files of this configuration's older source versions (in the
+    folder numba caches into: beside the sources, or below ``NUMBA_CACHE_DIR``)."""
+    if not cache_path:
+        return
+    folder = Path(cache_path)
     if not folder.is_dir():
         return
     pattern = re.compile(rf"^integrate\.({'|'.join(ENTRY_POINTS)})__{re.escape(tag)}__(\w+)-")

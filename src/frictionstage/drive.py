@@ -456,6 +456,50 @@ def _per_actuator(name: str, value: Any, n: int, *, rule: str) -> tuple[float, .
     return tuple(check_number(name, v, rule) for v in items)
 
 
+@njit(cache=True)
+def update_elliptical(th, amp, last, basis, ratio, cph, sph, dp, off, h_sin, h_cos):
+    """Write an elliptical drive's coefficients for new directions and amplitudes in place
+    (the fast path of :meth:`~frictionstage.stepping.Stepper.set_elliptical`).
+
+    ``th`` are the directions [deg] (N) and ``amp`` the amplitudes [V] (N, or one for all);
+    ``last`` (2, N) holds the directions and amplitudes of the previous call (NaN: none)
+    and is updated; ``basis`` (3, 3) is :func:`_lateral_basis` stacked; ``ratio``,
+    ``cph``, ``sph`` (N) are the ellipse ratios and the cosines and sines of the phases.
+    The harmonic coefficients go into the packed data ``dp`` (from ``off``, as
+    :func:`_hd_offset`) and into ``h_sin``, ``h_cos`` (N, 3, 1).  Returns -1 if a value is
+    not finite or an amplitude is negative (nothing written), 0 if the values are the
+    previous ones, else 1.  The arithmetic is that of :meth:`EllipticalDrive.compiled`,
+    operation for operation.
+    """  # pragma: no cover - compiled
+    n = th.shape[0]
+    one = amp.shape[0] == 1
+    same = True
+    for j in range(n):
+        a = amp[0] if one else amp[j]
+        if not (math.isfinite(th[j]) and math.isfinite(a)) or not a >= 0.0:
+            return -1
+        if th[j] != last[0, j] or a != last[1, j]:
+            same = False
+    if same:
+        return 0
+    for j in range(n):
+        a = amp[0] if one else amp[j]
+        rad = math.radians(th[j])
+        cos_d = math.cos(rad)
+        sin_d = math.sin(rad)
+        for i in range(3):
+            lateral = -ratio[j] * (cos_d * basis[0, i] + sin_d * basis[1, i])
+            sa = a * (basis[2, i] * cph[j] - lateral * sph[j])
+            ca = a * (basis[2, i] * sph[j] + lateral * cph[j])
+            dp[off + 3 * n + 3 * j + i] = sa
+            dp[off + 6 * n + 3 * j + i] = ca
+            h_sin[j, i, 0] = sa
+            h_cos[j, i, 0] = ca
+        last[0, j] = th[j]
+        last[1, j] = a
+    return 1
+
+
 def _lateral_basis(params: StageParameters) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """``J0^-1`` applied to the unit tip motions x, y and z (element voltages per unit)."""
     jinv = np.linalg.inv(thesis_jacobian(params.element_positions(), params.tip_length))

@@ -81,12 +81,16 @@ FreeFlightWork = namedtuple(
         "mu", "ex", "c", "isame", "iconj",
         # the contact scan: per actuator
         "gprev", "dprev", "gnow", "dnow", "lo", "hi", "ew", "mw",
+        # the state at the phase's start (a phase cut by the end of a call goes on from it
+        # in the next call)
+        "y0",
     ],
 )  # fmt: skip
 
 
-def make_free_flight_work(n_actuators: int, harmonic=None) -> FreeFlightWork:
-    """The free-flight buffers for a drive's harmonic form (or one dummy harmonic)."""
+def make_free_flight_work(n_actuators: int, harmonic=None, n_states: int = 1) -> FreeFlightWork:
+    """The free-flight buffers for a drive's harmonic form (or one dummy harmonic), for a
+    model of ``n_states`` states."""
     na = n_actuators
     if harmonic is not None:
         # writable copies: a stepper changes them with the drive
@@ -127,6 +131,7 @@ def make_free_flight_work(n_actuators: int, harmonic=None) -> FreeFlightWork:
         hi=np.zeros(na),
         ew=np.zeros(na, c),
         mw=np.zeros(na, c),
+        y0=np.zeros(n_states),
     )
 
 
@@ -392,14 +397,18 @@ def _gaps_from(ew, e1, e2, ff, g, gd):  # pragma: no cover - compiled
         gd[j] = gdj
 
 
-def free_scan(tau_max, grid, ff, simultaneity, roots):  # pragma: no cover - compiled
-    """First contact start within (0, tau_max] of a free-flight phase.
+def free_scan(tau_start, tau_max, grid, ff, simultaneity, roots):  # pragma: no cover
+    """First contact start within (tau_start, tau_max] of a free-flight phase (times from
+    the phase's start).
 
-    Scans a grid of spacing ``grid``; between grid points a sign change of ``za - gap`` or
-    an interior maximum (sign change of its derivative from + to -) that reaches the gap
-    brackets a root.  Returns the time of the first root (or -1 if none); ``roots[j]``
-    receives each actuator's root if it lies within ``simultaneity`` of the first (else -1).
-    The grid's exponentials advance by multiplication (one complex product per factor).
+    Scans the grid ``k grid`` of the phase; between grid points a sign change of ``za -
+    gap`` or an interior maximum (sign change of its derivative from + to -) that reaches
+    the gap brackets a root.  Returns the time of the first root (or -1 if none);
+    ``roots[j]`` receives each actuator's root if it lies within ``simultaneity`` of the
+    first (else -1).  The grid's exponentials advance by multiplication (one complex
+    product per factor), anchored by direct evaluation at the first and every 64th point.
+    A scan that starts past the phase's start (a phase that goes on in a new call of the
+    loop) visits the same grid points as one scan from the start would.
     """
     for j in range(N_ACT):
         roots[j] = -1.0
@@ -414,18 +423,19 @@ def free_scan(tau_max, grid, ff, simultaneity, roots):  # pragma: no cover - com
     lam1 = ff.lam[0]
     lam2 = ff.lam[1]
     for j in range(N_ACT):
-        ew[j] = 1.0 + 0j
+        ew[j] = cmath.exp(complex(0.0, ff.h_w[j] * tau_start))
         mw[j] = cmath.exp(complex(0.0, ff.h_w[j] * grid))
-    e1 = 1.0 + 0j
-    e2 = 1.0 + 0j
+    e1 = cmath.exp(lam1 * tau_start)
+    e2 = cmath.exp(lam2 * tau_start)
     m1 = cmath.exp(lam1 * grid)
     m2 = cmath.exp(lam2 * grid)
     _gaps_from(ew, e1, e2, ff, g_prev, d_prev)
-    s_prev = 0.0
+    s_prev = tau_start
+    k_first = int(math.floor(tau_start / grid)) + 1
     nsteps = int(math.ceil(tau_max / grid))
-    if nsteps < 1:
-        nsteps = 1
-    for kstep in range(1, nsteps + 1):
+    if nsteps < k_first:
+        nsteps = k_first
+    for kstep in range(k_first, nsteps + 1):
         if kstep == nsteps:
             s = tau_max
             for j in range(N_ACT):
@@ -434,7 +444,8 @@ def free_scan(tau_max, grid, ff, simultaneity, roots):  # pragma: no cover - com
             e2 = cmath.exp(lam2 * s)
         else:
             s = kstep * grid
-            if kstep % 64 == 0:  # re-anchor against drift of the products
+            if kstep % 64 == 0 or (kstep == k_first and tau_start > 0.0):
+                # re-anchor against drift of the products (and off the grid's start)
                 for j in range(N_ACT):
                     ew[j] = cmath.exp(complex(0.0, ff.h_w[j] * s))
                 e1 = cmath.exp(lam1 * s)

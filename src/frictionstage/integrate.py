@@ -144,10 +144,12 @@ STATS = ("steps", "rejected_steps", "rhs_evaluations", "events", "dense_outputs"
 
 # The loop's own scalars, kept in the workspace between calls (so a run split into calls
 # takes the same steps as one call).
-LS_T, LS_H, LS_H_START, LS_T_PREV, LS_H_PREV = range(5)
-LOOP_FLOATS = ("t", "h", "h_contact_start", "t_previous_step", "h_previous_step")
-LI_NEXT_SAMPLE, LI_REJECTED, LI_AFTER_START, LI_DENSE_VALID = range(4)
-LOOP_INTS = ("next_sample", "step_rejected", "after_contact_start", "dense_valid")
+LS_T, LS_H, LS_H_START, LS_T_PREV, LS_H_PREV, LS_FREE_T0 = range(6)
+LOOP_FLOATS = ("t", "h", "h_contact_start", "t_previous_step", "h_previous_step",
+               "free_phase_start")  # fmt: skip
+LI_NEXT_SAMPLE, LI_REJECTED, LI_AFTER_START, LI_DENSE_VALID, LI_FREE_VALID = range(5)
+LOOP_INTS = ("next_sample", "step_rejected", "after_contact_start", "dense_valid",
+             "free_phase_open")  # fmt: skip
 
 LoopConfig = namedtuple(
     "LoopConfig",
@@ -173,10 +175,12 @@ output's coefficients ``F``, a dense value, the error estimates' scratch."""
 
 EventWork = namedtuple(
     "EventWork",
-    ["cand", "roots", "froots", "Fg", "Fgd", "mode_trial", "jac_tmp", "scratch"],
+    ["cand", "roots", "froots", "Fg", "Fgd", "mode_trial", "jac_tmp", "scratch", "starts"],
 )
 """Event location: candidates, contact and stick-slip roots (step fractions), the dense
-coefficients of the tip heights and their rates, a trial mode, scratch."""
+coefficients of the tip heights and their rates, a trial mode, scratch, and the count of
+contact starts per actuator (every start the loop records, also one past the end of a
+call)."""
 
 LastStep = namedtuple("LastStep", ["y_prev", "mode_prev"])
 """The start of the last accepted step, for samples and end states that fall inside it."""
@@ -232,6 +236,7 @@ def make_workspace(n_states: int, n_actuators: int, harmonic=None, fast: bool = 
         mode_trial=np.zeros(na, dtype=np.int64),
         jac_tmp=np.zeros((3, 3)),
         scratch=np.zeros(n),
+        starts=np.zeros(na, dtype=np.int64),
     )
     rw = np.zeros(1) if fast else RhsWork(
         volts=np.zeros((na, 3)),
@@ -254,7 +259,7 @@ def make_workspace(n_states: int, n_actuators: int, harmonic=None, fast: bool = 
         rk=rk,
         ev=ev,
         rw=rw,
-        ff=make_free_flight_work(na, harmonic),
+        ff=make_free_flight_work(na, harmonic, n),
         last=LastStep(np.zeros(n), np.zeros(na, dtype=np.int64)),
         ls_f=np.zeros(len(LOOP_FLOATS)),
         ls_i=np.zeros(len(LOOP_INTS), dtype=np.int64),
@@ -590,10 +595,16 @@ def free_flight_phase(t, t_end, y, f, mode, cfg, ws, out_t, out_y, out_mode, n_o
                       ev_kind, n_ev, stats):  # fmt: skip  # pragma: no cover - compiled
     """A phase with no tip in contact, solved in closed form up to the next contact start,
     ``t_end`` or the last sample that fits in the buffer; takes its samples and records the
-    contact starts.  Returns (t, n_out, n_ev, contact_started)."""
+    contact starts.  Returns (t, n_out, n_ev, contact_started).
+
+    The phase's solution is the closed form from its start (``ls_f[LS_FREE_T0]``, state
+    ``ff.y0``): a phase cut at ``t_end`` goes on in the next call from there, without
+    setting it up again."""
     P = cfg.P
     ff = ws.ff
     ls_i = ws.ls_i
+    t_phase = ws.ls_f[LS_FREE_T0]
+    y_phase = ff.y0
     ydense = ws.rk.ydense
     ynew = ws.rk.ynew
     roots = ws.ev.roots
@@ -606,8 +617,8 @@ def free_flight_phase(t, t_end, y, f, mode, cfg, ws, out_t, out_y, out_mode, n_o
         )
         if t < last_fit < t_lim:
             t_lim = last_fit
-    first = free_scan(t_lim - t, cfg.free_grid, ff, cfg.simultaneity, roots)
-    t_stop = t_lim if first < 0.0 else t + first
+    first = free_scan(t - t_phase, t_lim - t_phase, cfg.free_grid, ff, cfg.simultaneity, roots)
+    t_stop = t_lim if first < 0.0 else t_phase + first
     if t_stop <= t:
         t_stop = np.nextafter(t, np.inf)
     if cfg.sampling:
@@ -617,7 +628,7 @@ def free_flight_phase(t, t_end, y, f, mode, cfg, ws, out_t, out_y, out_mode, n_o
             ts = cfg.t0_samples + ls_i[LI_NEXT_SAMPLE] * cfg.dt_samples
             if ts > limit:
                 break
-            free_state(ts - t, t, y, P, ff, ydense)
+            free_state(ts - t_phase, t_phase, y_phase, P, ff, ydense)
             out_t[n_out] = ts
             for k in range(n):
                 out_y[n_out, k] = ydense[k]
@@ -625,7 +636,7 @@ def free_flight_phase(t, t_end, y, f, mode, cfg, ws, out_t, out_y, out_mode, n_o
                 out_mode[n_out, j] = MODE_FREE
             n_out += 1
             ls_i[LI_NEXT_SAMPLE] += 1
-    free_state(t_stop - t, t, y, P, ff, ynew)
+    free_state(t_stop - t_phase, t_phase, y_phase, P, ff, ynew)
     for k in range(n):
         y[k] = ynew[k]
     started = False
@@ -635,6 +646,7 @@ def free_flight_phase(t, t_end, y, f, mode, cfg, ws, out_t, out_y, out_mode, n_o
                 ev_t[n_ev] = t_stop
                 ev_j[n_ev] = j
                 ev_kind[n_ev] = EV_CONTACT_START
+                ws.ev.starts[j] += 1
                 n_ev += 1
                 mode[j] = MODE_SLIP
                 reset_law_states(y, j)
@@ -854,6 +866,7 @@ def switch_modes(t, h, t_stop, y, f, mode, cfg, rk, ev, rw, ev_t, ev_j, ev_kind,
             ev_j[n_ev] = j
             if mode[j] == MODE_FREE:
                 ev_kind[n_ev] = EV_CONTACT_START
+                ev.starts[j] += 1
                 mode[j] = MODE_SLIP
                 reset_law_states(y, j)
             else:
@@ -971,8 +984,14 @@ def advance(y, f, mode, y_end, mode_end, t_end, cfg, ws, out_t, out_y, out_mode,
         for j in range(N_ACT):
             if mode[j] != MODE_FREE:
                 all_free = False
-        if FREE_EXACT and all_free and free_prepare(t, y, P, ws.ff):
-            # ---- a free-flight phase, solved in closed form
+        if FREE_EXACT and all_free and (ls_i[LI_FREE_VALID] != 0 or free_prepare(t, y, P, ws.ff)):
+            # ---- a free-flight phase, solved in closed form (or one that an earlier call
+            # began: its solution is still set up)
+            if ls_i[LI_FREE_VALID] == 0:
+                ls_i[LI_FREE_VALID] = 1
+                ls_f[LS_FREE_T0] = t
+                for k in range(n):
+                    ws.ff.y0[k] = y[k]
             t, n_out, n_ev, started = free_flight_phase(
                 t, t_end, y, f, mode, cfg, ws, out_t, out_y, out_mode, n_out, ev_t, ev_j,
                 ev_kind, n_ev, stats,
@@ -981,6 +1000,7 @@ def advance(y, f, mode, y_end, mode_end, t_end, cfg, ws, out_t, out_y, out_mode,
             steps_here += 1
             step_rejected = False
             if started:
+                ls_i[LI_FREE_VALID] = 0
                 # Start the contact with the step that worked at the last contact start
                 # (the drive is periodic), else a quarter of the last proposal.
                 h = h_contact_start if h_contact_start > 0.0 else 0.25 * h
@@ -1009,9 +1029,6 @@ def advance(y, f, mode, y_end, mode_end, t_end, cfg, ws, out_t, out_y, out_mode,
             stats[SS_REJECTED] += 1
             continue
         stats[SS_STEPS] += 1
-        if after_start:
-            h_contact_start = h
-            after_start = False
         t_new = t + h
         # ---- contact candidates and the dense output
         any_cand = contact_candidates(h, y, ynew, mode, P, cand, jac_tmp)
@@ -1063,6 +1080,9 @@ def advance(y, f, mode, y_end, mode_end, t_end, cfg, ws, out_t, out_y, out_mode,
                                 n_ev, stats)  # fmt: skip
             t = t_stop
             step_rejected = False
+            if after_start:  # a switch within the first step: that step is the one to reuse
+                h_contact_start = h
+                after_start = False
             # The new mode starts with a jump in the forces: restart with a short step.
             h = 0.25 * h
         else:
@@ -1080,6 +1100,12 @@ def advance(y, f, mode, y_end, mode_end, t_end, cfg, ws, out_t, out_y, out_mode,
                 factor = 1.0
             h *= factor
             step_rejected = False
+            if after_start:
+                # The next contact start begins with the step the controller proposes after
+                # this one, not with this step itself: the drive is periodic, so a start
+                # then needs no ramp of steps (0.25 us, 2.5 us, 25 us) to reach its size.
+                h_contact_start = h
+                after_start = False
         if reached_end:
             status = ST_DONE
             if cfg.sampling and n_out >= cap_out:

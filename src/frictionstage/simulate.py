@@ -1,5 +1,10 @@
 """One entry point for a run: :func:`simulate` returns a labelled :class:`xarray.Dataset`.
 
+:func:`simulate_result` runs the same and returns a :class:`SimulationResult` (plain arrays,
+the problem as an object, the energy balance and the statistics as typed values) with
+``.to_dataset()`` and ``.summary()``: a caller that needs only the summary or streams the
+trajectory (the command line) builds no Dataset and does not import xarray.
+
 The run is a :class:`~frictionstage.stepping.Stepper` advanced once to the end, with samples
 taken from the dense output.  The result carries everything as data: per-sample variables
 on ``time``, the events on ``event``, and as data variables the final state, the contact
@@ -24,10 +29,9 @@ import time
 from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
-import xarray as xr
 
 from frictionstage.drive import DriveSignal
 from frictionstage.integrate import LI_NEXT_SAMPLE, STATS
@@ -38,11 +42,16 @@ from frictionstage.params import ParameterError, StageParameters
 from frictionstage.problem import DEFAULT_RTOL, Problem, SolverOptions
 from frictionstage.stepping import Sampler, SimulationError, Stepper
 
+if TYPE_CHECKING:
+    import xarray as xr
+
 __all__ = [
     "SimulationOptions",
     "SolverOptions",
     "SimulationError",
     "simulate",
+    "simulate_result",
+    "SimulationResult",
     "summary",
     "DEFAULT_RTOL",
     "Chunk",
@@ -150,6 +159,9 @@ class SolverStatistics:
     rtol: float
     wall_time_s: float
     method: str = "DOP853 with located contact events (compiled)"
+    #: CPU time [s] spent loading or compiling the compiled core for this run, before it
+    #: started (not part of ``wall_time_s``; about half a minute when it was compiled).
+    setup_cpu_s: float = 0.0
 
     def as_dict(self) -> dict[str, Any]:
         return asdict(self)
@@ -328,6 +340,37 @@ def simulate(
         ``direction_deg``, ``energy`` (energy_term) and ``solver_statistics``
         (statistic); ``attrs`` hold the status, the duration and the problem as TOML.
     """
+    return simulate_result(
+        problem,
+        drive,
+        duration,
+        options=options,
+        model=model,
+        initial_state=initial_state,
+        initial_mode=initial_mode,
+        t0=t0,
+        on_chunk=on_chunk,
+        keep_samples=keep_samples,
+        progress=progress,
+    ).to_dataset()
+
+
+def simulate_result(
+    problem: Problem | StageParameters,
+    drive: Any = None,
+    duration: Any = None,
+    *,
+    options: SolverOptions | None = None,
+    model: ModelOptions | None = None,
+    initial_state: np.ndarray | None = None,
+    initial_mode: np.ndarray | None = None,
+    t0: float = 0.0,
+    on_chunk: Callable[[Chunk], None] | None = None,
+    keep_samples: bool = True,
+    progress: bool | None = False,
+) -> SimulationResult:
+    """:func:`simulate`, returning a :class:`SimulationResult` instead of a Dataset (the
+    same arguments; ``result.to_dataset()`` is what :func:`simulate` returns)."""
     if (
         isinstance(problem, Problem)
         and duration is None
@@ -350,8 +393,8 @@ def run(
     on_chunk: Callable[[Chunk], None] | None = None,
     keep_samples: bool = True,
     progress: bool | None = False,
-) -> xr.Dataset:
-    """Advance a fresh stepper by ``duration`` with samples and build the result."""
+) -> SimulationResult:
+    """Advance a fresh stepper by ``duration`` with samples and gather the result."""
     pb = stepper.problem
     params, model, solver = pb.parameters, pb.model, pb.solver
     lay = stepper.layout
@@ -398,13 +441,26 @@ def run(
     final_y = stepper.full_state
     final_mode = stepper.contact
     energy = energy_balance(y_start, mode_start, final_y, final_mode, params, model)
-    stats = SolverStatistics(**stepper.statistics, rtol=solver.rtol, wall_time_s=wall)
+    stats = SolverStatistics(**stepper.statistics, rtol=solver.rtol, wall_time_s=wall,
+                             setup_cpu_s=stepper.setup_cpu_s)  # fmt: skip
     periods = stepper.contact_starts + (mode_start != 0)
     events = stepper.event_arrays()  # (empty unless keep_samples)
-    return _build_dataset(
-        pb, lay, t_all, y_all, m_all, events, stats, energy, periods, peak_force, final_y,
-        final_mode, duration, y_start,
-    )  # fmt: skip
+    return SimulationResult(
+        problem=pb,
+        layout=lay,
+        time=t_all,
+        states=y_all,
+        modes=m_all,
+        events=events,
+        statistics=stats,
+        energy=energy,
+        contact_periods=np.asarray(periods, dtype=np.int64),
+        peak_contact_force=peak_force,
+        final_state=final_y,
+        final_mode=final_mode,
+        duration=duration,
+        initial_state=y_start,
+    )
 
 
 def _progress_bar(progress: bool | None, duration: float):
@@ -438,113 +494,244 @@ def _tip_lateral(y_start, final_y, params, model, lay) -> dict:
     return {"lateral_position_m": end, "lateral_change_m": end - lateral(y_start)}
 
 
-def _build_dataset(
-    pb: Problem,
-    lay: StateLayout,
-    t: np.ndarray,
-    y: np.ndarray,
-    mode: np.ndarray,
-    events: tuple[np.ndarray, np.ndarray, np.ndarray],
-    stats: SolverStatistics,
-    energy: EnergyBalance,
-    periods: np.ndarray,
-    peak_force: np.ndarray,
-    final_y: np.ndarray,
-    final_mode: np.ndarray,
-    duration: float,
-    y_start: np.ndarray,
-) -> xr.Dataset:
-    params, model = pb.parameters, pb.model
-    n = lay.n_actuators
-    cols = trajectory_columns(t, y, mode, params, model)
-    phys = lay.physical_indices()
-    names = lay.names(model.friction_class.state_names)
-    data_vars: dict[str, Any] = {}
-    for name, unit in trajectory_units(n).items():
-        if name == "time_s":
-            continue
-        data_vars[name] = (
-            "time",
-            cols[name],
-            {"units": unit, "long_name": _LONG_NAMES.get(name, name.replace("_", " "))},
-        )
-    data_vars["states"] = (("time", "state"), y[:, phys], {"long_name": "raw model states"})
-    data_vars["contact"] = (
-        ("time", "actuator"),
-        mode.astype(np.int8),
-        {"long_name": "0 free, 1 in contact (slipping), 2 in contact and sticking"},
-    )
-    ev_t, ev_j, ev_k = events
-    data_vars["event_time"] = ("event", np.asarray(ev_t, dtype=float), {"units": "s"})
-    data_vars["event_actuator"] = (
-        "event",
-        np.asarray(ev_j, dtype=np.int64) + 1,
-        {"long_name": f"actuator 1-{n}"},
-    )
-    data_vars["event_kind"] = (
-        "event",
-        np.asarray(ev_k, dtype=np.int8),
-        {"long_name": ", ".join(f"{int(k)} {k.description}" for k in EventKind)},
-    )
-    data_vars["final_state"] = ("state", final_y[phys], {"long_name": "state at the end"})
-    data_vars["final_contact"] = (
-        "actuator",
-        final_mode.astype(np.int8),
-        {"long_name": "contact state at the end"},
-    )
-    data_vars["contact_periods"] = (
-        "actuator",
-        np.asarray(periods, dtype=np.int64),
-        {"long_name": "contact periods per actuator"},
-    )
-    data_vars["peak_contact_force_N"] = ("actuator", peak_force, {"units": "N"})
-    x_end, y_end = float(final_y[lay.x]), float(final_y[lay.y])
-    moved = math.hypot(x_end, y_end) > 0.0 and int(np.sum(periods)) > 0
-    direction = math.degrees(math.atan2(y_end, x_end)) if moved else math.nan
-    data_vars["direction_deg"] = (
-        (),
-        direction,
-        {"units": "deg", "long_name": "direction of the stage's displacement (NaN: none)"},
-    )
-    e = energy.as_dict()
-    data_vars["energy"] = ("energy_term", [e[k] for k in ENERGY_TERMS], {"units": "J"})
-    s = stats.as_dict()
-    data_vars["solver_statistics"] = ("statistic", [int(s[k]) for k in STATS])
-    data_vars["solver_wall_time_s"] = ((), stats.wall_time_s, {"units": "s"})
-    tips = _tip_lateral(y_start, final_y, params, model, lay)
-    data_vars["tip_lateral_position_m"] = (("actuator", "xy"), tips["lateral_position_m"])
-    data_vars["tip_lateral_change_m"] = (("actuator", "xy"), tips["lateral_change_m"])
-    ds = xr.Dataset(
-        data_vars,
-        coords={
-            "time": ("time", t, {"units": "s"}),
-            "state": [names[i] for i in phys],
-            "actuator": np.arange(1, n + 1),
-            "energy_term": list(ENERGY_TERMS),
-            "statistic": list(STATS),
-            "xy": ["x", "y"],
-        },
-    )
-    drive = pb.drive
-    ds.attrs.update(
-        {
-            "title": "frictionstage simulation",
-            "status": Status.DONE.message,
-            "duration_s": duration,
-            "drive": repr(drive),
-            "drive_kind": drive.kind,  # type: ignore[union-attr]
-            "drive_period_s": drive.period,  # type: ignore[union-attr]
-            "rtol": stats.rtol,
-            "method": stats.method,
-            "model_friction": model.friction_name,
-            "model_kinematics": model.kinematics,
-            "model_tripod": model.tripod,
-            "model_normal_contact": model.normal_contact,
-            "n_actuators": n,
-            "problem": pb.to_toml_string(),
+@dataclass(frozen=True, eq=False)
+class SimulationResult:
+    """What one run computed, as plain arrays and typed values.
+
+    Attributes
+    ----------
+    problem : Problem
+        The problem that was run.
+    layout : StateLayout
+        Its state layout.
+    time : ndarray (n,)
+        Sample times [s].
+    states : ndarray (n, n_states)
+        The full states at the samples (with the energy quadratures).
+    modes : ndarray (n, N)
+        Contact state per sample and actuator (:class:`~frictionstage.layout.Mode`).
+    events : tuple of three ndarrays
+        Event times [s], actuators (0-based) and kinds (empty unless kept).
+    statistics : SolverStatistics
+    energy : EnergyBalance
+    contact_periods : ndarray (N,)
+        Contact periods per actuator.
+    peak_contact_force : ndarray (N,)
+        Largest normal contact force per actuator over the samples [N].
+    final_state, final_mode : ndarray
+        The full state and the contact state at the end.
+    duration : float
+        Simulated time [s].
+    initial_state : ndarray
+        The full state at the start.
+    """
+
+    problem: Problem
+    layout: StateLayout
+    time: np.ndarray
+    states: np.ndarray
+    modes: np.ndarray
+    events: tuple[np.ndarray, np.ndarray, np.ndarray]
+    statistics: SolverStatistics
+    energy: EnergyBalance
+    contact_periods: np.ndarray
+    peak_contact_force: np.ndarray
+    final_state: np.ndarray
+    final_mode: np.ndarray
+    duration: float
+    initial_state: np.ndarray
+
+    @property
+    def direction_deg(self) -> float:
+        """Direction of the stage's displacement [deg] (NaN if it did not move)."""
+        lay = self.layout
+        x_end, y_end = float(self.final_state[lay.x]), float(self.final_state[lay.y])
+        moved = math.hypot(x_end, y_end) > 0.0 and int(np.sum(self.contact_periods)) > 0
+        return math.degrees(math.atan2(y_end, x_end)) if moved else math.nan
+
+    def final_pose(self) -> dict[str, float]:
+        """The final pose [m, m, rad] and velocities [m/s, m/s, rad/s]."""
+        lay, y = self.layout, self.final_state
+        return {
+            "x_m": float(y[lay.x]),
+            "y_m": float(y[lay.y]),
+            "theta_rad": float(y[lay.theta]),
+            "vx_m_s": float(y[lay.vx]),
+            "vy_m_s": float(y[lay.vy]),
+            "omega_rad_s": float(y[lay.omega]),
         }
-    )
-    return ds
+
+    def tips(self) -> dict[str, np.ndarray]:
+        """Lateral tip positions at the end and their change over the run [m], (N, 2)."""
+        pb = self.problem
+        return _tip_lateral(self.initial_state, self.final_state, pb.parameters, pb.model,
+                            self.layout)  # fmt: skip
+
+    def summary(self) -> dict:
+        """The run's key numbers as a JSON-ready dict (what ``summary.json`` holds)."""
+        tips = self.tips()
+        return _summary_dict(
+            final=self.final_pose(),
+            tips={k: np.asarray(v).tolist() for k, v in tips.items()},
+            direction=self.direction_deg,
+            periods=[int(v) for v in self.contact_periods],
+            peak_force=[float(v) for v in self.peak_contact_force],
+            energy=self.energy,
+            statistics=self.statistics,
+            status=Status.DONE.message,
+            duration=self.duration,
+            problem=self.problem,
+        )
+
+    def to_dataset(self) -> xr.Dataset:
+        """The labelled Dataset that :func:`simulate` returns."""
+        import xarray as xr
+
+        pb, lay = self.problem, self.layout
+        params, model = pb.parameters, pb.model
+        n = lay.n_actuators
+        t, y, mode = self.time, self.states, self.modes
+        cols = trajectory_columns(t, y, mode, params, model)
+        phys = lay.physical_indices()
+        names = lay.names(model.friction_class.state_names)
+        data_vars: dict[str, Any] = {}
+        for name, unit in trajectory_units(n).items():
+            if name == "time_s":
+                continue
+            data_vars[name] = (
+                "time",
+                cols[name],
+                {"units": unit, "long_name": _LONG_NAMES.get(name, name.replace("_", " "))},
+            )
+        data_vars["states"] = (("time", "state"), y[:, phys], {"long_name": "raw model states"})
+        data_vars["contact"] = (
+            ("time", "actuator"),
+            mode.astype(np.int8),
+            {"long_name": "0 free, 1 in contact (slipping), 2 in contact and sticking"},
+        )
+        ev_t, ev_j, ev_k = self.events
+        data_vars["event_time"] = ("event", np.asarray(ev_t, dtype=float), {"units": "s"})
+        data_vars["event_actuator"] = (
+            "event",
+            np.asarray(ev_j, dtype=np.int64) + 1,
+            {"long_name": f"actuator 1-{n}"},
+        )
+        data_vars["event_kind"] = (
+            "event",
+            np.asarray(ev_k, dtype=np.int8),
+            {"long_name": ", ".join(f"{int(k)} {k.description}" for k in EventKind)},
+        )
+        final_y = self.final_state
+        data_vars["final_state"] = ("state", final_y[phys], {"long_name": "state at the end"})
+        data_vars["final_contact"] = (
+            "actuator",
+            self.final_mode.astype(np.int8),
+            {"long_name": "contact state at the end"},
+        )
+        data_vars["contact_periods"] = (
+            "actuator",
+            self.contact_periods,
+            {"long_name": "contact periods per actuator"},
+        )
+        data_vars["peak_contact_force_N"] = ("actuator", self.peak_contact_force, {"units": "N"})
+        data_vars["direction_deg"] = (
+            (),
+            self.direction_deg,
+            {"units": "deg", "long_name": "direction of the stage's displacement (NaN: none)"},
+        )
+        e = self.energy.as_dict()
+        data_vars["energy"] = ("energy_term", [e[k] for k in ENERGY_TERMS], {"units": "J"})
+        stats = self.statistics
+        s = stats.as_dict()
+        data_vars["solver_statistics"] = ("statistic", [int(s[k]) for k in STATS])
+        data_vars["solver_wall_time_s"] = ((), stats.wall_time_s, {"units": "s"})
+        data_vars["solver_setup_cpu_s"] = (
+            (),
+            stats.setup_cpu_s,
+            {"units": "s", "long_name": "CPU time loading or compiling the core"},
+        )
+        tips = self.tips()
+        data_vars["tip_lateral_position_m"] = (("actuator", "xy"), tips["lateral_position_m"])
+        data_vars["tip_lateral_change_m"] = (("actuator", "xy"), tips["lateral_change_m"])
+        ds = xr.Dataset(
+            data_vars,
+            coords={
+                "time": ("time", t, {"units": "s"}),
+                "state": [names[i] for i in phys],
+                "actuator": np.arange(1, n + 1),
+                "energy_term": list(ENERGY_TERMS),
+                "statistic": list(STATS),
+                "xy": ["x", "y"],
+            },
+        )
+        drive = pb.drive
+        ds.attrs.update(
+            {
+                "title": "frictionstage simulation",
+                "status": Status.DONE.message,
+                "duration_s": self.duration,
+                "drive": repr(drive),
+                "drive_kind": drive.kind,  # type: ignore[union-attr]
+                "drive_period_s": drive.period,  # type: ignore[union-attr]
+                "rtol": stats.rtol,
+                "method": stats.method,
+                "model_friction": model.friction_name,
+                "model_kinematics": model.kinematics,
+                "model_tripod": model.tripod,
+                "model_normal_contact": model.normal_contact,
+                "n_actuators": n,
+                "problem": pb.to_toml_string(),
+            }
+        )
+        return ds
+
+
+def _summary_dict(
+    *,
+    final: dict[str, float],
+    tips: dict[str, list],
+    direction: float,
+    periods: list[int],
+    peak_force: list[float],
+    energy: EnergyBalance,
+    statistics: SolverStatistics,
+    status: str,
+    duration: float,
+    problem: Problem,
+) -> dict:
+    """``summary.json``'s dict, from a result's values (one builder for both kinds of
+    result, so that they cannot disagree)."""
+    model = problem.model
+    out: dict[str, Any] = {
+        "final": final,
+        "tips": tips,
+        "direction_deg": None if math.isnan(direction) else direction,
+        "contact_periods": periods,
+        "peak_contact_force_N": peak_force,
+        "energy": energy.as_dict(),
+        "solver": statistics.as_dict(),
+        "status": status,
+        "duration_s": float(duration),
+        "drive": repr(problem.drive),
+        "model": {
+            "friction": model.friction_name,
+            "kinematics": model.kinematics,
+            "tripod": model.tripod,
+            "normal_contact": model.normal_contact,
+        },
+        "n_actuators": problem.n_actuators,
+    }
+    notes = []
+    if sum(periods) == 0:
+        notes.append(
+            "no tip reached the stage (no contact): the stage did not move; the drive "
+            "amplitude is below the threshold or the gap is too large"
+        )
+    out["notes"] = notes
+    out["parameters"] = problem.parameters.to_dict()
+    lay = model.layout(problem.parameters)
+    out["state_count"] = lay.n_physical + lay.n_extra
+    return out
 
 
 # ---------------------------------------------------------------------------- reading back
@@ -562,6 +749,7 @@ def solver_statistics_of(ds: xr.Dataset) -> SolverStatistics:
         rtol=float(ds.attrs["rtol"]),
         wall_time_s=float(ds["solver_wall_time_s"]),
         method=str(ds.attrs.get("method", SolverStatistics.method)),
+        setup_cpu_s=float(ds["solver_setup_cpu_s"]) if "solver_setup_cpu_s" in ds else 0.0,
     )
 
 
@@ -580,47 +768,32 @@ def final_pose(ds: xr.Dataset) -> dict[str, float]:
 
 def summary(ds: xr.Dataset) -> dict:
     """The run's key numbers as a JSON-ready dict (what ``summary.json`` holds)."""
-    periods = [int(v) for v in ds["contact_periods"].values]
-    direction = float(ds["direction_deg"])
-    out: dict[str, Any] = {
-        "final": final_pose(ds),
-        "tips": {
+    pb = problem_of(ds)
+    out = _summary_dict(
+        final=final_pose(ds),
+        tips={
             "lateral_position_m": ds["tip_lateral_position_m"].values.tolist(),
             "lateral_change_m": ds["tip_lateral_change_m"].values.tolist(),
         },
-        "direction_deg": None if math.isnan(direction) else direction,
-        "contact_periods": periods,
-        "peak_contact_force_N": [float(v) for v in ds["peak_contact_force_N"].values],
-        "energy": energy_balance_of(ds).as_dict(),
-        "solver": solver_statistics_of(ds).as_dict(),
-        "status": ds.attrs["status"],
-        "duration_s": float(ds.attrs["duration_s"]),
-        "drive": ds.attrs["drive"],
-        "model": {
-            "friction": ds.attrs["model_friction"],
-            "kinematics": ds.attrs["model_kinematics"],
-            "tripod": ds.attrs["model_tripod"],
-            "normal_contact": ds.attrs["model_normal_contact"],
-        },
-        "n_actuators": int(ds.attrs["n_actuators"]),
-    }
-    notes = []
-    if sum(periods) == 0:
-        notes.append(
-            "no tip reached the stage (no contact): the stage did not move; the drive "
-            "amplitude is below the threshold or the gap is too large"
-        )
-    out["notes"] = notes
-    pb = Problem.from_toml_string(ds.attrs["problem"])
-    out["parameters"] = pb.parameters.to_dict()
-    lay = pb.model.layout(pb.parameters)
-    out["state_count"] = lay.n_physical + lay.n_extra
+        direction=float(ds["direction_deg"]),
+        periods=[int(v) for v in ds["contact_periods"].values],
+        peak_force=[float(v) for v in ds["peak_contact_force_N"].values],
+        energy=energy_balance_of(ds),
+        statistics=solver_statistics_of(ds),
+        status=ds.attrs["status"],
+        duration=float(ds.attrs["duration_s"]),
+        problem=pb,
+    )
+    # a Dataset written by an older version keeps the words it was written with
+    out["drive"] = ds.attrs["drive"]
     return out
 
 
 def contact_slip(ds: xr.Dataset) -> xr.DataArray:
     """The slip ``dv = v_tip - v_stage`` at each contact [m/s], on (time, actuator, xy),
     from the sampled states (the model's kinematics and tripod)."""
+    import xarray as xr
+
     from frictionstage.kinematics import jacobian_and_height, thesis_jacobian
 
     pb = problem_of(ds)
@@ -659,6 +832,8 @@ def tangential_forces(ds: xr.Dataset) -> xr.DataArray:
     """The friction force on the stage at each contact [N], on (time, actuator, xy), from
     the sampled states through the friction law (zero off contact; NaN while a contact
     sticks, where the force is the constraint's)."""
+    import xarray as xr
+
     pb = problem_of(ds)
     params, model = pb.parameters, pb.model
     law = model.law(params)

@@ -33,9 +33,16 @@ from typing import Any
 import numpy as np
 
 from frictionstage.core import Core, build, config_for
-from frictionstage.drive import DriveSignal, EllipticalDrive, _hd_offset, _lateral_basis
+from frictionstage.drive import (
+    DriveSignal,
+    EllipticalDrive,
+    _hd_offset,
+    _lateral_basis,
+    update_elliptical,
+)
 from frictionstage.integrate import (
     LI_DENSE_VALID,
+    LI_FREE_VALID,
     LS_H,
     LS_T,
     SS_REJECTED,
@@ -44,7 +51,7 @@ from frictionstage.integrate import (
     LoopConfig,
     make_workspace,
 )
-from frictionstage.layout import MODE_SLIP, MODE_STICK, EventKind, Status
+from frictionstage.layout import EV_CONTACT_START, MODE_SLIP, MODE_STICK, EventKind, Status
 from frictionstage.model import normal_forces, pack_parameters, tip_heights
 from frictionstage.params import ParameterError, check_number
 from frictionstage.problem import Problem
@@ -223,6 +230,10 @@ def estimate_cost(problem: Problem, duration: float) -> CostEstimate:
 _NO_EVENTS = (np.empty(0), np.empty(0, dtype=np.int64), np.empty(0, dtype=np.int64))
 
 
+#: The free-flight work's arrays that hold an open phase's closed-form solution.
+_FREE_PHASE_FIELDS = ("lam", "bt", "a", "gb", "ga", "zc", "q", "gc", "y0")
+
+
 @dataclass(frozen=True)
 class Snapshot:
     """A stepper's complete state at one instant (see :meth:`Stepper.snapshot`)."""
@@ -306,6 +317,7 @@ class Stepper:
         self._stats = np.zeros(len(STATS), dtype=np.int64)
         self._ws.ls_f[LS_T] = t0
         self._ws.ls_f[LS_H] = min(1e-3 * period, self._h_max)
+        spent_before = self._core.compile_s + self._core.load_s
         self._core.evaluate_rhs(t0, y, mode, self._P, self._FP, self._DP, self._f, self._ws.rw)
         self._ev_t = np.empty(_EVENT_CAPACITY)
         self._ev_j = np.empty(_EVENT_CAPACITY, dtype=np.int64)
@@ -313,7 +325,6 @@ class Stepper:
         self._dummy_t = np.empty(1)
         self._dummy_y = np.empty((1, n))
         self._dummy_mode = np.empty((1, lay.n_actuators), dtype=np.int64)
-        self._contact_starts = np.zeros(lay.n_actuators, dtype=np.int64)
         # events found by the loop past the current call's end: (times, actuators, kinds)
         self._pending = _NO_EVENTS
         self._record = bool(record_events)
@@ -322,7 +333,17 @@ class Stepper:
         self._cfg = self._loop_config(False, 0.0, 1.0)
         self._basis: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
         self._elliptical: tuple[np.ndarray, np.ndarray] | None = None
-        self._last_elliptical: tuple[np.ndarray, np.ndarray] | None = None
+        self._last_elliptical: np.ndarray | None = None
+        # Load (or compile) the loop now, with a call that ends where it starts, so that no
+        # run's timing includes it.
+        self._core.advance(y, self._f, mode, self._y_end, self._mode_end, t0, self._cfg,
+                           self._ws, self._dummy_t, self._dummy_y, self._dummy_mode,
+                           self._ev_t, self._ev_j, self._ev_kind, self._stats)  # fmt: skip
+        self._setup_cpu_s = self._core.compile_s + self._core.load_s - spent_before
+        # the loop called without numba's dispatch, per kind of call (with samples or not);
+        # every argument is an array or tuple this stepper made, so the types are fixed
+        self._typed: dict[Any, Any] = {}
+        self._tau_min: float | None = None
 
     # ------------------------------------------------------------------ set-up
     def _initial(self, initial_state: Any, initial_mode: Any) -> tuple[np.ndarray, np.ndarray]:
@@ -473,6 +494,12 @@ class Stepper:
         return tip_heights(self._y_end, self._problem.parameters, self._problem.model)
 
     @property
+    def setup_cpu_s(self) -> float:
+        """CPU time [s] this stepper spent loading the compiled core from numba's disk
+        cache or compiling it (0 when this process had it already)."""
+        return self._setup_cpu_s
+
+    @property
     def statistics(self) -> dict[str, int]:
         """Solver statistics so far (steps, rejected steps, right-hand side evaluations,
         events, dense outputs, free-flight phases)."""
@@ -481,7 +508,7 @@ class Stepper:
     @property
     def contact_starts(self) -> np.ndarray:
         """Contacts started per actuator so far."""
-        return self._contact_starts.copy()
+        return self._ws.ev.starts.copy()
 
     @property
     def events(self) -> list[tuple[float, int, EventKind]]:
@@ -538,33 +565,30 @@ class Stepper:
         else:
             cfg = self._loop_config(True, sampler.t0, sampler.interval)
             out_t, out_y, out_mode = sampler.buffers(self.layout)
+        if self._pending[0].size:
+            self._settle_events(t_end)
         max_steps = self._problem.solver.max_steps
-        tau_min = self._fastest_time_scale()
+        stats = self._stats
+        ls_f = self._ws.ls_f
+        sampling = sampler is not None
+        advance = self._typed.get(sampling)
         while True:
-            t_before = float(self._ws.ls_f[LS_T])
-            steps_before = int(self._stats[SS_STEPS] + self._stats[SS_REJECTED])
+            t_before = ls_f[LS_T]
+            steps_before = int(stats[SS_STEPS] + stats[SS_REJECTED])
             if max_steps - steps_before < STEP_BUDGET:
                 cfg = cfg._replace(step_budget=max(max_steps - steps_before + 1, 1))
-            status, n_out, n_ev = core.advance(
-                self._y,
-                self._f,
-                self._mode,
-                self._y_end,
-                self._mode_end,
-                t_end,
-                cfg,
-                self._ws,
-                out_t,
-                out_y,
-                out_mode,
-                self._ev_t,
-                self._ev_j,
-                self._ev_kind,
-                self._stats,
-            )
+            args = (self._y, self._f, self._mode, self._y_end, self._mode_end, t_end, cfg,
+                    self._ws, out_t, out_y, out_mode, self._ev_t, self._ev_j, self._ev_kind,
+                    stats)  # fmt: skip
+            if advance is None:
+                status, n_out, n_ev = core.advance(*args)
+                advance = core.typed_entry("advance", args)
+                if advance is not None:
+                    self._typed[sampling] = advance
+            else:
+                status, n_out, n_ev = advance(*args)
             if n_ev:
-                self._take_events(n_ev)
-                self._settle_events(t_end)  # counted now: memory stays bounded
+                self._take_events(n_ev, t_end)  # counted now: memory stays bounded
             if n_out and sampler is not None:
                 sampler.take(n_out)
             if status == Status.DONE:
@@ -575,33 +599,42 @@ class Stepper:
             if steps_now > max_steps:
                 raise SimulationError(self._failure(Status.MAX_STEPS))
             if status == Status.STEP_BUDGET:
-                mean_step = (float(self._ws.ls_f[LS_T]) - t_before) / max(
-                    steps_now - steps_before, 1
-                )
+                mean_step = (float(ls_f[LS_T]) - t_before) / max(steps_now - steps_before, 1)
+                tau_min = self._fastest_time_scale()
                 if mean_step < STALL_FRACTION * tau_min:
                     raise SimulationError(self._stall(mean_step, tau_min))
             if progress is not None:
-                progress(float(self._ws.ls_f[LS_T]))
+                progress(float(ls_f[LS_T]))
         self._t = t_end
-        self._settle_events(t_end)
 
-    def _take_events(self, n_ev: int) -> None:
-        t, j, k = self._pending
-        self._pending = (
-            np.concatenate((t, self._ev_t[:n_ev])),
-            np.concatenate((j, self._ev_j[:n_ev])),
-            np.concatenate((k, self._ev_kind[:n_ev])),
-        )
+    def _take_events(self, n_ev: int, t_end: float) -> None:
+        """Book the ``n_ev`` events the loop just wrote.  The loop counts every contact
+        start itself; events past ``t_end`` (inside the step that crossed it) belong to the
+        call that reaches them, so they wait in :attr:`_pending`, uncounted until then."""
+        t, j, k = self._ev_t[:n_ev], self._ev_j[:n_ev], self._ev_kind[:n_ev]
+        if t[n_ev - 1] <= t_end:  # the common case (events come in time order)
+            if self._record:
+                self._recorded.append((t.copy(), j.copy(), k.copy()))
+                self._n_recorded += n_ev
+            return
+        later = t > t_end
+        now = ~later
+        if self._record and now.any():
+            self._recorded.append((t[now], j[now], k[now]))
+            self._n_recorded += int(now.sum())
+        np.subtract.at(self._ws.ev.starts, j[later & (k == EV_CONTACT_START)], 1)
+        pt, pj, pk = self._pending
+        self._pending = (np.concatenate((pt, t[later])), np.concatenate((pj, j[later])),
+                         np.concatenate((pk, k[later])))  # fmt: skip
 
     def _settle_events(self, t_end: float) -> None:
-        """Events up to ``t_end`` belong to this call; later ones (inside the step that
-        crossed it) wait for the call that reaches them."""
+        """Waiting events up to ``t_end`` belong to the call that reaches ``t_end``."""
         t, j, k = self._pending
         if t.size == 0:
             return
         now = t <= t_end
-        starts = j[now & (k == int(EventKind.CONTACT_START))]
-        np.add.at(self._contact_starts, starts, 1)
+        starts = j[now & (k == EV_CONTACT_START)]
+        np.add.at(self._ws.ev.starts, starts, 1)
         if self._record and now.any():
             self._recorded.append((t[now], j[now], k[now]))
             self._n_recorded += int(now.sum())
@@ -609,7 +642,9 @@ class Stepper:
         self._pending = (t[later], j[later], k[later])
 
     def _fastest_time_scale(self) -> float:
-        return min(v[0] for v in time_scales(self._problem).values())
+        if self._tau_min is None:
+            self._tau_min = min(v[0] for v in time_scales(self._problem).values())
+        return self._tau_min
 
     def _stall(self, mean_step: float, tau_min: float) -> str:
         """Why the step size collapsed, in words."""
@@ -668,6 +703,7 @@ class Stepper:
         self._problem.model.check(params, drive)
         self._problem = self._problem.replace(drive=drive)
         self._period = drive.period
+        self._tau_min = None
         self._basis = None
         self._last_elliptical = None
         data = np.ascontiguousarray(comp.data, dtype=np.float64)
@@ -679,9 +715,11 @@ class Stepper:
         if comp.harmonic is not None and (
             comp.harmonic.sin_amplitude.shape != self._ws.ff.h_sin.shape
         ):
+            starts = self._ws.ev.starts
             self._ws = make_workspace(
                 self.layout.n_total, self.layout.n_actuators, comp.harmonic, self._config.fast
             )
+            self._ws.ev.starts[...] = starts
             self._restore_loop_scalars()
         elif comp.harmonic is not None:
             self._ws.ff.h_sin[...] = comp.harmonic.sin_amplitude
@@ -711,40 +749,30 @@ class Stepper:
             raise ParameterError("drive: set_elliptical needs an elliptical drive")
         n = self.layout.n_actuators
         try:
-            th = np.asarray(directions_deg, dtype=float).reshape(-1)
-            amp = np.asarray(amplitudes, dtype=float).reshape(-1)
+            th = np.asarray(directions_deg, dtype=np.float64).reshape(-1)
+            amp = np.asarray(amplitudes, dtype=np.float64).reshape(-1)
         except (TypeError, ValueError):
             raise ParameterError("directions, amplitudes: must be numbers") from None
-        if amp.size == 1:
-            amp = np.full(n, amp[0])
         if th.size != n:
             raise ParameterError(f"directions: expected {n} angles, got {th.size}")
-        if amp.size != n:
+        if amp.size != n and amp.size != 1:
             raise ParameterError(f"amplitudes: expected {n} values, got {amp.size}")
-        last = self._last_elliptical
-        if last is not None and np.array_equal(last[0], th) and np.array_equal(last[1], amp):
-            return
-        if not (np.isfinite(th).all() and np.isfinite(amp).all() and (amp >= 0).all()):
-            raise ParameterError("directions, amplitudes: must be finite, amplitudes >= 0")
         if self._basis is None:
-            self._basis = _lateral_basis(self._problem.parameters)
-            self._ratio = np.asarray(drive.ellipse_ratios)[:, None]
-            ph = np.radians(np.asarray(drive.phases_deg))[:, None]
+            self._basis = np.stack(_lateral_basis(self._problem.parameters))
+            self._ratio = np.ascontiguousarray(drive.ellipse_ratios, dtype=np.float64)
+            ph = np.radians(np.asarray(drive.phases_deg, dtype=np.float64))
             self._cph = np.cos(ph)
             self._sph = np.sin(ph)
-        ex, ey, ez = self._basis
-        rad = np.radians(th)[:, None]
-        lateral = -self._ratio * (np.cos(rad) * ex + np.sin(rad) * ey)
-        a = amp[:, None]
-        sin_a = a * (ez * self._cph - lateral * self._sph)
-        cos_a = a * (ez * self._sph + lateral * self._cph)
-        off = _hd_offset(n)
-        self._DP[off + 3 * n : off + 6 * n] = sin_a.ravel()
-        self._DP[off + 6 * n : off + 9 * n] = cos_a.ravel()
-        self._ws.ff.h_sin[:, :, 0] = sin_a
-        self._ws.ff.h_cos[:, :, 0] = cos_a
-        self._elliptical = (th.copy(), amp.copy())
-        self._last_elliptical = self._elliptical
+            self._last_elliptical = np.full((2, n), np.nan)
+        last = self._last_elliptical
+        changed = update_elliptical(th, amp, last, self._basis, self._ratio, self._cph,
+                                    self._sph, self._DP, _hd_offset(n), self._ws.ff.h_sin,
+                                    self._ws.ff.h_cos)  # fmt: skip
+        if changed < 0:
+            raise ParameterError("directions, amplitudes: must be finite, amplitudes >= 0")
+        if changed == 0:
+            return
+        self._elliptical = (last[0].copy(), last[1].copy())
         self._restart()
 
     def _sync_drive(self) -> None:
@@ -769,10 +797,17 @@ class Stepper:
         self._mode[...] = self._mode_end
         self._ws.ls_f[LS_T] = self._t
         self._ws.ls_i[LI_DENSE_VALID] = 0
+        self._ws.ls_i[LI_FREE_VALID] = 0
         self._pending = _NO_EVENTS
-        self._core.evaluate_rhs(
-            self._t, self._y, self._mode, self._P, self._FP, self._DP, self._f, self._ws.rw
-        )
+        args = (self._t, self._y, self._mode, self._P, self._FP, self._DP, self._f, self._ws.rw)
+        rhs = self._typed.get("rhs")
+        if rhs is None:
+            self._core.evaluate_rhs(*args)
+            rhs = self._core.typed_entry("evaluate_rhs", args)
+            if rhs is not None:
+                self._typed["rhs"] = rhs
+        else:
+            rhs(*args)
 
     def _restore_loop_scalars(self) -> None:
         self._ws.ls_f[LS_T] = self._t
@@ -796,12 +831,15 @@ class Stepper:
             "mode_prev": ws.last.mode_prev.copy(),
             "F": ws.rk.F.copy(),
         }
+        # the free-flight phase's closed form (a phase open at the snapshot goes on from it)
+        for name in _FREE_PHASE_FIELDS:
+            arrays["ff_" + name] = getattr(ws.ff, name).copy()
         return Snapshot(
             self._t,
             arrays,
             self.drive,
             self._DP.copy(),
-            self._contact_starts.copy(),
+            self._ws.ev.starts.copy(),
             tuple(a.copy() for a in self._pending),
             self._n_recorded,
         )
@@ -826,6 +864,8 @@ class Stepper:
         ws.last.y_prev[...] = a["y_prev"]
         ws.last.mode_prev[...] = a["mode_prev"]
         ws.rk.F[...] = a["F"]
+        for name in _FREE_PHASE_FIELDS:
+            getattr(ws.ff, name)[...] = a["ff_" + name]
         self._DP[...] = snap.drive_data
         comp = snap.drive.compiled(self._problem.parameters)
         if comp.harmonic is not None:
@@ -835,8 +875,9 @@ class Stepper:
             ws.ff.h_w[...] = comp.harmonic.angular_frequency
         self._problem = self._problem.replace(drive=snap.drive)
         self._period = snap.drive.period
+        self._tau_min = None
         self._t = snap.time
-        self._contact_starts[...] = snap.contact_starts
+        self._ws.ev.starts[...] = snap.contact_starts
         self._pending = tuple(a.copy() for a in snap.pending)  # type: ignore[assignment]
         if self._n_recorded > snap.recorded:  # forget the events after the snapshot
             t, j, k = self.event_arrays()
