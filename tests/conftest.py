@@ -1,4 +1,6 @@
+import os
 import sys
+import time
 from pathlib import Path
 
 import pytest
@@ -22,3 +24,24 @@ def thesis():
 @pytest.fixture(scope="session", params=list(THESIS_CASES))
 def case(request):
     return request.param, EllipticalDrive(THESIS_CASES[request.param])
+
+
+def pytest_configure(config):
+    """A parallel session (pytest-xdist, ``-n``) first compiles the package's core shapes,
+    several at once (``frictionstage warmup``), so that its workers load them from the
+    disk cache instead of each compiling the same ones."""
+    if os.environ.get("PYTEST_XDIST_WORKER") or os.environ.get("FRICTIONSTAGE_NO_WARMUP"):
+        return
+    workers = getattr(config.option, "numprocesses", None)
+    if not workers or config.option.collectonly:
+        return
+    from frictionstage.warmup import SHAPES, warm
+
+    start = time.monotonic()
+    results = warm(SHAPES, jobs=os.cpu_count())
+    failed = [f"{r.name}: {r.error}" for r in results if r.error]
+    sys.stderr.write(
+        f"frictionstage: {len(results)} core shapes ready in {time.monotonic() - start:.0f} s"
+        + (f"; failed: {'; '.join(failed)}" if failed else "")
+        + "\n"
+    )

@@ -330,11 +330,10 @@ def test_second_concurrent_writer_fails_at_once(tmp_path):
         """,
     )
     try:
-        start = time.monotonic()
         with pytest.raises(ParameterError) as info:
             with output_folder(out, command="move") as tmp:
                 (tmp / "summary.json").write_text("parent")
-        assert time.monotonic() - start < 5  # at once, not after the other run
+        assert child.poll() is None  # refused while the other run holds it, not after it
         msg = str(info.value)
         assert msg.startswith(f"--out {str(out)!r}") and "\n" not in msg
         assert f"pid {child.pid}" in msg and "simulate" in msg and "another frictionstage" in msg

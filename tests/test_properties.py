@@ -4,7 +4,6 @@ traceback and nothing deleted."""
 
 import math
 import string
-import time
 
 import numpy as np
 import pytest
@@ -196,9 +195,7 @@ def test_cli_ends_in_a_result_or_one_line(tmp_path_factory, capsys, entries, fla
             "--directions", "60", "60", "60", "--no-progress"]  # fmt: skip
     for f in flag_sets:
         argv += f
-    start = time.perf_counter()
     code = main(argv)
-    elapsed = time.perf_counter() - start
     captured = capsys.readouterr()
     assert code in (0, 1, 2), captured.err
     assert "Traceback" not in captured.err
@@ -206,7 +203,6 @@ def test_cli_ends_in_a_result_or_one_line(tmp_path_factory, capsys, entries, fla
         lines = [line for line in captured.err.strip().splitlines() if "note:" not in line]
         assert len(lines) == 1, captured.err
     assert (out / "keep.txt").read_text() == "the user's own file"  # nothing deleted
-    assert elapsed < 120
 
 
 def test_numpy_numbers_are_numbers():

@@ -21,6 +21,7 @@ from pathlib import Path
 from typing import Any
 
 from frictionstage.params import ParameterError
+from frictionstage.warmup import DEFAULT_SHAPES, SHAPES
 
 EXIT_INPUT = 2
 EXIT_FAILURE = 1
@@ -338,6 +339,27 @@ def _build_parser() -> argparse.ArgumentParser:
     fmu.add_argument(
         "--overwrite", action="store_true", help="replace an existing file that is not an FMU"
     )
+
+    wu = sub.add_parser(
+        "warmup",
+        help="compile the simulation cores ahead of time, several at once",
+        description="Compile the cores of the named model shapes (default: "
+        + ", ".join(DEFAULT_SHAPES)
+        + "), each in a process of its own, --jobs at a time.  A core is compiled once per "
+        "shape and cached on disk by numba (where: docs/troubleshooting.md); later "
+        "processes load it in well under a second.",
+    )
+    wu.add_argument(
+        "--shape", action="append", default=None, choices=tuple(SHAPES), metavar="NAME",
+        help="a shape to compile (repeatable): " + "; ".join(
+            f"{name} ({text})" for name, (text, _) in SHAPES.items()
+        ),
+    )  # fmt: skip
+    wu.add_argument("--all", action="store_true", help="every shape")
+    wu.add_argument(
+        "--jobs", type=_int, default=None, metavar="N",
+        help="processes at a time (default: the CPU count)",
+    )  # fmt: skip
 
     stu = sub.add_parser(
         "study",
@@ -1134,6 +1156,23 @@ def _cmd_study(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_warmup(args: argparse.Namespace) -> int:
+    from frictionstage.warmup import warm
+
+    names = list(SHAPES) if args.all else (args.shape or list(DEFAULT_SHAPES))
+    failed = []
+
+    def done(r) -> None:
+        if r.error:
+            failed.append(r.name)
+            print(f"frictionstage warmup: {r.name}: failed: {r.error}", file=sys.stderr)
+        else:
+            print(f"{r.name}: ready ({r.cpu_s:.1f} s CPU; {SHAPES[r.name][0]})", flush=True)
+
+    warm(names, jobs=args.jobs, on_done=done)
+    return EXIT_FAILURE if failed else 0
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``frictionstage`` console script."""
     from frictionstage.outputs import Terminated, install_signal_handlers
@@ -1152,6 +1191,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         "export-fmu": _cmd_export_fmu,
         "bondgraph": _cmd_bondgraph,
         "study": _cmd_study,
+        "warmup": _cmd_warmup,
     }
     restore = install_signal_handlers()
     try:

@@ -35,14 +35,24 @@ from pathlib import Path
 from typing import Any
 
 import numba
+import numpy as np
 from numba import njit
 
 from frictionstage import freeflight, integrate, layout, model
-from frictionstage.friction import FrictionLaw
+from frictionstage import friction as _friction
+from frictionstage.drive import harmonic_voltages, sampled_voltages, single_harmonic_voltages
+from frictionstage.friction import FRICTION_LAWS, FrictionLaw
 from frictionstage.layout import StateLayout, state_layout
 
 __all__ = [
+    "BUILTIN_DRIVES",
+    "BUILTIN_DRIVE_KERNELS",
     "CoreConfig",
+    "builtin_laws",
+    "drive_data",
+    "free_flight_exact",
+    "law_group",
+    "law_parameters",
     "Core",
     "build",
     "cache_folder",
@@ -168,8 +178,6 @@ FASTMATH = {
     "rhs_fast": {"contract", "arcp"},
 }
 
-_CONTACT_KINDS = {"state": 0, "algebraic": 1, "preload": 2}
-
 
 @njit
 def _no_cone(fp, fx, fy, fz):  # pragma: no cover - compiled
@@ -183,66 +191,99 @@ def _no_slip(fp, dvx, dvy):  # pragma: no cover - compiled
     return 1.0
 
 
+#: The package's own drive kernels: one core takes any of them, chosen at run time by a
+#: code appended to the drive's packed data (see :func:`drive_data`).
+BUILTIN_DRIVE_KERNELS = (single_harmonic_voltages, harmonic_voltages, sampled_voltages)
+
+
+class _BuiltinDrives:
+    """The drive kernel of a core that takes every drive of the package (a marker)."""
+
+    __name__ = "builtin_drives"
+
+    def __repr__(self) -> str:
+        return "BUILTIN_DRIVES"
+
+
+BUILTIN_DRIVES = _BuiltinDrives()
+
+
+def builtin_laws() -> tuple[type[FrictionLaw], ...]:
+    """The package's own friction laws, in registration order."""
+    return tuple(c for c in FRICTION_LAWS.values() if c.__module__ == _friction.__name__)
+
+
+def law_group(law: type[FrictionLaw]) -> tuple[type[FrictionLaw], ...]:
+    """The laws compiled into the core that runs ``law``: the package's laws of the same
+    shape (law states per contact, stick phase or not), chosen at run time, or a user's
+    law alone."""
+    own = builtin_laws()
+    if law not in own:
+        return (law,)
+    shape = (len(law.state_names), law.has_stick)
+    return tuple(c for c in own if (len(c.state_names), c.has_stick) == shape)
+
+
 @dataclass(frozen=True)
 class CoreConfig:
-    """What a compiled core is specialised for.
+    """What a compiled core is specialised for: what changes array shapes and control flow.
+
+    The package's laws of one shape, its drives, the kinematics, the tripod and the
+    ``state``/``algebraic`` normal contact are chosen at run time (the law and drive by a
+    code appended to their packed parameters, the options by slots of the stage's), so
+    they share one core.
 
     Attributes
     ----------
     n_actuators : int
         Number of actuators ``N``.
-    law : type
-        The friction law's class (:class:`~frictionstage.friction.FrictionLaw`).
-    drive_kernel : numba function
-        The drive's voltage kernel (:class:`~frictionstage.drive.CompiledDrive`).
-    kinematics_exact, tripod_nonlinear : bool
-        Model options.
-    contact : str
-        ``"state"``, ``"algebraic"`` or ``"preload"``.
-    free_exact : bool
-        Whether free-flight phases are solved in closed form.
+    laws : tuple of FrictionLaw classes
+        The friction laws compiled in (:func:`law_group`); the first stands for their
+        shared shape.
+    drive_kernel : numba function or BUILTIN_DRIVES
+        A user's drive kernel (:class:`~frictionstage.drive.CompiledDrive`), or every
+        drive of the package.
+    fast : bool
+        The thesis's right-hand side (thesis kinematics, linear tripod, ``Fcz`` states, a
+        memoryless law without stick).
+    vertical : bool
+        The stage has a vertical degree of freedom (the ``preload`` normal contact).
+    graph : str or None
+        A bond graph whose right-hand side replaces the hand one.
     """
 
     n_actuators: int
-    law: type
+    laws: tuple
     drive_kernel: Any
-    kinematics_exact: bool = False
-    tripod_nonlinear: bool = False
-    contact: str = "state"
-    free_exact: bool = True
-    graph: str | None = None  # a bond graph whose right-hand side replaces the hand one
+    fast: bool = True
+    vertical: bool = False
+    graph: str | None = None
 
     @property
-    def fast(self) -> bool:
-        """The thesis's kinematics, tripod and contact states with a memoryless law."""
-        return (
-            self.graph is None
-            and not self.kinematics_exact
-            and not self.tripod_nonlinear
-            and self.contact == "state"
-            and not self.law.state_names
-            and not self.law.has_stick
-        )
+    def law(self) -> type[FrictionLaw]:
+        """The law that stands for the group's shape."""
+        return self.laws[0]
 
     @property
     def layout(self) -> StateLayout:
-        return state_layout(self.n_actuators, self.contact == "preload", len(self.law.state_names))
+        return state_layout(self.n_actuators, self.vertical, len(self.law.state_names))
 
     def describe(self) -> str:
         """The configuration in words (for the compile notice)."""
-        parts = [f"{self.n_actuators} actuators", f"friction law {self.law.name}"]
-        drive = getattr(self.drive_kernel, "__name__", "a drive")
-        parts.append(f"drive kernel {drive}")
+        names = "/".join(c.name for c in self.laws)
+        parts = [f"{self.n_actuators} actuators", f"friction law {names}"]
+        if self.drive_kernel is BUILTIN_DRIVES:
+            parts.append("the package's drives")
+        else:
+            parts.append(f"drive kernel {getattr(self.drive_kernel, '__name__', 'a drive')}")
         if self.graph:
             parts.append(f"bond graph {self.graph}")
-        if self.kinematics_exact:
-            parts.append("exact kinematics")
-        if self.tripod_nonlinear:
-            parts.append("nonlinear tripod")
-        if self.contact != "state":
-            parts.append(f"{self.contact} normal contact")
-        if not self.free_exact:
-            parts.append("free flight integrated")
+        elif self.fast:
+            parts.append("the thesis's model")
+        else:
+            parts.append("the general model")
+        if self.vertical:
+            parts.append("preloaded stage")
         return ", ".join(parts)
 
     def tag(self) -> str:
@@ -251,42 +292,110 @@ class CoreConfig:
         flags = "".join(
             (
                 ("b" + self.graph) if self.graph else ("f" if self.fast else "g"),
-                "k" if self.kinematics_exact else "",
-                "t" if self.tripod_nonlinear else "",
-                {"state": "", "algebraic": "a", "preload": "p"}[self.contact],
-                "x" if self.free_exact else "i",
+                "p" if self.vertical else "",
             )
         )
-        text = f"n{self.n_actuators}_{self.law.name}_{drive}_{flags}"
+        law = self.law.name if len(self.laws) == 1 else f"{self.law.name}{len(self.laws)}"
+        text = f"n{self.n_actuators}_{law}_{drive}_{flags}"
         return re.sub(r"[^0-9A-Za-z_]", "_", text)
 
 
-def config_for(params, model_options, compiled_drive, solver) -> CoreConfig:
-    """The :class:`CoreConfig` of a stage, model options, compiled drive and solver."""
+def config_for(params, model_options, compiled_drive, solver=None) -> CoreConfig:
+    """The :class:`CoreConfig` of a stage, model options and compiled drive (the solver
+    options change nothing of it: they are read at run time)."""
+    law = model_options.friction_class
+    kernel = compiled_drive.kernel
+    drive = BUILTIN_DRIVES if kernel in BUILTIN_DRIVE_KERNELS else kernel
     if model_options.equations == "bondgraph":
         from frictionstage.bondgraph.plug import graph_for
 
         return CoreConfig(
             n_actuators=params.n_actuators,
-            law=model_options.friction_class,
-            drive_kernel=compiled_drive.kernel,
-            kinematics_exact=model_options.kinematics == "exact",
-            free_exact=False,  # the graph's own equations throughout
+            laws=(law,),
+            drive_kernel=drive,
+            fast=False,
             graph=graph_for(model_options.kinematics),
         )
+    fast = (
+        model_options.kinematics == "thesis"
+        and model_options.tripod == "linear"
+        and model_options.normal_contact == "state"
+        and not law.state_names
+        and not law.has_stick
+    )
     return CoreConfig(
         n_actuators=params.n_actuators,
-        law=model_options.friction_class,
-        drive_kernel=compiled_drive.kernel,
-        kinematics_exact=model_options.kinematics == "exact",
-        tripod_nonlinear=model_options.tripod == "nonlinear",
-        contact=model_options.normal_contact,
-        free_exact=(
-            solver.free_flight == "exact"
-            and compiled_drive.harmonic is not None
-            and model_options.closed_form_free_flight()
-        ),
+        laws=law_group(law),
+        drive_kernel=drive,
+        fast=fast,
+        vertical=model_options.normal_contact == "preload",
     )
+
+
+def free_flight_exact(model_options, compiled_drive, solver) -> bool:
+    """Whether free-flight phases are solved in closed form (a run-time switch of the
+    loop): a harmonic drive, the hand equations and a linear tripod, unless the solver
+    options ask to integrate them."""
+    return bool(
+        solver.free_flight == "exact"
+        and compiled_drive.harmonic is not None
+        and model_options.equations != "bondgraph"
+        and model_options.closed_form_free_flight()
+    )
+
+
+def law_parameters(config: CoreConfig, law: FrictionLaw) -> np.ndarray:
+    """The packed parameters the core reads for ``law``: the law's own, with the law's
+    place in the core's group appended when the group has several."""
+    fp = np.ascontiguousarray(law.packed(), dtype=np.float64)
+    if len(config.laws) == 1:
+        return fp
+    return np.append(fp, float(config.laws.index(type(law))))
+
+
+def drive_data(config: CoreConfig, compiled_drive) -> np.ndarray:
+    """The packed data the core reads for a drive: the drive's own, with its kernel's
+    code appended for a core that takes every drive of the package."""
+    dp = np.ascontiguousarray(compiled_drive.data, dtype=np.float64)
+    if config.drive_kernel is not BUILTIN_DRIVES:
+        return dp
+    return np.append(dp, float(BUILTIN_DRIVE_KERNELS.index(compiled_drive.kernel)))
+
+
+def _switch(kind: str, kernels: tuple, args: str) -> Any:
+    """A kernel that calls one of ``kernels`` by the code in the last element of its
+    packed vector (its first argument is that vector for laws, its second for drives)."""
+    vec = args.split(",")[1 if kind == "drive" else 0].strip()
+    lines = [f"def {kind}_switch({args}):", f"    code = {vec}[{vec}.shape[0] - 1]"]
+    for i in range(len(kernels) - 1):
+        lines.append(f"    if code == {float(i)}:")
+        lines.append(f"        return K{i}({args})")
+    lines.append(f"    return K{len(kernels) - 1}({args})")
+    scope = {f"K{i}": _inlined(k) for i, k in enumerate(kernels)}
+    exec("\n".join(lines), scope)  # noqa: S102 - our own source, a fixed if-chain
+    return njit(inline="always")(scope[f"{kind}_switch"])
+
+
+_LAW_ARGS = {
+    "force": "fp, dvx, dvy, fz, fz_rate, y, iz, out",
+    "cone": "fp, fx, fy, fz",
+    "slip": "fp, dvx, dvy",
+}
+
+
+def _law_kernel(config: CoreConfig, which: str) -> Any:
+    kernels = [getattr(c.kernels(), which) for c in config.laws]
+    if kernels[0] is None:
+        return _no_cone if which == "cone" else _no_slip
+    if len(kernels) == 1:
+        return _inlined(kernels[0])
+    return _switch("law", tuple(kernels), _LAW_ARGS[which])
+
+
+def _drive_kernel(config: CoreConfig) -> Any:
+    if config.drive_kernel is BUILTIN_DRIVES:
+        return _switch("drive", BUILTIN_DRIVE_KERNELS, "t, dp, j, c0, c1, c2")
+    return _inlined(config.drive_kernel)
 
 
 _FILE_HASHES: dict[tuple[str, float, int], str] = {}
@@ -305,23 +414,28 @@ def _sources(config: CoreConfig) -> list[str | None]:
     """The source files compiled into a core (None where one cannot be found)."""
     files: list[str | None] = [inspect.getsourcefile(m) for m in (layout, *TEMPLATE_MODULES)]
     files.append(__file__)
-    kernels = config.law.kernels()
-    extra = []
+    extra: list[Any] = []
     if config.graph is not None:
         from frictionstage.bondgraph.plug import graph_rhs
 
         extra.append(graph_rhs(config.graph))
-    for fn in (config.drive_kernel, kernels.force, kernels.cone, kernels.slip, *extra):
+    drives = (
+        BUILTIN_DRIVE_KERNELS if config.drive_kernel is BUILTIN_DRIVES else (config.drive_kernel,)
+    )
+    for law in config.laws:
+        kernels = law.kernels()
+        extra += [kernels.force, kernels.cone, kernels.slip]
+        try:
+            files.append(inspect.getsourcefile(law))
+        except TypeError:
+            files.append(None)
+    for fn in (*drives, *extra):
         if fn is None:
             continue
         try:
             files.append(inspect.getsourcefile(getattr(fn, "py_func", fn)))
         except TypeError:
             files.append(None)
-    try:
-        files.append(inspect.getsourcefile(config.law))
-    except TypeError:
-        files.append(None)
     return files
 
 
@@ -514,20 +628,15 @@ def _inlined(kernel: Any) -> Any:
 
 
 def _bindings(config: CoreConfig) -> dict[str, Any]:
-    kernels = config.law.kernels()
     values: dict[str, Any] = dict(config.layout.constants())
     values.update(
-        KIN_EXACT=config.kinematics_exact,
-        TRIPOD_NONLINEAR=config.tripod_nonlinear,
-        CONTACT_KIND=_CONTACT_KINDS[config.contact],
-        LAW_FORCE=_inlined(kernels.force),
-        LAW_CONE=_inlined(kernels.cone) if kernels.cone is not None else _no_cone,
-        LAW_SLIP=_inlined(kernels.slip) if kernels.slip is not None else _no_slip,
-        DRIVE=_inlined(config.drive_kernel),
+        LAW_FORCE=_law_kernel(config, "force"),
+        LAW_CONE=_law_kernel(config, "cone"),
+        LAW_SLIP=_law_kernel(config, "slip"),
+        DRIVE=_drive_kernel(config),
         STAGE_FAST=config.fast,
         GENERAL=not config.fast and config.graph is None,
         STICK=config.law.has_stick,
-        FREE_EXACT=config.free_exact,
     )
     return values
 
@@ -595,8 +704,9 @@ def _shared(n_actuators: int, runtime: bool) -> dict[str, Any]:
 
 
 def _build(config: CoreConfig, runtime: bool = False) -> Core:
-    if not (isinstance(config.law, type) and issubclass(config.law, FrictionLaw)):
-        raise TypeError(f"law: expected a FrictionLaw class, got {config.law!r}")
+    for law in config.laws:
+        if not (isinstance(law, type) and issubclass(law, FrictionLaw)):
+            raise TypeError(f"law: expected a FrictionLaw class, got {law!r}")
     scope = _template_scope()
     scope.update(_bindings(config))
     shared = _shared(config.n_actuators, runtime)

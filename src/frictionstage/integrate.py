@@ -166,6 +166,7 @@ LoopConfig = namedtuple(
         "dt_samples",
         "sampling",  # whether to take samples at all
         "step_budget",  # steps per call before handing back to Python
+        "free_exact",  # free-flight phases in closed form (harmonic drive, linear model)
     ],
 )
 
@@ -272,7 +273,6 @@ RHS = rhs_fast
 STAGE_FAST = True  # the right-hand side reads only the states below I_Z and x, y
 GENERAL = False  # the general model's event functions (any option, stick events)
 STICK = False  # the friction law has a stick phase (stick/slip events)
-FREE_EXACT = True  # free-flight phases in closed form (harmonic drive, linear model)
 
 
 # ---------------------------------------------------------------------------- small parts
@@ -984,7 +984,11 @@ def advance(y, f, mode, y_end, mode_end, t_end, cfg, ws, out_t, out_y, out_mode,
         for j in range(N_ACT):
             if mode[j] != MODE_FREE:
                 all_free = False
-        if FREE_EXACT and all_free and (ls_i[LI_FREE_VALID] != 0 or free_prepare(t, y, P, ws.ff)):
+        if (
+            cfg.free_exact
+            and all_free
+            and (ls_i[LI_FREE_VALID] != 0 or free_prepare(t, y, P, ws.ff))
+        ):
             # ---- a free-flight phase, solved in closed form (or one that an earlier call
             # began: its solution is still set up)
             if ls_i[LI_FREE_VALID] == 0:

@@ -150,7 +150,12 @@ P_LOAD_Y = 16  # Fy [N]
 P_LOAD_T = 17  # Tz [N m]
 P_J = 18  # the constant tripod Jacobian J0, 9 values row-major (tip x, y, z by element)
 P_J31 = P_J + 6  # its third row: the tip height per elongation
-P_POS = 27  # actuator positions (a_j, b_j), 2 N values
+# The model options that one compiled core takes at run time (1.0 or 0.0; the contact kind
+# 0 Fcz states, 1 algebraic, 2 preload), so that they need no core of their own.
+P_KIN_EXACT = 27  # stage velocity and torque about the true lever arm r_j - r_s
+P_TRIPOD_NONLINEAR = 28  # configuration-dependent Jacobian and exact tip height (eqs 1-3)
+P_CONTACT_KIND = 29
+P_POS = 30  # actuator positions (a_j, b_j), 2 N values
 
 
 def n_packed(n_actuators: int) -> int:

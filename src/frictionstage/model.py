@@ -58,11 +58,13 @@ from frictionstage.layout import (
     P_BTH,
     P_BZ,
     P_CM,
+    P_CONTACT_KIND,
     P_GAP,
     P_GRAVITY,
     P_INERTIA,
     P_J,
     P_J31,
+    P_KIN_EXACT,
     P_KZ,
     P_LOAD_T,
     P_LOAD_X,
@@ -73,6 +75,7 @@ from frictionstage.layout import (
     P_POS,
     P_PRELOAD,
     P_RP,
+    P_TRIPOD_NONLINEAR,
     Q_BEARING,
     Q_COULOMB,
     Q_ELEMENT,
@@ -100,14 +103,14 @@ BAUMGARTE_RATE = 2e4
 # Compile-time switches and kernels of the templates, bound per model configuration by
 # frictionstage.core; these module values (the thesis model) only keep the templates
 # readable, linted and runnable as plain Python.
-KIN_EXACT = False  # stage velocity and torque about the true lever arm r_j - r_s
-TRIPOD_NONLINEAR = False  # configuration-dependent Jacobian and exact tip height (eqs 1-3)
-CONTACT_KIND = 0  # 0: Fcz states, 1: algebraic kz (za - gap), 2: preload (stage height z_s)
 LAW_FORCE = _thesis_force
 LAW_CONE = None
 LAW_SLIP = None
 DRIVE = single_harmonic_voltages
 GRAPH_RHS = None  # the bond graph's generated right-hand side (frictionstage.bondgraph.plug)
+
+
+_CONTACT_KINDS = {"state": 0.0, "algebraic": 1.0, "preload": 2.0}
 
 
 def pack_parameters(params: StageParameters, model=None) -> np.ndarray:
@@ -132,6 +135,9 @@ def pack_parameters(params: StageParameters, model=None) -> np.ndarray:
     if model is not None:
         P[P_BZ] = model.vertical_damping
         P[P_LOAD_X : P_LOAD_T + 1] = model.external_load
+        P[P_KIN_EXACT] = 1.0 if model.kinematics == "exact" else 0.0
+        P[P_TRIPOD_NONLINEAR] = 1.0 if model.tripod == "nonlinear" else 0.0
+        P[P_CONTACT_KIND] = _CONTACT_KINDS[model.normal_contact]
     P[P_J : P_J + 9] = thesis_jacobian(params.element_positions(), params.tip_length).ravel()
     P[P_POS : P_POS + 2 * n] = params.actuator_positions().ravel()
     return P
@@ -320,9 +326,12 @@ def rhs_general(t, y, mode, P, FP, DP, out, rw):  # pragma: no cover - compiled
     vx = y[I_VX]
     vy = y[I_VY]
     om = y[I_OMEGA]
+    kin_exact = P[P_KIN_EXACT] != 0.0
+    tripod_nonlinear = P[P_TRIPOD_NONLINEAR] != 0.0
+    contact_kind = int(P[P_CONTACT_KIND])
     zs = 0.0
     vzs = 0.0
-    if CONTACT_KIND == 2:
+    if contact_kind == 2:
         zs = y[I_ZS]
         vzs = y[I_VZS]
     e = rw.volts
@@ -353,14 +362,14 @@ def rhs_general(t, y, mode, P, FP, DP, out, rw):  # pragma: no cover - compiled
         b = P[P_POS + 2 * j + 1]
         arm[j, 0] = a - xs
         arm[j, 1] = b - ys
-        if KIN_EXACT:
+        if kin_exact:
             lever[j, 0] = a - xs
             lever[j, 1] = b - ys
         else:
             lever[j, 0] = a
             lever[j, 1] = b
         bz = I_Z + 3 * j
-        if TRIPOD_NONLINEAR:
+        if tripod_nonlinear:
             height = tripod_state(y[bz], y[bz + 1], y[bz + 2], P, jac[j])
         else:
             for r in range(3):
@@ -387,10 +396,10 @@ def rhs_general(t, y, mode, P, FP, DP, out, rw):  # pragma: no cover - compiled
         stored[j] = 0.0
         viscous[j] = 0.0
         if mode[j] != MODE_FREE:
-            if CONTACT_KIND == 0:
+            if contact_kind == 0:
                 fz[j] = y[I_FCZ + j]
                 fz_rate = kz * vaz
-            elif CONTACT_KIND == 1:
+            elif contact_kind == 1:
                 fz[j] = kz * (height - gap)
                 fz_rate = kz * vaz
             else:
@@ -460,7 +469,7 @@ def rhs_general(t, y, mode, P, FP, DP, out, rw):  # pragma: no cover - compiled
     out[Q_INPUT] = p_in + load_x * vx + load_y * vy + load_t * om
     out[Q_ELEMENT] = d_el
     bearing = bs * (vx * vx + vy * vy) + bth * om * om
-    if CONTACT_KIND == 2:
+    if contact_kind == 2:
         bearing += P[P_BZ] * vzs * vzs
         out[I_ZS] = vzs
         sum_fz = 0.0
@@ -534,7 +543,7 @@ def stick_forces(y, mode, P, rw, om):  # pragma: no cover - compiled
         ty = lever[j, 0]
         asx = ax0 + al0 * tx
         asy = ay0 + al0 * ty
-        if KIN_EXACT:
+        if P[P_KIN_EXACT] != 0.0:
             # d/dt of (-(b - ys) om, (a - xs) om): the lever shrinks as the stage moves
             asx += y[I_VY] * om
             asy -= y[I_VX] * om
@@ -608,13 +617,13 @@ def contact_gap_general(y, j, P, jac):  # pragma: no cover - compiled
     """(tip height - stage height - gap, its rate) of actuator j, any model option."""
     b = I_Z + 3 * j
     bv = I_V + 3 * j
-    if TRIPOD_NONLINEAR:
+    if P[P_TRIPOD_NONLINEAR] != 0.0:
         hgt = tripod_state(y[b], y[b + 1], y[b + 2], P, jac)
         rate = jac[2, 0] * y[bv] + jac[2, 1] * y[bv + 1] + jac[2, 2] * y[bv + 2]
     else:
         hgt = P[P_J31] * y[b] + P[P_J31 + 1] * y[b + 1] + P[P_J31 + 2] * y[b + 2]
         rate = P[P_J31] * y[bv] + P[P_J31 + 1] * y[bv + 1] + P[P_J31 + 2] * y[bv + 2]
-    if CONTACT_KIND == 2:
+    if P[P_CONTACT_KIND] == 2.0:
         hgt -= y[I_ZS]
         rate -= y[I_VZS]
     return hgt - P[P_GAP], rate

@@ -32,7 +32,14 @@ from typing import Any
 
 import numpy as np
 
-from frictionstage.core import Core, build, config_for
+from frictionstage.core import (
+    Core,
+    build,
+    config_for,
+    drive_data,
+    free_flight_exact,
+    law_parameters,
+)
 from frictionstage.drive import (
     DriveSignal,
     EllipticalDrive,
@@ -297,8 +304,9 @@ class Stepper:
 
             self._FP = graph_parameters(self._config.graph, params)
         else:
-            self._FP = np.ascontiguousarray(self._law.packed(), dtype=np.float64)
-        self._DP = np.ascontiguousarray(self._comp.data, dtype=np.float64)
+            self._FP = law_parameters(self._config, self._law)
+        self._DP = drive_data(self._config, self._comp)
+        self._free_exact = free_flight_exact(model, self._comp, solver)
         self._ws = make_workspace(n, lay.n_actuators, self._comp.harmonic, self._config.fast)
         period = problem.period
         self._period = period
@@ -436,6 +444,7 @@ class Stepper:
             float(dt_samples),
             bool(sampling),
             STEP_BUDGET,
+            self._free_exact,
         )
 
     # ------------------------------------------------------------------ reading
@@ -706,7 +715,7 @@ class Stepper:
         self._tau_min = None
         self._basis = None
         self._last_elliptical = None
-        data = np.ascontiguousarray(comp.data, dtype=np.float64)
+        data = drive_data(self._config, comp)
         same_shape = data.shape == self._DP.shape
         if same_shape and np.array_equal(data, self._DP):
             self._comp = comp

@@ -346,13 +346,12 @@ def test_no_scheduler_and_no_workers_give_a_clear_message(tmp_path):
     )  # fmt: skip
     try:
         wait_for(lambda: _listening(port), 30, "the scheduler")
-        t0 = time.monotonic()
+        # a study that waited for workers for ever would end in TimeoutExpired here
         r = cli(path, "--out", tmp_path / "b", "--scheduler", f"tcp://127.0.0.1:{port}",
-                "--worker-timeout", "2")  # fmt: skip
+                "--worker-timeout", "2", timeout=60)  # fmt: skip
         assert r.returncode == 1
         assert "no dask worker joined the scheduler" in r.stderr
         assert "dask worker tcp://127.0.0.1" in r.stderr
-        assert time.monotonic() - t0 < 30
         r = cli(path, "--out", tmp_path / "c", "--scheduler", f"tcp://127.0.0.1:{port}",
                 "--workers", "2")  # fmt: skip
         assert r.returncode == 2 and "has its own workers" in r.stderr

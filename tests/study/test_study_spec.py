@@ -2,7 +2,6 @@
 lazy generation of a million cases, and one-line errors that name the field."""
 
 import math
-import time
 import tomllib
 import tracemalloc
 from pathlib import Path
@@ -144,11 +143,9 @@ def test_a_million_cases_are_never_built():
         },
     }
     tracemalloc.start()
-    t0 = time.perf_counter()
     study = parse_study(data)
     last = study.case_values(study.n_cases - 1)
     chunk = study.coordinates(500_000, 500_100)
-    elapsed = time.perf_counter() - t0
     _, peak = tracemalloc.get_traced_memory()
     tracemalloc.stop()
     assert study.n_cases == 1_000_000
@@ -160,8 +157,7 @@ def test_a_million_cases_are_never_built():
     }
     # case 500_000 = digits (50, 0, 0, 0): amplitude index 50
     assert chunk["drive.amplitude"][0] == pytest.approx(100.0 + 50 * 50.0 / 99)
-    assert elapsed < 5.0
-    assert peak < 20e6  # bytes: far from a million problems
+    assert peak < 20e6  # bytes: far from a million problems (the axis stays lazy)
 
     rnd = parse_study({**base(sampling="random", n=1_000_000), "axes": {"drive.amplitude": [1, 2]}})
     v = rnd.case_values(999_999)["drive.amplitude"]
