@@ -218,18 +218,15 @@ print(repr(final_pose(simulate(p, 2e-3))["x_m"]))
 
 def test_editing_a_compiled_module_rebuilds_the_core(tmp_path):
     """Edit the law's kernel between runs: the next process uses the new code (no stale
-    cache), and going back loads the first version from the cache."""
-    env_cache = tmp_path / "numba-cache"
+    cache), and going back to the first version gives its result again.  The runs use the
+    session's numba cache (the law's module lives in this test's folder, so its cores are
+    this test's own): the pieces shared by every core load from it."""
 
     def run(law="scaled-thesis"):
         script = tmp_path / "run.py"
         script.write_text(_RUN.format(folder=str(tmp_path), law=law))
         r = subprocess.run(
-            [sys.executable, str(script)],
-            capture_output=True,
-            text=True,
-            timeout=600,
-            env={**__import__("os").environ, "NUMBA_CACHE_DIR": str(env_cache)},
+            [sys.executable, str(script)], capture_output=True, text=True, timeout=600
         )
         assert r.returncode == 0, r.stderr
         return float(r.stdout.strip().splitlines()[-1])
@@ -238,7 +235,7 @@ def test_editing_a_compiled_module_rebuilds_the_core(tmp_path):
     module.write_text(textwrap.dedent(_LAW_MODULE.format(factor="1.0")))
     compiled = run()
     # A process that compiles a core and one that loads it from the cache may differ in
-    # the last bits (docs/studies.md): compare loads with loads.
+    # the last bits (docs/troubleshooting.md): loads are compared with loads.
     one = run()
     assert one == pytest.approx(compiled, rel=1e-12)
     module.write_text(textwrap.dedent(_LAW_MODULE.format(factor="2.0")))
@@ -247,4 +244,6 @@ def test_editing_a_compiled_module_rebuilds_the_core(tmp_path):
     assert two != one
     assert two == pytest.approx(run(law="thesis"), rel=1e-12)
     module.write_text(textwrap.dedent(_LAW_MODULE.format(factor="1.0")))
+    # compiled again: the edit removed the first version's cache files
+    assert run() == pytest.approx(compiled, rel=1e-12)
     assert run() == one

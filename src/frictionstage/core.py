@@ -248,8 +248,11 @@ class CoreConfig:
         memoryless law without stick).
     vertical : bool
         The stage has a vertical degree of freedom (the ``preload`` normal contact).
-    graph : str or None
-        A bond graph whose right-hand side replaces the hand one.
+    graph : equations or None
+        Equations that replace the hand ones (``ModelOptions.external_equations()``, such as
+        a bond graph's): an immutable value with a ``name``, ``rhs()``, the compiled
+        ``rhs(t, y, mode, e, par, out)``, and ``parameters(params)``, its parameter vector.
+        The core knows nothing else of where they come from.
     """
 
     n_actuators: int
@@ -257,7 +260,7 @@ class CoreConfig:
     drive_kernel: Any
     fast: bool = True
     vertical: bool = False
-    graph: str | None = None
+    graph: Any = None
 
     @property
     def law(self) -> type[FrictionLaw]:
@@ -276,8 +279,8 @@ class CoreConfig:
             parts.append("the package's drives")
         else:
             parts.append(f"drive kernel {getattr(self.drive_kernel, '__name__', 'a drive')}")
-        if self.graph:
-            parts.append(f"bond graph {self.graph}")
+        if self.graph is not None:
+            parts.append(f"bond graph {self.graph.name}")
         elif self.fast:
             parts.append("the thesis's model")
         else:
@@ -291,7 +294,7 @@ class CoreConfig:
         drive = getattr(self.drive_kernel, "__name__", "drive")
         flags = "".join(
             (
-                ("b" + self.graph) if self.graph else ("f" if self.fast else "g"),
+                ("b" + self.graph.name) if self.graph is not None else ("f" if self.fast else "g"),
                 "p" if self.vertical else "",
             )
         )
@@ -306,15 +309,14 @@ def config_for(params, model_options, compiled_drive, solver=None) -> CoreConfig
     law = model_options.friction_class
     kernel = compiled_drive.kernel
     drive = BUILTIN_DRIVES if kernel in BUILTIN_DRIVE_KERNELS else kernel
-    if model_options.equations == "bondgraph":
-        from frictionstage.bondgraph.plug import graph_for
-
+    equations = model_options.external_equations()
+    if equations is not None:
         return CoreConfig(
             n_actuators=params.n_actuators,
             laws=(law,),
             drive_kernel=drive,
             fast=False,
-            graph=graph_for(model_options.kinematics),
+            graph=equations,
         )
     fast = (
         model_options.kinematics == "thesis"
@@ -339,7 +341,7 @@ def free_flight_exact(model_options, compiled_drive, solver) -> bool:
     return bool(
         solver.free_flight == "exact"
         and compiled_drive.harmonic is not None
-        and model_options.equations != "bondgraph"
+        and model_options.external_equations() is None
         and model_options.closed_form_free_flight()
     )
 
@@ -416,9 +418,7 @@ def _sources(config: CoreConfig) -> list[str | None]:
     files.append(__file__)
     extra: list[Any] = []
     if config.graph is not None:
-        from frictionstage.bondgraph.plug import graph_rhs
-
-        extra.append(graph_rhs(config.graph))
+        extra.append(config.graph.rhs())
     drives = (
         BUILTIN_DRIVE_KERNELS if config.drive_kernel is BUILTIN_DRIVES else (config.drive_kernel,)
     )
@@ -741,9 +741,7 @@ def _build(config: CoreConfig, runtime: bool = False) -> Core:
             compiled[name] = jitted
             scope[name] = jitted
     if config.graph is not None:
-        from frictionstage.bondgraph.plug import graph_rhs
-
-        scope["GRAPH_RHS"] = graph_rhs(config.graph)
+        scope["GRAPH_RHS"] = config.graph.rhs()
         scope["RHS"] = compiled["rhs_bondgraph"]
     else:
         scope["RHS"] = compiled["rhs_fast"] if config.fast else compiled["rhs_general"]

@@ -279,6 +279,16 @@ class ModelOptions:
             and not cls.has_stick
         )
 
+    def external_equations(self) -> Any:
+        """The equations that replace the hand ones in the compiled core, or None: for
+        ``equations = "bondgraph"`` the stage's graph for the kinematics
+        (:class:`~frictionstage.bondgraph.plug.GraphEquations`)."""
+        if self.equations != "bondgraph":
+            return None
+        from frictionstage.bondgraph.plug import GraphEquations, graph_for
+
+        return GraphEquations(graph_for(self.kinematics))
+
     def closed_form_free_flight(self) -> bool:
         """Whether free-flight phases have the closed-form solution (a rigidly held stage
         and the thesis's linear tip height; the drive must be harmonic too)."""

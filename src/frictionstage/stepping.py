@@ -300,9 +300,7 @@ class Stepper:
         n = lay.n_total
         self._P = pack_parameters(params, model)
         if self._config.graph is not None:
-            from frictionstage.bondgraph.plug import graph_parameters
-
-            self._FP = graph_parameters(self._config.graph, params)
+            self._FP = self._config.graph.parameters(params)
         else:
             self._FP = law_parameters(self._config, self._law)
         self._DP = drive_data(self._config, self._comp)

@@ -17,6 +17,7 @@ import importlib.util
 import inspect
 import os
 import sys
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -24,7 +25,7 @@ import numpy as np
 
 from frictionstage.params import ParameterError, StageParameters
 
-__all__ = ["graph_for", "graph_rhs", "graph_parameters"]
+__all__ = ["GraphEquations", "graph_for", "graph_rhs", "graph_parameters"]
 
 
 def graph_for(kinematics: str) -> str:
@@ -88,3 +89,22 @@ def graph_rhs(graph: str) -> Any:
 def graph_parameters(graph: str, params: StageParameters) -> np.ndarray:
     """The graph's parameter vector for a stage."""
     return np.ascontiguousarray(_derived(graph).parameter_values(params), dtype=np.float64)
+
+
+@dataclass(frozen=True)
+class GraphEquations:
+    """A built-in graph's equations as the compiled core takes them in place of the hand
+    ones (see :class:`frictionstage.core.CoreConfig`): a name, the compiled right-hand
+    side and the graph's parameter vector for a stage."""
+
+    graph: str
+
+    @property
+    def name(self) -> str:
+        return self.graph
+
+    def rhs(self) -> Any:
+        return graph_rhs(self.graph)
+
+    def parameters(self, params: StageParameters) -> np.ndarray:
+        return graph_parameters(self.graph, params)
