@@ -40,8 +40,7 @@ CONFIGS = {
     "lugre": ["--friction", "lugre"],
     "stick-slip": ["--friction", "stick-slip"],
     "exact kinematics": ["--kinematics", "exact"],
-    "four actuators": ["--set", "actuator_angles_deg=[0,90,180,270]", "--directions",
-                       "75", "135", "15", "40"],
+    "four actuators": ["--params", "FOUR", "--directions", "75", "135", "15", "40"],
     "regularized": ["--friction", "regularized"],
 }  # fmt: skip
 
@@ -104,12 +103,15 @@ def measure(src: Path, work: Path, cold: bool, repeats: int) -> dict[str, float]
     res: dict[str, float] = {}
     cache = work / "numba-cache"
     env = _env(src, cache)
+    four = work / "four.toml"
+    four.write_text('preset = "thesis"\n[parameters]\nactuator_angles_deg = [0, 90, 180, 270]\n')
     if cold:
         shutil.rmtree(cache, ignore_errors=True)
         cpu, _ = _simulate(env, work / "c0", *COMBINED, "--duration", "1e-3")
         res["cold: combined case, first result [s]"] = cpu
         for name, flags in CONFIGS.items():
             args = flags if "--directions" in flags else [*COMBINED, *flags]
+            args = [str(four) if a == "FOUR" else a for a in args]
             cpu, _ = _simulate(env, work / "c", *args, "--duration", "1e-3")
             res[f"cold: + {name} [s]"] = cpu
     _simulate(env, work / "w", *COMBINED, "--duration", "1e-3")  # warm the cache

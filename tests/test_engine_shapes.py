@@ -1,0 +1,199 @@
+"""One compiled core per shape of model: what shares a core, what the run-time switches
+change, the pieces shared by every shape, and what the engine reports about compiling."""
+
+import json
+import subprocess
+import sys
+
+import numba
+import numpy as np
+import pytest
+
+from frictionstage import (
+    FRICTION_LAWS,
+    EllipticalDrive,
+    HarmonicDrive,
+    Problem,
+    Stepper,
+    simulate,
+    summary,
+)
+from frictionstage import core as core_module
+from frictionstage.simulate import simulate_result
+from frictionstage.stepping import state_scales
+
+COMBINED = (75.0, 135.0, 15.0)
+
+
+@pytest.fixture
+def problem(thesis):
+    return Problem(parameters=thesis, drive=EllipticalDrive(COMBINED))
+
+
+def _as_harmonic(problem):
+    """The problem's elliptical drive as a two-harmonic series (the second zero), which
+    runs through the general harmonic kernel."""
+    h = problem.drive.compiled(problem.parameters).harmonic
+    zeros = np.zeros_like(h.sin_amplitude)
+    return HarmonicDrive(
+        np.concatenate([h.sin_amplitude, zeros], axis=2).tolist(),
+        np.concatenate([h.cos_amplitude, zeros], axis=2).tolist(),
+        np.asarray(h.offset).tolist(),
+        tuple(np.asarray(h.angular_frequency) / (2.0 * np.pi)),
+    )
+
+
+def _globals_of(name):
+    for module, names in core_module.TEMPLATE_MODULES.items():
+        if name in names:
+            return set(getattr(module, name).__code__.co_names)
+    raise KeyError(name)
+
+
+def test_shared_templates_depend_on_the_actuator_count_alone():
+    """A shared template (compiled once per number of actuators for every shape) reads no
+    switch of a shape and no layout offset beyond those of the actuator count, directly or
+    through what it calls."""
+    from frictionstage import layout
+
+    templates = {n for names in core_module.TEMPLATE_MODULES.values() for n in names}
+    per_shape = {"LAW_FORCE", "LAW_CONE", "LAW_SLIP", "DRIVE", "RHS", "GRAPH_RHS", "STICK",
+                 "GENERAL", "STAGE_FAST"}  # fmt: skip
+    n_only = set(layout.state_layout(3).constants())
+    beyond = (set(layout.state_layout(3, vertical=True, law_states=2).constants()) - n_only) | {
+        "I_ZS",
+        "I_VZS",
+        "I_LAW",
+        "N_LAW",
+        "N_ALL",
+    }
+    for name in core_module.SHARED:
+        names = _globals_of(name)
+        assert not names & per_shape, name
+        assert not names & beyond, name
+        for callee in names & templates:
+            assert callee in core_module.SHARED, f"{name} calls {callee}, which is not shared"
+
+
+def test_the_package_laws_drives_and_options_share_cores(problem):
+    """The thesis and regularized laws run on one core, so do every drive of the package;
+    the general model's options share the general core."""
+    fast = Stepper(problem)._core
+    regularized = Stepper(problem.with_values({"model.friction": "regularized"}))._core
+    assert regularized is fast
+    assert Stepper(problem.replace(drive=_as_harmonic(problem)))._core is fast
+    general = Stepper(problem.with_values({"model.kinematics": "exact"}))._core
+    assert general is not fast
+    for change in ({"model.tripod": "nonlinear"}, {"model.normal_contact": "algebraic"}):
+        assert Stepper(problem.with_values(change))._core is general
+
+
+def test_the_law_switch_runs_the_law_asked_for(problem):
+    """On the shared core, the regularized law is the thesis law where the slip is far
+    above v_reg, and differs from it where it is not."""
+    x_thesis = float(simulate(problem, 2e-3, keep_samples=False).final_state.sel(state="x"))
+    near = problem.with_values({"model.friction": {"law": "regularized", "v_reg": 1e-9}})
+    far = problem.with_values({"model.friction": {"law": "regularized", "v_reg": 1.0}})
+    x_near = float(simulate(near, 2e-3, keep_samples=False).final_state.sel(state="x"))
+    x_far = float(simulate(far, 2e-3, keep_samples=False).final_state.sel(state="x"))
+    assert x_near == pytest.approx(x_thesis, rel=1e-3)
+    assert abs(x_far - x_thesis) > 0.1 * abs(x_thesis)
+
+
+def test_the_drive_switch_runs_the_drive_asked_for(problem):
+    """The elliptical drive written as a harmonic series runs through the harmonic kernel
+    of the shared core and gives the elliptical drive's motion."""
+    harmonic = _as_harmonic(problem)
+    assert harmonic.n_harmonics == 2
+    a = simulate(problem, 2e-3, keep_samples=False).final_state.values
+    b = simulate(problem.replace(drive=harmonic), 2e-3, keep_samples=False).final_state.values
+    lay = Stepper(problem).layout
+    scale = np.maximum(np.abs(a), state_scales(problem, lay)[lay.physical_indices()])
+    np.testing.assert_array_less(np.abs(a - b), 1e-9 * scale)
+
+
+def test_a_free_flight_phase_goes_on_across_calls_and_snapshots(problem):
+    """A snapshot taken inside a free-flight phase restores that phase: the replay is the
+    same to the bit, and one cycle per call takes the steps of one long call."""
+    st = Stepper(problem)
+    st.advance(0.5e-3)
+    while st.contact.any():  # into a phase with every tip off the stage
+        st.advance(0.02e-3)
+    snap = st.snapshot()
+    st.advance(1e-3)
+    after = st.full_state
+    st.restore(snap)
+    st.advance(1e-3)
+    np.testing.assert_array_equal(st.full_state, after)
+
+    one = Stepper(problem)
+    one.advance_cycles(20)
+    many = Stepper(problem)
+    for _ in range(20):
+        many.advance_cycles(1)
+    assert many.statistics["steps"] == one.statistics["steps"]
+    assert many.statistics["rejected_steps"] == one.statistics["rejected_steps"]
+    scale = np.maximum(np.abs(one.full_state), state_scales(problem, one.layout))
+    np.testing.assert_array_less(np.abs(many.full_state - one.full_state), 1e-12 * scale)
+    np.testing.assert_array_equal(many.contact_starts, one.contact_starts)
+
+
+def test_set_elliptical_equals_the_drive_it_stands_for(problem):
+    """The compiled set_elliptical writes what the drive object would."""
+    directions, amplitudes = (61.0, 150.0, 33.0), (140.0, 120.0, 150.0)
+    fast = Stepper(problem)
+    fast.advance(1e-3)
+    fast.set_elliptical(directions, amplitudes)
+    slow = Stepper(problem)
+    slow.advance(1e-3)
+    slow.set_drive(EllipticalDrive(directions, amplitude=amplitudes))
+    np.testing.assert_array_equal(fast._DP, slow._DP)
+    np.testing.assert_array_equal(fast._ws.ff.h_sin, slow._ws.ff.h_sin)
+    fast.advance(2e-3)
+    slow.advance(2e-3)
+    np.testing.assert_array_equal(fast.full_state, slow.full_state)
+    with pytest.raises(Exception, match="finite"):
+        fast.set_elliptical((np.nan, 0.0, 0.0), 150.0)
+
+
+def test_a_result_summarises_as_its_dataset_does(problem):
+    result = simulate_result(problem, 2e-3)
+    ds = result.to_dataset()
+    assert json.dumps(result.summary(), sort_keys=True) == json.dumps(summary(ds), sort_keys=True)
+    direct = simulate(problem, 2e-3)
+    np.testing.assert_array_equal(ds.states.values, direct.states.values)
+    assert result.statistics.setup_cpu_s >= 0.0
+    assert "setup_cpu_s" in result.summary()["solver"]
+
+
+def test_the_compile_notice_comes_once_per_core(monkeypatch):
+    """The engine announces a compile (not a load from the cache) once per core, and times
+    it apart from the run."""
+    seen = []
+    monkeypatch.setattr(core_module, "compile_notice", lambda core, name: seen.append(name))
+
+    @numba.njit
+    def advance(x):
+        return x + 1.0
+
+    @numba.njit
+    def evaluate_rhs(x):
+        return x * 2.0
+
+    config = core_module.CoreConfig(3, (FRICTION_LAWS["thesis"],), core_module.BUILTIN_DRIVES)
+    core = core_module.Core(config, {"advance": advance, "evaluate_rhs": evaluate_rhs})
+    assert core.advance(1.0) == 2.0
+    assert core.evaluate_rhs(1.0) == 2.0
+    assert core.advance(2.0) == 3.0
+    assert seen == ["advance"]
+    assert core.compile_s > 0.0
+
+
+def test_warmup_command(tmp_path):
+    cmd = [sys.executable, "-m", "frictionstage.cli", "warmup"]
+    r = subprocess.run([*cmd, "--shape", "thesis", "--jobs", "1"], capture_output=True,
+                       text=True, timeout=600)  # fmt: skip
+    assert r.returncode == 0, r.stderr
+    assert r.stdout.startswith("thesis: ready")
+    r = subprocess.run([*cmd, "--shape", "nosuch"], capture_output=True, text=True, timeout=60)
+    assert r.returncode == 2 and "nosuch" in r.stderr
