@@ -98,48 +98,72 @@ def _simulate(env, out: Path, *flags: str) -> tuple[float, dict]:
     return cpu, json.loads((out / "summary.json").read_text())
 
 
-def measure(src: Path, work: Path, cold: bool, repeats: int) -> dict[str, float]:
-    """The numbers of one checkout (its ``src`` folder)."""
-    res: dict[str, float] = {}
-    cache = work / "numba-cache"
-    env = _env(src, cache)
-    four = work / "four.toml"
-    four.write_text('preset = "thesis"\n[parameters]\nactuator_angles_deg = [0, 90, 180, 270]\n')
-    if cold:
-        shutil.rmtree(cache, ignore_errors=True)
-        cpu, _ = _simulate(env, work / "c0", *COMBINED, "--duration", "1e-3")
-        res["cold: combined case, first result [s]"] = cpu
-        for name, flags in CONFIGS.items():
-            args = flags if "--directions" in flags else [*COMBINED, *flags]
-            args = [str(four) if a == "FOUR" else a for a in args]
-            cpu, _ = _simulate(env, work / "c", *args, "--duration", "1e-3")
-            res[f"cold: + {name} [s]"] = cpu
-    _simulate(env, work / "w", *COMBINED, "--duration", "1e-3")  # warm the cache
-    short = min(_simulate(env, work / "s", *COMBINED, "--duration", "1e-3")[0]
-                for _ in range(repeats))  # fmt: skip
-    res["start: 1 ms run, whole process [s]"] = short
-    long_flags = [*COMBINED, "--duration", "10", "--sample-interval", "1e-3"]
-    runs = [_simulate(env, work / "l", *long_flags) for _ in range(repeats)]
-    cpu_long, summ = min(runs, key=lambda r: r[0])
-    cycles = 10_000
-    res["per cycle: (10 s run - 1 ms run) / cycle [us]"] = (cpu_long - short) / (cycles - 1) * 1e6
-    solver = summ["solver"]
-    res["per cycle: steps"] = solver["steps"] / cycles
-    res["per cycle: rejected steps"] = solver["rejected_steps"] / cycles
-    res["per cycle: rhs evaluations"] = solver["rhs_evaluations"] / cycles
-    _, tight = _simulate(env, work / "t", *long_flags, "--rtol", "1e-12")
-    dx = summ["final"]["x_m"] - tight["final"]["x_m"]
-    dy = summ["final"]["y_m"] - tight["final"]["y_m"]
-    res["10 s: |position - rtol 1e-12 run| [m]"] = (dx * dx + dy * dy) ** 0.5
-    stepper = None
-    for _ in range(repeats):
-        r = subprocess.run([sys.executable, "-c", STEPPER, "2000"], env=env,
+class Checkout:
+    """One checkout under measurement: its sources, a work folder and a numba cache."""
+
+    def __init__(self, src: Path, work: Path) -> None:
+        work.mkdir(parents=True, exist_ok=True)
+        self.work = work
+        self.cache = work / "numba-cache"
+        self.env = _env(src, self.cache)
+        self.four = work / "four.toml"
+        self.four.write_text(
+            'preset = "thesis"\n[parameters]\nactuator_angles_deg = [0, 90, 180, 270]\n'
+        )
+        self.res: dict[str, float] = {}
+
+    def run(self, name: str, *flags: str) -> tuple[float, dict]:
+        flags = tuple(str(self.four) if a == "FOUR" else a for a in flags)
+        return _simulate(self.env, self.work / name, *flags)
+
+    def stepper(self) -> dict[str, float]:
+        r = subprocess.run([sys.executable, "-c", STEPPER, "2000"], env=self.env,
                            capture_output=True, text=True, check=True)  # fmt: skip
-        got = json.loads(r.stdout)
-        stepper = got if stepper is None else {k: min(v, got[k]) for k, v in stepper.items()}
-    for k, v in stepper.items():
-        res[f"stepper: {k} [us/cycle]"] = v * 1e6
-    return res
+        return json.loads(r.stdout)
+
+
+def keep_min(res: dict[str, float], key: str, value: float) -> None:
+    res[key] = min(value, res.get(key, value))
+
+
+def measure(checkouts: list[Checkout], cold: bool, repeats: int) -> None:
+    """Every number for every checkout, each step taken by all of them in turn (so that
+    a change of the machine's speed during the run affects every column alike)."""
+    short_flags = (*COMBINED, "--duration", "1e-3")
+    if cold:
+        for c in checkouts:
+            shutil.rmtree(c.cache, ignore_errors=True)
+        for c in checkouts:
+            c.res["cold: combined case, first result [s]"] = c.run("c0", *short_flags)[0]
+        for name, flags in CONFIGS.items():
+            args = flags if "--directions" in flags else (*COMBINED, *flags)
+            for c in checkouts:
+                c.res[f"cold: + {name} [s]"] = c.run("c", *args, "--duration", "1e-3")[0]
+    for c in checkouts:
+        c.run("w", *short_flags)  # warm the cache
+    long_flags = (*COMBINED, "--duration", "10", "--sample-interval", "1e-3")
+    summaries = {}
+    for _ in range(repeats):
+        for c in checkouts:
+            keep_min(c.res, "start: 1 ms run, whole process [s]", c.run("s", *short_flags)[0])
+            cpu_long, summaries[id(c)] = c.run("l", *long_flags)
+            keep_min(c.res, "_long", cpu_long)
+            for k, v in c.stepper().items():
+                keep_min(c.res, f"stepper: {k} [us/cycle]", v * 1e6)
+    cycles = 10_000
+    for c in checkouts:
+        short = c.res["start: 1 ms run, whole process [s]"]
+        c.res["per cycle: (10 s run - 1 ms run) / cycle [us]"] = (
+            (c.res.pop("_long") - short) / (cycles - 1) * 1e6
+        )
+        solver = summaries[id(c)]["solver"]
+        c.res["per cycle: steps"] = solver["steps"] / cycles
+        c.res["per cycle: rejected steps"] = solver["rejected_steps"] / cycles
+        c.res["per cycle: rhs evaluations"] = solver["rhs_evaluations"] / cycles
+        _, tight = c.run("t", *long_flags, "--rtol", "1e-12")
+        dx = summaries[id(c)]["final"]["x_m"] - tight["final"]["x_m"]
+        dy = summaries[id(c)]["final"]["y_m"] - tight["final"]["y_m"]
+        c.res["10 s: |position - rtol 1e-12 run| [m]"] = (dx * dx + dy * dy) ** 0.5
 
 
 def main() -> None:
@@ -151,21 +175,20 @@ def main() -> None:
     args = ap.parse_args()
     with tempfile.TemporaryDirectory(prefix="bench-engine-") as tmp:
         tmp = Path(tmp)
-        columns = {}
-        if args.baseline:
-            wt = tmp / "baseline"
-            subprocess.run(["git", "-C", str(ROOT), "worktree", "add", "--detach", str(wt),
-                            args.baseline], check=True, capture_output=True)  # fmt: skip
-            try:
-                (tmp / "b").mkdir()
-                columns[f"baseline {args.baseline}"] = measure(
-                    wt / "src", tmp / "b", args.cold, args.repeats
-                )
-            finally:
+        checkouts: dict[str, Checkout] = {}
+        wt = tmp / "baseline"
+        try:
+            if args.baseline:
+                subprocess.run(["git", "-C", str(ROOT), "worktree", "add", "--detach", str(wt),
+                                args.baseline], check=True, capture_output=True)  # fmt: skip
+                checkouts[f"baseline {args.baseline}"] = Checkout(wt / "src", tmp / "b")
+            checkouts["this checkout"] = Checkout(ROOT / "src", tmp / "h")
+            measure(list(checkouts.values()), args.cold, args.repeats)
+        finally:
+            if args.baseline:
                 subprocess.run(["git", "-C", str(ROOT), "worktree", "remove", "--force",
                                 str(wt)], capture_output=True)  # fmt: skip
-        (tmp / "h").mkdir()
-        columns["this checkout"] = measure(ROOT / "src", tmp / "h", args.cold, args.repeats)
+        columns = {name: c.res for name, c in checkouts.items()}
     names = list(columns)
     keys = list(columns[names[-1]])
     width = max(len(k) for k in keys)

@@ -25,7 +25,7 @@ import numpy as np
 from scipy.integrate import solve_ivp
 
 from frictionstage.drive import EllipticalDrive
-from frictionstage.model import rhs_reference
+from frictionstage.engine.model import rhs_reference
 from frictionstage.params import StageParameters
 from frictionstage.simulate import DEFAULT_RTOL, SimulationOptions, simulate
 from frictionstage.sweep import grid, simulate_batch

@@ -25,8 +25,8 @@ from frictionstage import (
     simulate,
 )
 from frictionstage.drive import DCDrive
+from frictionstage.engine.layout import state_layout
 from frictionstage.kinematics import thesis_jacobian, tip_position
-from frictionstage.layout import state_layout
 from frictionstage.simulate import final_pose as final
 
 LAYOUT = state_layout(3)

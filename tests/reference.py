@@ -1,5 +1,5 @@
 """An independent reference for the compiled core: the plain ``d77.m`` transcription
-(:func:`frictionstage.model.rhs_reference`) integrated by SciPy's DOP853 at tight
+(:func:`frictionstage.engine.model.rhs_reference`) integrated by SciPy's DOP853 at tight
 tolerance, with each contact switch located by SciPy's own event machinery (terminal
 events, restart in the new mode).  Slow, simple, and sharing no code with the compiled
 integrator beyond the parameter and drive objects.
@@ -10,8 +10,8 @@ from __future__ import annotations
 import numpy as np
 from scipy.integrate import solve_ivp
 
+from frictionstage.engine.model import rhs_reference
 from frictionstage.kinematics import thesis_jacobian
-from frictionstage.model import rhs_reference
 
 
 def reference_run(params, drive, duration, *, rtol=1e-12, max_step=None, t_eval=None):

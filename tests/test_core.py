@@ -11,10 +11,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from frictionstage import core, integrate, layout
+from frictionstage.engine import core, integrate, layout
 from frictionstage.friction import FRICTION_LAWS
 
-SRC = Path(core.__file__).resolve().parent
+SRC = Path(core.__file__).resolve().parents[1]
 IPOW = 7
 
 
@@ -71,7 +71,7 @@ def test_first_root_on_known_polynomials(compiled, thesis):
 
 
 def test_solve_in_place_matches_lapack_and_flags_a_singular_system():
-    from frictionstage import model
+    from frictionstage.engine import model
 
     rng = np.random.default_rng(7)
     for m in (1, 2, 6, 12):
@@ -133,7 +133,7 @@ def test_layout_constants_are_the_three_actuator_table():
 
 def test_no_raw_index_into_packed_vectors_in_src():
     """Packed parameter vectors (P, fp, dp) and the compiled model's state vectors are read
-    through the named slots of frictionstage.layout (or of the law's and drive's own
+    through the named slots of frictionstage.engine.layout (or of the law's and drive's own
     tables), never by a bare number."""
     packed = re.compile(r"\b(P|FP|fp|DP|dp)\[\s*-?\d")
     state = re.compile(r"\b(y|y0|yv|out|ynew|tmp|xdot|x)\[\s*(\.\.\.,\s*)?\d+\s*(\]|\+|:)")

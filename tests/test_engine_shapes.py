@@ -18,7 +18,7 @@ from frictionstage import (
     simulate,
     summary,
 )
-from frictionstage import core as core_module
+from frictionstage.engine import core as core_module
 from frictionstage.simulate import simulate_result
 from frictionstage.stepping import state_scales
 
@@ -54,7 +54,7 @@ def test_shared_templates_depend_on_the_actuator_count_alone():
     """A shared template (compiled once per number of actuators for every shape) reads no
     switch of a shape and no layout offset beyond those of the actuator count, directly or
     through what it calls."""
-    from frictionstage import layout
+    from frictionstage.engine import layout
 
     templates = {n for names in core_module.TEMPLATE_MODULES.values() for n in names}
     per_shape = {"LAW_FORCE", "LAW_CONE", "LAW_SLIP", "DRIVE", "RHS", "GRAPH_RHS", "STICK",

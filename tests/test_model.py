@@ -4,8 +4,8 @@ import numpy as np
 import pytest
 
 from frictionstage import EllipticalDrive, Problem
-from frictionstage.layout import P_J31, StateLayout
-from frictionstage.model import rhs_reference
+from frictionstage.engine.layout import P_J31, StateLayout
+from frictionstage.engine.model import rhs_reference
 from frictionstage.stepping import Stepper
 
 

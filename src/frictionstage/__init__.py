@@ -15,21 +15,23 @@ from frictionstage.drive import (
     SampledDrive,
     directions_for_twist,
 )
+from frictionstage.engine.layout import EventKind, Mode, Status
 from frictionstage.friction import (
     FRICTION_LAWS,
     FrictionLaw,
     LawKernels,
     register_friction_law,
 )
-from frictionstage.layout import EventKind, Mode, Status
 from frictionstage.modeloptions import ModelOptions
 from frictionstage.params import PRESETS, THESIS_CITATION, ParameterError, StageParameters
 from frictionstage.problem import DEFAULT_RTOL, Problem, SolverOptions, load_problem
 from frictionstage.simulate import (
     SimulationError,
     SimulationOptions,
+    SimulationResult,
     energy_balance_of,
     simulate,
+    simulate_result,
     solver_statistics_of,
     summary,
     to_mat,
@@ -59,6 +61,7 @@ __all__ = [
     "SampledDrive",
     "SimulationError",
     "SimulationOptions",
+    "SimulationResult",
     "Snapshot",
     "SolverOptions",
     "StageParameters",
@@ -69,6 +72,7 @@ __all__ = [
     "load_problem",
     "register_friction_law",
     "simulate",
+    "simulate_result",
     "solver_statistics_of",
     "summary",
     "to_mat",

@@ -428,7 +428,7 @@ def _add_model_args(p, laws, kinematics, tripods, contacts) -> None:
         dest="equations",
         default=None,
         choices=("hand", "bondgraph"),
-        help="the equations: hand (the derivation of frictionstage.model, default) or "
+        help="the equations: hand (the derivation of frictionstage.engine.model, default) or "
         "bondgraph (derived from the stage's bond graph)",
     )
 

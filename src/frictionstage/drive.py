@@ -20,7 +20,7 @@ their registry name (:data:`DRIVES`):
 
 The first three are harmonic: their voltages are ``D + sum_k S_k sin(k w t) + C_k cos(k w
 t)`` (:class:`HarmonicCoefficients`), for which the phases with no tip in contact have a
-closed-form solution (:mod:`frictionstage.freeflight`).  A sampled waveform is integrated
+closed-form solution (:mod:`frictionstage.engine.freeflight`).  A sampled waveform is integrated
 numerically throughout.
 """
 
@@ -37,8 +37,8 @@ from typing import Any, ClassVar, NamedTuple
 import numpy as np
 from numba import njit
 
+from frictionstage.engine.layout import MAX_ACTUATORS, MIN_ACTUATORS
 from frictionstage.kinematics import thesis_jacobian
-from frictionstage.layout import MAX_ACTUATORS, MIN_ACTUATORS
 from frictionstage.params import ParameterError, StageParameters, check_number
 
 __all__ = [

@@ -35,19 +35,19 @@ from typing import Any
 
 import numpy as np
 
+from frictionstage.engine.layout import StateLayout, state_layout
 from frictionstage.friction import (
     FRICTION_LAWS,
     FrictionLaw,
     friction_law_from_mapping,
     friction_law_from_stage,
 )
-from frictionstage.layout import StateLayout, state_layout
 from frictionstage.params import ParameterError, StageParameters
 
 __all__ = ["ModelOptions", "KINEMATICS", "TRIPODS", "NORMAL_CONTACTS", "EQUATIONS"]
 
 KINEMATICS = ("thesis", "exact")
-#: Where the equations come from: the hand derivation of frictionstage.model, or the
+#: Where the equations come from: the hand derivation of frictionstage.engine.model, or the
 #: stage's bond graph (frictionstage.bondgraph), derived and compiled as a model of its own.
 EQUATIONS = ("hand", "bondgraph")
 TRIPODS = ("linear", "nonlinear")
@@ -90,7 +90,7 @@ class ModelOptions:
         A constant load on the stage ``(Fx [N], Fy [N], Tz [N m])`` (for example a spring
         or a process force), zero in the thesis.
     equations : {"hand", "bondgraph"}
-        ``hand``: the equations of :mod:`frictionstage.model`; ``bondgraph``: derived from
+        ``hand``: the equations of :mod:`frictionstage.engine.model`; ``bondgraph``: derived from
         the stage's bond graph (:mod:`frictionstage.bondgraph`, the thesis's model with
         either kinematics, three actuators) and compiled as a model of its own.
     """

@@ -24,7 +24,7 @@ from typing import Any
 
 import numpy as np
 
-from frictionstage.layout import MAX_ACTUATORS, MIN_ACTUATORS
+from frictionstage.engine.layout import MAX_ACTUATORS, MIN_ACTUATORS
 
 __all__ = [
     "ParameterError",

@@ -34,13 +34,13 @@ from matplotlib.lines import Line2D
 from matplotlib.patches import Circle
 
 from frictionstage.drive import DriveSignal
-from frictionstage.layout import I_FCZ as FCZ
-from frictionstage.layout import I_OMEGA as OMEGA
-from frictionstage.layout import I_THETA as THETA
-from frictionstage.layout import I_VX as VX
-from frictionstage.layout import I_VY as VY
-from frictionstage.layout import I_X as X
-from frictionstage.layout import I_Y as Y
+from frictionstage.engine.layout import I_FCZ as FCZ
+from frictionstage.engine.layout import I_OMEGA as OMEGA
+from frictionstage.engine.layout import I_THETA as THETA
+from frictionstage.engine.layout import I_VX as VX
+from frictionstage.engine.layout import I_VY as VY
+from frictionstage.engine.layout import I_X as X
+from frictionstage.engine.layout import I_Y as Y
 from frictionstage.params import ParameterError, StageParameters
 
 __all__ = [

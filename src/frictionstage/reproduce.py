@@ -30,10 +30,10 @@ import numpy as np
 import xarray as xr
 
 from frictionstage.drive import DriveSignal, EllipticalDrive
-from frictionstage.layout import I_FCZ as FCZ
-from frictionstage.layout import I_THETA as THETA
-from frictionstage.layout import I_X as X
-from frictionstage.layout import I_Y as Y
+from frictionstage.engine.layout import I_FCZ as FCZ
+from frictionstage.engine.layout import I_THETA as THETA
+from frictionstage.engine.layout import I_X as X
+from frictionstage.engine.layout import I_Y as Y
 from frictionstage.outputs import check_output_folder, output_folder
 from frictionstage.params import THESIS_CITATION, ParameterError, StageParameters
 from frictionstage.plots import plot_schematic, plot_time_response, plot_voltages, plot_xy

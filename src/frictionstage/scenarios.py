@@ -34,8 +34,8 @@ import numpy as np
 from scipy.integrate import solve_ivp
 
 from frictionstage.drive import DriveSignal, EllipticalDrive
-from frictionstage.layout import N_PHYS as N_STATES
-from frictionstage.model import rhs_reference
+from frictionstage.engine.layout import N_PHYS as N_STATES
+from frictionstage.engine.model import rhs_reference
 from frictionstage.params import ParameterError, StageParameters
 
 __all__ = [
@@ -166,7 +166,7 @@ class ThesisSolverResult:
     t : ndarray, shape (n,)
         Output times [s]: every solver step refined 4x (``ode45``'s ``Refine = 4``).
     states : ndarray, shape (n, 36)
-        The 36 states of ``d77.m`` (layout in :mod:`frictionstage.model`) at ``t``.
+        The 36 states of ``d77.m`` (layout in :mod:`frictionstage.engine.model`) at ``t``.
     step_times : ndarray, shape (m,)
         The accepted step ends [s] (including the start time).
     rhs_evaluations : int
@@ -201,7 +201,7 @@ def thesis_solver_run(
     here by :func:`scipy.integrate.solve_ivp` with ``method="RK45"`` (the same Dormand-Prince
     5(4) pair as ``ode45``), ``ode45``'s defaults ``RelTol = 1e-3``, ``AbsTol = 1e-6`` and
     ``MaxStep = tf / 10``, the contact switch decided inside the right-hand side
-    (:func:`~frictionstage.model.rhs_reference` with ``mode=None``, as ``d77.m`` does: steps
+    (:func:`~frictionstage.engine.model.rhs_reference` with ``mode=None``, as ``d77.m`` does: steps
     straddling a switch are not located, which leaves a residual contact force), and the output
     at every step refined 4x from the dense output, as ``ode45``'s ``Refine = 4`` does.
 

@@ -34,9 +34,9 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from frictionstage.drive import DriveSignal
-from frictionstage.integrate import LI_NEXT_SAMPLE, STATS
-from frictionstage.layout import EventKind, StateLayout, Status
-from frictionstage.model import normal_forces, stored_energy, tip_heights
+from frictionstage.engine.integrate import LI_NEXT_SAMPLE, STATS
+from frictionstage.engine.layout import EventKind, StateLayout, Status
+from frictionstage.engine.model import normal_forces, stored_energy, tip_heights
 from frictionstage.modeloptions import ModelOptions
 from frictionstage.params import ParameterError, StageParameters
 from frictionstage.problem import DEFAULT_RTOL, Problem, SolverOptions
@@ -509,7 +509,7 @@ class SimulationResult:
     states : ndarray (n, n_states)
         The full states at the samples (with the energy quadratures).
     modes : ndarray (n, N)
-        Contact state per sample and actuator (:class:`~frictionstage.layout.Mode`).
+        Contact state per sample and actuator (:class:`~frictionstage.engine.layout.Mode`).
     events : tuple of three ndarrays
         Event times [s], actuators (0-based) and kinds (empty unless kept).
     statistics : SolverStatistics

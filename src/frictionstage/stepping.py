@@ -32,14 +32,6 @@ from typing import Any
 
 import numpy as np
 
-from frictionstage.core import (
-    Core,
-    build,
-    config_for,
-    drive_data,
-    free_flight_exact,
-    law_parameters,
-)
 from frictionstage.drive import (
     DriveSignal,
     EllipticalDrive,
@@ -47,7 +39,15 @@ from frictionstage.drive import (
     _lateral_basis,
     update_elliptical,
 )
-from frictionstage.integrate import (
+from frictionstage.engine.core import (
+    Core,
+    build,
+    config_for,
+    drive_data,
+    free_flight_exact,
+    law_parameters,
+)
+from frictionstage.engine.integrate import (
     LI_DENSE_VALID,
     LI_FREE_VALID,
     LS_H,
@@ -58,8 +58,8 @@ from frictionstage.integrate import (
     LoopConfig,
     make_workspace,
 )
-from frictionstage.layout import EV_CONTACT_START, MODE_SLIP, MODE_STICK, EventKind, Status
-from frictionstage.model import normal_forces, pack_parameters, tip_heights
+from frictionstage.engine.layout import EV_CONTACT_START, MODE_SLIP, MODE_STICK, EventKind, Status
+from frictionstage.engine.model import normal_forces, pack_parameters, tip_heights
 from frictionstage.params import ParameterError, check_number
 from frictionstage.problem import Problem
 

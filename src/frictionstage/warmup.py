@@ -1,6 +1,6 @@
 """Compile the simulation cores ahead of time, in parallel (``frictionstage warmup``).
 
-A core is compiled once per shape of model (:class:`frictionstage.core.CoreConfig`) and then
+A core is compiled once per shape of model (:class:`frictionstage.engine.core.CoreConfig`) and then
 cached on disk by numba: the first run of each shape costs tens of seconds of CPU, every
 later process loads it in well under a second.  :func:`warm` compiles a list of shapes,
 each in a process of its own and several at once, so that an installation (or a test

@@ -1,8 +1,8 @@
 """The thesis code ``d77.m`` transcribed by hand into sympy: the symbolic hand model that the
-bond-graph derivation must reproduce (the numeric one is frictionstage.model.rhs_reference).
+bond-graph derivation must reproduce (the numeric one is frictionstage.engine.model.rhs_reference).
 
 Same names as the derived stage (parameters Ms, I, ..., J11..J33, a1..a3, b1..b3; states of
-frictionstage.model.STATE_NAMES); ``mode[j]`` 1 is "actuator j in contact".
+frictionstage.engine.model.STATE_NAMES); ``mode[j]`` 1 is "actuator j in contact".
 """
 
 from __future__ import annotations

@@ -11,8 +11,8 @@ from frictionstage.bondgraph import (
     generate_guard_source,
     generate_rhs_source,
 )
-from frictionstage.layout import N_PHYS as N_STATES
-from frictionstage.model import rhs_reference, stored_energy, tip_heights
+from frictionstage.engine.layout import N_PHYS as N_STATES
+from frictionstage.engine.model import rhs_reference, stored_energy, tip_heights
 
 
 def _exec(source, name):

@@ -10,9 +10,9 @@ from hand_model import d77_symbolic
 from coretools import core_rhs
 from frictionstage import EllipticalDrive
 from frictionstage.bondgraph import derive
-from frictionstage.layout import N_PHYS as N_STATES
-from frictionstage.layout import state_layout
-from frictionstage.model import rhs_reference
+from frictionstage.engine.layout import N_PHYS as N_STATES
+from frictionstage.engine.layout import state_layout
+from frictionstage.engine.model import rhs_reference
 from frictionstage.modeloptions import ModelOptions
 
 STATE_NAMES = state_layout(3).names()
@@ -88,7 +88,7 @@ def test_compiled_rhs_equals_rhs_reference(stage_model, stage_compiled, thesis, 
         stage_compiled.rhs(t, y, m, coeffs.voltages(t), par, out)
         ref = rhs_reference(t, y, thesis, coeffs, m)
         np.testing.assert_allclose(out[:N_STATES], ref, rtol=1e-12, atol=1e-13 * np.abs(ref).max())
-        # the quadratures are frictionstage.model's six, in its order
+        # the quadratures are frictionstage.engine.model's six, in its order
         core = core_f(t, np.r_[y, np.zeros(6)], m)
         np.testing.assert_allclose(
             out[N_STATES:], core[N_STATES:], rtol=1e-11, atol=1e-12 * np.abs(core[N_STATES:]).max()

@@ -5,7 +5,7 @@ The stage's graph (``stage`` or, with ``kinematics="exact"``, ``stage_exact``) i
 symbolically, its right-hand side generated (:func:`~frictionstage.bondgraph.codegen.
 generate_rhs_source`) into a module file in the user's cache folder, named by a hash of the
 graph and of the layer's code, and compiled into the core in place of the hand-written
-equations of :mod:`frictionstage.model`: the same event location, free flight integrated
+equations of :mod:`frictionstage.engine.model`: the same event location, free flight integrated
 numerically like every other phase, and the energy quadratures the graph books.
 """
 
@@ -94,7 +94,7 @@ def graph_parameters(graph: str, params: StageParameters) -> np.ndarray:
 @dataclass(frozen=True)
 class GraphEquations:
     """A built-in graph's equations as the compiled core takes them in place of the hand
-    ones (see :class:`frictionstage.core.CoreConfig`): a name, the compiled right-hand
+    ones (see :class:`frictionstage.engine.core.CoreConfig`): a name, the compiled right-hand
     side and the graph's parameter vector for a stage."""
 
     graph: str

@@ -55,7 +55,7 @@ from typing import Any, NamedTuple
 import control
 import numpy as np
 
-from frictionstage.layout import StateLayout
+from frictionstage.engine.layout import StateLayout
 from frictionstage.params import ParameterError, StageParameters
 
 __all__ = [
@@ -1073,7 +1073,7 @@ class VoltageLinearisation:
     mode : tuple of int
         Contact of actuators 1-3 (1 in contact, sliding; 0 free).
     state : ndarray, shape (36,)
-        The operating state (layout of :mod:`frictionstage.model`).
+        The operating state (layout of :mod:`frictionstage.engine.model`).
     A : ndarray, shape (36, 36)
         ``d f / d x`` [SI units of each state per state per s], central differences.
     B : ndarray, shape (36, 9)
@@ -1160,7 +1160,7 @@ def linearise_voltages(
     """Linearise the 36-state hybrid model about ``state`` with the nine voltages as inputs.
 
     ``A = d f / d x`` and ``B = d f / d e`` by central differences of
-    :func:`frictionstage.model.rhs_reference` with the contact mode frozen; each state is
+    :func:`frictionstage.engine.model.rhs_reference` with the contact mode frozen; each state is
     stepped by ``relative_step`` times its characteristic size, each voltage by
     ``relative_step`` times the drive amplitude.  ``A`` is computed again with a step ten
     times smaller, and the difference is reported.
@@ -1187,7 +1187,7 @@ def linearise_voltages(
     VoltageLinearisation
     """
     from frictionstage.drive import DriveSignal
-    from frictionstage.model import rhs_reference
+    from frictionstage.engine.model import rhs_reference
 
     params = _check_params(params)
     if not isinstance(drive, DriveSignal):

@@ -40,7 +40,7 @@ import xarray as xr
 from frictionstage.control.controller import PHASES, Command, Controller, PoseController
 from frictionstage.control.reduced import ReducedModel, identify
 from frictionstage.drive import EllipticalDrive
-from frictionstage.integrate import LI_NEXT_SAMPLE
+from frictionstage.engine.integrate import LI_NEXT_SAMPLE
 from frictionstage.params import PRESET_DRIVES, ParameterError, StageParameters, check_number
 from frictionstage.problem import Problem
 

@@ -265,7 +265,7 @@ _WARM: set[Any] = set()
 def warm_up(problem: Problem) -> float:
     """Compile (or load from the disk cache) the core of a problem's model configuration
     once per process, with a one-period run; returns the seconds it took (0 when warm)."""
-    from frictionstage.core import config_for
+    from frictionstage.engine.core import config_for
     from frictionstage.stepping import Stepper
 
     config = config_for(
@@ -296,7 +296,7 @@ def _final_outputs(problem: Problem, duration: float) -> dict[str, Any]:
     if problem.solver.sample_interval < duration:
         # As simulate samples: the samples split closed-form phases, so the numbers are
         # those of simulate at this interval, to the last bit.
-        from frictionstage.integrate import LI_NEXT_SAMPLE
+        from frictionstage.engine.integrate import LI_NEXT_SAMPLE
 
         sampler = Sampler(0.0, problem.solver.sample_interval, 2_000, lambda t, y, m: None)
         stepper._ws.ls_i[LI_NEXT_SAMPLE] = 1  # as simulate.run: sample 0 is the start

@@ -2,7 +2,7 @@
 
 Every index into a packed vector that the compiled core reads is defined here and nowhere
 else.  The compiled code is specialised per number of actuators ``N`` (see
-:mod:`frictionstage.core`), and these names are bound as compile-time constants, so a name
+:mod:`frictionstage.engine.core`), and these names are bound as compile-time constants, so a name
 costs nothing at run time.
 
 State layout for ``N`` actuators (``d77.m``'s for ``N = 3``, 0-based)::
@@ -28,6 +28,8 @@ from typing import ClassVar
 
 __all__ = [
     "Mode",
+    "ContactKind",
+    "EventFunction",
     "EventKind",
     "Status",
     "StateLayout",
@@ -86,6 +88,41 @@ EV_STICK_START = int(EventKind.STICK_START)
 EV_SLIP_START = int(EventKind.SLIP_START)
 
 
+class ContactKind(IntEnum):
+    """How the normal contact force is modelled (``ModelOptions.normal_contact``), as the
+    compiled model reads it from the packed slot :data:`P_CONTACT_KIND`."""
+
+    STATE = 0
+    """``Fcz`` states integrating ``kz v_az`` (the thesis's)."""
+    ALGEBRAIC = 1
+    """``kz (za - gap)``, no state."""
+    PRELOAD = 2
+    """``kz (za - z_s - gap)`` on a stage with a vertical degree of freedom."""
+
+    @classmethod
+    def of(cls, name: str) -> ContactKind:
+        """The kind of a ``normal_contact`` option's name."""
+        return cls[name.upper()]
+
+
+CONTACT_STATE = int(ContactKind.STATE)
+CONTACT_ALGEBRAIC = int(ContactKind.ALGEBRAIC)
+CONTACT_PRELOAD = int(ContactKind.PRELOAD)
+
+
+class EventFunction(IntEnum):
+    """The event functions the general model's switches are roots of."""
+
+    CONTACT = 0
+    """Tip height minus gap (and stage height): a contact starts or ends."""
+    STICK_SLIP = 1
+    """The friction law's slip or cone margin: a contact sticks or slips."""
+
+
+EF_CONTACT = int(EventFunction.CONTACT)
+EF_STICK_SLIP = int(EventFunction.STICK_SLIP)
+
+
 class Status(IntEnum):
     """How a call of the compiled loop ended; :attr:`message` says it in words.
 
@@ -129,7 +166,7 @@ ST_MAX_STEPS = int(Status.MAX_STEPS)
 
 # ------------------------------------------------------------------------ packed parameters
 # The stage parameters the compiled model reads, as one float64 vector (see
-# frictionstage.model.pack_parameters).  The actuator positions come last, two per actuator.
+# frictionstage.engine.model.pack_parameters).  The actuator positions come last, two per actuator.
 P_MS = 0  # stage mass Ms [kg]
 P_INERTIA = 1  # stage inertia I [kg m^2]
 P_MA = 2  # element mass Ma [kg]
@@ -328,7 +365,7 @@ def state_layout(n_actuators: int, vertical: bool = False, law_states: int = 0) 
 
 
 # The layout constants for three actuators (``d77.m``'s layout).  The compiled templates
-# refer to these names; the specialisation (frictionstage.core) binds them to each model's
+# refer to these names; the specialisation (frictionstage.engine.core) binds them to each model's
 # values (tests check that these equal ``state_layout(3).constants()``).
 N_ACT = 3
 I_VX, I_VY, I_OMEGA = 0, 1, 2

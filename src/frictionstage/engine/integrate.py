@@ -1,7 +1,7 @@
 """Hybrid integrator: Dormand-Prince 8(5,3) with dense output and contact-event location.
 
 The stepping loop, the error control, the dense output and the location of every contact
-start and end run in compiled code (numba, built per model by :mod:`frictionstage.core`);
+start and end run in compiled code (numba, built per model by :mod:`frictionstage.engine.core`);
 Python only hands over buffers.  The contract:
 
 * each contact mode is integrated smoothly: the mode is constant inside a step, and a step
@@ -17,7 +17,7 @@ Python only hands over buffers.  The contract:
 * after a switch the integrator restarts at the root with a fresh right-hand side
   evaluation;
 * while no tip is in contact and the drive is harmonic, the phase is solved in closed form
-  (:mod:`frictionstage.freeflight`);
+  (:mod:`frictionstage.engine.freeflight`);
 * a call ends at ``t_end`` without shortening the step that crosses it: the state at
   ``t_end`` is taken from that step's dense output and the integrator's own state runs on,
   so splitting a run into several calls (a controller's cycles, bounded output buffers)
@@ -42,8 +42,15 @@ from collections import namedtuple
 
 import numpy as np
 
-from frictionstage.freeflight import free_prepare, free_scan, free_state, make_free_flight_work
-from frictionstage.layout import (
+from frictionstage.engine.freeflight import (
+    free_prepare,
+    free_scan,
+    free_state,
+    make_free_flight_work,
+)
+from frictionstage.engine.layout import (
+    EF_CONTACT,
+    EF_STICK_SLIP,
     EV_CONTACT_END,
     EV_CONTACT_START,
     EV_SLIP_START,
@@ -67,7 +74,7 @@ from frictionstage.layout import (
     ST_STEP_BUDGET,
     ST_STEP_TOO_SMALL,
 )
-from frictionstage.model import contact_gap_fast, contact_gap_general, rhs_fast
+from frictionstage.engine.model import contact_gap_fast, contact_gap_general, rhs_fast
 
 __all__ = [
     "LoopConfig",
@@ -154,7 +161,7 @@ LOOP_INTS = ("next_sample", "step_rejected", "after_contact_start", "dense_valid
 LoopConfig = namedtuple(
     "LoopConfig",
     [
-        "P",  # packed stage parameters (frictionstage.layout P_*)
+        "P",  # packed stage parameters (frictionstage.engine.layout P_*)
         "FP",  # the friction law's packed parameters
         "DP",  # the drive's packed data
         "atol",  # absolute tolerance per state
@@ -206,7 +213,7 @@ RhsWork = namedtuple(
 Workspace = namedtuple("Workspace", ["rk", "ev", "rw", "ff", "last", "ls_f", "ls_i"])
 """All buffers of a run: :data:`RkWork`, :data:`EventWork`, the right-hand side's workspace
 (a one-element placeholder for the thesis model, whose right-hand side needs none, or a
-:data:`RhsWork`), the free flight's :data:`~frictionstage.freeflight.FreeFlightWork`,
+:data:`RhsWork`), the free flight's :data:`~frictionstage.engine.freeflight.FreeFlightWork`,
 :data:`LastStep` and the loop's scalars (``LS_*``, ``LI_*``).  The phases take only the
 groups they use: every array a compiled function receives costs reference counting."""
 
@@ -267,7 +274,7 @@ def make_workspace(n_states: int, n_actuators: int, harmonic=None, fast: bool = 
     )
 
 
-# Compile-time switches and bindings of the templates (frictionstage.core binds them per
+# Compile-time switches and bindings of the templates (frictionstage.engine.core binds them per
 # model; these values, the thesis model, keep the templates readable and linted).
 RHS = rhs_fast
 STAGE_FAST = True  # the right-hand side reads only the states below I_Z and x, y
@@ -535,10 +542,11 @@ def friction_switch(tt, y, j, mode, cfg, ev, rw):  # pragma: no cover - compiled
 
 
 def general_value(kind, j, x, t, h, y, mode, cfg, rk, ev, rw):  # pragma: no cover - compiled
-    """Event function ``kind`` (0 contact, 1 stick-slip) of actuator j at step fraction x,
-    on the dense output; returns (value, rate) (rate only for contacts)."""
+    """Event function ``kind`` (:class:`~frictionstage.engine.layout.EventFunction`) of actuator j
+    at step fraction x, on the dense output; returns (value, rate) (rate only for
+    contacts)."""
     dense_eval(x, y, rk.F, rk.ydense)
-    if kind == 0:
+    if kind == EF_CONTACT:
         return contact_gap_general(rk.ydense, j, cfg.P, ev.jac_tmp)
     return friction_gap(t + x * h, rk.ydense, j, mode, cfg, ev, rw), 0.0
 
@@ -557,7 +565,7 @@ def general_root(kind, j, upward, t, h, y, mode, cfg, rk, ev, rw, nsub):  # prag
         if crossed:
             lo = s_prev
             hi = s
-        elif kind == 0 and (
+        elif kind == EF_CONTACT and (
             (upward and d_prev > 0.0 and d < 0.0) or (not upward and d_prev < 0.0 and d > 0.0)
         ):
             a = s_prev
@@ -774,9 +782,11 @@ def locate_switches(t, h, y, mode, cfg, rk, ev, rw):  # pragma: no cover - compi
         for j in range(N_ACT):
             if cand[j]:
                 upward = mode[j] == MODE_FREE
-                roots[j] = general_root(0, j, upward, t, h, y, mode, cfg, rk, ev, rw, 16)
+                roots[j] = general_root(EF_CONTACT, j, upward, t, h, y, mode, cfg, rk, ev, rw,
+                                        16)  # fmt: skip
             if froots[j] >= 0.0:
-                froots[j] = general_root(1, j, False, t, h, y, mode, cfg, rk, ev, rw, 8)
+                froots[j] = general_root(EF_STICK_SLIP, j, False, t, h, y, mode, cfg, rk, ev,
+                                         rw, 8)  # fmt: skip
     else:
         known = -1.0
         Fg = ev.Fg
@@ -1130,6 +1140,6 @@ def evaluate_rhs(t, y, mode, P, FP, DP, out, rw):  # pragma: no cover - compiled
     RHS(t, y, mode, P, FP, DP, out, rw)
 
 
-# names used above that come from other template modules (bound by frictionstage.core)
-from frictionstage.layout import P_J31  # noqa: E402
-from frictionstage.model import LAW_CONE, LAW_SLIP  # noqa: E402
+# names used above that come from other template modules (bound by frictionstage.engine.core)
+from frictionstage.engine.layout import P_J31  # noqa: E402
+from frictionstage.engine.model import LAW_CONE, LAW_SLIP  # noqa: E402

@@ -1,12 +1,14 @@
-"""The compiled core: the model, free-flight and integrator templates, built per model.
+"""The compiled core: the model, free-flight and integrator templates, built per shape.
 
-The right-hand sides (:mod:`frictionstage.model`), the free-flight solution
-(:mod:`frictionstage.freeflight`) and the stepping loop (:mod:`frictionstage.integrate`) are
-written as plain functions for numba.  :func:`build` compiles them together for one model
-configuration (:class:`CoreConfig`: the number of actuators, the friction law, the drive's
-kernel and the model options), with the layout constants, the switches and the law's and
-drive's kernels bound as compile-time globals.  Each compiled function then calls the others
-directly, numba folds the constants, and a model pays nothing for options it does not use.
+The right-hand sides (:mod:`frictionstage.engine.model`), the free-flight solution
+(:mod:`frictionstage.engine.freeflight`) and the stepping loop
+(:mod:`frictionstage.engine.integrate`) are written as plain functions for numba.
+:func:`build` compiles them together for one shape of model (:class:`CoreConfig`: what
+changes array shapes and control flow), with the layout constants and the shape's switches
+bound as compile-time globals, so that numba folds them.  The package's friction laws of
+one shape, its drives and the model options that keep the shape are chosen at run time
+(codes in the packed vectors), and the templates that depend on the number of actuators
+alone (:data:`SHARED`) are compiled once per number for every shape.
 
 The entry points are cached on disk by numba under a name that carries a hash of every
 source file compiled into them (the templates, the law's module, the drive's module), so
@@ -38,11 +40,11 @@ import numba
 import numpy as np
 from numba import njit
 
-from frictionstage import freeflight, integrate, layout, model
 from frictionstage import friction as _friction
 from frictionstage.drive import harmonic_voltages, sampled_voltages, single_harmonic_voltages
+from frictionstage.engine import freeflight, integrate, layout, model
+from frictionstage.engine.layout import StateLayout, state_layout
 from frictionstage.friction import FRICTION_LAWS, FrictionLaw
-from frictionstage.layout import StateLayout, state_layout
 
 __all__ = [
     "BUILTIN_DRIVES",
@@ -507,7 +509,7 @@ _NEEDS_RUNTIME = ("Only accept returning of array passed", "NRT", "reference cou
 def cache_folder(core: Core) -> str | None:
     """The folder numba caches this core's entry points in (None: not cached).
 
-    It is ``__pycache__`` beside :mod:`frictionstage.integrate`, or below
+    It is ``__pycache__`` beside :mod:`frictionstage.engine.integrate`, or below
     ``NUMBA_CACHE_DIR`` when that is set (or when the package's folder is read-only, numba's
     user-wide cache folder)."""
     cache = getattr(core.functions["advance"], "_cache", None)

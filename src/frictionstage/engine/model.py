@@ -1,6 +1,6 @@
 """The dynamic model of thesis equations 25-66 for N actuators, as ``d77.m`` computes it.
 
-State layout: :mod:`frictionstage.layout` (``d77.m``'s 36 states for three actuators, then
+State layout: :mod:`frictionstage.engine.layout` (``d77.m``'s 36 states for three actuators, then
 six energy quadratures, then the model options' own states)::
 
     Q_INPUT   electrical input work  sum N e v  (+ the external load's work)     [J]
@@ -19,7 +19,7 @@ z_3j`` is at or above the gap.  The contact state (``mode``) is not decided in t
 right-hand side: the integrator locates each switch as an event and passes the mode in.
 
 The right-hand sides here (:func:`rhs_fast`, :func:`rhs_general`) are *templates*: plain
-functions written for numba, compiled by :mod:`frictionstage.core` once per model
+functions written for numba, compiled by :mod:`frictionstage.engine.core` once per model
 configuration with the layout constants, the model options and the friction law's and
 drive's kernels bound as compile-time globals.  :func:`rhs_reference` is an independent
 plain-numpy transcription of ``d77.m`` for the tests.
@@ -32,9 +32,10 @@ import math
 import numpy as np
 
 from frictionstage.drive import DriveSignal, single_harmonic_voltages
-from frictionstage.friction import _thesis_force
-from frictionstage.kinematics import thesis_jacobian
-from frictionstage.layout import (
+from frictionstage.engine.layout import (
+    CONTACT_ALGEBRAIC,
+    CONTACT_PRELOAD,
+    CONTACT_STATE,
     I_FCM,
     I_FCZ,
     I_LAW,
@@ -82,9 +83,12 @@ from frictionstage.layout import (
     Q_INPUT,
     Q_LEVER,
     Q_VISCOUS,
+    ContactKind,
     StateLayout,
     n_packed,
 )
+from frictionstage.friction import _thesis_force
+from frictionstage.kinematics import thesis_jacobian
 from frictionstage.params import StageParameters
 
 __all__ = [
@@ -101,7 +105,7 @@ __all__ = [
 BAUMGARTE_RATE = 2e4
 
 # Compile-time switches and kernels of the templates, bound per model configuration by
-# frictionstage.core; these module values (the thesis model) only keep the templates
+# frictionstage.engine.core; these module values (the thesis model) only keep the templates
 # readable, linted and runnable as plain Python.
 LAW_FORCE = _thesis_force
 LAW_CONE = None
@@ -110,12 +114,9 @@ DRIVE = single_harmonic_voltages
 GRAPH_RHS = None  # the bond graph's generated right-hand side (frictionstage.bondgraph.plug)
 
 
-_CONTACT_KINDS = {"state": 0.0, "algebraic": 1.0, "preload": 2.0}
-
-
 def pack_parameters(params: StageParameters, model=None) -> np.ndarray:
     """The parameters the compiled model reads, as the flat float64 vector of
-    :mod:`frictionstage.layout` (slots ``P_*``)."""
+    :mod:`frictionstage.engine.layout` (slots ``P_*``)."""
     n = params.n_actuators
     P = np.zeros(n_packed(n))
     P[P_MS] = params.stage_mass
@@ -137,7 +138,7 @@ def pack_parameters(params: StageParameters, model=None) -> np.ndarray:
         P[P_LOAD_X : P_LOAD_T + 1] = model.external_load
         P[P_KIN_EXACT] = 1.0 if model.kinematics == "exact" else 0.0
         P[P_TRIPOD_NONLINEAR] = 1.0 if model.tripod == "nonlinear" else 0.0
-        P[P_CONTACT_KIND] = _CONTACT_KINDS[model.normal_contact]
+        P[P_CONTACT_KIND] = float(ContactKind.of(model.normal_contact))
     P[P_J : P_J + 9] = thesis_jacobian(params.element_positions(), params.tip_length).ravel()
     P[P_POS : P_POS + 2 * n] = params.actuator_positions().ravel()
     return P
@@ -150,7 +151,7 @@ def rhs_fast(t, y, mode, P, FP, DP, out, rw):  # pragma: no cover - compiled
     For the thesis's kinematics, linear tripod and ``Fcz`` states, with a memoryless
     friction law (``LAW_FORCE``) and any drive (``DRIVE``); ``mode[j]`` is non-zero while
     actuator ``j`` is in contact.  Reads only the states below ``I_Z`` and the stage
-    position (see :func:`frictionstage.integrate.stage_input_fast`).  ``rw`` (the general
+    position (see :func:`frictionstage.engine.integrate.stage_input_fast`).  ``rw`` (the general
     model's workspace) is not used.
     """
     ms = P[P_MS]
@@ -307,7 +308,7 @@ def rhs_general(t, y, mode, P, FP, DP, out, rw):  # pragma: no cover - compiled
     stick phase: the tangential force is the one that keeps the contact's slip at zero,
     found from the linear system of the contact accelerations, with Baumgarte
     stabilisation).  ``rw`` is the right-hand side's workspace
-    (:class:`frictionstage.integrate.RhsWork`); after the call it holds per contact the
+    (:class:`frictionstage.engine.integrate.RhsWork`); after the call it holds per contact the
     tangential force (``rw.fx``, ``rw.fy``), the normal force (``rw.fz``) and the slip
     (``rw.dvx``, ``rw.dvy``).
     """
@@ -331,7 +332,7 @@ def rhs_general(t, y, mode, P, FP, DP, out, rw):  # pragma: no cover - compiled
     contact_kind = int(P[P_CONTACT_KIND])
     zs = 0.0
     vzs = 0.0
-    if contact_kind == 2:
+    if contact_kind == CONTACT_PRELOAD:
         zs = y[I_ZS]
         vzs = y[I_VZS]
     e = rw.volts
@@ -396,10 +397,10 @@ def rhs_general(t, y, mode, P, FP, DP, out, rw):  # pragma: no cover - compiled
         stored[j] = 0.0
         viscous[j] = 0.0
         if mode[j] != MODE_FREE:
-            if contact_kind == 0:
+            if contact_kind == CONTACT_STATE:
                 fz[j] = y[I_FCZ + j]
                 fz_rate = kz * vaz
-            elif contact_kind == 1:
+            elif contact_kind == CONTACT_ALGEBRAIC:
                 fz[j] = kz * (height - gap)
                 fz_rate = kz * vaz
             else:
@@ -469,7 +470,7 @@ def rhs_general(t, y, mode, P, FP, DP, out, rw):  # pragma: no cover - compiled
     out[Q_INPUT] = p_in + load_x * vx + load_y * vy + load_t * om
     out[Q_ELEMENT] = d_el
     bearing = bs * (vx * vx + vy * vy) + bth * om * om
-    if contact_kind == 2:
+    if contact_kind == CONTACT_PRELOAD:
         bearing += P[P_BZ] * vzs * vzs
         out[I_ZS] = vzs
         sum_fz = 0.0
@@ -623,7 +624,7 @@ def contact_gap_general(y, j, P, jac):  # pragma: no cover - compiled
     else:
         hgt = P[P_J31] * y[b] + P[P_J31 + 1] * y[b + 1] + P[P_J31 + 2] * y[b + 2]
         rate = P[P_J31] * y[bv] + P[P_J31 + 1] * y[bv + 1] + P[P_J31 + 2] * y[bv + 2]
-    if P[P_CONTACT_KIND] == 2.0:
+    if int(P[P_CONTACT_KIND]) == CONTACT_PRELOAD:
         hgt -= y[I_ZS]
         rate -= y[I_VZS]
     return hgt - P[P_GAP], rate

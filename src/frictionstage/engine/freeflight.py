@@ -14,7 +14,7 @@ v^2`` (exact integrals of exponential products), the input work is that plus the
 the elements' stored energy, and the bearing work is the external load's work minus the
 stage's gain of kinetic energy.
 
-These are templates compiled by :mod:`frictionstage.core`; the drive's harmonic form and
+These are templates compiled by :mod:`frictionstage.engine.core`; the drive's harmonic form and
 the per-phase coefficients live in a :data:`FreeFlightWork` (made by
 :func:`make_free_flight_work`).
 """
@@ -27,7 +27,7 @@ from collections import namedtuple
 
 import numpy as np
 
-from frictionstage.layout import (
+from frictionstage.engine.layout import (
     I_FCM,
     I_FCZ,
     I_OMEGA,

@@ -1,0 +1,16 @@
+"""The compiled engine: the numbers it reads, the templates it compiles, the compiler.
+
+- :mod:`~frictionstage.engine.layout`: the one table of named slots (state layout, packed
+  parameters, modes, events, contact kinds, statuses);
+- :mod:`~frictionstage.engine.model`: the right-hand sides (thesis and general model) and
+  the contact functions, as templates;
+- :mod:`~frictionstage.engine.freeflight`: the closed-form solution while no tip touches;
+- :mod:`~frictionstage.engine.integrate`: the stepping loop (DOP853, event location, dense
+  output, samples) and its workspace;
+- :mod:`~frictionstage.engine.core`: compiles the templates into one core per shape of
+  model and caches it on disk.
+
+The engine knows friction laws and drives only through their kernels and packed
+parameters, and external equations (the bond graph's) only as a value with a compiled
+right-hand side; :class:`frictionstage.stepping.Stepper` is its interface.
+"""
