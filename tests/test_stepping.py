@@ -142,3 +142,21 @@ def test_readings(problem):
         st.advance_cycles(1.5)  # type: ignore[arg-type]
     with pytest.raises(ParameterError, match="directions"):
         st.set_elliptical((0.0, 0.0), (1.0, 1.0))
+
+
+def test_an_absurd_call_is_refused_before_it_starts(problem):
+    """A billion cycles would run for days: refused at once with the expected cost, as the
+    command line refuses it; a call far beyond solver.max_steps is refused naming it.  The
+    stepper is unchanged and goes on."""
+    st = Stepper(problem)
+    st.advance_cycles(1)
+    before = st.full_state
+    with pytest.raises(ParameterError, match="refused: about .* integration steps"):
+        st.advance_cycles(10**9)
+    np.testing.assert_array_equal(st.full_state, before)
+    assert st.time == pytest.approx(1e-3)
+    st.advance_cycles(1)
+    few = Stepper(problem.replace(solver=problem.solver.replace(max_steps=1000)))
+    with pytest.raises(ParameterError, match="max_steps"):
+        few.advance_cycles(100_000)
+    few.advance_cycles(10)

@@ -423,10 +423,11 @@ def _check_angles(name: str, value: Any, least: int, most: int) -> tuple[float, 
 
 def _check_tripod_layout(angles_deg: tuple[float, float, float], radius: float) -> None:
     ang = np.deg2rad(np.asarray(angles_deg))
-    x, y = radius * np.cos(ang), radius * np.sin(ang)
-    # Twice the signed area of the elements' triangle: the denominator of equations 2-3.
+    # Twice the signed area of the elements' triangle (the denominator of equations 2-3),
+    # over radius^2: on the unit circle, so that no radius overflows it.
+    x, y = np.cos(ang), np.sin(ang)
     det = (x[1] * y[2] - x[2] * y[1]) - (x[0] * y[2] - x[2] * y[0]) + (x[0] * y[1] - x[1] * y[0])
-    if abs(det) < 1e-6 * radius**2:
+    if abs(det) < 1e-6:
         raise ParameterError(
             f"element_angles_deg: the three elements of a tripod are collinear or coincide "
             f"({list(angles_deg)}); the tip position (equations 1-3) is undefined"

@@ -236,6 +236,14 @@ def estimate_cost(problem: Problem, duration: float) -> CostEstimate:
 
 _NO_EVENTS = (np.empty(0), np.empty(0, dtype=np.int64), np.empty(0, dtype=np.int64))
 
+#: Calls longer than this many drive periods have their cost estimated first (shorter
+#: ones cannot be absurd, and a per-cycle caller pays nothing for the check).
+_COST_CHECK_PERIODS = 1000
+#: A call is refused when its estimate exceeds this many times the steps left: the
+#: estimate is pessimistic (contact all the time, 1.5 steps per fastest time scale: 130
+#: steps per cycle of the thesis stage, which takes 13), so only a wide margin is sure.
+_MAX_STEPS_MARGIN = 100.0
+
 
 #: The free-flight work's arrays that hold an open phase's closed-form solution.
 _FREE_PHASE_FIELDS = ("lam", "bt", "a", "gb", "ga", "zc", "q", "gc", "y0")
@@ -565,6 +573,8 @@ class Stepper:
         t_end = check_number("t_end", t_end, "finite")
         if not t_end > self._t:
             raise ParameterError(f"t_end: must lie after the current time {self._t}, got {t_end}")
+        if t_end - self._t > _COST_CHECK_PERIODS * self._period:
+            self._check_cost(t_end - self._t)
         core = self._core
         if sampler is None:
             cfg = self._cfg
@@ -613,6 +623,22 @@ class Stepper:
             if progress is not None:
                 progress(float(ls_f[LS_T]))
         self._t = t_end
+
+    def _check_cost(self, duration: float) -> None:
+        """Refuse, before it starts, a call whose expected cost is absurd (as the command
+        line does) or far beyond the steps the solver options allow."""
+        cost = estimate_cost(self._problem, duration)
+        left = self._problem.solver.max_steps - int(
+            self._stats[SS_STEPS] + self._stats[SS_REJECTED]
+        )
+        if cost.refuse:
+            raise ParameterError(f"duration: {duration:.6g} s: {cost.message}")
+        if cost.steps > _MAX_STEPS_MARGIN * left:
+            raise ParameterError(
+                f"duration: {duration:.6g} s needs {cost.message.split(';')[0]}, far beyond "
+                f"the {left} steps that solver.max_steps leaves; advance in shorter calls "
+                "with a larger max_steps, or less"
+            )
 
     def _take_events(self, n_ev: int, t_end: float) -> None:
         """Book the ``n_ev`` events the loop just wrote.  The loop counts every contact
