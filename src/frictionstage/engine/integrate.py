@@ -784,7 +784,7 @@ def locate_switches(t, h, y, mode, cfg, rk, ev, rw):  # pragma: no cover - compi
                 upward = mode[j] == MODE_FREE
                 roots[j] = general_root(EF_CONTACT, j, upward, t, h, y, mode, cfg, rk, ev, rw,
                                         16)  # fmt: skip
-            if froots[j] >= 0.0:
+            if STICK and froots[j] >= 0.0:
                 froots[j] = general_root(EF_STICK_SLIP, j, False, t, h, y, mode, cfg, rk, ev,
                                          rw, 8)  # fmt: skip
     else:

@@ -112,6 +112,7 @@ LAW_CONE = None
 LAW_SLIP = None
 DRIVE = single_harmonic_voltages
 GRAPH_RHS = None  # the bond graph's generated right-hand side (frictionstage.bondgraph.plug)
+STICK = False  # the friction law has a stick phase (else the sticking forces are not compiled)
 
 
 def pack_parameters(params: StageParameters, model=None) -> np.ndarray:
@@ -433,7 +434,7 @@ def rhs_general(t, y, mode, P, FP, DP, out, rw):  # pragma: no cover - compiled
             out[bz + i] = v
             p_in += nmod * e[j, i] * v
             d_el += ba * v * v
-    if n_stick > 0:
+    if STICK and n_stick > 0:
         stick_forces(y, mode, P, rw, om)
         for j in range(N_ACT):
             if mode[j] == MODE_STICK:
