@@ -53,7 +53,8 @@ def _globals_of(name):
 def test_shared_templates_depend_on_the_actuator_count_alone():
     """A shared template (compiled once per number of actuators for every shape) reads no
     switch of a shape and no layout offset beyond those of the actuator count, directly or
-    through what it calls."""
+    through what it calls; a universal one (compiled once for every core) reads no offset
+    that depends on the actuator count either."""
     from frictionstage.engine import layout
 
     templates = {n for names in core_module.TEMPLATE_MODULES.values() for n in names}
@@ -67,12 +68,27 @@ def test_shared_templates_depend_on_the_actuator_count_alone():
         "N_LAW",
         "N_ALL",
     }
-    for name in core_module.SHARED:
+    fixed = {"I_VX", "I_VY", "I_OMEGA", "I_FCZ"}  # the same for every number
+    shared, universal = set(core_module.SHARED), set(core_module.UNIVERSAL)
+    assert not shared & universal
+    for name in shared | universal:
         names = _globals_of(name)
         assert not names & per_shape, name
         assert not names & beyond, name
+        if name in universal:
+            assert not names & (n_only - fixed), name
         for callee in names & templates:
-            assert callee in core_module.SHARED, f"{name} calls {callee}, which is not shared"
+            allowed = universal if name in universal else shared | universal
+            assert callee in allowed, f"{name} calls {callee}, which is not shared with it"
+    four = layout.state_layout(4)
+    assert core_module.freeflight.free_offsets(4) == (
+        four.v,
+        four.fcm,
+        four.z,
+        four.x,
+        four.quadratures,
+        four.n_core,
+    )
 
 
 def test_the_package_laws_drives_and_options_share_cores(problem):

@@ -53,9 +53,13 @@ def test_failures_become_status_codes():
     assert bad_value["status"] == CaseStatus.INVALID
     assert bad_value["error"].startswith("gap:") or "gap" in bad_value["error"]
     # (the step limit is checked between calls of the compiled loop: a run long enough)
-    failed = run_case(BASE, {"solver.max_steps": 5}, 2.0)
+    failed = run_case(BASE, {"solver.max_steps": 5}, 0.5)
     assert failed["status"] == CaseStatus.SIMULATION_FAILED
     assert "more steps than allowed" in failed["error"]
+    # a run whose expected cost is far beyond the limit is refused before it starts
+    refused = run_case(BASE, {"solver.max_steps": 5}, 2.0)
+    assert refused["status"] == CaseStatus.INVALID
+    assert "max_steps" in refused["error"]
 
     @derived_output("broken", units="m")
     def broken(case):

@@ -67,6 +67,7 @@ __all__ = [
 #: The modules whose functions are compiled together, and the template functions of each.
 TEMPLATE_MODULES = {
     freeflight: (
+        "free_offsets",
         "free_prepare",
         "tip_gap_free",
         "_int_exp",
@@ -119,12 +120,11 @@ TEMPLATE_MODULES = {
 #: The entry points (cached on disk); the other templates are compiled into them.
 ENTRY_POINTS = ("advance", "evaluate_rhs")
 
-#: Templates that depend on the number of actuators alone (no law, drive or model option,
-#: directly or through what they call; a test checks it): compiled once per number of
-#: actuators and shared by every core of that number, each cached on disk on its own, so
-#: that a further configuration compiles only what is its own (the free flight's closed
-#: form is about half of a core's compile).
-SHARED = (
+#: Templates that depend on nothing of a shape, not even the number of actuators (they take
+#: it from their arrays): the free flight's closed form, about half of a core's compile,
+#: compiled once for every core and cached on disk on its own (a test checks it).
+UNIVERSAL = (
+    "free_offsets",
     "free_prepare",
     "tip_gap_free",
     "_int_exp",
@@ -132,6 +132,14 @@ SHARED = (
     "_bracket_root",
     "_gaps_from",
     "free_scan",
+)
+
+#: Templates that depend on the number of actuators alone (no law, drive or model option,
+#: directly or through what they call; a test checks it): compiled once per number of
+#: actuators and shared by every core of that number, each cached on disk on its own, so
+#: that a further configuration compiles only what is its own (the free flight's closed
+#: form is about half of a core's compile).
+SHARED = (
     "tripod_state",
     "solve_in_place",
     "contact_gap_fast",
@@ -168,6 +176,7 @@ INLINED = (
     "stage_input",
     "tip_gap_free",
     "_gaps_from",
+    "free_offsets",
 )
 
 # Reassociation and contraction only: NaN and infinity must still be seen.
@@ -679,20 +688,30 @@ _SHARED_CORES: dict[tuple[int, bool], dict[str, Any]] = {}
 
 
 def _shared(n_actuators: int, runtime: bool) -> dict[str, Any]:
-    """The :data:`SHARED` templates compiled for ``n_actuators`` (once per process; each
-    cached on disk, so a later process loads them instead of compiling)."""
+    """The :data:`SHARED` templates compiled for ``n_actuators``, with the
+    :data:`UNIVERSAL` ones (``n_actuators = -1``: those alone), once per process; each is
+    cached on disk, so a later process loads them instead of compiling."""
     key = (n_actuators, runtime)
     done = _SHARED_CORES.get(key)
     if done is not None:
         return done
-    scope = _template_scope()
-    scope.update(state_layout(n_actuators).constants())
+    if n_actuators < 0:  # the templates of every number of actuators (UNIVERSAL)
+        scope = _template_scope()
+        tag = "all"
+        wanted = UNIVERSAL
+        out: dict[str, Any] = {}
+    else:
+        out = dict(_shared(-1, runtime))
+        scope = _template_scope()
+        scope.update(state_layout(n_actuators).constants())
+        scope.update(out)
+        tag = f"n{n_actuators}"
+        wanted = SHARED
     digest = _shared_hash()
-    tag = f"n{n_actuators}" + ("_nrt" if runtime else "")
-    out: dict[str, Any] = {}
+    tag += "_nrt" if runtime else ""
     for module, names in TEMPLATE_MODULES.items():
         for name in names:
-            if name not in SHARED:
+            if name not in wanted:
                 continue
             fn = _specialise(getattr(module, name), scope, f"{name}__{tag}__{digest}", module)
             if name in INLINED:
@@ -718,7 +737,7 @@ def _build(config: CoreConfig, runtime: bool = False) -> Core:
     compiled: dict[str, Any] = dict(shared)
     for module, names in TEMPLATE_MODULES.items():
         for name in names:
-            if name in SHARED:
+            if name in SHARED or name in UNIVERSAL:
                 continue
             template = getattr(module, name)
             if name in compiled:

@@ -28,16 +28,11 @@ from collections import namedtuple
 import numpy as np
 
 from frictionstage.engine.layout import (
-    I_FCM,
     I_FCZ,
     I_OMEGA,
-    I_V,
     I_VX,
     I_VY,
-    I_X,
-    I_Z,
-    N_ACT,
-    N_CORE,
+    N_QUADRATURES,
     P_BA,
     P_BS,
     P_BTH,
@@ -49,12 +44,12 @@ from frictionstage.engine.layout import (
     P_MA,
     P_MS,
     P_NMOD,
-    Q_BEARING,
-    Q_COULOMB,
-    Q_ELEMENT,
-    Q_INPUT,
-    Q_LEVER,
-    Q_VISCOUS,
+    QO_BEARING,
+    QO_COULOMB,
+    QO_ELEMENT,
+    QO_INPUT,
+    QO_LEVER,
+    QO_VISCOUS,
 )
 
 __all__ = [
@@ -135,6 +130,22 @@ def make_free_flight_work(n_actuators: int, harmonic=None, n_states: int = 1) ->
     )
 
 
+def free_offsets(n_act):  # pragma: no cover - compiled
+    """The state offsets of a model of ``n_act`` actuators (as
+    :class:`~frictionstage.engine.layout.StateLayout`): element velocities, compliance forces
+    and elongations, the stage pose, the quadratures and the first state after them.
+
+    The free-flight templates take the number of actuators from their arrays and these
+    offsets from it, so that one compiled free flight serves every number of actuators.
+    """
+    i_v = I_FCZ + n_act
+    i_fcm = i_v + 3 * n_act
+    i_z = i_fcm + 3 * n_act
+    i_x = i_z + 3 * n_act
+    q0 = i_x + 3
+    return i_v, i_fcm, i_z, i_x, q0, q0 + N_QUADRATURES
+
+
 def free_prepare(t0, y0, P, ff):  # pragma: no cover - compiled
     """Set up the closed-form solution from state ``y0`` at ``t0`` (into ``ff.*``).
 
@@ -160,7 +171,9 @@ def free_prepare(t0, y0, P, ff):  # pragma: no cover - compiled
     ff.lam[0] = lam1
     ff.lam[1] = lam2
     nh = ff.h_sin.shape[2]
-    for j in range(N_ACT):
+    n_act = ff.h_w.shape[0]
+    i_v, i_fcm, i_z, _, _, _ = free_offsets(n_act)
+    for j in range(n_act):
         w = ff.h_w[j]
         ga1 = 0j
         ga2 = 0j
@@ -169,9 +182,9 @@ def free_prepare(t0, y0, P, ff):  # pragma: no cover - compiled
             ff.gb[j, kk] = 0j
         for i in range(3):
             e = 3 * j + i
-            v0 = y0[I_V + e]
-            fcm0 = y0[I_FCM + e]
-            z0 = y0[I_Z + e]
+            v0 = y0[i_v + e]
+            fcm0 = y0[i_fcm + e]
+            z0 = y0[i_z + e]
             q = z0 - cm * fcm0  # constant of the motion
             u_d = nmod * cm * ff.h_off[j, i]
             up0 = u_d
@@ -254,7 +267,9 @@ def free_state(tau, t0, y0, P, ff, out):  # pragma: no cover - compiled
     d_el = 0.0
     e_el0 = 0.0
     e_el1 = 0.0
-    for j in range(N_ACT):
+    n_act = ff.h_w.shape[0]
+    i_v, i_fcm, i_z, i_x, q0, n_core = free_offsets(n_act)
+    for j in range(n_act):
         w = ff.h_w[j]
         if j == 0 or w != ff.h_w[j - 1]:
             # Integrals of exp((mu_m + mu_n) s) and exp((mu_m + conj mu_n) s), shared by the
@@ -289,9 +304,9 @@ def free_state(tau, t0, y0, P, ff, out):  # pragma: no cover - compiled
             cs[nh] = lam1 * a1
             cs[nh + 1] = lam2 * a2
             u = z - ff.q[e]
-            out[I_V + e] = v
-            out[I_FCM + e] = u / cm
-            out[I_Z + e] = z
+            out[i_v + e] = v
+            out[i_fcm + e] = u / cm
+            out[i_z + e] = z
             # ba * int v^2 with v = sum_m Re(c_m exp(mu_m s)).
             acc = 0.0
             for m in range(nm):
@@ -303,8 +318,8 @@ def free_state(tau, t0, y0, P, ff, out):  # pragma: no cover - compiled
                         ).real
                     )
             d_el += ba * acc
-            v0 = y0[I_V + e]
-            e_el0 += 0.5 * ma * v0 * v0 + 0.5 * cm * y0[I_FCM + e] * y0[I_FCM + e]
+            v0 = y0[i_v + e]
+            e_el0 += 0.5 * ma * v0 * v0 + 0.5 * cm * y0[i_fcm + e] * y0[i_fcm + e]
             e_el1 += 0.5 * ma * v * v + 0.5 * u * u / cm
     # the stage coasts under the bearings and the external load
     kin0 = 0.5 * ms * (y0[I_VX] ** 2 + y0[I_VY] ** 2) + 0.5 * inertia * y0[I_OMEGA] ** 2
@@ -323,18 +338,18 @@ def free_state(tau, t0, y0, P, ff, out):  # pragma: no cover - compiled
         else:
             out[I_VX + c] = v0 + force * tau / mass
             dx = v0 * tau + 0.5 * force * tau * tau / mass
-        out[I_X + c] = y0[I_X + c] + dx
+        out[i_x + c] = y0[i_x + c] + dx
         load_work += force * dx
     kin1 = 0.5 * ms * (out[I_VX] ** 2 + out[I_VY] ** 2) + 0.5 * inertia * out[I_OMEGA] ** 2
-    for j in range(N_ACT):
+    for j in range(n_act):
         out[I_FCZ + j] = y0[I_FCZ + j]
-    out[Q_INPUT] = y0[Q_INPUT] + d_el + (e_el1 - e_el0) + load_work
-    out[Q_ELEMENT] = y0[Q_ELEMENT] + d_el
-    out[Q_BEARING] = y0[Q_BEARING] + load_work + (kin0 - kin1)
-    out[Q_COULOMB] = y0[Q_COULOMB]
-    out[Q_VISCOUS] = y0[Q_VISCOUS]
-    out[Q_LEVER] = y0[Q_LEVER]
-    for k in range(N_CORE, y0.shape[0]):  # the friction law's states are frozen off contact
+    out[q0 + QO_INPUT] = y0[q0 + QO_INPUT] + d_el + (e_el1 - e_el0) + load_work
+    out[q0 + QO_ELEMENT] = y0[q0 + QO_ELEMENT] + d_el
+    out[q0 + QO_BEARING] = y0[q0 + QO_BEARING] + load_work + (kin0 - kin1)
+    out[q0 + QO_COULOMB] = y0[q0 + QO_COULOMB]
+    out[q0 + QO_VISCOUS] = y0[q0 + QO_VISCOUS]
+    out[q0 + QO_LEVER] = y0[q0 + QO_LEVER]
+    for k in range(n_core, y0.shape[0]):  # the friction law's states are frozen off contact
         out[k] = y0[k]
 
 
@@ -381,7 +396,7 @@ def _gaps_from(ew, e1, e2, ff, g, gd):  # pragma: no cover - compiled
     lam1 = ff.lam[0]
     lam2 = ff.lam[1]
     nh = ff.h_sin.shape[2]
-    for j in range(N_ACT):
+    for j in range(ff.h_w.shape[0]):
         w = ff.h_w[j]
         ga1 = ff.ga[j, 0] * e1
         ga2 = ff.ga[j, 1] * e2
@@ -410,7 +425,8 @@ def free_scan(tau_start, tau_max, grid, ff, simultaneity, roots):  # pragma: no 
     A scan that starts past the phase's start (a phase that goes on in a new call of the
     loop) visits the same grid points as one scan from the start would.
     """
-    for j in range(N_ACT):
+    n_act = ff.h_w.shape[0]
+    for j in range(n_act):
         roots[j] = -1.0
     g_prev = ff.gprev
     d_prev = ff.dprev
@@ -422,7 +438,7 @@ def free_scan(tau_start, tau_max, grid, ff, simultaneity, roots):  # pragma: no 
     mw = ff.mw
     lam1 = ff.lam[0]
     lam2 = ff.lam[1]
-    for j in range(N_ACT):
+    for j in range(n_act):
         ew[j] = cmath.exp(complex(0.0, ff.h_w[j] * tau_start))
         mw[j] = cmath.exp(complex(0.0, ff.h_w[j] * grid))
     e1 = cmath.exp(lam1 * tau_start)
@@ -438,7 +454,7 @@ def free_scan(tau_start, tau_max, grid, ff, simultaneity, roots):  # pragma: no 
     for kstep in range(k_first, nsteps + 1):
         if kstep == nsteps:
             s = tau_max
-            for j in range(N_ACT):
+            for j in range(n_act):
                 ew[j] = cmath.exp(complex(0.0, ff.h_w[j] * s))
             e1 = cmath.exp(lam1 * s)
             e2 = cmath.exp(lam2 * s)
@@ -446,18 +462,18 @@ def free_scan(tau_start, tau_max, grid, ff, simultaneity, roots):  # pragma: no 
             s = kstep * grid
             if kstep % 64 == 0 or (kstep == k_first and tau_start > 0.0):
                 # re-anchor against drift of the products (and off the grid's start)
-                for j in range(N_ACT):
+                for j in range(n_act):
                     ew[j] = cmath.exp(complex(0.0, ff.h_w[j] * s))
                 e1 = cmath.exp(lam1 * s)
                 e2 = cmath.exp(lam2 * s)
             else:
-                for j in range(N_ACT):
+                for j in range(n_act):
                     ew[j] *= mw[j]
                 e1 *= m1
                 e2 *= m2
         _gaps_from(ew, e1, e2, ff, g_now, d_now)
         found = False
-        for j in range(N_ACT):
+        for j in range(n_act):
             g = g_now[j]
             d = d_now[j]
             lo_b[j] = -1.0
@@ -490,7 +506,7 @@ def free_scan(tau_start, tau_max, grid, ff, simultaneity, roots):  # pragma: no 
             # The first root; tips that cross within `simultaneity` of it switch with it
             # (checked at its two sides instead of solving for each root).
             first = -1.0
-            for j in range(N_ACT):
+            for j in range(n_act):
                 if hi_b[j] < 0.0:
                     continue
                 if first < 0.0:
@@ -507,7 +523,7 @@ def free_scan(tau_start, tau_max, grid, ff, simultaneity, roots):  # pragma: no 
                     first = r
                 else:
                     roots[j] = _bracket_root(lo_b[j], hi_b[j], j, ff)
-            for j in range(N_ACT):
+            for j in range(n_act):
                 if roots[j] >= 0.0 and roots[j] - first > simultaneity:
                     roots[j] = -1.0
             return first
@@ -516,7 +532,7 @@ def free_scan(tau_start, tau_max, grid, ff, simultaneity, roots):  # pragma: no 
         a1 = abs(e1)
         a2 = abs(e2)
         quiet = True
-        for j in range(N_ACT):
+        for j in range(n_act):
             peak = ff.gc[j]
             for kk in range(ff.h_sin.shape[2]):
                 peak += abs(ff.gb[j, kk])

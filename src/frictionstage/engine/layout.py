@@ -208,6 +208,8 @@ def parameter_slots() -> dict[str, int]:
 # ------------------------------------------------------------------------ state layout
 N_QUADRATURES = 6
 QUADRATURE_NAMES = ("W_input", "D_element", "D_bearing", "D_coulomb", "D_viscous", "W_lever")
+# The quadratures' places after the first (Q_INPUT ... Q_LEVER below are absolute, for N = 3).
+QO_INPUT, QO_ELEMENT, QO_BEARING, QO_COULOMB, QO_VISCOUS, QO_LEVER = range(N_QUADRATURES)
 
 
 @dataclass(frozen=True)
