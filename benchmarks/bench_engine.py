@@ -14,7 +14,9 @@ Measured (the thesis's combined case, directions (75, 135, 15) deg, 1 kHz):
   the steps and right-hand side evaluations per cycle and the final position's distance from
   a run at ``rtol = 1e-12``;
 - ``stepper``: from Python, 2000 cycles as one ``advance_cycles(2000)`` against 2000 calls of
-  ``advance_cycles(1)``, and 2000 calls each preceded by ``set_elliptical``;
+  ``advance_cycles(1)``, and 2000 calls each preceded by ``set_elliptical``; the
+  right-hand side alone in a compiled loop (every tip in contact), and the floor it sets:
+  the right-hand side evaluations of a cycle times that cost;
 - ``--cold``: on an empty numba cache, the first result of the combined case, then five other
   built-in configurations, each a process of its own (minutes).
 """
@@ -57,6 +59,7 @@ STEPPER = textwrap.dedent(
     out = {}
     s = fresh(); t = time.process_time(); s.advance_cycles(n)
     out["batched"] = (time.process_time() - t) / n
+    rhs_per_cycle = s.statistics["rhs_evaluations"] / (n + 5)
     s = fresh(); t = time.process_time()
     for _ in range(n):
         s.advance_cycles(1)
@@ -66,6 +69,20 @@ STEPPER = textwrap.dedent(
         s.set_elliptical((75 + 1e-3 * (k % 7), 135, 15), 150.0)
         s.advance_cycles(1)
     out["set_elliptical + one per call"] = (time.process_time() - t) / n
+    # the right-hand side alone, in a compiled loop, every tip in contact
+    import numpy as np
+    from numba import njit
+    rhs = s._core.functions["rhs_fast"]
+    @njit
+    def many(k, t, y, mode, P, FP, DP, f, rw):
+        for i in range(k):
+            rhs(t + i * 1e-12, y, mode, P, FP, DP, f, rw)
+    y = s.full_state.copy(); mode = np.ones(3, dtype=np.int64); f = np.zeros(y.size)
+    args = (0.0, y, mode, s._P, s._FP, s._DP, f, s._ws.rw)
+    many(10, *args)
+    t = time.process_time(); many(1_000_000, *args)
+    out["rhs alone"] = (time.process_time() - t) / 1_000_000
+    out["rhs floor (rhs per cycle x rhs alone)"] = rhs_per_cycle * out["rhs alone"]
     print(json.dumps(out))
     """
 )
@@ -149,7 +166,8 @@ def measure(checkouts: list[Checkout], cold: bool, repeats: int) -> None:
             cpu_long, summaries[id(c)] = c.run("l", *long_flags)
             keep_min(c.res, "_long", cpu_long)
             for k, v in c.stepper().items():
-                keep_min(c.res, f"stepper: {k} [us/cycle]", v * 1e6)
+                unit = "us" if k == "rhs alone" else "us/cycle"
+                keep_min(c.res, f"stepper: {k} [{unit}]", v * 1e6)
     cycles = 10_000
     for c in checkouts:
         short = c.res["start: 1 ms run, whole process [s]"]
