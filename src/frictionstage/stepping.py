@@ -50,6 +50,7 @@ from frictionstage.engine.core import (
 from frictionstage.engine.integrate import (
     LI_DENSE_VALID,
     LI_FREE_VALID,
+    LI_RHS_STALE,
     LS_H,
     LS_T,
     SS_REJECTED,
@@ -332,7 +333,7 @@ class Stepper:
         self._ws.ls_f[LS_T] = t0
         self._ws.ls_f[LS_H] = min(1e-3 * period, self._h_max)
         spent_before = self._core.compile_s + self._core.load_s
-        self._core.evaluate_rhs(t0, y, mode, self._P, self._FP, self._DP, self._f, self._ws.rw)
+        self._ws.ls_i[LI_RHS_STALE] = 1  # the loop evaluates the derivative at the start
         self._ev_t = np.empty(_EVENT_CAPACITY)
         self._ev_j = np.empty(_EVENT_CAPACITY, dtype=np.int64)
         self._ev_kind = np.empty(_EVENT_CAPACITY, dtype=np.int64)
@@ -832,15 +833,7 @@ class Stepper:
         self._ws.ls_i[LI_DENSE_VALID] = 0
         self._ws.ls_i[LI_FREE_VALID] = 0
         self._pending = _NO_EVENTS
-        args = (self._t, self._y, self._mode, self._P, self._FP, self._DP, self._f, self._ws.rw)
-        rhs = self._typed.get("rhs")
-        if rhs is None:
-            self._core.evaluate_rhs(*args)
-            rhs = self._core.typed_entry("evaluate_rhs", args)
-            if rhs is not None:
-                self._typed["rhs"] = rhs
-        else:
-            rhs(*args)
+        self._ws.ls_i[LI_RHS_STALE] = 1  # the next call of the loop starts with it
 
     def _restore_loop_scalars(self) -> None:
         self._ws.ls_f[LS_T] = self._t

@@ -117,7 +117,9 @@ TEMPLATE_MODULES = {
     ),
 }
 
-#: The entry points (cached on disk); the other templates are compiled into them.
+#: The entry points (cached on disk); the other templates are compiled into them.  A run
+#: loads ``advance`` alone; ``evaluate_rhs`` (the right-hand side from Python, for tests and
+#: tools) is compiled only when it is called.
 ENTRY_POINTS = ("advance", "evaluate_rhs")
 
 #: Templates that depend on nothing of a shape, not even the number of actuators (they take

@@ -154,9 +154,9 @@ STATS = ("steps", "rejected_steps", "rhs_evaluations", "events", "dense_outputs"
 LS_T, LS_H, LS_H_START, LS_T_PREV, LS_H_PREV, LS_FREE_T0 = range(6)
 LOOP_FLOATS = ("t", "h", "h_contact_start", "t_previous_step", "h_previous_step",
                "free_phase_start")  # fmt: skip
-LI_NEXT_SAMPLE, LI_REJECTED, LI_AFTER_START, LI_DENSE_VALID, LI_FREE_VALID = range(5)
+LI_NEXT_SAMPLE, LI_REJECTED, LI_AFTER_START, LI_DENSE_VALID, LI_FREE_VALID, LI_RHS_STALE = range(6)
 LOOP_INTS = ("next_sample", "step_rejected", "after_contact_start", "dense_valid",
-             "free_phase_open")  # fmt: skip
+             "free_phase_open", "rhs_stale")  # fmt: skip
 
 LoopConfig = namedtuple(
     "LoopConfig",
@@ -961,6 +961,10 @@ def advance(y, f, mode, y_end, mode_end, t_end, cfg, ws, out_t, out_y, out_mode,
     min_factor = 0.2
     max_factor = 10.0
     exponent = -1.0 / 8.0
+    if ls_i[LI_RHS_STALE] != 0:
+        # the state was set from outside (a start or a restart): its derivative first
+        RHS(t, y, mode, P, cfg.FP, cfg.DP, f, rw)
+        ls_i[LI_RHS_STALE] = 0
     # ---- what falls inside the last step of an earlier call: its samples, the end state
     if ls_i[LI_DENSE_VALID] != 0:
         upto = t if t < sample_limit else sample_limit
