@@ -13,8 +13,8 @@ Measured (the thesis's combined case, directions (75, 135, 15) deg, 1 kHz):
 - ``per cycle``: a warm 10 s ``simulate`` at 1 ms samples minus the 1 ms one, per cycle, with
   the steps and right-hand side evaluations per cycle and the final position's distance from
   a run at ``rtol = 1e-12``;
-- ``stepper``: from Python, 2000 cycles as one ``advance_cycles(2000)`` against 2000 calls of
-  ``advance_cycles(1)``, and 2000 calls each preceded by ``set_elliptical``; the
+- ``stepper``: from Python, 10,000 cycles as one ``advance_cycles(10000)`` against 10,000
+  calls of ``advance_cycles(1)``, and 10,000 calls each preceded by ``set_elliptical``; the
   right-hand side alone in a compiled loop (every tip in contact), and the floor it sets:
   the right-hand side evaluations of a cycle times that cost;
 - ``--cold``: on an empty numba cache, the first result of the combined case, then five other
@@ -28,6 +28,7 @@ import json
 import os
 import resource
 import shutil
+import statistics
 import subprocess
 import sys
 import tempfile
@@ -134,13 +135,9 @@ class Checkout:
         return _simulate(self.env, self.work / name, *flags)
 
     def stepper(self) -> dict[str, float]:
-        r = subprocess.run([sys.executable, "-c", STEPPER, "2000"], env=self.env,
+        r = subprocess.run([sys.executable, "-c", STEPPER, "10000"], env=self.env,
                            capture_output=True, text=True, check=True)  # fmt: skip
         return json.loads(r.stdout)
-
-
-def keep_min(res: dict[str, float], key: str, value: float) -> None:
-    res[key] = min(value, res.get(key, value))
 
 
 def measure(checkouts: list[Checkout], cold: bool, repeats: int) -> None:
@@ -159,21 +156,27 @@ def measure(checkouts: list[Checkout], cold: bool, repeats: int) -> None:
     for c in checkouts:
         c.run("w", *short_flags)  # warm the cache
     long_flags = (*COMBINED, "--duration", "10", "--sample-interval", "1e-3")
+    # Each repeat measures a 1 ms run and a 10 s run back to back (their difference is the
+    # per-cycle cost of that moment) and the stepper; the medians over repeats are kept,
+    # which a drift of the machine's speed moves less than a minimum of each would.
     summaries = {}
+    cycles = 10_000
+    samples: dict[int, dict[str, list[float]]] = {id(c): {} for c in checkouts}
     for _ in range(repeats):
         for c in checkouts:
-            keep_min(c.res, "start: 1 ms run, whole process [s]", c.run("s", *short_flags)[0])
+            got = samples[id(c)]
+            short = c.run("s", *short_flags)[0]
             cpu_long, summaries[id(c)] = c.run("l", *long_flags)
-            keep_min(c.res, "_long", cpu_long)
+            got.setdefault("start: 1 ms run, whole process [s]", []).append(short)
+            got.setdefault("per cycle: (10 s run - 1 ms run) / cycle [us]", []).append(
+                (cpu_long - short) / (cycles - 1) * 1e6
+            )
             for k, v in c.stepper().items():
                 unit = "us" if k == "rhs alone" else "us/cycle"
-                keep_min(c.res, f"stepper: {k} [{unit}]", v * 1e6)
-    cycles = 10_000
+                got.setdefault(f"stepper: {k} [{unit}]", []).append(v * 1e6)
     for c in checkouts:
-        short = c.res["start: 1 ms run, whole process [s]"]
-        c.res["per cycle: (10 s run - 1 ms run) / cycle [us]"] = (
-            (c.res.pop("_long") - short) / (cycles - 1) * 1e6
-        )
+        for k, values in samples[id(c)].items():
+            c.res[k] = statistics.median(values)
         solver = summaries[id(c)]["solver"]
         c.res["per cycle: steps"] = solver["steps"] / cycles
         c.res["per cycle: rejected steps"] = solver["rejected_steps"] / cycles
@@ -188,7 +191,7 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--baseline", help="git revision to compare with (omit: this checkout only)")
     ap.add_argument("--cold", action="store_true", help="also the cold compiles (minutes)")
-    ap.add_argument("--repeats", type=int, default=3, help="runs per warm number (the best)")
+    ap.add_argument("--repeats", type=int, default=5, help="runs per warm number (the median)")
     ap.add_argument("--json", type=Path, help="also write the numbers here")
     args = ap.parse_args()
     with tempfile.TemporaryDirectory(prefix="bench-engine-") as tmp:
