@@ -377,16 +377,19 @@ def drive_data(config: CoreConfig, compiled_drive) -> np.ndarray:
     return np.append(dp, float(BUILTIN_DRIVE_KERNELS.index(compiled_drive.kernel)))
 
 
-def _switch(kind: str, kernels: tuple, args: str) -> Any:
+def _switch(kind: str, kernels: tuple, args: str, inline: int | None = None) -> Any:
     """A kernel that calls one of ``kernels`` by the code in the last element of its
-    packed vector (its first argument is that vector for laws, its second for drives)."""
+    packed vector (its first argument is that vector for laws, its second for drives).
+    The first ``inline`` kernels (default: all) are inlined into it; the others are called
+    (compiled once per process, not once per place that calls the switch)."""
     vec = args.split(",")[1 if kind == "drive" else 0].strip()
     lines = [f"def {kind}_switch({args}):", f"    code = {vec}[{vec}.shape[0] - 1]"]
     for i in range(len(kernels) - 1):
         lines.append(f"    if code == {float(i)}:")
         lines.append(f"        return K{i}({args})")
     lines.append(f"    return K{len(kernels) - 1}({args})")
-    scope = {f"K{i}": _inlined(k) for i, k in enumerate(kernels)}
+    n_inline = len(kernels) if inline is None else inline
+    scope = {f"K{i}": _inlined(k) if i < n_inline else k for i, k in enumerate(kernels)}
     exec("\n".join(lines), scope)  # noqa: S102 - our own source, a fixed if-chain
     return njit(inline="always")(scope[f"{kind}_switch"])
 
@@ -409,7 +412,9 @@ def _law_kernel(config: CoreConfig, which: str) -> Any:
 
 def _drive_kernel(config: CoreConfig) -> Any:
     if config.drive_kernel is BUILTIN_DRIVES:
-        return _switch("drive", BUILTIN_DRIVE_KERNELS, "t, dp, j, c0, c1, c2")
+        # the elliptical and DC drives' kernel inline (the thesis's fast path), the general
+        # harmonic and the sampled ones called
+        return _switch("drive", BUILTIN_DRIVE_KERNELS, "t, dp, j, c0, c1, c2", inline=1)
     return _inlined(config.drive_kernel)
 
 
