@@ -357,7 +357,7 @@ class Stepper:
         self._setup_cpu_s = self._core.compile_s + self._core.load_s - spent_before
         # the loop called without numba's dispatch, per kind of call (with samples or not);
         # every argument is an array or tuple this stepper made, so the types are fixed
-        self._typed: dict[Any, Any] = {}
+        self._typed: dict[bool, Any] = {}
         self._tau_min: float | None = None
 
     # ------------------------------------------------------------------ set-up

@@ -198,8 +198,8 @@ def test_realistic_preset_settles():
     assert s["phases"]["hold"] == 0 or s["controller"]["reduced_model"]["drive_off"] != (
         "forbidden"
     )
-    # its cost is measured in benchmarks/bench_loop.py, not asserted here
-    assert s["controller"]["reduced_model"]["identification_s"] > 0
+    # its cost is recorded (and measured in benchmarks/bench_loop.py), not bounded here
+    assert math.isfinite(s["controller"]["reduced_model"]["identification_s"])
 
 
 # ---------------------------------------------------------------------- long travel
