@@ -215,3 +215,20 @@ def test_warmup_command(tmp_path):
     assert r.stdout.startswith("thesis: ready")
     r = subprocess.run([*cmd, "--shape", "nosuch"], capture_output=True, text=True, timeout=60)
     assert r.returncode == 2 and "nosuch" in r.stderr
+
+
+def test_stale_cache_files_of_shared_templates_are_pruned(tmp_path):
+    """Cache files of an older source version of a shared template go; the current ones,
+    other templates' and other tags' stay."""
+    names = {
+        "freeflight.free_scan__all__old0000000000000-415.py311.nbi": False,
+        "freeflight.free_scan__all__old0000000000000-415.py311.1.nbc": False,
+        "freeflight.free_scan__all__new0000000000000-415.py311.nbi": True,
+        "freeflight.free_scan__all_nrt__old0000000000000-415.py311.nbi": True,
+        "integrate.advance__n3_thesis2_builtin_drives_f__old0000000000000-908.py311.nbi": True,
+    }
+    for name in names:
+        (tmp_path / name).write_text("")
+    core_module._prune_stale("all", "new0000000000000", str(tmp_path), ("free_scan",))
+    for name, kept in names.items():
+        assert (tmp_path / name).exists() == kept, name

@@ -727,6 +727,9 @@ def _shared(n_actuators: int, runtime: bool) -> dict[str, Any]:
                 jitted = njit(cache=True, fastmath=FASTMATH.get(name, False), _nrt=runtime)(fn)
             out[name] = jitted
             scope[name] = jitted
+    cached = [out[n] for n in wanted if n not in INLINED]
+    if cached:
+        _prune_stale(tag, digest, getattr(cached[0]._cache, "cache_path", None), wanted)
     _SHARED_CORES[key] = out
     return out
 
@@ -779,19 +782,24 @@ def _build(config: CoreConfig, runtime: bool = False) -> Core:
     return core
 
 
-def _prune_stale(tag: str, digest: str, cache_path: str | None) -> None:
-    """Remove numba cache files of this configuration's older source versions (in the
-    folder numba caches into: beside the sources, or below ``NUMBA_CACHE_DIR``)."""
+def _prune_stale(
+    tag: str, digest: str, cache_path: str | None, names: tuple[str, ...] = ENTRY_POINTS
+) -> None:
+    """Remove numba cache files of ``names`` (default: the entry points) cached under
+    ``tag`` by older source versions (in the folder numba caches into: beside the
+    sources, or below ``NUMBA_CACHE_DIR``)."""
     if not cache_path:
         return
     folder = Path(cache_path)
     if not folder.is_dir():
         return
-    pattern = re.compile(rf"^integrate\.({'|'.join(ENTRY_POINTS)})__{re.escape(tag)}__(\w+)-")
+    modules = "|".join(m.__name__.rsplit(".", 1)[-1] for m in TEMPLATE_MODULES)
+    which = "|".join(re.escape(n) for n in names)
+    pattern = re.compile(rf"^({modules})\.({which})__{re.escape(tag)}__(\w+)-")
     try:
         for path in folder.iterdir():
             m = pattern.match(path.name)
-            if m and m.group(2) != digest:
+            if m and m.group(3) != digest:
                 path.unlink(missing_ok=True)
     except OSError:
         pass  # a read-only install keeps its files; they are never loaded again
