@@ -436,6 +436,15 @@ def _add_model_args(p, laws, kinematics, tripods, contacts) -> None:
 def _add_param_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--preset", default=None, metavar="NAME", help="parameter preset (thesis)")
     p.add_argument(
+        "--plugin",
+        action="append",
+        default=[],
+        metavar="MODULE",
+        help="import a module (or a .py file) that registers friction laws, drives or outputs "
+        "before anything else; repeatable; recorded in the problem (a problem file names "
+        "its own as plugins = [...])",
+    )
+    p.add_argument(
         "--params",
         default=None,
         metavar="FILE.toml",
@@ -616,6 +625,11 @@ def load_problem_args(args: argparse.Namespace):
     if args.params is not None:
         # the file's values on top of the chosen preset (or of the file's own preset)
         problem, run = load_problem(args.params, base=problem if args.preset else None)
+    if getattr(args, "plugin", None):
+        from frictionstage.plugins import load
+
+        own = load(args.plugin, source="--plugin")
+        problem = problem.replace(plugins=tuple(dict.fromkeys((*problem.plugins, *own))))
     problem = _overrides(problem, args.set)
     changes = {
         name: getattr(args, name)
@@ -1080,14 +1094,11 @@ def _cmd_analyze(args: argparse.Namespace) -> int:
 
 def _analyze_voltages(args: argparse.Namespace, problem) -> int:
     from frictionstage.control.analysis import analyze_voltages, format_voltage_analysis
-    from frictionstage.drive import EllipticalDrive
+    from frictionstage.drive import STEERABLE
 
     if args.layout is not None:
         raise ParameterError("--layout: not with --voltages (it analyses the problem's stage)")
-    if not isinstance(problem.drive, EllipticalDrive):
-        raise ParameterError(
-            f"--voltages: needs an elliptical drive, the problem has {problem.drive.kind!r}"
-        )
+    problem.drive.require(STEERABLE, "--voltages")
     if problem.parameters.n_actuators != 3:
         raise ParameterError(
             "--voltages: the voltage-input linearisation is written for three tripods, the "
@@ -1173,10 +1184,53 @@ def _cmd_warmup(args: argparse.Namespace) -> int:
     return EXIT_FAILURE if failed else 0
 
 
+_FILE_FLAGS = ("--params", "--plant-params")
+
+
+def _preload_plugins(argv: Sequence[str]) -> None:
+    """Import the plugins that the command line names before its parser is built, so that
+    their laws and drives are choices of its flags: ``--plugin`` values (against the working
+    folder) and the ``plugins`` of the problem and study files it names (against each
+    file's folder).  A file that cannot be read is left for the command to report."""
+    from frictionstage.plugins import load
+
+    files: list[str] = []
+    for i, arg in enumerate(argv):
+        flag, eq, value = arg.partition("=")
+        if flag == "--plugin" or flag in _FILE_FLAGS:
+            if not eq:
+                if i + 1 >= len(argv):
+                    continue
+                value = argv[i + 1]
+            if flag == "--plugin":
+                load([value], source="--plugin")
+            else:
+                files.append(value)
+    if len(argv) > 1 and argv[0] == "study":
+        files.extend(a for a in argv[1:2] if not a.startswith("-"))
+    for name in files:
+        path = Path(name)
+        try:
+            data = tomllib.loads(path.read_text(encoding="utf-8-sig"))
+        except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError):
+            continue
+        where = f"{name!r}: plugins"
+        for table in (data, data.get("problem")):
+            if isinstance(table, dict) and "plugins" in table:
+                load(table["plugins"], path.parent, source=where)
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``frictionstage`` console script."""
     from frictionstage.outputs import Terminated, install_signal_handlers
 
+    argv = list(sys.argv[1:] if argv is None else argv)
+    try:
+        _preload_plugins(argv)
+    except ParameterError as exc:
+        command = next((a for a in argv if not a.startswith("-")), "")
+        print(f"frictionstage {command}: error: {exc}".replace("  ", " "), file=sys.stderr)
+        return EXIT_INPUT
     parser = _build_parser()
     try:
         args = parser.parse_args(argv)

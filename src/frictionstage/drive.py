@@ -27,6 +27,7 @@ numerically throughout.
 from __future__ import annotations
 
 import csv
+import dataclasses
 import math
 from abc import ABC, abstractmethod
 from collections.abc import Mapping, Sequence
@@ -51,6 +52,9 @@ __all__ = [
     "HarmonicDrive",
     "SampledDrive",
     "DRIVES",
+    "CAPABILITIES",
+    "STEERABLE",
+    "QUASISTATIC",
     "register_drive",
     "drive_from_mapping",
     "directions_for_twist",
@@ -318,10 +322,35 @@ class DriveSignal(ABC):
     :meth:`compiled` (a numba kernel and its packed data, and the harmonic form if there is
     one), :meth:`to_dict` and :meth:`from_dict`, and decorate it with
     :func:`register_drive`.
+
+    What a drive can do besides giving voltages it declares in :attr:`capabilities` (see
+    :data:`CAPABILITIES`); a tool that needs one asks :meth:`supports` or
+    :meth:`require`, never the drive's class.
     """
 
     kind: ClassVar[str]
     summary: ClassVar[str] = ""
+    #: The drive's capabilities (names in :data:`CAPABILITIES`).
+    capabilities: ClassVar[frozenset[str]] = frozenset()
+
+    def supports(self, capability: str) -> bool:
+        """Whether the drive declares ``capability`` (a name in :data:`CAPABILITIES`)."""
+        return capability in self.capabilities
+
+    def require(self, capability: str, user: str) -> None:
+        """Refuse, naming ``user`` (what needs it) and the drive, unless it supports
+        ``capability``.
+
+        Raises
+        ------
+        ParameterError
+            If the drive does not declare ``capability``.
+        """
+        if capability not in self.capabilities:
+            raise ParameterError(
+                f"drive: {user} needs a drive that is {capability} ({CAPABILITIES[capability]}); "
+                f"the problem's drive is {self.kind!r}"
+            )
 
     @property
     @abstractmethod
@@ -380,13 +409,74 @@ class DriveSignal(ABC):
         return 2.0 * math.pi / self.period
 
 
+#: Steerable: an elliptical drive per actuator (thesis equations 80-82) whose ellipse
+#: directions and amplitudes a controller sets.  Such a drive has ``directions_deg``,
+#: ``amplitudes``, ``frequencies``, ``ellipse_ratios`` and ``phases_deg`` (one value per
+#: actuator each) and ``steered(directions_deg, amplitudes)``, the same drive with those
+#: directions and amplitudes; its voltages are those of an :class:`EllipticalDrive` with
+#: these values.  The closed loop, the FMU's inputs, the voltage analysis and
+#: ``Stepper.set_elliptical`` need it.
+STEERABLE = "steerable"
+
+#: Quasi-static: the tips stay pressed on the stage and move slowly, so that they sit at
+#: (nearly) zero slip; it needs a friction law that holds there
+#: (:attr:`frictionstage.friction.FrictionLaw.holds_at_zero_slip`).
+QUASISTATIC = "quasistatic"
+
+#: The capabilities a drive can declare, with what each means.
+CAPABILITIES: dict[str, str] = {
+    STEERABLE: "an elliptical drive per actuator whose directions and amplitudes can be set",
+    QUASISTATIC: "the tips stay in contact and move slowly, at nearly zero slip",
+}
+
+_STEERABLE_MEMBERS = (
+    "directions_deg", "amplitudes", "frequencies", "ellipse_ratios", "phases_deg", "steered"
+)  # fmt: skip
+
 DRIVES: dict[str, type[DriveSignal]] = {}
 """The registered drive kinds by name."""
 
 
 def register_drive(cls: type[DriveSignal]) -> type[DriveSignal]:
-    """Class decorator: add a :class:`DriveSignal` kind to :data:`DRIVES`."""
-    DRIVES[cls.kind] = cls
+    """Class decorator: add a :class:`DriveSignal` kind to :data:`DRIVES`.
+
+    Raises
+    ------
+    ParameterError
+        If the class does not implement the contract (a concrete, frozen dataclass
+        subclass of :class:`DriveSignal` with a ``kind``) or its kind is taken by another
+        class.
+    """
+    import inspect
+
+    if not (isinstance(cls, type) and issubclass(cls, DriveSignal)):
+        raise ParameterError(f"drive: {cls!r} is not a DriveSignal subclass")
+    kind = getattr(cls, "kind", None)
+    if not isinstance(kind, str) or not kind.isidentifier():
+        raise ParameterError(f"drive: {cls.__name__} needs a kind (an identifier), got {kind!r}")
+    params = getattr(cls, "__dataclass_params__", None)
+    if not dataclasses.is_dataclass(cls) or params is None or not params.frozen:
+        raise ParameterError(f"drive: {cls.__name__} must be a frozen dataclass")
+    if inspect.isabstract(cls):
+        missing = ", ".join(sorted(cls.__abstractmethods__))
+        raise ParameterError(f"drive: {cls.__name__} does not implement {missing}")
+    unknown = sorted(set(cls.capabilities) - set(CAPABILITIES))
+    if unknown:
+        raise ParameterError(
+            f"drive: {cls.__name__} declares unknown capabilities {unknown}; valid: "
+            f"{', '.join(CAPABILITIES)}"
+        )
+    if STEERABLE in cls.capabilities:
+        names = {f.name for f in dataclasses.fields(cls)}
+        missing = [m for m in _STEERABLE_MEMBERS if m not in names and not hasattr(cls, m)]
+        if missing:
+            raise ParameterError(
+                f"drive: {cls.__name__} is declared steerable but has no {', '.join(missing)}"
+            )
+    known = DRIVES.get(kind)
+    if known is not None and known.__qualname__ != cls.__qualname__:
+        raise ParameterError(f"drive: the kind {kind!r} is taken by {known.__name__}")
+    DRIVES[kind] = cls
     return cls
 
 
@@ -403,13 +493,16 @@ def drive_from_mapping(
     """
     if not isinstance(data, Mapping):
         raise ParameterError(f"{source}: expected a table, got {data!r}")
+    from frictionstage.plugins import lookup
+
     kind = data.get("kind", "elliptical")
-    if kind not in DRIVES:
+    cls = lookup(DRIVES, kind)
+    if cls is None:
         raise ParameterError(
             f"{source}: unknown drive kind {kind!r}; valid kinds: {', '.join(DRIVES)}"
         )
     try:
-        return DRIVES[kind].from_dict(data, base_dir)
+        return cls.from_dict(data, base_dir)  # type: ignore[attr-defined]
     except ParameterError as exc:
         raise ParameterError(f"{source}: {exc}") from None
 
@@ -544,6 +637,7 @@ class EllipticalDrive(DriveSignal):
 
     kind: ClassVar[str] = "elliptical"
     summary: ClassVar[str] = "directional elliptical drive, equations 80-82"
+    capabilities: ClassVar[frozenset[str]] = frozenset({STEERABLE})
 
     directions_deg: tuple[float, ...]
     amplitude: float | tuple[float, ...] = 150.0
@@ -592,6 +686,12 @@ class EllipticalDrive(DriveSignal):
     @property
     def period(self) -> float:
         return 1.0 / min(self.frequencies)
+
+    def steered(
+        self, directions_deg: Sequence[float], amplitudes: float | Sequence[float]
+    ) -> EllipticalDrive:
+        """The same drive with these ellipse directions [deg] and amplitudes [V]."""
+        return dataclasses.replace(self, directions_deg=tuple(directions_deg), amplitude=amplitudes)
 
     def compiled(self, params: StageParameters) -> CompiledDrive:
         _check_count(self, params)
@@ -695,6 +795,7 @@ class DCDrive(DriveSignal):
 
     kind: ClassVar[str] = "dc"
     summary: ClassVar[str] = "fine mode: tips pressed by a DC voltage, moved slowly sideways"
+    capabilities: ClassVar[frozenset[str]] = frozenset({QUASISTATIC})
 
     directions_deg: tuple[float, ...]
     press_voltage: float = 100.0

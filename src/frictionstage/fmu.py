@@ -51,7 +51,7 @@ from typing import Any
 
 import numpy as np
 
-from frictionstage.drive import EllipticalDrive
+from frictionstage.drive import STEERABLE, EllipticalDrive
 from frictionstage.params import ParameterError, StageParameters
 from frictionstage.problem import Problem
 from frictionstage.stepping import Stepper
@@ -274,11 +274,7 @@ def _elliptical(problem: Problem) -> EllipticalDrive:
     if not isinstance(problem, Problem):
         raise ParameterError(f"problem: expected a Problem, got {type(problem).__name__}")
     drive = problem.drive
-    if not isinstance(drive, EllipticalDrive):
-        raise ParameterError(
-            f"drive: the FMU's inputs are the directions and amplitudes of an elliptical drive; "
-            f"the problem's drive is {drive.kind!r}"  # type: ignore[union-attr]
-        )
+    drive.require(STEERABLE, "the FMU (its inputs are the drive's directions and amplitudes)")
     return drive
 
 

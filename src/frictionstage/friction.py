@@ -155,7 +155,9 @@ class FrictionLaw(ABC):
     - :attr:`has_stick` and the ``cone`` and ``slip`` kernels if the stick phase is a
       constraint (the integrator then switches between slip and stick as located events);
     - optionally :meth:`stage_defaults`, the constructor arguments taken from the stage
-      (default: none).
+      (default: none);
+    - :attr:`holds_at_zero_slip`: False for a law whose force jumps at zero slip with no
+      stick phase to hold it (it cannot be integrated with tips at rest on the stage).
 
     then decorate the class with :func:`register_friction_law`.  The compiled core is built
     for the law the first time it is used and cached on disk; editing the law's source
@@ -166,6 +168,7 @@ class FrictionLaw(ABC):
     summary: ClassVar[str] = ""
     state_names: ClassVar[tuple[str, ...]] = ()
     has_stick: ClassVar[bool] = False
+    holds_at_zero_slip: ClassVar[bool] = True
 
     def __post_init__(self) -> None:
         for f in dataclasses.fields(self):  # type: ignore[arg-type]
@@ -414,6 +417,7 @@ class ThesisFriction(FrictionLaw):
 
     name: ClassVar[str] = "thesis"
     summary: ClassVar[str] = "Coulomb plus viscous, mu Fz dv/|dv| + Rv dv (eqs 52-57)"
+    holds_at_zero_slip: ClassVar[bool] = False  # the sign jumps, with no stick phase
 
     mu: float = _p(0.2, "1", "Coulomb friction coefficient")
     Rv: float = _p(10.0, "kg/s", "viscous friction resistance")
@@ -751,13 +755,13 @@ class LuGreFriction(FrictionLaw):
 
 
 def _law_class(name: Any) -> type[FrictionLaw]:
-    try:
-        return FRICTION_LAWS[name]
-    except (KeyError, TypeError):
-        valid = ", ".join(FRICTION_LAWS)
-        raise ParameterError(
-            f"friction: unknown friction law {name!r}; valid laws: {valid}"
-        ) from None
+    from frictionstage.plugins import lookup
+
+    found = lookup(FRICTION_LAWS, name)
+    if found is not None:
+        return found  # type: ignore[return-value]
+    valid = ", ".join(FRICTION_LAWS)
+    raise ParameterError(f"friction: unknown friction law {name!r}; valid laws: {valid}")
 
 
 def _construct(cls: type[FrictionLaw], params: Mapping[str, Any]) -> FrictionLaw:

@@ -43,6 +43,7 @@ from frictionstage.friction import (
     friction_law_from_stage,
 )
 from frictionstage.params import ParameterError, StageParameters
+from frictionstage.plugins import lookup
 
 __all__ = ["ModelOptions", "KINEMATICS", "TRIPODS", "NORMAL_CONTACTS", "EQUATIONS"]
 
@@ -110,12 +111,12 @@ class ModelOptions:
     def __post_init__(self) -> None:
         fr = self.friction
         if isinstance(fr, str):
-            if fr not in FRICTION_LAWS:
+            if lookup(FRICTION_LAWS, fr) is None:
                 raise ParameterError(
                     f"friction: unknown law {fr!r}; valid: {', '.join(FRICTION_LAWS)}"
                 )
         elif isinstance(fr, Mapping):
-            if "law" not in fr or fr["law"] not in FRICTION_LAWS:
+            if "law" not in fr or lookup(FRICTION_LAWS, fr["law"]) is None:
                 raise ParameterError(
                     f"friction: expected a table with law = one of {', '.join(FRICTION_LAWS)}, "
                     f"got {dict(fr)!r}"
@@ -326,13 +327,15 @@ class ModelOptions:
 
     def check(self, params: StageParameters, drive=None) -> None:
         """Refuse combinations that have no meaning, naming the option and the reason."""
-        from frictionstage.drive import DCDrive
+        from frictionstage.drive import QUASISTATIC
 
-        if isinstance(drive, DCDrive) and self.friction_name == "thesis":
+        law = self.friction_class
+        if drive is not None and drive.supports(QUASISTATIC) and not law.holds_at_zero_slip:
+            holding = [n for n, c in FRICTION_LAWS.items() if c.holds_at_zero_slip]
             raise ParameterError(
-                "friction: the thesis law has no stick state; with the DC drive the tips sit "
-                "at zero slip, where mu Fz dv/|dv| chatters and cannot be integrated; use "
-                "stick-slip, lugre or regularized"
+                f"friction: the {law.name} law has no stick state and its force jumps at zero "
+                f"slip; with the {drive.kind} drive the tips sit at zero slip, where it chatters "
+                f"and cannot be integrated; use {', '.join(holding)}"
             )
         if self.has_vertical and params.stage_mass * params.gravity + params.preload <= 0:
             raise ParameterError(

@@ -207,6 +207,11 @@ class Problem:
     preset : str, optional
         The preset the problem was built on (recorded in the TOML file; the parameters
         themselves are always written out in full).
+    plugins : tuple of str, optional
+        Modules that register the units the problem uses (a user's friction law or drive):
+        module names or ``.py`` files, imported when the problem is built and kept in
+        canonical form (:func:`frictionstage.plugins.resolve`), so that the problem file it
+        writes, and a copy sent to a study worker, import them again.
 
     Raises
     ------
@@ -221,8 +226,15 @@ class Problem:
     model: ModelOptions = field(default_factory=ModelOptions)
     solver: SolverOptions = field(default_factory=SolverOptions)
     preset: str | None = None
+    plugins: tuple[str, ...] = ()
 
     def __post_init__(self) -> None:
+        if self.plugins:
+            from frictionstage.plugins import load
+
+            object.__setattr__(self, "plugins", load(self.plugins))
+        elif not isinstance(self.plugins, tuple):
+            object.__setattr__(self, "plugins", tuple(self.plugins))
         checks = (
             ("parameters", StageParameters),
             ("model", ModelOptions),
@@ -261,11 +273,10 @@ class Problem:
 
     def replace(self, **changes: Any) -> Problem:
         """A copy with whole parts replaced (``parameters=``, ``drive=``, ...), validated."""
-        unknown = [k for k in changes if k not in (*SECTIONS, "preset")]
+        parts = (*SECTIONS, "preset", "plugins")
+        unknown = [k for k in changes if k not in parts]
         if unknown:
-            raise ParameterError(
-                f"problem: unknown part {unknown[0]!r}; valid: {', '.join((*SECTIONS, 'preset'))}"
-            )
+            raise ParameterError(f"problem: unknown part {unknown[0]!r}; valid: {', '.join(parts)}")
         return dataclasses.replace(self, **changes)
 
     # ------------------------------------------------------------------ mappings and TOML
@@ -274,6 +285,8 @@ class Problem:
         out: dict[str, Any] = {}
         if self.preset is not None:
             out["preset"] = self.preset
+        if self.plugins:
+            out["plugins"] = list(self.plugins)
         out["parameters"] = self.parameters.to_dict()
         out["model"] = self.model.to_dict()
         out["drive"] = self.drive.to_dict()  # type: ignore[union-attr]
@@ -299,6 +312,7 @@ class Problem:
             raise ParameterError(f"{source}: expected a table, got {data!r}")
         data = dict(data)
         data.pop("run", None)  # the command line's run settings: see load_problem
+        plugins = _load_plugins(data.pop("plugins", ()), base, base_dir, source)
         preset = data.pop("preset", None)
         if preset is not None and not isinstance(preset, str):
             raise ParameterError(f"{source}: preset: expected a name, got {preset!r}")
@@ -355,6 +369,7 @@ class Problem:
             model=model,
             solver=solver,
             preset=recorded,
+            plugins=plugins,
         )
 
     def to_toml_string(self) -> str:
@@ -517,6 +532,40 @@ class Problem:
 
     def __hash__(self) -> int:
         return hash(self.to_toml_string())
+
+    def __reduce__(self) -> tuple[Any, tuple[Any, ...]]:
+        # A copy in another process (a study worker) imports the plugins before it rebuilds
+        # the parts, whose classes may live in them.
+        import pickle
+
+        state = pickle.dumps({f.name: getattr(self, f.name) for f in dataclasses.fields(self)})
+        return _unpickle_problem, (self.plugins, state)
+
+
+def _unpickle_problem(plugins: tuple[str, ...], state: bytes) -> Problem:
+    import pickle
+
+    if plugins:
+        from frictionstage.plugins import load
+
+        load(plugins)
+    values = pickle.loads(state)
+    problem = object.__new__(Problem)
+    for name, value in values.items():
+        object.__setattr__(problem, name, value)
+    return problem
+
+
+def _load_plugins(
+    value: Any, base: Problem | None, base_dir: str | Path | None, source: str
+) -> tuple[str, ...]:
+    """Import a file's ``plugins`` (relative files against ``base_dir``) before its
+    sections are read; returns the base's plugins and these, canonical."""
+    from frictionstage.plugins import load
+
+    own = load(value, base_dir, source=f"{source}: plugins") if value else ()
+    inherited = base.plugins if base is not None else ()
+    return tuple(dict.fromkeys((*inherited, *own)))
 
 
 def _at_path(section: str, exc: ParameterError) -> ParameterError:

@@ -29,7 +29,7 @@ from typing import Any
 import numpy as np
 import xarray as xr
 
-from frictionstage.drive import DriveSignal, EllipticalDrive
+from frictionstage.drive import STEERABLE, DriveSignal
 from frictionstage.engine.layout import I_FCZ as FCZ
 from frictionstage.engine.layout import I_THETA as THETA
 from frictionstage.engine.layout import I_X as X
@@ -890,14 +890,8 @@ def reproduce(
     problems: dict[str, Problem] = {}
     for name, case in THESIS_CASES.items():
         drive = case.drive()
-        if isinstance(problem.drive, EllipticalDrive) and problem.n_actuators == 3:
-            drive = EllipticalDrive(
-                case.directions_deg,
-                amplitude=problem.drive.amplitudes,
-                ellipse_ratio=problem.drive.ellipse_ratios,
-                frequency=problem.drive.frequencies,
-                phase_deg=problem.drive.phases_deg,
-            )
+        if problem.drive.supports(STEERABLE) and problem.n_actuators == 3:
+            drive = problem.drive.steered(case.directions_deg, problem.drive.amplitudes)
         run_problem = problem.replace(drive=drive, solver=options)
         problems[name] = run_problem
         _say(progress, f"{name}: converged run (rtol {options.rtol:g})")

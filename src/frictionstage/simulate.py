@@ -25,6 +25,7 @@ True
 from __future__ import annotations
 
 import math
+import sys
 import time
 from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
@@ -728,9 +729,48 @@ def _summary_dict(
             "amplitude is below the threshold or the gap is too large"
         )
     out["notes"] = notes
+    extra = _registered_outputs(problem, duration, final, direction, periods, energy)
+    if extra:
+        out["outputs"] = extra
     out["parameters"] = problem.parameters.to_dict()
     lay = model.layout(problem.parameters)
     out["state_count"] = lay.n_physical + lay.n_extra
+    return out
+
+
+def _registered_outputs(
+    problem: Problem,
+    duration: float,
+    final: dict[str, float],
+    direction: float,
+    periods: list[int],
+    energy: EnergyBalance,
+) -> dict[str, dict[str, Any]]:
+    """The outputs registered for every run (plugins', by
+    :func:`frictionstage.study.register_output`) with their units."""
+    results = sys.modules.get("frictionstage.study.results")
+    if results is None:  # nothing can have registered one
+        return {}
+    outputs = results.registered_outputs()
+    if not outputs:
+        return {}
+    values = {
+        **final,
+        "direction_deg": direction,
+        "contact_periods": list(periods),
+        "energy_residual_J": energy.balance_residual_J,
+        "unexplained_energy_residual_J": energy.unexplained_residual_J,
+    }
+    case = results.CaseResult(problem, float(duration), values)
+    out: dict[str, dict[str, Any]] = {}
+    for name, d in outputs.items():
+        value = d.function(case)
+        value = float(value) if value is not None else math.nan
+        out[name] = {
+            "value": value if math.isfinite(value) else None,
+            "units": d.units,
+            "long_name": d.long_name,
+        }
     return out
 
 

@@ -33,8 +33,8 @@ from typing import Any
 import numpy as np
 
 from frictionstage.drive import (
+    STEERABLE,
     DriveSignal,
-    EllipticalDrive,
     _hd_offset,
     _lateral_basis,
     update_elliptical,
@@ -779,8 +779,7 @@ class Stepper:
         fast path for a controller that changes the drive every cycle.  The same values
         again change nothing (no restart)."""
         drive = self._problem.drive
-        if not isinstance(drive, EllipticalDrive):
-            raise ParameterError("drive: set_elliptical needs an elliptical drive")
+        drive.require(STEERABLE, "set_elliptical")
         n = self.layout.n_actuators
         try:
             th = np.asarray(directions_deg, dtype=np.float64).reshape(-1)
@@ -815,14 +814,7 @@ class Stepper:
             return
         th, amp = self._elliptical
         self._elliptical = None
-        old = self._problem.drive
-        drive = EllipticalDrive(
-            tuple(th.tolist()),
-            amplitude=tuple(amp.tolist()),
-            ellipse_ratio=old.ellipse_ratios,  # type: ignore[union-attr]
-            frequency=old.frequencies,  # type: ignore[union-attr]
-            phase_deg=old.phases_deg,  # type: ignore[union-attr]
-        )
+        drive = self._problem.drive.steered(tuple(th.tolist()), tuple(amp.tolist()))  # type: ignore[union-attr]
         self._problem = self._problem.replace(drive=drive)
 
     def _restart(self) -> None:

@@ -39,7 +39,7 @@ import xarray as xr
 
 from frictionstage.control.controller import PHASES, Command, Controller, PoseController
 from frictionstage.control.reduced import ReducedModel, identify
-from frictionstage.drive import EllipticalDrive
+from frictionstage.drive import STEERABLE, EllipticalDrive
 from frictionstage.engine.integrate import LI_NEXT_SAMPLE
 from frictionstage.params import PRESET_DRIVES, ParameterError, StageParameters, check_number
 from frictionstage.problem import Problem
@@ -232,7 +232,7 @@ def loop_problems(
         )
     base = PRESET_DRIVES.get(model_p.preset or "thesis", PRESET_DRIVES["thesis"])
     drive = model_p.drive
-    ell = drive if isinstance(drive, EllipticalDrive) else None
+    ell = drive if drive.supports(STEERABLE) else None
     if frequency is None:
         frequency = min(ell.frequencies) if ell else base["frequency"]
     if max_amplitude is None:

@@ -137,7 +137,7 @@ class DriveMap:
         points : int
             Calibration amplitudes above the threshold.
         """
-        from frictionstage.drive import EllipticalDrive
+        from frictionstage.drive import STEERABLE
         from frictionstage.problem import Problem
 
         if isinstance(params, Problem):
@@ -149,10 +149,11 @@ class DriveMap:
                 f"params: expected a Problem or StageParameters, got {type(params).__name__}"
             )
         drive = problem.drive
+        steerable = drive.supports(STEERABLE)
         if frequency is None:
-            frequency = min(drive.frequencies) if isinstance(drive, EllipticalDrive) else 1e3
+            frequency = min(drive.frequencies) if steerable else 1e3
         if ellipse_ratio is None:
-            ellipse_ratio = drive.ellipse_ratios[0] if isinstance(drive, EllipticalDrive) else 2.0
+            ellipse_ratio = drive.ellipse_ratios[0] if steerable else 2.0
         if not (math.isfinite(max_amplitude) and max_amplitude > 0):
             raise ParameterError(f"max_amplitude: must be positive, got {max_amplitude}")
         if not (math.isfinite(frequency) and frequency > 0):

@@ -36,7 +36,7 @@ from typing import Any
 import numpy as np
 
 from frictionstage.control.directions import DirectionAllocator
-from frictionstage.drive import EllipticalDrive
+from frictionstage.drive import STEERABLE, EllipticalDrive
 from frictionstage.params import ParameterError, check_number
 from frictionstage.problem import Problem
 
@@ -392,12 +392,13 @@ def identify(
     if not isinstance(model, Problem):
         raise ParameterError(f"model: expected a Problem, got {type(model).__name__}")
     drive = model.drive
+    steerable = drive.supports(STEERABLE)
     if amplitude is None:
-        amplitude = max(drive.amplitudes) if isinstance(drive, EllipticalDrive) else 150.0
+        amplitude = max(drive.amplitudes) if steerable else 150.0
     if frequency is None:
-        frequency = min(drive.frequencies) if isinstance(drive, EllipticalDrive) else 1e3
+        frequency = min(drive.frequencies) if steerable else 1e3
     if ellipse_ratio is None:
-        ellipse_ratio = drive.ellipse_ratios[0] if isinstance(drive, EllipticalDrive) else 2.0
+        ellipse_ratio = drive.ellipse_ratios[0] if steerable else 2.0
     amplitude = check_number("max_amplitude", amplitude, "positive")
     frequency = check_number("frequency", frequency, "positive")
     ellipse_ratio = check_number("ellipse_ratio", ellipse_ratio, "positive")

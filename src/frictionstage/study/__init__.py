@@ -28,6 +28,7 @@ from frictionstage.study.results import (
     DerivedOutput,
     derived_output,
     register_derived,
+    register_output,
     run_case,
 )
 from frictionstage.study.run import StudyInterrupted, StudyRun, run_study
@@ -56,6 +57,7 @@ __all__ = [
     "parse_study",
     "read_study_json",
     "register_derived",
+    "register_output",
     "render_report",
     "run_case",
     "run_study",

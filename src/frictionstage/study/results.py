@@ -48,6 +48,8 @@ __all__ = [
     "DerivedOutput",
     "DERIVED",
     "register_derived",
+    "register_output",
+    "registered_outputs",
     "derived_output",
     "resolve_derived",
     "run_case",
@@ -176,6 +178,8 @@ class DerivedOutput:
     function: Callable[[CaseResult], float]
     units: str = ""
     long_name: str = ""
+    #: Computed for every run (summary.json, every study), not only when a study names it.
+    always: bool = False
 
     def output(self) -> Output:
         return Output(self.name, "float", self.units, self.long_name or self.name)
@@ -197,19 +201,53 @@ def derived_output(
 
 
 def register_derived(
-    name: str, *, units: str = "", long_name: str = ""
+    name: str, *, units: str = "", long_name: str = "", always: bool = False
 ) -> Callable[[Callable[[CaseResult], float]], Callable[[CaseResult], float]]:
-    """Decorator: register a derived output under ``name`` (see the module docstring)."""
+    """Decorator: register a derived output under ``name`` (see the module docstring).
+
+    With ``always``, the output is computed for every run: it appears in ``summary.json``
+    and in every study's store and report without being named (:func:`register_output`).
+
+    Raises
+    ------
+    ParameterError
+        If the name is not an identifier, is a built-in output's, or is taken by another
+        function.
+    """
     if not isinstance(name, str) or not name.isidentifier():
         raise ParameterError(f"derived output name: must be an identifier, got {name!r}")
     if any(o.name == name for o in OUTPUTS):
         raise ParameterError(f"derived output {name!r}: the name of a built-in output")
 
     def wrap(fn: Callable[[CaseResult], float]) -> Callable[[CaseResult], float]:
-        DERIVED[name] = DerivedOutput(name, fn, units, long_name)
+        if not callable(fn):
+            raise ParameterError(f"derived output {name!r}: {fn!r} is not a function")
+        known = DERIVED.get(name)
+        if known is not None and (
+            getattr(known.function, "__qualname__", None) != getattr(fn, "__qualname__", None)
+        ):
+            raise ParameterError(
+                f"derived output {name!r}: the name is taken by {known.function.__qualname__}"
+            )
+        DERIVED[name] = DerivedOutput(name, fn, units, long_name, always)
         return fn
 
     return wrap
+
+
+def register_output(
+    name: str, *, units: str = "", long_name: str = ""
+) -> Callable[[Callable[[CaseResult], float]], Callable[[CaseResult], float]]:
+    """Decorator: register an output computed for every run from the finished run's values
+    (``function(case: CaseResult) -> float``): it appears in ``summary.json`` (under
+    ``outputs``), in every study's store and in its report.  A plugin's way to add an
+    output (:mod:`frictionstage.plugins`)."""
+    return register_derived(name, units=units, long_name=long_name, always=True)
+
+
+def registered_outputs() -> dict[str, DerivedOutput]:
+    """The outputs registered to be computed for every run, by name."""
+    return {n: d for n, d in DERIVED.items() if d.always}
 
 
 def resolve_derived(ref: str) -> DerivedOutput:

@@ -3,6 +3,8 @@
 A study file is TOML::
 
     title = "amplitude and friction"      # optional, shown in the report
+    plugins = ["my_laws.py"]               # optional: modules of the user's laws, drives,
+                                           # outputs (frictionstage.plugins)
 
     [problem]                              # a problem table (see frictionstage.problem)
     preset = "thesis"
@@ -75,7 +77,7 @@ VARIATE_BLOCK = 4096
 SPEC_FORMAT = 1
 
 _STUDY_KEYS = ("duration", "sampling", "n", "seed", "derived")
-_TOP_KEYS = ("title", "problem", "study", "axes", "zip")
+_TOP_KEYS = ("title", "plugins", "problem", "study", "axes", "zip")
 
 
 def _is_number(v: Any) -> bool:
@@ -601,6 +603,12 @@ def parse_study(
     table = data.get("problem", {})
     if not isinstance(table, Mapping):
         raise ParameterError(f"{source} [problem]: must be a table")
+    if "plugins" in data:  # the study's own, for its problem and its derived outputs
+        from frictionstage.plugins import load
+
+        own = load(data["plugins"], base_dir, source=f"{source}: plugins")
+        inner = table.get("plugins", [])
+        table = {**table, "plugins": [*own, *(inner if isinstance(inner, list) else [inner])]}
     problem = Problem.from_dict(table, base_dir=base_dir, source=f"{source} [problem]")
     solver_table = table.get("solver", {})
     explicit_si = isinstance(solver_table, Mapping) and "sample_interval" in solver_table
@@ -699,6 +707,9 @@ def parse_study(
         derived = [derived]
     if not isinstance(derived, list) or not all(isinstance(d, str) for d in derived):
         raise ParameterError(f"{source} [study] derived: must be a list of names")
+    from frictionstage.study.results import registered_outputs
+
+    derived = [*derived, *(n for n in registered_outputs() if n not in derived)]
     for ref in derived:
         try:
             out = resolve_derived(ref)
