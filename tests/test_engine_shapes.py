@@ -2,6 +2,7 @@
 change, the pieces shared by every shape, and what the engine reports about compiling."""
 
 import json
+import os
 import subprocess
 import sys
 
@@ -232,3 +233,25 @@ def test_stale_cache_files_of_shared_templates_are_pruned(tmp_path):
     core_module._prune_stale("all", "new0000000000000", str(tmp_path), ("free_scan",))
     for name, kept in names.items():
         assert (tmp_path / name).exists() == kept, name
+
+
+def test_a_run_is_the_same_bit_for_bit_compiled_or_loaded_from_the_cache(tmp_path):
+    """The process that compiles a core and the next one, which loads it from numba's disk
+    cache, give the same result to the last bit (a run repeats from its problem.toml
+    whatever state the cache is in)."""
+    code = (
+        "from frictionstage import Problem, simulate\n"
+        "p = Problem.from_preset('thesis').with_values("
+        "{'drive.directions_deg': [75.0, 135.0, 15.0], 'model.friction': 'stick-slip'})\n"
+        "ds = simulate(p, 2e-3)\n"
+        "print(*(repr(float(ds[v][-1])) for v in ('x_m', 'vy_m_s', 'contact_force_1_N')))\n"
+    )
+    env = {**os.environ, "NUMBA_CACHE_DIR": str(tmp_path / "cache")}
+    runs = []
+    for _ in range(2):
+        r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                           timeout=900, env=env)  # fmt: skip
+        assert r.returncode == 0, r.stderr
+        runs.append(r.stdout.split())
+    assert any((tmp_path / "cache").rglob("*.nbi"))  # the second run loaded what the first cached
+    assert runs[0] == runs[1]

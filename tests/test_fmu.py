@@ -122,14 +122,24 @@ def test_variables_follow_the_number_of_actuators_and_per_actuator_drive():
     assert "phase_deg" not in names and "frequency" in names
 
 
-def test_only_an_elliptical_drive_is_exported(tmp_path):
+def test_a_drive_that_is_not_steerable_is_exported_without_inputs(tmp_path):
     problem = Problem.from_preset("thesis").with_values({"model.friction": "stick-slip"})
     problem = problem.replace(drive=DCDrive((0, 0, 0)))
-    with pytest.raises(ParameterError, match="elliptical"):
-        fmu_variables(problem)
-    with pytest.raises(ParameterError, match="elliptical"):
-        export_fmu(problem, tmp_path / "stage.fmu")
-    assert not list(tmp_path.iterdir())
+    variables = fmu_variables(problem)
+    names = {v.name for v in variables}
+    assert not [v for v in variables if v.causality == "input"]
+    assert "frequency" not in names and "gap" in names and "x_m" in names
+    # stepped through communication points, it is the DC drive's own run
+    model = StageFmu(problem)
+    period = problem.period
+    h = period / 40
+    _, rows = run_model(model, [h] * 4)
+    ref = simulate(problem.with_values({"solver.sample_interval": h}), 4 * h)
+    scale = float(np.abs(ref.x_m).max())
+    assert scale > 0
+    np.testing.assert_allclose(rows[:, 0], ref.x_m.values[1:], rtol=0, atol=1e-6 * scale)
+    with pytest.raises(FmuError, match="direction_deg_1: not a parameter or input"):
+        model.set("direction_deg_1", 10.0)
 
 
 # ---------------------------------------------------------------------- StageFmu

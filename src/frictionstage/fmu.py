@@ -14,15 +14,19 @@ or ``frictionstage export-fmu --out stage.fmu [--preset/--params/--set ...]``.
 The FMU's variables (see :func:`fmu_variables`), for ``N`` actuators (fixed at export):
 
 - inputs ``direction_deg_<j>`` [deg] and ``amplitude_V_<j>`` [V], ``j = 1..N``: each
-  actuator's elliptical drive (thesis equations 80-82), held over a communication step;
+  actuator's elliptical drive (thesis equations 80-82), held over a communication step,
+  for a steerable drive (:data:`frictionstage.drive.STEERABLE`); any other drive (a
+  plugin's, a sampled waveform, ...) runs as exported, and the FMU has no inputs;
 - outputs ``x_m``, ``y_m``, ``theta_rad``, ``vx_m_s``, ``vy_m_s``, ``omega_rad_s`` and
   ``contact_force_<j>_N`` (the normal force of each tip on the stage);
 - parameters: every :class:`~frictionstage.params.StageParameters` field under its name
   (``gap``, ``stage_mass``, ...; a list field as ``<name>_<k>``, e.g.
   ``actuator_angles_deg_1``), the drive's ``frequency`` [Hz], ``ellipse_ratio`` and
   ``phase_deg`` (one each, or ``<name>_<j>`` per actuator when the exported drive's values
-  differ between actuators) and the solver's ``rtol``; their start values are the exported
-  problem's.  The model options (friction law, kinematics, ...) are the exported problem's.
+  differ between actuators; steerable drives) and the solver's ``rtol``; their start values
+  are the exported problem's.  The model options (friction law, kinematics, ...) are the
+  exported problem's.  Plugins that the problem names by file are copied into the FMU's
+  resources; plugins named as modules must be installed where the FMU runs.
 
 The FMU holds Python code, not compiled code: its binary (pythonfmu's) runs the class in
 ``resources/frictionstage_slave.py`` in the Python interpreter of the process that loads the
@@ -163,7 +167,7 @@ def fmu_variables(problem: Problem) -> tuple[FmuVariable, ...]:
     Parameters
     ----------
     problem : Problem
-        The exported problem; its drive must be elliptical.
+        The exported problem (the drive's inputs only for a steerable drive).
 
     Returns
     -------
@@ -174,13 +178,14 @@ def fmu_variables(problem: Problem) -> tuple[FmuVariable, ...]:
     Raises
     ------
     ParameterError
-        If the drive is not an :class:`~frictionstage.drive.EllipticalDrive`.
+        If ``problem`` is not a Problem.
     """
-    drive = _elliptical(problem)
+    drive = _checked(problem).drive
+    steerable = drive.supports(STEERABLE)
     params = problem.parameters
     n = params.n_actuators
     out: list[FmuVariable] = []
-    for j in range(n):
+    for j in range(n if steerable else 0):
         out.append(
             FmuVariable(
                 f"direction_deg_{j + 1}",
@@ -190,7 +195,7 @@ def fmu_variables(problem: Problem) -> tuple[FmuVariable, ...]:
                 f"drive direction theta_{j + 1} of actuator {j + 1} (equations 80-82) [deg]",
             )
         )
-    for j in range(n):
+    for j in range(n if steerable else 0):
         out.append(
             FmuVariable(
                 f"amplitude_V_{j + 1}",
@@ -233,7 +238,7 @@ def fmu_variables(problem: Problem) -> tuple[FmuVariable, ...]:
                 )
         else:
             out.append(FmuVariable(name, "parameter", float(value), meta["unit"], doc))
-    for name, prop, _, unit, doc in _DRIVE_PARAMETERS:
+    for name, prop, _, unit, doc in _DRIVE_PARAMETERS if steerable else ():
         values = getattr(drive, prop)
         if len(set(values)) == 1:
             out.append(FmuVariable(name, "parameter", float(values[0]), unit, f"{doc} [{unit}]"))
@@ -270,12 +275,10 @@ def fmu_variables(problem: Problem) -> tuple[FmuVariable, ...]:
     return tuple(out)
 
 
-def _elliptical(problem: Problem) -> EllipticalDrive:
+def _checked(problem: Problem) -> Problem:
     if not isinstance(problem, Problem):
         raise ParameterError(f"problem: expected a Problem, got {type(problem).__name__}")
-    drive = problem.drive
-    drive.require(STEERABLE, "the FMU (its inputs are the drive's directions and amplitudes)")
-    return drive
+    return problem
 
 
 class StageFmu:
@@ -305,21 +308,24 @@ class StageFmu:
     """
 
     def __init__(self, problem: Problem, *, log: Callable[[str], None] | None = None) -> None:
-        _elliptical(problem)
+        _checked(problem)
         self.problem = problem
         self.variables = fmu_variables(problem)
         self.n_actuators = problem.n_actuators
+        #: Whether the drive's directions and amplitudes are inputs (a steerable drive).
+        self.steerable = problem.drive.supports(STEERABLE)  # type: ignore[union-attr]
         self._log = log or (lambda message: None)
         self._by_name = {v.name: v for v in self.variables}
         self._values: dict[str, float] = {
             v.name: float(v.start) for v in self.variables if v.causality == "parameter"
         }
         n = self.n_actuators
+        n_in = n if self.steerable else 0
         self._directions = np.array(
-            [self._by_name[f"direction_deg_{j + 1}"].start for j in range(n)], dtype=float
+            [self._by_name[f"direction_deg_{j + 1}"].start for j in range(n_in)], dtype=float
         )
         self._amplitudes = np.array(
-            [self._by_name[f"amplitude_V_{j + 1}"].start for j in range(n)], dtype=float
+            [self._by_name[f"amplitude_V_{j + 1}"].start for j in range(n_in)], dtype=float
         )
         self._outputs = np.zeros(len(OUTPUT_NAMES) + n)
         self._output_index = {name: k for k, name in enumerate(self.output_names)}
@@ -407,7 +413,7 @@ class StageFmu:
                     j = int(name[len(prefix) :]) - 1
                 except ValueError:
                     break
-                if 0 <= j < self.n_actuators:
+                if 0 <= j < self._directions.size:
                     return kind, j
         return "", -1
 
@@ -431,6 +437,9 @@ class StageFmu:
             if current is not None:
                 changes[name] = tuple(values[f"{name}_{k + 1}"] for k in range(len(current)))
         params = base.parameters.replace(**changes)
+        solver = base.solver.replace(rtol=values["rtol"])
+        if not self.steerable:
+            return base.replace(parameters=params, solver=solver)
         drive_args: dict[str, Any] = {}
         n = self.n_actuators
         for name, _, argument, _, _ in _DRIVE_PARAMETERS:
@@ -443,7 +452,6 @@ class StageFmu:
             amplitude=tuple(self._amplitudes.tolist()),
             **drive_args,
         )
-        solver = base.solver.replace(rtol=values["rtol"])
         return base.replace(parameters=params, drive=drive, solver=solver)
 
     def setup_experiment(self, start_time: float = 0.0) -> None:
@@ -495,7 +503,7 @@ class StageFmu:
                 "must start where the last one ended (restore a saved FMU state to go back)"
             )
         applied_directions, applied_amplitudes = self._applied
-        if not (
+        if self.steerable and not (
             np.array_equal(self._directions, applied_directions)
             and np.array_equal(self._amplitudes, applied_amplitudes)
         ):
@@ -546,6 +554,8 @@ class StageFmu:
         if self.stepper is None:
             self.stepper = Stepper(self.problem_from_values(), t0=self._start_time)
         self.stepper.restore(snapshot)
+        if not self.steerable:
+            return
         drive = self.stepper.drive  # the drive of the snapshot: what the inputs were
         self._applied = (
             np.array(drive.directions_deg, dtype=float),
@@ -581,9 +591,14 @@ class _SlaveBinding:
         problem = Problem.from_toml(resources / PROBLEM_FILE)
         self.model = StageFmu(problem, log=self._warn)
         model = self.model
+        inputs = (
+            "elliptical drive inputs per actuator"
+            if model.steerable
+            else f"its {problem.drive.kind} drive as exported"
+        )
         slave.description = (
-            f"frictionstage friction-drive stage, {model.n_actuators} actuators: elliptical drive "
-            "inputs per actuator, stage pose, velocity and contact forces out"
+            f"frictionstage friction-drive stage, {model.n_actuators} actuators: {inputs}, "
+            "stage pose, velocity and contact forces out"
         )
         slave.author = "frictionstage"
         slave.version = _version()
@@ -881,12 +896,12 @@ def export_fmu(problem: Problem, path: str | Path, *, overwrite: bool = False) -
     Raises
     ------
     ParameterError
-        For a drive that is not elliptical, a path that does not end in ``.fmu``, is a
-        folder, or is a file other than an FMU (without ``overwrite``).
+        For a path that does not end in ``.fmu``, is a folder, or is a file other than an
+        FMU (without ``overwrite``).
     ImportError
         If pythonfmu is not installed (``pip install 'frictionstage[fmu]'``).
     """
-    _elliptical(problem)
+    _checked(problem)
     target = Path(path)
     if target.suffix.lower() != ".fmu":
         raise ParameterError(f"--out {str(target)!r}: an FMU's file name ends in .fmu")
@@ -911,7 +926,10 @@ def export_fmu(problem: Problem, path: str | Path, *, overwrite: bool = False) -
         source.mkdir()
         script = source / f"{SLAVE_MODULE}.py"
         script.write_text(_SLAVE_SCRIPT.format(cls=SLAVE_CLASS), encoding="utf-8")
-        problem.to_toml(source / PROBLEM_FILE)
+        bundled = _bundle_plugins(problem, source)
+        problem.replace(plugins=()).to_toml(source / PROBLEM_FILE)
+        if problem.plugins:
+            _name_plugins(source / PROBLEM_FILE, bundled)
         manifest = {
             "tool": "frictionstage",
             "frictionstage_version": _version(),
@@ -924,7 +942,11 @@ def export_fmu(problem: Problem, path: str | Path, *, overwrite: bool = False) -
             FmuBuilder.build_FMU(
                 script,
                 dest=built,
-                project_files=[source / PROBLEM_FILE, source / MANIFEST_FILE],
+                project_files=[
+                    source / PROBLEM_FILE,
+                    source / MANIFEST_FILE,
+                    *([source / PLUGIN_FOLDER] if (source / PLUGIN_FOLDER).is_dir() else []),
+                ],
                 canGetAndSetFMUstate=True,
             )
         if not is_fmu(built):  # pragma: no cover - pythonfmu's own failure
@@ -933,6 +955,38 @@ def export_fmu(problem: Problem, path: str | Path, *, overwrite: bool = False) -
     finally:
         shutil.rmtree(work, ignore_errors=True)
     return target
+
+
+#: Folder of the bundled plugin files in the FMU's resources.
+PLUGIN_FOLDER = "plugins"
+
+
+def _bundle_plugins(problem: Problem, source: Path) -> list[str]:
+    """Copy the problem's plugin files into ``source/plugins``; returns the plugins as the
+    FMU's problem file names them (files relative to it, modules by name)."""
+    out = []
+    for spec in problem.plugins:
+        path = Path(spec)
+        if path.is_absolute():
+            folder = source / PLUGIN_FOLDER
+            folder.mkdir(exist_ok=True)
+            if path.name == "__init__.py":
+                shutil.copytree(path.parent, folder / path.parent.name)
+                out.append(f"{PLUGIN_FOLDER}/{path.parent.name}/__init__.py")
+            else:
+                shutil.copy2(path, folder / path.name)
+                out.append(f"{PLUGIN_FOLDER}/{path.name}")
+        else:
+            out.append(spec)
+    return out
+
+
+def _name_plugins(path: Path, plugins: list[str]) -> None:
+    """Put ``plugins = [...]`` at the top of a problem file."""
+    import tomli_w
+
+    line = tomli_w.dumps({"plugins": plugins})
+    path.write_text(line + path.read_text(encoding="utf-8"), encoding="utf-8")
 
 
 @contextlib.contextmanager

@@ -97,13 +97,21 @@ def resolve(spec: str, base_dir: str | Path | None = None, *, source: str = "plu
     )
 
 
+def _same_file(a: Path, b: Path) -> bool:
+    """The same file, or a copy of it (a plugin bundled into an FMU, say)."""
+    try:
+        return a.resolve() == b.resolve() or a.read_bytes() == b.read_bytes()
+    except OSError:
+        return False
+
+
 def _import_file(path: str, source: str) -> str:
     file = Path(path)
     name = file.parent.name if file.name == "__init__.py" else file.stem
     existing = sys.modules.get(name)
     if existing is not None:
         origin = getattr(existing, "__file__", None)
-        if origin is not None and Path(origin).resolve() == file:
+        if origin is not None and _same_file(Path(origin), file):
             return name
         raise ParameterError(
             f"{source}: plugin {path} would be imported as {name!r}, which is already the "

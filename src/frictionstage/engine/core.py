@@ -187,7 +187,11 @@ _FAST = {"reassoc", "contract", "arcp", "nsz"}
 FASTMATH = {
     "stage_input_fast": _FAST,
     "stage_input_full": _FAST,
-    "error_norm": _FAST,
+    # not reassoc: with reassoc and contract together, the error norm's reduction compiled
+    # in a process and the same function loaded from numba's cache by the next one round
+    # differently (the 3 ms thesis run moved in the 14th digit), so a run and its rerun from
+    # problem.toml differed with the cache's state (tests/test_engine_shapes.py)
+    "error_norm": {"contract", "arcp", "nsz"},
     "rhs_fast": {"contract", "arcp"},
 }
 
