@@ -27,7 +27,8 @@ from scipy.integrate import solve_ivp
 from frictionstage.drive import EllipticalDrive
 from frictionstage.engine.model import rhs_reference
 from frictionstage.params import StageParameters
-from frictionstage.simulate import DEFAULT_RTOL, SimulationOptions, simulate
+from frictionstage.problem import DEFAULT_RTOL, SolverOptions
+from frictionstage.simulate import simulate
 from frictionstage.sweep import grid, simulate_batch
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -88,7 +89,7 @@ def best_time(fn, repeats: int) -> tuple[float, object]:
     return best, out
 
 
-def compiled_run(params, drive, options: SimulationOptions, repeats: int = 5):
+def compiled_run(params, drive, options: SolverOptions, repeats: int = 5):
     """Wall time of 100 cycles and the poses at 3 ms and at 100 cycles."""
     sampled = dataclasses.replace(options, sample_interval=PERIOD)
 
@@ -179,7 +180,8 @@ MEMORY = """
 import json, resource, time
 from frictionstage.params import StageParameters
 from frictionstage.drive import EllipticalDrive
-from frictionstage.simulate import SimulationOptions, simulate
+from frictionstage.problem import SolverOptions
+from frictionstage.simulate import simulate
 params, drive = StageParameters.preset("thesis"), EllipticalDrive((75, 135, 15))
 simulate(params, drive, 1e-3)  # imports and the compiled core loaded: the baseline
 def rss_MB():
@@ -204,7 +206,7 @@ samples = [0]
 def sink(chunk):
     samples[0] += len(chunk.time)
 t = time.perf_counter()
-ds = simulate(params, drive, {duration}, options=SimulationOptions(sample_interval=1e-3),
+ds = simulate(params, drive, {duration}, options=SolverOptions(sample_interval=1e-3),
               keep_samples={keep}, on_chunk=sink)
 print(json.dumps({{"base_MB": base, "peak_MB": rss_MB(), "reset": reset,
                   "samples": samples[0], "events": ds.sizes["event"],
@@ -235,9 +237,9 @@ def main(argv: list[str] | None = None) -> int:
     print()
 
     # ------------------------------------------------------------- accuracy and speed
-    tight_opts = SimulationOptions(rtol=1e-12)
+    tight_opts = SolverOptions(rtol=1e-12)
     wall_tight, ref3, ref100 = compiled_run(params, drive, tight_opts, repeats=2)
-    check_opts = SimulationOptions(rtol=1e-11)
+    check_opts = SolverOptions(rtol=1e-11)
     _, chk3, chk100 = compiled_run(params, drive, check_opts, repeats=1)
     t_ref = time.perf_counter()
     _, scipy_x, _ = reference_run(params, drive, T_SHORT, rtol=1e-12, t_eval=[T_SHORT])
@@ -271,7 +273,7 @@ def main(argv: list[str] | None = None) -> int:
         ]
     )
 
-    def compiled_row(label: str, options: SimulationOptions, *, kept_1us: bool = False):
+    def compiled_row(label: str, options: SolverOptions, *, kept_1us: bool = False):
         wall, p3, p100 = compiled_run(params, drive, options)
         if kept_1us:
             # The same solution (sampling does not change the steps), timed as a user's
@@ -291,16 +293,16 @@ def main(argv: list[str] | None = None) -> int:
 
     compiled_row(
         f"compiled DOP853, defaults (rtol {DEFAULT_RTOL:g}, 1 us samples kept)",
-        SimulationOptions(),
+        SolverOptions(),
         kept_1us=True,
     )
     compiled_row(
-        f"compiled, rtol {DEFAULT_RTOL:g}, 1 ms samples", SimulationOptions(sample_interval=1e-3)
+        f"compiled, rtol {DEFAULT_RTOL:g}, 1 ms samples", SolverOptions(sample_interval=1e-3)
     )
-    compiled_row("compiled, rtol 1e-9, 1 ms samples", SimulationOptions(rtol=1e-9))
+    compiled_row("compiled, rtol 1e-9, 1 ms samples", SolverOptions(rtol=1e-9))
     compiled_row(
         f"compiled, rtol {DEFAULT_RTOL:g}, free_flight='integrate'",
-        SimulationOptions(free_flight="integrate"),
+        SolverOptions(free_flight="integrate"),
     )
     rows.append(
         [
@@ -335,7 +337,7 @@ def main(argv: list[str] | None = None) -> int:
 
     # ------------------------------------------------------------- scaling and overheads
     print("linearity in simulated time (sample_interval 1 ms, samples kept):")
-    opts = SimulationOptions(sample_interval=1e-3)
+    opts = SolverOptions(sample_interval=1e-3)
     w1, _ = best_time(lambda: simulate(params, drive, 1.0, options=opts), 3)
     w10, _ = best_time(lambda: simulate(params, drive, 10.0, options=opts), 2)
     verdict = "ok" if w10 / w1 <= 11 else "NOT LINEAR"

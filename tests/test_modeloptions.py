@@ -5,7 +5,7 @@ import math
 import numpy as np
 import pytest
 
-from frictionstage import EllipticalDrive, ParameterError, SimulationOptions, simulate
+from frictionstage import EllipticalDrive, ParameterError, SolverOptions, simulate
 from frictionstage.drive import DCDrive
 from frictionstage.kinematics import jacobian_and_height, thesis_jacobian
 from frictionstage.modeloptions import ModelOptions
@@ -57,7 +57,7 @@ def test_exact_kinematics_closes_the_energy_balance(thesis):
     """Lever arm r_j - r_s in both velocity and torque: power consistent, residual ~0."""
     # a long, large rotation where the thesis kinematics are visibly inconsistent
     drive = EllipticalDrive((90, 210, 330))
-    opts = SimulationOptions(sample_interval=1e-3)
+    opts = SolverOptions(sample_interval=1e-3)
     ex = simulate(thesis, drive, 0.05, model=ModelOptions(kinematics="exact"), options=opts)
     th = simulate(thesis, drive, 0.05, options=opts)
     e_ex, e_th = energy(ex), energy(th)
@@ -73,7 +73,7 @@ def test_exact_kinematics_differs_with_travel(thesis):
     three contacts cancel (sum of r_j = 0), so the rotation differs by the square of the
     offset."""
     drive = EllipticalDrive((90, 210, 330))
-    opts = SimulationOptions(sample_interval=1e-3)
+    opts = SolverOptions(sample_interval=1e-3)
 
     def gap(offset):
         start = np.zeros(36)
@@ -131,7 +131,7 @@ def test_preload_stage_rests_then_is_driven(thesis):
 def test_below_breakaway_the_stage_stays_put(thesis, law):
     """Tips pressed (DC), a constant load far inside the friction cone: no sliding."""
     drive = DCDrive((0, 0, 0), press_voltage=100.0, lateral_amplitude=0.0)
-    opts = SimulationOptions(sample_interval=1e-3)
+    opts = SolverOptions(sample_interval=1e-3)
     ds = simulate(
         thesis,
         drive,
@@ -156,7 +156,7 @@ def test_the_thesis_law_cannot_hold_a_load(thesis):
         drive,
         0.01,
         model=ModelOptions(friction="regularized", external_load=(5.0, 0.0, 0.0)),
-        options=SimulationOptions(sample_interval=1e-3),
+        options=SolverOptions(sample_interval=1e-3),
     )
     v = np.diff(ds.x_m.values)[-3:] / 1e-3
     assert np.all(v > 0)
@@ -170,7 +170,7 @@ def test_dc_stick_mode_follows_the_tips(thesis):
         drive,
         0.025,
         model=ModelOptions(friction="stick-slip"),
-        options=SimulationOptions(sample_interval=1e-3),
+        options=SolverOptions(sample_interval=1e-3),
     )
     assert ds.final_contact.values.tolist() == [2, 2, 2]  # sticking
     J = thesis_jacobian(thesis.element_positions(), thesis.tip_length)
@@ -229,7 +229,7 @@ def test_options_combine_with_presets(preset, options):
         drive,
         5 * drive.period,
         model=ModelOptions(**options),
-        options=SimulationOptions(sample_interval=drive.period / 10),
+        options=SolverOptions(sample_interval=drive.period / 10),
     )
     e = energy(ds)
     assert all(np.isfinite(list(final(ds).values())))

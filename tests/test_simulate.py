@@ -10,7 +10,7 @@ from frictionstage import (
     DEFAULT_RTOL,
     EllipticalDrive,
     ParameterError,
-    SimulationOptions,
+    SolverOptions,
     energy_balance_of,
     simulate,
     solver_statistics_of,
@@ -30,7 +30,7 @@ def test_agrees_with_independent_reference(thesis, case, gap):
     _, drive = case
     t_eval = np.linspace(0, 3e-3, 151)
     _, xr, switches = reference_run(params, drive, 3e-3, t_eval=t_eval)
-    ds = simulate(params, drive, 3e-3, options=SimulationOptions(sample_interval=2e-5))
+    ds = simulate(params, drive, 3e-3, options=SolverOptions(sample_interval=2e-5))
     st = ds.states.values
     assert st.shape == xr.shape
     # Relative to the largest motion of the run, rotation taken at the actuator radius: the
@@ -104,8 +104,8 @@ def test_energy_balance_closes(thesis, case):
 def test_exact_free_flight_matches_integration(thesis):
     drive = EllipticalDrive((75, 135, 15))
     opts = dict(rtol=1e-11, sample_interval=1e-4)
-    a = simulate(thesis, drive, 5e-3, options=SimulationOptions(free_flight="exact", **opts))
-    b = simulate(thesis, drive, 5e-3, options=SimulationOptions(free_flight="integrate", **opts))
+    a = simulate(thesis, drive, 5e-3, options=SolverOptions(free_flight="exact", **opts))
+    b = simulate(thesis, drive, 5e-3, options=SolverOptions(free_flight="integrate", **opts))
     scale = np.abs(b.states.values).max(axis=0)
     np.testing.assert_array_less(
         np.abs(a.states.values - b.states.values).max(axis=0), 1e-8 * scale + 1e-300
@@ -122,19 +122,19 @@ def test_grazing_contact_is_found(thesis, free_flight):
         thesis,
         EllipticalDrive((75, 135, 15), amplitude=40.0),
         20e-3,
-        options=SimulationOptions(sample_interval=2e-7),
+        options=SolverOptions(sample_interval=2e-7),
     )
     peak = float(probe.tip_height_1_m[probe.time > 10e-3].max())  # steady oscillation
     assert peak < thesis.gap  # linear, no contact at 40 V
     amp = 40.0 * thesis.gap / peak * (1 + 1e-4)
     drive = EllipticalDrive((75, 135, 15), amplitude=amp)
-    opts = SimulationOptions(sample_interval=1e-3, free_flight=free_flight)
+    opts = SolverOptions(sample_interval=1e-3, free_flight=free_flight)
     ds = simulate(thesis, drive, 20e-3, options=opts)
     fine = simulate(
         thesis,
         drive,
         20e-3,
-        options=SimulationOptions(
+        options=SolverOptions(
             sample_interval=1e-3, max_step_fraction=1 / 2000, free_flight="integrate", rtol=1e-10
         ),
     )
@@ -166,7 +166,7 @@ def test_long_idle_is_fine(thesis):
         thesis,
         EllipticalDrive((60, 60, 60), amplitude=0.0),
         5.0,
-        options=SimulationOptions(sample_interval=0.5),
+        options=SolverOptions(sample_interval=0.5),
         initial_state=np.r_[[1e-3, 0, 0], np.zeros(33)],
     )
     assert np.all(np.isfinite(ds.states.values))
@@ -178,11 +178,9 @@ def test_convergence_100_cycles(thesis):
     """Default tolerance converged: tightening it 100x moves the 100-cycle pose < 0.1 nm."""
     drive = EllipticalDrive((75, 135, 15))
     opts = dict(sample_interval=1e-3)
-    a = final(simulate(thesis, drive, 0.1, options=SimulationOptions(**opts)))
-    b = final(
-        simulate(thesis, drive, 0.1, options=SimulationOptions(rtol=DEFAULT_RTOL / 100, **opts))
-    )
-    c = final(simulate(thesis, drive, 0.1, options=SimulationOptions(rtol=1e-13, **opts)))
+    a = final(simulate(thesis, drive, 0.1, options=SolverOptions(**opts)))
+    b = final(simulate(thesis, drive, 0.1, options=SolverOptions(rtol=DEFAULT_RTOL / 100, **opts)))
+    c = final(simulate(thesis, drive, 0.1, options=SolverOptions(rtol=1e-13, **opts)))
     assert math.hypot(a["x_m"] - b["x_m"], a["y_m"] - b["y_m"]) < 1e-10
     assert abs(a["theta_rad"] - b["theta_rad"]) * thesis.actuator_radius < 1e-10
     # and within 1 nm of a tight reference
@@ -233,13 +231,13 @@ def test_bad_duration(thesis, duration, match):
 @pytest.mark.parametrize("rtol", [0.0, 1.0, -1e-3, 2.0, float("nan")])
 def test_bad_tolerance(rtol):
     with pytest.raises(ParameterError, match="rtol"):
-        SimulationOptions(rtol=rtol)
+        SolverOptions(rtol=rtol)
 
 
 def test_last_sample_kept_when_it_rounds_past_the_end(thesis):
     # 3 * 1e-4 = 3.0000000000000003e-4 > 3e-4: the sample at t_end must still be there
     ds = simulate(
-        thesis, EllipticalDrive((60, 60, 60)), 3e-4, options=SimulationOptions(sample_interval=1e-4)
+        thesis, EllipticalDrive((60, 60, 60)), 3e-4, options=SolverOptions(sample_interval=1e-4)
     )
     assert ds.sizes["time"] == 4
     np.testing.assert_allclose(ds.time.values, [0, 1e-4, 2e-4, 3e-4], rtol=1e-12)
@@ -250,3 +248,22 @@ def test_dc_drive_refuses_the_thesis_law(thesis):
 
     with pytest.raises(ParameterError, match="friction: the thesis law has no stick state"):
         simulate(thesis, DCDrive((0, 0, 0)), 1e-3)
+
+
+def test_the_older_forms_still_work_and_warn(thesis):
+    import frictionstage
+    from frictionstage.drive import DriveCoefficients, HarmonicCoefficients
+    from frictionstage.problem import Problem
+
+    drive = EllipticalDrive((60, 60, 60))
+    with pytest.warns(DeprecationWarning, match="pass a Problem"):
+        old = simulate(thesis, drive, 2e-4)
+    new = simulate(Problem(parameters=thesis, drive=drive), 2e-4)
+    np.testing.assert_array_equal(old.x_m.values, new.x_m.values)
+    with pytest.warns(DeprecationWarning, match="use frictionstage.SolverOptions"):
+        assert frictionstage.SimulationOptions is SolverOptions
+    s, c, d, w = np.ones((3, 3)), np.zeros((3, 3)), np.zeros((3, 3)), np.full(3, 10.0)
+    with pytest.warns(DeprecationWarning, match="use HarmonicCoefficients"):
+        coeffs = DriveCoefficients(s, c, d, w)
+    assert isinstance(coeffs, HarmonicCoefficients)
+    np.testing.assert_array_equal(coeffs.sin_amplitude[..., 0], s)

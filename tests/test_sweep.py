@@ -7,7 +7,8 @@ import pytest
 
 from frictionstage.drive import EllipticalDrive
 from frictionstage.params import ParameterError
-from frictionstage.simulate import SimulationOptions, simulate
+from frictionstage.problem import SolverOptions
+from frictionstage.simulate import simulate
 from frictionstage.sweep import Case, as_grid, grid, simulate_batch
 
 SHORT = 2e-3  # two drive cycles
@@ -111,7 +112,7 @@ def test_failed_run_is_reported_and_others_complete(thesis, processes):
 def test_solver_failure_is_reported(thesis):
     # A step limit far below what the run needs makes simulate raise in every run.
     g = grid(thesis, EllipticalDrive((60, 60, 60)), amplitude=[100.0, 150.0])
-    ds = simulate_batch(g, SHORT, processes=1, options=SimulationOptions(max_steps=5))
+    ds = simulate_batch(g, SHORT, processes=1, options=SolverOptions(max_steps=5))
     assert all("more steps than allowed" in e for e in ds.error.values)
     assert np.all(np.isnan(ds.x_m))
 
@@ -173,7 +174,7 @@ def test_rotating_drive_by_120_degrees_rotates_the_motion(thesis):
     turned = tuple((base[(j - 1) % 3] + 120.0) % 360.0 for j in range(3))
     cases = [(thesis, EllipticalDrive(base)), (thesis, EllipticalDrive(turned))]
     # Tight tolerance: the two runs take different steps, so they agree to the tolerance.
-    ds = simulate_batch(cases, 3e-3, processes=1, options=SimulationOptions(rtol=1e-11))
+    ds = simulate_batch(cases, 3e-3, processes=1, options=SolverOptions(rtol=1e-11))
     x0, y0 = float(ds.x_m[0]), float(ds.y_m[0])
     c, s = math.cos(math.radians(120.0)), math.sin(math.radians(120.0))
     size = math.hypot(x0, y0)

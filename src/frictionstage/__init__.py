@@ -27,7 +27,6 @@ from frictionstage.params import PRESETS, THESIS_CITATION, ParameterError, Stage
 from frictionstage.problem import DEFAULT_RTOL, Problem, SolverOptions, load_problem
 from frictionstage.simulate import (
     SimulationError,
-    SimulationOptions,
     SimulationResult,
     energy_balance_of,
     simulate,
@@ -60,7 +59,6 @@ __all__ = [
     "Problem",
     "SampledDrive",
     "SimulationError",
-    "SimulationOptions",
     "SimulationResult",
     "Snapshot",
     "SolverOptions",
@@ -80,3 +78,12 @@ __all__ = [
 ]
 
 __version__ = "0.2.0"
+
+
+def __getattr__(name: str):
+    # deprecated names, which warn when used
+    if name == "SimulationOptions":
+        import sys
+
+        return sys.modules["frictionstage.simulate"].__getattr__(name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

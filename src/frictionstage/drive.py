@@ -310,7 +310,17 @@ def DriveCoefficients(  # noqa: N802 - the name of the older class it stands for
     sin_amplitude: Any, cos_amplitude: Any, offset: Any, angular_frequency: Any
 ) -> HarmonicCoefficients:
     """The sinusoid-plus-constant form of a drive in the older argument order: ``S``, ``C``
-    (N, 3), ``D`` (N, 3), ``w`` (N,); a :class:`HarmonicCoefficients` with one harmonic."""
+    (N, 3), ``D`` (N, 3), ``w`` (N,); a :class:`HarmonicCoefficients` with one harmonic.
+
+    Deprecated: use ``HarmonicCoefficients(offset, sin_amplitude, cos_amplitude, w)``."""
+    import warnings
+
+    warnings.warn(
+        "DriveCoefficients is deprecated: use HarmonicCoefficients(offset, sin_amplitude, "
+        "cos_amplitude, angular_frequency)",
+        DeprecationWarning,
+        stacklevel=2,
+    )
     return HarmonicCoefficients(offset, sin_amplitude, cos_amplitude, angular_frequency)
 
 

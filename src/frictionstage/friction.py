@@ -51,7 +51,7 @@ from typing import Any, ClassVar, NamedTuple
 import numpy as np
 from numba import njit
 
-from frictionstage.params import ParameterError, StageParameters, check_number
+from frictionstage.params import ParameterError, Rule, StageParameters, as_rule, check_number
 
 __all__ = [
     "LUGRE_CITATION",
@@ -108,9 +108,12 @@ LUGRE_1995_EXAMPLE: dict[str, float] = {
 """The parameters of the 1995 paper's simulations (:data:`LUGRE_CITATION`), in its units."""
 
 
-def _p(default: Any, unit: str, doc: str, rule: str = "nonnegative") -> Any:
-    """A law parameter: a dataclass field with its unit, description and validation rule."""
-    return field(default=default, metadata={"unit": unit, "doc": doc, "rule": rule})
+def _p(default: Any, unit: str, doc: str, rule: Rule | str | None = "nonnegative") -> Any:
+    """A law parameter: a dataclass field with its unit, description and validation rule
+    (a :class:`~frictionstage.params.Rule` or its name, an unknown name failing here; None:
+    the law's :meth:`FrictionLaw.validate` checks it)."""
+    checked = as_rule(rule) if rule else None
+    return field(default=default, metadata={"unit": unit, "doc": doc, "rule": checked})
 
 
 class LawKernels(NamedTuple):
@@ -281,6 +284,13 @@ def register_friction_law(cls: type[FrictionLaw]) -> type[FrictionLaw]:
         raise ParameterError(f"friction: {cls.__name__} has no name")
     if not dataclasses.is_dataclass(cls):
         raise ParameterError(f"friction: {cls.__name__} must be a frozen dataclass")
+    for f in dataclasses.fields(cls):
+        rule = f.metadata.get("rule")
+        if rule is not None:
+            try:
+                as_rule(rule)
+            except ValueError as exc:
+                raise ParameterError(f"friction: {cls.__name__}.{f.name}: {exc}") from None
     kernels = cls.kernels()
     if not isinstance(kernels, LawKernels) or kernels.force is None:
         raise ParameterError(f"friction: {cls.__name__}.kernels() must give a force kernel")
@@ -607,7 +617,7 @@ class LuGreFriction(FrictionLaw):
     sigma0: float = _p(1e5, "1/m", "bristle stiffness per unit normal force", "positive")
     sigma1: float = _p(math.sqrt(1e5), "s/m", "bristle damping per unit normal force")
     sigma2: float = _p(0.4, "N s/m", "viscous coefficient")
-    damping_velocity: float = _p(math.inf, "m/s", "velocity scale of the bristle damping", "")
+    damping_velocity: float = _p(math.inf, "m/s", "velocity scale of the bristle damping", None)
 
     STATIC_RATIO: ClassVar[float] = 1.5
     POISSON_RATIO: ClassVar[float] = 0.3

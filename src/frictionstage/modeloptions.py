@@ -266,20 +266,6 @@ class ModelOptions:
             and self.normal_contact == "state"
         )
 
-    def fast_path(self, params: StageParameters) -> bool:
-        """Whether the model runs on the compiled fast right-hand side: the thesis's
-        kinematics, tripod and contact states with a memoryless law without a stick
-        phase."""
-        cls = self.friction_class
-        return (
-            self.kinematics == "thesis"
-            and self.tripod == "linear"
-            and self.normal_contact == "state"
-            and self.equations == "hand"
-            and not cls.state_names
-            and not cls.has_stick
-        )
-
     def external_equations(self) -> Any:
         """The equations that replace the hand ones in the compiled core, or None: for
         ``equations = "bondgraph"`` the stage's graph for the kinematics
@@ -295,23 +281,29 @@ class ModelOptions:
         and the thesis's linear tip height; the drive must be harmonic too)."""
         return not self.has_vertical and self.tripod == "linear"
 
-    def describe(self) -> dict[str, Any]:
-        """What ``summary.json`` reports under ``"model"``."""
+    def describe(self, params: StageParameters | None = None) -> dict[str, Any]:
+        """What ``summary.json`` reports under ``"model"``: the options, the law's
+        parameters (with ``params``, as the law runs on that stage: its defaults taken from
+        it) and the external load [N, N, N m]."""
         out: dict[str, Any] = {
             "friction": self.friction_name,
             "kinematics": self.kinematics,
             "tripod": self.tripod,
             "normal_contact": self.normal_contact,
+            "equations": self.equations,
         }
-        if not isinstance(self.friction, str):
-            law = self.friction if isinstance(self.friction, FrictionLaw) else None
+        if params is not None:
+            law = self.law(params).to_dict()
+            law.pop("law", None)
+            out["friction_parameters"] = law
+        elif not isinstance(self.friction, str):
+            law_obj = self.friction if isinstance(self.friction, FrictionLaw) else None
             out["friction_parameters"] = (
-                law.to_dict() if law is not None else dict(self.friction)  # type: ignore[arg-type]
+                law_obj.to_dict() if law_obj is not None else dict(self.friction)  # type: ignore[arg-type]
             )
-        if any(self.external_load):
-            out["external_load"] = list(self.external_load)
-        if self.equations != "hand":
-            out["equations"] = self.equations
+        out["external_load"] = list(self.external_load)
+        if self.has_vertical:
+            out["vertical_damping"] = self.vertical_damping
         return out
 
     def unused_parameters(self) -> dict[str, str]:

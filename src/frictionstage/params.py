@@ -28,6 +28,12 @@ from frictionstage.engine.layout import MAX_ACTUATORS, MIN_ACTUATORS
 
 __all__ = [
     "ParameterError",
+    "Rule",
+    "POSITIVE",
+    "NONNEGATIVE",
+    "FINITE",
+    "RULES",
+    "check_number",
     "StageParameters",
     "PRESETS",
     "PRESET_DRIVES",
@@ -46,15 +52,75 @@ class ParameterError(ValueError):
     """A parameter, option or input that is invalid; the message names it and says why."""
 
 
-def _p(default: Any, unit: str, symbol: str, doc: str, rule: str) -> Any:
+@dataclass(frozen=True)
+class Rule:
+    """A validation rule of a number: a validator, ``rule(name, value) -> float``.
+
+    Attributes
+    ----------
+    name : str
+        What it is called in metadata and messages (``"positive"``).
+    text : str
+        What it asks, for help texts (``"> 0"``).
+    """
+
+    name: str
+    text: str
+
+    def __call__(self, name: str, value: Any) -> float:
+        """``value`` as a float, or a :class:`ParameterError` naming ``name``."""
+        if isinstance(value, bool) or not isinstance(value, (int, float, np.floating, np.integer)):
+            raise ParameterError(f"{name}: must be a number, got {value!r}")
+        v = float(value)
+        if not math.isfinite(v):
+            raise ParameterError(f"{name}: must be finite, got {v}")
+        if self is POSITIVE and not v > 0.0:
+            raise ParameterError(f"{name}: must be positive, got {v}")
+        if self is NONNEGATIVE and v < 0.0:
+            raise ParameterError(f"{name}: must not be negative, got {v}")
+        return v
+
+
+#: Finite, > 0.
+POSITIVE = Rule("positive", "> 0")
+#: Finite, >= 0.
+NONNEGATIVE = Rule("nonnegative", ">= 0")
+#: Any finite number.
+FINITE = Rule("finite", "finite")
+#: The number rules by name.
+RULES: dict[str, Rule] = {r.name: r for r in (POSITIVE, NONNEGATIVE, FINITE)}
+#: Rules of the sequence fields of :class:`StageParameters` (checked by it).
+_SEQUENCE_RULES = ("angles", "actuator_angles", "radii")
+
+
+def as_rule(rule: Rule | str) -> Rule:
+    """The :class:`Rule` for ``rule`` (a Rule or its name).
+
+    Raises
+    ------
+    ValueError
+        For an unknown name (a mistake in the code that names it, found when the field
+        is defined, not when a value is checked).
+    """
+    if isinstance(rule, Rule):
+        return rule
+    try:
+        return RULES[rule]
+    except (KeyError, TypeError):
+        raise ValueError(f"unknown rule {rule!r}; valid: {', '.join(RULES)}") from None
+
+
+def _p(default: Any, unit: str, symbol: str, doc: str, rule: Rule | str) -> Any:
     """A dataclass field with its unit, thesis symbol, description and validation rule.
 
-    ``rule`` is one of ``"positive"`` (finite, > 0), ``"nonnegative"`` (finite, >= 0),
-    ``"finite"`` or ``"angles"`` (three finite angles in degrees).
+    ``rule`` is a :class:`Rule` (:data:`POSITIVE`, :data:`NONNEGATIVE`, :data:`FINITE`,
+    or their names) or one of the sequence rules ``"angles"`` (three finite angles in
+    degrees), ``"actuator_angles"`` and ``"radii"``.
     """
+    checked: Rule | str = rule if rule in _SEQUENCE_RULES else as_rule(rule)
     return field(
         default=default,
-        metadata={"unit": unit, "symbol": symbol, "doc": doc, "rule": rule},
+        metadata={"unit": unit, "symbol": symbol, "doc": doc, "rule": checked},
     )
 
 
@@ -390,21 +456,13 @@ class StageParameters:
         return self.element_radius * np.column_stack([np.cos(ang), np.sin(ang)])
 
 
-def check_number(name: str, value: Any, rule: str = "finite") -> float:
+def check_number(name: str, value: Any, rule: Rule | str = FINITE) -> float:
     """``value`` as a float, or a :class:`ParameterError` naming ``name`` and the reason.
 
-    ``rule`` is ``"finite"``, ``"nonnegative"`` (finite, >= 0) or ``"positive"`` (> 0).
+    ``rule`` is a :class:`Rule` or its name: ``"finite"``, ``"nonnegative"`` (finite,
+    >= 0) or ``"positive"`` (> 0); an unknown name is a ValueError.
     """
-    if isinstance(value, bool) or not isinstance(value, (int, float, np.floating, np.integer)):
-        raise ParameterError(f"{name}: must be a number, got {value!r}")
-    v = float(value)
-    if not math.isfinite(v):
-        raise ParameterError(f"{name}: must be finite, got {v}")
-    if rule == "positive" and not v > 0.0:
-        raise ParameterError(f"{name}: must be positive, got {v}")
-    if rule == "nonnegative" and v < 0.0:
-        raise ParameterError(f"{name}: must not be negative, got {v}")
-    return v
+    return as_rule(rule)(name, value)
 
 
 def _check_angles(name: str, value: Any, least: int, most: int) -> tuple[float, ...]:

@@ -26,6 +26,7 @@ from __future__ import annotations
 
 import math
 import sys
+import warnings
 import time
 from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
@@ -47,7 +48,6 @@ if TYPE_CHECKING:
     import xarray as xr
 
 __all__ = [
-    "SimulationOptions",
     "SolverOptions",
     "SimulationError",
     "simulate",
@@ -71,8 +71,18 @@ __all__ = [
     "tangential_forces",
 ]
 
-#: The name used before the problem description (the solver options of a problem).
-SimulationOptions = SolverOptions
+
+def __getattr__(name: str) -> Any:
+    # SimulationOptions: the name used before the problem description (SolverOptions)
+    if name == "SimulationOptions":
+        warnings.warn(
+            "SimulationOptions is deprecated: use frictionstage.SolverOptions",
+            DeprecationWarning,
+            stacklevel=2,
+        )
+        return SolverOptions
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
 
 #: Units of the pose and velocity columns (the per-actuator columns follow, see
 #: :func:`trajectory_units`).
@@ -244,7 +254,7 @@ def as_problem(
     model: ModelOptions | None = None,
 ) -> Problem:
     """A :class:`Problem` from either a problem or the older ``(params, drive, options,
-    model)`` arguments."""
+    model)`` arguments (deprecated: they warn)."""
     if isinstance(params_or_problem, Problem):
         if drive is not None or options is not None or model is not None:
             changes: dict[str, Any] = {}
@@ -260,6 +270,12 @@ def as_problem(
         raise ParameterError(
             f"params: expected a Problem or StageParameters, got {type(params_or_problem).__name__}"
         )
+    warnings.warn(
+        "simulate(params, drive, ...) and the other (StageParameters, DriveSignal) forms are "
+        "deprecated: pass a Problem (Problem(parameters=params, drive=drive, ...))",
+        DeprecationWarning,
+        stacklevel=3,
+    )
     if not isinstance(drive, DriveSignal):
         raise ParameterError(f"drive: expected a DriveSignal, got {type(drive).__name__}")
     if options is not None and not isinstance(options, SolverOptions):
@@ -714,12 +730,7 @@ def _summary_dict(
         "status": status,
         "duration_s": float(duration),
         "drive": repr(problem.drive),
-        "model": {
-            "friction": model.friction_name,
-            "kinematics": model.kinematics,
-            "tripod": model.tripod,
-            "normal_contact": model.normal_contact,
-        },
+        "model": model.describe(problem.parameters),
         "n_actuators": problem.n_actuators,
     }
     notes = []

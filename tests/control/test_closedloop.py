@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from frictionstage import EllipticalDrive, ParameterError, Problem, SimulationOptions, Stepper
+from frictionstage import EllipticalDrive, ParameterError, Problem, SolverOptions, Stepper
 from frictionstage import simulate as run_simulate
 from frictionstage.control.closedloop import (
     PositionSensor,
@@ -385,7 +385,7 @@ def test_sensor_quantises_and_draws_noise_in_order():
 # ---------------------------------------------------------------------- the drive map
 def test_threshold_amplitude_is_where_contact_starts(thesis):
     a_th = threshold_amplitude(thesis, 1e3)
-    opts = SimulationOptions(sample_interval=1e-3)
+    opts = SolverOptions(sample_interval=1e-3)
 
     def contacts(amp):
         ds = run_simulate(thesis, EllipticalDrive((0, 0, 0), amplitude=amp), 30e-3, options=opts)

@@ -506,10 +506,6 @@ def _clarabel_closest(
 # solver's answer; the primal forces follow from the dual in closed form.
 
 
-def _split(v: np.ndarray, m: int) -> tuple[np.ndarray, np.ndarray]:
-    return v[:m], v[m : 2 * m]
-
-
 def _dual_hessian(
     Kx: np.ndarray, Ky: np.ndarray, vx: np.ndarray, vy: np.ndarray, weight: np.ndarray
 ) -> np.ndarray:
