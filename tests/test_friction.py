@@ -12,6 +12,7 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
+from friction_oracle import friction_force_reference
 from frictionstage.friction import (
     FRICTION_LAWS,
     LUGRE_1995_EXAMPLE,
@@ -20,14 +21,15 @@ from frictionstage.friction import (
     RegularizedFriction,
     StickSlipFriction,
     ThesisFriction,
+    friction_law,
+    friction_law_from_stage,
+    laws_table,
+)
+from frictionstage.friction_bench import (
     applied_force_bench,
     cone_margin,
     creep_velocity,
-    friction_force_reference,
-    friction_law,
-    friction_law_from_stage,
     in_cone,
-    laws_table,
     mass_spring_bench,
     presliding_bench,
     slip_margin,
@@ -483,3 +485,13 @@ def test_lugre_on_the_stage_stays_near_the_cone(thesis):
     f_paper = np.hypot(*np.moveaxis(tangential_forces(ds_paper).values, -1, 0))
     fz_paper = np.stack([ds_paper[f"contact_force_{j}_N"].values for j in (1, 2, 3)], axis=1)
     assert np.nanmax(f_paper / np.maximum(law.mu_s * fz_paper, 1e-12)) > 10
+
+
+def test_names_moved_to_the_bench_module_warn_and_still_work():
+    import frictionstage.friction as friction
+
+    with pytest.warns(DeprecationWarning, match="frictionstage.friction_bench"):
+        old = friction.creep_velocity
+    assert old is creep_velocity
+    with pytest.raises(AttributeError, match="no_such_name"):
+        friction.no_such_name  # noqa: B018
