@@ -1079,7 +1079,7 @@ def _cmd_analyze(args: argparse.Namespace) -> int:
 
 
 def _analyze_voltages(args: argparse.Namespace, problem) -> int:
-    from frictionstage.control.analysis import analyze_voltages, format_voltage_analysis
+    from frictionstage.control import analyze_voltages, format_voltage_analysis
     from frictionstage.drive import EllipticalDrive
 
     if args.layout is not None:
@@ -1087,11 +1087,6 @@ def _analyze_voltages(args: argparse.Namespace, problem) -> int:
     if not isinstance(problem.drive, EllipticalDrive):
         raise ParameterError(
             f"--voltages: needs an elliptical drive, the problem has {problem.drive.kind!r}"
-        )
-    if problem.parameters.n_actuators != 3:
-        raise ParameterError(
-            "--voltages: the voltage-input linearisation is written for three tripods, the "
-            f"stage has {problem.parameters.n_actuators}"
         )
     result = analyze_voltages(
         problem.parameters,

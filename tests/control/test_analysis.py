@@ -307,3 +307,14 @@ def test_bad_inputs_are_named(kwargs, name):
 def test_bad_params_type_is_named():
     with pytest.raises(ParameterError, match="params"):
         state_matrices({"stage_mass": 1.0})  # type: ignore[arg-type]
+
+
+def test_the_former_analysis_module_warns_and_points_to_the_new_one():
+    import frictionstage.control.analysis as old
+    from frictionstage.control import wrenchmap
+
+    with pytest.warns(DeprecationWarning, match="frictionstage.control.wrenchmap"):
+        moved = old.wrench_map
+    assert moved is wrenchmap.wrench_map
+    with pytest.raises(AttributeError, match="no_such_name"):
+        old.no_such_name  # noqa: B018

@@ -18,8 +18,8 @@ from frictionstage.control import (
     format_voltage_analysis,
     linearise_voltages,
 )
-from frictionstage.control.analysis import analyze_operating_point
 from frictionstage.control.drivemap import threshold_amplitude
+from frictionstage.control.operatingpoint import analyze_operating_point
 from frictionstage.params import ParameterError
 
 THESIS = StageParameters.preset("thesis")

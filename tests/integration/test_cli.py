@@ -217,6 +217,21 @@ def test_analyze_voltages_reports_ranks_for_the_given_drive(tmp_path):
         assert name in r.stderr and "Traceback" not in r.stderr
 
 
+def test_analyze_voltages_of_a_four_actuator_stage(tmp_path):
+    four = tmp_path / "four.toml"
+    four.write_text(
+        'preset = "thesis"\n[parameters]\nactuator_angles_deg = [0.0, 90.0, 180.0, 270.0]\n'
+        '[drive]\nkind = "elliptical"\ndirections_deg = [60.0, 150.0, 240.0, 330.0]\n'
+    )
+    r = run("analyze", "--voltages", "--params", str(four), "--no-cycle-maps")
+    assert r.returncode == 0, r.stderr
+    # 6 + 10 N = 46 states, of which the 4 N = 16 invariants are not controllable
+    assert "46 states of d77.m" in r.stdout and "the 12 element voltages" in r.stdout
+    row = next(line for line in r.stdout.splitlines() if "all four tips in contact" in line)
+    columns = row.split()
+    assert (columns[8], columns[9], columns[11]) == ("30", "16", "3")  # ctrl, PBH, pose
+
+
 def test_move_writes_summary_and_plots(tmp_path):
     out = tmp_path / "move"
     r = run("move", "--to", "4e-6", "2e-6", "1e-5", "--hold-cycles", "5", "--out", str(out))

@@ -3,6 +3,14 @@ closed-loop positioning on the full hybrid model.
 
 The names are imported when first used (PEP 562): the closed loop does not pull in the
 analysis and its dependencies (python-control, scipy.signal), which take seconds to import.
+
+The analysis of section 3.6: :mod:`~frictionstage.control.wrenchmap` (wrench map, state
+matrices, allocation ``G``), :mod:`~frictionstage.control.ranktests`,
+:mod:`~frictionstage.control.layoutanalysis`; with the element voltages as inputs, for any
+number of actuators: :mod:`~frictionstage.control.linearisation`,
+:mod:`~frictionstage.control.operatingpoint`, :mod:`~frictionstage.control.cyclemap`,
+:mod:`~frictionstage.control.voltages` and its report
+:mod:`~frictionstage.control.voltagereport`.
 """
 
 from __future__ import annotations
@@ -32,33 +40,42 @@ _WHERE: dict[str, str] = {
     "threshold_amplitude": "drivemap",
     "track_circle": "closedloop",
     "ALLOCATION_METHODS": "allocation",
-    "CYCLE_PARAMETRISATIONS": "analysis",
-    "VoltageAnalysis": "analysis",
-    "analyze_voltages": "analysis",
-    "cycle_map": "analysis",
-    "format_voltage_analysis": "analysis",
-    "linearise_voltages": "analysis",
-    "MAX_POSE_DISTANCE": "analysis",
-    "NEAR_SINGULAR_CONDITION": "analysis",
-    "SINGULAR_RTOL": "analysis",
     "AllocationResult": "allocation",
     "IllConditionedLayoutError": "allocation",
-    "LayoutAnalysis": "analysis",
-    "RankTest": "analysis",
-    "SingularLayoutError": "analysis",
-    "StateMatrices": "analysis",
-    "SubsystemAnalysis": "analysis",
     "allocate_friction_limited": "allocation",
     "allocate_pseudoinverse": "allocation",
-    "allocation_matrix": "analysis",
-    "analyze_layout": "analysis",
-    "format_analysis": "analysis",
-    "gyration_radius": "analysis",
-    "layout_from_angles": "analysis",
     "stack_forces": "allocation",
-    "state_matrices": "analysis",
     "unstack_forces": "allocation",
-    "wrench_map": "analysis",
+    "CYCLE_PARAMETRISATIONS": "cyclemap",
+    "CycleMapAnalysis": "cyclemap",
+    "cycle_map": "cyclemap",
+    "LayoutAnalysis": "layoutanalysis",
+    "SubsystemAnalysis": "layoutanalysis",
+    "analyze_layout": "layoutanalysis",
+    "format_analysis": "layoutanalysis",
+    "VOLTAGE_INPUTS": "linearisation",
+    "VoltageLinearisation": "linearisation",
+    "linearise_voltages": "linearisation",
+    "OperatingPointAnalysis": "operatingpoint",
+    "OutputAuthority": "operatingpoint",
+    "analyze_operating_point": "operatingpoint",
+    "RankTest": "ranktests",
+    "VoltageAnalysis": "voltages",
+    "analyze_voltages": "voltages",
+    "format_voltage_analysis": "voltagereport",
+    "MAX_POSE_DISTANCE": "wrenchmap",
+    "NEAR_SINGULAR_CONDITION": "wrenchmap",
+    "SINGULAR_RTOL": "wrenchmap",
+    "SingularLayoutError": "wrenchmap",
+    "StateMatrices": "wrenchmap",
+    "allocation_matrix": "wrenchmap",
+    "gyration_radius": "wrenchmap",
+    "layout_from_angles": "wrenchmap",
+    "state_matrices": "wrenchmap",
+    "wrench_map": "wrenchmap",
+    "voltage_inputs": "linearisation",
+    "default_voltage_drive": "voltages",
+    "cycle_step": "cyclemap",
 }
 
 __all__ = sorted(_WHERE)

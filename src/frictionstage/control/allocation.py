@@ -30,7 +30,7 @@ from typing import Any
 import numpy as np
 from numba import njit
 
-from frictionstage.control.analysis import (
+from frictionstage.control.wrenchmap import (
     SingularLayoutError,
     _accurate_allocation,
     _centroid_wrench_map,
@@ -213,7 +213,7 @@ class _Problem:
             raise SingularLayoutError(_singularity_reason(self.pts))
         self.d = _offset(self.pose, self.frame)
         n = self.n
-        self.E = np.empty((3, 2 * n))  # equation 75, as analysis.wrench_map builds it
+        self.E = np.empty((3, 2 * n))  # equation 75, as wrenchmap.wrench_map builds it
         self.E[0, :n], self.E[0, n:], self.E[1, :n], self.E[1, n:] = 1.0, 0.0, 0.0, 1.0
         self.E[2, :n] = -(self.pts[:, 1] - self.pose[1])
         self.E[2, n:] = self.pts[:, 0] - self.pose[0]
