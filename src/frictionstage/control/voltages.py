@@ -60,7 +60,7 @@ class VoltageAnalysis:
         return int(self.drive.n_actuators)
 
 
-def pattern_label(pattern: tuple[int, ...]) -> str:
+def _pattern_label(pattern: tuple[int, ...]) -> str:
     """What a contact pattern is, in words (``"tips 1 and 3 in contact, sliding"``)."""
     on = [j + 1 for j, m in enumerate(pattern) if m]
     if not on:
@@ -150,7 +150,7 @@ def _operating_points(
         time, state, *which = points[pat]
         source = which[0] if which else drive
         lin = linearise_voltages(params, source, time, state, pat)
-        analyses.append(analyze_operating_point(lin, pattern_label(pat), horizon=horizon))
+        analyses.append(analyze_operating_point(lin, _pattern_label(pat), horizon=horizon))
     return tuple(analyses)
 
 
