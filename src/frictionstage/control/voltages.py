@@ -5,8 +5,8 @@ answers it two ways, for any number of actuators: the hybrid model linearised ab
 a simulated trajectory, one per contact pattern
 (:mod:`~frictionstage.control.linearisation`, :mod:`~frictionstage.control.operatingpoint`),
 and the per-cycle map from the drive settings to the pose change
-(:mod:`~frictionstage.control.cyclemap`).  :func:`~frictionstage.control.voltagereport.
-format_voltage_analysis` writes the findings.
+(:mod:`~frictionstage.control.cyclemap`).  The report with the findings is
+:mod:`~frictionstage.control.voltagereport`.
 """
 
 from __future__ import annotations
