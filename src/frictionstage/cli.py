@@ -1093,17 +1093,12 @@ def _cmd_analyze(args: argparse.Namespace) -> int:
 
 
 def _analyze_voltages(args: argparse.Namespace, problem) -> int:
-    from frictionstage.control.analysis import analyze_voltages, format_voltage_analysis
+    from frictionstage.control import analyze_voltages, format_voltage_analysis
     from frictionstage.drive import STEERABLE
 
     if args.layout is not None:
         raise ParameterError("--layout: not with --voltages (it analyses the problem's stage)")
     problem.drive.require(STEERABLE, "--voltages")
-    if problem.parameters.n_actuators != 3:
-        raise ParameterError(
-            "--voltages: the voltage-input linearisation is written for three tripods, the "
-            f"stage has {problem.parameters.n_actuators}"
-        )
     result = analyze_voltages(
         problem.parameters,
         problem.drive,

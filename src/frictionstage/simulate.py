@@ -26,8 +26,8 @@ from __future__ import annotations
 
 import math
 import sys
-import warnings
 import time
+import warnings
 from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
