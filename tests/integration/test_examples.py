@@ -23,9 +23,9 @@ def test_thesis_cases():
     assert "theta =   51.252 urad" in out
 
 
-@pytest.mark.parametrize("name", ["friction_laws.py", "closed_loop.py"])
+@pytest.mark.parametrize("name", ["friction_laws.py", "closed_loop.py", "custom_controller.py"])
 def test_other_examples_run(name):
     out = run_example(name)
     assert out.strip()
-    if name == "closed_loop.py":
+    if name in ("closed_loop.py", "custom_controller.py"):
         assert "settled: True" in out
