@@ -560,6 +560,10 @@ def _add_progress_args(p: argparse.ArgumentParser) -> None:
     g.add_argument(
         "--no-progress", dest="progress", action="store_false", help="never show a progress bar"
     )
+    g.add_argument(
+        "--log-progress", dest="progress", action="store_const", const="log",
+        help="a progress line every few seconds instead of a bar (for logs)",
+    )  # fmt: skip
 
 
 # ---------------------------------------------------------------------- building a problem

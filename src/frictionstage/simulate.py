@@ -311,7 +311,7 @@ def simulate(
     t0: float = 0.0,
     on_chunk: Callable[[Chunk], None] | None = None,
     keep_samples: bool = True,
-    progress: bool | None = False,
+    progress: Any = False,
 ) -> xr.Dataset:
     """Simulate the stage for ``duration`` seconds.
 
@@ -345,8 +345,10 @@ def simulate(
         Keep all samples and contact events in the returned dataset (set False for long
         streamed runs: the result then holds only the final sample and the event counts,
         so memory stays bounded however long the run).
-    progress : bool or None
-        Show a progress bar (None: only when standard error is a terminal).
+    progress : None, bool, str, callable or ProgressMeter
+        Progress over the simulated time (:mod:`frictionstage.progress`: ``"bar"``,
+        ``"log"``, ``report(done_s, total_s)``, ...; None: a bar when standard error is a
+        terminal).
 
     Returns
     -------
@@ -384,7 +386,7 @@ def simulate_result(
     t0: float = 0.0,
     on_chunk: Callable[[Chunk], None] | None = None,
     keep_samples: bool = True,
-    progress: bool | None = False,
+    progress: Any = False,
 ) -> SimulationResult:
     """:func:`simulate`, returning a :class:`SimulationResult` instead of a Dataset (the
     same arguments; ``result.to_dataset()`` is what :func:`simulate` returns)."""
@@ -409,7 +411,7 @@ def run(
     *,
     on_chunk: Callable[[Chunk], None] | None = None,
     keep_samples: bool = True,
-    progress: bool | None = False,
+    progress: Any = False,
 ) -> SimulationResult:
     """Advance a fresh stepper by ``duration`` with samples and gather the result."""
     pb = stepper.problem
@@ -440,14 +442,15 @@ def run(
     handle(np.array([t0]), y_start[None, :].copy(), mode_start[None, :].copy())
     sampler = Sampler(t0, dt, cap, handle)
     stepper._ws.ls_i[LI_NEXT_SAMPLE] = 1
-    bar = _progress_bar(progress, duration)
-    report = None if bar is None else (lambda t: bar.update(min(t - t0, duration) - bar.n))
+    from frictionstage.progress import NoProgress, progress_meter
+
+    meter = progress_meter(progress, total=duration, unit="s", desc="simulate")
+    report = None if type(meter) is NoProgress else meter
     wall0 = time.perf_counter()
     try:
         stepper.advance_to(t0 + duration, sampler=sampler, progress=report)
     finally:
-        if bar is not None:
-            bar.close()
+        meter.close()
     wall = time.perf_counter() - wall0
     if keep_samples:
         t_all = np.concatenate([k[0] for k in kept])
@@ -478,18 +481,6 @@ def run(
         duration=duration,
         initial_state=y_start,
     )
-
-
-def _progress_bar(progress: bool | None, duration: float):
-    import sys
-
-    if progress is None:
-        progress = sys.stderr.isatty()
-    if not progress:
-        return None
-    from tqdm import tqdm
-
-    return tqdm(total=duration, unit="s", unit_scale=True, desc="simulate", leave=False)
 
 
 def _tip_lateral(y_start, final_y, params, model, lay) -> dict:

@@ -567,13 +567,24 @@ class Stepper:
         t_end: float,
         *,
         sampler: Sampler | None = None,
-        progress: Callable[[float], None] | None = None,
+        progress: Any = None,
     ) -> None:
         """Advance to the time ``t_end`` [s] (after :attr:`time`), optionally taking samples
-        into ``sampler``."""
+        into ``sampler``.
+
+        ``progress`` follows :mod:`frictionstage.progress` (default None: nothing), in
+        simulated seconds from the current time; a :class:`~frictionstage.progress.
+        ProgressMeter` passed in is updated but not closed."""
         t_end = check_number("t_end", t_end, "finite")
         if not t_end > self._t:
             raise ParameterError(f"t_end: must lie after the current time {self._t}, got {t_end}")
+        meter = None
+        if progress is not None and progress is not False:
+            from frictionstage.progress import ProgressMeter, progress_meter
+
+            owned = not isinstance(progress, ProgressMeter)
+            meter = progress_meter(progress, total=t_end - self._t, unit="s", desc="advance")
+            t_from = self._t
         if t_end - self._t > _COST_CHECK_PERIODS * self._period:
             self._check_cost(t_end - self._t)
         core = self._core
@@ -621,9 +632,13 @@ class Stepper:
                 tau_min = self._fastest_time_scale()
                 if mean_step < STALL_FRACTION * tau_min:
                     raise SimulationError(self._stall(mean_step, tau_min))
-            if progress is not None:
-                progress(float(ls_f[LS_T]))
+            if meter is not None:
+                meter.update(min(float(ls_f[LS_T]), t_end) - t_from)
         self._t = t_end
+        if meter is not None:
+            meter.update(t_end - t_from)
+            if owned:
+                meter.close()
 
     def _check_cost(self, duration: float) -> None:
         """Refuse, before it starts, a call whose expected cost is absurd (as the command

@@ -1,4 +1,5 @@
-"""Progress of a study: a bar on a terminal, a log line every few seconds otherwise."""
+"""Progress of a study: a bar on a terminal, a log line every few seconds otherwise, or
+what the caller asks for (the contract of :mod:`frictionstage.progress`)."""
 
 from __future__ import annotations
 
@@ -39,6 +40,37 @@ class Progress:
         Where to write (default standard error).
     """
 
+    @classmethod
+    def from_spec(cls, progress: Any, total: int, done: int = 0, *, interval: float = 5.0):
+        """The study's progress for a ``progress=`` argument (:mod:`frictionstage.progress`):
+        None (a bar on a terminal, else log lines), True/``"bar"``, ``"log"``,
+        False/``"none"`` (nothing but the closing line) or ``report(done, total)``."""
+        from frictionstage.progress import PROGRESS_CHOICES, ProgressMeter
+
+        if isinstance(progress, str) and progress not in PROGRESS_CHOICES:
+            from frictionstage.params import ParameterError
+
+            raise ParameterError(
+                f"progress: unknown choice {progress!r}; valid: {', '.join(PROGRESS_CHOICES)}"
+            )
+        if progress in (None, "auto"):
+            return cls(total, done, interval=interval)
+        if progress is True or progress == "bar":
+            return cls(total, done, bar=True, interval=interval)
+        if progress == "log":
+            return cls(total, done, bar=False, interval=interval)
+        if progress is False or progress == "none":
+            return cls(total, done, bar=False, interval=float("inf"))
+        if isinstance(progress, ProgressMeter):
+            report = lambda d, t: progress.update(d)  # noqa: E731
+        elif callable(progress):
+            report = progress
+        else:
+            from frictionstage.params import ParameterError
+
+            raise ParameterError(f"progress: expected a choice or a callable, got {progress!r}")
+        return cls(total, done, bar=False, interval=float("inf"), report=report)
+
     def __init__(
         self,
         total: int,
@@ -47,7 +79,9 @@ class Progress:
         bar: bool | None = None,
         interval: float = 5.0,
         stream: IO[str] | None = None,
+        report: Any = None,
     ) -> None:
+        self._report = report
         self.total = total
         self.start_done = done
         self.done = done
@@ -93,6 +127,8 @@ class Progress:
         """``finished`` more cases are done, ``failed`` of them failed."""
         self.done += finished
         self.failed += failed
+        if self._report is not None:
+            self._report(self.done, self.total)
         if self._bar is not None:
             if finished:
                 self._bar.update(finished)

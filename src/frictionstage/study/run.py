@@ -380,7 +380,7 @@ def run_study(
     worker_timeout: float = 60.0,
     task_seconds: float = 1.0,
     retry_failed: bool = False,
-    progress: bool | None = None,
+    progress: Any = None,
     log_interval: float = 5.0,
     report: bool = True,
 ) -> StudyRun:
@@ -405,9 +405,10 @@ def run_study(
         Work per job [s] (cases are batched to about this).
     retry_failed : bool
         Compute the failed cases of an earlier run again (otherwise they are reused).
-    progress : bool or None
-        A progress bar (None: when standard error is a terminal; otherwise a log line every
-        ``log_interval`` seconds).
+    progress : None, bool, str or callable
+        :mod:`frictionstage.progress`: None (a bar when standard error is a terminal,
+        otherwise a log line every ``log_interval`` seconds), True/``"bar"``, ``"log"``,
+        False/``"none"`` (only the closing line) or ``report(cases_done, cases_total)``.
     log_interval : float
         Seconds between log lines without a terminal [s].
     report : bool
@@ -452,7 +453,7 @@ def run_study(
             cases_computed_this_run=0,
             cases_failed_this_run=0,
         )
-        bar = Progress(study.n_cases, reused, bar=progress, interval=log_interval)
+        bar = Progress.from_spec(progress, study.n_cases, reused, interval=log_interval)
         if todo and getattr(sched, "workers", 0):
             sched.workers = max(1, min(sched.workers, todo))  # no idle processes
         driver = _Driver(
