@@ -72,7 +72,45 @@ def _drive_choices() -> tuple[str, ...]:
     return tuple(DRIVES)
 
 
+def _drive_help() -> str:
+    """Every registered drive kind with its summary, the package's with their flags."""
+    from frictionstage.drive import DRIVES
+
+    flags = {
+        "elliptical": "--amplitude, --frequency, --ellipse-ratio, --phase, --directions",
+        "dc": "--press-voltage, --lateral-amplitude, --frequency, --directions",
+        "harmonic": "give it in the problem file",
+        "samples": "--waveform FILE.csv, --interpolation",
+    }
+    return "; ".join(
+        f"{kind} ({cls.summary}{': ' + flags[kind] if kind in flags else ''})"
+        for kind, cls in DRIVES.items()
+    )
+
+
+def _per_preset(key: str, unit: str) -> str:
+    """The value of a preset's drive setting for each preset, for a help text."""
+    from frictionstage.params import PRESETS
+
+    return ", ".join(f"{name} {p.drive[key]:g} {unit}" for name, p in PRESETS.items())
+
+
+def _default_of(cls: type, name: str, unit: str) -> str:
+    """A dataclass field's default with its unit, for a help text."""
+    import dataclasses
+
+    value = {f.name: f.default for f in dataclasses.fields(cls)}[name]
+    return f"{value:g} {unit}"
+
+
+def _preset_help() -> str:
+    from frictionstage.params import PRESETS
+
+    return "parameter preset: " + "; ".join(p.describe() for p in PRESETS.values())
+
+
 def _build_parser() -> argparse.ArgumentParser:
+    from frictionstage.drive import DCDrive
     from frictionstage.friction import FRICTION_LAWS
     from frictionstage.modeloptions import KINEMATICS, NORMAL_CONTACTS, TRIPODS
 
@@ -103,14 +141,16 @@ def _build_parser() -> argparse.ArgumentParser:
         type=_float,
         default=None,
         metavar="V",
-        help="elliptical drive amplitude [V] (default: the preset's, 150 V)",
+        help="elliptical drive amplitude [V] (default: the preset's: "
+        f"{_per_preset('amplitude', 'V')})",
     )
     sim.add_argument(
         "--frequency",
         type=_float,
         default=None,
         metavar="HZ",
-        help="drive frequency [Hz] (default: the preset's, 1000 Hz)",
+        help="drive frequency [Hz] (default: the preset's: "
+        f"{_per_preset('frequency', 'Hz')}; dc drive {_default_of(DCDrive, 'frequency', 'Hz')})",
     )
     sim.add_argument(
         "--ellipse-ratio",
@@ -130,23 +170,23 @@ def _build_parser() -> argparse.ArgumentParser:
         "--drive",
         choices=_drive_choices(),
         default=None,
-        help="elliptical (equations 80-82), dc (fine mode: --press-voltage, "
-        "--lateral-amplitude, --frequency, default 10 Hz), harmonic (a Fourier series: "
-        "give it in the problem file), samples (a waveform: --waveform FILE.csv)",
+        help=_drive_help(),
     )
     sim.add_argument(
         "--press-voltage",
         type=_float,
         default=None,
         metavar="V",
-        help="dc drive: common DC voltage pressing the tips up [V] (default 100)",
+        help="dc drive: common DC voltage pressing the tips up [V] (default "
+        f"{_default_of(DCDrive, 'press_voltage', 'V')})",
     )
     sim.add_argument(
         "--lateral-amplitude",
         type=_float,
         default=None,
         metavar="V",
-        help="dc drive: voltage amplitude of the lateral tip motion [V] (10)",
+        help="dc drive: voltage amplitude of the lateral tip motion [V] (default "
+        f"{_default_of(DCDrive, 'lateral_amplitude', 'V')})",
     )
     sim.add_argument(
         "--waveform",
@@ -315,11 +355,13 @@ def _build_parser() -> argparse.ArgumentParser:
     )  # fmt: skip
     ana.add_argument(
         "--amplitude", type=_float, default=None, metavar="V",
-        help="with --voltages: the drive amplitude [V] (default: the preset's, 150 V)",
+        help=f"with --voltages: the drive amplitude [V] (default: the preset's: "
+        f"{_per_preset('amplitude', 'V')})",
     )  # fmt: skip
     ana.add_argument(
         "--frequency", type=_float, default=None, metavar="HZ",
-        help="with --voltages: the drive frequency [Hz] (default: the preset's, 1000 Hz)",
+        help=f"with --voltages: the drive frequency [Hz] (default: the preset's: "
+        f"{_per_preset('frequency', 'Hz')})",
     )  # fmt: skip
     ana.set_defaults(drive=None)
     ana.add_argument(
@@ -434,7 +476,11 @@ def _add_model_args(p, laws, kinematics, tripods, contacts) -> None:
 
 
 def _add_param_args(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--preset", default=None, metavar="NAME", help="parameter preset (thesis)")
+    from frictionstage.params import PRESETS
+
+    p.add_argument(
+        "--preset", default=None, metavar="NAME", choices=tuple(PRESETS), help=_preset_help()
+    )
     p.add_argument(
         "--plugin",
         action="append",

@@ -36,6 +36,7 @@ __all__ = [
     "check_number",
     "StageParameters",
     "PRESETS",
+    "Preset",
     "PRESET_DRIVES",
     "PRESET_MODELS",
     "THESIS_CITATION",
@@ -574,19 +575,70 @@ def _realistic() -> StageParameters:
     )
 
 
-PRESETS: dict[str, Any] = {
-    "thesis": _thesis,
-    "realistic": _realistic,
+@dataclass(frozen=True)
+class Preset:
+    """A named set of values: the stage, the drive settings and the model options that go
+    together, with where they come from.  Calling it gives its :class:`StageParameters`.
+
+    Attributes
+    ----------
+    name : str
+        The name (``--preset NAME``, ``preset = "NAME"``).
+    summary : str
+        One line for help texts.
+    citation : str
+        Where the values come from.
+    stage : callable
+        Builds the stage parameters.
+    drive : mapping
+        The elliptical drive's ``amplitude`` [V], ``frequency`` [Hz] and ``ellipse_ratio``.
+    model : mapping
+        :class:`~frictionstage.modeloptions.ModelOptions` keyword arguments.
+    """
+
+    name: str
+    summary: str
+    citation: str
+    stage: Any
+    drive: Mapping[str, float]
+    model: Mapping[str, Any]
+
+    def __call__(self) -> StageParameters:
+        return self.stage()
+
+    def describe(self) -> str:
+        """``name: summary (amplitude V, frequency Hz)`` for help texts."""
+        d = self.drive
+        return f"{self.name}: {self.summary} ({d['amplitude']:g} V, {d['frequency']:g} Hz)"
+
+
+#: The presets by name: each one object with its stage, drive settings, model and citation.
+PRESETS: dict[str, Preset] = {
+    p.name: p
+    for p in (
+        Preset(
+            "thesis",
+            "the thesis's stage, section 4.1 and s77.m",
+            THESIS_CITATION,
+            _thesis,
+            {"amplitude": 150.0, "frequency": 1e3, "ellipse_ratio": 2.0},
+            {},
+        ),
+        Preset(
+            "realistic",
+            "a small preloaded ultrasonic stage from typical PZT data",
+            REALISTIC_CITATION,
+            _realistic,
+            {"amplitude": 40.0, "frequency": 30e3, "ellipse_ratio": 2.0},
+            {"normal_contact": "preload"},
+        ),
+    )
 }
 
-#: Drive settings that go with each preset (amplitude [V], frequency [Hz], ellipse ratio).
-PRESET_DRIVES: dict[str, dict[str, float]] = {
-    "thesis": {"amplitude": 150.0, "frequency": 1e3, "ellipse_ratio": 2.0},
-    "realistic": {"amplitude": 40.0, "frequency": 30e3, "ellipse_ratio": 2.0},
-}
+#: Drive settings that go with each preset (amplitude [V], frequency [Hz], ellipse ratio):
+#: a view of :data:`PRESETS`.
+PRESET_DRIVES: dict[str, dict[str, float]] = {n: dict(p.drive) for n, p in PRESETS.items()}
 
-#: Model options that go with each preset (``ModelOptions`` keyword arguments).
-PRESET_MODELS: dict[str, dict[str, str]] = {
-    "thesis": {},
-    "realistic": {"normal_contact": "preload"},
-}
+#: Model options that go with each preset (``ModelOptions`` keyword arguments): a view of
+#: :data:`PRESETS`.
+PRESET_MODELS: dict[str, dict[str, str]] = {n: dict(p.model) for n, p in PRESETS.items()}
