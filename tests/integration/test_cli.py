@@ -283,11 +283,18 @@ def test_model_options_on_the_command_line(tmp_path):
     )
     assert r.returncode == 0, r.stderr
     s = json.loads((out / "summary.json").read_text())
-    assert s["model"] == {
+    model = dict(s["model"])
+    # the law's parameters as run: its defaults from the stage (mu_k = friction_coefficient)
+    law = model.pop("friction_parameters")
+    assert law["mu_k"] == s["parameters"]["friction_coefficient"]
+    assert law["Rv"] == s["parameters"]["viscous_friction"]
+    assert model == {
         "friction": "stick-slip",
         "kinematics": "exact",
         "tripod": "linear",
         "normal_contact": "state",
+        "equations": "hand",
+        "external_load": [0.0, 0.0, 0.0],
     }
     assert abs(s["energy"]["balance_residual_J"]) < 1e-6 * s["energy"]["input_work_J"]
     r = run(
