@@ -670,6 +670,9 @@ def _drive_from_flags(args: argparse.Namespace, problem):
             f"{flag}: not used by the {kind} drive (its settings: "
             f"{', '.join('--' + f.replace('_', '-') for f in _FLAGS_OF.get(kind, ()))})"
         )
+    if kind == "samples" == current.kind and "waveform" not in given:
+        # the problem's own samples (e.g. simulate --params OUT/problem.toml), in memory
+        return problem.with_values({f"drive.{k}": v for k, v in given.items()})
     if kind == current.kind and kind != "samples":
         table = current.to_dict()
     elif kind == "elliptical":

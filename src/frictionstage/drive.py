@@ -27,7 +27,9 @@ numerically throughout.
 from __future__ import annotations
 
 import csv
+import hashlib
 import math
+import os
 from abc import ABC, abstractmethod
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
@@ -867,6 +869,56 @@ class HarmonicDrive(DriveSignal):
 INTERPOLATIONS = {"cubic": 3, "quintic": 5}
 
 
+def _parse_rows(lines: list[str], start: int, header: list[str], where: str) -> np.ndarray:
+    """The numbers of a CSV waveform's rows ``lines[start:]`` (blank lines skipped), shape
+    (rows, columns): one pass of numpy's parser; only when it refuses, a row-by-row pass
+    that names the row and column at fault (and reads quoted cells)."""
+    body = [line for line in lines[start:] if line.strip()]
+    width = len(header)
+    if not body:
+        return np.empty((0, width))
+    try:
+        data = np.loadtxt(body, delimiter=",", dtype=float, ndmin=2, comments=None)
+    except ValueError:
+        data = None
+    if data is None or data.shape[1] != width:
+        data = np.empty((len(body), width))
+        rows = csv.reader(lines[start:])
+        r = start
+        k = 0
+        for row in rows:
+            r += 1
+            if not row or not any(c.strip() for c in row):
+                continue
+            if len(row) != width:
+                raise ParameterError(f"{where}: row {r} has {len(row)} values, the header {width}")
+            for c, cell in enumerate(row):
+                try:
+                    data[k, c] = float(cell)
+                except ValueError:
+                    raise ParameterError(
+                        f"{where}: row {r}, column {header[c]!r}: not a number: {cell!r}"
+                    ) from None
+            k += 1
+    if not np.all(np.isfinite(data)):
+        k, c = np.argwhere(~np.isfinite(data))[0]
+        raise ParameterError(
+            f"{where}: row {_line_of(lines, start, k)}, column {header[c]!r}: not finite"
+        )
+    return data
+
+
+def _line_of(lines: list[str], start: int, k: int) -> int:
+    """The 1-based line number of non-blank row ``k`` after ``lines[start - 1]``."""
+    seen = -1
+    for i in range(start, len(lines)):
+        if lines[i].strip():
+            seen += 1
+            if seen == k:
+                return i + 1
+    return len(lines)
+
+
 @register_drive
 @dataclass(frozen=True, eq=False)
 class SampledDrive(DriveSignal):
@@ -889,7 +941,13 @@ class SampledDrive(DriveSignal):
     interpolation : {"quintic", "cubic"}
         The spline.
     source : str, optional
-        The file the samples came from (reported, and used to write the problem file).
+        The file the samples came from (reported; an absolute path when read from a file).
+
+    Notes
+    -----
+    The drive is its samples: equality, hashing and :meth:`to_dict` go by their content
+    (:attr:`sha256`), never by the file name, so two drives read from different files with
+    the same samples are equal, and an edited file makes another drive.
     """
 
     kind: ClassVar[str] = "samples"
@@ -945,6 +1003,9 @@ class SampledDrive(DriveSignal):
         """Read a waveform: a header ``time_s, e_1_1, e_2_1, e_3_1, e_1_2, ...`` (element,
         actuator; any column order), then one row per sample, in volts.
 
+        A byte-order mark at the start of the file is skipped.  Reading takes time and
+        memory linear in the number of rows (a million rows in seconds).
+
         Raises
         ------
         ParameterError
@@ -956,16 +1017,22 @@ class SampledDrive(DriveSignal):
             text = path.read_text(encoding="utf-8")
         except FileNotFoundError:
             raise ParameterError(f"{where}: no such file") from None
+        except IsADirectoryError:
+            raise ParameterError(f"{where}: is a folder, not a file") from None
         except UnicodeDecodeError as exc:
             raise ParameterError(f"{where}: not UTF-8 text ({exc.reason})") from None
         except OSError as exc:
             raise ParameterError(f"{where}: cannot read ({exc.strerror})") from None
-        rows = [r for r in csv.reader(text.splitlines()) if r and any(c.strip() for c in r)]
-        if not rows:
+        text = text.removeprefix("\ufeff")  # a byte-order mark, as spreadsheets write
+        lines = text.splitlines()
+        first = next((i for i, line in enumerate(lines) if line.strip()), None)
+        if first is None:
             raise ParameterError(f"{where}: empty")
-        header = [h.strip() for h in rows[0]]
+        header = [h.strip() for h in next(csv.reader([lines[first]]))]
         if "time_s" not in header:
             raise ParameterError(f"{where}: no time_s column (header {header})")
+        if header.count("time_s") > 1:
+            raise ParameterError(f"{where}: column 'time_s' appears twice")
         channels: dict[tuple[int, int], int] = {}
         for col, name in enumerate(header):
             if name == "time_s":
@@ -987,27 +1054,12 @@ class SampledDrive(DriveSignal):
         ]
         if n == 0 or missing:
             raise ParameterError(f"{where}: missing columns {missing or ['e_1_1']}")
-        data = np.empty((len(rows) - 1, len(header)))
-        for r, row in enumerate(rows[1:], start=2):
-            if len(row) != len(header):
-                raise ParameterError(
-                    f"{where}: row {r} has {len(row)} values, the header {len(header)}"
-                )
-            for c, cell in enumerate(row):
-                try:
-                    data[r - 2, c] = float(cell)
-                except ValueError:
-                    raise ParameterError(
-                        f"{where}: row {r}, column {header[c]!r}: not a number: {cell!r}"
-                    ) from None
-        if not np.all(np.isfinite(data)):
-            r, c = np.argwhere(~np.isfinite(data))[0]
-            raise ParameterError(f"{where}: row {r + 2}, column {header[c]!r}: not finite")
+        data = _parse_rows(lines, first + 1, header, where)
         volts = np.empty((data.shape[0], n, 3))
         for (act, elem), col in channels.items():
             volts[:, act - 1, elem - 1] = data[:, col]
         try:
-            return cls(data[:, header.index("time_s")], volts, interpolation, str(path))
+            return cls(data[:, header.index("time_s")], volts, interpolation, os.path.abspath(path))
         except ParameterError as exc:
             raise ParameterError(f"{where}: {exc}") from None
 
@@ -1017,6 +1069,25 @@ class SampledDrive(DriveSignal):
         cols = ["time_s"] + [f"e_{i}_{j}" for j in range(1, n + 1) for i in (1, 2, 3)]
         block = np.column_stack([self.times, self.samples.reshape(len(self.times), 3 * n)])
         np.savetxt(path, block, fmt="%.17g", delimiter=",", header=",".join(cols), comments="")
+
+    @property
+    def sha256(self) -> str:
+        """SHA-256 of the samples (shape, times and voltages as little-endian float64): the
+        drive's content, whatever file it came from."""
+        if "sha256" not in self._fit:
+            digest = hashlib.sha256(repr(tuple(self.samples.shape)).encode())
+            digest.update(np.ascontiguousarray(self.times, dtype="<f8").tobytes())
+            digest.update(np.ascontiguousarray(self.samples, dtype="<f8").tobytes())
+            self._fit["sha256"] = digest.hexdigest()
+        return self._fit["sha256"]
+
+    def __eq__(self, other: object) -> bool:
+        if not isinstance(other, SampledDrive):
+            return NotImplemented
+        return self.interpolation == other.interpolation and self.sha256 == other.sha256
+
+    def __hash__(self) -> int:
+        return hash((self.kind, self.interpolation, self.sha256))
 
     @property
     def n_actuators(self) -> int:
@@ -1036,17 +1107,20 @@ class SampledDrive(DriveSignal):
             y = self.samples.reshape(m + 1, 3 * n)
             spline = make_interp_spline(self.times, y, k=k, bc_type="periodic")
             bp = np.asarray(self.times, dtype=float)
-            # local power basis on each interval: c_q = f^(k-q)(t_m) / (k-q)!, highest first
-            derivs = [spline(bp[:-1], nu=d) for d in range(k + 1)]  # each (M, 3N)
-            coef = np.stack(
-                [derivs[k - q] / math.factorial(k - q) for q in range(k + 1)], axis=0
-            )  # (k + 1, M, 3N)
             steps = np.diff(bp)
             uniform = bool(np.ptp(steps) <= 1e-12 * steps.mean())
-            coefs = np.transpose(coef, (2, 1, 0)).ravel()  # channel, segment, power
-            self._fit["data"] = np.concatenate(
-                [[float(n), float(m), self.period, float(k + 1), float(uniform)], bp, coefs]
-            )
+            # [n, m, T, k + 1, uniform], the breakpoints, then the local power basis on each
+            # interval, channel by channel, segment by segment, highest power first:
+            # c_q = f^(k-q)(t_m) / (k-q)!.  Written in place, one derivative at a time, so
+            # the memory is the packed vector and one (M, 3N) block.
+            head = 5 + m + 1
+            data = np.empty(head + 3 * n * m * (k + 1))
+            data[:5] = (float(n), float(m), self.period, float(k + 1), float(uniform))
+            data[5:head] = bp
+            coefs = data[head:].reshape(3 * n, m, k + 1)
+            for q in range(k + 1):
+                coefs[:, :, q] = spline(bp[:-1], nu=k - q).T / math.factorial(k - q)
+            self._fit["data"] = data
         return self._fit["data"]
 
     def compiled(self, params: StageParameters) -> CompiledDrive:
@@ -1058,21 +1132,44 @@ class SampledDrive(DriveSignal):
         return math.pi / float(np.min(np.diff(self.times)))
 
     def to_dict(self) -> dict[str, Any]:
+        """``kind``, ``waveform`` (the file, ``"waveform.csv"`` for samples given in memory:
+        :meth:`frictionstage.problem.Problem.to_toml` writes them there), ``interpolation``
+        and ``sha256``, the content the file must have."""
         return {
             "kind": self.kind,
             "waveform": self.source or "waveform.csv",
             "interpolation": self.interpolation,
+            "sha256": self.sha256,
         }
 
     @classmethod
     def from_dict(cls, data: Mapping[str, Any], base_dir: Path | None = None) -> SampledDrive:
-        kw = _check_fields(cls, data, ("waveform", "interpolation"))
+        """The drive of :meth:`to_dict`'s mapping: a relative ``waveform`` is read from
+        ``base_dir`` (the folder of the file that names it); with ``sha256`` the file must
+        hold exactly those samples.
+
+        Raises
+        ------
+        ParameterError
+            For a missing or bad file, or one whose samples are not those recorded.
+        """
+        kw = _check_fields(cls, data, ("waveform", "interpolation", "sha256"))
         if "waveform" not in kw:
             raise ParameterError("waveform: missing (a CSV file of the samples)")
-        path = Path(str(kw["waveform"]))
+        if not isinstance(kw["waveform"], (str, os.PathLike)) or not str(kw["waveform"]):
+            raise ParameterError(f"waveform: expected a file name, got {kw['waveform']!r}")
+        path = Path(kw["waveform"])
         if base_dir is not None and not path.is_absolute():
-            path = base_dir / path
-        return cls.from_csv(path, kw.get("interpolation", "quintic"))
+            path = Path(base_dir) / path
+        drive = cls.from_csv(path, kw.get("interpolation", "quintic"))
+        expected = kw.get("sha256")
+        if expected is not None and expected != drive.sha256:
+            raise ParameterError(
+                f"waveform {str(path)!r}: holds other samples than the problem recorded "
+                f"(sha256 {drive.sha256[:12]}..., recorded {str(expected)[:12]}...); the file "
+                "changed since the problem was written"
+            )
+        return drive
 
     def __repr__(self) -> str:
         return (

@@ -45,6 +45,7 @@ True
 from __future__ import annotations
 
 import dataclasses
+import json
 import math
 import tomllib
 from collections.abc import Mapping
@@ -348,7 +349,9 @@ class Problem:
             directory = Path(base_dir) if base_dir is not None else None
             drive = drive_from_mapping(table, directory, source=f"{source} [drive]")
         elif drive is not None and drive.n_actuators != params.n_actuators:
-            drive = _preset_drive(preset or base.preset or "thesis", params.n_actuators)
+            drive = _resized_drive(
+                drive, params.n_actuators, f"{source} [parameters] actuator_angles_deg"
+            )
         return cls(
             parameters=params,
             drive=drive,
@@ -372,13 +375,25 @@ class Problem:
 
     def to_toml(self, path: str | Path, *, run: Mapping[str, Any] | None = None) -> None:
         """Write the problem (and an optional ``[run]`` table) to a TOML file; a sampled
-        waveform is written beside it as ``waveform.csv``."""
+        waveform is written beside it as ``waveform.csv`` and the file names it (relative
+        to itself) with its content hash, so the problem reads back from the folder alone.
+
+        Raises
+        ------
+        ParameterError
+            If a ``waveform.csv`` with other samples is already there.
+        """
         import tomli_w
 
         path = Path(path)
         data = self.to_dict()
         if isinstance(self.drive, SampledDrive):
             wave = path.with_name("waveform.csv")
+            if wave.exists() and not _holds_samples(wave, self.drive):
+                raise ParameterError(
+                    f"drive: {str(wave)!r} exists and holds another waveform; write the "
+                    "problem to another folder"
+                )
             self.drive.to_csv(wave)
             data["drive"]["waveform"] = wave.name
         if run:
@@ -468,18 +483,16 @@ class Problem:
             except ParameterError as exc:
                 raise _at_path("solver", exc) from None
         if "drive" in by_section:
-            table = self.drive.to_dict()  # type: ignore[union-attr]
-            for rest, value in by_section["drive"].items():
+            for rest in by_section["drive"]:
                 if "." in rest:
                     raise ParameterError(f"drive.{rest}: unknown path")
-                table[rest] = value
             try:
-                changes["drive"] = drive_from_mapping(table, source="drive")
+                changes["drive"] = _changed_drive(self.drive, by_section["drive"])
             except ParameterError as exc:
                 raise _at_path("drive", exc) from None
         elif "parameters" in changes and changes["parameters"].n_actuators != self.n_actuators:
-            changes["drive"] = _preset_drive(
-                self.preset or "thesis", changes["parameters"].n_actuators
+            changes["drive"] = _resized_drive(
+                self.drive, changes["parameters"].n_actuators, "parameters.actuator_angles_deg"
             )
         return dataclasses.replace(self, **changes)
 
@@ -510,13 +523,88 @@ class Problem:
         """The drive period [s]."""
         return self.drive.period  # type: ignore[union-attr]
 
+    def content(self) -> dict[str, Any]:
+        """What decides the problem's results, as plain data: :meth:`to_dict` with a file
+        the problem names (a sampled drive's waveform) given by its content hash alone.
+
+        Equality, hashing and a study's fingerprint go by it: two problems whose waveforms
+        hold the same samples are equal wherever the files are, and an edited file makes
+        another problem.
+        """
+        out = self.to_dict()
+        if "sha256" in out["drive"]:
+            out["drive"].pop("waveform", None)
+        return out
+
     def __eq__(self, other: object) -> bool:
         if not isinstance(other, Problem):
             return NotImplemented
-        return self.to_dict() == other.to_dict()
+        return self.content() == other.content()
 
     def __hash__(self) -> int:
-        return hash(self.to_toml_string())
+        return hash(json.dumps(self.content(), sort_keys=True))
+
+
+def _holds_samples(path: Path, drive: SampledDrive) -> bool:
+    """Whether the waveform file at ``path`` holds exactly ``drive``'s samples."""
+    try:
+        return SampledDrive.from_csv(path, drive.interpolation).sha256 == drive.sha256
+    except ParameterError:
+        return False
+
+
+def _changed_drive(drive: DriveSignal, values: Mapping[str, Any]) -> DriveSignal:
+    """``drive`` with some of its :meth:`~DriveSignal.to_dict` fields changed.
+
+    A sampled drive keeps its samples in memory (a new ``interpolation`` is applied to
+    them); only a new ``waveform`` reads a file, and it must be an absolute path (a
+    relative one has no file to be relative to).
+    """
+    if isinstance(drive, SampledDrive) and values.get("kind", drive.kind) == drive.kind:
+        unknown = [k for k in values if k not in ("kind", "waveform", "interpolation")]
+        if unknown:
+            raise ParameterError(
+                f"{unknown[0]}: not a field of a 'samples' drive; valid: waveform, interpolation"
+            )
+        interpolation = values.get("interpolation", drive.interpolation)
+        if "waveform" in values:
+            wave = values["waveform"]
+            if not isinstance(wave, str) or not Path(wave).is_absolute():
+                raise ParameterError(
+                    f"waveform: expected an absolute path (a relative one has no file to be "
+                    f"relative to), got {wave!r}"
+                )
+            return SampledDrive.from_csv(wave, interpolation)
+        return SampledDrive(drive.times, drive.samples, interpolation, drive.source)
+    table = drive.to_dict()
+    table.update(values)
+    return drive_from_mapping(table, source="drive")
+
+
+def _resized_drive(drive: DriveSignal, n: int, reason: str) -> DriveSignal:
+    """``drive`` for ``n`` actuators: the same drive when every actuator gets the same
+    settings (each per-actuator list has one value repeated), else refused.
+
+    Raises
+    ------
+    ParameterError
+        Naming the drive field that differs between actuators (the drive cannot be
+        carried over to another number of actuators), or a sampled drive.
+    """
+    old = drive.n_actuators
+    hint = f"{reason} gives {n} actuators, the drive is for {old}; give the drive too"
+    if isinstance(drive, SampledDrive):
+        raise ParameterError(f"drive: {hint} (a waveform has columns per actuator)")
+    table = drive.to_dict()
+    for name, value in table.items():
+        if isinstance(value, list) and len(value) == old:
+            if any(v != value[0] for v in value[1:]):
+                raise ParameterError(f"drive.{name}: {hint} (its {name} differs between actuators)")
+            table[name] = [value[0]] * n
+    try:
+        return drive_from_mapping(table, source="drive")
+    except ParameterError as exc:
+        raise ParameterError(f"drive: {hint} ({exc})") from None
 
 
 def _at_path(section: str, exc: ParameterError) -> ParameterError:
@@ -553,7 +641,7 @@ def load_problem(
     except OSError as exc:
         raise ParameterError(f"{where}: cannot read ({exc.strerror})") from None
     try:
-        text = raw.decode("utf-8")
+        text = raw.decode("utf-8").removeprefix("\ufeff")  # a byte-order mark is skipped
     except UnicodeDecodeError as exc:
         raise ParameterError(
             f"{where}: not UTF-8 text (byte {exc.object[exc.start]:#04x} at offset {exc.start})"

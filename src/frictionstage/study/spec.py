@@ -366,7 +366,7 @@ class Study:
         """Everything that decides the results, as plain data (the store keeps it)."""
         return {
             "format": SPEC_FORMAT,
-            "problem": self.problem.to_dict(),
+            "problem": self.problem.content(),
             "sampling": self.sampling,
             "n": self.n_cases,
             "seed": self.seed if self.sampling != "grid" else None,
