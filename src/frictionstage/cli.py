@@ -1,11 +1,13 @@
 """Command-line tool: a thin layer over the library that only parses and prints.
 
-Every command builds a :class:`~frictionstage.problem.Problem` the same way: the preset
-(``--preset``), then a problem file (``--params FILE.toml``: ``preset``, ``[parameters]``,
-``[model]``, ``[drive]``, ``[solver]``), then the flags.  Every command that writes an output
-folder writes the problem it ran into it as ``problem.toml``, so a run can be repeated from
-its own output (``simulate --params OUT/problem.toml``).  Every bad input ends in a one-line
-message naming the field and the reason, and exit code 2.
+Every command builds a :class:`~frictionstage.problem.Problem` the same way, lowest
+precedence first: a problem file (``--params FILE.toml``: ``preset``, ``[parameters]``,
+``[model]``, ``[drive]``, ``[solver]``), then ``--preset`` (which replaces the file's
+``preset``, the base its sections sit on), then ``--set`` and the other flags.  A field
+given twice on one level with different values is refused, naming both.  Every command
+that writes an output folder writes the problem it ran into it as ``problem.toml``, so a
+run can be repeated from its own output (``simulate --params OUT/problem.toml``).  Every
+bad input ends in a one-line message naming the field and the reason, and exit code 2.
 """
 
 from __future__ import annotations
@@ -439,7 +441,8 @@ def _add_param_args(p: argparse.ArgumentParser) -> None:
         "--params",
         default=None,
         metavar="FILE.toml",
-        help="problem file: preset, [parameters], [model], [drive], [solver] (flags override it)",
+        help="problem file: preset, [parameters], [model], [drive], [solver] (--preset replaces "
+        "its preset; --set and the other flags override its values)",
     )
     p.add_argument(
         "--set",
@@ -581,8 +584,83 @@ def _set_names(assignments: Sequence[str]) -> list[str]:
     return out
 
 
+def _field_of(key: str) -> str:
+    """The dotted path a ``--set`` key changes (``kz`` and ``parameters.kz`` are
+    ``parameters.contact_stiffness``)."""
+    from frictionstage.params import StageParameters
+
+    section, dot, rest = key.partition(".")
+    if not dot:
+        return f"parameters.{StageParameters.resolve_name(key)}"
+    if section == "parameters" and "." not in rest:
+        try:
+            return f"parameters.{StageParameters.resolve_name(rest)}"
+        except ParameterError:
+            return key  # with_values names it
+    return key
+
+
+def _same(a: Any, b: Any) -> bool:
+    if isinstance(a, (list, tuple)) and isinstance(b, (list, tuple)):
+        return len(a) == len(b) and all(_same(x, y) for x, y in zip(a, b, strict=True))
+    if isinstance(a, (int, float)) and isinstance(b, (int, float)):
+        return float(a) == float(b)
+    return a == b
+
+
+def _given_once(given: dict[str, tuple[str, Any]], path: str, how: str, value: Any) -> None:
+    """Record that ``how`` sets ``path`` to ``value``; refused, naming both, when another
+    input already set it to something else (one value per field)."""
+    if path in given and not _same(given[path][1], value):
+        raise ParameterError(f"{given[path][0]} and {how} both set {path}; give one")
+    given.setdefault(path, (how, value))
+
+
+#: Flags (their ``args`` names) that set one problem field each, by dotted path.
+_FLAG_FIELDS = {
+    "friction": ("--friction", "model.friction"),
+    "kinematics": ("--kinematics", "model.kinematics"),
+    "tripod": ("--tripod", "model.tripod"),
+    "normal_contact": ("--normal-contact", "model.normal_contact"),
+    "equations": ("--equations", "model.equations"),
+    "external_load": ("--external-load", "model.external_load"),
+    "rtol": ("--rtol", "solver.rtol"),
+    "sample_interval": ("--sample-interval", "solver.sample_interval"),
+    "amplitude": ("--amplitude", "drive.amplitude"),
+    "ellipse_ratio": ("--ellipse-ratio", "drive.ellipse_ratio"),
+    "phase": ("--phase", "drive.phase_deg"),
+    "frequency": ("--frequency", "drive.frequency"),
+    "directions": ("--directions", "drive.directions_deg"),
+    "press_voltage": ("--press-voltage", "drive.press_voltage"),
+    "lateral_amplitude": ("--lateral-amplitude", "drive.lateral_amplitude"),
+    "waveform": ("--waveform", "drive.waveform"),
+    "interpolation": ("--interpolation", "drive.interpolation"),
+}
+
+
+def _check_one_value(args: argparse.Namespace) -> None:
+    """Every field takes one value: two ``--set`` of one field (by name, symbol or path), or
+    a ``--set`` and the flag of that field, with different values are refused, naming both."""
+    given: dict[str, tuple[str, Any]] = {}
+    for item in args.set:
+        if "=" not in item:
+            raise ParameterError(f"--set {item!r}: expected NAME=VALUE")
+        key, _, text = item.partition("=")
+        key = key.strip()
+        _given_once(given, _field_of(key), f"--set {item.strip()}", _parse_set_value(key, text))
+    if getattr(args, "command", None) not in ("simulate", "export-fmu", "analyze"):
+        return  # the loop commands' flags change the plant, not the model
+    for name, (flag, path) in _FLAG_FIELDS.items():
+        value = getattr(args, name, None)
+        if value is not None and path in given:
+            shown = " ".join(map(str, value)) if isinstance(value, list) else value
+            _given_once(given, path, f"{flag} {shown}", value)
+
+
 def _overrides(problem, assignments: Sequence[str]):
     """``--set`` on top of a problem: parameters by name or symbol, others by path."""
+    import os
+
     from frictionstage.params import StageParameters
 
     names: list[str] = []
@@ -594,6 +672,8 @@ def _overrides(problem, assignments: Sequence[str]):
         key = key.strip()
         if "." in key:
             paths[key] = _parse_set_value(key, text.strip())
+            if key == "drive.waveform" and isinstance(paths[key], str):
+                paths[key] = os.path.abspath(paths[key])  # a command-line path: this folder
         else:
             StageParameters.resolve_name(key)  # names the field when unknown
             names.append(item)
@@ -604,18 +684,39 @@ def _overrides(problem, assignments: Sequence[str]):
     return problem
 
 
+def _file_preset(path: str) -> Any:
+    """The ``preset`` a (readable, valid) problem file names, or None."""
+    text = Path(path).read_bytes().decode("utf-8").removeprefix("\ufeff")
+    return tomllib.loads(text).get("preset")
+
+
 def load_problem_args(args: argparse.Namespace):
-    """Preset, then problem file, then ``--set`` and the model-option flags.
+    """The problem file, then ``--preset``, then ``--set`` and the other flags.
+
+    Precedence, lowest first: the problem file's values sit on its own ``preset``;
+    ``--preset`` replaces that preset (the base the file's sections are applied to, with
+    a note when the file named another); ``--set`` and the flags override both.  Every
+    field takes one value: two inputs of one field on one level (``--set kz=...`` and
+    ``--set contact_stiffness=...``, or ``--set drive.amplitude=...`` and ``--amplitude``)
+    with different values are refused, naming both.
 
     Returns (problem, run table of the file).
     """
     from frictionstage.problem import Problem, load_problem
 
+    _check_one_value(args)
     problem = Problem.from_preset(args.preset or "thesis")
     run: dict[str, Any] = {}
     if args.params is not None:
-        # the file's values on top of the chosen preset (or of the file's own preset)
-        problem, run = load_problem(args.params, base=problem if args.preset else None)
+        # the file's values on top of its own preset, or of --preset when given
+        problem, run = load_problem(args.params, preset=args.preset)
+        own = _file_preset(args.params) if args.preset else None
+        if own not in (None, args.preset):
+            print(
+                f"frictionstage {args.command}: note: --preset {args.preset} replaces the "
+                f"file's preset = {own!r}",
+                file=sys.stderr,
+            )
     problem = _overrides(problem, args.set)
     changes = {
         name: getattr(args, name)

@@ -253,9 +253,32 @@ class StageParameters:
         raise ParameterError(f"{name}: unknown parameter; valid names: {', '.join(names)}")
 
     def replace(self, **changes: Any) -> StageParameters:
-        """A copy with some values changed (names or thesis symbols), validated again."""
-        resolved = {self.resolve_name(k): v for k, v in changes.items()}
-        return dataclasses.replace(self, **resolved)
+        """A copy with some values changed (names or thesis symbols), validated again.
+
+        Raises
+        ------
+        ParameterError
+            For an unknown name, a bad value, or a field given twice (by its name and its
+            thesis symbol) with different values; the message names both.
+        """
+        return dataclasses.replace(self, **type(self)._resolved(changes))
+
+    @classmethod
+    def _resolved(cls, changes: Mapping[str, Any], how: str = "{key} = {value!r}") -> dict:
+        """``changes`` by field name; a field named twice (``kz`` and ``contact_stiffness``)
+        with different values is refused, naming both as ``how`` formats them."""
+        out: dict[str, Any] = {}
+        given: dict[str, str] = {}
+        for key, value in changes.items():
+            name = cls.resolve_name(str(key))
+            if name in out and not _same_value(out[name], value):
+                raise ParameterError(
+                    f"{given[name]} and {how.format(key=key, value=value)} both set {name}; "
+                    "give one"
+                )
+            out[name] = value
+            given[name] = how.format(key=key, value=value)
+        return out
 
     def with_overrides(self, assignments: list[str] | tuple[str, ...]) -> StageParameters:
         """A copy with ``NAME=VALUE`` strings applied (the CLI's ``--set``).
@@ -263,12 +286,19 @@ class StageParameters:
         Angles take comma-separated values, e.g. ``actuator_angles_deg=0,120,240``.
         """
         changes: dict[str, Any] = {}
+        given: dict[str, str] = {}
         for item in assignments:
             if "=" not in item:
                 raise ParameterError(f"--set {item!r}: expected NAME=VALUE")
             key, _, text = item.partition("=")
             name = self.resolve_name(key.strip())
-            changes[name] = _parse_value(name, text.strip())
+            value = _parse_value(name, text.strip())
+            if name in changes and not _same_value(changes[name], value):
+                raise ParameterError(
+                    f"--set {given[name]} and --set {item.strip()} both set {name}; give one"
+                )
+            changes[name] = value
+            given[name] = item.strip()
         return self.replace(**changes)
 
     def to_dict(self) -> dict[str, Any]:
@@ -298,15 +328,11 @@ class StageParameters:
         if "preset" in data:
             base = cls.preset(data.pop("preset"))
         base = base if base is not None else cls()
-        changes: dict[str, Any] = {}
-        for key, value in data.items():
-            try:
-                name = cls.resolve_name(str(key))
-            except ParameterError as exc:
-                raise ParameterError(f"{source}: {exc}") from None
-            if isinstance(value, list):
-                value = tuple(value)
-            changes[name] = value
+        data = {k: (tuple(v) if isinstance(v, list) else v) for k, v in data.items()}
+        try:
+            changes = cls._resolved(data)
+        except ParameterError as exc:
+            raise ParameterError(f"{source}: {exc}") from None
         try:
             return base.replace(**changes)
         except ParameterError as exc:
@@ -443,6 +469,16 @@ def _check_actuator_layout(pts: np.ndarray, angles_deg: tuple[float, ...]) -> No
                     f"actuator_angles_deg: actuators {i + 1} and {j + 1} stand at the same place "
                     f"({list(angles_deg)})"
                 )
+
+
+def _same_value(a: Any, b: Any) -> bool:
+    """Whether two given values of one field agree (lists and tuples alike)."""
+    if isinstance(a, (list, tuple)) and isinstance(b, (list, tuple)):
+        return len(a) == len(b) and all(_same_value(x, y) for x, y in zip(a, b, strict=True))
+    try:
+        return bool(a == b)
+    except (TypeError, ValueError):
+        return False
 
 
 def _parse_value(name: str, text: str) -> Any:

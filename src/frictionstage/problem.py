@@ -620,9 +620,13 @@ def _at_path(section: str, exc: ParameterError) -> ParameterError:
 
 
 def load_problem(
-    path: str | Path, *, base: Problem | None = None
+    path: str | Path, *, base: Problem | None = None, preset: str | None = None
 ) -> tuple[Problem, dict[str, Any]]:
     """The problem in a TOML file and its ``[run]`` table (empty if none).
+
+    ``preset`` (the command line's ``--preset``) replaces the file's own ``preset``: the
+    file's sections are applied on top of it.  Relative file names in the file (a
+    waveform) are read from the file's folder.
 
     Raises
     ------
@@ -656,5 +660,7 @@ def load_problem(
     unknown_run = [k for k in run if k not in ("duration",)]
     if unknown_run:
         raise ParameterError(f"{where}: [run]: unknown key {unknown_run[0]!r}; valid: duration")
+    if preset is not None:
+        data["preset"] = preset
     problem = Problem.from_dict(data, base=base, base_dir=path.parent, source=where)
     return problem, dict(run)
