@@ -40,7 +40,7 @@ from frictionstage.engine.model import normal_forces, stored_energy, tip_heights
 from frictionstage.modeloptions import ModelOptions
 from frictionstage.params import ParameterError, StageParameters
 from frictionstage.problem import DEFAULT_RTOL, Problem, SolverOptions
-from frictionstage.stepping import Sampler, SimulationError, Stepper
+from frictionstage.stepping import Sampler, SimulationError, Stepper, estimate_cost
 
 if TYPE_CHECKING:
     import xarray as xr
@@ -380,10 +380,46 @@ def simulate_result(
         duration, drive = drive, None
     pb = as_problem(problem, drive, options=options, model=model)
     duration = _duration(duration)
+    # refused before the core is built (which may compile for half a minute)
+    _check_samples(duration, pb.solver.sample_interval, pb.model.layout(pb.parameters),
+                   keep_samples)  # fmt: skip
+    cost = estimate_cost(pb, duration)
+    if cost.refuse:
+        raise ParameterError(f"duration: {duration:.6g} s: {cost.message}")
     stepper = Stepper(pb, initial_state=initial_state, initial_mode=initial_mode, t0=t0,
                       record_events=keep_samples)  # fmt: skip
     return run(stepper, duration, on_chunk=on_chunk, keep_samples=keep_samples,
                progress=progress)  # fmt: skip
+
+
+#: Above this many output samples a run is refused (the command line's limit too).
+MAX_SAMPLES = 5e8
+#: Above this many bytes of kept samples (``keep_samples=True``) a run is refused.
+MAX_KEPT_BYTES = 8e9
+
+
+def _check_samples(duration: float, dt: float, layout, keep_samples: bool) -> None:
+    """Refuse, before anything runs, a sample count that could not be handled: beyond
+    :data:`MAX_SAMPLES`, or samples kept in memory beyond :data:`MAX_KEPT_BYTES`.
+
+    Raises
+    ------
+    ParameterError
+        Naming ``solver.sample_interval`` and giving the count and the memory.
+    """
+    n = duration / dt
+    per_sample = 8.0 * (1 + layout.n_total + layout.n_actuators)
+    if n > MAX_SAMPLES:
+        raise ParameterError(
+            f"solver.sample_interval: {dt:.3g} s gives {n:.3g} samples over {duration:.6g} s "
+            f"(more than {MAX_SAMPLES:.0e}); choose a larger interval"
+        )
+    if keep_samples and n * per_sample > MAX_KEPT_BYTES:
+        raise ParameterError(
+            f"solver.sample_interval: {dt:.3g} s gives {n:.3g} samples over {duration:.6g} s, "
+            f"about {n * per_sample / 1e9:.3g} GB kept in memory; choose a larger interval, "
+            "or keep_samples=False with on_chunk"
+        )
 
 
 def run(
@@ -401,6 +437,7 @@ def run(
     t0 = stepper.time
     y_start, mode_start = stepper.start
     dt = solver.sample_interval
+    _check_samples(duration, dt, lay, keep_samples)
     n_samples_total = int(math.floor(duration / dt * (1 + 1e-12))) + 1
     cap = int(min(solver.chunk_samples, n_samples_total + 1))
     kept: list[tuple[np.ndarray, np.ndarray, np.ndarray]] = []

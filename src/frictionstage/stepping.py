@@ -25,6 +25,8 @@ drive restarts the integrator at the end of the last call, with the new drive.
 
 from __future__ import annotations
 
+import hashlib
+import json
 import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
@@ -72,6 +74,7 @@ __all__ = [
     "time_scales",
     "estimate_cost",
     "CostEstimate",
+    "stepper_fingerprint",
 ]
 
 #: Steps the compiled loop takes before it hands control back to Python (so that Ctrl-C,
@@ -229,9 +232,17 @@ def estimate_cost(problem: Problem, duration: float) -> CostEstimate:
     period = problem.period
     # about 1.5 steps per unit of the fastest rate (the thesis's stage: 15 steps a cycle)
     per_second = max(8.0 / period, 1.0 / (1.5 * tau / (2 * math.pi)))
+    fastest = f"the {name}, {tau:.3g} s (set by {which}; the drive period is {period:.3g} s)"
+    h_max = problem.solver.max_step_fraction * period
+    if 1.0 / h_max > per_second:  # the solver's step cap, not the model, sets the cost
+        per_second = 1.0 / h_max
+        fastest = (
+            f"the step cap solver.max_step_fraction = {problem.solver.max_step_fraction:.3g} "
+            f"of the drive period ({h_max:.3g} s), shorter than the model's fastest time "
+            f"scale ({name}, {tau:.3g} s); raise max_step_fraction"
+        )
     steps = per_second * duration
     seconds = steps / STEPS_PER_SECOND
-    fastest = f"the {name}, {tau:.3g} s (set by {which}; the drive period is {period:.3g} s)"
     return CostEstimate(steps, seconds, fastest, steps > WARN_STEPS, steps > REFUSE_STEPS)
 
 
@@ -252,7 +263,12 @@ _FREE_PHASE_FIELDS = ("lam", "bt", "a", "gb", "ga", "zc", "q", "gc", "y0")
 
 @dataclass(frozen=True)
 class Snapshot:
-    """A stepper's complete state at one instant (see :meth:`Stepper.snapshot`)."""
+    """A stepper's complete state at one instant (see :meth:`Stepper.snapshot`).
+
+    ``fingerprint`` identifies the stepper it belongs to (:func:`stepper_fingerprint`: its
+    stage, model and solver options, state layout and kind of drive; the drive itself may
+    change between snapshots, see :meth:`Stepper.set_drive`).
+    """
 
     time: float
     arrays: dict[str, np.ndarray]
@@ -261,6 +277,28 @@ class Snapshot:
     contact_starts: np.ndarray
     pending: tuple  # (times, actuators, kinds) of events past the snapshot's time
     recorded: int = 0  # events recorded up to the snapshot
+    fingerprint: tuple[tuple[str, str], ...] = ()
+
+
+def stepper_fingerprint(problem: Problem, layout) -> tuple[tuple[str, str], ...]:
+    """What a stepper's snapshots depend on, part by part: SHA-256 digests of the stage
+    (``parameters``), the ``model`` and ``solver`` options, the state ``layout`` and the kind
+    of ``drive`` (its kernel and whether it has a harmonic form; not its settings, which
+    :meth:`Stepper.set_drive` may change)."""
+    content = problem.content()
+    comp = problem.drive.compiled(problem.parameters)  # type: ignore[union-attr]
+    kernel = getattr(comp.kernel, "__qualname__", type(comp.kernel).__name__)
+    parts = {
+        "parameters": content["parameters"],
+        "model": content["model"],
+        "solver": content["solver"],
+        "layout": [int(layout.n_total), *(str(name) for name in layout.names(()))],
+        "drive": [kernel, comp.harmonic is None],
+    }
+    return tuple(
+        (name, hashlib.sha256(json.dumps(value, sort_keys=True, default=str).encode()).hexdigest())
+        for name, value in parts.items()
+    )
 
 
 class Stepper:
@@ -305,6 +343,7 @@ class Stepper:
         self._config = config_for(params, model, self._comp, solver)
         self._core: Core = build(self._config)
         self.layout = self._config.layout
+        self._fingerprint = stepper_fingerprint(problem, self.layout)
         lay = self.layout
         n = lay.n_total
         self._P = pack_parameters(params, model)
@@ -570,12 +609,36 @@ class Stepper:
         progress: Callable[[float], None] | None = None,
     ) -> None:
         """Advance to the time ``t_end`` [s] (after :attr:`time`), optionally taking samples
-        into ``sampler``."""
+        into ``sampler``.
+
+        Raises
+        ------
+        ParameterError
+            For a ``t_end`` not after :attr:`time`, or a call whose expected cost is absurd
+            (the message gives the estimate and what sets it), before anything runs.
+        SimulationError
+            When the integration cannot finish; the stepper is then back at its state
+            before the call (samples already handed to ``sampler`` stay there).
+        """
         t_end = check_number("t_end", t_end, "finite")
         if not t_end > self._t:
             raise ParameterError(f"t_end: must lie after the current time {self._t}, got {t_end}")
-        if t_end - self._t > _COST_CHECK_PERIODS * self._period:
-            self._check_cost(t_end - self._t)
+        span = t_end - self._t
+        if span > _COST_CHECK_PERIODS * self._period or span > WARN_STEPS * self._h_max:
+            self._check_cost(span)
+        saved = self._loop_state()
+        try:
+            self._advance_to(t_end, sampler, progress)
+        except BaseException:
+            self._put_loop_state(saved)  # a call that fails leaves the stepper where it was
+            raise
+
+    def _advance_to(
+        self,
+        t_end: float,
+        sampler: Sampler | None,
+        progress: Callable[[float], None] | None,
+    ) -> None:
         core = self._core
         if sampler is None:
             cfg = self._cfg
@@ -625,6 +688,28 @@ class Stepper:
                 progress(float(ls_f[LS_T]))
         self._t = t_end
 
+    def _loop_state(self) -> tuple:
+        """Copies of everything :meth:`advance_to` changes (for :meth:`_put_loop_state`),
+        into buffers kept with the workspace (a per-cycle caller pays a few microseconds)."""
+        backup = self.__dict__.get("_backup")
+        if backup is None or backup[0] is not self._ws:
+            ws = self._ws
+            free = [getattr(ws.ff, name) for name in _FREE_PHASE_FIELDS]
+            arrays = [self._y, self._f, self._mode, self._y_end, self._mode_end, self._stats,
+                      ws.ls_f, ws.ls_i, ws.last.y_prev, ws.last.mode_prev, ws.rk.F,
+                      ws.ev.starts, *free]  # fmt: skip
+            backup = (ws, [(a, np.empty_like(a)) for a in arrays])
+            self._backup = backup
+        for target, copy in backup[1]:
+            copy[...] = target
+        return backup[1], self._t, self._pending, self._n_recorded, len(self._recorded)
+
+    def _put_loop_state(self, saved: tuple) -> None:
+        pairs, self._t, self._pending, self._n_recorded, n_blocks = saved
+        for target, copy in pairs:
+            target[...] = copy
+        del self._recorded[n_blocks:]
+
     def _check_cost(self, duration: float) -> None:
         """Refuse, before it starts, a call whose expected cost is absurd (as the command
         line does) or far beyond the steps the solver options allow."""
@@ -634,6 +719,14 @@ class Stepper:
         )
         if cost.refuse:
             raise ParameterError(f"duration: {duration:.6g} s: {cost.message}")
+        least = duration / self._h_max  # no step is longer than the cap: a sure bound
+        if least > left:
+            raise ParameterError(
+                f"solver.max_step_fraction: {self._problem.solver.max_step_fraction:.3g} of "
+                f"the drive period caps the steps at {self._h_max:.3g} s, so {duration:.6g} s "
+                f"needs at least {least:.3g} steps, more than the {left} that solver.max_steps "
+                "leaves; raise max_step_fraction"
+            )
         if cost.steps > _MAX_STEPS_MARGIN * left:
             raise ParameterError(
                 f"duration: {duration:.6g} s needs {cost.message.split(';')[0]}, far beyond "
@@ -690,6 +783,14 @@ class Stepper:
             f"{mean_step / value:.1g} of the model's fastest time scale (the {name}, "
             f"{value:.3g} s, set by {which})"
         )
+        if mean_step >= 0.5 * self._h_max:
+            fraction = self._problem.solver.max_step_fraction
+            return (
+                f"integration too slow at t = {t:.9g} s: the steps are held at the cap "
+                f"solver.max_step_fraction = {fraction:.3g} of the drive period "
+                f"({self._h_max:.3g} s), {self._h_max / value:.1g} of the model's fastest "
+                f"time scale (the {name}, {value:.3g} s); raise max_step_fraction"
+            )
         in_contact = [j + 1 for j in range(self.layout.n_actuators) if self._mode[j] != 0]
         if in_contact and not self._law.has_stick:
             text += (
@@ -710,6 +811,12 @@ class Stepper:
                 f" The shortest time scale of the model is the {name}, {value:.3g} s "
                 f"(set by {which}); the drive period is {self._period:.3g} s."
             )
+            if self._h_max < 0.1 * value:
+                text += (
+                    f" The steps are capped at {self._h_max:.3g} s by solver."
+                    f"max_step_fraction = {self._problem.solver.max_step_fraction:.3g}; "
+                    "raise it."
+                )
         return text
 
     # ------------------------------------------------------------------ the drive
@@ -843,23 +950,7 @@ class Stepper:
     def snapshot(self) -> Snapshot:
         """The complete state now (integrator included), for :meth:`restore`."""
         self._sync_drive()
-        ws = self._ws
-        arrays = {
-            "y": self._y.copy(),
-            "f": self._f.copy(),
-            "mode": self._mode.copy(),
-            "y_end": self._y_end.copy(),
-            "mode_end": self._mode_end.copy(),
-            "stats": self._stats.copy(),
-            "ls_f": ws.ls_f.copy(),
-            "ls_i": ws.ls_i.copy(),
-            "y_prev": ws.last.y_prev.copy(),
-            "mode_prev": ws.last.mode_prev.copy(),
-            "F": ws.rk.F.copy(),
-        }
-        # the free-flight phase's closed form (a phase open at the snapshot goes on from it)
-        for name in _FREE_PHASE_FIELDS:
-            arrays["ff_" + name] = getattr(ws.ff, name).copy()
+        arrays = {name: a.copy() for name, a in self._state_arrays().items()}
         return Snapshot(
             self._t,
             arrays,
@@ -868,13 +959,61 @@ class Stepper:
             self._ws.ev.starts.copy(),
             tuple(a.copy() for a in self._pending),
             self._n_recorded,
+            self._fingerprint,
         )
 
     def restore(self, snap: Snapshot) -> None:
-        """Return to a :meth:`snapshot` of this stepper."""
+        """Return to a :meth:`snapshot` of this stepper (or of one built from an equal
+        problem: the same stage, model and solver options and kind of drive).
+
+        Raises
+        ------
+        ParameterError
+            For anything else, before the stepper changes (the message names what
+            differs).
+        """
+        if not isinstance(snap, Snapshot):
+            raise ParameterError(f"snapshot: expected a Snapshot, got {type(snap).__name__}")
+        if snap.fingerprint != self._fingerprint:
+            theirs = dict(snap.fingerprint)
+            differ = [k for k, v in self._fingerprint if theirs.get(k) != v]
+            raise ParameterError(
+                f"snapshot: taken from a stepper of another problem (its {', '.join(differ)} "
+                "differ); restore it into the stepper that took it"
+            )
+        shapes = {k: v.shape for k, v in self._state_arrays().items()}
+        wrong = [k for k, shape in shapes.items() if snap.arrays.get(k, np.empty(0)).shape != shape]
+        if snap.drive_data.shape == self._DP.shape and wrong:
+            raise ParameterError(f"snapshot: its {wrong[0]} does not fit this stepper")
+        saved = self.snapshot()
+        try:
+            self._restore(snap)
+        except BaseException:
+            self._restore(saved)  # a restore that fails leaves the stepper as it was
+            raise
+
+    def _state_arrays(self) -> dict[str, np.ndarray]:
+        """The arrays a snapshot holds, by name (the stepper's own, not copies)."""
+        ws = self._ws
+        out = {
+            "y": self._y,
+            "f": self._f,
+            "mode": self._mode,
+            "y_end": self._y_end,
+            "mode_end": self._mode_end,
+            "stats": self._stats,
+            "ls_f": ws.ls_f,
+            "ls_i": ws.ls_i,
+            "y_prev": ws.last.y_prev,
+            "mode_prev": ws.last.mode_prev,
+            "F": ws.rk.F,
+        }
+        for name in _FREE_PHASE_FIELDS:
+            out["ff_" + name] = getattr(ws.ff, name)
+        return out
+
+    def _restore(self, snap: Snapshot) -> None:
         self._elliptical = None
-        if not isinstance(snap, Snapshot) or snap.arrays["y"].shape != self._y.shape:
-            raise ParameterError("snapshot: not a snapshot of this stepper")
         if snap.drive_data.shape != self._DP.shape:
             self.set_drive(snap.drive)
         a = snap.arrays
