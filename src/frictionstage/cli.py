@@ -941,7 +941,9 @@ def _cmd_bondgraph(args: argparse.Namespace) -> int:
 def _cmd_reproduce(args: argparse.Namespace) -> int:
     from frictionstage.reproduce import reproduce
 
-    numbers = reproduce(args.out, progress=bool(args.progress), overwrite=args.overwrite)
+    numbers = reproduce(
+        args.out, progress=bool(args.progress), overwrite=args.overwrite, flag="--out"
+    )
     print(f"wrote {args.out}/fig09.png ... fig32.png and {args.out}/report.md")
     verdicts = numbers.get("verdicts", {}) if isinstance(numbers, dict) else {}
     failed = [k for k, v in verdicts.items() if not v]
@@ -1302,6 +1304,12 @@ def main(argv: Sequence[str] | None = None) -> int:
         return handlers[args.command](args)
     except ParameterError as exc:
         print(f"frictionstage {args.command}: error: {exc}", file=sys.stderr)
+        return EXIT_INPUT
+    except (FileNotFoundError, NotADirectoryError, IsADirectoryError, PermissionError) as exc:
+        # a path given on the command line or in a file that no check caught: still the
+        # input's fault, in one line naming the path
+        where = f" {str(exc.filename)!r}" if exc.filename else ""
+        print(f"frictionstage {args.command}: error:{where} {exc.strerror}", file=sys.stderr)
         return EXIT_INPUT
     except KeyboardInterrupt:
         print(f"frictionstage {args.command}: interrupted; no output written", file=sys.stderr)

@@ -908,8 +908,15 @@ def export_fmu(problem: Problem, path: str | Path, *, overwrite: bool = False) -
             "exporting an FMU needs pythonfmu: pip install 'frictionstage[fmu]'"
         ) from None
     parent = target.parent if str(target.parent) else Path(".")
-    parent.mkdir(parents=True, exist_ok=True)
-    work = Path(tempfile.mkdtemp(prefix=f".{target.name}.partial-", dir=parent))
+    label = f"--out {str(target)!r}"
+    blocked = next((a for a in (parent, *parent.parents) if a.exists() and not a.is_dir()), None)
+    if blocked is not None:
+        raise ParameterError(f"{label}: {str(blocked)!r} is not a folder")
+    try:
+        parent.mkdir(parents=True, exist_ok=True)
+        work = Path(tempfile.mkdtemp(prefix=f".{target.name}.partial-", dir=parent))
+    except OSError as exc:
+        raise ParameterError(f"{label}: cannot write there ({exc.strerror})") from None
     try:
         source = work / "source"
         source.mkdir()

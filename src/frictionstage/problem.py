@@ -660,6 +660,16 @@ def load_problem(
     unknown_run = [k for k in run if k not in ("duration",)]
     if unknown_run:
         raise ParameterError(f"{where}: [run]: unknown key {unknown_run[0]!r}; valid: duration")
+    if "duration" in run:
+        d = run["duration"]
+        if (
+            isinstance(d, bool)
+            or not isinstance(d, (int, float))
+            or not (math.isfinite(d) and d > 0)
+        ):
+            raise ParameterError(
+                f"{where}: [run] duration: must be a positive number of seconds, got {d!r}"
+            )
     if preset is not None:
         data["preset"] = preset
     problem = Problem.from_dict(data, base=base, base_dir=path.parent, source=where)

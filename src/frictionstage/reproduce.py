@@ -845,6 +845,7 @@ def reproduce(
     command: str | None = None,
     overwrite: bool = False,
     problem: Problem | None = None,
+    flag: str = "out_dir",
 ) -> dict[str, Any]:
     """Run the thesis's three cases and write figures 9-32 and ``report.md`` into ``out_dir``.
 
@@ -876,7 +877,7 @@ def reproduce(
         ``out_dir``, ``command`` and ``parameters``.
     """
     out = Path(out_dir)
-    check_output_folder(out, overwrite=overwrite, flag="out_dir")  # before minutes of work
+    check_output_folder(out, overwrite=overwrite, flag=flag)  # before minutes of work
     command = _command(out, command)
     if problem is None:
         problem = Problem.from_preset("thesis")
@@ -917,7 +918,7 @@ def reproduce(
     checks = _checks(all_runs, numbers, params)
 
     captions: dict[str, str] = {}
-    with output_folder(out, overwrite=overwrite, command="reproduce", flag="out_dir") as tmp:
+    with output_folder(out, overwrite=overwrite, command="reproduce", flag=flag) as tmp:
         for r in all_runs.values():
             case = r.case
             motion = case.title

@@ -254,10 +254,17 @@ def _read(source: str | Path | Mapping[str, Any], depth: int = 0) -> tuple[dict,
     parent = data.pop("extends", None)
     if parent is None:
         return data, origin
+    if not isinstance(parent, str) or not parent:
+        raise GraphError(f"{origin}: extends: expected a graph name or file, got {parent!r}")
     if base_dir is not None and (base_dir / parent).is_file():
+        # a file named by a file: relative to that file's folder, never the working folder
         parent_src: str | Path = base_dir / parent
+    elif Path(parent).stem in BUILTIN_GRAPHS:
+        parent_src = Path(parent).stem
+    elif base_dir is not None and not Path(parent).is_absolute():
+        parent_src = base_dir / parent  # (missing: named as such)
     else:
-        parent_src = Path(parent).stem if Path(parent).stem in BUILTIN_GRAPHS else parent
+        parent_src = parent
     base, _ = _read(parent_src, depth + 1)
     return _merge(base, data, origin), origin
 
@@ -269,8 +276,15 @@ def _text_of(source: str | Path) -> tuple[str, str, Path | None]:
     path = Path(source)
     if not path.is_file():
         valid = ", ".join(BUILTIN_GRAPHS)
-        raise GraphError(f"graph: {str(source)!r} is neither a file nor a built-in graph ({valid})")
-    return path.read_text(encoding="utf-8"), str(path), path.parent
+        what = "a folder, not a file" if path.is_dir() else "neither a file nor a built-in graph"
+        raise GraphError(f"graph: {str(source)!r} is {what} ({valid})")
+    try:
+        text = path.read_text(encoding="utf-8")
+    except UnicodeDecodeError as exc:
+        raise GraphError(f"graph: {str(source)!r}: not UTF-8 text ({exc.reason})") from None
+    except OSError as exc:
+        raise GraphError(f"graph: {str(source)!r}: cannot read ({exc.strerror})") from None
+    return text.removeprefix("\ufeff"), str(path), path.parent
 
 
 def _merge(base: dict, child: dict, origin: str) -> dict:
@@ -365,6 +379,8 @@ def _build(data: dict, origin: str) -> BondGraph:
             raise GraphError(f"{origin}: a switch needs a 'name'")
         switch_syms[nm] = ns.add(nm, "switch", where=f"switch {nm!r}")
     items = [item for spec in data.get("node", []) for item in _expand(spec)]
+    if not items:
+        raise GraphError(f"{origin}: no elements (a graph needs [[node]] tables and [[bond]]s)")
     for item in items:  # states first: any expression may use any state
         if item.get("kind") in ("I", "C", "Df") and isinstance(item.get("state"), str):
             ns.add(item["state"], "state", where=f"element {item.get('name')!r}")

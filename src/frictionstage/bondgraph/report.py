@@ -20,6 +20,7 @@ import sympy as sp
 from frictionstage.bondgraph.codegen import generate_rhs_source
 from frictionstage.bondgraph.derive import DerivedModel, derive
 from frictionstage.bondgraph.graph import BondGraph, load_graph
+from frictionstage.bondgraph.symbols import GraphError
 
 __all__ = [
     "Equation",
@@ -325,10 +326,17 @@ def write_bondgraph_report(out_dir: str | Path, graph: str | Path = "stage") -> 
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     g: BondGraph = load_graph(graph)
-    derived = derive(g)
     from frictionstage.bondgraph.draw import draw_graph
 
-    fig = draw_graph(g, derived.causality)
+    try:
+        derived = derive(g)
+        fig = draw_graph(g, derived.causality)
+    except GraphError:
+        raise
+    except (ArithmeticError, LookupError, TypeError, ValueError) as exc:
+        # a description that reads but does not make a graph (no bonds, a dangling port):
+        # its fault, named with the file, not an internal error
+        raise GraphError(f"{g.source or g.name}: not a usable bond graph ({exc})") from None
     stem = g.name
     paths = {
         "png": out / f"{stem}_bondgraph.png",
