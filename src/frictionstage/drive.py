@@ -823,8 +823,15 @@ class HarmonicDrive(DriveSignal):
         if off.shape != (n, 3):
             raise ParameterError(f"offsets: expected shape {(n, 3)}, got {off.shape}")
         f = _per_actuator("frequency", self.frequency, n, rule="positive")
-        self._coeffs["value"] = HarmonicCoefficients(off, sa, ca, 2 * math.pi * np.asarray(f))
+        coeffs = HarmonicCoefficients(off, sa, ca, 2 * math.pi * np.asarray(f))
+        self._coeffs["value"] = coeffs
         self._coeffs["frequency"] = f
+        # the fields as read-only values (the lists given could be changed behind the checks)
+        object.__setattr__(self, "sin_amplitudes", coeffs.sin_amplitude)
+        object.__setattr__(self, "cos_amplitudes", coeffs.cos_amplitude)
+        object.__setattr__(self, "offsets", coeffs.offset)
+        if not _is_number(self.frequency):
+            object.__setattr__(self, "frequency", f)
 
     @property
     def n_actuators(self) -> int:

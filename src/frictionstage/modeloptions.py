@@ -42,6 +42,7 @@ from frictionstage.friction import (
     friction_law_from_mapping,
     friction_law_from_stage,
 )
+from frictionstage.frozen import freeze, thaw
 from frictionstage.params import ParameterError, StageParameters
 
 __all__ = ["ModelOptions", "KINEMATICS", "TRIPODS", "NORMAL_CONTACTS", "EQUATIONS"]
@@ -122,8 +123,8 @@ class ModelOptions:
                 )
             # the parameters are checked against the law now (with the thesis stage), so
             # that a bad name or value is refused here, naming it
-            friction_law_from_mapping(fr, StageParameters())
-            object.__setattr__(self, "friction", dict(fr))
+            friction_law_from_mapping(thaw(fr), StageParameters())
+            object.__setattr__(self, "friction", freeze(fr))  # no change behind the check
         elif not isinstance(fr, FrictionLaw):
             raise ParameterError(
                 f"friction: expected a law name, a table or a FrictionLaw, got {fr!r}"
@@ -183,6 +184,8 @@ class ModelOptions:
         fr = self.friction
         if isinstance(fr, FrictionLaw):
             fr = fr.to_dict()
+        elif isinstance(fr, Mapping):
+            fr = thaw(fr)
         return {
             "friction": fr,
             "kinematics": self.kinematics,
@@ -213,7 +216,7 @@ class ModelOptions:
             if isinstance(fr, str):
                 self._law[key] = friction_law_from_stage(fr, params)
             else:
-                self._law[key] = friction_law_from_mapping(fr, params)
+                self._law[key] = friction_law_from_mapping(thaw(fr), params)
         return self._law[key]
 
     @property
@@ -304,9 +307,7 @@ class ModelOptions:
         }
         if not isinstance(self.friction, str):
             law = self.friction if isinstance(self.friction, FrictionLaw) else None
-            out["friction_parameters"] = (
-                law.to_dict() if law is not None else dict(self.friction)  # type: ignore[arg-type]
-            )
+            out["friction_parameters"] = law.to_dict() if law is not None else thaw(self.friction)
         if any(self.external_load):
             out["external_load"] = list(self.external_load)
         if self.equations != "hand":
