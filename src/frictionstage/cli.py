@@ -398,6 +398,12 @@ def _build_parser() -> argparse.ArgumentParser:
     stu.add_argument(
         "--retry-failed", action="store_true", help="compute the failed cases of a store again"
     )
+    stu.add_argument(
+        "--repair",
+        action="store_true",
+        help="compute the cases of a damaged store's unreadable chunks again (otherwise a "
+        "damaged store is refused, naming what is broken)",
+    )
     stu.add_argument("--no-report", action="store_true", help="do not write STORE/report.html")
     _add_progress_args(stu)
     return parser
@@ -1243,6 +1249,7 @@ def _cmd_study(args: argparse.Namespace) -> int:
             worker_timeout=args.worker_timeout,
             task_seconds=args.task_seconds,
             retry_failed=args.retry_failed,
+            repair=args.repair,
             progress=args.progress,
             report=not args.no_report,
         )
@@ -1257,6 +1264,12 @@ def _cmd_study(args: argparse.Namespace) -> int:
         f"computed in this run, {run.cases_reused} reused, {run.cases_failed} failed "
         f"({run.wall_time_s:.1f} s, {run.scheduler})"
     )
+    if run.cases_repaired:
+        print(
+            f"frictionstage study: note: {run.cases_repaired} cases of damaged chunks were "
+            "computed again (--repair)",
+            file=sys.stderr,
+        )
     if run.report is not None:
         print(f"report: {run.report}")
     return 0

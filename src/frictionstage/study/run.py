@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import collections
 import contextlib
+import dataclasses
 import datetime as _dt
 import math
 import signal
@@ -47,7 +48,7 @@ from frictionstage.study.schedulers import (
     make_scheduler,
 )
 from frictionstage.study.spec import Study, load_study
-from frictionstage.study.store import StudyStore
+from frictionstage.study.store import StudyStore, describe_damage
 from frictionstage.study.worker import Job
 
 __all__ = ["run_study", "StudyRun", "StudyInterrupted", "StudyError", "NoWorkersError"]
@@ -86,6 +87,9 @@ class StudyRun:
         The report, if written.
     interrupted : str or None
         The signal that stopped the run (``"SIGINT"``, ``"SIGTERM"``), if any.
+    cases_repaired : int
+        Finished cases of a damaged store set back to pending (``repair=True``) and
+        computed again; never counted as reused.
     """
 
     store: Path
@@ -101,6 +105,7 @@ class StudyRun:
     scheduler: str
     report: Path | None = None
     interrupted: str | None = None
+    cases_repaired: int = 0
 
     @property
     def complete(self) -> bool:
@@ -383,8 +388,13 @@ def run_study(
     progress: bool | None = None,
     log_interval: float = 5.0,
     report: bool = True,
+    repair: bool = False,
 ) -> StudyRun:
     """Run a study into a store, resuming the same study's store if there is one.
+
+    On resume every chunk a finished case depends on is read back first
+    (:meth:`~frictionstage.study.store.StudyStore.check`); a damaged store is refused,
+    naming what is broken, or with ``repair`` its damaged cases are computed again.
 
     Parameters
     ----------
@@ -412,6 +422,8 @@ def run_study(
         Seconds between log lines without a terminal [s].
     report : bool
         Write ``report.html`` into the store at the end.
+    repair : bool
+        Compute the cases of damaged chunks again (otherwise a damaged store is refused).
 
     Returns
     -------
@@ -421,7 +433,8 @@ def run_study(
     Raises
     ------
     ParameterError
-        A bad study or option, or a store that holds another study.
+        A bad study or option, a store that holds another study, or a damaged store
+        without ``repair`` (the message names the damaged arrays and cases).
     StudyError
         The scheduler cannot be reached or has no workers (:class:`NoWorkersError`), or the
         workers cannot run the cases; what is finished is saved.
@@ -440,6 +453,15 @@ def run_study(
     wall0 = time.monotonic()
     started = _now()
     with store.locked():
+        repaired = 0
+        damage = [] if store.created else store.check()
+        if damage and not repair:
+            raise ParameterError(
+                f"--out {str(out)!r}: the study store is damaged: {describe_damage(damage)}; "
+                "--repair computes the damaged cases again"
+            )
+        if damage:
+            repaired = store.repair(damage)
         counts = store.counts()
         todo = counts["pending"] + (counts["failed"] if retry_failed else 0)
         reused = counts["ok"] + counts["failed"] - (counts["failed"] if retry_failed else 0)
@@ -484,6 +506,9 @@ def run_study(
             run = _finish(
                 store, study, driver, sched, reused, wall0, started, interrupted, failure, report
             )
+            if repaired:
+                store.write_info(cases_repaired=repaired)
+                run = dataclasses.replace(run, cases_repaired=repaired)
     if interrupted:
         raise StudyInterrupted(run, exit_status)
     if failure is not None:

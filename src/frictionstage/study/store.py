@@ -29,6 +29,7 @@ import json
 import os
 import warnings
 from collections.abc import Iterator
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -46,6 +47,8 @@ from frictionstage.study.spec import Study
 
 __all__ = [
     "StudyStore",
+    "Damage",
+    "describe_damage",
     "STUDY_JSON",
     "STUDY_FILE",
     "REPORT_FILE",
@@ -162,9 +165,17 @@ class StudyStore:
         self.created = created
         self.outputs = store_outputs(study)
         zarr = _zarr()
-        with _quiet_zarr():
-            self._group = zarr.open_group(str(path), mode="r+", zarr_format=3)
-        self._arrays = {o.name: self._group[o.name] for o in self.outputs}
+        try:
+            with _quiet_zarr():
+                self._group = zarr.open_group(str(path), mode="r+", zarr_format=3)
+                self._arrays = {o.name: self._group[o.name] for o in self.outputs}
+                names = ("case", "actuator", *study.axis_names)
+                self._coords = {name: self._group[name] for name in names}
+        except Exception as exc:  # unreadable or missing metadata: named, never a traceback
+            raise ParameterError(
+                f"--out {str(path)!r}: the study store is damaged (its Zarr metadata cannot be "
+                f"read: {_one_line(exc)}); delete it to start again"
+            ) from None
         self._info = read_study_json(path) or {}
         self._chunk = int(self._arrays["status"].chunks[0])
 
@@ -259,6 +270,104 @@ class StudyStore:
             for i in np.flatnonzero(todo):
                 yield start + int(i)
 
+    # ------------------------------------------------------------------ checking
+    def check(self) -> list[Damage]:
+        """Read back every chunk a finished case depends on: every chunk of ``status`` and
+        of the coordinates, and every output chunk that holds a finished case.  A chunk
+        file the output folder's manifest lists but that is gone is damage too (Zarr leaves
+        out chunks that hold only fill values, so an absent file alone is not).
+
+        Returns
+        -------
+        list of Damage
+            What cannot be read, array by array (empty for a sound store).
+        """
+        damage: list[Damage] = []
+        manifest = read_manifest(self.path) or {}
+        self._listed = set(manifest.get("files") or ())
+        status = self._arrays["status"]
+        finished = np.zeros(self.n_cases, dtype=bool)
+        with _quiet_zarr():
+            for start, stop in _chunk_ranges(status, self.n_cases):
+                problem = self._read_chunk("status", status, start, stop, needed=False)
+                if problem is not None:
+                    damage.append(Damage("status", start, stop, problem))
+                    finished[start:stop] = True  # unknown: as if finished, to be recomputed
+                else:
+                    finished[start:stop] = np.asarray(status[start:stop]) >= 0
+            for name, arr in (*self._arrays.items(), *self._coords.items()):
+                if name == "status":
+                    continue
+                coordinate = name in self._coords
+                if name == "actuator":
+                    ranges: list[tuple[int, int]] = [(0, int(arr.shape[0]))]
+                else:
+                    ranges = _chunk_ranges(arr, self.n_cases)
+                for start, stop in ranges:
+                    needed = coordinate or bool(finished[start:stop].any())
+                    if not needed:
+                        continue
+                    problem = self._read_chunk(name, arr, start, stop, needed=True)
+                    if problem is not None:
+                        damage.append(Damage(name, start, stop, problem))
+        return damage
+
+    def _read_chunk(self, name: str, arr: Any, start: int, stop: int, *, needed: bool) -> Any:
+        """Why the chunk of ``arr`` holding cases ``start..stop-1`` cannot be read, or None."""
+        size = int(arr.chunks[0])
+        index = (start // size,) + (0,) * (len(arr.shape) - 1)
+        rel = f"{name}/{arr.metadata.encode_chunk_key(index)}"
+        if needed and rel in self._listed and not (self.path / rel).is_file():
+            return "its chunk file is missing"
+        try:
+            np.asarray(arr[start:stop])
+        except Exception as exc:  # a codec's or a reader's error: the chunk is damaged
+            return _one_line(exc)
+        return None
+
+    def repair(self, damage: list[Damage]) -> int:
+        """Make every damaged chunk readable again and its finished cases pending, so that
+        the run computes them again (coordinates are written again from the study).
+
+        Returns
+        -------
+        int
+            The cases set back to pending.
+        """
+        pending = np.zeros(self.n_cases, dtype=bool)
+        status = self._arrays["status"]
+        with _quiet_zarr():
+            for d in damage:  # status first: the others' cases are marked in it
+                if d.array == "status":
+                    status[d.start : d.stop] = np.full(
+                        d.stop - d.start, CaseStatus.PENDING, np.int8
+                    )
+                    pending[d.start : d.stop] = True
+            for d in damage:
+                if d.array == "status":
+                    continue
+                if d.array in self._coords:
+                    self._write_coordinates(d.array, d.start, d.stop)
+                    continue
+                arr = self._arrays[d.array]
+                out = next(o for o in self.outputs if o.name == d.array)
+                shape = (d.stop - d.start, *arr.shape[1:])
+                arr[d.start : d.stop] = np.full(shape, out.fill, dtype=arr.dtype)
+                was = np.asarray(status[d.start : d.stop]) >= 0
+                pending[d.start : d.stop] |= was
+                status[d.start : d.stop] = np.full(d.stop - d.start, CaseStatus.PENDING, np.int8)
+        return int(np.count_nonzero(pending))
+
+    def _write_coordinates(self, name: str, start: int, stop: int) -> None:
+        arr = self._coords[name]
+        if name == "actuator":
+            arr[:] = np.arange(1, int(arr.shape[0]) + 1)
+        elif name == "case":
+            arr[start:stop] = np.arange(start, stop)
+        else:
+            values = self.study.coordinates(start, stop)[name]
+            arr[start:stop] = np.asarray(values, dtype=arr.dtype)
+
     # ------------------------------------------------------------------ writing
     def write(self, results: list[dict[str, Any]]) -> None:
         """Write finished cases (dicts with ``index`` and outputs); ``status`` goes last, so a
@@ -311,6 +420,47 @@ class StudyStore:
     def record_files(self) -> None:
         """Bring the output folder's manifest up to date with the store's files."""
         record_files(self.path, COMMAND)
+
+
+@dataclass(frozen=True)
+class Damage:
+    """A chunk of a store that cannot be read back (see :meth:`StudyStore.check`).
+
+    Attributes
+    ----------
+    array : str
+        The array (an output, ``status`` or a coordinate).
+    start, stop : int
+        The cases the chunk holds, ``start..stop-1``.
+    reason : str
+        Why it cannot be read.
+    """
+
+    array: str
+    start: int
+    stop: int
+    reason: str
+
+    def __str__(self) -> str:
+        return f"{self.array} (cases {self.start}-{self.stop - 1}: {self.reason})"
+
+
+def describe_damage(damage: list[Damage], most: int = 3) -> str:
+    """The damaged chunks in one line (the first ``most``, then how many more)."""
+    text = "; ".join(str(d) for d in damage[:most])
+    if len(damage) > most:
+        text += f"; and {len(damage) - most} more"
+    return text
+
+
+def _chunk_ranges(arr: Any, n: int) -> list[tuple[int, int]]:
+    size = int(arr.chunks[0])
+    return [(start, min(n, start + size)) for start in range(0, n, size)]
+
+
+def _one_line(exc: BaseException) -> str:
+    text = " ".join(str(exc).split()) or type(exc).__name__
+    return text if len(text) <= 160 else text[:157] + "..."
 
 
 def _column(out: Output, results: list[dict[str, Any]], n_act: int) -> np.ndarray:
