@@ -99,6 +99,65 @@ def label(value: Any) -> str:
 
 
 # ---------------------------------------------------------------------------- axes
+#: A ``{start, stop, num}`` grid axis of more points than this is kept as its rule, not its
+#: values: its values are computed where they are used, so a million-point axis costs
+#: nothing up front (smaller ones are listed, as the store's fingerprint has them).
+LAZY_AXIS_POINTS = 10_000
+#: At most this many cases in one study (a store's arrays are indexed by case).
+MAX_CASES = 2**31 - 1
+
+
+class Spaced(Sequence):
+    """The points of ``np.linspace(start, stop, num)`` (or ``np.geomspace`` for
+    ``scale = "log"``), computed on demand; the first and last are ``start`` and ``stop``."""
+
+    def __init__(self, start: float, stop: float, num: int, scale: str = "linear") -> None:
+        self.start, self.stop, self.num, self.scale = float(start), float(stop), int(num), scale
+
+    def at(self, positions: Any) -> np.ndarray:
+        """The points at integer positions (an array of them, or a slice)."""
+        if isinstance(positions, slice):
+            positions = np.arange(self.num)[positions]
+        i = np.asarray(positions, dtype=np.int64)
+        if self.num == 1:
+            return np.full(i.shape, self.start)
+        lo, hi = self.start, self.stop
+        if self.scale == "log":
+            lo, hi = math.log(lo), math.log(hi)
+        out = lo + i * ((hi - lo) / (self.num - 1))
+        if self.scale == "log":
+            out = np.exp(out)
+        out = np.where(i == 0, self.start, out)
+        return np.where(i == self.num - 1, self.stop, out)
+
+    def __len__(self) -> int:
+        return self.num
+
+    def __getitem__(self, index: Any) -> Any:
+        if isinstance(index, slice):
+            return tuple(float(v) for v in self.at(index))
+        i = int(index)
+        if i < 0:
+            i += self.num
+        if not 0 <= i < self.num:
+            raise IndexError(index)
+        return float(self.at(np.array([i]))[0])
+
+    def canonical(self) -> dict[str, Any]:
+        return {"start": self.start, "stop": self.stop, "num": self.num, "scale": self.scale}
+
+    def __eq__(self, other: object) -> bool:
+        if not isinstance(other, Spaced):
+            return NotImplemented
+        return self.canonical() == other.canonical()
+
+    def __hash__(self) -> int:
+        return hash((self.start, self.stop, self.num, self.scale))
+
+    def __repr__(self) -> str:
+        return f"Spaced({self.start!r}, {self.stop!r}, {self.num}, {self.scale!r})"
+
+
 @dataclass(frozen=True)
 class Axis:
     """One varied field.
@@ -120,7 +179,7 @@ class Axis:
 
     name: str
     path: str
-    values: tuple[Any, ...] | None = None
+    values: Sequence[Any] | None = None
     low: float | None = None
     high: float | None = None
     scale: str = "linear"
@@ -132,17 +191,23 @@ class Axis:
     @property
     def numeric(self) -> bool:
         """Whether the coordinate is a number (otherwise a text label)."""
-        return self.is_range or all(_is_number(v) for v in self.values)  # type: ignore[union-attr]
+        if self.is_range or isinstance(self.values, Spaced):
+            return True
+        return all(_is_number(v) for v in self.values)  # type: ignore[union-attr]
 
     @cached_property
     def _coords(self) -> np.ndarray:
         assert self.values is not None
+        if isinstance(self.values, Spaced):
+            return self.values.at(slice(None))
         if self.numeric:
             return np.asarray([float(v) for v in self.values], dtype=float)
         return np.asarray([label(v) for v in self.values], dtype=object)
 
     def coordinates_at(self, positions: np.ndarray) -> np.ndarray:
         """Coordinates of the values at the given positions of :attr:`values`."""
+        if isinstance(self.values, Spaced):
+            return self.values.at(positions)
         return self._coords[positions]
 
     def coordinates_from_variates(self, u: np.ndarray) -> np.ndarray:
@@ -165,7 +230,9 @@ class Axis:
 
     def canonical(self) -> dict[str, Any]:
         out: dict[str, Any] = {"name": self.name, "path": self.path}
-        if self.values is not None:
+        if isinstance(self.values, Spaced):
+            out["spaced"] = self.values.canonical()
+        elif self.values is not None:
             out["values"] = _plain(self.values)
         else:
             out.update(low=self.low, high=self.high, scale=self.scale)
@@ -466,7 +533,7 @@ def _check_value(problem: Problem, path: str, value: Any, where: str) -> None:
         raise ParameterError(f"{where}: {text}") from None
 
 
-def _grid_values(spec: Any, where: str) -> tuple[Any, ...]:
+def _grid_values(spec: Any, where: str) -> Sequence[Any]:
     if isinstance(spec, Mapping):
         keys = set(spec)
         if keys == {"values"}:
@@ -481,9 +548,14 @@ def _grid_values(spec: Any, where: str) -> tuple[Any, ...]:
             if scale == "log":
                 if start <= 0 or stop <= 0:
                     raise ParameterError(f"{where}: a log scale needs positive start and stop")
-                return tuple(float(v) for v in np.geomspace(start, stop, num))
-            if scale != "linear":
+            elif scale != "linear":
                 raise ParameterError(f"{where}: scale must be 'linear' or 'log', got {scale!r}")
+            if not (math.isfinite(start) and math.isfinite(stop)):
+                raise ParameterError(f"{where}: start and stop must be finite")
+            if num > LAZY_AXIS_POINTS:
+                return Spaced(start, stop, num, scale)
+            if scale == "log":
+                return tuple(float(v) for v in np.geomspace(start, stop, num))
             return tuple(float(v) for v in np.linspace(start, stop, num))
         else:
             raise ParameterError(
@@ -557,7 +629,13 @@ def _axis(name: str, spec: Any, problem: Problem, sampling: str, where: str) -> 
     where = f"{where} {name!r}"
     if sampling == "grid":
         values = _grid_values(spec, where)
-        for v in values:
+        # a spaced axis is monotone: its ends (and middle) stand for every point
+        checked = (
+            (values[0], values[len(values) // 2], values[-1])
+            if isinstance(values, Spaced)
+            else values
+        )
+        for v in checked:
             _check_value(problem, path, v, where)
         return Axis(name, path, values=values)
     info = _range(spec, problem, path, where)
@@ -633,8 +711,8 @@ def parse_study(
                 f"{source} [study] n: {sampling} sampling needs the number of cases, a positive "
                 f"whole number, got {n!r}"
             )
-        if n > 2**31 - 1:
-            raise ParameterError(f"{source} [study] n: at most 2**31 - 1 cases, got {n}")
+        if n > MAX_CASES:
+            raise ParameterError(f"{source} [study] n: at most {MAX_CASES} cases, got {n}")
     if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
         raise ParameterError(f"{source} [study] seed: must be a whole number >= 0, got {seed!r}")
 
@@ -721,6 +799,13 @@ def parse_study(
     )
     if sampling != "grid" and not groups:
         raise ParameterError(f"{source} [axes]: {sampling} sampling needs at least one axis")
+    if sampling == "grid" and math.prod(g.length for g in groups) > MAX_CASES:
+        sizes = " x ".join(f"{g.axes[0].name} {g.length}" for g in groups)
+        raise ParameterError(
+            f"{source} [axes]: the grid has {math.prod(g.length for g in groups):.3g} cases "
+            f"({sizes}), more than a store holds ({MAX_CASES}); use fewer points, or random "
+            "sampling with n"
+        )
     return study
 
 
