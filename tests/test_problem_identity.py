@@ -190,3 +190,14 @@ def test_changing_the_actuator_count_refuses_a_drive_it_cannot_carry_over():
         }
     )
     assert both.drive.directions_deg == (0.0, 10.0, 20.0, 30.0)
+
+
+def test_study_and_parameter_files_with_a_byte_order_mark_are_read(tmp_path):
+    from frictionstage import StageParameters
+
+    (tmp_path / "study.toml").write_bytes(
+        b'\xef\xbb\xbf[study]\nduration = 1e-3\n\n[axes]\n"parameters.gap" = [1e-6, 2e-6]\n'
+    )
+    assert load_study(tmp_path / "study.toml").n_cases == 2
+    (tmp_path / "p.toml").write_bytes(b"\xef\xbb\xbf[parameters]\ngap = 4e-6\n")
+    assert StageParameters.from_toml(tmp_path / "p.toml").gap == 4e-6

@@ -354,9 +354,13 @@ class StageParameters:
         """
         path = Path(path)
         try:
-            text = path.read_text(encoding="utf-8")
+            text = path.read_text(encoding="utf-8").removeprefix("\ufeff")  # a byte-order mark
         except FileNotFoundError:
             raise ParameterError(f"params file {str(path)!r}: no such file") from None
+        except UnicodeDecodeError as exc:
+            raise ParameterError(
+                f"params file {str(path)!r}: not UTF-8 text ({exc.reason})"
+            ) from None
         except OSError as exc:
             raise ParameterError(
                 f"params file {str(path)!r}: cannot read ({exc.strerror})"

@@ -821,7 +821,7 @@ def load_study(path: str | Path) -> Study:
     path = Path(path)
     where = f"study file {str(path)!r}"
     try:
-        text = path.read_bytes().decode("utf-8")
+        text = path.read_bytes().decode("utf-8").removeprefix("\ufeff")  # a byte-order mark
     except FileNotFoundError:
         raise ParameterError(f"{where}: no such file") from None
     except IsADirectoryError:
