@@ -1,11 +1,13 @@
 """Command-line tool: a thin layer over the library that only parses and prints.
 
-Every command builds a :class:`~frictionstage.problem.Problem` the same way: the preset
-(``--preset``), then a problem file (``--params FILE.toml``: ``preset``, ``[parameters]``,
-``[model]``, ``[drive]``, ``[solver]``), then the flags.  Every command that writes an output
-folder writes the problem it ran into it as ``problem.toml``, so a run can be repeated from
-its own output (``simulate --params OUT/problem.toml``).  Every bad input ends in a one-line
-message naming the field and the reason, and exit code 2.
+Every command builds a :class:`~frictionstage.problem.Problem` the same way, lowest
+precedence first: a problem file (``--params FILE.toml``: ``preset``, ``[parameters]``,
+``[model]``, ``[drive]``, ``[solver]``), then ``--preset`` (which replaces the file's
+``preset``, the base its sections sit on), then ``--set`` and the other flags.  A field
+given twice on one level with different values is refused, naming both.  Every command
+that writes an output folder writes the problem it ran into it as ``problem.toml``, so a
+run can be repeated from its own output (``simulate --params OUT/problem.toml``).  Every
+bad input ends in a one-line message naming the field and the reason, and exit code 2.
 """
 
 from __future__ import annotations
@@ -438,6 +440,12 @@ def _build_parser() -> argparse.ArgumentParser:
     stu.add_argument(
         "--retry-failed", action="store_true", help="compute the failed cases of a store again"
     )
+    stu.add_argument(
+        "--repair",
+        action="store_true",
+        help="compute the cases of a damaged store's unreadable chunks again (otherwise a "
+        "damaged store is refused, naming what is broken)",
+    )
     stu.add_argument("--no-report", action="store_true", help="do not write STORE/report.html")
     _add_progress_args(stu)
     return parser
@@ -494,7 +502,8 @@ def _add_param_args(p: argparse.ArgumentParser) -> None:
         "--params",
         default=None,
         metavar="FILE.toml",
-        help="problem file: preset, [parameters], [model], [drive], [solver] (flags override it)",
+        help="problem file: preset, [parameters], [model], [drive], [solver] (--preset replaces "
+        "its preset; --set and the other flags override its values)",
     )
     p.add_argument(
         "--set",
@@ -640,8 +649,83 @@ def _set_names(assignments: Sequence[str]) -> list[str]:
     return out
 
 
+def _field_of(key: str) -> str:
+    """The dotted path a ``--set`` key changes (``kz`` and ``parameters.kz`` are
+    ``parameters.contact_stiffness``)."""
+    from frictionstage.params import StageParameters
+
+    section, dot, rest = key.partition(".")
+    if not dot:
+        return f"parameters.{StageParameters.resolve_name(key)}"
+    if section == "parameters" and "." not in rest:
+        try:
+            return f"parameters.{StageParameters.resolve_name(rest)}"
+        except ParameterError:
+            return key  # with_values names it
+    return key
+
+
+def _same(a: Any, b: Any) -> bool:
+    if isinstance(a, (list, tuple)) and isinstance(b, (list, tuple)):
+        return len(a) == len(b) and all(_same(x, y) for x, y in zip(a, b, strict=True))
+    if isinstance(a, (int, float)) and isinstance(b, (int, float)):
+        return float(a) == float(b)
+    return a == b
+
+
+def _given_once(given: dict[str, tuple[str, Any]], path: str, how: str, value: Any) -> None:
+    """Record that ``how`` sets ``path`` to ``value``; refused, naming both, when another
+    input already set it to something else (one value per field)."""
+    if path in given and not _same(given[path][1], value):
+        raise ParameterError(f"{given[path][0]} and {how} both set {path}; give one")
+    given.setdefault(path, (how, value))
+
+
+#: Flags (their ``args`` names) that set one problem field each, by dotted path.
+_FLAG_FIELDS = {
+    "friction": ("--friction", "model.friction"),
+    "kinematics": ("--kinematics", "model.kinematics"),
+    "tripod": ("--tripod", "model.tripod"),
+    "normal_contact": ("--normal-contact", "model.normal_contact"),
+    "equations": ("--equations", "model.equations"),
+    "external_load": ("--external-load", "model.external_load"),
+    "rtol": ("--rtol", "solver.rtol"),
+    "sample_interval": ("--sample-interval", "solver.sample_interval"),
+    "amplitude": ("--amplitude", "drive.amplitude"),
+    "ellipse_ratio": ("--ellipse-ratio", "drive.ellipse_ratio"),
+    "phase": ("--phase", "drive.phase_deg"),
+    "frequency": ("--frequency", "drive.frequency"),
+    "directions": ("--directions", "drive.directions_deg"),
+    "press_voltage": ("--press-voltage", "drive.press_voltage"),
+    "lateral_amplitude": ("--lateral-amplitude", "drive.lateral_amplitude"),
+    "waveform": ("--waveform", "drive.waveform"),
+    "interpolation": ("--interpolation", "drive.interpolation"),
+}
+
+
+def _check_one_value(args: argparse.Namespace) -> None:
+    """Every field takes one value: two ``--set`` of one field (by name, symbol or path), or
+    a ``--set`` and the flag of that field, with different values are refused, naming both."""
+    given: dict[str, tuple[str, Any]] = {}
+    for item in args.set:
+        if "=" not in item:
+            raise ParameterError(f"--set {item!r}: expected NAME=VALUE")
+        key, _, text = item.partition("=")
+        key = key.strip()
+        _given_once(given, _field_of(key), f"--set {item.strip()}", _parse_set_value(key, text))
+    if getattr(args, "command", None) not in ("simulate", "export-fmu", "analyze"):
+        return  # the loop commands' flags change the plant, not the model
+    for name, (flag, path) in _FLAG_FIELDS.items():
+        value = getattr(args, name, None)
+        if value is not None and path in given:
+            shown = " ".join(map(str, value)) if isinstance(value, list) else value
+            _given_once(given, path, f"{flag} {shown}", value)
+
+
 def _overrides(problem, assignments: Sequence[str]):
     """``--set`` on top of a problem: parameters by name or symbol, others by path."""
+    import os
+
     from frictionstage.params import StageParameters
 
     names: list[str] = []
@@ -653,6 +737,8 @@ def _overrides(problem, assignments: Sequence[str]):
         key = key.strip()
         if "." in key:
             paths[key] = _parse_set_value(key, text.strip())
+            if key == "drive.waveform" and isinstance(paths[key], str):
+                paths[key] = os.path.abspath(paths[key])  # a command-line path: this folder
         else:
             StageParameters.resolve_name(key)  # names the field when unknown
             names.append(item)
@@ -663,23 +749,44 @@ def _overrides(problem, assignments: Sequence[str]):
     return problem
 
 
+def _file_preset(path: str) -> Any:
+    """The ``preset`` a (readable, valid) problem file names, or None."""
+    text = Path(path).read_bytes().decode("utf-8").removeprefix("\ufeff")
+    return tomllib.loads(text).get("preset")
+
+
 def load_problem_args(args: argparse.Namespace):
-    """Preset, then problem file, then ``--set`` and the model-option flags.
+    """The problem file, then ``--preset``, then ``--set`` and the other flags.
+
+    Precedence, lowest first: the problem file's values sit on its own ``preset``;
+    ``--preset`` replaces that preset (the base the file's sections are applied to, with
+    a note when the file named another); ``--set`` and the flags override both.  Every
+    field takes one value: two inputs of one field on one level (``--set kz=...`` and
+    ``--set contact_stiffness=...``, or ``--set drive.amplitude=...`` and ``--amplitude``)
+    with different values are refused, naming both.
 
     Returns (problem, run table of the file).
     """
     from frictionstage.problem import Problem, load_problem
 
+    _check_one_value(args)
     problem = Problem.from_preset(args.preset or "thesis")
     run: dict[str, Any] = {}
     if args.params is not None:
-        # the file's values on top of the chosen preset (or of the file's own preset)
-        problem, run = load_problem(args.params, base=problem if args.preset else None)
+        # the file's values on top of its own preset, or of --preset when given
+        problem, run = load_problem(args.params, preset=args.preset)
+        own = _file_preset(args.params) if args.preset else None
+        if own not in (None, args.preset):
+            print(
+                f"frictionstage {args.command}: note: --preset {args.preset} replaces the "
+                f"file's preset = {own!r}",
+                file=sys.stderr,
+            )
     if getattr(args, "plugin", None):
         from frictionstage.plugins import load
 
-        own = load(args.plugin, source="--plugin")
-        problem = problem.replace(plugins=tuple(dict.fromkeys((*problem.plugins, *own))))
+        own_plugins = load(args.plugin, source="--plugin")
+        problem = problem.replace(plugins=tuple(dict.fromkeys((*problem.plugins, *own_plugins))))
     problem = _overrides(problem, args.set)
     changes = {
         name: getattr(args, name)
@@ -734,6 +841,9 @@ def _drive_from_flags(args: argparse.Namespace, problem):
             f"{flag}: not used by the {kind} drive (its settings: "
             f"{', '.join('--' + f.replace('_', '-') for f in _FLAGS_OF.get(kind, ()))})"
         )
+    if kind == "samples" == current.kind and "waveform" not in given:
+        # the problem's own samples (e.g. simulate --params OUT/problem.toml), in memory
+        return problem.with_values({f"drive.{k}": v for k, v in given.items()})
     if kind == current.kind and kind != "samples":
         table = current.to_dict()
     elif kind == "elliptical":
@@ -901,7 +1011,9 @@ def _cmd_bondgraph(args: argparse.Namespace) -> int:
 def _cmd_reproduce(args: argparse.Namespace) -> int:
     from frictionstage.reproduce import reproduce
 
-    numbers = reproduce(args.out, progress=bool(args.progress), overwrite=args.overwrite)
+    numbers = reproduce(
+        args.out, progress=bool(args.progress), overwrite=args.overwrite, flag="--out"
+    )
     print(f"wrote {args.out}/fig09.png ... fig32.png and {args.out}/report.md")
     verdicts = numbers.get("verdicts", {}) if isinstance(numbers, dict) else {}
     failed = [k for k, v in verdicts.items() if not v]
@@ -1193,6 +1305,7 @@ def _cmd_study(args: argparse.Namespace) -> int:
             worker_timeout=args.worker_timeout,
             task_seconds=args.task_seconds,
             retry_failed=args.retry_failed,
+            repair=args.repair,
             progress=args.progress,
             report=not args.no_report,
         )
@@ -1207,6 +1320,12 @@ def _cmd_study(args: argparse.Namespace) -> int:
         f"computed in this run, {run.cases_reused} reused, {run.cases_failed} failed "
         f"({run.wall_time_s:.1f} s, {run.scheduler})"
     )
+    if run.cases_repaired:
+        print(
+            f"frictionstage study: note: {run.cases_repaired} cases of damaged chunks were "
+            "computed again (--repair)",
+            file=sys.stderr,
+        )
     if run.report is not None:
         print(f"report: {run.report}")
     return 0
@@ -1297,6 +1416,12 @@ def main(argv: Sequence[str] | None = None) -> int:
         return handlers[args.command](args)
     except ParameterError as exc:
         print(f"frictionstage {args.command}: error: {exc}", file=sys.stderr)
+        return EXIT_INPUT
+    except (FileNotFoundError, NotADirectoryError, IsADirectoryError, PermissionError) as exc:
+        # a path given on the command line or in a file that no check caught: still the
+        # input's fault, in one line naming the path
+        where = f" {str(exc.filename)!r}" if exc.filename else ""
+        print(f"frictionstage {args.command}: error:{where} {exc.strerror}", file=sys.stderr)
         return EXIT_INPUT
     except KeyboardInterrupt:
         print(f"frictionstage {args.command}: interrupted; no output written", file=sys.stderr)

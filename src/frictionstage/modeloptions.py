@@ -42,6 +42,7 @@ from frictionstage.friction import (
     friction_law_from_mapping,
     friction_law_from_stage,
 )
+from frictionstage.frozen import freeze, thaw
 from frictionstage.params import ParameterError, StageParameters
 from frictionstage.plugins import lookup
 
@@ -123,8 +124,8 @@ class ModelOptions:
                 )
             # the parameters are checked against the law now (with the thesis stage), so
             # that a bad name or value is refused here, naming it
-            friction_law_from_mapping(fr, StageParameters())
-            object.__setattr__(self, "friction", dict(fr))
+            friction_law_from_mapping(thaw(fr), StageParameters())
+            object.__setattr__(self, "friction", freeze(fr))  # no change behind the check
         elif not isinstance(fr, FrictionLaw):
             raise ParameterError(
                 f"friction: expected a law name, a table or a FrictionLaw, got {fr!r}"
@@ -184,6 +185,8 @@ class ModelOptions:
         fr = self.friction
         if isinstance(fr, FrictionLaw):
             fr = fr.to_dict()
+        elif isinstance(fr, Mapping):
+            fr = thaw(fr)
         return {
             "friction": fr,
             "kinematics": self.kinematics,
@@ -214,7 +217,7 @@ class ModelOptions:
             if isinstance(fr, str):
                 self._law[key] = friction_law_from_stage(fr, params)
             else:
-                self._law[key] = friction_law_from_mapping(fr, params)
+                self._law[key] = friction_law_from_mapping(thaw(fr), params)
         return self._law[key]
 
     @property
@@ -299,7 +302,7 @@ class ModelOptions:
         elif not isinstance(self.friction, str):
             law_obj = self.friction if isinstance(self.friction, FrictionLaw) else None
             out["friction_parameters"] = (
-                law_obj.to_dict() if law_obj is not None else dict(self.friction)  # type: ignore[arg-type]
+                law_obj.to_dict() if law_obj is not None else thaw(self.friction)
             )
         out["external_load"] = list(self.external_load)
         if self.has_vertical:
