@@ -169,3 +169,21 @@ def test_every_cli_output_repeats_from_its_problem_file(tmp_path):
     sb = json.loads((b / "summary.json").read_text())
     assert sa["final"] == sb["final"]
     assert sb["model"]["friction"] == "stick-slip" and sb["parameters"]["gap"] == 9e-6
+
+
+def test_element_paths_change_one_element_of_a_list_field():
+    p = Problem.from_preset("thesis")
+    q = p.with_values({"drive.directions_deg[1]": 30.0, "drive.amplitude[2]": 120.0})
+    assert q.drive.directions_deg == (0.0, 30.0, 0.0)
+    # the amplitude was one number for all: it becomes one per actuator
+    assert q.drive.amplitudes == (150.0, 150.0, 120.0)
+    assert q.get("drive.directions_deg[1]") == 30.0 == q.drive.directions_deg[1]
+    r = p.with_values({"parameters.actuator_angles_deg[1]": 100.0})
+    assert r.parameters.actuator_angles_deg == (0.0, 100.0, 240.0)
+    assert r.with_values({"parameters.actuator_angles_deg[1]": 120.0}) == p
+    with pytest.raises(ParameterError, match=r"index 5 out of range; drive.directions_deg has 3"):
+        p.with_values({"drive.directions_deg[5]": 1.0})
+    with pytest.raises(ParameterError, match="parameters.gap is one number, not a list"):
+        p.with_values({"parameters.gap[0]": 1.0})
+    with pytest.raises(ParameterError, match="given whole too"):
+        p.with_values({"drive.directions_deg[0]": 1.0, "drive.directions_deg": [1, 2, 3]})

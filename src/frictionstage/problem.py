@@ -47,6 +47,7 @@ from __future__ import annotations
 import dataclasses
 import json
 import math
+import re
 import tomllib
 from collections.abc import Mapping
 from dataclasses import dataclass, field
@@ -77,6 +78,9 @@ __all__ = ["Problem", "SolverOptions", "DEFAULT_RTOL", "load_problem", "SECTIONS
 #: ends within 1e-9 relative of the converged answer (tests/test_convergence.py,
 #: benchmarks/convergence.py).
 DEFAULT_RTOL = 1e-8
+
+#: A path to one element of a list field: ``drive.directions_deg[1]``.
+_ELEMENT = re.compile(r"^(?P<field>[A-Za-z_][\w.]*)\[(?P<index>\d+)\]$")
 
 #: The sections of a problem file, besides the top-level ``preset``.
 SECTIONS = ("parameters", "model", "drive", "solver")
@@ -426,13 +430,17 @@ class Problem:
 
         Paths are ``parameters.NAME`` (a field or thesis symbol), ``model.OPTION`` (and
         ``model.friction.PARAMETER`` for a law parameter), ``drive.FIELD`` and
-        ``solver.OPTION``.  Sections no path touches are kept as they are.
+        ``solver.OPTION``; ``FIELD[k]`` changes element ``k`` (from 0) of a list field
+        (``drive.directions_deg[1]``, ``parameters.actuator_angles_deg[2]``), a per-actuator
+        field given as one number counting as that number for every actuator.  Sections no
+        path touches are kept as they are.
 
         Raises
         ------
         ParameterError
             Naming the path, for an unknown path or a bad value.
         """
+        values = self._with_elements(values)
         by_section: dict[str, dict[str, Any]] = {}
         for path, value in values.items():
             if not isinstance(path, str) or not path:
@@ -511,8 +519,59 @@ class Problem:
             )
         return dataclasses.replace(self, **changes)
 
+    def _with_elements(self, values: Mapping[str, Any]) -> dict[str, Any]:
+        """``values`` with the element paths ``FIELD[k]`` folded into whole lists."""
+        out: dict[str, Any] = {}
+        lists: dict[str, list[Any]] = {}
+        for path, value in values.items():
+            m = _ELEMENT.match(path) if isinstance(path, str) else None
+            if m is None:
+                out[path] = value
+                continue
+            field_path, k = m.group("field"), int(m.group("index"))
+            if field_path in values:
+                raise ParameterError(f"{path}: {field_path} is given whole too")
+            seq = lists.get(field_path)
+            if seq is None:
+                seq = lists[field_path] = self._sequence(field_path, path)
+            if not 0 <= k < len(seq):
+                raise ParameterError(
+                    f"{path}: index {k} out of range; {field_path} has {len(seq)} values "
+                    f"(0 to {len(seq) - 1})"
+                )
+            seq[k] = value.item() if isinstance(value, np.generic) else value
+        out.update(lists)
+        return out
+
+    def _sequence(self, field_path: str, where: str) -> list[Any]:
+        """The list value of ``field_path`` (a number of a per-actuator field: one per
+        actuator; per-actuator radii left unset: ``actuator_radius`` for each)."""
+        try:
+            value = self.get(field_path)
+        except ParameterError:
+            value = None
+            if field_path != "parameters.actuator_radii":
+                raise ParameterError(f"{where}: {field_path}: unknown path") from None
+        if value is None and field_path in ("parameters.actuator_radii", "parameters.ra"):
+            value = [self.parameters.actuator_radius] * self.n_actuators
+        if isinstance(value, (int, float)) and not isinstance(value, bool):
+            if not field_path.startswith("drive."):
+                raise ParameterError(f"{where}: {field_path} is one number, not a list")
+            value = [value] * self.n_actuators
+        if not isinstance(value, (list, tuple)):
+            raise ParameterError(f"{where}: {field_path} is not a list of values, got {value!r}")
+        return list(value)
+
     def get(self, path: str) -> Any:
-        """The value at a dotted path (see :meth:`with_values`)."""
+        """The value at a dotted path (see :meth:`with_values`; ``FIELD[k]`` is element
+        ``k`` of a list field)."""
+        m = _ELEMENT.match(path)
+        if m is not None:
+            seq = self._sequence(m.group("field"), path)
+            k = int(m.group("index"))
+            if not 0 <= k < len(seq):
+                raise ParameterError(f"{path}: index {k} out of range (0 to {len(seq) - 1})")
+            return seq[k]
         section, _, rest = path.partition(".")
         if section not in SECTIONS or not rest:
             raise ParameterError(f"{path}: unknown path")
