@@ -618,6 +618,14 @@ class Problem:
     def __hash__(self) -> int:
         return hash(json.dumps(self.content(), sort_keys=True))
 
+    def __reduce__(self) -> tuple[Any, tuple[Any, ...]]:
+        # A copy in another process (a study worker) imports the plugins before it rebuilds
+        # the parts, whose classes may live in them.
+        import pickle
+
+        state = pickle.dumps({f.name: getattr(self, f.name) for f in dataclasses.fields(self)})
+        return _unpickle_problem, (self.plugins, state)
+
 
 def _holds_samples(path: Path, drive: SampledDrive) -> bool:
     """Whether the waveform file at ``path`` holds exactly ``drive``'s samples."""
@@ -679,14 +687,6 @@ def _resized_drive(drive: DriveSignal, n: int, reason: str) -> DriveSignal:
         return drive_from_mapping(table, source="drive")
     except ParameterError as exc:
         raise ParameterError(f"drive: {hint} ({exc})") from None
-
-    def __reduce__(self) -> tuple[Any, tuple[Any, ...]]:
-        # A copy in another process (a study worker) imports the plugins before it rebuilds
-        # the parts, whose classes may live in them.
-        import pickle
-
-        state = pickle.dumps({f.name: getattr(self, f.name) for f in dataclasses.fields(self)})
-        return _unpickle_problem, (self.plugins, state)
 
 
 def _unpickle_problem(plugins: tuple[str, ...], state: bytes) -> Problem:
