@@ -11,7 +11,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from frictionstage.engine import core, integrate, layout
+from frictionstage.engine import core, dop853, integrate, layout
 from frictionstage.friction import FRICTION_LAWS
 
 SRC = Path(core.__file__).resolve().parents[1]
@@ -19,7 +19,7 @@ IPOW = 7
 
 
 def _basis(x):
-    """The DOP853 dense-output basis of integrate.dense_scalar: x, x(1-x), x^2(1-x), ..."""
+    """The DOP853 dense-output basis of dop853.dense_scalar: x, x(1-x), x^2(1-x), ..."""
     out = []
     for r in range(IPOW):
         a, b = (r + 2) // 2, (r + 1) // 2  # powers of x and of (1 - x)
@@ -51,7 +51,7 @@ def test_first_root_on_known_polynomials(compiled, thesis):
         first_root = Stepper(Problem(parameters=thesis, drive=EllipticalDrive((0, 0, 0))))
         first_root = first_root._core.functions["first_root"]
     else:
-        first_root = integrate.first_root
+        first_root = dop853.first_root
     # an upward crossing at 0.3 (and a downward one at 0.8)
     (g0, Fg), (d0, Fd) = _with_rate(np.poly([0.3, 0.8]) * -1.0)
     assert first_root(g0, Fg, d0, Fd, True, 16) == pytest.approx(0.3, abs=1e-14)
@@ -62,8 +62,8 @@ def test_first_root_on_known_polynomials(compiled, thesis):
     # (the slope there is 5e-4: the polynomial's representation, good to ~1e-15, places the
     # root to ~1e-12)
     assert root == pytest.approx(0.5010, abs=1e-10)
-    assert integrate.dense_scalar(root, g0, Fg) >= 0.0  # on the contact side
-    assert integrate.dense_scalar(np.nextafter(root, -1.0) - 1e-15, g0, Fg) < 0.0
+    assert dop853.dense_scalar(root, g0, Fg) >= 0.0  # on the contact side
+    assert dop853.dense_scalar(np.nextafter(root, -1.0) - 1e-15, g0, Fg) < 0.0
     # no crossing at all
     (g0, Fg), (d0, Fd) = _with_rate(np.array([1.0, 0.0, 0.5]))  # x^2 + 0.5 > 0
     assert first_root(g0, Fg, d0, Fd, True, 16) == -1.0
@@ -99,7 +99,7 @@ def test_hermite_extremum_of_a_known_cubic():
     g = np.poly1d([-1.0, 2.8, -1.76, 0.32 - 0.1])
     dg = g.deriv()
     h = 2.0  # the step: derivatives are per unit time, s = t / h
-    has_max, vmax, has_min, vmin = integrate.hermite_extremum(g(0), g(1), dg(0) / h, dg(1) / h, h)
+    has_max, vmax, has_min, vmin = dop853.hermite_extremum(g(0), g(1), dg(0) / h, dg(1) / h, h)
     assert has_min and not has_max
     assert vmin == pytest.approx(g(0.4), abs=1e-12)
 
@@ -110,15 +110,15 @@ def test_error_norm_is_the_dop853_estimate():
     K = rng.normal(size=(16, n))
     y, ynew = rng.normal(size=n), rng.normal(size=n)
     atol, rtol, h = np.full(n, 1e-6), 1e-8, 1e-4
-    e5 = integrate._E5 @ K[: integrate._E5.shape[0]]
-    e3 = integrate._E3 @ K[: integrate._E3.shape[0]]
+    e5 = dop853._E5 @ K[: dop853._E5.shape[0]]
+    e3 = dop853._E3 @ K[: dop853._E3.shape[0]]
     sc = atol + rtol * np.maximum(np.abs(y), np.abs(ynew))
     keep = np.r_[0 : layout.N_PHYS, layout.N_CORE : n]  # the quadratures are not controlled
     err5 = np.sum((e5 / sc)[keep] ** 2)
     err3 = np.sum((e3 / sc)[keep] ** 2)
     expect = h * err5 / np.sqrt((err5 + 0.01 * err3) * keep.size)
-    e5s, e3s = np.zeros(n), np.zeros(n)
-    got = integrate.error_norm(K, h, y, ynew, atol, rtol, e5s, e3s)
+    rk = integrate.RkWork(K, np.zeros(n), ynew, None, None, np.zeros(n), np.zeros(n))
+    got = dop853.error_norm(h, y, rk, atol, rtol)
     assert got == pytest.approx(expect, rel=1e-12)
 
 
@@ -137,7 +137,8 @@ def test_no_raw_index_into_packed_vectors_in_src():
     tables), never by a bare number."""
     packed = re.compile(r"\b(P|FP|fp|DP|dp)\[\s*-?\d")
     state = re.compile(r"\b(y|y0|yv|out|ynew|tmp|xdot|x)\[\s*(\.\.\.,\s*)?\d+\s*(\]|\+|:)")
-    compiled = {"model.py", "integrate.py", "freeflight.py", "stepping.py", "simulate.py"}
+    compiled = {"model.py", "dop853.py", "events.py", "integrate.py", "freeflight.py",
+                "stepping.py", "simulate.py"}  # fmt: skip
     offenders = []
     for path in sorted(SRC.rglob("*.py")):
         if path.name == "layout.py":

@@ -34,8 +34,8 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from frictionstage.drive import DriveSignal
-from frictionstage.engine.integrate import LI_NEXT_SAMPLE, STATS
-from frictionstage.engine.layout import EventKind, StateLayout, Status
+from frictionstage.engine.integrate import LI_NEXT_SAMPLE
+from frictionstage.engine.layout import STATS, EventKind, StateLayout, Status
 from frictionstage.engine.model import normal_forces, stored_energy, tip_heights
 from frictionstage.modeloptions import ModelOptions
 from frictionstage.params import ParameterError, StageParameters

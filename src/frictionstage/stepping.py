@@ -53,13 +53,22 @@ from frictionstage.engine.integrate import (
     LI_RHS_STALE,
     LS_H,
     LS_T,
+    End,
+    LoopConfig,
+    Output,
+    State,
+    make_workspace,
+)
+from frictionstage.engine.layout import (
+    EV_CONTACT_START,
+    MODE_SLIP,
+    MODE_STICK,
     SS_REJECTED,
     SS_STEPS,
     STATS,
-    LoopConfig,
-    make_workspace,
+    EventKind,
+    Status,
 )
-from frictionstage.engine.layout import EV_CONTACT_START, MODE_SLIP, MODE_STICK, EventKind, Status
 from frictionstage.engine.model import normal_forces, pack_parameters, tip_heights
 from frictionstage.params import ParameterError, check_number
 from frictionstage.problem import Problem
@@ -351,9 +360,13 @@ class Stepper:
         self._last_elliptical: np.ndarray | None = None
         # Load (or compile) the loop now, with a call that ends where it starts, so that no
         # run's timing includes it.
-        self._core.advance(y, self._f, mode, self._y_end, self._mode_end, t0, self._cfg,
-                           self._ws, self._dummy_t, self._dummy_y, self._dummy_mode,
-                           self._ev_t, self._ev_j, self._ev_kind, self._stats)  # fmt: skip
+        # the integrator's state, the end state and the outputs as the loop takes them (the
+        # same arrays on every call)
+        self._state = State(y, self._f, mode)
+        self._end = End(self._y_end, self._mode_end)
+        self._out = Output(self._dummy_t, self._dummy_y, self._dummy_mode, self._ev_t,
+                           self._ev_j, self._ev_kind, self._stats)  # fmt: skip
+        self._core.advance(self._state, self._end, t0, self._cfg, self._ws, self._out)
         self._setup_cpu_s = self._core.compile_s + self._core.load_s - spent_before
         # the loop called without numba's dispatch, per kind of call (with samples or not);
         # every argument is an array or tuple this stepper made, so the types are fixed
@@ -579,10 +592,11 @@ class Stepper:
         core = self._core
         if sampler is None:
             cfg = self._cfg
-            out_t, out_y, out_mode = self._dummy_t, self._dummy_y, self._dummy_mode
+            out = self._out
         else:
             cfg = self._loop_config(True, sampler.t0, sampler.interval)
             out_t, out_y, out_mode = sampler.buffers(self.layout)
+            out = self._out._replace(t=out_t, y=out_y, mode=out_mode)
         if self._pending[0].size:
             self._settle_events(t_end)
         max_steps = self._problem.solver.max_steps
@@ -595,9 +609,7 @@ class Stepper:
             steps_before = int(stats[SS_STEPS] + stats[SS_REJECTED])
             if max_steps - steps_before < STEP_BUDGET:
                 cfg = cfg._replace(step_budget=max(max_steps - steps_before + 1, 1))
-            args = (self._y, self._f, self._mode, self._y_end, self._mode_end, t_end, cfg,
-                    self._ws, out_t, out_y, out_mode, self._ev_t, self._ev_j, self._ev_kind,
-                    stats)  # fmt: skip
+            args = (self._state, self._end, t_end, cfg, self._ws, out)
             if advance is None:
                 status, n_out, n_ev = core.advance(*args)
                 advance = core.typed_entry("advance", args)

@@ -5,8 +5,12 @@
 - :mod:`~frictionstage.engine.model`: the right-hand sides (thesis and general model) and
   the contact functions, as templates;
 - :mod:`~frictionstage.engine.freeflight`: the closed-form solution while no tip touches;
-- :mod:`~frictionstage.engine.integrate`: the stepping loop (DOP853, event location, dense
-  output, samples) and its workspace;
+- :mod:`~frictionstage.engine.dop853`: the Runge-Kutta step, its error norm, the dense
+  output and the roots on it;
+- :mod:`~frictionstage.engine.events`: contact and stick-slip event location and the mode
+  switch;
+- :mod:`~frictionstage.engine.integrate`: the stepping loop (free flight, steps, events,
+  samples), its named tuples and its workspace;
 - :mod:`~frictionstage.engine.core`: compiles the templates into one core per shape of
   model and caches it on disk.
 

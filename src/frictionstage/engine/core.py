@@ -1,8 +1,10 @@
 """The compiled core: the model, free-flight and integrator templates, built per shape.
 
 The right-hand sides (:mod:`frictionstage.engine.model`), the free-flight solution
-(:mod:`frictionstage.engine.freeflight`) and the stepping loop
-(:mod:`frictionstage.engine.integrate`) are written as plain functions for numba.
+(:mod:`frictionstage.engine.freeflight`), the Runge-Kutta method
+(:mod:`frictionstage.engine.dop853`), the events (:mod:`frictionstage.engine.events`) and
+the stepping loop (:mod:`frictionstage.engine.integrate`) are written as plain functions
+for numba.
 :func:`build` compiles them together for one shape of model (:class:`CoreConfig`: what
 changes array shapes and control flow), with the layout constants and the shape's switches
 bound as compile-time globals, so that numba folds them.  The package's friction laws of
@@ -42,7 +44,7 @@ from numba import njit
 
 from frictionstage import friction as _friction
 from frictionstage.drive import harmonic_voltages, sampled_voltages, single_harmonic_voltages
-from frictionstage.engine import freeflight, integrate, layout, model
+from frictionstage.engine import dop853, events, freeflight, integrate, layout, model
 from frictionstage.engine.layout import StateLayout, state_layout
 from frictionstage.friction import FRICTION_LAWS, FrictionLaw
 
@@ -86,7 +88,7 @@ TEMPLATE_MODULES = {
         "contact_gap_general",
         "rhs_bondgraph",
     ),
-    integrate: (
+    dop853: (
         "dense_eval",
         "dense_scalar",
         "hermite_extremum",
@@ -96,22 +98,26 @@ TEMPLATE_MODULES = {
         "stage_input_full",
         "stage_input",
         "error_norm",
+        "dop853_step",
+        "dense_coefficients",
+    ),
+    events: (
         "reset_law_states",
         "contact_gap",
         "friction_gap",
         "friction_switch",
         "general_value",
         "general_root",
-        "free_flight_phase",
-        "dop853_step",
         "contact_candidates",
         "friction_candidates",
-        "dense_coefficients",
         "locate_switches",
-        "take_samples",
         "switch_modes",
+    ),
+    integrate: (
+        "take_samples",
         "_finish",
         "_end_from_step",
+        "free_flight_phase",
         "advance",
         "evaluate_rhs",
     ),

@@ -40,6 +40,7 @@ __all__ = [
     "QUADRATURE_NAMES",
     "parameter_slots",
     "n_packed",
+    "STATS",
 ]
 
 MIN_ACTUATORS = 3
@@ -163,6 +164,12 @@ ST_STEP_BUDGET = int(Status.STEP_BUDGET)
 ST_STEP_TOO_SMALL = int(Status.STEP_TOO_SMALL)
 ST_NONFINITE = int(Status.NONFINITE)
 ST_MAX_STEPS = int(Status.MAX_STEPS)
+
+# ------------------------------------------------------------------------ solver statistics
+# The counts a run carries (an int64 array, ``Output.stats`` of frictionstage.engine.integrate).
+SS_STEPS, SS_REJECTED, SS_RHS, SS_EVENTS, SS_DENSE, SS_FREE = range(6)
+STATS = ("steps", "rejected_steps", "rhs_evaluations", "events", "dense_outputs",
+         "free_flight_phases")  # fmt: skip
 
 # ------------------------------------------------------------------------ packed parameters
 # The stage parameters the compiled model reads, as one float64 vector (see

@@ -113,6 +113,8 @@ LAW_SLIP = None
 DRIVE = single_harmonic_voltages
 GRAPH_RHS = None  # the bond graph's generated right-hand side (frictionstage.bondgraph.plug)
 STICK = False  # the friction law has a stick phase (else the sticking forces are not compiled)
+STAGE_FAST = True  # the right-hand side reads only the states below I_Z and x, y
+GENERAL = False  # the general model's event functions (any option, stick events)
 
 
 def pack_parameters(params: StageParameters, model=None) -> np.ndarray:
@@ -248,6 +250,10 @@ def rhs_fast(t, y, mode, P, FP, DP, out, rw):  # pragma: no cover - compiled
     out[Q_COULOMB] = d_cou
     out[Q_VISCOUS] = d_vis
     out[Q_LEVER] = om * (xs * sum_fy - ys * sum_fx)
+
+
+#: The right-hand side the loop calls (bound per model configuration, as above).
+RHS = rhs_fast
 
 
 def rhs_bondgraph(t, y, mode, P, FP, DP, out, rw):  # pragma: no cover - compiled

@@ -1,0 +1,333 @@
+"""Contact and stick-slip events: which actuators may switch in a step, where, and the switch.
+
+Templates for numba (compiled per shape by :mod:`frictionstage.engine.core`).  After an
+accepted step, :func:`contact_candidates` and :func:`friction_candidates` mark the
+actuators whose mode may end within it (a sign change at the step's end, or a grazing
+extremum); :func:`locate_switches` finds the first switch on the dense output (the thesis
+model's tip heights as polynomials with :func:`~frictionstage.engine.dop853.first_root`,
+the general model's event functions sampled and bisected with :func:`general_root`), and
+:func:`switch_modes` moves the state there, records the events and changes the modes.
+
+A step is the tuple :data:`~frictionstage.engine.integrate.Step` ``(t, h, y, mode)``; ``ws``
+the run's :data:`~frictionstage.engine.integrate.Workspace` and ``out`` its
+:data:`~frictionstage.engine.integrate.Output`.
+"""
+
+from __future__ import annotations
+
+from frictionstage.engine.dop853 import (
+    _IPOW,
+    dense_eval,
+    dense_scalar,
+    first_root,
+    hermite_extremum,
+)
+from frictionstage.engine.layout import (
+    EF_CONTACT,
+    EF_STICK_SLIP,
+    EV_CONTACT_END,
+    EV_CONTACT_START,
+    EV_SLIP_START,
+    EV_STICK_START,
+    I_LAW,
+    I_V,
+    I_Z,
+    MODE_FREE,
+    MODE_SLIP,
+    MODE_STICK,
+    N_ACT,
+    N_LAW,
+    P_J31,
+    SS_EVENTS,
+    SS_RHS,
+)
+from frictionstage.engine.model import (
+    GENERAL,
+    LAW_CONE,
+    LAW_SLIP,
+    RHS,
+    STICK,
+    contact_gap_fast,
+    contact_gap_general,
+)
+
+__all__ = ["contact_candidates", "friction_candidates", "locate_switches", "switch_modes"]
+
+
+def reset_law_states(y, j):  # pragma: no cover - compiled
+    """A new contact starts with the friction law's states at zero (relaxed bristles)."""
+    if N_LAW > 0:
+        for k in range(N_LAW):
+            y[I_LAW + N_LAW * j + k] = 0.0
+
+
+def contact_gap(y, j, P, jac_tmp):  # pragma: no cover - compiled
+    """(tip height - gap, its rate) of actuator j for the bound model (``jac_tmp``: a 3x3
+    scratch for the nonlinear tripod)."""
+    if GENERAL:
+        return contact_gap_general(y, j, P, jac_tmp)
+    return contact_gap_fast(y, j, P)
+
+
+def friction_gap(tt, yv, j, mode, cfg, ws):  # pragma: no cover - compiled
+    """Stick-slip switching function of actuator j's contact (laws with a stick phase) at
+    time ``tt`` and state ``yv``.
+
+    Slipping: ``LAW_SLIP`` (``|dv| - v_stick``, falls through zero as the slip stops);
+    sticking: ``LAW_CONE`` (``mu_s Fz - |f|``, falls through zero as the force leaves the
+    cone).
+    """
+    rw = ws.rw
+    RHS(tt, yv, mode, cfg.P, cfg.FP, cfg.DP, ws.ev.scratch, rw)
+    if mode[j] == MODE_STICK:
+        return LAW_CONE(cfg.FP, rw.fx[j], rw.fy[j], rw.fz[j])
+    return LAW_SLIP(cfg.FP, rw.dvx[j], rw.dvy[j])
+
+
+def friction_switch(tt, y, j, mode, cfg, ws):  # pragma: no cover - compiled
+    """The contact state after a stick-slip event: stick if the force that holds the slip
+    at zero lies inside the cone, slip otherwise."""
+    if mode[j] == MODE_STICK:
+        return MODE_SLIP
+    rw = ws.rw
+    trial = ws.ev.mode_trial
+    for k in range(N_ACT):
+        trial[k] = mode[k]
+    trial[j] = MODE_STICK
+    RHS(tt, y, trial, cfg.P, cfg.FP, cfg.DP, ws.ev.scratch, rw)
+    if LAW_CONE(cfg.FP, rw.fx[j], rw.fy[j], rw.fz[j]) >= 0.0:
+        return MODE_STICK
+    return MODE_SLIP
+
+
+def general_value(kind, j, x, step, cfg, ws):  # pragma: no cover - compiled
+    """Event function ``kind`` (:class:`~frictionstage.engine.layout.EventFunction`) of
+    actuator j at fraction x of ``step``, on the dense output; returns (value, rate) (rate
+    only for contacts)."""
+    rk = ws.rk
+    dense_eval(x, step.y, rk.F, rk.ydense)
+    if kind == EF_CONTACT:
+        return contact_gap_general(rk.ydense, j, cfg.P, ws.ev.jac_tmp)
+    return friction_gap(step.t + x * step.h, rk.ydense, j, step.mode, cfg, ws), 0.0
+
+
+def general_root(kind, j, step, cfg, ws):  # pragma: no cover - compiled
+    """First crossing (fraction of the step, -1 if none) of actuator j's event function
+    ``kind`` on the dense output, in the direction that ends its mode: sampled (16
+    sub-intervals for a contact, 8 for stick-slip), with interior extrema of the contact
+    height located on its rate."""
+    contact = kind == EF_CONTACT
+    upward = contact and step.mode[j] == MODE_FREE
+    nsub = 16 if contact else 8
+    g_prev, d_prev = general_value(kind, j, 0.0, step, cfg, ws)
+    s_prev = 0.0
+    for k in range(1, nsub + 1):
+        s = k / nsub
+        g, d = general_value(kind, j, s, step, cfg, ws)
+        lo = -1.0
+        hi = -1.0
+        crossed = (g_prev < 0.0 and g >= 0.0) if upward else (g_prev >= 0.0 and g < 0.0)
+        if crossed:
+            lo = s_prev
+            hi = s
+        elif kind == EF_CONTACT and (
+            (upward and d_prev > 0.0 and d < 0.0) or (not upward and d_prev < 0.0 and d > 0.0)
+        ):
+            a = s_prev
+            b = s
+            for _ in range(60):
+                mid = 0.5 * (a + b)
+                _, dm = general_value(kind, j, mid, step, cfg, ws)
+                if (dm > 0.0) == upward:
+                    a = mid
+                else:
+                    b = mid
+            ge, _ = general_value(kind, j, b, step, cfg, ws)
+            if (ge >= 0.0) if upward else (ge < 0.0):
+                lo = s_prev
+                hi = b
+        if hi >= 0.0:
+            for _ in range(200):
+                mid = 0.5 * (lo + hi)
+                if mid <= lo or mid >= hi:
+                    break
+                gm, _ = general_value(kind, j, mid, step, cfg, ws)
+                if (gm >= 0.0) if upward else (gm < 0.0):
+                    hi = mid
+                else:
+                    lo = mid
+            return hi
+        g_prev = g
+        d_prev = d
+        s_prev = s
+    return -1.0
+
+
+def contact_candidates(step, ynew, P, ev):  # pragma: no cover - compiled
+    """Mark (``ev.cand``) the actuators whose contact may switch within the accepted step
+    (ending at ``ynew``): a sign change of ``za - gap`` against the current mode at the step
+    end, or an interior extremum of its cubic Hermite estimate that comes near the gap
+    (grazing contacts).  Returns whether any may."""
+    h = step.h
+    y = step.y
+    mode = step.mode
+    cand = ev.cand
+    jac_tmp = ev.jac_tmp
+    any_cand = False
+    for j in range(N_ACT):
+        g0, d0 = contact_gap(y, j, P, jac_tmp)
+        g1, d1 = contact_gap(ynew, j, P, jac_tmp)
+        has_max, vmax, has_min, vmin = hermite_extremum(g0, g1, d0, d1, h)
+        margin = 0.05 * (abs(g0) + abs(g1) + h * (abs(d0) + abs(d1)))
+        if mode[j] == MODE_FREE:
+            c = g1 >= 0.0 or (has_max and vmax > -margin)
+        else:
+            c = g1 < 0.0 or (has_min and vmin < margin)
+        cand[j] = c
+        any_cand = any_cand or c
+    return any_cand
+
+
+def friction_candidates(step, ynew, cfg, ws):  # pragma: no cover - compiled
+    """With a stick law, mark (``ev.froots[j] = 0``) the contacts whose stick-slip function
+    falls through zero in the step (ending at ``ynew``); returns whether any does."""
+    t = step.t
+    y = step.y
+    mode = step.mode
+    froots = ws.ev.froots
+    for j in range(N_ACT):
+        froots[j] = -1.0
+    found = False
+    if STICK:
+        for j in range(N_ACT):
+            if mode[j] != MODE_FREE:
+                fa = friction_gap(t, y, j, mode, cfg, ws)
+                fb = friction_gap(t + step.h, ynew, j, mode, cfg, ws)
+                if fb < 0.0 <= fa:
+                    froots[j] = 0.0
+                    found = True
+    return found
+
+
+def locate_switches(step, cfg, ws):  # pragma: no cover - compiled
+    """The first switch in the step, on the dense output: its step fraction (2 if none) and
+    the number of actuators that switch there (``ev.roots``: contact roots, ``ev.froots``:
+    stick-slip roots; those beyond ``simultaneity`` of the first are cleared).  Candidates
+    are in ``ev.cand`` and ``ev.froots``."""
+    h = step.h
+    y = step.y
+    mode = step.mode
+    ev = ws.ev
+    F = ws.rk.F
+    P = cfg.P
+    cand = ev.cand
+    roots = ev.roots
+    froots = ev.froots
+    s_first = 2.0
+    n_switch = 0
+    for j in range(N_ACT):
+        roots[j] = -1.0
+    if GENERAL:
+        for j in range(N_ACT):
+            if cand[j]:
+                roots[j] = general_root(EF_CONTACT, j, step, cfg, ws)
+            if STICK and froots[j] >= 0.0:
+                froots[j] = general_root(EF_STICK_SLIP, j, step, cfg, ws)
+    else:
+        known = -1.0
+        Fg = ev.Fg
+        Fgd = ev.Fgd
+        for j in range(N_ACT):
+            if not cand[j]:
+                continue
+            b = I_Z + 3 * j
+            bv = I_V + 3 * j
+            g0, gd0 = contact_gap_fast(y, j, P)
+            for r in range(_IPOW):
+                Fg[j, r] = (
+                    P[P_J31] * F[r, b] + P[P_J31 + 1] * F[r, b + 1] + (P[P_J31 + 2] * F[r, b + 2])
+                )
+                Fgd[j, r] = (
+                    P[P_J31] * F[r, bv]
+                    + P[P_J31 + 1] * F[r, bv + 1]
+                    + (P[P_J31 + 2] * F[r, bv + 2])
+                )
+            upward = mode[j] == MODE_FREE
+            if known >= 0.0:
+                # Tips switching with the one already found (the thesis's cases switch
+                # together to rounding): check its two sides instead of solving again.
+                ds_ = cfg.simultaneity / h
+                ga = dense_scalar(max(known - ds_, 0.0), g0, Fg[j])
+                gb = dense_scalar(min(known + ds_, 1.0), g0, Fg[j])
+                before = (ga < 0.0) if upward else (ga >= 0.0)
+                after = (gb >= 0.0) if upward else (gb < 0.0)
+                if before and after:
+                    roots[j] = known
+                    continue
+            roots[j] = first_root(g0, Fg[j], gd0, Fgd[j], upward, 16)
+            if roots[j] >= 0.0 and (known < 0.0 or roots[j] < known):
+                known = roots[j]
+    for j in range(N_ACT):
+        if 0.0 <= roots[j] < s_first:
+            s_first = roots[j]
+        if 0.0 <= froots[j] < s_first:
+            s_first = froots[j]
+    if s_first <= 1.0:
+        for j in range(N_ACT):
+            if roots[j] >= 0.0 and (roots[j] - s_first) * h > cfg.simultaneity:
+                roots[j] = -1.0
+            if froots[j] >= 0.0 and (froots[j] - s_first) * h > cfg.simultaneity:
+                froots[j] = -1.0
+            if roots[j] >= 0.0 or froots[j] >= 0.0:
+                n_switch += 1
+    return s_first, n_switch
+
+
+def switch_modes(step, at, f, cfg, ws, out):  # pragma: no cover - compiled
+    """Move to the switch instant ``at.t`` on the dense output of ``step``, change the mode
+    of every actuator that switches there (recording the events after the ``at.n_ev``
+    already in ``out``) and restart there (``f``: the right-hand side there).  The step's
+    state arrays are the integrator's own, updated in place.  Returns the event count."""
+    t_stop = at.t
+    n_ev = at.n_ev
+    y = step.y
+    mode = step.mode
+    ev = ws.ev
+    rw = ws.rw
+    ev_t = out.ev_t
+    ev_j = out.ev_j
+    ev_kind = out.ev_kind
+    stats = out.stats
+    n = y.shape[0]
+    ydense = ws.rk.ydense
+    roots = ev.roots
+    froots = ev.froots
+    dense_eval((t_stop - step.t) / step.h, y, ws.rk.F, ydense)
+    for k in range(n):
+        y[k] = ydense[k]
+    for j in range(N_ACT):
+        if roots[j] >= 0.0:
+            ev_t[n_ev] = t_stop
+            ev_j[n_ev] = j
+            if mode[j] == MODE_FREE:
+                ev_kind[n_ev] = EV_CONTACT_START
+                ev.starts[j] += 1
+                mode[j] = MODE_SLIP
+                reset_law_states(y, j)
+            else:
+                ev_kind[n_ev] = EV_CONTACT_END
+                mode[j] = MODE_FREE
+            n_ev += 1
+            stats[SS_EVENTS] += 1
+        elif froots[j] >= 0.0 and STICK:
+            new_mode = friction_switch(t_stop, y, j, mode, cfg, ws)
+            if new_mode != mode[j]:
+                ev_t[n_ev] = t_stop
+                ev_j[n_ev] = j
+                ev_kind[n_ev] = EV_STICK_START if new_mode == MODE_STICK else EV_SLIP_START
+                n_ev += 1
+                stats[SS_EVENTS] += 1
+                mode[j] = new_mode
+    RHS(t_stop, y, mode, cfg.P, cfg.FP, cfg.DP, f, rw)
+    stats[SS_RHS] += 1
+    return n_ev
