@@ -122,6 +122,18 @@ def test_error_norm_is_the_dop853_estimate():
     assert got == pytest.approx(expect, rel=1e-12)
 
 
+def test_compiled_functions_take_at_most_six_arguments():
+    """The loop's functions take its state, buffers and work as named tuples (State, End,
+    Output, Step, Workspace ...), not as long lists of arrays; only the right-hand sides keep
+    the model's contract ``(t, y, mode, P, FP, DP, out, rw)``."""
+    model_contract = {"rhs_fast", "rhs_general", "rhs_bondgraph", "evaluate_rhs"}
+    for module, names in core.TEMPLATE_MODULES.items():
+        for name in names:
+            n = len(inspect.signature(getattr(module, name)).parameters)
+            limit = 8 if name in model_contract else 6
+            assert n <= limit, f"{module.__name__}.{name} takes {n} arguments"
+
+
 def test_layout_constants_are_the_three_actuator_table():
     values = layout.state_layout(3).constants()
     for name, value in values.items():

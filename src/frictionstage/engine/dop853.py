@@ -157,12 +157,15 @@ def hermite_extremum(g0, g1, d0, d1, h):  # pragma: no cover - compiled
     return has_max, vmax, has_min, vmin
 
 
-def _crossing(lo, hi, g_lo, g_hi, upward, g_old, Fg):  # pragma: no cover - compiled
-    """The crossing of the dense g on [lo, hi] (g_lo, g_hi its end values) in the given
-    direction, bisected to rounding: the right end of the final bracket, or -1 if none."""
-    crossed = (g_lo < 0.0 and g_hi >= 0.0) if upward else (g_lo >= 0.0 and g_hi < 0.0)
-    if not crossed:
-        return -1.0
+def _crosses(g_lo, g_hi, upward):  # pragma: no cover - compiled
+    """Whether g crosses between the end values ``g_lo`` and ``g_hi`` of a bracket in the
+    given direction (upward: from < 0 to >= 0)."""
+    return (g_lo < 0.0 and g_hi >= 0.0) if upward else (g_lo >= 0.0 and g_hi < 0.0)
+
+
+def _crossing(lo, hi, upward, g_old, Fg):  # pragma: no cover - compiled
+    """The crossing of the dense g in the bracket [lo, hi] (one that :func:`_crosses`) in
+    the given direction, bisected to rounding: the right end of the final bracket."""
     for _ in range(200):
         mid = 0.5 * (lo + hi)
         if mid <= lo or mid >= hi:
@@ -208,15 +211,13 @@ def first_root(g_old, Fg, gd_old, Fgd, upward, nsub):  # pragma: no cover - comp
                     break
             m = 0.5 * (lo + hi)
             gm = dense_scalar(m, g_old, Fg)
-            root = _crossing(prev_s, m, g_prev, gm, upward, g_old, Fg)
-            if root >= 0.0:
-                return root
+            if _crosses(g_prev, gm, upward):
+                return _crossing(prev_s, m, upward, g_old, Fg)
             start = m
             g_prev = gm
         gv = dense_scalar(s, g_old, Fg)
-        root = _crossing(start, s, g_prev, gv, upward, g_old, Fg)
-        if root >= 0.0:
-            return root
+        if _crosses(g_prev, gv, upward):
+            return _crossing(start, s, upward, g_old, Fg)
         g_prev = gv
         prev_s = s
         prev_d = d

@@ -390,7 +390,10 @@ def advance(state, end, t_end, cfg, ws, out):  # pragma: no cover - compiled
     Events may lie beyond ``t_end`` (a switch inside the step that crosses it); their
     times say so.
     """
-    # (the tuples' members are bound once, before the loop)
+    # One long function on purpose: the loop's scalars (t, h, the sample and event counts,
+    # the controller's flags) stay in registers through its iterations; the phases it calls
+    # are functions of their own, inlined into it (frictionstage.engine.core.INLINED).
+    # The tuples' members are bound once, before the loop.
     y = state.y
     f = state.f
     mode = state.mode
