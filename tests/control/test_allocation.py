@@ -1,4 +1,5 @@
-"""Tests of frictionstage.control.allocation: pseudo-inverse and friction-cone allocation."""
+"""Tests of frictionstage.control.allocation and frictionlimited: pseudo-inverse and friction-cone
+allocation."""
 
 from __future__ import annotations
 
