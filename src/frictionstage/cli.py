@@ -1063,7 +1063,7 @@ def _loop_outputs(ds, tmp: Path, summary_dict: dict) -> None:
 
 
 def _sensor(args: argparse.Namespace):
-    from frictionstage.control.closedloop import PositionSensor
+    from frictionstage.control.loopsetup import PositionSensor
 
     return PositionSensor(
         resolution=args.sensor_resolution,
