@@ -11,6 +11,15 @@ number of actuators: :mod:`~frictionstage.control.linearisation`,
 :mod:`~frictionstage.control.operatingpoint`, :mod:`~frictionstage.control.cyclemap`,
 :mod:`~frictionstage.control.voltages` and its report
 :mod:`~frictionstage.control.voltagereport`.
+
+Force allocation: :mod:`~frictionstage.control.allocation` (least squares) and
+:mod:`~frictionstage.control.frictionlimited` (within the friction cones; its solvers in
+:mod:`~frictionstage.control.conesolvers` and :mod:`~frictionstage.control.dualnewton`).  The
+closed loop: :mod:`~frictionstage.control.closedloop` (``move``, ``track_circle``) over
+:mod:`~frictionstage.control.loopsetup`, :mod:`~frictionstage.control.runloop`,
+:mod:`~frictionstage.control.refit`, :mod:`~frictionstage.control.looplimits` and
+:mod:`~frictionstage.control.loopsummary`; the controller in
+:mod:`~frictionstage.control.controller` and :mod:`~frictionstage.control.observer`.
 """
 
 from __future__ import annotations
