@@ -11,6 +11,15 @@ number of actuators: :mod:`~frictionstage.control.linearisation`,
 :mod:`~frictionstage.control.operatingpoint`, :mod:`~frictionstage.control.cyclemap`,
 :mod:`~frictionstage.control.voltages` and its report
 :mod:`~frictionstage.control.voltagereport`.
+
+Force allocation: :mod:`~frictionstage.control.allocation` (least squares) and
+:mod:`~frictionstage.control.frictionlimited` (within the friction cones; its solvers in
+:mod:`~frictionstage.control.conesolvers` and :mod:`~frictionstage.control.dualnewton`).  The
+closed loop: :mod:`~frictionstage.control.closedloop` (``move``, ``track_circle``) over
+:mod:`~frictionstage.control.loopsetup`, :mod:`~frictionstage.control.runloop`,
+:mod:`~frictionstage.control.refit`, :mod:`~frictionstage.control.looplimits` and
+:mod:`~frictionstage.control.loopsummary`; the controller in
+:mod:`~frictionstage.control.controller` and :mod:`~frictionstage.control.observer`.
 """
 
 from __future__ import annotations
@@ -26,23 +35,23 @@ _WHERE: dict[str, str] = {
     "Controller": "controller",
     "DirectionAllocator": "directions",
     "DriveMap": "drivemap",
-    "LoopSettings": "closedloop",
+    "LoopSettings": "loopsetup",
     "PoseController": "controller",
-    "PositionSensor": "closedloop",
+    "PositionSensor": "loopsetup",
     "ReducedModel": "reduced",
-    "Window": "closedloop",
-    "drive_limit": "closedloop",
+    "Window": "loopsetup",
+    "drive_limit": "looplimits",
     "identify": "reduced",
-    "loop_summary": "closedloop",
-    "make_controller": "closedloop",
+    "loop_summary": "loopsummary",
+    "make_controller": "loopsetup",
     "move": "closedloop",
-    "run_closed_loop": "closedloop",
+    "run_closed_loop": "runloop",
     "threshold_amplitude": "drivemap",
     "track_circle": "closedloop",
-    "ALLOCATION_METHODS": "allocation",
-    "AllocationResult": "allocation",
+    "ALLOCATION_METHODS": "frictionlimited",
+    "AllocationResult": "frictionlimited",
     "IllConditionedLayoutError": "allocation",
-    "allocate_friction_limited": "allocation",
+    "allocate_friction_limited": "frictionlimited",
     "allocate_pseudoinverse": "allocation",
     "stack_forces": "allocation",
     "unstack_forces": "allocation",
