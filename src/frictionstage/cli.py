@@ -384,6 +384,32 @@ def _build_parser() -> argparse.ArgumentParser:
         "--overwrite", action="store_true", help="replace an existing file that is not an FMU"
     )
 
+    ds = sub.add_parser(
+        "datasheet",
+        help="the stage's datasheet: velocity, force, holding, resolution, amplifier",
+        description="Compute the figures a piezo-motor vendor publishes from the full hybrid "
+        "model, each with its conditions, and write datasheet.json, datasheet.html, the "
+        "figures (PNG and SVG) and problem.toml.",
+    )
+    _add_param_args(ds)
+    ds.add_argument(
+        "--holding-law", action="append", default=None, choices=tuple(FRICTION_LAWS),
+        metavar="LAW", help="a law whose holding force is stated (repeatable; default: the "
+        "problem's law)",
+    )  # fmt: skip
+    ds.add_argument("--directions", type=int, default=None, metavar="N",
+                    help="directions of the polar figure (default 24)")  # fmt: skip
+    ds.add_argument("--loads", type=int, default=None, metavar="N",
+                    help="loads of the force-velocity curve (default 9)")  # fmt: skip
+    ds.add_argument("--measure-cycles", type=int, default=None, metavar="N",
+                    help="cycles averaged for every steady figure (default 10)")  # fmt: skip
+    ds.add_argument("--settle-cycles", type=int, default=None, metavar="N",
+                    help="start-up cycles left out (default 10)")  # fmt: skip
+    ds.add_argument("--compare", default=None, metavar="OTHER.toml",
+                    help="a second problem file: its datasheet beside this one")  # fmt: skip
+    _add_out_args(ds)
+    _add_progress_args(ds)
+
     wu = sub.add_parser(
         "warmup",
         help="compile the simulation cores ahead of time, several at once",
@@ -1331,6 +1357,36 @@ def _cmd_study(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_datasheet(args: argparse.Namespace) -> int:
+    from frictionstage.datasheet import datasheet, write_comparison, write_datasheet
+    from frictionstage.outputs import output_folder
+    from frictionstage.problem import load_problem
+
+    problem, _ = load_problem_args(args)
+    options = {
+        name: getattr(args, name)
+        for name in ("directions", "loads", "measure_cycles", "settle_cycles")
+        if getattr(args, name) is not None
+    }
+    if args.holding_law:
+        options["holding_laws"] = tuple(args.holding_law)
+    other = load_problem(args.compare)[0] if args.compare is not None else None
+    sheet = datasheet(problem, progress=args.progress, **options)
+    other_sheet = datasheet(other, progress=args.progress, **options) if other else None
+    with output_folder(args.out, overwrite=args.overwrite, command="datasheet") as tmp:
+        write_datasheet(sheet, tmp)
+        if other_sheet is not None:
+            write_comparison(sheet, other_sheet, tmp)
+    fv = sheet.figures["force_velocity"]
+    v0 = sheet.figures["no_load_velocity"]["axes"]["x"]["no_load_velocity"]
+    print(
+        f"no-load velocity {v0:.6g} m/s, stall force {fv['stall']:.6g} N (held stage "
+        f"{fv['held_stage']['force']:.6g} N); wrote {args.out}/datasheet.html, "
+        f"{args.out}/datasheet.json"
+    )
+    return 0
+
+
 def _cmd_warmup(args: argparse.Namespace) -> int:
     from frictionstage.warmup import warm
 
@@ -1410,6 +1466,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         "bondgraph": _cmd_bondgraph,
         "study": _cmd_study,
         "warmup": _cmd_warmup,
+        "datasheet": _cmd_datasheet,
     }
     restore = install_signal_handlers()
     try:

@@ -1,0 +1,325 @@
+"""The measurements behind the datasheet, each one run of the full hybrid model.
+
+Every measurement drives all actuators with the problem's elliptical drive steered to one
+direction, from rest, and reads the stage's pose and the input work (the energy balance's
+quadrature) at whole drive cycles.  A steady figure is the mean over ``measure_cycles``
+cycles after ``settle_cycles`` cycles of start-up; the window's two halves must agree (the
+start-up transient is gone) or the figure says it is not converged.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from frictionstage.drive import STEERABLE, EllipticalDrive
+from frictionstage.params import PRESET_DRIVES, ParameterError
+from frictionstage.problem import Problem
+
+__all__ = [
+    "AXES",
+    "SteadyMotion",
+    "HeldForce",
+    "axis_directions",
+    "nominal_drive",
+    "steady_motion",
+    "held_force",
+    "element_voltage_peaks",
+]
+
+#: The stage's degrees of freedom: name, unit of the velocity, unit of the load.
+AXES: dict[str, tuple[int, str, str]] = {
+    "x": (0, "m/s", "N"),
+    "y": (1, "m/s", "N"),
+    "theta": (2, "rad/s", "N m"),
+}
+
+#: The two halves of the measuring window must agree within this (relative to the mean);
+#: with the thesis stage they agree to 1e-9 (its bearings damp the stage in 0.1 ms).
+CONVERGED = 1e-3
+
+#: A held stage is this many times heavier (mass and inertia) than the stage: it keeps
+#: the contact conditions of the model, and its velocity stays below 1e-9 of the tips'.
+HELD_MASS_FACTOR = 1e9
+
+
+def _check_axis(axis: str) -> int:
+    if axis not in AXES:
+        raise ParameterError(f"axis: unknown axis {axis!r}; valid: {', '.join(AXES)}")
+    return AXES[axis][0]
+
+
+def nominal_drive(problem: Problem) -> EllipticalDrive:
+    """The problem's elliptical drive, or the preset's when it has another kind of drive."""
+    drive = problem.drive
+    if drive.supports(STEERABLE):
+        return EllipticalDrive(
+            tuple(drive.directions_deg),
+            amplitude=max(drive.amplitudes),
+            ellipse_ratio=drive.ellipse_ratios[0],
+            frequency=drive.frequencies[0],
+        )
+    settings = PRESET_DRIVES.get(problem.preset or "thesis", PRESET_DRIVES["thesis"])
+    return EllipticalDrive((0.0,) * problem.n_actuators, **settings)
+
+
+def axis_directions(problem: Problem, axis: str | float) -> tuple[float, ...]:
+    """Ellipse directions [deg] that move the stage along ``axis``: every actuator the
+    same direction for ``"x"`` (0 deg), ``"y"`` (90 deg) or an angle in degrees; tangent
+    to the actuator circle (counter-clockwise) for ``"theta"``."""
+    n = problem.n_actuators
+    if axis == "theta":
+        return tuple((a + 90.0) % 360.0 for a in problem.parameters.actuator_angles_deg)
+    if axis == "x":
+        return (0.0,) * n
+    if axis == "y":
+        return (90.0,) * n
+    if isinstance(axis, (int, float)) and not isinstance(axis, bool) and math.isfinite(axis):
+        return (float(axis) % 360.0,) * n
+    raise ParameterError(f"axis: expected x, y, theta or a direction in degrees, got {axis!r}")
+
+
+@dataclass(frozen=True)
+class SteadyMotion:
+    """The stage's motion from rest under one drive and one constant load.
+
+    Attributes
+    ----------
+    velocity : ndarray (3,)
+        Steady velocity ``(vx [m/s], vy [m/s], omega [rad/s])``: the pose change over the
+        measuring window divided by its duration.
+    per_cycle : ndarray (cycles, 3)
+        The pose change of every cycle from the start [m, m, rad].
+    input_power : float
+        Mean power the elements put in over the window [W] (the energy balance's input
+        work divided by the window's duration).
+    startup_cycles : int or None
+        Cycles from rest until a cycle's pose change first reaches 90% of the steady one
+        (projected on it); None if the stage does not move.
+    converged : bool
+        The two halves of the window agree within :data:`CONVERGED`.
+    settle_cycles, measure_cycles : int
+        Cycles left out for start-up, and cycles averaged.
+    period : float
+        Drive period [s].
+    """
+
+    velocity: np.ndarray
+    per_cycle: np.ndarray
+    input_power: float
+    startup_cycles: int | None
+    converged: bool
+    settle_cycles: int
+    measure_cycles: int
+    period: float
+
+
+def _problem_for(problem: Problem, directions, amplitude, frequency, load) -> Problem:
+    base = nominal_drive(problem)
+    drive = dataclasses.replace(
+        base,
+        directions_deg=tuple(directions),
+        amplitude=base.amplitudes[0] if amplitude is None else float(amplitude),
+        frequency=base.frequencies[0] if frequency is None else float(frequency),
+    )
+    model = problem.model.replace(external_load=tuple(float(v) for v in load))
+    return problem.replace(drive=drive, model=model)
+
+
+def steady_motion(
+    problem: Problem,
+    directions: tuple[float, ...],
+    *,
+    amplitude: float | None = None,
+    frequency: float | None = None,
+    load: tuple[float, float, float] = (0.0, 0.0, 0.0),
+    settle_cycles: int = 10,
+    measure_cycles: int = 10,
+) -> SteadyMotion:
+    """Run from rest and measure the steady motion (see :class:`SteadyMotion`).
+
+    Parameters
+    ----------
+    problem : Problem
+        The stage and model (its drive gives the ellipse ratio and the defaults).
+    directions : N floats
+        Ellipse direction of each actuator [deg].
+    amplitude, frequency : float, optional
+        Drive amplitude [V] and frequency [Hz] (default: the problem's).
+    load : three floats
+        Constant external load ``(Fx [N], Fy [N], Tz [N m])`` on the stage.
+    settle_cycles, measure_cycles : int
+        Cycles left out for start-up, and cycles averaged (an even number >= 2).
+    """
+    from frictionstage.stepping import Stepper
+
+    if measure_cycles < 2 or measure_cycles % 2:
+        raise ParameterError(f"measure_cycles: must be even and >= 2, got {measure_cycles}")
+    if settle_cycles < 1:
+        raise ParameterError(f"settle_cycles: must be >= 1, got {settle_cycles}")
+    pb = _problem_for(problem, directions, amplitude, frequency, load)
+    plant = Stepper(pb)
+    work = plant.layout.quadratures  # input work, the first quadrature
+    total = settle_cycles + measure_cycles
+    poses = np.empty((total + 1, 3))
+    works = np.empty(total + 1)
+    poses[0], works[0] = plant.pose, plant.full_state[work]
+    for k in range(1, total + 1):
+        plant.advance_cycles(1)
+        poses[k], works[k] = plant.pose, plant.full_state[work]
+    period = plant.period
+    window = measure_cycles * period
+    s = settle_cycles
+    velocity = (poses[-1] - poses[s]) / window
+    half = measure_cycles // 2
+    first = (poses[s + half] - poses[s]) / (half * period)
+    second = (poses[-1] - poses[s + half]) / (half * period)
+    scale = float(np.linalg.norm(velocity))
+    converged = bool(np.linalg.norm(first - second) <= CONVERGED * max(scale, 1e-300))
+    per_cycle = np.diff(poses, axis=0)
+    steady = velocity * period
+    startup: int | None = None
+    norm2 = float(steady @ steady)
+    if norm2 > 0.0:
+        reached = np.nonzero(per_cycle @ steady / norm2 >= 0.9)[0]
+        startup = int(reached[0]) + 1 if reached.size else None
+    return SteadyMotion(
+        velocity=velocity,
+        per_cycle=per_cycle,
+        input_power=float(works[-1] - works[s]) / window,
+        startup_cycles=startup,
+        converged=converged,
+        settle_cycles=settle_cycles,
+        measure_cycles=measure_cycles,
+        period=period,
+    )
+
+
+@dataclass(frozen=True)
+class HeldForce:
+    """Time-averaged contact forces on a stage held at rest (the blocked force).
+
+    Attributes
+    ----------
+    force : float
+        Mean tangential force of all tips along the axis [N], or their torque about the
+        stage centre [N m] for ``theta``.
+    normal_force : float
+        Mean normal force summed over the tips [N] (zero off contact).
+    viscous_bound : float
+        ``Rv`` times the mean of ``|slip|`` along the axis summed over the tips in contact
+        [N] (times the actuator radius for ``theta``): the most the viscous friction can add.
+    friction_coefficient : float
+        The law's Coulomb coefficient ``mu`` [-].
+    stage_speed : float
+        Largest stage speed of the held stage over the window [m/s] (a check of the hold).
+    tip_speed : float
+        Largest tangential slip over the window [m/s] (what the hold is compared with).
+    settle_cycles, measure_cycles : int
+    samples_per_cycle : int
+    """
+
+    force: float
+    normal_force: float
+    viscous_bound: float
+    friction_coefficient: float
+    stage_speed: float
+    tip_speed: float
+    settle_cycles: int
+    measure_cycles: int
+    samples_per_cycle: int
+
+
+def held_force(
+    problem: Problem,
+    axis: str,
+    *,
+    amplitude: float | None = None,
+    frequency: float | None = None,
+    settle_cycles: int = 4,
+    measure_cycles: int = 4,
+    samples_per_cycle: int = 2000,
+) -> HeldForce:
+    """Drive the tips against a held stage and average the friction force they apply.
+
+    The model has no option that pins the stage, so the stage is made
+    :data:`HELD_MASS_FACTOR` times heavier (mass and moment of inertia): it starts at rest
+    and its velocity stays negligible against the tips' (``stage_speed`` reports it).  The
+    friction forces come from the law itself at the sampled slips and normal forces
+    (:func:`frictionstage.simulate.tangential_forces`), averaged with the trapezoidal rule
+    over whole cycles; for a law with a stick phase the force while sticking is a
+    constraint force the samples do not hold, so this measurement needs a law without one.
+    """
+    from frictionstage.simulate import contact_slip, simulate, tangential_forces
+
+    index = _check_axis(axis)
+    law = problem.model.law(problem.parameters)
+    if law.has_stick:
+        raise ParameterError(
+            f"friction: the held-stage force is measured from the slip, which the "
+            f"{law.name} law does not define while sticking"
+        )
+    params = problem.parameters
+    heavy = params.replace(
+        stage_mass=params.stage_mass * HELD_MASS_FACTOR,
+        stage_inertia=params.stage_inertia * HELD_MASS_FACTOR,
+    )
+    pb = _problem_for(problem.replace(parameters=heavy), axis_directions(problem, axis),
+                      amplitude, frequency, (0.0, 0.0, 0.0))  # fmt: skip
+    period = pb.drive.period
+    pb = pb.replace(solver=pb.solver.replace(sample_interval=period / samples_per_cycle))
+    ds = simulate(pb, (settle_cycles + measure_cycles) * period)
+    t = ds.time.values
+    keep = t >= settle_cycles * period * (1.0 - 1e-12)
+    t = t[keep]
+    force = tangential_forces(ds).values[keep]  # (time, actuator, xy)
+    slip = contact_slip(ds).values[keep]
+    n = params.n_actuators
+    fz = np.column_stack([ds[f"contact_force_{j + 1}_N"].values[keep] for j in range(n)])
+    in_contact = ds["contact"].values[keep] > 0
+    pos = params.actuator_positions()
+    if index == 2:
+        along = force[..., 1] * pos[None, :, 0] - force[..., 0] * pos[None, :, 1]
+        # the slip along the tangent of each actuator's circle, times its lever
+        tangent = np.column_stack([-pos[:, 1], pos[:, 0]])
+        lever = np.linalg.norm(pos, axis=1)
+        slip_along = np.abs(np.einsum("tjc,jc->tj", slip, tangent / lever[:, None])) * lever
+    else:
+        along = force[..., index]
+        slip_along = np.abs(slip[..., index])
+    duration = t[-1] - t[0]
+
+    def mean(v: np.ndarray) -> float:
+        return float(np.trapezoid(v, t) / duration)
+
+    rv = float(getattr(law, "Rv", 0.0))
+    vel = np.column_stack([ds["vx_m_s"].values[keep], ds["vy_m_s"].values[keep]])
+    return HeldForce(
+        force=mean(np.sum(along, axis=1)),
+        normal_force=mean(np.sum(np.where(in_contact, fz, 0.0), axis=1)),
+        viscous_bound=rv * mean(np.sum(np.where(in_contact, slip_along, 0.0), axis=1)),
+        friction_coefficient=float(getattr(law, "mu", getattr(law, "mu_k", math.nan))),
+        stage_speed=float(np.max(np.hypot(vel[:, 0], vel[:, 1]))),
+        tip_speed=float(np.max(np.linalg.norm(slip, axis=2))),
+        settle_cycles=settle_cycles,
+        measure_cycles=measure_cycles,
+        samples_per_cycle=samples_per_cycle,
+    )
+
+
+def element_voltage_peaks(problem: Problem, drive: Any, samples: int = 4096) -> dict[str, float]:
+    """Peak element voltage [V] and peak rate of change [V/s] of a drive over one period,
+    from its element voltages sampled ``samples`` times per period (the rate by the
+    periodic central difference, relative error about ``(2 pi / samples)^2 / 6``)."""
+    period = drive.period
+    t = np.arange(samples) * (period / samples)
+    v = drive.voltages(problem.parameters, t)  # (time, actuator, element)
+    rate = (np.roll(v, -1, axis=0) - np.roll(v, 1, axis=0)) / (2.0 * period / samples)
+    return {
+        "peak_element_voltage_V": float(np.max(np.abs(v))),
+        "peak_voltage_rate_V_s": float(np.max(np.abs(rate))),
+    }
