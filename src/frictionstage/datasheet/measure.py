@@ -95,8 +95,9 @@ class SteadyMotion:
     per_cycle : ndarray (cycles, 3)
         The pose change of every cycle from the start [m, m, rad].
     input_power : float
-        Mean power the elements put in over the window [W] (the energy balance's input
-        work divided by the window's duration).
+        Mean electrical power the elements take over the window [W]: the energy
+        balance's input work (which counts the external load's work as input too) less
+        the load's work, divided by the window's duration.
     startup_cycles : int or None
         Cycles from rest until a cycle's pose change first reaches 90% of the steady one
         (projected on it); None if the stage does not move.
@@ -190,7 +191,8 @@ def steady_motion(
     return SteadyMotion(
         velocity=velocity,
         per_cycle=per_cycle,
-        input_power=float(works[-1] - works[s]) / window,
+        # the model's input quadrature counts the external load's work as input too
+        input_power=float(works[-1] - works[s] - np.dot(load, poses[-1] - poses[s])) / window,
         startup_cycles=startup,
         converged=converged,
         settle_cycles=settle_cycles,

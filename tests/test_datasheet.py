@@ -1,0 +1,169 @@
+"""The datasheet's figures against independent measurements and closed forms."""
+
+from __future__ import annotations
+
+import json
+import math
+
+import numpy as np
+import pytest
+
+from frictionstage import Problem, energy_balance_of, simulate
+from frictionstage.cli import main
+from frictionstage.datasheet import held_force, steady_motion
+from frictionstage.datasheet.measure import axis_directions, element_voltage_peaks
+from frictionstage.datasheet.sheet import _force_curve, _holding
+from frictionstage.params import ParameterError
+
+SETTLE, MEASURE = 4, 4
+
+
+@pytest.fixture(scope="module")
+def thesis():
+    return Problem.from_preset("thesis")
+
+
+@pytest.fixture(scope="module")
+def curve(thesis):
+    return _force_curve(thesis, "x", 5, SETTLE, MEASURE, lambda: None)
+
+
+def _no_tick():
+    return None
+
+
+def test_no_load_velocity_is_simulates_displacement_per_cycle(thesis):
+    """The same run through simulate: the pose at whole cycles from its samples."""
+    m = steady_motion(thesis, axis_directions(thesis, 30.0), settle_cycles=SETTLE,
+                      measure_cycles=MEASURE)  # fmt: skip
+    period = m.period
+    pb = thesis.replace(
+        drive=thesis.drive.steered(axis_directions(thesis, 30.0), thesis.drive.amplitudes),
+        solver=thesis.solver.replace(sample_interval=period / 4),
+    )
+    ds = simulate(pb, (SETTLE + MEASURE) * period)
+    t = ds.time.values
+    i, j = (int(np.argmin(np.abs(t - k * period))) for k in (SETTLE, SETTLE + MEASURE))
+    for name, k in (("x_m", 0), ("y_m", 1)):
+        x = ds[name].values
+        expected = (x[j] - x[i]) / (t[j] - t[i])
+        assert m.velocity[k] == pytest.approx(expected, rel=1e-7)
+    # the direction steered is the direction moved
+    assert math.degrees(math.atan2(m.velocity[1], m.velocity[0])) == pytest.approx(30.0, abs=1e-6)
+    assert m.converged and m.startup_cycles is not None and 1 <= m.startup_cycles <= SETTLE
+
+
+def test_power_is_force_times_velocity_by_the_energy_balance(thesis, curve):
+    """Over whole steady cycles the stored energy returns: the electrical input the
+    datasheet reports, less everything the energy balance dissipates over the same window
+    of a run of simulate, is the load's power F v."""
+    k = 2
+    load, v = curve["load"][k], curve["velocity"][k]
+    period = thesis.drive.period
+    pb = thesis.replace(model=thesis.model.replace(external_load=(-load, 0.0, 0.0)))
+    early, late = (energy_balance_of(simulate(pb, n * period)) for n in (SETTLE, SETTLE + MEASURE))
+    window = MEASURE * period
+    dissipated = (late.dissipated_total_J - early.dissipated_total_J) / window
+    assert abs(late.stored_change_J - early.stored_change_J) < 1e-9 * dissipated * window
+    assert curve["input_power_W"][k] - dissipated == pytest.approx(load * v, rel=1e-4)
+    assert curve["output_power_W"][k] == pytest.approx(load * v, rel=1e-12)
+
+
+def test_efficiency_is_at_most_one(curve):
+    eff = np.asarray(curve["efficiency"])
+    assert np.all(eff <= 1.0)
+    assert curve["max_efficiency"] > 0.0
+    # positive below the stall, negative beyond it (the load drives the stage back)
+    f = np.asarray(curve["load"])
+    assert np.all(eff[(f > 0) & (f < curve["stall"] * 0.99)] > 0)
+    assert np.all(eff[f > curve["stall"] * 1.01] < 0)
+
+
+def test_stall_force_is_the_held_stage_force(curve):
+    held = curve["held_stage"]
+    assert abs(held["force"] - curve["stall"]) <= 0.02 * curve["stall"]
+    assert held["stage_speed_m_s"] < 1e-6 * held["tip_slip_speed_m_s"]
+    # the velocity at the reported stall is zero (it is a measured root)
+    k = int(np.argmin(np.abs(np.asarray(curve["load"]) - curve["stall"])))
+    assert abs(curve["velocity"][k]) < 1e-5 * curve["no_load_velocity"]
+
+
+def test_maximum_power_lies_between_no_load_and_stall(curve):
+    p = np.asarray(curve["output_power_W"])
+    assert curve["max_output_power_W"] == pytest.approx(p.max())
+    assert 0.0 < curve["load_at_max_power"] < curve["stall"]
+    # a vendor's rule of thumb: no more than the stall force times the no-load velocity
+    assert curve["max_output_power_W"] <= curve["stall"] * curve["no_load_velocity"]
+
+
+def test_regularized_curve_is_monotonic_and_stall_within_the_coulomb_bounds(thesis):
+    pb = thesis.replace(model=thesis.model.replace(friction="regularized"))
+    c = _force_curve(pb, "x", 5, SETTLE, MEASURE, _no_tick)
+    v = np.asarray(c["velocity"])
+    assert np.all(np.diff(v) < 0)
+    held = held_force(pb, "x", settle_cycles=SETTLE, measure_cycles=MEASURE)
+    coulomb = held.friction_coefficient * held.normal_force
+    assert coulomb > 0 and held.viscous_bound > 0
+    assert coulomb <= c["stall"] <= coulomb + held.viscous_bound
+
+
+def test_torque_stall_is_the_held_stage_torque(thesis):
+    c = _force_curve(thesis, "theta", 4, SETTLE, MEASURE, _no_tick)
+    assert abs(c["held_stage"]["force"] - c["stall"]) <= 0.02 * c["stall"]
+    assert c["load_unit"] == "N m" and c["velocity_unit"] == "rad/s"
+
+
+def test_law_without_stick_says_it_cannot_hold(thesis):
+    out = _holding(thesis, ("thesis", "regularized"), _no_tick)
+    for name in ("thesis", "regularized"):
+        assert out[name]["holds"] is False
+        assert "cannot hold" in out[name]["statement"]
+
+
+def test_peak_element_voltage_of_the_thesis_drive(thesis):
+    """Closed form: the voltages are A J0^-1 (-a_r cos(phi) e_dir + sin(phi) e_z); their
+    peak is A times the largest norm of the rows of [J0^-1 e_dir, J0^-1 e_z]."""
+    from frictionstage.kinematics import thesis_jacobian
+
+    params = thesis.parameters
+    jinv = np.linalg.inv(thesis_jacobian(params.element_positions(), params.tip_length))
+    amp, ratio, w = 150.0, 2.0, 2 * math.pi * 1e3
+    peaks = []
+    for deg in (0.0, 45.0, 90.0):
+        lateral = ratio * (math.cos(math.radians(deg)) * jinv[:, 0]
+                           + math.sin(math.radians(deg)) * jinv[:, 1])  # fmt: skip
+        peaks.append(np.max(np.hypot(lateral, jinv[:, 2])) * amp)
+        got = element_voltage_peaks(thesis, thesis.drive.steered((deg,) * 3, amp))
+        assert got["peak_element_voltage_V"] == pytest.approx(peaks[-1], rel=1e-6)
+        assert got["peak_voltage_rate_V_s"] == pytest.approx(peaks[-1] * w, rel=1e-5)
+    assert max(peaks) > 2 * amp  # the element sees more than the drive amplitude
+
+
+def test_command_line_writes_the_datasheet(tmp_path):
+    out = tmp_path / "sheet"
+    args = ["datasheet", "--directions", "4", "--loads", "4", "--settle-cycles", "4",
+            "--measure-cycles", "4", "--no-progress", "--out", str(out)]  # fmt: skip
+    assert main(args) == 0
+    for name in ("datasheet.json", "datasheet.html", "problem.toml", "force_velocity.png",
+                 "force_velocity.svg", "polar_velocity.svg", "resolution.png"):  # fmt: skip
+        assert (out / name).is_file(), name
+    data = json.loads((out / "datasheet.json").read_text())
+    for name, figure in data["figures"].items():
+        if name == "holding":
+            assert all("statement" in h or "dc_pressed" in h for h in figure.values())
+        else:
+            assert "conditions" in figure, name
+    assert data["figures"]["force_velocity"]["conditions"]["measure_cycles"] == 4
+    assert Problem.from_toml(out / "problem.toml") == Problem.from_preset("thesis")
+    assert "<svg" not in (out / "datasheet.html").read_text()[:100]
+    assert "stall force" in (out / "datasheet.html").read_text()
+
+
+def test_bad_option_is_one_line_naming_it(capsys):
+    with pytest.raises(ParameterError, match="directions"):
+        from frictionstage.datasheet import datasheet
+
+        datasheet(directions=2)
+    assert main(["datasheet", "--directions", "2", "--out", "/nonexistent/x"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "directions" in err[0]
