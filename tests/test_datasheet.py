@@ -142,7 +142,8 @@ def test_peak_element_voltage_of_the_thesis_drive(thesis):
 def test_command_line_writes_the_datasheet(tmp_path):
     out = tmp_path / "sheet"
     args = ["datasheet", "--directions", "4", "--loads", "4", "--settle-cycles", "4",
-            "--measure-cycles", "4", "--no-progress", "--out", str(out)]  # fmt: skip
+            "--measure-cycles", "4", "--holding-law", "thesis", "--no-progress",
+            "--out", str(out)]  # fmt: skip
     assert main(args) == 0
     for name in ("datasheet.json", "datasheet.html", "problem.toml", "force_velocity.png",
                  "force_velocity.svg", "polar_velocity.svg", "resolution.png"):  # fmt: skip

@@ -395,7 +395,7 @@ def _build_parser() -> argparse.ArgumentParser:
     ds.add_argument(
         "--holding-law", action="append", default=None, choices=tuple(FRICTION_LAWS),
         metavar="LAW", help="a law whose holding force is stated (repeatable; default: the "
-        "problem's law)",
+        "problem's law, stick-slip and lugre)",
     )  # fmt: skip
     ds.add_argument("--directions", type=int, default=None, metavar="N",
                     help="directions of the polar figure (default 24)")  # fmt: skip

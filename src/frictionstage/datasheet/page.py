@@ -181,16 +181,23 @@ def _fmt(value: Any) -> str:
 _COMMON = ("preset", "friction", "normal_contact", "gap_m", "drive", "ellipse_ratio", "start")
 
 
-def _conditions_text(cond: dict) -> str:
-    return "; ".join(f"{k} = {_fmt(v)}" for k, v in cond.items() if k not in _COMMON)
+def _conditions_text(cond: dict, base: dict | None = None) -> str:
+    """The conditions that are not those stated above the table (``base``)."""
+    base = base or {}
+    return "; ".join(
+        f"{k} = {_fmt(v)}"
+        for k, v in cond.items()
+        if k not in _COMMON and (k not in base or base[k] != v)
+    )
 
 
 def _rows(sheet: Datasheet) -> list[tuple[str, str, str]]:
     """(figure, value, conditions) rows of the summary table."""
     f = sheet.figures
     rows = []
+    base = _conditions(sheet.problem)
     nl = f["no_load_velocity"]
-    cond = _conditions_text(nl["conditions"])
+    cond = _conditions_text(nl["conditions"], base)
     for axis, e in nl["axes"].items():
         if "no_load_velocity" not in e:
             continue
@@ -215,11 +222,16 @@ def _rows(sheet: Datasheet) -> list[tuple[str, str, str]]:
     rows.append(
         (
             "speed against direction",
-            f"max {d['max_speed_m_s'] * 1e3:.5g} mm/s at {d['max_direction_deg']:.0f} deg, "
-            f"min {d['min_speed_m_s'] * 1e3:.5g} mm/s at {d['worst_direction_deg']:.0f} deg "
-            f"(worst); anisotropy {100 * d['anisotropy']:.3g}%"
-            + (" (isotropic: no worst direction)" if d["isotropic"] else ""),
-            _conditions_text(d["conditions"]),
+            (
+                f"{d['max_speed_m_s'] * 1e3:.5g} mm/s in every direction (anisotropy "
+                f"{100 * d['anisotropy']:.2g}%): isotropic, no worst direction"
+                if d["isotropic"]
+                else f"max {d['max_speed_m_s'] * 1e3:.5g} mm/s at {d['max_direction_deg']:.0f} "
+                f"deg, min {d['min_speed_m_s'] * 1e3:.5g} mm/s at "
+                f"{d['worst_direction_deg']:.0f} deg (worst); anisotropy "
+                f"{100 * d['anisotropy']:.3g}%"
+            ),
+            _conditions_text(d["conditions"], base),
         )
     )
     for key in ("force_velocity", "torque_speed"):
@@ -228,7 +240,7 @@ def _rows(sheet: Datasheet) -> list[tuple[str, str, str]]:
         c = f[key]
         u = c["load_unit"]
         h = c["held_stage"]
-        cond = _conditions_text(c["conditions"])
+        cond = _conditions_text(c["conditions"], base)
         label = "stall torque" if key == "torque_speed" else "stall force"
         rows.append(
             (
@@ -259,7 +271,7 @@ def _rows(sheet: Datasheet) -> list[tuple[str, str, str]]:
                 "velocity at working load",
                 f"{w['velocity_m_s'] * 1e3:.5g} mm/s at {w['load_N']:.4g} N "
                 f"({100 * w['fraction_of_stall']:.0f}% of stall)",
-                _conditions_text(w["conditions"]),
+                _conditions_text(w["conditions"], base),
             )
         )
     for name, h in f["holding"].items():
@@ -294,7 +306,7 @@ def _rows(sheet: Datasheet) -> list[tuple[str, str, str]]:
         (
             "smallest step per cycle measured",
             f"{r['smallest_step_m'] * 1e9:.4g} nm at {r['amplitude_V'][0]:.5g} V",
-            _conditions_text(r["conditions"]),
+            _conditions_text(r["conditions"], base),
         )
     )
     a = f["amplifier"]
@@ -440,6 +452,8 @@ def write_comparison(sheet: Datasheet, other: Datasheet, folder: str | Path) -> 
         d = s.figures["direction"]
         ang = np.radians(np.asarray(d["steered_direction_deg"] + d["steered_direction_deg"][:1]))
         ax.plot(ang, np.asarray(d["speed_m_s"] + d["speed_m_s"][:1]) * 1e3, "o-", label=label)
+    top = max(max(s.figures["direction"]["speed_m_s"]) for s in (sheet, other))
+    ax.set_ylim(0, 1.1e3 * top)
     ax.set_title("speed [mm/s] against steered direction [deg]")
     ax.legend(loc="lower left", fontsize=8)
     images["compare_polar"] = _save(fig, folder / "compare_polar", written)

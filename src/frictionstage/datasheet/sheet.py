@@ -39,6 +39,10 @@ ISOTROPIC = 1e-6
 #: The load [N] under which the pressed tips' normal force is read (holding figure).
 HOLDING_PROBE_LOAD = 1.0
 
+#: The laws with a stick phase (or a presliding state) whose holding force the default
+#: datasheet states beside the problem's own law.
+HOLDING_LAWS = ("stick-slip", "lugre")
+
 #: The holding check's load steps, as fractions of the predicted holding force.
 HOLDING_STAIRS = (0.5, 0.8, 0.9, 0.95, 1.05)
 
@@ -204,8 +208,8 @@ def _force_curve(problem, axis, n_loads, settle, measure, tick) -> dict[str, Any
         "load_at_max_power": float(f[best]),
         "velocity_at_max_power": float(v[best]),
         "max_efficiency": float(np.max(efficiency)),
-        "efficiency_definition": "load times velocity over the mean input work rate of the "
-        "elements (the energy balance's input work per unit time)",
+        "efficiency_definition": "load times velocity over the mean electrical input power "
+        "(the energy balance's input work, less the load's work it counts, per unit time)",
         "held_stage": {
             "force": held.force,
             "relative_difference_to_stall": held_diff,
@@ -355,7 +359,8 @@ def datasheet(
     working_fraction : float
         The working load as a fraction of the stall force (vendors quote 20-50%).
     holding_laws : str names, optional
-        Laws whose holding force is stated (default: the problem's).
+        Laws whose holding force is stated (default: the problem's and
+        :data:`HOLDING_LAWS`; each law of another shape compiles a core of its own once).
     torque : bool
         Also the torque-speed curve about z.
     progress : optional
@@ -373,7 +378,9 @@ def datasheet(
     if loads < 3:
         raise ParameterError(f"loads: need at least 3, got {loads}")
     pb.model.check(pb.parameters, nominal_drive(pb))
-    laws = tuple(holding_laws) if holding_laws else (pb.model.friction_name,)
+    laws = tuple(
+        dict.fromkeys(holding_laws if holding_laws else (pb.model.friction_name, *HOLDING_LAWS))
+    )
     drive = nominal_drive(pb)
     amp0, freq0 = drive.amplitudes[0], drive.frequencies[0]
     n_runs = (
@@ -456,7 +463,11 @@ def _velocity_sweeps(pb, amp0, freq0, amp_fractions, freq_fractions, run_kw, tic
         entry["directions_deg"] = list(dirs)
         out["axes"][axis] = entry
     out["conditions"] = _conditions(
-        pb, **run_kw, method="pose change over the measuring cycles divided by their duration"
+        pb,
+        **run_kw,
+        method="pose change over the measuring cycles divided by their duration",
+        sweeps="amplitude (at the nominal frequency) and frequency (at the nominal amplitude) "
+        "as listed; the no-load figures at the nominal drive",
     )
     return out
 
@@ -503,7 +514,9 @@ def _resolution(pb, a_th, margins, run_kw, tick) -> dict:
         "amplitude_V": amps,
         "step_per_cycle_m": steps,
         "smallest_step_m": float(min(s for s in steps if s > 0)) if any(steps) else math.nan,
-        "conditions": _conditions(pb, **run_kw, axis="x"),
+        "conditions": _conditions(
+            pb, **run_kw, axis="x", amplitude_V="A_th (1 + margin) for each margin listed"
+        ),
     }
 
 
