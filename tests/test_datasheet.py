@@ -168,3 +168,21 @@ def test_bad_option_is_one_line_naming_it(capsys):
     assert main(["datasheet", "--directions", "2", "--out", "/nonexistent/x"]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "directions" in err[0]
+
+
+def test_stick_slip_holds_mu_s_times_the_pressed_normal_force(thesis):
+    """The pressed tips' normal force in closed form: the tip rises by N Cm V, the
+    tripod's three elements stand in parallel vertically (3 km) in series with kz."""
+    out = _holding(thesis, ("stick-slip",), _no_tick)["stick-slip"]
+    params = thesis.parameters
+    press = thesis.drive.amplitudes[0]
+    km3 = 3.0 / params.element_compliance
+    kz = params.contact_stiffness
+    rise = params.transformer_modulus * params.element_compliance * press - params.gap
+    normal = params.n_actuators * rise * kz * km3 / (kz + km3)
+    dc = out["dc_pressed"]
+    assert dc["normal_force_N"] == pytest.approx(normal, rel=1e-6)
+    law = thesis.model.replace(friction="stick-slip").law(params)
+    assert dc["holding_force_N"] == pytest.approx(law.mu_s * normal, rel=1e-6)
+    assert dc["confirmed"]  # held at 95%, slides at 105%
+    assert out["drive_off"]["holding_force_N"] == 0.0  # the gap: no contact
