@@ -186,3 +186,18 @@ def test_stick_slip_holds_mu_s_times_the_pressed_normal_force(thesis):
     assert dc["holding_force_N"] == pytest.approx(law.mu_s * normal, rel=1e-6)
     assert dc["confirmed"]  # held at 95%, slides at 105%
     assert out["drive_off"]["holding_force_N"] == 0.0  # the gap: no contact
+
+
+def test_minimum_incremental_motion_needs_a_step_the_sensor_sees(thesis):
+    """20 nm steps are placed under 1 nm of sensor noise; a step of half the sensor's
+    0.1 nm resolution is not (the loop cannot see it)."""
+    from frictionstage.datasheet.sheet import STEP_TOLERANCE, _minimum_incremental_motion
+
+    out = _minimum_incremental_motion(thesis, (0.05e-9, 20e-9), 3, 1e-9, _no_tick)
+    tiny, large = out["series"]
+    assert not tiny["placed"]
+    assert large["placed"] and large["settled"]
+    steps = np.asarray(large["achieved_steps_m"])
+    assert np.all(np.abs(steps - 20e-9) <= STEP_TOLERANCE * 20e-9)
+    assert out["minimum_incremental_motion_m"] == 20e-9
+    assert out["conditions"]["sensor_noise_rms_m"] == 1e-9

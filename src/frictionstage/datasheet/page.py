@@ -309,6 +309,21 @@ def _rows(sheet: Datasheet) -> list[tuple[str, str, str]]:
             _conditions_text(r["conditions"], base),
         )
     )
+    if "minimum_incremental_motion" in f:
+        mim = f["minimum_incremental_motion"]
+        tried = ", ".join(
+            f"{e['step_m'] * 1e9:g} nm: {'placed' if e['placed'] else 'not placed'} "
+            f"(worst {100 * e['worst_relative_error']:.0f}%)"
+            for e in mim["series"]
+        )
+        rows.append(
+            (
+                "minimum incremental motion",
+                ("at most " if mim["bounded_by_smallest_tried"] else "")
+                + f"{mim['minimum_incremental_motion_m'] * 1e9:.4g} nm",
+                _conditions_text(mim["conditions"], base) + "; " + mim["method"] + "; " + tried,
+            )
+        )
     a = f["amplifier"]
     rows.append(
         (

@@ -57,7 +57,13 @@ DEFAULTS: dict[str, Any] = {
     "settle_cycles": 10,
     "measure_cycles": 10,
     "working_fraction": 0.3,
+    "incremental_steps": (0.5e-9, 1e-9, 2e-9, 5e-9, 10e-9, 20e-9, 50e-9),
+    "incremental_repeats": 5,
+    "sensor_noise": 1e-9,
 }
+
+#: A step is placed when every one of a series lands within this fraction of its size.
+STEP_TOLERANCE = 0.25
 
 
 @dataclass(frozen=True)
@@ -336,6 +342,9 @@ def datasheet(
     working_fraction: float = DEFAULTS["working_fraction"],
     holding_laws: tuple[str, ...] | None = None,
     torque: bool = True,
+    incremental_steps: tuple[float, ...] = DEFAULTS["incremental_steps"],
+    incremental_repeats: int = DEFAULTS["incremental_repeats"],
+    sensor_noise: float = DEFAULTS["sensor_noise"],
     progress: Any = False,
 ) -> Datasheet:
     """Compute the stage's datasheet from the full hybrid model.
@@ -363,6 +372,12 @@ def datasheet(
         :data:`HOLDING_LAWS`; each law of another shape compiles a core of its own once).
     torque : bool
         Also the torque-speed curve about z.
+    incremental_steps : floats
+        Step sizes [m] tried for the minimum incremental motion (empty: not measured).
+    incremental_repeats : int
+        Steps in each series.
+    sensor_noise : float
+        RMS noise of the closed loop's position sensor [m].
     progress : optional
         A progress meter (:mod:`frictionstage.progress`) over the runs.
     """
@@ -389,6 +404,7 @@ def datasheet(
         + (1 + int(torque)) * (loads + 4)
         + len(threshold_margins)
         + 1
+        + len(incremental_steps) * incremental_repeats
         + 2
         * sum(1 for name in laws if _can_hold(pb.model.replace(friction=name).law(pb.parameters)))
     )
@@ -425,6 +441,10 @@ def datasheet(
             )
         a_th = threshold_amplitude(pb.parameters, freq0)
         figures["resolution"] = _resolution(pb, a_th, threshold_margins, run_kw, tick)
+        if incremental_steps:
+            figures["minimum_incremental_motion"] = _minimum_incremental_motion(
+                pb, tuple(incremental_steps), incremental_repeats, sensor_noise, tick
+            )
         figures["holding"] = _holding(pb, laws, tick)
         figures["amplifier"] = _amplifier(pb, directions)
     finally:
@@ -540,4 +560,56 @@ def _amplifier(pb, n_dirs) -> dict:
         "method": "element voltages of the drive sampled 4096 times per period, over every "
         "steered direction of the polar figure and the rotation",
         "conditions": _conditions(pb),
+    }
+
+
+def _minimum_incremental_motion(pb, sizes, repeats, noise, tick) -> dict:
+    """The smallest step the closed loop places repeatably, measured as vendors do: a
+    series of ``repeats`` steps of one size along x, each a closed-loop move
+    (:func:`frictionstage.control.move`) with a noisy sensor; the step is placed when
+    every achieved step (the difference of consecutive final true poses) lies within
+    :data:`STEP_TOLERANCE` of its size and every move settled."""
+    import json
+
+    from frictionstage.control import PositionSensor, Window, move
+
+    series = []
+    for size in sizes:
+        finals = [0.0]
+        settled = True
+        for k in range(1, repeats + 1):
+            sensor = PositionSensor(noise_rms=noise, seed=k)
+            window = Window(x=size / 8.0, y=size / 8.0)
+            ds = move(pb, (k * size, 0.0, 0.0), sensor=sensor, window=window, hold_cycles=10)
+            tick()
+            summary = ds.attrs["summary"]
+            summary = json.loads(summary) if isinstance(summary, str) else summary
+            settled = settled and bool(summary["settled"])
+            finals.append(k * size + float(summary["final_error"]["x_m"]))
+        steps = np.diff(finals)
+        worst = float(np.max(np.abs(steps - size)) / size)
+        series.append(
+            {
+                "step_m": size,
+                "achieved_steps_m": steps.tolist(),
+                "worst_relative_error": worst,
+                "settled": settled,
+                "placed": bool(settled and worst <= STEP_TOLERANCE),
+            }
+        )
+    placed = [e["step_m"] for e in series if e["placed"]]
+    return {
+        "minimum_incremental_motion_m": min(placed) if placed else math.nan,
+        "bounded_by_smallest_tried": bool(placed and min(placed) == min(sizes)),
+        "series": series,
+        "method": f"for each step size, {repeats} closed-loop moves to 1, 2, ... {repeats} "
+        "steps along x from rest (frictionstage.control.move, the package's controller, a "
+        "window of 1/8 of the step on the true pose, held 10 cycles); placed when every "
+        f"achieved step is within {100 * STEP_TOLERANCE:g}% of the step and every move settled",
+        "conditions": _conditions(
+            pb,
+            sensor_noise_rms_m=noise,
+            sensor_resolution_m=PositionSensor().resolution,
+            drive="closed loop: the controller steers every actuator each cycle",
+        ),
     }
