@@ -201,3 +201,33 @@ def test_minimum_incremental_motion_needs_a_step_the_sensor_sees(thesis):
     assert np.all(np.abs(steps - 20e-9) <= STEP_TOLERANCE * 20e-9)
     assert out["minimum_incremental_motion_m"] == 20e-9
     assert out["conditions"]["sensor_noise_rms_m"] == 1e-9
+
+
+SMALL = {
+    "amplitude_fractions": (0.75, 1.0),
+    "frequency_fractions": (1.0,),
+    "directions": 3,
+    "loads": 3,
+    "threshold_margins": (0.1,),
+    "settle_cycles": SETTLE,
+    "measure_cycles": MEASURE,
+    "holding_laws": ("thesis",),
+    "torque": False,
+    "incremental_steps": (),
+}
+
+
+def test_comparison_puts_two_designs_side_by_side(thesis, tmp_path):
+    """Friction 0.3 against 0.2: the held stage's normal force does not depend on mu, so
+    the stall forces differ by 0.1 times it (the viscous part is the same)."""
+    from frictionstage.datasheet import datasheet, write_comparison
+
+    other = thesis.with_values({"parameters.friction_coefficient": 0.3})
+    a, b = datasheet(thesis, **SMALL), datasheet(other, **SMALL)
+    write_comparison(a, b, tmp_path)
+    table = json.loads((tmp_path / "comparison.json").read_text())["figures"]
+    held = a.figures["force_velocity"]["held_stage"]
+    difference = table["stall force"]["other"] - table["stall force"]["this"]
+    assert difference == pytest.approx(0.1 * held["mean_normal_force_N"], rel=0.02)
+    for name in ("comparison.html", "compare_force_velocity.svg", "other/datasheet.json"):
+        assert (tmp_path / name).is_file()
