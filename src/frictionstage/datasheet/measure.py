@@ -103,6 +103,8 @@ class SteadyMotion:
         (projected on it); None if the stage does not move.
     converged : bool
         The two halves of the window agree within :data:`CONVERGED`.
+    half_difference : float
+        Their difference relative to the mean velocity [-].
     settle_cycles, measure_cycles : int
         Cycles left out for start-up, and cycles averaged.
     period : float
@@ -114,6 +116,7 @@ class SteadyMotion:
     input_power: float
     startup_cycles: int | None
     converged: bool
+    half_difference: float
     settle_cycles: int
     measure_cycles: int
     period: float
@@ -180,7 +183,8 @@ def steady_motion(
     first = (poses[s + half] - poses[s]) / (half * period)
     second = (poses[-1] - poses[s + half]) / (half * period)
     scale = float(np.linalg.norm(velocity))
-    converged = bool(np.linalg.norm(first - second) <= CONVERGED * max(scale, 1e-300))
+    half_difference = float(np.linalg.norm(first - second) / max(scale, 1e-300))
+    converged = bool(half_difference <= CONVERGED)
     per_cycle = np.diff(poses, axis=0)
     steady = velocity * period
     startup: int | None = None
@@ -195,6 +199,7 @@ def steady_motion(
         input_power=float(works[-1] - works[s] - np.dot(load, poses[-1] - poses[s])) / window,
         startup_cycles=startup,
         converged=converged,
+        half_difference=half_difference,
         settle_cycles=settle_cycles,
         measure_cycles=measure_cycles,
         period=period,

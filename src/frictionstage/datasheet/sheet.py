@@ -476,6 +476,7 @@ def _velocity_sweeps(pb, amp0, freq0, amp_fractions, freq_fractions, run_kw, tic
         if nominal is not None:
             entry["no_load_velocity"] = float(nominal.velocity[index])
             entry["step_per_cycle"] = float(nominal.velocity[index] * nominal.period)
+            entry["halves_relative_difference"] = nominal.half_difference
             entry["startup_cycles_to_90_percent"] = nominal.startup_cycles
             entry["first_cycle_fraction_of_steady"] = float(
                 nominal.per_cycle[0, index] / (nominal.velocity[index] * nominal.period)
