@@ -121,3 +121,16 @@ def test_bad_input_one_line(tmp_path, args, field):
     lines = [ln for ln in r.stderr.splitlines() if ln.strip()]
     assert len(lines) == 1 and field in lines[0], r.stderr
     assert not out.exists()
+
+
+def test_track_says_when_the_reduced_model_is_weak(tmp_path):
+    """At the thesis's section-4.1 gap of 1 um the controller's reduced model predicts the
+    fine motion with percent-level errors: track says so, and what it limits; at the
+    code's 10 um it predicts to well under its threshold and says nothing."""
+    weak = run("track", "--circle", "50e-6", "0.5", "--set", "gap=1e-6",
+                   "--out", str(tmp_path / "weak"))  # fmt: skip
+    assert "reduced model predicts the fine motion with" in weak.stderr
+    assert "tracking errors and settling times grow" in weak.stderr
+    good = run("track", "--circle", "50e-6", "0.5", "--out", str(tmp_path / "good"))
+    assert good.returncode == 0, good.stderr
+    assert "reduced model predicts" not in good.stderr

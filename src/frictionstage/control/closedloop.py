@@ -150,6 +150,8 @@ def move(
         plant, model, frequency=frequency, max_amplitude=max_amplitude, ellipse_ratio=ellipse_ratio
     )
     controller = make_controller(model_p, settings, window=window, sensor=sensor)
+    if announce is not None:
+        _announce_weak_model(announce, controller.model)
     start = np.zeros(3)
     limit = drive_limit(controller.model, start, goal)
     if max_cycles is None:
@@ -203,6 +205,30 @@ def _announce_move(
     seconds = expected_seconds(plant, settings, min(limit, max_cycles))
     if seconds > ANNOUNCE_SECONDS:
         announce(f"about {limit:.3g} cycles at full drive for this travel, ~{_duration(seconds)}")
+
+
+#: The reduced model's relative prediction error (RMS over its validation sequence) above
+#: which ``move`` and ``track`` say so: the controller then corrects from the sensor
+#: rather than from its model, and tracking errors grow about in proportion.
+WEAK_MODEL_ERROR = 0.005
+
+
+def _announce_weak_model(announce: Callable[[str], None], reduced: Any) -> None:
+    """Tell ``announce`` when the controller's reduced model predicts the plant's fine
+    motion poorly (:data:`WEAK_MODEL_ERROR`), and what that limits."""
+    v = getattr(reduced, "validation", None) or {}
+    errors = {a: v.get(f"relative_rms_{a}") for a in ("x", "y", "theta")}
+    worst = max((e for e in errors.values() if e is not None), default=0.0)
+    if worst <= WEAK_MODEL_ERROR:
+        return
+    parts = ", ".join(f"{a} {100 * e:.2g} %" for a, e in errors.items() if e is not None)
+    announce(
+        f"the controller's reduced model predicts the fine motion with {parts} RMS error "
+        f"over {v.get('cycles', '?')} validation cycles (well-modelled stages: under "
+        f"{100 * WEAK_MODEL_ERROR:g} %); feedback has to make up the difference, so tracking "
+        "errors and settling times grow with it (at a 1 um gap the tips' contact time varies "
+        "strongly with the amplitude; a larger gap or the thesis's 10 um models better)"
+    )
 
 
 # ---------------------------------------------------------------------- tracking
@@ -277,6 +303,8 @@ def track_circle(
     )
     T = settings.period
     n_cycles = _tracking_cycles(plant_p, settings, period, n_periods, announce)
+    if announce is not None:  # the reduced model is identified once and cached
+        _announce_weak_model(announce, make_controller(model_p, settings, sensor=sensor).model)
     k = np.arange(n_cycles + 1)
     ph = 2 * math.pi * k * T / period
     table = np.column_stack([radius * (1 - np.cos(ph)), radius * np.sin(ph), np.zeros_like(ph)])

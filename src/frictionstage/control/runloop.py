@@ -129,9 +129,10 @@ def run_closed_loop(
         (a move); default: run all cycles.
     tracking : bool
         A moving reference: the controller never switches the drive off.
-    progress : bool, None or callable
-        Show a progress bar (None: when standard error is a terminal and the run is long),
-        or call ``progress(cycles_done, n_cycles)`` after each call of the plant.
+    progress : None, bool, str, callable or ProgressMeter
+        :mod:`frictionstage.progress` in cycles: ``"bar"``, ``"log"``,
+        ``report(cycles_done, n_cycles)`` after each call of the plant, ... (None: a bar
+        when standard error is a terminal and the run is long).
     initial_state : array, optional
         The plant's states at the start (as :class:`~frictionstage.stepping.Stepper`
         takes them; default: at rest at the origin).
@@ -254,23 +255,18 @@ def _checked_counts(n_cycles: Any, hold_cycles: Any) -> tuple[int, int | None]:
 
 
 def _progress(progress: Any, total: int):
-    """A ``report(done, total)`` callable and a closer, for a bar, a callable or nothing."""
-    if callable(progress):
-        return progress, lambda: None
-    if progress is None:
-        import sys
+    """A ``report(done, total)`` callable (or None) and a closer, for any ``progress=`` of
+    :mod:`frictionstage.progress` (None: a bar on a terminal for runs of 20,000 cycles or
+    more)."""
+    import sys
 
-        progress = sys.stderr.isatty() and total >= 20_000
-    if not progress:
+    from frictionstage.progress import NoProgress, progress_meter
+
+    auto = sys.stderr.isatty() and total >= 20_000
+    meter = progress_meter(progress, total=total, unit="cycle", desc="closed loop", auto=auto)
+    if type(meter) is NoProgress:
         return None, lambda: None
-    from tqdm import tqdm
-
-    bar = tqdm(total=total, unit="cycle", unit_scale=True, desc="closed loop", leave=False)
-
-    def report(done: int, _total: int) -> None:
-        bar.update(done - bar.n)
-
-    return report, bar.close
+    return (lambda done, _total: meter.update(done)), meter.close
 
 
 def _loop(stepper, controller, sensor, rng, rec, target, table, horizon, win, n_cycles,
