@@ -229,6 +229,7 @@ print(repr(final_pose(simulate(p, 2e-3))["x_m"]))
 """
 
 
+@pytest.mark.slow  # compiles a core in a fresh cache
 def test_editing_a_compiled_module_rebuilds_the_core(tmp_path):
     """Edit the law's kernel between runs: the next process uses the new code (no stale
     cache), and going back to the first version gives its result again.  The runs use the

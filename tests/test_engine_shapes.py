@@ -235,6 +235,7 @@ def test_stale_cache_files_of_shared_templates_are_pruned(tmp_path):
         assert (tmp_path / name).exists() == kept, name
 
 
+@pytest.mark.slow  # compiles a core in a fresh cache
 def test_a_run_is_the_same_bit_for_bit_compiled_or_loaded_from_the_cache(tmp_path):
     """The process that compiles a core and the next one, which loads it from numba's disk
     cache, give the same result to the last bit (a run repeats from its problem.toml

@@ -48,6 +48,7 @@ def test_compiled_rhs_matches_plain_transcription(thesis, mode):
         )
 
 
+@pytest.mark.slow  # compiles the 4- and 5-actuator general cores
 @pytest.mark.parametrize("angles", [(0, 90, 180, 270), (10, 100, 170, 250, 300)])
 def test_rhs_for_more_actuators_matches_plain_transcription(thesis, angles):
     """N actuators: the compiled model (fast and general paths) against d77.m generalised."""

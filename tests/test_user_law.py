@@ -167,6 +167,7 @@ class AllocatingDahlFriction(DahlFriction):
         return LawKernels(_dahl_force_allocating)
 
 
+@pytest.mark.slow  # compiles a core with the runtime
 def test_a_kernel_that_creates_arrays_runs_on_a_core_with_numba_runtime(dahl_problem):
     from frictionstage.stepping import Stepper
 

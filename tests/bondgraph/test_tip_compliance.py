@@ -48,6 +48,7 @@ def test_the_tip_sticks_below_the_friction_limit_and_slips_above(tip_model, thes
     assert out[0] == 0.0
 
 
+@pytest.mark.slow  # compiles the tip-compliance graph core
 def test_example_shows_the_effect_on_the_step():
     r = subprocess.run(
         [sys.executable, str(EXAMPLE), "--cycles", "3", "--stiffness", "2e7", "5e5"],

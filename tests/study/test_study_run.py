@@ -183,6 +183,7 @@ def issue_stores(tmp_path_factory):
     return root, runs
 
 
+@pytest.mark.slow  # dask clusters
 def test_issue_study_on_local_and_dask_local_is_identical(issue_stores):
     root, runs = issue_stores
     for name, r in runs.items():
@@ -271,7 +272,7 @@ def test_killed_worker_loses_nothing_and_its_case_is_retried(tmp_path):
     assert f"worker process {victim.pid} was killed by SIGKILL while running case" in err
 
 
-@pytest.mark.parametrize("scheduler", ["local", "dask-local"])
+@pytest.mark.parametrize("scheduler", ["local", pytest.param("dask-local", marks=pytest.mark.slow)])
 def test_ctrl_c_keeps_what_is_finished_and_the_same_command_resumes(tmp_path, scheduler):
     path = study_file(tmp_path, cases=24)
     args = [path, "--out", tmp_path / "s", "--scheduler", scheduler, "--workers", "2"]
@@ -365,6 +366,7 @@ def _listening(port):
         return s.connect_ex(("127.0.0.1", port)) == 0
 
 
+@pytest.mark.slow  # dask clusters
 def test_running_dask_cluster_loses_a_worker_and_the_study_finishes(tmp_path):
     path = study_file(tmp_path, cases=24)
     port = free_port()
