@@ -230,7 +230,18 @@ def _build_parser() -> argparse.ArgumentParser:
     sim.add_argument(
         "--mat",
         action="store_true",
-        help="also write trajectory.mat (MATLAB, the d77.m states in its order)",
+        help="also write trajectory.mat (MATLAB: the d77.m states in its order, the "
+        "parameters as a struct, the units and the event legend)",
+    )
+    sim.add_argument(
+        "--netcdf",
+        action="store_true",
+        help="also write trajectory.nc, the labelled Dataset (xarray.open_dataset reads it)",
+    )
+    sim.add_argument(
+        "--no-plot",
+        action="store_true",
+        help="do not draw quicklook.png (pose, velocities, forces)",
     )
     _add_out_args(sim)
     _add_progress_args(sim)
@@ -985,11 +996,12 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
             "makes it smaller",
             file=sys.stderr,
         )
-    if args.mat and n_samples > 2e7:
-        raise ParameterError(
-            f"--mat: {n_samples:.3g} samples do not fit a .mat file in memory; choose a larger "
-            "--sample-interval"
-        )
+    for flag, wanted in (("--mat", args.mat), ("--netcdf", args.netcdf)):
+        if wanted and n_samples > 2e7:
+            raise ParameterError(
+                f"{flag}: {n_samples:.3g} samples do not fit in memory; choose a larger "
+                "--sample-interval"
+            )
     cost = estimate_cost(problem, duration)
     if cost.refuse:
         raise ParameterError(cost.message)
@@ -998,16 +1010,32 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
     n_act = problem.n_actuators
     with output_folder(args.out, overwrite=args.overwrite, command="simulate") as tmp:
         problem.to_toml(tmp / "problem.toml", run={"duration": duration})
+        keep = args.mat or args.netcdf
+        look = None if args.no_plot else _QuickLook(n_samples)
         with TrajectoryWriter(tmp / "trajectory.csv", trajectory_units(n_act)) as writer:
+
+            def on_chunk(chunk) -> None:
+                writer.put(chunk)
+                if look is not None:
+                    look.put(chunk)
+
             outcome = simulate_result(
                 problem,
                 duration,
-                on_chunk=writer.put,
-                keep_samples=args.mat,
+                on_chunk=on_chunk,
+                keep_samples=keep,
                 progress=args.progress,
             )
-        if args.mat:
-            to_mat(outcome.to_dataset(), tmp / "trajectory.mat")
+        if keep:
+            ds = outcome.to_dataset()
+            if args.mat:
+                to_mat(ds, tmp / "trajectory.mat")
+            if args.netcdf:
+                from frictionstage.simulate import to_netcdf
+
+                to_netcdf(ds, tmp / "trajectory.nc")
+        if look is not None:
+            look.write(tmp / "quicklook.png")
         result = outcome.summary()
         with open(tmp / "summary.json", "w", encoding="utf-8") as fh:
             json.dump(result, fh, indent=2)
@@ -1017,10 +1045,39 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
     print(
         f"x = {final['x_m']:.6e} m, y = {final['y_m']:.6e} m, theta = {final['theta_rad']:.6e} "
         f"rad, {moved}; wrote {args.out}/summary.json, {args.out}/trajectory.csv"
+        + ("" if args.no_plot else f", {args.out}/quicklook.png")
     )
     for note in result["notes"]:
         print(f"frictionstage simulate: note: {note}", file=sys.stderr)
     return 0
+
+
+class _QuickLook:
+    """Keeps every k-th trajectory sample (at most about :attr:`POINTS`) for quicklook.png."""
+
+    POINTS = 20_000
+
+    def __init__(self, n_samples: float) -> None:
+        self.every = max(1, int(math.ceil((n_samples + 1) / self.POINTS)))
+        self.parts: list[dict] = []
+        self.seen = 0
+
+    def put(self, chunk) -> None:
+        cols = chunk.columns()
+        n = len(cols["time_s"])
+        first = (-self.seen) % self.every
+        self.parts.append({k: v[first :: self.every] for k, v in cols.items()})
+        self.seen += n
+
+    def write(self, path: Path) -> None:
+        import numpy as np
+
+        from frictionstage.plots import DPI, plot_quicklook
+
+        if not self.parts:
+            return
+        cols = {k: np.concatenate([p[k] for p in self.parts]) for k in self.parts[0]}
+        plot_quicklook(cols).savefig(path, dpi=DPI)
 
 
 def _cmd_bondgraph(args: argparse.Namespace) -> int:

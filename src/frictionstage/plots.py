@@ -45,6 +45,7 @@ from frictionstage.params import ParameterError, StageParameters
 
 __all__ = [
     "DPI",
+    "plot_quicklook",
     "plot_schematic",
     "plot_time_response",
     "plot_voltages",
@@ -370,8 +371,8 @@ def plot_xy(
     matplotlib.figure.Figure
         Axes in micrometres, equal aspect; limits 0..6 um as ``s77.m`` when the data fit.
     """
-    x_um = np.asarray(ds["x_m"].values) * 1e6
-    y_um = np.asarray(ds["y_m"].values) * 1e6
+    x_um = np.asarray(ds["x_m"]) * 1e6
+    y_um = np.asarray(ds["y_m"]) * 1e6
     fig = _new_figure((5.4, 5.0))
     ax = fig.add_subplot()
     shown = [x_um, y_um]
@@ -609,4 +610,81 @@ def plot_track(ds: xr.Dataset, *, title: str | None = None) -> Figure:
         head += "\n" + "\n".join(textwrap.wrap(verdict, 90))
     ax1.set_title(head, fontsize=8)
     fig.tight_layout()
+    return fig
+
+
+def _scaled(values: np.ndarray, units: Sequence[tuple[float, str]]) -> tuple[float, str]:
+    """The engineering unit (scale, name) from ``units`` (largest first) that fits
+    ``values``."""
+    peak = float(np.nanmax(np.abs(values))) if np.size(values) else 0.0
+    for scale, name in units:
+        if peak >= 1.0 / scale or (scale, name) == units[-1]:
+            return scale, name
+    return units[-1]
+
+
+_LENGTH = ((1e3, "mm"), (1e6, "µm"), (1e9, "nm"))
+_SPEED = ((1.0, "m/s"), (1e3, "mm/s"), (1e6, "µm/s"))
+_ANGLE = ((1e3, "mrad"), (1e6, "µrad"), (1e9, "nrad"))
+_RATE = ((1.0, "rad/s"), (1e3, "mrad/s"), (1e6, "µrad/s"))
+
+
+def plot_quicklook(ds: Any, *, title: str | None = None) -> Figure:
+    """A run at a glance: the pose, the velocities and the normal contact forces against
+    time, each in an engineering unit that fits it.
+
+    Parameters
+    ----------
+    ds : xarray.Dataset or mapping
+        A result of :func:`frictionstage.simulate.simulate`, or its trajectory columns
+        (``time``, ``x_m``, ..., ``contact_force_1_N``, ...) as arrays.
+    title : str, optional
+        Figure title.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+    """
+    names = [n for n in ds if n in ("time", "time_s") or str(n).endswith(("_m", "_rad", "_N"))]
+    names += [n for n in ("vx_m_s", "vy_m_s", "omega_rad_s") if n in ds]
+    ds = {name: np.asarray(getattr(ds[name], "values", ds[name])) for name in names}
+    t = ds.get("time", ds.get("time_s"))
+    if t is None:
+        raise ParameterError("quick look: the run has no time column")
+    t_scale, t_unit = _scaled(t, ((1.0, "s"), (1e3, "ms"), (1e6, "µs")))
+    fig = _new_figure((7.5, 8.0))
+    axes = fig.subplots(3, 1, sharex=True)
+    pos = np.concatenate([ds["x_m"], ds["y_m"]])
+    p_scale, p_unit = _scaled(pos, _LENGTH)
+    a_scale, a_unit = _scaled(ds["theta_rad"], _ANGLE)
+    ax = axes[0]
+    ax.plot(t * t_scale, ds["x_m"] * p_scale, label="x")
+    ax.plot(t * t_scale, ds["y_m"] * p_scale, label="y")
+    ax.set_ylabel(f"position [{p_unit}]")
+    twin = ax.twinx()
+    twin.plot(t * t_scale, ds["theta_rad"] * a_scale, "k:", label="θ")
+    twin.set_ylabel(f"rotation θ [{a_unit}]")
+    ax.legend(handles=[*ax.get_lines(), *twin.get_lines()], loc="best", fontsize=8)
+    vel = np.concatenate([ds["vx_m_s"], ds["vy_m_s"]])
+    v_scale, v_unit = _scaled(vel, _SPEED)
+    w_scale, w_unit = _scaled(ds["omega_rad_s"], _RATE)
+    ax = axes[1]
+    ax.plot(t * t_scale, ds["vx_m_s"] * v_scale, label="vx")
+    ax.plot(t * t_scale, ds["vy_m_s"] * v_scale, label="vy")
+    ax.set_ylabel(f"velocity [{v_unit}]")
+    twin = ax.twinx()
+    twin.plot(t * t_scale, ds["omega_rad_s"] * w_scale, "k:", label="ω")
+    twin.set_ylabel(f"angular velocity ω [{w_unit}]")
+    ax.legend(handles=[*ax.get_lines(), *twin.get_lines()], loc="best", fontsize=8)
+    ax = axes[2]
+    j = 1
+    while f"contact_force_{j}_N" in ds:
+        ax.plot(t * t_scale, ds[f"contact_force_{j}_N"], label=f"actuator {j}")
+        j += 1
+    ax.set_ylabel("normal contact force [N]")
+    ax.set_xlabel(f"time [{t_unit}]")
+    ax.legend(loc="best", fontsize=8, ncol=2)
+    for a in axes:
+        a.grid(True, alpha=0.3)
+    fig.suptitle(title or "stage pose, velocity and contact forces")
     return fig

@@ -957,7 +957,10 @@ def to_mat(ds: xr.Dataset, path: str | Path) -> None:
 
     Variables: ``t`` (column), ``x`` (one row per sample, the ``d77.m`` states in its
     order, then the model options' own), ``state_names``, the per-sample columns by name
-    (``x_m``, ``contact_force_1_N``, ...), ``contact`` and the events.
+    (``x_m``, ``contact_force_1_N``, ...), ``contact``, the events, ``event_kind_legend``
+    (what each ``event_kind`` code means), ``units`` (a struct: each column's unit),
+    ``parameters`` (a struct: the stage parameters in SI units) and ``problem_toml`` (the
+    whole problem, as ``problem.toml`` holds it).
     """
     from scipy.io import savemat
 
@@ -970,7 +973,19 @@ def to_mat(ds: xr.Dataset, path: str | Path) -> None:
         "event_actuator": ds["event_actuator"].values[:, None],
         "event_kind": ds["event_kind"].values[:, None],
     }
+    units: dict[str, str] = {"t": "s"}
     for name, var in ds.data_vars.items():
         if var.dims == ("time",):
             out[name] = var.values[:, None]
+            units[name] = str(var.attrs.get("units", ""))
+    out["units"] = units
+    out["event_kind_legend"] = np.array([f"{int(k)}: {k.name.lower()}" for k in EventKind])
+    if "problem" in ds.attrs:
+        problem = problem_of(ds)
+        out["parameters"] = {
+            k: (np.asarray(v, dtype=float) if isinstance(v, (list, tuple)) else v)
+            for k, v in problem.parameters.to_dict().items()
+            if v is not None
+        }
+        out["problem_toml"] = ds.attrs["problem"]
     savemat(str(path), out, do_compression=True)

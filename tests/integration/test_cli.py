@@ -5,6 +5,7 @@ import json
 import subprocess
 import sys
 
+import numpy as np
 import pytest
 
 CLI = [sys.executable, "-m", "frictionstage.cli"]
@@ -481,3 +482,28 @@ def test_output_folder_is_a_normal_folder(tmp_path):
     r = run("simulate", "--directions", "0", "0", "0", "--duration", "1e-4", "--out", str(out))
     assert r.returncode == 0
     assert out.stat().st_mode & 0o055  # readable by others, as the umask allows
+
+
+def test_simulate_writes_netcdf_mat_with_parameters_and_a_quick_look(tmp_path):
+    import scipy.io
+    import xarray as xr
+
+    out = tmp_path / "run"
+    r = run("simulate", "--directions", "75", "135", "15", "--duration", "2e-3",
+            "--set", "kz=2e7", "--mat", "--netcdf", "--out", str(out))  # fmt: skip
+    assert r.returncode == 0, r.stderr
+    assert (out / "quicklook.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    ds = xr.open_dataset(out / "trajectory.nc")
+    assert ds["x_m"].attrs["units"] == "m" and ds.sizes["time"] == 2001
+    m = scipy.io.loadmat(out / "trajectory.mat", squeeze_me=True)
+    assert float(m["parameters"]["contact_stiffness"]) == 2e7
+    assert str(m["units"]["x_m"]) == "m" and str(m["units"]["t"]) == "s"
+    legend = [str(s).strip() for s in m["event_kind_legend"]]
+    assert legend[:2] == ["0: contact_end", "1: contact_start"]
+    # the legend explains every code that occurs
+    codes = {int(k) for k in np.atleast_1d(m["event_kind"])}
+    assert codes and codes <= {int(s.split(":")[0]) for s in legend}
+    np.testing.assert_array_equal(np.ravel(m["x_m"]), ds["x_m"].values)
+    quiet = run("simulate", "--duration", "1e-3", "--no-plot", "--out", str(tmp_path / "q"))
+    assert quiet.returncode == 0, quiet.stderr
+    assert not (tmp_path / "q" / "quicklook.png").exists()
