@@ -68,18 +68,52 @@ def test_failures_become_status_codes():
     err = run_case(BASE, {}, 1e-3, derived=(broken,))
     assert err["status"] == CaseStatus.ERROR
     assert err["error"] == "ZeroDivisionError: on purpose"
+
+    @derived_output("wordy", units="m")
+    def wordy(case):
+        raise ValueError("first line\n" + "the friction force flips sign with the slip " * 20)
+
+    long = run_case(BASE, {}, 1e-3, derived=(wordy,))
+    assert long["error"].startswith("ValueError: first line\nthe friction")
+    assert long["error"].endswith("with the slip ") and len(long["error"]) > 900  # in full
     assert "x_m" not in err  # a failed case keeps no half result
+
+
+def test_physics_outputs_are_built_in():
+    duration = 4e-3
+    out = run_case(BASE, {}, duration)
+    cycles = duration * BASE.drive.frequency
+    assert cycles == pytest.approx(4.0)
+    step = math.hypot(out["x_m"], out["y_m"])
+    assert out["displacement_m"] == step
+    assert out["per_cycle_step_m"] == pytest.approx(step / cycles)
+    assert out["speed_m_s"] == pytest.approx(out["per_cycle_step_m"] / BASE.period)
+    assert out["per_cycle_rotation_rad"] == pytest.approx(out["theta_rad"] / cycles)
+    # the peaks: the drive's voltages over a period, and the contact force of the run
+    t = np.linspace(0.0, BASE.period, 4001)
+    volts = np.abs(BASE.drive.voltages(BASE.parameters, t)).max()
+    assert out["peak_element_voltage_V"] == pytest.approx(volts, rel=1e-4)
+    assert out["peak_element_voltage_V"] > 1.5 * BASE.drive.amplitude  # the elements add up
+    later = summary(simulate(BASE, duration + BASE.period, keep_samples=False))
+    assert len(out["peak_contact_force_N"]) == 3
+    peaks = zip(out["peak_contact_force_N"], later["peak_contact_force_N"], strict=True)
+    for mine, theirs in peaks:
+        assert mine == pytest.approx(theirs, rel=0.02)  # 256 samples per period against 1 us
+    # no contact, no force
+    apart = run_case(BASE, {"drive.amplitude": 1.0}, duration)
+    assert apart["peak_contact_force_N"] == [0.0, 0.0, 0.0]
 
 
 def test_derived_outputs():
     duration = 4e-3
-    out = run_case(
-        BASE, {}, duration, derived=(DERIVED["per_cycle_step_m"], DERIVED["per_cycle_rotation_rad"])
-    )
-    cycles = duration * BASE.drive.frequency
-    assert cycles == pytest.approx(4.0)
-    assert out["per_cycle_step_m"] == pytest.approx(math.hypot(out["x_m"], out["y_m"]) / cycles)
-    assert out["per_cycle_rotation_rad"] == pytest.approx(out["theta_rad"] / cycles)
+
+    @derived_output("x_speed_m_s", units="m/s")
+    def x_speed(case):
+        return case.outputs["x_m"] / case.duration
+
+    out = run_case(BASE, {}, duration, derived=(x_speed,))
+    assert out["x_speed_m_s"] == out["x_m"] / duration
+    assert "per_cycle_step_m" not in DERIVED  # built in now
     hook = resolve_derived("study_hooks:slow")
     assert hook.name == "slow"
     with pytest.raises(Exception, match="cannot import"):

@@ -111,3 +111,14 @@ def test_damaged_store_is_named(tmp_path):
     shutil.rmtree(tmp_path / "s" / "status")
     with pytest.raises(ParameterError, match="damaged"):
         StudyStore.open(tmp_path / "s", study)
+
+
+def test_error_messages_are_stored_in_full(tmp_path):
+    study = load_study(ISSUE_STUDY)
+    store = StudyStore.open(tmp_path / "s", study)
+    message = "SimulationError: the friction force flips sign with the slip; " * 40 + "end."
+    with store.locked():
+        store.write([fake(0, 1e-6), fake(3, 0.0, status=2, error=message)])
+    ds = xr.open_zarr(tmp_path / "s", chunks=None)
+    assert str(ds.error.values[3]) == message and len(message) > 2000
+    assert str(ds.error.values[0]) == "" and str(ds.error.values[5]) == ""

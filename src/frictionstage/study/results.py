@@ -14,15 +14,18 @@ the others.  Register one by name::
 
     from frictionstage.study import register_derived
 
-    @register_derived("speed_m_s", units="m/s", long_name="mean speed over the run")
-    def speed(case):            # case: CaseResult (problem, duration, outputs)
-        return math.hypot(case.outputs["x_m"], case.outputs["y_m"]) / case.duration
+    @register_derived("x_speed_m_s", units="m/s", long_name="mean x speed over the run")
+    def x_speed(case):          # case: CaseResult (problem, duration, outputs)
+        return case.outputs["x_m"] / case.duration
 
-and name it in the study file: ``[study] derived = ["speed_m_s"]``.  A function in any
+and name it in the study file: ``[study] derived = ["x_speed_m_s"]``.  A function in any
 importable module is named ``"package.module:function"`` (its name is the output's name; give
 it ``units`` and ``long_name`` attributes, or decorate it with :func:`derived_output`).  The
-workers import the module, so on a cluster it must be installed there too.  Built in:
-``per_cycle_step_m`` and ``per_cycle_rotation_rad``.
+workers import the module, so on a cluster it must be installed there too.
+
+The physics an engineer reads first is built in (:data:`OUTPUTS`): the resultant
+displacement, the step and rotation per drive cycle, the mean speed, the peak contact force
+of each actuator and the peak element voltage.
 """
 
 from __future__ import annotations
@@ -124,6 +127,18 @@ OUTPUTS: tuple[Output, ...] = (
     Output("vy_m_s", "float", "m/s", "final stage y velocity v_sy"),
     Output("omega_rad_s", "float", "rad/s", "final stage angular velocity"),
     Output("direction_deg", "float", "deg", "direction of the displacement (NaN: no motion)"),
+    Output("displacement_m", "float", "m", "resultant stage displacement |(x, y)|"),
+    Output("per_cycle_step_m", "float", "m", "stage displacement per drive cycle |(x, y)|/cycles"),
+    Output("speed_m_s", "float", "m/s", "mean stage speed: step per cycle / drive period"),
+    Output("per_cycle_rotation_rad", "float", "rad", "stage rotation per drive cycle theta/cycles"),
+    Output(
+        "peak_contact_force_N",
+        "float",
+        "N",
+        "peak normal contact force of each actuator over one drive period after the run",
+        per_actuator=True,
+    ),
+    Output("peak_element_voltage_V", "float", "V", "peak |voltage| of any element over a period"),
     Output("contact_periods", "int", "", "contact periods of each actuator", per_actuator=True),
     Output("energy_residual_J", "float", "J", "input work - dissipated - stored change"),
     Output(
@@ -282,20 +297,6 @@ def resolve_derived(ref: str) -> DerivedOutput:
     )
 
 
-@register_derived(
-    "per_cycle_step_m", units="m", long_name="stage displacement per drive cycle |(x, y)| / cycles"
-)
-def _per_cycle_step(case: CaseResult) -> float:
-    return math.hypot(case.outputs["x_m"], case.outputs["y_m"]) / case.cycles
-
-
-@register_derived(
-    "per_cycle_rotation_rad", units="rad", long_name="stage rotation per drive cycle theta / cycles"
-)
-def _per_cycle_rotation(case: CaseResult) -> float:
-    return case.outputs["theta_rad"] / case.cycles
-
-
 # ---------------------------------------------------------------------------- one case
 _WARM: set[Any] = set()
 
@@ -341,7 +342,6 @@ def _final_outputs(problem: Problem, duration: float) -> dict[str, Any]:
         stepper.advance_to(duration, sampler=sampler)
     else:
         stepper.advance_to(duration)
-    wall = time.perf_counter() - wall0
     lay = stepper.layout
     y = stepper.full_state
     mode = stepper.contact
@@ -352,6 +352,11 @@ def _final_outputs(problem: Problem, duration: float) -> dict[str, Any]:
     pose = stepper.pose
     vel = stepper.velocity
     stats = stepper.statistics
+    displacement = math.hypot(float(pose[0]), float(pose[1]))
+    cycles = duration / problem.period
+    # After the final values are read: the stepper goes on for one period to find the peaks.
+    peak_force = _peak_contact_force(stepper, problem)
+    wall = time.perf_counter() - wall0
     return {
         "x_m": float(pose[0]),
         "y_m": float(pose[1]),
@@ -360,6 +365,12 @@ def _final_outputs(problem: Problem, duration: float) -> dict[str, Any]:
         "vy_m_s": float(vel[1]),
         "omega_rad_s": float(vel[2]),
         "direction_deg": math.degrees(math.atan2(yy, x)) if moved else math.nan,
+        "displacement_m": displacement,
+        "per_cycle_step_m": displacement / cycles,
+        "speed_m_s": displacement / duration,
+        "per_cycle_rotation_rad": float(pose[2]) / cycles,
+        "peak_contact_force_N": peak_force,
+        "peak_element_voltage_V": peak_element_voltage(problem),
         "contact_periods": [int(v) for v in periods],
         "energy_residual_J": energy.balance_residual_J,
         "unexplained_energy_residual_J": energy.unexplained_residual_J,
@@ -371,6 +382,62 @@ def _final_outputs(problem: Problem, duration: float) -> dict[str, Any]:
         "free_flight_phases": stats["free_flight_phases"],
         "wall_time_s": wall,
     }
+
+
+#: Samples per drive period for the peak contact force and the peak element voltage.
+PEAK_SAMPLES_PER_PERIOD = 256
+
+
+def _peak_contact_force(stepper: Any, problem: Problem) -> list[float]:
+    """The largest normal contact force of each actuator over one drive period run on from
+    the stepper's state, sampled :data:`PEAK_SAMPLES_PER_PERIOD` times [N] (NaN if that
+    period cannot be integrated; the case's own values are already taken)."""
+    from frictionstage.engine.integrate import LI_NEXT_SAMPLE
+    from frictionstage.engine.model import normal_forces
+    from frictionstage.stepping import Sampler, SimulationError
+
+    peak = np.asarray(stepper.contact_forces, dtype=float)
+
+    def take(t: np.ndarray, y: np.ndarray, mode: np.ndarray) -> None:
+        nonlocal peak
+        forces = normal_forces(y, mode, problem.parameters, problem.model)
+        peak = np.maximum(peak, forces.max(axis=0))
+
+    t0 = stepper.time
+    n = PEAK_SAMPLES_PER_PERIOD
+    sampler = Sampler(t0, problem.period / n, n + 2, take)
+    stepper._ws.ls_i[LI_NEXT_SAMPLE] = 1  # sample 0 is the state already taken
+    try:
+        stepper.advance_to(t0 + problem.period, sampler=sampler)
+    except (SimulationError, ParameterError):
+        return [math.nan] * len(peak)
+    return [float(v) for v in peak]
+
+
+_VOLTAGE_PEAKS: dict[Any, float] = {}
+
+
+def peak_element_voltage(problem: Problem) -> float:
+    """The largest magnitude of any element's drive voltage over one drive period [V],
+    from :data:`PEAK_SAMPLES_PER_PERIOD` samples (eight times as many for a harmonic drive,
+    which is evaluated in one array operation)."""
+    drive, params = problem.drive, problem.parameters
+    try:
+        key = (drive, params)
+        hash(key)
+    except TypeError:
+        key = None
+    if key is not None and key in _VOLTAGE_PEAKS:
+        return _VOLTAGE_PEAKS[key]
+    harmonic = drive.compiled(params).harmonic is not None  # type: ignore[union-attr]
+    n = PEAK_SAMPLES_PER_PERIOD * (8 if harmonic else 1)
+    t = np.arange(n) * (problem.period / n)
+    peak = float(np.max(np.abs(drive.voltages(params, t))))  # type: ignore[union-attr]
+    if key is not None:
+        if len(_VOLTAGE_PEAKS) > 256:
+            _VOLTAGE_PEAKS.clear()
+        _VOLTAGE_PEAKS[key] = peak
+    return peak
 
 
 def run_case(
@@ -433,7 +500,7 @@ def run_case(
 def _failed(status: CaseStatus, message: str, t0: float, setup: float) -> dict[str, Any]:
     return {
         "status": int(status),
-        "error": message.splitlines()[0] if message else status.message,
+        "error": message or status.message,
         "wall_time_s": time.perf_counter() - t0 - setup,
         "setup_s": setup,
     }

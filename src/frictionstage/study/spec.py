@@ -15,7 +15,7 @@ A study file is TOML::
     [study]
     duration = 0.02                        # [s]; or give "duration" as an axis
     sampling = "grid"                      # or "random" / "latin-hypercube" (n = ..., seed = ...)
-    derived = ["per_cycle_step_m"]         # optional extra outputs (frictionstage.study.results)
+    derived = ["module:function"]          # optional extra outputs (frictionstage.study.results)
 
     [axes]                                 # dotted paths (Problem.with_values) or "duration"
     "drive.amplitude" = [100.0, 125.0, 150.0]
@@ -74,7 +74,7 @@ DURATION_AXIS = "duration"
 #: so that any case's values are found without drawing those of the cases before it.
 VARIATE_BLOCK = 4096
 #: Format of the canonical description (its fingerprint identifies a store's study).
-SPEC_FORMAT = 1
+SPEC_FORMAT = 2
 
 _STUDY_KEYS = ("duration", "sampling", "n", "seed", "derived")
 _TOP_KEYS = ("title", "plugins", "problem", "study", "axes", "zip")
@@ -785,8 +785,11 @@ def parse_study(
         derived = [derived]
     if not isinstance(derived, list) or not all(isinstance(d, str) for d in derived):
         raise ParameterError(f"{source} [study] derived: must be a list of names")
-    from frictionstage.study.results import registered_outputs
+    from frictionstage.study.results import OUTPUTS, registered_outputs
 
+    # A name that has become a built-in output (per_cycle_step_m) is computed anyway.
+    builtin = {o.name for o in OUTPUTS}
+    derived = [d for d in derived if d not in builtin]
     derived = [*derived, *(n for n in registered_outputs() if n not in derived)]
     for ref in derived:
         try:

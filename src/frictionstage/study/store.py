@@ -64,10 +64,11 @@ REPORT_FILE = "report.html"
 COMMAND = "study"
 #: Cases per chunk along ``case`` (at most).
 CHUNK_CASES = 16384
-#: Error messages are kept to this many characters (fixed-width text, as xarray itself writes
-#: text to Zarr; it reads back as NumPy ``<U`` arrays that every xarray operation takes).
-ERROR_CHARS = 300
-#: Cases per chunk of the ``error`` variable (fixed-width text is large before compression).
+#: Text outputs (``error``) are Zarr variable-length UTF-8 strings: a message is stored in
+#: full, however long, and an empty one costs nothing (xarray reads them back as NumPy
+#: strings).
+TEXT_DTYPE = str
+#: Cases per chunk of the ``error`` variable.
 ERROR_CHUNK_CASES = 2048
 #: The history of runs kept in study.json.
 MAX_RUNS_KEPT = 50
@@ -477,7 +478,7 @@ def _column(out: Output, results: list[dict[str, Any]], n_act: int) -> np.ndarra
     if out.kind == "int":
         dtype = np.int8 if out.name in ("status", "attempts") else np.int64
         return np.asarray(vals, dtype=dtype)
-    return np.asarray([str(v)[:ERROR_CHARS] for v in vals], dtype=f"<U{ERROR_CHARS}")
+    return np.asarray([str(v) for v in vals], dtype=object)
 
 
 # ---------------------------------------------------------------------------- creation
@@ -545,7 +546,7 @@ def _initialise(folder: Path, study: Study) -> None:
                 attrs.update(_status_attrs())
             if coord_attr:
                 attrs["coordinates"] = coord_attr
-            dtype = {"float": "float64", "int": "int64", "str": f"<U{ERROR_CHARS}"}[out.kind]
+            dtype = {"float": "float64", "int": "int64", "str": TEXT_DTYPE}[out.kind]
             if out.name in ("status", "attempts"):
                 dtype = "int8"
             shape, chunks, dims = (n,), (chunk,), ("case",)
