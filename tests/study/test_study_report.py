@@ -1,14 +1,15 @@
-"""The report: self-contained HTML that names the axes, plots every output against every axis
-and lists the failures; rendered in headless Chromium without JavaScript errors."""
+"""The report: self-contained HTML, physics first in engineering units, heat maps for grids and
+a scatter matrix for sampled studies, failed cases marked with their full messages, rounding
+noise listed as constant; rendered in headless Chromium without JavaScript errors."""
 
 import re
 import shutil
 import subprocess
 
+import numpy as np
 import pytest
 
 from frictionstage.study import StudyStore, parse_study, render_report, run_case, write_report
-from frictionstage.study.report import PLOTTED_OUTPUTS
 
 CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")
 needs_chromium = pytest.mark.skipif(CHROMIUM is None, reason="chromium is not installed")
@@ -49,6 +50,11 @@ LHS = {
 }
 
 
+LONG_ERROR = (
+    "SimulationError: on purpose <&>\n" + "the friction force flips sign with the slip " * 12
+)
+
+
 @pytest.fixture(scope="module")
 def grid_report(tmp_path_factory):
     path = tmp_path_factory.mktemp("grid") / "store"
@@ -56,31 +62,86 @@ def grid_report(tmp_path_factory):
     return write_report(path)
 
 
-def test_report_plots_each_output_against_each_axis(grid_report):
+def test_grid_report_puts_physics_first_with_units_heat_maps_and_the_failed_case(grid_report):
     text = grid_report.read_text()
     assert text.startswith("<!DOCTYPE html>")
     assert "grid &lt;report&gt; test" in text  # escaped
-    for axis in GRID["axes"]:
-        assert text.count(f"against <b>{axis}</b>") == len(PLOTTED_OUTPUTS)
-    assert text.count("<svg") == 3 * len(PLOTTED_OUTPUTS)
-    assert "<polyline" in text  # lines for a grid
-    # the failed case: listed with its (escaped) message, and left out of the plots
-    assert "SimulationError: on purpose &lt;&amp;&gt;" in text
-    assert re.search(r"<td>4</td><td>125</td><td>0.1</td><td>thesis</td>", text)
+    assert text.index("<h2>Physics</h2>") < text.index('id="diagnostics"')
+    # the physics, in engineering units, on the axes, in the legends and in the table
+    for label in ("mean speed [mm/s]", "step per cycle [µm]", "peak contact force [N]",
+                  "peak element voltage [V]", "drive.amplitude [V]"):  # fmt: skip
+        assert label in text, label
+    assert "drive.amplitude = 100 V" in text  # a legend carries its unit
+    assert not re.search(r"e-0?\d</text>", text)  # no SI e-notation on an axis
+    # three axes, two of them with most values: a heat map per law (the third axis)
+    varying = re.findall(r'<section class="output" data-output="(\w+)"', text)
+    assert "speed_m_s" in varying and "peak_contact_force_N" in varying
+    assert text.count('class="chart heat"') == 2 * len(varying)
+    assert "heat map: mean speed [mm/s] at model.friction = lugre" in text
+    # drives at 60 deg translate: the rotation is rounding, the direction constant
+    for name in ("theta_rad", "per_cycle_rotation_rad", "direction_deg"):
+        assert name not in varying
+        assert f"<code>{name}</code>" in text.split('id="constant"')[1].split("</table>")[0]
+    corr = text.split("Correlation of each output")[1].split("</table>")[0]
+    assert "final rotation" not in corr and "mean speed" in corr
+    # the failed case: marked in every chart and heat map, linked to its full message
+    marks = text.count('href="#case-4"')
+    assert marks == len(varying) * 4  # its heat map (of its law) and 3 charts per output
+    assert "FAILED (simulation failed): SimulationError: on purpose &lt;&amp;&gt;" in text
+    assert re.search(r'<tr id="case-4"><td>4</td><td>125</td><td>0.1</td><td>thesis</td>', text)
+    assert (
+        "1 of 12 cases failed: 1 &times; <q>SimulationError: on purpose &lt;&amp;&gt;</q>" in text
+    )
+    # hovering a point shows the case's values
+    assert re.search(
+        r"<title>case 0: drive.amplitude = 100 V, [^<]*\nmean speed = [\d.]+ mm/s", text
+    )
+    assert "Solver diagnostics" in text and "accepted steps" in text
     assert "# the study file" in text
     # offline: nothing is fetched
     assert not re.search(r"""(src|href)=["']?(https?:)?//""", text)
 
 
-def test_random_sampling_gives_scatter_and_correlations(tmp_path):
+def test_random_sampling_gives_a_scatter_matrix_and_correlations(tmp_path):
     filled_store(tmp_path / "s", LHS)
     text = render_report(tmp_path / "s")
-    assert "<polyline" not in text and 'stroke-linecap="round"' in text
+    assert "<polyline" not in text and "chart heat" not in text
+    assert 'aria-label="scatter matrix"' in text
+    assert "contact_stiffness [MN/m]" in text and "gap [µm]" in text
     assert "Correlation of each output with each axis" in text
     # the gap sets whether and how hard the tips reach the stage: x follows it
-    row = re.search(r"<tr><th>x_m</th>(.*?)</tr>", text).group(1)
+    row = re.search(r'<tr data-output="x_m"><th>final x</th>(.*?)</tr>', text).group(1)
     values = [float(v) for v in re.findall(r">([+-]\d\.\d\d)<", row)]
     assert len(values) == 2 and abs(values[1]) > 0.9
+    # the drive is the same in every case: its peak voltage is constant
+    assert "<code>peak_element_voltage_V</code>" in text.split('id="constant"')[1]
+
+
+def test_long_errors_are_shown_in_full(tmp_path):
+    study = parse_study(GRID)
+    store = StudyStore.open(tmp_path / "s", study)
+    with store.locked():
+        store.write([{"index": 2, "status": 2, "error": LONG_ERROR, "attempts": 1}])
+    text = render_report(tmp_path / "s")
+    assert text.count("with the slip ") >= 12  # the table, never cut
+
+
+def test_rounding_noise_is_constant_and_real_spread_is_not():
+    from frictionstage.study.report import _constant, display_unit
+
+    rng = np.random.default_rng(0)
+    assert _constant(rng.normal(0, 1e-19, 12), "rad")  # theta of a pure translation
+    assert _constant(60.0 + rng.normal(0, 8e-14, 12), "deg")
+    assert _constant(np.full(5, 326.3), "V")
+    assert _constant(np.full(5, np.nan), "deg")
+    assert _constant(1.4e-6 * (1 + 0.01 * rng.normal(size=12)), "m") is None
+    assert _constant(74.9 + 0.004 * rng.normal(size=12), "deg") is None
+    assert display_unit("m", np.array([2e-5])).label == "µm"
+    assert display_unit("m", np.array([1.4e-6, 9e-7])).label == "µm"
+    assert display_unit("m", np.array([4e-7])).label == "nm"
+    assert display_unit("m/s", np.array([1.4e-3])).label == "mm/s"
+    assert display_unit("rad", np.array([1.1e-5])).label == "µrad"
+    assert display_unit("N", np.array([133.0])).label == "N"
 
 
 def chromium(*args, user_dir):
@@ -107,15 +168,21 @@ def test_report_renders_in_chromium_without_javascript_errors(grid_report, tmp_p
     for axis in GRID["axes"]:
         assert f"<b>{axis}</b>" in dom
     # the script ran: it counted the sections it shows
-    assert f"{len(PLOTTED_OUTPUTS)} of {len(PLOTTED_OUTPUTS)} outputs shown" in dom
+    n = len(re.findall(r'<section class="output"', dom))
+    assert n >= 5 and f"{n} of {n} outputs shown" in dom
+    assert "FAILED (simulation failed)" in dom  # the hover text of the failed case
     shot = tmp_path / "report.png"
-    r = chromium("--window-size=1200,1600", f"--screenshot={shot}", url, user_dir=tmp_path / "u2")
+    r = chromium("--window-size=1400,1600", f"--screenshot={shot}", url, user_dir=tmp_path / "u2")
     assert r.returncode == 0 and shot.is_file()
     import matplotlib.image
 
     pixels = matplotlib.image.imread(shot)[..., :3]
     assert pixels.std() > 0.05  # not blank: charts and text
     assert (pixels.min(axis=2) < 0.5).mean() > 0.005  # some dark ink
+    red = (pixels[..., 0] > 0.7) & (pixels[..., 1] < 0.3) & (pixels[..., 2] < 0.3)
+    assert red.sum() > 50  # the failed case's crosses (and the failure line) are drawn
+    viridis = (pixels[..., 2] > 0.3) & (pixels[..., 0] < 0.35) & (pixels[..., 1] < 0.2)
+    assert viridis.sum() > 200  # the dark end of a heat map
 
 
 @needs_chromium
@@ -131,8 +198,10 @@ def test_large_store_plots_a_subset(tmp_path, monkeypatch):
     from frictionstage.study import report
 
     monkeypatch.setattr(report, "MAX_PLOTTED", 5)
+    monkeypatch.setattr(report, "MAX_HOVER", 3)
     filled_store(tmp_path / "s", LHS)
     text = render_report(tmp_path / "s")
     assert "Plotted: 5 of the 16 cases" in text
+    assert "the points carry no hover text" in text
     points = re.findall(r'<path d="((?:M[-\d.]+ [-\d.]+h0)+)"', text)
     assert points and all(p.count("h0") == 5 for p in points)

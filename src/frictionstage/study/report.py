@@ -1,13 +1,24 @@
 """The study's report: one self-contained HTML file (inline SVG and a few lines of script),
-readable offline.
+readable offline, physics first.
 
-For every output (final pose, direction, derived outputs, energy residual, solver steps,
-wall time) it plots the output against every axis: lines for a grid (one line per
-combination of the other axes, or their mean and range when there are many), points for
-random and latin-hypercube sampling.  A table gives the correlation of each output with each
-numeric axis (for a tolerance study: which tolerance matters).  Then the failed cases with
-their messages, the history of runs and the study file.  A large study is plotted from an
-evenly spread subset of its cases (the report says how many).
+1. The counts, and the failures summarised by their first lines.
+2. The physics: mean speed, step per cycle, resultant displacement and its direction,
+   rotation per cycle, peak contact force and peak element voltage, then the final pose and
+   any derived outputs, each in an engineering unit chosen for its size (nm, µm, mm/s, µrad,
+   N, V).  A grid of two axes (or more, with few combinations of the rest) gets a heat map
+   per output; every grid gets lines against each axis (one per combination of the other
+   axes, or their mean and range when there are many); a sampled study gets a scatter
+   matrix of its axes and outputs, and points against each axis.  Failed cases are marked
+   where they would be (a red cross; hover shows the full error, a click goes to the case in
+   the table), and hovering a point or a cell shows its values.
+3. The outputs that do not vary beyond rounding (relative to their own size, or below what
+   the quantity can resolve, such as a rotation of 1e-19 rad) are listed as constant, and
+   are neither plotted nor correlated.
+4. The correlation of each varying output with each numeric axis.
+5. The solver diagnostics (energy balance, steps, events, wall time), the failed cases with
+   their full messages, the history of runs and the study file.
+
+A large study is plotted from an evenly spread subset of its cases (the report says how many).
 """
 
 from __future__ import annotations
@@ -16,6 +27,7 @@ import html
 import json
 import math
 from collections.abc import Sequence
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -23,24 +35,58 @@ import numpy as np
 
 from frictionstage.study.results import CaseStatus
 
-__all__ = ["write_report", "render_report", "PLOTTED_OUTPUTS"]
+__all__ = ["write_report", "render_report", "PHYSICS_OUTPUTS", "DIAGNOSTIC_OUTPUTS"]
 
-#: The outputs plotted, in order (derived outputs come after ``direction_deg``).
-PLOTTED_OUTPUTS = (
-    "x_m",
-    "y_m",
-    "theta_rad",
-    "direction_deg",
-    "energy_residual_J",
-    "solver_steps",
-    "wall_time_s",
-)
+#: The physics outputs, in the order of the report, with their readable names (derived
+#: outputs follow them).
+PHYSICS_OUTPUTS: dict[str, str] = {
+    "speed_m_s": "mean speed",
+    "per_cycle_step_m": "step per cycle",
+    "displacement_m": "resultant displacement",
+    "direction_deg": "direction of motion",
+    "per_cycle_rotation_rad": "rotation per cycle",
+    "peak_contact_force_N": "peak contact force (largest actuator)",
+    "peak_element_voltage_V": "peak element voltage",
+    "x_m": "final x",
+    "y_m": "final y",
+    "theta_rad": "final rotation",
+}
+#: The outputs of a sampled study's scatter matrix (beside the axes and derived outputs).
+MATRIX_OUTPUTS = (
+    "speed_m_s", "direction_deg", "per_cycle_rotation_rad", "peak_contact_force_N",
+    "peak_element_voltage_V",
+)  # fmt: skip
+#: The solver diagnostics, with their readable names.
+DIAGNOSTIC_OUTPUTS: dict[str, str] = {
+    "energy_residual_J": "energy balance residual",
+    "unexplained_energy_residual_J": "unexplained energy residual",
+    "input_work_J": "work done by the drive",
+    "solver_steps": "accepted steps",
+    "rejected_steps": "rejected steps",
+    "rhs_evaluations": "right-hand side evaluations",
+    "contact_events": "contact switches",
+    "free_flight_phases": "closed-form free-flight phases",
+    "contact_periods": "contact periods (all actuators)",
+    "wall_time_s": "wall time per case",
+    "attempts": "attempts",
+}
 #: At most this many cases are plotted (an evenly spread subset of a larger study).
 MAX_PLOTTED = 20_000
+#: Up to this many plotted cases, every point carries its values for hovering.
+MAX_HOVER = 1_500
 #: At most this many lines per grid chart; beyond, the mean and range are drawn.
 MAX_LINES = 10
+#: At most this many heat maps per output (one per combination of the other axes).
+MAX_PANELS = 6
+#: At most this many variables in a scatter matrix.
+MAX_MATRIX = 7
 #: At most this many failed cases are listed.
 MAX_FAILURES = 200
+#: An output whose spread is below this fraction of its magnitude is constant (rounding).
+RELATIVE_ROUNDING = 1e-9
+#: Magnitudes [SI unit] below which a quantity is zero but for rounding (a rotation of
+#: 1e-19 rad, a displacement of 1e-19 m).
+RESOLUTION = {"m": 1e-15, "m/s": 1e-15, "rad": 1e-12, "rad/s": 1e-12, "N": 1e-9, "V": 1e-9}
 
 _W, _H = 330, 230
 _ML, _MR, _MT, _MB = 62, 12, 12, 44
@@ -48,197 +94,164 @@ _COLORS = (
     "#1f77b4", "#ff7f0e", "#2ca02c", "#d62728", "#9467bd",
     "#8c564b", "#e377c2", "#7f7f7f", "#bcbd22", "#17becf",
 )  # fmt: skip
+_FAIL = "#d62728"
+# viridis at nine stops
+_VIRIDIS = (
+    (68, 1, 84), (71, 45, 123), (59, 82, 139), (44, 114, 142), (33, 145, 140),
+    (39, 173, 129), (92, 200, 99), (170, 220, 50), (253, 231, 37),
+)  # fmt: skip
 
 
 def _e(text: Any) -> str:
     return html.escape(str(text), quote=True)
 
 
-def _fmt(v: float) -> str:
+# ---------------------------------------------------------------------------- units
+#: Engineering units per SI unit: (largest magnitude below which it is used, unit, factor).
+_SCALES: dict[str, tuple[tuple[float, str, float], ...]] = {
+    "m": ((1e-6, "nm", 1e9), (1e-3, "µm", 1e6), (1.0, "mm", 1e3)),
+    "m/s": ((1e-3, "µm/s", 1e6), (1.0, "mm/s", 1e3)),
+    "rad": ((1e-3, "µrad", 1e6), (1.0, "mrad", 1e3)),
+    "rad/s": ((1e-3, "µrad/s", 1e6), (1.0, "mrad/s", 1e3)),
+    "s": ((1e-3, "µs", 1e6), (1.0, "ms", 1e3)),
+    "N": ((1e-3, "µN", 1e6), (1.0, "mN", 1e3)),
+    "J": ((1e-9, "pJ", 1e12), (1e-6, "nJ", 1e9), (1e-3, "µJ", 1e6), (1.0, "mJ", 1e3)),
+    "N/m": ((1e3, "N/m", 1.0), (1e6, "kN/m", 1e-3), (1e9, "MN/m", 1e-6)),
+}
+
+
+@dataclass(frozen=True)
+class Unit:
+    """A display unit: ``value_in_unit = si_value * factor``."""
+
+    label: str
+    factor: float = 1.0
+
+    def __call__(self, v: Any) -> Any:
+        return np.asarray(v, dtype=float) * self.factor
+
+    def text(self, si_value: float) -> str:
+        return f"{_num(float(si_value) * self.factor)} {self.label}".rstrip()
+
+
+def display_unit(units: str, values: np.ndarray) -> Unit:
+    """The engineering unit for ``values`` [``units``]: nm, µm or mm for lengths in m,
+    µm/s or mm/s for speeds, µrad for small rotations, the SI unit otherwise."""
+    finite = np.abs(np.asarray(values, dtype=float))
+    finite = finite[np.isfinite(finite) & (finite > 0)]
+    if units in ("", "1") or units not in _SCALES or not finite.size:
+        return Unit("" if units == "1" else units)
+    top = float(finite.max())
+    for limit, label, factor in _SCALES[units]:
+        if top < limit:
+            return Unit(label, factor)
+    return Unit(units)
+
+
+def _num(v: float, digits: int = 4) -> str:
+    """A value with ``digits`` significant digits, without e-notation for everyday sizes."""
     if v is None or not math.isfinite(v):
         return "-"
     if v == 0:
         return "0"
     a = abs(v)
-    if 1e-3 <= a < 1e5:
-        return f"{v:.4g}"
-    return f"{v:.3e}".replace("e-0", "e-").replace("e+0", "e")
+    if 1e-3 <= a < 1e6:
+        text = f"{v:.{digits}g}"
+        return text if "e" not in text else f"{v:.0f}"
+    mant, exp = f"{v:.{digits - 1}e}".split("e")
+    return f"{mant.rstrip('0').rstrip('.')}e{int(exp)}"
 
 
-def _tick(v: float) -> str:
-    text = f"{v:.6g}"
-    if "e" in text:
-        mant, exp = text.split("e")
-        text = f"{mant}e{int(exp)}"
-    return text
+def _tick(v: float, step: float) -> str:
+    if v == 0:
+        return "0"
+    a = abs(v)
+    if 1e-3 <= a < 1e6 and step > 0:
+        # as many decimals as the step needs (0.025: three)
+        digits = next((d for d in range(7) if abs(round(step, d) - step) <= 1e-9 * step), 6)
+        return f"{v:.{digits}f}"
+    return _num(v)
 
 
-def _nice_ticks(lo: float, hi: float, n: int = 5) -> list[float]:
-    if not (math.isfinite(lo) and math.isfinite(hi)):
-        return []
-    if hi <= lo:
-        span = abs(lo) * 0.01 or 1.0
-        lo, hi = lo - span, hi + span
+def _nice_ticks(lo: float, hi: float, n: int = 5) -> tuple[list[float], float]:
+    if not (math.isfinite(lo) and math.isfinite(hi)) or hi <= lo:
+        return [], 0.0
     raw = (hi - lo) / n
     mag = 10 ** math.floor(math.log10(raw))
     step = next(m * mag for m in (1, 2, 2.5, 5, 10) if m * mag >= raw)
-    first = math.ceil(lo / step) * step
+    t = math.ceil(lo / step) * step
     ticks = []
-    t = first
     while t <= hi + step * 1e-9 and len(ticks) < 20:
         ticks.append(0.0 if abs(t) < step * 1e-9 else t)
         t += step
-    return ticks
+    return ticks, step
 
 
-class _Frame:
-    """An SVG chart's coordinate frame."""
+# ---------------------------------------------------------------------------- the data
+@dataclass
+class _Axis:
+    name: str
+    x: np.ndarray  # display values, or category positions 0..k-1
+    text: np.ndarray  # each case's value as shown ("10 µm", "lugre")
+    categories: list[str] | None
+    unit: Unit
 
-    def __init__(self, xlo: float, xhi: float, ylo: float, yhi: float) -> None:
-        if not xhi > xlo:
-            pad = abs(xlo) * 0.05 or 1.0
-            xlo, xhi = xlo - pad, xhi + pad
-        if not (yhi - ylo) > 1e-9 * max(abs(ylo), abs(yhi)):
-            # constant but for rounding: centre it rather than plot the rounding
-            mid = 0.5 * (ylo + yhi)
-            pad = abs(mid) * 0.01 or 1.0
-            ylo, yhi = mid - pad, mid + pad
-        ypad = 0.05 * (yhi - ylo)
-        self.xlo, self.xhi, self.ylo, self.yhi = xlo, xhi, ylo - ypad, yhi + ypad
+    @property
+    def label(self) -> str:
+        return f"{self.name} [{self.unit.label}]" if self.unit.label else self.name
 
-    def x(self, v: np.ndarray | float) -> np.ndarray | float:
-        return _ML + (np.asarray(v) - self.xlo) / (self.xhi - self.xlo) * (_W - _ML - _MR)
-
-    def y(self, v: np.ndarray | float) -> np.ndarray | float:
-        return _H - _MB - (np.asarray(v) - self.ylo) / (self.yhi - self.ylo) * (_H - _MT - _MB)
+    @property
+    def short_label(self) -> str:
+        short = self.name.rsplit(".", 1)[-1]
+        return f"{short} [{self.unit.label}]" if self.unit.label else short
 
 
-def _axes_svg(
-    frame: _Frame, xlabel: str, ylabel: str, xticks: Sequence[tuple[float, str]] | None
-) -> list[str]:
-    parts = [
-        f'<rect x="{_ML}" y="{_MT}" width="{_W - _ML - _MR}" height="{_H - _MT - _MB}" '
-        'fill="#fff" stroke="#999"/>'
-    ]
-    if xticks is None:
-        xticks = [(t, _tick(t)) for t in _nice_ticks(frame.xlo, frame.xhi, 4)]
-    for v, text in xticks:
-        if not frame.xlo <= v <= frame.xhi:
-            continue
-        px = float(frame.x(v))
-        parts.append(
-            f'<line x1="{px:.1f}" y1="{_H - _MB}" x2="{px:.1f}" y2="{_H - _MB + 4}" stroke="#666"/>'
-            f'<text x="{px:.1f}" y="{_H - _MB + 15}" text-anchor="middle">{_e(text)}</text>'
-        )
-    for v in _nice_ticks(frame.ylo, frame.yhi, 4):
-        if not frame.ylo <= v <= frame.yhi:
-            continue
-        py = float(frame.y(v))
-        parts.append(
-            f'<line x1="{_ML}" y1="{py:.1f}" x2="{_W - _MR}" y2="{py:.1f}" stroke="#eee"/>'
-            f'<text x="{_ML - 4}" y="{py + 3:.1f}" text-anchor="end">{_e(_tick(v))}</text>'
-        )
-    parts.append(
-        f'<text x="{(_ML + _W - _MR) / 2:.0f}" y="{_H - 8}" text-anchor="middle" '
-        f'class="label">{_e(xlabel)}</text>'
-        f'<text transform="translate(12 {(_MT + _H - _MB) / 2:.0f}) rotate(-90)" '
-        f'text-anchor="middle" class="label">{_e(ylabel)}</text>'
-    )
-    return parts
+@dataclass
+class _Output:
+    name: str
+    title: str
+    si_units: str
+    long_name: str
+    values: np.ndarray  # SI, NaN where not finished
+    unit: Unit
+    constant: str | None = None  # why it is constant, if it is
+
+    @property
+    def label(self) -> str:
+        short = self.title.split(" (")[0]  # the axis label: without the explanation
+        return f"{short} [{self.unit.label}]" if self.unit.label else short
+
+    @property
+    def digits(self) -> int:
+        """Significant digits that resolve the spread of the values (at least 4)."""
+        v = self.values[np.isfinite(self.values)]
+        if v.size < 2 or not v.max() > v.min():
+            return 4
+        ratio = float(np.max(np.abs(v))) / float(v.max() - v.min())
+        return int(min(10, max(4, math.ceil(math.log10(ratio)) + 3)))
+
+    @property
+    def shown(self) -> np.ndarray:
+        return self.unit(self.values)
 
 
-def _dots(px: np.ndarray, py: np.ndarray, color: str, width: float = 4.0) -> str:
-    # One path of zero-length segments with round caps: a point each, in few bytes.
-    d = "".join(f"M{x:.1f} {y:.1f}h0" for x, y in zip(px, py, strict=True))
-    return (
-        f'<path d="{d}" stroke="{color}" stroke-width="{width}" stroke-linecap="round" '
-        'fill="none" opacity="0.75"/>'
-    )
+def _constant(values: np.ndarray, units: str) -> str | None:
+    """Why ``values`` do not vary beyond rounding, or None if they do."""
+    finite = values[np.isfinite(values)]
+    if not finite.size:
+        return "no value in any finished case"
+    scale = float(np.max(np.abs(finite)))
+    spread = float(finite.max() - finite.min())
+    if units in RESOLUTION and scale < RESOLUTION[units]:
+        return f"zero but for rounding (|value| &lt; {_num(RESOLUTION[units])} {_e(units)})"
+    if spread <= RELATIVE_ROUNDING * scale:
+        rel = spread / scale if scale else 0.0
+        return f"constant to {_num(rel, 2)} of its value" if rel else "exactly constant"
+    return None
 
 
-def _chart(
-    xs: np.ndarray,
-    ys: np.ndarray,
-    groups: np.ndarray | None,
-    group_labels: list[str],
-    *,
-    xlabel: str,
-    ylabel: str,
-    categories: list[str] | None,
-    lines: bool,
-) -> str:
-    ok = np.isfinite(ys) & np.isfinite(xs)
-    if not ok.any():
-        return (
-            f'<svg class="chart" width="{_W}" height="{_H}" viewBox="0 0 {_W} {_H}" role="img">'
-            f'<text x="{_W / 2}" y="{_H / 2}" text-anchor="middle">no finished cases with a '
-            f"value</text></svg>"
-        )
-    xlo, xhi = float(xs[ok].min()), float(xs[ok].max())
-    if categories is not None:
-        xlo, xhi = -0.5, len(categories) - 0.5
-    frame = _Frame(xlo, xhi, float(ys[ok].min()), float(ys[ok].max()))
-    xticks = None
-    if categories is not None:
-        xticks = [(float(i), c if len(c) <= 14 else c[:13] + "…") for i, c in enumerate(categories)]
-    parts = [
-        f'<svg class="chart" width="{_W}" height="{_H}" viewBox="0 0 {_W} {_H}" role="img" '
-        f'aria-label="{_e(ylabel)} against {_e(xlabel)}">',
-        *_axes_svg(frame, xlabel, ylabel, xticks),
-    ]
-    if not lines or groups is None:
-        parts.append(_dots(frame.x(xs[ok]), frame.y(ys[ok]), _COLORS[0], 4.0))
-    else:
-        keys = list(dict.fromkeys(groups[ok].tolist()))
-        if len(keys) <= MAX_LINES:
-            for k, key in enumerate(keys):
-                sel = ok & (groups == key)
-                order = np.argsort(xs[sel], kind="stable")
-                px, py = frame.x(xs[sel][order]), frame.y(ys[sel][order])
-                color = _COLORS[k % len(_COLORS)]
-                pts = " ".join(f"{a:.1f},{b:.1f}" for a, b in zip(px, py, strict=True))
-                title = _e(group_labels[key]) if key < len(group_labels) else ""
-                parts.append(
-                    f'<g><title>{title}</title><polyline points="{pts}" fill="none" '
-                    f'stroke="{color}" stroke-width="1.6"/>{_dots(px, py, color, 5.0)}</g>'
-                )
-        else:
-            ux = np.unique(xs[ok])
-            mean = np.array([np.mean(ys[ok & (xs == u)]) for u in ux])
-            low = np.array([np.min(ys[ok & (xs == u)]) for u in ux])
-            high = np.array([np.max(ys[ok & (xs == u)]) for u in ux])
-            band = [f"{frame.x(a):.1f},{frame.y(b):.1f}" for a, b in zip(ux, high, strict=True)]
-            band += [
-                f"{frame.x(a):.1f},{frame.y(b):.1f}"
-                for a, b in zip(ux[::-1], low[::-1], strict=True)
-            ]
-            pts = " ".join(
-                f"{frame.x(a):.1f},{frame.y(b):.1f}" for a, b in zip(ux, mean, strict=True)
-            )
-            parts.append(
-                f"<g><title>mean and range over {len(keys)} combinations of the other axes"
-                f'</title><polygon points="{" ".join(band)}" fill="{_COLORS[0]}" '
-                f'opacity="0.2"/><polyline points="{pts}" fill="none" stroke="{_COLORS[0]}" '
-                'stroke-width="1.8"/></g>'
-            )
-    parts.append("</svg>")
-    return "".join(parts)
-
-
-def _legend(group_labels: list[str], n_groups: int) -> str:
-    if n_groups <= 1 or n_groups > MAX_LINES:
-        if n_groups > MAX_LINES:
-            return (
-                f'<p class="note">Lines: the mean (band: the range) over the {n_groups} '
-                "combinations of the other axes.</p>"
-            )
-        return ""
-    items = "".join(
-        f'<span class="key"><span class="swatch" style="background:{_COLORS[k % 10]}"></span>'
-        f"{_e(lbl)}</span>"
-        for k, lbl in enumerate(group_labels[:n_groups])
-    )
-    return f'<p class="legend">{items}</p>'
+def _as_text(values: np.ndarray) -> np.ndarray:
+    return np.asarray([str(v) for v in values.tolist()], dtype=object)
 
 
 def _subset(n: int) -> np.ndarray:
@@ -247,10 +260,469 @@ def _subset(n: int) -> np.ndarray:
     return np.unique(np.linspace(0, n - 1, MAX_PLOTTED).round().astype(np.int64))
 
 
-def _as_text(values: np.ndarray) -> np.ndarray:
-    return np.asarray([str(v) for v in values.tolist()], dtype=object)
+# ---------------------------------------------------------------------------- drawing
+class _Frame:
+    """An SVG chart's coordinate frame (display units)."""
+
+    def __init__(self, xlo: float, xhi: float, ylo: float, yhi: float, w=_W, h=_H) -> None:
+        self.w, self.h = w, h
+        if not xhi > xlo:
+            pad = abs(xlo) * 0.05 or 1.0
+            xlo, xhi = xlo - pad, xhi + pad
+        if not yhi > ylo:
+            pad = abs(ylo) * 0.05 or 1.0
+            ylo, yhi = ylo - pad, yhi + pad
+        ypad = 0.06 * (yhi - ylo)
+        self.xlo, self.xhi, self.ylo, self.yhi = xlo, xhi, ylo - ypad, yhi + ypad
+
+    def x(self, v: Any) -> Any:
+        return _ML + (np.asarray(v) - self.xlo) / (self.xhi - self.xlo) * (self.w - _ML - _MR)
+
+    def y(self, v: Any) -> Any:
+        span = self.h - _MT - _MB
+        return self.h - _MB - (np.asarray(v) - self.ylo) / (self.yhi - self.ylo) * span
 
 
+def _axes_svg(frame: _Frame, xlabel: str, ylabel: str, categories: list[str] | None) -> list[str]:
+    w, h = frame.w, frame.h
+    parts = [
+        f'<rect x="{_ML}" y="{_MT}" width="{w - _ML - _MR}" height="{h - _MT - _MB}" '
+        'fill="#fff" stroke="#999"/>'
+    ]
+    if categories is not None:
+        xticks = [(float(i), c if len(c) <= 14 else c[:13] + "…") for i, c in enumerate(categories)]
+    else:
+        ticks, step = _nice_ticks(frame.xlo, frame.xhi, 4)
+        xticks = [(t, _tick(t, step)) for t in ticks]
+    for v, text in xticks:
+        if not frame.xlo <= v <= frame.xhi:
+            continue
+        px = float(frame.x(v))
+        parts.append(
+            f'<line x1="{px:.1f}" y1="{h - _MB}" x2="{px:.1f}" y2="{h - _MB + 4}" stroke="#666"/>'
+            f'<text x="{px:.1f}" y="{h - _MB + 15}" text-anchor="middle">{_e(text)}</text>'
+        )
+    ticks, step = _nice_ticks(frame.ylo, frame.yhi, 4)
+    for v in ticks:
+        py = float(frame.y(v))
+        parts.append(
+            f'<line x1="{_ML}" y1="{py:.1f}" x2="{w - _MR}" y2="{py:.1f}" stroke="#eee"/>'
+            f'<text x="{_ML - 4}" y="{py + 3:.1f}" text-anchor="end">{_e(_tick(v, step))}</text>'
+        )
+    parts.append(
+        f'<text x="{(_ML + w - _MR) / 2:.0f}" y="{h - 8}" text-anchor="middle" '
+        f'class="label">{_e(xlabel)}</text>'
+        f'<text transform="translate(12 {(_MT + h - _MB) / 2:.0f}) rotate(-90)" '
+        f'text-anchor="middle" class="label">{_e(ylabel)}</text>'
+    )
+    return parts
+
+
+def _dots(px: Any, py: Any, color: str, width: float, titles: Sequence[str] | None) -> str:
+    if titles is None:
+        # One path of zero-length segments with round caps: a point each, in few bytes.
+        d = "".join(f"M{x:.1f} {y:.1f}h0" for x, y in zip(px, py, strict=True))
+        return (
+            f'<path d="{d}" stroke="{color}" stroke-width="{width}" stroke-linecap="round" '
+            'fill="none" opacity="0.75"/>'
+        )
+    return "".join(
+        f'<circle cx="{x:.1f}" cy="{y:.1f}" r="{width / 2:.1f}" fill="{color}" opacity="0.8">'
+        f"<title>{t}</title></circle>"
+        for x, y, t in zip(px, py, titles, strict=True)
+    )
+
+
+def _cross(px: float, py: float, title: str, case: int, size: float = 4.0) -> str:
+    return (
+        f'<a href="#case-{case}" class="fail-mark"><g><title>{title}</title>'
+        f'<path d="M{px - size:.1f} {py - size:.1f}l{2 * size} {2 * size}m0 {-2 * size}'
+        f'l{-2 * size} {2 * size}" stroke="{_FAIL}" stroke-width="2"/>'
+        f'<rect x="{px - size:.1f}" y="{py - size:.1f}" width="{2 * size}" height="{2 * size}" '
+        'fill="transparent"/></g></a>'
+    )
+
+
+def _viridis(u: float) -> str:
+    u = min(1.0, max(0.0, u)) * (len(_VIRIDIS) - 1)
+    k = min(int(u), len(_VIRIDIS) - 2)
+    f = u - k
+    c = [round(a + (b - a) * f) for a, b in zip(_VIRIDIS[k], _VIRIDIS[k + 1], strict=True)]
+    return f"rgb({c[0]},{c[1]},{c[2]})"
+
+
+class _Report:
+    """The pieces of one report, from a loaded subset of the store."""
+
+    def __init__(self, sub: Any, idx: np.ndarray, axes: list[str], sampling: str) -> None:
+        self.sub = sub
+        self.idx = idx
+        self.status = np.asarray(sub["status"].values, dtype=int)
+        self.ok = self.status == CaseStatus.OK
+        self.failed = self.status > 0
+        self.errors = _as_text(sub["error"].values) if "error" in sub else None
+        self.grid = sampling == "grid"
+        self.hover = len(idx) <= MAX_HOVER
+        self.axes = [self._axis(a) for a in axes]
+
+    def _axis(self, name: str) -> _Axis:
+        vals = self.sub[name].values
+        units = self.sub[name].attrs.get("units", "")
+        if np.issubdtype(vals.dtype, np.number):
+            unit = display_unit(units, vals)
+            x = unit(vals)
+            text = np.asarray([f"{_num(v)} {unit.label}".rstrip() for v in x], dtype=object)
+            return _Axis(name, x, text, None, unit)
+        text = _as_text(vals)
+        cats = list(dict.fromkeys(text.tolist()))
+        x = np.asarray([cats.index(t) for t in text], dtype=float)
+        return _Axis(name, x, text, cats, Unit(""))
+
+    def output(self, name: str, title: str) -> _Output:
+        var = self.sub[name]
+        values = np.asarray(var.values, dtype=float)
+        if var.ndim == 2:  # per actuator: the largest
+            with np.errstate(invalid="ignore"):
+                values = np.nanmax(np.where(np.isfinite(values), values, -np.inf), axis=1)
+            values = np.where(np.isfinite(values), values, np.nan)
+        if np.issubdtype(var.dtype, np.integer):
+            values = np.where(values < 0, np.nan, values)
+        values = np.where(self.ok, values, np.nan)
+        units = var.attrs.get("units", "")
+        out = _Output(name, title, units, var.attrs.get("long_name", ""), values,
+                      display_unit(units, values))  # fmt: skip
+        out.constant = _constant(values, units)
+        return out
+
+    # ------------------------------------------------------------------ hover texts
+    def case_text(self, k: int) -> str:
+        vals = ", ".join(f"{a.name} = {a.text[k]}" for a in self.axes)
+        return f"case {int(self.idx[k])}: {vals}"
+
+    def fail_title(self, k: int) -> str:
+        code = CaseStatus(int(self.status[k])).name.lower().replace("_", " ")
+        err = str(self.errors[k]) if self.errors is not None else ""
+        return _e(f"{self.case_text(k)}\nFAILED ({code}): {err}\n(click: the case in the table)")
+
+    def point_titles(self, sel: np.ndarray, out: _Output) -> list[str] | None:
+        if not self.hover:
+            return None
+        shown = out.shown
+        return [
+            _e(f"{self.case_text(k)}\n{out.title} = {_num(shown[k])} {out.unit.label}")
+            for k in np.flatnonzero(sel)
+        ]
+
+    # ------------------------------------------------------------------ line/point charts
+    def chart(self, out: _Output, axis: _Axis) -> str:
+        ys = out.shown
+        xs = axis.x
+        good = np.isfinite(ys) & np.isfinite(xs)
+        if not good.any():
+            return _empty("no finished cases with a value")
+        xlo, xhi = float(xs[np.isfinite(xs)].min()), float(xs[np.isfinite(xs)].max())
+        if axis.categories is not None:
+            xlo, xhi = -0.5, len(axis.categories) - 0.5
+        frame = _Frame(xlo, xhi, float(ys[good].min()), float(ys[good].max()))
+        parts = [
+            f'<svg class="chart" width="{_W}" height="{_H}" viewBox="0 0 {_W} {_H}" role="img" '
+            f'aria-label="{_e(out.label)} against {_e(axis.label)}">',
+            *_axes_svg(frame, axis.label, out.label, axis.categories),
+        ]
+        others = [b for b in self.axes if b is not axis]
+        legend = ""
+        if not self.grid:
+            parts.append(
+                _dots(frame.x(xs[good]), frame.y(ys[good]), _COLORS[0], 5.0,
+                      self.point_titles(good, out))
+            )  # fmt: skip
+        else:
+            keys = [tuple(b.text[k] for b in others) for k in range(len(xs))]
+            uniq = list(dict.fromkeys(keys))
+            lookup = {key: j for j, key in enumerate(uniq)}
+            groups = np.asarray([lookup[key] for key in keys])
+            labels = [", ".join(f"{b.name} = {v}" for b, v in zip(others, key, strict=True))
+                      for key in uniq]  # fmt: skip
+            if len(uniq) <= MAX_LINES:
+                for g in range(len(uniq)):
+                    sel = good & (groups == g)
+                    if not sel.any():
+                        continue
+                    order = np.argsort(xs[sel], kind="stable")
+                    px, py = frame.x(xs[sel][order]), frame.y(ys[sel][order])
+                    color = _COLORS[g % len(_COLORS)]
+                    pts = " ".join(f"{a:.1f},{b:.1f}" for a, b in zip(px, py, strict=True))
+                    titles = self.point_titles(sel, out)
+                    if titles is not None:
+                        titles = [titles[i] for i in order]
+                    parts.append(
+                        f'<g><title>{_e(labels[g])}</title><polyline points="{pts}" '
+                        f'fill="none" stroke="{color}" stroke-width="1.6"/>'
+                        f"{_dots(px, py, color, 6.0, titles)}</g>"
+                    )
+                if len(uniq) > 1:
+                    legend = _legend(labels)
+            else:
+                parts.append(self._band(frame, xs, ys, good, len(uniq)))
+                legend = (
+                    f'<p class="note">Line: the mean (band: the range) over the {len(uniq)} '
+                    "combinations of the other axes.</p>"
+                )
+        parts.extend(self._fail_marks(frame, xs))
+        parts.append("</svg>")
+        return "".join(parts) + legend
+
+    def _band(self, frame: _Frame, xs, ys, good, n_groups: int) -> str:
+        ux = np.unique(xs[good])
+        stats = [ys[good & (xs == u)] for u in ux]
+        mean = [float(np.mean(s)) for s in stats]
+        low = [float(np.min(s)) for s in stats]
+        high = [float(np.max(s)) for s in stats]
+        band = [f"{frame.x(a):.1f},{frame.y(b):.1f}" for a, b in zip(ux, high, strict=True)]
+        band += [f"{frame.x(a):.1f},{frame.y(b):.1f}"
+                 for a, b in zip(ux[::-1], low[::-1], strict=True)]  # fmt: skip
+        pts = " ".join(f"{frame.x(a):.1f},{frame.y(b):.1f}" for a, b in zip(ux, mean, strict=True))
+        return (
+            f"<g><title>mean and range over {n_groups} combinations of the other axes</title>"
+            f'<polygon points="{" ".join(band)}" fill="{_COLORS[0]}" opacity="0.2"/>'
+            f'<polyline points="{pts}" fill="none" stroke="{_COLORS[0]}" stroke-width="1.8"/></g>'
+        )
+
+    def _fail_marks(self, frame: _Frame, xs: np.ndarray) -> list[str]:
+        # at the case's place along the axis, in a strip at the bottom of the chart
+        y = frame.h - _MB - 7
+        return [
+            _cross(float(frame.x(xs[k])), y, self.fail_title(k), int(self.idx[k]))
+            for k in np.flatnonzero(self.failed)
+            if np.isfinite(xs[k])
+        ]
+
+    # ------------------------------------------------------------------ heat maps
+    def heat_axes(self) -> tuple[_Axis, _Axis, list[_Axis]] | None:
+        """The two axes of the heat maps (the ones with most values) and the rest, if the
+        study is a full grid of two or more axes with at most MAX_PANELS combinations of
+        the rest."""
+        if not self.grid or len(self.axes) < 2:
+            return None
+        ranked = sorted(self.axes, key=lambda a: -len(set(a.text.tolist())))
+        ax, ay = ranked[0], ranked[1]
+        rest = [a for a in self.axes if a is not ax and a is not ay]
+        panels = len({tuple(a.text[k] for a in rest) for k in range(len(self.idx))})
+        cells = len({(ax.text[k], ay.text[k]) for k in range(len(self.idx))})
+        if panels > MAX_PANELS or cells < 4:
+            return None
+        return ax, ay, rest
+
+    def heatmaps(self, out: _Output, ax: _Axis, ay: _Axis, rest: list[_Axis]) -> str:
+        xs_text = _ordered(ax)
+        ys_text = _ordered(ay)
+        shown = out.shown
+        finite = shown[np.isfinite(shown)]
+        lo, hi = (float(finite.min()), float(finite.max())) if finite.size else (0.0, 1.0)
+        keys = [tuple(a.text[k] for a in rest) for k in range(len(self.idx))]
+        figures = []
+        for key in dict.fromkeys(keys):
+            sel = [k for k in range(len(self.idx)) if keys[k] == key]
+            where = ", ".join(f"{a.name} = {v}" for a, v in zip(rest, key, strict=True))
+            svg = self._heatmap(out, ax, ay, xs_text, ys_text, sel, lo, hi)
+            caption = f"heat map: {_e(out.label)}" + (f" at {_e(where)}" if where else "")
+            figures.append(f'<figure class="heat">{svg}<figcaption>{caption}</figcaption></figure>')
+        return "".join(figures)
+
+    def _heatmap(self, out, ax, ay, xs_text, ys_text, sel, lo, hi) -> str:
+        nx, ny = len(xs_text), len(ys_text)
+        left, top, bar = 92, 10, 60
+        cw = max(18, min(64, 300 // max(nx, 1)))
+        ch = max(14, min(40, 220 // max(ny, 1)))
+        w = left + nx * cw + bar + 50
+        h = top + ny * ch + 36
+        parts = [
+            f'<svg class="chart heat" width="{w}" height="{h}" viewBox="0 0 {w} {h}" role="img" '
+            f'aria-label="heat map of {_e(out.label)} over {_e(ax.name)} and {_e(ay.name)}">'
+        ]
+        shown = out.shown
+        span = hi - lo
+        for k in sel:
+            i, j = xs_text.index(ax.text[k]), ys_text.index(ay.text[k])
+            x0, y0 = left + i * cw, top + (ny - 1 - j) * ch
+            if self.failed[k]:
+                parts.append(
+                    f'<rect x="{x0}" y="{y0}" width="{cw}" height="{ch}" fill="#eee" '
+                    'stroke="#fff"/>'
+                    + _cross(x0 + cw / 2, y0 + ch / 2, self.fail_title(k), int(self.idx[k]),
+                             min(cw, ch) / 3)
+                )  # fmt: skip
+                continue
+            v = shown[k]
+            if not np.isfinite(v):
+                fill = "#fff"
+            else:
+                fill = _viridis((v - lo) / span if span > 0 else 0.5)
+            title = _e(f"{self.case_text(k)}\n{out.title} = {_num(v)} {out.unit.label}")
+            parts.append(
+                f'<rect x="{x0}" y="{y0}" width="{cw}" height="{ch}" fill="{fill}" '
+                f'stroke="#fff"><title>{title}</title></rect>'
+            )
+        for i, t in enumerate(xs_text):
+            parts.append(
+                f'<text x="{left + (i + 0.5) * cw:.1f}" y="{top + ny * ch + 13}" '
+                f'text-anchor="middle">{_e(_short(t, cw))}</text>'
+            )
+        for j, t in enumerate(ys_text):
+            parts.append(
+                f'<text x="{left - 4}" y="{top + (ny - 1 - j + 0.5) * ch + 3:.1f}" '
+                f'text-anchor="end">{_e(_short(t, left))}</text>'
+            )
+        parts.append(
+            f'<text x="{left + nx * cw / 2:.0f}" y="{top + ny * ch + 30}" text-anchor="middle" '
+            f'class="label">{_e(ax.label)}</text>'
+            f'<text transform="translate(12 {top + ny * ch / 2:.0f}) rotate(-90)" '
+            f'text-anchor="middle" class="label">{_e(_short(ay.short_label, ny * ch))}'
+            f"<title>{_e(ay.label)}</title></text>"
+        )
+        # the colour bar, labelled in the output's unit
+        bx, by, bh = left + nx * cw + 14, top, ny * ch
+        for s in range(20):
+            parts.append(
+                f'<rect x="{bx}" y="{by + bh * (1 - (s + 1) / 20):.1f}" width="12" '
+                f'height="{bh / 20 + 0.5:.1f}" fill="{_viridis((s + 0.5) / 20)}"/>'
+            )
+        for frac, v in ((0.0, lo), (0.5, 0.5 * (lo + hi)), (1.0, hi)):
+            parts.append(
+                f'<text x="{bx + 16}" y="{by + bh * (1 - frac) + 3:.1f}">{_e(_num(v))}</text>'
+            )
+        parts.append(
+            f'<text x="{bx}" y="{by + bh + 13}" class="label">{_e(out.unit.label)}</text></svg>'
+        )
+        return "".join(parts)
+
+    # ------------------------------------------------------------------ scatter matrix
+    def scatter_matrix(self, outputs: list[_Output]) -> str:
+        numeric = [a for a in self.axes if a.categories is None]
+        chosen: list[tuple[str, np.ndarray, bool]] = [(a.short_label, a.x, True) for a in numeric]
+        room = max(0, MAX_MATRIX - len(chosen))
+        chosen = chosen[:MAX_MATRIX]
+        chosen += [(o.label, o.shown, False) for o in outputs[:room]]
+        n = len(chosen)
+        if n < 2:
+            return ""
+        c, pad, lab = 132, 8, 16
+        size = lab + n * c
+        parts = [
+            f'<svg class="chart matrix" width="{size}" height="{size}" '
+            f'viewBox="0 0 {size} {size}" role="img" aria-label="scatter matrix">'
+        ]
+        for i, (ylabel, yv, _) in enumerate(chosen):
+            for j, (xlabel, xv, x_is_axis) in enumerate(chosen):
+                x0, y0 = lab + j * c, i * c
+                parts.append(
+                    f'<rect x="{x0 + 2}" y="{y0 + 2}" width="{c - 4}" height="{c - 4}" '
+                    'fill="#fff" stroke="#bbb"/>'
+                )
+                if i == j:
+                    parts.append(_histogram(xv[self.ok], x0, y0, c, pad))
+                    parts.append(
+                        f'<text x="{x0 + c / 2}" y="{y0 + 14}" text-anchor="middle" '
+                        f'class="mlabel">{_e(_short(xlabel, c))}<title>{_e(xlabel)}</title></text>'
+                    )
+                    continue
+                good = self.ok & np.isfinite(xv) & np.isfinite(yv)
+                if i < j:  # upper triangle: the correlation
+                    r = _pearson(xv[good], yv[good])
+                    shade = (
+                        "#fff" if not math.isfinite(r) else f"rgba(31,119,180,{abs(r) * 0.6:.2f})"
+                    )
+                    text = f"r = {r:+.2f}" if math.isfinite(r) else "-"
+                    parts.append(
+                        f'<rect x="{x0 + 3}" y="{y0 + 3}" width="{c - 6}" height="{c - 6}" '
+                        f'fill="{shade}"/><text x="{x0 + c / 2}" y="{y0 + c / 2 + 4}" '
+                        f'text-anchor="middle">{text}<title>{_e(ylabel)} against '
+                        f"{_e(xlabel)}: Pearson's r</title></text>"
+                    )
+                    continue
+                if not good.any():
+                    continue
+                sx = _scale(xv, x0 + pad, x0 + c - pad)
+                sy = _scale(yv, y0 + c - pad, y0 + pad)
+                titles = None
+                if self.hover:
+                    titles = [_e(f"{self.case_text(k)}\n{ylabel} = {_num(yv[k])}; {xlabel} = "
+                                 f"{_num(xv[k])}") for k in np.flatnonzero(good)]  # fmt: skip
+                parts.append(_dots(sx(xv[good]), sy(yv[good]), _COLORS[0], 3.0, titles))
+                y_is_axis = chosen[i][2]
+                if x_is_axis and y_is_axis:  # failed cases: where they were in the design
+                    for k in np.flatnonzero(self.failed):
+                        parts.append(_cross(float(sx(xv[k])), float(sy(yv[k])),
+                                            self.fail_title(k), int(self.idx[k]), 3.0))  # fmt: skip
+            parts.append(
+                f'<text transform="translate(11 {i * c + c / 2:.0f}) rotate(-90)" '
+                f'text-anchor="middle" class="mlabel">{_e(_short(ylabel, c))}</text>'
+            )
+        parts.append("</svg>")
+        return "".join(parts)
+
+
+def _scale(v: np.ndarray, a: float, b: float):
+    finite = v[np.isfinite(v)]
+    lo, hi = (float(finite.min()), float(finite.max())) if finite.size else (0.0, 1.0)
+    if not hi > lo:
+        lo, hi = lo - 1, hi + 1
+    return lambda u: a + (np.asarray(u, dtype=float) - lo) / (hi - lo) * (b - a)
+
+
+def _histogram(v: np.ndarray, x0: float, y0: float, c: float, pad: float) -> str:
+    v = v[np.isfinite(v)]
+    if v.size < 2 or not v.max() > v.min():
+        return ""
+    counts, _ = np.histogram(v, bins=12)
+    w = (c - 2 * pad) / len(counts)
+    top = counts.max()
+    return "".join(
+        f'<rect x="{x0 + pad + k * w:.1f}" y="{y0 + c - pad - (c - 30) * n / top:.1f}" '
+        f'width="{w - 1:.1f}" height="{(c - 30) * n / top:.1f}" fill="#9ecae1"/>'
+        for k, n in enumerate(counts)
+    )
+
+
+def _pearson(x: np.ndarray, y: np.ndarray) -> float:
+    if x.size < 3 or not np.std(x) > 0 or not np.std(y) > 0:
+        return math.nan
+    return float(np.corrcoef(x, y)[0, 1])
+
+
+def _ordered(axis: _Axis) -> list[str]:
+    """An axis's values as shown, in increasing order (categories in their order)."""
+    uniq = dict.fromkeys(axis.text.tolist())
+    if axis.categories is not None:
+        return list(uniq)
+    first = {}
+    for t, x in zip(axis.text.tolist(), axis.x.tolist(), strict=True):
+        first.setdefault(t, x)
+    return sorted(uniq, key=lambda t: first[t])
+
+
+def _short(text: str, px: float) -> str:
+    most = max(4, int(px / 6.5))
+    return text if len(text) <= most else text[: most - 1] + "…"
+
+
+def _empty(message: str) -> str:
+    return (
+        f'<svg class="chart" width="{_W}" height="{_H}" viewBox="0 0 {_W} {_H}" role="img">'
+        f'<text x="{_W / 2}" y="{_H / 2}" text-anchor="middle">{_e(message)}</text></svg>'
+    )
+
+
+def _legend(labels: list[str]) -> str:
+    items = "".join(
+        f'<span class="key"><span class="swatch" style="background:{_COLORS[k % 10]}"></span>'
+        f"{_e(lbl)}</span>"
+        for k, lbl in enumerate(labels)
+    )
+    return f'<p class="legend">{items}</p>'
+
+
+# ---------------------------------------------------------------------------- the page
 def render_report(store: str | Path) -> str:
     """The report of the store at ``store``, as HTML text."""
     import xarray as xr
@@ -263,102 +735,76 @@ def render_report(store: str | Path) -> str:
     n = int(ds.sizes["case"])
     idx = _subset(n)
     axes: list[str] = [a for a in info.get("axes", ds.attrs.get("axes", [])) if a in ds]
-    outputs_info: dict[str, dict] = info.get("outputs", {})
-    derived = [name for name in outputs_info if name in ds and name not in _BUILTIN_NAMES]
-    plotted = [*PLOTTED_OUTPUTS[:4], *derived, *PLOTTED_OUTPUTS[4:]]
-    plotted = [p for p in plotted if p in ds]
-    sub = (ds.isel(case=idx) if len(idx) < n else ds).load()
-    status = np.asarray(sub["status"].values, dtype=int)
-    ok = status == CaseStatus.OK
-    all_status = np.asarray(ds["status"].values, dtype=int)
     sampling = info.get("sampling", ds.attrs.get("sampling", "grid"))
-    lines = sampling == "grid"
+    sub = (ds.isel(case=idx) if len(idx) < n else ds).load()
+    rep = _Report(sub, idx, axes, sampling)
+    all_status = np.asarray(ds["status"].values, dtype=int)
 
-    # axis values: numbers, or categories placed at 0..k-1
-    axis_x: dict[str, np.ndarray] = {}
-    axis_cats: dict[str, list[str] | None] = {}
-    axis_text = {a: _as_text(sub[a].values) for a in axes}
-    for a in axes:
-        vals = sub[a].values
-        if np.issubdtype(vals.dtype, np.number):
-            axis_x[a] = np.asarray(vals, dtype=float)
-            axis_cats[a] = None
-        else:
-            text = _as_text(vals)
-            cats = list(dict.fromkeys(text.tolist()))
-            axis_x[a] = np.asarray([cats.index(t) for t in text], dtype=float)
-            axis_cats[a] = cats
+    outputs_info: dict[str, dict] = info.get("outputs", {})
+    known = {*PHYSICS_OUTPUTS, *DIAGNOSTIC_OUTPUTS, "vx_m_s", "vy_m_s", "omega_rad_s"}
+    known |= {"status", "error"}
+    derived = [name for name in outputs_info if name in ds and name not in known]
+    physics = [rep.output(name, title) for name, title in PHYSICS_OUTPUTS.items() if name in ds]
+    physics += [rep.output(name, name) for name in derived]
+    varying = [o for o in physics if o.constant is None]
+    constant = [o for o in physics if o.constant is not None]
+    # the matrix shows distinct quantities (speed, step and displacement are one here)
+    distinct = [o for o in varying if o.name in MATRIX_OUTPUTS or o.name in derived]
 
+    heat = rep.heat_axes() if len(idx) == n else None
     sections = []
-    for out in plotted:
-        y = np.asarray(sub[out].values, dtype=float)
-        if out in ("solver_steps",):
-            y = np.where(y < 0, np.nan, y)
-        y = np.where(ok, y, np.nan)
-        units = sub[out].attrs.get("units", "")
-        ylabel = f"{out} [{units}]" if units else out
-        charts = []
-        for a in axes:
-            others = [b for b in axes if b != a]
-            groups = None
-            labels: list[str] = []
-            if lines and others:
-                keys = list(zip(*(axis_text[b].tolist() for b in others), strict=True))
-                uniq = list(dict.fromkeys(keys))
-                lookup = {k: j for j, k in enumerate(uniq)}
-                groups = np.asarray([lookup[k] for k in keys])
-                labels = [
-                    ", ".join(f"{b} = {v}" for b, v in zip(others, k, strict=True)) for k in uniq
-                ]
-            elif lines:
-                groups = np.zeros(len(idx), dtype=int)
-                labels = [""]
-            aunits = sub[a].attrs.get("units", "")
-            xlabel = f"{a} [{aunits}]" if aunits else a
-            svg = _chart(
-                axis_x[a], y, groups, labels, xlabel=xlabel, ylabel=ylabel,
-                categories=axis_cats[a], lines=lines,
-            )  # fmt: skip
-            legend = _legend(labels, len(labels)) if groups is not None else ""
-            charts.append(
-                f'<figure data-axis="{_e(a)}">{svg}<figcaption>{_e(out)} against '
-                f"<b>{_e(a)}</b></figcaption>{legend}</figure>"
-            )
-        long_name = sub[out].attrs.get("long_name", "")
-        finite = y[np.isfinite(y)]
-        stats = ""
-        if finite.size:
-            stats = (
-                f" &middot; mean {_e(_fmt(float(finite.mean())))}, std "
-                f"{_e(_fmt(float(finite.std())))}, range {_e(_fmt(float(finite.min())))} to "
-                f"{_e(_fmt(float(finite.max())))}"
-            )
-        sections.append(
-            f'<section class="output" data-output="{_e(out)}"><h3>{_e(out)}'
-            f'<span class="units">{_e(units)}</span></h3><p class="note">{_e(long_name)}'
-            f'{stats}</p><div class="charts">{"".join(charts)}</div></section>'
+    for out in varying:
+        charts = rep.heatmaps(out, *heat) if heat is not None else ""
+        charts += "".join(
+            f'<figure data-axis="{_e(a.name)}">{rep.chart(out, a)}<figcaption>'
+            f"{_e(out.title)} against <b>{_e(a.name)}</b></figcaption></figure>"
+            for a in rep.axes
         )
-
-    corr = _correlations(sub, plotted, axes, axis_cats, ok)
-    failures = _failures(ds, axes, all_status)
-    title = info.get("title") or ds.attrs.get("title") or "frictionstage study"
+        parts = [f'<div class="charts">{charts}</div>']
+        sections.append(
+            f'<section class="output" data-output="{_e(out.name)}"><h3>{_e(out.title)}'
+            f'<span class="units">[{_e(out.unit.label)}]</span> <code>{_e(out.name)}</code>'
+            f'</h3><p class="note">{_e(out.long_name)} &middot; {_stats(out)}</p>'
+            f"{''.join(parts)}</section>"
+        )
+    matrix = ""
+    if not rep.grid:
+        svg = rep.scatter_matrix(distinct)
+        if svg:
+            matrix = (
+                "<h3>Scatter matrix</h3><p class='note'>The numeric axes and the varying "
+                "outputs, each against each (diagonal: the distribution; above it: Pearson's "
+                "r; red crosses: failed cases where the design put them).</p>"
+                f'<div class="wide">{svg}</div>'
+            )
     counts = {
         "total": n,
         "ok": int(np.count_nonzero(all_status == CaseStatus.OK)),
         "failed": int(np.count_nonzero(all_status > 0)),
         "pending": int(np.count_nonzero(all_status == CaseStatus.PENDING)),
     }
+    title = info.get("title") or ds.attrs.get("title") or "frictionstage study"
     study_text = ""
     if (store / STUDY_FILE).is_file():
         study_text = (store / STUDY_FILE).read_text(encoding="utf-8")
-    runs = info.get("runs", [])
     subset_note = (
         f"<p class='note'>Plotted: {len(idx)} of the {n} cases, evenly spread.</p>"
         if len(idx) < n
         else ""
     )
-    options = "".join(f'<option value="{_e(o)}">{_e(o)}</option>' for o in plotted)
-    axis_list = ", ".join(f"<code>{_e(a)}</code>" for a in axes) or "(none)"
+    if not rep.hover:
+        subset_note += (
+            f"<p class='note'>More than {MAX_HOVER} cases: the points carry no hover text.</p>"
+        )
+    options = "".join(f'<option value="{_e(o.name)}">{_e(o.title)}</option>' for o in varying)
+    axis_list = ", ".join(f"<code>{_e(a.label)}</code>" for a in rep.axes) or "(none)"
+    failed_note = ""
+    if counts["failed"]:
+        failed_note = (
+            f'<p class="bad">{counts["failed"]} of {n} cases failed: '
+            f"{_reasons_html(ds, all_status)} &middot; <a href='#failures'>the list</a>. "
+            "They are marked with red crosses in the charts.</p>"
+        )
     body = f"""
 <h1>{_e(title)}</h1>
 <p class="note">Store <code>{_e(store)}</code> &middot; {_e(sampling)} sampling &middot;
@@ -366,73 +812,193 @@ frictionstage {_e(info.get("version", ""))}</p>
 <table class="counts"><tr><th>cases</th><th>finished</th><th>failed</th><th>pending</th></tr>
 <tr><td>{counts["total"]}</td><td>{counts["ok"]}</td><td>{counts["failed"]}</td>
 <td>{counts["pending"]}</td></tr></table>
+{failed_note}
 <p>Axes: {axis_list}</p>
+<h2>Physics</h2>
+{_summary_table(varying, constant)}
+{subset_note}
+{matrix}
 <h2>Outputs against the axes</h2>
 <p><label>Show <select id="pick"><option value="">all outputs</option>{options}</select></label>
 <span id="shown" class="note"></span></p>
-{subset_note}
 {"".join(sections)}
-{corr}
+{_constants(constant)}
+{_correlations(rep, varying)}
+<h2 id="diagnostics">Solver diagnostics</h2>
+{_diagnostics(rep, ds)}
 <h2 id="failures">Failed cases ({counts["failed"]})</h2>
-{failures}
+{_failures(ds, axes, all_status)}
 <h2>Runs</h2>
-{_runs_table(runs)}
+{_runs_table(info.get("runs", []))}
 <h2>Study file</h2>
 <pre class="study">{_e(study_text)}</pre>
 """
     return _PAGE.format(title=_e(title), body=body, script=_SCRIPT, data=json.dumps(counts))
 
 
-_BUILTIN_NAMES = {
-    "x_m", "y_m", "theta_rad", "vx_m_s", "vy_m_s", "omega_rad_s", "direction_deg",
-    "contact_periods", "energy_residual_J", "unexplained_energy_residual_J", "input_work_J",
-    "solver_steps", "rejected_steps", "rhs_evaluations", "contact_events",
-    "free_flight_phases", "wall_time_s", "attempts", "status", "error",
-}  # fmt: skip
+def _stats(out: _Output) -> str:
+    v = out.shown[np.isfinite(out.shown)]
+    if not v.size:
+        return "no value"
+    u = _e(out.unit.label)
+    d = out.digits
+    return (
+        f"median {_num(float(np.median(v)), d)} {u}, range {_num(float(v.min()), d)} to "
+        f"{_num(float(v.max()), d)} {u}"
+    )
 
 
-def _correlations(sub, plotted, axes, axis_cats, ok) -> str:
-    numeric = [a for a in axes if axis_cats[a] is None]
-    if not numeric or ok.sum() < 3:
-        return ""
-    head = "".join(f"<th>{_e(a)}</th>" for a in numeric)
+def _summary_table(varying: list[_Output], constant: list[_Output]) -> str:
     rows = []
-    for out in plotted:
-        y = np.asarray(sub[out].values, dtype=float)
+    for out in varying + constant:
+        v = out.shown[np.isfinite(out.shown)]
+        u = _e(out.unit.label)
+        d = out.digits
+        if not v.size:
+            cells = "<td>-</td><td>-</td><td>-</td>"
+        else:
+            cells = (
+                f"<td>{_num(float(np.median(v)), d)} {u}</td><td>{_num(float(v.min()), d)} {u}"
+                f"</td><td>{_num(float(v.max()), d)} {u}</td>"
+            )
+        note = "" if out.constant is None else "<td class='note'>constant</td>"
+        rows.append(f"<tr><th>{_e(out.title)}</th>{cells}{note}</tr>")
+    return (
+        '<table class="physics"><tr><th></th><th>median</th><th>min</th><th>max</th></tr>'
+        f"{''.join(rows)}</table>"
+    )
+
+
+def _constants(constant: list[_Output]) -> str:
+    if not constant:
+        return ""
+    rows = []
+    for out in constant:
+        v = out.values[np.isfinite(out.values)]
+        value = _num(float(np.median(v))) + f" {_e(out.si_units)}" if v.size else "-"
+        rows.append(
+            f"<tr><th>{_e(out.title)}</th><td><code>{_e(out.name)}</code></td><td>{value}</td>"
+            f"<td class='why'>{out.constant}</td></tr>"
+        )
+    return (
+        '<h2 id="constant">Constant outputs</h2><p class="note">They do not vary beyond '
+        "rounding in this study, so they are neither plotted nor correlated.</p>"
+        f'<table class="constant">{"".join(rows)}</table>'
+    )
+
+
+def _correlations(rep: _Report, varying: list[_Output]) -> str:
+    numeric = [a for a in rep.axes if a.categories is None]
+    if not numeric or rep.ok.sum() < 3 or not varying:
+        return ""
+    head = "".join(f"<th>{_e(a.name)}</th>" for a in numeric)
+    rows = []
+    for out in varying:
         cells = []
         for a in numeric:
-            x = np.asarray(sub[a].values, dtype=float)
-            sel = ok & np.isfinite(x) & np.isfinite(y)
-            r = math.nan
-            if sel.sum() >= 3 and np.std(x[sel]) > 0 and np.std(y[sel]) > 0:
-                r = float(np.corrcoef(x[sel], y[sel])[0, 1])
+            sel = rep.ok & np.isfinite(a.x) & np.isfinite(out.values)
+            r = _pearson(a.x[sel], out.values[sel])
             shade = "" if not math.isfinite(r) else f"rgba(31,119,180,{abs(r) * 0.6:.2f})"
             text = f"{r:+.2f}" if math.isfinite(r) else "-"
             cells.append(f'<td style="background:{shade}">{text}</td>')
-        rows.append(f"<tr><th>{_e(out)}</th>{''.join(cells)}</tr>")
+        rows.append(
+            f'<tr data-output="{_e(out.name)}"><th>{_e(out.title)}</th>{"".join(cells)}</tr>'
+        )
     return (
         "<h2>Correlation of each output with each axis</h2><p class='note'>Pearson's r over "
         "the finished cases: near &plusmn;1, the axis sets the output; near 0, it does not "
-        "(on its own, linearly).</p>"
+        "(on its own, linearly). Constant outputs are left out.</p>"
         f'<div class="wide"><table class="corr"><tr><th></th>{head}</tr>{"".join(rows)}'
         "</table></div>"
     )
 
 
-def _failures(ds, axes, status) -> str:
+def _diagnostics(rep: _Report, ds: Any) -> str:
+    rows = []
+    for name, title in DIAGNOSTIC_OUTPUTS.items():
+        if name not in rep.sub:
+            continue
+        var = rep.sub[name]
+        values = np.asarray(var.values, dtype=float)
+        if values.ndim == 2:
+            values = np.where(values < 0, np.nan, values).sum(axis=1)
+        if np.issubdtype(var.dtype, np.integer):
+            values = np.where(values < 0, np.nan, values)
+        if name != "attempts":
+            values = np.where(rep.ok, values, np.nan)
+        v = values[np.isfinite(values)]
+        unit = display_unit(var.attrs.get("units", ""), v)
+        if not v.size:
+            rows.append(f"<tr><th>{_e(title)}</th><td colspan=4>-</td></tr>")
+            continue
+        worst = int(rep.idx[int(np.nanargmax(np.abs(values)))])
+        s = unit(v)
+        u = _e(unit.label)
+        rows.append(
+            f"<tr><th>{_e(title)}</th><td>{_num(float(np.median(s)))} {u}</td>"
+            f"<td>{_num(float(s.min()))} {u}</td><td>{_num(float(s.max()))} {u}</td>"
+            f"<td>{worst}</td></tr>"
+        )
+    rel = ""
+    if "energy_residual_J" in rep.sub and "input_work_J" in rep.sub:
+        res = np.where(rep.ok, np.abs(rep.sub["energy_residual_J"].values), np.nan)
+        work = np.where(rep.ok, np.abs(rep.sub["input_work_J"].values), np.nan)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            ratio = res / work
+        ratio = ratio[np.isfinite(ratio)]
+        if ratio.size:
+            rel = (
+                f"<p class='note'>Energy balance: the residual is at most {_num(ratio.max())} "
+                "of the work done by the drive.</p>"
+            )
+    return (
+        "<table class='diag'><tr><th></th><th>median</th><th>min</th><th>max</th>"
+        f"<th>case of the largest</th></tr>{''.join(rows)}</table>{rel}"
+    )
+
+
+def failure_reasons(errors: Sequence[str]) -> list[tuple[str, int]]:
+    """The distinct first lines of failure messages with their counts, most frequent first."""
+    counts: dict[str, int] = {}
+    for err in errors:
+        first = str(err).strip().splitlines()[0] if str(err).strip() else "(no message)"
+        counts[first] = counts.get(first, 0) + 1
+    return sorted(counts.items(), key=lambda kv: (-kv[1], kv[0]))
+
+
+def _reasons_html(ds: Any, status: np.ndarray) -> str:
+    bad = np.flatnonzero(status > 0)
+    errors = _as_text(ds["error"].values[bad]) if bad.size else []
+    reasons = failure_reasons(errors)
+    items = "; ".join(f"{c} &times; <q>{_e(r)}</q>" for r, c in reasons[:5])
+    if len(reasons) > 5:
+        items += f"; and {len(reasons) - 5} other messages"
+    return items
+
+
+def _failures(ds: Any, axes: list[str], status: np.ndarray) -> str:
     bad = np.flatnonzero(status > 0)
     if not bad.size:
         return "<p>None.</p>"
     shown = bad[:MAX_FAILURES]
     sub = ds.isel(case=shown)
-    err = sub["error"].values
-    head = "".join(f"<th>{_e(a)}</th>" for a in axes)
+    err = _as_text(sub["error"].values)
+    units = {}
+    for a in axes:
+        if np.issubdtype(ds[a].dtype, np.number):
+            units[a] = display_unit(ds[a].attrs.get("units", ""), sub[a].values)
+    head = "".join(
+        f"<th>{_e(a)}"
+        + (f" [{_e(units[a].label)}]" if a in units and units[a].label else "")
+        + "</th>"
+        for a in axes
+    )
     rows = []
     for k, i in enumerate(shown):
         code = CaseStatus(int(status[i]))
-        vals = "".join(f"<td>{_e(_cell(sub[a].values[k]))}</td>" for a in axes)
+        vals = "".join(f"<td>{_e(_axis_cell(sub[a].values[k], units.get(a)))}</td>" for a in axes)
         rows.append(
-            f"<tr><td>{int(i)}</td>{vals}<td>{_e(code.name.lower())}</td>"
+            f'<tr id="case-{int(i)}"><td>{int(i)}</td>{vals}<td>{_e(code.name.lower())}</td>'
             f'<td class="err">{_e(err[k])}</td></tr>'
         )
     more = f"<p class='note'>and {bad.size - shown.size} more.</p>" if bad.size > shown.size else ""
@@ -442,9 +1008,13 @@ def _failures(ds, axes, status) -> str:
     )
 
 
+def _axis_cell(v: Any, unit: Unit | None) -> str:
+    return _num(float(unit(v))) if unit is not None else _cell(v)
+
+
 def _cell(v: Any) -> str:
     if isinstance(v, (float, np.floating)):
-        return _fmt(float(v))
+        return _num(float(v))
     return str(v)
 
 
@@ -480,6 +1050,14 @@ _SCRIPT = """
   }
   pick.addEventListener("change", update);
   update();
+  function mark() {
+    var old = document.querySelector("tr.target");
+    if (old) old.classList.remove("target");
+    var row = location.hash && document.getElementById(location.hash.slice(1));
+    if (row) row.classList.add("target");
+  }
+  window.addEventListener("hashchange", mark);
+  mark();
 })();
 """
 
@@ -489,14 +1067,21 @@ _PAGE = """<!DOCTYPE html>
 <title>{title}</title>
 <style>
 body {{ font-family: system-ui, sans-serif; margin: 1.5em; color: #222; max-width: 1500px; }}
-h3 {{ margin-bottom: 0.1em; }} .units {{ color: #777; font-weight: normal; margin-left: 0.5em; }}
+h3 {{ margin-bottom: 0.1em; }} .units {{ color: #555; font-weight: normal; margin: 0 0.4em; }}
+h3 code {{ font-size: 0.7em; color: #888; font-weight: normal; }}
 .note {{ color: #666; font-size: 0.9em; margin-top: 0.2em; }}
-.charts {{ display: flex; flex-wrap: wrap; gap: 0.6em; }}
-figure {{ margin: 0; max-width: 340px; }} figcaption {{ font-size: 0.85em; color: #444; }}
+.bad {{ color: #a00; font-weight: 600; }}
+.charts {{ display: flex; flex-wrap: wrap; gap: 0.6em; align-items: flex-start; }}
+figure {{ margin: 0; max-width: 340px; }} figure.heat {{ max-width: none; }}
+figcaption {{ font-size: 0.85em; color: #444; }}
 svg.chart text {{ font-size: 10px; fill: #333; }} svg.chart text.label {{ font-size: 11px; }}
+svg.chart text.mlabel {{ font-size: 9px; font-weight: 600; }}
+a.fail-mark {{ cursor: pointer; }}
 table {{ border-collapse: collapse; font-size: 0.9em; }}
 td, th {{ border: 1px solid #ccc; padding: 2px 6px; text-align: right; }}
-td.err {{ text-align: left; }} .wide {{ overflow-x: auto; }}
+table.constant td.why {{ text-align: left; color: #555; }}
+td.err {{ text-align: left; white-space: pre-wrap; }} .wide {{ overflow-x: auto; }}
+tr.target td {{ background: #ffe9a8; }}
 pre.study {{ background: #f6f6f6; padding: 0.8em; overflow-x: auto; }}
 .legend {{ font-size: 0.8em; margin: 0.2em 0; }}
 .key {{ display: block; overflow-wrap: anywhere; }}
