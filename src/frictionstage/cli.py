@@ -447,6 +447,11 @@ def _build_parser() -> argparse.ArgumentParser:
         "damaged store is refused, naming what is broken)",
     )
     stu.add_argument("--no-report", action="store_true", help="do not write STORE/report.html")
+    stu.add_argument(
+        "--allow-failures",
+        action="store_true",
+        help="exit 0 even when cases failed (otherwise 1; the failures are stored either way)",
+    )
     _add_progress_args(stu)
     return parser
 
@@ -1328,6 +1333,10 @@ def _cmd_study(args: argparse.Namespace) -> int:
         )
     if run.report is not None:
         print(f"report: {run.report}")
+    if run.cases_failed:
+        print(f"frictionstage study: {run.failure_summary()}", file=sys.stderr)
+        if not args.allow_failures:
+            return EXIT_FAILURE
     return 0
 
 

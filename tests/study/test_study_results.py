@@ -127,3 +127,23 @@ def test_status_codes_have_messages():
     assert all(c.message for c in CaseStatus)
     assert not CaseStatus.PENDING.finished and CaseStatus.WORKER_LOST.finished
     assert np.int8(CaseStatus.WORKER_LOST) == 4
+
+
+def test_failure_reasons_group_first_lines():
+    from frictionstage.study import StudyRun
+    from frictionstage.study.results import failure_reasons
+
+    errors = ["SimulationError: stalled at t = 1 ms\ndetails", "gap: must be > 0", "",
+              "SimulationError: stalled at t = 1 ms\nother details"]  # fmt: skip
+    reasons = failure_reasons(errors)
+    assert reasons == [("SimulationError: stalled at t = 1 ms", 2), ("(no message)", 1),
+                       ("gap: must be > 0", 1)]  # fmt: skip
+    run = StudyRun("s", 10, 6, 4, 0, 10, 0, 4, 0, 1.0, "local", failure_reasons=tuple(reasons))
+    text = run.failure_summary(most=2)
+    assert text.splitlines() == [
+        "4 of 10 cases failed:",
+        "  2 x SimulationError: stalled at t = 1 ms",
+        "  1 x (no message)",
+        "  and 1 more with 1 other messages",
+    ]
+    assert StudyRun("s", 1, 1, 0, 0, 1, 0, 0, 0, 1.0, "local").failure_summary() == ""

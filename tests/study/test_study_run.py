@@ -236,7 +236,10 @@ def test_case_that_kills_its_worker_fails_and_the_study_goes_on(tmp_path):
     text = path.read_text().replace("[100.0, 102.0, 104.0]", "[100.0, 123.0, 150.0]")
     path.write_text(text)
     r = cli(path, "--out", tmp_path / "s", "--retries", "1", "--workers", "2")
-    assert r.returncode == 0, r.stderr
+    assert r.returncode == 1, r.stderr  # failed cases fail the command
+    assert "frictionstage study: 2 of 6 cases failed:" in r.stderr
+    reasons = [ln for ln in r.stderr.splitlines() if ln.startswith("  1 x worker process ")]
+    assert len(reasons) == 2 and all("was killed by SIGKILL" in ln for ln in reasons)
     ds = xr.open_zarr(tmp_path / "s").load()
     poisoned = ds["drive.amplitude"].values == 123.0
     assert poisoned.sum() == 2
@@ -250,6 +253,10 @@ def test_case_that_kills_its_worker_fails_and_the_study_goes_on(tmp_path):
     assert "2 failed" in r.stdout
     report = (tmp_path / "s" / "report.html").read_text()
     assert "was killed by SIGKILL" in report  # the failures are listed
+    # accepted failures: the same store again (all reused), exit 0, the reasons still said
+    again = cli(path, "--out", tmp_path / "s", "--allow-failures")
+    assert again.returncode == 0, again.stderr
+    assert "2 of 6 cases failed:" in again.stderr and "6 reused" in again.stdout
 
 
 def test_killed_worker_loses_nothing_and_its_case_is_retried(tmp_path):

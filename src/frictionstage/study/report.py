@@ -33,7 +33,7 @@ from typing import Any
 
 import numpy as np
 
-from frictionstage.study.results import CaseStatus
+from frictionstage.study.results import CaseStatus, failure_reasons
 
 __all__ = ["write_report", "render_report", "PHYSICS_OUTPUTS", "DIAGNOSTIC_OUTPUTS"]
 
@@ -955,15 +955,6 @@ def _diagnostics(rep: _Report, ds: Any) -> str:
         "<table class='diag'><tr><th></th><th>median</th><th>min</th><th>max</th>"
         f"<th>case of the largest</th></tr>{''.join(rows)}</table>{rel}"
     )
-
-
-def failure_reasons(errors: Sequence[str]) -> list[tuple[str, int]]:
-    """The distinct first lines of failure messages with their counts, most frequent first."""
-    counts: dict[str, int] = {}
-    for err in errors:
-        first = str(err).strip().splitlines()[0] if str(err).strip() else "(no message)"
-        counts[first] = counts.get(first, 0) + 1
-    return sorted(counts.items(), key=lambda kv: (-kv[1], kv[0]))
 
 
 def _reasons_html(ds: Any, status: np.ndarray) -> str:

@@ -56,6 +56,7 @@ __all__ = [
     "derived_output",
     "resolve_derived",
     "run_case",
+    "failure_reasons",
 ]
 
 
@@ -158,6 +159,17 @@ OUTPUTS: tuple[Output, ...] = (
     Output("status", "int", "", "0 ok; see the flag meanings"),
     Output("error", "str", "", "error message of a failed case (empty if it succeeded)"),
 )
+
+
+def failure_reasons(errors: Any) -> list[tuple[str, int]]:
+    """The distinct first lines of failure messages with their counts, the most frequent
+    first (ties in alphabetical order); an empty message counts as ``"(no message)"``."""
+    counts: dict[str, int] = {}
+    for err in errors:
+        text = str(err).strip()
+        first = text.splitlines()[0] if text else "(no message)"
+        counts[first] = counts.get(first, 0) + 1
+    return sorted(counts.items(), key=lambda kv: (-kv[1], kv[0]))
 
 
 # ---------------------------------------------------------------------------- derived

@@ -90,6 +90,9 @@ class StudyRun:
     cases_repaired : int
         Finished cases of a damaged store set back to pending (``repair=True``) and
         computed again; never counted as reused.
+    failure_reasons : tuple of (str, int)
+        Why the store's failed cases failed: each distinct first line of their messages
+        with its count, the most frequent first (the full messages are in the store).
     """
 
     store: Path
@@ -106,10 +109,22 @@ class StudyRun:
     report: Path | None = None
     interrupted: str | None = None
     cases_repaired: int = 0
+    failure_reasons: tuple[tuple[str, int], ...] = ()
 
     @property
     def complete(self) -> bool:
         return self.cases_pending == 0
+
+    def failure_summary(self, most: int = 5) -> str:
+        """How many cases failed and why, in a few lines ("" when none did)."""
+        if not self.cases_failed:
+            return ""
+        lines = [f"{self.cases_failed} of {self.cases_total} cases failed:"]
+        lines += [f"  {n} x {reason}" for reason, n in self.failure_reasons[:most]]
+        rest = self.failure_reasons[most:]
+        if rest:
+            lines.append(f"  and {sum(n for _, n in rest)} more with {len(rest)} other messages")
+        return "\n".join(lines)
 
     @property
     def resume_hint(self) -> str:
@@ -587,4 +602,5 @@ def _finish(
         scheduler=sched.describe(),
         report=report_path if report_path is not None else None,
         interrupted=interrupted,
+        failure_reasons=tuple(store.failure_reasons()) if counts["failed"] else (),
     )

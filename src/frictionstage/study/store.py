@@ -42,7 +42,13 @@ from frictionstage.outputs import (
     record_files,
 )
 from frictionstage.params import ParameterError
-from frictionstage.study.results import OUTPUTS, CaseStatus, Output, resolve_derived
+from frictionstage.study.results import (
+    OUTPUTS,
+    CaseStatus,
+    Output,
+    failure_reasons,
+    resolve_derived,
+)
 from frictionstage.study.spec import Study
 
 __all__ = [
@@ -261,6 +267,19 @@ class StudyStore:
             ok += int(np.count_nonzero(s == CaseStatus.OK))
             failed += int(np.count_nonzero(s > 0))
         return {"ok": ok, "failed": failed, "pending": self.n_cases - ok - failed}
+
+    def failure_reasons(self) -> list[tuple[str, int]]:
+        """Why cases failed: the distinct first lines of the failed cases' messages with
+        their counts, the most frequent first (:func:`~frictionstage.study.results.
+        failure_reasons`)."""
+        errors: list[str] = []
+        arr = self._arrays["error"]
+        for start, stop in self.iter_chunks():
+            bad = np.flatnonzero(self.statuses(start, stop) > 0)
+            if bad.size:
+                with _quiet_zarr():
+                    errors.extend(str(v) for v in arr.oindex[start + bad])
+        return failure_reasons(errors)
 
     def iter_todo(self, *, retry_failed: bool = False) -> Iterator[int]:
         """The cases still to compute, in order, read chunk by chunk (pending ones, and the
