@@ -480,8 +480,10 @@ def run_case(
     -------
     dict
         The outputs of :data:`OUTPUTS` and of ``derived`` by name (missing ones absent),
-        ``status`` (a :class:`CaseStatus` value), ``error`` and ``setup_s`` (compilation or
-        cache loading before the run, not part of ``wall_time_s``).
+        ``status`` (a :class:`CaseStatus` value), ``error``, ``setup_s`` (compilation or
+        cache loading before the run, not part of ``wall_time_s``) and ``case_s`` (the whole
+        case in the worker without ``setup_s``: building its problem and stepper, the run,
+        the outputs; what the driver's batching and ETA count on) [s].
     """
     from frictionstage.stepping import SimulationError
 
@@ -506,6 +508,7 @@ def run_case(
     out["status"] = int(CaseStatus.OK)
     out["error"] = ""
     out["setup_s"] = setup
+    out["case_s"] = time.perf_counter() - t0 - setup
     return out
 
 
@@ -515,4 +518,5 @@ def _failed(status: CaseStatus, message: str, t0: float, setup: float) -> dict[s
         "error": message or status.message,
         "wall_time_s": time.perf_counter() - t0 - setup,
         "setup_s": setup,
+        "case_s": time.perf_counter() - t0 - setup,
     }

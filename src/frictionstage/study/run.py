@@ -61,7 +61,7 @@ FLUSH_SECONDS = 2.0
 FLUSH_CASES = 1_000
 #: Up to this many cases, study.json's counts are brought up to date at every write.
 LIVE_COUNT_CASES = 200_000
-#: Per-case cost of the driver and worker around a run (building the case's problem) [s].
+#: Per-case cost of the driver around a case (sending it, taking its result) [s].
 CASE_OVERHEAD_S = 1.5e-3
 
 
@@ -271,9 +271,12 @@ class _Driver:
         self.computed += 1
         bad = result["status"] != CaseStatus.OK
         self.failed += bad
-        if not bad:
-            cost = float(result.get("wall_time_s", 0.0)) + CASE_OVERHEAD_S
-            self.per_case_s = 0.8 * self.per_case_s + 0.2 * cost
+        spent = result.get("case_s", result.get("wall_time_s"))
+        if spent is not None:  # measured in the worker, the compilation before it excluded
+            cost = float(spent) + CASE_OVERHEAD_S
+            if not bad:
+                self.per_case_s = 0.8 * self.per_case_s + 0.2 * cost
+            self.progress.measured(cost, self.scheduler.n_workers())
         self.progress.update(1, int(bad))
 
     def _take(self, task_id: int, result: dict[str, Any]) -> None:
