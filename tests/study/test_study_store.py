@@ -120,5 +120,10 @@ def test_error_messages_are_stored_in_full(tmp_path):
     with store.locked():
         store.write([fake(0, 1e-6), fake(3, 0.0, status=2, error=message)])
     ds = xr.open_zarr(tmp_path / "s", chunks=None)
-    assert str(ds.error.values[3]) == message and len(message) > 2000
-    assert str(ds.error.values[0]) == "" and str(ds.error.values[5]) == ""
+    assert ds.error.values[3] == message and len(message) > 2000  # text, not bytes
+    assert ds.error.values[0] == "" and ds.error.values[5] == ""
+    # every xarray operation takes it: a selection that fills the rest with NaN
+    picked = ds.where(ds.status == 2, drop=True)
+    assert list(picked.error.values) == [message]
+    with store.locked():
+        assert store.failure_reasons() == [(message.split("\n")[0], 1)]

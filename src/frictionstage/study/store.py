@@ -70,10 +70,12 @@ REPORT_FILE = "report.html"
 COMMAND = "study"
 #: Cases per chunk along ``case`` (at most).
 CHUNK_CASES = 16384
-#: Text outputs (``error``) are Zarr variable-length UTF-8 strings: a message is stored in
-#: full, however long, and an empty one costs nothing (xarray reads them back as NumPy
-#: strings).
-TEXT_DTYPE = str
+#: Text outputs (``error``) are stored as variable-length UTF-8 bytes marked with
+#: ``_Encoding = "utf-8"``: a message is kept in full, however long, an empty one costs
+#: nothing, and xarray decodes them to Python strings (object arrays, which every xarray
+#: operation takes; Zarr's own string type reads back as NumPy's StringDType, which
+#: ``Dataset.where`` cannot fill with NaN).
+TEXT_ENCODING = "utf-8"
 #: Cases per chunk of the ``error`` variable.
 ERROR_CHUNK_CASES = 2048
 #: The history of runs kept in study.json.
@@ -103,8 +105,8 @@ def _zarr():
 def _quiet_zarr() -> Iterator[None]:
     # Consolidated metadata is not (yet) part of the Zarr 3 specification; zarr says so on
     # every write.  xarray reads it, and it is what makes open_zarr fast and warning-free.
-    # Fixed-width text has no Zarr 3 specification yet either (zarr warns when it writes it;
-    # reading it is silent).
+    # Variable-length bytes (the error text) have no Zarr 3 specification yet either (zarr warns
+    # when it writes them; reading them is silent).
     with warnings.catch_warnings():
         warnings.filterwarnings("ignore", message=".*[Cc]onsolidated metadata.*")
         warnings.filterwarnings("ignore", message=".*does not have a Zarr V3 specification.*")
@@ -278,7 +280,8 @@ class StudyStore:
             bad = np.flatnonzero(self.statuses(start, stop) > 0)
             if bad.size:
                 with _quiet_zarr():
-                    errors.extend(str(v) for v in arr.oindex[start + bad])
+                    values = arr.oindex[start + bad]
+                errors.extend(_text(v) for v in values)
         return failure_reasons(errors)
 
     def iter_todo(self, *, retry_failed: bool = False) -> Iterator[int]:
@@ -372,7 +375,10 @@ class StudyStore:
                 arr = self._arrays[d.array]
                 out = next(o for o in self.outputs if o.name == d.array)
                 shape = (d.stop - d.start, *arr.shape[1:])
-                arr[d.start : d.stop] = np.full(shape, out.fill, dtype=arr.dtype)
+                fill = _store_fill(out)
+                arr[d.start : d.stop] = np.full(
+                    shape, fill, dtype=object if out.kind == "str" else arr.dtype
+                )
                 was = np.asarray(status[d.start : d.stop]) >= 0
                 pending[d.start : d.stop] |= was
                 status[d.start : d.stop] = np.full(d.stop - d.start, CaseStatus.PENDING, np.int8)
@@ -497,10 +503,25 @@ def _column(out: Output, results: list[dict[str, Any]], n_act: int) -> np.ndarra
     if out.kind == "int":
         dtype = np.int8 if out.name in ("status", "attempts") else np.int64
         return np.asarray(vals, dtype=dtype)
-    return np.asarray([str(v) for v in vals], dtype=object)
+    return np.asarray([str(v).encode(TEXT_ENCODING) for v in vals], dtype=object)
+
+
+def _text_dtype() -> Any:
+    from zarr.dtype import VariableLengthBytes
+
+    return VariableLengthBytes()
+
+
+def _store_fill(out: Output) -> Any:
+    """An output's fill value as its array holds it (text: empty bytes)."""
+    return b"" if out.kind == "str" else out.fill
 
 
 # ---------------------------------------------------------------------------- creation
+def _text(value: Any) -> str:
+    return value.decode(TEXT_ENCODING) if isinstance(value, bytes) else str(value)
+
+
 def _chunk_size(n: int) -> int:
     return max(1, min(n, CHUNK_CASES))
 
@@ -565,16 +586,17 @@ def _initialise(folder: Path, study: Study) -> None:
                 attrs.update(_status_attrs())
             if coord_attr:
                 attrs["coordinates"] = coord_attr
-            dtype = {"float": "float64", "int": "int64", "str": TEXT_DTYPE}[out.kind]
+            dtype = {"float": "float64", "int": "int64"}.get(out.kind) or _text_dtype()
             if out.name in ("status", "attempts"):
                 dtype = "int8"
             shape, chunks, dims = (n,), (chunk,), ("case",)
             if out.kind == "str":
                 chunks = (max(1, min(n, ERROR_CHUNK_CASES)),)
+                attrs["_Encoding"] = TEXT_ENCODING
             if out.per_actuator:
                 shape, chunks, dims = (n, n_act), (chunk, n_act), ("case", "actuator")
             group.create_array(
-                out.name, shape=shape, chunks=chunks, dtype=dtype, fill_value=out.fill,
+                out.name, shape=shape, chunks=chunks, dtype=dtype, fill_value=_store_fill(out),
                 dimension_names=dims, attributes=attrs,
             )  # fmt: skip
         for start in range(0, n, chunk):
