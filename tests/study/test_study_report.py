@@ -82,6 +82,7 @@ def test_grid_report_puts_physics_first_with_units_heat_maps_and_the_failed_case
     for name in ("theta_rad", "per_cycle_rotation_rad", "direction_deg"):
         assert name not in varying
         assert f"<code>{name}</code>" in text.split('id="constant"')[1].split("</table>")[0]
+    assert "<td colspan=3>0 µrad (rounding)</td>" in text  # noise is not shown as a value
     corr = text.split("Correlation of each output")[1].split("</table>")[0]
     assert "final rotation" not in corr and "mean speed" in corr
     # the failed case: marked in every chart and heat map, linked to its full message

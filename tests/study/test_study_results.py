@@ -138,6 +138,15 @@ def test_failure_reasons_group_first_lines():
     reasons = failure_reasons(errors)
     assert reasons == [("SimulationError: stalled at t = 1 ms", 2), ("(no message)", 1),
                        ("gap: must be > 0", 1)]  # fmt: skip
+    # the same reason at other times: one line, the numbers that differ elided
+    stops = [
+        f"stopped at t = {t} s: more steps than allowed; time scale 3.33e-05 s"
+        for t in (0.0154, 0.0164, 0.0171)
+    ] + ["worker process 12 was killed", "worker process 7 was killed"]
+    assert failure_reasons(stops) == [
+        ("stopped at t = … s: more steps than allowed; time scale 3.33e-05 s", 3),
+        ("worker process … was killed", 2),
+    ]
     run = StudyRun("s", 10, 6, 4, 0, 10, 0, 4, 0, 1.0, "local", failure_reasons=tuple(reasons))
     text = run.failure_summary(most=2)
     assert text.splitlines() == [

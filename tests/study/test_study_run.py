@@ -238,8 +238,7 @@ def test_case_that_kills_its_worker_fails_and_the_study_goes_on(tmp_path):
     r = cli(path, "--out", tmp_path / "s", "--retries", "1", "--workers", "2")
     assert r.returncode == 1, r.stderr  # failed cases fail the command
     assert "frictionstage study: 2 of 6 cases failed:" in r.stderr
-    reasons = [ln for ln in r.stderr.splitlines() if ln.startswith("  1 x worker process ")]
-    assert len(reasons) == 2 and all("was killed by SIGKILL" in ln for ln in reasons)
+    assert "  2 x worker process … was killed by SIGKILL" in r.stderr  # one reason, 2 cases
     ds = xr.open_zarr(tmp_path / "s").load()
     poisoned = ds["drive.amplitude"].values == 123.0
     assert poisoned.sum() == 2
@@ -257,6 +256,43 @@ def test_case_that_kills_its_worker_fails_and_the_study_goes_on(tmp_path):
     again = cli(path, "--out", tmp_path / "s", "--allow-failures")
     assert again.returncode == 0, again.stderr
     assert "2 of 6 cases failed:" in again.stderr and "6 reused" in again.stdout
+
+
+TWO_AXES_WITH_A_TIGHT_LIMIT = """
+title = "amplitude and gap, a step limit too tight for some"
+[problem]
+preset = "thesis"
+[problem.drive]
+directions_deg = [60, 60, 60]
+[study]
+duration = 0.02
+[axes]
+"drive.amplitude" = [100.0, 120.0, 140.0, 160.0]
+"parameters.gap" = [8e-6, 9e-6, 1e-5, 1.1e-5, 1.2e-5]
+"solver.max_steps" = [250, 50000000]
+"""
+
+
+def test_failed_cases_fail_the_command_with_their_reasons(tmp_path):
+    path = tmp_path / "two.toml"
+    path.write_text(TWO_AXES_WITH_A_TIGHT_LIMIT)
+    r = cli(path, "--out", tmp_path / "s", "--workers", "2")
+    ds = xr.open_zarr(tmp_path / "s").load()
+    failed = ds.status.values == CaseStatus.SIMULATION_FAILED
+    n = int(failed.sum())
+    # more contact at high amplitude and a small gap takes more steps than 250
+    assert 0 < n < 20 and (ds["solver.max_steps"].values[failed] == 250).all()
+    assert r.returncode == 1, r.stderr
+    assert (
+        f"frictionstage study: {n} of 40 cases failed:\n  {n} x integration stopped at t = … s"
+        in r.stderr
+    )
+    for msg in ds.error.values[failed]:  # whole, never cut
+        assert msg.startswith("integration stopped at t = ") and msg.endswith("0.001 s.")
+    report = (tmp_path / "s" / "report.html").read_text()
+    assert report.count('class="chart heat"') >= 2 and f"{n} of 40 cases failed" in report
+    again = cli(path, "--out", tmp_path / "s", "--allow-failures")
+    assert again.returncode == 0 and f"{n} of 40 cases failed" in again.stderr
 
 
 def test_killed_worker_loses_nothing_and_its_case_is_retried(tmp_path):

@@ -856,6 +856,8 @@ def _summary_table(varying: list[_Output], constant: list[_Output]) -> str:
         d = out.digits
         if not v.size:
             cells = "<td>-</td><td>-</td><td>-</td>"
+        elif out.constant is not None and out.constant.startswith("zero"):
+            cells = f"<td colspan=3>0 {u} (rounding)</td>"  # noise is not a value
         else:
             cells = (
                 f"<td>{_num(float(np.median(v)), d)} {u}</td><td>{_num(float(v.min()), d)} {u}"

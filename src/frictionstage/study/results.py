@@ -32,6 +32,7 @@ from __future__ import annotations
 
 import importlib
 import math
+import re
 import time
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
@@ -161,15 +162,34 @@ OUTPUTS: tuple[Output, ...] = (
 )
 
 
+_NUMBER = re.compile(r"[-+]?(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?")
+
+
 def failure_reasons(errors: Any) -> list[tuple[str, int]]:
     """The distinct first lines of failure messages with their counts, the most frequent
-    first (ties in alphabetical order); an empty message counts as ``"(no message)"``."""
-    counts: dict[str, int] = {}
+    first (ties in alphabetical order); an empty message counts as ``"(no message)"``.
+
+    Lines that differ only in their numbers (the time a run stopped, a worker's process id)
+    are one reason: the numbers that differ are shown as ``…``, the ones they share are kept.
+    """
+    groups: dict[str, list[str]] = {}
     for err in errors:
         text = str(err).strip()
         first = text.splitlines()[0] if text else "(no message)"
-        counts[first] = counts.get(first, 0) + 1
-    return sorted(counts.items(), key=lambda kv: (-kv[1], kv[0]))
+        groups.setdefault(_NUMBER.sub("#", first), []).append(first)
+    reasons = []
+    for lines in groups.values():
+        if len(set(lines)) == 1:
+            reasons.append((lines[0], len(lines)))
+            continue
+        numbers = [_NUMBER.findall(line) for line in lines]
+        parts = _NUMBER.split(lines[0])
+        text = parts[0]
+        for k, rest in enumerate(parts[1:]):
+            same = all(n[k] == numbers[0][k] for n in numbers)
+            text += (numbers[0][k] if same else "…") + rest
+        reasons.append((text, len(lines)))
+    return sorted(reasons, key=lambda kv: (-kv[1], kv[0]))
 
 
 # ---------------------------------------------------------------------------- derived
