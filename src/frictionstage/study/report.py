@@ -78,6 +78,8 @@ MAX_HOVER = 1_500
 MAX_LINES = 10
 #: At most this many heat maps per output (one per combination of the other axes).
 MAX_PANELS = 6
+#: At most this many cells per heat map (a finer grid gets its lines only).
+MAX_HEAT_CELLS = 20_000
 #: At most this many variables in a scatter matrix.
 MAX_MATRIX = 7
 #: At most this many failed cases are listed.
@@ -509,7 +511,7 @@ class _Report:
         rest = [a for a in self.axes if a is not ax and a is not ay]
         panels = len({tuple(a.text[k] for a in rest) for k in range(len(self.idx))})
         cells = len({(ax.text[k], ay.text[k]) for k in range(len(self.idx))})
-        if panels > MAX_PANELS or cells < 4:
+        if panels > MAX_PANELS or cells < 4 or cells > MAX_HEAT_CELLS * panels:
             return None
         return ax, ay, rest
 
@@ -532,10 +534,13 @@ class _Report:
     def _heatmap(self, out, ax, ay, xs_text, ys_text, sel, lo, hi) -> str:
         nx, ny = len(xs_text), len(ys_text)
         left, top, bar = 92, 10, 60
-        cw = max(18, min(64, 300 // max(nx, 1)))
-        ch = max(14, min(40, 220 // max(ny, 1)))
-        w = left + nx * cw + bar + 50
-        h = top + ny * ch + 36
+        cw = max(1.5, min(64.0, 300 / max(nx, 1)))
+        ch = max(1.5, min(40.0, 220 / max(ny, 1)))
+        # label every value while they fit, else every k-th (about 6 labels an axis)
+        every_x = 1 if cw >= 30 else max(1, math.ceil(nx / 6))
+        every_y = 1 if ch >= 12 else max(1, math.ceil(ny / 6))
+        w = math.ceil(left + nx * cw + bar + 50)
+        h = math.ceil(top + ny * ch + 36)
         parts = [
             f'<svg class="chart heat" width="{w}" height="{h}" viewBox="0 0 {w} {h}" role="img" '
             f'aria-label="heat map of {_e(out.label)} over {_e(ax.name)} and {_e(ay.name)}">'
@@ -545,9 +550,10 @@ class _Report:
         for k in sel:
             i, j = xs_text.index(ax.text[k]), ys_text.index(ay.text[k])
             x0, y0 = left + i * cw, top + (ny - 1 - j) * ch
+            box = f'x="{x0:.1f}" y="{y0:.1f}" width="{cw:.2f}" height="{ch:.2f}"'
             if self.failed[k]:
                 parts.append(
-                    f'<rect x="{x0}" y="{y0}" width="{cw}" height="{ch}" fill="#eee" '
+                    f'<rect {box} fill="#eee" '
                     'stroke="#fff"/>'
                     + _cross(x0 + cw / 2, y0 + ch / 2, self.fail_title(k), int(self.idx[k]),
                              min(cw, ch) / 3)
@@ -558,30 +564,34 @@ class _Report:
                 fill = "#fff"
             else:
                 fill = _viridis((v - lo) / span if span > 0 else 0.5)
+            if not self.hover:  # a fine grid: the colours only
+                parts.append(f'<rect {box} fill="{fill}"/>')
+                continue
             title = _e(f"{self.case_text(k)}\n{out.title} = {_num(v)} {out.unit.label}")
-            parts.append(
-                f'<rect x="{x0}" y="{y0}" width="{cw}" height="{ch}" fill="{fill}" '
-                f'stroke="#fff"><title>{title}</title></rect>'
-            )
+            parts.append(f'<rect {box} fill="{fill}" stroke="#fff"><title>{title}</title></rect>')
         for i, t in enumerate(xs_text):
+            if i % every_x:
+                continue
             parts.append(
-                f'<text x="{left + (i + 0.5) * cw:.1f}" y="{top + ny * ch + 13}" '
-                f'text-anchor="middle">{_e(_short(t, cw))}</text>'
+                f'<text x="{left + (i + 0.5) * cw:.1f}" y="{top + ny * ch + 13:.1f}" '
+                f'text-anchor="middle">{_e(_short(t, max(cw * every_x, 30)))}</text>'
             )
         for j, t in enumerate(ys_text):
+            if j % every_y:
+                continue
             parts.append(
                 f'<text x="{left - 4}" y="{top + (ny - 1 - j + 0.5) * ch + 3:.1f}" '
                 f'text-anchor="end">{_e(_short(t, left))}</text>'
             )
         parts.append(
-            f'<text x="{left + nx * cw / 2:.0f}" y="{top + ny * ch + 30}" text-anchor="middle" '
+            f'<text x="{left + nx * cw / 2:.0f}" y="{top + ny * ch + 30:.0f}" text-anchor="middle" '
             f'class="label">{_e(ax.label)}</text>'
             f'<text transform="translate(12 {top + ny * ch / 2:.0f}) rotate(-90)" '
             f'text-anchor="middle" class="label">{_e(_short(ay.short_label, ny * ch))}'
             f"<title>{_e(ay.label)}</title></text>"
         )
         # the colour bar, labelled in the output's unit
-        bx, by, bh = left + nx * cw + 14, top, ny * ch
+        bx, by, bh = round(left + nx * cw + 14, 1), top, ny * ch
         for s in range(20):
             parts.append(
                 f'<rect x="{bx}" y="{by + bh * (1 - (s + 1) / 20):.1f}" width="12" '
