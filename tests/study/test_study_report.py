@@ -114,6 +114,11 @@ def test_random_sampling_gives_a_scatter_matrix_and_correlations(tmp_path):
     row = re.search(r'<tr data-output="x_m"><th>final x</th>(.*?)</tr>', text).group(1)
     values = [float(v) for v in re.findall(r">([+-]\d\.\d\d)<", row)]
     assert len(values) == 2 and abs(values[1]) > 0.9
+    # sensitivities: a wider gap slows the stage (about -9 % for +1 um around 10 um)
+    sens = text.split("<h3>Sensitivities</h3>")[1].split("</figure>")[0]
+    assert "mean speed: change for half the range" in sens
+    gap = float(re.search(r"<title>parameters.gap: ([-+][\d.]+) %</title>", sens).group(1))
+    assert -15 < gap < -4
     # the drive is the same in every case: its peak voltage is constant
     assert "<code>peak_element_voltage_V</code>" in text.split('id="constant"')[1]
 

@@ -672,6 +672,83 @@ class _Report:
         return "".join(parts)
 
 
+def _sensitivities(rep: _Report, outputs: list[_Output]) -> str:
+    """Bar charts of a linear fit of each output on the numeric axes: the change of the
+    output when one axis moves by half its sampled range (the others held), in % of the
+    output's median (in its unit for a direction), as the tolerance example draws them."""
+    numeric = [a for a in rep.axes if a.categories is None]
+    if not numeric or not outputs:
+        return ""
+    figures = []
+    for out in outputs:
+        good = rep.ok & np.isfinite(out.values)
+        for a in numeric:
+            good &= np.isfinite(a.x)
+        if good.sum() < len(numeric) + 3:
+            continue
+        centre = [0.5 * (a.x[good].max() + a.x[good].min()) for a in numeric]
+        half = [0.5 * (a.x[good].max() - a.x[good].min()) for a in numeric]
+        usable = [k for k, h in enumerate(half) if h > 0]
+        if not usable:
+            continue
+        X = np.column_stack([(numeric[k].x[good] - centre[k]) / half[k] for k in usable])
+        y = out.values[good]
+        median = float(np.median(y))
+        relative = out.si_units != "deg" and median != 0.0
+        target = (y / median - 1.0) * 100.0 if relative else out.unit(y)
+        A = np.column_stack([np.ones(len(X)), X])
+        coef, *_ = np.linalg.lstsq(A, target, rcond=None)
+        fit = A @ coef
+        spread = float(np.sum((target - target.mean()) ** 2))
+        r2 = 1.0 - float(np.sum((target - fit) ** 2)) / spread if spread > 0 else math.nan
+        unit = "%" if relative else out.unit.label
+        bars = sorted(zip(coef[1:], (numeric[k] for k in usable), strict=True),
+                      key=lambda cb: -abs(cb[0]))[:12]  # fmt: skip
+        figures.append(
+            f"<figure>{_bars(bars, unit)}<figcaption>{_e(out.title)}: change for half the "
+            f"range of each axis [{_e(unit)}] (linear fit, R&sup2; {r2:.3f})"
+            "</figcaption></figure>"
+        )
+    if not figures:
+        return ""
+    return (
+        "<h3>Sensitivities</h3><p class='note'>Which axis matters: a linear fit of each output "
+        "on the axes, each scaled to half its sampled range (for a tolerance study: the effect "
+        "of a change by the full tolerance).</p>"
+        f'<div class="charts">{"".join(figures)}</div>'
+    )
+
+
+def _bars(bars: list[tuple[float, _Axis]], unit: str) -> str:
+    left, width, row = 150, 170, 18
+    h = 20 + row * len(bars) + 24
+    top = max((abs(c) for c, _ in bars), default=0.0) or 1.0
+    zero = left + width / 2
+    parts = [
+        f'<svg class="chart bars" width="{left + width + 20}" height="{h}" '
+        f'viewBox="0 0 {left + width + 20} {h}" role="img" aria-label="sensitivities">',
+        f'<line x1="{zero}" y1="10" x2="{zero}" y2="{h - 24}" stroke="#999"/>',
+    ]
+    for k, (c, axis) in enumerate(bars):
+        y = 14 + k * row
+        length = c / top * (width / 2 - 4)
+        x = zero + min(0.0, length)
+        color = _COLORS[0] if c >= 0 else _COLORS[1]
+        parts.append(
+            f'<text x="{left - 4}" y="{y + 11}" text-anchor="end">'
+            f"{_e(_short(axis.name.rsplit('.', 1)[-1], left))}</text>"
+            f'<rect x="{x:.1f}" y="{y}" width="{abs(length):.1f}" height="{row - 5}" '
+            f'fill="{color}"><title>{_e(axis.name)}: {_e(f"{c:+.4g}")} {_e(unit)}</title></rect>'
+        )
+    for frac in (-1.0, 0.0, 1.0):
+        parts.append(
+            f'<text x="{zero + frac * (width / 2 - 4):.1f}" y="{h - 10}" text-anchor="middle">'
+            f"{_e(_num(frac * top, 3))}</text>"
+        )
+    parts.append("</svg>")
+    return "".join(parts)
+
+
 def _scale(v: np.ndarray, a: float, b: float):
     finite = v[np.isfinite(v)]
     lo, hi = (float(finite.min()), float(finite.max())) if finite.size else (0.0, 1.0)
@@ -787,6 +864,7 @@ def render_report(store: str | Path) -> str:
                 "r; red crosses: failed cases where the design put them).</p>"
                 f'<div class="wide">{svg}</div>'
             )
+        matrix += _sensitivities(rep, distinct)
     counts = {
         "total": n,
         "ok": int(np.count_nonzero(all_status == CaseStatus.OK)),
