@@ -61,7 +61,7 @@ FLUSH_SECONDS = 2.0
 FLUSH_CASES = 1_000
 #: Up to this many cases, study.json's counts are brought up to date at every write.
 LIVE_COUNT_CASES = 200_000
-#: Per-case cost of the driver and worker around a run (building the case's problem) [s].
+#: Per-case cost of the driver around a case (sending it, taking its result) [s].
 CASE_OVERHEAD_S = 1.5e-3
 
 
@@ -90,6 +90,9 @@ class StudyRun:
     cases_repaired : int
         Finished cases of a damaged store set back to pending (``repair=True``) and
         computed again; never counted as reused.
+    failure_reasons : tuple of (str, int)
+        Why the store's failed cases failed: each distinct first line of their messages
+        with its count, the most frequent first (the full messages are in the store).
     """
 
     store: Path
@@ -106,10 +109,22 @@ class StudyRun:
     report: Path | None = None
     interrupted: str | None = None
     cases_repaired: int = 0
+    failure_reasons: tuple[tuple[str, int], ...] = ()
 
     @property
     def complete(self) -> bool:
         return self.cases_pending == 0
+
+    def failure_summary(self, most: int = 5) -> str:
+        """How many cases failed and why, in a few lines ("" when none did)."""
+        if not self.cases_failed:
+            return ""
+        lines = [f"{self.cases_failed} of {self.cases_total} cases failed:"]
+        lines += [f"  {n} x {reason}" for reason, n in self.failure_reasons[:most]]
+        rest = self.failure_reasons[most:]
+        if rest:
+            lines.append(f"  and {sum(n for _, n in rest)} more with {len(rest)} other messages")
+        return "\n".join(lines)
 
     @property
     def resume_hint(self) -> str:
@@ -256,9 +271,12 @@ class _Driver:
         self.computed += 1
         bad = result["status"] != CaseStatus.OK
         self.failed += bad
-        if not bad:
-            cost = float(result.get("wall_time_s", 0.0)) + CASE_OVERHEAD_S
-            self.per_case_s = 0.8 * self.per_case_s + 0.2 * cost
+        spent = result.get("case_s", result.get("wall_time_s"))
+        if spent is not None:  # measured in the worker, the compilation before it excluded
+            cost = float(spent) + CASE_OVERHEAD_S
+            if not bad:
+                self.per_case_s = 0.8 * self.per_case_s + 0.2 * cost
+            self.progress.measured(cost, self.scheduler.n_workers())
         self.progress.update(1, int(bad))
 
     def _take(self, task_id: int, result: dict[str, Any]) -> None:
@@ -587,4 +605,5 @@ def _finish(
         scheduler=sched.describe(),
         report=report_path if report_path is not None else None,
         interrupted=interrupted,
+        failure_reasons=tuple(store.failure_reasons()) if counts["failed"] else (),
     )

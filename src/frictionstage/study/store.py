@@ -42,7 +42,13 @@ from frictionstage.outputs import (
     record_files,
 )
 from frictionstage.params import ParameterError
-from frictionstage.study.results import OUTPUTS, CaseStatus, Output, resolve_derived
+from frictionstage.study.results import (
+    OUTPUTS,
+    CaseStatus,
+    Output,
+    failure_reasons,
+    resolve_derived,
+)
 from frictionstage.study.spec import Study
 
 __all__ = [
@@ -64,10 +70,13 @@ REPORT_FILE = "report.html"
 COMMAND = "study"
 #: Cases per chunk along ``case`` (at most).
 CHUNK_CASES = 16384
-#: Error messages are kept to this many characters (fixed-width text, as xarray itself writes
-#: text to Zarr; it reads back as NumPy ``<U`` arrays that every xarray operation takes).
-ERROR_CHARS = 300
-#: Cases per chunk of the ``error`` variable (fixed-width text is large before compression).
+#: Text outputs (``error``) are stored as variable-length UTF-8 bytes marked with
+#: ``_Encoding = "utf-8"``: a message is kept in full, however long, an empty one costs
+#: nothing, and xarray decodes them to Python strings (object arrays, which every xarray
+#: operation takes; Zarr's own string type reads back as NumPy's StringDType, which
+#: ``Dataset.where`` cannot fill with NaN).
+TEXT_ENCODING = "utf-8"
+#: Cases per chunk of the ``error`` variable.
 ERROR_CHUNK_CASES = 2048
 #: The history of runs kept in study.json.
 MAX_RUNS_KEPT = 50
@@ -96,8 +105,8 @@ def _zarr():
 def _quiet_zarr() -> Iterator[None]:
     # Consolidated metadata is not (yet) part of the Zarr 3 specification; zarr says so on
     # every write.  xarray reads it, and it is what makes open_zarr fast and warning-free.
-    # Fixed-width text has no Zarr 3 specification yet either (zarr warns when it writes it;
-    # reading it is silent).
+    # Variable-length bytes (the error text) have no Zarr 3 specification yet either (zarr warns
+    # when it writes them; reading them is silent).
     with warnings.catch_warnings():
         warnings.filterwarnings("ignore", message=".*[Cc]onsolidated metadata.*")
         warnings.filterwarnings("ignore", message=".*does not have a Zarr V3 specification.*")
@@ -261,6 +270,20 @@ class StudyStore:
             failed += int(np.count_nonzero(s > 0))
         return {"ok": ok, "failed": failed, "pending": self.n_cases - ok - failed}
 
+    def failure_reasons(self) -> list[tuple[str, int]]:
+        """Why cases failed: the distinct first lines of the failed cases' messages with
+        their counts, the most frequent first (:func:`~frictionstage.study.results.
+        failure_reasons`)."""
+        errors: list[str] = []
+        arr = self._arrays["error"]
+        for start, stop in self.iter_chunks():
+            bad = np.flatnonzero(self.statuses(start, stop) > 0)
+            if bad.size:
+                with _quiet_zarr():
+                    values = arr.oindex[start + bad]
+                errors.extend(_text(v) for v in values)
+        return failure_reasons(errors)
+
     def iter_todo(self, *, retry_failed: bool = False) -> Iterator[int]:
         """The cases still to compute, in order, read chunk by chunk (pending ones, and the
         failed ones with ``retry_failed``)."""
@@ -352,7 +375,10 @@ class StudyStore:
                 arr = self._arrays[d.array]
                 out = next(o for o in self.outputs if o.name == d.array)
                 shape = (d.stop - d.start, *arr.shape[1:])
-                arr[d.start : d.stop] = np.full(shape, out.fill, dtype=arr.dtype)
+                fill = _store_fill(out)
+                arr[d.start : d.stop] = np.full(
+                    shape, fill, dtype=object if out.kind == "str" else arr.dtype
+                )
                 was = np.asarray(status[d.start : d.stop]) >= 0
                 pending[d.start : d.stop] |= was
                 status[d.start : d.stop] = np.full(d.stop - d.start, CaseStatus.PENDING, np.int8)
@@ -477,10 +503,25 @@ def _column(out: Output, results: list[dict[str, Any]], n_act: int) -> np.ndarra
     if out.kind == "int":
         dtype = np.int8 if out.name in ("status", "attempts") else np.int64
         return np.asarray(vals, dtype=dtype)
-    return np.asarray([str(v)[:ERROR_CHARS] for v in vals], dtype=f"<U{ERROR_CHARS}")
+    return np.asarray([str(v).encode(TEXT_ENCODING) for v in vals], dtype=object)
+
+
+def _text_dtype() -> Any:
+    from zarr.dtype import VariableLengthBytes
+
+    return VariableLengthBytes()
+
+
+def _store_fill(out: Output) -> Any:
+    """An output's fill value as its array holds it (text: empty bytes)."""
+    return b"" if out.kind == "str" else out.fill
 
 
 # ---------------------------------------------------------------------------- creation
+def _text(value: Any) -> str:
+    return value.decode(TEXT_ENCODING) if isinstance(value, bytes) else str(value)
+
+
 def _chunk_size(n: int) -> int:
     return max(1, min(n, CHUNK_CASES))
 
@@ -545,16 +586,17 @@ def _initialise(folder: Path, study: Study) -> None:
                 attrs.update(_status_attrs())
             if coord_attr:
                 attrs["coordinates"] = coord_attr
-            dtype = {"float": "float64", "int": "int64", "str": f"<U{ERROR_CHARS}"}[out.kind]
+            dtype = {"float": "float64", "int": "int64"}.get(out.kind) or _text_dtype()
             if out.name in ("status", "attempts"):
                 dtype = "int8"
             shape, chunks, dims = (n,), (chunk,), ("case",)
             if out.kind == "str":
                 chunks = (max(1, min(n, ERROR_CHUNK_CASES)),)
+                attrs["_Encoding"] = TEXT_ENCODING
             if out.per_actuator:
                 shape, chunks, dims = (n, n_act), (chunk, n_act), ("case", "actuator")
             group.create_array(
-                out.name, shape=shape, chunks=chunks, dtype=dtype, fill_value=out.fill,
+                out.name, shape=shape, chunks=chunks, dtype=dtype, fill_value=_store_fill(out),
                 dimension_names=dims, attributes=attrs,
             )  # fmt: skip
         for start in range(0, n, chunk):
