@@ -239,9 +239,10 @@ def _build_parser() -> argparse.ArgumentParser:
         help="also write trajectory.nc, the labelled Dataset (xarray.open_dataset reads it)",
     )
     sim.add_argument(
-        "--no-plot",
+        "--plot",
         action="store_true",
-        help="do not draw quicklook.png (pose, velocities, forces)",
+        help="also draw quicklook.png: pose, velocities and contact forces against time "
+        "(about a second of CPU for matplotlib, so not by default)",
     )
     _add_out_args(sim)
     _add_progress_args(sim)
@@ -1016,7 +1017,7 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
     with output_folder(args.out, overwrite=args.overwrite, command="simulate") as tmp:
         problem.to_toml(tmp / "problem.toml", run={"duration": duration})
         keep = args.mat or args.netcdf
-        look = None if args.no_plot else _QuickLook(n_samples)
+        look = _QuickLook(n_samples) if args.plot else None
         with TrajectoryWriter(tmp / "trajectory.csv", trajectory_units(n_act)) as writer:
 
             def on_chunk(chunk) -> None:
@@ -1050,7 +1051,7 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
     print(
         f"x = {final['x_m']:.6e} m, y = {final['y_m']:.6e} m, theta = {final['theta_rad']:.6e} "
         f"rad, {moved}; wrote {args.out}/summary.json, {args.out}/trajectory.csv"
-        + ("" if args.no_plot else f", {args.out}/quicklook.png")
+        + (f", {args.out}/quicklook.png" if args.plot else "")
     )
     for note in result["notes"]:
         print(f"frictionstage simulate: note: {note}", file=sys.stderr)

@@ -490,7 +490,7 @@ def test_simulate_writes_netcdf_mat_with_parameters_and_a_quick_look(tmp_path):
 
     out = tmp_path / "run"
     r = run("simulate", "--directions", "75", "135", "15", "--duration", "2e-3",
-            "--set", "kz=2e7", "--mat", "--netcdf", "--out", str(out))  # fmt: skip
+            "--set", "kz=2e7", "--mat", "--netcdf", "--plot", "--out", str(out))  # fmt: skip
     assert r.returncode == 0, r.stderr
     assert (out / "quicklook.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     ds = xr.open_dataset(out / "trajectory.nc")
@@ -504,6 +504,6 @@ def test_simulate_writes_netcdf_mat_with_parameters_and_a_quick_look(tmp_path):
     codes = {int(k) for k in np.atleast_1d(m["event_kind"])}
     assert codes and codes <= {int(s.split(":")[0]) for s in legend}
     np.testing.assert_array_equal(np.ravel(m["x_m"]), ds["x_m"].values)
-    quiet = run("simulate", "--duration", "1e-3", "--no-plot", "--out", str(tmp_path / "q"))
+    quiet = run("simulate", "--duration", "1e-3", "--out", str(tmp_path / "q"))
     assert quiet.returncode == 0, quiet.stderr
     assert not (tmp_path / "q" / "quicklook.png").exists()
