@@ -127,3 +127,14 @@ def test_error_messages_are_stored_in_full(tmp_path):
     assert list(picked.error.values) == [message]
     with store.locked():
         assert store.failure_reasons() == [(message.split("\n")[0], 1)]
+
+
+def test_a_different_study_names_what_differs_in_its_problem():
+    from frictionstage.study.store import _differences
+
+    old = {"problem": {"parameters": {"gap": 1e-5, "kz": 1e7}, "drive": {"sha256": "aa"}}}
+    new = {"problem": {"parameters": {"gap": 9e-6, "kz": 1e7}, "drive": {"sha256": "bb"}}}
+    text = _differences(old, new)
+    assert "parameters.gap" in text and "drive.waveform (its samples)" in text
+    assert "kz" not in text
+    assert _differences(old, old) == "its fingerprint"

@@ -157,8 +157,32 @@ def _differences(old: dict[str, Any], new: dict[str, Any]) -> str:
         "sample_interval_explicit": "the sampling of the runs",
         "format": "the store format",
     }
-    diff = [names.get(k, k) for k in names if old.get(k) != new.get(k)]
+    diff = []
+    for k in names:
+        if old.get(k) == new.get(k):
+            continue
+        if k == "problem" and isinstance(old.get(k), dict) and isinstance(new.get(k), dict):
+            paths = _changed_paths(old[k], new[k])
+            shown = ", ".join(paths[:4]) + (", ..." if len(paths) > 4 else "")
+            diff.append(f"the base problem ({shown})" if paths else names[k])
+        else:
+            diff.append(names.get(k, k))
     return ", ".join(diff) or "its fingerprint"
+
+
+def _changed_paths(old: Any, new: Any, prefix: str = "") -> list[str]:
+    """The dotted paths at which two nested mappings differ (``drive.sha256``: a sampled
+    drive's waveform holds other samples)."""
+    if not (isinstance(old, dict) and isinstance(new, dict)):
+        return [prefix or "(all)"] if old != new else []
+    out: list[str] = []
+    for key in sorted(set(old) | set(new), key=str):
+        path = f"{prefix}.{key}" if prefix else str(key)
+        if key not in old or key not in new:
+            out.append(path)
+        else:
+            out.extend(_changed_paths(old[key], new[key], path))
+    return [("drive.waveform (its samples)" if p == "drive.sha256" else p) for p in out]
 
 
 class StudyStore:
