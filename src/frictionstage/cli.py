@@ -16,6 +16,7 @@ import argparse
 import json
 import math
 import re
+import shutil
 import sys
 import tomllib
 from collections.abc import Sequence
@@ -969,7 +970,6 @@ class TrajectoryWriter:
 
 def _cmd_simulate(args: argparse.Namespace) -> int:
     from frictionstage.outputs import output_folder
-    from frictionstage.simulate import simulate_result, to_mat, trajectory_units
     from frictionstage.stepping import estimate_cost
 
     problem, run = load_problem_args(args)
@@ -1013,38 +1013,20 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
         raise ParameterError(cost.message)
     if cost.warn:
         print(f"frictionstage simulate: note: {cost.message}", file=sys.stderr)
-    n_act = problem.n_actuators
-    with output_folder(args.out, overwrite=args.overwrite, command="simulate") as tmp:
-        problem.to_toml(tmp / "problem.toml", run={"duration": duration})
-        keep = args.mat or args.netcdf
-        look = _QuickLook(n_samples) if args.plot else None
-        with TrajectoryWriter(tmp / "trajectory.csv", trajectory_units(n_act)) as writer:
+    kept: dict[str, Any] = {}
+    try:
+        with output_folder(args.out, overwrite=args.overwrite, command="simulate") as tmp:
+            _simulate_into(tmp, args, problem, duration, n_samples, kept)
+    except Exception as exc:
+        from frictionstage.simulate import SimulationError
 
-            def on_chunk(chunk) -> None:
-                writer.put(chunk)
-                if look is not None:
-                    look.put(chunk)
-
-            outcome = simulate_result(
-                problem,
-                duration,
-                on_chunk=on_chunk,
-                keep_samples=keep,
-                progress=args.progress,
-            )
-        if keep:
-            ds = outcome.to_dataset()
-            if args.mat:
-                to_mat(ds, tmp / "trajectory.mat")
-            if args.netcdf:
-                from frictionstage.simulate import to_netcdf
-
-                to_netcdf(ds, tmp / "trajectory.nc")
-        if look is not None:
-            look.write(tmp / "quicklook.png")
-        result = outcome.summary()
-        with open(tmp / "summary.json", "w", encoding="utf-8") as fh:
-            json.dump(result, fh, indent=2)
+        if isinstance(exc, SimulationError) and "partial" in kept:
+            _keep_failed_run(args, kept["partial"], exc)
+        raise
+    finally:
+        if "partial" in kept:
+            shutil.rmtree(kept["partial"], ignore_errors=True)
+    result = kept["result"]
     final = result["final"]
     direction = result["direction_deg"]
     moved = "no motion" if direction is None else f"direction {direction:.6f} deg"
@@ -1056,6 +1038,76 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
     for note in result["notes"]:
         print(f"frictionstage simulate: note: {note}", file=sys.stderr)
     return 0
+
+
+def _keep_failed_run(args: argparse.Namespace, partial: Path, exc: Exception) -> None:
+    """Put what a failed run computed (its problem, the trajectory up to the failure, the
+    message) into the folder ``OUT.failed``, with the rules of every output folder; the
+    ``--out`` folder itself is left as it was."""
+    from frictionstage.outputs import output_folder
+
+    failed = f"{str(args.out).rstrip('/')}.failed"
+    (partial / "FAILED.txt").write_text(
+        f"frictionstage simulate failed: {exc}\n\nproblem.toml is the problem; "
+        "trajectory.csv holds the samples up to the failure.\n",
+        encoding="utf-8",
+    )
+    try:
+        with output_folder(failed, overwrite=False, command="simulate") as tmp:
+            for item in partial.iterdir():
+                shutil.move(str(item), str(tmp / item.name))
+    except ParameterError as err:
+        print(f"frictionstage simulate: note: the partial results were not kept ({err})",
+              file=sys.stderr)  # fmt: skip
+        return
+    print(f"frictionstage simulate: note: what was computed up to the failure is in {failed}",
+          file=sys.stderr)  # fmt: skip
+
+
+def _simulate_into(
+    tmp: Path, args: argparse.Namespace, problem, duration: float, n_samples: float, kept: dict
+) -> None:
+    """Run ``simulate`` into the staging folder ``tmp``; ``kept["result"]`` gets the
+    summary, and on a failed run ``kept["partial"]`` a copy of what was written."""
+    import tempfile
+
+    from frictionstage.simulate import SimulationError, simulate_result, to_mat, trajectory_units
+
+    problem.to_toml(tmp / "problem.toml", run={"duration": duration})
+    keep = args.mat or args.netcdf
+    look = _QuickLook(n_samples) if args.plot else None
+    try:
+        with TrajectoryWriter(tmp / "trajectory.csv", trajectory_units(problem.n_actuators)) as w:
+
+            def on_chunk(chunk) -> None:
+                w.put(chunk)
+                if look is not None:
+                    look.put(chunk)
+
+            outcome = simulate_result(
+                problem, duration, on_chunk=on_chunk, keep_samples=keep, progress=args.progress
+            )
+    except SimulationError:
+        partial = Path(tempfile.mkdtemp(prefix=".frictionstage-failed-"))
+        for item in tmp.iterdir():
+            if item.is_file():
+                shutil.copy2(item, partial / item.name)
+        kept["partial"] = partial
+        raise
+    if keep:
+        ds = outcome.to_dataset()
+        if args.mat:
+            to_mat(ds, tmp / "trajectory.mat")
+        if args.netcdf:
+            from frictionstage.simulate import to_netcdf
+
+            to_netcdf(ds, tmp / "trajectory.nc")
+    if look is not None:
+        look.write(tmp / "quicklook.png")
+    result = outcome.summary()
+    with open(tmp / "summary.json", "w", encoding="utf-8") as fh:
+        json.dump(result, fh, indent=2)
+    kept["result"] = result
 
 
 class _QuickLook:

@@ -507,3 +507,25 @@ def test_simulate_writes_netcdf_mat_with_parameters_and_a_quick_look(tmp_path):
     quiet = run("simulate", "--duration", "1e-3", "--out", str(tmp_path / "q"))
     assert quiet.returncode == 0, quiet.stderr
     assert not (tmp_path / "q" / "quicklook.png").exists()
+
+
+def test_a_failed_simulate_keeps_what_it_computed_beside_the_output(tmp_path):
+    """The run stops at solver.max_steps: --out is not created, OUT.failed holds the
+    problem, the trajectory up to the failure and the message."""
+    out = tmp_path / "run"
+    r = run("simulate", "--directions", "60", "60", "60", "--duration", "2e-2",
+            "--set", "solver.max_steps=100", "--out", str(out))  # fmt: skip
+    assert r.returncode == 1 and "took more steps than allowed" in r.stderr
+    assert "Traceback" not in r.stderr
+    assert not out.exists()
+    failed = tmp_path / "run.failed"
+    assert "took more steps than allowed" in (failed / "FAILED.txt").read_text()
+    with open(failed / "trajectory.csv", newline="") as fh:
+        rows = list(csv.reader(fh))
+    t_stop = float(r.stderr.split("integration stopped at t = ")[1].split(" s")[0])
+    t_last = float(rows[-1][0])
+    # the samples run up to the failure, and no further
+    assert rows[0][0] == "time_s" and 0.5 * t_stop < t_last <= t_stop
+    again = run("simulate", "--params", str(failed / "problem.toml"), "--set",
+                "solver.max_steps=1000000", "--out", str(tmp_path / "again"))  # fmt: skip
+    assert again.returncode == 0, again.stderr
