@@ -36,7 +36,7 @@ from frictionstage.simulate import (
     to_mat,
     to_netcdf,
 )
-from frictionstage.stepping import Snapshot, Stepper
+from frictionstage.stepping import Recorder, Snapshot, Stepper
 
 __all__ = [
     "DEFAULT_RTOL",
@@ -57,6 +57,7 @@ __all__ = [
     "ModelOptions",
     "ParameterError",
     "Problem",
+    "Recorder",
     "SampledDrive",
     "SimulationError",
     "SimulationResult",

@@ -52,6 +52,7 @@ from frictionstage.engine.core import (
 from frictionstage.engine.integrate import (
     LI_DENSE_VALID,
     LI_FREE_VALID,
+    LI_NEXT_SAMPLE,
     LI_RHS_STALE,
     LS_H,
     LS_T,
@@ -84,6 +85,8 @@ __all__ = [
     "estimate_cost",
     "CostEstimate",
     "stepper_fingerprint",
+    "Recorder",
+    "Sampler",
 ]
 
 #: Steps the compiled loop takes before it hands control back to Python (so that Ctrl-C,
@@ -608,11 +611,18 @@ class Stepper:
         d = check_number("duration", duration, "positive")
         self.advance_to(self._t + d)
 
-    def advance_cycles(self, cycles: int = 1) -> None:
-        """Advance by a whole number of drive periods."""
+    def advance_cycles(self, cycles: int = 1, *, sampler: Sampler | None = None) -> None:
+        """Advance by a whole number of drive periods (samples into ``sampler``, a
+        :class:`Recorder` say, as :meth:`advance_to`)."""
         if isinstance(cycles, bool) or not isinstance(cycles, (int, np.integer)) or cycles < 1:
             raise ParameterError(f"cycles: must be a positive whole number, got {cycles!r}")
-        self.advance_to(self._t + int(cycles) * self._period)
+        self.advance_to(self._t + int(cycles) * self._period, sampler=sampler)
+
+    def recorder(self, interval: float, *, capacity: int = 4096) -> Recorder:
+        """A :class:`Recorder` of this stepper's trajectory from :attr:`time` on, every
+        ``interval`` [s]: pass it as ``sampler=`` to the calls to record, then
+        ``to_dataset()``."""
+        return Recorder(self, interval, capacity=capacity)
 
     def advance_to(
         self,
@@ -669,6 +679,9 @@ class Stepper:
             out = self._out
         else:
             cfg = self._loop_config(True, sampler.t0, sampler.interval)
+            if isinstance(sampler, Recorder):
+                sampler.resume(self)
+                self._ws.ls_i[LI_NEXT_SAMPLE] = sampler.next_index
             out_t, out_y, out_mode = sampler.buffers(self.layout)
             out = self._out._replace(t=out_t, y=out_y, mode=out_mode)
         if self._pending[0].size:
@@ -1115,3 +1128,84 @@ class Sampler:
     def take(self, n: int) -> None:
         t, y, mode = self._buffers  # type: ignore[misc]
         self.on_chunk(t[:n].copy(), y[:n].copy(), mode[:n].copy())
+
+
+class Recorder(Sampler):
+    """The trajectory of a :class:`Stepper`'s calls, sampled every ``interval`` from its
+    dense output, as a labelled Dataset (:meth:`to_dataset`).
+
+    Sample 0 is the stepper's state when the recorder is made; each call given
+    ``sampler=recorder`` adds the samples of its span (calls without it leave a gap).
+
+    Examples
+    --------
+    >>> from frictionstage import Problem, Stepper
+    >>> s = Stepper(Problem.from_preset("thesis"))
+    >>> rec = s.recorder(1e-4)
+    >>> for _ in range(3):
+    ...     s.advance_cycles(1, sampler=rec)
+    >>> rec.to_dataset().sizes["time"]
+    31
+    """
+
+    def __init__(self, stepper: Stepper, interval: float, *, capacity: int = 4096) -> None:
+        interval = check_number("interval", interval, "positive")
+        if interval < 1e-12 * max(stepper.period, 1e-300):
+            raise ParameterError(f"interval: {interval} s is too fine for the drive period")
+        super().__init__(stepper.time, interval, capacity, self._keep)
+        self._owner = id(stepper)
+        self._problem = stepper.problem
+        self._parts: list[tuple[np.ndarray, np.ndarray, np.ndarray]] = []
+        self.next_index = 0
+        self._keep(np.array([stepper.time]), stepper._y_end[None, :].copy(),
+                   stepper._mode_end[None, :].copy())  # fmt: skip
+
+    def resume(self, stepper: Stepper) -> None:
+        """Before a call of ``stepper`` that records: refuse another stepper; after a gap
+        (calls that did not record), go on at the first grid time after the stepper's, and
+        take its state now if that lies on the grid."""
+        if id(stepper) != self._owner:
+            raise ParameterError("sampler: this recorder belongs to another stepper")
+        k_now = (stepper.time - self.t0) / self.interval
+        if self.next_index > k_now + 1e-9:
+            return
+        k = math.floor(k_now + 1e-9)
+        if abs(k_now - k) <= 1e-9 * max(1.0, k_now):
+            self.next_index = k
+            self._keep(np.array([self.t0 + k * self.interval]), stepper._y_end[None, :].copy(),
+                       stepper._mode_end[None, :].copy())  # fmt: skip
+        else:
+            self.next_index = k + 1
+
+    def _keep(self, t: np.ndarray, y: np.ndarray, mode: np.ndarray) -> None:
+        self._parts.append((t, y, mode))
+        self.next_index += len(t)
+
+    def to_dataset(self):
+        """The samples so far: time [s], pose, velocities, normal contact forces and tip
+        heights with units and long names, and the problem (``attrs["problem"]``)."""
+        import xarray as xr
+
+        from frictionstage.simulate import _LONG_NAMES, trajectory_columns, trajectory_units
+
+        t = np.concatenate([p[0] for p in self._parts])
+        y = np.concatenate([p[1] for p in self._parts])
+        mode = np.concatenate([p[2] for p in self._parts])
+        params, model = self._problem.parameters, self._problem.model
+        cols = trajectory_columns(t, y, mode, params, model)
+        units = trajectory_units(params.n_actuators)
+        data = {
+            name: ("time", values, {"units": units.get(name, ""),
+                                    "long_name": _LONG_NAMES.get(name, name.replace("_", " "))})
+            for name, values in cols.items() if name != "time_s"
+        }  # fmt: skip
+        ds = xr.Dataset(data, coords={"time": ("time", t, {"units": "s", "long_name": "time"})})
+        ds["contact"] = (
+            ("time", "actuator"),
+            mode,
+            {"long_name": "contact: 0 free, 1 slip, 2 stick"},
+        )
+        ds = ds.assign_coords(actuator=np.arange(1, params.n_actuators + 1))
+        ds.attrs["problem"] = self._problem.to_toml_string()
+        ds.attrs["sample_interval_s"] = self.interval
+        return ds
