@@ -846,6 +846,7 @@ def render_report(store: str | Path) -> str:
             f'<figure data-axis="{_e(a.name)}">{rep.chart(out, a)}<figcaption>'
             f"{_e(out.title)} against <b>{_e(a.name)}</b></figcaption></figure>"
             for a in rep.axes
+            if len(set(a.text.tolist())) > 1  # an axis of one value has nothing to show
         )
         parts = [f'<div class="charts">{charts}</div>']
         sections.append(
