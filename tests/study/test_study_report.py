@@ -211,3 +211,15 @@ def test_large_store_plots_a_subset(tmp_path, monkeypatch):
     assert "the points carry no hover text" in text
     points = re.findall(r'<path d="((?:M[-\d.]+ [-\d.]+h0)+)"', text)
     assert points and all(p.count("h0") == 5 for p in points)
+
+
+def test_an_axis_of_one_value_gets_no_chart(tmp_path):
+    data = {
+        "problem": {"drive": {"directions_deg": [60, 60, 60]}},
+        "study": {"duration": 1e-3},
+        "axes": {"drive.amplitude": [120.0, 150.0], "solver.rtol": [1e-8]},
+    }
+    filled_store(tmp_path / "store", data)
+    html = render_report(tmp_path / "store")
+    assert "against <b>drive.amplitude</b>" in html
+    assert "against <b>solver.rtol</b>" not in html
