@@ -968,6 +968,42 @@ class TrajectoryWriter:
             raise self._error
 
 
+#: Samples ``simulate`` writes at most when no sample interval is given (about 200 MB of CSV).
+DEFAULT_MAX_SAMPLES = 1_000_000
+#: Bytes of trajectory.csv per sample of a three-actuator stage (measured: ~200).
+CSV_BYTES_PER_SAMPLE = 200
+
+
+def _sample_interval_given(args: argparse.Namespace) -> bool:
+    """Whether the command line or its problem file chose the sample interval."""
+    if getattr(args, "sample_interval", None) is not None:
+        return True
+    if any("sample_interval" in item.partition("=")[0] for item in (args.set or [])):
+        return True
+    if args.params is not None:
+        try:
+            data = tomllib.loads(Path(args.params).read_text(encoding="utf-8-sig"))
+        except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError):
+            return False
+        solver = data.get("solver", {})
+        return isinstance(solver, dict) and "sample_interval" in solver
+    return False
+
+
+def _nice_interval(at_least: float) -> float:
+    """The smallest of 1, 2 and 5 times a power of ten that is at least ``at_least`` [s]."""
+    exponent = math.floor(math.log10(at_least))
+    for m in (1, 2, 5, 10):
+        value = float(f"{m}e{exponent}")
+        if value >= at_least * (1 - 1e-12):
+            return value
+    return float(f"1e{exponent + 1}")
+
+
+def _size(n_bytes: float) -> str:
+    return f"{n_bytes / 1e9:.1f} GB" if n_bytes >= 1e9 else f"{n_bytes / 1e6:.0f} MB"
+
+
 def _cmd_simulate(args: argparse.Namespace) -> int:
     from frictionstage.outputs import output_folder
     from frictionstage.stepping import estimate_cost
@@ -990,6 +1026,18 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
         raise ParameterError(f"duration: must be positive and finite, got {duration}")
     dt = problem.solver.sample_interval
     n_samples = duration / dt
+    if n_samples > DEFAULT_MAX_SAMPLES and not _sample_interval_given(args):
+        # the default 1 us interval over a long run would write gigabytes unasked
+        dt = _nice_interval(duration / DEFAULT_MAX_SAMPLES)
+        problem = problem.replace(solver=problem.solver.replace(sample_interval=dt))
+        print(
+            f"frictionstage simulate: note: {n_samples:.3g} samples at the default interval "
+            f"would make a trajectory.csv of about {_size(n_samples * CSV_BYTES_PER_SAMPLE)}; "
+            f"sampling every {dt:g} s instead ({_size(duration / dt * CSV_BYTES_PER_SAMPLE)}); "
+            "give --sample-interval for finer samples",
+            file=sys.stderr,
+        )
+        n_samples = duration / dt
     if n_samples > 5e8:
         raise ParameterError(
             f"sample-interval: {dt} s gives {n_samples:.3g} samples over {duration} s; choose "

@@ -529,3 +529,25 @@ def test_a_failed_simulate_keeps_what_it_computed_beside_the_output(tmp_path):
     again = run("simulate", "--params", str(failed / "problem.toml"), "--set",
                 "solver.max_steps=1000000", "--out", str(tmp_path / "again"))  # fmt: skip
     assert again.returncode == 0, again.stderr
+
+
+def test_a_long_run_at_the_default_interval_does_not_write_gigabytes(tmp_path, monkeypatch, capsys):
+    """Beyond DEFAULT_MAX_SAMPLES at the default interval, simulate samples more coarsely
+    (a 1-2-5 interval) and says so; an interval the user gave is kept."""
+    from frictionstage import cli
+
+    monkeypatch.setattr(cli, "DEFAULT_MAX_SAMPLES", 1000)
+    assert cli.main(["simulate", "--duration", "3e-3", "--out", str(tmp_path / "a")]) == 0
+    err = capsys.readouterr().err
+    assert "3e+03 samples at the default interval" in err and "every 5e-06 s instead" in err
+    with open(tmp_path / "a" / "trajectory.csv", newline="") as fh:
+        rows = list(csv.reader(fh))
+    assert len(rows) == 1 + 601 and float(rows[2][0]) == 5e-6
+    assert cli.main(["simulate", "--duration", "3e-3", "--sample-interval", "1e-6",
+                     "--out", str(tmp_path / "b")]) == 0  # fmt: skip
+    assert "default interval" not in capsys.readouterr().err
+    with open(tmp_path / "b" / "trajectory.csv", newline="") as fh:
+        assert sum(1 for _ in fh) == 1 + 3001
+    assert [cli._nice_interval(x) for x in (1e-5, 1.2e-5, 2.5e-6, 7e-6)] == [
+        1e-5, 2e-5, 5e-6, 1e-5,
+    ]  # fmt: skip
