@@ -568,29 +568,19 @@ class LuGreFriction(FrictionLaw):
         }
 
 
-#: Names that lived here before :mod:`frictionstage.friction_bench` took them.
-_MOVED = {
-    name: "frictionstage.friction_bench"
-    for name in (
-        "BenchResult",
-        "applied_force_bench",
-        "cone_margin",
-        "creep_velocity",
-        "in_cone",
-        "mass_spring_bench",
-        "presliding_bench",
-        "slip_margin",
-    )
-}
+#: The module that took the 1-DOF benches and cone margins that lived here before.
+_MOVED_TO = "frictionstage.friction_bench"
 
 
 def __getattr__(name: str) -> Any:
-    module = _MOVED.get(name)
-    if module is None:
+    if name.startswith("__"):  # no moved name is a dunder; importing the bench here for one
+        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+    moved = importlib.import_module(_MOVED_TO)
+    if name not in moved.__all__:
         raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
     warnings.warn(
-        f"frictionstage.friction.{name} is deprecated: import it from {module}",
+        f"frictionstage.friction.{name} is deprecated: import it from {_MOVED_TO}",
         DeprecationWarning,
         stacklevel=2,
     )
-    return getattr(importlib.import_module(module), name)
+    return getattr(moved, name)

@@ -629,6 +629,19 @@ _ANGLE = ((1e3, "mrad"), (1e6, "µrad"), (1e9, "nrad"))
 _RATE = ((1.0, "rad/s"), (1e3, "mrad/s"), (1e6, "µrad/s"))
 
 
+def _translation_and_rotation(ax, t, ds, names, labels, units, ylabels) -> None:
+    """x and y on ``ax`` in one length-like unit, and the rotation on a twin axis."""
+    scale, unit = _scaled(np.concatenate([ds[names[0]], ds[names[1]]]), units[0])
+    r_scale, r_unit = _scaled(ds[names[2]], units[1])
+    ax.plot(t, ds[names[0]] * scale, label=labels[0])
+    ax.plot(t, ds[names[1]] * scale, label=labels[1])
+    ax.set_ylabel(f"{ylabels[0]} [{unit}]")
+    twin = ax.twinx()
+    twin.plot(t, ds[names[2]] * r_scale, "k:", label=labels[2])
+    twin.set_ylabel(f"{ylabels[1]} [{r_unit}]")
+    ax.legend(handles=[*ax.get_lines(), *twin.get_lines()], loc="best", fontsize=8)
+
+
 def plot_quicklook(ds: Any, *, title: str | None = None) -> Figure:
     """A run at a glance: the pose, the velocities and the normal contact forces against
     time, each in an engineering unit that fits it.
@@ -654,28 +667,19 @@ def plot_quicklook(ds: Any, *, title: str | None = None) -> Figure:
     t_scale, t_unit = _scaled(t, ((1.0, "s"), (1e3, "ms"), (1e6, "µs")))
     fig = _new_figure((7.5, 8.0))
     axes = fig.subplots(3, 1, sharex=True)
-    pos = np.concatenate([ds["x_m"], ds["y_m"]])
-    p_scale, p_unit = _scaled(pos, _LENGTH)
-    a_scale, a_unit = _scaled(ds["theta_rad"], _ANGLE)
-    ax = axes[0]
-    ax.plot(t * t_scale, ds["x_m"] * p_scale, label="x")
-    ax.plot(t * t_scale, ds["y_m"] * p_scale, label="y")
-    ax.set_ylabel(f"position [{p_unit}]")
-    twin = ax.twinx()
-    twin.plot(t * t_scale, ds["theta_rad"] * a_scale, "k:", label="θ")
-    twin.set_ylabel(f"rotation θ [{a_unit}]")
-    ax.legend(handles=[*ax.get_lines(), *twin.get_lines()], loc="best", fontsize=8)
-    vel = np.concatenate([ds["vx_m_s"], ds["vy_m_s"]])
-    v_scale, v_unit = _scaled(vel, _SPEED)
-    w_scale, w_unit = _scaled(ds["omega_rad_s"], _RATE)
-    ax = axes[1]
-    ax.plot(t * t_scale, ds["vx_m_s"] * v_scale, label="vx")
-    ax.plot(t * t_scale, ds["vy_m_s"] * v_scale, label="vy")
-    ax.set_ylabel(f"velocity [{v_unit}]")
-    twin = ax.twinx()
-    twin.plot(t * t_scale, ds["omega_rad_s"] * w_scale, "k:", label="ω")
-    twin.set_ylabel(f"angular velocity ω [{w_unit}]")
-    ax.legend(handles=[*ax.get_lines(), *twin.get_lines()], loc="best", fontsize=8)
+    t_shown = t * t_scale
+    _translation_and_rotation(
+        axes[0],
+        t_shown,
+        ds,
+        ("x_m", "y_m", "theta_rad"),
+        ("x", "y", "θ"),
+        (_LENGTH, _ANGLE),
+        ("position", "rotation θ"),
+    )
+    _translation_and_rotation(axes[1], t_shown, ds, ("vx_m_s", "vy_m_s", "omega_rad_s"),
+                              ("vx", "vy", "ω"), (_SPEED, _RATE),
+                              ("velocity", "angular velocity ω"))  # fmt: skip
     ax = axes[2]
     j = 1
     while f"contact_force_{j}_N" in ds:

@@ -18,36 +18,16 @@ import importlib
 import warnings
 from typing import Any
 
-#: Each former public name and the module that holds it now.
-_MOVED: dict[str, str] = {
-    "CYCLE_PARAMETRISATIONS": "cyclemap",
-    "CycleMapAnalysis": "cyclemap",
-    "cycle_map": "cyclemap",
-    "LayoutAnalysis": "layoutanalysis",
-    "SubsystemAnalysis": "layoutanalysis",
-    "analyze_layout": "layoutanalysis",
-    "format_analysis": "layoutanalysis",
-    "VOLTAGE_INPUTS": "linearisation",
-    "VoltageLinearisation": "linearisation",
-    "linearise_voltages": "linearisation",
-    "OperatingPointAnalysis": "operatingpoint",
-    "OutputAuthority": "operatingpoint",
-    "analyze_operating_point": "operatingpoint",
-    "RankTest": "ranktests",
-    "VoltageAnalysis": "voltages",
-    "analyze_voltages": "voltages",
-    "format_voltage_analysis": "voltagereport",
-    "MAX_POSE_DISTANCE": "wrenchmap",
-    "NEAR_SINGULAR_CONDITION": "wrenchmap",
-    "SINGULAR_RTOL": "wrenchmap",
-    "SingularLayoutError": "wrenchmap",
-    "StateMatrices": "wrenchmap",
-    "allocation_matrix": "wrenchmap",
-    "gyration_radius": "wrenchmap",
-    "layout_from_angles": "wrenchmap",
-    "state_matrices": "wrenchmap",
-    "wrench_map": "wrenchmap",
-}
+from frictionstage.control import _WHERE
+
+#: The modules the former analysis module was split into.
+_PARTS = ("wrenchmap", "ranktests", "layoutanalysis", "linearisation", "operatingpoint",
+          "cyclemap", "voltages", "voltagereport")  # fmt: skip
+#: Names added with the split, which the former module never had.
+_NEW = ("voltage_inputs", "default_voltage_drive", "cycle_step")
+
+#: Each former public name and the module that holds it now (from the package's table).
+_MOVED: dict[str, str] = {n: m for n, m in _WHERE.items() if m in _PARTS and n not in _NEW}
 
 __all__ = sorted(_MOVED)
 

@@ -46,7 +46,6 @@ import xarray as xr
 
 from frictionstage.control.looplimits import (
     ANNOUNCE_SECONDS,
-    _duration,
     default_max_cycles,
     drive_limit,
     expected_seconds,
@@ -66,6 +65,7 @@ from frictionstage.control.refit import refit_damping
 from frictionstage.control.runloop import MAX_LOOP_CYCLES, run_closed_loop
 from frictionstage.params import ParameterError, StageParameters, check_number
 from frictionstage.problem import Problem
+from frictionstage.stepping import _duration_text as _duration
 
 __all__ = [
     "PositionSensor",

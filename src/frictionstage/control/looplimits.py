@@ -101,13 +101,3 @@ def expected_seconds(
 
 #: A run expected to take longer than this [s] is announced before it starts.
 ANNOUNCE_SECONDS = 10.0
-
-
-def _duration(seconds: float) -> str:
-    if seconds < 120:
-        return f"{seconds:.2g} s"
-    if seconds < 7200:
-        return f"{seconds / 60:.2g} min"
-    if seconds < 2 * 86400:
-        return f"{seconds / 3600:.2g} h"
-    return f"{seconds / 86400:.2g} days"
