@@ -246,6 +246,8 @@ def test_a_run_is_the_same_bit_for_bit_compiled_or_loaded_from_the_cache(tmp_pat
         "{'drive.directions_deg': [75.0, 135.0, 15.0], 'model.friction': 'stick-slip'})\n"
         "ds = simulate(p, 2e-3)\n"
         "print(*(repr(float(ds[v][-1])) for v in ('x_m', 'vy_m_s', 'contact_force_1_N')))\n"
+        "import sys\n"
+        "print('registries', 'numba.np.linalg' in sys.modules)\n"
     )
     env = {**os.environ, "NUMBA_CACHE_DIR": str(tmp_path / "cache")}
     runs = []
@@ -255,4 +257,8 @@ def test_a_run_is_the_same_bit_for_bit_compiled_or_loaded_from_the_cache(tmp_pat
         assert r.returncode == 0, r.stderr
         runs.append(r.stdout.split())
     assert any((tmp_path / "cache").rglob("*.nbi"))  # the second run loaded what the first cached
-    assert runs[0] == runs[1]
+    # the compiling process installed numba's lowering registries; the loading one did not
+    # need them (core._load_without_refresh), and still computed the same
+    assert runs[0][-2:] == ["registries", "True"]
+    assert runs[1][-2:] == ["registries", "False"]
+    assert runs[0][:-2] == runs[1][:-2]
