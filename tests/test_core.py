@@ -261,3 +261,40 @@ def test_editing_a_compiled_module_rebuilds_the_core(tmp_path):
     # compiled again: the edit removed the first version's cache files
     assert run() == pytest.approx(compiled, rel=1e-12)
     assert run() == one
+
+
+@pytest.mark.parametrize("fast", [True, False])
+def test_the_packed_loop_buffers_unpack_to_the_same_arrays_as_python_sees(fast):
+    """The compiled entry point rebuilds the state, end state and workspace from the packed
+    buffers by hand-written table rows (integrate.unpack_loop): run as plain Python, each
+    of its arrays is the very view the Python side works on (memory, shape, dtype), for
+    the thesis model's workspace and the general one, and packing changes no value."""
+    import types as _types
+
+    from frictionstage.engine import integrate
+
+    n, na = 44, 4
+    ws = integrate.make_workspace(n, na, None, fast)
+    state = integrate.State(np.zeros(n), np.zeros(n), np.zeros(na, dtype=np.int64))
+    end = integrate.End(np.zeros(n), np.zeros(na, dtype=np.int64))
+    rng = np.random.default_rng(3)
+    before = []
+    for a in integrate.loop_arrays(state, end, ws):
+        a[...] = rng.integers(0, 2, a.shape) if a.dtype == bool else rng.normal(size=a.shape)
+        before.append(a.copy())
+    first = [ws.ls_f, state.y, ws.ev.starts]
+    packed, st, en, w, prefix = integrate.pack_loop(state, end, ws, first=first)
+    python_side = integrate.loop_arrays(st, en, w)
+    for a, b in zip(python_side, before, strict=True):
+        np.testing.assert_array_equal(a, b)
+    unpack = _types.FunctionType(
+        integrate.unpack_loop.__code__, {**vars(integrate), "STAGE_FAST": fast}
+    )
+    compiled_side = integrate.loop_arrays(*unpack(packed))
+    assert len(compiled_side) == len(python_side) == (52 if fast else 66)
+    for k, (a, b) in enumerate(zip(compiled_side, python_side, strict=True)):
+        assert a.dtype == b.dtype and a.shape == b.shape, k
+        assert a.__array_interface__["data"][0] == b.__array_interface__["data"][0], k
+    # the arrays asked for first fill the leading part of their buffers
+    assert prefix[0] == ws.ls_f.size + n and prefix[2] == na
+    assert np.shares_memory(packed.f[: prefix[0]], st.y)

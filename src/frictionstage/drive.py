@@ -40,6 +40,7 @@ from typing import Any, ClassVar, NamedTuple
 import numpy as np
 from numba import njit
 
+from frictionstage.engine.jitcache import cached_njit
 from frictionstage.engine.layout import MAX_ACTUATORS, MIN_ACTUATORS
 from frictionstage.kinematics import thesis_jacobian
 from frictionstage.params import ParameterError, StageParameters, check_number
@@ -561,7 +562,7 @@ def _per_actuator(name: str, value: Any, n: int, *, rule: str) -> tuple[float, .
     return tuple(check_number(name, v, rule) for v in items)
 
 
-@njit(cache=True)
+@cached_njit
 def update_elliptical(th, amp, last, basis, ratio, cph, sph, dp, off, h_sin, h_cos):
     """Write an elliptical drive's coefficients for new directions and amplitudes in place
     (the fast path of :meth:`~frictionstage.stepping.Stepper.set_elliptical`).

@@ -22,7 +22,6 @@ from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
-from numba import njit
 
 from frictionstage.control.wrenchmap import (
     SingularLayoutError,
@@ -39,6 +38,7 @@ from frictionstage.control.wrenchmap import (
     _unshift,
     gyration_radius,
 )
+from frictionstage.engine.jitcache import cached_njit
 from frictionstage.params import ParameterError, StageParameters
 
 __all__ = [
@@ -109,7 +109,7 @@ def _check_tol(tol: Any) -> float:
     return value
 
 
-@njit(cache=True, inline="always")
+@cached_njit(inline="always")
 def _two_sum(a, b):  # pragma: no cover - compiled
     """``a + b = s + e`` exactly (Knuth)."""
     s = a + b
@@ -117,7 +117,7 @@ def _two_sum(a, b):  # pragma: no cover - compiled
     return s, (a - (s - bb)) + (b - bb)
 
 
-@njit(cache=True, inline="always")
+@cached_njit(inline="always")
 def _two_product(a, b):  # pragma: no cover - compiled
     """``a * b = p + e`` exactly (Dekker, with Veltkamp's split)."""
     p = a * b
@@ -130,7 +130,7 @@ def _two_product(a, b):  # pragma: no cover - compiled
     return p, ((a_hi * b_hi - p) + a_hi * b_lo + a_lo * b_hi) + a_lo * b_lo
 
 
-@njit(cache=True)
+@cached_njit
 def _residual_kernel(a, b, x_s, y_s, u, w, out):  # pragma: no cover - compiled
     """``E(pose) u - w`` in doubled precision (Ogita, Rump and Oishi's Dot2), into ``out``."""
     n = a.size

@@ -14,7 +14,8 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit
+
+from frictionstage.engine.jitcache import cached_njit
 
 _EPS = float(np.finfo(float).eps)
 
@@ -28,7 +29,7 @@ def _dual_hessian(
     return (Kx * weight) @ Kx.T + (Ky * weight) @ Ky.T - (along * weight) @ along.T
 
 
-@njit(cache=True)
+@cached_njit
 def _dual_phi(Qx, Qy, c, radii, eta, zx, zy):  # pragma: no cover - compiled
     """Dual value at ``eta``; writes the primal forces (projections onto the discs) to zx, zy."""
     k, m = Qx.shape
@@ -53,7 +54,7 @@ def _dual_phi(Qx, Qy, c, radii, eta, zx, zy):  # pragma: no cover - compiled
     return value
 
 
-@njit(cache=True)
+@cached_njit
 def _dual_gradient(Qx, Qy, c, zx, zy, g):  # pragma: no cover - compiled
     k, m = Qx.shape
     total = 0.0
@@ -66,7 +67,7 @@ def _dual_gradient(Qx, Qy, c, zx, zy, g):  # pragma: no cover - compiled
     return math.sqrt(total)
 
 
-@njit(cache=True)
+@cached_njit
 def _dual_newton(Qx, Qy, c, radii, eta, max_iterations):  # pragma: no cover - compiled
     """Newton with backtracking on the dual of the minimum-norm programme (see
     :func:`_polish_min_norm`).  Returns ``(zx, zy, converged, iterations)``; ``eta`` is

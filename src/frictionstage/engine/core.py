@@ -45,6 +45,7 @@ from numba import njit
 from frictionstage import friction as _friction
 from frictionstage.drive import harmonic_voltages, sampled_voltages, single_harmonic_voltages
 from frictionstage.engine import dop853, events, freeflight, integrate, layout, model
+from frictionstage.engine.jitcache import load_without_refresh
 from frictionstage.engine.layout import StateLayout, state_layout
 from frictionstage.friction import FRICTION_LAWS, FrictionLaw
 
@@ -119,6 +120,11 @@ TEMPLATE_MODULES = {
         "_finish",
         "_end_from_step",
         "free_flight_phase",
+        "_v1",
+        "_v2",
+        "_v3",
+        "unpack_loop",
+        "advance_loop",
         "advance",
         "evaluate_rhs",
     ),
@@ -168,6 +174,11 @@ SHARED = (
 #: small helpers called in inner loops.  The others are functions of their own, taking
 #: arrays and scalars.
 INLINED = (
+    "advance_loop",
+    "unpack_loop",
+    "_v1",
+    "_v2",
+    "_v3",
     "free_flight_phase",
     "dop853_step",
     "contact_candidates",
@@ -584,32 +595,6 @@ class _CompileWatch(numba.core.event.Listener):
         pass
 
 
-def _load_without_refresh(dispatcher: Any) -> None:
-    """Let ``dispatcher`` load its cached code without numba's target-context refresh.
-
-    Before numba loads a function from its disk cache it refreshes its target context,
-    which imports and installs every lowering registry it has (linear algebra, random
-    numbers, typed containers, ...; about 0.6 s of CPU, a third of a warm command's whole
-    run).  Loading compiled code needs none of them: they are for compiling.  So the load
-    is tried without the refresh; on a miss numba compiles as usual, and its compiler
-    refreshes the context itself.  Not for a core with numba's runtime, whose refresh also
-    initialises that runtime.  Left as it is where numba's cache is not the one this was
-    written for.
-    """
-    cache = getattr(dispatcher, "_cache", None)
-    load = getattr(cache, "_load_overload", None)
-    guard = getattr(cache, "_guard_against_spurious_io_errors", None)
-    if load is None or guard is None or "load_overload" in vars(cache):
-        return
-
-    def load_overload(sig: Any, target_context: Any) -> Any:
-        with guard():
-            return load(sig, target_context)
-        return None  # the guard swallowed a spurious I/O error: compile instead
-
-    cache.load_overload = load_overload
-
-
 class _Entry:
     """An entry point of a :class:`Core`: the compiled function, rebuilt with numba's
     runtime if it cannot compile without it.  The first call, which loads the function
@@ -629,8 +614,7 @@ class _Entry:
             return ready(*args)
         core = self._core
         fn = core.functions[self._name]
-        if not core.runtime:
-            _load_without_refresh(fn)
+        load_without_refresh(fn)
         watch = _CompileWatch(core, self._name)
         t0 = time.process_time()
         try:

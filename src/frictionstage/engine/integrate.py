@@ -61,6 +61,7 @@ from frictionstage.engine.events import (
     switch_modes,
 )
 from frictionstage.engine.freeflight import (
+    FreeFlightWork,
     free_prepare,
     free_scan,
     free_state,
@@ -83,7 +84,7 @@ from frictionstage.engine.layout import (
     ST_STEP_BUDGET,
     ST_STEP_TOO_SMALL,
 )
-from frictionstage.engine.model import RHS, STICK
+from frictionstage.engine.model import RHS, STAGE_FAST, STICK
 
 __all__ = [
     "LoopConfig",
@@ -92,6 +93,8 @@ __all__ = [
     "End",
     "Output",
     "make_workspace",
+    "Packed",
+    "pack_loop",
     "LOOP_FLOATS",
     "LOOP_INTS",
 ]
@@ -243,6 +246,119 @@ def make_workspace(n_states: int, n_actuators: int, harmonic=None, fast: bool = 
     )
 
 
+Packed = namedtuple("Packed", ["f", "c", "i", "b", "table"])
+"""The integrator's :data:`State`, its :data:`End` state and its :data:`Workspace` as the
+compiled entry point takes them: one buffer per dtype (float64, complex128, int64, bool)
+and a table whose row ``k`` gives array ``k`` of :func:`loop_arrays` as ``(start, stop,
+shape[0], shape[1], shape[2], dtype)`` in its buffer.  The Python side works on views of
+the buffers (:func:`pack_loop`); the entry point (:func:`advance`) makes the same views
+(:func:`unpack_loop`).  Numba unboxes every array a call passes (about 0.15 us each, some
+60 arrays), so a per-cycle caller passes five instead."""
+
+_PACK_DTYPES = tuple(np.dtype(d) for d in (np.float64, np.complex128, np.int64, np.bool_))
+
+
+def loop_arrays(state, end, ws) -> list:
+    """The arrays of a state, end state and workspace in the order of :data:`Packed`'s
+    table (the right-hand side's workspace last: its size differs between models)."""
+    rw = list(ws.rw) if isinstance(ws.rw, tuple) else [ws.rw]
+    return [*state, *end, *ws.rk, *ws.ev, *ws.ff, *ws.last, ws.ls_f, ws.ls_i, *rw]
+
+
+def pack_loop(state, end, ws, first=()):
+    """Pack ``state``, ``end`` and ``ws`` into one buffer per dtype (copying their values).
+
+    Returns the :data:`Packed` buffers, the state, end state and workspace rebuilt as views
+    of them, and per buffer the length of its leading part that holds the arrays of
+    ``first`` (by identity; each buffer holds them first, so that copying those prefixes
+    saves them).
+    """
+    arrays = loop_arrays(state, end, ws)
+    wanted = {id(a) for a in first}
+    order = sorted(range(len(arrays)), key=lambda k: id(arrays[k]) not in wanted)
+    sizes = [0] * len(_PACK_DTYPES)
+    table = np.zeros((len(arrays), 6), dtype=np.int64)
+    prefix = [0] * len(_PACK_DTYPES)
+    for k in order:
+        a = arrays[k]
+        if a.dtype not in _PACK_DTYPES or a.ndim > 3:
+            raise TypeError(f"loop array {k}: cannot pack {a.dtype} of {a.ndim} dimensions")
+        d = _PACK_DTYPES.index(a.dtype)
+        shape = (*a.shape, 1, 1, 1)[:3]
+        table[k] = (sizes[d], sizes[d] + a.size, *shape, d)
+        sizes[d] += a.size
+        if id(a) in wanted:
+            prefix[d] = sizes[d]
+    bufs = [np.zeros(max(n, 1), dtype=dt) for n, dt in zip(sizes, _PACK_DTYPES, strict=True)]
+    views = []
+    for k, a in enumerate(arrays):
+        start, stop, _, _, _, d = table[k]
+        v = bufs[d][start:stop].reshape(a.shape)
+        v[...] = a
+        views.append(v)
+    it = iter(views)
+
+    def take(group):
+        return type(group)(*(next(it) for _ in group))
+
+    new_state, new_end = take(state), take(end)
+    rk, ev, ff, last = take(ws.rk), take(ws.ev), take(ws.ff), take(ws.last)
+    ls_f, ls_i = next(it), next(it)
+    rw = take(ws.rw) if isinstance(ws.rw, tuple) else next(it)
+    new_ws = Workspace(rk=rk, ev=ev, rw=rw, ff=ff, last=last, ls_f=ls_f, ls_i=ls_i)
+    return Packed(*bufs, table), new_state, new_end, new_ws, tuple(prefix)
+
+
+def _v1(buf, t, k):  # pragma: no cover - compiled
+    return buf[t[k, 0] : t[k, 1]]
+
+
+def _v2(buf, t, k):  # pragma: no cover - compiled
+    return buf[t[k, 0] : t[k, 1]].reshape((t[k, 2], t[k, 3]))
+
+
+def _v3(buf, t, k):  # pragma: no cover - compiled
+    return buf[t[k, 0] : t[k, 1]].reshape((t[k, 2], t[k, 3], t[k, 4]))
+
+
+def unpack_loop(p):  # pragma: no cover - compiled
+    """The state, end state and workspace of :data:`Packed` buffers (the rows of
+    :func:`loop_arrays`; a test checks them against :func:`pack_loop`)."""
+    f = p.f
+    c = p.c
+    i = p.i
+    t = p.table
+    state = State(_v1(f, t, 0), _v1(f, t, 1), _v1(i, t, 2))
+    end = End(_v1(f, t, 3), _v1(i, t, 4))
+    rk = RkWork(_v2(f, t, 5), _v1(f, t, 6), _v1(f, t, 7), _v2(f, t, 8), _v1(f, t, 9),
+                _v1(f, t, 10), _v1(f, t, 11))  # fmt: skip
+    ev = EventWork(_v1(p.b, t, 12), _v1(f, t, 13), _v1(f, t, 14), _v2(f, t, 15),
+                   _v2(f, t, 16), _v1(i, t, 17), _v2(f, t, 18), _v1(f, t, 19),
+                   _v1(i, t, 20))  # fmt: skip
+    ff = FreeFlightWork(
+        _v3(f, t, 21), _v3(f, t, 22), _v2(f, t, 23), _v1(f, t, 24),  # h_sin h_cos h_off h_w
+        _v1(c, t, 25), _v2(c, t, 26), _v2(c, t, 27), _v2(c, t, 28), _v2(c, t, 29),  # lam..ga
+        _v1(f, t, 30), _v1(f, t, 31), _v1(f, t, 32),  # zc q gc
+        _v1(c, t, 33), _v1(c, t, 34), _v1(c, t, 35), _v2(c, t, 36), _v2(c, t, 37),  # mu..iconj
+        _v1(f, t, 38), _v1(f, t, 39), _v1(f, t, 40), _v1(f, t, 41), _v1(f, t, 42),
+        _v1(f, t, 43),  # gprev dprev gnow dnow lo hi
+        _v1(c, t, 44), _v1(c, t, 45), _v1(f, t, 46),  # ew mw y0
+    )  # fmt: skip
+    last = LastStep(_v1(f, t, 47), _v1(i, t, 48))
+    ls_f = _v1(f, t, 49)
+    ls_i = _v1(i, t, 50)
+    if STAGE_FAST:
+        rw = _v1(f, t, 51)
+    else:
+        rw = RhsWork(
+            _v2(f, t, 51), _v3(f, t, 52), _v2(f, t, 53), _v2(f, t, 54),  # volts jac lever arm
+            _v1(f, t, 55), _v1(f, t, 56), _v1(f, t, 57), _v1(f, t, 58), _v1(f, t, 59),
+            _v1(f, t, 60), _v1(f, t, 61), _v1(f, t, 62),  # fx fy fz dvx dvy stored viscous acc
+            _v1(i, t, 63), _v2(f, t, 64), _v1(f, t, 65),  # stick index, matrix, rhs
+        )  # fmt: skip
+    return state, end, Workspace(rk, ev, rw, ff, last, ls_f, ls_i)
+
+
 # ---------------------------------------------------------------------------- phases
 def take_samples(step, t_upto, cfg, ws, out, n_out):  # pragma: no cover - compiled
     """Samples in ``(step.t, t_upto]`` from the dense output ``ws.rk.F`` of ``step``, after
@@ -378,7 +494,7 @@ def free_flight_phase(at, t_end, state, cfg, ws, out):  # pragma: no cover - com
 
 
 # ---------------------------------------------------------------------------- the loop
-def advance(state, end, t_end, cfg, ws, out):  # pragma: no cover - compiled
+def advance_loop(state, end, t_end, cfg, ws, out):  # pragma: no cover - compiled
     """Integrate towards ``t_end``; returns ``(status, samples written, events written)``.
 
     ``state`` (:data:`State`: ``y``, ``f = RHS(t, y)``, ``mode``) is the integrator's own
@@ -607,6 +723,13 @@ def advance(state, end, t_end, cfg, ws, out):  # pragma: no cover - compiled
     ls_i[LI_REJECTED] = 1 if step_rejected else 0
     ls_i[LI_AFTER_START] = 1 if after_start else 0
     return status, n_out, n_ev
+
+
+def advance(t_end, cfg, packed, out):  # pragma: no cover - compiled
+    """The loop's entry point: :func:`advance_loop` on the :data:`Packed` state, end
+    state and workspace (its contract)."""
+    state, end, ws = unpack_loop(packed)
+    return advance_loop(state, end, t_end, cfg, ws, out)
 
 
 def evaluate_rhs(t, y, mode, P, FP, DP, out, rw):  # pragma: no cover - compiled
