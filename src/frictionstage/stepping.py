@@ -264,6 +264,7 @@ _NO_EVENTS = (np.empty(0), np.empty(0, dtype=np.int64), np.empty(0, dtype=np.int
 #: Calls longer than this many drive periods have their cost estimated first (shorter
 #: ones cannot be absurd, and a per-cycle caller pays nothing for the check).
 _COST_CHECK_PERIODS = 1000
+_DONE = int(Status.DONE)
 #: A call is refused when its estimate exceeds this many times the steps left: the
 #: estimate is pessimistic (contact all the time, 1.5 steps per fastest time scale: 130
 #: steps per cycle of the thesis stage, which takes 13), so only a wide margin is sure.
@@ -618,7 +619,7 @@ class Stepper:
         :class:`Recorder` say, as :meth:`advance_to`)."""
         if isinstance(cycles, bool) or not isinstance(cycles, (int, np.integer)) or cycles < 1:
             raise ParameterError(f"cycles: must be a positive whole number, got {cycles!r}")
-        self.advance_to(self._t + int(cycles) * self._period, sampler=sampler)
+        self._advance_checked(self._t + int(cycles) * self._period, sampler, None)
 
     def recorder(self, interval: float, *, capacity: int = 4096) -> Recorder:
         """A :class:`Recorder` of this stepper's trajectory from :attr:`time` on, every
@@ -652,6 +653,10 @@ class Stepper:
         t_end = check_number("t_end", t_end, "finite")
         if not t_end > self._t:
             raise ParameterError(f"t_end: must lie after the current time {self._t}, got {t_end}")
+        self._advance_checked(t_end, sampler, progress)
+
+    def _advance_checked(self, t_end: float, sampler: Sampler | None, progress: Any) -> None:
+        """:meth:`advance_to` for a finite ``t_end`` after :attr:`time`."""
         span = t_end - self._t
         if span > _COST_CHECK_PERIODS * self._period or span > WARN_STEPS * self._h_max:
             self._check_cost(span)
@@ -691,6 +696,7 @@ class Stepper:
         max_steps = self._problem.solver.max_steps
         stats = self._stats
         ls_f = self._ws.ls_f
+        ev_t = self._ev_t
         sampling = sampler is not None
         advance = self._typed.get(sampling)
         while True:
@@ -706,11 +712,11 @@ class Stepper:
                     self._typed[sampling] = advance
             else:
                 status, n_out, n_ev = advance(*args)
-            if n_ev:
+            if n_ev and (self._record or ev_t[n_ev - 1] > t_end):
                 self._take_events(n_ev, t_end)  # counted now: memory stays bounded
             if n_out and sampler is not None:
                 sampler.take(n_out)
-            if status == Status.DONE:
+            if status == _DONE:
                 break
             if status < 0:
                 raise SimulationError(self._failure(Status(status)))
