@@ -267,3 +267,26 @@ def test_the_older_forms_still_work_and_warn(thesis):
         coeffs = DriveCoefficients(s, c, d, w)
     assert isinstance(coeffs, HarmonicCoefficients)
     np.testing.assert_array_equal(coeffs.sin_amplitude[..., 0], s)
+
+
+def test_every_variable_of_a_run_carries_its_unit_and_each_raw_state_its_own():
+    """Every data variable of a simulation has a ``units`` attribute; the raw states carry
+    one unit per state (the ``state_unit`` coordinate), and those units agree with what the
+    states are: the pose and velocity states equal the named outputs, the normal force
+    states equal the contact forces [N], the LuGre bristle states are displacements."""
+    from frictionstage import Problem
+
+    pb = Problem.from_preset("thesis").with_values({"model.friction": "lugre"})
+    ds = simulate(pb, 3e-4)
+    missing = [v for v in ds.data_vars if "units" not in ds[v].attrs]
+    assert missing == []
+    unit = dict(zip(ds.state.values.tolist(), ds.state_unit.values.tolist(), strict=True))
+    for name, out in (("x", "x_m"), ("theta", "theta_rad"), ("vx", "vx_m_s"),
+                      ("omega", "omega_rad_s"), ("Fcz2", "contact_force_2_N")):  # fmt: skip
+        np.testing.assert_allclose(ds["states"].sel(state=name), ds[out], rtol=0, atol=1e-12)
+        assert unit[name] == ds[out].attrs["units"].replace(" ", "")
+    assert unit["z11"] == "m" and unit["v23"] == "m/s" and unit["Fcm31"] == "N"
+    assert unit["bristle_x1"] == "m" and unit["bristle_y3"] == "m"
+    assert ds["contact"].attrs["flag_values"] == [0, 1, 2]
+    kinds = ds["event_kind"].attrs["flag_meanings"].split()
+    assert len(kinds) == len(ds["event_kind"].attrs["flag_values"])

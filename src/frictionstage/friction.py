@@ -414,6 +414,7 @@ class LuGreFriction(FrictionLaw):
         "LuGre bristle model scaled by Fz (Canudas de Wit 1995), damping fading with slip"
     )
     state_names: ClassVar[tuple[str, ...]] = ("bristle_x", "bristle_y")
+    state_units: ClassVar[tuple[str, ...]] = ("m", "m")
 
     mu_c: float = _p(1.0, "1", "Coulomb coefficient", "positive")
     mu_s: float | None = _p(None, "1", "static coefficient (default 1.5 mu_c)", "positive")

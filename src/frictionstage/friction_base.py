@@ -101,6 +101,8 @@ class FrictionLaw(ABC):
     name: ClassVar[str]
     summary: ClassVar[str] = ""
     state_names: ClassVar[tuple[str, ...]] = ()
+    #: The unit of each of :attr:`state_names` (SI; empty: the law's states have none given).
+    state_units: ClassVar[tuple[str, ...]] = ()
     has_stick: ClassVar[bool] = False
     holds_at_zero_slip: ClassVar[bool] = True
 

@@ -639,6 +639,7 @@ class SimulationResult:
         cols = trajectory_columns(t, y, mode, params, model)
         phys = lay.physical_indices()
         names = lay.names(model.friction_class.state_names)
+        units = lay.units(model.friction_class.state_units)
         data_vars: dict[str, Any] = {}
         for name, unit in trajectory_units(n).items():
             if name == "time_s":
@@ -648,35 +649,47 @@ class SimulationResult:
                 cols[name],
                 {"units": unit, "long_name": _LONG_NAMES.get(name, name.replace("_", " "))},
             )
-        data_vars["states"] = (("time", "state"), y[:, phys], {"long_name": "raw model states"})
+        mixed = {"units": "see state_unit", "long_name": "raw model states"}
+        data_vars["states"] = (("time", "state"), y[:, phys], mixed)
+        modes = {"units": "1", "flag_values": [0, 1, 2],
+                 "flag_meanings": "free in_contact_slipping in_contact_sticking"}  # fmt: skip
         data_vars["contact"] = (
             ("time", "actuator"),
             mode.astype(np.int8),
-            {"long_name": "0 free, 1 in contact (slipping), 2 in contact and sticking"},
+            {"long_name": "0 free, 1 in contact (slipping), 2 in contact and sticking", **modes},
         )
         ev_t, ev_j, ev_k = self.events
         data_vars["event_time"] = ("event", np.asarray(ev_t, dtype=float), {"units": "s"})
         data_vars["event_actuator"] = (
             "event",
             np.asarray(ev_j, dtype=np.int64) + 1,
-            {"long_name": f"actuator 1-{n}"},
+            {"long_name": f"actuator 1-{n}", "units": "1"},
         )
         data_vars["event_kind"] = (
             "event",
             np.asarray(ev_k, dtype=np.int8),
-            {"long_name": ", ".join(f"{int(k)} {k.description}" for k in EventKind)},
+            {
+                "long_name": ", ".join(f"{int(k)} {k.description}" for k in EventKind),
+                "units": "1",
+                "flag_values": [int(k) for k in EventKind],
+                "flag_meanings": " ".join(k.description.replace(" ", "_") for k in EventKind),
+            },
         )
         final_y = self.final_state
-        data_vars["final_state"] = ("state", final_y[phys], {"long_name": "state at the end"})
+        data_vars["final_state"] = (
+            "state",
+            final_y[phys],
+            {"long_name": "state at the end", "units": "see state_unit"},
+        )
         data_vars["final_contact"] = (
             "actuator",
             self.final_mode.astype(np.int8),
-            {"long_name": "contact state at the end"},
+            {"long_name": "contact state at the end", **modes},
         )
         data_vars["contact_periods"] = (
             "actuator",
             self.contact_periods,
-            {"long_name": "contact periods per actuator"},
+            {"long_name": "contact periods per actuator", "units": "1"},
         )
         data_vars["peak_contact_force_N"] = ("actuator", self.peak_contact_force, {"units": "N"})
         data_vars["direction_deg"] = (
@@ -688,7 +701,11 @@ class SimulationResult:
         data_vars["energy"] = ("energy_term", [e[k] for k in ENERGY_TERMS], {"units": "J"})
         stats = self.statistics
         s = stats.as_dict()
-        data_vars["solver_statistics"] = ("statistic", [int(s[k]) for k in STATS])
+        data_vars["solver_statistics"] = (
+            "statistic",
+            [int(s[k]) for k in STATS],
+            {"long_name": "solver counts", "units": "1"},
+        )
         data_vars["solver_wall_time_s"] = ((), stats.wall_time_s, {"units": "s"})
         data_vars["solver_setup_cpu_s"] = (
             (),
@@ -696,13 +713,22 @@ class SimulationResult:
             {"units": "s", "long_name": "CPU time loading or compiling the core"},
         )
         tips = self.tips()
-        data_vars["tip_lateral_position_m"] = (("actuator", "xy"), tips["lateral_position_m"])
-        data_vars["tip_lateral_change_m"] = (("actuator", "xy"), tips["lateral_change_m"])
+        data_vars["tip_lateral_position_m"] = (
+            ("actuator", "xy"),
+            tips["lateral_position_m"],
+            {"units": "m", "long_name": "lateral tip position at the end"},
+        )
+        data_vars["tip_lateral_change_m"] = (
+            ("actuator", "xy"),
+            tips["lateral_change_m"],
+            {"units": "m", "long_name": "lateral tip displacement over the run"},
+        )
         ds = xr.Dataset(
             data_vars,
             coords={
                 "time": ("time", t, {"units": "s"}),
                 "state": [names[i] for i in phys],
+                "state_unit": ("state", [units[i] for i in phys]),
                 "actuator": np.arange(1, n + 1),
                 "energy_term": list(ENERGY_TERMS),
                 "statistic": list(STATS),

@@ -334,6 +334,20 @@ class StateLayout:
                 out += [f"{label}{j + 1}" for label in labels]
         return tuple(out)
 
+    def units(self, law_state_units: tuple[str, ...] = ()) -> tuple[str, ...]:
+        """The SI unit of every state, in the order of :meth:`names` (a law state whose unit
+        the law does not give: ``""``)."""
+        n = self.n_actuators
+        out = ["m/s", "m/s", "rad/s"] + ["N"] * n + ["m/s"] * (3 * n) + ["N"] * (3 * n)
+        out += ["m"] * (3 * n) + ["m", "m", "rad"] + ["J"] * len(QUADRATURE_NAMES)
+        if self.vertical:
+            out += ["m", "m/s"]
+        if self.law_states:
+            given = tuple(law_state_units)
+            labels = given if len(given) == self.law_states else ("",) * self.law_states
+            out += list(labels) * n
+        return tuple(out)
+
     def physical_indices(self) -> list[int]:
         """Indices of the model's states without the quadratures."""
         return list(range(self.n_physical)) + list(range(self.n_core, self.n_total))
