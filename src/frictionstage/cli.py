@@ -140,6 +140,14 @@ def _build_parser() -> argparse.ArgumentParser:
         help="simulated time [s] (default: the problem file's [run] duration)",
     )
     sim.add_argument(
+        "--schedule",
+        type=Path,
+        default=None,
+        metavar="FILE",
+        help="a drive schedule: [[schedule]] segments, each a duration or a number of cycles "
+        "with its own drive fields or at rest (docs/drive_schedules.md); sets the duration",
+    )
+    sim.add_argument(
         "--amplitude",
         type=_float,
         default=None,
@@ -1017,7 +1025,21 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
         solver_changes["sample_interval"] = args.sample_interval
     if solver_changes:
         problem = problem.replace(solver=problem.solver.replace(**solver_changes))
-    duration = args.duration if args.duration is not None else run.get("duration")
+    schedule = run.get("schedule")
+    if args.schedule is not None:
+        from frictionstage.schedule import load_schedule
+
+        schedule = load_schedule(args.schedule)
+    if schedule is not None:
+        if args.duration is not None:
+            raise ParameterError(
+                "--duration: the schedule sets the duration; give one or the other"
+            )
+        args.schedule_plan = schedule
+        duration = schedule.duration(problem)
+    else:
+        args.schedule_plan = None
+        duration = args.duration if args.duration is not None else run.get("duration")
     if duration is None:
         raise ParameterError("--duration: missing (give it, or [run] duration in the file)")
     if isinstance(duration, bool) or not isinstance(duration, (int, float)):
@@ -1121,7 +1143,11 @@ def _simulate_into(
 
     from frictionstage.simulate import SimulationError, simulate_result, to_mat, trajectory_units
 
-    problem.to_toml(tmp / "problem.toml", run={"duration": duration})
+    schedule = getattr(args, "schedule_plan", None)
+    if schedule is None:
+        problem.to_toml(tmp / "problem.toml", run={"duration": duration})
+    else:
+        problem.to_toml(tmp / "problem.toml", run={"schedule": schedule.to_list()})
     keep = args.mat or args.netcdf
     look = _QuickLook(n_samples) if args.plot else None
     try:
@@ -1133,7 +1159,12 @@ def _simulate_into(
                     look.put(chunk)
 
             outcome = simulate_result(
-                problem, duration, on_chunk=on_chunk, keep_samples=keep, progress=args.progress
+                problem,
+                None if schedule is not None else duration,
+                on_chunk=on_chunk,
+                keep_samples=keep,
+                progress=args.progress,
+                schedule=schedule,
             )
     except SimulationError:
         partial = Path(tempfile.mkdtemp(prefix=".frictionstage-failed-"))
@@ -1144,6 +1175,10 @@ def _simulate_into(
         raise
     if keep:
         ds = outcome.to_dataset()
+        if schedule is not None:
+            from frictionstage.schedule import label_segments
+
+            ds = label_segments(ds, schedule, problem)
         if args.mat:
             to_mat(ds, tmp / "trajectory.mat")
         if args.netcdf:
@@ -1153,6 +1188,8 @@ def _simulate_into(
     if look is not None:
         look.write(tmp / "quicklook.png")
     result = outcome.summary()
+    if schedule is not None:
+        result["schedule"] = [s.describe() for s in schedule.segments]
     with open(tmp / "summary.json", "w", encoding="utf-8") as fh:
         json.dump(result, fh, indent=2)
     kept["result"] = result

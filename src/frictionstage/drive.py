@@ -365,6 +365,16 @@ class DriveSignal(ABC):
                 f"the problem's drive is {self.kind!r}"
             )
 
+    def at_rest(self) -> DriveSignal:
+        """The same drive with every element voltage zero (a schedule's rest segment).
+
+        Raises
+        ------
+        ParameterError
+            For a kind of drive that does not say how (the package's drives all do).
+        """
+        raise ParameterError(f"drive: the {self.kind!r} drive has no rest (at_rest)")
+
     @property
     @abstractmethod
     def n_actuators(self) -> int:
@@ -700,6 +710,10 @@ class EllipticalDrive(DriveSignal):
     def period(self) -> float:
         return 1.0 / min(self.frequencies)
 
+    def at_rest(self) -> EllipticalDrive:
+        """The drive at zero amplitude (every element voltage zero)."""
+        return dataclasses.replace(self, amplitude=0.0)
+
     def steered(
         self, directions_deg: Sequence[float], amplitudes: float | Sequence[float]
     ) -> EllipticalDrive:
@@ -835,6 +849,10 @@ class DCDrive(DriveSignal):
     def period(self) -> float:
         return 1.0 / float(self.frequency)
 
+    def at_rest(self) -> DCDrive:
+        """The drive with no press voltage and no lateral motion."""
+        return dataclasses.replace(self, press_voltage=0.0, lateral_amplitude=0.0)
+
     def tip_displacement(self, params: StageParameters, t: np.ndarray | float) -> np.ndarray:
         """Quasi-static lateral tip displacement ``(..., N actuators, 2)`` [m] at times t."""
         amp = np.asarray(self._checked["lateral_amplitude"])
@@ -948,6 +966,12 @@ class HarmonicDrive(DriveSignal):
     @property
     def n_actuators(self) -> int:
         return self._coeffs["value"].n_actuators
+
+    def at_rest(self) -> HarmonicDrive:
+        """The drive with every coefficient zero."""
+        zero = np.zeros_like(self.sin_amplitudes)
+        return dataclasses.replace(self, sin_amplitudes=zero, cos_amplitudes=zero,
+                                   offsets=np.zeros_like(self.offsets))  # fmt: skip
 
     @property
     def n_harmonics(self) -> int:
@@ -1116,6 +1140,10 @@ class SampledDrive(DriveSignal):
         e.setflags(write=False)
         object.__setattr__(self, "times", t)
         object.__setattr__(self, "samples", e)
+
+    def at_rest(self) -> SampledDrive:
+        """The waveform with every sample zero (held in memory: no source file)."""
+        return dataclasses.replace(self, samples=np.zeros_like(self.samples), source=None)
 
     @classmethod
     def from_csv(cls, path: str | Path, interpolation: str = "quintic") -> SampledDrive:

@@ -765,9 +765,19 @@ def load_problem(
     run = data.get("run", {})
     if not isinstance(run, dict):
         raise ParameterError(f"{where}: [run] must be a table")
-    unknown_run = [k for k in run if k not in ("duration",)]
+    unknown_run = [k for k in run if k not in ("duration", "schedule")]
     if unknown_run:
-        raise ParameterError(f"{where}: [run]: unknown key {unknown_run[0]!r}; valid: duration")
+        raise ParameterError(
+            f"{where}: [run]: unknown key {unknown_run[0]!r}; valid: duration, schedule"
+        )
+    if "schedule" in run:
+        from frictionstage.schedule import DriveSchedule
+
+        if "duration" in run:
+            raise ParameterError(
+                f"{where}: [run]: a schedule sets the duration; give duration or schedule"
+            )
+        run["schedule"] = DriveSchedule.from_list(run["schedule"], f"{where}: [run] schedule")
     if "duration" in run:
         d = run["duration"]
         if (

@@ -42,6 +42,7 @@ from frictionstage.engine.model import normal_forces, stored_energy, tip_heights
 from frictionstage.modeloptions import ModelOptions
 from frictionstage.params import ParameterError, StageParameters
 from frictionstage.problem import DEFAULT_RTOL, Problem, SolverOptions
+from frictionstage.progress import ProgressMeter
 from frictionstage.stepping import Sampler, SimulationError, Stepper, estimate_cost
 
 if TYPE_CHECKING:
@@ -387,9 +388,14 @@ def simulate_result(
     on_chunk: Callable[[Chunk], None] | None = None,
     keep_samples: bool = True,
     progress: Any = False,
+    schedule: Any = None,
 ) -> SimulationResult:
     """:func:`simulate`, returning a :class:`SimulationResult` instead of a Dataset (the
-    same arguments; ``result.to_dataset()`` is what :func:`simulate` returns)."""
+    same arguments; ``result.to_dataset()`` is what :func:`simulate` returns).
+
+    ``schedule`` (a :class:`~frictionstage.schedule.DriveSchedule`) runs the problem
+    through its segments, each with its own drive; the duration is then the schedule's
+    (see :func:`frictionstage.schedule.simulate_schedule`, which labels the segments)."""
     if (
         isinstance(problem, Problem)
         and duration is None
@@ -398,6 +404,19 @@ def simulate_result(
     ):
         duration, drive = drive, None
     pb = as_problem(problem, drive, options=options, model=model)
+    plan = None
+    if schedule is not None:
+        from frictionstage.schedule import DriveSchedule
+
+        if not isinstance(schedule, DriveSchedule):
+            raise ParameterError(
+                f"schedule: expected a DriveSchedule, got {type(schedule).__name__}"
+            )
+        if duration is not None:
+            raise ParameterError("duration: a schedule sets it; give one or the other")
+        plan = schedule.plan(pb)
+        duration = sum(d for d, _ in plan)
+        pb = pb.replace(drive=plan[0][1])
     duration = _duration(duration)
     # refused before the core is built (which may compile for half a minute)
     _check_samples(duration, pb.solver.sample_interval, pb.model.layout(pb.parameters),
@@ -408,7 +427,7 @@ def simulate_result(
     stepper = Stepper(pb, initial_state=initial_state, initial_mode=initial_mode, t0=t0,
                       record_events=keep_samples)  # fmt: skip
     return run(stepper, duration, on_chunk=on_chunk, keep_samples=keep_samples,
-               progress=progress)  # fmt: skip
+               progress=progress, plan=plan)  # fmt: skip
 
 
 #: Above this many output samples a run is refused (the command line's limit too).
@@ -448,8 +467,11 @@ def run(
     on_chunk: Callable[[Chunk], None] | None = None,
     keep_samples: bool = True,
     progress: Any = False,
+    plan: list[tuple[float, Any]] | None = None,
 ) -> SimulationResult:
-    """Advance a fresh stepper by ``duration`` with samples and gather the result."""
+    """Advance a fresh stepper by ``duration`` with samples and gather the result
+    (``plan``: segments of a schedule, each ``(duration [s], drive)``, the first drive the
+    stepper's own)."""
     pb = stepper.problem
     params, model, solver = pb.parameters, pb.model, pb.solver
     lay = stepper.layout
@@ -484,8 +506,20 @@ def run(
     meter = progress_meter(progress, total=duration, unit="s", desc="simulate")
     report = None if type(meter) is NoProgress else meter
     wall0 = time.perf_counter()
+    segments = [(duration, None)] if plan is None else plan
     try:
-        stepper.advance_to(t0 + duration, sampler=sampler, progress=report)
+        t_start = t0
+        for k, (span, seg_drive) in enumerate(segments):
+            t_stop = t0 + duration if k == len(segments) - 1 else t_start + span
+            if k > 0 and seg_drive is not None:
+                # the drive changes at the boundary; the samples go on on the same grid
+                next_sample = int(stepper._ws.ls_i[LI_NEXT_SAMPLE])
+                stepper.set_drive(seg_drive)
+                stepper._ws.ls_i[LI_NEXT_SAMPLE] = next_sample
+            done = t_start - t0
+            seg_report = None if report is None else _Offset(report, done)
+            stepper.advance_to(t_stop, sampler=sampler, progress=seg_report)
+            t_start = t_stop
     finally:
         meter.close()
     wall = time.perf_counter() - wall0
@@ -518,6 +552,23 @@ def run(
         duration=duration,
         initial_state=y_start,
     )
+
+
+class _Offset(ProgressMeter):
+    """A progress meter seen by one segment of a run: its work counts from ``offset``."""
+
+    def __init__(self, meter: Any, offset: float) -> None:
+        self.meter = meter
+        self.offset = offset
+
+    def update(self, done: float) -> None:
+        self.meter.update(self.offset + done)
+
+    def note(self, message: str) -> None:
+        self.meter.note(message)
+
+    def close(self) -> None:
+        pass
 
 
 def _tip_lateral(y_start, final_y, params, model, lay) -> dict:

@@ -1,0 +1,277 @@
+"""Drive schedules: a run made of segments, each with its own drive.
+
+"Drive at 60 deg for 10 cycles, rest 5 ms, then at 120 deg for 10 cycles" is a schedule of
+three segments.  Each segment lasts a time or a number of its drive's periods, and drives
+the stage with the problem's drive changed by some of its fields (``directions_deg``,
+``amplitude``, ``frequency``, ...: the names of ``drive.FIELD`` paths), or not at all
+(``rest``: every element voltage zero).  Each segment starts from the problem's drive, not
+from the segment before.  The stage state carries over from segment to segment; the
+integrator restarts at each boundary, which is exact (a boundary is a time the solution is
+continuous at, and the drive may jump there).
+
+In TOML, a schedule is an array of ``schedule`` tables: in a file of its own
+(``frictionstage simulate --schedule FILE``) or in a problem file's ``[run]`` table, where
+``frictionstage simulate`` writes it back so that a run repeats from its ``problem.toml``::
+
+    [[run.schedule]]
+    cycles = 10
+    drive = { directions_deg = [60.0, 60.0, 60.0] }
+
+    [[run.schedule]]
+    duration = 5e-3
+    rest = true
+
+    [[run.schedule]]
+    cycles = 10
+    drive = { directions_deg = [120.0, 120.0, 120.0] }
+
+:func:`simulate_schedule` runs one and returns the labelled Dataset of
+:func:`frictionstage.simulate.simulate`, with a ``segment`` variable (the segment of every
+sample, from 1) and the segments' start times, durations and drives.
+"""
+
+from __future__ import annotations
+
+import math
+import tomllib
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+from frictionstage.frozen import FrozenDict, freeze
+from frictionstage.params import ParameterError
+
+if TYPE_CHECKING:
+    import xarray as xr
+
+    from frictionstage.drive import DriveSignal
+    from frictionstage.problem import Problem
+
+__all__ = ["Segment", "DriveSchedule", "label_segments", "load_schedule", "simulate_schedule"]
+
+_SEGMENT_KEYS = ("duration", "cycles", "drive", "rest")
+
+
+@dataclass(frozen=True)
+class Segment:
+    """One segment of a :class:`DriveSchedule`.
+
+    Attributes
+    ----------
+    duration : float or None
+        How long it lasts [s] (give this or ``cycles``).
+    cycles : int or None
+        How many periods of its drive it lasts.
+    drive : mapping
+        Fields of the problem's drive that this segment changes (``drive.FIELD`` paths
+        without the ``drive.`` prefix: ``{"directions_deg": [60, 60, 60]}``).
+    rest : bool
+        No drive at all in this segment: every element voltage is zero (the stage coasts on
+        its own and its bearings' dynamics).
+    """
+
+    duration: float | None = None
+    cycles: int | None = None
+    drive: Mapping[str, Any] = FrozenDict()
+    rest: bool = False
+
+    def __post_init__(self) -> None:
+        if (self.duration is None) == (self.cycles is None):
+            raise ParameterError("give either duration [s] or cycles, not both or neither")
+        if self.duration is not None:
+            d = self.duration
+            if isinstance(d, bool) or not isinstance(d, (int, float)):
+                raise ParameterError(f"duration: must be a number of seconds, got {d!r}")
+            if not (math.isfinite(d) and d > 0):
+                raise ParameterError(f"duration: must be positive and finite, got {d!r}")
+            object.__setattr__(self, "duration", float(d))
+        if self.cycles is not None:
+            c = self.cycles
+            if isinstance(c, bool) or not isinstance(c, int) or c < 1:
+                raise ParameterError(f"cycles: must be a positive whole number, got {c!r}")
+        if not isinstance(self.rest, bool):
+            raise ParameterError(f"rest: must be true or false, got {self.rest!r}")
+        if not isinstance(self.drive, Mapping):
+            raise ParameterError("drive: must be a table of drive fields")
+        for key in self.drive:
+            if not isinstance(key, str) or not key or key.startswith("drive."):
+                raise ParameterError(f"drive: {key!r}: give the drive's field name (no prefix)")
+        if self.rest and self.drive:
+            raise ParameterError("rest: a segment at rest changes no drive field")
+        object.__setattr__(self, "drive", freeze(dict(self.drive)))
+
+    def to_dict(self) -> dict[str, Any]:
+        """The segment as a TOML table."""
+        out: dict[str, Any] = {}
+        if self.duration is not None:
+            out["duration"] = self.duration
+        else:
+            out["cycles"] = self.cycles
+        if self.rest:
+            out["rest"] = True
+        if self.drive:
+            out["drive"] = _thaw(self.drive)
+        return out
+
+    def describe(self) -> str:
+        """The segment in words."""
+        span = f"{self.duration:g} s" if self.duration is not None else f"{self.cycles} cycles"
+        if self.rest:
+            return f"{span} at rest"
+        if not self.drive:
+            return f"{span} with the problem's drive"
+        changes = ", ".join(f"{k} = {_thaw(v)}" for k, v in self.drive.items())
+        return f"{span} with {changes}"
+
+
+@dataclass(frozen=True)
+class DriveSchedule:
+    """Segments run one after the other (:class:`Segment`); see the module docstring."""
+
+    segments: tuple[Segment, ...]
+
+    def __post_init__(self) -> None:
+        segs = tuple(self.segments)
+        if not segs:
+            raise ParameterError("schedule: give at least one segment")
+        for k, s in enumerate(segs):
+            if not isinstance(s, Segment):
+                raise ParameterError(f"schedule[{k}]: expected a Segment, got {type(s).__name__}")
+        object.__setattr__(self, "segments", segs)
+
+    @classmethod
+    def from_list(cls, items: Any, source: str = "schedule") -> DriveSchedule:
+        """A schedule from a list of tables (as TOML gives it); errors name
+        ``source[k].key``."""
+        if not isinstance(items, Sequence) or isinstance(items, (str, bytes)):
+            raise ParameterError(f"{source}: must be an array of tables ([[schedule]])")
+        segments = []
+        for k, item in enumerate(items):
+            where = f"{source}[{k}]"
+            if not isinstance(item, Mapping):
+                raise ParameterError(f"{where}: must be a table")
+            unknown = [key for key in item if key not in _SEGMENT_KEYS]
+            if unknown:
+                raise ParameterError(
+                    f"{where}: unknown key {unknown[0]!r}; valid: {', '.join(_SEGMENT_KEYS)}"
+                )
+            try:
+                segments.append(Segment(**dict(item)))
+            except ParameterError as exc:
+                raise ParameterError(f"{where}: {exc}") from None
+        if not segments:
+            raise ParameterError(f"{source}: give at least one segment")
+        return cls(tuple(segments))
+
+    def to_list(self) -> list[dict[str, Any]]:
+        """The schedule as a list of TOML tables (``[[schedule]]``)."""
+        return [s.to_dict() for s in self.segments]
+
+    def plan(self, problem: Problem) -> list[tuple[float, DriveSignal]]:
+        """Each segment's duration [s] and drive for ``problem`` (validated: an unknown
+        field or a bad value names ``schedule[k].drive.FIELD``)."""
+        out = []
+        for k, seg in enumerate(self.segments):
+            where = f"schedule[{k}]"
+            try:
+                if seg.rest:
+                    drive = problem.drive.at_rest()  # type: ignore[union-attr]
+                else:
+                    changes = {f"drive.{key}": _thaw(v) for key, v in seg.drive.items()}
+                    drive = problem.with_values(changes).drive if changes else problem.drive
+            except ParameterError as exc:
+                raise ParameterError(f"{where}: {exc}") from None
+            if seg.duration is not None:
+                duration = seg.duration
+            else:
+                duration = seg.cycles * drive.period  # type: ignore[union-attr,operator]
+            out.append((float(duration), drive))
+        return out
+
+    def duration(self, problem: Problem) -> float:
+        """The whole schedule's duration for ``problem`` [s]."""
+        return float(sum(d for d, _ in self.plan(problem)))
+
+
+def _thaw(value: Any) -> Any:
+    if isinstance(value, Mapping):
+        return {k: _thaw(v) for k, v in value.items()}
+    if isinstance(value, tuple):
+        return [_thaw(v) for v in value]
+    return value
+
+
+def load_schedule(path: str | Path) -> DriveSchedule:
+    """The schedule of a TOML file: its ``[[schedule]]`` tables (or ``[[run.schedule]]``).
+
+    Raises
+    ------
+    ParameterError
+        Naming the file, for a missing or malformed file or a bad segment.
+    """
+    path = Path(path)
+    where = f"schedule file {str(path)!r}"
+    try:
+        data = tomllib.loads(path.read_bytes().decode("utf-8").removeprefix("\ufeff"))
+    except FileNotFoundError:
+        raise ParameterError(f"{where}: no such file") from None
+    except IsADirectoryError:
+        raise ParameterError(f"{where}: is a folder, not a file") from None
+    except UnicodeDecodeError:
+        raise ParameterError(f"{where}: not UTF-8 text") from None
+    except tomllib.TOMLDecodeError as exc:
+        raise ParameterError(f"{where}: malformed TOML ({exc})") from None
+    except OSError as exc:
+        raise ParameterError(f"{where}: cannot read ({exc.strerror})") from None
+    items = data.get("schedule", data.get("run", {}).get("schedule"))
+    if items is None:
+        raise ParameterError(f"{where}: no [[schedule]] tables")
+    try:
+        return DriveSchedule.from_list(items)
+    except ParameterError as exc:
+        raise ParameterError(f"{where}: {exc}") from None
+
+
+def simulate_schedule(
+    problem: Problem,
+    schedule: DriveSchedule,
+    *,
+    progress: Any = False,
+) -> xr.Dataset:
+    """Simulate ``problem`` through the segments of ``schedule``.
+
+    Returns
+    -------
+    xarray.Dataset
+        As :func:`frictionstage.simulate.simulate` (the energy balance, statistics and
+        events over the whole schedule), with ``segment`` (per sample: its segment, from 1;
+        a sample on a boundary belongs to the segment that starts there),
+        ``segment_start_s`` and ``segment_duration_s`` (per segment) and the schedule in
+        ``attrs["schedule"]`` (its segments in words in ``attrs["schedule_text"]``).
+    """
+    from frictionstage.simulate import simulate_result
+
+    result = simulate_result(problem, schedule=schedule, progress=progress)
+    return label_segments(result.to_dataset(), schedule, problem)
+
+
+def label_segments(ds: xr.Dataset, schedule: DriveSchedule, problem: Problem) -> xr.Dataset:
+    """``ds`` (a run of ``problem`` through ``schedule``) with its segments labelled (see
+    :func:`simulate_schedule`)."""
+    import json
+
+    import numpy as np
+
+    plan = schedule.plan(problem)
+    durations = np.array([d for d, _ in plan])
+    starts = np.concatenate(([0.0], np.cumsum(durations)[:-1]))
+    t = ds["time"].values - float(ds["time"].values[0])
+    index = np.searchsorted(starts, t * (1 + 1e-12) + 1e-18, side="right")
+    ds["segment"] = ("time", index.astype(np.int64), {"units": "1", "long_name": "segment"})
+    ds = ds.assign_coords(segment_number=np.arange(1, len(plan) + 1))
+    ds["segment_start_s"] = ("segment_number", starts, {"units": "s"})
+    ds["segment_duration_s"] = ("segment_number", durations, {"units": "s"})
+    ds.attrs["schedule"] = json.dumps(schedule.to_list())
+    ds.attrs["schedule_text"] = "; ".join(s.describe() for s in schedule.segments)
+    return ds
