@@ -17,6 +17,10 @@ driver's business (:mod:`frictionstage.study.run`).
     running scheduler at an address.  A job is one dask task.  The scheduler reruns a task
     whose worker died, up to its ``distributed.scheduler.allowed-failures``; after that the
     task fails with ``KilledWorker`` and the driver splits or fails it.
+:class:`InlineScheduler`
+    No workers: each job runs in the driver's own process when it polls (``inline``), one
+    after the other; for small work whose cost is below a worker's start-up, and for
+    debugging (a failure's traceback is the driver's).
 """
 
 from __future__ import annotations
@@ -42,6 +46,7 @@ __all__ = [
     "Scheduler",
     "LocalPool",
     "DaskScheduler",
+    "InlineScheduler",
     "StudyError",
     "NoWorkersError",
     "make_scheduler",
@@ -49,7 +54,7 @@ __all__ = [
 ]
 
 #: The named schedulers; anything else is taken as the address of a dask scheduler.
-SCHEDULERS = ("local", "dask-local")
+SCHEDULERS = ("local", "dask-local", "inline")
 
 
 class StudyError(RuntimeError):
@@ -369,6 +374,41 @@ class LocalPool(Scheduler):
         return events
 
 
+# ---------------------------------------------------------------------------- inline
+@dataclass
+class InlineScheduler(Scheduler):
+    """Jobs run in the calling process, one at a time, when :meth:`poll` is called."""
+
+    name: str = "inline"
+    _queue: collections.deque = field(default_factory=collections.deque)
+
+    def start(self) -> None:
+        return None
+
+    def describe(self) -> str:
+        return "inline (in this process)"
+
+    def n_workers(self) -> int:
+        return 1
+
+    def window(self) -> int:
+        return 1
+
+    def submit(self, job: Job) -> None:
+        self._queue.append(job)
+
+    def poll(self, timeout: float) -> list[Event]:
+        if not self._queue:
+            time.sleep(min(timeout, 0.01))
+            return []
+        job = self._queue.popleft()
+        return [JobDone(job.task_id, tuple(run_job(job)))]
+
+    def close(self, *, cancel: bool = False) -> list[Event]:
+        self._queue.clear()
+        return []
+
+
 # ---------------------------------------------------------------------------- dask
 def _dask():
     try:
@@ -555,7 +595,8 @@ class DaskScheduler(Scheduler):
 def make_scheduler(
     scheduler: str, workers: int | None, *, timeout: float, retries: int
 ) -> Scheduler:
-    """The scheduler named ``scheduler`` (``local``, ``dask-local`` or a dask address).
+    """The scheduler named ``scheduler`` (``local``, ``dask-local``, ``inline`` or a dask
+    address).
 
     Raises
     ------
@@ -567,12 +608,14 @@ def make_scheduler(
     n = workers if workers is not None else (os.cpu_count() or 1)
     if scheduler == "local":
         return LocalPool(workers=n, start_timeout=timeout)
+    if scheduler == "inline":
+        return InlineScheduler()
     if scheduler == "dask-local":
         _dask()
         return DaskScheduler(None, n, timeout=timeout, allowed_failures=retries)
     if not scheduler or scheduler.startswith("-"):
         raise ParameterError(
-            f"--scheduler: expected local, dask-local or a dask scheduler address, got "
+            f"--scheduler: expected local, dask-local, inline or a dask scheduler address, got "
             f"{scheduler!r}"
         )
     if workers is not None:

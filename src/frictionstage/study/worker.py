@@ -3,6 +3,10 @@
 The same :func:`run_job` runs in the local pool's processes and in dask workers.  A job
 carries the base problem and, per case, its index, its changes (dotted path -> value) and
 its duration, so a worker never needs the study file or the store.
+
+The schedulers run other work too (the model evaluations of ``frictionstage fit``): any
+picklable object with ``task_id``, ``cases`` (tuples whose first item is the case index)
+and ``run(emit) -> list of result dicts`` (each with ``index``) is a job.
 """
 
 from __future__ import annotations
@@ -45,6 +49,24 @@ class Job:
     def indices(self) -> list[int]:
         return [c[0] for c in self.cases]
 
+    def run(self, emit: Callable[[dict[str, Any]], None] | None = None) -> list[dict]:
+        """Run the cases in order (see :func:`run_job`)."""
+        derived = _derived(self.derived)
+        results = []
+        for index, changes, duration in self.cases:
+            result = run_case(
+                self.base,
+                changes,
+                duration,
+                sample_interval_explicit=self.sample_interval_explicit,
+                derived=derived,
+            )
+            result["index"] = index
+            if emit is not None:
+                emit(result)
+            results.append(result)
+        return results
+
 
 _DERIVED_CACHE: dict[tuple[str, ...], tuple[DerivedOutput, ...]] = {}
 
@@ -55,21 +77,8 @@ def _derived(refs: tuple[str, ...]) -> tuple[DerivedOutput, ...]:
     return _DERIVED_CACHE[refs]
 
 
-def run_job(job: Job, emit: Callable[[dict[str, Any]], None] | None = None) -> list[dict]:
-    """Run the cases of ``job`` in order; each result (a dict with ``index``) is handed to
-    ``emit`` as soon as it is known, and all are returned at the end."""
-    derived = _derived(job.derived)
-    results = []
-    for index, changes, duration in job.cases:
-        result = run_case(
-            job.base,
-            changes,
-            duration,
-            sample_interval_explicit=job.sample_interval_explicit,
-            derived=derived,
-        )
-        result["index"] = index
-        if emit is not None:
-            emit(result)
-        results.append(result)
-    return results
+def run_job(job: Any, emit: Callable[[dict[str, Any]], None] | None = None) -> list[dict]:
+    """Run the cases of ``job`` (a :class:`Job`, or any job of the module docstring's
+    contract) in order; each result (a dict with ``index``) is handed to ``emit`` as soon
+    as it is known, and all are returned at the end."""
+    return job.run(emit)
