@@ -910,12 +910,11 @@ def _analyse(
 
 def _channel_fits(
     experiments: Sequence[Experiment],
-    problems: Sequence[Problem],
     results: Sequence[dict],
     held: bool,
 ) -> list[ChannelFit]:
     out = []
-    for e, p, r in zip(experiments, problems, results, strict=True):
+    for e, r in zip(experiments, results, strict=True):
         model = np.asarray(r["values"]) if r["status"] == 0 else np.full(e.n_data, np.nan)
         pos = 0
         for c in e.channels:
@@ -1079,9 +1078,7 @@ def fit(
                 [*zip(fitted_problems, fitted_exps, strict=True),
                  *zip(held_problems, held, strict=True)]
             )  # fmt: skip
-            channels = _channel_fits(
-                fitted_exps, fitted_problems, results[: len(fitted_exps)], False
-            )
+            channels = _channel_fits(fitted_exps, results[: len(fitted_exps)], False)
             channels += _channel_fits(held, results[len(fitted_exps) :], True)
             validation = []
             for e, r in zip(held, results[len(fitted_exps) :], strict=True):
