@@ -492,7 +492,72 @@ def _build_parser() -> argparse.ArgumentParser:
         help="exit 0 even when cases failed (otherwise 1; the failures are stored either way)",
     )
     _add_progress_args(stu)
+    _add_fit_parser(sub)
     return parser
+
+
+def _add_fit_parser(sub: Any) -> None:
+    from frictionstage.identify.experiments import ACCEPTED_UNITS, CHANNEL_KINDS
+    from frictionstage.study.schedulers import SCHEDULERS
+
+    kinds = "; ".join(
+        f"{k.name} ({', '.join(k.index)} -> {', '.join(k.values)})" for k in CHANNEL_KINDS.values()
+    )
+    fit = sub.add_parser(
+        "fit",
+        help="fit the model's parameters to a stage's measurements (identification)",
+        description="Fit free problem fields to the measured channels of an experiment file "
+        f"by weighted least squares, channels: {kinds}; units SI only "
+        f"({', '.join(ACCEPTED_UNITS)}).  Writes fitted.toml (a problem file every command "
+        "takes), fitted-EXPERIMENT.toml, fit.json, residual plots and fit.html into --out.  "
+        "See docs/identification.md.",
+    )
+    fit.add_argument("experiments", metavar="EXPERIMENTS.toml", help="the experiment file")
+    fit.add_argument(
+        "--free", action="append", required=True, metavar="NAME[=LO:HI[:log|linear]]",
+        help="a free parameter: a stage parameter by name or thesis symbol (kz, mu, gap, "
+        "bearing_damping) or any problem field by dotted path (model.friction.mu_s, "
+        "drive.amplitude); bounds optional; positive quantities are fitted in log scale "
+        "unless :linear; repeatable",
+    )  # fmt: skip
+    fit.add_argument(
+        "--start", action="append", default=[], metavar="NAME=VALUE",
+        help="start a free parameter here instead of at the experiment file's value",
+    )  # fmt: skip
+    fit.add_argument(
+        "--validate", default=None, metavar="EXPERIMENTS.toml",
+        help="held-back experiments, predicted with the fitted values (besides those marked "
+        "validate = true)",
+    )  # fmt: skip
+    fit.add_argument(
+        "--profile", action="append", default=[], metavar="NAME",
+        help="the chi2 profile of a free parameter, the others refitted (repeatable)",
+    )  # fmt: skip
+    fit.add_argument(
+        "--profile-points", type=_int, default=9, metavar="N",
+        help="values of a profile (default 9, over +-3 standard errors)",
+    )  # fmt: skip
+    fit.add_argument(
+        "--scheduler", default="local", metavar="WHERE",
+        help=f"where the model runs: {', '.join(SCHEDULERS)} or the address of a running dask "
+        "scheduler (tcp://HOST:8786); default local (a process pool)",
+    )  # fmt: skip
+    fit.add_argument(
+        "--workers", type=_int, default=None, metavar="N",
+        help="worker processes for local and dask-local (default: the CPU count)",
+    )  # fmt: skip
+    fit.add_argument(
+        "--max-evaluations", type=_int, default=50, metavar="N",
+        help="residual evaluations of the optimiser (default 50; a Jacobian costs two runs "
+        "per free parameter and experiment more)",
+    )  # fmt: skip
+    fit.add_argument(
+        "--step", type=_float, default=1e-3, metavar="H",
+        help="finite-difference step in the fit's coordinates (default 1e-3: 0.1 %% of a "
+        "log-scaled value)",
+    )  # fmt: skip
+    _add_out_args(fit)
+    _add_progress_args(fit)
 
 
 def _add_model_args(p, laws, kinematics, tripods, contacts) -> None:
@@ -1554,6 +1619,45 @@ def _cmd_datasheet(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_fit(args: argparse.Namespace) -> int:
+    from frictionstage.identify import fit
+    from frictionstage.identify.report import write_fit
+    from frictionstage.outputs import check_output_folder, output_folder
+
+    check_output_folder(args.out, overwrite=args.overwrite)
+    starts: dict[str, float] = {}
+    for item in args.start:
+        name, eq, text = item.partition("=")
+        try:
+            starts[name.strip()] = float(text)
+        except ValueError:
+            raise ParameterError(f"--start {item!r}: expected NAME=VALUE (a number)") from None
+        if not eq or not name.strip():
+            raise ParameterError(f"--start {item!r}: expected NAME=VALUE")
+    result = fit(
+        args.experiments,
+        args.free,
+        starts=starts,
+        validate=args.validate,
+        profile=args.profile,
+        profile_points=args.profile_points,
+        scheduler=args.scheduler,
+        workers=args.workers,
+        step=args.step,
+        max_iterations=args.max_evaluations,
+        progress=args.progress,
+    )
+    with output_folder(args.out, overwrite=args.overwrite, command="fit") as tmp:
+        write_fit(result, tmp, source=args.experiments)
+    for line in result.summary():
+        print(line)
+    print(
+        f"{result.evaluations} model runs in {result.wall_time_s:.1f} s ({result.scheduler}); "
+        f"wrote {args.out}/fitted.toml, {args.out}/fit.json, {args.out}/fit.html"
+    )
+    return 0
+
+
 def _cmd_warmup(args: argparse.Namespace) -> int:
     from frictionstage.warmup import warm
 
@@ -1634,6 +1738,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         "study": _cmd_study,
         "warmup": _cmd_warmup,
         "datasheet": _cmd_datasheet,
+        "fit": _cmd_fit,
     }
     restore = install_signal_handlers()
     try:
