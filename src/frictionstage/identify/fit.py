@@ -541,6 +541,18 @@ class FitResult:
                 return e
         raise KeyError(name)
 
+    def strong_correlations(self, threshold: float = 0.99) -> list[tuple[str, str, float]]:
+        """Pairs of identified parameters correlated beyond ``threshold``: the data determine
+        mostly a combination of the two (each still within its stated error)."""
+        names = [e.parameter.name for e in self.estimates]
+        out = []
+        for a in range(len(names)):
+            for b in range(a + 1, len(names)):
+                r = float(self.correlation[a, b])
+                if math.isfinite(r) and abs(r) > threshold:
+                    out.append((names[a], names[b], r))
+        return out
+
     def verdict(self) -> str:
         """The identifiability verdict in one sentence."""
         bad = [e.parameter.name for e in self.estimates if not e.identifiable]
@@ -587,6 +599,9 @@ class FitResult:
             "verdict": self.verdict(),
             "parameters": [e.to_dict() for e in self.estimates],
             "correlation": {"names": names, "matrix": corr},
+            "strong_correlations": [
+                {"parameters": [a, b], "correlation": r} for a, b, r in self.strong_correlations()
+            ],
             "combinations": [c.to_dict() for c in self.combinations],
             "directions": [
                 {
@@ -629,6 +644,11 @@ class FitResult:
         for c in self.combinations:
             if c.value is not None and c.stderr is not None:
                 lines.append(f"{c.determined} = {c.value:.6g} +- {c.stderr:.2g}")
+        for a, b, r in self.strong_correlations():
+            lines.append(
+                f"{a} and {b} are correlated {r:+.4f}: the data determine mostly a "
+                "combination of the two"
+            )
         lines.append(self.noise_note())
         for v in self.validation:
             lines.append(

@@ -62,7 +62,9 @@ def residual_figure(columns: list[ChannelFit]) -> Figure:
         for band, alpha in ((3.0, 0.12), (1.0, 0.22)):
             bottom.axhspan(-band, band, color="#2ca02c", alpha=alpha, lw=0)
         bottom.axhline(0.0, color="#666", lw=0.8)
-        bottom.plot(xs, z, ".", ms=3, color="#d62728" if np.any(np.abs(z) > 3) else "#333")
+        out = np.abs(z) > 3
+        bottom.plot(xs[~out], z[~out], ".", ms=3, color="#333")
+        bottom.plot(xs[out], z[out], ".", ms=5, color="#d62728")
         bottom.set_ylabel("residual / sigma")
         xunit = display_unit(c.x_unit, xs) if c.x_unit else None
         if xunit is not None and xunit.factor != 1.0:
@@ -266,12 +268,25 @@ def _combinations(result: FitResult) -> str:
     return f"<ul>{''.join(items)}</ul>"
 
 
+def _strong(result: FitResult) -> str:
+    pairs = result.strong_correlations()
+    if not pairs:
+        return ""
+    items = "".join(
+        f"<li>{_e(a)} and {_e(b)}: {r:+.4f}; the data determine mostly a combination of the "
+        "two (each is still within its stated error)</li>"
+        for a, b, r in pairs
+    )
+    return f"<ul>{items}</ul>"
+
+
 def _residual_table(result: FitResult) -> str:
     rows = []
     for c in result.channels:
         n = c.norms()
         unit = display_unit(c.unit, np.asarray([n["rms"], n["max_abs"], n["sigma"]]))
-        cls = ' class="bad"' if n["rms_over_sigma"] > 1.5 else ""
+        # beyond the noise: chi2 above its mean by 3 standard deviations
+        cls = ' class="bad"' if n["chi2"] > n["n"] + 3 * math.sqrt(2 * n["n"]) else ""
         rows.append(
             f"<tr><td>{_e(c.experiment)}{' (held back)' if c.held_back else ''}</td>"
             f"<td>{_e(c.channel)}</td><td>{_e(c.column)}</td><td>{n['n']}</td>"
@@ -353,6 +368,7 @@ in {result.wall_time_s:.1f} s on {_e(result.scheduler)}; {_e(result.optimizer)}.
 {_residual_table(result)}
 <h2>Correlations</h2>
 {_correlation_table(result)}
+{_strong(result)}
 <h2>Validation</h2>
 {_validation(result)}
 <h2>Residuals</h2>
