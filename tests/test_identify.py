@@ -9,7 +9,8 @@ import numpy as np
 import pytest
 
 from frictionstage.identify import fit, parse_experiments, predict
-from frictionstage.identify.fit import _name_combination, free_parameter
+from frictionstage.identify.fit import _name_combination
+from frictionstage.identify.parameters import free_parameter
 from frictionstage.problem import Problem
 from identify_data import HIDDEN, pose_experiment, run
 

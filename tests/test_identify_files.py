@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 from frictionstage.identify import load_experiments, parse_experiments
-from frictionstage.identify.fit import parse_free
+from frictionstage.identify.parameters import parse_free
 from frictionstage.params import ParameterError
 from frictionstage.problem import Problem
 

@@ -4,8 +4,11 @@
   samples, per-cycle steps, steady velocities) and the model's prediction of them;
 - :mod:`~frictionstage.identify.evaluate`: the model runs, in parallel on the study
   engine's schedulers;
+- :mod:`~frictionstage.identify.parameters`: free parameters (dotted paths, bounds, log or
+  linear coordinates);
 - :mod:`~frictionstage.identify.fit`: :func:`fit`, weighted least squares with standard
   errors, correlations, the identifiability check, profiles and validation;
+- :mod:`~frictionstage.identify.results`: :class:`FitResult` and its parts;
 - :mod:`~frictionstage.identify.report`: ``fitted.toml``, ``fit.json``, the residual plots
   and ``fit.html`` (:func:`write_fit`).
 """
@@ -20,18 +23,15 @@ from frictionstage.identify.experiments import (
     parse_experiments,
     predict,
 )
-from frictionstage.identify.fit import (
+from frictionstage.identify.fit import FitError, fit
+from frictionstage.identify.parameters import FreeParameter, free_parameter, parse_free
+from frictionstage.identify.results import (
     ChannelFit,
     Combination,
-    FitError,
     FitResult,
-    FreeParameter,
     ParameterEstimate,
     Profile,
     ValidationResult,
-    fit,
-    free_parameter,
-    parse_free,
 )
 
 __all__ = [

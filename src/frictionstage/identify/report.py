@@ -22,7 +22,7 @@ import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
-from frictionstage.identify.fit import ChannelFit, FitResult, Profile
+from frictionstage.identify.results import ChannelFit, FitResult, Profile
 from frictionstage.study.report import _PAGE, _e, _num, display_unit
 
 __all__ = ["write_fit", "render_html", "residual_figure", "profile_figure", "FIT_FILES"]
