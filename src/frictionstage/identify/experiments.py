@@ -601,11 +601,14 @@ def parse_experiments(
                 f"{source}: {key}: unknown key; valid: {', '.join(_TOP_KEYS)} "
                 "(each experiment in an [[experiment]] table)"
             )
+    plugins: tuple[str, ...] = ()
     if "plugins" in data:
         from frictionstage.plugins import load
 
-        load(data["plugins"], base_dir, source=f"{source}: plugins")
+        plugins = load(data["plugins"], base_dir, source=f"{source}: plugins")
     base = _base_problem(data, source, base_dir)
+    if plugins:  # recorded in the problems, so the workers and fitted.toml import them
+        base = base.replace(plugins=tuple(dict.fromkeys((*base.plugins, *plugins))))
     base = problem_with(base, _set_paths(data.get("set"), source), source)
     tables = data.get("experiment")
     if not isinstance(tables, list) or not tables:
@@ -636,6 +639,10 @@ def parse_experiments(
         names.add(name)
         if "params" in table or "preset" in table:
             problem = _base_problem(table, where, base_dir)
+            if plugins:
+                problem = problem.replace(
+                    plugins=tuple(dict.fromkeys((*problem.plugins, *plugins)))
+                )
             problem = problem_with(problem, _set_paths(data.get("set"), source), where)
         else:
             problem = base
