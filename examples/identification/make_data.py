@@ -7,6 +7,7 @@ modulus are those of ``HIDDEN``.  Each experiment is run with ``frictionstage.si
 Gaussian noise of the standard deviation that ``experiments.toml`` states::
 
     python examples/identification/make_data.py          # writes the CSV files here
+    python examples/identification/make_data.py DIR 7    # into DIR, noise seed 7
     frictionstage fit examples/identification/experiments.toml \\
         --free mu --free kz --free bs --free b_theta --free N --out fit-example
 """
@@ -43,8 +44,8 @@ def run(changes: dict, duration: float, interval: float):
     return problem, simulate(problem, duration)
 
 
-def write(name: str, columns: dict[str, np.ndarray]) -> None:
-    with open(HERE / name, "w", newline="") as fh:
+def write(folder: Path, name: str, columns: dict[str, np.ndarray]) -> None:
+    with open(folder / name, "w", newline="") as fh:
         w = csv.writer(fh)
         w.writerow(list(columns))
         for row in zip(*columns.values(), strict=True):
@@ -55,7 +56,8 @@ def noisy(rng: np.random.Generator, column: str, values: np.ndarray) -> np.ndarr
     return values + rng.normal(0.0, SIGMA[column], np.shape(values))
 
 
-def main(seed: int = 2026) -> None:
+def main(folder: Path = HERE, seed: int = 2026) -> None:
+    folder.mkdir(parents=True, exist_ok=True)
     rng = np.random.default_rng(seed)
     # pose records under the thesis's linear and combined drives, and the held-back rotation
     for name, directions in (("linear", (60, 60, 60)), ("combined", (75, 135, 15)),
@@ -65,13 +67,14 @@ def main(seed: int = 2026) -> None:
         cols = {"time_s": t}
         for c in ("x_m", "y_m", "theta_rad"):
             cols[c] = noisy(rng, c, ds[c].values[1:])
-        write(f"{name}.csv", cols)
+        write(folder, f"{name}.csv", cols)
     # the step of each of 6 cycles at 100 V along 60 degrees
     problem, ds = run({"drive.directions_deg": [60, 60, 60], "drive.amplitude": 100.0},
                       6e-3, 1e-3)  # fmt: skip
     x, y = ds.x_m.values, ds.y_m.values
-    write("steps_100V.csv", {"cycle": np.arange(1, 7), "dx_m": noisy(rng, "dx_m", np.diff(x)),
-                             "dy_m": noisy(rng, "dy_m", np.diff(y))})  # fmt: skip
+    steps = {"cycle": np.arange(1, 7), "dx_m": noisy(rng, "dx_m", np.diff(x)),
+             "dy_m": noisy(rng, "dy_m", np.diff(y))}  # fmt: skip
+    write(folder, "steps_100V.csv", steps)
     # the mean velocity over two windows against a 5 N load along -x
     _, ds = run({"drive.directions_deg": [0, 0, 0], "model.external_load": [-5.0, 0.0, 0.0]},
                 5e-3, 1e-3)  # fmt: skip
@@ -79,12 +82,15 @@ def main(seed: int = 2026) -> None:
     windows = [(1, 3), (3, 5)]
     vx = np.array([(x[b] - x[a]) / (t[b] - t[a]) for a, b in windows])
     vy = np.array([(y[b] - y[a]) / (t[b] - t[a]) for a, b in windows])
-    write("loaded_velocity.csv", {"t_start_s": np.array([t[a] for a, _ in windows]),
-                                  "t_end_s": np.array([t[b] for _, b in windows]),
-                                  "vx_m_s": noisy(rng, "vx_m_s", vx),
-                                  "vy_m_s": noisy(rng, "vy_m_s", vy)})  # fmt: skip
-    print(f"wrote the measurements of {HERE / 'experiments.toml'} (seed {seed})")
+    velocity = {"t_start_s": np.array([t[a] for a, _ in windows]),
+                "t_end_s": np.array([t[b] for _, b in windows]),
+                "vx_m_s": noisy(rng, "vx_m_s", vx), "vy_m_s": noisy(rng, "vy_m_s", vy)}  # fmt: skip
+    write(folder, "loaded_velocity.csv", velocity)
+    print(f"wrote the measurements of experiments.toml into {folder} (seed {seed})")
 
 
 if __name__ == "__main__":
-    main(int(sys.argv[1]) if len(sys.argv) > 1 else 2026)
+    main(
+        Path(sys.argv[1]) if len(sys.argv) > 1 else HERE,
+        int(sys.argv[2]) if len(sys.argv) > 2 else 2026,
+    )
