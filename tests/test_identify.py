@@ -109,6 +109,11 @@ def test_a_product_only_pair_is_named_and_its_product_estimated():
     assert set(combo.parameters) == {"parameters.transformer_modulus", "drive.amplitude"}
     assert combo.value == pytest.approx(8.0 * 150.0, abs=3 * combo.stderr)
     assert combo.stderr < 0.05 * combo.value
+    # the values written (not estimates) keep the product, each near its start
+    n, amp = res.estimate("transformer_modulus").value, res.estimate("drive.amplitude").value
+    assert n * amp == pytest.approx(combo.value, rel=1e-6)
+    assert abs(math.log(n / 8.0) - math.log(amp / 150.0)) < 1e-3
+    assert res.problem.get("drive.amplitude") == pytest.approx(amp)
 
 
 def test_combination_names():
@@ -235,3 +240,15 @@ def test_free_parameter_scaling_and_bounds():
     )
     assert mu_s.start > 0 and mu_s.scale == "log"
     assert free_parameter(problem, "drive.amplitude").unit == "V"
+
+
+def test_progress_is_reported_in_model_runs_and_an_early_stop_is_said():
+    seen = []
+    res = fit(
+        two_experiments(1), ["mu"], scheduler="inline", max_iterations=1,
+        progress=lambda done, total: seen.append((done, total)),
+    )  # fmt: skip
+    assert seen and [d for d, _ in seen] == list(range(1, len(seen) + 1))
+    assert seen[-1][0] == res.evaluations and all(t >= d for d, t in seen)
+    assert not res.converged and res.to_dict()["converged"] is False
+    assert any("stopped before converging" in line for line in res.summary())

@@ -481,6 +481,7 @@ def fit(
             r_best = model.residuals(u_best)
             jac_best = model.jacobian(u_best)
             chi2 = float(r_best @ r_best)
+            u_best, jac_best, chi2 = _nearest_to_start(model, u_best, jac_best, chi2, rank_rtol)
             unused = exps.base.model.unused_parameters()
             estimates, corr, directions, combos, dof = _analyse(
                 jac_best, u_best, params, model.lower, model.upper, chi2,
@@ -540,6 +541,7 @@ def fit(
         wall_time_s=time.perf_counter() - t_start,
         optimizer=f"{sol.message} ({sol.nfev} residual and {sol.njev} Jacobian evaluations)",
         scheduler=describe,
+        converged=bool(sol.status > 0),
         settings={
             "step_u": step,
             "jacobian": "central differences (one-sided at a bound)",
@@ -550,6 +552,29 @@ def fit(
             "experiments_held_back": [e.name for e in held],
         },  # fmt: skip
     )
+
+
+def _nearest_to_start(
+    model: _Model, u: np.ndarray, jac: np.ndarray, chi2: float, rank_rtol: float
+) -> tuple[np.ndarray, np.ndarray, float]:
+    """The optimum moved along the structurally undetermined directions to the point
+    nearest the start (``u = 0``): the data cannot tell those points apart, and the optimiser
+    may have wandered far along them (a product N e kept, N and e at absurd values).  Kept
+    only if it fits as well (chi2 within 1e-6 relative)."""
+    if not u.size:
+        return u, jac, chi2
+    _, s, vt = np.linalg.svd(jac, full_matrices=False)
+    null = vt[s <= rank_rtol * s.max()] if s.max() > 0 else vt
+    if not null.size:
+        return u, jac, chi2
+    moved = np.clip(u - null.T @ (null @ u), model.lower, model.upper)
+    if np.allclose(moved, u, rtol=0.0, atol=1e-12):
+        return u, jac, chi2
+    r = model.residuals(moved)
+    chi2_moved = float(r @ r)
+    if chi2_moved > chi2 * (1.0 + 1e-6) + 1e-9:
+        return u, jac, chi2
+    return moved, model.jacobian(moved), chi2_moved
 
 
 def _profile(

@@ -3,10 +3,10 @@ residual plots (PNG) and ``fit.html``, one self-contained page.
 
 ``fitted.toml`` is the experiment file's common problem with the fitted values: a problem
 file every command takes (``frictionstage simulate --params DIR/fitted.toml``).  Its header
-comments say what was fitted and which values are not estimates (a parameter the data
-cannot identify keeps the value the fit ended at).  ``fitted-NAME.toml`` is experiment
-NAME's problem with the fitted values and its duration (``[run]``), so ``simulate --params``
-repeats the experiment.
+comments say what was fitted and which values are not estimates (parameters the data
+cannot identify take the values nearest the start that fit the data as well).
+``fitted-NAME.toml`` is experiment NAME's problem with the fitted values and its duration
+(``[run]``), so ``simulate --params`` repeats the experiment.
 """
 
 from __future__ import annotations
@@ -115,7 +115,8 @@ def _fitted_header(result: FitResult, source: str) -> str:
     for e in result.estimates:
         p = e.parameter
         if e.identifiable:
-            lines.append(f"# {p.path} = {e.value:.6g} +- {e.stderr:.2g} {p.unit}".rstrip())
+            unit = p.unit if p.unit not in ("", "1") else ""
+            lines.append(f"# {p.path} = {e.value:.6g} +- {e.stderr:.2g} {unit}".rstrip())
         else:
             lines.append(
                 f"# {p.path} = {e.value:.6g}: NOT AN ESTIMATE, not identifiable ({e.note})"
@@ -338,10 +339,19 @@ figure.residuals, figure.profile { max-width: 1100px; margin: 0.8em 0; }
 </style>"""
 
 
+def _not_converged(result: FitResult) -> str:
+    if result.converged:
+        return ""
+    return (
+        f'<br><span class="bad">The optimiser stopped before converging '
+        f"({_e(result.optimizer)}): raise --max-evaluations or start nearer.</span>"
+    )
+
+
 def render_html(result: FitResult, figures: list[tuple[str, str, bytes]], source: str = "") -> str:
     """The fit's page: the verdict, the estimates, what cannot be separated, the quality
     against the stated noise, the correlations, the residual plots, the validation."""
-    good = result.identifiable and result.noise_consistent
+    good = result.identifiable and result.noise_consistent and result.converged
     figs = []
     for name, caption, png in figures:
         cls = "profile" if name.startswith("profile-") else "residuals"
@@ -353,7 +363,7 @@ def render_html(result: FitResult, figures: list[tuple[str, str, bytes]], source
     body = f"""{_STYLE}
 <h1>Fit{": " + _e(source) if source else ""}</h1>
 <p class="verdict {"good" if good else "poor"}">{_e(result.verdict().capitalize())}.<br>
-{_e(result.noise_note())}.</p>
+{_e(result.noise_note())}.{_not_converged(result)}</p>
 <h2>Estimates</h2>
 <p class="note">Standard errors from the Jacobian at the optimum, under the stated noise of
 each channel (not scaled by chi2/dof); for a log-scaled parameter the interval is

@@ -34,8 +34,9 @@ class ParameterEstimate:
     ----------
     parameter : FreeParameter
     value : float
-        The fitted value [unit] (also for a parameter that is not identifiable: the value the
-        fit ended at, written into ``fitted.toml``; not an estimate).
+        The fitted value [unit] (for a parameter that is not identifiable, not an estimate:
+        the value written into ``fitted.toml``, the nearest to the start along the
+        combinations the data cannot see).
     identifiable : bool
     stderr : float or None
         Standard error [unit] under the stated noise (first order; None if not identifiable).
@@ -241,6 +242,8 @@ class FitResult:
     optimizer: str
     scheduler: str
     settings: Mapping[str, Any] = field(default_factory=dict)
+    #: The optimiser converged (else it stopped at its evaluation limit).
+    converged: bool = True
 
     @property
     def chi2_per_dof(self) -> float:
@@ -349,6 +352,7 @@ class FitResult:
             "evaluations": self.evaluations,
             "wall_time_s": self.wall_time_s,
             "optimizer": self.optimizer,
+            "converged": self.converged,
             "scheduler": self.scheduler,
             "settings": dict(self.settings),
         }
@@ -372,6 +376,11 @@ class FitResult:
             lines.append(
                 f"{a} and {b} are correlated {r:+.4f}: the data determine mostly a "
                 "combination of the two"
+            )
+        if not self.converged:
+            lines.append(
+                f"the optimiser stopped before converging ({self.optimizer}); raise "
+                "--max-evaluations or start nearer"
             )
         lines.append(self.noise_note())
         for v in self.validation:
