@@ -38,6 +38,8 @@ def round_trip():
 def test_round_trip_recovers_each_parameter_within_three_sigma(round_trip):
     res = round_trip
     assert res.identifiable and not res.combinations
+    assert res.linear and all(d.delta_chi2 is not None for d in res.directions)
+    assert all(0.7 < x < 1.5 for d in res.directions for x in d.delta_chi2)
     for name, true in TRUE3.items():
         e = res.estimate(name)
         assert e.identifiable and e.stderr > 0
@@ -252,3 +254,29 @@ def test_progress_is_reported_in_model_runs_and_an_early_stop_is_said():
     assert seen[-1][0] == res.evaluations and all(t >= d for d, t in seen)
     assert not res.converged and res.to_dict()["converged"] is False
     assert any("stopped before converging" in line for line in res.summary())
+
+
+def steps_only(seed):
+    """Six steps at 100 V: 12 numbers, too few to separate friction, contact stiffness and
+    bearing damping (the model is strongly nonlinear along what they leave open)."""
+    rng = np.random.default_rng(seed)
+    changes = {"drive.directions_deg": [60, 60, 60], "drive.amplitude": 100.0}
+    ds = run({**HIDDEN, **changes}, 6e-3, 1e-3)
+    channel = {"kind": "steps", "cycle": list(range(1, 7)), "sigma": {"dx_m": 1e-9, "dy_m": 1e-9}}
+    for col, name in (("dx_m", "x_m"), ("dy_m", "y_m")):
+        channel[col] = (np.diff(ds[name].values) + rng.normal(0, 1e-9, 6)).tolist()
+    return parse_experiments({"experiment": [{"set": changes, "channel": [channel]}]})
+
+
+def test_too_little_data_is_never_reported_as_a_reliable_wrong_number():
+    """With steps alone every parameter is either not identifiable, or its linearised error
+    is marked unreliable, or the truth lies within 3 stated errors: never a confident miss."""
+    for seed in (1, 2):
+        res = fit(steps_only(seed), FREE3, scheduler="inline", progress=False)
+        for name, true in TRUE3.items():
+            e = res.estimate(name)
+            assert (not e.identifiable) or (not e.reliable) or abs(e.value - true) < 3 * e.stderr
+        assert not res.identifiable or not res.linear
+        for c in res.combinations:
+            if c.value is not None and c.reliable:
+                assert c.value == pytest.approx(0.23 * 8.0e6, abs=3 * c.stderr)

@@ -24,6 +24,12 @@ At the optimum, with ``J`` the Jacobian of the weighted residuals in ``u``:
   undetermined: the standard errors and correlations under the *stated* noise (not scaled
   by ``chi2/dof``; ``stderr_scaled`` in ``fit.json`` is, for when the stated noise is not
   trusted);
+- the optimiser minimises ``chi2 + |u / prior_sd|^2``: a weak prior (``prior_sd`` 10 in
+  ``u``, a factor 22,000) keeps the combinations the data cannot see near the start instead
+  of letting the optimiser wander along them to absurd values; a determined direction
+  with singular value ``s`` moves by a fraction ``1 / (1 + s^2 prior_sd^2)`` of its
+  distance to the start, nothing for any ``s`` worth reporting.  ``chi2``, the Jacobian
+  and the errors are the data's alone;
 - a parameter is *not identifiable* when a structurally undetermined direction involves it
   (|v_ik| > 0.1) or its own standard error exceeds ``max_error``; its value is then not
   reported as an estimate, and the combinations that are determined are named.
@@ -31,6 +37,7 @@ At the optimum, with ``J`` the Jacobian of the weighted residuals in ``u``:
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import time
 from collections.abc import Mapping, Sequence
@@ -56,7 +63,7 @@ from frictionstage.identify.results import (
 )
 from frictionstage.params import ParameterError
 
-__all__ = ["FitError", "fit", "RANK_RTOL", "MAX_ERROR", "INVOLVED", "FD_STEP"]
+__all__ = ["FitError", "fit", "RANK_RTOL", "MAX_ERROR", "INVOLVED", "FD_STEP", "PRIOR_SD"]
 
 
 #: Singular values below this fraction of the largest are structurally zero.
@@ -67,6 +74,9 @@ MAX_ERROR = 1.0
 INVOLVED = 0.1
 #: Finite-difference step in u.
 FD_STEP = 1e-3
+#: Standard deviation in u of the weak prior that keeps undetermined combinations near the
+#: start (10: a factor 22,000 for a log-scaled parameter).
+PRIOR_SD = 10.0
 
 
 class FitError(RuntimeError):
@@ -360,6 +370,7 @@ def fit(
     max_iterations: int = 50,
     rank_rtol: float = RANK_RTOL,
     max_error: float = MAX_ERROR,
+    prior_sd: float | None = PRIOR_SD,
     progress: Any = None,
 ) -> FitResult:
     """Fit the free parameters to the experiments (see the module docstring).
@@ -387,6 +398,8 @@ def fit(
         experiment; a Jacobian costs two per free parameter more).
     rank_rtol, max_error : float
         The identifiability thresholds (module docstring).
+    prior_sd : float or None
+        The weak prior's standard deviation in u (module docstring; None: no prior).
     progress
         As :mod:`frictionstage.progress`, in model runs.
 
@@ -460,8 +473,10 @@ def fit(
                 )
             iteration = [0]
 
+            weight = np.full(n_free, 0.0 if prior_sd is None else 1.0 / prior_sd)
+
             def fun(u: np.ndarray) -> np.ndarray:
-                return model.residuals(u)
+                return np.concatenate((model.residuals(u), weight * u))
 
             def jac(u: np.ndarray) -> np.ndarray:
                 iteration[0] += 1
@@ -471,7 +486,7 @@ def fit(
                         f"fit: iteration {iteration[0]}, chi2 = {float(r @ r):.6g} "
                         f"({model.measured.size} values)"
                     )
-                return model.jacobian(u)
+                return np.vstack((model.jacobian(u), np.diag(weight)))
 
             sol = least_squares(
                 fun, u0, jac=jac, bounds=(model.lower, model.upper), method="trf",
@@ -481,12 +496,14 @@ def fit(
             r_best = model.residuals(u_best)
             jac_best = model.jacobian(u_best)
             chi2 = float(r_best @ r_best)
-            u_best, jac_best, chi2 = _nearest_to_start(model, u_best, jac_best, chi2, rank_rtol)
             unused = exps.base.model.unused_parameters()
             estimates, corr, directions, combos, dof = _analyse(
                 jac_best, u_best, params, model.lower, model.upper, chi2,
                 model.measured.size, rank_rtol, max_error, unused,
             )  # fmt: skip
+            directions, estimates, combos = _check_linearity(
+                model, u_best, chi2, directions, estimates, combos
+            )
             values = model.values(u_best)
             fitted_problems = [e.problem.with_values(values) for e in fitted_exps]
             held_problems = [e.problem.with_values(values) for e in held]
@@ -514,7 +531,9 @@ def fit(
             for name in profile:
                 k = next(i for i, fp in enumerate(params) if fp.path == canonical_path(name))
                 profiles.append(
-                    _profile(model, u_best, k, estimates[k], chi2, profile_points, max_iterations)
+                    _profile(
+                        model, u_best, k, estimates[k], chi2, profile_points, max_iterations, weight
+                    )
                 )
             describe = evaluator.describe()
     finally:
@@ -548,33 +567,60 @@ def fit(
             "rank_rtol": rank_rtol,
             "max_error_u": max_error,
             "max_iterations": max_iterations,
+            "prior_sd_u": prior_sd,
             "experiments_fitted": [e.name for e in fitted_exps],
             "experiments_held_back": [e.name for e in held],
         },  # fmt: skip
     )
 
 
-def _nearest_to_start(
-    model: _Model, u: np.ndarray, jac: np.ndarray, chi2: float, rank_rtol: float
-) -> tuple[np.ndarray, np.ndarray, float]:
-    """The optimum moved along the structurally undetermined directions to the point
-    nearest the start (``u = 0``): the data cannot tell those points apart, and the optimiser
-    may have wandered far along them (a product N e kept, N and e at absurd values).  Kept
-    only if it fits as well (chi2 within 1e-6 relative)."""
-    if not u.size:
-        return u, jac, chi2
-    _, s, vt = np.linalg.svd(jac, full_matrices=False)
-    null = vt[s <= rank_rtol * s.max()] if s.max() > 0 else vt
-    if not null.size:
-        return u, jac, chi2
-    moved = np.clip(u - null.T @ (null @ u), model.lower, model.upper)
-    if np.allclose(moved, u, rtol=0.0, atol=1e-12):
-        return u, jac, chi2
-    r = model.residuals(moved)
-    chi2_moved = float(r @ r)
-    if chi2_moved > chi2 * (1.0 + 1e-6) + 1e-9:
-        return u, jac, chi2
-    return moved, model.jacobian(moved), chi2_moved
+def _check_linearity(
+    model: _Model,
+    u: np.ndarray,
+    chi2: float,
+    directions: tuple[Direction, ...],
+    estimates: tuple[ParameterEstimate, ...],
+    combos: tuple[Combination, ...],
+) -> tuple[tuple[Direction, ...], tuple[ParameterEstimate, ...], tuple[Combination, ...]]:
+    """chi2 one standard error either side of the optimum along each determined direction
+    (1 more if the model is linear over its errors); parameters taking part (component above
+    :data:`INVOLVED`) in a direction that fails are marked unreliable."""
+    points, index = [], []
+    for i, d in enumerate(directions):
+        if d.kind != "determined":
+            continue
+        step = d.stderr * np.asarray(d.vector)
+        for sign in (1.0, -1.0):
+            p = u + sign * step
+            if np.all(p >= model.lower) and np.all(p <= model.upper):
+                points.append(p)
+                index.append((i, sign))
+    if not points:
+        return directions, estimates, combos
+    values = model.residuals_many(points)
+    found: dict[int, list[float]] = {}
+    for (i, _), r in zip(index, values, strict=True):
+        if np.all(np.isfinite(r)):
+            found.setdefault(i, []).append(float(r @ r) - chi2)
+    out = list(directions)
+    for i, deltas in found.items():
+        pair = (deltas[0], deltas[-1])
+        out[i] = dataclasses.replace(out[i], delta_chi2=pair)
+    bad = [d for d in out if not d.linear]
+    marked = []
+    for k, e in enumerate(estimates):
+        if e.identifiable and any(abs(d.vector[k]) > INVOLVED for d in bad):
+            note = "linearised error unreliable: the model is nonlinear over it (see a profile)"
+            e = dataclasses.replace(e, reliable=False, note=note)
+        marked.append(e)
+    paths = [fp.path for fp in model.free]
+    checked = []
+    for c in combos:
+        ks = [paths.index(p) for p in c.parameters]
+        if c.value is not None and any(abs(d.vector[k]) > INVOLVED for d in bad for k in ks):
+            c = dataclasses.replace(c, reliable=False)
+        checked.append(c)
+    return tuple(out), tuple(marked), tuple(checked)
 
 
 def _profile(
@@ -585,6 +631,7 @@ def _profile(
     chi2_min: float,
     points: int,
     max_iterations: int,
+    weight: np.ndarray,
 ) -> Profile:
     """chi2 with parameter ``k`` held at values around the optimum, the others refitted."""
     from scipy.optimize import least_squares
@@ -592,41 +639,45 @@ def _profile(
     fp = model.free[k]
     if est.identifiable and est.stderr:
         su = est.stderr / abs(est.value) if fp.scale == "log" else est.stderr / fp.typical
-        span = 3.0 * su
+        # an unreliable linearised error says little about the scale: look wider
+        span = 3.0 * su if est.reliable else max(3.0 * su, 1.0)
     else:
         span = 2.0
     lo = max(model.lower[k], u_best[k] - span)
     hi = min(model.upper[k], u_best[k] + span)
-    grid = np.linspace(lo, hi, max(3, points))
+    grid = np.unique(np.append(np.linspace(lo, hi, max(3, points)), u_best[k]))
     others = [i for i in range(len(u_best)) if i != k]
-    chi = []
-    start = u_best.copy()
-    order = np.argsort(np.abs(grid - u_best[k]))
+    centre_index = int(np.argmin(np.abs(grid - u_best[k])))
     found: dict[int, float] = {}
-    for g in order:
-        u = start.copy()
-        u[k] = grid[g]
-        if others:
+    # outwards from the optimum in both directions, each refit starting from the last one's
+    # answer, so that the profile follows a curved valley
+    for branch in (range(centre_index, len(grid)), range(centre_index, -1, -1)):
+        x0 = u_best[others]
+        for g in branch:
+            u = u_best.copy()
+            u[k] = grid[g]
+            if others:
 
-            def fun(x: np.ndarray, u=u) -> np.ndarray:
-                full = u.copy()
-                full[others] = x
-                return model.residuals(full)
+                def fun(x: np.ndarray, u=u) -> np.ndarray:
+                    full = u.copy()
+                    full[others] = x
+                    return np.concatenate((model.residuals(full), weight[others] * x))
 
-            def jac(x: np.ndarray, u=u) -> np.ndarray:
-                full = u.copy()
-                full[others] = x
-                return model.jacobian(full, others)
+                def jac(x: np.ndarray, u=u) -> np.ndarray:
+                    full = u.copy()
+                    full[others] = x
+                    return np.vstack((model.jacobian(full, others), np.diag(weight[others])))
 
-            sol = least_squares(
-                fun, u_best[others], jac=jac,
-                bounds=(model.lower[others], model.upper[others]), method="trf",
-                xtol=1e-10, ftol=1e-12, gtol=1e-10, max_nfev=max_iterations,
-            )  # fmt: skip
-            r = sol.fun
-        else:
-            r = model.residuals(u)
-        found[int(g)] = float(r @ r)
+                sol = least_squares(
+                    fun, x0, jac=jac,
+                    bounds=(model.lower[others], model.upper[others]), method="trf",
+                    xtol=1e-10, ftol=1e-12, gtol=1e-10, max_nfev=max_iterations,
+                )  # fmt: skip
+                x0 = sol.x
+                u[others] = sol.x
+            r = model.residuals(u)  # the data's chi2, without the prior
+            chi2_here = float(r @ r)
+            found[int(g)] = min(chi2_here, found.get(int(g), math.inf))
     chi = np.asarray([found[i] for i in range(len(grid))])
     cmin = min(chi2_min, float(chi.min()))
     values = np.asarray([fp.from_u(float(g)) for g in grid])
@@ -643,5 +694,30 @@ def _profile(
             prev = i
         return None
 
-    interval = (crossing(range(centre - 1, -1, -1)), crossing(range(centre + 1, len(grid))))
-    return Profile(fp.path, values, chi, cmin, interval)
+    lo_x, hi_x = crossing(range(centre - 1, -1, -1)), crossing(range(centre + 1, len(grid)))
+    notes = []
+    inside = delta <= 1.0
+    for side, indices in (
+        ("below", range(centre - 1, -1, -1)),
+        ("above", range(centre + 1, len(grid))),
+    ):
+        seen_out = False
+        for i in indices:
+            if not inside[i]:
+                seen_out = True
+            elif seen_out:
+                notes.append(
+                    f"delta chi2 falls below 1 again {side} it (at {values[i]:.6g}): the data "
+                    "allow another region, the interval is not one piece"
+                )
+                if side == "below":
+                    lo_x = None
+                else:
+                    hi_x = None
+                break
+    if chi2_min - float(chi.min()) > 1e-6 * max(chi2_min, 1.0):
+        notes.append(
+            f"the profile found a lower chi2 ({float(chi.min()):.6g} < {chi2_min:.6g}): the "
+            "fit's optimum is a local one; start nearer the profile's minimum"
+        )
+    return Profile(fp.path, values, chi, cmin, (lo_x, hi_x), "; ".join(notes))

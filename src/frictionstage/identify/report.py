@@ -204,10 +204,14 @@ def _parameters_table(result: FitResult) -> str:
             rel = f"{100 * e.relative_error:.2g} %" if e.relative_error is not None else "-"
             lo, hi = e.interval or (None, None)
             verdict = "identified" + (" (at a bound)" if e.at_bound else "")
+            css = "ok"
+            if not e.reliable:
+                verdict += "; the linearised error is unreliable (see a profile)"
+                css = "bad"
             cells = (
                 f"<td>{_value_text(e.value, p.unit)}</td><td>{_value_text(e.stderr, p.unit)}</td>"
                 f"<td>{rel}</td><td>{_num(lo, 5)} to {_num(hi, 5)}</td>"
-                f'<td class="ok">{verdict}</td>'
+                f'<td class="{css}">{verdict}</td>'
             )
         else:
             cells = (
@@ -262,7 +266,9 @@ def _combinations(result: FitResult) -> str:
         if c.value is not None and c.stderr is not None:
             value = (
                 f" Determined: <b>{_e(c.determined)} = {_num(c.value, 5)} +- "
-                f"{_num(c.stderr, 2)}</b>."
+                f"{_num(c.stderr, 2)}</b>"
+                + ("" if c.reliable else " (linearised error unreliable: see a profile)")
+                + "."
             )
         kind = "structural (exactly)" if c.kind == "structural" else "practical (beyond the data)"
         items.append(f"<li>{_e(c.text)} <span class='note'>[{kind}]</span>.{value}</li>")
@@ -339,6 +345,11 @@ figure.residuals, figure.profile { max-width: 1100px; margin: 0.8em 0; }
 </style>"""
 
 
+def _nonlinear(result: FitResult) -> str:
+    note = result.linearity_note()
+    return f'<br><span class="bad">{_e(note.capitalize())}.</span>' if note else ""
+
+
 def _not_converged(result: FitResult) -> str:
     if result.converged:
         return ""
@@ -351,7 +362,7 @@ def _not_converged(result: FitResult) -> str:
 def render_html(result: FitResult, figures: list[tuple[str, str, bytes]], source: str = "") -> str:
     """The fit's page: the verdict, the estimates, what cannot be separated, the quality
     against the stated noise, the correlations, the residual plots, the validation."""
-    good = result.identifiable and result.noise_consistent and result.converged
+    good = result.identifiable and result.noise_consistent and result.converged and result.linear
     figs = []
     for name, caption, png in figures:
         cls = "profile" if name.startswith("profile-") else "residuals"
@@ -363,7 +374,7 @@ def render_html(result: FitResult, figures: list[tuple[str, str, bytes]], source
     body = f"""{_STYLE}
 <h1>Fit{": " + _e(source) if source else ""}</h1>
 <p class="verdict {"good" if good else "poor"}">{_e(result.verdict().capitalize())}.<br>
-{_e(result.noise_note())}.{_not_converged(result)}</p>
+{_e(result.noise_note())}.{_not_converged(result)}{_nonlinear(result)}</p>
 <h2>Estimates</h2>
 <p class="note">Standard errors from the Jacobian at the optimum, under the stated noise of
 each channel (not scaled by chi2/dof); for a log-scaled parameter the interval is

@@ -61,6 +61,9 @@ class ParameterEstimate:
     stderr_scaled: float | None
     at_bound: bool = False
     note: str = ""
+    #: The linearised error holds: every direction it takes part in passed the check of
+    #: :attr:`Direction.linear` (else read a profile).
+    reliable: bool = True
 
     def to_dict(self) -> dict[str, Any]:
         return {
@@ -74,6 +77,7 @@ class ParameterEstimate:
             "interval_1sigma": list(self.interval) if self.interval else None,
             "stderr_scaled": self.stderr_scaled,
             "at_bound": self.at_bound,
+            "linearised_error_reliable": self.reliable,
             "note": self.note,
         }
 
@@ -86,6 +90,14 @@ class Direction:
     vector: tuple[float, ...]
     stderr: float
     kind: str  # "determined", "practical" (error above max_error) or "structural"
+    #: chi2 - chi2_min one standard error either side along it (1 if the model is linear
+    #: there; None where not checked: structural or practical directions)
+    delta_chi2: tuple[float, float] | None = None
+
+    @property
+    def linear(self) -> bool:
+        """One standard error along it changes chi2 by 0.5 to 2 either side (1 if linear)."""
+        return self.delta_chi2 is None or all(0.5 <= d <= 2.0 for d in self.delta_chi2)
 
 
 @dataclass(frozen=True)
@@ -114,6 +126,8 @@ class Combination:
     determined: str = ""
     value: float | None = None
     stderr: float | None = None
+    #: Its linearised error holds (see :attr:`ParameterEstimate.reliable`).
+    reliable: bool = True
 
     def to_dict(self) -> dict[str, Any]:
         return dataclasses.asdict(self)
@@ -178,6 +192,8 @@ class Profile:
     chi2: np.ndarray
     chi2_min: float
     interval: tuple[float | None, float | None]
+    #: What the profile shows beyond one interval (another low region, a lower minimum).
+    note: str = ""
 
     def to_dict(self) -> dict[str, Any]:
         return {
@@ -186,6 +202,7 @@ class Profile:
             "chi2": self.chi2.tolist(),
             "delta_chi2": (self.chi2 - self.chi2_min).tolist(),
             "interval_delta_chi2_1": list(self.interval),
+            "note": self.note,
         }
 
 
@@ -254,6 +271,34 @@ class FitResult:
         return all(e.identifiable for e in self.estimates)
 
     @property
+    def linear(self) -> bool:
+        """The linearised errors hold along every determined direction."""
+        return all(d.linear for d in self.directions)
+
+    def linearity_note(self) -> str:
+        """Which directions fail the linearity check, or ``""``."""
+        bad = [d for d in self.directions if not d.linear]
+        if not bad:
+            return ""
+        names = [e.parameter.name for e in self.estimates]
+        parts = []
+        for d in bad:
+            lead = sorted(range(len(names)), key=lambda k: -abs(d.vector[k]))
+            terms = " ".join(
+                f"{'+' if d.vector[k] >= 0 else '-'} {abs(d.vector[k]):.2f} {names[k]}"
+                for k in lead
+                if abs(d.vector[k]) > 0.1
+            )
+            lo, hi = d.delta_chi2  # type: ignore[misc]
+            parts.append(f"({terms.lstrip('+ ')}): {lo:.3g} and {hi:.3g}")
+        return (
+            "the linearised errors are not reliable: one standard error along "
+            + "; ".join(parts)
+            + " change chi2 instead of by 1; the model is nonlinear over its errors there "
+            "(read a profile, --profile NAME, or add data)"
+        )
+
+    @property
     def noise_consistent(self) -> bool:
         """``chi2/dof`` within 3 standard deviations of 1 (``sqrt(2/dof)``)."""
         if self.dof <= 0:
@@ -284,6 +329,11 @@ class FitResult:
         """The identifiability verdict in one sentence."""
         bad = [e.parameter.name for e in self.estimates if not e.identifiable]
         if not bad:
+            if not self.linear:
+                return (
+                    "every free parameter is identifiable from these data to first order, "
+                    "but the linearised errors are not reliable"
+                )
             return "every free parameter is identifiable from these data"
         return f"not identifiable from these data: {', '.join(bad)}" + (
             "; " + "; ".join(c.text for c in self.combinations) if self.combinations else ""
@@ -336,6 +386,8 @@ class FitResult:
                     "vector": list(d.vector),
                     "stderr_u": d.stderr,
                     "kind": d.kind,
+                    "delta_chi2_at_1sigma": list(d.delta_chi2) if d.delta_chi2 else None,
+                    "linear": d.linear,
                 }
                 for d in self.directions
             ],  # fmt: skip
@@ -344,6 +396,8 @@ class FitResult:
             "n_data": self.n_data,
             "chi2_per_dof": self.chi2_per_dof,
             "noise_consistent": self.noise_consistent,
+            "linearised_errors_reliable": self.linear,
+            "linearity_note": self.linearity_note(),
             "noise_note": self.noise_note(),
             "errors_from": "the stated noise (sigma of each channel), not scaled by chi2/dof",
             "residuals": by_channel,
@@ -366,17 +420,22 @@ class FitResult:
             if e.identifiable:
                 rel = f" ({100 * e.relative_error:.2g} %)" if e.relative_error is not None else ""
                 bound = " [at a bound]" if e.at_bound else ""
+                if not e.reliable:
+                    bound += " [linearised error unreliable: see a profile]"
                 lines.append(f"{p.name} = {e.value:.6g} +- {e.stderr:.2g}{unit}{rel}{bound}")
             else:
                 lines.append(f"{p.name}: not identifiable ({e.note})")
         for c in self.combinations:
             if c.value is not None and c.stderr is not None:
-                lines.append(f"{c.determined} = {c.value:.6g} +- {c.stderr:.2g}")
+                flag = "" if c.reliable else " [linearised error unreliable: see a profile]"
+                lines.append(f"{c.determined} = {c.value:.6g} +- {c.stderr:.2g}{flag}")
         for a, b, r in self.strong_correlations():
             lines.append(
                 f"{a} and {b} are correlated {r:+.4f}: the data determine mostly a "
                 "combination of the two"
             )
+        if not self.linear:
+            lines.append(self.linearity_note())
         if not self.converged:
             lines.append(
                 f"the optimiser stopped before converging ({self.optimizer}); raise "
@@ -391,7 +450,10 @@ class FitResult:
         for pr in self.profiles:
             lo, hi = pr.interval
             show = lambda v: "open" if v is None else f"{v:.6g}"  # noqa: E731
-            lines.append(f"profile {pr.path}: delta chi2 <= 1 on [{show(lo)}, {show(hi)}]")
+            lines.append(
+                f"profile {pr.path}: delta chi2 <= 1 on [{show(lo)}, {show(hi)}]"
+                + (f"; {pr.note}" if pr.note else "")
+            )
         return lines
 
     def to_dataset(self):
