@@ -502,7 +502,7 @@ def fit(
                 model.measured.size, rank_rtol, max_error, unused,
             )  # fmt: skip
             directions, estimates, combos = _check_linearity(
-                model, u_best, chi2, directions, estimates, combos
+                model, u_best, chi2, jac_best, directions, estimates, combos
             )
             values = model.values(u_best)
             fitted_problems = [e.problem.with_values(values) for e in fitted_exps]
@@ -578,30 +578,46 @@ def _check_linearity(
     model: _Model,
     u: np.ndarray,
     chi2: float,
+    jac: np.ndarray,
     directions: tuple[Direction, ...],
     estimates: tuple[ParameterEstimate, ...],
     combos: tuple[Combination, ...],
 ) -> tuple[tuple[Direction, ...], tuple[ParameterEstimate, ...], tuple[Combination, ...]]:
-    """chi2 one standard error either side of the optimum along each determined direction
-    (1 more if the model is linear over its errors); parameters taking part (component above
-    :data:`INVOLVED`) in a direction that fails are marked unreliable."""
-    points, index = [], []
+    """chi2 one standard error either side of the optimum along each determined direction,
+    the other directions refitted by one Gauss-Newton step (with the Jacobian at the
+    optimum): the profile along that direction, 1 more than the minimum if the model is
+    linear over its errors.  Parameters taking part (component above :data:`INVOLVED`) in a
+    direction that fails are marked unreliable, and the combinations of them."""
+    vt = np.asarray([d.vector for d in directions])
+    usable = [j for j, d in enumerate(directions) if d.kind != "structural"]
+    points, index, perps = [], [], []
     for i, d in enumerate(directions):
         if d.kind != "determined":
             continue
-        step = d.stderr * np.asarray(d.vector)
+        step = d.stderr * vt[i]
+        others = vt[[j for j in usable if j != i]]
         for sign in (1.0, -1.0):
             p = u + sign * step
             if np.all(p >= model.lower) and np.all(p <= model.upper):
                 points.append(p)
-                index.append((i, sign))
+                index.append(i)
+                perps.append(others)
     if not points:
         return directions, estimates, combos
-    values = model.residuals_many(points)
+    first = model.residuals_many(points)
+    refit = []
+    for p, r, others in zip(points, first, perps, strict=True):
+        if others.size and np.all(np.isfinite(r)):
+            delta = np.linalg.lstsq(jac @ others.T, -r, rcond=None)[0]
+            refit.append(np.clip(p + others.T @ delta, model.lower, model.upper))
+        else:
+            refit.append(p)
+    second = model.residuals_many(refit)
     found: dict[int, list[float]] = {}
-    for (i, _), r in zip(index, values, strict=True):
-        if np.all(np.isfinite(r)):
-            found.setdefault(i, []).append(float(r @ r) - chi2)
+    for i, r0, r1 in zip(index, first, second, strict=True):
+        best = min((float(r @ r) for r in (r0, r1) if np.all(np.isfinite(r))), default=math.nan)
+        if math.isfinite(best):
+            found.setdefault(i, []).append(best - chi2)
     out = list(directions)
     for i, deltas in found.items():
         pair = (deltas[0], deltas[-1])

@@ -82,6 +82,11 @@ class ParameterEstimate:
         }
 
 
+#: chi2 - chi2_min one standard error from the optimum must lie in this band for the
+#: linearised errors to count as reliable (1 for a model linear over its errors).
+LINEAR_BAND = (2.0 / 3.0, 1.5)
+
+
 @dataclass(frozen=True)
 class Direction:
     """A direction of the weighted Jacobian's SVD: ``v`` (in u) and its standard error."""
@@ -96,8 +101,11 @@ class Direction:
 
     @property
     def linear(self) -> bool:
-        """One standard error along it changes chi2 by 0.5 to 2 either side (1 if linear)."""
-        return self.delta_chi2 is None or all(0.5 <= d <= 2.0 for d in self.delta_chi2)
+        """One standard error along it (the others refitted) changes chi2 by 2/3 to 3/2
+        either side (by 1 if the model is linear over its errors)."""
+        return self.delta_chi2 is None or all(
+            LINEAR_BAND[0] <= d <= LINEAR_BAND[1] for d in self.delta_chi2
+        )
 
 
 @dataclass(frozen=True)
