@@ -298,11 +298,11 @@ class FitResult:
                 if abs(d.vector[k]) > 0.1
             )
             lo, hi = d.delta_chi2  # type: ignore[misc]
-            parts.append(f"({terms.lstrip('+ ')}): {lo:.3g} and {hi:.3g}")
+            parts.append(f"({terms.lstrip('+ ')}) changes chi2 by {lo:.3g} and {hi:.3g}")
         return (
-            "the linearised errors are not reliable: one standard error along "
-            + "; ".join(parts)
-            + " change chi2 instead of by 1; the model is nonlinear over its errors there "
+            "the linearised errors are not reliable: one standard error either side along "
+            + "; along ".join(parts)
+            + " instead of 1; the model is nonlinear over its errors there "
             "(read a profile, --profile NAME, or add data)"
         )
 
