@@ -39,7 +39,7 @@ def test_round_trip_recovers_each_parameter_within_three_sigma(round_trip):
     res = round_trip
     assert res.identifiable and not res.combinations
     assert res.linear and all(d.delta_chi2 is not None for d in res.directions)
-    assert all(0.7 < x < 1.5 for d in res.directions for x in d.delta_chi2)
+    assert all(0.7 < x / 4 < 1.5 for d in res.directions for x in d.delta_chi2)
     for name, true in TRUE3.items():
         e = res.estimate(name)
         assert e.identifiable and e.stderr > 0

@@ -53,6 +53,7 @@ from frictionstage.identify.experiments import (
 )
 from frictionstage.identify.parameters import FreeParameter, canonical_path, parse_free
 from frictionstage.identify.results import (
+    LINEAR_REACH,
     ChannelFit,
     Combination,
     Direction,
@@ -583,18 +584,19 @@ def _check_linearity(
     estimates: tuple[ParameterEstimate, ...],
     combos: tuple[Combination, ...],
 ) -> tuple[tuple[Direction, ...], tuple[ParameterEstimate, ...], tuple[Combination, ...]]:
-    """chi2 one standard error either side of the optimum along each determined direction,
-    the other directions refitted by one Gauss-Newton step (with the Jacobian at the
-    optimum): the profile along that direction, 1 more than the minimum if the model is
-    linear over its errors.  Parameters taking part (component above :data:`INVOLVED`) in a
-    direction that fails are marked unreliable, and the combinations of them."""
+    """chi2 :data:`LINEAR_REACH` standard errors either side of the optimum along each
+    determined direction, the other directions refitted by one Gauss-Newton step (with the
+    Jacobian at the optimum): the profile along that direction, ``LINEAR_REACH^2`` more
+    than the minimum if the model is linear over its errors.  Parameters taking part
+    (component above :data:`INVOLVED`) in a direction that fails are marked unreliable, and
+    the combinations of them."""
     vt = np.asarray([d.vector for d in directions])
     usable = [j for j, d in enumerate(directions) if d.kind != "structural"]
     points, index, perps = [], [], []
     for i, d in enumerate(directions):
         if d.kind != "determined":
             continue
-        step = d.stderr * vt[i]
+        step = LINEAR_REACH * d.stderr * vt[i]
         others = vt[[j for j in usable if j != i]]
         for sign in (1.0, -1.0):
             p = u + sign * step

@@ -371,6 +371,15 @@ def render_html(result: FitResult, figures: list[tuple[str, str, bytes]], source
             f'<figure class="{cls}"><img alt="{_e(caption)}" src="data:image/png;base64,{data}">'
             f"<figcaption>{_e(caption)} (<code>{_e(name)}</code>)</figcaption></figure>"
         )
+    for prof in result.profiles:
+        lo, hi = prof.interval
+        show = "open" if lo is None else _num(lo, 6), "open" if hi is None else _num(hi, 6)
+        figs.append(
+            f"<p>Profile of <code>{_e(prof.path)}</code>: delta chi2 &lt;= 1 on "
+            f"[{show[0]}, {show[1]}]"
+            + (f'; <span class="bad">{_e(prof.note)}</span>' if prof.note else "")
+            + ".</p>"
+        )
     body = f"""{_STYLE}
 <h1>Fit{": " + _e(source) if source else ""}</h1>
 <p class="verdict {"good" if good else "poor"}">{_e(result.verdict().capitalize())}.<br>

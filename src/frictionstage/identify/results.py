@@ -82,8 +82,10 @@ class ParameterEstimate:
         }
 
 
-#: chi2 - chi2_min one standard error from the optimum must lie in this band for the
-#: linearised errors to count as reliable (1 for a model linear over its errors).
+#: The linearity check looks this many standard errors either side of the optimum ...
+LINEAR_REACH = 2.0
+#: ... where chi2 - chi2_min, over LINEAR_REACH^2, must lie in this band for the linearised
+#: errors to count as reliable (1 for a model linear over its errors).
 LINEAR_BAND = (2.0 / 3.0, 1.5)
 
 
@@ -95,16 +97,17 @@ class Direction:
     vector: tuple[float, ...]
     stderr: float
     kind: str  # "determined", "practical" (error above max_error) or "structural"
-    #: chi2 - chi2_min one standard error either side along it (1 if the model is linear
-    #: there; None where not checked: structural or practical directions)
+    #: chi2 - chi2_min LINEAR_REACH standard errors either side along it, the other
+    #: directions refitted (LINEAR_REACH^2 if the model is linear there; None where not
+    #: checked: structural or practical directions)
     delta_chi2: tuple[float, float] | None = None
 
     @property
     def linear(self) -> bool:
-        """One standard error along it (the others refitted) changes chi2 by 2/3 to 3/2
-        either side (by 1 if the model is linear over its errors)."""
+        """Two standard errors along it (the others refitted) change chi2 by 2/3 to 3/2
+        of 4 either side (by 4 if the model is linear over its errors)."""
         return self.delta_chi2 is None or all(
-            LINEAR_BAND[0] <= d <= LINEAR_BAND[1] for d in self.delta_chi2
+            LINEAR_BAND[0] <= d / LINEAR_REACH**2 <= LINEAR_BAND[1] for d in self.delta_chi2
         )
 
 
@@ -298,11 +301,12 @@ class FitResult:
                 if abs(d.vector[k]) > 0.1
             )
             lo, hi = d.delta_chi2  # type: ignore[misc]
-            parts.append(f"({terms.lstrip('+ ')}) changes chi2 by {lo:.3g} and {hi:.3g}")
+            parts.append(f"({terms.lstrip('+ ')}) change chi2 by {lo:.3g} and {hi:.3g}")
         return (
-            "the linearised errors are not reliable: one standard error either side along "
+            f"the linearised errors are not reliable: {LINEAR_REACH:g} standard errors either "
+            "side along "
             + "; along ".join(parts)
-            + " instead of 1; the model is nonlinear over its errors there "
+            + f" instead of {LINEAR_REACH**2:g}; the model is nonlinear over its errors there "
             "(read a profile, --profile NAME, or add data)"
         )
 
