@@ -158,3 +158,13 @@ def test_bad_free_parameters():
         with pytest.raises(ParameterError) as info:
             parse_free(problem, text)
         assert message in str(info.value), (text, str(info.value))
+
+
+def test_measurements_are_read_only_and_travel_to_workers():
+    import pickle
+
+    (e,) = parse_experiments(one()).experiments
+    with pytest.raises(ValueError):
+        e.channels[0].values["x_m"][0] = 1.0
+    copy = pickle.loads(pickle.dumps(e))
+    assert np.array_equal(copy.channels[0].values["x_m"], e.channels[0].values["x_m"])

@@ -420,6 +420,8 @@ def parse_channel(
                 f"{where}: sigma.{col}: must be a positive number [{kind.unit(col)}], got {s!r}"
             )
         sigma[col] = float(s)
+    for arr in (*index.values(), *values.values()):
+        arr.flags.writeable = False  # a measurement is what it is: frozen all the way down
     return Channel(name, kind, index, values, sigma, source)
 
 
