@@ -398,7 +398,7 @@ class FitResult:
                     "vector": list(d.vector),
                     "stderr_u": d.stderr,
                     "kind": d.kind,
-                    "delta_chi2_at_1sigma": list(d.delta_chi2) if d.delta_chi2 else None,
+                    "delta_chi2_at_check": list(d.delta_chi2) if d.delta_chi2 else None,
                     "linear": d.linear,
                 }
                 for d in self.directions
@@ -409,6 +409,11 @@ class FitResult:
             "chi2_per_dof": self.chi2_per_dof,
             "noise_consistent": self.noise_consistent,
             "linearised_errors_reliable": self.linear,
+            "linearity_check": {
+                "reach_stderr": LINEAR_REACH,
+                "expected_delta_chi2": LINEAR_REACH**2,
+                "band": list(LINEAR_BAND),
+            },
             "linearity_note": self.linearity_note(),
             "noise_note": self.noise_note(),
             "errors_from": "the stated noise (sigma of each channel), not scaled by chi2/dof",
