@@ -280,3 +280,20 @@ def test_too_little_data_is_never_reported_as_a_reliable_wrong_number():
         for c in res.combinations:
             if c.value is not None and c.reliable:
                 assert c.value == pytest.approx(0.23 * 8.0e6, abs=3 * c.stderr)
+
+
+def test_a_friction_law_parameter_and_a_validation_file():
+    """The law's own mu (model.friction.mu) is the stage's friction coefficient to the thesis
+    law: fitting it recovers the hidden 0.23; held-back experiments may come as a set."""
+    rng = np.random.default_rng(8)
+    held = parse_experiments({"experiment": [pose_experiment("rotation", (90, 210, 330), rng)]})
+    res = fit(
+        two_experiments(1), ["model.friction.mu", "kz", "bs"], validate=held,
+        scheduler="inline", progress=False,
+    )  # fmt: skip
+    mu = res.estimate("model.friction.mu")
+    assert mu.parameter.unit == "1" and mu.identifiable
+    assert abs(mu.value - 0.23) < 3 * mu.stderr
+    assert res.problem.model.law(res.problem.parameters).to_dict()["mu"] == mu.value
+    (v,) = res.validation
+    assert v.experiment == "rotation" and v.ok
