@@ -168,3 +168,10 @@ def test_measurements_are_read_only_and_travel_to_workers():
         e.channels[0].values["x_m"][0] = 1.0
     copy = pickle.loads(pickle.dumps(e))
     assert np.array_equal(copy.channels[0].values["x_m"], e.channels[0].values["x_m"])
+
+
+def test_start_of_a_parameter_that_is_not_free_is_refused():
+    from frictionstage.identify import fit
+
+    with pytest.raises(ParameterError, match="--start kz: not a free parameter"):
+        fit(parse_experiments(one()), ["mu"], starts={"kz": 1e7}, scheduler="inline")

@@ -431,6 +431,9 @@ def fit(
     params = [f if isinstance(f, FreeParameter) else parse_free(exps.base, f, starts) for f in free]
     if not params:
         raise ParameterError("--free: name at least one free parameter")
+    for name in starts or {}:
+        if not any(canonical_path(name) == fp.path for fp in params):
+            raise ParameterError(f"--start {name}: not a free parameter (give it --free too)")
     seen: set[str] = set()
     for fp in params:
         if fp.path in seen:
