@@ -457,8 +457,9 @@ def _build_parser() -> argparse.ArgumentParser:
         "--scheduler",
         default="local",
         metavar="WHERE",
-        help="local (a process pool, the default), dask-local (a dask LocalCluster) or the "
-        "address of a running dask scheduler (tcp://HOST:8786)",
+        help="local (a process pool, the default), dask-local (a dask LocalCluster), inline "
+        "(in this process, no workers) or the address of a running dask scheduler "
+        "(tcp://HOST:8786)",
     )
     stu.add_argument(
         "--workers", type=_int, default=None, metavar="N",
