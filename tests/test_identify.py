@@ -297,3 +297,37 @@ def test_a_friction_law_parameter_and_a_validation_file():
     assert res.problem.model.law(res.problem.parameters).to_dict()["mu"] == mu.value
     (v,) = res.validation
     assert v.experiment == "rotation" and v.ok
+
+
+def test_an_experiment_with_a_drive_schedule_is_predicted_and_fitted():
+    """A drive that changes during the experiment ([[experiment.schedule]]): the fit's
+    prediction with the hidden stage is the pose that simulate_schedule gives (a separate
+    path: one sampled run through the segments), and a fit to noisy data of it recovers the
+    hidden stage within three standard errors."""
+    from frictionstage.schedule import DriveSchedule, simulate_schedule
+
+    segments = [
+        {"cycles": 3, "drive": {"directions_deg": [60.0, 60.0, 60.0]}},
+        {"duration": 1e-3, "rest": True},
+        {"cycles": 2, "drive": {"directions_deg": [120.0, 120.0, 120.0]}},
+    ]
+    hidden = Problem.from_preset("thesis").with_values({**HIDDEN, "solver.sample_interval": 5e-5})
+    ds = simulate_schedule(hidden, DriveSchedule.from_list(segments))
+    t = ds.time.values[1:]
+    rng = np.random.default_rng(5)
+    sigma = {"x_m": 2e-9, "y_m": 2e-9, "theta_rad": 2e-8}
+    channel = {"kind": "pose", "time_s": t.tolist(), "sigma": sigma}
+    for col, s in sigma.items():
+        channel[col] = (ds[col].values[1:] + rng.normal(0.0, s, t.shape)).tolist()
+    exps = parse_experiments({"experiment": [{"name": "there-and-back", "schedule": segments,
+                                              "channel": [channel]}]})  # fmt: skip
+    (exp,) = exps.experiments
+    assert exp.duration == pytest.approx(6e-3)
+    pred = predict(hidden, exp)["pose"]
+    for col in sigma:
+        np.testing.assert_allclose(pred[col], ds[col].values[1:], rtol=1e-9, atol=1e-15)
+    res = fit(exps, FREE3, scheduler="inline", progress=False)
+    assert res.identifiable
+    for name, truth in TRUE3.items():
+        e = res.estimate(name)
+        assert abs(e.value - truth) < 3 * e.stderr, (name, e.value, e.stderr, truth)

@@ -13,6 +13,12 @@ An experiment file (TOML) holds one or more experiments::
     duration = 3e-3                        # [s]; default: the last time a channel needs
     validate = false                       # true: held back, predicted with the fit
 
+    # or, for a drive that changes during the experiment, a drive schedule (its segments
+    # as in docs/drive_schedules.md; it sets the duration):
+    # [[experiment.schedule]]
+    # cycles = 10
+    # drive = { directions_deg = [60, 60, 60] }
+
     [[experiment.channel]]
     kind = "pose"                          # pose | steps | velocity
     file = "linear.csv"                    # CSV or NetCDF (.nc), or the columns inline
@@ -117,7 +123,9 @@ _FOREIGN_SUFFIXES = {
 }  # fmt: skip
 
 #: Keys of an experiment table, of a channel table and of the file's top level.
-_EXPERIMENT_KEYS = ("name", "params", "preset", "set", "duration", "validate", "channel")
+_EXPERIMENT_KEYS = (
+    "name", "params", "preset", "set", "duration", "validate", "schedule", "channel",
+)  # fmt: skip
 _CHANNEL_KEYS = ("kind", "name", "file", "sigma")
 _TOP_KEYS = ("params", "preset", "set", "plugins", "experiment")
 
@@ -474,6 +482,10 @@ class Experiment:
     set_paths : tuple of str
         The dotted paths the experiment's own ``set`` changes (a free parameter may not be
         one of them: it takes one value in every experiment).
+    schedule : DriveSchedule or None
+        The drive's segments, when the drive changes during the experiment (each segment's
+        drive is the problem's, changed as the segment says: a fitted drive field reaches
+        every segment that does not set it itself).
     """
 
     name: str
@@ -482,6 +494,7 @@ class Experiment:
     channels: tuple[Channel, ...]
     validate: bool = False
     set_paths: tuple[str, ...] = ()
+    schedule: Any = None
 
     @property
     def n_data(self) -> int:
@@ -675,6 +688,16 @@ def parse_experiments(
             channels.append(channel)
         period = problem.period
         last = max(c.last_time(period) for c in channels)
+        schedule = None
+        if "schedule" in table:
+            from frictionstage.schedule import DriveSchedule
+
+            if "duration" in table:
+                raise ParameterError(
+                    f"{where}: duration: the schedule sets it; give duration or schedule"
+                )
+            schedule = DriveSchedule.from_list(table["schedule"], f"{where}: schedule")
+            table = {**table, "duration": schedule.duration(problem)}
         duration = table.get("duration")
         if duration is None:
             duration = last
@@ -695,7 +718,9 @@ def parse_experiments(
                     f"experiment's duration {duration:g} s"
                 )
         experiments.append(
-            Experiment(name, problem, float(duration), tuple(channels), validate, tuple(own))
+            Experiment(
+                name, problem, float(duration), tuple(channels), validate, tuple(own), schedule
+            )
         )
     return ExperimentSet(tuple(experiments), base, source)
 
@@ -733,10 +758,15 @@ def load_experiments(path: str | Path) -> ExperimentSet:
 _DENSE_MIN = 64
 
 
-def _pose_table(problem: Problem, times: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """The pose at each of the sorted ``times`` [s] of a run from rest: (times, (n, 3))."""
+def _pose_table(
+    problem: Problem, times: np.ndarray, schedule: Any = None
+) -> tuple[np.ndarray, np.ndarray]:
+    """The pose at each of the sorted ``times`` [s] of a run from rest: (times, (n, 3));
+    through the segments of ``schedule`` if given."""
     from frictionstage.stepping import Stepper
 
+    if schedule is not None:
+        return times, _scheduled_poses(problem, times, schedule)
     stepper = Stepper(problem)
     poses = np.zeros((len(times), 3))
     positive = times > 0.0
@@ -763,6 +793,30 @@ def _pose_table(problem: Problem, times: np.ndarray) -> tuple[np.ndarray, np.nda
     return times, poses
 
 
+def _scheduled_poses(problem: Problem, times: np.ndarray, schedule: Any) -> np.ndarray:
+    """The pose at each of the sorted ``times`` [s] of a run from rest through the
+    segments of ``schedule`` (the drive changed at each boundary)."""
+    from frictionstage.stepping import Stepper
+
+    plan = schedule.plan(problem)
+    stepper = Stepper(problem.replace(drive=plan[0][1]))
+    bounds = np.cumsum([d for d, _ in plan])
+    poses = np.zeros((len(times), 3))
+    segment = 0
+    for i, t in enumerate(times):
+        if t <= 0.0:
+            continue
+        while segment < len(plan) - 1 and bounds[segment] < t:
+            if bounds[segment] > stepper.time:
+                stepper.advance_to(float(bounds[segment]))
+            segment += 1
+            stepper.set_drive(plan[segment][1])
+        if t > stepper.time:
+            stepper.advance_to(float(t))
+        poses[i] = stepper.pose
+    return poses
+
+
 def predict(problem: Problem, experiment: Experiment) -> dict[str, dict[str, np.ndarray]]:
     """The model's values of every channel of ``experiment`` with ``problem``.
 
@@ -776,7 +830,7 @@ def predict(problem: Problem, experiment: Experiment) -> dict[str, dict[str, np.
     SimulationError
         When the run cannot be integrated.
     """
-    times, poses = _pose_table(problem, experiment.times())
+    times, poses = _pose_table(problem, experiment.times(), experiment.schedule)
 
     def pose_at(t: np.ndarray) -> np.ndarray:
         idx = np.searchsorted(times, t)

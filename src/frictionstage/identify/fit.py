@@ -560,6 +560,7 @@ def fit(
             for e, p in zip((*fitted_exps, *held), (*fitted_problems, *held_problems), strict=True)
         },
         durations={e.name: e.duration for e in (*fitted_exps, *held)},
+        schedules={e.name: e.schedule for e in (*fitted_exps, *held) if e.schedule is not None},
         evaluations=evaluator.evaluations,
         wall_time_s=time.perf_counter() - t_start,
         optimizer=f"{sol.message} ({sol.nfev} residual and {sol.njev} Jacobian evaluations)",

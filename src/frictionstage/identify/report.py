@@ -143,7 +143,11 @@ def write_fit(result: FitResult, folder: str | Path, *, source: str = "") -> lis
     written.append(path)
     for name, problem in result.experiment_problems.items():
         p = folder / f"fitted-{_safe(name)}.toml"
-        problem.to_toml(p, run={"duration": result.durations[name]})
+        schedule = result.schedules.get(name)
+        if schedule is None:
+            problem.to_toml(p, run={"duration": result.durations[name]})
+        else:
+            problem.to_toml(p, run={"schedule": schedule.to_list()})
         _with_header(p, header)
         written.append(p)
     data = result.to_dict()

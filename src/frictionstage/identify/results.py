@@ -272,6 +272,8 @@ class FitResult:
     settings: Mapping[str, Any] = field(default_factory=dict)
     #: The optimiser converged (else it stopped at its evaluation limit).
     converged: bool = True
+    #: The drive schedules of the experiments that have one (by name).
+    schedules: Mapping[str, Any] = field(default_factory=dict)
 
     @property
     def chi2_per_dof(self) -> float:
