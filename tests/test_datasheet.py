@@ -139,6 +139,32 @@ def test_peak_element_voltage_of_the_thesis_drive(thesis):
     assert max(peaks) > 2 * amp  # the element sees more than the drive amplitude
 
 
+def test_element_current_and_reactive_power_of_a_sinusoidal_drive(thesis):
+    """Each element voltage of the elliptical drive is a sinusoid V_e sin(w t + p_e):
+    a capacitance C0 draws a peak current C0 w max V_e and, per element, an apparent (all
+    reactive) power C0 w V_e^2 / 2; the sum over the 3 N elements is the total.  The
+    capacitance scales them linearly and moves no voltage."""
+    pb = thesis.with_values({"parameters.element_capacitance": 1.5e-6})
+    drive = pb.drive.steered((30.0,) * 3, 150.0)
+    w = 2 * math.pi * 1e3
+    t = np.arange(64) / 64e3
+    # a sinusoid's amplitude is sqrt(2) times its rms over a period (exact on 64 samples)
+    amplitudes = np.sqrt(2 * np.mean(drive.voltages(pb.parameters, t) ** 2, axis=0))
+    got = element_voltage_peaks(pb, drive)
+    c0 = 1.5e-6
+    assert got["peak_element_current_A"] == pytest.approx(c0 * w * amplitudes.max(), rel=1e-5)
+    assert got["element_reactive_power_VA"] == pytest.approx(
+        c0 * w * amplitudes.max() ** 2 / 2, rel=1e-5
+    )
+    assert got["total_reactive_power_VA"] == pytest.approx(
+        c0 * w * np.sum(amplitudes**2) / 2, rel=1e-4
+    )
+    double = element_voltage_peaks(thesis.with_values({"parameters.element_capacitance": 3e-6}),
+                                   thesis.drive.steered((30.0,) * 3, 150.0))  # fmt: skip
+    assert double["total_reactive_power_VA"] == pytest.approx(2 * got["total_reactive_power_VA"])
+    assert double["peak_element_voltage_V"] == got["peak_element_voltage_V"]
+
+
 def test_command_line_writes_the_datasheet(tmp_path):
     out = tmp_path / "sheet"
     args = ["datasheet", "--directions", "4", "--loads", "4", "--settle-cycles", "4",

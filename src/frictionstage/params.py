@@ -179,6 +179,14 @@ class StageParameters:
         Gravitational acceleration ``g`` [m/s^2] (listed by the thesis, unused by its model).
     preload : float
         Preload force ``fp`` [N] (listed by the thesis, unused by its model).
+    element_capacitance : float
+        Electrical (clamped) capacitance of one piezoelectric element ``C0`` [F]: what the
+        amplifier charges (the model is driven by voltage, so it changes no motion; the
+        datasheet's peak current and reactive power use it).  The thesis gives none; the
+        default is derived from its ``N`` and ``Cm`` through the coupling factor of a PZT
+        stack, ``k33^2 = N^2 Cm / C0`` with ``k33 = 0.7`` (soft PZT, PIC151: 0.69; K.
+        Uchino, Piezoelectric Actuators and Ultrasonic Motors, Kluwer 1997, ch. 2):
+        ``C0 = 8^2 * 2e-8 / 0.49 = 2.6e-6`` F.
     """
 
     stage_mass: float = _p(1.0, "kg", "Ms", "stage mass", "positive")
@@ -226,6 +234,9 @@ class StageParameters:
     preload: float = _p(100.0, "N", "fp", "preload force", "nonnegative")
     actuator_radii: tuple[float, ...] | None = _p(
         None, "m", "-", "per-actuator radius (default: actuator_radius for all)", "radii"
+    )
+    element_capacitance: float = _p(
+        2.6e-6, "F", "C0", "electrical capacitance of one piezoelectric element", "positive"
     )
 
     # ------------------------------------------------------------------ validation
@@ -583,7 +594,8 @@ def _realistic() -> StageParameters:
       1.25e8`` N/m (``Cm = 8e-9`` m/N), a first resonance ``sqrt(km/Ma)/2pi`` ~ 40 kHz;
       ``d33`` ~ 500 pm/V over 100 layers of 0.1 mm gives a free stroke of 5e-8 m/V, hence
       ``N = km * 5e-8`` = 6.25 N/V; a mechanical quality factor ~50 (soft PZT) gives
-      ``ba = sqrt(km Ma) / Q`` = 10 kg/s.
+      ``ba = sqrt(km Ma) / Q`` = 10 kg/s; 100 layers of 0.1 mm, 5 x 5 mm, relative
+      permittivity ~1750 give ``C0 = 100 eps A / t = 3.9e-7`` F.
     - Drive (see :data:`PRESET_DRIVES`): 30 kHz, below the element resonance as resonant
       ultrasonic motors are driven, 40 V.
     - Contact: an alumina friction pad, ``kz = 5e7`` N/m; ceramic-on-ceramic friction
@@ -612,6 +624,7 @@ def _realistic() -> StageParameters:
         gap=1e-6,
         gravity=9.81,
         preload=30.0,
+        element_capacitance=3.9e-7,
     )
 
 

@@ -321,12 +321,21 @@ def held_force(
 def element_voltage_peaks(problem: Problem, drive: Any, samples: int = 4096) -> dict[str, float]:
     """Peak element voltage [V] and peak rate of change [V/s] of a drive over one period,
     from its element voltages sampled ``samples`` times per period (the rate by the
-    periodic central difference, relative error about ``(2 pi / samples)^2 / 6``)."""
+    periodic central difference, relative error about ``(2 pi / samples)^2 / 6``), and
+    what the elements' capacitance ``C0`` draws: the peak charging current ``C0 dv/dt``
+    [A] of an element and the apparent power ``V_rms C0 (dv/dt)_rms`` [VA] of the largest
+    element and of all ``3 N`` (a capacitor's is all reactive: for a sinusoid of amplitude
+    ``V`` at ``w``, ``C0 V^2 w / 2``)."""
     period = drive.period
     t = np.arange(samples) * (period / samples)
     v = drive.voltages(problem.parameters, t)  # (time, actuator, element)
     rate = (np.roll(v, -1, axis=0) - np.roll(v, 1, axis=0)) / (2.0 * period / samples)
+    c0 = problem.parameters.element_capacitance
+    apparent = np.sqrt(np.mean(v**2, axis=0)) * c0 * np.sqrt(np.mean(rate**2, axis=0))
     return {
         "peak_element_voltage_V": float(np.max(np.abs(v))),
         "peak_voltage_rate_V_s": float(np.max(np.abs(rate))),
+        "peak_element_current_A": float(c0 * np.max(np.abs(rate))),
+        "element_reactive_power_VA": float(np.max(apparent)),
+        "total_reactive_power_VA": float(np.sum(apparent)),
     }

@@ -336,9 +336,18 @@ def _rows(sheet: Datasheet) -> list[tuple[str, str, str]]:
         (
             "peak voltage rate",
             f"{a['peak_voltage_rate_V_s'] / 1e6:.5g} V/us",
-            a["capacitance"],
+            a["method"],
         )
     )
+    if "peak_element_current_A" in a:
+        rows.append(
+            (
+                "peak element current, reactive power",
+                f"{a['peak_element_current_A']:.4g} A; {a['element_reactive_power_VA']:.4g} VA "
+                f"per element, {a['total_reactive_power_VA']:.4g} VA in all",
+                a["capacitance"],
+            )
+        )
     return rows
 
 
@@ -428,6 +437,9 @@ def _summary_numbers(sheet: Datasheet) -> dict[str, tuple[float, str]]:
     out["smallest step per cycle"] = (f["resolution"]["smallest_step_m"], "m")
     out["peak element voltage"] = (f["amplifier"]["peak_element_voltage_V"], "V")
     out["peak voltage rate"] = (f["amplifier"]["peak_voltage_rate_V_s"], "V/s")
+    if "peak_element_current_A" in f["amplifier"]:
+        out["peak element current"] = (f["amplifier"]["peak_element_current_A"], "A")
+        out["reactive power, all elements"] = (f["amplifier"]["total_reactive_power_VA"], "VA")
     return out
 
 

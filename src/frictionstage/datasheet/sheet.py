@@ -551,13 +551,18 @@ def _amplifier(pb, n_dirs) -> dict:
     peaks.append(rot)
     v = max(p["peak_element_voltage_V"] for p in peaks)
     rate = max(p["peak_voltage_rate_V_s"] for p in peaks)
+    c0 = pb.parameters.element_capacitance
     return {
         "drive_amplitude_V": base.amplitudes[0],
         "peak_element_voltage_V": v,
         "peak_voltage_rate_V_s": rate,
-        "peak_current_per_farad_A_F": rate,
-        "capacitance": "the stage parameters hold no element capacitance: the peak current "
-        "is C times the peak voltage rate, the reactive power 1/2 C V^2 w per element",
+        "element_capacitance_F": c0,
+        "peak_element_current_A": max(p["peak_element_current_A"] for p in peaks),
+        "element_reactive_power_VA": max(p["element_reactive_power_VA"] for p in peaks),
+        "total_reactive_power_VA": max(p["total_reactive_power_VA"] for p in peaks),
+        "capacitance": f"element capacitance C0 = {c0:.3g} F (parameters.element_capacitance): "
+        "the charging current C0 dv/dt; reactive power V_rms C0 (dv/dt)_rms per element, and "
+        "summed over every element; the motional current N v of the elements is not included",
         "method": "element voltages of the drive sampled 4096 times per period, over every "
         "steered direction of the polar figure and the rotation",
         "conditions": _conditions(pb),
