@@ -53,6 +53,37 @@ class ParameterError(ValueError):
     """A parameter, option or input that is invalid; the message names it and says why."""
 
 
+def read_toml(path: str | Path, where: str) -> tuple[dict[str, Any], str]:
+    """The table of a TOML file and its text (a leading byte-order mark skipped).
+
+    Raises
+    ------
+    ParameterError
+        Starting with ``where`` (``"params file 'p.toml'"``): a missing file, a folder, an
+        unreadable file, text that is not UTF-8 (with the byte and its offset), or malformed
+        TOML (with the parser's line and column).
+    """
+    path = Path(path)
+    try:
+        raw = path.read_bytes()
+    except FileNotFoundError:
+        raise ParameterError(f"{where}: no such file") from None
+    except IsADirectoryError:
+        raise ParameterError(f"{where}: is a folder, not a file") from None
+    except OSError as exc:
+        raise ParameterError(f"{where}: cannot read ({exc.strerror})") from None
+    try:
+        text = raw.decode("utf-8").removeprefix("\ufeff")
+    except UnicodeDecodeError as exc:
+        raise ParameterError(
+            f"{where}: not UTF-8 text (byte {exc.object[exc.start]:#04x} at offset {exc.start})"
+        ) from None
+    try:
+        return tomllib.loads(text), text
+    except tomllib.TOMLDecodeError as exc:
+        raise ParameterError(f"{where}: malformed TOML ({exc})") from None
+
+
 @dataclass(frozen=True)
 class Rule:
     """A validation rule of a number: a validator, ``rule(name, value) -> float``.
@@ -431,22 +462,7 @@ class StageParameters:
             value.
         """
         path = Path(path)
-        try:
-            text = path.read_text(encoding="utf-8").removeprefix("\ufeff")  # a byte-order mark
-        except FileNotFoundError:
-            raise ParameterError(f"params file {str(path)!r}: no such file") from None
-        except UnicodeDecodeError as exc:
-            raise ParameterError(
-                f"params file {str(path)!r}: not UTF-8 text ({exc.reason})"
-            ) from None
-        except OSError as exc:
-            raise ParameterError(
-                f"params file {str(path)!r}: cannot read ({exc.strerror})"
-            ) from None
-        try:
-            data = tomllib.loads(text)
-        except tomllib.TOMLDecodeError as exc:
-            raise ParameterError(f"params file {str(path)!r}: malformed TOML ({exc})") from None
+        data, _ = read_toml(path, f"params file {str(path)!r}")
         data.pop("model", None)  # model options: see ModelOptions.from_toml
         if "parameters" in data:
             table = data.pop("parameters")

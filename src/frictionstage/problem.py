@@ -69,6 +69,7 @@ from frictionstage.params import (
     PRESETS,
     ParameterError,
     StageParameters,
+    read_toml,
 )
 
 __all__ = ["Problem", "SolverOptions", "DEFAULT_RTOL", "load_problem", "SECTIONS"]
@@ -744,24 +745,7 @@ def load_problem(
     """
     path = Path(path)
     where = f"params file {str(path)!r}"
-    try:
-        raw = path.read_bytes()
-    except FileNotFoundError:
-        raise ParameterError(f"{where}: no such file") from None
-    except IsADirectoryError:
-        raise ParameterError(f"{where}: is a folder, not a file") from None
-    except OSError as exc:
-        raise ParameterError(f"{where}: cannot read ({exc.strerror})") from None
-    try:
-        text = raw.decode("utf-8").removeprefix("\ufeff")  # a byte-order mark is skipped
-    except UnicodeDecodeError as exc:
-        raise ParameterError(
-            f"{where}: not UTF-8 text (byte {exc.object[exc.start]:#04x} at offset {exc.start})"
-        ) from None
-    try:
-        data = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
-        raise ParameterError(f"{where}: malformed TOML ({exc})") from None
+    data, _ = read_toml(path, where)
     run = data.get("run", {})
     if not isinstance(run, dict):
         raise ParameterError(f"{where}: [run] must be a table")

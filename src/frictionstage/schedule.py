@@ -33,14 +33,13 @@ sample, from 1) and the segments' start times, durations and drives.
 from __future__ import annotations
 
 import math
-import tomllib
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from frictionstage.frozen import FrozenDict, freeze
-from frictionstage.params import ParameterError
+from frictionstage.params import ParameterError, read_toml
 
 if TYPE_CHECKING:
     import xarray as xr
@@ -212,18 +211,7 @@ def load_schedule(path: str | Path) -> DriveSchedule:
     """
     path = Path(path)
     where = f"schedule file {str(path)!r}"
-    try:
-        data = tomllib.loads(path.read_bytes().decode("utf-8").removeprefix("\ufeff"))
-    except FileNotFoundError:
-        raise ParameterError(f"{where}: no such file") from None
-    except IsADirectoryError:
-        raise ParameterError(f"{where}: is a folder, not a file") from None
-    except UnicodeDecodeError:
-        raise ParameterError(f"{where}: not UTF-8 text") from None
-    except tomllib.TOMLDecodeError as exc:
-        raise ParameterError(f"{where}: malformed TOML ({exc})") from None
-    except OSError as exc:
-        raise ParameterError(f"{where}: cannot read ({exc.strerror})") from None
+    data, _ = read_toml(path, where)
     items = data.get("schedule", data.get("run", {}).get("schedule"))
     if items is None:
         raise ParameterError(f"{where}: no [[schedule]] tables")

@@ -47,7 +47,6 @@ from __future__ import annotations
 
 import csv
 import math
-import tomllib
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -55,7 +54,7 @@ from typing import Any
 
 import numpy as np
 
-from frictionstage.params import ParameterError
+from frictionstage.params import ParameterError, read_toml
 from frictionstage.problem import Problem, load_problem
 
 __all__ = [
@@ -735,20 +734,7 @@ def load_experiments(path: str | Path) -> ExperimentSet:
     """
     path = Path(path)
     where = f"experiment file {str(path)!r}"
-    try:
-        text = path.read_bytes().decode("utf-8").removeprefix("\ufeff")
-    except FileNotFoundError:
-        raise ParameterError(f"{where}: no such file") from None
-    except IsADirectoryError:
-        raise ParameterError(f"{where}: is a folder, not a file") from None
-    except UnicodeDecodeError:
-        raise ParameterError(f"{where}: not UTF-8 text") from None
-    except OSError as exc:
-        raise ParameterError(f"{where}: cannot read ({exc.strerror})") from None
-    try:
-        data = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
-        raise ParameterError(f"{where}: malformed TOML ({exc})") from None
+    data, _ = read_toml(path, where)
     return parse_experiments(data, base_dir=path.parent, source=where)
 
 

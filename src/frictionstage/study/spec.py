@@ -44,7 +44,6 @@ import hashlib
 import json
 import math
 import re
-import tomllib
 from collections.abc import Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
 from functools import cached_property
@@ -53,7 +52,7 @@ from typing import Any
 
 import numpy as np
 
-from frictionstage.params import ParameterError, StageParameters
+from frictionstage.params import ParameterError, StageParameters, read_toml
 from frictionstage.problem import SECTIONS, Problem
 
 __all__ = [
@@ -834,20 +833,7 @@ def load_study(path: str | Path) -> Study:
     """
     path = Path(path)
     where = f"study file {str(path)!r}"
-    try:
-        text = path.read_bytes().decode("utf-8").removeprefix("\ufeff")  # a byte-order mark
-    except FileNotFoundError:
-        raise ParameterError(f"{where}: no such file") from None
-    except IsADirectoryError:
-        raise ParameterError(f"{where}: is a folder, not a file") from None
-    except UnicodeDecodeError:
-        raise ParameterError(f"{where}: not UTF-8 text") from None
-    except OSError as exc:
-        raise ParameterError(f"{where}: cannot read ({exc.strerror})") from None
-    try:
-        data = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
-        raise ParameterError(f"{where}: malformed TOML ({exc})") from None
+    data, text = read_toml(path, where)
     study = parse_study(data, base_dir=path.parent, source=where, source_text=text)
     object.__setattr__(study, "source_path", str(path))
     return study
