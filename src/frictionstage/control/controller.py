@@ -267,21 +267,23 @@ class PoseController(Controller):
         self._prev_u = (0.0, 0.0, 0.0)
         self._last_dirs = self.null_deg
 
-    def _gain_filters(self) -> list[_GainFilter]:
-        """The gain filters of a stage that stops within the cycle (x and y together,
-        theta), none for a coasting one."""
-        filters: list[_GainFilter] = []
+    def _gain_filters(self) -> dict[str, _GainFilter]:
+        """The gain filters of the groups of axes that stop within the cycle (x and y
+        together, theta), by group name; a group that coasts has none (its own observer
+        carries the tail, and the gain error with it)."""
+        filters: dict[str, _GainFilter] = {}
+        # the drift's prior: half a window a cycle (a load that moves the stage out of
+        # the window within two cycles; a larger one is learnt as well, it only takes a
+        # few cycles more, and a smaller prior keeps the noise out of the estimates)
+        # the gain is learnt from motions of a hundred windows and more
         if self.axes[0].adaptive:
-            # the drift's prior: half a window a cycle (a load that moves the stage out of
-            # the window within two cycles; a larger one is learnt as well, it only takes a
-            # few cycles more, and a smaller prior keeps the noise out of the estimates)
-            # the gain is learnt from motions of a hundred windows and more
-            filters = [
-                _GainFilter(self.axes[:2], self.uncertainty, 0.5 * self.window[0],
-                            100.0 * self.window[0]),
-                _GainFilter(self.axes[2:], self.uncertainty, 0.5 * self.window[2],
-                            100.0 * self.window[2]),
-            ]  # fmt: skip
+            filters["translation"] = _GainFilter(
+                self.axes[:2], self.uncertainty, 0.5 * self.window[0], 100.0 * self.window[0]
+            )
+        if self.axes[2].adaptive:
+            filters["rotation"] = _GainFilter(
+                self.axes[2:], self.uncertainty, 0.5 * self.window[2], 100.0 * self.window[2]
+            )
         return filters
 
     # ------------------------------------------------------------------ contract
@@ -301,7 +303,7 @@ class PoseController(Controller):
         self._confirmed = False
         self._history = []
         self._held_reading = np.asarray(measured, dtype=float).copy()
-        for f in self._filters:
+        for f in self._filters.values():
             f.reset()
 
     def with_model(self, reduced: ReducedModel) -> PoseController:
@@ -338,18 +340,22 @@ class PoseController(Controller):
         axes = self.axes
         # the translation's cross-talk into the rotation (per radius of the stage)
         cross = 0.02 * math.hypot(axes[0].d_fir, axes[1].d_fir) / self.model.rho
-        if self._filters:
-            # a change of the drive leaves the elements ringing into the next contact:
-            # a few percent of the change, once (not a drift, not a gain)
-            pairs = zip(axes, self._last_u, self._prev_u, strict=True)
-            jump = [0.03 * ax.eventual * abs(a - b) for ax, a, b in pairs]
+        # a change of the drive leaves the elements ringing into the next contact: a few
+        # percent of the change, once (not a drift, not a gain)
+        pairs = zip(axes, self._last_u, self._prev_u, strict=True)
+        jump = [0.03 * ax.eventual * abs(a - b) for ax, a, b in pairs]
+        trans = self._filters.get("translation")
+        rot = self._filters.get("rotation")
+        if trans is not None:
             jt = jump[0] * jump[0] + jump[1] * jump[1]
-            trans, rot = self._filters
             trans.observe(measured[:2], (jt, jt))
+        else:
+            for i in range(2):
+                axes[i].observe(float(measured[i]))
+        if rot is not None:
             rot.observe(measured[2:], (cross * cross + jump[2] * jump[2],))
         else:
-            for i in range(3):
-                axes[i].observe(float(measured[i]), cross * cross if i == 2 else 0.0)
+            axes[2].observe(float(measured[2]), cross * cross)
 
     def describe(self) -> dict:
         return {
@@ -420,23 +426,23 @@ class PoseController(Controller):
             predicted.append(ax.m * ax.eventual * u * passed)
             ax.reset(float(measured[i]), u, moved=predicted[i])
         start = self._held_from
-        if self._filters:
-            trans, rot = self._filters
-            ratios = {}
-            for name, raw in (
-                ("translation", trans.held(measured[:2], start[:2], predicted[:2])),
-                ("rotation", rot.held(measured[2:], start[2:], predicted[2:])),
-            ):
-                ratios[name] = raw
-                if raw is not None:
-                    self._confirmed = True
-                if raw is not None and not 1.0 / self.FAULT_RATIO < raw < self.FAULT_RATIO:
-                    self.fault = (
-                        f"the plant's {name} moved {raw:.3g} times what the controller's "
-                        f"model predicts for a held drive: the model does not describe "
-                        f"this plant (beyond {self.FAULT_RATIO:g} times); the drive was "
-                        f"switched off at cycle {k}"
-                    )
+        ratios = {}
+        for name, sl in (("translation", slice(0, 2)), ("rotation", slice(2, 3))):
+            f = self._filters.get(name)
+            if f is None:
+                continue
+            raw = f.held(measured[sl], start[sl], predicted[sl])
+            ratios[name] = raw
+            if raw is not None:
+                self._confirmed = True
+            if raw is not None and not 1.0 / self.FAULT_RATIO < raw < self.FAULT_RATIO:
+                self.fault = (
+                    f"the plant's {name} moved {raw:.3g} times what the controller's "
+                    f"model predicts for a held drive: the model does not describe "
+                    f"this plant (beyond {self.FAULT_RATIO:g} times); the drive was "
+                    f"switched off at cycle {k}"
+                )
+        if ratios:
             if self.fault is not None:
                 self.fault_hold = {
                     "start_cycle": k - passed,
