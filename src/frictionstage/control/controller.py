@@ -143,10 +143,13 @@ def _mpc_settings(reduced: ReducedModel, tracking: bool) -> dict:
             return dict(horizon=hp, moves=hp, terminal=0.0, effort=1e-3)
         return dict(horizon=hp, moves=min(12, hp), terminal=4.0, effort=1e-3)
     # the stage stops within the cycle: deadbeat on the next cycle's pose (a move keeps a
-    # little effort weight, which damps a gain error; tracking follows the reference's own
-    # motion at full gain)
-    effort = 1e-4 if tracking else 0.05
-    return dict(horizon=1, moves=1, terminal=1.0, effort=effort)
+    # little effort weight, which damps a gain error, and aims at the rest position too;
+    # tracking follows the reference's own motion at full gain, and has no rest position
+    # to aim at: with a second tap, the push's carry-over into the next cycle, one would
+    # pull the stage back by that tap, a lag of the reference's step times its share)
+    if tracking:
+        return dict(horizon=1, moves=1, terminal=0.0, effort=1e-4)
+    return dict(horizon=1, moves=1, terminal=1.0, effort=0.05)
 
 
 # ---------------------------------------------------------------------- the controller
