@@ -1353,19 +1353,26 @@ def _cmd_move(args: argparse.Namespace) -> int:
 
 
 def _print_refit(command: str, result: dict) -> None:
-    refit = result.get("model_refit")
-    if not refit:
-        return
-    changed = ", ".join(
-        f"{name.split('.')[-1]} {c['from']:.4g} -> {c['to']:.4g}"
-        for name, c in refit["changed"].items()
-    )
-    print(
-        f"frictionstage {command}: note: at cycle {refit['cycle']} {refit['fault'].split(':')[0]}; "
-        f"the controller's model was re-fitted to that held drive ({changed}) and "
-        f"re-identified in {refit['seconds']:.2f} s (fitted_model.toml)",
-        file=sys.stderr,
-    )
+    for fit in result.get("model_fits") or []:
+        changed = ", ".join(
+            f"{name.split('.')[-1]} {c['from']:.4g} -> {c['to']:.4g}"
+            for name, c in fit["changed"].items()
+        )
+        why = fit["reason"].split(":")[0]
+        if fit["taken"]:
+            what = (
+                f"the controller's model was fitted to the run's record ({changed}; mean "
+                f"square residual {fit['chi2_before']:.3g} -> {fit['chi2_after']:.3g} in "
+                f"units of the sensor's noise) and re-identified in {fit['seconds']:.2f} s "
+                "(fitted_model.toml)"
+            )
+        else:
+            what = (
+                f"no candidate parameter explains the run's record (best: {changed or '-'}; "
+                f"mean square residual {fit['chi2_before']:.3g} -> {fit['chi2_after']:.3g}); "
+                "the model was kept"
+            )
+        print(f"frictionstage {command}: note: at cycle {fit['cycle']} {why}; {what}", file=sys.stderr)
 
 
 def _cmd_track(args: argparse.Namespace) -> int:

@@ -60,7 +60,12 @@ from frictionstage.control.loopsetup import (
     loop_problems,
     make_controller,
 )
-from frictionstage.control.loopsummary import _provenance, _refit_summary, loop_summary
+from frictionstage.control.loopsummary import (
+    _fit_record,
+    _provenance,
+    _refit_summary,
+    loop_summary,
+)
 from frictionstage.control.refit import refit_damping
 from frictionstage.control.runloop import MAX_LOOP_CYCLES, run_closed_loop
 from frictionstage.params import ParameterError, StageParameters, check_number
@@ -400,6 +405,7 @@ def _tracking_summary(
         "verdict": verdict,
         "reference_speed_m_s": 2 * math.pi * radius / period,
         "model_refit": _refit_summary(ds),
+        **_fit_record(ds),
         "wall_time_s": float(ds.attrs["wall_time_s"]),
     }
 

@@ -52,6 +52,7 @@ def loop_summary(ds: xr.Dataset, window: Window, hold_cycles: int) -> dict:
         "phases": {name: int(np.count_nonzero(phase == i)) for i, name in enumerate(PHASES)},
         "fault": json.loads(ds.attrs["controller"]).get("fault"),
         "model_refit": _refit_summary(ds),
+        **_fit_record(ds),
         "wall_time_s": float(ds.attrs.get("wall_time_s", float("nan"))),
     }
     out.update(_provenance(ds))
@@ -65,6 +66,17 @@ def _refit_summary(ds: xr.Dataset) -> dict | None:
     info = json.loads(ds.attrs["model_refit"])
     info.pop("model", None)
     return info
+
+
+def _fit_record(ds: xr.Dataset) -> dict:
+    """The identification inside the loop: every check of the record against the model
+    and every fit (without the fitted models' TOML); empty when it was off."""
+    if "model_fits" not in ds.attrs:
+        return {}
+    fits = json.loads(ds.attrs["model_fits"])
+    for f in fits:
+        f.pop("model", None)
+    return {"model_fits": fits, "model_checks": json.loads(ds.attrs["model_checks"])}
 
 
 def _provenance(ds: xr.Dataset) -> dict:

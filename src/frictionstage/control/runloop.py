@@ -24,7 +24,7 @@ from frictionstage.control.loopsetup import (
     loop_problems,
     make_controller,
 )
-from frictionstage.control.refit import _RefitOnFault
+from frictionstage.control.loopfit import LoopIdentifier
 from frictionstage.engine.integrate import LI_NEXT_SAMPLE
 from frictionstage.params import ParameterError, StageParameters
 from frictionstage.problem import Problem
@@ -137,11 +137,17 @@ def run_closed_loop(
         The plant's states at the start (as :class:`~frictionstage.stepping.Stepper`
         takes them; default: at rest at the origin).
     refit : bool
-        When a :class:`~frictionstage.control.controller.PoseController` stops on a fault
-        (a held drive moved the plant ten times more or less than its model predicts), fit
-        the model's damping to that held drive (:func:`refit_damping`), re-identify, and go
-        on with a controller on the fitted model, warm-started from the run so far.  The
-        summary records it (``attrs["model_refit"]``).  Off: the drive stays off.
+        Identification inside the loop (:mod:`~frictionstage.control.loopfit`), for a
+        :class:`~frictionstage.control.controller.PoseController` from rest: at a few
+        cycles of the run and whenever the controller stops on a fault (a held drive moved
+        the plant ten times more or less than its model predicts), the model replays the
+        run's drive; where it disagrees with the sensor beyond the sensor's noise, the
+        candidate parameters that explain the record are fitted, the reduced model is
+        identified again, and the loop goes on with a controller on the fitted model,
+        warm-started from the run so far.  ``attrs["model_fits"]`` records every fit,
+        ``attrs["model_checks"]`` every check, ``attrs["model_refit"]`` the last fit
+        taken (with the fitted model).  Off: the model stays, and a fault switches the
+        drive off.
 
     Returns
     -------
@@ -176,7 +182,7 @@ def run_closed_loop(
     report, close_bar = _progress(progress, n_cycles)
     on_fault = None
     if refit and isinstance(controller, PoseController) and initial_state is None:
-        on_fault = _RefitOnFault(model_p, settings, rec)
+        on_fault = LoopIdentifier(model_p, settings, sensor, rec)
     try:
         k, pose, measured, stopped, last_dirs, controller = _loop(
             stepper, controller, sensor, rng, rec, target, table, horizon, win, n_cycles,
@@ -192,8 +198,12 @@ def run_closed_loop(
         _run_attributes(settings, window, sensor, controller, plant_p, model_p, stepper)
     )
     ds.attrs["wall_time_s"] = time.perf_counter() - start_wall
-    if on_fault is not None and on_fault.refits:
-        ds.attrs["model_refit"] = json.dumps(on_fault.refits[0], default=float)
+    if on_fault is not None:
+        ds.attrs["model_checks"] = json.dumps(on_fault.checks, default=float)
+        ds.attrs["model_fits"] = json.dumps(on_fault.fits, default=float)
+        taken = [f for f in on_fault.fits if f["taken"]]
+        if taken:
+            ds.attrs["model_refit"] = json.dumps(taken[-1], default=float)
     return ds
 
 
@@ -272,8 +282,9 @@ def _progress(progress: Any, total: int):
 def _loop(stepper, controller, sensor, rng, rec, target, table, horizon, win, n_cycles,
           hold_cycles, period, t0, pose, measured, progress, on_fault=None):  # fmt: skip
     """The cycles of :func:`run_closed_loop`; returns (rows - 1, last pose, last reading,
-    stopped by the hold, last directions, the controller at the end).  ``on_fault(ctrl,
-    k)``: a controller to go on with after a fault, or None."""
+    stopped by the hold, last directions, the controller at the end).  ``on_fault``: a
+    :class:`~frictionstage.control.loopfit.LoopIdentifier` (or None), asked at the start
+    of a cycle it is due and after a fault for a controller to go on with."""
     from frictionstage.stepping import Sampler
 
     wx, wy, wt = (float(v) for v in win)
@@ -301,10 +312,14 @@ def _loop(stepper, controller, sensor, rng, rec, target, table, horizon, win, n_
             stopped = True
             break
         rows = target if target is not None else table[k : k + horizon + 1]
-        cmd: Command = controller.command(k, measured, rows)
-        if on_fault is not None and getattr(controller, "fault", None) is not None:
+        if on_fault is not None and on_fault.due(k, False):
             replacement = on_fault(controller, k)
-            on_fault = None
+            if replacement is not None:
+                controller = replacement
+        cmd: Command = controller.command(k, measured, rows)
+        if getattr(controller, "fault", None) is not None and on_fault is not None:
+            replacement = on_fault(controller, k, True) if on_fault.due(k, True) else None
+            on_fault = None  # one answer to a fault: the drive stays off after it
             if replacement is not None:
                 controller = replacement
                 cmd = controller.command(k, measured, rows)
