@@ -629,9 +629,9 @@ def _add_loop_args(p: argparse.ArgumentParser, laws, kinematics, tripods, contac
     p.add_argument(
         "--no-refit",
         action="store_true",
-        help="when a held drive shows that the controller's model does not describe the plant "
-        "(ten times off), stop the drive instead of fitting the model's damping to it and "
-        "going on (see docs)",
+        help="keep the controller's model as given: no identification from the run's record "
+        "when the model and the sensor disagree beyond the sensor's noise (a held drive ten "
+        "times off the model then stops the drive; see docs)",
     )
     drive = p.add_argument_group("drive")
     drive.add_argument(
@@ -1372,7 +1372,8 @@ def _print_refit(command: str, result: dict) -> None:
                 f"mean square residual {fit['chi2_before']:.3g} -> {fit['chi2_after']:.3g}); "
                 "the model was kept"
             )
-        print(f"frictionstage {command}: note: at cycle {fit['cycle']} {why}; {what}", file=sys.stderr)
+        note = f"frictionstage {command}: note: at cycle {fit['cycle']} {why}; {what}"
+        print(note, file=sys.stderr)
 
 
 def _cmd_track(args: argparse.Namespace) -> int:

@@ -17,7 +17,8 @@ Force allocation: :mod:`~frictionstage.control.allocation` (least squares) and
 :mod:`~frictionstage.control.conesolvers` and :mod:`~frictionstage.control.dualnewton`).  The
 closed loop: :mod:`~frictionstage.control.closedloop` (``move``, ``track_circle``) over
 :mod:`~frictionstage.control.loopsetup`, :mod:`~frictionstage.control.runloop`,
-:mod:`~frictionstage.control.refit`, :mod:`~frictionstage.control.looplimits` and
+:mod:`~frictionstage.control.loopfit` (the model identified inside the loop),
+:mod:`~frictionstage.control.looplimits` and
 :mod:`~frictionstage.control.loopsummary`; the controller in
 :mod:`~frictionstage.control.controller` and :mod:`~frictionstage.control.observer`.
 """
@@ -41,6 +42,7 @@ _WHERE: dict[str, str] = {
     "ReducedModel": "reduced",
     "Window": "loopsetup",
     "drive_limit": "looplimits",
+    "fit_record": "loopfit",
     "identify": "reduced",
     "loop_summary": "loopsummary",
     "make_controller": "loopsetup",

@@ -18,16 +18,18 @@ boundary from the integrator's dense output, so the records stay per cycle while
 per-cycle Python work vanishes.  Every record is kept in preallocated arrays and turned
 into one :class:`xarray.Dataset` at the end.
 
-When a held drive shows that the model does not describe the plant at all (the controller's
-fault: ten times more or less motion than predicted, a plant on far lighter bearings, say),
-the loop fits the model's damping to that held drive (:func:`refit_damping`), re-identifies
-the reduced model and goes on with a controller warm-started from the run so far
-(``refit=False``: the drive stays off instead).
+The controller's model is identified inside the loop (:mod:`~frictionstage.control.loopfit`):
+at a few cycles of the run and on a controller's fault, the model replays the run's drive;
+where it disagrees with the sensor beyond the sensor's noise, the candidate parameters that
+explain the record (damping, contact stiffness, gap, friction coefficient, transformer
+modulus) are fitted, the reduced model is identified again on the fitted model, and the loop
+goes on with a controller warm-started from the run so far (``refit=False``: the model stays,
+and a fault switches the drive off).
 
 The loop's parts, one job each: :mod:`~frictionstage.control.loopsetup` (the sensor, the
 window, the drive settings, the problems and the controller),
 :mod:`~frictionstage.control.runloop` (:func:`run_closed_loop`, the cycles and their
-records), :mod:`~frictionstage.control.refit` (the model re-fitted on a fault),
+records), :mod:`~frictionstage.control.loopfit` (the model identified from the run),
 :mod:`~frictionstage.control.looplimits` (the drive's limit and the expected wall time) and
 :mod:`~frictionstage.control.loopsummary` (the summary of a run).  This module holds the two
 tasks, :func:`move` and :func:`track_circle`, and names the loop's public parts where they

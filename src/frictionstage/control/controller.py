@@ -265,6 +265,7 @@ class PoseController(Controller):
         self._filters = self._gain_filters()
         self._phi: tuple[float, ...] | None = None
         self._k = -1
+        self._first = True
         self._holding = False
         self._last_u = (0.0, 0.0, 0.0)
         self._prev_u = (0.0, 0.0, 0.0)
@@ -305,6 +306,7 @@ class PoseController(Controller):
         self.fault_hold = None
         self._confirmed = False
         self._history = []
+        self._first = True
         self._held_reading = np.asarray(measured, dtype=float).copy()
         for f in self._filters.values():
             f.reset()
@@ -322,6 +324,9 @@ class PoseController(Controller):
         k = len(readings) - 1
         self.reset(readings[0])
         for k0, held, wrench in history:
+            if k0 == 0 and held == 1:
+                # the first cycle from rest, in this model's units
+                wrench = tuple(self.model.start_gain * w for w in wrench)
             for j in range(k0, min(k0 + held, k)):
                 for i, ax in enumerate(self.axes):
                     ax.applied(float(wrench[i]))
@@ -330,6 +335,7 @@ class PoseController(Controller):
                 self._observe(readings[j + 1])
         self._history = [h for h in history if h[0] < k]
         self._k = k
+        self._first = k == 0
 
     @property
     def history(self) -> list:
@@ -397,7 +403,12 @@ class PoseController(Controller):
             return self._give((0.0, 0.0, 0.0), self.null_deg, None, HOLD, 1)
         u = self._mpc(k, ref, fixed, final)
         centre = (axes[0].x, axes[1].x)
-        a = self.alloc.allocate(u, centre, self._phi, min_strength=self.min_strength)
+        # the run's first cycle from rest pushes start_gain times the warm model's tap
+        start = self.model.start_gain if self._first else 1.0
+        self._first = False
+        a = self.alloc.allocate(
+            [v / start for v in u], centre, self._phi, min_strength=self.min_strength
+        )
         dirs = tuple(math.degrees(p) for p in a.directions_rad)
         phase = COARSE if a.saturated else FINE
         hold = 1
@@ -415,7 +426,10 @@ class PoseController(Controller):
         if any(s < 1.0 for s in a.strengths):
             amps = tuple(self.model.amplitude_for_ratio(s) for s in a.strengths)
         self._phi = a.directions_rad
-        return self._give(a.wrench, dirs, amps, phase, hold)
+        # what the wrench does in the warm model's units (a held drive: its cycles after
+        # the first are warm); the history keeps the wrench given (see warm_start)
+        wrench = tuple(start * w for w in a.wrench) if hold == 1 else a.wrench
+        return self._give(wrench, dirs, amps, phase, hold, given=a.wrench)
 
     def _after_hold(self, k: int, measured: np.ndarray, passed: int) -> None:
         """After a drive held for ``passed`` cycles: the observers restarted at the reading
@@ -526,14 +540,15 @@ class PoseController(Controller):
         s_of = _trapezoid(j, a_s, v_s)
         return start[None, :] + s_of[:, None] * delta[None, :]
 
-    def _give(self, wrench, dirs, amps, phase: int, hold: int) -> Command:
+    def _give(self, wrench, dirs, amps, phase: int, hold: int, given=None) -> Command:
         self._held_from = [ax.x for ax in self.axes]
         for i, ax in enumerate(self.axes):
             ax.applied(float(wrench[i]))
         self._prev_u = self._last_u
         self._last_u = tuple(float(v) for v in wrench)
         if self._k < self.HISTORY_CYCLES and self.fault is None:
-            self._history.append((self._k, int(hold), self._last_u))
+            kept = self._last_u if given is None else tuple(float(v) for v in given)
+            self._history.append((self._k, int(hold), kept))
         self._phase = phase
         if phase == HOLD:
             amplitudes = self.off if self.can_switch_off else self.full

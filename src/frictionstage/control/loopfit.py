@@ -74,7 +74,7 @@ CANDIDATES = (
 #: Cycles of a run at which the record is checked against the model (and at every fault
 #: of the controller): early, while the run is short and a fit cheap, and then at doubling
 #: lengths.
-CHECK_CYCLES = (4, 8, 16, 32, 64, 128, 256)
+CHECK_CYCLES = (1, 2, 4, 8, 16, 32, 64, 128, 256)
 #: Longest record a fit replays [cycles] (a fault later than this is not fitted).
 MAX_FIT_CYCLES = PoseController.HISTORY_CYCLES
 #: Mean square residual per reading (in units of the sensor's RMS error) beyond which the
@@ -193,6 +193,8 @@ def fit_record(
     amplitude: float,
     candidates: tuple[Candidate, ...] = CANDIDATES,
     max_fields: int = 2,
+    prefer: tuple[str, ...] = (),
+    reference: Problem | None = None,
 ) -> RecordFit:
     """Fit the candidate parameters of ``model`` that explain a closed-loop record.
 
@@ -215,6 +217,12 @@ def fit_record(
         The parameters that may be fitted (:data:`CANDIDATES`).
     max_fields : int
         Most parameters fitted together.
+    prefer : tuple of str
+        Fields fitted before (a re-fit): refined first, from the model's values, and kept
+        if that alone brings the record within the sensor's noise.
+    reference : Problem, optional
+        The model the bounds are factors of (default: ``model``; a re-fit keeps the
+        bounds of the first model).
 
     Returns
     -------
@@ -242,9 +250,11 @@ def fit_record(
     base = chi2(r0)
     ranges = {}
     for cand in candidates:
-        b = _bounds(model, cand, amplitude, frequency)
+        b = _bounds(reference or model, cand, amplitude, frequency)
         if b is not None:
-            ranges[cand.field] = b
+            v = float(model.get(cand.field))
+            if b[1] <= v <= b[2]:
+                ranges[cand.field] = (v, b[1], b[2])
 
     def with_logs(fields: list[str], logs: np.ndarray) -> Problem:
         return model.with_values({f: float(math.exp(x)) for f, x in zip(fields, logs, strict=True)})
@@ -262,20 +272,32 @@ def fit_record(
         )
         return sol
 
-    # each candidate alone: the best start on a coarse grid, then least squares
     singles: dict[str, tuple[float, Any]] = {}
-    for field, (v0, lo, hi) in ranges.items():
+    prefer = tuple(f for f in prefer if f in ranges)
+    refined = None
+    if prefer:
+        # a re-fit: the fields fitted before, refined locally (a few replays)
+        refined = solve(list(prefer), np.array([math.log(ranges[f][0]) for f in prefer]))
+        if chi2(refined.fun) > CHI2_LIMIT:
+            refined = None
+    # each candidate alone: the best start on a coarse grid, then least squares
+    for field, (v0, lo, hi) in ranges.items() if refined is None else ():
         grid = np.linspace(math.log(lo), math.log(hi), 7)
         grid = np.append(grid, math.log(v0))
         scores = [chi2(residual_of(with_logs([field], np.array([g])))) for g in grid]
         start = grid[int(np.argmin(scores))]
         sol = solve([field], np.array([start]))
         singles[field] = (chi2(sol.fun), sol)
-    if not singles:
+    if refined is not None:
+        fields, score, sol = list(prefer), chi2(refined.fun), refined
+        best = fields[0]
+        singles[best] = (score, refined)
+    elif not singles:
         return RecordFit(model, {}, base, base, _rms(r0, sigma), _rms(r0, sigma), {}, [], count[0])
-    best = min(singles, key=lambda f: singles[f][0])
-    fields = [best]
-    score, sol = singles[best]
+    else:
+        best = min(singles, key=lambda f: singles[f][0])
+        fields = [best]
+        score, sol = singles[best]
     # a second parameter, when the first leaves the record unexplained and it explains much
     # more of it
     while len(fields) < max_fields and score > CHI2_LIMIT:
@@ -362,6 +384,7 @@ class LoopIdentifier:
         self, model: Problem, settings: LoopSettings, sensor: PositionSensor, records: Any
     ) -> None:
         self.model = model
+        self.original = model
         self.settings = settings
         self.sensor = sensor
         self.records = records
@@ -406,9 +429,12 @@ class LoopIdentifier:
         self.checks.append({"cycle": k, "chi2_per_reading": chi2, "beyond_noise": beyond})
         if not beyond:
             return None
+        fitted_before = tuple(
+            dict.fromkeys(f for e in self.fits if e["taken"] for f in e["changed"])
+        )
         fit = fit_record(
             self.model, dirs, amps, readings, settings.period, self.sensor,
-            amplitude=settings.max_amplitude,
+            amplitude=settings.max_amplitude, prefer=fitted_before, reference=self.original,
         )  # fmt: skip
         entry = {
             "cycle": k,

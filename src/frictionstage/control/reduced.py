@@ -42,7 +42,7 @@ from frictionstage.problem import Problem
 
 __all__ = ["AxisResponse", "ReducedModel", "identify", "threshold_of"]
 
-_VERSION = 6
+_VERSION = 7
 #: Size of the identification pulse [tip impulses]: small enough to be linear, large
 #: enough to stand far above the integrator's tolerance.
 PULSE = 0.01
@@ -142,6 +142,11 @@ class ReducedModel:
         :func:`validate`).
     seconds : float
         Wall time of the identification [s].
+    start_gain : float
+        The first cycle of a run from rest (the elements still at rest when the drive
+        comes on) over the warm model's first tap, for a small wrench [-]: at a 1 um gap
+        the tips touch earlier in that cycle and push 8 % farther, at the thesis's 10 um
+        3 % less far.
     """
 
     amplitude: float
@@ -160,6 +165,7 @@ class ReducedModel:
     off_rotation: AxisResponse
     validation: dict = field(default_factory=dict)
     seconds: float = 0.0
+    start_gain: float = 1.0
 
     @property
     def period(self) -> float:
@@ -217,6 +223,7 @@ class ReducedModel:
             "drive_off": self.drive_off,
             "prediction_error": self.validation,
             "identification_s": self.seconds,
+            "start_gain": self.start_gain,
         }
 
     # ------------------------------------------------------------------ (de)serialise
@@ -517,8 +524,33 @@ def _identify(problem: Problem, amplitude: float) -> ReducedModel:
         off_rotation=off_r,
     )
     validation = validate(reduced, probe)
+    start_gain = _start_gain(problem, alloc, amplitude, translation)
     seconds = time.perf_counter() - start
-    return ReducedModel(**{**reduced.__dict__, "validation": validation, "seconds": seconds})
+    return ReducedModel(
+        **{
+            **reduced.__dict__,
+            "validation": validation,
+            "seconds": seconds,
+            "start_gain": start_gain,
+        }
+    )
+
+
+def _start_gain(
+    problem: Problem, alloc: DirectionAllocator, amplitude: float, translation: AxisResponse
+) -> float:
+    """The first cycle's translation from rest for a small wrench, over the warm model's
+    first tap (1.0 when it cannot be told)."""
+    from frictionstage.stepping import Stepper
+
+    st = Stepper(problem)
+    a = alloc.allocate((10 * PULSE, 0.0, 0.0), (0.0, 0.0), None)
+    st.set_elliptical([math.degrees(p) for p in a.directions_rad], amplitude)
+    before = st.pose
+    st.advance_cycles(1)
+    predicted = translation.taps[0] * a.wrench[0]
+    gain = float((st.pose[0] - before[0]) / predicted) if predicted else 1.0
+    return gain if math.isfinite(gain) and 0.5 < gain < 2.0 else 1.0
 
 
 def predict(reduced: ReducedModel, wrenches: np.ndarray) -> np.ndarray:

@@ -1,23 +1,19 @@
-"""Re-fitting the controller's model to the plant during a closed-loop run.
+"""The damping-only re-fit of the controller's model to one held drive (retired).
 
-When a held drive shows that the model does not describe the plant at all (the controller's
-fault: ten times more or less motion than predicted, a plant on far lighter bearings, say),
-the loop fits the model's damping to that held drive (:func:`refit_damping`), re-identifies
-the reduced model and goes on with a controller warm-started from the run so far
-(:class:`_RefitOnFault`, what :func:`~frictionstage.control.runloop.run_closed_loop` calls).
+The closed loop now identifies its model from the run's whole record, over any of a set of
+candidate parameters (:mod:`frictionstage.control.loopfit`); :func:`refit_damping`, the
+bearing and rotational damping fitted to the held drive that tripped a fault, stays for
+callers of the API and warns that it is retired.
 """
 
 from __future__ import annotations
 
 import math
-import time
-from typing import Any
+import warnings
 
 import numpy as np
 
 from frictionstage.control.controller import PoseController
-from frictionstage.control.loopsetup import LoopSettings
-from frictionstage.control.reduced import identify
 from frictionstage.problem import Problem
 
 __all__ = ["REFIT_FIELDS", "REFIT_MAX_CYCLES", "REFIT_RATIO", "refit_damping"]
@@ -57,7 +53,8 @@ def refit_damping(
     model: Problem, hold: dict, dirs: np.ndarray, amps: np.ndarray, period: float
 ) -> tuple[Problem, dict] | None:
     """The controller's model with its bearing and rotational damping fitted to a held drive
-    that tripped the controller's fault.
+    that tripped the controller's fault (retired: see
+    :func:`~frictionstage.control.loopfit.fit_record`).
 
     The model's lightest assumption about a stage is how it stops: a model with heavy
     bearings stops within the cycle, a plant on light bearings coasts for tens of cycles and
@@ -84,6 +81,13 @@ def refit_damping(
         "ratio_after"}``), or None when no damping in range explains the motion.
     """
     from scipy.optimize import brentq
+
+    warnings.warn(
+        "refit_damping is retired: the closed loop fits its model to the run's record "
+        "(frictionstage.control.loopfit.fit_record)",
+        DeprecationWarning,
+        stacklevel=2,
+    )
 
     k = len(dirs)
     k0 = int(hold["start_cycle"])
@@ -131,62 +135,3 @@ def refit_damping(
             if not 0.8 < after < 1.25:
                 return None
     return fitted, changes
-
-
-class _RefitOnFault:
-    """The loop's answer to a :class:`~frictionstage.control.controller.PoseController` that
-    stopped on a fault: a controller on the model re-fitted to the held drive that tripped it
-    (:func:`refit_damping`), warm-started from the run so far, or None.
-
-    One re-fit a run, and only while the controller's history covers the run; the re-fit
-    made is kept in :attr:`refits` (its cycle, the fault, the fields changed, the fitted
-    model as TOML and its wall time [s]).
-
-    Parameters
-    ----------
-    model : Problem
-        The controller's model (with the loop's drive).
-    settings : LoopSettings
-        The loop's drive.
-    records : Any
-        The run's per-cycle records (``dirs``, ``amps`` and ``meas`` rows), read when a fault
-        comes.
-    """
-
-    def __init__(self, model: Problem, settings: LoopSettings, records: Any) -> None:
-        self.model = model
-        self.settings = settings
-        self.records = records
-        self.refits: list[dict] = []
-
-    def __call__(self, ctrl: PoseController, k: int) -> PoseController | None:
-        rec = self.records
-        settings = self.settings
-        hold = ctrl.fault_hold
-        history = ctrl.history
-        covered = sum(min(n, k - k0) for k0, n, _ in history if k0 < k)
-        if self.refits or hold is None or covered != k:
-            return None  # a fault past the controller's history is not re-fitted
-        t_fit = time.perf_counter()
-        fit = refit_damping(self.model, hold, rec.dirs[:k], rec.amps[:k], settings.period)
-        if fit is None:
-            return None
-        fitted, changes = fit
-        reduced = identify(
-            fitted,
-            amplitude=settings.max_amplitude,
-            frequency=settings.frequency,
-            ellipse_ratio=settings.ellipse_ratio,
-        )
-        new = ctrl.with_model(reduced)
-        new.warm_start(rec.meas[: k + 1], history)
-        self.refits.append(
-            {
-                "cycle": k,
-                "fault": ctrl.fault,
-                "changed": changes,
-                "model": fitted.to_toml_string(),
-                "seconds": time.perf_counter() - t_fit,
-            }
-        )
-        return new

@@ -14,6 +14,7 @@ import numpy as np
 import xarray as xr
 
 from frictionstage.control.controller import PHASES, Command, Controller, PoseController
+from frictionstage.control.loopfit import LoopIdentifier
 from frictionstage.control.loopsetup import (
     LoopSettings,
     PositionSensor,
@@ -24,7 +25,6 @@ from frictionstage.control.loopsetup import (
     loop_problems,
     make_controller,
 )
-from frictionstage.control.loopfit import LoopIdentifier
 from frictionstage.engine.integrate import LI_NEXT_SAMPLE
 from frictionstage.params import ParameterError, StageParameters
 from frictionstage.problem import Problem
