@@ -139,7 +139,9 @@ def test_light_bearings_on_the_plant_only_are_fitted_and_settle(thesis_problem, 
     s = _summary(ds)
     _assert_settled(s, 150)
     refit = s["model_refit"]
-    assert "does not describe this plant" in refit["fault"]
+    # the record disagrees with the model at the first held drive (or its fault): fitted
+    assert refit["cycle"] <= 20
+    assert refit["chi2_before"] > 1e6 and refit["chi2_after"] < 9.0
     fitted = refit["changed"]["parameters.bearing_damping"]
     assert fitted["from"] == thesis_problem.parameters.bearing_damping
     assert fitted["to"] == pytest.approx(damping, rel=0.02)
@@ -162,9 +164,11 @@ def test_light_bearings_on_the_plant_with_a_noisy_sensor(thesis_problem):
     )
 
 
+@pytest.mark.filterwarnings("ignore:refit_damping is retired:DeprecationWarning")
 def test_refit_damping_refuses_what_no_damping_explains(thesis_problem):
     """A held drive that moved the stage backwards (or a thousand-fold beyond any damping's
-    reach) is not fitted: the fault stands."""
+    reach) is not fitted: the fault stands.  (The retired damping-only fit, kept for
+    callers of the API: it says so.)"""
     from frictionstage.control.closedloop import loop_problems, refit_damping
 
     _, model, settings = loop_problems(thesis_problem)
@@ -185,7 +189,8 @@ def test_refit_damping_refuses_what_no_damping_explains(thesis_problem):
     st = Stepper(plant)
     st.set_elliptical(tuple(dirs[0]), tuple(amps[0]))
     st.advance_to(st.time + 8 * settings.period)
-    fit = refit_damping(model, dict(hold, end_reading=st.pose), dirs, amps, settings.period)
+    with pytest.warns(DeprecationWarning, match="retired"):
+        fit = refit_damping(model, dict(hold, end_reading=st.pose), dirs, amps, settings.period)
     assert fit is not None
     assert fit[1]["parameters.bearing_damping"]["to"] == pytest.approx(100.0, rel=1e-3)
 
