@@ -138,13 +138,38 @@ CASES = {
         PositionSensor(noise_rms=0.5e-9, seed=1),
     ),
     "plant bearings 1000 kg/s": ({"parameters.bearing_damping": 1000.0}, {}, None),
+    "plant rot. damping 1 N m s": ({"parameters.rotational_damping": 1.0}, {}, None),
+    "rot. damping 1 N m s": ({}, {"parameters.rotational_damping": 1.0}, None),
+    "all four low together": (
+        {
+            "parameters.friction_coefficient": 0.19,
+            "parameters.transformer_modulus": 7.6,
+            "parameters.contact_stiffness": 0.7e7,
+            "parameters.gap": 1.05e-5,
+        },
+        {},
+        None,
+    ),
 }
+
+
+def _fits(s: dict) -> str:
+    """The fits the loop took: cycle and field -> value."""
+    out = []
+    for f in s.get("model_fits") or []:
+        if f["taken"]:
+            changed = ", ".join(
+                f"{k.split('.')[-1]}={c['to']:.4g}" for k, c in f["changed"].items()
+            )
+            out.append(f"@{f['cycle']} {changed}")
+    return "; ".join(out) or "-"
 
 
 def cases() -> None:
     print("\nThe standard move (100 um, 50 um, 0.5 mrad) under each disturbance")
     print(
         f"{'case':28s} {'settled':>8s} {'cycles':>7s} {'coarse':>7s} {'fine':>5s} {'wall [s]':>9s}"
+        "  fitted"
     )
     for name, (plant_only, both, sensor) in CASES.items():
         model = Problem.from_preset("thesis")
@@ -156,6 +181,7 @@ def cases() -> None:
         print(
             f"{name:28s} {str(s['settled']):>8s} {s['settle_cycles']!s:>7s} "
             f"{s['phases']['coarse']:7d} {s['phases']['fine']:5d} {time.perf_counter() - t:9.2f}"
+            f"  {_fits(s)}"
         )
     t = time.perf_counter()
     s = json.loads(move(Problem.from_preset("realistic"), (1e-4, 5e-5, 5e-4)).attrs["summary"])
@@ -183,8 +209,12 @@ def main() -> None:
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--long", action="store_true", help="add the 30 cm moves")
     ap.add_argument("--cases", action="store_true", help="add the disturbance cases")
+    ap.add_argument("--only-cases", action="store_true", help="the disturbance cases alone")
     args = ap.parse_args()
     print(machine())
+    if args.only_cases:
+        cases()
+        return
     problem = Problem.from_preset("thesis")
     move(problem, SHORT)  # load the compiled core and the identification from disk
     one, per = core_rate(problem, 2000, args.repeats)

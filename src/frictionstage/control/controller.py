@@ -44,6 +44,7 @@ from __future__ import annotations
 
 import math
 from abc import ABC, abstractmethod
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -266,6 +267,8 @@ class PoseController(Controller):
         self._phi: tuple[float, ...] | None = None
         self._k = -1
         self._first = True
+        self._allocated: tuple | None = None
+        self._context: tuple = ((0.0, 0.0), None)
         self._holding = False
         self._last_u = (0.0, 0.0, 0.0)
         self._prev_u = (0.0, 0.0, 0.0)
@@ -406,6 +409,7 @@ class PoseController(Controller):
         # the run's first cycle from rest pushes start_gain times the warm model's tap
         start = self.model.start_gain if self._first else 1.0
         self._first = False
+        self._context = (centre, self._phi)
         a = self.alloc.allocate(
             [v / start for v in u], centre, self._phi, min_strength=self.min_strength
         )
@@ -429,7 +433,59 @@ class PoseController(Controller):
         # what the wrench does in the warm model's units (a held drive: its cycles after
         # the first are warm); the history keeps the wrench given (see warm_start)
         wrench = tuple(start * w for w in a.wrench) if hold == 1 else a.wrench
+        self._allocated = a.wrench
         return self._give(wrench, dirs, amps, phase, hold, given=a.wrench)
+
+    #: Trials of :meth:`refine` a cycle, and the residual (a fraction of the window) that
+    #: ends them.
+    REFINE_TRIALS = 3
+    REFINE_TOLERANCE = 0.1
+
+    def refine(self, cmd: Command, predict: Callable[[tuple, tuple], np.ndarray]) -> Command:
+        """The command's directions corrected on a full model of the stage, so that it moves
+        the stage as far this cycle as the reduced model planned (a stage that stops within
+        the cycle, a fine command of one cycle; otherwise ``cmd`` itself).
+
+        The reduced model is linear in the wrench about the warm null; a large wrench, a
+        change of direction that rings into the next contact, the first cycle from rest or
+        a small gap make the true step differ by a few percent.  ``predict(directions,
+        amplitudes)`` gives the pose change a full model (in the plant's state, as far as
+        it knows) makes this cycle; Newton's method on the wrench, with the reduced model's
+        first tap as the derivative, brings it to the planned one.  The controller's
+        records stay those of the plan, which the stage then follows.
+        """
+        if cmd.hold != 1 or cmd.phase != FINE or self.coasting or self._allocated is None:
+            return cmd
+        axes = self.axes
+        want = np.array([ax.d_fir for ax in axes])
+        slope = np.array([ax.h[0] for ax in axes])
+        if not np.all(slope != 0.0):
+            return cmd
+        window = np.asarray(self.window)
+        centre, phi0 = self._context
+        u = np.array(self._allocated, dtype=float)
+        dirs, amps = cmd.directions_deg, cmd.amplitudes
+        best, best_miss = (dirs, amps), math.inf
+        for trial in range(self.REFINE_TRIALS):
+            miss = want - np.asarray(predict(dirs, amps), dtype=float)
+            score = float(np.max(np.abs(miss) / window))
+            if score < best_miss:
+                best, best_miss = (dirs, amps), score
+            if score <= self.REFINE_TOLERANCE or trial == self.REFINE_TRIALS - 1:
+                break
+            u = u + miss / slope
+            a = self.alloc.allocate(u, centre, phi0, min_strength=self.min_strength)
+            if a.saturated:
+                break
+            dirs = tuple(math.degrees(p) for p in a.directions_rad)
+            amps = self.full
+            if any(s < 1.0 for s in a.strengths):
+                amps = tuple(self.model.amplitude_for_ratio(s) for s in a.strengths)
+        dirs, amps = best
+        self._phi = tuple(math.radians(d) for d in dirs)
+        self._last_dirs = dirs
+        self._last_amps = tuple(float(v) for v in amps)
+        return Command(tuple(dirs), tuple(amps), 1, cmd.phase)
 
     def _after_hold(self, k: int, measured: np.ndarray, passed: int) -> None:
         """After a drive held for ``passed`` cycles: the observers restarted at the reading

@@ -59,6 +59,48 @@ class _Records:
         self.phase[k] = 2
 
 
+class _Shadow:
+    """The controller's full model run beside the plant on the same drive, from the same
+    start: what a cycle's command does to the stage as far as the model knows
+    (:meth:`~frictionstage.control.controller.PoseController.refine`, for tracking)."""
+
+    def __init__(self, model: Problem, period: float, initial_state: Any = None) -> None:
+        from frictionstage.stepping import Stepper
+
+        self.stepper = Stepper(model, initial_state=initial_state)
+        self.t0 = self.stepper.time
+        self.period = period
+
+    def predictor(self, k: int) -> Callable[[tuple, tuple], np.ndarray]:
+        """``predict(directions, amplitudes)``: the pose change over cycle ``k``."""
+        st = self.stepper
+        end = self.t0 + (k + 1) * self.period
+
+        def predict(dirs: tuple, amps: tuple) -> np.ndarray:
+            snap = st.snapshot()
+            before = st.pose
+            st.set_elliptical(dirs, amps)
+            st.advance_to(end)
+            moved = st.pose - before
+            st.restore(snap)
+            return moved
+
+        return predict
+
+    def advance(self, k: int, cycles: int, dirs: tuple, amps: tuple) -> None:
+        """Cycles ``k .. k + cycles - 1`` under this drive."""
+        self.stepper.set_elliptical(dirs, amps)
+        self.stepper.advance_to(self.t0 + (k + cycles) * self.period)
+
+    @classmethod
+    def replayed(cls, model: Problem, period: float, rec: _Records, k: int) -> _Shadow:
+        """A shadow on ``model`` (a fitted one) through the run's first ``k`` cycles."""
+        shadow = cls(model, period)
+        for j in range(k):
+            shadow.advance(j, 1, tuple(rec.dirs[j]), tuple(rec.amps[j]))
+        return shadow
+
+
 def _reference_table(
     reference: Any, n_cycles: int, horizon: int
 ) -> tuple[np.ndarray | None, np.ndarray | None]:
@@ -183,10 +225,13 @@ def run_closed_loop(
     on_fault = None
     if refit and isinstance(controller, PoseController) and initial_state is None:
         on_fault = LoopIdentifier(model_p, settings, sensor, rec)
+    shadow = None
+    if tracking and isinstance(controller, PoseController) and not controller.coasting:
+        shadow = _Shadow(model_p, period, initial_state)
     try:
         k, pose, measured, stopped, last_dirs, controller = _loop(
             stepper, controller, sensor, rng, rec, target, table, horizon, win, n_cycles,
-            hold_cycles, period, t0, pose, measured, report, on_fault,
+            hold_cycles, period, t0, pose, measured, report, on_fault, shadow,
         )  # fmt: skip
     finally:
         close_bar()
@@ -280,11 +325,13 @@ def _progress(progress: Any, total: int):
 
 
 def _loop(stepper, controller, sensor, rng, rec, target, table, horizon, win, n_cycles,
-          hold_cycles, period, t0, pose, measured, progress, on_fault=None):  # fmt: skip
+          hold_cycles, period, t0, pose, measured, progress, on_fault=None,
+          shadow=None):  # fmt: skip
     """The cycles of :func:`run_closed_loop`; returns (rows - 1, last pose, last reading,
     stopped by the hold, last directions, the controller at the end).  ``on_fault``: a
     :class:`~frictionstage.control.loopfit.LoopIdentifier` (or None), asked at the start
-    of a cycle it is due and after a fault for a controller to go on with."""
+    of a cycle it is due and after a fault for a controller to go on with.  ``shadow``: a
+    :class:`_Shadow` the controller's fine commands are refined on (tracking), or None."""
     from frictionstage.stepping import Sampler
 
     wx, wy, wt = (float(v) for v in win)
@@ -316,17 +363,23 @@ def _loop(stepper, controller, sensor, rng, rec, target, table, horizon, win, n_
             replacement = on_fault(controller, k)
             if replacement is not None:
                 controller = replacement
+                shadow = _rebuilt(shadow, on_fault, controller, period, rec, k)
         cmd: Command = controller.command(k, measured, rows)
         if getattr(controller, "fault", None) is not None and on_fault is not None:
             replacement = on_fault(controller, k, True) if on_fault.due(k, True) else None
-            on_fault = None  # one answer to a fault: the drive stays off after it
+            identifier, on_fault = on_fault, None  # one answer to a fault: the drive stays off
             if replacement is not None:
                 controller = replacement
+                shadow = _rebuilt(shadow, identifier, controller, period, rec, k)
                 cmd = controller.command(k, measured, rows)
+        if shadow is not None:
+            cmd = controller.refine(cmd, shadow.predictor(k))
         m = max(1, min(int(cmd.hold), n_cycles - k))
         dirs = cmd.directions_deg
         amps = cmd.amplitudes
         stepper.set_elliptical(dirs, amps)
+        if shadow is not None:
+            shadow.advance(k, m, dirs, amps)
         before = stepper.contact_starts
         if m == 1:
             stepper.advance_to(t0 + (k + 1) * period)
@@ -379,6 +432,14 @@ def _loop(stepper, controller, sensor, rng, rec, target, table, horizon, win, n_
         if progress is not None:
             progress(k, n_cycles)
     return k, pose, measured, stopped, last_dirs, controller
+
+
+def _rebuilt(shadow, identifier, controller, period: float, rec: _Records, k: int):
+    """The shadow after a fit taken at cycle ``k``: the fitted model through the run so far
+    (none if there was none, or the new controller's model coasts)."""
+    if shadow is None or getattr(controller, "coasting", True):
+        return None
+    return _Shadow.replayed(identifier.model, period, rec, k)
 
 
 def _dataset(rec: _Records, n: int, period: float, n_act: int) -> xr.Dataset:
