@@ -13,14 +13,18 @@ fault) :class:`LoopIdentifier` computes it.  Beyond :data:`CHI2_LIMIT` it fits t
 candidate parameters (:data:`CANDIDATES`: the bearing and rotational damping, the contact
 stiffness, the gap, the friction coefficient, the transformer modulus; each on a log scale
 within its bounds) with :func:`scipy.optimize.least_squares` on the replay
-(:func:`fit_record`): every candidate alone, then the best one with a second one when that
-explains much more.  The smallest set that explains the record wins; the others that
-explain it about as well are named (a gain error alone cannot tell the contact stiffness
-from the gap or the friction coefficient).  A fit that explains the record (its residual a
-quarter or less of the model's) is taken: the reduced model is identified again on the
-fitted model, and the loop goes on with a controller on it, warm-started from the run so
-far.  Every check and fit is recorded (the cycle, the fields with their values before and
-after and their standard errors, the residual norms before and after, the wall time).
+(:func:`fit_record`): every candidate alone (from the best point of a coarse grid), then
+the best one with a second one when that explains much more.  The smallest set that
+explains the record wins; the other candidates that explain it about as well are named
+(``equally_good``: a gain error alone cannot tell the contact stiffness from the gap or the
+friction coefficient), and the next check then searches all of them again on the longer
+record instead of refining the first choice.  A fit always changes the model as given, so
+a choice a short record made wrongly does not stay.  A fit that explains the record (its
+residual a quarter of the model's or less) is taken: the reduced model is identified again
+on the fitted model, and the loop goes on with a controller on it, warm-started from the
+run so far.  Every check and fit is recorded (the cycle, the fields with their values
+before and after, their bounds and standard errors, the residual norms before and after,
+the replays and the wall time).
 """
 
 from __future__ import annotations
@@ -74,7 +78,7 @@ CANDIDATES = (
 #: Cycles of a run at which the record is checked against the model (and at every fault
 #: of the controller): early, while the run is short and a fit cheap, and then at doubling
 #: lengths.
-CHECK_CYCLES = (1, 2, 4, 8, 16, 32, 64, 128, 256)
+CHECK_CYCLES = (1, 2, 4, 8, 16, 32, 64, 128)
 #: Longest record a fit replays [cycles] (a fault later than this is not fitted).
 MAX_FIT_CYCLES = PoseController.HISTORY_CYCLES
 #: Mean square residual per reading (in units of the sensor's RMS error) beyond which the
@@ -84,7 +88,9 @@ CHI2_LIMIT = 9.0
 #: or less; a second parameter is added when it does so again.
 EXPLAINS = 0.25
 #: Fits (taken or not) at most in one run.
-MAX_FITS = 3
+MAX_FITS = 4
+#: A record shorter than this [cycles] is fitted with one parameter at most.
+SHORT_RECORD = 2
 #: Bounds of the model's error floor per reading: the integrator's tolerance on a replay
 #: [relative to the motion so far].
 MODEL_FLOOR = 1e-7
@@ -194,7 +200,7 @@ def fit_record(
     candidates: tuple[Candidate, ...] = CANDIDATES,
     max_fields: int = 2,
     prefer: tuple[str, ...] = (),
-    reference: Problem | None = None,
+    start: Problem | None = None,
 ) -> RecordFit:
     """Fit the candidate parameters of ``model`` that explain a closed-loop record.
 
@@ -220,9 +226,10 @@ def fit_record(
     prefer : tuple of str
         Fields fitted before (a re-fit): refined first, from the model's values, and kept
         if that alone brings the record within the sensor's noise.
-    reference : Problem, optional
-        The model the bounds are factors of (default: ``model``; a re-fit keeps the
-        bounds of the first model).
+    start : Problem, optional
+        The model fitted before (a re-fit): its residual is the one to beat, and the
+        ``prefer`` fields start from its values.  The fit itself changes ``model``, so a
+        field an earlier, shorter record chose wrongly does not stay.
 
     Returns
     -------
@@ -246,15 +253,14 @@ def fit_record(
     def chi2(r: np.ndarray) -> float:
         return float(np.mean(r * r))
 
-    r0 = residual_of(model)
+    current = start if start is not None else model
+    r0 = residual_of(current)
     base = chi2(r0)
     ranges = {}
     for cand in candidates:
-        b = _bounds(reference or model, cand, amplitude, frequency)
+        b = _bounds(model, cand, amplitude, frequency)
         if b is not None:
-            v = float(model.get(cand.field))
-            if b[1] <= v <= b[2]:
-                ranges[cand.field] = (v, b[1], b[2])
+            ranges[cand.field] = b
 
     def with_logs(fields: list[str], logs: np.ndarray) -> Problem:
         return model.with_values({f: float(math.exp(x)) for f, x in zip(fields, logs, strict=True)})
@@ -277,7 +283,8 @@ def fit_record(
     refined = None
     if prefer:
         # a re-fit: the fields fitted before, refined locally (a few replays)
-        refined = solve(list(prefer), np.array([math.log(ranges[f][0]) for f in prefer]))
+        x0 = np.array([math.log(float(current.get(f))) for f in prefer])
+        refined = solve(list(prefer), x0)
         if chi2(refined.fun) > CHI2_LIMIT:
             refined = None
     # each candidate alone: the best start on a coarse grid, then least squares
@@ -330,7 +337,7 @@ def fit_record(
     for i, f in enumerate(fields):
         v0, lo, hi = ranges[f]
         changes[f] = {
-            "from": v0,
+            "from": float(current.get(f)),
             "to": float(f"{math.exp(sol.x[i]):.6g}"),
             "low": lo,
             "high": hi,
@@ -429,12 +436,17 @@ class LoopIdentifier:
         self.checks.append({"cycle": k, "chi2_per_reading": chi2, "beyond_noise": beyond})
         if not beyond:
             return None
-        fitted_before = tuple(
-            dict.fromkeys(f for e in self.fits if e["taken"] for f in e["changed"])
-        )
+        # a re-fit refines what the last fit found, unless that fit could not tell its
+        # fields from others (a short record: a gain error alone is explained as well by
+        # the contact stiffness as by the gap); then every candidate is tried again
+        taken = [e for e in self.fits if e["taken"]]
+        prefer = ()
+        if taken and not taken[-1]["equally_good"]:
+            prefer = tuple(taken[-1]["changed"])
         fit = fit_record(
-            self.model, dirs, amps, readings, settings.period, self.sensor,
-            amplitude=settings.max_amplitude, prefer=fitted_before, reference=self.original,
+            self.original, dirs, amps, readings, settings.period, self.sensor,
+            amplitude=settings.max_amplitude, prefer=prefer, start=self.model,
+            max_fields=1 if k < SHORT_RECORD else 2,
         )  # fmt: skip
         entry = {
             "cycle": k,
