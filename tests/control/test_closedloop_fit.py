@@ -149,3 +149,39 @@ def test_track_with_the_plant_alone_at_the_1um_gap(thesis_problem):
     assert fit["cycle"] <= 2
     assert fit["changed"]["parameters.gap"]["to"] == pytest.approx(1e-6, rel=0.01)
     assert s["rms_error_after_first_5_cycles_m"] <= 5e-9
+
+
+UNSEEN = {
+    "friction coefficient 0.15": {"parameters.friction_coefficient": 0.15},
+    "gap 13 um": {"parameters.gap": 1.3e-5},
+    "transformer modulus 6.5": {"parameters.transformer_modulus": 6.5},
+    "bearings 300, rotation 3": {
+        "parameters.bearing_damping": 300.0,
+        "parameters.rotational_damping": 3.0,
+    },
+    "elements' damping 2000": {"parameters.element_damping": 2000.0},
+}
+
+
+@pytest.mark.parametrize("case", list(UNSEEN))
+def test_the_standard_move_fits_what_differs(thesis_problem, case):
+    """Plants unlike the model in one or two parameters, with a noisy sensor: the fit names
+    those parameters and finds their values, and the move settles."""
+    changes = UNSEEN[case]
+    plant = thesis_problem.with_values(changes)
+    sensor = PositionSensor(noise_rms=5e-10, seed=1)
+    s = _summary(move(plant, STANDARD, model=thesis_problem, sensor=sensor))
+    assert s["settled"] and s["settle_cycles"] <= 150
+    fit = _taken(s)[0]
+    _check_record_of_a_fit(fit)
+    assert sorted(fit["changed"]) == sorted(changes)
+    for field, value in changes.items():
+        assert fit["changed"][field]["to"] == pytest.approx(value, rel=0.02)
+
+
+def test_tracking_refines_its_commands_on_the_full_model(thesis_problem):
+    """The thesis's stage, plant and model alike: the reduced model alone left 2.2 nm RMS;
+    each command refined on the full model leaves a fraction of a nanometre."""
+    s = _summary(track_circle(thesis_problem, 50e-6, 0.5))
+    assert s["rms_error_m"] <= 0.5e-9, s["rms_error_m"]
+    assert s["model_fits"] == []

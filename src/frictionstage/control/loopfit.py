@@ -11,8 +11,8 @@ axis in units of the sensor's RMS error, is the residual.  Its mean square per r
 At a few cycles of the run (:data:`CHECK_CYCLES`, and whenever the controller stops on a
 fault) :class:`LoopIdentifier` computes it.  Beyond :data:`CHI2_LIMIT` it fits the
 candidate parameters (:data:`CANDIDATES`: the bearing and rotational damping, the contact
-stiffness, the gap, the friction coefficient, the transformer modulus; each on a log scale
-within its bounds) with :func:`scipy.optimize.least_squares` on the replay
+stiffness, the gap, the friction coefficient, the transformer modulus, the elements'
+damping, the stage's mass; each on a log scale within its bounds) with :func:`scipy.optimize.least_squares` on the replay
 (:func:`fit_record`): every candidate alone (from the best point of a coarse grid), then
 the best one with a second one when that explains much more.  The smallest set that
 explains the record wins; the other candidates that explain it about as well are named
@@ -74,6 +74,8 @@ CANDIDATES = (
     Candidate("parameters.gap", 0.05, 20.0),
     Candidate("parameters.friction_coefficient", 0.2, 5.0),
     Candidate("parameters.transformer_modulus", 0.3, 3.0),
+    Candidate("parameters.element_damping", 0.2, 5.0),
+    Candidate("parameters.stage_mass", 0.2, 5.0),
 )
 #: Cycles of a run at which the record is checked against the model (and at every fault
 #: of the controller): early, while the run is short and a fit cheap, and then at doubling
