@@ -12,7 +12,8 @@ At a few cycles of the run (:data:`CHECK_CYCLES`, and whenever the controller st
 fault) :class:`LoopIdentifier` computes it.  Beyond :data:`CHI2_LIMIT` it fits the
 candidate parameters (:data:`CANDIDATES`: the bearing and rotational damping, the contact
 stiffness, the gap, the friction coefficient, the transformer modulus, the elements'
-damping, the stage's mass; each on a log scale within its bounds) with :func:`scipy.optimize.least_squares` on the replay
+damping, the stage's mass; each on a log scale within its bounds) with
+:func:`scipy.optimize.least_squares` on the replay
 (:func:`fit_record`): every candidate alone (from the best point of a coarse grid), then
 the best one with a second one when that explains much more.  The smallest set that
 explains the record wins; the other candidates that explain it about as well are named
