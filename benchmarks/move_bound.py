@@ -86,7 +86,7 @@ def main() -> None:
         problem = Problem.from_preset("thesis").with_values(
             {f"parameters.{k}": float(v) for k, v in changes.items()}
         )
-        print(f"thesis {changes or ''}: the standard move {tuple(STANDARD)}")
+        print(f"thesis {changes or ''}: the standard move {STANDARD.tolist()}")
         print(f"  => at least {bound(problem, STANDARD):.1f} cycles at full amplitude")
 
 
