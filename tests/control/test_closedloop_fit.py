@@ -185,3 +185,21 @@ def test_tracking_refines_its_commands_on_the_full_model(thesis_problem):
     s = _summary(track_circle(thesis_problem, 50e-6, 0.5))
     assert s["rms_error_m"] <= 0.5e-9, s["rms_error_m"]
     assert s["model_fits"] == []
+
+
+def test_a_tracking_plant_that_coasts_is_fitted_and_tracked(thesis_problem):
+    """Bearings far lighter than the model's on the plant alone (it coasts where the model
+    stops): fitted within the first cycles; the controller on the fitted model looks as far
+    ahead along the circle as it needs, and tracks it (28 nm RMS when it saw two rows)."""
+    plant = thesis_problem.with_values(
+        {"parameters.bearing_damping": 300.0, "parameters.rotational_damping": 3.0}
+    )
+    ds = track_circle(plant, 50e-6, 0.5, model=thesis_problem)
+    s = _summary(ds)
+    fits = _taken(s)
+    assert fits[0]["cycle"] <= 4
+    fitted = Problem.from_toml_string(json.loads(ds.attrs["model_refit"])["model"])
+    assert fitted.parameters.bearing_damping == pytest.approx(300.0, rel=0.02)
+    assert fitted.parameters.rotational_damping == pytest.approx(3.0, rel=0.05)
+    assert s["controller"]["coasting_model"] is True
+    assert s["rms_error_after_first_5_cycles_m"] <= 5e-9

@@ -358,12 +358,14 @@ def _loop(stepper, controller, sensor, rng, rec, target, table, horizon, win, n_
         if hold_cycles is not None and streak > hold_cycles:
             stopped = True
             break
-        rows = target if target is not None else table[k : k + horizon + 1]
         if on_fault is not None and on_fault.due(k, False):
             replacement = on_fault(controller, k)
             if replacement is not None:
                 controller = replacement
                 shadow = _rebuilt(shadow, on_fault, controller, period, rec, k)
+                # a controller on a fitted model may look further ahead (one that coasts)
+                horizon = max(1, int(getattr(controller, "horizon", 2)))
+        rows = target if target is not None else table[k : k + horizon + 1]
         cmd: Command = controller.command(k, measured, rows)
         if getattr(controller, "fault", None) is not None and on_fault is not None:
             replacement = on_fault(controller, k, True) if on_fault.due(k, True) else None
@@ -371,6 +373,9 @@ def _loop(stepper, controller, sensor, rng, rec, target, table, horizon, win, n_
             if replacement is not None:
                 controller = replacement
                 shadow = _rebuilt(shadow, identifier, controller, period, rec, k)
+                horizon = max(1, int(getattr(controller, "horizon", 2)))
+                if target is None:
+                    rows = table[k : k + horizon + 1]
                 cmd = controller.command(k, measured, rows)
         if shadow is not None:
             cmd = controller.refine(cmd, shadow.predictor(k))
