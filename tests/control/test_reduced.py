@@ -89,3 +89,23 @@ def test_a_drive_that_never_reaches_the_gap_is_refused():
 
     with pytest.raises(ParameterError, match="max_amplitude.*threshold"):
         identify(Problem.from_preset("thesis"), amplitude=40.0, cache=False)
+
+
+@pytest.mark.parametrize("gap, low, high", [(1e-5, 0.95, 0.99), (1e-6, 1.05, 1.11)])
+def test_start_gain_is_the_first_cycle_from_rest(gap, low, high):
+    """The first cycle from rest (the elements still at rest when the drive comes on) pushes
+    less far than the warm taps say at the thesis's 10 um gap and farther at 1 um, for a
+    small wrench and a large one alike."""
+    p = Problem.from_preset("thesis").with_values({"parameters.gap": gap})
+    r = identify(p, cache=False)
+    assert low < r.start_gain < high
+    assert r.describe()["start_gain"] == r.start_gain
+    alloc = r.allocator()
+    for size in (0.1, 0.44):
+        a = alloc.allocate((0.0, size, 0.0), (0.0, 0.0), None)
+        s = Stepper(p.replace(drive=p.drive))
+        s.set_elliptical([math.degrees(q) for q in a.directions_rad], r.amplitude)
+        s.advance_cycles(1)
+        assert s.pose[1] == pytest.approx(
+            r.start_gain * r.translation.taps[0] * a.wrench[1], rel=0.01
+        )
