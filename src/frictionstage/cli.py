@@ -703,9 +703,9 @@ def _add_loop_args(p: argparse.ArgumentParser, laws, kinematics, tripods, contac
     p.add_argument(
         "--no-refit",
         action="store_true",
-        help="when a held drive shows that the controller's model does not describe the plant "
-        "(ten times off), stop the drive instead of fitting the model's damping to it and "
-        "going on (see docs)",
+        help="keep the controller's model as given: no identification from the run's record "
+        "when the model and the sensor disagree beyond the sensor's noise (a held drive ten "
+        "times off the model then stops the drive; see docs)",
     )
     drive = p.add_argument_group("drive")
     drive.add_argument(
@@ -1456,19 +1456,27 @@ def _cmd_move(args: argparse.Namespace) -> int:
 
 
 def _print_refit(command: str, result: dict) -> None:
-    refit = result.get("model_refit")
-    if not refit:
-        return
-    changed = ", ".join(
-        f"{name.split('.')[-1]} {c['from']:.4g} -> {c['to']:.4g}"
-        for name, c in refit["changed"].items()
-    )
-    print(
-        f"frictionstage {command}: note: at cycle {refit['cycle']} {refit['fault'].split(':')[0]}; "
-        f"the controller's model was re-fitted to that held drive ({changed}) and "
-        f"re-identified in {refit['seconds']:.2f} s (fitted_model.toml)",
-        file=sys.stderr,
-    )
+    for fit in result.get("model_fits") or []:
+        changed = ", ".join(
+            f"{name.split('.')[-1]} {c['from']:.4g} -> {c['to']:.4g}"
+            for name, c in fit["changed"].items()
+        )
+        why = fit["reason"].split(":")[0]
+        if fit["taken"]:
+            what = (
+                f"the controller's model was fitted to the run's record ({changed}; mean "
+                f"square residual {fit['chi2_before']:.3g} -> {fit['chi2_after']:.3g} in "
+                f"units of the sensor's noise) and re-identified in {fit['seconds']:.2f} s "
+                "(fitted_model.toml)"
+            )
+        else:
+            what = (
+                f"no candidate parameter explains the run's record (best: {changed or '-'}; "
+                f"mean square residual {fit['chi2_before']:.3g} -> {fit['chi2_after']:.3g}); "
+                "the model was kept"
+            )
+        note = f"frictionstage {command}: note: at cycle {fit['cycle']} {why}; {what}"
+        print(note, file=sys.stderr)
 
 
 def _cmd_track(args: argparse.Namespace) -> int:

@@ -44,6 +44,7 @@ from __future__ import annotations
 
 import math
 from abc import ABC, abstractmethod
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -143,10 +144,13 @@ def _mpc_settings(reduced: ReducedModel, tracking: bool) -> dict:
             return dict(horizon=hp, moves=hp, terminal=0.0, effort=1e-3)
         return dict(horizon=hp, moves=min(12, hp), terminal=4.0, effort=1e-3)
     # the stage stops within the cycle: deadbeat on the next cycle's pose (a move keeps a
-    # little effort weight, which damps a gain error; tracking follows the reference's own
-    # motion at full gain)
-    effort = 1e-4 if tracking else 0.05
-    return dict(horizon=1, moves=1, terminal=1.0, effort=effort)
+    # little effort weight, which damps a gain error, and aims at the rest position too;
+    # tracking follows the reference's own motion at full gain, and has no rest position
+    # to aim at: with a second tap, the push's carry-over into the next cycle, one would
+    # pull the stage back by that tap, a lag of the reference's step times its share)
+    if tracking:
+        return dict(horizon=1, moves=1, terminal=0.0, effort=1e-4)
+    return dict(horizon=1, moves=1, terminal=1.0, effort=0.05)
 
 
 # ---------------------------------------------------------------------- the controller
@@ -262,26 +266,31 @@ class PoseController(Controller):
         self._filters = self._gain_filters()
         self._phi: tuple[float, ...] | None = None
         self._k = -1
+        self._first = True
+        self._allocated: tuple | None = None
+        self._context: tuple = ((0.0, 0.0), None)
         self._holding = False
         self._last_u = (0.0, 0.0, 0.0)
         self._prev_u = (0.0, 0.0, 0.0)
         self._last_dirs = self.null_deg
 
-    def _gain_filters(self) -> list[_GainFilter]:
-        """The gain filters of a stage that stops within the cycle (x and y together,
-        theta), none for a coasting one."""
-        filters: list[_GainFilter] = []
+    def _gain_filters(self) -> dict[str, _GainFilter]:
+        """The gain filters of the groups of axes that stop within the cycle (x and y
+        together, theta), by group name; a group that coasts has none (its own observer
+        carries the tail, and the gain error with it)."""
+        filters: dict[str, _GainFilter] = {}
+        # the drift's prior: half a window a cycle (a load that moves the stage out of
+        # the window within two cycles; a larger one is learnt as well, it only takes a
+        # few cycles more, and a smaller prior keeps the noise out of the estimates)
+        # the gain is learnt from motions of a hundred windows and more
         if self.axes[0].adaptive:
-            # the drift's prior: half a window a cycle (a load that moves the stage out of
-            # the window within two cycles; a larger one is learnt as well, it only takes a
-            # few cycles more, and a smaller prior keeps the noise out of the estimates)
-            # the gain is learnt from motions of a hundred windows and more
-            filters = [
-                _GainFilter(self.axes[:2], self.uncertainty, 0.5 * self.window[0],
-                            100.0 * self.window[0]),
-                _GainFilter(self.axes[2:], self.uncertainty, 0.5 * self.window[2],
-                            100.0 * self.window[2]),
-            ]  # fmt: skip
+            filters["translation"] = _GainFilter(
+                self.axes[:2], self.uncertainty, 0.5 * self.window[0], 100.0 * self.window[0]
+            )
+        if self.axes[2].adaptive:
+            filters["rotation"] = _GainFilter(
+                self.axes[2:], self.uncertainty, 0.5 * self.window[2], 100.0 * self.window[2]
+            )
         return filters
 
     # ------------------------------------------------------------------ contract
@@ -300,8 +309,9 @@ class PoseController(Controller):
         self.fault_hold = None
         self._confirmed = False
         self._history = []
+        self._first = True
         self._held_reading = np.asarray(measured, dtype=float).copy()
-        for f in self._filters:
+        for f in self._filters.values():
             f.reset()
 
     def with_model(self, reduced: ReducedModel) -> PoseController:
@@ -317,6 +327,9 @@ class PoseController(Controller):
         k = len(readings) - 1
         self.reset(readings[0])
         for k0, held, wrench in history:
+            if k0 == 0 and held == 1:
+                # the first cycle from rest, in this model's units
+                wrench = tuple(self.model.start_gain * w for w in wrench)
             for j in range(k0, min(k0 + held, k)):
                 for i, ax in enumerate(self.axes):
                     ax.applied(float(wrench[i]))
@@ -325,6 +338,7 @@ class PoseController(Controller):
                 self._observe(readings[j + 1])
         self._history = [h for h in history if h[0] < k]
         self._k = k
+        self._first = k == 0
 
     @property
     def history(self) -> list:
@@ -338,18 +352,22 @@ class PoseController(Controller):
         axes = self.axes
         # the translation's cross-talk into the rotation (per radius of the stage)
         cross = 0.02 * math.hypot(axes[0].d_fir, axes[1].d_fir) / self.model.rho
-        if self._filters:
-            # a change of the drive leaves the elements ringing into the next contact:
-            # a few percent of the change, once (not a drift, not a gain)
-            pairs = zip(axes, self._last_u, self._prev_u, strict=True)
-            jump = [0.03 * ax.eventual * abs(a - b) for ax, a, b in pairs]
+        # a change of the drive leaves the elements ringing into the next contact: a few
+        # percent of the change, once (not a drift, not a gain)
+        pairs = zip(axes, self._last_u, self._prev_u, strict=True)
+        jump = [0.03 * ax.eventual * abs(a - b) for ax, a, b in pairs]
+        trans = self._filters.get("translation")
+        rot = self._filters.get("rotation")
+        if trans is not None:
             jt = jump[0] * jump[0] + jump[1] * jump[1]
-            trans, rot = self._filters
             trans.observe(measured[:2], (jt, jt))
+        else:
+            for i in range(2):
+                axes[i].observe(float(measured[i]))
+        if rot is not None:
             rot.observe(measured[2:], (cross * cross + jump[2] * jump[2],))
         else:
-            for i in range(3):
-                axes[i].observe(float(measured[i]), cross * cross if i == 2 else 0.0)
+            axes[2].observe(float(measured[2]), cross * cross)
 
     def describe(self) -> dict:
         return {
@@ -388,7 +406,13 @@ class PoseController(Controller):
             return self._give((0.0, 0.0, 0.0), self.null_deg, None, HOLD, 1)
         u = self._mpc(k, ref, fixed, final)
         centre = (axes[0].x, axes[1].x)
-        a = self.alloc.allocate(u, centre, self._phi, min_strength=self.min_strength)
+        # the run's first cycle from rest pushes start_gain times the warm model's tap
+        start = self.model.start_gain if self._first else 1.0
+        self._first = False
+        self._context = (centre, self._phi)
+        a = self.alloc.allocate(
+            [v / start for v in u], centre, self._phi, min_strength=self.min_strength
+        )
         dirs = tuple(math.degrees(p) for p in a.directions_rad)
         phase = COARSE if a.saturated else FINE
         hold = 1
@@ -406,7 +430,62 @@ class PoseController(Controller):
         if any(s < 1.0 for s in a.strengths):
             amps = tuple(self.model.amplitude_for_ratio(s) for s in a.strengths)
         self._phi = a.directions_rad
-        return self._give(a.wrench, dirs, amps, phase, hold)
+        # what the wrench does in the warm model's units (a held drive: its cycles after
+        # the first are warm); the history keeps the wrench given (see warm_start)
+        wrench = tuple(start * w for w in a.wrench) if hold == 1 else a.wrench
+        self._allocated = a.wrench
+        return self._give(wrench, dirs, amps, phase, hold, given=a.wrench)
+
+    #: Trials of :meth:`refine` a cycle, and the residual (a fraction of the window) that
+    #: ends them.
+    REFINE_TRIALS = 3
+    REFINE_TOLERANCE = 0.1
+
+    def refine(self, cmd: Command, predict: Callable[[tuple, tuple], np.ndarray]) -> Command:
+        """The command's directions corrected on a full model of the stage, so that it moves
+        the stage as far this cycle as the reduced model planned (a stage that stops within
+        the cycle, a fine command of one cycle; otherwise ``cmd`` itself).
+
+        The reduced model is linear in the wrench about the warm null; a large wrench, a
+        change of direction that rings into the next contact, the first cycle from rest or
+        a small gap make the true step differ by a few percent.  ``predict(directions,
+        amplitudes)`` gives the pose change a full model (in the plant's state, as far as
+        it knows) makes this cycle; Newton's method on the wrench, with the reduced model's
+        first tap as the derivative, brings it to the planned one.  The controller's
+        records stay those of the plan, which the stage then follows.
+        """
+        if cmd.hold != 1 or cmd.phase != FINE or self.coasting or self._allocated is None:
+            return cmd
+        axes = self.axes
+        want = np.array([ax.d_fir for ax in axes])
+        slope = np.array([ax.h[0] for ax in axes])
+        if not np.all(slope != 0.0):
+            return cmd
+        window = np.asarray(self.window)
+        centre, phi0 = self._context
+        u = np.array(self._allocated, dtype=float)
+        dirs, amps = cmd.directions_deg, cmd.amplitudes
+        best, best_miss = (dirs, amps), math.inf
+        for trial in range(self.REFINE_TRIALS):
+            miss = want - np.asarray(predict(dirs, amps), dtype=float)
+            score = float(np.max(np.abs(miss) / window))
+            if score < best_miss:
+                best, best_miss = (dirs, amps), score
+            if score <= self.REFINE_TOLERANCE or trial == self.REFINE_TRIALS - 1:
+                break
+            u = u + miss / slope
+            a = self.alloc.allocate(u, centre, phi0, min_strength=self.min_strength)
+            if a.saturated:
+                break
+            dirs = tuple(math.degrees(p) for p in a.directions_rad)
+            amps = self.full
+            if any(s < 1.0 for s in a.strengths):
+                amps = tuple(self.model.amplitude_for_ratio(s) for s in a.strengths)
+        dirs, amps = best
+        self._phi = tuple(math.radians(d) for d in dirs)
+        self._last_dirs = dirs
+        self._last_amps = tuple(float(v) for v in amps)
+        return Command(tuple(dirs), tuple(amps), 1, cmd.phase)
 
     def _after_hold(self, k: int, measured: np.ndarray, passed: int) -> None:
         """After a drive held for ``passed`` cycles: the observers restarted at the reading
@@ -420,23 +499,23 @@ class PoseController(Controller):
             predicted.append(ax.m * ax.eventual * u * passed)
             ax.reset(float(measured[i]), u, moved=predicted[i])
         start = self._held_from
-        if self._filters:
-            trans, rot = self._filters
-            ratios = {}
-            for name, raw in (
-                ("translation", trans.held(measured[:2], start[:2], predicted[:2])),
-                ("rotation", rot.held(measured[2:], start[2:], predicted[2:])),
-            ):
-                ratios[name] = raw
-                if raw is not None:
-                    self._confirmed = True
-                if raw is not None and not 1.0 / self.FAULT_RATIO < raw < self.FAULT_RATIO:
-                    self.fault = (
-                        f"the plant's {name} moved {raw:.3g} times what the controller's "
-                        f"model predicts for a held drive: the model does not describe "
-                        f"this plant (beyond {self.FAULT_RATIO:g} times); the drive was "
-                        f"switched off at cycle {k}"
-                    )
+        ratios = {}
+        for name, sl in (("translation", slice(0, 2)), ("rotation", slice(2, 3))):
+            f = self._filters.get(name)
+            if f is None:
+                continue
+            raw = f.held(measured[sl], start[sl], predicted[sl])
+            ratios[name] = raw
+            if raw is not None:
+                self._confirmed = True
+            if raw is not None and not 1.0 / self.FAULT_RATIO < raw < self.FAULT_RATIO:
+                self.fault = (
+                    f"the plant's {name} moved {raw:.3g} times what the controller's "
+                    f"model predicts for a held drive: the model does not describe "
+                    f"this plant (beyond {self.FAULT_RATIO:g} times); the drive was "
+                    f"switched off at cycle {k}"
+                )
+        if ratios:
             if self.fault is not None:
                 self.fault_hold = {
                     "start_cycle": k - passed,
@@ -517,14 +596,15 @@ class PoseController(Controller):
         s_of = _trapezoid(j, a_s, v_s)
         return start[None, :] + s_of[:, None] * delta[None, :]
 
-    def _give(self, wrench, dirs, amps, phase: int, hold: int) -> Command:
+    def _give(self, wrench, dirs, amps, phase: int, hold: int, given=None) -> Command:
         self._held_from = [ax.x for ax in self.axes]
         for i, ax in enumerate(self.axes):
             ax.applied(float(wrench[i]))
         self._prev_u = self._last_u
         self._last_u = tuple(float(v) for v in wrench)
         if self._k < self.HISTORY_CYCLES and self.fault is None:
-            self._history.append((self._k, int(hold), self._last_u))
+            kept = self._last_u if given is None else tuple(float(v) for v in given)
+            self._history.append((self._k, int(hold), kept))
         self._phase = phase
         if phase == HOLD:
             amplitudes = self.off if self.can_switch_off else self.full

@@ -14,6 +14,7 @@ import numpy as np
 import xarray as xr
 
 from frictionstage.control.controller import PHASES, Command, Controller, PoseController
+from frictionstage.control.loopfit import LoopIdentifier
 from frictionstage.control.loopsetup import (
     LoopSettings,
     PositionSensor,
@@ -24,7 +25,6 @@ from frictionstage.control.loopsetup import (
     loop_problems,
     make_controller,
 )
-from frictionstage.control.refit import _RefitOnFault
 from frictionstage.engine.integrate import LI_NEXT_SAMPLE
 from frictionstage.params import ParameterError, StageParameters
 from frictionstage.problem import Problem
@@ -57,6 +57,48 @@ class _Records:
         self.dirs[k] = last_dirs
         self.amps[k] = 0.0
         self.phase[k] = 2
+
+
+class _Shadow:
+    """The controller's full model run beside the plant on the same drive, from the same
+    start: what a cycle's command does to the stage as far as the model knows
+    (:meth:`~frictionstage.control.controller.PoseController.refine`, for tracking)."""
+
+    def __init__(self, model: Problem, period: float, initial_state: Any = None) -> None:
+        from frictionstage.stepping import Stepper
+
+        self.stepper = Stepper(model, initial_state=initial_state)
+        self.t0 = self.stepper.time
+        self.period = period
+
+    def predictor(self, k: int) -> Callable[[tuple, tuple], np.ndarray]:
+        """``predict(directions, amplitudes)``: the pose change over cycle ``k``."""
+        st = self.stepper
+        end = self.t0 + (k + 1) * self.period
+
+        def predict(dirs: tuple, amps: tuple) -> np.ndarray:
+            snap = st.snapshot()
+            before = st.pose
+            st.set_elliptical(dirs, amps)
+            st.advance_to(end)
+            moved = st.pose - before
+            st.restore(snap)
+            return moved
+
+        return predict
+
+    def advance(self, k: int, cycles: int, dirs: tuple, amps: tuple) -> None:
+        """Cycles ``k .. k + cycles - 1`` under this drive."""
+        self.stepper.set_elliptical(dirs, amps)
+        self.stepper.advance_to(self.t0 + (k + cycles) * self.period)
+
+    @classmethod
+    def replayed(cls, model: Problem, period: float, rec: _Records, k: int) -> _Shadow:
+        """A shadow on ``model`` (a fitted one) through the run's first ``k`` cycles."""
+        shadow = cls(model, period)
+        for j in range(k):
+            shadow.advance(j, 1, tuple(rec.dirs[j]), tuple(rec.amps[j]))
+        return shadow
 
 
 def _reference_table(
@@ -137,11 +179,17 @@ def run_closed_loop(
         The plant's states at the start (as :class:`~frictionstage.stepping.Stepper`
         takes them; default: at rest at the origin).
     refit : bool
-        When a :class:`~frictionstage.control.controller.PoseController` stops on a fault
-        (a held drive moved the plant ten times more or less than its model predicts), fit
-        the model's damping to that held drive (:func:`refit_damping`), re-identify, and go
-        on with a controller on the fitted model, warm-started from the run so far.  The
-        summary records it (``attrs["model_refit"]``).  Off: the drive stays off.
+        Identification inside the loop (:mod:`~frictionstage.control.loopfit`), for a
+        :class:`~frictionstage.control.controller.PoseController` from rest: at a few
+        cycles of the run and whenever the controller stops on a fault (a held drive moved
+        the plant ten times more or less than its model predicts), the model replays the
+        run's drive; where it disagrees with the sensor beyond the sensor's noise, the
+        candidate parameters that explain the record are fitted, the reduced model is
+        identified again, and the loop goes on with a controller on the fitted model,
+        warm-started from the run so far.  ``attrs["model_fits"]`` records every fit,
+        ``attrs["model_checks"]`` every check, ``attrs["model_refit"]`` the last fit
+        taken (with the fitted model).  Off: the model stays, and a fault switches the
+        drive off.
 
     Returns
     -------
@@ -176,11 +224,14 @@ def run_closed_loop(
     report, close_bar = _progress(progress, n_cycles)
     on_fault = None
     if refit and isinstance(controller, PoseController) and initial_state is None:
-        on_fault = _RefitOnFault(model_p, settings, rec)
+        on_fault = LoopIdentifier(model_p, settings, sensor, rec)
+    shadow = None
+    if tracking and isinstance(controller, PoseController) and not controller.coasting:
+        shadow = _Shadow(model_p, period, initial_state)
     try:
         k, pose, measured, stopped, last_dirs, controller = _loop(
             stepper, controller, sensor, rng, rec, target, table, horizon, win, n_cycles,
-            hold_cycles, period, t0, pose, measured, report, on_fault,
+            hold_cycles, period, t0, pose, measured, report, on_fault, shadow,
         )  # fmt: skip
     finally:
         close_bar()
@@ -192,8 +243,12 @@ def run_closed_loop(
         _run_attributes(settings, window, sensor, controller, plant_p, model_p, stepper)
     )
     ds.attrs["wall_time_s"] = time.perf_counter() - start_wall
-    if on_fault is not None and on_fault.refits:
-        ds.attrs["model_refit"] = json.dumps(on_fault.refits[0], default=float)
+    if on_fault is not None:
+        ds.attrs["model_checks"] = json.dumps(on_fault.checks, default=float)
+        ds.attrs["model_fits"] = json.dumps(on_fault.fits, default=float)
+        taken = [f for f in on_fault.fits if f["taken"]]
+        if taken:
+            ds.attrs["model_refit"] = json.dumps(taken[-1], default=float)
     return ds
 
 
@@ -270,10 +325,13 @@ def _progress(progress: Any, total: int):
 
 
 def _loop(stepper, controller, sensor, rng, rec, target, table, horizon, win, n_cycles,
-          hold_cycles, period, t0, pose, measured, progress, on_fault=None):  # fmt: skip
+          hold_cycles, period, t0, pose, measured, progress, on_fault=None,
+          shadow=None):  # fmt: skip
     """The cycles of :func:`run_closed_loop`; returns (rows - 1, last pose, last reading,
-    stopped by the hold, last directions, the controller at the end).  ``on_fault(ctrl,
-    k)``: a controller to go on with after a fault, or None."""
+    stopped by the hold, last directions, the controller at the end).  ``on_fault``: a
+    :class:`~frictionstage.control.loopfit.LoopIdentifier` (or None), asked at the start
+    of a cycle it is due and after a fault for a controller to go on with.  ``shadow``: a
+    :class:`_Shadow` the controller's fine commands are refined on (tracking), or None."""
     from frictionstage.stepping import Sampler
 
     wx, wy, wt = (float(v) for v in win)
@@ -300,18 +358,33 @@ def _loop(stepper, controller, sensor, rng, rec, target, table, horizon, win, n_
         if hold_cycles is not None and streak > hold_cycles:
             stopped = True
             break
-        rows = target if target is not None else table[k : k + horizon + 1]
-        cmd: Command = controller.command(k, measured, rows)
-        if on_fault is not None and getattr(controller, "fault", None) is not None:
+        if on_fault is not None and on_fault.due(k, False):
             replacement = on_fault(controller, k)
-            on_fault = None
             if replacement is not None:
                 controller = replacement
+                shadow = _rebuilt(shadow, on_fault, controller, period, rec, k)
+                # a controller on a fitted model may look further ahead (one that coasts)
+                horizon = max(1, int(getattr(controller, "horizon", 2)))
+        rows = target if target is not None else table[k : k + horizon + 1]
+        cmd: Command = controller.command(k, measured, rows)
+        if getattr(controller, "fault", None) is not None and on_fault is not None:
+            replacement = on_fault(controller, k, True) if on_fault.due(k, True) else None
+            identifier, on_fault = on_fault, None  # one answer to a fault: the drive stays off
+            if replacement is not None:
+                controller = replacement
+                shadow = _rebuilt(shadow, identifier, controller, period, rec, k)
+                horizon = max(1, int(getattr(controller, "horizon", 2)))
+                if target is None:
+                    rows = table[k : k + horizon + 1]
                 cmd = controller.command(k, measured, rows)
+        if shadow is not None:
+            cmd = controller.refine(cmd, shadow.predictor(k))
         m = max(1, min(int(cmd.hold), n_cycles - k))
         dirs = cmd.directions_deg
         amps = cmd.amplitudes
         stepper.set_elliptical(dirs, amps)
+        if shadow is not None:
+            shadow.advance(k, m, dirs, amps)
         before = stepper.contact_starts
         if m == 1:
             stepper.advance_to(t0 + (k + 1) * period)
@@ -364,6 +437,14 @@ def _loop(stepper, controller, sensor, rng, rec, target, table, horizon, win, n_
         if progress is not None:
             progress(k, n_cycles)
     return k, pose, measured, stopped, last_dirs, controller
+
+
+def _rebuilt(shadow, identifier, controller, period: float, rec: _Records, k: int):
+    """The shadow after a fit taken at cycle ``k``: the fitted model through the run so far
+    (none if there was none, or the new controller's model coasts)."""
+    if shadow is None or getattr(controller, "coasting", True):
+        return None
+    return _Shadow.replayed(identifier.model, period, rec, k)
 
 
 def _dataset(rec: _Records, n: int, period: float, n_act: int) -> xr.Dataset:
