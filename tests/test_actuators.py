@@ -56,6 +56,7 @@ def test_four_equal_actuators_push_like_three_of_them(thesis):
     assert float(four.x_m[-1]) > float(three.x_m[-1])  # more push, same bearings
 
 
+@pytest.mark.slow  # compiles the 5-actuator general core
 def test_five_irregular_actuators_close_the_energy_balance(thesis):
     params = thesis.replace(
         actuator_angles_deg=(5, 80, 150, 230, 300), actuator_radii=(0.07, 0.09, 0.08, 0.085, 0.06)

@@ -102,6 +102,7 @@ def test_ramped_drive_is_the_elliptical_drive_scaled_by_its_ramp(plugin, thesis)
     assert not drive.supports(STEERABLE)
 
 
+@pytest.mark.slow  # compiles the plugin law's and drive's cores
 def test_stribeck_with_equal_levels_is_the_regularized_law(plugin_problem):
     same = plugin_problem.with_values(
         {"model.friction": {"law": "stribeck", "mu_k": 0.2, "mu_s": 0.2, "v_reg": 1e-6}}
@@ -119,6 +120,7 @@ def test_stribeck_with_equal_levels_is_the_regularized_law(plugin_problem):
 
 
 # ---------------------------------------------------------------------- the command line
+@pytest.mark.slow  # compiles the plugin law's and drive's cores
 def test_simulate_with_plugins_and_again_from_its_own_output(tmp_path):
     first = cli("simulate", "--params", PROBLEM, "--out", tmp_path / "a", cwd=tmp_path)
     assert first.returncode == 0, first.stderr
@@ -149,6 +151,7 @@ def test_simulate_with_plugins_and_again_from_its_own_output(tmp_path):
     assert "Traceback" not in unknown.stderr
 
 
+@pytest.mark.slow  # compiles the plugin law's and drive's cores
 def test_study_with_plugins_on_the_local_pool_and_on_dask(tmp_path):
     import xarray as xr
 
@@ -189,6 +192,7 @@ def test_study_with_plugins_on_the_local_pool_and_on_dask(tmp_path):
     assert local.peak_speed_m_s.values[1] > local.peak_speed_m_s.values[0] > 0
 
 
+@pytest.mark.slow  # compiles the plugin law's and drive's cores
 def test_move_with_the_plugin_law_as_the_plant(tmp_path):
     run = cli(
         "move", "--plugin", PLUGIN, "--friction", "stribeck", "--to", "2e-6", "1e-6", "0",
@@ -201,6 +205,7 @@ def test_move_with_the_plugin_law_as_the_plant(tmp_path):
 
 
 # ---------------------------------------------------------------------- stepping and FMU
+@pytest.mark.slow  # compiles the plugin law's and drive's cores
 def test_stepper_and_fmu_take_the_plugin_drive(plugin_problem):
     from frictionstage.fmu import StageFmu
     from frictionstage.stepping import Stepper

@@ -91,6 +91,7 @@ def test_the_law_is_registered_for_the_cli_and_the_docs():
     assert "`dahl`" in laws_table() and "dahl_x" in laws_table()
 
 
+@pytest.mark.slow  # compiles the Dahl law's core
 def test_simulate_with_dahl_equals_lugre_without_damping(dahl_problem):
     ds = simulate(dahl_problem, 3e-3)
     assert [n for n in ds.state.values if str(n).startswith("dahl_")] == [
@@ -114,6 +115,7 @@ def test_simulate_with_dahl_equals_lugre_without_damping(dahl_problem):
     )
 
 
+@pytest.mark.slow  # compiles the Dahl law's core
 def test_batch_run_with_dahl(dahl_problem):
     from frictionstage.sweep import grid, simulate_batch
 
@@ -125,6 +127,7 @@ def test_batch_run_with_dahl(dahl_problem):
     assert float(ds.x_m[1]) == float(direct.x_m[-1])
 
 
+@pytest.mark.slow  # compiles the Dahl law's core
 def test_closed_loop_move_on_a_dahl_plant(dahl_problem):
     import json
 

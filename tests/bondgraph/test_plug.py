@@ -32,6 +32,7 @@ def test_bondgraph_model_agrees_with_the_reference(thesis, name):
     assert int(ds.solver_statistics.sel(statistic="free_flight_phases")) == 0
 
 
+@pytest.mark.slow  # compiles the exact-kinematics graph core
 def test_exact_kinematics_graph_equals_the_hand_model(thesis):
     drive = EllipticalDrive((90, 210, 330))
     base = Problem(parameters=thesis, drive=drive).with_values(

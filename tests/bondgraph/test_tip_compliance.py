@@ -25,6 +25,7 @@ def test_derived_without_hand_equations(tip_model):
     assert tip_model.structure_power == 0
 
 
+@pytest.mark.slow  # compiles the tip-compliance graph core
 def test_the_tip_sticks_below_the_friction_limit_and_slips_above(tip_model, thesis):
     cm = compile_model(tip_model)
     par = tip_model.parameter_values(thesis, k_tip=2e6, b_tip=20.0)
