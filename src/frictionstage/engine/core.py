@@ -120,9 +120,6 @@ TEMPLATE_MODULES = {
         "_finish",
         "_end_from_step",
         "free_flight_phase",
-        "_v1",
-        "_v2",
-        "_v3",
         "unpack_loop",
         "advance_loop",
         "advance",
@@ -174,11 +171,9 @@ SHARED = (
 #: small helpers called in inner loops.  The others are functions of their own, taking
 #: arrays and scalars.
 INLINED = (
-    "advance_loop",
+    # advance_loop is called, not inlined: inlined, it cost about 10 % more compile time
+    # for the same speed
     "unpack_loop",
-    "_v1",
-    "_v2",
-    "_v3",
     "free_flight_phase",
     "dop853_step",
     "contact_candidates",

@@ -309,53 +309,120 @@ def pack_loop(state, end, ws, first=()):
     return Packed(*bufs, table), new_state, new_end, new_ws, tuple(prefix)
 
 
-def _v1(buf, t, k):  # pragma: no cover - compiled
-    return buf[t[k, 0] : t[k, 1]]
-
-
-def _v2(buf, t, k):  # pragma: no cover - compiled
-    return buf[t[k, 0] : t[k, 1]].reshape((t[k, 2], t[k, 3]))
-
-
-def _v3(buf, t, k):  # pragma: no cover - compiled
-    return buf[t[k, 0] : t[k, 1]].reshape((t[k, 2], t[k, 3], t[k, 4]))
-
-
 def unpack_loop(p):  # pragma: no cover - compiled
-    """The state, end state and workspace of :data:`Packed` buffers (the rows of
-    :func:`loop_arrays`; a test checks them against :func:`pack_loop`)."""
+    """The state, end state and workspace of :data:`Packed` buffers: row ``k`` of the
+    table is array ``k`` of :func:`loop_arrays` (a test checks them against
+    :func:`pack_loop`).  Written out, without helper calls: numba inlines a helper by
+    typing it again at every call site, which for these 66 views cost more compile time
+    than the whole loop."""
     f = p.f
     c = p.c
     i = p.i
+    b = p.b
     t = p.table
-    state = State(_v1(f, t, 0), _v1(f, t, 1), _v1(i, t, 2))
-    end = End(_v1(f, t, 3), _v1(i, t, 4))
-    rk = RkWork(_v2(f, t, 5), _v1(f, t, 6), _v1(f, t, 7), _v2(f, t, 8), _v1(f, t, 9),
-                _v1(f, t, 10), _v1(f, t, 11))  # fmt: skip
-    ev = EventWork(_v1(p.b, t, 12), _v1(f, t, 13), _v1(f, t, 14), _v2(f, t, 15),
-                   _v2(f, t, 16), _v1(i, t, 17), _v2(f, t, 18), _v1(f, t, 19),
-                   _v1(i, t, 20))  # fmt: skip
+    a0 = f[t[0, 0] : t[0, 1]]
+    a1 = f[t[1, 0] : t[1, 1]]
+    a2 = i[t[2, 0] : t[2, 1]]
+    state = State(a0, a1, a2)
+    a3 = f[t[3, 0] : t[3, 1]]
+    a4 = i[t[4, 0] : t[4, 1]]
+    end = End(a3, a4)
+    a5 = f[t[5, 0] : t[5, 1]].reshape((t[5, 2], t[5, 3]))
+    a6 = f[t[6, 0] : t[6, 1]]
+    a7 = f[t[7, 0] : t[7, 1]]
+    a8 = f[t[8, 0] : t[8, 1]].reshape((t[8, 2], t[8, 3]))
+    a9 = f[t[9, 0] : t[9, 1]]
+    a10 = f[t[10, 0] : t[10, 1]]
+    a11 = f[t[11, 0] : t[11, 1]]
+    rk = RkWork(a5, a6, a7, a8, a9, a10, a11)
+    a12 = b[t[12, 0] : t[12, 1]]
+    a13 = f[t[13, 0] : t[13, 1]]
+    a14 = f[t[14, 0] : t[14, 1]]
+    a15 = f[t[15, 0] : t[15, 1]].reshape((t[15, 2], t[15, 3]))
+    a16 = f[t[16, 0] : t[16, 1]].reshape((t[16, 2], t[16, 3]))
+    a17 = i[t[17, 0] : t[17, 1]]
+    a18 = f[t[18, 0] : t[18, 1]].reshape((t[18, 2], t[18, 3]))
+    a19 = f[t[19, 0] : t[19, 1]]
+    a20 = i[t[20, 0] : t[20, 1]]
+    ev = EventWork(a12, a13, a14, a15, a16, a17, a18, a19, a20)
+    a21 = f[t[21, 0] : t[21, 1]].reshape((t[21, 2], t[21, 3], t[21, 4]))
+    a22 = f[t[22, 0] : t[22, 1]].reshape((t[22, 2], t[22, 3], t[22, 4]))
+    a23 = f[t[23, 0] : t[23, 1]].reshape((t[23, 2], t[23, 3]))
+    a24 = f[t[24, 0] : t[24, 1]]
+    a25 = c[t[25, 0] : t[25, 1]]
+    a26 = c[t[26, 0] : t[26, 1]].reshape((t[26, 2], t[26, 3]))
+    a27 = c[t[27, 0] : t[27, 1]].reshape((t[27, 2], t[27, 3]))
+    a28 = c[t[28, 0] : t[28, 1]].reshape((t[28, 2], t[28, 3]))
+    a29 = c[t[29, 0] : t[29, 1]].reshape((t[29, 2], t[29, 3]))
+    a30 = f[t[30, 0] : t[30, 1]]
+    a31 = f[t[31, 0] : t[31, 1]]
+    a32 = f[t[32, 0] : t[32, 1]]
+    a33 = c[t[33, 0] : t[33, 1]]
+    a34 = c[t[34, 0] : t[34, 1]]
+    a35 = c[t[35, 0] : t[35, 1]]
+    a36 = c[t[36, 0] : t[36, 1]].reshape((t[36, 2], t[36, 3]))
+    a37 = c[t[37, 0] : t[37, 1]].reshape((t[37, 2], t[37, 3]))
+    a38 = f[t[38, 0] : t[38, 1]]
+    a39 = f[t[39, 0] : t[39, 1]]
+    a40 = f[t[40, 0] : t[40, 1]]
+    a41 = f[t[41, 0] : t[41, 1]]
+    a42 = f[t[42, 0] : t[42, 1]]
+    a43 = f[t[43, 0] : t[43, 1]]
+    a44 = c[t[44, 0] : t[44, 1]]
+    a45 = c[t[45, 0] : t[45, 1]]
+    a46 = f[t[46, 0] : t[46, 1]]
     ff = FreeFlightWork(
-        _v3(f, t, 21), _v3(f, t, 22), _v2(f, t, 23), _v1(f, t, 24),  # h_sin h_cos h_off h_w
-        _v1(c, t, 25), _v2(c, t, 26), _v2(c, t, 27), _v2(c, t, 28), _v2(c, t, 29),  # lam..ga
-        _v1(f, t, 30), _v1(f, t, 31), _v1(f, t, 32),  # zc q gc
-        _v1(c, t, 33), _v1(c, t, 34), _v1(c, t, 35), _v2(c, t, 36), _v2(c, t, 37),  # mu..iconj
-        _v1(f, t, 38), _v1(f, t, 39), _v1(f, t, 40), _v1(f, t, 41), _v1(f, t, 42),
-        _v1(f, t, 43),  # gprev dprev gnow dnow lo hi
-        _v1(c, t, 44), _v1(c, t, 45), _v1(f, t, 46),  # ew mw y0
-    )  # fmt: skip
-    last = LastStep(_v1(f, t, 47), _v1(i, t, 48))
-    ls_f = _v1(f, t, 49)
-    ls_i = _v1(i, t, 50)
+        a21,
+        a22,
+        a23,
+        a24,
+        a25,
+        a26,
+        a27,
+        a28,
+        a29,
+        a30,
+        a31,
+        a32,
+        a33,
+        a34,
+        a35,
+        a36,
+        a37,
+        a38,
+        a39,
+        a40,
+        a41,
+        a42,
+        a43,
+        a44,
+        a45,
+        a46,
+    )
+    a47 = f[t[47, 0] : t[47, 1]]
+    a48 = i[t[48, 0] : t[48, 1]]
+    last = LastStep(a47, a48)
+    ls_f = f[t[49, 0] : t[49, 1]]
+    ls_i = i[t[50, 0] : t[50, 1]]
     if STAGE_FAST:
-        rw = _v1(f, t, 51)
+        rw = f[t[51, 0] : t[51, 1]]
     else:
-        rw = RhsWork(
-            _v2(f, t, 51), _v3(f, t, 52), _v2(f, t, 53), _v2(f, t, 54),  # volts jac lever arm
-            _v1(f, t, 55), _v1(f, t, 56), _v1(f, t, 57), _v1(f, t, 58), _v1(f, t, 59),
-            _v1(f, t, 60), _v1(f, t, 61), _v1(f, t, 62),  # fx fy fz dvx dvy stored viscous acc
-            _v1(i, t, 63), _v2(f, t, 64), _v1(f, t, 65),  # stick index, matrix, rhs
-        )  # fmt: skip
+        r0 = f[t[51, 0] : t[51, 1]].reshape((t[51, 2], t[51, 3]))
+        r1 = f[t[52, 0] : t[52, 1]].reshape((t[52, 2], t[52, 3], t[52, 4]))
+        r2 = f[t[53, 0] : t[53, 1]].reshape((t[53, 2], t[53, 3]))
+        r3 = f[t[54, 0] : t[54, 1]].reshape((t[54, 2], t[54, 3]))
+        r4 = f[t[55, 0] : t[55, 1]]
+        r5 = f[t[56, 0] : t[56, 1]]
+        r6 = f[t[57, 0] : t[57, 1]]
+        r7 = f[t[58, 0] : t[58, 1]]
+        r8 = f[t[59, 0] : t[59, 1]]
+        r9 = f[t[60, 0] : t[60, 1]]
+        r10 = f[t[61, 0] : t[61, 1]]
+        r11 = f[t[62, 0] : t[62, 1]]
+        r12 = i[t[63, 0] : t[63, 1]]
+        r13 = f[t[64, 0] : t[64, 1]].reshape((t[64, 2], t[64, 3]))
+        r14 = f[t[65, 0] : t[65, 1]]
+        rw = RhsWork(r0, r1, r2, r3, r4, r5, r6, r7, r8, r9, r10, r11, r12, r13, r14)
     return state, end, Workspace(rk, ev, rw, ff, last, ls_f, ls_i)
 
 
