@@ -512,10 +512,7 @@ def run(
         for k, (span, seg_drive) in enumerate(segments):
             t_stop = t0 + duration if k == len(segments) - 1 else t_start + span
             if k > 0 and seg_drive is not None:
-                # the drive changes at the boundary; the samples go on on the same grid
-                next_sample = int(stepper._ws.ls_i[LI_NEXT_SAMPLE])
-                stepper.set_drive(seg_drive)
-                stepper._ws.ls_i[LI_NEXT_SAMPLE] = next_sample
+                stepper.set_drive(seg_drive)  # at the boundary; the samples keep their grid
             done = t_start - t0
             seg_report = None if report is None else _Offset(report, done)
             stepper.advance_to(t_stop, sampler=sampler, progress=seg_report)

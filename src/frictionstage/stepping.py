@@ -61,7 +61,6 @@ from frictionstage.engine.integrate import (
     Output,
     State,
     make_workspace,
-    pack_loop,
 )
 from frictionstage.engine.layout import (
     EV_CONTACT_START,
@@ -408,10 +407,9 @@ class Stepper:
         # same arrays on every call)
         self._state = State(y, self._f, mode)
         self._end = End(self._y_end, self._mode_end)
-        self._pack()
         self._out = Output(self._dummy_t, self._dummy_y, self._dummy_mode, self._ev_t,
                            self._ev_j, self._ev_kind, self._stats)  # fmt: skip
-        self._core.advance(t0, self._cfg, self._packed, self._out)
+        self._core.advance(self._state, self._end, t0, self._cfg, self._ws, self._out)
         self._setup_cpu_s = self._core.compile_s + self._core.load_s - spent_before
         # the loop called without numba's dispatch, per kind of call (with samples or not);
         # every argument is an array or tuple this stepper made, so the types are fixed
@@ -704,7 +702,7 @@ class Stepper:
             steps_before = int(stats[SS_STEPS] + stats[SS_REJECTED])
             if max_steps - steps_before < STEP_BUDGET:
                 cfg = cfg._replace(step_budget=max(max_steps - steps_before + 1, 1))
-            args = (t_end, cfg, self._packed, out)
+            args = (self._state, self._end, t_end, cfg, self._ws, out)
             if advance is None:
                 status, n_out, n_ev = core.advance(*args)
                 advance = core.typed_entry("advance", args)
@@ -736,31 +734,17 @@ class Stepper:
             if owned:
                 meter.close()
 
-    def _pack(self) -> None:
-        """Pack the integrator's state, end state and workspace into the buffers the
-        compiled loop takes (:func:`~frictionstage.engine.integrate.pack_loop`); the arrays
-        :meth:`advance_to` changes come first in each, so :meth:`_loop_state` saves them
-        in a few copies."""
-        ws = self._ws
-        changed = [a for name, a in self._state_arrays().items() if name != "stats"]
-        packed, state, end, ws, prefix = pack_loop(
-            self._state, self._end, ws, first=[*changed, ws.ev.starts]
-        )
-        self._packed, self._state, self._end, self._ws = packed, state, end, ws
-        self._y, self._f, self._mode = state
-        self._y_end, self._mode_end = end
-        self._prefix = prefix
-
     def _loop_state(self) -> tuple:
         """Copies of everything :meth:`advance_to` changes (for :meth:`_put_loop_state`),
-        into buffers kept with the workspace (a per-cycle caller pays about a microsecond:
-        the leading part of each packed buffer, :meth:`_pack`, and the statistics)."""
+        into buffers kept with the workspace (a per-cycle caller pays a few microseconds)."""
         backup = self.__dict__.get("_backup")
-        if backup is None or backup[0] is not self._packed:
-            p = self._packed
-            arrays = [buf[:n] for buf, n in zip(p[:4], self._prefix, strict=True) if n]
-            arrays.append(self._stats)
-            backup = (p, [(a, np.empty_like(a)) for a in arrays])
+        if backup is None or backup[0] is not self._ws:
+            ws = self._ws
+            free = [getattr(ws.ff, name) for name in _FREE_PHASE_FIELDS]
+            arrays = [self._y, self._f, self._mode, self._y_end, self._mode_end, self._stats,
+                      ws.ls_f, ws.ls_i, ws.last.y_prev, ws.last.mode_prev, ws.rk.F,
+                      ws.ev.starts, *free]  # fmt: skip
+            backup = (ws, [(a, np.empty_like(a)) for a in arrays])
             self._backup = backup
         for target, copy in backup[1]:
             copy[...] = target
@@ -919,11 +903,12 @@ class Stepper:
             comp.harmonic.sin_amplitude.shape != self._ws.ff.h_sin.shape
         ):
             starts = self._ws.ev.starts
+            next_sample = int(self._ws.ls_i[LI_NEXT_SAMPLE])  # samples go on on their grid
             self._ws = make_workspace(
                 self.layout.n_total, self.layout.n_actuators, comp.harmonic, self._config.fast
             )
             self._ws.ev.starts[...] = starts
-            self._pack()
+            self._ws.ls_i[LI_NEXT_SAMPLE] = next_sample
             self._restore_loop_scalars()
         elif comp.harmonic is not None:
             self._ws.ff.h_sin[...] = comp.harmonic.sin_amplitude

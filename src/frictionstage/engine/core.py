@@ -120,8 +120,6 @@ TEMPLATE_MODULES = {
         "_finish",
         "_end_from_step",
         "free_flight_phase",
-        "unpack_loop",
-        "advance_loop",
         "advance",
         "evaluate_rhs",
     ),
@@ -171,9 +169,6 @@ SHARED = (
 #: small helpers called in inner loops.  The others are functions of their own, taking
 #: arrays and scalars.
 INLINED = (
-    # advance_loop is called, not inlined: inlined, it cost about 10 % more compile time
-    # for the same speed
-    "unpack_loop",
     "free_flight_phase",
     "dop853_step",
     "contact_candidates",

@@ -61,7 +61,6 @@ from frictionstage.engine.events import (
     switch_modes,
 )
 from frictionstage.engine.freeflight import (
-    FreeFlightWork,
     free_prepare,
     free_scan,
     free_state,
@@ -84,7 +83,7 @@ from frictionstage.engine.layout import (
     ST_STEP_BUDGET,
     ST_STEP_TOO_SMALL,
 )
-from frictionstage.engine.model import RHS, STAGE_FAST, STICK
+from frictionstage.engine.model import RHS, STICK
 
 __all__ = [
     "LoopConfig",
@@ -93,8 +92,6 @@ __all__ = [
     "End",
     "Output",
     "make_workspace",
-    "Packed",
-    "pack_loop",
     "LOOP_FLOATS",
     "LOOP_INTS",
 ]
@@ -246,186 +243,6 @@ def make_workspace(n_states: int, n_actuators: int, harmonic=None, fast: bool = 
     )
 
 
-Packed = namedtuple("Packed", ["f", "c", "i", "b", "table"])
-"""The integrator's :data:`State`, its :data:`End` state and its :data:`Workspace` as the
-compiled entry point takes them: one buffer per dtype (float64, complex128, int64, bool)
-and a table whose row ``k`` gives array ``k`` of :func:`loop_arrays` as ``(start, stop,
-shape[0], shape[1], shape[2], dtype)`` in its buffer.  The Python side works on views of
-the buffers (:func:`pack_loop`); the entry point (:func:`advance`) makes the same views
-(:func:`unpack_loop`).  Numba unboxes every array a call passes (about 0.15 us each, some
-60 arrays), so a per-cycle caller passes five instead."""
-
-_PACK_DTYPES = tuple(np.dtype(d) for d in (np.float64, np.complex128, np.int64, np.bool_))
-
-
-def loop_arrays(state, end, ws) -> list:
-    """The arrays of a state, end state and workspace in the order of :data:`Packed`'s
-    table (the right-hand side's workspace last: its size differs between models)."""
-    rw = list(ws.rw) if isinstance(ws.rw, tuple) else [ws.rw]
-    return [*state, *end, *ws.rk, *ws.ev, *ws.ff, *ws.last, ws.ls_f, ws.ls_i, *rw]
-
-
-def pack_loop(state, end, ws, first=()):
-    """Pack ``state``, ``end`` and ``ws`` into one buffer per dtype (copying their values).
-
-    Returns the :data:`Packed` buffers, the state, end state and workspace rebuilt as views
-    of them, and per buffer the length of its leading part that holds the arrays of
-    ``first`` (by identity; each buffer holds them first, so that copying those prefixes
-    saves them).
-    """
-    arrays = loop_arrays(state, end, ws)
-    wanted = {id(a) for a in first}
-    order = sorted(range(len(arrays)), key=lambda k: id(arrays[k]) not in wanted)
-    sizes = [0] * len(_PACK_DTYPES)
-    table = np.zeros((len(arrays), 6), dtype=np.int64)
-    prefix = [0] * len(_PACK_DTYPES)
-    for k in order:
-        a = arrays[k]
-        if a.dtype not in _PACK_DTYPES or a.ndim > 3:
-            raise TypeError(f"loop array {k}: cannot pack {a.dtype} of {a.ndim} dimensions")
-        d = _PACK_DTYPES.index(a.dtype)
-        shape = (*a.shape, 1, 1, 1)[:3]
-        table[k] = (sizes[d], sizes[d] + a.size, *shape, d)
-        sizes[d] += a.size
-        if id(a) in wanted:
-            prefix[d] = sizes[d]
-    bufs = [np.zeros(max(n, 1), dtype=dt) for n, dt in zip(sizes, _PACK_DTYPES, strict=True)]
-    views = []
-    for k, a in enumerate(arrays):
-        start, stop, _, _, _, d = table[k]
-        v = bufs[d][start:stop].reshape(a.shape)
-        v[...] = a
-        views.append(v)
-    it = iter(views)
-
-    def take(group):
-        return type(group)(*(next(it) for _ in group))
-
-    new_state, new_end = take(state), take(end)
-    rk, ev, ff, last = take(ws.rk), take(ws.ev), take(ws.ff), take(ws.last)
-    ls_f, ls_i = next(it), next(it)
-    rw = take(ws.rw) if isinstance(ws.rw, tuple) else next(it)
-    new_ws = Workspace(rk=rk, ev=ev, rw=rw, ff=ff, last=last, ls_f=ls_f, ls_i=ls_i)
-    return Packed(*bufs, table), new_state, new_end, new_ws, tuple(prefix)
-
-
-def unpack_loop(p):  # pragma: no cover - compiled
-    """The state, end state and workspace of :data:`Packed` buffers: row ``k`` of the
-    table is array ``k`` of :func:`loop_arrays` (a test checks them against
-    :func:`pack_loop`).  Written out, without helper calls: numba inlines a helper by
-    typing it again at every call site, which for these 66 views cost more compile time
-    than the whole loop."""
-    f = p.f
-    c = p.c
-    i = p.i
-    b = p.b
-    t = p.table
-    a0 = f[t[0, 0] : t[0, 1]]
-    a1 = f[t[1, 0] : t[1, 1]]
-    a2 = i[t[2, 0] : t[2, 1]]
-    state = State(a0, a1, a2)
-    a3 = f[t[3, 0] : t[3, 1]]
-    a4 = i[t[4, 0] : t[4, 1]]
-    end = End(a3, a4)
-    a5 = f[t[5, 0] : t[5, 1]].reshape((t[5, 2], t[5, 3]))
-    a6 = f[t[6, 0] : t[6, 1]]
-    a7 = f[t[7, 0] : t[7, 1]]
-    a8 = f[t[8, 0] : t[8, 1]].reshape((t[8, 2], t[8, 3]))
-    a9 = f[t[9, 0] : t[9, 1]]
-    a10 = f[t[10, 0] : t[10, 1]]
-    a11 = f[t[11, 0] : t[11, 1]]
-    rk = RkWork(a5, a6, a7, a8, a9, a10, a11)
-    a12 = b[t[12, 0] : t[12, 1]]
-    a13 = f[t[13, 0] : t[13, 1]]
-    a14 = f[t[14, 0] : t[14, 1]]
-    a15 = f[t[15, 0] : t[15, 1]].reshape((t[15, 2], t[15, 3]))
-    a16 = f[t[16, 0] : t[16, 1]].reshape((t[16, 2], t[16, 3]))
-    a17 = i[t[17, 0] : t[17, 1]]
-    a18 = f[t[18, 0] : t[18, 1]].reshape((t[18, 2], t[18, 3]))
-    a19 = f[t[19, 0] : t[19, 1]]
-    a20 = i[t[20, 0] : t[20, 1]]
-    ev = EventWork(a12, a13, a14, a15, a16, a17, a18, a19, a20)
-    a21 = f[t[21, 0] : t[21, 1]].reshape((t[21, 2], t[21, 3], t[21, 4]))
-    a22 = f[t[22, 0] : t[22, 1]].reshape((t[22, 2], t[22, 3], t[22, 4]))
-    a23 = f[t[23, 0] : t[23, 1]].reshape((t[23, 2], t[23, 3]))
-    a24 = f[t[24, 0] : t[24, 1]]
-    a25 = c[t[25, 0] : t[25, 1]]
-    a26 = c[t[26, 0] : t[26, 1]].reshape((t[26, 2], t[26, 3]))
-    a27 = c[t[27, 0] : t[27, 1]].reshape((t[27, 2], t[27, 3]))
-    a28 = c[t[28, 0] : t[28, 1]].reshape((t[28, 2], t[28, 3]))
-    a29 = c[t[29, 0] : t[29, 1]].reshape((t[29, 2], t[29, 3]))
-    a30 = f[t[30, 0] : t[30, 1]]
-    a31 = f[t[31, 0] : t[31, 1]]
-    a32 = f[t[32, 0] : t[32, 1]]
-    a33 = c[t[33, 0] : t[33, 1]]
-    a34 = c[t[34, 0] : t[34, 1]]
-    a35 = c[t[35, 0] : t[35, 1]]
-    a36 = c[t[36, 0] : t[36, 1]].reshape((t[36, 2], t[36, 3]))
-    a37 = c[t[37, 0] : t[37, 1]].reshape((t[37, 2], t[37, 3]))
-    a38 = f[t[38, 0] : t[38, 1]]
-    a39 = f[t[39, 0] : t[39, 1]]
-    a40 = f[t[40, 0] : t[40, 1]]
-    a41 = f[t[41, 0] : t[41, 1]]
-    a42 = f[t[42, 0] : t[42, 1]]
-    a43 = f[t[43, 0] : t[43, 1]]
-    a44 = c[t[44, 0] : t[44, 1]]
-    a45 = c[t[45, 0] : t[45, 1]]
-    a46 = f[t[46, 0] : t[46, 1]]
-    ff = FreeFlightWork(
-        a21,
-        a22,
-        a23,
-        a24,
-        a25,
-        a26,
-        a27,
-        a28,
-        a29,
-        a30,
-        a31,
-        a32,
-        a33,
-        a34,
-        a35,
-        a36,
-        a37,
-        a38,
-        a39,
-        a40,
-        a41,
-        a42,
-        a43,
-        a44,
-        a45,
-        a46,
-    )
-    a47 = f[t[47, 0] : t[47, 1]]
-    a48 = i[t[48, 0] : t[48, 1]]
-    last = LastStep(a47, a48)
-    ls_f = f[t[49, 0] : t[49, 1]]
-    ls_i = i[t[50, 0] : t[50, 1]]
-    if STAGE_FAST:
-        rw = f[t[51, 0] : t[51, 1]]
-    else:
-        r0 = f[t[51, 0] : t[51, 1]].reshape((t[51, 2], t[51, 3]))
-        r1 = f[t[52, 0] : t[52, 1]].reshape((t[52, 2], t[52, 3], t[52, 4]))
-        r2 = f[t[53, 0] : t[53, 1]].reshape((t[53, 2], t[53, 3]))
-        r3 = f[t[54, 0] : t[54, 1]].reshape((t[54, 2], t[54, 3]))
-        r4 = f[t[55, 0] : t[55, 1]]
-        r5 = f[t[56, 0] : t[56, 1]]
-        r6 = f[t[57, 0] : t[57, 1]]
-        r7 = f[t[58, 0] : t[58, 1]]
-        r8 = f[t[59, 0] : t[59, 1]]
-        r9 = f[t[60, 0] : t[60, 1]]
-        r10 = f[t[61, 0] : t[61, 1]]
-        r11 = f[t[62, 0] : t[62, 1]]
-        r12 = i[t[63, 0] : t[63, 1]]
-        r13 = f[t[64, 0] : t[64, 1]].reshape((t[64, 2], t[64, 3]))
-        r14 = f[t[65, 0] : t[65, 1]]
-        rw = RhsWork(r0, r1, r2, r3, r4, r5, r6, r7, r8, r9, r10, r11, r12, r13, r14)
-    return state, end, Workspace(rk, ev, rw, ff, last, ls_f, ls_i)
-
-
 # ---------------------------------------------------------------------------- phases
 def take_samples(step, t_upto, cfg, ws, out, n_out):  # pragma: no cover - compiled
     """Samples in ``(step.t, t_upto]`` from the dense output ``ws.rk.F`` of ``step``, after
@@ -561,7 +378,7 @@ def free_flight_phase(at, t_end, state, cfg, ws, out):  # pragma: no cover - com
 
 
 # ---------------------------------------------------------------------------- the loop
-def advance_loop(state, end, t_end, cfg, ws, out):  # pragma: no cover - compiled
+def advance(state, end, t_end, cfg, ws, out):  # pragma: no cover - compiled
     """Integrate towards ``t_end``; returns ``(status, samples written, events written)``.
 
     ``state`` (:data:`State`: ``y``, ``f = RHS(t, y)``, ``mode``) is the integrator's own
@@ -790,13 +607,6 @@ def advance_loop(state, end, t_end, cfg, ws, out):  # pragma: no cover - compile
     ls_i[LI_REJECTED] = 1 if step_rejected else 0
     ls_i[LI_AFTER_START] = 1 if after_start else 0
     return status, n_out, n_ev
-
-
-def advance(t_end, cfg, packed, out):  # pragma: no cover - compiled
-    """The loop's entry point: :func:`advance_loop` on the :data:`Packed` state, end
-    state and workspace (its contract)."""
-    state, end, ws = unpack_loop(packed)
-    return advance_loop(state, end, t_end, cfg, ws, out)
 
 
 def evaluate_rhs(t, y, mode, P, FP, DP, out, rw):  # pragma: no cover - compiled
