@@ -214,6 +214,82 @@ def test_stick_slip_holds_mu_s_times_the_pressed_normal_force(thesis):
     assert out["drive_off"]["holding_force_N"] == 0.0  # the gap: no contact
 
 
+def test_lugre_holds_by_presliding_up_to_mu_s_times_the_pressed_normal_force(thesis):
+    """LuGre has no stick phase but a bristle state: under a static load below mu_s Fz
+    the stage comes to rest on deflected bristles.  Raised in gentle stairs the load is
+    held up to 95 % and not at 105 %.  At rest the bristles carry the load, sigma0 z = F /
+    Fz per tip, and while the stage moves one way dz <= dx (1 - sigma0 z / mu_s): the stage
+    must have moved at least (mu_s / sigma0) ln((1 - f0) / (1 - f)) from the load fraction
+    f0 of the probe to f (the quasi-static presliding of the law)."""
+    from frictionstage.datasheet.sheet import HOLDING_PROBE_LOAD
+
+    out = _holding(thesis, ("lugre",), _no_tick)["lugre"]
+    dc = out["dc_pressed"]
+    law = thesis.model.replace(friction="lugre").law(thesis.parameters)
+    assert dc["holding_force_N"] == pytest.approx(law.mu_s * dc["normal_force_N"], rel=1e-9)
+    assert dc["confirmed"], dc.get("statement")
+    stairs = dc["stairs"]
+    assert all(st["held"] for st in stairs if st["fraction"] < 1.0)
+    assert not stairs[-1]["held"] and stairs[-1]["fraction"] > 1.0
+    assert abs(stairs[-1]["displacement_m"]) > 10 * abs(dc["presliding_displacement_m"])
+    f0, f = HOLDING_PROBE_LOAD / dc["holding_force_N"], 0.95
+    bound = law.mu_s / law.sigma0 * math.log((1 - f0) / (1 - f))
+    assert abs(dc["presliding_displacement_m"]) >= bound
+
+
+def test_stick_slip_staircase_holds_each_stair_without_presliding(thesis):
+    """True stick: every stair below the limit comes to rest at once (the stage moves only
+    by the elastic deflection of the tips), and beyond it the stage slides."""
+    dc = _holding(thesis, ("stick-slip",), _no_tick)["stick-slip"]["dc_pressed"]
+    below = [st for st in dc["stairs"] if st["fraction"] < 1.0]
+    assert all(st["held"] and st["end_speed_m_s"] < 1e-12 for st in below)
+    # the elastic part is linear in the load: equal stairs, equal displacements
+    steps = np.array([st["displacement_m"] for st in below[1:]])
+    np.testing.assert_allclose(steps, steps[0], rtol=1e-6)
+    assert dc["stairs"][-1]["end_speed_m_s"] > 1e-4
+
+
+def test_element_currents_carry_the_energy_balances_input_power(thesis):
+    """An element's current is C0 de/dt + N v: over whole steady cycles the charging part
+    takes no real power, so the mean of e i summed over the elements is the electrical
+    input the energy balance integrates (sum N e v).  Without capacitance the current is
+    the motional one alone."""
+    from frictionstage.datasheet.measure import element_currents
+
+    dirs = axis_directions(thesis, "x")
+    cur = element_currents(thesis, dirs, settle_cycles=SETTLE, measure_cycles=2)
+    m = steady_motion(thesis, dirs, settle_cycles=SETTLE, measure_cycles=2)
+    assert cur.real_power == pytest.approx(m.input_power, rel=1e-6)
+    assert cur.peak_motional_current > 0.0
+    assert cur.peak_current <= cur.peak_charging_current + cur.peak_motional_current + 1e-12
+    assert cur.peak_current > max(cur.peak_charging_current, cur.peak_motional_current)
+    bare = element_currents(thesis.with_values({"parameters.element_capacitance": 1e-30}),
+                            dirs, settle_cycles=SETTLE, measure_cycles=2)  # fmt: skip
+    assert bare.peak_current == pytest.approx(cur.peak_motional_current, rel=1e-9)
+    assert bare.real_power == pytest.approx(cur.real_power, rel=1e-6)
+
+
+def test_polar_figure_of_an_anisotropic_layout_finds_its_worst_direction(thesis):
+    """Actuators at 0, 90 and 180 deg: their centroid is off the stage's centre, so a
+    push along x turns the stage and one along y does not, and the speed depends on the
+    direction.  The model is odd in the lateral quantities (v, omega and the forces change
+    sign together), so the speed repeats after 180 deg and the spin changes sign."""
+    from frictionstage.datasheet.sheet import _polar_angles, _polar_figure
+
+    pb = thesis.with_values({"parameters.actuator_angles_deg": [0.0, 90.0, 180.0]})
+    kw = {"settle_cycles": SETTLE, "measure_cycles": MEASURE}
+    angles = _polar_angles(8)
+    runs = [steady_motion(pb, axis_directions(pb, float(a)), **kw) for a in angles]
+    fig = _polar_figure(pb, angles, runs, kw)
+    speed = np.asarray(fig["speed_m_s"])
+    spin = np.asarray(fig["angular_velocity_rad_s"])
+    np.testing.assert_allclose(speed[:4], speed[4:], rtol=1e-6)
+    np.testing.assert_allclose(spin[:4], -spin[4:], rtol=1e-6, atol=1e-12 * abs(spin).max())
+    assert not fig["isotropic"] and fig["anisotropy"] > 1e-5  # 2e-4; isotropic: 3e-10
+    assert speed[fig["steered_direction_deg"].index(fig["worst_direction_deg"])] == speed.min()
+    assert abs(spin[2]) < 1e-6 * abs(spin[0])  # along y: no turn
+
+
 def test_minimum_incremental_motion_needs_a_step_the_sensor_sees(thesis):
     """20 nm steps are placed under 1 nm of sensor noise; a step of half the sensor's
     0.1 nm resolution is not (the loop cannot see it)."""
@@ -257,3 +333,36 @@ def test_comparison_puts_two_designs_side_by_side(thesis, tmp_path):
     assert difference == pytest.approx(0.1 * held["mean_normal_force_N"], rel=0.02)
     for name in ("comparison.html", "compare_force_velocity.svg", "other/datasheet.json"):
         assert (tmp_path / name).is_file()
+
+
+def _without_place(sheet) -> str:
+    d = sheet.to_dict()
+    d.pop("computed_on")
+    return json.dumps(d, sort_keys=True)
+
+
+@pytest.mark.parametrize(
+    "scheduler",
+    ["local", pytest.param("dask-local", marks=pytest.mark.slow)],
+)
+def test_the_datasheet_on_the_study_engine_is_the_serial_one(thesis, scheduler):
+    """The runs go out to worker processes in rounds; every figure is the same, to the
+    bit, as computed in this process one run after the other."""
+    from frictionstage.datasheet import datasheet
+
+    small = dict(SMALL, incremental_steps=(20e-9,), incremental_repeats=2,
+                 holding_laws=("thesis", "stick-slip"), torque=True)  # fmt: skip
+    serial = datasheet(thesis, **small)
+    spread = datasheet(thesis, **small, scheduler=scheduler, workers=2)
+    assert _without_place(spread) == _without_place(serial)
+    assert "2" in spread.computed_on and serial.computed_on.startswith("this process")
+
+
+def test_datasheet_scheduler_errors_are_one_line(capsys):
+    from frictionstage.datasheet import datasheet
+
+    with pytest.raises(ParameterError, match="workers"):
+        datasheet(workers=2)
+    assert main(["datasheet", "--scheduler", "-x", "--out", "nowhere"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "--scheduler" in err[0]

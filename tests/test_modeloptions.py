@@ -162,6 +162,42 @@ def test_the_thesis_law_cannot_hold_a_load(thesis):
     assert np.all(v > 0)
 
 
+def test_a_stuck_tip_never_holds_beyond_its_cone():
+    """Tips pressed by a DC drive stick under 95 % of mu_s times their normal force; a
+    load of 105 % of it breaks them away.  The first two tips to leave the cone shift their
+    share onto the third, whose margin jumps below zero without crossing it: it must slip
+    too (it cannot hold 47 N with a cone of 31.5 N).  All three then slide at the closed
+    form's speed, where bearing and viscous friction take what kinetic friction leaves:
+    v = (F - mu_k sum Fz) / (bs + N Rv)."""
+    from frictionstage import Problem, Stepper
+
+    pb = Problem.from_preset("thesis").with_values({"model.friction": "stick-slip"})
+    dc = DCDrive((0.0, 0.0, 0.0), press_voltage=150.0, lateral_amplitude=0.0)
+    law = pb.model.law(pb.parameters)
+
+    def stepper(load, start=None):
+        q = pb.replace(drive=dc, model=pb.model.replace(external_load=(-load, 0.0, 0.0)))
+        if start is None:
+            return Stepper(q)
+        return Stepper(q, initial_state=start.state, initial_mode=start.contact, t0=start.time)
+
+    plant = stepper(1.0)
+    plant.advance(5e-3)
+    fz = float(np.sum(plant.contact_forces))
+    hold = law.mu_s * fz
+    for fraction in (0.5, 0.6, 0.7, 0.8, 0.9, 0.95):  # gentle stairs: it holds each
+        plant = stepper(fraction * hold, plant)
+        plant.advance(5e-3)
+        assert plant.contact.tolist() == [2, 2, 2]
+        assert abs(plant.velocity[0]) < 1e-12
+    plant = stepper(1.05 * hold, plant)
+    plant.advance(5e-3)
+    assert plant.contact.tolist() == [1, 1, 1]
+    params = pb.parameters
+    expected = (1.05 * hold - law.mu_k * fz) / (params.bearing_damping + 3 * law.Rv)
+    assert -plant.velocity[0] == pytest.approx(expected, rel=1e-6)
+
+
 def test_dc_stick_mode_follows_the_tips(thesis):
     """Stick: the stage moves by exactly the tip's (simulated) lateral displacement."""
     drive = DCDrive((0, 0, 0), press_voltage=100.0, lateral_amplitude=20.0, frequency=20.0)

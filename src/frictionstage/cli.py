@@ -405,6 +405,8 @@ def _build_parser() -> argparse.ArgumentParser:
         "--overwrite", action="store_true", help="replace an existing file that is not an FMU"
     )
 
+    from frictionstage.study.schedulers import SCHEDULERS
+
     ds = sub.add_parser(
         "datasheet",
         help="the stage's datasheet: velocity, force, holding, resolution, amplifier",
@@ -428,6 +430,15 @@ def _build_parser() -> argparse.ArgumentParser:
                     help="start-up cycles left out (default 10)")  # fmt: skip
     ds.add_argument("--compare", default=None, metavar="OTHER.toml",
                     help="a second problem file: its datasheet beside this one")  # fmt: skip
+    ds.add_argument(
+        "--scheduler", default="local", metavar="WHERE",
+        help=f"where the runs go: {', '.join(SCHEDULERS)} or the address of a running dask "
+        "scheduler (tcp://HOST:8786); default local (a process pool)",
+    )  # fmt: skip
+    ds.add_argument(
+        "--workers", type=_int, default=None, metavar="N",
+        help="worker processes for local and dask-local (default: the CPU count)",
+    )  # fmt: skip
     _add_out_args(ds)
     _add_progress_args(ds)
 
@@ -1648,6 +1659,7 @@ def _cmd_datasheet(args: argparse.Namespace) -> int:
     }
     if args.holding_law:
         options["holding_laws"] = tuple(args.holding_law)
+    options["scheduler"], options["workers"] = args.scheduler, args.workers
     other = load_problem(args.compare)[0] if args.compare is not None else None
     sheet = datasheet(problem, progress=args.progress, **options)
     other_sheet = datasheet(other, progress=args.progress, **options) if other else None

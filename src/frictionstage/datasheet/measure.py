@@ -339,3 +339,98 @@ def element_voltage_peaks(problem: Problem, drive: Any, samples: int = 4096) -> 
         "element_reactive_power_VA": float(np.max(apparent)),
         "total_reactive_power_VA": float(np.sum(apparent)),
     }
+
+
+@dataclass(frozen=True)
+class ElementCurrents:
+    """What the amplifier delivers to the elements while the stage moves (one run).
+
+    Each element is a capacitance ``C0`` in parallel with the electromechanical
+    transformer: its current is ``i = C0 de/dt + N v``, the charging current and the
+    motional current of its velocity ``v`` (the state ``v_ij`` of the model; ``N`` the
+    transformer modulus, in N/V = C/m).
+
+    Attributes
+    ----------
+    peak_current : float
+        Largest ``|i|`` of any element over the window [A].
+    peak_charging_current, peak_motional_current : float
+        Largest ``|C0 de/dt|`` and ``|N v|`` of any element [A].
+    element_apparent_power : float
+        Largest ``V_rms I_rms`` of one element [VA].
+    total_apparent_power : float
+        ``V_rms I_rms`` summed over the ``3 N`` elements [VA].
+    real_power : float
+        Mean of ``e i`` summed over the elements [W]: the charging part averages to zero
+        over whole cycles, so it is ``N e v``, the energy balance's electrical input.
+    settle_cycles, measure_cycles, samples_per_cycle : int
+    """
+
+    peak_current: float
+    peak_charging_current: float
+    peak_motional_current: float
+    element_apparent_power: float
+    total_apparent_power: float
+    real_power: float
+    settle_cycles: int
+    measure_cycles: int
+    samples_per_cycle: int
+
+
+def element_currents(
+    problem: Problem,
+    directions: tuple[float, ...],
+    *,
+    amplitude: float | None = None,
+    settle_cycles: int = 4,
+    measure_cycles: int = 2,
+    samples_per_cycle: int = 2000,
+) -> ElementCurrents:
+    """Run the stage from rest under the nominal drive steered to ``directions`` [deg] and
+    measure the elements' currents over ``measure_cycles`` whole cycles after
+    ``settle_cycles`` (see :class:`ElementCurrents`).  The voltages and their rates come
+    from the drive itself at the samples (the rate by a central difference over a
+    millionth of a period), the element velocities from the run's states, and the means
+    are trapezoidal over whole cycles."""
+    from frictionstage.simulate import simulate
+
+    if settle_cycles < 0 or measure_cycles < 1 or samples_per_cycle < 16:
+        raise ParameterError(
+            "element_currents: need settle_cycles >= 0, measure_cycles >= 1 and "
+            f"samples_per_cycle >= 16, got {settle_cycles}, {measure_cycles}, "
+            f"{samples_per_cycle}"
+        )
+    pb = _problem_for(problem, directions, amplitude, None, (0.0, 0.0, 0.0))
+    period = pb.drive.period
+    pb = pb.replace(solver=pb.solver.replace(sample_interval=period / samples_per_cycle))
+    ds = simulate(pb, (settle_cycles + measure_cycles) * period)
+    t = ds.time.values
+    keep = t >= settle_cycles * period * (1.0 - 1e-12)
+    t = t[keep]
+    n = pb.n_actuators
+    names = [f"v{i + 1}{j + 1}" for j in range(n) for i in range(3)]
+    v = ds["states"].sel(state=names).values[keep].reshape(t.size, n, 3)  # (time, act, elem)
+    params = pb.parameters
+    e = pb.drive.voltages(params, t)
+    dt = 1e-6 * period
+    rate = (pb.drive.voltages(params, t + dt) - pb.drive.voltages(params, t - dt)) / (2 * dt)
+    charging = params.element_capacitance * rate
+    motional = params.transformer_modulus * v
+    current = charging + motional
+    duration = t[-1] - t[0]
+
+    def mean(x: np.ndarray) -> np.ndarray:
+        return np.trapezoid(x, t, axis=0) / duration
+
+    apparent = np.sqrt(mean(e**2)) * np.sqrt(mean(current**2))
+    return ElementCurrents(
+        peak_current=float(np.max(np.abs(current))),
+        peak_charging_current=float(np.max(np.abs(charging))),
+        peak_motional_current=float(np.max(np.abs(motional))),
+        element_apparent_power=float(np.max(apparent)),
+        total_apparent_power=float(np.sum(apparent)),
+        real_power=float(np.sum(mean(e * current))),
+        settle_cycles=settle_cycles,
+        measure_cycles=measure_cycles,
+        samples_per_cycle=samples_per_cycle,
+    )

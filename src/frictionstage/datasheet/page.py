@@ -290,7 +290,8 @@ def _rows(sheet: Datasheet) -> list[tuple[str, str, str]]:
             (
                 f"holding force, tips pressed ({name})",
                 f"{dc['holding_force_N']:.5g} N "
-                f"({'confirmed' if dc['confirmed'] else 'NOT confirmed'} by the 95%/105% runs)",
+                f"({'confirmed' if dc['confirmed'] else 'NOT confirmed'} by the load stairs; "
+                f"{abs(dc['presliding_displacement_m']) * 1e6:.3g} um of presliding up to 95%)",
                 dc["method"] + ("; " + dc["statement"] if "statement" in dc else ""),
             )
         )
@@ -342,10 +343,21 @@ def _rows(sheet: Datasheet) -> list[tuple[str, str, str]]:
     if "peak_element_current_A" in a:
         rows.append(
             (
-                "peak element current, reactive power",
-                f"{a['peak_element_current_A']:.4g} A; {a['element_reactive_power_VA']:.4g} VA "
+                "peak element current, reactive power (charging)",
+                f"{a['peak_charging_current_A']:.4g} A; {a['element_reactive_power_VA']:.4g} VA "
                 f"per element, {a['total_reactive_power_VA']:.4g} VA in all",
                 a["capacitance"],
+            )
+        )
+    if "moving" in a:
+        mv = a["moving"]
+        rows.append(
+            (
+                "element current while moving, apparent and real power",
+                f"{mv['peak_element_current_A']:.4g} A peak ({mv['peak_charging_current_A']:.4g} A "
+                f"charging, {mv['peak_motional_current_A']:.4g} A motional); "
+                f"{mv['total_apparent_power_VA']:.4g} VA, {mv['real_power_W']:.4g} W in all",
+                _conditions_text(mv["conditions"], base) + "; " + a["capacitance"],
             )
         )
     return rows
@@ -440,6 +452,8 @@ def _summary_numbers(sheet: Datasheet) -> dict[str, tuple[float, str]]:
     if "peak_element_current_A" in f["amplifier"]:
         out["peak element current"] = (f["amplifier"]["peak_element_current_A"], "A")
         out["reactive power, all elements"] = (f["amplifier"]["total_reactive_power_VA"], "VA")
+    if "moving" in f["amplifier"]:
+        out["electrical power while moving"] = (f["amplifier"]["moving"]["real_power_W"], "W")
     return out
 
 

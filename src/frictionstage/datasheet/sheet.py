@@ -9,6 +9,7 @@ problem and gathers them in a :class:`Datasheet`, whose :meth:`Datasheet.to_dict
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -18,6 +19,7 @@ from frictionstage.datasheet.measure import (
     AXES,
     HELD_MASS_FACTOR,
     axis_directions,
+    element_currents,
     element_voltage_peaks,
     held_force,
     nominal_drive,
@@ -43,8 +45,19 @@ HOLDING_PROBE_LOAD = 1.0
 #: datasheet states beside the problem's own law.
 HOLDING_LAWS = ("stick-slip", "lugre")
 
-#: The holding check's load steps, as fractions of the predicted holding force.
-HOLDING_STAIRS = (0.5, 0.8, 0.9, 0.95, 1.05)
+#: The holding check's load stairs, as fractions of the predicted holding force: 5 %
+#: stairs, gentle enough that no stair's jump breaks a law with a Stribeck drop away
+#: dynamically (LuGre with stairs of 30 % slides at 90 %, with 5 % stairs it holds 95 %).
+HOLDING_STAIRS = (0.5, 0.55, 0.6, 0.65, 0.7, 0.75, 0.8, 0.85, 0.9, 0.95, 1.05)
+
+#: Each stair lasts at least this long [s] (the elements' ringing after a jump of load
+#: decays), then ``HOLDING_CHUNK`` [s] at a time until the stage is at rest (speed below
+#: ``HOLDING_REST_SPEED`` [m/s]: held) or ``HOLDING_MAX_DWELL`` [s] have passed (not
+#: held: it slides, or a presliding law near its limit relaxes ever more slowly).
+HOLDING_MIN_DWELL = 5e-3
+HOLDING_CHUNK = 1e-3
+HOLDING_REST_SPEED = 1e-9
+HOLDING_MAX_DWELL = 0.1
 
 #: The default sizes of the datasheet's sweeps (a few CPU seconds for the thesis stage
 #: once its core is compiled).
@@ -76,10 +89,13 @@ class Datasheet:
         The problem the figures are computed from.
     figures : dict
         The figures by name, JSON-ready, each with ``conditions``.
+    computed_on : str
+        Where the runs went (the scheduler and its workers); the figures do not depend on it.
     """
 
     problem: Problem
     figures: dict[str, Any] = field(default_factory=dict)
+    computed_on: str = ""
 
     def to_dict(self) -> dict[str, Any]:
         """``datasheet.json``: the problem's description and every figure."""
@@ -94,6 +110,7 @@ class Datasheet:
                 "drive": nominal_drive(pb).to_dict(),
             },
             "figures": self.figures,
+            "computed_on": self.computed_on,
         }
 
 
@@ -133,104 +150,185 @@ def _zero_crossing(loads: np.ndarray, speeds: np.ndarray) -> float:
     return float(f0 + (f1 - f0) * v0 / (v0 - v1))
 
 
-def _force_curve(problem, axis, n_loads, settle, measure, tick) -> dict[str, Any]:
-    """Force-velocity (or torque-speed) curve, stall, power and efficiency along ``axis``."""
-    index, vunit, funit = AXES[axis]
-    directions = axis_directions(problem, axis)
-    held = held_force(problem, axis)
-    tick()
-    loads = list(np.linspace(0.0, 1.25 * abs(held.force), n_loads))
-    speeds, powers_in = [], []
+class _Serial:
+    """Runs calls in this process, one after the other (the runner of a datasheet without
+    a scheduler; :class:`~frictionstage.study.batch.Batch` is the parallel one)."""
 
-    def run(load: float):
+    def __init__(self, tick: Callable[[], None] | None = None) -> None:
+        self.tick = tick
+
+    def map(self, fn: Callable[..., Any], kwargs: list[dict[str, Any]]) -> list[Any]:
+        out = []
+        for k in kwargs:
+            out.append(fn(**k))
+            if self.tick is not None:
+                self.tick()
+        return out
+
+    def describe(self) -> str:
+        return "this process, one run after the other"
+
+
+class _Curve:
+    """The force-velocity (or torque-speed) curve along one axis, measured in rounds so
+    that the runs of each round go out together: the held stage, the loads, up to two
+    secant runs at the stall, one run at the maximum of the output power."""
+
+    def __init__(self, problem: Problem, axis: str, n_loads: int, settle: int, measure: int):
+        self.problem, self.axis, self.n_loads = problem, axis, n_loads
+        self.settle, self.measure = settle, measure
+        self.index, self.vunit, self.funit = AXES[axis]
+        self.directions = axis_directions(problem, axis)
+        self.loads: list[float] = []
+        self.runs: list[Any] = []
+        self.held: Any = None
+        self.stall = math.nan
+        self.secants = 2
+        self.settled = False
+
+    def held_call(self) -> dict[str, Any]:
+        return {"problem": self.problem, "axis": self.axis}
+
+    def run_call(self, load: float) -> dict[str, Any]:
         vec = [0.0, 0.0, 0.0]
-        vec[index] = -load  # against the motion
-        m = steady_motion(problem, directions, load=tuple(vec), settle_cycles=settle,
-                          measure_cycles=measure)  # fmt: skip
-        tick()
-        return m
+        vec[self.index] = -load  # against the motion
+        return {"problem": self.problem, "directions": self.directions, "load": tuple(vec),
+                "settle_cycles": self.settle, "measure_cycles": self.measure}  # fmt: skip
 
-    runs = [run(f) for f in loads]
-    speeds = [float(m.velocity[index]) for m in runs]
-    powers_in = [m.input_power for m in runs]
-    converged = all(m.converged for m in runs)
-    # refine the zero crossing between the bracketing loads: two secant steps
-    stall = _zero_crossing(np.asarray(loads), np.asarray(speeds))
+    def load_calls(self, held: Any) -> list[dict[str, Any]]:
+        """The runs of the curve's loads, 0 to 1.25 times the held-stage force."""
+        self.held = held
+        self._pending = list(np.linspace(0.0, 1.25 * abs(held.force), self.n_loads))
+        return [self.run_call(f) for f in self._pending]
 
-    def add(load: float) -> float:
-        m = run(load)
-        loads.append(load)
-        speeds.append(float(m.velocity[index]))
-        powers_in.append(m.input_power)
-        return speeds[-1]
+    def _add(self, load: float, m: Any) -> float:
+        self.loads.append(float(load))
+        self.runs.append(m)
+        return float(m.velocity[self.index])
 
-    for _ in range(2):
-        if not math.isfinite(stall) or abs(add(stall)) <= STALL_TOLERANCE * abs(speeds[0]):
+    def _sorted(self) -> tuple[np.ndarray, np.ndarray]:
+        order = np.argsort(self.loads)
+        speeds = np.array([m.velocity[self.index] for m in self.runs])
+        return np.asarray(self.loads)[order], speeds[order]
+
+    def take_loads(self, runs: list[Any]) -> None:
+        for load, m in zip(self._pending, runs, strict=True):
+            self._add(load, m)
+        self.stall = _zero_crossing(*self._sorted())
+
+    def secant_call(self) -> dict[str, Any] | None:
+        """The next run at the interpolated stall, or None when the stall is refined."""
+        if self.settled or self.secants == 0 or not math.isfinite(self.stall):
+            return None
+        return self.run_call(self.stall)
+
+    def take_secant(self, m: Any) -> None:
+        self.secants -= 1
+        v = self._add(self.stall, m)
+        if abs(v) <= STALL_TOLERANCE * abs(self.runs[0].velocity[self.index]):
+            self.settled = True
+        else:
+            self.stall = _zero_crossing(*self._sorted())
+
+    def vertex_call(self) -> dict[str, Any] | None:
+        """A run at the maximum of the output power: the vertex of the parabola through the
+        best sampled point and its neighbours (None if it does not lie between them)."""
+        f, v = self._sorted()
+        p_out = f * v
+        k = int(np.clip(np.argmax(p_out), 1, len(f) - 2))
+        coef = np.polyfit(f[k - 1 : k + 2], p_out[k - 1 : k + 2], 2)
+        if coef[0] < 0.0:
+            vertex = float(-coef[1] / (2.0 * coef[0]))
+            if f[k - 1] < vertex < f[k + 1]:
+                self._vertex = vertex
+                return self.run_call(vertex)
+        return None
+
+    def take_vertex(self, m: Any) -> None:
+        self._add(self._vertex, m)
+
+    def figure(self) -> dict[str, Any]:
+        order = np.argsort(self.loads)
+        runs = [self.runs[i] for i in order]
+        f = np.asarray(self.loads)[order]
+        v = np.array([m.velocity[self.index] for m in runs])
+        p_in = np.array([m.input_power for m in runs])
+        p_out = f * v
+        efficiency = p_out / p_in
+        best = int(np.argmax(p_out))
+        held, stall, axis, funit = self.held, self.stall, self.axis, self.funit
+        held_diff = (held.force - stall) / stall if math.isfinite(stall) else math.nan
+        conditions = _conditions(
+            self.problem,
+            load=f"constant {'torque' if axis == 'theta' else 'force'} against the motion "
+            f"along {axis}, 0 to {f[-1]:.6g} {funit}",
+            settle_cycles=self.settle,
+            measure_cycles=self.measure,
+            converged=all(m.converged for m in runs),
+        )
+        return {
+            "axis": axis,
+            "load": f.tolist(),
+            "load_unit": funit,
+            "velocity": v.tolist(),
+            "velocity_unit": self.vunit,
+            "output_power_W": p_out.tolist(),
+            "input_power_W": p_in.tolist(),
+            "efficiency": efficiency.tolist(),
+            "no_load_velocity": float(v[0]),
+            "stall": stall,
+            "stall_method": "zero crossing of the velocity, interpolated linearly between the "
+            "bracketing loads and refined by two secant runs",
+            "max_output_power_W": float(p_out[best]),
+            "load_at_max_power": float(f[best]),
+            "velocity_at_max_power": float(v[best]),
+            "max_efficiency": float(np.max(efficiency)),
+            "efficiency_definition": "load times velocity over the mean electrical input power "
+            "(the energy balance's input work, less the load's work it counts, per unit time)",
+            "held_stage": {
+                "force": held.force,
+                "relative_difference_to_stall": held_diff,
+                "mean_normal_force_N": held.normal_force,
+                "coulomb_part": held.friction_coefficient * held.normal_force,
+                "viscous_bound": held.viscous_bound,
+                "stage_speed_m_s": held.stage_speed,
+                "tip_slip_speed_m_s": held.tip_speed,
+                "method": f"stage {HELD_MASS_FACTOR:.0e} times heavier (mass and inertia), at "
+                "rest; the tips' friction forces from the law at the sampled slips, averaged "
+                f"with the trapezoidal rule over {held.measure_cycles} cycles after "
+                f"{held.settle_cycles}, {held.samples_per_cycle} samples per cycle",
+            },
+            "conditions": conditions,
+        }
+
+
+def _refine(curves: list[_Curve], runner: Any) -> None:
+    """The loads, secant and vertex runs of ``curves`` (held forces known), each round's
+    runs of every curve together."""
+    calls = [c.load_calls(c.held) for c in curves]
+    runs = runner.map(steady_motion, [k for group in calls for k in group])
+    for c, group in zip(curves, calls, strict=True):
+        c.take_loads(runs[: len(group)])
+        runs = runs[len(group) :]
+    while True:
+        todo = [(c, k) for c in curves if (k := c.secant_call()) is not None]
+        if not todo:
             break
-        order = np.argsort(loads)
-        stall = _zero_crossing(np.asarray(loads)[order], np.asarray(speeds)[order])
-    # the maximum of the output power: the vertex of the parabola through the best
-    # sampled point and its neighbours, measured by one more run
-    order = np.argsort(loads)
-    f = np.asarray(loads)[order]
-    p_out = f * np.asarray(speeds)[order]
-    k = int(np.clip(np.argmax(p_out), 1, len(f) - 2))
-    coef = np.polyfit(f[k - 1 : k + 2], p_out[k - 1 : k + 2], 2)
-    if coef[0] < 0.0:
-        vertex = float(-coef[1] / (2.0 * coef[0]))
-        if f[k - 1] < vertex < f[k + 1]:
-            add(vertex)
-    order = np.argsort(loads)
-    f = np.asarray(loads)[order]
-    v = np.asarray(speeds)[order]
-    p_in = np.asarray(powers_in)[order]
-    p_out = f * v
-    efficiency = p_out / p_in
-    best = int(np.argmax(p_out))
-    no_load = float(v[0])
-    held_diff = (held.force - stall) / stall if math.isfinite(stall) else math.nan
-    conditions = _conditions(
-        problem,
-        load=f"constant {'torque' if axis == 'theta' else 'force'} against the motion "
-        f"along {axis}, 0 to {f[-1]:.6g} {funit}",
-        settle_cycles=settle,
-        measure_cycles=measure,
-        converged=converged,
-    )
-    return {
-        "axis": axis,
-        "load": f.tolist(),
-        "load_unit": funit,
-        "velocity": v.tolist(),
-        "velocity_unit": vunit,
-        "output_power_W": p_out.tolist(),
-        "input_power_W": p_in.tolist(),
-        "efficiency": efficiency.tolist(),
-        "no_load_velocity": no_load,
-        "stall": stall,
-        "stall_method": "zero crossing of the velocity, interpolated linearly between the "
-        "bracketing loads and refined by two secant runs",
-        "max_output_power_W": float(p_out[best]),
-        "load_at_max_power": float(f[best]),
-        "velocity_at_max_power": float(v[best]),
-        "max_efficiency": float(np.max(efficiency)),
-        "efficiency_definition": "load times velocity over the mean electrical input power "
-        "(the energy balance's input work, less the load's work it counts, per unit time)",
-        "held_stage": {
-            "force": held.force,
-            "relative_difference_to_stall": held_diff,
-            "mean_normal_force_N": held.normal_force,
-            "coulomb_part": held.friction_coefficient * held.normal_force,
-            "viscous_bound": held.viscous_bound,
-            "stage_speed_m_s": held.stage_speed,
-            "tip_slip_speed_m_s": held.tip_speed,
-            "method": f"stage {HELD_MASS_FACTOR:.0e} times heavier (mass and inertia), at "
-            "rest; the tips' friction forces from the law at the sampled slips, averaged "
-            f"with the trapezoidal rule over {held.measure_cycles} cycles after "
-            f"{held.settle_cycles}, {held.samples_per_cycle} samples per cycle",
-        },
-        "conditions": conditions,
-    }
+        for (c, _), m in zip(todo, runner.map(steady_motion, [k for _, k in todo]), strict=True):
+            c.take_secant(m)
+    todo = [(c, k) for c in curves if (k := c.vertex_call()) is not None]
+    for (c, _), m in zip(todo, runner.map(steady_motion, [k for _, k in todo]), strict=True):
+        c.take_vertex(m)
+
+
+def _force_curve(problem, axis, n_loads, settle, measure, runner=None) -> dict[str, Any]:
+    """Force-velocity (or torque-speed) curve, stall, power and efficiency along ``axis``
+    (``runner``: a callable tick, or a runner with ``map``; default serial)."""
+    runner = runner if hasattr(runner, "map") else _Serial(runner)
+    curve = _Curve(problem, axis, n_loads, settle, measure)
+    (curve.held,) = runner.map(held_force, [curve.held_call()])
+    _refine([curve], runner)
+    return curve.figure()
 
 
 def _can_hold(law) -> bool:
@@ -238,95 +336,118 @@ def _can_hold(law) -> bool:
     return bool(law.has_stick or law.state_names)
 
 
-def _holding(problem: Problem, laws: tuple[str, ...], tick) -> dict[str, Any]:
-    """Holding force of each law: drive off, and tips pressed by a DC drive."""
+def _holding(problem: Problem, laws: tuple[str, ...], runner=None) -> dict[str, Any]:
+    """Holding force of each law: drive off, and tips pressed by a DC drive (``runner``:
+    a callable tick, or a runner with ``map``; default serial)."""
+    runner = runner if hasattr(runner, "map") else _Serial(runner)
+    calls = [{"problem": problem, "name": name} for name in laws]
+    return dict(zip(laws, runner.map(_holding_entry, calls), strict=True))
+
+
+def _holding_entry(problem: Problem, name: str) -> dict[str, Any]:
+    """The holding figure of the law ``name`` (see :func:`_holding`)."""
     from frictionstage.drive import DCDrive
     from frictionstage.stepping import Stepper
 
-    out: dict[str, Any] = {}
     params = problem.parameters
     drive = nominal_drive(problem)
     press = drive.amplitudes[0]
-    for name in laws:
-        pb = problem.replace(model=problem.model.replace(friction=name))
-        law = pb.model.law(params)
-        can_hold = _can_hold(law)
-        entry: dict[str, Any] = {"friction": name}
-        if not can_hold:
-            entry.update(
-                holds=False,
-                holding_force_N=0.0,
-                statement=f"the {name} law has no stick phase: its tangential force needs "
-                "slip, so under any static load the stage slides (or creeps); it cannot hold",
-            )
-            out[name] = entry
-            continue
-        off_contact = pb.model.normal_contact != "preload" and params.gap > 0.0
-        entry["drive_off"] = {
-            "holding_force_N": 0.0 if off_contact else None,
-            "statement": (
-                f"with the drive off the tips stand {params.gap:.3g} m below the stage: no "
-                "contact, nothing holds the stage but its bearings' damping"
-                if off_contact
-                else "not measured with a preloaded stage in this version"
-            ),
-        }
-        mu_s = float(getattr(law, "mu_s", None) or law.stick_coefficient)
-        dc = DCDrive(axis_directions(pb, "x"), press_voltage=press, lateral_amplitude=0.0)
+    pb = problem.replace(model=problem.model.replace(friction=name))
+    law = pb.model.law(params)
+    can_hold = _can_hold(law)
+    entry: dict[str, Any] = {"friction": name}
+    if not can_hold:
+        entry.update(
+            holds=False,
+            holding_force_N=0.0,
+            statement=f"the {name} law has no stick phase: its tangential force needs "
+            "slip, so under any static load the stage slides (or creeps); it cannot hold",
+        )
+        return entry
+    off_contact = pb.model.normal_contact != "preload" and params.gap > 0.0
+    entry["drive_off"] = {
+        "holding_force_N": 0.0 if off_contact else None,
+        "statement": (
+            f"with the drive off the tips stand {params.gap:.3g} m below the stage: no "
+            "contact, nothing holds the stage but its bearings' damping"
+            if off_contact
+            else "not measured with a preloaded stage in this version"
+        ),
+    }
+    mu_s = float(getattr(law, "mu_s", None) or law.stick_coefficient)
+    dc = DCDrive(axis_directions(pb, "x"), press_voltage=press, lateral_amplitude=0.0)
 
-        # tips pressed under a small load (with no tangential force at all the stick
-        # phase makes the integrator's steps shrink, a limitation of the engine), then
-        # the load applied to the stage at rest in stick, as a static load is
-        model = pb.model.replace(external_load=(-HOLDING_PROBE_LOAD, 0.0, 0.0))
-        settled = Stepper(pb.replace(drive=dc, model=model))
-        settled.advance(5e-3)
-        tick()
-        fz = float(np.sum(settled.contact_forces))
-        predicted = mu_s * fz
+    # tips pressed under a small load (with no tangential force at all the stick
+    # phase makes the integrator's steps shrink, a limitation of the engine), then
+    # the load applied to the stage at rest in stick, as a static load is
+    model = pb.model.replace(external_load=(-HOLDING_PROBE_LOAD, 0.0, 0.0))
+    settled = Stepper(pb.replace(drive=dc, model=model))
+    settled.advance(5e-3)
+    fz = float(np.sum(settled.contact_forces))
+    predicted = mu_s * fz
 
-        # the load raised in steps from rest in stick: a step of load rings the
-        # elements (about 6% overshoot with the thesis's damping), so the last step
-        # before 105% is small
-        plant = settled
-        moved = {}
-        for fraction in HOLDING_STAIRS:
-            model = pb.model.replace(external_load=(-fraction * predicted, 0.0, 0.0))
-            plant = Stepper(pb.replace(drive=dc, model=model), initial_state=plant.state,
-                            initial_mode=plant.contact, t0=plant.time)  # fmt: skip
-            plant.advance(2.5e-3)
-            before = plant.pose[0]
-            plant.advance(2.5e-3)
-            tick()
-            moved[fraction] = float(plant.pose[0] - before)
-        below, above = moved[HOLDING_STAIRS[-2]], moved[HOLDING_STAIRS[-1]]
-        entry["dc_pressed"] = {
-            "holding_force_N": predicted,
-            "normal_force_N": fz,
-            "static_coefficient": mu_s,
-            "press_voltage_V": press,
-            "displacement_by_step_m": {f"{100 * f:g}%": v for f, v in moved.items()},
-            "displacement_at_95_percent_m": below,
-            "displacement_at_105_percent_m": above,
-            "confirmed": bool(abs(below) < 0.01 * abs(above)),
-            "method": "mu_s times the summed normal force of tips pressed by a DC voltage "
-            f"of {press:g} V (after 5 ms, under a {HOLDING_PROBE_LOAD:g} N load), checked by "
-            "raising a load along -x from that state in steps of 5 ms to "
-            + ", ".join(f"{100 * f:g}%" for f in HOLDING_STAIRS)
-            + " of it: the stage's displacement over the second half of the 95% step must "
-            "be below 1% of that of the 105% step",
-        }
-        held = [f for f in HOLDING_STAIRS[:-1] if abs(moved[f]) < 0.01 * abs(above)]
-        if not entry["dc_pressed"]["confirmed"]:
-            largest = max(held) if held else None
-            entry["dc_pressed"]["statement"] = (
-                "not confirmed: the stage moves under a static load below mu_s times the "
-                "normal force (the law drifts); the figure is an upper bound; the largest "
-                "step held was "
-                + (f"{100 * largest:g}% of it" if largest is not None else "none of them")
-            )
-        entry["holds"] = True
-        out[name] = entry
-    return out
+    # the load raised in stairs from rest, each held until the stage is at rest again
+    plant = settled
+    stairs = []
+    for fraction in HOLDING_STAIRS:
+        model = pb.model.replace(external_load=(-fraction * predicted, 0.0, 0.0))
+        plant = Stepper(pb.replace(drive=dc, model=model), initial_state=plant.state,
+                        initial_mode=plant.contact, t0=plant.time)  # fmt: skip
+        start, t_start = plant.pose[0], plant.time
+        plant.advance(HOLDING_MIN_DWELL)
+        while True:
+            speed = float(np.hypot(plant.velocity[0], plant.velocity[1]))
+            dwell = plant.time - t_start
+            if speed < HOLDING_REST_SPEED or dwell >= HOLDING_MAX_DWELL * (1.0 - 1e-9):
+                break
+            plant.advance(HOLDING_CHUNK)
+        stairs.append(
+            {
+                "fraction": fraction,
+                "load_N": fraction * predicted,
+                "displacement_m": float(plant.pose[0] - start),
+                "end_speed_m_s": speed,
+                "dwell_s": dwell,
+                "held": bool(speed < HOLDING_REST_SPEED),
+            }
+        )
+    held = [st["fraction"] for st in stairs if st["held"]]
+    last = stairs[-1]
+    below = [st for st in stairs if st["fraction"] < 1.0]
+    confirmed = bool(
+        len(below) == len(HOLDING_STAIRS) - 1
+        and all(st["held"] for st in below)
+        and last["fraction"] > 1.0
+        and not last["held"]
+    )
+    entry["dc_pressed"] = {
+        "holding_force_N": predicted,
+        "normal_force_N": fz,
+        "static_coefficient": mu_s,
+        "press_voltage_V": press,
+        "stairs": stairs,
+        "largest_load_held_N": max(held) * predicted if held else 0.0,
+        "presliding_displacement_m": float(sum(st["displacement_m"] for st in below)),
+        "confirmed": confirmed,
+        "method": "mu_s times the summed normal force of tips pressed by a DC voltage "
+        f"of {press:g} V (after 5 ms, under a {HOLDING_PROBE_LOAD:g} N load), checked by "
+        "raising a load along -x from that state in stairs of "
+        + ", ".join(f"{100 * f:g}%" for f in HOLDING_STAIRS)
+        + f" of it, each lasting at least {1e3 * HOLDING_MIN_DWELL:g} ms and until the stage "
+        f"is at rest (below {HOLDING_REST_SPEED:g} m/s), at most "
+        f"{1e3 * HOLDING_MAX_DWELL:g} ms: confirmed "
+        "when every stair up to 95% comes to rest and the 105% stair does not",
+    }
+    if not confirmed:
+        largest = max(held) if held else None
+        entry["dc_pressed"]["statement"] = (
+            "not confirmed: the stage does not come to rest under a static load below "
+            "mu_s times the normal force, or still holds above it; the figure is an upper "
+            "bound; the largest stair held was "
+            + (f"{100 * largest:g}% of it" if largest is not None else "none of them")
+        )
+    entry["holds"] = True
+    return entry
 
 
 def datasheet(
@@ -345,9 +466,16 @@ def datasheet(
     incremental_steps: tuple[float, ...] = DEFAULTS["incremental_steps"],
     incremental_repeats: int = DEFAULTS["incremental_repeats"],
     sensor_noise: float = DEFAULTS["sensor_noise"],
+    scheduler: str | None = None,
+    workers: int | None = None,
     progress: Any = False,
 ) -> Datasheet:
     """Compute the stage's datasheet from the full hybrid model.
+
+    Every figure is a set of independent runs; they go out in four rounds (everything that
+    needs no other result, then the force-velocity loads, the secant runs at the stall,
+    the maximum-power and working-load runs), each round's runs together, on the study
+    engine's schedulers when ``scheduler`` is given.
 
     Parameters
     ----------
@@ -378,6 +506,13 @@ def datasheet(
         Steps in each series.
     sensor_noise : float
         RMS noise of the closed loop's position sensor [m].
+    scheduler : str, optional
+        Where the runs go (:mod:`frictionstage.study.schedulers`): ``local`` (a process
+        pool of ``workers``), ``dask-local``, ``inline`` or a dask scheduler's address;
+        default None: in this process, one after the other.  The figures do not depend
+        on it.
+    workers : int, optional
+        Worker processes for ``local`` and ``dask-local`` (default: the CPU count).
     progress : optional
         A progress meter (:mod:`frictionstage.progress`) over the runs.
     """
@@ -392,22 +527,44 @@ def datasheet(
         raise ParameterError(f"directions: need at least 3, got {directions}")
     if loads < 3:
         raise ParameterError(f"loads: need at least 3, got {loads}")
+    if scheduler is None and workers is not None:
+        raise ParameterError("workers: needs a scheduler (local or dask-local)")
     pb.model.check(pb.parameters, nominal_drive(pb))
     laws = tuple(
         dict.fromkeys(holding_laws if holding_laws else (pb.model.friction_name, *HOLDING_LAWS))
     )
+    for name in laws:
+        pb.model.replace(friction=name).law(pb.parameters)  # a bad law is refused up front
     drive = nominal_drive(pb)
     amp0, freq0 = drive.amplitudes[0], drive.frequencies[0]
-    n_runs = (
-        3 * (len(amplitude_fractions) + len(frequency_fractions))
-        + directions
-        + (1 + int(torque)) * (loads + 4)
-        + len(threshold_margins)
-        + 1
-        + len(incremental_steps) * incremental_repeats
-        + 2
-        * sum(1 for name in laws if _can_hold(pb.model.replace(friction=name).law(pb.parameters)))
+    run_kw = {"settle_cycles": settle_cycles, "measure_cycles": measure_cycles}
+    a_th = threshold_amplitude(pb.parameters, freq0)
+    curves = [_Curve(pb, "x", loads, settle_cycles, measure_cycles)]
+    if torque:
+        curves.append(_Curve(pb, "theta", loads, settle_cycles, measure_cycles))
+
+    # the first round: every run that needs no other result
+    velocity = _VelocitySweeps(pb, amp0, freq0, amplitude_fractions, frequency_fractions, run_kw)
+    steady = velocity.calls()
+    polar_calls = [
+        {"problem": pb, "directions": axis_directions(pb, float(a)), **run_kw}
+        for a in _polar_angles(directions)
+    ]
+    resolution_amps = [a_th * (1.0 + m) for m in threshold_margins]
+    resolution_calls = [
+        {"problem": pb, "directions": axis_directions(pb, "x"), "amplitude": a, **run_kw}
+        for a in resolution_amps
+    ]
+    steps = tuple(incremental_steps)
+    moves = _incremental_calls(pb, steps, incremental_repeats, sensor_noise)
+    first = (
+        [(steady_motion, k) for k in steady + polar_calls + resolution_calls]
+        + [(held_force, c.held_call()) for c in curves]
+        + [(_incremental_move, k) for k in moves]
+        + [(_holding_entry, {"problem": pb, "name": name}) for name in laws]
+        + [(element_currents, {"problem": pb, "directions": axis_directions(pb, "x")})]
     )
+    n_runs = len(first) + sum(loads + 3 for _ in curves) + 1
     bar = progress_meter(progress, total=n_runs, unit="run", desc="datasheet")
     done = [0]
 
@@ -415,93 +572,172 @@ def datasheet(
         done[0] += 1
         bar.update(done[0])
 
-    run_kw = {"settle_cycles": settle_cycles, "measure_cycles": measure_cycles}
     figures: dict[str, Any] = {}
     try:
-        figures["no_load_velocity"] = _velocity_sweeps(
-            pb, amp0, freq0, amplitude_fractions, frequency_fractions, run_kw, tick
-        )
-        figures["direction"] = _polar(pb, directions, run_kw, tick)
-        curve = _force_curve(pb, "x", loads, settle_cycles, measure_cycles, tick)
-        figures["force_velocity"] = curve
-        if math.isfinite(curve["stall"]):
-            working = working_fraction * curve["stall"]
-            m = steady_motion(pb, axis_directions(pb, "x"), load=(-working, 0.0, 0.0), **run_kw)
-            tick()
-            figures["working_point"] = {
-                "load_N": working,
-                "fraction_of_stall": working_fraction,
-                "velocity_m_s": float(m.velocity[0]),
-                "output_power_W": float(working * m.velocity[0]),
-                "conditions": _conditions(pb, external_load=[-working, 0.0, 0.0], **_cycles(m)),
-            }
-        if torque:
-            figures["torque_speed"] = _force_curve(
-                pb, "theta", loads, settle_cycles, measure_cycles, tick
+        with _runner(pb, scheduler, workers, tick) as runner:
+            results = _map_mixed(runner, first)
+            take = _Taker(results)
+            velocity.take(take(len(steady)))
+            polar = take(len(polar_calls))
+            resolution = take(len(resolution_calls))
+            for c in curves:
+                c.held = take(1)[0]
+            move_results = take(len(moves))
+            holding = dict(zip(laws, take(len(laws)), strict=True))
+            (currents,) = take(1)
+            _refine(curves, runner)
+            x_curve = curves[0].figure()
+            working = None
+            if math.isfinite(x_curve["stall"]):
+                working = working_fraction * x_curve["stall"]
+                (m,) = runner.map(
+                    steady_motion,
+                    [{"problem": pb, "directions": axis_directions(pb, "x"),
+                      "load": (-working, 0.0, 0.0), **run_kw}],
+                )  # fmt: skip
+            figures["no_load_velocity"] = velocity.figure()
+            figures["direction"] = _polar_figure(pb, _polar_angles(directions), polar, run_kw)
+            figures["force_velocity"] = x_curve
+            if working is not None:
+                figures["working_point"] = {
+                    "load_N": working,
+                    "fraction_of_stall": working_fraction,
+                    "velocity_m_s": float(m.velocity[0]),
+                    "output_power_W": float(working * m.velocity[0]),
+                    "conditions": _conditions(pb, external_load=[-working, 0.0, 0.0], **_cycles(m)),
+                }
+            if torque:
+                figures["torque_speed"] = curves[1].figure()
+            figures["resolution"] = _resolution_figure(
+                pb, a_th, resolution_amps, resolution, run_kw
             )
-        a_th = threshold_amplitude(pb.parameters, freq0)
-        figures["resolution"] = _resolution(pb, a_th, threshold_margins, run_kw, tick)
-        if incremental_steps:
-            figures["minimum_incremental_motion"] = _minimum_incremental_motion(
-                pb, tuple(incremental_steps), incremental_repeats, sensor_noise, tick
-            )
-        figures["holding"] = _holding(pb, laws, tick)
-        figures["amplifier"] = _amplifier(pb, directions)
+            if steps:
+                figures["minimum_incremental_motion"] = _incremental_figure(
+                    pb, steps, incremental_repeats, sensor_noise, move_results
+                )
+            figures["holding"] = holding
+            figures["amplifier"] = _amplifier(pb, directions, currents)
+            computed_on = runner.describe()
     finally:
         bar.close()
-    return Datasheet(problem=pb, figures=figures)
+    return Datasheet(problem=pb, figures=figures, computed_on=computed_on)
 
 
-def _velocity_sweeps(pb, amp0, freq0, amp_fractions, freq_fractions, run_kw, tick) -> dict:
-    out: dict[str, Any] = {"axes": {}}
-    for axis, (index, vunit, _) in AXES.items():
-        dirs = axis_directions(pb, axis)
-        by_amp = []
-        for fr in amp_fractions:
-            by_amp.append(steady_motion(pb, dirs, amplitude=amp0 * fr, **run_kw))
-            tick()
-        by_freq = []
-        for fr in freq_fractions:
-            by_freq.append(steady_motion(pb, dirs, frequency=freq0 * fr, **run_kw))
-            tick()
-        nominal = by_amp[list(amp_fractions).index(1.0)] if 1.0 in amp_fractions else None
-        entry: dict[str, Any] = {
-            "unit": vunit,
-            "amplitude_V": [amp0 * fr for fr in amp_fractions],
-            "velocity_against_amplitude": [float(m.velocity[index]) for m in by_amp],
-            "frequency_Hz": [freq0 * fr for fr in freq_fractions],
-            "velocity_against_frequency": [float(m.velocity[index]) for m in by_freq],
-            "converged": all(m.converged for m in by_amp + by_freq),
-        }
-        if nominal is not None:
-            entry["no_load_velocity"] = float(nominal.velocity[index])
-            entry["step_per_cycle"] = float(nominal.velocity[index] * nominal.period)
-            entry["halves_relative_difference"] = nominal.half_difference
-            entry["startup_cycles_to_90_percent"] = nominal.startup_cycles
-            entry["first_cycle_fraction_of_steady"] = float(
-                nominal.per_cycle[0, index] / (nominal.velocity[index] * nominal.period)
-            )
-        entry["directions_deg"] = list(dirs)
-        out["axes"][axis] = entry
-    out["conditions"] = _conditions(
-        pb,
-        **run_kw,
-        method="pose change over the measuring cycles divided by their duration",
-        sweeps="amplitude (at the nominal frequency) and frequency (at the nominal amplitude) "
-        "as listed; the no-load figures at the nominal drive",
-    )
-    return out
+class _runner:
+    """The runner of a datasheet (a context manager): serial in this process, or a
+    :class:`~frictionstage.study.batch.Batch` on a scheduler."""
+
+    def __init__(self, problem: Problem, scheduler: str | None, workers: int | None, tick) -> None:
+        self.problem, self.scheduler, self.workers, self.tick = problem, scheduler, workers, tick
+        self._batch: Any = None
+
+    def __enter__(self) -> Any:
+        if self.scheduler is None:
+            return _Serial(self.tick)
+        from frictionstage.study.batch import Batch
+
+        if self.scheduler in ("local", "dask-local"):
+            # the core compiled (or loaded) here once, not by every worker at the same time
+            from frictionstage.study.results import warm_up
+
+            warm_up(self.problem)
+        self._batch = Batch(self.scheduler, self.workers, on_case=self.tick)
+        return self._batch.__enter__()
+
+    def __exit__(self, *exc: Any) -> None:
+        if self._batch is not None:
+            self._batch.__exit__(*exc)
 
 
-def _polar(pb, n_dirs, run_kw, tick) -> dict:
-    angles = np.arange(n_dirs) * (360.0 / n_dirs)
-    speed, heading, spin = [], [], []
-    for a in angles:
-        m = steady_motion(pb, axis_directions(pb, float(a)), **run_kw)
-        tick()
-        speed.append(float(math.hypot(m.velocity[0], m.velocity[1])))
-        heading.append(float(math.degrees(math.atan2(m.velocity[1], m.velocity[0])) % 360.0))
-        spin.append(float(m.velocity[2]))
+def _call(fn: Callable[..., Any], kwargs: dict[str, Any]) -> Any:
+    return fn(**kwargs)
+
+
+def _map_mixed(runner: Any, calls: list[tuple[Callable[..., Any], dict[str, Any]]]) -> list:
+    """The results of calls of several functions, as one round of the runner."""
+    return runner.map(_call, [{"fn": fn, "kwargs": kw} for fn, kw in calls])
+
+
+class _Taker:
+    """Hands out consecutive slices of a round's results."""
+
+    def __init__(self, results: list[Any]) -> None:
+        self.results, self.at = results, 0
+
+    def __call__(self, n: int) -> list[Any]:
+        out = self.results[self.at : self.at + n]
+        self.at += n
+        return out
+
+
+class _VelocitySweeps:
+    """Velocity against amplitude and frequency along x, y and theta."""
+
+    def __init__(self, pb, amp0, freq0, amp_fractions, freq_fractions, run_kw) -> None:
+        self.pb, self.amp0, self.freq0, self.run_kw = pb, amp0, freq0, run_kw
+        self.amp_fractions, self.freq_fractions = tuple(amp_fractions), tuple(freq_fractions)
+
+    def calls(self) -> list[dict[str, Any]]:
+        out = []
+        for axis in AXES:
+            dirs = axis_directions(self.pb, axis)
+            for fr in self.amp_fractions:
+                out.append({"problem": self.pb, "directions": dirs,
+                            "amplitude": self.amp0 * fr, **self.run_kw})  # fmt: skip
+            for fr in self.freq_fractions:
+                out.append({"problem": self.pb, "directions": dirs,
+                            "frequency": self.freq0 * fr, **self.run_kw})  # fmt: skip
+        return out
+
+    def take(self, runs: list[Any]) -> None:
+        self.runs = runs
+
+    def figure(self) -> dict[str, Any]:
+        pb, amp0, freq0 = self.pb, self.amp0, self.freq0
+        amp_fractions, freq_fractions = self.amp_fractions, self.freq_fractions
+        out: dict[str, Any] = {"axes": {}}
+        take = _Taker(self.runs)
+        for axis, (index, vunit, _) in AXES.items():
+            by_amp = take(len(amp_fractions))
+            by_freq = take(len(freq_fractions))
+            nominal = by_amp[amp_fractions.index(1.0)] if 1.0 in amp_fractions else None
+            entry: dict[str, Any] = {
+                "unit": vunit,
+                "amplitude_V": [amp0 * fr for fr in amp_fractions],
+                "velocity_against_amplitude": [float(m.velocity[index]) for m in by_amp],
+                "frequency_Hz": [freq0 * fr for fr in freq_fractions],
+                "velocity_against_frequency": [float(m.velocity[index]) for m in by_freq],
+                "converged": all(m.converged for m in by_amp + by_freq),
+            }
+            if nominal is not None:
+                entry["no_load_velocity"] = float(nominal.velocity[index])
+                entry["step_per_cycle"] = float(nominal.velocity[index] * nominal.period)
+                entry["halves_relative_difference"] = nominal.half_difference
+                entry["startup_cycles_to_90_percent"] = nominal.startup_cycles
+                entry["first_cycle_fraction_of_steady"] = float(
+                    nominal.per_cycle[0, index] / (nominal.velocity[index] * nominal.period)
+                )
+            entry["directions_deg"] = list(axis_directions(pb, axis))
+            out["axes"][axis] = entry
+        out["conditions"] = _conditions(
+            pb,
+            **self.run_kw,
+            method="pose change over the measuring cycles divided by their duration",
+            sweeps="amplitude (at the nominal frequency) and frequency (at the nominal "
+            "amplitude) as listed; the no-load figures at the nominal drive",
+        )
+        return out
+
+
+def _polar_angles(n_dirs: int) -> np.ndarray:
+    return np.arange(n_dirs) * (360.0 / n_dirs)
+
+
+def _polar_figure(pb, angles, runs, run_kw) -> dict:
+    speed = [float(math.hypot(m.velocity[0], m.velocity[1])) for m in runs]
+    heading = [float(math.degrees(math.atan2(m.velocity[1], m.velocity[0])) % 360.0)
+               for m in runs]  # fmt: skip
+    spin = [float(m.velocity[2]) for m in runs]
     s = np.asarray(speed)
     worst, best = int(np.argmin(s)), int(np.argmax(s))
     return {
@@ -520,14 +756,8 @@ def _polar(pb, n_dirs, run_kw, tick) -> dict:
     }
 
 
-def _resolution(pb, a_th, margins, run_kw, tick) -> dict:
-    dirs = axis_directions(pb, "x")
-    amps = [a_th * (1.0 + m) for m in margins]
-    steps = []
-    for a in amps:
-        m = steady_motion(pb, dirs, amplitude=a, **run_kw)
-        tick()
-        steps.append(float(m.velocity[0] * m.period))
+def _resolution_figure(pb, a_th, amps, runs, run_kw) -> dict:
+    steps = [float(m.velocity[0] * m.period) for m in runs]
     return {
         "threshold_amplitude_V": a_th,
         "threshold_method": "closed form: the amplitude at which the steady free tip "
@@ -541,10 +771,13 @@ def _resolution(pb, a_th, margins, run_kw, tick) -> dict:
     }
 
 
-def _amplifier(pb, n_dirs) -> dict:
+def _amplifier(pb, n_dirs, currents) -> dict:
+    """The amplifier's figures: the drive's voltages over every steered direction, and
+    the elements' currents in a run of the nominal drive along x (``currents``, an
+    :class:`~frictionstage.datasheet.measure.ElementCurrents`)."""
     base = nominal_drive(pb)
     peaks = []
-    for a in np.arange(n_dirs) * (360.0 / n_dirs):
+    for a in _polar_angles(n_dirs):
         drive = base.steered(axis_directions(pb, float(a)), base.amplitudes[0])
         peaks.append(element_voltage_peaks(pb, drive))
     rot = element_voltage_peaks(pb, base.steered(axis_directions(pb, "theta"), base.amplitudes[0]))
@@ -552,46 +785,89 @@ def _amplifier(pb, n_dirs) -> dict:
     v = max(p["peak_element_voltage_V"] for p in peaks)
     rate = max(p["peak_voltage_rate_V_s"] for p in peaks)
     c0 = pb.parameters.element_capacitance
+    charging = max(p["peak_element_current_A"] for p in peaks)
     return {
         "drive_amplitude_V": base.amplitudes[0],
         "peak_element_voltage_V": v,
         "peak_voltage_rate_V_s": rate,
         "element_capacitance_F": c0,
-        "peak_element_current_A": max(p["peak_element_current_A"] for p in peaks),
+        "peak_charging_current_A": charging,
+        "peak_element_current_A": max(charging, currents.peak_current),
         "element_reactive_power_VA": max(p["element_reactive_power_VA"] for p in peaks),
         "total_reactive_power_VA": max(p["total_reactive_power_VA"] for p in peaks),
+        "moving": {
+            "peak_element_current_A": currents.peak_current,
+            "peak_charging_current_A": currents.peak_charging_current,
+            "peak_motional_current_A": currents.peak_motional_current,
+            "element_apparent_power_VA": currents.element_apparent_power,
+            "total_apparent_power_VA": currents.total_apparent_power,
+            "real_power_W": currents.real_power,
+            "conditions": _conditions(
+                pb,
+                settle_cycles=currents.settle_cycles,
+                measure_cycles=currents.measure_cycles,
+                samples_per_cycle=currents.samples_per_cycle,
+                axis="x",
+            ),
+        },
         "capacitance": f"element capacitance C0 = {c0:.3g} F (parameters.element_capacitance): "
-        "the charging current C0 dv/dt; reactive power V_rms C0 (dv/dt)_rms per element, and "
-        "summed over every element; the motional current N v of the elements is not included",
+        "an element's current is C0 de/dt + N v, the charging current and the motional "
+        "current of its velocity v; the charging figures (reactive power V_rms C0 "
+        "(dv/dt)_rms per element and summed over every element) hold for any steered "
+        "direction, the moving ones for a run along x from rest (apparent power V_rms "
+        "I_rms; real power the mean of e i, the energy balance's electrical input)",
         "method": "element voltages of the drive sampled 4096 times per period, over every "
         "steered direction of the polar figure and the rotation",
         "conditions": _conditions(pb),
     }
 
 
-def _minimum_incremental_motion(pb, sizes, repeats, noise, tick) -> dict:
+def _incremental_move(problem: Problem, size: float, k: int, noise: float) -> tuple[bool, float]:
+    """One move of a minimum-incremental-motion series: from rest to ``k`` steps of
+    ``size`` [m] along x under a sensor of rms ``noise`` [m] (seed ``k``); whether it
+    settled and its final error along x [m]."""
+    import json
+
+    from frictionstage.control import PositionSensor, Window, move
+
+    sensor = PositionSensor(noise_rms=noise, seed=k)
+    window = Window(x=size / 8.0, y=size / 8.0)
+    ds = move(problem, (k * size, 0.0, 0.0), sensor=sensor, window=window, hold_cycles=10)
+    summary = ds.attrs["summary"]
+    summary = json.loads(summary) if isinstance(summary, str) else summary
+    return bool(summary["settled"]), float(summary["final_error"]["x_m"])
+
+
+def _incremental_calls(pb, sizes, repeats, noise) -> list[dict[str, Any]]:
+    return [
+        {"problem": pb, "size": size, "k": k, "noise": noise}
+        for size in sizes
+        for k in range(1, repeats + 1)
+    ]
+
+
+def _minimum_incremental_motion(pb, sizes, repeats, noise, runner=None) -> dict:
+    """The minimum-incremental-motion figure (``runner``: a callable tick, or a runner
+    with ``map``; default serial; see :func:`_incremental_figure`)."""
+    runner = runner if hasattr(runner, "map") else _Serial(runner)
+    results = runner.map(_incremental_move, _incremental_calls(pb, sizes, repeats, noise))
+    return _incremental_figure(pb, sizes, repeats, noise, results)
+
+
+def _incremental_figure(pb, sizes, repeats, noise, results) -> dict:
     """The smallest step the closed loop places repeatably, measured as vendors do: a
     series of ``repeats`` steps of one size along x, each a closed-loop move
     (:func:`frictionstage.control.move`) with a noisy sensor; the step is placed when
     every achieved step (the difference of consecutive final true poses) lies within
     :data:`STEP_TOLERANCE` of its size and every move settled."""
-    import json
-
-    from frictionstage.control import PositionSensor, Window, move
+    from frictionstage.control import PositionSensor
 
     series = []
+    take = _Taker(results)
     for size in sizes:
-        finals = [0.0]
-        settled = True
-        for k in range(1, repeats + 1):
-            sensor = PositionSensor(noise_rms=noise, seed=k)
-            window = Window(x=size / 8.0, y=size / 8.0)
-            ds = move(pb, (k * size, 0.0, 0.0), sensor=sensor, window=window, hold_cycles=10)
-            tick()
-            summary = ds.attrs["summary"]
-            summary = json.loads(summary) if isinstance(summary, str) else summary
-            settled = settled and bool(summary["settled"])
-            finals.append(k * size + float(summary["final_error"]["x_m"]))
+        runs = take(repeats)
+        finals = [0.0] + [k * size + err for k, (_, err) in enumerate(runs, start=1)]
+        settled = all(ok for ok, _ in runs)
         steps = np.diff(finals)
         worst = float(np.max(np.abs(steps - size)) / size)
         series.append(

@@ -113,6 +113,7 @@ TEMPLATE_MODULES = {
         "contact_candidates",
         "friction_candidates",
         "locate_switches",
+        "release_stuck",
         "switch_modes",
     ),
     integrate: (
@@ -177,6 +178,7 @@ INLINED = (
     "locate_switches",
     "take_samples",
     "switch_modes",
+    "release_stuck",
     "_finish",
     "_end_from_step",
     "contact_gap",

@@ -100,6 +100,41 @@ def friction_switch(tt, y, j, mode, cfg, ws):  # pragma: no cover - compiled
     return MODE_SLIP
 
 
+def release_stuck(tt, y, mode, f, n_ev, cfg, ws, out):  # pragma: no cover - compiled
+    """Let slip every sticking contact whose holding force lies outside its cone, the one
+    furthest outside first, the forces found again after each (``f``: the right-hand side
+    at ``tt``, ``y``, ``mode`` on entry and on return; events recorded after the ``n_ev``
+    already in ``out``); returns the event count.
+
+    A cone margin crosses zero as the state moves, which the event functions locate; but
+    it also jumps where the mode of another contact changes (the forces are shared out
+    again) and at a start from a given mode.  A contact whose margin jumps below zero
+    has no crossing left to find, so it is released here."""
+    if not STICK:
+        return n_ev
+    rw = ws.rw
+    for _ in range(N_ACT):
+        worst = -1
+        margin = 0.0
+        for j in range(N_ACT):
+            if mode[j] == MODE_STICK:
+                m = LAW_CONE(cfg.FP, rw.fx[j], rw.fy[j], rw.fz[j])
+                if m < margin:
+                    margin = m
+                    worst = j
+        if worst < 0:
+            break
+        mode[worst] = MODE_SLIP
+        out.ev_t[n_ev] = tt
+        out.ev_j[n_ev] = worst
+        out.ev_kind[n_ev] = EV_SLIP_START
+        n_ev += 1
+        out.stats[SS_EVENTS] += 1
+        RHS(tt, y, mode, cfg.P, cfg.FP, cfg.DP, f, rw)
+        out.stats[SS_RHS] += 1
+    return n_ev
+
+
 def general_value(kind, j, x, step, cfg, ws):  # pragma: no cover - compiled
     """Event function ``kind`` (:class:`~frictionstage.engine.layout.EventFunction`) of
     actuator j at fraction x of ``step``, on the dense output; returns (value, rate) (rate
@@ -330,4 +365,4 @@ def switch_modes(step, at, f, cfg, ws, out):  # pragma: no cover - compiled
                 mode[j] = new_mode
     RHS(t_stop, y, mode, cfg.P, cfg.FP, cfg.DP, f, rw)
     stats[SS_RHS] += 1
-    return n_ev
+    return release_stuck(t_stop, y, mode, f, n_ev, cfg, ws, out)

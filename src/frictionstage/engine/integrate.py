@@ -57,6 +57,7 @@ from frictionstage.engine.events import (
     contact_candidates,
     friction_candidates,
     locate_switches,
+    release_stuck,
     reset_law_states,
     switch_modes,
 )
@@ -435,6 +436,8 @@ def advance(state, end, t_end, cfg, ws, out):  # pragma: no cover - compiled
         # the state was set from outside (a start or a restart): its derivative first
         RHS(t, y, mode, P, cfg.FP, cfg.DP, f, rw)
         ls_i[LI_RHS_STALE] = 0
+        # a given mode may stick where the cone cannot hold
+        n_ev = release_stuck(t, y, mode, f, n_ev, cfg, ws, out)
     # ---- what falls inside the last step of an earlier call: its samples, the end state
     if ls_i[LI_DENSE_VALID] != 0:
         upto = t if t < sample_limit else sample_limit
@@ -454,7 +457,7 @@ def advance(state, end, t_end, cfg, ws, out):  # pragma: no cover - compiled
             _finish(y, mode, end)
             status = ST_DONE
             break
-        if cap_ev - n_ev < N_ACT + 1:
+        if cap_ev - n_ev < 2 * N_ACT + 1:  # a switch, and the releases it causes
             status = ST_EVENTS_FULL
             break
         if cfg.sampling and n_out >= cap_out:

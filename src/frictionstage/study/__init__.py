@@ -19,47 +19,51 @@ Examples
 (4, {'drive.amplitude': 150.0, 'model.friction': 'lugre'})
 """
 
-from frictionstage.study.report import render_report, write_report
-from frictionstage.study.results import (
-    DERIVED,
-    OUTPUTS,
-    CaseResult,
-    CaseStatus,
-    DerivedOutput,
-    derived_output,
-    register_derived,
-    register_output,
-    run_case,
-)
-from frictionstage.study.run import StudyInterrupted, StudyRun, run_study
-from frictionstage.study.schedulers import SCHEDULERS, NoWorkersError, StudyError
-from frictionstage.study.spec import SAMPLINGS, Axis, Group, Study, load_study, parse_study
-from frictionstage.study.store import StudyStore, read_study_json
+from __future__ import annotations
 
-__all__ = [
-    "DERIVED",
-    "OUTPUTS",
-    "SAMPLINGS",
-    "SCHEDULERS",
-    "Axis",
-    "CaseResult",
-    "CaseStatus",
-    "DerivedOutput",
-    "Group",
-    "NoWorkersError",
-    "Study",
-    "StudyError",
-    "StudyInterrupted",
-    "StudyRun",
-    "StudyStore",
-    "derived_output",
-    "load_study",
-    "parse_study",
-    "read_study_json",
-    "register_derived",
-    "register_output",
-    "render_report",
-    "run_case",
-    "run_study",
-    "write_report",
-]
+import importlib
+from typing import Any
+
+#: Where each public name lives: imported on first use, so that importing one module
+#: of the package (a scheduler, a worker) does not import all the others.
+_EXPORTS = {
+    "DERIVED": "frictionstage.study.results",
+    "OUTPUTS": "frictionstage.study.results",
+    "SAMPLINGS": "frictionstage.study.spec",
+    "SCHEDULERS": "frictionstage.study.schedulers",
+    "Axis": "frictionstage.study.spec",
+    "CaseResult": "frictionstage.study.results",
+    "CaseStatus": "frictionstage.study.results",
+    "DerivedOutput": "frictionstage.study.results",
+    "Group": "frictionstage.study.spec",
+    "NoWorkersError": "frictionstage.study.schedulers",
+    "Study": "frictionstage.study.spec",
+    "StudyError": "frictionstage.study.schedulers",
+    "StudyInterrupted": "frictionstage.study.run",
+    "StudyRun": "frictionstage.study.run",
+    "StudyStore": "frictionstage.study.store",
+    "derived_output": "frictionstage.study.results",
+    "load_study": "frictionstage.study.spec",
+    "parse_study": "frictionstage.study.spec",
+    "read_study_json": "frictionstage.study.store",
+    "register_derived": "frictionstage.study.results",
+    "register_output": "frictionstage.study.results",
+    "render_report": "frictionstage.study.report",
+    "run_case": "frictionstage.study.results",
+    "run_study": "frictionstage.study.run",
+    "write_report": "frictionstage.study.report",
+}
+
+__all__ = list(_EXPORTS)
+
+
+def __getattr__(name: str) -> Any:
+    if name not in _EXPORTS:
+        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+    value = getattr(importlib.import_module(_EXPORTS[name]), name)
+    globals()[name] = value
+    return value
+
+
+def __dir__() -> list[str]:
+    return sorted(set(globals()) | set(_EXPORTS))
