@@ -249,6 +249,23 @@ def test_stick_slip_staircase_holds_each_stair_without_presliding(thesis):
     assert dc["stairs"][-1]["end_speed_m_s"] > 1e-4
 
 
+@pytest.mark.slow  # the preloaded stick-slip core is a shape of its own
+def test_a_preloaded_stage_holds_with_the_drive_off(thesis):
+    """A preloaded stage rests on its tips with the drive off: in static equilibrium the
+    tips carry the preload and the stage's weight, so it holds mu_s (preload + Ms g), and
+    pressing the tips by a DC voltage only lifts the stage (the same normal force)."""
+    pb = thesis.with_values({"model.normal_contact": "preload"})
+    out = _holding(pb, ("stick-slip",), _no_tick)["stick-slip"]
+    params = pb.parameters
+    law = pb.model.replace(friction="stick-slip").law(params)
+    weight = params.preload + params.stage_mass * params.gravity
+    for key in ("drive_off", "dc_pressed"):
+        fig = out[key]
+        assert fig["normal_force_N"] == pytest.approx(weight, rel=1e-6)
+        assert fig["holding_force_N"] == pytest.approx(law.mu_s * weight, rel=1e-6)
+        assert fig["confirmed"], fig.get("statement")
+
+
 def test_element_currents_carry_the_energy_balances_input_power(thesis):
     """An element's current is C0 de/dt + N v: over whole steady cycles the charging part
     takes no real power, so the mean of e i summed over the elements is the electrical

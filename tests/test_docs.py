@@ -26,7 +26,7 @@ def _python_blocks(path: Path) -> list[str]:
 
 #: The pages whose Python examples run as they stand (each page's blocks in turn, in one
 #: namespace); the others need a file first (an FMU, a study's store).
-EXECUTED = ("README.md", "docs/bondgraph.md", "docs/drive_schedules.md")
+EXECUTED = ("README.md", "docs/bondgraph.md", "docs/drive_schedules.md", "docs/datasheet.md")
 
 
 def test_the_python_examples_of_the_manual_run_as_written(tmp_path, monkeypatch):

@@ -278,23 +278,19 @@ def _rows(sheet: Datasheet) -> list[tuple[str, str, str]]:
         if not h["holds"]:
             rows.append((f"holding force ({name})", "cannot hold", h["statement"]))
             continue
-        rows.append(
-            (
-                f"holding force, drive off ({name})",
-                f"{_fmt(h['drive_off']['holding_force_N'])} N",
-                h["drive_off"]["statement"],
-            )
-        )
-        dc = h["dc_pressed"]
-        rows.append(
-            (
-                f"holding force, tips pressed ({name})",
-                f"{dc['holding_force_N']:.5g} N "
-                f"({'confirmed' if dc['confirmed'] else 'NOT confirmed'} by the load stairs; "
-                f"{abs(dc['presliding_displacement_m']) * 1e6:.3g} um of presliding up to 95%)",
-                dc["method"] + ("; " + dc["statement"] if "statement" in dc else ""),
-            )
-        )
+        for key, label in (("drive_off", "drive off"), ("dc_pressed", "tips pressed")):
+            fig = h[key]
+            if "stairs" not in fig:
+                value, text = f"{_fmt(fig['holding_force_N'])} N", fig["statement"]
+            else:
+                value = (
+                    f"{fig['holding_force_N']:.5g} N "
+                    f"({'confirmed' if fig['confirmed'] else 'NOT confirmed'} by the load "
+                    f"stairs; {abs(fig['presliding_displacement_m']) * 1e6:.3g} um of "
+                    "presliding up to 95%)"
+                )
+                text = "; ".join(t for t in (fig.get("statement", ""), fig["method"]) if t)
+            rows.append((f"holding force, {label} ({name})", value, text))
     r = f["resolution"]
     rows.append(
         (

@@ -347,16 +347,13 @@ def _holding(problem: Problem, laws: tuple[str, ...], runner=None) -> dict[str, 
 def _holding_entry(problem: Problem, name: str) -> dict[str, Any]:
     """The holding figure of the law ``name`` (see :func:`_holding`)."""
     from frictionstage.drive import DCDrive
-    from frictionstage.stepping import Stepper
 
     params = problem.parameters
-    drive = nominal_drive(problem)
-    press = drive.amplitudes[0]
+    press = nominal_drive(problem).amplitudes[0]
     pb = problem.replace(model=problem.model.replace(friction=name))
     law = pb.model.law(params)
-    can_hold = _can_hold(law)
     entry: dict[str, Any] = {"friction": name}
-    if not can_hold:
+    if not _can_hold(law):
         entry.update(
             holds=False,
             holding_force_N=0.0,
@@ -364,24 +361,40 @@ def _holding_entry(problem: Problem, name: str) -> dict[str, Any]:
             "slip, so under any static load the stage slides (or creeps); it cannot hold",
         )
         return entry
-    off_contact = pb.model.normal_contact != "preload" and params.gap > 0.0
-    entry["drive_off"] = {
-        "holding_force_N": 0.0 if off_contact else None,
-        "statement": (
-            f"with the drive off the tips stand {params.gap:.3g} m below the stage: no "
-            "contact, nothing holds the stage but its bearings' damping"
-            if off_contact
-            else "not measured with a preloaded stage in this version"
-        ),
-    }
-    mu_s = float(getattr(law, "mu_s", None) or law.stick_coefficient)
-    dc = DCDrive(axis_directions(pb, "x"), press_voltage=press, lateral_amplitude=0.0)
+    directions = axis_directions(pb, "x")
+    if pb.model.normal_contact == "preload":
+        off = _stairs(pb, DCDrive(directions, press_voltage=0.0, lateral_amplitude=0.0), law)
+        off["setting"] = "drive off: the preload and the stage's weight press it onto the tips"
+        entry["drive_off"] = off
+    elif params.gap > 0.0:
+        entry["drive_off"] = {
+            "holding_force_N": 0.0,
+            "statement": f"with the drive off the tips stand {params.gap:.3g} m below the "
+            "stage: no contact, nothing holds the stage but its bearings' damping",
+        }
+    else:
+        off = _stairs(pb, DCDrive(directions, press_voltage=0.0, lateral_amplitude=0.0), law)
+        off["setting"] = "drive off: the tips touch the stage at zero gap"
+        entry["drive_off"] = off
+    dc = DCDrive(directions, press_voltage=press, lateral_amplitude=0.0)
+    entry["dc_pressed"] = _stairs(pb, dc, law)
+    entry["dc_pressed"]["press_voltage_V"] = press
+    entry["holds"] = True
+    return entry
 
+
+def _stairs(pb: Problem, drive: Any, law: Any) -> dict[str, Any]:
+    """The holding force of the stage under ``drive`` (a DC drive): ``mu_s`` times the
+    summed normal force of the tips after 5 ms under a small probe load, checked by load
+    stairs along -x that each wait for rest (:data:`HOLDING_STAIRS`)."""
+    from frictionstage.stepping import Stepper
+
+    mu_s = float(getattr(law, "mu_s", None) or law.stick_coefficient)
     # tips pressed under a small load (with no tangential force at all the stick
     # phase makes the integrator's steps shrink, a limitation of the engine), then
     # the load applied to the stage at rest in stick, as a static load is
     model = pb.model.replace(external_load=(-HOLDING_PROBE_LOAD, 0.0, 0.0))
-    settled = Stepper(pb.replace(drive=dc, model=model))
+    settled = Stepper(pb.replace(drive=drive, model=model))
     settled.advance(5e-3)
     fz = float(np.sum(settled.contact_forces))
     predicted = mu_s * fz
@@ -391,7 +404,7 @@ def _holding_entry(problem: Problem, name: str) -> dict[str, Any]:
     stairs = []
     for fraction in HOLDING_STAIRS:
         model = pb.model.replace(external_load=(-fraction * predicted, 0.0, 0.0))
-        plant = Stepper(pb.replace(drive=dc, model=model), initial_state=plant.state,
+        plant = Stepper(pb.replace(drive=drive, model=model), initial_state=plant.state,
                         initial_mode=plant.contact, t0=plant.time)  # fmt: skip
         start, t_start = plant.pose[0], plant.time
         plant.advance(HOLDING_MIN_DWELL)
@@ -412,42 +425,34 @@ def _holding_entry(problem: Problem, name: str) -> dict[str, Any]:
             }
         )
     held = [st["fraction"] for st in stairs if st["held"]]
-    last = stairs[-1]
     below = [st for st in stairs if st["fraction"] < 1.0]
-    confirmed = bool(
-        len(below) == len(HOLDING_STAIRS) - 1
-        and all(st["held"] for st in below)
-        and last["fraction"] > 1.0
-        and not last["held"]
-    )
-    entry["dc_pressed"] = {
+    confirmed = bool(all(st["held"] for st in below) and not stairs[-1]["held"])
+    out = {
         "holding_force_N": predicted,
         "normal_force_N": fz,
         "static_coefficient": mu_s,
-        "press_voltage_V": press,
         "stairs": stairs,
         "largest_load_held_N": max(held) * predicted if held else 0.0,
         "presliding_displacement_m": float(sum(st["displacement_m"] for st in below)),
         "confirmed": confirmed,
-        "method": "mu_s times the summed normal force of tips pressed by a DC voltage "
-        f"of {press:g} V (after 5 ms, under a {HOLDING_PROBE_LOAD:g} N load), checked by "
-        "raising a load along -x from that state in stairs of "
+        "method": "mu_s times the summed normal force of the tips (after 5 ms under a "
+        f"{HOLDING_PROBE_LOAD:g} N load), checked by raising a load along -x from that "
+        "state in stairs of "
         + ", ".join(f"{100 * f:g}%" for f in HOLDING_STAIRS)
         + f" of it, each lasting at least {1e3 * HOLDING_MIN_DWELL:g} ms and until the stage "
         f"is at rest (below {HOLDING_REST_SPEED:g} m/s), at most "
-        f"{1e3 * HOLDING_MAX_DWELL:g} ms: confirmed "
-        "when every stair up to 95% comes to rest and the 105% stair does not",
+        f"{1e3 * HOLDING_MAX_DWELL:g} ms: confirmed when every stair up to 95% comes to "
+        "rest and the 105% stair does not",
     }
     if not confirmed:
         largest = max(held) if held else None
-        entry["dc_pressed"]["statement"] = (
+        out["statement"] = (
             "not confirmed: the stage does not come to rest under a static load below "
             "mu_s times the normal force, or still holds above it; the figure is an upper "
             "bound; the largest stair held was "
             + (f"{100 * largest:g}% of it" if largest is not None else "none of them")
         )
-    entry["holds"] = True
-    return entry
+    return out
 
 
 def datasheet(
