@@ -130,6 +130,41 @@ def test_a_changed_waveform_changes_the_study_fingerprint(tmp_path):
     assert load_study(tmp_path / "study.toml").fingerprint != first
 
 
+def test_an_edited_waveform_recomputes_the_studys_cases(tmp_path, capsys):
+    """The store of a study on a sampled drive, run again after its CSV was edited in place:
+    every case is computed again (none reused), with a note naming the waveform, and the
+    store then holds what a fresh store of the edited study holds.  Anything else that
+    differs is still refused."""
+    import xarray as xr
+
+    from frictionstage.study import run_study
+
+    write_csv(tmp_path / "w.csv", scale=1.0)
+    study = tmp_path / "study.toml"
+    study.write_text(
+        '[problem.drive]\nkind = "samples"\nwaveform = "w.csv"\n\n'
+        '[study]\nduration = 1e-3\n\n[axes]\n"parameters.gap" = [1e-6, 2e-6]\n'
+    )
+    kw = {"scheduler": "inline", "progress": False, "report": False}
+    first = run_study(study, tmp_path / "s", **kw)
+    assert first.cases_computed_this_run == 2
+    before = xr.open_zarr(tmp_path / "s", chunks=None).x_m.values
+    write_csv(tmp_path / "w.csv", scale=0.8)
+    again = run_study(study, tmp_path / "s", **kw)
+    assert again.cases_computed_this_run == 2 and again.cases_reused == 0
+    assert "drive.waveform (its samples) changed" in capsys.readouterr().err
+    fresh = run_study(study, tmp_path / "fresh", **kw)
+    a = xr.open_zarr(tmp_path / "s", chunks=None)
+    b = xr.open_zarr(tmp_path / "fresh", chunks=None)
+    np.testing.assert_array_equal(a.x_m.values, b.x_m.values)
+    assert np.all(np.abs(a.x_m.values - before) > 0)  # the edit moved every case
+    # the same store, run once more, reuses everything
+    assert run_study(study, tmp_path / "s", **kw).cases_reused == fresh.cases_computed_this_run
+    study.write_text(study.read_text().replace("2e-6]", "3e-6]"))
+    with pytest.raises(ParameterError, match="holds a different study"):
+        run_study(study, tmp_path / "s", **kw)
+
+
 def test_csv_with_a_byte_order_mark_is_read(tmp_path):
     plain = write_csv(tmp_path / "plain.csv")
     marked = tmp_path / "marked.csv"

@@ -27,6 +27,7 @@ import dataclasses
 import datetime as _dt
 import math
 import signal
+import sys
 import threading
 import time
 from collections.abc import Iterator
@@ -481,6 +482,14 @@ def run_study(
             )
         if damage:
             repaired = store.repair(damage)
+        recomputed = 0
+        if store.content_changed:
+            recomputed = store.restart_for_content()
+            print(
+                f"frictionstage: note: {', '.join(store.content_changed)} changed since "
+                f"{out} was written: its {recomputed} finished cases are computed again",
+                file=sys.stderr,
+            )
         counts = store.counts()
         todo = counts["pending"] + (counts["failed"] if retry_failed else 0)
         reused = counts["ok"] + counts["failed"] - (counts["failed"] if retry_failed else 0)

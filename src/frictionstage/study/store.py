@@ -27,6 +27,7 @@ import contextlib
 import datetime as _dt
 import json
 import os
+import re
 import warnings
 from collections.abc import Iterator
 from dataclasses import dataclass
@@ -170,6 +171,18 @@ def _differences(old: dict[str, Any], new: dict[str, Any]) -> str:
     return ", ".join(diff) or "its fingerprint"
 
 
+def _content_changes(old: dict, new: dict) -> list[str]:
+    """The files whose samples changed, when that is all that differs between two
+    canonical studies (a waveform edited in place): the paths of their content hashes.
+    Empty when they are the same study, or differ in anything else."""
+    if old == new:
+        return []
+    paths = _changed_paths(old, new)
+    if not paths or not all(p.endswith("(its samples)") for p in paths):
+        return []
+    return [re.sub(r"^problem\.", "the base problem's ", p) for p in paths]
+
+
 def _changed_paths(old: Any, new: Any, prefix: str = "") -> list[str]:
     """The dotted paths at which two nested mappings differ (``drive.sha256``: a sampled
     drive's waveform holds other samples)."""
@@ -182,7 +195,8 @@ def _changed_paths(old: Any, new: Any, prefix: str = "") -> list[str]:
             out.append(path)
         else:
             out.extend(_changed_paths(old[key], new[key], path))
-    return [("drive.waveform (its samples)" if p == "drive.sha256" else p) for p in out]
+    return [(p[: -len("sha256")] + "waveform (its samples)" if p.endswith("drive.sha256") else p)
+            for p in out]  # fmt: skip
 
 
 class StudyStore:
@@ -196,6 +210,9 @@ class StudyStore:
         self.path = path
         self.study = study
         self.created = created
+        #: The files whose content changed since the store was written (see
+        #: :meth:`restart_for_content`).
+        self.content_changed: list[str] = []
         self.outputs = store_outputs(study)
         zarr = _zarr()
         try:
@@ -227,8 +244,10 @@ class StudyStore:
         path = Path(out)
         label = f"{flag} {str(out)!r}"
         if path.is_dir() and any(path.iterdir()):
-            cls._check_existing(path, study, label)
-            return cls(Path(os.path.realpath(path)), study, created=False)
+            changed = cls._check_existing(path, study, label)
+            store = cls(Path(os.path.realpath(path)), study, created=False)
+            store.content_changed = changed
+            return store
         if path.exists() and not path.is_dir():
             raise ParameterError(f"{label}: exists and is not a folder")
         with output_folder(out, command=COMMAND, flag=flag) as tmp:
@@ -236,7 +255,9 @@ class StudyStore:
         return cls(Path(os.path.realpath(path)), study, created=True)
 
     @staticmethod
-    def _check_existing(path: Path, study: Study, label: str) -> None:
+    def _check_existing(path: Path, study: Study, label: str) -> list[str]:
+        """Refuse a folder that is not this study's store; returns the files whose content
+        changed since the store was written (empty: the same study)."""
         manifest = read_manifest(path)
         info = read_study_json(path)
         if manifest is None or manifest.get("command") != COMMAND or info is None:
@@ -244,6 +265,9 @@ class StudyStore:
                 f"{label}: is not empty and not a frictionstage study store (no "
                 f"{STUDY_JSON}); give a new or empty folder"
             )
+        changed = _content_changes(info.get("study", {}), study.canonical())
+        if changed:
+            return changed
         if info.get("fingerprint") != study.fingerprint:
             made = info.get("study_file") or "another study file"
             raise ParameterError(
@@ -256,6 +280,21 @@ class StudyStore:
                 f"{label}: the study store is damaged (its Zarr metadata is missing); delete "
                 "it to start again"
             )
+        return []
+
+    def restart_for_content(self) -> int:
+        """After the content of a file the study names changed (:attr:`content_changed`):
+        every case is pending again and ``study.json`` describes the study as it is now, so
+        the run computes them all again.  Returns the cases set back to pending."""
+        status = self._arrays["status"]
+        n = 0
+        with _quiet_zarr():
+            for start, stop in self.iter_chunks():
+                n += int(np.count_nonzero(self.statuses(start, stop) >= 0))
+                status[start:stop] = np.full(stop - start, CaseStatus.PENDING, np.int8)
+            self._group.attrs["fingerprint"] = self.study.fingerprint
+        self.write_info(fingerprint=self.study.fingerprint, study=self.study.canonical())
+        return n
 
     @contextlib.contextmanager
     def locked(self) -> Iterator[StudyStore]:
