@@ -104,12 +104,12 @@ def contact_table(params: StageParameters) -> None:
         a = simulate(problem(params, drive, sample_interval=1e-5), 20e-3)
         algebraic = ModelOptions(normal_contact="algebraic")
         b = simulate(problem(params, drive, algebraic, sample_interval=1e-5), 20e-3)
-        df = np.abs(a.contact_force_1_N.values - b.contact_force_1_N.values).max()
+        df = np.abs(a.contact_force_N.values[:, 0] - b.contact_force_N.values[:, 0]).max()
         fa, fb = final(a), final(b)
         dp = math.hypot(fa["x_m"] - fb["x_m"], fa["y_m"] - fb["y_m"])
         print(
             f"   {str(dirs):16} 20 ms: max |dFz| = {df:.2e} N of "
-            f"{a.contact_force_1_N.values.max():.1f} N; final pose differs by {dp:.2e} m, "
+            f"{a.contact_force_N.values[:, 0].max():.1f} N; final pose differs by {dp:.2e} m, "
             f"theta by {abs(fa['theta_rad'] - fb['theta_rad']):.2e} rad"
         )
 

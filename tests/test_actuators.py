@@ -50,8 +50,8 @@ def test_four_equal_actuators_push_like_three_of_them(thesis):
     four = simulate(Problem(parameters=_four(thesis), drive=EllipticalDrive((0, 0, 0, 0))), 2e-3)
     # the vertical subsystem of each tip does not depend on the stage: same normal forces
     np.testing.assert_allclose(
-        four.contact_force_1_N.values, three.contact_force_1_N.values, rtol=1e-6,
-        atol=1e-6 * three.contact_force_1_N.values.max(),
+        four.contact_force_N.values[:, 0], three.contact_force_N.values[:, 0], rtol=1e-6,
+        atol=1e-6 * three.contact_force_N.values[:, 0].max(),
     )  # fmt: skip
     assert float(four.x_m[-1]) > float(three.x_m[-1])  # more push, same bearings
 

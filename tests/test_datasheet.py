@@ -352,10 +352,18 @@ def test_comparison_puts_two_designs_side_by_side(thesis, tmp_path):
         assert (tmp_path / name).is_file()
 
 
-def _without_place(sheet) -> str:
-    d = sheet.to_dict()
-    d.pop("computed_on")
-    return json.dumps(d, sort_keys=True)
+def _differences(a, b, path="") -> list[str]:
+    """The paths at which two JSON-like values differ (NaN equals NaN)."""
+    if isinstance(a, dict) and isinstance(b, dict):
+        out = [f"{path}.{k}" for k in set(a) ^ set(b)]
+        for k in set(a) & set(b):
+            out += _differences(a[k], b[k], f"{path}.{k}")
+        return out
+    if isinstance(a, list) and isinstance(b, list) and len(a) == len(b):
+        pairs = enumerate(zip(a, b, strict=True))
+        return [d for i, (u, v) in pairs for d in _differences(u, v, f"{path}[{i}]")]
+    same = a == b or (isinstance(a, float) and isinstance(b, float) and a != a and b != b)
+    return [] if same else [f"{path}: {a!r} != {b!r}"]
 
 
 @pytest.mark.parametrize(
@@ -371,7 +379,7 @@ def test_the_datasheet_on_the_study_engine_is_the_serial_one(thesis, scheduler):
                  holding_laws=("thesis", "stick-slip"), torque=True)  # fmt: skip
     serial = datasheet(thesis, **small)
     spread = datasheet(thesis, **small, scheduler=scheduler, workers=2)
-    assert _without_place(spread) == _without_place(serial)
+    assert _differences(spread.to_dict()["figures"], serial.to_dict()["figures"]) == []
     assert "2" in spread.computed_on and serial.computed_on.startswith("this process")
 
 

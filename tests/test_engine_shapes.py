@@ -245,7 +245,7 @@ def test_a_run_is_the_same_bit_for_bit_compiled_or_loaded_from_the_cache(tmp_pat
         "p = Problem.from_preset('thesis').with_values("
         "{'drive.directions_deg': [75.0, 135.0, 15.0], 'model.friction': 'stick-slip'})\n"
         "ds = simulate(p, 2e-3)\n"
-        "print(*(repr(float(ds[v][-1])) for v in ('x_m', 'vy_m_s', 'contact_force_1_N')))\n"
+        "print(*(repr(float(v[-1])) for v in (ds.x_m, ds.vy_m_s, ds.contact_force_N[:, 0])))\n"
         "import sys\n"
         "print('registries', 'numba.np.linalg' in sys.modules)\n"
     )

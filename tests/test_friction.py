@@ -389,7 +389,7 @@ def test_lugre_on_the_stage_stays_near_the_cone(thesis):
     law = pb.model.law(thesis)
     f = tangential_forces(ds).values
     dv = contact_slip(ds).values
-    fz = np.stack([ds[f"contact_force_{j}_N"].values for j in (1, 2, 3)], axis=1)
+    fz = ds["contact_force_N"].values
     on = (ds.contact.values == 1) & (fz > 1e-6)
     bristle = np.hypot(f[..., 0], f[..., 1]) - law.sigma2 * np.hypot(dv[..., 0], dv[..., 1])
     assert on.sum() > 100
@@ -404,5 +404,5 @@ def test_lugre_on_the_stage_stays_near_the_cone(thesis):
     )
     ds_paper = simulate(paper, 3e-3)
     f_paper = np.hypot(*np.moveaxis(tangential_forces(ds_paper).values, -1, 0))
-    fz_paper = np.stack([ds_paper[f"contact_force_{j}_N"].values for j in (1, 2, 3)], axis=1)
+    fz_paper = ds_paper["contact_force_N"].values
     assert np.nanmax(f_paper / np.maximum(law.mu_s * fz_paper, 1e-12)) > 10

@@ -47,9 +47,9 @@ def test_algebraic_normal_contact_equals_state_form(thesis):
     for key in ("x_m", "y_m", "theta_rad"):
         assert fb[key] == pytest.approx(fa[key], rel=1e-8)
     np.testing.assert_allclose(
-        b.contact_force_1_N.values,
-        a.contact_force_1_N.values,
-        atol=1e-6 * a.contact_force_1_N.values.max(),
+        b.contact_force_N.values[:, 0],
+        a.contact_force_N.values[:, 0],
+        atol=1e-6 * a.contact_force_N.values[:, 0].max(),
     )
 
 
@@ -105,7 +105,7 @@ def test_nonlinear_tripod_small_but_real(thesis):
     ds = simulate(thesis, COMBINED, 1e-3, model=ModelOptions(tripod="nonlinear"))
     z = ds.states.values[:, 24:27]
     _, h = jacobian_and_height(thesis.element_positions(), thesis.tip_length, z)
-    np.testing.assert_allclose(ds.tip_height_1_m.values, h, rtol=1e-12, atol=1e-18)
+    np.testing.assert_allclose(ds.tip_height_m.values[:, 0], h, rtol=1e-12, atol=1e-18)
 
 
 def test_preload_stage_rests_then_is_driven(thesis):
@@ -115,7 +115,7 @@ def test_preload_stage_rests_then_is_driven(thesis):
         2e-3,
         model=ModelOptions(normal_contact="preload"),
     )
-    fz = ds.contact_force_1_N.values + ds.contact_force_2_N.values + ds.contact_force_3_N.values
+    fz = ds.contact_force_N.values.sum(axis=1)
     load = thesis.stage_mass * thesis.gravity + thesis.preload
     np.testing.assert_allclose(fz, load, rtol=1e-9)  # it starts and stays at rest
     moving = simulate(
@@ -140,7 +140,7 @@ def test_below_breakaway_the_stage_stays_put(thesis, law):
         options=opts,
     )
     x = ds.x_m.values
-    fz = ds.contact_force_1_N.values[-1]
+    fz = ds.contact_force_N.values[-1, 0]
     assert 5.0 < 0.2 * 3 * fz  # well below break-away
     # elastic (and pre-sliding) deflection only: it stops, well under a micrometre
     assert abs(x[-1]) < 1e-6

@@ -21,7 +21,7 @@ def test_recorded_calls_are_the_samples_of_one_simulate_run(problem):
     ref = simulate(problem.with_values({"solver.sample_interval": dt}), 3e-3)
     assert ds.sizes["time"] == ref.sizes["time"] == 151
     np.testing.assert_allclose(ds["time"].values, ref["time"].values, rtol=0, atol=1e-15)
-    for name in ("x_m", "vy_m_s", "theta_rad", "contact_force_2_N", "tip_height_1_m"):
+    for name in ("x_m", "vy_m_s", "theta_rad", "contact_force_N", "tip_height_m", "tip_lateral_m"):
         scale = float(np.abs(ref[name]).max())
         np.testing.assert_allclose(ds[name].values, ref[name].values, atol=1e-9 * scale)
         assert ds[name].attrs["units"] == ref[name].attrs["units"]

@@ -124,7 +124,7 @@ def test_grazing_contact_is_found(thesis, free_flight):
         20e-3,
         options=SolverOptions(sample_interval=2e-7),
     )
-    peak = float(probe.tip_height_1_m[probe.time > 10e-3].max())  # steady oscillation
+    peak = float(probe.tip_height_m.sel(actuator=1)[probe.time > 10e-3].max())  # steady oscillation
     assert peak < thesis.gap  # linear, no contact at 40 V
     amp = 40.0 * thesis.gap / peak * (1 + 1e-4)
     drive = EllipticalDrive((75, 135, 15), amplitude=amp)
@@ -220,6 +220,69 @@ def test_mat_export_has_the_d77_states(thesis, tmp_path):
     assert [str(n).strip() for n in m["state_names"].ravel()][:3] == ["vx", "vy", "omega"]
 
 
+def test_per_actuator_quantities_sit_on_actuator_and_element_dimensions(tmp_path):
+    """Tidy data: the normal forces, tip heights and lateral tip positions on (time,
+    actuator[, xy]), the element voltages on (time, actuator, element).  Each agrees with
+    an independent reading: the forces with the raw Fcz states, the last lateral positions
+    with the end-of-run variable, the voltages with the drive's own closed form; the .mat
+    file carries them as one row per sample and a column per actuator, with the units and
+    the parameters."""
+    from scipy.io import loadmat
+
+    from frictionstage import Problem, to_mat
+
+    pb = Problem.from_preset("thesis").replace(drive=EllipticalDrive((75, 135, 15)))
+    ds = simulate(pb, 2e-3)
+    assert ds["contact_force_N"].dims == ("time", "actuator")
+    assert ds["tip_height_m"].dims == ("time", "actuator")
+    assert ds["tip_lateral_m"].dims == ("time", "actuator", "xy")
+    assert ds["element_voltage_V"].dims == ("time", "actuator", "element")
+    assert ds["element"].values.tolist() == [1, 2, 3]
+    for name, unit in (("contact_force_N", "N"), ("tip_height_m", "m"),
+                       ("tip_lateral_m", "m"), ("element_voltage_V", "V")):  # fmt: skip
+        assert ds[name].attrs["units"] == unit and ds[name].attrs["long_name"]
+    fcz = ds["states"].sel(state=["Fcz1", "Fcz2", "Fcz3"]).values
+    np.testing.assert_allclose(ds["contact_force_N"].values, np.maximum(fcz, 0.0), atol=1e-9)
+    np.testing.assert_allclose(ds["tip_lateral_m"].values[-1], ds["tip_lateral_position_m"].values,
+                               rtol=1e-12, atol=1e-20)  # fmt: skip
+    t = ds.time.values
+    np.testing.assert_allclose(ds["element_voltage_V"].values,
+                               pb.drive.voltages(pb.parameters, t), rtol=0, atol=1e-9)  # fmt: skip
+    # the elliptical drive of eqs 80-82: the voltages of one actuator are sinusoids at 1 kHz
+    v = ds["element_voltage_V"].sel(actuator=2, element=3).values
+    period = round(1e-3 / (t[1] - t[0]))
+    np.testing.assert_allclose(v[period:], v[:-period], atol=1e-9 * np.abs(v).max())
+    to_mat(ds, tmp_path / "run.mat")
+    m = loadmat(tmp_path / "run.mat", squeeze_me=True)
+    assert m["contact_force_N"].shape == (ds.sizes["time"], 3)
+    assert m["element_voltage_V"].shape == (ds.sizes["time"], 3, 3)
+    assert str(m["units"]["contact_force_N"]) == "N"
+    assert float(m["parameters"]["contact_stiffness"]) == pb.parameters.contact_stiffness
+    assert "contact_force_1_N" not in ds  # one variable per quantity
+
+
+def test_a_schedules_element_voltages_are_each_segments_own():
+    from frictionstage import Problem
+    from frictionstage.schedule import DriveSchedule, simulate_schedule
+    from frictionstage.simulate import element_voltages
+
+    pb = Problem.from_preset("thesis").with_values({"solver.sample_interval": 1e-5})
+    schedule = DriveSchedule.from_list(
+        [{"cycles": 2, "drive": {"directions_deg": [60, 60, 60]}},
+         {"duration": 1e-3, "rest": True},
+         {"cycles": 2, "drive": {"directions_deg": [120, 120, 120], "amplitude": 100.0}}]
+    )  # fmt: skip
+    ds = simulate_schedule(pb, schedule)
+    v = ds["element_voltage_V"]
+    np.testing.assert_array_equal(v.values, element_voltages(ds).values)
+    plan = schedule.plan(pb)
+    for k, (_, drive) in enumerate(plan, start=1):
+        here = ds["segment"].values == k
+        t = ds.time.values[here]
+        np.testing.assert_allclose(v.values[here], drive.voltages(pb.parameters, t), atol=1e-9)
+    assert np.all(v.values[ds["segment"].values == 2] == 0.0)  # at rest
+
+
 @pytest.mark.parametrize(
     "duration,match", [(-1.0, "duration"), (0.0, "duration"), (float("nan"), "duration")]
 )
@@ -282,9 +345,10 @@ def test_every_variable_of_a_run_carries_its_unit_and_each_raw_state_its_own():
     assert missing == []
     unit = dict(zip(ds.state.values.tolist(), ds.state_unit.values.tolist(), strict=True))
     for name, out in (("x", "x_m"), ("theta", "theta_rad"), ("vx", "vx_m_s"),
-                      ("omega", "omega_rad_s"), ("Fcz2", "contact_force_2_N")):  # fmt: skip
-        np.testing.assert_allclose(ds["states"].sel(state=name), ds[out], rtol=0, atol=1e-12)
-        assert unit[name] == ds[out].attrs["units"].replace(" ", "")
+                      ("omega", "omega_rad_s"), ("Fcz2", ("contact_force_N", 2))):  # fmt: skip
+        var = ds[out] if isinstance(out, str) else ds[out[0]].sel(actuator=out[1])
+        np.testing.assert_allclose(ds["states"].sel(state=name), var, rtol=0, atol=1e-12)
+        assert unit[name] == var.attrs["units"].replace(" ", "")
     assert unit["z11"] == "m" and unit["v23"] == "m/s" and unit["Fcm31"] == "N"
     assert unit["bristle_x1"] == "m" and unit["bristle_y3"] == "m"
     assert ds["contact"].attrs["flag_values"] == [0, 1, 2]

@@ -309,7 +309,7 @@ def plot_time_response(
     t_ms = np.asarray(ds["time"].values) * 1e3
     vel = np.asarray(ds[vname].values) * vscale
     disp = np.asarray(ds[dname].values) * dscale
-    force = np.asarray(ds["contact_force_1_N"].values) / 100.0
+    force = np.asarray(ds["contact_force_N"].sel(actuator=1).values) / 100.0
 
     fig = _new_figure()
     ax = fig.add_subplot()
@@ -649,8 +649,9 @@ def plot_quicklook(ds: Any, *, title: str | None = None) -> Figure:
     Parameters
     ----------
     ds : xarray.Dataset or mapping
-        A result of :func:`frictionstage.simulate.simulate`, or its trajectory columns
-        (``time``, ``x_m``, ..., ``contact_force_1_N``, ...) as arrays.
+        A result of :func:`frictionstage.simulate.simulate` (``contact_force_N`` on
+        ``(time, actuator)``), or the columns of ``trajectory.csv`` (``time_s``, ``x_m``,
+        ..., ``contact_force_1_N``, ...) as arrays.
     title : str, optional
         Figure title.
 
@@ -681,10 +682,14 @@ def plot_quicklook(ds: Any, *, title: str | None = None) -> Figure:
                               ("vx", "vy", "ω"), (_SPEED, _RATE),
                               ("velocity", "angular velocity ω"))  # fmt: skip
     ax = axes[2]
-    j = 1
-    while f"contact_force_{j}_N" in ds:
-        ax.plot(t * t_scale, ds[f"contact_force_{j}_N"], label=f"actuator {j}")
-        j += 1
+    if "contact_force_N" in ds:  # a Dataset: one column per actuator
+        forces = list(np.asarray(ds["contact_force_N"]).T)
+    else:  # trajectory.csv's columns
+        forces = []
+        while f"contact_force_{len(forces) + 1}_N" in ds:
+            forces.append(ds[f"contact_force_{len(forces) + 1}_N"])
+    for j, force in enumerate(forces, start=1):
+        ax.plot(t * t_scale, force, label=f"actuator {j}")
     ax.set_ylabel("normal contact force [N]")
     ax.set_xlabel(f"time [{t_unit}]")
     ax.legend(loc="best", fontsize=8, ncol=2)

@@ -262,4 +262,12 @@ def label_segments(ds: xr.Dataset, schedule: DriveSchedule, problem: Problem) ->
     ds["segment_duration_s"] = ("segment_number", durations, {"units": "s"})
     ds.attrs["schedule"] = json.dumps(schedule.to_list())
     ds.attrs["schedule_text"] = "; ".join(s.describe() for s in schedule.segments)
+    if "element_voltage_V" in ds:
+        params = problem.parameters
+        if all(drive.compiled(params).harmonic is not None for _, drive in plan):
+            from frictionstage.simulate import element_voltages
+
+            ds["element_voltage_V"] = element_voltages(ds)
+        else:  # as for a sampled drive alone: element_voltages(ds) computes them
+            ds = ds.drop_vars("element_voltage_V")
     return ds

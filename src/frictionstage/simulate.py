@@ -226,6 +226,99 @@ def trajectory_columns(
     return cols
 
 
+def tip_lateral_positions(y: np.ndarray, params: StageParameters,
+                          model: ModelOptions | None = None) -> np.ndarray:  # fmt: skip
+    """Lateral tip positions ``(..., N, 2)`` [m] of states ``y`` (``(..., n_states)``):
+    each tip's displacement in x and y from its rest position, by the model's tripod."""
+    from frictionstage.kinematics import thesis_jacobian, tip_position
+
+    lay = model.layout(params) if model is not None else StateLayout(params.n_actuators)
+    n = lay.n_actuators
+    y = np.asarray(y, dtype=float)
+    z = y[..., lay.element_slice("z")].reshape(y.shape[:-1] + (n, 3))
+    if model is not None and model.tripod == "nonlinear":
+        rest = tip_position(params.element_positions(), params.tip_length, np.zeros(3))
+        return (tip_position(params.element_positions(), params.tip_length, z) - rest)[..., :2]
+    jac = thesis_jacobian(params.element_positions(), params.tip_length)
+    return z @ jac[:2].T
+
+
+def sample_variables(
+    t: np.ndarray,
+    y: np.ndarray,
+    mode: np.ndarray,
+    params: StageParameters,
+    model: ModelOptions | None = None,
+    drive: DriveSignal | None = None,
+) -> dict[str, tuple]:
+    """The per-sample variables of a run's Dataset, as ``name: (dims, values, attrs)``.
+
+    The pose and velocities on ``time``; per actuator on ``(time, actuator)``: the normal
+    contact force ``contact_force_N`` and the tip height ``tip_height_m``; the lateral tip
+    position ``tip_lateral_m`` on ``(time, actuator, xy)``; with a ``drive`` that has a
+    harmonic form (every built-in drive but a sampled waveform), the element voltages
+    ``element_voltage_V`` on ``(time, actuator, element)`` (for any drive:
+    :func:`element_voltages`).  ``trajectory.csv`` spreads the per-actuator ones over
+    columns ``contact_force_1_N`` ... (:func:`trajectory_columns`).
+    """
+    lay = model.layout(params) if model is not None else StateLayout(params.n_actuators)
+    index = {"x_m": lay.x, "y_m": lay.y, "theta_rad": lay.theta, "vx_m_s": lay.vx,
+             "vy_m_s": lay.vy, "omega_rad_s": lay.omega}  # fmt: skip
+    out: dict[str, tuple] = {}
+    for name, k in index.items():
+        out[name] = ("time", y[:, k], {"units": _POSE_UNITS[name], "long_name": _LONG_NAMES[name]})
+    out["contact_force_N"] = (
+        ("time", "actuator"),
+        normal_forces(y, mode, params, model),
+        {"units": "N", "long_name": "normal force of each tip on the stage"},
+    )
+    out["tip_height_m"] = (
+        ("time", "actuator"),
+        tip_heights(y, params, model),
+        {"units": "m", "long_name": "height of each tip above its rest position"},
+    )
+    out["tip_lateral_m"] = (
+        ("time", "actuator", "xy"),
+        tip_lateral_positions(y, params, model),
+        {"units": "m", "long_name": "lateral displacement of each tip from rest"},
+    )
+    if drive is not None and drive.compiled(params).harmonic is not None:
+        out["element_voltage_V"] = (
+            ("time", "actuator", "element"),
+            drive.voltages(params, t),
+            {"units": "V", "long_name": "voltage of each piezoelectric element"},
+        )
+    return out
+
+
+def element_voltages(ds: xr.Dataset) -> xr.DataArray:
+    """The element voltages of a run's samples [V], on (time, actuator, element), from its
+    problem's drive (any drive; a run through a schedule: each segment's own)."""
+    import json
+
+    import xarray as xr
+
+    pb = problem_of(ds)
+    t = ds["time"].values
+    if "schedule" in ds.attrs:
+        from frictionstage.schedule import DriveSchedule
+
+        plan = DriveSchedule.from_list(json.loads(ds.attrs["schedule"])).plan(pb)
+        values = np.empty((t.size, pb.n_actuators, 3))
+        segment = ds["segment"].values
+        for k, (_, drive) in enumerate(plan, start=1):
+            here = segment == k
+            values[here] = drive.voltages(pb.parameters, t[here])
+    else:
+        values = pb.drive.voltages(pb.parameters, t)
+    return xr.DataArray(
+        values,
+        dims=("time", "actuator", "element"),
+        coords={"time": ds.time, "actuator": ds.actuator, "element": [1, 2, 3]},
+        attrs={"units": "V", "long_name": "voltage of each piezoelectric element"},
+    )
+
+
 def energy_balance(
     y0: np.ndarray,
     mode0: np.ndarray,
@@ -684,19 +777,11 @@ class SimulationResult:
         params, model = pb.parameters, pb.model
         n = lay.n_actuators
         t, y, mode = self.time, self.states, self.modes
-        cols = trajectory_columns(t, y, mode, params, model)
         phys = lay.physical_indices()
         names = lay.names(model.friction_class.state_names)
         units = lay.units(model.friction_class.state_units)
-        data_vars: dict[str, Any] = {}
-        for name, unit in trajectory_units(n).items():
-            if name == "time_s":
-                continue
-            data_vars[name] = (
-                "time",
-                cols[name],
-                {"units": unit, "long_name": _LONG_NAMES.get(name, name.replace("_", " "))},
-            )
+        # (a run through a schedule gets each segment's voltages from label_segments)
+        data_vars: dict[str, Any] = sample_variables(t, y, mode, params, model, pb.drive)
         mixed = {"units": "see state_unit", "long_name": "raw model states"}
         data_vars["states"] = (("time", "state"), y[:, phys], mixed)
         modes = {"units": "1", "flag_values": [0, 1, 2],
@@ -778,6 +863,7 @@ class SimulationResult:
                 "state": [names[i] for i in phys],
                 "state_unit": ("state", [units[i] for i in phys]),
                 "actuator": np.arange(1, n + 1),
+                "element": ("element", [1, 2, 3], {"long_name": "element of a tripod"}),
                 "energy_term": list(ENERGY_TERMS),
                 "statistic": list(STATS),
                 "xy": ["x", "y"],
@@ -1030,8 +1116,9 @@ def to_mat(ds: xr.Dataset, path: str | Path) -> None:
     """Write a trajectory as a MATLAB ``.mat`` file, for users coming from ``s77.m``.
 
     Variables: ``t`` (column), ``x`` (one row per sample, the ``d77.m`` states in its
-    order, then the model options' own), ``state_names``, the per-sample columns by name
-    (``x_m``, ``contact_force_1_N``, ...), ``contact``, the events, ``event_kind_legend``
+    order, then the model options' own), ``state_names``, the per-sample variables by name
+    (``x_m`` ... as columns, ``contact_force_N`` and the other per-actuator ones as one row
+    per sample and a column per actuator), ``contact``, the events, ``event_kind_legend``
     (what each ``event_kind`` code means), ``units`` (a struct: each column's unit),
     ``parameters`` (a struct: the stage parameters in SI units) and ``problem_toml`` (the
     whole problem, as ``problem.toml`` holds it).
@@ -1051,6 +1138,9 @@ def to_mat(ds: xr.Dataset, path: str | Path) -> None:
     for name, var in ds.data_vars.items():
         if var.dims == ("time",):
             out[name] = var.values[:, None]
+            units[name] = str(var.attrs.get("units", ""))
+        elif var.dims[:1] == ("time",) and name not in ("states", "contact"):
+            out[name] = var.values  # one row per sample; actuators (and xy, elements) after
             units[name] = str(var.attrs.get("units", ""))
     out["units"] = units
     out["event_kind_legend"] = np.array([f"{int(k)}: {k.name.lower()}" for k in EventKind])

@@ -1190,30 +1190,33 @@ class Recorder(Sampler):
         self.next_index += len(t)
 
     def to_dataset(self):
-        """The samples so far: time [s], pose, velocities, normal contact forces and tip
-        heights with units and long names, and the problem (``attrs["problem"]``)."""
+        """The samples so far: time [s], pose, velocities, and per actuator the normal
+        contact forces, tip heights and lateral tip positions, with units and long names
+        (as :func:`frictionstage.simulate.sample_variables`; no element voltages: the drive
+        may have changed between calls), the contact states, and the problem
+        (``attrs["problem"]``)."""
         import xarray as xr
 
-        from frictionstage.simulate import _LONG_NAMES, trajectory_columns, trajectory_units
+        from frictionstage.simulate import sample_variables
 
         t = np.concatenate([p[0] for p in self._parts])
         y = np.concatenate([p[1] for p in self._parts])
         mode = np.concatenate([p[2] for p in self._parts])
         params, model = self._problem.parameters, self._problem.model
-        cols = trajectory_columns(t, y, mode, params, model)
-        units = trajectory_units(params.n_actuators)
-        data = {
-            name: ("time", values, {"units": units.get(name, ""),
-                                    "long_name": _LONG_NAMES.get(name, name.replace("_", " "))})
-            for name, values in cols.items() if name != "time_s"
-        }  # fmt: skip
-        ds = xr.Dataset(data, coords={"time": ("time", t, {"units": "s", "long_name": "time"})})
-        ds["contact"] = (
+        data = sample_variables(t, y, mode, params, model)
+        data["contact"] = (
             ("time", "actuator"),
             mode,
-            {"long_name": "contact: 0 free, 1 slip, 2 stick"},
+            {"long_name": "contact: 0 free, 1 slip, 2 stick", "units": "1"},
         )
-        ds = ds.assign_coords(actuator=np.arange(1, params.n_actuators + 1))
+        ds = xr.Dataset(
+            data,
+            coords={
+                "time": ("time", t, {"units": "s", "long_name": "time"}),
+                "actuator": np.arange(1, params.n_actuators + 1),
+                "xy": ["x", "y"],
+            },
+        )
         ds.attrs["problem"] = self._problem.to_toml_string()
         ds.attrs["sample_interval_s"] = self.interval
         return ds

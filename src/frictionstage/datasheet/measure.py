@@ -285,8 +285,7 @@ def held_force(
     t = t[keep]
     force = tangential_forces(ds).values[keep]  # (time, actuator, xy)
     slip = contact_slip(ds).values[keep]
-    n = params.n_actuators
-    fz = np.column_stack([ds[f"contact_force_{j + 1}_N"].values[keep] for j in range(n)])
+    fz = ds["contact_force_N"].values[keep]
     in_contact = ds["contact"].values[keep] > 0
     pos = params.actuator_positions()
     if index == 2:

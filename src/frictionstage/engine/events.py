@@ -15,6 +15,8 @@ the run's :data:`~frictionstage.engine.integrate.Workspace` and ``out`` its
 
 from __future__ import annotations
 
+from collections import namedtuple
+
 from frictionstage.engine.dop853 import (
     _IPOW,
     dense_eval,
@@ -52,6 +54,12 @@ from frictionstage.engine.model import (
 )
 
 __all__ = ["contact_candidates", "friction_candidates", "locate_switches", "switch_modes"]
+
+
+State = namedtuple("State", ["y", "f", "mode"])
+"""The integrator's own state at ``ls_f[LS_T]``: the state vector, its derivative
+``RHS(t, y)`` and the contact mode per actuator (updated in place by the loop, which may run
+past the end of a call)."""
 
 
 def reset_law_states(y, j):  # pragma: no cover - compiled
@@ -100,11 +108,12 @@ def friction_switch(tt, y, j, mode, cfg, ws):  # pragma: no cover - compiled
     return MODE_SLIP
 
 
-def release_stuck(tt, y, mode, f, n_ev, cfg, ws, out):  # pragma: no cover - compiled
+def release_stuck(tt, n_ev, state, cfg, ws, out):  # pragma: no cover - compiled
     """Let slip every sticking contact whose holding force lies outside its cone, the one
-    furthest outside first, the forces found again after each (``f``: the right-hand side
-    at ``tt``, ``y``, ``mode`` on entry and on return; events recorded after the ``n_ev``
-    already in ``out``); returns the event count.
+    furthest outside first, the forces found again after each (``state``: a
+    :data:`State` at ``tt`` whose ``f`` is the right-hand side there, on entry and on
+    return; events recorded after the ``n_ev`` already in ``out``); returns the event
+    count.
 
     A cone margin crosses zero as the state moves, which the event functions locate; but
     it also jumps where the mode of another contact changes (the forces are shared out
@@ -112,6 +121,9 @@ def release_stuck(tt, y, mode, f, n_ev, cfg, ws, out):  # pragma: no cover - com
     has no crossing left to find, so it is released here."""
     if not STICK:
         return n_ev
+    y = state.y
+    f = state.f
+    mode = state.mode
     rw = ws.rw
     for _ in range(N_ACT):
         worst = -1
@@ -365,4 +377,4 @@ def switch_modes(step, at, f, cfg, ws, out):  # pragma: no cover - compiled
                 mode[j] = new_mode
     RHS(t_stop, y, mode, cfg.P, cfg.FP, cfg.DP, f, rw)
     stats[SS_RHS] += 1
-    return release_stuck(t_stop, y, mode, f, n_ev, cfg, ws, out)
+    return release_stuck(t_stop, n_ev, State(y, f, mode), cfg, ws, out)

@@ -54,6 +54,7 @@ from frictionstage.engine.dop853 import (
     dop853_step,
 )
 from frictionstage.engine.events import (
+    State,
     contact_candidates,
     friction_candidates,
     locate_switches,
@@ -166,11 +167,6 @@ Workspace = namedtuple("Workspace", ["rk", "ev", "rw", "ff", "last", "ls_f", "ls
 :data:`LastStep` and the loop's scalars (``LS_*``, ``LI_*``).  The phases take only the
 groups they use: every array a compiled function receives costs reference counting."""
 
-
-State = namedtuple("State", ["y", "f", "mode"])
-"""The integrator's own state at ``ls_f[LS_T]``: the state vector, its derivative
-``RHS(t, y)`` and the contact mode per actuator (updated in place by the loop, which may run
-past the end of a call)."""
 
 End = namedtuple("End", ["y", "mode"])
 """The state and contact modes at the end time of a call (written by the loop)."""
@@ -437,7 +433,7 @@ def advance(state, end, t_end, cfg, ws, out):  # pragma: no cover - compiled
         RHS(t, y, mode, P, cfg.FP, cfg.DP, f, rw)
         ls_i[LI_RHS_STALE] = 0
         # a given mode may stick where the cone cannot hold
-        n_ev = release_stuck(t, y, mode, f, n_ev, cfg, ws, out)
+        n_ev = release_stuck(t, n_ev, state, cfg, ws, out)
     # ---- what falls inside the last step of an earlier call: its samples, the end state
     if ls_i[LI_DENSE_VALID] != 0:
         upto = t if t < sample_limit else sample_limit
