@@ -1,4 +1,4 @@
-"""The stage's datasheet (issue 18): velocity, force, holding, resolution and amplifier
+"""The stage's datasheet: velocity, force, holding, resolution and amplifier
 figures computed from the full hybrid model, each with the conditions it holds under.
 
 :func:`datasheet` computes them; :func:`write_datasheet` writes ``datasheet.json``,
@@ -15,8 +15,10 @@ Examples
 
 from frictionstage.datasheet.measure import (
     AXES,
+    ElementCurrents,
     HeldForce,
     SteadyMotion,
+    element_currents,
     held_force,
     steady_motion,
 )
@@ -27,9 +29,11 @@ __all__ = [
     "AXES",
     "DEFAULTS",
     "Datasheet",
+    "ElementCurrents",
     "HeldForce",
     "SteadyMotion",
     "datasheet",
+    "element_currents",
     "held_force",
     "steady_motion",
     "write_comparison",

@@ -22,6 +22,7 @@ from frictionstage.problem import Problem
 
 __all__ = [
     "AXES",
+    "ElementCurrents",
     "SteadyMotion",
     "HeldForce",
     "axis_directions",
@@ -29,6 +30,7 @@ __all__ = [
     "steady_motion",
     "held_force",
     "element_voltage_peaks",
+    "element_currents",
 ]
 
 #: The stage's degrees of freedom: name, unit of the velocity, unit of the load.

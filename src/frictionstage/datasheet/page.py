@@ -21,6 +21,7 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
 from frictionstage.datasheet.sheet import Datasheet, _conditions
+from frictionstage.params import ParameterError
 
 __all__ = ["write_datasheet", "write_comparison", "FIGURES"]
 
@@ -402,8 +403,12 @@ problem is in problem.toml beside this page and every number in datasheet.json.<
 
 def write_datasheet(sheet: Datasheet, folder: str | Path) -> list[Path]:
     """Write ``datasheet.json``, ``datasheet.html``, the figures (PNG and SVG) and
-    ``problem.toml`` into ``folder`` (which must exist); returns the files written."""
+    ``problem.toml`` into ``folder`` (made if missing; files of the same names in it are
+    replaced); returns the files written."""
     folder = Path(folder)
+    if folder.exists() and not folder.is_dir():
+        raise ParameterError(f"folder: {str(folder)!r} exists and is not a folder")
+    folder.mkdir(parents=True, exist_ok=True)
     written = []
     path = folder / "datasheet.json"
     path.write_text(json.dumps(_json_ready(sheet.to_dict()), indent=2), encoding="utf-8")
@@ -458,7 +463,6 @@ def write_comparison(sheet: Datasheet, other: Datasheet, folder: str | Path) -> 
     ``comparison.json``, ``comparison.html`` and overlaid force-velocity and polar figures
     (PNG and SVG) in ``folder``."""
     folder = Path(folder)
-    (folder / "other").mkdir()
     written = write_datasheet(other, folder / "other")
     a, b = _summary_numbers(sheet), _summary_numbers(other)
     names = [k for k in a if k in b]
