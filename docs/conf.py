@@ -40,10 +40,13 @@ autodoc_default_options = {"members": True, "show-inheritance": False}
 napoleon_google_docstring = False
 napoleon_numpy_docstring = True
 napoleon_use_rtype = False
+napoleon_use_ivar = True  # Attributes as fields: a NamedTuple's are not described twice
 
 source_suffix = {".md": "myst-nb"}
 exclude_patterns = ["_build", "**.ipynb_checkpoints", "jupyter_execute"]
 html_theme = "furo"
 html_title = "frictionstage"
 html_static_path: list[str] = []
-suppress_warnings = ["myst.header"]
+# "ref.python": a short name in a docstring that several classes define (``n_actuators``,
+# ``FrictionLaw`` re-exported by frictionstage.friction) links to one of them
+suppress_warnings = ["myst.header", "ref.python"]

@@ -14,16 +14,15 @@ and, for laws with a true stick phase, its stick/slip event functions.  The regi
 command line's choices and help, and the documentation table (:func:`laws_table`).  Adding a
 law is writing one such class; nothing else in the package changes:
 
-``"thesis"``       :class:`ThesisFriction`, equations 52-57 with the 0/0 guard at ``dv = 0``.
-``"regularized"``  :class:`RegularizedFriction`, ``|dv|`` replaced by
-                   ``sqrt(|dv|^2 + v_reg^2)``; smooth, but it creeps
-                   (:func:`~frictionstage.friction_bench.creep_velocity`).
-``"stick-slip"``   :class:`StickSlipFriction`, kinetic and static coefficients; the stick phase
-                   is a constraint the integrator handles (events on its cone and slip
-                   margins).
-``"lugre"``        :class:`LuGreFriction`, the LuGre model (Canudas de Wit et al. 1995, see
-                   :data:`LUGRE_CITATION`) with a 2-D bristle state per contact and the
-                   velocity-dependent damping of Olsson et al. 1998 (:data:`OLSSON_CITATION`).
+- ``"thesis"``: :class:`ThesisFriction`, equations 52-57 with the 0/0 guard at ``dv = 0``.
+- ``"regularized"``: :class:`RegularizedFriction`, ``|dv|`` replaced by
+  ``sqrt(|dv|^2 + v_reg^2)``; smooth, but it creeps
+  (:func:`~frictionstage.friction_bench.creep_velocity`).
+- ``"stick-slip"``: :class:`StickSlipFriction`, kinetic and static coefficients; the stick
+  phase is a constraint the integrator handles (events on its cone and slip margins).
+- ``"lugre"``: :class:`LuGreFriction`, the LuGre model (Canudas de Wit et al. 1995, see
+  :data:`LUGRE_CITATION`) with a 2-D bristle state per contact and the velocity-dependent
+  damping of Olsson et al. 1998 (:data:`OLSSON_CITATION`).
 
 The contract and the registry live in :mod:`frictionstage.friction_base` and are
 re-exported here.  What a law implies for one contact away from the stage (its cone and
@@ -406,6 +405,8 @@ class LuGreFriction(FrictionLaw):
         ``v_d`` of the velocity-dependent damping [m/s] (default infinite: constant damping,
         as in the 1995 paper).
 
+    Notes
+    -----
     The defaults are the 1995 example (:data:`LUGRE_1995_EXAMPLE`) at ``F_n = 1`` N.
     """
 

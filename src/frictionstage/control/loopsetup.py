@@ -47,7 +47,7 @@ def _pose(name: str, value: Any) -> np.ndarray:
 
 @dataclass(frozen=True)
 class Window:
-    """Target window on the true pose: |error| within these bounds [m, m, rad]."""
+    """Target window on the true pose: ``|error|`` within these bounds [m, m, rad]."""
 
     x: float = 1e-9
     y: float = 1e-9
