@@ -1340,7 +1340,7 @@ def _write_table(path: Path, cols: dict) -> None:
 
 
 def _loop_outputs(ds, tmp: Path, summary_dict: dict) -> None:
-    from frictionstage.plots import plot_loop_drive, plot_loop_error
+    from frictionstage.plots import plot_loop_drive, plot_loop_error, plot_loop_path
 
     with open(tmp / "summary.json", "w", encoding="utf-8") as fh:
         json.dump(summary_dict, fh, indent=2)
@@ -1363,6 +1363,7 @@ def _loop_outputs(ds, tmp: Path, summary_dict: dict) -> None:
     _write_table(tmp / "trajectory.csv", cols)
     plot_loop_error(ds).savefig(tmp / "error.png")
     plot_loop_drive(ds).savefig(tmp / "drive.png")
+    plot_loop_path(ds).savefig(tmp / "path.png")
 
 
 def _sensor(args: argparse.Namespace):

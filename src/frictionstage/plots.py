@@ -45,6 +45,10 @@ from frictionstage.params import ParameterError, StageParameters
 
 __all__ = [
     "DPI",
+    "plot_loop_drive",
+    "plot_loop_error",
+    "plot_loop_path",
+    "plot_track",
     "plot_quicklook",
     "plot_schematic",
     "plot_time_response",
@@ -489,25 +493,83 @@ def plot_voltages(
     return fig
 
 
-def plot_loop_error(ds: xr.Dataset, *, title: str | None = None) -> Figure:
-    """Closed-loop true pose error against time, log scale (x, y in m; theta in rad)."""
-    fig = _new_figure((6.4, 4.4))
-    ax = fig.add_subplot(1, 1, 1)
-    t_ms = ds.time.values * 1e3
-    err = np.abs(ds.error.values)
-    floor = 1e-15
-    ax.semilogy(t_ms, np.maximum(err[:, 0], floor), "k-", label="|x error| [m]")
-    ax.semilogy(t_ms, np.maximum(err[:, 1], floor), "k--", label="|y error| [m]")
-    ax.semilogy(t_ms, np.maximum(err[:, 2], floor), "k:", label="|theta error| [rad]")
+#: The closed loop's phases (``ds.phase``) and the shade each gets in the loop's figures.
+_PHASE_SHADES = (("coarse", "#dbe9f6"), ("fine", "#fde9c9"), ("hold", "#dcefd9"))
+
+#: A move longer than this many cycles gets an inset of its final approach.
+_INSET_CYCLES = 300
+
+
+def _phase_spans(ds: xr.Dataset) -> list[tuple[int, int, int]]:
+    """Runs of equal phase: (phase code, first cycle index, last cycle index + 1)."""
+    if "phase" not in ds:
+        return []
+    ph = np.asarray(ds.phase.values)
+    out, start = [], 0
+    for k in range(1, ph.size + 1):
+        if k == ph.size or ph[k] != ph[start]:
+            out.append((int(ph[start]), start, k))
+            start = k
+    return out
+
+
+def _shade_phases(ax: Any, ds: xr.Dataset, t: np.ndarray) -> list[Any]:
+    """Shade each phase's cycles on ``ax`` (time axis ``t``); returns legend handles."""
+    from matplotlib.patches import Patch
+
+    seen: dict[int, Any] = {}
+    for code, i0, i1 in _phase_spans(ds):
+        if not 0 <= code < len(_PHASE_SHADES):
+            continue
+        name, color = _PHASE_SHADES[code]
+        right = t[i1] if i1 < t.size else t[-1]
+        ax.axvspan(t[i0], right, color=color, lw=0, zorder=0)
+        seen.setdefault(code, Patch(color=color, label=f"{name} phase"))
+    return [seen[c] for c in sorted(seen)]
+
+
+def _final_approach(ds: xr.Dataset, err: np.ndarray) -> int:
+    """The first cycle of the final approach: the last one whose x-y error is above a
+    hundred windows (1e-7 m without a window)."""
+    n = err.shape[0]
+    limit = 1e-7
     window = ds.attrs.get("window")
     if window:
         import json
 
+        limit = 100.0 * json.loads(window)["x"]
+    big = np.flatnonzero(np.hypot(err[:, 0], err[:, 1]) > limit)
+    start = int(big[-1]) if big.size else 0
+    return max(0, min(start, n - 2))
+
+
+def plot_loop_error(ds: xr.Dataset, *, title: str | None = None) -> Figure:
+    """Closed-loop true pose error against time, log scale (x, y in m; theta in rad), with
+    the window it must settle in and the phases shaded; the time in s or ms as the move's
+    length asks, and a move of more than :data:`_INSET_CYCLES` cycles gets an inset of its
+    final approach in nm."""
+    fig = _new_figure((7.0, 5.0))
+    ax = fig.add_subplot(1, 1, 1)
+    t = ds.time.values
+    t_scale, t_unit = (1.0, "s") if t[-1] >= 1.0 else (1e3, "ms")
+    tt = t * t_scale
+    err = np.abs(ds.error.values)
+    floor = 1e-15
+    handles = _shade_phases(ax, ds, tt)
+    ax.semilogy(tt, np.maximum(err[:, 0], floor), "k-", label="|x error| [m]")
+    ax.semilogy(tt, np.maximum(err[:, 1], floor), "k--", label="|y error| [m]")
+    ax.semilogy(tt, np.maximum(err[:, 2], floor), "k:", label="|theta error| [rad]")
+    window = ds.attrs.get("window")
+    w = None
+    if window:
+        import json
+
         w = json.loads(window)
-        ax.axhline(w["x"], color="0.5", lw=0.8, ls="-", label=f"x, y window {w['x']:.0e} m")
+        ax.axhline(w["x"], color="tab:red", lw=0.9, ls="-", label=f"x, y window {w['x']:.0e} m")
         ax.axhline(
-            w["theta"], color="0.5", lw=0.8, ls="-.", label=f"theta window {w['theta']:.0e} rad"
-        )
+            w["theta"], color="tab:red", lw=0.9, ls="-.",
+            label=f"theta window {w['theta']:.0e} rad",
+        )  # fmt: skip
         # from three decades under the window to 1 cm (or the largest error): the same
         # scale for every run, so figures compare and cost the same to draw; the decades
         # of rounding below carry nothing
@@ -521,12 +583,82 @@ def plot_loop_error(ds: xr.Dataset, *, title: str | None = None) -> Figure:
     ax.yaxis.set_major_locator(LogLocator(base=10.0, numticks=12))
     ax.yaxis.set_major_formatter(FuncFormatter(lambda v, _: f"1e{round(math.log10(v))}"))
     ax.yaxis.set_minor_formatter(NullFormatter())
-    ax.set_xlabel("Time [ms]")
+    ax.set_xlim(tt[0], tt[-1])
+    ax.set_xlabel(f"Time [{t_unit}]")
     ax.set_ylabel("True pose error [m] / [rad]")
     ax.set_title(title or "Closed-loop pose error (true pose minus target)")
     ax.grid(True, which="major", alpha=0.3)
-    ax.legend(fontsize=8, loc="upper right")
-    fig.tight_layout()
+    if t.size > _INSET_CYCLES:
+        k0 = _final_approach(ds, err)
+        ins = ax.inset_axes((0.08, 0.07, 0.42, 0.36))  # under the coarse approach
+        ts = (t[k0:] - t[k0]) * 1e3
+        near = ds.error.values[k0 + 1 :, :2]
+        e_scale, e_unit = _scaled(near if near.size else ds.error.values[-1:, :2], _LENGTH)
+        ins.plot(ts, ds.error.values[k0:, 0] * e_scale, "k-", lw=0.9, marker=".", ms=2)
+        ins.plot(ts, ds.error.values[k0:, 1] * e_scale, "k--", lw=0.9, marker=".", ms=2)
+        if w is not None:
+            for sign in (1.0, -1.0):
+                ins.axhline(sign * w["x"] * e_scale, color="tab:red", lw=0.8)
+        if near.size:  # the last big step would squash the rest: it runs off the top
+            span = max(float(np.max(np.abs(near))), w["x"] if w is not None else 0.0)
+            ins.set_ylim(-1.3 * span * e_scale, 1.3 * span * e_scale)
+        ins.set_xlabel(f"ms after {t[k0] * t_scale:.4g} {t_unit}", fontsize=7)
+        ins.set_ylabel(f"x, y error [{e_unit}]", fontsize=7)
+        ins.tick_params(labelsize=7)
+        ins.set_title("final approach", fontsize=7)
+        ins.grid(True, alpha=0.3)
+    lines, labels = ax.get_legend_handles_labels()
+    ax.legend(handles=[*lines, *handles], fontsize=7.5, ncol=3, loc="upper center",
+              bbox_to_anchor=(0.5, -0.14), frameon=False)  # fmt: skip
+    return fig
+
+
+def plot_loop_path(ds: xr.Dataset, *, title: str | None = None) -> Figure:
+    """The stage's true x-y path of a closed-loop move, coloured by phase, from the start
+    (circle) to the target (cross), in the engineering unit that fits it; a move of more
+    than :data:`_INSET_CYCLES` cycles gets an inset of its final approach around the target
+    in nm."""
+    pose = np.asarray(ds.true_pose.values)
+    target = np.asarray(ds.target_pose.values[-1])
+    scale, unit = _scaled(np.concatenate([pose[:, :2].ravel(), target[:2]]), _LENGTH)
+    fig = _new_figure((6.0, 5.6))
+    ax = fig.add_subplot(1, 1, 1)
+    colors = {0: "tab:blue", 1: "tab:orange", 2: "tab:green"}
+    drawn = set()
+    for code, i0, i1 in _phase_spans(ds) or [(0, 0, pose.shape[0])]:
+        seg = pose[i0 : min(i1 + 1, pose.shape[0])]
+        name = _PHASE_SHADES[code][0] if 0 <= code < len(_PHASE_SHADES) else str(code)
+        ax.plot(seg[:, 0] * scale, seg[:, 1] * scale, "-", color=colors.get(code, "k"),
+                lw=1.2, marker=".", ms=2.5,
+                label=None if code in drawn else f"{name} phase")  # fmt: skip
+        drawn.add(code)
+    ax.plot(pose[0, 0] * scale, pose[0, 1] * scale, "o", color="k", mfc="none", label="start")
+    ax.plot(target[0] * scale, target[1] * scale, "x", color="tab:red", ms=9, mew=2,
+            label="target")  # fmt: skip
+    ax.set_xlabel(f"x [{unit}]")
+    ax.set_ylabel(f"y [{unit}]")
+    ax.set_aspect("equal", adjustable="datalim")
+    ax.grid(True, alpha=0.3)
+    ax.set_title(title or "Closed-loop path of the stage (true pose)")
+    if pose.shape[0] > _INSET_CYCLES:
+        err = np.abs(ds.error.values)
+        k0 = _final_approach(ds, err)
+        ins = ax.inset_axes((0.58, 0.08, 0.38, 0.38))
+        near = pose[k0 + 1 :, :2] - target[:2]
+        n_scale, n_unit = _scaled(near if near.size else pose[-1:, :2] - target[:2], _LENGTH)
+        phase = np.asarray(ds.phase.values) if "phase" in ds else np.zeros(pose.shape[0])
+        for k in range(k0 + 1, pose.shape[0]):
+            a, b = (pose[k - 1, :2] - target[:2]) * n_scale, (pose[k, :2] - target[:2]) * n_scale
+            if k == k0 + 1:
+                continue  # the last big step: off the inset's scale
+            ins.plot([a[0], b[0]], [a[1], b[1]], "-", color=colors.get(int(phase[k]), "k"),
+                     lw=0.9, marker=".", ms=3)  # fmt: skip
+        ins.plot(0.0, 0.0, "x", color="tab:red", ms=7, mew=1.5)
+        ins.set_title(f"final approach [{n_unit} from target]", fontsize=7)
+        ins.tick_params(labelsize=7)
+        ins.set_aspect("equal", adjustable="datalim")
+        ins.grid(True, alpha=0.3)
+    ax.legend(fontsize=8, loc="upper left")
     return fig
 
 
