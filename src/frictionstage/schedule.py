@@ -33,6 +33,7 @@ sample, from 1) and the segments' start times, durations and drives.
 from __future__ import annotations
 
 import math
+import re
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -50,6 +51,12 @@ if TYPE_CHECKING:
 __all__ = ["Segment", "DriveSchedule", "label_segments", "load_schedule", "simulate_schedule"]
 
 _SEGMENT_KEYS = ("duration", "cycles", "drive", "rest")
+
+#: A path into a schedule: ``schedule[k].duration``, ``.cycles``, ``.rest``, ``.drive.FIELD``.
+_SCHEDULE_PATH = re.compile(
+    r"^schedule\[(?P<index>\d+)\]\."
+    r"(?P<key>duration|cycles|rest|drive\.[A-Za-z_][A-Za-z0-9_]*(\[\d+\])?)$"
+)
 
 
 @dataclass(frozen=True)
@@ -162,6 +169,39 @@ class DriveSchedule:
         if not segments:
             raise ParameterError(f"{source}: give at least one segment")
         return cls(tuple(segments))
+
+    def with_values(self, changes: Mapping[str, Any]) -> DriveSchedule:
+        """The schedule with segment fields changed, by paths ``schedule[k].duration``,
+        ``schedule[k].cycles``, ``schedule[k].rest`` or ``schedule[k].drive.FIELD`` (a study's
+        axes over a schedule).  A segment given ``duration`` loses its ``cycles`` and the
+        other way round.
+
+        Raises
+        ------
+        ParameterError
+            Naming the path: an unknown path, a segment that does not exist, a bad value.
+        """
+        items = [s.to_dict() for s in self.segments]
+        for path, value in changes.items():
+            m = _SCHEDULE_PATH.match(path) if isinstance(path, str) else None
+            if m is None:
+                raise ParameterError(
+                    f"{path}: not a schedule path (schedule[k].duration, schedule[k].cycles, "
+                    "schedule[k].rest or schedule[k].drive.FIELD)"
+                )
+            k, key = int(m.group("index")), m.group("key")
+            if k >= len(items):
+                raise ParameterError(f"{path}: the schedule has segments 0..{len(items) - 1}")
+            item = items[k]
+            if key in ("duration", "cycles"):
+                item.pop("duration", None)
+                item.pop("cycles", None)
+                item[key] = value
+            elif key == "rest":
+                item["rest"] = value
+            else:
+                item.setdefault("drive", {})[key.removeprefix("drive.")] = value
+        return DriveSchedule.from_list(items)  # a bad value: "schedule[k]: key: why"
 
     def to_list(self) -> list[dict[str, Any]]:
         """The schedule as a list of TOML tables (``[[schedule]]``)."""

@@ -319,7 +319,7 @@ def test_killed_worker_loses_nothing_and_its_case_is_retried(tmp_path):
 def test_ctrl_c_keeps_what_is_finished_and_the_same_command_resumes(tmp_path, scheduler):
     path = study_file(tmp_path, cases=24)
     args = [path, "--out", tmp_path / "s", "--scheduler", scheduler, "--workers", "2"]
-    p = start_cli(*args, slow=0.8)  # ~10 s of work: the first results are written at 2 s
+    p = start_cli(*args, slow=1.5)  # ~18 s of work: a loaded machine still interrupts it
     try:
         wait_for(lambda: cases_ok(tmp_path / "s") >= 4, 90, "first results", p)
         family = psutil.Process(p.pid).children(recursive=True)

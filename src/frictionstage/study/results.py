@@ -356,14 +356,17 @@ def warm_up(problem: Problem) -> float:
     return time.perf_counter() - t0
 
 
-def _final_outputs(problem: Problem, duration: float) -> dict[str, Any]:
-    """Run from rest for ``duration`` and return the outputs of :data:`OUTPUTS`."""
+def _final_outputs(problem: Problem, duration: float, plan: Any = None) -> dict[str, Any]:
+    """Run from rest for ``duration`` and return the outputs of :data:`OUTPUTS` (``plan``:
+    the segments of a schedule, each ``(duration [s], drive)``, the first drive the
+    problem's)."""
     from frictionstage.simulate import energy_balance
     from frictionstage.stepping import Sampler, Stepper
 
     stepper = Stepper(problem)
     y0, mode0 = stepper.start
     wall0 = time.perf_counter()
+    sampler = None
     if problem.solver.sample_interval < duration:
         # As simulate samples: the samples split closed-form phases, so the numbers are
         # those of simulate at this interval, to the last bit.
@@ -371,9 +374,14 @@ def _final_outputs(problem: Problem, duration: float) -> dict[str, Any]:
 
         sampler = Sampler(0.0, problem.solver.sample_interval, 2_000, lambda t, y, m: None)
         stepper._ws.ls_i[LI_NEXT_SAMPLE] = 1  # as simulate.run: sample 0 is the start
-        stepper.advance_to(duration, sampler=sampler)
-    else:
-        stepper.advance_to(duration)
+    segments = [(duration, None)] if plan is None else plan
+    t_start = 0.0
+    for k, (span, seg_drive) in enumerate(segments):
+        t_stop = duration if k == len(segments) - 1 else t_start + span
+        if k > 0 and seg_drive is not None:
+            stepper.set_drive(seg_drive)  # at the boundary, as simulate does
+        stepper.advance_to(t_stop, sampler=sampler)
+        t_start = t_stop
     lay = stepper.layout
     y = stepper.full_state
     mode = stepper.contact
@@ -402,7 +410,11 @@ def _final_outputs(problem: Problem, duration: float) -> dict[str, Any]:
         "speed_m_s": displacement / duration,
         "per_cycle_rotation_rad": float(pose[2]) / cycles,
         "peak_contact_force_N": peak_force,
-        "peak_element_voltage_V": peak_element_voltage(problem),
+        "peak_element_voltage_V": (
+            peak_element_voltage(problem)
+            if plan is None
+            else max(peak_element_voltage(problem.replace(drive=d)) for _, d in plan)
+        ),
         "contact_periods": [int(v) for v in periods],
         "energy_residual_J": energy.balance_residual_J,
         "unexplained_energy_residual_J": energy.unexplained_residual_J,
@@ -479,6 +491,7 @@ def run_case(
     *,
     sample_interval_explicit: bool = False,
     derived: tuple[DerivedOutput, ...] = (),
+    schedule: Any = None,
 ) -> dict[str, Any]:
     """Run one case and return its outputs, ``status`` and ``error`` (never raises for a
     bad case: the failure is the result).
@@ -495,6 +508,9 @@ def run_case(
         Keep the problem's ``solver.sample_interval`` (else sample only at the end).
     derived : tuple of DerivedOutput
         Derived outputs to compute.
+    schedule : DriveSchedule, optional
+        Run through these segments from rest (the duration is then the schedule's; the
+        ``schedule[k]...`` entries of ``changes`` change it).
 
     Returns
     -------
@@ -510,11 +526,20 @@ def run_case(
     t0 = time.perf_counter()
     setup = 0.0
     try:
+        plan = None
+        if schedule is not None:
+            timed = {k: v for k, v in changes.items() if k.startswith("schedule[")}
+            changes = {k: v for k, v in changes.items() if k not in timed}
+            case_base = base.with_values(changes) if changes else base
+            plan = (schedule.with_values(timed) if timed else schedule).plan(case_base)
+            duration = sum(d for d, _ in plan)
         if not sample_interval_explicit:
             changes = {**changes, "solver.sample_interval": float(duration)}
         problem = base.with_values(changes) if changes else base
+        if plan is not None:
+            problem = problem.replace(drive=plan[0][1])
         setup = warm_up(problem)
-        out = _final_outputs(problem, float(duration))
+        out = _final_outputs(problem, float(duration), plan)
         case = CaseResult(problem, float(duration), out)
         for d in derived:
             value = d.function(case)

@@ -256,6 +256,7 @@ class _Driver:
             cases=tuple(cases),
             sample_interval_explicit=self.study.sample_interval_explicit,
             derived=self.study.derived,
+            schedule=self.study.schedule,
         )
         self.next_task += 1
         self.tasks[job.task_id] = _Task(job, set(indices))

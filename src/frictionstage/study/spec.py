@@ -75,7 +75,10 @@ VARIATE_BLOCK = 4096
 #: Format of the canonical description (its fingerprint identifies a store's study).
 SPEC_FORMAT = 2
 
-_STUDY_KEYS = ("duration", "sampling", "n", "seed", "derived")
+_STUDY_KEYS = ("duration", "schedule", "sampling", "n", "seed", "derived")
+
+#: The prefix of an axis over a field of the study's drive schedule.
+SCHEDULE_AXIS = "schedule["
 _TOP_KEYS = ("title", "plugins", "problem", "study", "axes", "zip")
 
 
@@ -273,7 +276,8 @@ class Study:
     seed : int
         Seed of the random variates.
     duration : float or None
-        Simulated time of each case [s] (None when ``duration`` is an axis).
+        Simulated time of each case [s] (None when ``duration`` is an axis or a schedule
+        sets it).
     derived : tuple of str
         Derived outputs (names in :data:`frictionstage.study.results.DERIVED` or
         ``"module:function"`` references).
@@ -283,6 +287,9 @@ class Study:
         equal to a run with ``solver.sample_interval = duration``).
     title : str
         Shown in the report.
+    schedule : DriveSchedule or None
+        Every case runs through these segments from rest (``[[study.schedule]]``; see
+        :mod:`frictionstage.schedule`); axes ``schedule[k].FIELD`` vary their fields.
     source_text : str
         The study file as given (empty for a mapping).
     source_path : str
@@ -297,6 +304,7 @@ class Study:
     duration: float | None = None
     derived: tuple[str, ...] = ()
     sample_interval_explicit: bool = False
+    schedule: Any = None
     title: str = ""
     source_text: str = field(default="", repr=False)
     source_path: str = ""
@@ -375,9 +383,14 @@ class Study:
         """The problem changes (by resolved path) and the duration of a case."""
         changes: dict[str, Any] = {}
         duration = self.duration
+        timed: dict[str, Any] = {}
         for axis in self.axes:
             if axis.path == DURATION_AXIS:
                 duration = float(values[axis.name])
+                continue
+            if axis.path.startswith(SCHEDULE_AXIS):
+                timed[axis.path] = values[axis.name]
+                changes[axis.path] = values[axis.name]
                 continue
             field, element = split_element(axis.path)
             if element is None:
@@ -386,12 +399,22 @@ class Study:
                 if field not in changes:
                     changes[field] = base_sequence(self.problem, field, axis.path)
                 changes[field][element] = values[axis.name]
+        if self.schedule is not None:
+            # the schedule's length for this case (NaN for an invalid case: its worker
+            # reports why)
+            try:
+                problem_changes = {k: v for k, v in changes.items() if k not in timed}
+                pb = self.problem.with_values(problem_changes) if problem_changes else self.problem
+                duration = self.schedule.with_values(timed).duration(pb)
+            except ParameterError:
+                duration = math.nan
         assert duration is not None
         return changes, duration
 
     def case_problem(self, index: int) -> tuple[Problem, float]:
         """The problem and duration of case ``index`` (validated: may raise ParameterError)."""
         changes, duration = self.split(index, self.case_values(index))
+        changes = {k: v for k, v in changes.items() if not k.startswith(SCHEDULE_AXIS)}
         return (self.problem.with_values(changes) if changes else self.problem), duration
 
     def _variates(self, start: int, stop: int) -> np.ndarray:
@@ -444,6 +467,7 @@ class Study:
             ],
             "derived": list(self.derived),
             "sample_interval_explicit": self.sample_interval_explicit,
+            **({"schedule": self.schedule.to_list()} if self.schedule is not None else {}),
         }
 
     @cached_property
@@ -486,10 +510,19 @@ def base_sequence(problem: Problem, field: str, where: str) -> list[Any]:
     return list(value)
 
 
-def _resolve_path(name: Any, problem: Problem, where: str) -> str:
+def _resolve_path(name: Any, problem: Problem, where: str, schedule: Any = None) -> str:
     if not isinstance(name, str) or not name:
         raise ParameterError(f"{where}: an axis must be named by a dotted path, got {name!r}")
     if name == DURATION_AXIS:
+        if schedule is not None:
+            raise ParameterError(
+                f"{where} {name!r}: the schedule sets the duration; vary schedule[k].duration "
+                "or schedule[k].cycles"
+            )
+        return name
+    if name.startswith(SCHEDULE_AXIS):
+        if schedule is None:
+            raise ParameterError(f"{where} {name!r}: the study has no [[study.schedule]]")
         return name
     field, element = split_element(name)
     if element is not None:
@@ -514,8 +547,15 @@ def _resolve_path(name: Any, problem: Problem, where: str) -> str:
     return name
 
 
-def _check_value(problem: Problem, path: str, value: Any, where: str) -> None:
-    """Reject a value the problem (or the duration) does not take, naming the axis."""
+def _check_value(problem: Problem, path: str, value: Any, where: str, schedule: Any = None) -> None:
+    """Reject a value the problem (or the duration, or the schedule) does not take, naming
+    the axis."""
+    if path.startswith(SCHEDULE_AXIS):
+        try:
+            schedule.with_values({path: _plain(value)}).plan(problem)
+        except ParameterError as exc:
+            raise ParameterError(f"{where}: {exc}") from None
+        return
     if path == DURATION_AXIS:
         if not _is_number(value) or not math.isfinite(float(value)) or float(value) <= 0:
             raise ParameterError(f"{where}: duration must be positive seconds, got {value!r}")
@@ -625,8 +665,10 @@ def _range(spec: Any, problem: Problem, path: str, where: str) -> dict[str, Any]
     return {"low": float(lo), "high": float(hi), "scale": scale}
 
 
-def _axis(name: str, spec: Any, problem: Problem, sampling: str, where: str) -> Axis:
-    path = _resolve_path(name, problem, where)
+def _axis(
+    name: str, spec: Any, problem: Problem, sampling: str, where: str, schedule: Any = None
+) -> Axis:
+    path = _resolve_path(name, problem, where, schedule)
     where = f"{where} {name!r}"
     if sampling == "grid":
         values = _grid_values(spec, where)
@@ -637,15 +679,15 @@ def _axis(name: str, spec: Any, problem: Problem, sampling: str, where: str) -> 
             else values
         )
         for v in checked:
-            _check_value(problem, path, v, where)
+            _check_value(problem, path, v, where, schedule)
         return Axis(name, path, values=values)
     info = _range(spec, problem, path, where)
     if "values" in info:
         for v in info["values"]:
-            _check_value(problem, path, v, where)
+            _check_value(problem, path, v, where, schedule)
         return Axis(name, path, values=info["values"])
     for v in (info["low"], info["high"]):
-        _check_value(problem, path, v, where)
+        _check_value(problem, path, v, where, schedule)
     return Axis(name, path, low=info["low"], high=info["high"], scale=info["scale"])
 
 
@@ -723,6 +765,19 @@ def parse_study(
     if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
         raise ParameterError(f"{source} [study] seed: must be a whole number >= 0, got {seed!r}")
 
+    schedule = None
+    if "schedule" in st:
+        from frictionstage.schedule import DriveSchedule
+
+        where = f"{source} [study] schedule"
+        schedule = DriveSchedule.from_list(st["schedule"], where)
+        if st.get("duration") is not None:
+            raise ParameterError(f"{where}: a schedule sets the duration; leave duration out")
+        try:
+            schedule.plan(problem)
+        except ParameterError as exc:
+            raise ParameterError(f"{where}: {exc}") from None
+
     groups: list[Group] = []
     seen: dict[str, str] = {}
 
@@ -745,7 +800,7 @@ def parse_study(
     if not isinstance(axes, Mapping):
         raise ParameterError(f"{source} [axes]: must be a table of path = values")
     for name, spec in axes.items():
-        add(Group((_axis(name, spec, problem, sampling, f"{source} [axes]"),)))
+        add(Group((_axis(name, spec, problem, sampling, f"{source} [axes]", schedule),)))
     zips = data.get("zip", [])
     if isinstance(zips, Mapping):
         zips = [zips]
@@ -755,7 +810,9 @@ def parse_study(
         where = f"{source} [[zip]] #{k + 1}"
         if not isinstance(z, Mapping) or not z:
             raise ParameterError(f"{where}: must be a table of path = values")
-        members = tuple(_axis(name, spec, problem, sampling, where) for name, spec in z.items())
+        members = tuple(
+            _axis(name, spec, problem, sampling, where, schedule) for name, spec in z.items()
+        )
         lengths = {a.name: len(a.values) for a in members if a.values is not None}
         if sampling == "grid" and len(set(lengths.values())) > 1:
             raise ParameterError(
@@ -765,7 +822,9 @@ def parse_study(
         add(Group(members, zipped=True))
 
     duration = st.get("duration")
-    if DURATION_AXIS in seen:
+    if schedule is not None:
+        duration = None
+    elif DURATION_AXIS in seen:
         if duration is not None:
             raise ParameterError(
                 f"{source} [study] duration: duration is an axis; leave it out of [study]"
@@ -806,6 +865,7 @@ def parse_study(
         duration=duration,
         derived=tuple(derived),
         sample_interval_explicit=explicit_si or "solver.sample_interval" in seen,
+        schedule=schedule,
         title=title,
         source_text=source_text,
         source_path="",

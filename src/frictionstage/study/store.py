@@ -703,4 +703,18 @@ def _axis_units(study: Study) -> dict[str, str]:
     units = {f"parameters.{k}": d["unit"] for k, d in StageParameters.describe().items()}
     units["duration"] = "s"
     units.update({"drive.amplitude": "V", "drive.frequency": "Hz", "drive.directions_deg": "deg"})
-    return {a.name: units.get(a.path, "") for a in study.axes}
+
+    def unit(path: str) -> str:
+        # a schedule's segment: its duration in s, its cycles in 1, its drive's fields as
+        # the drive's own
+        m = re.match(r"^schedule\[\d+\]\.(.+)$", path)
+        if m is None:
+            return units.get(path, "")
+        key = m.group(1)
+        if key == "duration":
+            return "s"
+        if key == "cycles":
+            return "1"
+        return units.get(re.sub(r"\[\d+\]$", "", key), "")
+
+    return {a.name: unit(a.path) for a in study.axes}

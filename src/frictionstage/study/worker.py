@@ -37,6 +37,8 @@ class Job:
         Keep the problem's sample interval (see :func:`~frictionstage.study.results.run_case`).
     derived : tuple of str
         Derived outputs, by reference (resolved in the worker).
+    schedule : DriveSchedule or None
+        The study's schedule (each case's ``schedule[k]...`` changes apply to it).
     """
 
     task_id: int
@@ -44,6 +46,7 @@ class Job:
     cases: tuple[tuple[int, dict[str, Any], float], ...]
     sample_interval_explicit: bool = False
     derived: tuple[str, ...] = ()
+    schedule: Any = None
 
     @property
     def indices(self) -> list[int]:
@@ -60,6 +63,7 @@ class Job:
                 duration,
                 sample_interval_explicit=self.sample_interval_explicit,
                 derived=derived,
+                schedule=self.schedule,
             )
             result["index"] = index
             if emit is not None:
