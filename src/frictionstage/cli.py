@@ -405,8 +405,6 @@ def _build_parser() -> argparse.ArgumentParser:
         "--overwrite", action="store_true", help="replace an existing file that is not an FMU"
     )
 
-    from frictionstage.study.schedulers import SCHEDULERS
-
     ds = sub.add_parser(
         "datasheet",
         help="the stage's datasheet: velocity, force, holding, resolution, amplifier",
@@ -430,15 +428,7 @@ def _build_parser() -> argparse.ArgumentParser:
                     help="start-up cycles left out (default 10)")  # fmt: skip
     ds.add_argument("--compare", default=None, metavar="OTHER.toml",
                     help="a second problem file: its datasheet beside this one")  # fmt: skip
-    ds.add_argument(
-        "--scheduler", default="local", metavar="WHERE",
-        help=f"where the runs go: {', '.join(SCHEDULERS)} or the address of a running dask "
-        "scheduler (tcp://HOST:8786); default local (a process pool)",
-    )  # fmt: skip
-    ds.add_argument(
-        "--workers", type=_int, default=None, metavar="N",
-        help="worker processes for local and dask-local (default: the CPU count)",
-    )  # fmt: skip
+    _add_scheduler_args(ds, "the runs go")
     _add_out_args(ds)
     _add_progress_args(ds)
 
@@ -516,9 +506,23 @@ def _build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _add_scheduler_args(p: argparse.ArgumentParser, what: str) -> None:
+    """``--scheduler`` and ``--workers`` of a command whose runs go to the study engine."""
+    from frictionstage.study.schedulers import SCHEDULERS
+
+    p.add_argument(
+        "--scheduler", default="local", metavar="WHERE",
+        help=f"where {what}: {', '.join(SCHEDULERS)} or the address of a running dask "
+        "scheduler (tcp://HOST:8786); default local (a process pool)",
+    )  # fmt: skip
+    p.add_argument(
+        "--workers", type=_int, default=None, metavar="N",
+        help="worker processes for local and dask-local (default: the CPU count)",
+    )  # fmt: skip
+
+
 def _add_fit_parser(sub: Any) -> None:
     from frictionstage.identify.experiments import ACCEPTED_UNITS, CHANNEL_KINDS
-    from frictionstage.study.schedulers import SCHEDULERS
 
     kinds = "; ".join(
         f"{k.name} ({', '.join(k.index)} -> {', '.join(k.values)})" for k in CHANNEL_KINDS.values()
@@ -557,15 +561,7 @@ def _add_fit_parser(sub: Any) -> None:
         "--profile-points", type=_int, default=9, metavar="N",
         help="values of a profile (default 9, over +-3 standard errors)",
     )  # fmt: skip
-    fit.add_argument(
-        "--scheduler", default="local", metavar="WHERE",
-        help=f"where the model runs: {', '.join(SCHEDULERS)} or the address of a running dask "
-        "scheduler (tcp://HOST:8786); default local (a process pool)",
-    )  # fmt: skip
-    fit.add_argument(
-        "--workers", type=_int, default=None, metavar="N",
-        help="worker processes for local and dask-local (default: the CPU count)",
-    )  # fmt: skip
+    _add_scheduler_args(fit, "the model runs")
     fit.add_argument(
         "--max-evaluations", type=_int, default=50, metavar="N",
         help="residual evaluations of the optimiser (default 50; a Jacobian costs two runs "

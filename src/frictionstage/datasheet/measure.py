@@ -208,6 +208,17 @@ def steady_motion(
     )
 
 
+def _sampled_cycles(pb: Problem, settle: int, measure: int, samples_per_cycle: int):
+    """A run of ``settle + measure`` cycles from rest sampled ``samples_per_cycle`` times a
+    cycle, and the mask of the samples of the ``measure`` cycles after start-up."""
+    from frictionstage.simulate import simulate
+
+    period = pb.drive.period
+    pb = pb.replace(solver=pb.solver.replace(sample_interval=period / samples_per_cycle))
+    ds = simulate(pb, (settle + measure) * period)
+    return ds, ds.time.values >= settle * period * (1.0 - 1e-12)
+
+
 @dataclass(frozen=True)
 class HeldForce:
     """Time-averaged contact forces on a stage held at rest (the blocked force).
@@ -263,7 +274,7 @@ def held_force(
     over whole cycles; for a law with a stick phase the force while sticking is a
     constraint force the samples do not hold, so this measurement needs a law without one.
     """
-    from frictionstage.simulate import contact_slip, simulate, tangential_forces
+    from frictionstage.simulate import contact_slip, tangential_forces
 
     index = _check_axis(axis)
     law = problem.model.law(problem.parameters)
@@ -279,12 +290,8 @@ def held_force(
     )
     pb = _problem_for(problem.replace(parameters=heavy), axis_directions(problem, axis),
                       amplitude, frequency, (0.0, 0.0, 0.0))  # fmt: skip
-    period = pb.drive.period
-    pb = pb.replace(solver=pb.solver.replace(sample_interval=period / samples_per_cycle))
-    ds = simulate(pb, (settle_cycles + measure_cycles) * period)
-    t = ds.time.values
-    keep = t >= settle_cycles * period * (1.0 - 1e-12)
-    t = t[keep]
+    ds, keep = _sampled_cycles(pb, settle_cycles, measure_cycles, samples_per_cycle)
+    t = ds.time.values[keep]
     force = tangential_forces(ds).values[keep]  # (time, actuator, xy)
     slip = contact_slip(ds).values[keep]
     fz = ds["contact_force_N"].values[keep]
@@ -393,7 +400,6 @@ def element_currents(
     from the drive itself at the samples (the rate by a central difference over a
     millionth of a period), the element velocities from the run's states, and the means
     are trapezoidal over whole cycles."""
-    from frictionstage.simulate import simulate
 
     if settle_cycles < 0 or measure_cycles < 1 or samples_per_cycle < 16:
         raise ParameterError(
@@ -402,18 +408,14 @@ def element_currents(
             f"{samples_per_cycle}"
         )
     pb = _problem_for(problem, directions, amplitude, None, (0.0, 0.0, 0.0))
-    period = pb.drive.period
-    pb = pb.replace(solver=pb.solver.replace(sample_interval=period / samples_per_cycle))
-    ds = simulate(pb, (settle_cycles + measure_cycles) * period)
-    t = ds.time.values
-    keep = t >= settle_cycles * period * (1.0 - 1e-12)
-    t = t[keep]
+    ds, keep = _sampled_cycles(pb, settle_cycles, measure_cycles, samples_per_cycle)
+    t = ds.time.values[keep]
     n = pb.n_actuators
     names = [f"v{i + 1}{j + 1}" for j in range(n) for i in range(3)]
     v = ds["states"].sel(state=names).values[keep].reshape(t.size, n, 3)  # (time, act, elem)
     params = pb.parameters
     e = pb.drive.voltages(params, t)
-    dt = 1e-6 * period
+    dt = 1e-6 * pb.drive.period
     rate = (pb.drive.voltages(params, t + dt) - pb.drive.voltages(params, t - dt)) / (2 * dt)
     charging = params.element_capacitance * rate
     motional = params.transformer_modulus * v
