@@ -530,3 +530,75 @@ def test_fmu_runs_in_a_host_that_is_not_python(fmpy, thesis_fmu, tmp_path):
     _, expected = simulated(problem, DURATION, 1e-4)
     scale = scales(problem.parameters, expected)
     assert np.all(np.abs(got - expected[-1]) <= 1e-9 * scale)
+
+
+# ---------------------------------------------------------------------- drive schedules
+SCHEDULE = [
+    {"cycles": 2, "drive": {"directions_deg": [60.0, 60.0, 60.0]}},
+    {"duration": 0.55e-3, "rest": True},
+    {"cycles": 1, "drive": {"directions_deg": [120.0, 120.0, 120.0], "amplitude": 120.0}},
+]
+
+
+def _schedule():
+    from frictionstage.schedule import DriveSchedule
+
+    return DriveSchedule.from_list(SCHEDULE)
+
+
+def test_a_scheduled_model_is_simulate_schedule_whatever_the_steps():
+    """Following the schedule the model ignores its drive inputs, changes the drive at the
+    segment boundaries inside its communication steps (one of them, 2.55 ms, falls inside a
+    step of 0.1 ms here), and lands on simulate_schedule's trajectory; the default
+    experiment lasts the schedule.  With follow_schedule = 0 the inputs drive again."""
+    from frictionstage.fmu import default_experiment
+    from frictionstage.schedule import simulate_schedule
+
+    problem = thesis_problem(CASES["linear"])
+    schedule = _schedule()
+    total = schedule.duration(problem)
+    assert default_experiment(problem, schedule) == (0.0, pytest.approx(3.55e-3), 1e-4)
+    assert "follow_schedule" in {v.name for v in fmu_variables(problem, schedule)}
+    steps = [1e-4] * 35 + [total - 35e-4]
+    model = StageFmu(problem, schedule=schedule)
+    t_end, rows = run_model(model, steps, inputs=lambda k: directions((200.0, 10.0, 33.0)))
+    ref = simulate_schedule(problem.with_values({"solver.sample_interval": 1e-5}), schedule)
+    expected = np.array([float(ref[name][-1]) for name in POSE_VELOCITY])
+    scale = scales(problem.parameters, np.array([expected]))
+    assert t_end == pytest.approx(total, rel=1e-14)
+    assert np.all(np.abs(rows[-1] - expected) <= 1e-9 * scale)
+    # the inputs take over when the schedule is not followed
+    own = StageFmu(problem, schedule=schedule)
+    own.set("follow_schedule", 0)
+    _, plain = run_model(own, [1e-3])
+    _, expected_plain = simulated(problem, 1e-3, 1e-3)
+    assert np.all(
+        np.abs(plain[-1] - expected_plain[-1]) <= 1e-9 * scales(problem.parameters, expected_plain)
+    )
+
+
+def test_a_schedule_the_drive_cannot_take_is_refused_when_exported(tmp_path):
+    from frictionstage.schedule import DriveSchedule
+
+    bad = DriveSchedule.from_list([{"cycles": 1, "drive": {"amplitude": -1.0}}])
+    with pytest.raises(ParameterError, match="schedule\\[0\\]"):
+        export_fmu(thesis_problem(), tmp_path / "s.fmu", schedule=bad)
+    assert not (tmp_path / "s.fmu").exists()
+
+
+def test_an_exported_scheduled_fmu_runs_its_schedule_in_the_default_experiment(fmpy, tmp_path):
+    """fmpy's simulate_fmu with no inputs and no stop time runs the default experiment: the
+    whole schedule, ending where simulate_schedule ends."""
+    from frictionstage.schedule import simulate_schedule
+
+    problem = thesis_problem(CASES["linear"])
+    path = export_fmu(problem, tmp_path / "timed.fmu", schedule=_schedule())
+    md = fmpy.read_model_description(str(path))
+    assert float(md.defaultExperiment.stopTime) == pytest.approx(3.55e-3)
+    result = fmpy.simulate_fmu(str(path), output=list(POSE_VELOCITY))
+    ref = simulate_schedule(problem.with_values({"solver.sample_interval": 1e-5}), _schedule())
+    last = np.array([result[name][-1] for name in POSE_VELOCITY])
+    expected = np.array([float(ref[name][-1]) for name in POSE_VELOCITY])
+    scale = scales(problem.parameters, np.array([expected]))
+    assert result["time"][-1] == pytest.approx(3.55e-3)
+    assert np.all(np.abs(last - expected) <= 1e-9 * scale)

@@ -402,6 +402,12 @@ def _build_parser() -> argparse.ArgumentParser:
     _add_param_args(fmu)
     fmu.add_argument("--out", required=True, metavar="FILE.fmu", help="the FMU file to write")
     fmu.add_argument(
+        "--schedule", default=None, metavar="FILE.toml",
+        help="a drive schedule ([[schedule]] tables) the FMU follows in its default "
+        "experiment (default: the problem file's [[run.schedule]]); its parameter "
+        "follow_schedule = 0 hands the drive to the inputs",
+    )  # fmt: skip
+    fmu.add_argument(
         "--overwrite", action="store_true", help="replace an existing file that is not an FMU"
     )
 
@@ -1582,8 +1588,13 @@ def _analyze_voltages(args: argparse.Namespace, problem) -> int:
 def _cmd_export_fmu(args: argparse.Namespace) -> int:
     from frictionstage.fmu import export_fmu, fmu_variables, python_environment
 
-    problem, _ = load_problem_args(args)
-    path = export_fmu(problem, args.out, overwrite=args.overwrite)
+    problem, run = load_problem_args(args)
+    schedule = run.get("schedule")
+    if args.schedule is not None:
+        from frictionstage.schedule import load_schedule
+
+        schedule = load_schedule(args.schedule)
+    path = export_fmu(problem, args.out, overwrite=args.overwrite, schedule=schedule)
     n = problem.n_actuators
     n_par = sum(v.causality == "parameter" for v in fmu_variables(problem))
     print(

@@ -65,6 +65,7 @@ __all__ = [
     "FmuVariable",
     "StageFmu",
     "attach",
+    "default_experiment",
     "export_fmu",
     "fmu_variables",
     "is_fmu",
@@ -80,6 +81,8 @@ SLAVE_CLASS = "FrictionStage"
 PROBLEM_FILE = "problem.toml"
 #: What exported the FMU (frictionstage version, format), in the FMU's resources.
 MANIFEST_FILE = "frictionstage_fmu.json"
+#: The drive schedule the FMU follows in its default experiment (when exported with one).
+SCHEDULE_FILE = "schedule.toml"
 #: Version of the FMU's layout of variables and resources.
 FMU_FORMAT = 1
 
@@ -161,13 +164,16 @@ def _list_value(params: StageParameters, name: str) -> tuple[float, ...] | None:
     return tuple(value) if isinstance(value, tuple) else None
 
 
-def fmu_variables(problem: Problem) -> tuple[FmuVariable, ...]:
+def fmu_variables(problem: Problem, schedule: Any = None) -> tuple[FmuVariable, ...]:
     """The FMU's variables for ``problem``, in value-reference order.
 
     Parameters
     ----------
     problem : Problem
         The exported problem (the drive's inputs only for a steerable drive).
+    schedule : DriveSchedule, optional
+        A schedule the FMU follows: adds the parameter ``follow_schedule`` (1: the
+        schedule drives the stage and the drive inputs are not read; 0: the inputs do).
 
     Returns
     -------
@@ -262,6 +268,19 @@ def fmu_variables(problem: Problem) -> tuple[FmuVariable, ...]:
             "relative tolerance of the integrator (absolute tolerances scale with it) [1]",
         )
     )
+    if schedule is not None:
+        out.append(
+            FmuVariable(
+                "follow_schedule",
+                "parameter",
+                1,
+                "",
+                "1: the exported drive schedule drives the stage (its segments from the start "
+                "time; the last one goes on) and the drive inputs are not read; 0: the inputs "
+                "do",
+                kind="integer",
+            )
+        )
     out.append(
         FmuVariable(
             "n_actuators",
@@ -297,6 +316,11 @@ class StageFmu:
         and inputs.
     log : callable, optional
         ``log(message)`` for warnings (the slave passes them to the FMU's logger).
+    schedule : DriveSchedule, optional
+        A drive schedule (:mod:`frictionstage.schedule`) the FMU follows while its parameter
+        ``follow_schedule`` is 1: each segment's drive from the start time on, changed at
+        the segments' boundaries inside the communication steps; after the last segment its
+        drive goes on.  The default experiment then lasts the schedule.
 
     Notes
     -----
@@ -307,10 +331,27 @@ class StageFmu:
     :func:`frictionstage.simulate` run (to rounding) whatever the step sizes.
     """
 
-    def __init__(self, problem: Problem, *, log: Callable[[str], None] | None = None) -> None:
+    def __init__(
+        self,
+        problem: Problem,
+        *,
+        log: Callable[[str], None] | None = None,
+        schedule: Any = None,
+    ) -> None:
         _checked(problem)
+        if schedule is not None:
+            from frictionstage.schedule import DriveSchedule
+
+            if not isinstance(schedule, DriveSchedule):
+                raise ParameterError(
+                    f"schedule: expected a DriveSchedule, got {type(schedule).__name__}"
+                )
+            schedule.plan(problem)  # a segment the problem's drive does not take: named
         self.problem = problem
-        self.variables = fmu_variables(problem)
+        self.schedule = schedule
+        #: The schedule's segments as (start [s], drive), once initialized and following it.
+        self._segments: list[tuple[float, Any]] = []
+        self.variables = fmu_variables(problem, schedule)
         self.n_actuators = problem.n_actuators
         #: Whether the drive's directions and amplitudes are inputs (a steerable drive).
         self.steerable = problem.drive.supports(STEERABLE)  # type: ignore[union-attr]
@@ -466,6 +507,13 @@ class StageFmu:
         use of a model configuration in a process compiles the core, about 20 s, unless it
         is cached on disk)."""
         problem = self.problem_from_values()
+        self._segments = []
+        if self.schedule is not None and int(self._values["follow_schedule"]) != 0:
+            start = self._start_time
+            for duration, drive in self.schedule.plan(problem):
+                self._segments.append((start, drive))
+                start += duration
+            problem = problem.replace(drive=self._segments[0][1])
         self.stepper = Stepper(problem, t0=self._start_time)
         self._applied = (self._directions.copy(), self._amplitudes.copy())
         self._update_outputs()
@@ -502,15 +550,28 @@ class StageFmu:
                 f"doStep at t = {current_time!r} s, but the FMU is at t = {now!r} s: a step "
                 "must start where the last one ended (restore a saved FMU state to go back)"
             )
+        t_end = current_time + step_size
+        if self._segments:  # the schedule drives: its boundaries inside this step
+            try:
+                for start, drive in self._segments[1:]:
+                    if stepper.time < start <= t_end:
+                        stepper.advance_to(start)
+                        stepper.set_drive(drive)
+            except Exception as exc:
+                self._broken = str(exc)
+                raise
         applied_directions, applied_amplitudes = self._applied
-        if self.steerable and not (
-            np.array_equal(self._directions, applied_directions)
-            and np.array_equal(self._amplitudes, applied_amplitudes)
+        if (
+            self.steerable
+            and not self._segments
+            and not (
+                np.array_equal(self._directions, applied_directions)
+                and np.array_equal(self._amplitudes, applied_amplitudes)
+            )
         ):
             stepper.set_elliptical(self._directions, self._amplitudes)
             applied_directions[...] = self._directions
             applied_amplitudes[...] = self._amplitudes
-        t_end = current_time + step_size
         if t_end > stepper.time:
             try:
                 stepper.advance_to(t_end)
@@ -589,7 +650,12 @@ class _SlaveBinding:
         _finalize_python_at_exit(resources)
         self._check_manifest(resources / MANIFEST_FILE)
         problem = Problem.from_toml(resources / PROBLEM_FILE)
-        self.model = StageFmu(problem, log=self._warn)
+        schedule = None
+        if (resources / SCHEDULE_FILE).is_file():
+            from frictionstage.schedule import load_schedule
+
+            schedule = load_schedule(resources / SCHEDULE_FILE)
+        self.model = StageFmu(problem, log=self._warn, schedule=schedule)
         model = self.model
         inputs = (
             "elliptical drive inputs per actuator"
@@ -602,9 +668,9 @@ class _SlaveBinding:
         )
         slave.author = "frictionstage"
         slave.version = _version()
-        period = problem.period
+        start, stop, step = default_experiment(problem, schedule)
         slave.default_experiment = DefaultExperiment(
-            start_time=0.0, stop_time=10 * period, step_size=period / 10
+            start_time=start, stop_time=stop, step_size=step
         )
         causality = {
             "parameter": Fmi2Causality.parameter,
@@ -871,7 +937,17 @@ def is_fmu(path: str | Path) -> bool:
         return False
 
 
-def export_fmu(problem: Problem, path: str | Path, *, overwrite: bool = False) -> Path:
+def default_experiment(problem: Problem, schedule: Any = None) -> tuple[float, float, float]:
+    """The FMU's default experiment ``(start [s], stop [s], step [s])``: ten drive periods,
+    or the whole schedule, in steps of a tenth of a period."""
+    period = problem.period
+    stop = 10 * period if schedule is None else schedule.duration(problem)
+    return 0.0, float(stop), period / 10
+
+
+def export_fmu(
+    problem: Problem, path: str | Path, *, overwrite: bool = False, schedule: Any = None
+) -> Path:
     """Write an FMI 2.0 co-simulation FMU of ``problem`` to ``path``.
 
     Parameters
@@ -887,6 +963,9 @@ def export_fmu(problem: Problem, path: str | Path, *, overwrite: bool = False) -
         replaced; any other existing file only with ``overwrite``.
     overwrite : bool
         Replace an existing file that is not an FMU.
+    schedule : DriveSchedule, optional
+        A drive schedule the FMU follows in its default experiment (see :class:`StageFmu`;
+        the parameter ``follow_schedule`` set to 0 hands the drive to the inputs).
 
     Returns
     -------
@@ -902,6 +981,8 @@ def export_fmu(problem: Problem, path: str | Path, *, overwrite: bool = False) -
         If pythonfmu is not installed (``pip install 'frictionstage[fmu]'``).
     """
     _checked(problem)
+    if schedule is not None:
+        StageFmu(problem, schedule=schedule)  # a schedule the FMU cannot run: named now
     target = Path(path)
     if target.suffix.lower() != ".fmu":
         raise ParameterError(f"--out {str(target)!r}: an FMU's file name ends in .fmu")
@@ -944,6 +1025,11 @@ def export_fmu(problem: Problem, path: str | Path, *, overwrite: bool = False) -
             "n_actuators": problem.n_actuators,
         }
         (source / MANIFEST_FILE).write_text(json.dumps(manifest, indent=2) + "\n", "utf-8")
+        if schedule is not None:
+            import tomli_w
+
+            text = tomli_w.dumps({"schedule": schedule.to_list()})
+            (source / SCHEDULE_FILE).write_text(text, encoding="utf-8")
         built = work / target.name
         with _builder_isolated():
             FmuBuilder.build_FMU(
@@ -952,6 +1038,7 @@ def export_fmu(problem: Problem, path: str | Path, *, overwrite: bool = False) -
                 project_files=[
                     source / PROBLEM_FILE,
                     source / MANIFEST_FILE,
+                    *([source / SCHEDULE_FILE] if schedule is not None else []),
                     *([source / PLUGIN_FOLDER] if (source / PLUGIN_FOLDER).is_dir() else []),
                     # a sampled drive's samples, beside the problem file that names them
                     *[f for f in source.glob("*.csv")],
