@@ -147,3 +147,55 @@ def test_the_command_line_runs_a_schedule_and_repeats_it_from_its_problem_file(t
     bad = tmp_path / "bad.toml"
     bad.write_text("[[schedule]]\ncycles = 'ten'\n", encoding="utf-8")
     assert main(["simulate", "--schedule", str(bad), "--out", str(tmp_path / "d")]) == 2
+
+
+def test_a_ramp_is_its_per_cycle_stairs(problem):
+    """A ramp of the amplitude from 60 V to 150 V over 6 cycles is the same run, to the bit,
+    as six one-cycle segments at 75, 90, ... 150 V; the Dataset labels the ramp one segment,
+    and above the contact threshold each cycle's step grows with the amplitude."""
+    ramp = DriveSchedule.from_list(
+        [{"cycles": 6, "drive": {"directions_deg": LINEAR}, "ramp": {"amplitude": [60.0, 150.0]}}]
+    )
+    stairs = DriveSchedule.from_list(
+        [{"cycles": 1, "drive": {"directions_deg": LINEAR, "amplitude": 60.0 + 15.0 * k}}
+         for k in range(1, 7)]
+    )  # fmt: skip
+    a, b = simulate_schedule(problem, ramp), simulate_schedule(problem, stairs)
+    np.testing.assert_array_equal(a["states"].values, b["states"].values)
+    assert a["segment_number"].size == 1 and b["segment_number"].size == 6
+    assert ramp.spans(problem) == [pytest.approx(6e-3)]
+    assert "ramping amplitude from 60.0 to 150.0" in a.attrs["schedule_text"]
+    y = a["y_m"].values[:: round(1e-3 / 1e-5)]  # the pose at whole cycles
+    steps = np.diff(y)
+    assert np.all(np.diff(steps[1:]) > 0)  # (the first cycle starts from rest)
+    np.testing.assert_allclose(
+        a["element_voltage_V"].values.max(axis=(1, 2))[-50:].max(),
+        b["element_voltage_V"].values.max(axis=(1, 2))[-50:].max(),
+    )
+
+
+@pytest.mark.parametrize(
+    "segment,match",
+    [
+        ({"duration": 1e-3, "ramp": {"amplitude": [0.0, 1.0]}}, "give cycles"),
+        ({"cycles": 2, "rest": True, "ramp": {"amplitude": [0.0, 1.0]}}, "at rest ramps nothing"),
+        ({"cycles": 2, "ramp": {"amplitude": [0.0]}}, "from, to"),
+        ({"cycles": 2, "ramp": {"amplitude": [0.0, "x"]}}, "from, to"),
+        ({"cycles": 2, "drive": {"amplitude": 1.0}, "ramp": {"amplitude": [0.0, 1.0]}},
+         "give it once"),
+    ],
+)  # fmt: skip
+def test_a_bad_ramp_is_one_line_naming_it(segment, match):
+    with pytest.raises(ParameterError, match=match):
+        DriveSchedule.from_list([segment])
+
+
+def test_a_ramp_of_a_per_actuator_field_and_a_bad_value_named(problem):
+    ramp = DriveSchedule.from_list(
+        [{"cycles": 2, "ramp": {"directions_deg": [[0.0, 0.0, 0.0], [90.0, 90.0, 90.0]]}}]
+    )
+    (_, first), (_, second) = ramp.plan(problem)
+    assert first.directions_deg == (45.0, 45.0, 45.0) and second.directions_deg == (90.0,) * 3
+    bad = DriveSchedule.from_list([{"cycles": 2, "ramp": {"amplitude": [0.0, -10.0]}}])
+    with pytest.raises(ParameterError, match=r"schedule\[0\]: .*amplitude"):
+        bad.plan(problem)

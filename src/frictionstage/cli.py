@@ -1451,11 +1451,14 @@ def _cmd_move(args: argparse.Namespace) -> int:
         _loop_outputs(ds, tmp, result)
     fe = result["final_error"]
     ph = result["phases"]
-    phases = f"{ph['coarse']} coarse, {ph['fine']} fine, {ph['hold']} holding"
+    # one word per count: the window's cycles are "in the window", the controller's phases
+    # are named as phases
+    phases = f"phases: {ph['coarse']} coarse, {ph['fine']} fine, {ph['hold']} hold"
     if result["settled"]:
         head = (
-            f"settled after {result['settle_cycles']} cycles and held {result['hold_cycles']} "
-            f"({phases}; the drive's own limit is {result['drive_limit_cycles']:.0f})"
+            f"settled after {result['settle_cycles']} cycles, then {result['hold_cycles']} in "
+            f"the window ({phases}; the drive's own limit is "
+            f"{result['drive_limit_cycles']:.0f} cycles)"
         )
     else:
         head = f"did not settle within {result['cycles_run']} cycles ({phases})"

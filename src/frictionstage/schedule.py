@@ -50,7 +50,7 @@ if TYPE_CHECKING:
 
 __all__ = ["Segment", "DriveSchedule", "label_segments", "load_schedule", "simulate_schedule"]
 
-_SEGMENT_KEYS = ("duration", "cycles", "drive", "rest")
+_SEGMENT_KEYS = ("duration", "cycles", "drive", "rest", "ramp")
 
 #: A path into a schedule: ``schedule[k].duration``, ``.cycles``, ``.rest``, ``.drive.FIELD``.
 _SCHEDULE_PATH = re.compile(
@@ -75,12 +75,18 @@ class Segment:
     rest : bool
         No drive at all in this segment: every element voltage is zero (the stage coasts on
         its own and its bearings' dynamics).
+    ramp : mapping
+        Drive fields ramped across the segment, each ``[from, to]`` (numbers, or lists of
+        one number per actuator): a stair a cycle, the field at ``from + (to - from) k / n``
+        in cycle ``k = 1..n`` of the ``n = cycles`` (a drive is set per cycle, so a ramp is
+        its per-cycle stairs, each boundary exact; it needs ``cycles``).
     """
 
     duration: float | None = None
     cycles: int | None = None
     drive: Mapping[str, Any] = FrozenDict()
     rest: bool = False
+    ramp: Mapping[str, Any] = FrozenDict()
 
     def __post_init__(self) -> None:
         if (self.duration is None) == (self.cycles is None):
@@ -105,7 +111,21 @@ class Segment:
                 raise ParameterError(f"drive: {key!r}: give the drive's field name (no prefix)")
         if self.rest and self.drive:
             raise ParameterError("rest: a segment at rest changes no drive field")
+        if not isinstance(self.ramp, Mapping):
+            raise ParameterError("ramp: must be a table of drive fields, each [from, to]")
+        if self.ramp:
+            if self.rest:
+                raise ParameterError("ramp: a segment at rest ramps nothing")
+            if self.cycles is None:
+                raise ParameterError("ramp: a ramp goes in stairs of whole cycles; give cycles")
+            for key, ends in self.ramp.items():
+                if not isinstance(key, str) or not key or key.startswith("drive."):
+                    raise ParameterError(f"ramp: {key!r}: give the drive's field name (no prefix)")
+                if key in self.drive:
+                    raise ParameterError(f"ramp: {key} is also set in drive; give it once")
+                _ramp_ends(key, ends)
         object.__setattr__(self, "drive", freeze(dict(self.drive)))
+        object.__setattr__(self, "ramp", freeze(dict(self.ramp)))
 
     def to_dict(self) -> dict[str, Any]:
         """The segment as a TOML table."""
@@ -118,6 +138,8 @@ class Segment:
             out["rest"] = True
         if self.drive:
             out["drive"] = _thaw(self.drive)
+        if self.ramp:
+            out["ramp"] = _thaw(self.ramp)
         return out
 
     def describe(self) -> str:
@@ -125,10 +147,11 @@ class Segment:
         span = f"{self.duration:g} s" if self.duration is not None else f"{self.cycles} cycles"
         if self.rest:
             return f"{span} at rest"
+        ramps = ", ".join(f"{k} from {_thaw(v)[0]} to {_thaw(v)[1]}" for k, v in self.ramp.items())
         if not self.drive:
-            return f"{span} with the problem's drive"
+            return f"{span} ramping {ramps}" if ramps else f"{span} with the problem's drive"
         changes = ", ".join(f"{k} = {_thaw(v)}" for k, v in self.drive.items())
-        return f"{span} with {changes}"
+        return f"{span} with {changes}" + (f", ramping {ramps}" if ramps else "")
 
 
 @dataclass(frozen=True)
@@ -208,29 +231,72 @@ class DriveSchedule:
         return [s.to_dict() for s in self.segments]
 
     def plan(self, problem: Problem) -> list[tuple[float, DriveSignal]]:
-        """Each segment's duration [s] and drive for ``problem`` (validated: an unknown
-        field or a bad value names ``schedule[k].drive.FIELD``)."""
+        """The drives the run goes through and how long each lasts [s], for ``problem``: one
+        per segment, and one per cycle of a ramp (validated: an unknown field or a bad
+        value names ``schedule[k].drive.FIELD``)."""
+        return [step for steps in self._steps(problem) for step in steps]
+
+    def spans(self, problem: Problem) -> list[float]:
+        """Each segment's duration [s] for ``problem`` (a ramp's stairs together)."""
+        return [float(sum(d for d, _ in steps)) for steps in self._steps(problem)]
+
+    def _steps(self, problem: Problem) -> list[list[tuple[float, DriveSignal]]]:
         out = []
         for k, seg in enumerate(self.segments):
             where = f"schedule[{k}]"
             try:
                 if seg.rest:
-                    drive = problem.drive.at_rest()  # type: ignore[union-attr]
+                    drives = [problem.drive.at_rest()]  # type: ignore[union-attr]
                 else:
                     changes = {f"drive.{key}": _thaw(v) for key, v in seg.drive.items()}
-                    drive = problem.with_values(changes).drive if changes else problem.drive
+                    if seg.ramp:
+                        drives = []
+                        for i in range(1, seg.cycles + 1):  # type: ignore[operator]
+                            stair = dict(changes)
+                            for key, ends in seg.ramp.items():
+                                a, b = _ramp_ends(key, _thaw(ends))
+                                stair[f"drive.{key}"] = _between(a, b, i / seg.cycles)
+                            drives.append(problem.with_values(stair).drive)
+                    else:
+                        drives = [problem.with_values(changes).drive if changes else problem.drive]
             except ParameterError as exc:
                 raise ParameterError(f"{where}: {exc}") from None
-            if seg.duration is not None:
-                duration = seg.duration
+            if seg.ramp:
+                out.append([(float(d.period), d) for d in drives])  # type: ignore[union-attr]
+            elif seg.duration is not None:
+                out.append([(float(seg.duration), drives[0])])
             else:
-                duration = seg.cycles * drive.period  # type: ignore[union-attr,operator]
-            out.append((float(duration), drive))
+                period = drives[0].period  # type: ignore[union-attr]
+                out.append([(float(seg.cycles * period), drives[0])])  # type: ignore[operator]
         return out
 
     def duration(self, problem: Problem) -> float:
         """The whole schedule's duration for ``problem`` [s]."""
         return float(sum(d for d, _ in self.plan(problem)))
+
+
+def _ramp_ends(key: str, ends: Any) -> tuple[Any, Any]:
+    """A ramp's ``[from, to]``: two numbers, or two lists of numbers of one length."""
+
+    def number(v: Any) -> bool:
+        return isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
+
+    if isinstance(ends, Sequence) and not isinstance(ends, (str, bytes)) and len(ends) == 2:
+        a, b = ends
+        if number(a) and number(b):
+            return float(a), float(b)
+        seqs = all(isinstance(v, Sequence) and not isinstance(v, (str, bytes)) for v in ends)
+        if seqs and len(a) == len(b) and all(number(v) for v in (*a, *b)):
+            return [float(v) for v in a], [float(v) for v in b]
+    raise ParameterError(
+        f"ramp: {key}: give [from, to] as two numbers or two lists of one length, got {ends!r}"
+    )
+
+
+def _between(a: Any, b: Any, u: float) -> Any:
+    if isinstance(a, list):
+        return [x + (y - x) * u for x, y in zip(a, b, strict=True)]
+    return a + (b - a) * u
 
 
 def _thaw(value: Any) -> Any:
@@ -291,20 +357,19 @@ def label_segments(ds: xr.Dataset, schedule: DriveSchedule, problem: Problem) ->
 
     import numpy as np
 
-    plan = schedule.plan(problem)
-    durations = np.array([d for d, _ in plan])
+    durations = np.array(schedule.spans(problem))
     starts = np.concatenate(([0.0], np.cumsum(durations)[:-1]))
     t = ds["time"].values - float(ds["time"].values[0])
     index = np.searchsorted(starts, t * (1 + 1e-12) + 1e-18, side="right")
     ds["segment"] = ("time", index.astype(np.int64), {"units": "1", "long_name": "segment"})
-    ds = ds.assign_coords(segment_number=np.arange(1, len(plan) + 1))
+    ds = ds.assign_coords(segment_number=np.arange(1, len(durations) + 1))
     ds["segment_start_s"] = ("segment_number", starts, {"units": "s"})
     ds["segment_duration_s"] = ("segment_number", durations, {"units": "s"})
     ds.attrs["schedule"] = json.dumps(schedule.to_list())
     ds.attrs["schedule_text"] = "; ".join(s.describe() for s in schedule.segments)
     if "element_voltage_V" in ds:
         params = problem.parameters
-        if all(drive.compiled(params).harmonic is not None for _, drive in plan):
+        if all(drive.compiled(params).harmonic is not None for _, drive in schedule.plan(problem)):
             from frictionstage.simulate import element_voltages
 
             ds["element_voltage_V"] = element_voltages(ds)

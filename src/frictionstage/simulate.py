@@ -305,9 +305,11 @@ def element_voltages(ds: xr.Dataset) -> xr.DataArray:
 
         plan = DriveSchedule.from_list(json.loads(ds.attrs["schedule"])).plan(pb)
         values = np.empty((t.size, pb.n_actuators, 3))
-        segment = ds["segment"].values
-        for k, (_, drive) in enumerate(plan, start=1):
-            here = segment == k
+        # each drive from its start; a sample on a boundary belongs to the drive that starts
+        starts = np.concatenate(([0.0], np.cumsum([d for d, _ in plan])[:-1])) + float(t[0])
+        which = np.searchsorted(starts, t * (1 + 1e-12) + 1e-18, side="right") - 1
+        for k, (_, drive) in enumerate(plan):
+            here = which == k
             values[here] = drive.voltages(pb.parameters, t[here])
     else:
         values = pb.drive.voltages(pb.parameters, t)
