@@ -582,36 +582,34 @@ def _add_fit_parser(sub: Any) -> None:
     _add_progress_args(fit)
 
 
-def _add_model_args(p, laws, kinematics, tripods, contacts) -> None:
+def _add_model_args(p, laws, kinematics, tripods, contacts, plant: bool = False) -> None:
+    """The model-option flags; for the closed loop (``plant``) they change the plant only
+    and are named for it (``--plant-friction``, with ``--friction`` kept as an alias)."""
+
+    def names(name: str) -> tuple[str, ...]:
+        return (f"--plant-{name}", f"--{name}") if plant else (f"--{name}",)
+
     p.add_argument(
-        "--friction", default=None, metavar="LAW", choices=tuple(laws), help=_friction_help()
-    )
+        *names("friction"), dest="friction", default=None, metavar="LAW", choices=tuple(laws),
+        help=_friction_help(),
+    )  # fmt: skip
     p.add_argument(
-        "--kinematics",
-        default=None,
-        choices=kinematics,
+        *names("kinematics"), dest="kinematics", default=None, choices=kinematics,
         help="thesis (eqs 58-59, 66) or exact (true lever arms)",
-    )
+    )  # fmt: skip
     p.add_argument(
-        "--tripod",
-        default=None,
-        choices=tripods,
+        *names("tripod"), dest="tripod", default=None, choices=tripods,
         help="linear (the constant Jacobian) or nonlinear (equations 1-3)",
-    )
+    )  # fmt: skip
     p.add_argument(
-        "--normal-contact",
-        default=None,
-        choices=contacts,
+        *names("normal-contact"), dest="normal_contact", default=None, choices=contacts,
         help="state (Fcz states), algebraic or preload",
-    )
+    )  # fmt: skip
     p.add_argument(
-        "--model",
-        dest="equations",
-        default=None,
-        choices=("hand", "bondgraph"),
+        *names("model"), dest="equations", default=None, choices=("hand", "bondgraph"),
         help="the equations: hand (the derivation of frictionstage.engine.model, default) or "
         "bondgraph (derived from the stage's bond graph)",
-    )
+    )  # fmt: skip
 
 
 def _add_param_args(p: argparse.ArgumentParser) -> None:
@@ -674,9 +672,11 @@ def _add_loop_args(p: argparse.ArgumentParser, laws, kinematics, tripods, contac
         metavar="FILE.toml",
         help="problem file applied to the plant only, on top of the model",
     )
-    _add_model_args(plant, laws, kinematics, tripods, contacts)
+    _add_model_args(plant, laws, kinematics, tripods, contacts, plant=True)
     plant.add_argument(
+        "--plant-external-load",
         "--external-load",
+        dest="external_load",
         nargs=3,
         type=_float,
         default=None,
