@@ -354,3 +354,41 @@ def test_every_variable_of_a_run_carries_its_unit_and_each_raw_state_its_own():
     assert ds["contact"].attrs["flag_values"] == [0, 1, 2]
     kinds = ds["event_kind"].attrs["flag_meanings"].split()
     assert len(kinds) == len(ds["event_kind"].attrs["flag_values"])
+
+
+@pytest.mark.parametrize("law", ["thesis", "regularized", "stick-slip", "lugre"])
+def test_the_friction_forces_of_a_run_are_its_laws_kernel_at_each_sample(law):
+    """``tangential_force_N`` (the law's array form) equals the compiled kernel called one
+    contact at a time on the same samples: zero off contact, NaN while sticking."""
+    from frictionstage import Problem
+    from frictionstage.simulate import contact_slip, problem_of
+
+    pb = Problem.from_preset("thesis").with_values(
+        {"model.friction": law, "drive.directions_deg": [75.0, 135.0, 15.0],
+         "solver.sample_interval": 2e-5}
+    )  # fmt: skip
+    ds = simulate(pb, 3e-3)
+    f = ds["tangential_force_N"]
+    assert f.dims == ("time", "actuator", "xy") and f.attrs["units"] == "N"
+    law_obj = problem_of(ds).model.law(pb.parameters)
+    slip = contact_slip(ds).values
+    fz = ds["contact_force_N"].values
+    mode = ds["contact"].values
+    names = list(ds.state.values)
+    states = None
+    if law_obj.state_names:
+        cols = [[names.index(f"{s}{j + 1}") for s in law_obj.state_names] for j in range(3)]
+        states = np.stack([ds["states"].values[:, c] for c in cols], axis=1)
+    in_contact = 0
+    for k in range(0, ds.sizes["time"]):
+        for j in range(3):
+            if mode[k, j] == 1:
+                z = None if states is None else states[k, j]
+                expected = law_obj.force(slip[k, j], fz[k, j], z)[0]
+                np.testing.assert_allclose(f.values[k, j], expected, rtol=1e-12, atol=1e-12)
+                in_contact += 1
+            elif mode[k, j] == 2:
+                assert np.all(np.isnan(f.values[k, j]))
+            else:
+                assert np.all(f.values[k, j] == 0.0)
+    assert in_contact > 50

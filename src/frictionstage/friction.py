@@ -117,6 +117,16 @@ LG_MU_C, LG_MU_S, LG_V_S, LG_SIGMA0, LG_SIGMA1, LG_SIGMA2, LG_INV_VD = range(7) 
 LG_ZX, LG_ZY = 0, 1  # LuGre's states per contact: the bristle deflection
 
 
+def _coulomb_viscous(dv: np.ndarray, fz: np.ndarray, mu: float, rv: float, scale) -> np.ndarray:
+    """``mu Fz dv / scale + Rv dv``, the Coulomb part 0 where ``scale`` is 0 (the kernels'
+    0/0 guard), for arrays of contacts."""
+    dv = np.asarray(dv, dtype=float)
+    scale = np.asarray(scale, dtype=float)
+    safe = np.where(scale > 0.0, scale, 1.0)
+    coulomb = np.where(scale > 0.0, mu * np.asarray(fz, dtype=float), 0.0)
+    return rv * dv + coulomb[..., None] * (dv / safe[..., None])
+
+
 @njit
 def _thesis_force(fp, dvx, dvy, fz, fz_rate, y, iz, out):  # pragma: no cover - compiled
     """Equations 52-57: ``mu Fz dv/|dv| + Rv dv``, the Coulomb part 0 at zero slip."""
@@ -235,6 +245,10 @@ class ThesisFriction(FrictionLaw):
     mu: float = _p(0.2, "1", "Coulomb friction coefficient")
     Rv: float = _p(10.0, "kg/s", "viscous friction resistance")
 
+    def force_samples(self, dv, fz, states=None):
+        dv = np.asarray(dv, dtype=float)
+        return _coulomb_viscous(dv, fz, self.mu, self.Rv, np.hypot(dv[..., 0], dv[..., 1]))
+
     @classmethod
     def kernels(cls) -> LawKernels:
         return LawKernels(_thesis_force)
@@ -281,6 +295,11 @@ class RegularizedFriction(FrictionLaw):
     mu: float = _p(0.2, "1", "Coulomb friction coefficient")
     Rv: float = _p(10.0, "kg/s", "viscous friction resistance")
     v_reg: float = _p(1e-6, "m/s", "regularization velocity")
+
+    def force_samples(self, dv, fz, states=None):
+        dv = np.asarray(dv, dtype=float)
+        scale = np.hypot(np.hypot(dv[..., 0], dv[..., 1]), self.v_reg)
+        return _coulomb_viscous(dv, fz, self.mu, self.Rv, scale)
 
     @classmethod
     def kernels(cls) -> LawKernels:
@@ -341,6 +360,11 @@ class StickSlipFriction(FrictionLaw):
             object.__setattr__(self, "mu_s", self.STATIC_RATIO * self.mu_k)
         if self.mu_s < self.mu_k:
             raise ParameterError(f"mu_s: must be >= mu_k ({self.mu_k}), got {self.mu_s}")
+
+    def force_samples(self, dv, fz, states=None):
+        """The slip phase's force (while sticking the force is the constraint's)."""
+        dv = np.asarray(dv, dtype=float)
+        return _coulomb_viscous(dv, fz, self.mu_k, self.Rv, np.hypot(dv[..., 0], dv[..., 1]))
 
     @classmethod
     def kernels(cls) -> LawKernels:
@@ -439,6 +463,20 @@ class LuGreFriction(FrictionLaw):
         if not float(vd) > 0.0:  # also refuses NaN; infinity means constant damping
             raise ParameterError(f"damping_velocity: must be positive, got {vd}")
         object.__setattr__(self, "damping_velocity", float(vd))
+
+    def force_samples(self, dv, fz, states=None):
+        dv = np.asarray(dv, dtype=float)
+        z = np.zeros(dv.shape) if states is None else np.asarray(states, dtype=float)[..., :2]
+        fz = np.asarray(fz, dtype=float)[..., None]
+        speed = np.hypot(dv[..., 0], dv[..., 1])
+        ratio = speed / self.v_s
+        mu_v = self.mu_c + (self.mu_s - self.mu_c) * np.exp(-ratio * ratio)
+        dz = dv - (self.sigma0 * speed / mu_v)[..., None] * z
+        damping = np.full(speed.shape, self.sigma1)
+        if math.isfinite(self.damping_velocity):
+            q = speed * (1.0 / self.damping_velocity)  # as the kernel: times 1 / v_d
+            damping = self.sigma1 * np.exp(-q * q)
+        return fz * (self.sigma0 * z + damping[..., None] * dz) + self.sigma2 * dv
 
     @classmethod
     def kernels(cls) -> LawKernels:

@@ -169,6 +169,17 @@ class FrictionLaw(ABC):
                 out[f.name] = float(value) if isinstance(value, (int, float)) else value
         return out
 
+    def force_samples(
+        self, dv: np.ndarray, fz: np.ndarray, states: np.ndarray | None = None
+    ) -> np.ndarray | None:
+        """The slip-phase force [N] of many contacts at once, ``(..., 2)``, from slips
+        ``dv`` ``(..., 2)`` [m/s], normal forces ``fz`` ``(...)`` [N] and the law's states
+        ``(..., n_states)``, as the kernel computes it (at a constant normal force); None
+        where the law has no array form (then :meth:`force` is the way, one contact at a
+        time).  The package's laws have one; a run's Dataset holds the friction forces of
+        laws that do."""
+        return None
+
     def force(
         self, dv: Any, fz: float, states: Any = None, fz_rate: float = 0.0
     ) -> tuple[np.ndarray, np.ndarray]:

@@ -255,7 +255,9 @@ def sample_variables(
 
     The pose and velocities on ``time``; per actuator on ``(time, actuator)``: the normal
     contact force ``contact_force_N`` and the tip height ``tip_height_m``; the lateral tip
-    position ``tip_lateral_m`` on ``(time, actuator, xy)``; with a ``drive`` that has a
+    position ``tip_lateral_m`` and the friction force ``tangential_force_N`` (laws with an
+    array form: every law of the package) on ``(time, actuator, xy)``; with a ``drive`` that
+    has a
     harmonic form (every built-in drive but a sampled waveform), the element voltages
     ``element_voltage_V`` on ``(time, actuator, element)`` (for any drive:
     :func:`element_voltages`).  ``trajectory.csv`` spreads the per-actuator ones over
@@ -282,6 +284,15 @@ def sample_variables(
         tip_lateral_positions(y, params, model),
         {"units": "m", "long_name": "lateral displacement of each tip from rest"},
     )
+    if model is not None:
+        friction = friction_forces(y, mode, params, model)
+        if friction is not None:  # a user's law without an array form: tangential_forces(ds)
+            out["tangential_force_N"] = (
+                ("time", "actuator", "xy"),
+                friction,
+                {"units": "N", "long_name": "friction force of each tip on the stage "
+                 "(NaN while it sticks: the constraint's)"},
+            )  # fmt: skip
     if drive is not None and drive.compiled(params).harmonic is not None:
         out["element_voltage_V"] = (
             ("time", "actuator", "element"),
@@ -1030,24 +1041,16 @@ def summary(ds: xr.Dataset) -> dict:
     return out
 
 
-def contact_slip(ds: xr.Dataset) -> xr.DataArray:
-    """The slip ``dv = v_tip - v_stage`` at each contact [m/s], on (time, actuator, xy),
-    from the sampled states (the model's kinematics and tripod)."""
-    import xarray as xr
-
+def contact_slips(y: np.ndarray, params: StageParameters, model: ModelOptions) -> np.ndarray:
+    """The slip ``dv = v_tip - v_stage`` at each contact [m/s], ``(samples, N, 2)``, from
+    full states ``y`` (``(samples, n_states)``; the model's kinematics and tripod)."""
     from frictionstage.kinematics import jacobian_and_height, thesis_jacobian
 
-    pb = problem_of(ds)
-    params, model = pb.parameters, pb.model
     lay = model.layout(params)
     n = lay.n_actuators
-    names = list(ds["state"].values)
-    full = np.zeros((ds.sizes["time"], lay.n_total))
-    full[:, lay.physical_indices()] = ds["states"].values
-    assert len(names) == len(lay.physical_indices())
-    v = full[:, lay.element_slice("v")].reshape(-1, n, 3)
+    v = y[:, lay.element_slice("v")].reshape(-1, n, 3)
     if model.tripod == "nonlinear":
-        z = full[:, lay.element_slice("z")].reshape(-1, n, 3)
+        z = y[:, lay.element_slice("z")].reshape(-1, n, 3)
         jac = jacobian_and_height(params.element_positions(), params.tip_length, z)[0]
         tip = np.einsum("tjrc,tjc->tjr", jac[..., :2, :], v)
     else:
@@ -1055,14 +1058,53 @@ def contact_slip(ds: xr.Dataset) -> xr.DataArray:
         tip = v @ j0.T
     pos = params.actuator_positions()[None, :, :]
     if model.kinematics == "exact":
-        pos = pos - full[:, None, lay.x : lay.y + 1]
-    om = full[:, None, lay.omega]
+        pos = pos - y[:, None, lay.x : lay.y + 1]
+    om = y[:, None, lay.omega]
     stage = np.stack(
-        [full[:, None, lay.vx] - pos[..., 1] * om, full[:, None, lay.vy] + pos[..., 0] * om],
+        [y[:, None, lay.vx] - pos[..., 1] * om, y[:, None, lay.vy] + pos[..., 0] * om],
         axis=-1,
     )
+    return tip - stage
+
+
+def friction_forces(
+    y: np.ndarray, mode: np.ndarray, params: StageParameters, model: ModelOptions
+) -> np.ndarray | None:
+    """The friction force on the stage at each contact [N], ``(samples, N, 2)``, from full
+    states and contact modes: the law's force while slipping, 0 off contact, NaN while
+    sticking (the force is the constraint's, which the samples do not hold); None for a law
+    without an array form (:meth:`~frictionstage.friction_base.FrictionLaw.force_samples`)."""
+    law = model.law(params)
+    lay = model.layout(params)
+    n = lay.n_actuators
+    states = None
+    if lay.law_states:
+        states = y[:, lay.law : lay.law + lay.law_states * n].reshape(-1, n, lay.law_states)
+    slip = contact_slips(y, params, model)
+    force = law.force_samples(slip, normal_forces(y, mode, params, model), states)
+    if force is None:
+        return None
+    force = np.where((mode == 1)[..., None], force, 0.0)
+    return np.where((mode == 2)[..., None], np.nan, force)
+
+
+def _full_states(ds: xr.Dataset, lay: StateLayout) -> np.ndarray:
+    full = np.zeros((ds.sizes["time"], lay.n_total))
+    full[:, lay.physical_indices()] = ds["states"].values
+    return full
+
+
+def contact_slip(ds: xr.Dataset) -> xr.DataArray:
+    """The slip ``dv = v_tip - v_stage`` at each contact [m/s], on (time, actuator, xy),
+    from the sampled states (the model's kinematics and tripod)."""
+    import xarray as xr
+
+    pb = problem_of(ds)
+    params, model = pb.parameters, pb.model
+    lay = model.layout(params)
+    assert len(ds["state"].values) == len(lay.physical_indices())
     return xr.DataArray(
-        tip - stage,
+        contact_slips(_full_states(ds, lay), params, model),
         dims=("time", "actuator", "xy"),
         coords={"time": ds.time, "actuator": ds.actuator, "xy": ["x", "y"]},
         attrs={"units": "m/s", "long_name": "slip at the contact, tip minus stage"},
@@ -1072,7 +1114,8 @@ def contact_slip(ds: xr.Dataset) -> xr.DataArray:
 def tangential_forces(ds: xr.Dataset) -> xr.DataArray:
     """The friction force on the stage at each contact [N], on (time, actuator, xy), from
     the sampled states through the friction law (zero off contact; NaN while a contact
-    sticks, where the force is the constraint's)."""
+    sticks, where the force is the constraint's); any law (one contact at a time for a law
+    without an array form)."""
     import xarray as xr
 
     pb = problem_of(ds)
@@ -1080,22 +1123,23 @@ def tangential_forces(ds: xr.Dataset) -> xr.DataArray:
     law = model.law(params)
     lay = model.layout(params)
     n = lay.n_actuators
-    slip = contact_slip(ds).values
-    full = np.zeros((ds.sizes["time"], lay.n_total))
-    full[:, lay.physical_indices()] = ds["states"].values
+    full = _full_states(ds, lay)
     mode = ds["contact"].values
-    fz = normal_forces(full, mode, params, model)
-    states = None
-    if lay.law_states:
-        states = full[:, lay.law : lay.law + lay.law_states * n].reshape(-1, n, lay.law_states)
-    out = np.zeros_like(slip)
-    for k in range(slip.shape[0]):
-        for j in range(n):
-            if mode[k, j] == 1:
-                z = None if states is None else states[k, j]
-                out[k, j] = law.force(slip[k, j], fz[k, j], z)[0]
-            elif mode[k, j] == 2:
-                out[k, j] = np.nan
+    out = friction_forces(full, mode, params, model)
+    if out is None:
+        slip = contact_slips(full, params, model)
+        fz = normal_forces(full, mode, params, model)
+        states = None
+        if lay.law_states:
+            states = full[:, lay.law : lay.law + lay.law_states * n].reshape(-1, n, lay.law_states)
+        out = np.zeros_like(slip)
+        for k in range(slip.shape[0]):
+            for j in range(n):
+                if mode[k, j] == 1:
+                    z = None if states is None else states[k, j]
+                    out[k, j] = law.force(slip[k, j], fz[k, j], z)[0]
+                elif mode[k, j] == 2:
+                    out[k, j] = np.nan
     return xr.DataArray(
         out,
         dims=("time", "actuator", "xy"),
