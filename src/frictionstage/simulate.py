@@ -257,8 +257,7 @@ def sample_variables(
     contact force ``contact_force_N`` and the tip height ``tip_height_m``; the lateral tip
     position ``tip_lateral_m`` and the friction force ``tangential_force_N`` (laws with an
     array form: every law of the package) on ``(time, actuator, xy)``; with a ``drive`` that
-    has a
-    harmonic form (every built-in drive but a sampled waveform), the element voltages
+    has a harmonic form (every built-in drive but a sampled waveform), the element voltages
     ``element_voltage_V`` on ``(time, actuator, element)`` (for any drive:
     :func:`element_voltages`).  ``trajectory.csv`` spreads the per-actuator ones over
     columns ``contact_force_1_N`` ... (:func:`trajectory_columns`).
@@ -269,9 +268,10 @@ def sample_variables(
     out: dict[str, tuple] = {}
     for name, k in index.items():
         out[name] = ("time", y[:, k], {"units": _POSE_UNITS[name], "long_name": _LONG_NAMES[name]})
+    fz = normal_forces(y, mode, params, model)
     out["contact_force_N"] = (
         ("time", "actuator"),
-        normal_forces(y, mode, params, model),
+        fz,
         {"units": "N", "long_name": "normal force of each tip on the stage"},
     )
     out["tip_height_m"] = (
@@ -285,7 +285,7 @@ def sample_variables(
         {"units": "m", "long_name": "lateral displacement of each tip from rest"},
     )
     if model is not None:
-        friction = friction_forces(y, mode, params, model)
+        friction = friction_forces(y, mode, params, model, fz)
         if friction is not None:  # a user's law without an array form: tangential_forces(ds)
             out["tangential_force_N"] = (
                 ("time", "actuator", "xy"),
@@ -612,17 +612,8 @@ def run(
     meter = progress_meter(progress, total=duration, unit="s", desc="simulate")
     report = None if type(meter) is NoProgress else meter
     wall0 = time.perf_counter()
-    segments = [(duration, None)] if plan is None else plan
     try:
-        t_start = t0
-        for k, (span, seg_drive) in enumerate(segments):
-            t_stop = t0 + duration if k == len(segments) - 1 else t_start + span
-            if k > 0 and seg_drive is not None:
-                stepper.set_drive(seg_drive)  # at the boundary; the samples keep their grid
-            done = t_start - t0
-            seg_report = None if report is None else _Offset(report, done)
-            stepper.advance_to(t_stop, sampler=sampler, progress=seg_report)
-            t_start = t_stop
+        advance_plan(stepper, plan, t0, duration, sampler=sampler, report=report)
     finally:
         meter.close()
     wall = time.perf_counter() - wall0
@@ -657,6 +648,30 @@ def run(
     )
 
 
+def advance_plan(
+    stepper: Stepper,
+    plan: list[tuple[float, Any]] | None,
+    t0: float,
+    duration: float,
+    *,
+    sampler: Sampler | None = None,
+    report: Any = None,
+) -> None:
+    """Advance ``stepper`` from ``t0`` to ``t0 + duration`` [s] through the drives of a
+    schedule's ``plan`` (``(duration [s], drive)`` each, the first the stepper's own; None:
+    its drive throughout), the drive changed at each boundary; ``report``: a progress
+    meter of the whole span."""
+    segments = [(duration, None)] if plan is None else plan
+    t_start = t0
+    for k, (span, seg_drive) in enumerate(segments):
+        t_stop = t0 + duration if k == len(segments) - 1 else t_start + span
+        if k > 0 and seg_drive is not None:
+            stepper.set_drive(seg_drive)  # at the boundary; the samples keep their grid
+        seg_report = None if report is None else _Offset(report, t_start - t0)
+        stepper.advance_to(t_stop, sampler=sampler, progress=seg_report)
+        t_start = t_stop
+
+
 class _Offset(ProgressMeter):
     """A progress meter seen by one segment of a run: its work counts from ``offset``."""
 
@@ -676,21 +691,9 @@ class _Offset(ProgressMeter):
 
 def _tip_lateral(y_start, final_y, params, model, lay) -> dict:
     """Lateral tip positions at the end and their change over the run, per actuator [m]."""
-    from frictionstage.kinematics import thesis_jacobian, tip_position
-
-    n = lay.n_actuators
-
-    def lateral(state):
-        z = np.asarray(state)[lay.element_slice("z")].reshape(n, 3)
-        if model.tripod == "nonlinear":
-            rest = tip_position(params.element_positions(), params.tip_length, np.zeros(3))
-            p = tip_position(params.element_positions(), params.tip_length, z) - rest
-            return p[:, :2]
-        J = thesis_jacobian(params.element_positions(), params.tip_length)
-        return z @ J[:2].T
-
-    end = lateral(final_y)
-    return {"lateral_position_m": end, "lateral_change_m": end - lateral(y_start)}
+    end = tip_lateral_positions(final_y, params, model)
+    return {"lateral_position_m": end, "lateral_change_m": end - tip_lateral_positions(
+        y_start, params, model)}  # fmt: skip
 
 
 @dataclass(frozen=True, eq=False)
@@ -1068,20 +1071,26 @@ def contact_slips(y: np.ndarray, params: StageParameters, model: ModelOptions) -
 
 
 def friction_forces(
-    y: np.ndarray, mode: np.ndarray, params: StageParameters, model: ModelOptions
+    y: np.ndarray,
+    mode: np.ndarray,
+    params: StageParameters,
+    model: ModelOptions,
+    fz: np.ndarray | None = None,
 ) -> np.ndarray | None:
     """The friction force on the stage at each contact [N], ``(samples, N, 2)``, from full
     states and contact modes: the law's force while slipping, 0 off contact, NaN while
     sticking (the force is the constraint's, which the samples do not hold); None for a law
-    without an array form (:meth:`~frictionstage.friction_base.FrictionLaw.force_samples`)."""
+    without an array form (:meth:`~frictionstage.friction_base.FrictionLaw.force_samples`).
+    ``fz``: the normal forces of the samples, when the caller has them."""
     law = model.law(params)
     lay = model.layout(params)
     n = lay.n_actuators
     states = None
     if lay.law_states:
         states = y[:, lay.law : lay.law + lay.law_states * n].reshape(-1, n, lay.law_states)
-    slip = contact_slips(y, params, model)
-    force = law.force_samples(slip, normal_forces(y, mode, params, model), states)
+    if fz is None:
+        fz = normal_forces(y, mode, params, model)
+    force = law.force_samples(contact_slips(y, params, model), fz, states)
     if force is None:
         return None
     force = np.where((mode == 1)[..., None], force, 0.0)

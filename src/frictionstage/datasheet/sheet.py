@@ -185,6 +185,8 @@ class _Curve:
         self.stall = math.nan
         self.secants = 2
         self.settled = False
+        self._pending: list[float] = []  # the loads of load_calls, until their runs are in
+        self._vertex = math.nan  # the load of vertex_call's run
 
     def held_call(self) -> dict[str, Any]:
         return {"problem": self.problem, "axis": self.axis}
@@ -579,7 +581,7 @@ def datasheet(
 
     figures: dict[str, Any] = {}
     try:
-        with _runner(pb, scheduler, workers, tick) as runner:
+        with _Runner(pb, scheduler, workers, tick) as runner:
             results = _map_mixed(runner, first)
             take = _Taker(results)
             velocity.take(take(len(steady)))
@@ -628,7 +630,7 @@ def datasheet(
     return Datasheet(problem=pb, figures=figures, computed_on=computed_on)
 
 
-class _runner:
+class _Runner:
     """The runner of a datasheet (a context manager): serial in this process, or a
     :class:`~frictionstage.study.batch.Batch` on a scheduler."""
 

@@ -360,7 +360,7 @@ def _final_outputs(problem: Problem, duration: float, plan: Any = None) -> dict[
     """Run from rest for ``duration`` and return the outputs of :data:`OUTPUTS` (``plan``:
     the segments of a schedule, each ``(duration [s], drive)``, the first drive the
     problem's)."""
-    from frictionstage.simulate import energy_balance
+    from frictionstage.simulate import advance_plan, energy_balance
     from frictionstage.stepping import Sampler, Stepper
 
     stepper = Stepper(problem)
@@ -374,14 +374,7 @@ def _final_outputs(problem: Problem, duration: float, plan: Any = None) -> dict[
 
         sampler = Sampler(0.0, problem.solver.sample_interval, 2_000, lambda t, y, m: None)
         stepper._ws.ls_i[LI_NEXT_SAMPLE] = 1  # as simulate.run: sample 0 is the start
-    segments = [(duration, None)] if plan is None else plan
-    t_start = 0.0
-    for k, (span, seg_drive) in enumerate(segments):
-        t_stop = duration if k == len(segments) - 1 else t_start + span
-        if k > 0 and seg_drive is not None:
-            stepper.set_drive(seg_drive)  # at the boundary, as simulate does
-        stepper.advance_to(t_stop, sampler=sampler)
-        t_start = t_stop
+    advance_plan(stepper, plan, 0.0, duration, sampler=sampler)
     lay = stepper.layout
     y = stepper.full_state
     mode = stepper.contact
@@ -413,7 +406,7 @@ def _final_outputs(problem: Problem, duration: float, plan: Any = None) -> dict[
         "peak_element_voltage_V": (
             peak_element_voltage(problem)
             if plan is None
-            else max(peak_element_voltage(problem.replace(drive=d)) for _, d in plan)
+            else max(peak_element_voltage(problem, d) for _, d in plan)
         ),
         "contact_periods": [int(v) for v in periods],
         "energy_residual_J": energy.balance_residual_J,
@@ -461,11 +454,12 @@ def _peak_contact_force(stepper: Any, problem: Problem) -> list[float]:
 _VOLTAGE_PEAKS: dict[Any, float] = {}
 
 
-def peak_element_voltage(problem: Problem) -> float:
-    """The largest magnitude of any element's drive voltage over one drive period [V],
-    from :data:`PEAK_SAMPLES_PER_PERIOD` samples (eight times as many for a harmonic drive,
-    which is evaluated in one array operation)."""
-    drive, params = problem.drive, problem.parameters
+def peak_element_voltage(problem: Problem, drive: Any = None) -> float:
+    """The largest magnitude of any element's drive voltage over one period of the drive
+    (default: the problem's) [V], from :data:`PEAK_SAMPLES_PER_PERIOD` samples (eight times
+    as many for a harmonic drive, which is evaluated in one array operation)."""
+    drive = problem.drive if drive is None else drive
+    params = problem.parameters
     try:
         key = (drive, params)
         hash(key)
@@ -475,7 +469,7 @@ def peak_element_voltage(problem: Problem) -> float:
         return _VOLTAGE_PEAKS[key]
     harmonic = drive.compiled(params).harmonic is not None  # type: ignore[union-attr]
     n = PEAK_SAMPLES_PER_PERIOD * (8 if harmonic else 1)
-    t = np.arange(n) * (problem.period / n)
+    t = np.arange(n) * (drive.period / n)
     peak = float(np.max(np.abs(drive.voltages(params, t))))  # type: ignore[union-attr]
     if key is not None:
         if len(_VOLTAGE_PEAKS) > 256:
@@ -526,16 +520,15 @@ def run_case(
     t0 = time.perf_counter()
     setup = 0.0
     try:
+        timed = {k: v for k, v in changes.items() if k.startswith("schedule[")}
+        changes = {k: v for k, v in changes.items() if k not in timed}
+        problem = base.with_values(changes) if changes else base
         plan = None
         if schedule is not None:
-            timed = {k: v for k, v in changes.items() if k.startswith("schedule[")}
-            changes = {k: v for k, v in changes.items() if k not in timed}
-            case_base = base.with_values(changes) if changes else base
-            plan = (schedule.with_values(timed) if timed else schedule).plan(case_base)
+            plan = (schedule.with_values(timed) if timed else schedule).plan(problem)
             duration = sum(d for d, _ in plan)
         if not sample_interval_explicit:
-            changes = {**changes, "solver.sample_interval": float(duration)}
-        problem = base.with_values(changes) if changes else base
+            problem = problem.with_values({"solver.sample_interval": float(duration)})
         if plan is not None:
             problem = problem.replace(drive=plan[0][1])
         setup = warm_up(problem)
