@@ -366,7 +366,7 @@ class Stepper:
             self._FP = law_parameters(self._config, self._law)
         self._DP = drive_data(self._config, self._comp)
         self._free_exact = free_flight_exact(model, self._comp, solver)
-        self._ws = make_workspace(n, lay.n_actuators, self._comp.harmonic, self._config.fast)
+        self._ws = make_workspace(n, lay.n_actuators, self._comp.harmonic)
         period = problem.period
         self._period = period
         self._atol = solver.rtol * state_scales(problem, lay)
@@ -508,6 +508,7 @@ class Stepper:
             bool(sampling),
             STEP_BUDGET,
             self._free_exact,
+            self._core.shape,
         )
 
     # ------------------------------------------------------------------ reading
@@ -904,9 +905,7 @@ class Stepper:
         ):
             starts = self._ws.ev.starts
             next_sample = int(self._ws.ls_i[LI_NEXT_SAMPLE])  # samples go on on their grid
-            self._ws = make_workspace(
-                self.layout.n_total, self.layout.n_actuators, comp.harmonic, self._config.fast
-            )
+            self._ws = make_workspace(self.layout.n_total, self.layout.n_actuators, comp.harmonic)
             self._ws.ev.starts[...] = starts
             self._ws.ls_i[LI_NEXT_SAMPLE] = next_sample
             self._restore_loop_scalars()

@@ -44,7 +44,7 @@ from numba import njit
 
 from frictionstage import friction as _friction
 from frictionstage.drive import harmonic_voltages, sampled_voltages, single_harmonic_voltages
-from frictionstage.engine import dop853, events, freeflight, integrate, layout, model
+from frictionstage.engine import dop853, events, freeflight, integrate, kernels, layout, model
 from frictionstage.engine.jitcache import load_without_refresh
 from frictionstage.engine.layout import StateLayout, state_layout
 from frictionstage.friction import FRICTION_LAWS, FrictionLaw
@@ -67,7 +67,7 @@ __all__ = [
     "TEMPLATE_MODULES",
 ]
 
-#: The modules whose functions are compiled together, and the template functions of each.
+#: The modules whose functions are compiled, and the template functions of each.
 TEMPLATE_MODULES = {
     freeflight: (
         "free_offsets",
@@ -88,6 +88,9 @@ TEMPLATE_MODULES = {
         "contact_gap_fast",
         "contact_gap_general",
         "rhs_bondgraph",
+        "gap_fast_kernel",
+        "cone_kernel",
+        "slip_kernel",
     ),
     dop853: (
         "dense_eval",
@@ -103,9 +106,10 @@ TEMPLATE_MODULES = {
         "dop853_step",
         "dense_coefficients",
     ),
+    kernels: ("rhs_call", "gap_call", "cone_call", "slip_call"),
     events: (
+        "model_context",
         "reset_law_states",
-        "contact_gap",
         "friction_gap",
         "friction_switch",
         "general_value",
@@ -126,14 +130,33 @@ TEMPLATE_MODULES = {
     ),
 }
 
-#: The entry points (cached on disk); the other templates are compiled into them.  A run
-#: loads ``advance`` alone; ``evaluate_rhs`` (the right-hand side from Python, for tests and
-#: tools) is compiled only when it is called.
-ENTRY_POINTS = ("advance", "evaluate_rhs")
+#: The templates compiled per shape of model (:class:`CoreConfig`), with its layout,
+#: law, drive and switches bound as compile-time constants: the right-hand sides, the
+#: contact functions and the kernels the loop calls by address (:data:`KERNELS`), and
+#: ``evaluate_rhs`` (the right-hand side from Python, compiled only when it is called).
+MODEL_TEMPLATES = (
+    "rhs_fast",
+    "tripod_state",
+    "rhs_general",
+    "stick_forces",
+    "solve_in_place",
+    "contact_gap_fast",
+    "contact_gap_general",
+    "rhs_bondgraph",
+    "gap_fast_kernel",
+    "cone_kernel",
+    "slip_kernel",
+    "evaluate_rhs",
+)
+
+#: The model templates that depend on the number of actuators alone: compiled once per
+#: number and shared by every shape of that number, each cached on disk on its own.
+SHARED = ("tripod_state", "solve_in_place", "contact_gap_fast")
 
 #: Templates that depend on nothing of a shape, not even the number of actuators (they take
-#: it from their arrays): the free flight's closed form, about half of a core's compile,
-#: compiled once for every core and cached on disk on its own (a test checks it).
+#: it from their arrays and the loop's :data:`~frictionstage.engine.kernels.Shape`): the
+#: free flight's closed form, the dense output, the roots on it and the error norm, each
+#: cached on disk on its own.
 UNIVERSAL = (
     "free_offsets",
     "free_prepare",
@@ -143,17 +166,6 @@ UNIVERSAL = (
     "_bracket_root",
     "_gaps_from",
     "free_scan",
-)
-
-#: Templates that depend on the number of actuators alone (no law, drive or model option,
-#: directly or through what they call; a test checks it): compiled once per number of
-#: actuators and shared by every core of that number, each cached on disk on its own, so
-#: that a further configuration compiles only what is its own (the free flight's closed
-#: form is about half of a core's compile).
-SHARED = (
-    "tripod_state",
-    "solve_in_place",
-    "contact_gap_fast",
     "dense_eval",
     "dense_scalar",
     "hermite_extremum",
@@ -165,33 +177,60 @@ SHARED = (
     "error_norm",
 )
 
+#: The loop's entry point: compiled once for every shape (its phases inlined into it, the
+#: :data:`UNIVERSAL` templates linked in) and cached on disk.
+ENTRY_POINTS = ("advance",)
+
+#: The kernels of a shape that the loop calls by address, with their signatures.
+KERNELS = {
+    "gap": kernels.GAP_SIG,
+    "cone": kernels.CONE_SIG,
+    "slip": kernels.SLIP_SIG,
+}
+
 #: Templates inlined into their callers (numba's IR inlining): the loop's phases, which take
-#: the workspace tuple (passing it through a call costs a reference count per array), and
-#: small helpers called in inner loops.  The others are functions of their own, taking
-#: arrays and scalars.
+#: the workspace tuple, and small helpers called in inner loops.  The others are functions
+#: of their own, taking arrays and scalars.
 INLINED = (
     "free_flight_phase",
     "dop853_step",
     "contact_candidates",
-    "friction_candidates",
     "dense_coefficients",
     "locate_switches",
     "take_samples",
     "switch_modes",
-    "release_stuck",
     "_finish",
     "_end_from_step",
-    "contact_gap",
     "reset_law_states",
-    "friction_gap",
-    "friction_switch",
-    "general_value",
+    "model_context",
     "stage_input",
+    "rhs_call",
+    "gap_call",
+    "cone_call",
+    "slip_call",
     "_crosses",
     "tip_gap_free",
     "_gaps_from",
     "free_offsets",
 )
+
+#: Names a shape binds that the loop and the universal templates must not read (their
+#: module values stand for three actuators and the thesis's model): each is bound to a
+#: value numba cannot type there, so that a template that reads one fails to compile.
+SHAPE_NAMES = (
+    "N_ACT", "I_V", "I_FCM", "I_Z", "I_X", "I_Y", "I_THETA", "N_PHYS", "Q_INPUT",
+    "Q_ELEMENT", "Q_BEARING", "Q_COULOMB", "Q_VISCOUS", "Q_LEVER", "N_CORE", "I_ZS",
+    "I_VZS", "I_LAW", "N_LAW", "N_ALL", "LAW_FORCE", "LAW_CONE", "LAW_SLIP", "DRIVE",
+    "STAGE_FAST", "GENERAL", "STICK", "RHS", "GRAPH_RHS",
+)  # fmt: skip
+
+
+class _ShapeBound:
+    """What :data:`SHAPE_NAMES` are bound to in the loop's scope (numba cannot type it)."""
+
+    def __repr__(self) -> str:
+        return "<bound per shape: not readable by the loop>"
+
 
 # Reassociation and contraction only: NaN and infinity must still be seen.
 _FAST = {"reassoc", "contract", "arcp", "nsz"}
@@ -487,21 +526,25 @@ def source_hash(config: CoreConfig) -> str | None:
 
 @dataclass
 class Core:
-    """A compiled core: the entry points for one :class:`CoreConfig`.
+    """A compiled core: the one loop and the kernels of one :class:`CoreConfig`.
 
-    ``advance`` and ``evaluate_rhs`` are called like the compiled functions; ``runtime``
-    says whether numba's reference-counted runtime is compiled in (only for kernels that
-    create arrays, see the module docstring).
+    ``advance`` is the loop (compiled once for every shape) and ``evaluate_rhs`` the
+    shape's right-hand side, called like the compiled functions; :attr:`shape` is what the
+    loop's :data:`~frictionstage.engine.integrate.LoopConfig` carries of this shape (its
+    layout, switches and kernel addresses), the kernels compiled or loaded on first use.
+    ``runtime`` says whether numba's reference-counted runtime is compiled into the
+    kernels (only for kernels that create arrays, see the module docstring).
     """
 
     config: CoreConfig
     functions: dict[str, Any]
     runtime: bool = False
-    #: CPU time [s] spent compiling this core's entry points in this process (0 when they
+    #: CPU time [s] spent compiling this core's functions in this process (0 when they
     #: came from numba's disk cache), and spent loading them from that cache.
     compile_s: float = 0.0
     load_s: float = 0.0
     announced: bool = False
+    _shape: Any = None
 
     def __post_init__(self) -> None:
         self.advance = _Entry(self, "advance")
@@ -510,6 +553,71 @@ class Core:
     @property
     def layout(self) -> StateLayout:
         return self.config.layout
+
+    @property
+    def shape(self) -> kernels.Shape:
+        """The :data:`~frictionstage.engine.kernels.Shape` of this core (its kernels
+        loaded from numba's cache or compiled, once per process)."""
+        if self._shape is None:
+            with _LOCK:
+                if self._shape is None:
+                    self._shape = self._load_kernels()
+        return self._shape
+
+    def _load_kernels(self) -> kernels.Shape:
+        config = self.config
+        lay = config.layout
+        fn = self.functions
+        wanted = {"rhs": fn["rhs"], "gap": fn["gap"]}
+        if config.law.has_stick:
+            wanted.update(cone=fn["cone"], slip=fn["slip"])
+        fast = config.fast
+        sigs = dict(KERNELS, rhs=kernels.RHS_SIG)
+        try:
+            addresses = self._timed(
+                "kernels",
+                set(wanted.values()),
+                lambda: {k: kernels.jit_address(d, sigs[k]) for k, d in wanted.items()},
+            )
+        except numba.core.errors.TypingError as exc:
+            if self.runtime or not any(s in str(exc) for s in _NEEDS_RUNTIME):
+                raise
+            self._with_runtime()
+            return self._load_kernels()
+        return kernels.Shape(
+            rhs=addresses["rhs"],
+            gap=addresses["gap"],
+            cone=addresses.get("cone", 0),
+            slip=addresses.get("slip", 0),
+            fast=fast,
+            general=not config.fast and config.graph is None,
+            stick=bool(config.law.has_stick),
+            i_v=lay.v,
+            i_z=lay.z,
+            i_x=lay.x,
+            n_phys=lay.n_physical,
+            n_core=lay.n_core,
+            i_law=lay.law,
+            n_law=lay.law_states,
+        )
+
+    def _timed(self, what: str, dispatchers: set, work: Callable[[], Any]) -> Any:
+        """Run ``work`` (which loads or compiles ``dispatchers``), booking its CPU time as
+        compiling if numba compiled one of them and announcing that (:data:`compile_notice`),
+        as loading otherwise."""
+        for d in dispatchers:
+            load_without_refresh(d)
+        watch = _CompileWatch(self, what, dispatchers)
+        t0 = time.process_time()
+        try:
+            with numba.core.event.install_listener("numba:compile", watch):
+                return work()
+        finally:
+            spent = time.process_time() - t0
+            if watch.compiled:
+                self.compile_s += spent
+            else:
+                self.load_s += spent
 
     def typed_entry(self, name: str, args: tuple) -> Callable[..., Any] | None:
         """The compiled function of entry point ``name`` for the types of ``args``, called
@@ -529,9 +637,10 @@ class Core:
         return None if cres is None else cres.entry_point
 
     def _with_runtime(self) -> None:
-        """Rebuild this core's functions with numba's runtime (a kernel creates arrays)."""
+        """Rebuild this core's kernels with numba's runtime (a kernel creates arrays)."""
         self.functions = _build(self.config, runtime=True).functions
         self.runtime = True
+        self._shape = None
 
 
 #: Parts of numba's message when a function that needs its runtime is compiled without it.
@@ -539,48 +648,56 @@ _NEEDS_RUNTIME = ("Only accept returning of array passed", "NRT", "reference cou
 
 
 def cache_folder(core: Core) -> str | None:
-    """The folder numba caches this core's entry points in (None: not cached).
+    """The folder numba caches the compiled loop and kernels in (None: not cached).
 
     It is ``__pycache__`` beside :mod:`frictionstage.engine.integrate`, or below
     ``NUMBA_CACHE_DIR`` when that is set (or when the package's folder is read-only, numba's
     user-wide cache folder)."""
-    cache = getattr(core.functions["advance"], "_cache", None)
+    cache = getattr(core.functions["rhs"], "_cache", None)
     return getattr(cache, "cache_path", None)
 
 
 def _default_compile_notice(core: Core, name: str) -> None:
     folder = cache_folder(core)
     where = f"cached in {folder}" if folder else "not cached: a source is not on disk"
+    if name == "advance":
+        what = (
+            "the simulation loop; this happens once for every configuration and takes "
+            "about 15 s of CPU"
+        )
+    else:
+        what = (
+            f"the model of {core.config.describe()}; this happens once per configuration "
+            "and takes a few seconds of CPU"
+        )
     print(
-        f"frictionstage: note: compiling the simulation core for {core.config.describe()}; "
-        f"this happens once per configuration and takes about half a minute of CPU; the "
-        f"result is {where}",
+        f"frictionstage: note: compiling {what}; the result is {where}",
         file=sys.stderr,
         flush=True,
     )
 
 
-#: Called as ``compile_notice(core, entry_point_name)`` just before an entry point is
-#: compiled (not when it is loaded from numba's disk cache); the default says so on
-#: standard error.  Set it to None to say nothing.
+#: Called as ``compile_notice(core, what)`` just before numba compiles the loop
+#: (``what = "advance"``) or a configuration's kernels (``"kernels"``, ``"evaluate_rhs"``),
+#: not when they are loaded from numba's disk cache; the default says so on standard
+#: error.  Set it to None to say nothing.
 compile_notice: Callable[[Core, str], None] | None = _default_compile_notice
 
 
 class _CompileWatch(numba.core.event.Listener):
-    """Tells :data:`compile_notice` when numba starts compiling the watched dispatcher."""
+    """Tells :data:`compile_notice` when numba starts compiling a watched dispatcher."""
 
-    def __init__(self, core: Core, name: str) -> None:
+    def __init__(self, core: Core, name: str, dispatchers: set) -> None:
         self.core = core
         self.name = name
-        self.dispatcher = core.functions[name]
+        self.dispatchers = dispatchers
         self.compiled = False
 
     def on_start(self, event: Any) -> None:
         data = event.data or {}
-        if data.get("dispatcher") is self.dispatcher and not self.compiled:
+        if data.get("dispatcher") in self.dispatchers and not self.compiled:
             self.compiled = True
-            if compile_notice is not None and not self.core.announced:
-                self.core.announced = True
+            if compile_notice is not None:
                 compile_notice(self.core, self.name)
 
     def on_end(self, event: Any) -> None:
@@ -606,20 +723,9 @@ class _Entry:
             return ready(*args)
         core = self._core
         fn = core.functions[self._name]
-        load_without_refresh(fn)
-        watch = _CompileWatch(core, self._name)
-        t0 = time.process_time()
-        try:
-            with numba.core.event.install_listener("numba:compile", watch):
-                out = fn(*args)
-            self._ready = fn
-            return out
-        finally:
-            spent = time.process_time() - t0
-            if watch.compiled:
-                core.compile_s += spent
-            else:
-                core.load_s += spent
+        out = core._timed(self._name, {fn}, lambda: fn(*args))
+        self._ready = fn
+        return out
 
     def __call__(self, *args: Any) -> Any:
         core = self._core
@@ -698,7 +804,7 @@ def _specialise(template: Any, scope: dict, qualname: str, module: Any) -> Any:
 
 
 def _shared_hash() -> str:
-    """A hash of the sources the shared templates are compiled from."""
+    """A hash of the sources the loop and the shared templates are compiled from."""
     h = hashlib.sha256(numba.__version__.encode())
     for m in (layout, *TEMPLATE_MODULES):
         path = inspect.getsourcefile(m) or ""
@@ -708,94 +814,126 @@ def _shared_hash() -> str:
     return h.hexdigest()[:16]
 
 
-_SHARED_CORES: dict[tuple[int, bool], dict[str, Any]] = {}
+_LOOPS: dict[bool, dict[str, Any]] = {}
 
 
-def _shared(n_actuators: int, runtime: bool) -> dict[str, Any]:
-    """The :data:`SHARED` templates compiled for ``n_actuators``, with the
-    :data:`UNIVERSAL` ones (``n_actuators = -1``: those alone), once per process; each is
-    cached on disk, so a later process loads them instead of compiling."""
-    key = (n_actuators, runtime)
-    done = _SHARED_CORES.get(key)
+def _loop(runtime: bool = False) -> dict[str, Any]:
+    """The loop (``advance`` with its phases inlined) and the :data:`UNIVERSAL`
+    templates, once per process for every shape; each cached function is cached on disk,
+    so a later process loads them instead of compiling."""
+    done = _LOOPS.get(runtime)
     if done is not None:
         return done
-    if n_actuators < 0:  # the templates of every number of actuators (UNIVERSAL)
-        scope = _template_scope()
-        tag = "all"
-        wanted = UNIVERSAL
-        out: dict[str, Any] = {}
-    else:
-        out = dict(_shared(-1, runtime))
-        scope = _template_scope()
-        scope.update(state_layout(n_actuators).constants())
-        scope.update(out)
-        tag = f"n{n_actuators}"
-        wanted = SHARED
+    scope = _template_scope()
+    bound = _ShapeBound()
+    scope.update({name: bound for name in SHAPE_NAMES})
     digest = _shared_hash()
-    tag += "_nrt" if runtime else ""
+    tag = "loop" + ("_nrt" if runtime else "")
+    out: dict[str, Any] = {}
     for module, names in TEMPLATE_MODULES.items():
         for name in names:
-            if name not in wanted:
+            if name in MODEL_TEMPLATES:
                 continue
             fn = _specialise(getattr(module, name), scope, f"{name}__{tag}__{digest}", module)
             if name in INLINED:
                 jitted = njit(inline="always", _nrt=runtime)(fn)
-            else:
+            elif name in ENTRY_POINTS:
+                # nogil: a streaming consumer (the CLI's CSV writer) can format while the
+                # loop runs
+                jitted = njit(cache=True, nogil=True, _nrt=runtime)(fn)
+            elif name in UNIVERSAL:
                 jitted = njit(cache=True, fastmath=FASTMATH.get(name, False), _nrt=runtime)(fn)
+            else:
+                jitted = njit(fastmath=FASTMATH.get(name, False), _nrt=runtime)(fn)
             out[name] = jitted
             scope[name] = jitted
-    cached = [out[n] for n in wanted if n not in INLINED]
-    if cached:
-        _prune_stale(tag, digest, getattr(cached[0]._cache, "cache_path", None), wanted)
+    cached = (*ENTRY_POINTS, *(n for n in UNIVERSAL if n not in INLINED))
+    _prune_stale(tag, digest, getattr(out["advance"]._cache, "cache_path", None), cached)
+    _LOOPS[runtime] = out
+    return out
+
+
+_SHARED_CORES: dict[tuple[int, bool], dict[str, Any]] = {}
+
+
+def _shared(n_actuators: int, runtime: bool) -> dict[str, Any]:
+    """The :data:`SHARED` templates compiled for ``n_actuators``, once per process; each
+    is cached on disk, so a later process loads them instead of compiling."""
+    key = (n_actuators, runtime)
+    done = _SHARED_CORES.get(key)
+    if done is not None:
+        return done
+    scope = _template_scope()
+    scope.update(state_layout(n_actuators).constants())
+    digest = _shared_hash()
+    tag = f"n{n_actuators}" + ("_nrt" if runtime else "")
+    out: dict[str, Any] = {}
+    for name in SHARED:
+        fn = _specialise(getattr(model, name), scope, f"{name}__{tag}__{digest}", model)
+        jitted = njit(cache=True, fastmath=FASTMATH.get(name, False), _nrt=runtime)(fn)
+        out[name] = jitted
+        scope[name] = jitted
+    _prune_stale(tag, digest, getattr(out[SHARED[0]]._cache, "cache_path", None), SHARED)
     _SHARED_CORES[key] = out
     return out
+
+
+#: The cached functions of a shape: its kernels (by the template each is compiled from)
+#: and ``evaluate_rhs``.
+_KERNEL_TEMPLATES = (
+    "rhs_fast",
+    "rhs_general",
+    "rhs_bondgraph",
+    "gap_fast_kernel",
+    "contact_gap_general",
+    "cone_kernel",
+    "slip_kernel",
+    "evaluate_rhs",
+)
 
 
 def _build(config: CoreConfig, runtime: bool = False) -> Core:
     for law in config.laws:
         if not (isinstance(law, type) and issubclass(law, FrictionLaw)):
             raise TypeError(f"law: expected a FrictionLaw class, got {law!r}")
+    compiled: dict[str, Any] = dict(_loop())
     scope = _template_scope()
     scope.update(_bindings(config))
     shared = _shared(config.n_actuators, runtime)
     scope.update(shared)
+    compiled.update(shared)
     digest = source_hash(config)
     tag = config.tag() + ("_nrt" if runtime else "")
-    compiled: dict[str, Any] = dict(shared)
-    for module, names in TEMPLATE_MODULES.items():
-        for name in names:
-            if name in SHARED or name in UNIVERSAL:
-                continue
-            template = getattr(module, name)
-            if name in compiled:
-                raise RuntimeError(f"template name {name!r} defined twice")
-            entry = name in ENTRY_POINTS
-            # Every function, not only the entry points, gets a name unique to this
-            # configuration: numba names a compiled function's symbol by its qualified name
-            # and a per-process counter, so two cores cached by different processes could
-            # otherwise both define the same symbol with different code, and a process that
-            # loads both would call one core's function from the other (wrong results,
-            # heap corruption).
-            qualname = f"{name}__{tag}__{digest}" if digest else f"{name}__{tag}"
-            fn = _specialise(template, scope, qualname, module)
-            if entry:
-                # nogil: a streaming consumer (the CLI's CSV writer) can format while the
-                # loop runs
-                jitted = njit(cache=digest is not None, nogil=True, _nrt=runtime)(fn)
-            elif name in INLINED:
-                jitted = njit(inline="always", _nrt=runtime)(fn)
-            else:
-                jitted = njit(fastmath=FASTMATH.get(name, False), _nrt=runtime)(fn)
-            compiled[name] = jitted
-            scope[name] = jitted
     if config.graph is not None:
         scope["GRAPH_RHS"] = config.graph.rhs()
-        scope["RHS"] = compiled["rhs_bondgraph"]
+        rhs_name = "rhs_bondgraph"
     else:
-        scope["RHS"] = compiled["rhs_fast"] if config.fast else compiled["rhs_general"]
+        rhs_name = "rhs_fast" if config.fast else "rhs_general"
+    for name in MODEL_TEMPLATES:
+        if name in SHARED:
+            continue
+        module = integrate if name == "evaluate_rhs" else model
+        # Every function gets a name unique to this configuration: numba names a compiled
+        # function's symbol by its qualified name and a per-process counter, so two cores
+        # cached by different processes could otherwise both define the same symbol with
+        # different code, and a process that loads both would call one core's function
+        # from the other (wrong results, heap corruption).
+        qualname = f"{name}__{tag}__{digest}" if digest else f"{name}__{tag}"
+        fn = _specialise(getattr(module, name), scope, qualname, module)
+        cache = digest is not None and name in _KERNEL_TEMPLATES
+        jitted = njit(cache=cache, fastmath=FASTMATH.get(name, False), _nrt=runtime)(fn)
+        compiled[name] = jitted
+        scope[name] = jitted
+        if name == rhs_name:
+            scope["RHS"] = jitted
+    compiled["rhs"] = compiled[rhs_name]
+    general = not config.fast and config.graph is None
+    compiled["gap"] = compiled["contact_gap_general" if general else "gap_fast_kernel"]
+    compiled["cone"] = compiled["cone_kernel"]
+    compiled["slip"] = compiled["slip_kernel"]
     core = Core(config, compiled, runtime)
     if digest is not None:
-        _prune_stale(tag, digest, cache_folder(core))
+        _prune_stale(tag, digest, cache_folder(core), _KERNEL_TEMPLATES)
     return core
 
 

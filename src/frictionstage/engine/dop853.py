@@ -19,8 +19,8 @@ import math
 
 import numpy as np
 
-from frictionstage.engine.layout import I_X, I_Y, I_Z, N_CORE, N_PHYS, SS_DENSE, SS_RHS
-from frictionstage.engine.model import RHS, STAGE_FAST
+from frictionstage.engine.kernels import rhs_call
+from frictionstage.engine.layout import SS_DENSE, SS_RHS
 
 __all__ = ["dense_eval", "dense_scalar", "dop853_step", "dense_coefficients", "first_root"]
 
@@ -225,22 +225,22 @@ def first_root(g_old, Fg, gd_old, Fgd, upward, nsub):  # pragma: no cover - comp
 
 
 # ---------------------------------------------------------------------------- the step
-def stage_input_fast(s, y, K, h, tmp):  # pragma: no cover - compiled
+def stage_input_fast(s, y, K, h, tmp, iz, ix):  # pragma: no cover - compiled
     """tmp = y + h sum_m A[s, m] K[m] over the non-zero A[s, m], for the states the thesis
-    right-hand side reads (velocities, contact and element forces, the stage position; not
-    the elongations, the angle or the quadratures, whose entries of ``tmp`` are left as
-    they are)."""
-    for k in range(I_Z):
+    right-hand side reads (velocities, contact and element forces below ``iz``, the stage
+    position x, y at ``ix``; not the elongations, the angle or the quadratures, whose
+    entries of ``tmp`` are left as they are)."""
+    for k in range(iz):
         tmp[k] = y[k]
-    tmp[I_X] = y[I_X]
-    tmp[I_Y] = y[I_Y]
+    tmp[ix] = y[ix]
+    tmp[ix + 1] = y[ix + 1]
     for q in range(_ACNT[s]):
         m = _AIDX[s, q]
         c = h * _A[s, m]
-        for k in range(I_Z):
+        for k in range(iz):
             tmp[k] += c * K[m, k]
-        tmp[I_X] += c * K[m, I_X]
-        tmp[I_Y] += c * K[m, I_Y]
+        tmp[ix] += c * K[m, ix]
+        tmp[ix + 1] += c * K[m, ix + 1]
 
 
 def stage_input_full(s, y, K, h, tmp):  # pragma: no cover - compiled
@@ -255,15 +255,16 @@ def stage_input_full(s, y, K, h, tmp):  # pragma: no cover - compiled
             tmp[k] += c * K[m, k]
 
 
-def stage_input(s, y, K, h, tmp):  # pragma: no cover - compiled
-    """The stage inputs of the bound right-hand side."""
-    if STAGE_FAST:
-        stage_input_fast(s, y, K, h, tmp)
+def stage_input(s, y, K, h, tmp, sh):  # pragma: no cover - compiled
+    """The stage inputs of the shape's right-hand side (``sh``: the loop's
+    :data:`~frictionstage.engine.kernels.Shape`)."""
+    if sh.fast:
+        stage_input_fast(s, y, K, h, tmp, sh.i_z, sh.i_x)
     else:
         stage_input_full(s, y, K, h, tmp)
 
 
-def error_norm(h, y, rk, atol, rtol):  # pragma: no cover - compiled
+def error_norm(h, y, rk, atol, rtol, n_phys, n_core):  # pragma: no cover - compiled
     """DOP853's combined 5th/3rd-order error estimate (as SciPy's) of the step of size h
     from ``y`` to ``rk.ynew`` with stages ``rk.K``, RMS over the physical states and the
     model options' states (the quadratures are not controlled); ``rk.e5`` and ``rk.e3`` are
@@ -289,13 +290,13 @@ def error_norm(h, y, rk, atol, rtol):  # pragma: no cover - compiled
             e3[k] += c * K[s, k]
     err5 = 0.0
     err3 = 0.0
-    for k in range(N_PHYS):
+    for k in range(n_phys):
         sc = atol[k] + rtol * max(abs(y[k]), abs(ynew[k]))
         a = e5[k] / sc
         b = e3[k] / sc
         err5 += a * a
         err3 += b * b
-    for k in range(N_CORE, n):
+    for k in range(n_core, n):
         sc = atol[k] + rtol * max(abs(y[k]), abs(ynew[k]))
         a = e5[k] / sc
         b = e3[k] / sc
@@ -304,7 +305,7 @@ def error_norm(h, y, rk, atol, rtol):  # pragma: no cover - compiled
     if err5 == 0.0 and err3 == 0.0:
         return 0.0
     denom = err5 + 0.01 * err3
-    return abs(h) * err5 / math.sqrt(denom * (N_PHYS + n - N_CORE))
+    return abs(h) * err5 / math.sqrt(denom * (n_phys + n - n_core))
 
 
 def dop853_step(step, f, cfg, rk, rw, stats):  # pragma: no cover - compiled
@@ -319,15 +320,13 @@ def dop853_step(step, f, cfg, rk, rw, stats):  # pragma: no cover - compiled
     K = rk.K
     tmp = rk.tmp
     ynew = rk.ynew
-    P = cfg.P
-    FP = cfg.FP
-    DP = cfg.DP
+    sh = cfg.shape
     n = y.shape[0]
     for k in range(n):
         K[0, k] = f[k]
     for s in range(1, _NS):
-        stage_input(s, y, K, h, tmp)
-        RHS(t + _C[s] * h, tmp, mode, P, FP, DP, K[s], rw)
+        stage_input(s, y, K, h, tmp, sh)
+        rhs_call(t + _C[s] * h, tmp, mode, cfg, K[s], rw)
     for k in range(n):
         ynew[k] = y[k]
     for q in range(_BIDX.shape[0]):
@@ -335,12 +334,12 @@ def dop853_step(step, f, cfg, rk, rw, stats):  # pragma: no cover - compiled
         c = h * _B[m]
         for k in range(n):
             ynew[k] += c * K[m, k]
-    RHS(t + h, ynew, mode, P, FP, DP, K[_NS], rw)
+    rhs_call(t + h, ynew, mode, cfg, K[_NS], rw)
     stats[SS_RHS] += _NS
     for k in range(n):
         if not math.isfinite(ynew[k]):
             return 1e10, False
-    return error_norm(h, y, rk, cfg.atol, cfg.rtol), True
+    return error_norm(h, y, rk, cfg.atol, cfg.rtol, sh.n_phys, sh.n_core), True
 
 
 def dense_coefficients(step, cfg, rk, rw, stats):  # pragma: no cover - compiled
@@ -354,13 +353,11 @@ def dense_coefficients(step, cfg, rk, rw, stats):  # pragma: no cover - compiled
     F = rk.F
     tmp = rk.tmp
     ynew = rk.ynew
-    P = cfg.P
-    FP = cfg.FP
-    DP = cfg.DP
+    sh = cfg.shape
     n = y.shape[0]
     for s in range(_NS + 1, _NEXT):
-        stage_input(s, y, K, h, tmp)
-        RHS(t + _C[s] * h, tmp, mode, P, FP, DP, K[s], rw)
+        stage_input(s, y, K, h, tmp, sh)
+        rhs_call(t + _C[s] * h, tmp, mode, cfg, K[s], rw)
     stats[SS_RHS] += _NEXT - _NS - 1
     stats[SS_DENSE] += 1
     for k in range(n):

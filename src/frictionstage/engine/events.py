@@ -31,30 +31,33 @@ from frictionstage.engine.layout import (
     EV_CONTACT_START,
     EV_SLIP_START,
     EV_STICK_START,
-    I_LAW,
-    I_V,
-    I_Z,
     MODE_FREE,
     MODE_SLIP,
     MODE_STICK,
-    N_ACT,
-    N_LAW,
     P_J31,
     SS_EVENTS,
     SS_RHS,
 )
-from frictionstage.engine.model import (
-    GENERAL,
-    LAW_CONE,
-    LAW_SLIP,
-    RHS,
-    STICK,
-    contact_gap_fast,
-    contact_gap_general,
+from frictionstage.engine.kernels import (
+    cone_call,
+    contact_force,
+    contact_slip,
+    gap_call,
+    rhs_call,
+    slip_call,
 )
 
 __all__ = ["contact_candidates", "friction_candidates", "locate_switches", "switch_modes"]
 
+
+ModelContext = namedtuple(
+    "ModelContext", ["P", "FP", "DP", "shape", "rw", "scratch", "jac", "trial"]
+)
+"""What the event functions need of the model: the packed parameters, the
+:data:`~frictionstage.engine.kernels.Shape`, the right-hand side's workspace and scratch
+(a state-sized vector, a 3x3 Jacobian, a trial mode).  They take it instead of the loop's
+configuration and workspace: a compiled function's cost grows with the members of its
+tuples (about a second each for the loop's whole workspace)."""
 
 State = namedtuple("State", ["y", "f", "mode"])
 """The integrator's own state at ``ls_f[LS_T]``: the state vector, its derivative
@@ -62,53 +65,55 @@ State = namedtuple("State", ["y", "f", "mode"])
 past the end of a call)."""
 
 
-def reset_law_states(y, j):  # pragma: no cover - compiled
+def reset_law_states(y, j, sh):  # pragma: no cover - compiled
     """A new contact starts with the friction law's states at zero (relaxed bristles)."""
-    if N_LAW > 0:
-        for k in range(N_LAW):
-            y[I_LAW + N_LAW * j + k] = 0.0
+    n_law = sh.n_law
+    for k in range(n_law):
+        y[sh.i_law + n_law * j + k] = 0.0
 
 
-def contact_gap(y, j, P, jac_tmp):  # pragma: no cover - compiled
-    """(tip height - gap, its rate) of actuator j for the bound model (``jac_tmp``: a 3x3
-    scratch for the nonlinear tripod)."""
-    if GENERAL:
-        return contact_gap_general(y, j, P, jac_tmp)
-    return contact_gap_fast(y, j, P)
+def model_context(cfg, ws):  # pragma: no cover - compiled
+    """The :data:`ModelContext` of a loop's configuration and workspace."""
+    ev = ws.ev
+    return ModelContext(cfg.P, cfg.FP, cfg.DP, cfg.shape, ws.rw, ev.scratch, ev.jac_tmp,
+                        ev.mode_trial)  # fmt: skip
 
 
-def friction_gap(tt, yv, j, mode, cfg, ws):  # pragma: no cover - compiled
+def friction_gap(tt, yv, j, mode, km):  # pragma: no cover - compiled
     """Stick-slip switching function of actuator j's contact (laws with a stick phase) at
     time ``tt`` and state ``yv``.
 
-    Slipping: ``LAW_SLIP`` (``|dv| - v_stick``, falls through zero as the slip stops);
-    sticking: ``LAW_CONE`` (``mu_s Fz - |f|``, falls through zero as the force leaves the
-    cone).
+    Slipping: the law's slip margin (``|dv| - v_stick``, falls through zero as the slip
+    stops); sticking: its cone margin (``mu_s Fz - |f|``, falls through zero as the force
+    leaves the cone).
     """
-    rw = ws.rw
-    RHS(tt, yv, mode, cfg.P, cfg.FP, cfg.DP, ws.ev.scratch, rw)
+    rw = km.rw
+    rhs_call(tt, yv, mode, km, km.scratch, rw)
     if mode[j] == MODE_STICK:
-        return LAW_CONE(cfg.FP, rw.fx[j], rw.fy[j], rw.fz[j])
-    return LAW_SLIP(cfg.FP, rw.dvx[j], rw.dvy[j])
+        fx, fy, fz = contact_force(rw, j, mode.shape[0])
+        return cone_call(km, fx, fy, fz)
+    dvx, dvy = contact_slip(rw, j, mode.shape[0])
+    return slip_call(km, dvx, dvy)
 
 
-def friction_switch(tt, y, j, mode, cfg, ws):  # pragma: no cover - compiled
+def friction_switch(tt, y, j, mode, km):  # pragma: no cover - compiled
     """The contact state after a stick-slip event: stick if the force that holds the slip
     at zero lies inside the cone, slip otherwise."""
     if mode[j] == MODE_STICK:
         return MODE_SLIP
-    rw = ws.rw
-    trial = ws.ev.mode_trial
-    for k in range(N_ACT):
+    rw = km.rw
+    trial = km.trial
+    for k in range(mode.shape[0]):
         trial[k] = mode[k]
     trial[j] = MODE_STICK
-    RHS(tt, y, trial, cfg.P, cfg.FP, cfg.DP, ws.ev.scratch, rw)
-    if LAW_CONE(cfg.FP, rw.fx[j], rw.fy[j], rw.fz[j]) >= 0.0:
+    rhs_call(tt, y, trial, km, km.scratch, rw)
+    fx, fy, fz = contact_force(rw, j, mode.shape[0])
+    if cone_call(km, fx, fy, fz) >= 0.0:
         return MODE_STICK
     return MODE_SLIP
 
 
-def release_stuck(tt, n_ev, state, cfg, ws, out):  # pragma: no cover - compiled
+def release_stuck(tt, n_ev, state, km, out):  # pragma: no cover - compiled
     """Let slip every sticking contact whose holding force lies outside its cone, the one
     furthest outside first, the forces found again after each (``state``: a
     :data:`State` at ``tt`` whose ``f`` is the right-hand side there, on entry and on
@@ -119,18 +124,20 @@ def release_stuck(tt, n_ev, state, cfg, ws, out):  # pragma: no cover - compiled
     it also jumps where the mode of another contact changes (the forces are shared out
     again) and at a start from a given mode.  A contact whose margin jumps below zero
     has no crossing left to find, so it is released here."""
-    if not STICK:
+    if not km.shape.stick:
         return n_ev
     y = state.y
     f = state.f
     mode = state.mode
-    rw = ws.rw
-    for _ in range(N_ACT):
+    rw = km.rw
+    na = mode.shape[0]
+    for _ in range(na):
         worst = -1
         margin = 0.0
-        for j in range(N_ACT):
+        for j in range(na):
             if mode[j] == MODE_STICK:
-                m = LAW_CONE(cfg.FP, rw.fx[j], rw.fy[j], rw.fz[j])
+                fx, fy, fz = contact_force(rw, j, na)
+                m = cone_call(km, fx, fy, fz)
                 if m < margin:
                     margin = m
                     worst = j
@@ -142,23 +149,22 @@ def release_stuck(tt, n_ev, state, cfg, ws, out):  # pragma: no cover - compiled
         out.ev_kind[n_ev] = EV_SLIP_START
         n_ev += 1
         out.stats[SS_EVENTS] += 1
-        RHS(tt, y, mode, cfg.P, cfg.FP, cfg.DP, f, rw)
+        rhs_call(tt, y, mode, km, f, rw)
         out.stats[SS_RHS] += 1
     return n_ev
 
 
-def general_value(kind, j, x, step, cfg, ws):  # pragma: no cover - compiled
+def general_value(kind, j, x, step, km, rk):  # pragma: no cover - compiled
     """Event function ``kind`` (:class:`~frictionstage.engine.layout.EventFunction`) of
     actuator j at fraction x of ``step``, on the dense output; returns (value, rate) (rate
     only for contacts)."""
-    rk = ws.rk
     dense_eval(x, step.y, rk.F, rk.ydense)
     if kind == EF_CONTACT:
-        return contact_gap_general(rk.ydense, j, cfg.P, ws.ev.jac_tmp)
-    return friction_gap(step.t + x * step.h, rk.ydense, j, step.mode, cfg, ws), 0.0
+        return gap_call(rk.ydense, j, km, km.jac)
+    return friction_gap(step.t + x * step.h, rk.ydense, j, step.mode, km), 0.0
 
 
-def general_root(kind, j, step, cfg, ws):  # pragma: no cover - compiled
+def general_root(kind, j, step, km, rk):  # pragma: no cover - compiled
     """First crossing (fraction of the step, -1 if none) of actuator j's event function
     ``kind`` on the dense output, in the direction that ends its mode: sampled (16
     sub-intervals for a contact, 8 for stick-slip), with interior extrema of the contact
@@ -166,11 +172,11 @@ def general_root(kind, j, step, cfg, ws):  # pragma: no cover - compiled
     contact = kind == EF_CONTACT
     upward = contact and step.mode[j] == MODE_FREE
     nsub = 16 if contact else 8
-    g_prev, d_prev = general_value(kind, j, 0.0, step, cfg, ws)
+    g_prev, d_prev = general_value(kind, j, 0.0, step, km, rk)
     s_prev = 0.0
     for k in range(1, nsub + 1):
         s = k / nsub
-        g, d = general_value(kind, j, s, step, cfg, ws)
+        g, d = general_value(kind, j, s, step, km, rk)
         lo = -1.0
         hi = -1.0
         crossed = (g_prev < 0.0 and g >= 0.0) if upward else (g_prev >= 0.0 and g < 0.0)
@@ -184,12 +190,12 @@ def general_root(kind, j, step, cfg, ws):  # pragma: no cover - compiled
             b = s
             for _ in range(60):
                 mid = 0.5 * (a + b)
-                _, dm = general_value(kind, j, mid, step, cfg, ws)
+                _, dm = general_value(kind, j, mid, step, km, rk)
                 if (dm > 0.0) == upward:
                     a = mid
                 else:
                     b = mid
-            ge, _ = general_value(kind, j, b, step, cfg, ws)
+            ge, _ = general_value(kind, j, b, step, km, rk)
             if (ge >= 0.0) if upward else (ge < 0.0):
                 lo = s_prev
                 hi = b
@@ -198,7 +204,7 @@ def general_root(kind, j, step, cfg, ws):  # pragma: no cover - compiled
                 mid = 0.5 * (lo + hi)
                 if mid <= lo or mid >= hi:
                     break
-                gm, _ = general_value(kind, j, mid, step, cfg, ws)
+                gm, _ = general_value(kind, j, mid, step, km, rk)
                 if (gm >= 0.0) if upward else (gm < 0.0):
                     hi = mid
                 else:
@@ -210,7 +216,7 @@ def general_root(kind, j, step, cfg, ws):  # pragma: no cover - compiled
     return -1.0
 
 
-def contact_candidates(step, ynew, P, ev):  # pragma: no cover - compiled
+def contact_candidates(step, ynew, cfg, ev):  # pragma: no cover - compiled
     """Mark (``ev.cand``) the actuators whose contact may switch within the accepted step
     (ending at ``ynew``): a sign change of ``za - gap`` against the current mode at the step
     end, or an interior extremum of its cubic Hermite estimate that comes near the gap
@@ -221,9 +227,9 @@ def contact_candidates(step, ynew, P, ev):  # pragma: no cover - compiled
     cand = ev.cand
     jac_tmp = ev.jac_tmp
     any_cand = False
-    for j in range(N_ACT):
-        g0, d0 = contact_gap(y, j, P, jac_tmp)
-        g1, d1 = contact_gap(ynew, j, P, jac_tmp)
+    for j in range(mode.shape[0]):
+        g0, d0 = gap_call(y, j, cfg, jac_tmp)
+        g1, d1 = gap_call(ynew, j, cfg, jac_tmp)
         has_max, vmax, has_min, vmin = hermite_extremum(g0, g1, d0, d1, h)
         margin = 0.05 * (abs(g0) + abs(g1) + h * (abs(d0) + abs(d1)))
         if mode[j] == MODE_FREE:
@@ -235,21 +241,21 @@ def contact_candidates(step, ynew, P, ev):  # pragma: no cover - compiled
     return any_cand
 
 
-def friction_candidates(step, ynew, cfg, ws):  # pragma: no cover - compiled
+def friction_candidates(step, ynew, km, froots):  # pragma: no cover - compiled
     """With a stick law, mark (``ev.froots[j] = 0``) the contacts whose stick-slip function
     falls through zero in the step (ending at ``ynew``); returns whether any does."""
     t = step.t
     y = step.y
     mode = step.mode
-    froots = ws.ev.froots
-    for j in range(N_ACT):
+    na = mode.shape[0]
+    for j in range(na):
         froots[j] = -1.0
     found = False
-    if STICK:
-        for j in range(N_ACT):
+    if km.shape.stick:
+        for j in range(na):
             if mode[j] != MODE_FREE:
-                fa = friction_gap(t, y, j, mode, cfg, ws)
-                fb = friction_gap(t + step.h, ynew, j, mode, cfg, ws)
+                fa = friction_gap(t, y, j, mode, km)
+                fb = friction_gap(t + step.h, ynew, j, mode, km)
                 if fb < 0.0 <= fa:
                     froots[j] = 0.0
                     found = True
@@ -270,26 +276,29 @@ def locate_switches(step, cfg, ws):  # pragma: no cover - compiled
     cand = ev.cand
     roots = ev.roots
     froots = ev.froots
+    sh = cfg.shape
+    na = mode.shape[0]
     s_first = 2.0
     n_switch = 0
-    for j in range(N_ACT):
+    for j in range(na):
         roots[j] = -1.0
-    if GENERAL:
-        for j in range(N_ACT):
+    if sh.general:
+        km = model_context(cfg, ws)
+        for j in range(na):
             if cand[j]:
-                roots[j] = general_root(EF_CONTACT, j, step, cfg, ws)
-            if STICK and froots[j] >= 0.0:
-                froots[j] = general_root(EF_STICK_SLIP, j, step, cfg, ws)
+                roots[j] = general_root(EF_CONTACT, j, step, km, ws.rk)
+            if sh.stick and froots[j] >= 0.0:
+                froots[j] = general_root(EF_STICK_SLIP, j, step, km, ws.rk)
     else:
         known = -1.0
         Fg = ev.Fg
         Fgd = ev.Fgd
-        for j in range(N_ACT):
+        for j in range(na):
             if not cand[j]:
                 continue
-            b = I_Z + 3 * j
-            bv = I_V + 3 * j
-            g0, gd0 = contact_gap_fast(y, j, P)
+            b = sh.i_z + 3 * j
+            bv = sh.i_v + 3 * j
+            g0, gd0 = gap_call(y, j, cfg, ev.jac_tmp)
             for r in range(_IPOW):
                 Fg[j, r] = (
                     P[P_J31] * F[r, b] + P[P_J31 + 1] * F[r, b + 1] + (P[P_J31 + 2] * F[r, b + 2])
@@ -314,13 +323,13 @@ def locate_switches(step, cfg, ws):  # pragma: no cover - compiled
             roots[j] = first_root(g0, Fg[j], gd0, Fgd[j], upward, 16)
             if roots[j] >= 0.0 and (known < 0.0 or roots[j] < known):
                 known = roots[j]
-    for j in range(N_ACT):
+    for j in range(na):
         if 0.0 <= roots[j] < s_first:
             s_first = roots[j]
         if 0.0 <= froots[j] < s_first:
             s_first = froots[j]
     if s_first <= 1.0:
-        for j in range(N_ACT):
+        for j in range(na):
             if roots[j] >= 0.0 and (roots[j] - s_first) * h > cfg.simultaneity:
                 roots[j] = -1.0
             if froots[j] >= 0.0 and (froots[j] - s_first) * h > cfg.simultaneity:
@@ -352,7 +361,7 @@ def switch_modes(step, at, f, cfg, ws, out):  # pragma: no cover - compiled
     dense_eval((t_stop - step.t) / step.h, y, ws.rk.F, ydense)
     for k in range(n):
         y[k] = ydense[k]
-    for j in range(N_ACT):
+    for j in range(mode.shape[0]):
         if roots[j] >= 0.0:
             ev_t[n_ev] = t_stop
             ev_j[n_ev] = j
@@ -360,14 +369,14 @@ def switch_modes(step, at, f, cfg, ws, out):  # pragma: no cover - compiled
                 ev_kind[n_ev] = EV_CONTACT_START
                 ev.starts[j] += 1
                 mode[j] = MODE_SLIP
-                reset_law_states(y, j)
+                reset_law_states(y, j, cfg.shape)
             else:
                 ev_kind[n_ev] = EV_CONTACT_END
                 mode[j] = MODE_FREE
             n_ev += 1
             stats[SS_EVENTS] += 1
-        elif froots[j] >= 0.0 and STICK:
-            new_mode = friction_switch(t_stop, y, j, mode, cfg, ws)
+        elif froots[j] >= 0.0 and cfg.shape.stick:
+            new_mode = friction_switch(t_stop, y, j, mode, model_context(cfg, ws))
             if new_mode != mode[j]:
                 ev_t[n_ev] = t_stop
                 ev_j[n_ev] = j
@@ -375,6 +384,6 @@ def switch_modes(step, at, f, cfg, ws, out):  # pragma: no cover - compiled
                 n_ev += 1
                 stats[SS_EVENTS] += 1
                 mode[j] = new_mode
-    RHS(t_stop, y, mode, cfg.P, cfg.FP, cfg.DP, f, rw)
+    rhs_call(t_stop, y, mode, cfg, f, rw)
     stats[SS_RHS] += 1
-    return release_stuck(t_stop, n_ev, State(y, f, mode), cfg, ws, out)
+    return release_stuck(t_stop, n_ev, State(y, f, mode), model_context(cfg, ws), out)

@@ -58,6 +58,7 @@ from frictionstage.engine.events import (
     contact_candidates,
     friction_candidates,
     locate_switches,
+    model_context,
     release_stuck,
     reset_law_states,
     switch_modes,
@@ -72,7 +73,6 @@ from frictionstage.engine.layout import (
     EV_CONTACT_START,
     MODE_FREE,
     MODE_SLIP,
-    N_ACT,
     SS_EVENTS,
     SS_FREE,
     SS_REJECTED,
@@ -85,7 +85,8 @@ from frictionstage.engine.layout import (
     ST_STEP_BUDGET,
     ST_STEP_TOO_SMALL,
 )
-from frictionstage.engine.model import RHS, STICK
+from frictionstage.engine.kernels import make_rhs_work, rhs_call
+from frictionstage.engine.model import RHS
 
 __all__ = [
     "LoopConfig",
@@ -124,6 +125,7 @@ LoopConfig = namedtuple(
         "sampling",  # whether to take samples at all
         "step_budget",  # steps per call before handing back to Python
         "free_exact",  # free-flight phases in closed form (harmonic drive, linear model)
+        "shape",  # the model's shape and kernels (frictionstage.engine.kernels.Shape)
     ],
 )
 
@@ -143,27 +145,10 @@ call)."""
 LastStep = namedtuple("LastStep", ["y_prev", "mode_prev"])
 """The start of the last accepted step, for samples and end states that fall inside it."""
 
-RhsWork = namedtuple(
-    "RhsWork",
-    [
-        "volts",  # (N, 3) element voltages
-        "jac",  # (N, 3, 3) tripod Jacobian per actuator
-        "lever",  # (N, 2) the point whose stage velocity the contact sees
-        "arm",  # (N, 2) lever arm of the torque
-        "fx", "fy", "fz",  # tangential and normal force per contact [N]
-        "dvx", "dvy",  # slip per contact [m/s]
-        "stored", "viscous",  # the law's stored and viscous power per contact [W]
-        "base_acc",  # (3N) element accelerations without the sticking forces
-        "stick_index",  # (N) int: the sticking contacts
-        "stick_matrix", "stick_rhs",  # (2N, 2N), (2N): the sticking forces' linear system
-    ],
-)  # fmt: skip
-"""The general right-hand side's per-contact quantities."""
-
 Workspace = namedtuple("Workspace", ["rk", "ev", "rw", "ff", "last", "ls_f", "ls_i"])
 """All buffers of a run: :data:`RkWork`, :data:`EventWork`, the right-hand side's workspace
-(a one-element placeholder for the thesis model, whose right-hand side needs none, or a
-:data:`RhsWork`), the free flight's :data:`~frictionstage.engine.freeflight.FreeFlightWork`,
+(:data:`~frictionstage.engine.kernels.RhsWork`; the thesis model's right-hand side reads
+none of it), the free flight's :data:`~frictionstage.engine.freeflight.FreeFlightWork`,
 :data:`LastStep` and the loop's scalars (``LS_*``, ``LI_*``).  The phases take only the
 groups they use: every array a compiled function receives costs reference counting."""
 
@@ -184,12 +169,11 @@ Progress = namedtuple("Progress", ["t", "n_out", "n_ev"])
 """Where a call stands: the time, and the samples and events written so far."""
 
 
-def make_workspace(n_states: int, n_actuators: int, harmonic=None, fast: bool = True) -> Workspace:
+def make_workspace(n_states: int, n_actuators: int, harmonic=None) -> Workspace:
     """Buffers of one run (reused across the calls of the compiled loop).
 
     ``harmonic`` is the drive's :class:`~frictionstage.drive.HarmonicCoefficients` (or
-    None: the free-flight buffers then hold one dummy harmonic); ``fast`` selects the
-    thesis model's right-hand side workspace.
+    None: the free-flight buffers then hold one dummy harmonic).
     """
     n, na = n_states, n_actuators
     rk = RkWork(
@@ -212,23 +196,7 @@ def make_workspace(n_states: int, n_actuators: int, harmonic=None, fast: bool = 
         scratch=np.zeros(n),
         starts=np.zeros(na, dtype=np.int64),
     )
-    rw = np.zeros(1) if fast else RhsWork(
-        volts=np.zeros((na, 3)),
-        jac=np.zeros((na, 3, 3)),
-        lever=np.zeros((na, 2)),
-        arm=np.zeros((na, 2)),
-        fx=np.zeros(na),
-        fy=np.zeros(na),
-        fz=np.zeros(na),
-        dvx=np.zeros(na),
-        dvy=np.zeros(na),
-        stored=np.zeros(na),
-        viscous=np.zeros(na),
-        base_acc=np.zeros(3 * na),
-        stick_index=np.zeros(na, dtype=np.int64),
-        stick_matrix=np.zeros((2 * na, 2 * na)),
-        stick_rhs=np.zeros(2 * na),
-    )  # fmt: skip
+    rw = make_rhs_work(na)
     return Workspace(
         rk=rk,
         ev=ev,
@@ -267,7 +235,7 @@ def take_samples(step, t_upto, cfg, ws, out, n_out):  # pragma: no cover - compi
         out_t[n_out] = ts
         for k in range(n):
             out_y[n_out, k] = ydense[k]
-        for j in range(N_ACT):
+        for j in range(mode.shape[0]):
             out_mode[n_out, j] = mode[j]
         n_out += 1
         ls_i[LI_NEXT_SAMPLE] += 1
@@ -279,7 +247,7 @@ def _finish(y, mode, end):  # pragma: no cover - compiled
     mode_end = end.mode
     for k in range(y.shape[0]):
         y_end[k] = y[k]
-    for j in range(N_ACT):
+    for j in range(mode.shape[0]):
         mode_end[j] = mode[j]
 
 
@@ -291,7 +259,7 @@ def _end_from_step(t_end, end, ws):  # pragma: no cover - compiled
     h_prev = ls_f[LS_H_PREV]
     dense_eval((t_end - t_prev) / h_prev, last.y_prev, ws.rk.F, end.y)
     mode_end = end.mode
-    for j in range(N_ACT):
+    for j in range(mode_end.shape[0]):
         mode_end[j] = last.mode_prev[j]
 
 
@@ -348,7 +316,7 @@ def free_flight_phase(at, t_end, state, cfg, ws, out):  # pragma: no cover - com
             out_t[n_out] = ts
             for k in range(n):
                 out_y[n_out, k] = ydense[k]
-            for j in range(N_ACT):
+            for j in range(mode.shape[0]):
                 out_mode[n_out, j] = MODE_FREE
             n_out += 1
             ls_i[LI_NEXT_SAMPLE] += 1
@@ -357,7 +325,7 @@ def free_flight_phase(at, t_end, state, cfg, ws, out):  # pragma: no cover - com
         y[k] = ynew[k]
     started = False
     if first >= 0.0:
-        for j in range(N_ACT):
+        for j in range(mode.shape[0]):
             if roots[j] >= 0.0:
                 ev_t[n_ev] = t_stop
                 ev_j[n_ev] = j
@@ -365,10 +333,10 @@ def free_flight_phase(at, t_end, state, cfg, ws, out):  # pragma: no cover - com
                 ws.ev.starts[j] += 1
                 n_ev += 1
                 mode[j] = MODE_SLIP
-                reset_law_states(y, j)
+                reset_law_states(y, j, cfg.shape)
                 stats[SS_EVENTS] += 1
                 started = True
-    RHS(t_stop, y, mode, P, cfg.FP, cfg.DP, state.f, ws.rw)
+    rhs_call(t_stop, y, mode, cfg, state.f, ws.rw)
     stats[SS_RHS] += 1
     stats[SS_FREE] += 1
     return Progress(t_stop, n_out, n_ev), started
@@ -417,6 +385,7 @@ def advance(state, end, t_end, cfg, ws, out):  # pragma: no cover - compiled
     step_rejected = ls_i[LI_REJECTED] != 0
     after_start = ls_i[LI_AFTER_START] != 0
     n = y.shape[0]
+    na = mode.shape[0]
     n_out = 0
     n_ev = 0
     cap_out = out_t.shape[0]
@@ -430,10 +399,10 @@ def advance(state, end, t_end, cfg, ws, out):  # pragma: no cover - compiled
     exponent = -1.0 / 8.0
     if ls_i[LI_RHS_STALE] != 0:
         # the state was set from outside (a start or a restart): its derivative first
-        RHS(t, y, mode, P, cfg.FP, cfg.DP, f, rw)
+        rhs_call(t, y, mode, cfg, f, rw)
         ls_i[LI_RHS_STALE] = 0
         # a given mode may stick where the cone cannot hold
-        n_ev = release_stuck(t, n_ev, state, cfg, ws, out)
+        n_ev = release_stuck(t, n_ev, state, model_context(cfg, ws), out)
     # ---- what falls inside the last step of an earlier call: its samples, the end state
     if ls_i[LI_DENSE_VALID] != 0:
         upto = t if t < sample_limit else sample_limit
@@ -453,7 +422,7 @@ def advance(state, end, t_end, cfg, ws, out):  # pragma: no cover - compiled
             _finish(y, mode, end)
             status = ST_DONE
             break
-        if cap_ev - n_ev < 2 * N_ACT + 1:  # a switch, and the releases it causes
+        if cap_ev - n_ev < 2 * na + 1:  # a switch, and the releases it causes
             status = ST_EVENTS_FULL
             break
         if cfg.sampling and n_out >= cap_out:
@@ -463,7 +432,7 @@ def advance(state, end, t_end, cfg, ws, out):  # pragma: no cover - compiled
             status = ST_STEP_BUDGET
             break
         all_free = True
-        for j in range(N_ACT):
+        for j in range(na):
             if mode[j] != MODE_FREE:
                 all_free = False
         if (
@@ -519,10 +488,10 @@ def advance(state, end, t_end, cfg, ws, out):  # pragma: no cover - compiled
         stats[SS_STEPS] += 1
         t_new = t + h
         # ---- contact candidates and the dense output
-        any_cand = contact_candidates(step, ynew, P, ev)
+        any_cand = contact_candidates(step, ynew, cfg, ev)
         fcand = False
-        if STICK:
-            fcand = friction_candidates(step, ynew, cfg, ws)
+        if cfg.shape.stick:
+            fcand = friction_candidates(step, ynew, model_context(cfg, ws), ev.froots)
         need_samples = cfg.sampling and (
             t0_samples + ls_i[LI_NEXT_SAMPLE] * dt_samples
             <= (t_new if t_new < sample_limit else sample_limit)
@@ -545,7 +514,7 @@ def advance(state, end, t_end, cfg, ws, out):  # pragma: no cover - compiled
         if dense_ready:
             for k in range(n):
                 y_prev[k] = y[k]
-            for j in range(N_ACT):
+            for j in range(na):
                 mode_prev[j] = mode[j]
             ls_f[LS_T_PREV] = t
             ls_f[LS_H_PREV] = h
@@ -560,7 +529,7 @@ def advance(state, end, t_end, cfg, ws, out):  # pragma: no cover - compiled
             else:
                 dense_eval((t_end - t) / h, y, F, end.y)
                 mode_end = end.mode
-                for j in range(N_ACT):
+                for j in range(na):
                     mode_end[j] = mode[j]
         # ---- mode switch, or the whole step
         if n_switch > 0:
@@ -609,5 +578,5 @@ def advance(state, end, t_end, cfg, ws, out):  # pragma: no cover - compiled
 
 
 def evaluate_rhs(t, y, mode, P, FP, DP, out, rw):  # pragma: no cover - compiled
-    """The bound right-hand side, as an entry point (initial derivative, tests)."""
+    """The bound right-hand side, as an entry point of a shape's kernels (tests, tools)."""
     RHS(t, y, mode, P, FP, DP, out, rw)

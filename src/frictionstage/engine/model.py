@@ -87,6 +87,7 @@ from frictionstage.engine.layout import (
     StateLayout,
     n_packed,
 )
+from frictionstage.engine.kernels import rhs_views
 from frictionstage.friction import _thesis_force
 from frictionstage.kinematics import thesis_jacobian
 from frictionstage.params import StageParameters
@@ -261,7 +262,7 @@ def rhs_bondgraph(t, y, mode, P, FP, DP, out, rw):  # pragma: no cover - compile
     :mod:`frictionstage.bondgraph`): the drive's voltages into ``rw.volts``, then the
     graph's equations with its own parameter vector ``FP`` (they write the states' rates
     and the six quadratures, in this layout's order)."""
-    e = rw.volts
+    e = rhs_views(rw, N_ACT).volts
     c0 = math.nan
     c1 = 0.0
     c2 = 0.0
@@ -314,10 +315,10 @@ def rhs_general(t, y, mode, P, FP, DP, out, rw):  # pragma: no cover - compiled
     ``mode[j]``: 0 free, 1 in contact and slipping, 2 in contact and sticking (laws with a
     stick phase: the tangential force is the one that keeps the contact's slip at zero,
     found from the linear system of the contact accelerations, with Baumgarte
-    stabilisation).  ``rw`` is the right-hand side's workspace
-    (:class:`frictionstage.engine.integrate.RhsWork`); after the call it holds per contact the
-    tangential force (``rw.fx``, ``rw.fy``), the normal force (``rw.fz``) and the slip
-    (``rw.dvx``, ``rw.dvy``).
+    stabilisation).  ``rw`` is the right-hand side's flat workspace (its named views:
+    :data:`frictionstage.engine.kernels.RhsWork`); after the call it holds per contact the
+    tangential force (``fx``, ``fy``), the normal force (``fz``) and the slip (``dvx``,
+    ``dvy``).
     """
     ms = P[P_MS]
     inertia = P[P_INERTIA]
@@ -342,7 +343,8 @@ def rhs_general(t, y, mode, P, FP, DP, out, rw):  # pragma: no cover - compiled
     if contact_kind == CONTACT_PRELOAD:
         zs = y[I_ZS]
         vzs = y[I_VZS]
-    e = rw.volts
+    rv = rhs_views(rw, N_ACT)  # the flat buffer's named views
+    e = rv.volts
     c0 = math.nan  # the drive kernel's carry between actuators
     c1 = 0.0
     c2 = 0.0
@@ -351,17 +353,17 @@ def rhs_general(t, y, mode, P, FP, DP, out, rw):  # pragma: no cover - compiled
         e[j, 0] = e1
         e[j, 1] = e2
         e[j, 2] = e3
-    jac = rw.jac
-    lever = rw.lever  # the point whose stage velocity the contact sees
-    arm = rw.arm  # lever arm of the torque (eq 66)
-    fx = rw.fx
-    fy = rw.fy
-    fz = rw.fz
-    dvx = rw.dvx
-    dvy = rw.dvy
-    base_acc = rw.base_acc
-    stored = rw.stored
-    viscous = rw.viscous
+    jac = rv.jac
+    lever = rv.lever  # the point whose stage velocity the contact sees
+    arm = rv.arm  # lever arm of the torque (eq 66)
+    fx = rv.fx
+    fy = rv.fy
+    fz = rv.fz
+    dvx = rv.dvx
+    dvy = rv.dvy
+    base_acc = rv.base_acc
+    stored = rv.stored
+    viscous = rv.viscous
     p_in = 0.0
     d_el = 0.0
     n_stick = 0
@@ -441,7 +443,7 @@ def rhs_general(t, y, mode, P, FP, DP, out, rw):  # pragma: no cover - compiled
             p_in += nmod * e[j, i] * v
             d_el += ba * v * v
     if STICK and n_stick > 0:
-        stick_forces(y, mode, P, rw, om)
+        stick_forces(y, mode, P, rv, om)
         for j in range(N_ACT):
             if mode[j] == MODE_STICK:
                 for i in range(3):
@@ -539,7 +541,7 @@ def stick_forces(y, mode, P, rw, om):  # pragma: no cover - compiled
         for c in range(2 * n):
             A[r, c] = 0.0
     for p in range(n):
-        j = idx[p]
+        j = int(idx[p])
         # tip acceleration with the sticking force set to zero
         atx = 0.0
         aty = 0.0
@@ -558,7 +560,7 @@ def stick_forces(y, mode, P, rw, om):  # pragma: no cover - compiled
         rhs_v[2 * p] = atx - asx + k_b * dvx[j]
         rhs_v[2 * p + 1] = aty - asy + k_b * dvy[j]
         for q in range(n):
-            k = idx[q]
+            k = int(idx[q])
             # d(a_stage_j)/d f_k = I/Ms + t_j (arm_k x .)/I
             cx = -arm[k, 1]
             cy = arm[k, 0]
@@ -575,7 +577,7 @@ def stick_forces(y, mode, P, rw, om):  # pragma: no cover - compiled
                 A[2 * p + r, 2 * p + c] += acc / ma
     solve_in_place(A, rhs_v, 2 * n)
     for p in range(n):
-        j = idx[p]
+        j = int(idx[p])
         fx[j] = rhs_v[2 * p]
         fy[j] = rhs_v[2 * p + 1]
 
@@ -635,6 +637,21 @@ def contact_gap_general(y, j, P, jac):  # pragma: no cover - compiled
         hgt -= y[I_ZS]
         rate -= y[I_VZS]
     return hgt - P[P_GAP], rate
+
+
+def gap_fast_kernel(y, j, P, jac):  # pragma: no cover - compiled
+    """The thesis model's contact gap as the loop calls it (``jac`` is not used)."""
+    return contact_gap_fast(y, j, P)
+
+
+def cone_kernel(fp, fx, fy, fz):  # pragma: no cover - compiled
+    """The law's cone margin ``LAW_CONE`` as the loop calls it (laws with a stick phase)."""
+    return LAW_CONE(fp, fx, fy, fz)
+
+
+def slip_kernel(fp, dvx, dvy):  # pragma: no cover - compiled
+    """The law's slip margin ``LAW_SLIP`` as the loop calls it (laws with a stick phase)."""
+    return LAW_SLIP(fp, dvx, dvy)
 
 
 # ---------------------------------------------------------------------------- reference

@@ -1,0 +1,206 @@
+"""The model's kernels as run-time values of the one compiled loop.
+
+The stepping loop (:mod:`frictionstage.engine.integrate`, with its phases in
+:mod:`~frictionstage.engine.dop853` and :mod:`~frictionstage.engine.events`) is compiled
+once for every shape of model.  What differs between shapes reaches it as numbers: the
+:data:`Shape` in its :data:`~frictionstage.engine.integrate.LoopConfig` holds the state
+layout's offsets, the switches (thesis right-hand side, general events, stick phase) and
+the machine addresses of the shape's kernels, compiled per shape by
+:mod:`frictionstage.engine.core`:
+
+- the right-hand side ``rhs(t, y, mode, P, FP, DP, out, rw)`` (:data:`RHS_SIG`; ``rw`` is
+  one flat buffer of the general model's per-contact quantities, :data:`RhsWork`);
+- the contact gap ``gap(y, j, P, jac) -> (tip height - gap, rate)`` (:data:`GAP_SIG`);
+- the friction law's cone and slip margins ``cone(FP, fx, fy, fz)``, ``slip(FP, dvx, dvy)``
+  (:data:`CONE_SIG`, :data:`SLIP_SIG`).
+
+The loop calls them through the address (:func:`jit_address`) with numba's own calling
+convention, as numba calls a first-class function: an address is a plain integer, so a
+call into the loop unboxes nothing more than before and the loop's compiled code is the
+same for every shape (cached once on disk).  The templates below (:func:`rhs_call` and the
+others) are inlined into the loop's phases.
+"""
+
+from __future__ import annotations
+
+from collections import namedtuple
+from typing import Any
+
+import numpy as np
+from llvmlite import ir
+from numba import njit, types
+from numba.core import cgutils
+from numba.extending import intrinsic
+
+__all__ = [
+    "Shape",
+    "RHS_SIG",
+    "GAP_SIG",
+    "CONE_SIG",
+    "SLIP_SIG",
+    "jit_address",
+    "make_rhs_work",
+    "rhs_views",
+    "rhs_work_size",
+    "RhsWork",
+]
+
+Shape = namedtuple(
+    "Shape",
+    [
+        "rhs",  # address of the right-hand side
+        "gap",  # address of the contact gap
+        "cone",  # address of the law's cone margin (0: the law has no stick phase)
+        "slip",  # address of the law's slip margin (0: the law has no stick phase)
+        "fast",  # the thesis's right-hand side (RHS_FAST_SIG; reads the states below i_z)
+        "general",  # the general model's event functions (sampled on the dense output)
+        "stick",  # the friction law has a stick phase
+        "i_v",  # offset of the element velocities
+        "i_z",  # offset of the element elongations
+        "i_x",  # offset of the stage pose (x, y, theta)
+        "n_phys",  # states of the thesis model (6 + 10 N)
+        "n_core",  # physical states and quadratures
+        "i_law",  # offset of the friction law's states (-1: none)
+        "n_law",  # the law's states per contact
+    ],
+)
+"""What the compiled loop knows of a model's shape (plain integers and booleans)."""
+
+
+RhsWork = namedtuple(
+    "RhsWork",
+    [
+        "fx", "fy", "fz",  # (N) tangential and normal force per contact [N]
+        "dvx", "dvy",  # (N) slip per contact [m/s]
+        "stored", "viscous",  # (N) the law's stored and viscous power per contact [W]
+        "volts",  # (N, 3) element voltages
+        "jac",  # (N, 3, 3) tripod Jacobian per actuator
+        "lever",  # (N, 2) the point whose stage velocity the contact sees
+        "arm",  # (N, 2) lever arm of the torque
+        "base_acc",  # (3N) element accelerations without the sticking forces
+        "stick_index",  # (N) the sticking contacts (whole numbers)
+        "stick_rhs",  # (2N) the sticking forces' linear system: its right-hand side
+        "stick_matrix",  # (2N, 2N) and its matrix
+    ],
+)  # fmt: skip
+"""The general right-hand side's per-contact quantities: views into one flat buffer (the
+``rw`` every right-hand side takes, :func:`make_rhs_work`), made by :func:`rhs_views`."""
+
+#: Where each :data:`RhsWork` member starts in the flat buffer, in multiples of ``N``
+#: (the members before ``stick_matrix``; it follows them, 4 N^2 long).
+RW_FX, RW_FY, RW_FZ, RW_DVX, RW_DVY, RW_STORED, RW_VISCOUS = range(7)
+RW_VOLTS, RW_JAC, RW_LEVER, RW_ARM, RW_BASE, RW_INDEX, RW_STICK_RHS, RW_MATRIX = (
+    7, 10, 19, 21, 23, 26, 27, 29,
+)
+
+
+def rhs_work_size(na: int) -> int:
+    """Length of the flat right-hand side buffer of ``na`` actuators."""
+    return RW_MATRIX * na + 4 * na * na
+
+
+def make_rhs_work(na: int) -> np.ndarray:
+    """The flat right-hand side buffer of ``na`` actuators (zeros)."""
+    return np.zeros(rhs_work_size(na))
+
+
+@njit(inline="always")
+def rhs_views(w, na):  # pragma: no cover - compiled
+    """The :data:`RhsWork` views of the flat buffer ``w`` of ``na`` actuators."""
+    return RhsWork(
+        w[RW_FX * na : RW_FY * na],
+        w[RW_FY * na : RW_FZ * na],
+        w[RW_FZ * na : RW_DVX * na],
+        w[RW_DVX * na : RW_DVY * na],
+        w[RW_DVY * na : RW_STORED * na],
+        w[RW_STORED * na : RW_VISCOUS * na],
+        w[RW_VISCOUS * na : RW_VOLTS * na],
+        w[RW_VOLTS * na : RW_JAC * na].reshape((na, 3)),
+        w[RW_JAC * na : RW_LEVER * na].reshape((na, 3, 3)),
+        w[RW_LEVER * na : RW_ARM * na].reshape((na, 2)),
+        w[RW_ARM * na : RW_BASE * na].reshape((na, 2)),
+        w[RW_BASE * na : RW_INDEX * na],
+        w[RW_INDEX * na : RW_STICK_RHS * na],
+        w[RW_STICK_RHS * na : RW_MATRIX * na],
+        w[RW_MATRIX * na : RW_MATRIX * na + 4 * na * na].reshape((2 * na, 2 * na)),
+    )
+
+
+@njit(inline="always")
+def contact_force(w, j, na):  # pragma: no cover - compiled
+    """(fx, fy, fz) of contact j from the flat buffer ``w`` after a right-hand side."""
+    return w[RW_FX * na + j], w[RW_FY * na + j], w[RW_FZ * na + j]
+
+
+@njit(inline="always")
+def contact_slip(w, j, na):  # pragma: no cover - compiled
+    """(dvx, dvy) of contact j from the flat buffer ``w`` after a right-hand side."""
+    return w[RW_DVX * na + j], w[RW_DVY * na + j]
+
+
+_VEC = types.float64[::1]
+_MODE = types.int64[::1]
+#: Every right-hand side: ``(t, y, mode, P, FP, DP, out, rw)``, ``rw`` the flat buffer
+#: (which the thesis model's does not read).
+RHS_SIG = types.void(types.float64, _VEC, _MODE, _VEC, _VEC, _VEC, _VEC, _VEC)
+GAP_SIG = types.UniTuple(types.float64, 2)(_VEC, types.int64, _VEC, types.float64[:, ::1])
+CONE_SIG = types.float64(_VEC, types.float64, types.float64, types.float64)
+SLIP_SIG = types.float64(_VEC, types.float64, types.float64)
+
+
+def jit_address(dispatcher: Any, sig: Any) -> int:
+    """The address of ``dispatcher`` compiled (or loaded from its cache) for ``sig``, in
+    numba's calling convention: what the loop calls."""
+    dispatcher.compile(sig)
+    cres = dispatcher.overloads[tuple(sig.args)]
+    return int(cres.library.get_pointer_to_function(cres.fndesc.llvm_func_name))
+
+
+def _caster(sig: Any) -> Any:
+    """An intrinsic ``cast(address) -> function`` of signature ``sig``."""
+    ftype = types.FunctionType(sig)
+
+    @intrinsic
+    def cast(typingctx, addr):  # pragma: no cover - compiled
+        def codegen(context, builder, signature, args):
+            fn = cgutils.create_struct_proxy(ftype)(context, builder)
+            voidptr = context.get_value_type(types.voidptr)
+            fn.jit_addr = builder.inttoptr(args[0], voidptr)
+            fn.c_addr = ir.Constant(voidptr, None)
+            fn.py_addr = ir.Constant(voidptr, None)
+            return fn._getvalue()
+
+        return ftype(types.int64), codegen
+
+    return cast
+
+
+AS_RHS = _caster(RHS_SIG)
+AS_GAP = _caster(GAP_SIG)
+AS_CONE = _caster(CONE_SIG)
+AS_SLIP = _caster(SLIP_SIG)
+
+
+# ---------------------------------------------------------------------------- templates
+def rhs_call(t, y, mode, cfg, out, rw):  # pragma: no cover - compiled
+    """``out = RHS(t, y)`` in ``mode``: the shape's right-hand side."""
+    fn = AS_RHS(cfg.shape.rhs)
+    fn(t, y, mode, cfg.P, cfg.FP, cfg.DP, out, rw)
+
+
+def gap_call(y, j, cfg, jac):  # pragma: no cover - compiled
+    """(tip height - gap, its rate) of actuator j (``jac``: a 3x3 scratch)."""
+    fn = AS_GAP(cfg.shape.gap)
+    return fn(y, j, cfg.P, jac)
+
+
+def cone_call(cfg, fx, fy, fz):  # pragma: no cover - compiled
+    """The law's cone margin ``mu_s fz - |f|`` (laws with a stick phase)."""
+    fn = AS_CONE(cfg.shape.cone)
+    return fn(cfg.FP, fx, fy, fz)
+
+
+def slip_call(cfg, dvx, dvy):  # pragma: no cover - compiled
+    """The law's slip margin ``|dv| - v_stick`` (laws with a stick phase)."""
+    fn = AS_SLIP(cfg.shape.slip)
+    return fn(cfg.FP, dvx, dvy)
