@@ -92,7 +92,7 @@ SD_UNIFORM = 4
 SD_BREAKS = 5
 
 
-@njit
+@cached_njit
 def harmonic_voltages(t, dp, j, c0, c1, c2):  # pragma: no cover - compiled
     """Voltages ``(e_1j, e_2j, e_3j)`` of actuator ``j`` of a harmonic drive at time ``t``
     [s] (data as :data:`HD_N`).
@@ -148,7 +148,7 @@ def single_harmonic_voltages(t, dp, j, c0, c1, c2):  # pragma: no cover - compil
     return e1, e2, e3, w, s1, co
 
 
-@njit
+@cached_njit
 def sampled_voltages(t, dp, j, c0, c1, c2):  # pragma: no cover - compiled
     """Voltages ``(e_1j, e_2j, e_3j)`` of actuator ``j`` of a sampled periodic waveform at
     time ``t`` [s].  The carry is ``(t, segment, offset in it)`` of the previous actuator

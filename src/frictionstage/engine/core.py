@@ -181,6 +181,16 @@ UNIVERSAL = (
 #: :data:`UNIVERSAL` templates linked in) and cached on disk.
 ENTRY_POINTS = ("advance",)
 
+#: The general model's event functions: shape-independent, called by the loop through the
+#: addresses in its shape, so compiled (and cached) only when a shape first needs them:
+#: the root finder for the general model, the stick-slip candidates and switch for laws
+#: with a stick phase.
+ON_DEMAND = {
+    "general_root": events.root_signature,
+    "friction_candidates": events.candidates_signature,
+    "friction_switch": events.switch_signature,
+}
+
 #: The kernels of a shape that the loop calls by address, with their signatures.
 KERNELS = {
     "gap": kernels.GAP_SIG,
@@ -568,11 +578,20 @@ class Core:
         config = self.config
         lay = config.layout
         fn = self.functions
+        general = not config.fast and config.graph is None
         wanted = {"rhs": fn["rhs"], "gap": fn["gap"]}
         if config.law.has_stick:
             wanted.update(cone=fn["cone"], slip=fn["slip"])
+            wanted.update(fcand=fn["friction_candidates"], fswitch=fn["friction_switch"])
+        if general:
+            wanted.update(root=fn["general_root"])
         fast = config.fast
         sigs = dict(KERNELS, rhs=kernels.RHS_SIG)
+        sigs.update(
+            root=events.root_signature(),
+            fcand=events.candidates_signature(),
+            fswitch=events.switch_signature(),
+        )
         try:
             addresses = self._timed(
                 "kernels",
@@ -589,8 +608,11 @@ class Core:
             gap=addresses["gap"],
             cone=addresses.get("cone", 0),
             slip=addresses.get("slip", 0),
+            root=addresses.get("root", 0),
+            fcand=addresses.get("fcand", 0),
+            fswitch=addresses.get("fswitch", 0),
             fast=fast,
-            general=not config.fast and config.graph is None,
+            general=general,
             stick=bool(config.law.has_stick),
             i_v=lay.v,
             i_z=lay.z,
@@ -841,13 +863,13 @@ def _loop(runtime: bool = False) -> dict[str, Any]:
                 # nogil: a streaming consumer (the CLI's CSV writer) can format while the
                 # loop runs
                 jitted = njit(cache=True, nogil=True, _nrt=runtime)(fn)
-            elif name in UNIVERSAL:
+            elif name in UNIVERSAL or name in ON_DEMAND:
                 jitted = njit(cache=True, fastmath=FASTMATH.get(name, False), _nrt=runtime)(fn)
             else:
                 jitted = njit(fastmath=FASTMATH.get(name, False), _nrt=runtime)(fn)
             out[name] = jitted
             scope[name] = jitted
-    cached = (*ENTRY_POINTS, *(n for n in UNIVERSAL if n not in INLINED))
+    cached = (*ENTRY_POINTS, *ON_DEMAND, *(n for n in UNIVERSAL if n not in INLINED))
     _prune_stale(tag, digest, getattr(out["advance"]._cache, "cache_path", None), cached)
     _LOOPS[runtime] = out
     return out

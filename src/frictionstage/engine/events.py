@@ -17,6 +17,8 @@ from __future__ import annotations
 
 from collections import namedtuple
 
+import numpy as np
+
 from frictionstage.engine.dop853 import (
     _IPOW,
     dense_eval,
@@ -39,6 +41,7 @@ from frictionstage.engine.layout import (
     SS_RHS,
 )
 from frictionstage.engine.kernels import (
+    caster,
     cone_call,
     contact_force,
     contact_slip,
@@ -63,6 +66,54 @@ State = namedtuple("State", ["y", "f", "mode"])
 """The integrator's own state at ``ls_f[LS_T]``: the state vector, its derivative
 ``RHS(t, y)`` and the contact mode per actuator (updated in place by the loop, which may run
 past the end of a call)."""
+
+
+def _event_types() -> tuple:
+    """The numba types of a :data:`~frictionstage.engine.integrate.Step`, a
+    :data:`ModelContext` and the Runge-Kutta work (when the loop is first compiled)."""
+    import numba
+
+    from frictionstage.engine.integrate import Step, make_workspace
+    from frictionstage.engine.kernels import Shape
+
+    ws = make_workspace(1, 1)
+    vec = np.zeros(1)
+    shape = Shape(*([0] * 7 + [False] * 3 + [0] * 7))
+    km = ModelContext(vec, vec, vec, shape, ws.rw, ws.ev.scratch, ws.ev.jac_tmp,
+                      ws.ev.mode_trial)  # fmt: skip
+    step = Step(0.0, 0.0, vec, ws.ev.mode_trial)
+    return numba.typeof(step), numba.typeof(km), numba.typeof(ws.rk)
+
+
+def root_signature():
+    """``general_root(kind, j, step, km, rk) -> fraction``."""
+    from numba import types
+
+    step, km, rk = _event_types()
+    return types.float64(types.int64, types.int64, step, km, rk)
+
+
+def candidates_signature():
+    """``friction_candidates(step, ynew, km, froots) -> any``."""
+    from numba import types
+
+    step, km, _ = _event_types()
+    vec = types.float64[::1]
+    return types.boolean(step, vec, km, vec)
+
+
+def switch_signature():
+    """``friction_switch(tt, y, j, mode, km) -> new mode``."""
+    from numba import types
+
+    _, km, _ = _event_types()
+    return types.int64(types.float64, types.float64[::1], types.int64, types.int64[::1], km)
+
+
+#: The general events the loop calls by the addresses in its shape (compiled on demand).
+AS_ROOT = caster(root_signature)
+AS_CANDIDATES = caster(candidates_signature)
+AS_SWITCH = caster(switch_signature)
 
 
 def reset_law_states(y, j, sh):  # pragma: no cover - compiled
@@ -284,11 +335,16 @@ def locate_switches(step, cfg, ws):  # pragma: no cover - compiled
         roots[j] = -1.0
     if sh.general:
         km = model_context(cfg, ws)
+        # the kinds as int64, not literals: one compiled general_root for both
+        ef_contact = np.int64(EF_CONTACT)
+        ef_stick = np.int64(EF_STICK_SLIP)
         for j in range(na):
             if cand[j]:
-                roots[j] = general_root(EF_CONTACT, j, step, km, ws.rk)
+                root = AS_ROOT(sh.root)
+                roots[j] = root(ef_contact, j, step, km, ws.rk)
             if sh.stick and froots[j] >= 0.0:
-                froots[j] = general_root(EF_STICK_SLIP, j, step, km, ws.rk)
+                root = AS_ROOT(sh.root)
+                froots[j] = root(ef_stick, j, step, km, ws.rk)
     else:
         known = -1.0
         Fg = ev.Fg
@@ -376,7 +432,8 @@ def switch_modes(step, at, f, cfg, ws, out):  # pragma: no cover - compiled
             n_ev += 1
             stats[SS_EVENTS] += 1
         elif froots[j] >= 0.0 and cfg.shape.stick:
-            new_mode = friction_switch(t_stop, y, j, mode, model_context(cfg, ws))
+            switch = AS_SWITCH(cfg.shape.fswitch)
+            new_mode = switch(t_stop, y, j, mode, model_context(cfg, ws))
             if new_mode != mode[j]:
                 ev_t[n_ev] = t_stop
                 ev_j[n_ev] = j

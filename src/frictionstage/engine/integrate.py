@@ -54,9 +54,9 @@ from frictionstage.engine.dop853 import (
     dop853_step,
 )
 from frictionstage.engine.events import (
+    AS_CANDIDATES,
     State,
     contact_candidates,
-    friction_candidates,
     locate_switches,
     model_context,
     release_stuck,
@@ -386,8 +386,10 @@ def advance(state, end, t_end, cfg, ws, out):  # pragma: no cover - compiled
     after_start = ls_i[LI_AFTER_START] != 0
     n = y.shape[0]
     na = mode.shape[0]
-    n_out = 0
-    n_ev = 0
+    # counts typed as int64 from the start (a literal 0 would compile the phases it is
+    # passed to once more, for that literal)
+    n_out = np.int64(0)
+    n_ev = np.int64(0)
     cap_out = out_t.shape[0]
     cap_ev = ev_t.shape[0]
     # The last sample time t0 + N dt may round just above t_end: it still belongs to the run.
@@ -491,7 +493,8 @@ def advance(state, end, t_end, cfg, ws, out):  # pragma: no cover - compiled
         any_cand = contact_candidates(step, ynew, cfg, ev)
         fcand = False
         if cfg.shape.stick:
-            fcand = friction_candidates(step, ynew, model_context(cfg, ws), ev.froots)
+            candidates = AS_CANDIDATES(cfg.shape.fcand)
+            fcand = candidates(step, ynew, model_context(cfg, ws), ev.froots)
         need_samples = cfg.sampling and (
             t0_samples + ls_i[LI_NEXT_SAMPLE] * dt_samples
             <= (t_new if t_new < sample_limit else sample_limit)

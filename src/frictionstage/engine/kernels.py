@@ -12,7 +12,11 @@ the machine addresses of the shape's kernels, compiled per shape by
   one flat buffer of the general model's per-contact quantities, :data:`RhsWork`);
 - the contact gap ``gap(y, j, P, jac) -> (tip height - gap, rate)`` (:data:`GAP_SIG`);
 - the friction law's cone and slip margins ``cone(FP, fx, fy, fz)``, ``slip(FP, dvx, dvy)``
-  (:data:`CONE_SIG`, :data:`SLIP_SIG`).
+  (:data:`CONE_SIG`, :data:`SLIP_SIG`);
+- and, compiled once for every shape but only when a shape first needs them, the general
+  model's event functions of :mod:`frictionstage.engine.events` (the root finder on the
+  dense output, the stick-slip candidates and switch): a shape of the thesis's model never
+  compiles them.
 
 The loop calls them through the address (:func:`jit_address`) with numba's own calling
 convention, as numba calls a first-class function: an address is a plain integer, so a
@@ -38,6 +42,7 @@ __all__ = [
     "GAP_SIG",
     "CONE_SIG",
     "SLIP_SIG",
+    "caster",
     "jit_address",
     "make_rhs_work",
     "rhs_views",
@@ -52,6 +57,9 @@ Shape = namedtuple(
         "gap",  # address of the contact gap
         "cone",  # address of the law's cone margin (0: the law has no stick phase)
         "slip",  # address of the law's slip margin (0: the law has no stick phase)
+        "root",  # address of the general model's event root finder (0: not general)
+        "fcand",  # address of the stick-slip candidates (0: no stick phase)
+        "fswitch",  # address of the stick-slip switch (0: no stick phase)
         "fast",  # the thesis's right-hand side (RHS_FAST_SIG; reads the states below i_z)
         "general",  # the general model's event functions (sampled on the dense output)
         "stick",  # the friction law has a stick phase
@@ -156,12 +164,20 @@ def jit_address(dispatcher: Any, sig: Any) -> int:
     return int(cres.library.get_pointer_to_function(cres.fndesc.llvm_func_name))
 
 
-def _caster(sig: Any) -> Any:
-    """An intrinsic ``cast(address) -> function`` of signature ``sig``."""
-    ftype = types.FunctionType(sig)
+def caster(sig: Any) -> Any:
+    """An intrinsic ``cast(address) -> function`` of signature ``sig`` (or of the signature
+    ``sig()`` returns, found when a function that casts is first compiled)."""
+    found: list = []
+
+    def function_type() -> Any:
+        if not found:
+            found.append(types.FunctionType(sig() if callable(sig) else sig))
+        return found[0]
 
     @intrinsic
     def cast(typingctx, addr):  # pragma: no cover - compiled
+        ftype = function_type()
+
         def codegen(context, builder, signature, args):
             fn = cgutils.create_struct_proxy(ftype)(context, builder)
             voidptr = context.get_value_type(types.voidptr)
@@ -175,10 +191,10 @@ def _caster(sig: Any) -> Any:
     return cast
 
 
-AS_RHS = _caster(RHS_SIG)
-AS_GAP = _caster(GAP_SIG)
-AS_CONE = _caster(CONE_SIG)
-AS_SLIP = _caster(SLIP_SIG)
+AS_RHS = caster(RHS_SIG)
+AS_GAP = caster(GAP_SIG)
+AS_CONE = caster(CONE_SIG)
+AS_SLIP = caster(SLIP_SIG)
 
 
 # ---------------------------------------------------------------------------- templates
