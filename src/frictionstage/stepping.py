@@ -355,7 +355,7 @@ class Stepper:
         self._comp = problem.drive.compiled(params)  # type: ignore[union-attr]
         self._config = config_for(params, model, self._comp, solver)
         self._core: Core = build(self._config)
-        self.layout = self._config.layout
+        self.layout = self._config.layout_for(self._law)
         self._fingerprint = stepper_fingerprint(problem, self.layout)
         lay = self.layout
         n = lay.n_total
@@ -397,6 +397,7 @@ class Stepper:
         self._record = bool(record_events)
         self._recorded: list[tuple[np.ndarray, np.ndarray, np.ndarray]] = []
         self._n_recorded = 0
+        self._shape = self._core.shape_for(self.layout, self._law)
         self._cfg = self._loop_config(False, 0.0, 1.0)
         self._basis: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
         self._elliptical: tuple[np.ndarray, np.ndarray] | None = None
@@ -508,7 +509,7 @@ class Stepper:
             bool(sampling),
             STEP_BUDGET,
             self._free_exact,
-            self._core.shape,
+            self._shape,
         )
 
     # ------------------------------------------------------------------ reading

@@ -34,7 +34,7 @@ import threading
 import time
 import types
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -191,12 +191,32 @@ ON_DEMAND = {
     "friction_switch": events.switch_signature,
 }
 
-#: The kernels of a shape that the loop calls by address, with their signatures.
-KERNELS = {
-    "gap": kernels.GAP_SIG,
-    "cone": kernels.CONE_SIG,
-    "slip": kernels.SLIP_SIG,
+#: The kernels the loop calls by address (the fields of
+#: :data:`~frictionstage.engine.kernels.Shape`), and the compiled function each is:
+#: ``rhs`` and ``gap`` are the shape's own (:func:`_build`), the others shared.
+KERNEL_SOURCES = {
+    "rhs": "rhs",
+    "gap": "gap",
+    "cone": "cone",
+    "slip": "slip",
+    "root": "general_root",
+    "fcand": "friction_candidates",
+    "fswitch": "friction_switch",
 }
+
+
+def _kernel_signature(name: str) -> Any:
+    """The numba signature of kernel ``name`` (:data:`KERNEL_SOURCES`)."""
+    if name == "rhs":
+        return kernels.RHS_SIG
+    if name == "gap":
+        return kernels.GAP_SIG
+    if name == "cone":
+        return kernels.CONE_SIG
+    if name == "slip":
+        return kernels.SLIP_SIG
+    return {"root": events.root_signature, "fcand": events.candidates_signature,
+            "fswitch": events.switch_signature}[name]()  # fmt: skip
 
 #: Templates inlined into their callers (numba's IR inlining): the loop's phases, which take
 #: the workspace tuple, and small helpers called in inner loops.  The others are functions
@@ -291,15 +311,17 @@ def builtin_laws() -> tuple[type[FrictionLaw], ...]:
     return tuple(c for c in FRICTION_LAWS.values() if c.__module__ == _friction.__name__)
 
 
-def law_group(law: type[FrictionLaw]) -> tuple[type[FrictionLaw], ...]:
-    """The laws compiled into the core that runs ``law``: the package's laws of the same
-    shape (law states per contact, stick phase or not), chosen at run time, or a user's
-    law alone."""
+def law_group(law: type[FrictionLaw], fast: bool = False) -> tuple[type[FrictionLaw], ...]:
+    """The laws compiled into the core that runs ``law``, chosen at run time: for the
+    thesis's right-hand side (``fast``) the package's memoryless laws without a stick phase,
+    for the general one every law of the package (the law's states per contact and its
+    stick phase are run-time values there); a user's law alone."""
     own = builtin_laws()
     if law not in own:
         return (law,)
-    shape = (len(law.state_names), law.has_stick)
-    return tuple(c for c in own if (len(c.state_names), c.has_stick) == shape)
+    if not fast:
+        return own
+    return tuple(c for c in own if not c.state_names and not c.has_stick)
 
 
 @dataclass(frozen=True)
@@ -347,7 +369,14 @@ class CoreConfig:
 
     @property
     def layout(self) -> StateLayout:
+        """The state layout of the group's first law (a group of several laws reads the
+        law's states per contact at run time: see :meth:`layout_for`)."""
         return state_layout(self.n_actuators, self.vertical, len(self.law.state_names))
+
+    def layout_for(self, law: Any) -> StateLayout:
+        """The state layout of a run of this core with ``law`` (a class or an instance)."""
+        cls = law if isinstance(law, type) else type(law)
+        return state_layout(self.n_actuators, self.vertical, len(cls.state_names))
 
     def describe(self) -> str:
         """The configuration in words (for the compile notice)."""
@@ -405,7 +434,7 @@ def config_for(params, model_options, compiled_drive, solver=None) -> CoreConfig
     )
     return CoreConfig(
         n_actuators=params.n_actuators,
-        laws=law_group(law),
+        laws=law_group(law, fast),
         drive_kernel=drive,
         fast=fast,
         vertical=model_options.normal_contact == "preload",
@@ -467,12 +496,13 @@ _LAW_ARGS = {
 
 
 def _law_kernel(config: CoreConfig, which: str) -> Any:
-    kernels = [getattr(c.kernels(), which) for c in config.laws]
-    if kernels[0] is None:
-        return _no_cone if which == "cone" else _no_slip
-    if len(kernels) == 1:
-        return _inlined(kernels[0])
-    return _switch("law", tuple(kernels), _LAW_ARGS[which])
+    none = _no_cone if which == "cone" else _no_slip
+    found = [getattr(c.kernels(), which) for c in config.laws]
+    if all(k is None for k in found):
+        return none
+    if len(found) == 1:
+        return _inlined(found[0])
+    return _switch("law", tuple(none if k is None else k for k in found), _LAW_ARGS[which])
 
 
 def _drive_kernel(config: CoreConfig) -> Any:
@@ -553,8 +583,7 @@ class Core:
     #: came from numba's disk cache), and spent loading them from that cache.
     compile_s: float = 0.0
     load_s: float = 0.0
-    announced: bool = False
-    _shape: Any = None
+    _addresses: dict = field(default_factory=dict)
 
     def __post_init__(self) -> None:
         self.advance = _Entry(self, "advance")
@@ -564,64 +593,59 @@ class Core:
     def layout(self) -> StateLayout:
         return self.config.layout
 
-    @property
-    def shape(self) -> kernels.Shape:
-        """The :data:`~frictionstage.engine.kernels.Shape` of this core (its kernels
-        loaded from numba's cache or compiled, once per process)."""
-        if self._shape is None:
-            with _LOCK:
-                if self._shape is None:
-                    self._shape = self._load_kernels()
-        return self._shape
-
-    def _load_kernels(self) -> kernels.Shape:
+    def shape_for(self, layout: StateLayout, law: Any) -> kernels.Shape:
+        """The :data:`~frictionstage.engine.kernels.Shape` of a run of this core with
+        ``law`` (a class or an instance) and state ``layout``: the kernels it needs loaded
+        from numba's cache or compiled (once per process)."""
+        cls = law if isinstance(law, type) else type(law)
         config = self.config
-        lay = config.layout
-        fn = self.functions
         general = not config.fast and config.graph is None
-        wanted = {"rhs": fn["rhs"], "gap": fn["gap"]}
-        if config.law.has_stick:
-            wanted.update(cone=fn["cone"], slip=fn["slip"])
-            wanted.update(fcand=fn["friction_candidates"], fswitch=fn["friction_switch"])
+        stick = bool(cls.has_stick)
+        wanted = ["rhs", "gap"]
+        if stick:
+            wanted += ["cone", "slip", "fcand", "fswitch"]
         if general:
-            wanted.update(root=fn["general_root"])
-        fast = config.fast
-        sigs = dict(KERNELS, rhs=kernels.RHS_SIG)
-        sigs.update(
-            root=events.root_signature(),
-            fcand=events.candidates_signature(),
-            fswitch=events.switch_signature(),
+            wanted.append("root")
+        with _LOCK:
+            missing = [k for k in wanted if k not in self._addresses]
+            if missing:
+                self._addresses.update(self._load_kernels(missing))
+        got = self._addresses
+        return kernels.Shape(
+            rhs=got["rhs"],
+            gap=got["gap"],
+            cone=got.get("cone", 0) if stick else 0,
+            slip=got.get("slip", 0) if stick else 0,
+            root=got.get("root", 0) if general else 0,
+            fcand=got.get("fcand", 0) if stick else 0,
+            fswitch=got.get("fswitch", 0) if stick else 0,
+            fast=bool(config.fast),
+            general=general,
+            stick=stick,
+            i_v=layout.v,
+            i_z=layout.z,
+            i_x=layout.x,
+            n_phys=layout.n_physical,
+            n_core=layout.n_core,
+            i_law=layout.law,
+            n_law=layout.law_states,
         )
+
+    def _load_kernels(self, names: list[str]) -> dict[str, int]:
+        """The addresses of the kernels ``names`` (see :data:`KERNEL_SOURCES`)."""
+        fn = self.functions
+        wanted = {k: fn[KERNEL_SOURCES[k]] for k in names}
         try:
-            addresses = self._timed(
+            return self._timed(
                 "kernels",
                 set(wanted.values()),
-                lambda: {k: kernels.jit_address(d, sigs[k]) for k, d in wanted.items()},
+                lambda: {k: kernels.jit_address(d, _kernel_signature(k)) for k, d in wanted.items()},
             )
         except numba.core.errors.TypingError as exc:
             if self.runtime or not any(s in str(exc) for s in _NEEDS_RUNTIME):
                 raise
             self._with_runtime()
-            return self._load_kernels()
-        return kernels.Shape(
-            rhs=addresses["rhs"],
-            gap=addresses["gap"],
-            cone=addresses.get("cone", 0),
-            slip=addresses.get("slip", 0),
-            root=addresses.get("root", 0),
-            fcand=addresses.get("fcand", 0),
-            fswitch=addresses.get("fswitch", 0),
-            fast=fast,
-            general=general,
-            stick=bool(config.law.has_stick),
-            i_v=lay.v,
-            i_z=lay.z,
-            i_x=lay.x,
-            n_phys=lay.n_physical,
-            n_core=lay.n_core,
-            i_law=lay.law,
-            n_law=lay.law_states,
-        )
+            return self._load_kernels(names)
 
     def _timed(self, what: str, dispatchers: set, work: Callable[[], Any]) -> Any:
         """Run ``work`` (which loads or compiles ``dispatchers``), booking its CPU time as
@@ -662,7 +686,7 @@ class Core:
         """Rebuild this core's kernels with numba's runtime (a kernel creates arrays)."""
         self.functions = _build(self.config, runtime=True).functions
         self.runtime = True
-        self._shape = None
+        self._addresses.clear()
 
 
 #: Parts of numba's message when a function that needs its runtime is compiled without it.
@@ -791,7 +815,11 @@ def _inlined(kernel: Any) -> Any:
 
 
 def _bindings(config: CoreConfig) -> dict[str, Any]:
-    values: dict[str, Any] = dict(config.layout.constants())
+    lay = config.layout
+    values: dict[str, Any] = dict(lay.constants())
+    # the law's states start after the stage height (with the preload contact); the right-
+    # hand side reads their number per contact from the state vector's length
+    values["I_LAW"] = lay.n_core + 2 * lay.vertical
     values.update(
         LAW_FORCE=_law_kernel(config, "force"),
         LAW_CONE=_law_kernel(config, "cone"),
@@ -799,7 +827,7 @@ def _bindings(config: CoreConfig) -> dict[str, Any]:
         DRIVE=_drive_kernel(config),
         STAGE_FAST=config.fast,
         GENERAL=not config.fast and config.graph is None,
-        STICK=config.law.has_stick,
+        STICK=any(c.has_stick for c in config.laws),
     )
     return values
 

@@ -52,7 +52,6 @@ from frictionstage.engine.layout import (
     MODE_FREE,
     MODE_STICK,
     N_ACT,
-    N_LAW,
     P_BA,
     P_BAUMGARTE,
     P_BS,
@@ -344,6 +343,9 @@ def rhs_general(t, y, mode, P, FP, DP, out, rw):  # pragma: no cover - compiled
         zs = y[I_ZS]
         vzs = y[I_VZS]
     rv = rhs_views(rw, N_ACT)  # the flat buffer's named views
+    # the friction law's states per contact (a run-time value: one compiled right-hand
+    # side serves every law of the package)
+    n_law = (y.shape[0] - I_LAW) // N_ACT
     e = rv.volts
     c0 = math.nan  # the drive kernel's carry between actuators
     c1 = 0.0
@@ -394,9 +396,9 @@ def rhs_general(t, y, mode, P, FP, DP, out, rw):  # pragma: no cover - compiled
         vay = jac[j, 1, 0] * v1 + jac[j, 1, 1] * v2 + jac[j, 1, 2] * v3
         vaz = jac[j, 2, 0] * v1 + jac[j, 2, 1] * v2 + jac[j, 2, 2] * v3
         iz = -1
-        if N_LAW > 0:
-            iz = I_LAW + N_LAW * j
-            for k in range(N_LAW):
+        if n_law > 0:
+            iz = I_LAW + n_law * j
+            for k in range(n_law):
                 out[iz + k] = 0.0  # frozen while the contact is off
         fx[j] = 0.0
         fy[j] = 0.0
