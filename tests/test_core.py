@@ -7,6 +7,7 @@ import subprocess
 import sys
 import textwrap
 from pathlib import Path
+from types import SimpleNamespace
 
 import numpy as np
 import pytest
@@ -118,7 +119,9 @@ def test_error_norm_is_the_dop853_estimate():
     err3 = np.sum((e3 / sc)[keep] ** 2)
     expect = h * err5 / np.sqrt((err5 + 0.01 * err3) * keep.size)
     rk = integrate.RkWork(K, np.zeros(n), ynew, None, None, np.zeros(n), np.zeros(n))
-    got = dop853.error_norm(h, y, rk, atol, rtol)
+    lay = layout.state_layout(3)
+    sh = SimpleNamespace(n_phys=lay.n_physical, n_core=lay.n_core)
+    got = dop853.error_norm(h, y, rk, atol, rtol, sh)
     assert got == pytest.approx(expect, rel=1e-12)
 
 

@@ -186,8 +186,8 @@ def test_a_result_summarises_as_its_dataset_does(problem):
 
 
 def test_the_compile_notice_comes_once_per_core(monkeypatch):
-    """The engine announces a compile (not a load from the cache) once per core, and times
-    it apart from the run."""
+    """The engine announces a compile (not a load from the cache) of the loop and of a
+    core's model at most once each per core, and times it apart from the run."""
     seen = []
     monkeypatch.setattr(core_module, "compile_notice", lambda core, name: seen.append(name))
 
@@ -204,7 +204,8 @@ def test_the_compile_notice_comes_once_per_core(monkeypatch):
     assert core.advance(1.0) == 2.0
     assert core.evaluate_rhs(1.0) == 2.0
     assert core.advance(2.0) == 3.0
-    assert seen == ["advance"]
+    assert core.evaluate_rhs(2.0) == 4.0
+    assert seen == ["advance", "evaluate_rhs"]
     assert core.compile_s > 0.0
 
 

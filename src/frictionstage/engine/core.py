@@ -583,6 +583,8 @@ class Core:
     #: came from numba's disk cache), and spent loading them from that cache.
     compile_s: float = 0.0
     load_s: float = 0.0
+    #: what this core has announced compiling ("loop", "model": :data:`compile_notice`)
+    announced: set = field(default_factory=set)
     _addresses: dict = field(default_factory=dict)
 
     def __post_init__(self) -> None:
@@ -724,9 +726,10 @@ def _default_compile_notice(core: Core, name: str) -> None:
 
 
 #: Called as ``compile_notice(core, what)`` just before numba compiles the loop
-#: (``what = "advance"``) or a configuration's kernels (``"kernels"``, ``"evaluate_rhs"``),
-#: not when they are loaded from numba's disk cache; the default says so on standard
-#: error.  Set it to None to say nothing.
+#: (``what = "advance"``) or a configuration's model (its kernels, ``"kernels"``, or
+#: ``"evaluate_rhs"``), at most once each per core and not when they are loaded from
+#: numba's disk cache; the default says so on standard error.  Set it to None to say
+#: nothing.
 compile_notice: Callable[[Core, str], None] | None = _default_compile_notice
 
 
@@ -743,7 +746,9 @@ class _CompileWatch(numba.core.event.Listener):
         data = event.data or {}
         if data.get("dispatcher") in self.dispatchers and not self.compiled:
             self.compiled = True
-            if compile_notice is not None:
+            kind = "loop" if self.name == "advance" else "model"
+            if compile_notice is not None and kind not in self.core.announced:
+                self.core.announced.add(kind)
                 compile_notice(self.core, self.name)
 
     def on_end(self, event: Any) -> None:
