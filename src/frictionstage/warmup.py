@@ -1,13 +1,16 @@
 """Compile the simulation cores ahead of time, in parallel (``frictionstage warmup``).
 
-A core is compiled once per shape of model (:class:`frictionstage.engine.core.CoreConfig`) and then
-cached on disk by numba: the first run of each shape costs tens of seconds of CPU, every
-later process loads it in well under a second.  :func:`warm` compiles a list of shapes,
-each in a process of its own and several at once, so that an installation (or a test
-session, or a machine about to run a study) pays that cost before it computes, on every
-core of the machine instead of one after the other.
+Every configuration runs the same compiled loop; what is compiled per configuration is its
+model (the right-hand side and contact functions of one shape,
+:class:`frictionstage.engine.core.CoreConfig`), and the general model's event functions
+once for every shape that needs them.  numba caches all of it on disk: the first process
+compiles the loop (about 15 s of CPU) and a model (a few seconds), every later process loads
+them in well under a second.  :func:`warm` compiles a list of shapes, each in a process of
+its own: the first alone (it compiles the loop, which the others then load), the rest
+several at once, so that an installation (or a test session, or a machine about to run a
+study) pays that cost before it computes.
 
-The shapes are named (:data:`SHAPES`); each is a small problem whose run compiles its core.
+The shapes are named (:data:`SHAPES`); each is a small problem whose run compiles its model.
 """
 
 from __future__ import annotations
@@ -27,11 +30,15 @@ SHAPES: dict[str, tuple[str, dict]] = {
         {},
     ),
     "general": (
-        "3 actuators, exact kinematics, nonlinear tripod or algebraic contact",
-        {"model.kinematics": "exact"},
+        "3 actuators, the general model: every law of the package, exact kinematics, "
+        "nonlinear tripod or algebraic contact, with the stick-slip events",
+        {"model.friction": "stick-slip", "model.kinematics": "exact"},
     ),
-    "stick-slip": ("3 actuators, the stick-slip law", {"model.friction": "stick-slip"}),
-    "lugre": ("3 actuators, the LuGre law", {"model.friction": "lugre"}),
+    "stick-slip": (
+        "3 actuators, the stick-slip law (the general model's core)",
+        {"model.friction": "stick-slip"},
+    ),
+    "lugre": ("3 actuators, the LuGre law (the general model's core)", {"model.friction": "lugre"}),
     "preload": ("3 actuators, a preloaded stage", {"model.normal_contact": "preload"}),
     "4 actuators": ("4 actuators, the thesis's model", {"n_actuators": 4}),
     "5 actuators": ("5 actuators, the thesis's model", {"n_actuators": 5}),
@@ -43,7 +50,7 @@ SHAPES: dict[str, tuple[str, dict]] = {
 }
 
 #: What ``frictionstage warmup`` compiles by default.
-DEFAULT_SHAPES = ("thesis", "general", "stick-slip", "lugre", "4 actuators")
+DEFAULT_SHAPES = ("thesis", "general", "4 actuators")
 
 
 @dataclass(frozen=True)
@@ -74,14 +81,22 @@ def problem_for(name: str):
     return problem.with_values(changes) if changes else problem
 
 
-def _warm_one(name: str) -> WarmResult:
-    """Run one period of the shape's problem in this process (compiling its core)."""
+def _warm_one(name: str, loop: bool = True) -> WarmResult:
+    """Run one period of the shape's problem in this process (compiling the loop and its
+    model), or with ``loop=False`` compile (or load) its model alone."""
+    from frictionstage.engine.core import build, config_for
     from frictionstage.stepping import Stepper
 
     t0 = time.process_time()
     try:
         problem = problem_for(name)
-        Stepper(problem).advance(problem.period)
+        if loop:
+            Stepper(problem).advance(problem.period)
+        else:
+            params, model = problem.parameters, problem.model
+            config = config_for(params, model, problem.drive.compiled(params), problem.solver)
+            law = model.law(params)
+            build(config).shape_for(config.layout_for(law), law)
     except Exception as exc:  # noqa: BLE001 - reported per shape
         return WarmResult(name, time.process_time() - t0, f"{type(exc).__name__}: {exc}")
     return WarmResult(name, time.process_time() - t0)
@@ -95,7 +110,10 @@ def warm(
 ) -> list[WarmResult]:
     """Compile the cores of the shapes ``names``, ``jobs`` processes at a time (default:
     the CPU count), each in a fresh process; returns one :class:`WarmResult` per shape in
-    the order they finished (``on_done`` is called with each as it does)."""
+    the order they finished (``on_done`` is called with each as it does).
+
+    The first shape's process runs it (compiling the loop every shape shares); the others
+    compile their models alone meanwhile, so the loop is compiled once."""
     import multiprocessing
 
     from frictionstage.params import ParameterError
@@ -115,7 +133,7 @@ def warm(
     ctx = multiprocessing.get_context("spawn")
     with ProcessPoolExecutor(max_workers=min(jobs, len(names)), mp_context=ctx,
                              max_tasks_per_child=1) as pool:  # fmt: skip
-        futures = [pool.submit(_warm_one, name) for name in names]
+        futures = [pool.submit(_warm_one, name, k == 0) for k, name in enumerate(names)]
         for fut in as_completed(futures):
             result = fut.result()
             out.append(result)
