@@ -11,8 +11,10 @@
   switch;
 - :mod:`~frictionstage.engine.integrate`: the stepping loop (free flight, steps, events,
   samples), its named tuples and its workspace;
-- :mod:`~frictionstage.engine.core`: compiles the templates into one core per shape of
-  model and caches it on disk.
+- :mod:`~frictionstage.engine.kernels`: what the loop knows of a model's shape (its
+  layout's offsets, switches and the addresses of its compiled kernels);
+- :mod:`~frictionstage.engine.core`: compiles the loop once for every model, and each
+  shape's model, and caches them on disk.
 
 The engine knows friction laws and drives only through their kernels and packed
 parameters, and external equations (the bond graph's) only as a value with a compiled

@@ -1,27 +1,40 @@
-"""The compiled core: the model, free-flight and integrator templates, built per shape.
+"""The compiled engine: the one stepping loop, and the model of each shape.
 
-The right-hand sides (:mod:`frictionstage.engine.model`), the free-flight solution
-(:mod:`frictionstage.engine.freeflight`), the Runge-Kutta method
+The right-hand sides and contact functions (:mod:`frictionstage.engine.model`), the
+free-flight solution (:mod:`frictionstage.engine.freeflight`), the Runge-Kutta method
 (:mod:`frictionstage.engine.dop853`), the events (:mod:`frictionstage.engine.events`) and
 the stepping loop (:mod:`frictionstage.engine.integrate`) are written as plain functions
 for numba.
-:func:`build` compiles them together for one shape of model (:class:`CoreConfig`: what
-changes array shapes and control flow), with the layout constants and the shape's switches
-bound as compile-time globals, so that numba folds them.  The package's friction laws of
-one shape, its drives and the model options that keep the shape are chosen at run time
-(codes in the packed vectors), and the templates that depend on the number of actuators
-alone (:data:`SHARED`) are compiled once per number for every shape.
 
-The entry points are cached on disk by numba under a name that carries a hash of every
-source file compiled into them (the templates, the law's module, the drive's module), so
-editing any of them rebuilds the core on its next use: there is no stale cache to wipe.
-Stale cache files of older versions are removed when a new version is written.
+- The loop (:func:`_loop`: ``advance`` with its phases inlined, and the :data:`UNIVERSAL`
+  templates it links) is compiled once for every configuration.  Nothing of a shape is a
+  compile-time constant in it: the state layout's offsets, the switches and the addresses
+  of the shape's kernels reach it as numbers in the
+  :data:`~frictionstage.engine.kernels.Shape` of its
+  :data:`~frictionstage.engine.integrate.LoopConfig` (every name a shape binds is bound
+  to an untypable value in the loop's scope, :data:`SHAPE_NAMES`, so a template that read
+  one would not compile).
+- The model of one shape (:class:`CoreConfig`: what changes the right-hand side's layout
+  and equations) is compiled by :func:`build` with its layout constants, law, drive and
+  switches bound as compile-time globals, so that numba folds them: its right-hand side
+  and contact gap, which the loop calls by address.  The package's laws (every law on the
+  general model, the memoryless ones on the thesis's), its drives and the model options
+  that keep the shape are chosen at run time (codes in the packed vectors), and the
+  templates that depend on the number of actuators alone (:data:`SHARED`) are compiled
+  once per number.
+- The general model's event functions (:data:`ON_DEMAND`) are shape-independent and
+  compiled the first time a shape needs them.
 
-The core allocates nothing: every buffer is made once in Python.  It is therefore compiled
-without numba's reference-counted runtime (NRT), whose reference counts on the arrays passed
-through the loop's phases cost about a third of the loop's time.  A user's kernel that
-creates arrays cannot compile so; the core of such a configuration is built again with the
-runtime on its first call (slower, same results).
+Everything is cached on disk by numba under a name that carries a hash of every source
+file compiled into it (the templates, the law's module, the drive's module), so editing any
+of them rebuilds it on its next use: there is no stale cache to wipe.  Stale cache files of
+older versions are removed when a new version is written.
+
+The engine allocates nothing: every buffer is made once in Python.  It is therefore
+compiled without numba's reference-counted runtime (NRT), whose reference counts on the
+arrays passed through the loop's phases cost about a third of the loop's time.  A user's
+kernel that creates arrays cannot compile so; the model of such a configuration is built
+again with the runtime on its first use (slower, same results).
 """
 
 from __future__ import annotations
@@ -217,6 +230,7 @@ def _kernel_signature(name: str) -> Any:
         return kernels.SLIP_SIG
     return {"root": events.root_signature, "fcand": events.candidates_signature,
             "fswitch": events.switch_signature}[name]()  # fmt: skip
+
 
 #: Templates inlined into their callers (numba's IR inlining): the loop's phases, which take
 #: the workspace tuple, and small helpers called in inner loops.  The others are functions
@@ -641,7 +655,9 @@ class Core:
             return self._timed(
                 "kernels",
                 set(wanted.values()),
-                lambda: {k: kernels.jit_address(d, _kernel_signature(k)) for k, d in wanted.items()},
+                lambda: {
+                    k: kernels.jit_address(d, _kernel_signature(k)) for k, d in wanted.items()
+                },
             )
         except numba.core.errors.TypingError as exc:
             if self.runtime or not any(s in str(exc) for s in _NEEDS_RUNTIME):

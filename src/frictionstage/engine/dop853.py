@@ -1,6 +1,6 @@
 """Dormand-Prince 8(5,3): the step, its error norm, the dense output and roots on it.
 
-Templates for numba (compiled per shape by :mod:`frictionstage.engine.core`, like every
+Templates for numba (compiled into the one loop by :mod:`frictionstage.engine.core`, like every
 module of the engine's loop).  :func:`dop853_step` takes one step and returns its error norm
 (:func:`error_norm`, the RMS over the physical states and the model options' own states of
 ``err / (atol + rtol |y|)``; the energy quadratures ride along without error control),

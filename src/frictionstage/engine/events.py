@@ -1,6 +1,6 @@
 """Contact and stick-slip events: which actuators may switch in a step, where, and the switch.
 
-Templates for numba (compiled per shape by :mod:`frictionstage.engine.core`).  After an
+Templates for numba (compiled into the one loop by :mod:`frictionstage.engine.core`).  After an
 accepted step, :func:`contact_candidates` and :func:`friction_candidates` mark the
 actuators whose mode may end within it (a sign change at the step's end, or a grazing
 extremum); :func:`locate_switches` finds the first switch on the dense output (the thesis
@@ -26,6 +26,15 @@ from frictionstage.engine.dop853 import (
     first_root,
     hermite_extremum,
 )
+from frictionstage.engine.kernels import (
+    caster,
+    cone_call,
+    contact_force,
+    contact_slip,
+    gap_call,
+    rhs_call,
+    slip_call,
+)
 from frictionstage.engine.layout import (
     EF_CONTACT,
     EF_STICK_SLIP,
@@ -39,15 +48,6 @@ from frictionstage.engine.layout import (
     P_J31,
     SS_EVENTS,
     SS_RHS,
-)
-from frictionstage.engine.kernels import (
-    caster,
-    cone_call,
-    contact_force,
-    contact_slip,
-    gap_call,
-    rhs_call,
-    slip_call,
 )
 
 __all__ = ["contact_candidates", "friction_candidates", "locate_switches", "switch_modes"]

@@ -1,8 +1,9 @@
 """Hybrid integrator: Dormand-Prince 8(5,3) with dense output and contact-event location.
 
 The stepping loop, the error control, the dense output and the location of every contact
-start and end run in compiled code (numba, built per model by :mod:`frictionstage.engine.core`);
-Python only hands over buffers.  The contract:
+start and end run in compiled code (numba: one loop for every model, which calls the
+model's kernels by address, see :mod:`frictionstage.engine.kernels` and
+:mod:`frictionstage.engine.core`); Python only hands over buffers.  The contract:
 
 * each contact mode is integrated smoothly: the mode is constant inside a step, and a step
   in which any tip height ``za_j - gap`` changes sign in the direction that ends the current
@@ -69,6 +70,7 @@ from frictionstage.engine.freeflight import (
     free_state,
     make_free_flight_work,
 )
+from frictionstage.engine.kernels import make_rhs_work, rhs_call
 from frictionstage.engine.layout import (
     EV_CONTACT_START,
     MODE_FREE,
@@ -85,7 +87,6 @@ from frictionstage.engine.layout import (
     ST_STEP_BUDGET,
     ST_STEP_TOO_SMALL,
 )
-from frictionstage.engine.kernels import make_rhs_work, rhs_call
 from frictionstage.engine.model import RHS
 
 __all__ = [

@@ -99,7 +99,7 @@ RhsWork = namedtuple(
 RW_FX, RW_FY, RW_FZ, RW_DVX, RW_DVY, RW_STORED, RW_VISCOUS = range(7)
 RW_VOLTS, RW_JAC, RW_LEVER, RW_ARM, RW_BASE, RW_INDEX, RW_STICK_RHS, RW_MATRIX = (
     7, 10, 19, 21, 23, 26, 27, 29,
-)
+)  # fmt: skip
 
 
 def rhs_work_size(na: int) -> int:

@@ -1,9 +1,10 @@
 """The one table of named slots: state layout, packed parameters, modes, events, status.
 
-Every index into a packed vector that the compiled core reads is defined here and nowhere
-else.  The compiled code is specialised per number of actuators ``N`` (see
-:mod:`frictionstage.engine.core`), and these names are bound as compile-time constants, so a name
-costs nothing at run time.
+Every index into a packed vector that the compiled engine reads is defined here and nowhere
+else.  A shape's model is specialised per number of actuators ``N`` (see
+:mod:`frictionstage.engine.core`), and these names are bound in it as compile-time
+constants, so a name costs nothing at run time; the one compiled loop reads the offsets it
+needs at run time from its :data:`~frictionstage.engine.kernels.Shape`.
 
 State layout for ``N`` actuators (``d77.m``'s for ``N = 3``, 0-based)::
 

@@ -32,6 +32,7 @@ import math
 import numpy as np
 
 from frictionstage.drive import DriveSignal, single_harmonic_voltages
+from frictionstage.engine.kernels import rhs_views
 from frictionstage.engine.layout import (
     CONTACT_ALGEBRAIC,
     CONTACT_PRELOAD,
@@ -86,7 +87,6 @@ from frictionstage.engine.layout import (
     StateLayout,
     n_packed,
 )
-from frictionstage.engine.kernels import rhs_views
 from frictionstage.friction import _thesis_force
 from frictionstage.kinematics import thesis_jacobian
 from frictionstage.params import StageParameters
