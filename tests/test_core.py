@@ -7,7 +7,6 @@ import subprocess
 import sys
 import textwrap
 from pathlib import Path
-from types import SimpleNamespace
 
 import numpy as np
 import pytest
@@ -120,8 +119,7 @@ def test_error_norm_is_the_dop853_estimate():
     expect = h * err5 / np.sqrt((err5 + 0.01 * err3) * keep.size)
     rk = integrate.RkWork(K, np.zeros(n), ynew, None, None, np.zeros(n), np.zeros(n))
     lay = layout.state_layout(3)
-    sh = SimpleNamespace(n_phys=lay.n_physical, n_core=lay.n_core)
-    got = dop853.error_norm(h, y, rk, atol, rtol, sh)
+    got = dop853.error_norm(h, y, rk, atol, rtol, (lay.n_physical, lay.n_core))
     assert got == pytest.approx(expect, rel=1e-12)
 
 

@@ -1,5 +1,6 @@
-"""One compiled core per shape of model: what shares a core, what the run-time switches
-change, the pieces shared by every shape, and what the engine reports about compiling."""
+"""One compiled loop for every model and one compiled model per shape: what shares a model,
+what the run-time switches change, the pieces shared by every shape, and what the engine
+reports about compiling."""
 
 import json
 import os
@@ -103,6 +104,82 @@ def test_the_package_laws_drives_and_options_share_cores(problem):
     assert general is not fast
     for change in ({"model.tripod": "nonlinear"}, {"model.normal_contact": "algebraic"}):
         assert Stepper(problem.with_values(change))._core is general
+
+
+def test_one_compiled_loop_runs_every_shape(problem):
+    """The thesis's model, the general model with each law of the package, a preloaded
+    stage and four actuators run through one compiled loop, called with arguments of the
+    same types (so numba compiles it once); the general model's laws share one model."""
+    changes = [
+        {},
+        {"model.friction": "lugre"},
+        {"model.friction": "stick-slip"},
+        {"model.kinematics": "exact"},
+        {"model.normal_contact": "preload"},
+    ]
+    four = problem.with_values({"parameters.actuator_angles_deg": [0, 90, 180, 270]})
+    problems = [problem.with_values(c) for c in changes]
+    problems.append(four.replace(drive=EllipticalDrive((*COMBINED, 40.0))))
+    steppers = [Stepper(p) for p in problems]
+    for s in steppers:
+        s.advance(2 * problem.period)
+        assert np.all(np.isfinite(s.full_state))
+    assert len({s._core.functions["advance"] for s in steppers}) == 1
+    types = {
+        tuple(numba.typeof(a) for a in (s._state, s._end, 0.0, s._cfg, s._ws, s._out))
+        for s in steppers
+    }
+    assert len(types) == 1
+    fast, lugre, stick, exact, preload, n4 = (s._core for s in steppers)
+    assert lugre is stick is exact
+    assert len({id(fast), id(lugre), id(preload), id(n4)}) == 4
+    # the shape the loop reads is the run's: its layout and its law's stick phase
+    assert steppers[1]._shape.n_law == 1 and not steppers[1]._shape.stick
+    assert steppers[2]._shape.n_law == 0 and steppers[2]._shape.stick
+    assert steppers[5]._shape.n_phys == 6 + 10 * 4
+
+
+def test_the_right_hand_side_workspace_views_tile_its_buffer():
+    """The named views of the flat right-hand side buffer have their documented shapes,
+    cover it and do not overlap (each field marks its elements with its own bit)."""
+    from frictionstage.engine import kernels
+
+    @numba.njit
+    def mark(w, na):
+        v = kernels.rhs_views(w, na)
+        for k in range(na):
+            v.fx[k] += 1.0
+            v.fy[k] += 2.0
+            v.fz[k] += 4.0
+            v.dvx[k] += 8.0
+            v.dvy[k] += 16.0
+            v.stored[k] += 32.0
+            v.viscous[k] += 64.0
+            v.stick_index[k] += 4096.0
+            for i in range(3):
+                v.volts[k, i] += 128.0
+                v.base_acc[3 * k + i] += 2048.0
+                for m in range(3):
+                    v.jac[k, i, m] += 256.0
+            for i in range(2):
+                v.lever[k, i] += 512.0
+                v.arm[k, i] += 1024.0
+                v.stick_rhs[2 * k + i] += 8192.0
+        for r in range(2 * na):
+            for c in range(2 * na):
+                v.stick_matrix[r, c] += 16384.0
+        return v.volts.shape, v.jac.shape, v.stick_matrix.shape
+
+    for na in (3, 4, 6):
+        w = kernels.make_rhs_work(na)
+        volts, jac, matrix = mark(w, na)
+        assert volts == (na, 3) and jac == (na, 3, 3) and matrix == (2 * na, 2 * na)
+        assert np.all(w > 0)  # every element belongs to a field
+        bits = np.log2(w)
+        assert np.all(bits == np.round(bits))  # every element marked by exactly one field
+        counts = np.bincount(bits.astype(int), minlength=15)
+        sizes = [na] * 7 + [3 * na, 9 * na, 2 * na, 2 * na, 3 * na, na, 2 * na, 4 * na * na]
+        assert counts.tolist() == sizes
 
 
 def test_the_law_switch_runs_the_law_asked_for(problem):

@@ -225,13 +225,12 @@ def first_root(g_old, Fg, gd_old, Fgd, upward, nsub):  # pragma: no cover - comp
 
 
 # ---------------------------------------------------------------------------- the step
-def stage_input_fast(s, y, K, h, tmp, sh):  # pragma: no cover - compiled
+def stage_input_fast(s, y, K, h, tmp, offsets):  # pragma: no cover - compiled
     """tmp = y + h sum_m A[s, m] K[m] over the non-zero A[s, m], for the states the thesis
-    right-hand side reads (velocities, contact and element forces below ``sh.i_z``, the
-    stage position x, y at ``sh.i_x``; not the elongations, the angle or the quadratures,
-    whose entries of ``tmp`` are left as they are)."""
-    iz = sh.i_z
-    ix = sh.i_x
+    right-hand side reads (``offsets = (i_z, i_x)``: velocities, contact and element forces
+    below ``i_z``, the stage position x, y at ``i_x``; not the elongations, the angle or the
+    quadratures, whose entries of ``tmp`` are left as they are)."""
+    iz, ix = offsets
     for k in range(iz):
         tmp[k] = y[k]
     tmp[ix] = y[ix]
@@ -261,18 +260,18 @@ def stage_input(s, y, K, h, tmp, sh):  # pragma: no cover - compiled
     """The stage inputs of the shape's right-hand side (``sh``: the loop's
     :data:`~frictionstage.engine.kernels.Shape`)."""
     if sh.fast:
-        stage_input_fast(s, y, K, h, tmp, sh)
+        stage_input_fast(s, y, K, h, tmp, (sh.i_z, sh.i_x))
     else:
         stage_input_full(s, y, K, h, tmp)
 
 
-def error_norm(h, y, rk, atol, rtol, sh):  # pragma: no cover - compiled
+def error_norm(h, y, rk, atol, rtol, counts):  # pragma: no cover - compiled
     """DOP853's combined 5th/3rd-order error estimate (as SciPy's) of the step of size h
-    from ``y`` to ``rk.ynew`` with stages ``rk.K``, RMS over the physical states (the first
-    ``sh.n_phys``) and the model options' states (from ``sh.n_core``; the quadratures
-    between are not controlled); ``rk.e5`` and ``rk.e3`` are its scratch."""
-    n_phys = sh.n_phys
-    n_core = sh.n_core
+    from ``y`` to ``rk.ynew`` with stages ``rk.K``, RMS over the physical states (``counts =
+    (n_phys, n_core)``: the first ``n_phys``) and the model options' states (from
+    ``n_core``; the quadratures between are not controlled); ``rk.e5`` and ``rk.e3`` are its
+    scratch."""
+    n_phys, n_core = counts
     K = rk.K
     ynew = rk.ynew
     e5 = rk.e5
@@ -343,7 +342,7 @@ def dop853_step(step, f, cfg, rk, rw, stats):  # pragma: no cover - compiled
     for k in range(n):
         if not math.isfinite(ynew[k]):
             return 1e10, False
-    return error_norm(h, y, rk, cfg.atol, cfg.rtol, sh), True
+    return error_norm(h, y, rk, cfg.atol, cfg.rtol, (sh.n_phys, sh.n_core)), True
 
 
 def dense_coefficients(step, cfg, rk, rw, stats):  # pragma: no cover - compiled

@@ -35,6 +35,9 @@ from llvmlite import ir
 from numba import njit, types
 from numba.core import cgutils
 from numba.extending import intrinsic
+from numba.np.arrayobj import make_array, populate_array
+
+from frictionstage.engine.layout import P_GAP, P_J31
 
 __all__ = [
     "Shape",
@@ -112,6 +115,44 @@ def make_rhs_work(na: int) -> np.ndarray:
     return np.zeros(rhs_work_size(na))
 
 
+def _view_codegen(ndim: int) -> Any:
+    """The code of ``view(a, n0, ...)``: the C-contiguous 1-D array ``a`` seen as an
+    ``ndim``-dimensional C-contiguous array of that shape, without a copy or a size check
+    (the caller passes a shape of ``a.size`` elements)."""
+
+    def codegen(context, builder, signature, args):  # pragma: no cover - compiled
+        out_type = signature.return_type
+        src = make_array(signature.args[0])(context, builder, args[0])
+        out = make_array(out_type)(context, builder)
+        itemsize = context.get_constant(
+            types.intp, context.get_abi_sizeof(context.get_data_type(out_type.dtype))
+        )
+        shape = [context.cast(builder, v, t, types.intp) for v, t in
+                 zip(args[1:], signature.args[1:], strict=True)]  # fmt: skip
+        strides = [itemsize]
+        for n in reversed(shape[1:]):
+            strides.insert(0, builder.mul(strides[0], n))
+        populate_array(out, data=src.data, shape=shape, strides=strides, itemsize=itemsize,
+                       meminfo=src.meminfo, parent=src.parent)  # fmt: skip
+        if context.enable_nrt:
+            context.nrt.incref(builder, signature.args[0], args[0])
+        return out._getvalue()
+
+    return codegen
+
+
+# numba's reshape checks and computes as it goes (about 20 ns a call), which the general
+# right-hand side would pay five times on each evaluation; these views cost nothing.
+@intrinsic
+def _view_2d(typingctx, a, n0, n1):  # pragma: no cover - compiled
+    return types.Array(a.dtype, 2, "C")(a, n0, n1), _view_codegen(2)
+
+
+@intrinsic
+def _view_3d(typingctx, a, n0, n1, n2):  # pragma: no cover - compiled
+    return types.Array(a.dtype, 3, "C")(a, n0, n1, n2), _view_codegen(3)
+
+
 @njit(inline="always")
 def rhs_views(w, na):  # pragma: no cover - compiled
     """The :data:`RhsWork` views of the flat buffer ``w`` of ``na`` actuators."""
@@ -123,14 +164,14 @@ def rhs_views(w, na):  # pragma: no cover - compiled
         w[RW_DVY * na : RW_STORED * na],
         w[RW_STORED * na : RW_VISCOUS * na],
         w[RW_VISCOUS * na : RW_VOLTS * na],
-        w[RW_VOLTS * na : RW_JAC * na].reshape((na, 3)),
-        w[RW_JAC * na : RW_LEVER * na].reshape((na, 3, 3)),
-        w[RW_LEVER * na : RW_ARM * na].reshape((na, 2)),
-        w[RW_ARM * na : RW_BASE * na].reshape((na, 2)),
+        _view_2d(w[RW_VOLTS * na : RW_JAC * na], na, 3),
+        _view_3d(w[RW_JAC * na : RW_LEVER * na], na, 3, 3),
+        _view_2d(w[RW_LEVER * na : RW_ARM * na], na, 2),
+        _view_2d(w[RW_ARM * na : RW_BASE * na], na, 2),
         w[RW_BASE * na : RW_INDEX * na],
         w[RW_INDEX * na : RW_STICK_RHS * na],
         w[RW_STICK_RHS * na : RW_MATRIX * na],
-        w[RW_MATRIX * na : RW_MATRIX * na + 4 * na * na].reshape((2 * na, 2 * na)),
+        _view_2d(w[RW_MATRIX * na : RW_MATRIX * na + 4 * na * na], 2 * na, 2 * na),
     )
 
 
@@ -205,8 +246,17 @@ def rhs_call(t, y, mode, cfg, out, rw):  # pragma: no cover - compiled
 
 
 def gap_call(y, j, cfg, jac):  # pragma: no cover - compiled
-    """(tip height - gap, its rate) of actuator j (``jac``: a 3x3 scratch)."""
-    fn = AS_GAP(cfg.shape.gap)
+    """(tip height - gap, its rate) of actuator j (``jac``: a 3x3 scratch): the thesis
+    model's linear tripod here, any other model's by its kernel."""
+    sh = cfg.shape
+    if sh.fast:
+        P = cfg.P
+        b = sh.i_z + 3 * j
+        bv = sh.i_v + 3 * j
+        g = P[P_J31] * y[b] + P[P_J31 + 1] * y[b + 1] + P[P_J31 + 2] * y[b + 2] - P[P_GAP]
+        gd = P[P_J31] * y[bv] + P[P_J31 + 1] * y[bv + 1] + P[P_J31 + 2] * y[bv + 2]
+        return g, gd
+    fn = AS_GAP(sh.gap)
     return fn(y, j, cfg.P, jac)
 
 
