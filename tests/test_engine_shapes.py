@@ -117,9 +117,9 @@ def test_one_compiled_loop_runs_every_shape(problem):
         {"model.kinematics": "exact"},
         {"model.normal_contact": "preload"},
     ]
-    four = problem.with_values({"parameters.actuator_angles_deg": [0, 90, 180, 270]})
-    problems = [problem.with_values(c) for c in changes]
-    problems.append(four.replace(drive=EllipticalDrive((*COMBINED, 40.0))))
+    four = {"parameters.actuator_angles_deg": [0, 90, 180, 270],
+            "drive.directions_deg": [*COMBINED, 40.0]}  # fmt: skip
+    problems = [problem.with_values(c) for c in [*changes, four]]
     steppers = [Stepper(p) for p in problems]
     for s in steppers:
         s.advance(2 * problem.period)
@@ -134,7 +134,9 @@ def test_one_compiled_loop_runs_every_shape(problem):
     assert lugre is stick is exact
     assert len({id(fast), id(lugre), id(preload), id(n4)}) == 4
     # the shape the loop reads is the run's: its layout and its law's stick phase
-    assert steppers[1]._shape.n_law == 1 and not steppers[1]._shape.stick
+    lugre_states = len(FRICTION_LAWS["lugre"].state_names)
+    assert lugre_states > 0
+    assert steppers[1]._shape.n_law == lugre_states and not steppers[1]._shape.stick
     assert steppers[2]._shape.n_law == 0 and steppers[2]._shape.stick
     assert steppers[5]._shape.n_phys == 6 + 10 * 4
 
