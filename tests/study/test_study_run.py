@@ -317,9 +317,12 @@ def test_killed_worker_loses_nothing_and_its_case_is_retried(tmp_path):
 
 @pytest.mark.parametrize("scheduler", ["local", pytest.param("dask-local", marks=pytest.mark.slow)])
 def test_ctrl_c_keeps_what_is_finished_and_the_same_command_resumes(tmp_path, scheduler):
-    path = study_file(tmp_path, cases=24)
+    n = 48
+    path = study_file(tmp_path, cases=n)
     args = [path, "--out", tmp_path / "s", "--scheduler", scheduler, "--workers", "2"]
-    p = start_cli(*args, slow=1.5)  # ~18 s of work: a loaded machine still interrupts it
+    # ~36 s of work: a loaded machine still interrupts it (the rest runs at full speed on
+    # resuming, so the size costs the test little)
+    p = start_cli(*args, slow=1.5)
     try:
         wait_for(lambda: cases_ok(tmp_path / "s") >= 4, 90, "first results", p)
         family = psutil.Process(p.pid).children(recursive=True)
@@ -334,7 +337,7 @@ def test_ctrl_c_keeps_what_is_finished_and_the_same_command_resumes(tmp_path, sc
     assert not gone(family), "processes left behind"
     before = xr.open_zarr(tmp_path / "s").load()
     done_before = int((before.status.values == 0).sum())
-    assert 4 <= done_before < 24
+    assert 4 <= done_before < n
     info = read_study_json(tmp_path / "s")
     assert info["state"] == "interrupted" and info["cases_ok"] == done_before
 
@@ -342,7 +345,7 @@ def test_ctrl_c_keeps_what_is_finished_and_the_same_command_resumes(tmp_path, sc
     assert r.returncode == 0, r.stderr
     info = read_study_json(tmp_path / "s")
     assert info["cases_reused"] == done_before
-    assert info["cases_computed_this_run"] == 24 - done_before
+    assert info["cases_computed_this_run"] == n - done_before
     assert info["state"] == "complete"
     after = check_against_direct_runs(tmp_path / "s", path)
     finished = before.status.values == 0
