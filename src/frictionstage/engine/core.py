@@ -212,6 +212,7 @@ ON_DEMAND = {
     "general_root": events.root_signature,
     "friction_candidates": events.candidates_signature,
     "friction_switch": events.switch_signature,
+    "release_stuck": events.release_signature,
 }
 
 #: The kernels the loop calls by address (the fields of
@@ -225,6 +226,7 @@ KERNEL_SOURCES = {
     "root": "general_root",
     "fcand": "friction_candidates",
     "fswitch": "friction_switch",
+    "release": "release_stuck",
 }
 
 
@@ -238,8 +240,12 @@ def _kernel_signature(name: str) -> Any:
         return kernels.CONE_SIG
     if name == "slip":
         return kernels.SLIP_SIG
-    return {"root": events.root_signature, "fcand": events.candidates_signature,
-            "fswitch": events.switch_signature}[name]()  # fmt: skip
+    return {
+        "root": events.root_signature,
+        "fcand": events.candidates_signature,
+        "fswitch": events.switch_signature,
+        "release": events.release_signature,
+    }[name]()
 
 
 #: Templates inlined into their callers (numba's IR inlining): the loop's phases, which take
@@ -393,7 +399,7 @@ class Core:
         stick = bool(cls.has_stick)
         wanted = ["rhs", "gap"]
         if stick:
-            wanted += ["cone", "slip", "fcand", "fswitch"]
+            wanted += ["cone", "slip", "fcand", "fswitch", "release"]
         if general:
             wanted.append("root")
         with _LOCK:
@@ -409,6 +415,7 @@ class Core:
             root=got.get("root", 0) if general else 0,
             fcand=got.get("fcand", 0) if stick else 0,
             fswitch=got.get("fswitch", 0) if stick else 0,
+            release=got.get("release", 0) if stick else 0,
             fast=bool(config.fast),
             general=general,
             stick=stick,

@@ -78,11 +78,25 @@ def _event_types() -> tuple:
 
     ws = make_workspace(1, 1)
     vec = np.zeros(1)
-    shape = Shape(*([0] * 7 + [False] * 3 + [0] * 7))
+    shape = Shape(*([0] * 8 + [False] * 3 + [0] * 7))
     km = ModelContext(vec, vec, vec, shape, ws.rw, ws.ev.scratch, ws.ev.jac_tmp,
                       ws.ev.mode_trial)  # fmt: skip
     step = Step(0.0, 0.0, vec, ws.ev.mode_trial)
     return numba.typeof(step), numba.typeof(km), numba.typeof(ws.rk)
+
+
+def release_signature():
+    """``release_stuck(tt, n_ev, state, km, out) -> event count``."""
+    import numba
+    from numba import types
+
+    from frictionstage.engine.integrate import Output
+
+    _, km, _ = _event_types()
+    vec, ivec = np.zeros(1), np.zeros(1, dtype=np.int64)
+    state = State(vec, vec, ivec)
+    out = Output(vec, np.zeros((1, 1)), np.zeros((1, 1), dtype=np.int64), vec, ivec, ivec, ivec)
+    return types.int64(types.float64, types.int64, numba.typeof(state), km, numba.typeof(out))
 
 
 def root_signature():
@@ -114,6 +128,7 @@ def switch_signature():
 AS_ROOT = caster(root_signature)
 AS_CANDIDATES = caster(candidates_signature)
 AS_SWITCH = caster(switch_signature)
+AS_RELEASE = caster(release_signature)
 
 
 def reset_law_states(y, j, sh):  # pragma: no cover - compiled
@@ -443,4 +458,7 @@ def switch_modes(step, at, f, cfg, ws, out):  # pragma: no cover - compiled
                 mode[j] = new_mode
     rhs_call(t_stop, y, mode, cfg, f, rw)
     stats[SS_RHS] += 1
-    return release_stuck(t_stop, n_ev, State(y, f, mode), model_context(cfg, ws), out)
+    if not cfg.shape.stick:
+        return n_ev
+    release = AS_RELEASE(cfg.shape.release)
+    return release(t_stop, n_ev, State(y, f, mode), model_context(cfg, ws), out)

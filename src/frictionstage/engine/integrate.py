@@ -56,11 +56,11 @@ from frictionstage.engine.dop853 import (
 )
 from frictionstage.engine.events import (
     AS_CANDIDATES,
+    AS_RELEASE,
     State,
     contact_candidates,
     locate_switches,
     model_context,
-    release_stuck,
     reset_law_states,
     switch_modes,
 )
@@ -405,7 +405,9 @@ def advance(state, end, t_end, cfg, ws, out):  # pragma: no cover - compiled
         rhs_call(t, y, mode, cfg, f, rw)
         ls_i[LI_RHS_STALE] = 0
         # a given mode may stick where the cone cannot hold
-        n_ev = release_stuck(t, n_ev, state, model_context(cfg, ws), out)
+        if cfg.shape.stick:
+            release = AS_RELEASE(cfg.shape.release)
+            n_ev = release(t, n_ev, state, model_context(cfg, ws), out)
     # ---- what falls inside the last step of an earlier call: its samples, the end state
     if ls_i[LI_DENSE_VALID] != 0:
         upto = t if t < sample_limit else sample_limit

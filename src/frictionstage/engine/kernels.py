@@ -63,6 +63,7 @@ Shape = namedtuple(
         "root",  # address of the general model's event root finder (0: not general)
         "fcand",  # address of the stick-slip candidates (0: no stick phase)
         "fswitch",  # address of the stick-slip switch (0: no stick phase)
+        "release",  # address of the release of stuck contacts (0: no stick phase)
         "fast",  # the thesis's right-hand side (RHS_FAST_SIG; reads the states below i_z)
         "general",  # the general model's event functions (sampled on the dense output)
         "stick",  # the friction law has a stick phase
