@@ -27,7 +27,7 @@ from frictionstage.engine.dop853 import (
     hermite_extremum,
 )
 from frictionstage.engine.kernels import (
-    caster,
+    caller,
     cone_call,
     contact_force,
     contact_slip,
@@ -125,10 +125,10 @@ def switch_signature():
 
 
 #: The general events the loop calls by the addresses in its shape (compiled on demand).
-AS_ROOT = caster(root_signature)
-AS_CANDIDATES = caster(candidates_signature)
-AS_SWITCH = caster(switch_signature)
-AS_RELEASE = caster(release_signature)
+CALL_ROOT = caller(root_signature, 5)
+CALL_CANDIDATES = caller(candidates_signature, 4)
+CALL_SWITCH = caller(switch_signature, 5)
+CALL_RELEASE = caller(release_signature, 5)
 
 
 def reset_law_states(y, j, sh):  # pragma: no cover - compiled
@@ -355,11 +355,9 @@ def locate_switches(step, cfg, ws):  # pragma: no cover - compiled
         ef_stick = np.int64(EF_STICK_SLIP)
         for j in range(na):
             if cand[j]:
-                root = AS_ROOT(sh.root)
-                roots[j] = root(ef_contact, j, step, km, ws.rk)
+                roots[j] = CALL_ROOT(sh.root, ef_contact, j, step, km, ws.rk)
             if sh.stick and froots[j] >= 0.0:
-                root = AS_ROOT(sh.root)
-                froots[j] = root(ef_stick, j, step, km, ws.rk)
+                froots[j] = CALL_ROOT(sh.root, ef_stick, j, step, km, ws.rk)
     else:
         known = -1.0
         Fg = ev.Fg
@@ -447,8 +445,8 @@ def switch_modes(step, at, f, cfg, ws, out):  # pragma: no cover - compiled
             n_ev += 1
             stats[SS_EVENTS] += 1
         elif froots[j] >= 0.0 and cfg.shape.stick:
-            switch = AS_SWITCH(cfg.shape.fswitch)
-            new_mode = switch(t_stop, y, j, mode, model_context(cfg, ws))
+            km = model_context(cfg, ws)
+            new_mode = CALL_SWITCH(cfg.shape.fswitch, t_stop, y, j, mode, km)
             if new_mode != mode[j]:
                 ev_t[n_ev] = t_stop
                 ev_j[n_ev] = j
@@ -460,5 +458,5 @@ def switch_modes(step, at, f, cfg, ws, out):  # pragma: no cover - compiled
     stats[SS_RHS] += 1
     if not cfg.shape.stick:
         return n_ev
-    release = AS_RELEASE(cfg.shape.release)
-    return release(t_stop, n_ev, State(y, f, mode), model_context(cfg, ws), out)
+    km = model_context(cfg, ws)
+    return CALL_RELEASE(cfg.shape.release, t_stop, n_ev, State(y, f, mode), km, out)

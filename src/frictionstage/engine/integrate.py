@@ -55,8 +55,8 @@ from frictionstage.engine.dop853 import (
     dop853_step,
 )
 from frictionstage.engine.events import (
-    AS_CANDIDATES,
-    AS_RELEASE,
+    CALL_CANDIDATES,
+    CALL_RELEASE,
     State,
     contact_candidates,
     locate_switches,
@@ -406,8 +406,8 @@ def advance(state, end, t_end, cfg, ws, out):  # pragma: no cover - compiled
         ls_i[LI_RHS_STALE] = 0
         # a given mode may stick where the cone cannot hold
         if cfg.shape.stick:
-            release = AS_RELEASE(cfg.shape.release)
-            n_ev = release(t, n_ev, state, model_context(cfg, ws), out)
+            km = model_context(cfg, ws)
+            n_ev = CALL_RELEASE(cfg.shape.release, t, n_ev, state, km, out)
     # ---- what falls inside the last step of an earlier call: its samples, the end state
     if ls_i[LI_DENSE_VALID] != 0:
         upto = t if t < sample_limit else sample_limit
@@ -496,8 +496,8 @@ def advance(state, end, t_end, cfg, ws, out):  # pragma: no cover - compiled
         any_cand = contact_candidates(step, ynew, cfg, ev)
         fcand = False
         if cfg.shape.stick:
-            candidates = AS_CANDIDATES(cfg.shape.fcand)
-            fcand = candidates(step, ynew, model_context(cfg, ws), ev.froots)
+            km = model_context(cfg, ws)
+            fcand = CALL_CANDIDATES(cfg.shape.fcand, step, ynew, km, ev.froots)
         need_samples = cfg.sampling and (
             t0_samples + ls_i[LI_NEXT_SAMPLE] * dt_samples
             <= (t_new if t_new < sample_limit else sample_limit)

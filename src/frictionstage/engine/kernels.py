@@ -31,7 +31,6 @@ from collections import namedtuple
 from typing import Any
 
 import numpy as np
-from llvmlite import ir
 from numba import njit, types
 from numba.core import cgutils
 from numba.extending import intrinsic
@@ -45,7 +44,7 @@ __all__ = [
     "GAP_SIG",
     "CONE_SIG",
     "SLIP_SIG",
-    "caster",
+    "caller",
     "jit_address",
     "make_rhs_work",
     "rhs_views",
@@ -206,44 +205,52 @@ def jit_address(dispatcher: Any, sig: Any) -> int:
     return int(cres.library.get_pointer_to_function(cres.fndesc.llvm_func_name))
 
 
-def caster(sig: Any) -> Any:
-    """An intrinsic ``cast(address) -> function`` of signature ``sig`` (or of the signature
-    ``sig()`` returns, found when a function that casts is first compiled)."""
+def caller(sig: Any, n_args: int) -> Any:
+    """An intrinsic ``call(address, a0, ..., a{n_args-1})`` that calls the compiled function
+    at ``address`` (numba's calling convention) with signature ``sig`` (or the signature
+    ``sig()`` returns, found when a function that calls is first compiled).
+
+    numba's own first-class function call would do the same, but also compiles at every
+    call a fallback through the Python interpreter (for functions without a compiled
+    address), which makes each call site's code several times larger; the addresses here
+    are always compiled functions."""
     found: list = []
 
-    def function_type() -> Any:
+    def typing(args: tuple) -> Any:
         if not found:
-            found.append(types.FunctionType(sig() if callable(sig) else sig))
-        return found[0]
+            found.append(sig() if callable(sig) else sig)
+        target = found[0]
 
-    @intrinsic
-    def cast(typingctx, addr):  # pragma: no cover - compiled
-        ftype = function_type()
+        def codegen(context, builder, signature, values):  # pragma: no cover - compiled
+            fnty = context.call_conv.get_function_type(target.return_type, target.args)
+            ptr = builder.inttoptr(values[0], fnty.as_pointer())
+            status, res = context.call_conv.call_function(
+                builder, ptr, target.return_type, target.args, values[1:]
+            )
+            with cgutils.if_unlikely(builder, status.is_error):
+                context.call_conv.return_status_propagate(builder, status)
+            return res
 
-        def codegen(context, builder, signature, args):
-            fn = cgutils.create_struct_proxy(ftype)(context, builder)
-            voidptr = context.get_value_type(types.voidptr)
-            fn.jit_addr = builder.inttoptr(args[0], voidptr)
-            fn.c_addr = ir.Constant(voidptr, None)
-            fn.py_addr = ir.Constant(voidptr, None)
-            return fn._getvalue()
+        return target.return_type(types.int64, *target.args), codegen
 
-        return ftype(types.int64), codegen
-
-    return cast
+    names = ", ".join(f"a{k}" for k in range(n_args))
+    scope: dict[str, Any] = {"_typing": typing}
+    exec(  # noqa: S102 - our own source: a function of n_args named arguments
+        f"def call(typingctx, addr, {names}):\n    return _typing(({names},))\n", scope
+    )
+    return intrinsic(scope["call"])
 
 
-AS_RHS = caster(RHS_SIG)
-AS_GAP = caster(GAP_SIG)
-AS_CONE = caster(CONE_SIG)
-AS_SLIP = caster(SLIP_SIG)
+CALL_RHS = caller(RHS_SIG, 8)
+CALL_GAP = caller(GAP_SIG, 4)
+CALL_CONE = caller(CONE_SIG, 4)
+CALL_SLIP = caller(SLIP_SIG, 3)
 
 
 # ---------------------------------------------------------------------------- templates
 def rhs_call(t, y, mode, cfg, out, rw):  # pragma: no cover - compiled
     """``out = RHS(t, y)`` in ``mode``: the shape's right-hand side."""
-    fn = AS_RHS(cfg.shape.rhs)
-    fn(t, y, mode, cfg.P, cfg.FP, cfg.DP, out, rw)
+    CALL_RHS(cfg.shape.rhs, t, y, mode, cfg.P, cfg.FP, cfg.DP, out, rw)
 
 
 def gap_call(y, j, cfg, jac):  # pragma: no cover - compiled
@@ -257,17 +264,14 @@ def gap_call(y, j, cfg, jac):  # pragma: no cover - compiled
         g = P[P_J31] * y[b] + P[P_J31 + 1] * y[b + 1] + P[P_J31 + 2] * y[b + 2] - P[P_GAP]
         gd = P[P_J31] * y[bv] + P[P_J31 + 1] * y[bv + 1] + P[P_J31 + 2] * y[bv + 2]
         return g, gd
-    fn = AS_GAP(sh.gap)
-    return fn(y, j, cfg.P, jac)
+    return CALL_GAP(sh.gap, y, j, cfg.P, jac)
 
 
 def cone_call(cfg, fx, fy, fz):  # pragma: no cover - compiled
     """The law's cone margin ``mu_s fz - |f|`` (laws with a stick phase)."""
-    fn = AS_CONE(cfg.shape.cone)
-    return fn(cfg.FP, fx, fy, fz)
+    return CALL_CONE(cfg.shape.cone, cfg.FP, fx, fy, fz)
 
 
 def slip_call(cfg, dvx, dvy):  # pragma: no cover - compiled
     """The law's slip margin ``|dv| - v_stick`` (laws with a stick phase)."""
-    fn = AS_SLIP(cfg.shape.slip)
-    return fn(cfg.FP, dvx, dvy)
+    return CALL_SLIP(cfg.shape.slip, cfg.FP, dvx, dvy)
