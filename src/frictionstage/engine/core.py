@@ -508,7 +508,7 @@ def _default_compile_notice(core: Core, name: str) -> None:
     if name == "advance":
         what = (
             "the simulation loop; this happens once for every configuration and takes "
-            "about 15 s of CPU"
+            "about 20 s of CPU"
         )
     else:
         what = (
