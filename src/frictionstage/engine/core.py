@@ -155,22 +155,9 @@ TEMPLATE_MODULES = {
 
 #: The templates compiled per shape of model (:class:`CoreConfig`), with its layout,
 #: law, drive and switches bound as compile-time constants: the right-hand sides, the
-#: contact functions and the kernels the loop calls by address (:data:`KERNELS`), and
+#: contact functions and the kernels the loop calls by address (:data:`KERNEL_SOURCES`), and
 #: ``evaluate_rhs`` (the right-hand side from Python, compiled only when it is called).
-MODEL_TEMPLATES = (
-    "rhs_fast",
-    "tripod_state",
-    "rhs_general",
-    "stick_forces",
-    "solve_in_place",
-    "contact_gap_fast",
-    "contact_gap_general",
-    "rhs_bondgraph",
-    "gap_fast_kernel",
-    "cone_kernel",
-    "slip_kernel",
-    "evaluate_rhs",
-)
+MODEL_TEMPLATES = (*TEMPLATE_MODULES[model], "evaluate_rhs")
 
 #: The model templates that depend on the number of actuators alone: compiled once per
 #: number and shared by every shape of that number, each cached on disk on its own.
@@ -232,20 +219,15 @@ KERNEL_SOURCES = {
 
 def _kernel_signature(name: str) -> Any:
     """The numba signature of kernel ``name`` (:data:`KERNEL_SOURCES`)."""
-    if name == "rhs":
-        return kernels.RHS_SIG
-    if name == "gap":
-        return kernels.GAP_SIG
-    if name == "cone":
-        return kernels.CONE_SIG
-    if name == "slip":
-        return kernels.SLIP_SIG
-    return {
-        "root": events.root_signature,
-        "fcand": events.candidates_signature,
-        "fswitch": events.switch_signature,
-        "release": events.release_signature,
-    }[name]()
+    own = {
+        "rhs": kernels.RHS_SIG,
+        "gap": kernels.GAP_SIG,
+        "cone": kernels.CONE_SIG,
+        "slip": kernels.SLIP_SIG,
+    }
+    if name in own:
+        return own[name]
+    return ON_DEMAND[KERNEL_SOURCES[name]]()
 
 
 #: Templates inlined into their callers (numba's IR inlining): the loop's phases, which take
