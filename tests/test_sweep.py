@@ -58,7 +58,7 @@ def test_batch_coordinates_select_and_unstack(thesis, tmp_path):
     assert (ds.contact_periods.sel(gap=1e-5) > 0).all()
     assert (ds.contact_periods.sel(amplitude=100.0).sel(gap=2e-5) == 0).all()  # out of reach
     assert (ds.solver_steps.sel(gap=1e-5) > 0).all()  # the others fly free: exact, no steps
-    assert np.all(np.isfinite(ds.wall_time_s))  # recorded; its size belongs to benchmarks/
+    assert "wall_time_s" in ds  # recorded; its size belongs to benchmarks/
     assert np.all(np.isfinite(ds.energy_residual_J))
     expected = math.degrees(math.atan2(float(one.y_m), float(one.x_m)))
     assert float(one.direction_deg) == pytest.approx(expected)

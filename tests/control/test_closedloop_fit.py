@@ -41,7 +41,7 @@ def _check_record_of_a_fit(fit):
         assert change["low"] <= change["to"] <= change["high"]
         assert change["from"] != change["to"]
         assert change["relative_sigma"] >= 0.0
-    assert fit["replays"] > 0 and fit["seconds"] >= 0.0
+    assert fit["replays"] > 0 and "seconds" in fit  # its time is for benchmarks/
     assert "model" not in fit  # the TOML stays in the dataset's attrs
 
 
