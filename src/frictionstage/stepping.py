@@ -32,6 +32,7 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Any
 
+import numba
 import numpy as np
 
 from frictionstage.drive import (
@@ -60,6 +61,9 @@ from frictionstage.engine.integrate import (
     LoopConfig,
     Output,
     State,
+    backup_table,
+    flat_config,
+    flat_table,
     make_workspace,
 )
 from frictionstage.engine.layout import (
@@ -272,6 +276,7 @@ _MAX_STEPS_MARGIN = 100.0
 
 #: The free-flight work's arrays that hold an open phase's closed-form solution.
 _FREE_PHASE_FIELDS = ("lam", "bt", "a", "gb", "ga", "zc", "q", "gc", "y0")
+_NO_BACKUP = np.zeros(0, dtype=np.int64)
 
 
 @dataclass(frozen=True)
@@ -400,8 +405,12 @@ class Stepper:
         self._shape = self._core.shape_for(self.layout, self._law)
         self._cfg = self._loop_config(False, 0.0, 1.0)
         self._basis: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
-        self._elliptical: tuple[np.ndarray, np.ndarray] | None = None
+        # the directions and amplitudes set_elliptical set last (2, N), until the drive
+        # object is made to match them
+        self._elliptical: np.ndarray | None = None
         self._last_elliptical: np.ndarray | None = None
+        self._steer: tuple | None = None
+        self._one_amplitude = np.zeros(1)
         # Load (or compile) the loop now, with a call that ends where it starts, so that no
         # run's timing includes it.
         # the integrator's state, the end state and the outputs as the loop takes them (the
@@ -415,6 +424,9 @@ class Stepper:
         # the loop called without numba's dispatch, per kind of call (with samples or not);
         # every argument is an array or tuple this stepper made, so the types are fixed
         self._typed: dict[bool, Any] = {}
+        # the loop on one table of this stepper's arrays (for the workspace it was made of)
+        self._flat: tuple | None = None
+        self._backed_up = False
         self._tau_min: float | None = None
 
     # ------------------------------------------------------------------ set-up
@@ -617,7 +629,11 @@ class Stepper:
     def advance_cycles(self, cycles: int = 1, *, sampler: Sampler | None = None) -> None:
         """Advance by a whole number of drive periods (samples into ``sampler``, a
         :class:`Recorder` say, as :meth:`advance_to`)."""
-        if isinstance(cycles, bool) or not isinstance(cycles, (int, np.integer)) or cycles < 1:
+        if type(cycles) is not int and (
+            isinstance(cycles, bool) or not isinstance(cycles, (int, np.integer))
+        ):
+            raise ParameterError(f"cycles: must be a positive whole number, got {cycles!r}")
+        if cycles < 1:
             raise ParameterError(f"cycles: must be a positive whole number, got {cycles!r}")
         self._advance_checked(self._t + int(cycles) * self._period, sampler, None)
 
@@ -660,18 +676,55 @@ class Stepper:
         span = t_end - self._t
         if span > _COST_CHECK_PERIODS * self._period or span > WARN_STEPS * self._h_max:
             self._check_cost(span)
-        saved = self._loop_state()
+        # Without samples and events left from the last call (the common per-cycle call),
+        # the compiled call itself backs up the arrays first.
+        flat = self._flat
+        if sampler is not None or self._pending[0].size:
+            flat = None
+        elif flat is None or flat[0] is not self._ws or flat[1] is not self._cfg:
+            flat = self._flat_call()
+        if flat is None:
+            saved = self._loop_state()
+            self._backed_up = True
+        else:
+            saved = (flat[9], self._t, self._pending, self._n_recorded, len(self._recorded))
+            self._backed_up = False
         try:
-            self._advance_to(t_end, sampler, progress)
+            self._advance_to(t_end, sampler, progress, flat)
         except BaseException:
-            self._put_loop_state(saved)  # a call that fails leaves the stepper where it was
+            # a call that fails leaves the stepper where it was
+            self._put_loop_state(saved, arrays=self._backed_up)
             raise
+
+    def _flat_call(self) -> tuple | None:
+        """``(workspace, configuration, advance_flat, the table of this stepper's arrays,
+        the backup table, the loop's address, the configuration's table, floats and ints,
+        the backup pairs)`` once the loop is loaded for this stepper's arrays, else None
+        (the first call goes through numba's dispatch, which loads the loop)."""
+        if self._typed.get(False) is None:
+            return None
+        cfg = self._cfg
+        args = (self._state, self._end, self._t, cfg, self._ws, self._out)
+        address = self._core.loop_address(args)
+        if address is None:
+            return None
+        try:
+            table = flat_table(self._state, self._end, self._ws, self._out)
+            ctab, cf, ci = flat_config(cfg)
+        except ValueError:
+            return None  # not the arrays the table reads: numba's dispatch types them
+        pairs = self._loop_state(copy=False)[0]
+        btable = backup_table(pairs)
+        fn = self._core.flat_entry((table, btable, self._t, ctab, cf, ci, address))
+        self._flat = (self._ws, cfg, fn, table, btable, address, ctab, cf, ci, pairs)
+        return self._flat
 
     def _advance_to(
         self,
         t_end: float,
         sampler: Sampler | None,
         progress: Any,
+        flat: tuple | None = None,
     ) -> None:
         meter = None
         if progress is not None and progress is not False:
@@ -699,20 +752,33 @@ class Stepper:
         ev_t = self._ev_t
         sampling = sampler is not None
         advance = self._typed.get(sampling)
+        backup = None
+        if flat is not None:
+            backup = flat[4] if not self._backed_up else _NO_BACKUP
         while True:
-            t_before = ls_f[LS_T]
-            steps_before = int(stats[SS_STEPS] + stats[SS_REJECTED])
+            # .item(): Python numbers, cheaper than numpy's scalars for a per-cycle caller
+            t_before = ls_f.item(LS_T)
+            steps_before = stats.item(SS_STEPS) + stats.item(SS_REJECTED)
             if max_steps - steps_before < STEP_BUDGET:
                 cfg = cfg._replace(step_budget=max(max_steps - steps_before + 1, 1))
-            args = (self._state, self._end, t_end, cfg, self._ws, out)
-            if advance is None:
+                if flat is not None and not self._backed_up:
+                    self._loop_state()  # the call below does not back up
+                    self._backed_up = True
+                flat = None  # its configuration has the whole budget
+            if flat is not None:
+                self._backed_up = True  # the compiled call copies first
+                status, n_out, n_ev = flat[2](flat[3], backup, t_end, flat[6], flat[7],
+                                              flat[8], flat[5])  # fmt: skip
+                backup = _NO_BACKUP
+            elif advance is None:
+                args = (self._state, self._end, t_end, cfg, self._ws, out)
                 status, n_out, n_ev = core.advance(*args)
                 advance = core.typed_entry("advance", args)
                 if advance is not None:
                     self._typed[sampling] = advance
             else:
-                status, n_out, n_ev = advance(*args)
-            if n_ev and (self._record or ev_t[n_ev - 1] > t_end):
+                status, n_out, n_ev = advance(self._state, self._end, t_end, cfg, self._ws, out)
+            if n_ev and (self._record or ev_t.item(n_ev - 1) > t_end):
                 self._take_events(n_ev, t_end)  # counted now: memory stays bounded
             if n_out and sampler is not None:
                 sampler.take(n_out)
@@ -736,9 +802,10 @@ class Stepper:
             if owned:
                 meter.close()
 
-    def _loop_state(self) -> tuple:
+    def _loop_state(self, copy: bool = True) -> tuple:
         """Copies of everything :meth:`advance_to` changes (for :meth:`_put_loop_state`),
-        into buffers kept with the workspace (a per-cycle caller pays a few microseconds)."""
+        into buffers kept with the workspace (without ``copy``: the buffers, which the
+        compiled call of :meth:`_flat_call` fills)."""
         backup = self.__dict__.get("_backup")
         if backup is None or backup[0] is not self._ws:
             ws = self._ws
@@ -748,14 +815,16 @@ class Stepper:
                       ws.ev.starts, *free]  # fmt: skip
             backup = (ws, [(a, np.empty_like(a)) for a in arrays])
             self._backup = backup
-        for target, copy in backup[1]:
-            copy[...] = target
+        if copy:
+            for target, kept in backup[1]:
+                kept[...] = target
         return backup[1], self._t, self._pending, self._n_recorded, len(self._recorded)
 
-    def _put_loop_state(self, saved: tuple) -> None:
+    def _put_loop_state(self, saved: tuple, arrays: bool = True) -> None:
         pairs, self._t, self._pending, self._n_recorded, n_blocks = saved
-        for target, copy in pairs:
-            target[...] = copy
+        if arrays:
+            for target, kept in pairs:
+                target[...] = kept
         del self._recorded[n_blocks:]
 
     def _check_cost(self, duration: float) -> None:
@@ -933,19 +1002,28 @@ class Stepper:
         drive's ellipse ratio, frequency and phase), without building a drive object: the
         fast path for a controller that changes the drive every cycle.  The same values
         again change nothing (no restart)."""
-        drive = self._problem.drive
-        drive.require(STEERABLE, "set_elliptical")
         n = self.layout.n_actuators
         try:
-            th = np.asarray(directions_deg, dtype=np.float64).reshape(-1)
-            amp = np.asarray(amplitudes, dtype=np.float64).reshape(-1)
+            # C-contiguous vectors: the compiled update is called for exactly those types
+            th = np.ascontiguousarray(directions_deg, dtype=np.float64)
+            if th.ndim != 1:
+                th = th.reshape(-1)
+            if type(amplitudes) is float:  # one amplitude for all: no array to make
+                amp = self._one_amplitude
+                amp[0] = amplitudes
+            else:
+                amp = np.ascontiguousarray(amplitudes, dtype=np.float64)
+                if amp.ndim != 1:
+                    amp = amp.reshape(-1)
         except (TypeError, ValueError):
             raise ParameterError("directions, amplitudes: must be numbers") from None
         if th.size != n:
             raise ParameterError(f"directions: expected {n} angles, got {th.size}")
         if amp.size != n and amp.size != 1:
             raise ParameterError(f"amplitudes: expected {n} values, got {amp.size}")
-        if self._basis is None:
+        if self._basis is None:  # the first call for this drive
+            drive = self._problem.drive
+            drive.require(STEERABLE, "set_elliptical")
             self._basis = np.stack(_lateral_basis(self._problem.parameters))
             self._ratio = np.ascontiguousarray(drive.ellipse_ratios, dtype=np.float64)
             ph = np.radians(np.asarray(drive.phases_deg, dtype=np.float64))
@@ -953,21 +1031,37 @@ class Stepper:
             self._sph = np.sin(ph)
             self._last_elliptical = np.full((2, n), np.nan)
         last = self._last_elliptical
-        changed = update_elliptical(th, amp, last, self._basis, self._ratio, self._cph,
-                                    self._sph, self._DP, _hd_offset(n), self._ws.ff.h_sin,
-                                    self._ws.ff.h_cos)  # fmt: skip
+        steer = self._steer
+        stale = steer is None or steer[0] is not last or steer[1] is not self._DP
+        if stale or steer[2] is not self._ws:
+            steer = self._steer_call(th, amp)
+        changed = steer[3](th, amp, *steer[4])
         if changed < 0:
             raise ParameterError("directions, amplitudes: must be finite, amplitudes >= 0")
         if changed == 0:
             return
-        self._elliptical = (last[0].copy(), last[1].copy())
+        self._elliptical = last  # its values: read (and copied) by _sync_drive
         self._restart()
+
+    def _steer_call(self, th: np.ndarray, amp: np.ndarray) -> tuple:
+        """``(last, DP, workspace, update_elliptical compiled, its other arguments)`` for
+        :meth:`set_elliptical`: the compiled function called without numba's dispatch,
+        which would type its eleven arguments on every call."""
+        ws = self._ws
+        n = self.layout.n_actuators
+        rest = (self._last_elliptical, self._basis, self._ratio, self._cph, self._sph,
+                self._DP, _hd_offset(n), ws.ff.h_sin, ws.ff.h_cos)  # fmt: skip
+        sig = tuple(numba.typeof(a) for a in (th, amp, *rest))
+        update_elliptical.compile(sig)
+        self._steer = (self._last_elliptical, self._DP, ws,
+                       update_elliptical.overloads[sig].entry_point, rest)  # fmt: skip
+        return self._steer
 
     def _sync_drive(self) -> None:
         """Make the problem's drive object match what :meth:`set_elliptical` set."""
         if self._elliptical is None:
             return
-        th, amp = self._elliptical
+        th, amp = self._elliptical[0].copy(), self._elliptical[1].copy()
         self._elliptical = None
         drive = self._problem.drive.steered(tuple(th.tolist()), tuple(amp.tolist()))  # type: ignore[union-attr]
         self._problem = self._problem.replace(drive=drive)

@@ -82,8 +82,9 @@ def problem_for(name: str):
 
 
 def _warm_one(name: str, loop: bool = True) -> WarmResult:
-    """Run one period of the shape's problem in this process (compiling the loop and its
-    model), or with ``loop=False`` compile (or load) its model alone."""
+    """Run two periods of the shape's problem in this process, a call each (compiling the
+    loop, its per-cycle entry and the model), or with ``loop=False`` compile (or load) its
+    model alone."""
     from frictionstage.engine.core import build, config_for
     from frictionstage.stepping import Stepper
 
@@ -91,7 +92,10 @@ def _warm_one(name: str, loop: bool = True) -> WarmResult:
     try:
         problem = problem_for(name)
         if loop:
-            Stepper(problem).advance(problem.period)
+            # two calls of a cycle each: the second takes (and compiles) the per-cycle entry
+            stepper = Stepper(problem)
+            stepper.advance_cycles(1)
+            stepper.advance_cycles(1)
         else:
             params, model = problem.parameters, problem.model
             config = config_for(params, model, problem.drive.compiled(params), problem.solver)

@@ -149,6 +149,9 @@ TEMPLATE_MODULES = {
         "_end_from_step",
         "free_flight_phase",
         "advance",
+        "_unflatten",
+        "_config_from",
+        "advance_flat",
         "evaluate_rhs",
     ),
 }
@@ -187,9 +190,10 @@ UNIVERSAL = (
     "error_norm",
 )
 
-#: The loop's entry point: compiled once for every shape (its phases inlined into it, the
-#: :data:`UNIVERSAL` templates linked in) and cached on disk.
-ENTRY_POINTS = ("advance",)
+#: The loop's entry points, compiled once for every shape and cached on disk: the loop
+#: (its phases inlined into it, the :data:`UNIVERSAL` templates linked in), and the same
+#: loop called on one table of its arrays (which calls it by address).
+ENTRY_POINTS = ("advance", "advance_flat")
 
 #: The general model's event functions: shape-independent, called by the loop through the
 #: addresses in its shape, so compiled (and cached) only when a shape first needs them:
@@ -243,6 +247,8 @@ INLINED = (
     "switch_modes",
     "_finish",
     "_end_from_step",
+    "_unflatten",
+    "_config_from",
     "reset_law_states",
     "model_context",
     "stage_input",
@@ -359,12 +365,14 @@ class Core:
     #: came from numba's disk cache), and spent loading them from that cache.
     compile_s: float = 0.0
     load_s: float = 0.0
-    #: what this core has announced compiling ("loop", "model": :data:`compile_notice`)
+    #: what this core has announced compiling (an entry point's name, or "model":
+    #: :data:`compile_notice`)
     announced: set = field(default_factory=set)
     _addresses: dict = field(default_factory=dict)
 
     def __post_init__(self) -> None:
         self.advance = _Entry(self, "advance")
+        self.advance_flat = _Entry(self, "advance_flat")
         self.evaluate_rhs = _Entry(self, "evaluate_rhs")
 
     @property
@@ -463,6 +471,29 @@ class Core:
         cres = fn.overloads.get(sig)
         return None if cres is None else cres.entry_point
 
+    def flat_entry(self, args: tuple) -> Callable[..., Any]:
+        """:func:`~frictionstage.engine.integrate.advance_flat` loaded (or compiled) for
+        the types of ``args`` ``(table, backup, t_end, config table, floats, ints,
+        address)``, called without
+        numba's dispatch (as :meth:`typed_entry`)."""
+        fn = self.functions["advance_flat"]
+        sig = tuple(numba.typeof(a) for a in args)
+        self._timed("advance_flat", {fn}, lambda: fn.compile(sig))
+        return fn.overloads[sig].entry_point
+
+    def loop_address(self, args: tuple) -> int | None:
+        """The machine address of the loop compiled for the types of ``args`` (as
+        :meth:`typed_entry`), which :func:`~frictionstage.engine.integrate.advance_flat`
+        calls, or None if it is not loaded for those types."""
+        try:
+            sig = tuple(numba.typeof(a) for a in args)
+        except ValueError:
+            return None
+        cres = self.functions["advance"].overloads.get(sig)
+        if cres is None:
+            return None
+        return int(cres.library.get_pointer_to_function(cres.fndesc.llvm_func_name))
+
     def _with_runtime(self) -> None:
         """Rebuild this core's kernels with numba's runtime (a kernel creates arrays)."""
         self.functions = _build(self.config, runtime=True).functions
@@ -491,6 +522,11 @@ def _default_compile_notice(core: Core, name: str) -> None:
         what = (
             "the simulation loop; this happens once for every configuration and takes "
             "about 20 s of CPU"
+        )
+    elif name == "advance_flat":
+        what = (
+            "the stepping interface's entry into the loop; this happens once for every "
+            "configuration and takes a few seconds of CPU"
         )
     else:
         what = (
@@ -525,7 +561,7 @@ class _CompileWatch(numba.core.event.Listener):
         data = event.data or {}
         if data.get("dispatcher") in self.dispatchers and not self.compiled:
             self.compiled = True
-            kind = "loop" if self.name == "advance" else "model"
+            kind = self.name if self.name in ENTRY_POINTS else "model"
             if compile_notice is not None and kind not in self.core.announced:
                 self.core.announced.add(kind)
                 compile_notice(self.core, self.name)

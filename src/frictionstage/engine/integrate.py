@@ -65,12 +65,28 @@ from frictionstage.engine.events import (
     switch_modes,
 )
 from frictionstage.engine.freeflight import (
+    FreeFlightWork,
     free_prepare,
     free_scan,
     free_state,
     make_free_flight_work,
 )
-from frictionstage.engine.kernels import make_rhs_work, rhs_call
+from frictionstage.engine.kernels import (
+    AT_B1,
+    AT_C1,
+    AT_C2,
+    AT_F1,
+    AT_F2,
+    AT_F3,
+    AT_I1,
+    AT_I2,
+    CALL_ADVANCE,
+    TABLE_COLUMNS,
+    Shape,
+    make_rhs_work,
+    rhs_call,
+    table_row,
+)
 from frictionstage.engine.layout import (
     EV_CONTACT_START,
     MODE_FREE,
@@ -96,6 +112,9 @@ __all__ = [
     "End",
     "Output",
     "make_workspace",
+    "flat_table",
+    "flat_config",
+    "backup_table",
     "LOOP_FLOATS",
     "LOOP_INTS",
 ]
@@ -581,6 +600,133 @@ def advance(state, end, t_end, cfg, ws, out):  # pragma: no cover - compiled
     ls_i[LI_REJECTED] = 1 if step_rejected else 0
     ls_i[LI_AFTER_START] = 1 if after_start else 0
     return status, n_out, n_ev
+
+
+# ---------------------------------------------------------------------------- one table
+def flat_table(state, end, ws, out) -> np.ndarray:
+    """The address table (:func:`~frictionstage.engine.kernels.array_at` rows) of every
+    array of a call's :data:`State`, :data:`End`, :data:`Workspace` and :data:`Output`, in
+    the order of their fields, which :func:`_unflatten` reads: what :func:`advance_flat`
+    takes instead of the tuples.  The arrays must stay alive and in place while the table
+    is used."""
+    leaves: list[np.ndarray] = []
+
+    def walk(x) -> None:
+        if isinstance(x, tuple):
+            for v in x:
+                walk(v)
+        else:
+            leaves.append(x)
+
+    walk((state, end, ws, out))
+    kinds = [f"{a.dtype.kind}{a.dtype.itemsize}/{a.ndim}" for a in leaves]
+    if kinds != FLAT_ROWS:
+        raise ValueError(f"the arrays are not those _unflatten reads: {kinds}")
+    return np.array([table_row(a) for a in leaves], dtype=np.int64).reshape(-1)
+
+
+#: What :func:`_unflatten` reads from each row: numpy's kind of number, its size in bytes
+#: and the dimensions (``f8/1``: a vector of float64).
+FLAT_ROWS = (
+    "f8/1 f8/1 i8/1 f8/1 i8/1 "  # State, End
+    "f8/2 f8/1 f8/1 f8/2 f8/1 f8/1 f8/1 "  # RkWork
+    "b1/1 f8/1 f8/1 f8/2 f8/2 i8/1 f8/2 f8/1 i8/1 "  # EventWork
+    "f8/1 "  # the right-hand side's buffer
+    "f8/3 f8/3 f8/2 f8/1 c16/1 c16/2 c16/2 c16/2 c16/2 f8/1 f8/1 f8/1 "  # free flight
+    "c16/1 c16/1 c16/1 c16/2 c16/2 f8/1 f8/1 f8/1 f8/1 f8/1 f8/1 c16/1 c16/1 f8/1 "
+    "f8/1 i8/1 f8/1 i8/1 "  # LastStep, the loop's scalars
+    "f8/1 f8/2 i8/2 f8/1 i8/1 i8/1 i8/1"  # Output
+).split()
+
+
+#: The :data:`LoopConfig` members that :func:`flat_config` puts into a float array and
+#: into an int array (the arrays P, FP, DP and atol go into the address table; the
+#: :data:`~frictionstage.engine.kernels.Shape` follows the ints).
+CONFIG_FLOATS = ("rtol", "h_max", "simultaneity", "free_grid", "t0_samples", "dt_samples")
+CONFIG_INTS = ("sampling", "step_budget", "free_exact")
+
+
+def flat_config(cfg) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """A :data:`LoopConfig` as :func:`advance_flat` takes it: the address table of its
+    arrays, its floats and its whole numbers (flags as 0 or 1, then the shape's fields)."""
+    import numba
+
+    arrays = (cfg.P, cfg.FP, cfg.DP, cfg.atol)
+    table = np.array([table_row(a) for a in arrays], np.int64)
+    floats = np.array([getattr(cfg, k) for k in CONFIG_FLOATS], dtype=np.float64)
+    ints = np.array([int(getattr(cfg, k)) for k in CONFIG_INTS] + [int(v) for v in cfg.shape],
+                    dtype=np.int64)  # fmt: skip
+    # what _config_from makes of them, in Python: the loop must be compiled for its types
+    i = ints.tolist()
+    shape = Shape(*i[3:11], *(bool(v) for v in i[11:14]), *i[14:])
+    same = LoopConfig(*arrays, *floats.tolist(), bool(i[0]), i[1], bool(i[2]), shape)
+    if numba.typeof(same) != numba.typeof(cfg) or any(a.ndim != 1 for a in arrays):
+        raise ValueError(f"not the types _config_from makes: {numba.typeof(cfg)}")
+    return table.reshape(-1), floats, ints
+
+
+def _config_from(tab, cf, ci):  # pragma: no cover - compiled
+    """The :data:`LoopConfig` that :func:`flat_config` flattened."""
+    shape = Shape(ci[3], ci[4], ci[5], ci[6], ci[7], ci[8], ci[9], ci[10], ci[11] != 0,
+                  ci[12] != 0, ci[13] != 0, ci[14], ci[15], ci[16], ci[17], ci[18], ci[19],
+                  ci[20])  # fmt: skip
+    return LoopConfig(AT_F1(tab, 0), AT_F1(tab, 1), AT_F1(tab, 2), AT_F1(tab, 3), cf[0], cf[1],
+                      cf[2], cf[3], cf[4], cf[5], ci[0] != 0, ci[1], ci[2] != 0, shape)  # fmt: skip
+
+
+def backup_table(pairs) -> np.ndarray:
+    """The table of ``(array, its copy)`` pairs that :func:`advance_flat` copies before it
+    integrates: per pair, a row of each as 8-byte words."""
+    rows: list[list[int]] = []
+    for a, copy in pairs:
+        if a.nbytes % 8 or a.nbytes != copy.nbytes:
+            raise ValueError("backup arrays must be whole 8-byte words of one size")
+        for x in (a, copy):
+            rows.append(table_row(x.reshape(-1).view(np.int64)))
+    return np.array(rows, dtype=np.int64).reshape(-1)
+
+
+def _unflatten(tab):  # pragma: no cover - compiled
+    """The tuples :func:`flat_table` listed, as views of the arrays in its rows (one
+    numbered row each, in field order)."""
+    state = State(AT_F1(tab, 0), AT_F1(tab, 1), AT_I1(tab, 2))
+    end = End(AT_F1(tab, 3), AT_I1(tab, 4))
+    rk = RkWork(AT_F2(tab, 5), AT_F1(tab, 6), AT_F1(tab, 7), AT_F2(tab, 8), AT_F1(tab, 9),
+                AT_F1(tab, 10), AT_F1(tab, 11))  # fmt: skip
+    ev = EventWork(AT_B1(tab, 12), AT_F1(tab, 13), AT_F1(tab, 14), AT_F2(tab, 15),
+                   AT_F2(tab, 16), AT_I1(tab, 17), AT_F2(tab, 18), AT_F1(tab, 19),
+                   AT_I1(tab, 20))  # fmt: skip
+    rw = AT_F1(tab, 21)
+    ff = FreeFlightWork(
+        AT_F3(tab, 22), AT_F3(tab, 23), AT_F2(tab, 24), AT_F1(tab, 25),  # the harmonics
+        AT_C1(tab, 26), AT_C2(tab, 27), AT_C2(tab, 28), AT_C2(tab, 29), AT_C2(tab, 30),
+        AT_F1(tab, 31), AT_F1(tab, 32), AT_F1(tab, 33),  # zc, q, gc
+        AT_C1(tab, 34), AT_C1(tab, 35), AT_C1(tab, 36), AT_C2(tab, 37), AT_C2(tab, 38),
+        AT_F1(tab, 39), AT_F1(tab, 40), AT_F1(tab, 41), AT_F1(tab, 42),  # the scan
+        AT_F1(tab, 43), AT_F1(tab, 44), AT_C1(tab, 45), AT_C1(tab, 46),
+        AT_F1(tab, 47),  # y0
+    )  # fmt: skip
+    last = LastStep(AT_F1(tab, 48), AT_I1(tab, 49))
+    ws = Workspace(rk, ev, rw, ff, last, AT_F1(tab, 50), AT_I1(tab, 51))
+    out = Output(AT_F1(tab, 52), AT_F2(tab, 53), AT_I2(tab, 54), AT_F1(tab, 55),
+                 AT_I1(tab, 56), AT_I1(tab, 57), AT_I1(tab, 58))  # fmt: skip
+    return state, end, ws, out
+
+
+def advance_flat(tab, backup, t_end, ctab, cf, ci, address):  # pragma: no cover - compiled
+    """:func:`advance` (compiled, at ``address``) on the arrays of the table ``tab``
+    (:func:`flat_table`) and the configuration ``ctab, cf, ci`` (:func:`flat_config`), after
+    copying the pairs of ``backup`` (:func:`backup_table`; empty: none).  A caller that
+    calls once per drive cycle unboxes a few arrays here instead of some sixty arrays and
+    thirty numbers (about 5.5 us a call)."""
+    for k in range(backup.shape[0] // (2 * TABLE_COLUMNS)):
+        src = AT_I1(backup, 2 * k)
+        dst = AT_I1(backup, 2 * k + 1)
+        for i in range(src.shape[0]):
+            dst[i] = src[i]
+    state, end, ws, out = _unflatten(tab)
+    cfg = _config_from(ctab, cf, ci)
+    return CALL_ADVANCE(address, state, end, t_end, cfg, ws, out)
 
 
 def evaluate_rhs(t, y, mode, P, FP, DP, out, rw):  # pragma: no cover - compiled

@@ -45,6 +45,9 @@ __all__ = [
     "CONE_SIG",
     "SLIP_SIG",
     "caller",
+    "caller_of",
+    "array_at",
+    "table_row",
     "jit_address",
     "make_rhs_work",
     "rhs_views",
@@ -205,6 +208,33 @@ def jit_address(dispatcher: Any, sig: Any) -> int:
     return int(cres.library.get_pointer_to_function(cres.fndesc.llvm_func_name))
 
 
+def _direct_call(target: Any) -> Any:
+    """The code of a call, in numba's calling convention, of the compiled function of
+    signature ``target`` at the address that is the call's first argument."""
+
+    def codegen(context, builder, signature, values):  # pragma: no cover - compiled
+        fnty = context.call_conv.get_function_type(target.return_type, target.args)
+        ptr = builder.inttoptr(values[0], fnty.as_pointer())
+        status, res = context.call_conv.call_function(
+            builder, ptr, target.return_type, target.args, values[1:]
+        )
+        with cgutils.if_unlikely(builder, status.is_error):
+            context.call_conv.return_status_propagate(builder, status)
+        return res
+
+    return target.return_type(types.int64, *target.args), codegen
+
+
+def _call_intrinsic(typing: Any, n_args: int) -> Any:
+    """An intrinsic ``call(address, a0, ..., a{n_args-1})`` typed by ``typing(args)``."""
+    names = ", ".join(f"a{k}" for k in range(n_args))
+    scope: dict[str, Any] = {"_typing": typing}
+    exec(  # noqa: S102 - our own source: a function of n_args named arguments
+        f"def call(typingctx, addr, {names}):\n    return _typing(({names},))\n", scope
+    )
+    return intrinsic(scope["call"])
+
+
 def caller(sig: Any, n_args: int) -> Any:
     """An intrinsic ``call(address, a0, ..., a{n_args-1})`` that calls the compiled function
     at ``address`` (numba's calling convention) with signature ``sig`` (or the signature
@@ -219,29 +249,82 @@ def caller(sig: Any, n_args: int) -> Any:
     def typing(args: tuple) -> Any:
         if not found:
             found.append(sig() if callable(sig) else sig)
-        target = found[0]
+        return _direct_call(found[0])
 
-        def codegen(context, builder, signature, values):  # pragma: no cover - compiled
-            fnty = context.call_conv.get_function_type(target.return_type, target.args)
-            ptr = builder.inttoptr(values[0], fnty.as_pointer())
-            status, res = context.call_conv.call_function(
-                builder, ptr, target.return_type, target.args, values[1:]
+    return _call_intrinsic(typing, n_args)
+
+
+def caller_of(return_type: Any, n_args: int) -> Any:
+    """An intrinsic ``call(address, a0, ..., a{n_args-1})`` like :func:`caller`, for a
+    function returning ``return_type`` that takes exactly the types of the call's
+    arguments (the caller passes an address compiled for them)."""
+    return _call_intrinsic(lambda args: _direct_call(return_type(*args)), n_args)
+
+
+#: Columns of a row of an address table (:func:`array_at`): the data's address and up to
+#: three extents.
+TABLE_COLUMNS = 4
+
+
+def array_at(dtype: Any, ndim: int) -> Any:
+    """An intrinsic ``at(table, row)``: the C-contiguous ``ndim``-dimensional array of
+    ``dtype`` whose data address and extents are row ``row`` of the int64 array ``table``
+    (:data:`TABLE_COLUMNS` a row), without an owner: the caller keeps the array alive and
+    in place while the view is used.  A call into compiled code then unboxes one table
+    instead of every array (about 80 ns each)."""
+    aryty = types.Array(dtype, ndim, "C")
+
+    def at(typingctx, table, row):  # pragma: no cover - compiled
+        def codegen(context, builder, signature, args):
+            tab = make_array(signature.args[0])(context, builder, args[0])
+            first = builder.mul(
+                context.cast(builder, args[1], signature.args[1], types.intp),
+                context.get_constant(types.intp, TABLE_COLUMNS),
             )
-            with cgutils.if_unlikely(builder, status.is_error):
-                context.call_conv.return_status_propagate(builder, status)
-            return res
 
-        return target.return_type(types.int64, *target.args), codegen
+            def column(i):
+                at_i = builder.add(first, context.get_constant(types.intp, i))
+                return builder.load(builder.gep(tab.data, [at_i]))
 
-    names = ", ".join(f"a{k}" for k in range(n_args))
-    scope: dict[str, Any] = {"_typing": typing}
-    exec(  # noqa: S102 - our own source: a function of n_args named arguments
-        f"def call(typingctx, addr, {names}):\n    return _typing(({names},))\n", scope
-    )
-    return intrinsic(scope["call"])
+            data_type = context.get_data_type(dtype)
+            itemsize = context.get_constant(types.intp, context.get_abi_sizeof(data_type))
+            shape = [column(1 + d) for d in range(ndim)]
+            strides = [itemsize]
+            for n in reversed(shape[1:]):
+                strides.insert(0, builder.mul(strides[0], n))
+            out = make_array(aryty)(context, builder)
+            populate_array(out, data=builder.inttoptr(column(0), data_type.as_pointer()),
+                           shape=shape, strides=strides, itemsize=itemsize,
+                           meminfo=None)  # fmt: skip
+            return out._getvalue()
+
+        return aryty(table, row), codegen
+
+    at.__name__ = f"at_{dtype}_{ndim}d"
+    return intrinsic(at)
+
+
+def table_row(a: np.ndarray) -> list[int]:
+    """The :func:`array_at` row of the array ``a`` (C-contiguous, at most 3-D)."""
+    if not a.flags.c_contiguous or not a.flags.writeable or not a.flags.aligned or a.ndim > 3:
+        raise ValueError(f"not a writable aligned C-contiguous array of at most 3-D: {a!r}")
+    return [a.ctypes.data, *a.shape, *([0] * (TABLE_COLUMNS - 1 - a.ndim))]
+
+
+AT_F1 = array_at(types.float64, 1)
+AT_F2 = array_at(types.float64, 2)
+AT_F3 = array_at(types.float64, 3)
+AT_C1 = array_at(types.complex128, 1)
+AT_C2 = array_at(types.complex128, 2)
+AT_I1 = array_at(types.int64, 1)
+AT_I2 = array_at(types.int64, 2)
+AT_B1 = array_at(types.boolean, 1)
 
 
 CALL_RHS = caller(RHS_SIG, 8)
+#: The loop (:func:`~frictionstage.engine.integrate.advance`, returning its status and the
+#: samples and events it wrote) at an address compiled for the call's argument types.
+CALL_ADVANCE = caller_of(types.UniTuple(types.int64, 3), 6)
 CALL_GAP = caller(GAP_SIG, 4)
 CALL_CONE = caller(CONE_SIG, 4)
 CALL_SLIP = caller(SLIP_SIG, 3)

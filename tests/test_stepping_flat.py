@@ -1,0 +1,122 @@
+"""The per-cycle entry into the loop (one table of the stepper's arrays instead of numba's
+dispatch over its tuples): the same run to the last bit, a failed call undone, and the
+arrays it reads checked before it reads them."""
+
+import numpy as np
+import pytest
+
+from frictionstage import EllipticalDrive, Problem, Stepper
+from frictionstage.engine.integrate import flat_config, flat_table
+
+COMBINED = (75.0, 135.0, 15.0)
+
+
+@pytest.fixture
+def problem(thesis):
+    return Problem(parameters=thesis, drive=EllipticalDrive(COMBINED))
+
+
+def _dispatched(problem):
+    """A stepper that never takes the table entry (numba's dispatch on every call)."""
+    st = Stepper(problem, record_events=True)
+    st._flat_call = lambda: None
+    return st
+
+
+def _same(a, b):
+    np.testing.assert_array_equal(a.full_state, b.full_state)
+    np.testing.assert_array_equal(a.contact, b.contact)
+    assert a.statistics == b.statistics
+    for x, y in zip(a.event_arrays(), b.event_arrays(), strict=True):
+        np.testing.assert_array_equal(x, y)
+
+
+@pytest.mark.parametrize(
+    "change",
+    [
+        {},
+        {"model.friction": "lugre"},
+        {"model.friction": "stick-slip"},
+        {
+            "parameters.actuator_angles_deg": [0, 90, 180, 270],
+            "drive.directions_deg": [*COMBINED, 40.0],
+        },
+    ],  # fmt: skip
+    ids=["thesis", "lugre", "stick-slip", "four actuators"],
+)
+def test_per_cycle_calls_through_the_table_run_as_the_dispatched_ones(problem, change):
+    """Per-cycle calls (and a drive steered before each) give the same states, modes,
+    statistics and events, bit for bit, as calls through numba's dispatch."""
+    pb = problem.with_values(change)
+    fast, slow = Stepper(pb, record_events=True), _dispatched(pb)
+    n = len(pb.drive.directions_deg)
+    for k in range(12):
+        for st in (fast, slow):
+            if k >= 6:
+                st.set_elliptical([d + 0.5 * k for d in pb.drive.directions_deg], 150.0)
+            st.advance_cycles(1)
+    assert fast._flat is not None and slow._flat is None
+    assert len(fast.contact) == n
+    _same(fast, slow)
+
+
+def test_a_per_cycle_call_that_fails_after_the_loop_ran_is_undone(problem):
+    """An error after the compiled call has run (here while its events are booked) leaves
+    the stepper as before the call: the next calls run as on a stepper that never failed."""
+    st, twin = Stepper(problem, record_events=True), Stepper(problem, record_events=True)
+    for _ in range(3):
+        for s in (st, twin):
+            s.advance_cycles(1)
+    assert st._flat is not None
+
+    def fail(*args):
+        raise RuntimeError("booking failed")
+
+    st._take_events = fail
+    before, t = st.full_state, st.time
+    with pytest.raises(RuntimeError, match="booking failed"):
+        st.advance_cycles(1)
+    del st._take_events
+    np.testing.assert_array_equal(st.full_state, before)
+    assert st.time == t
+    for s in (st, twin):
+        s.advance_cycles(4)
+    _same(st, twin)
+
+
+def test_the_table_refuses_arrays_it_would_misread(problem):
+    """An array of another kind, or a configuration number of another type, is refused
+    before any compiled code reads it (the stepper then goes through numba's dispatch)."""
+    st = Stepper(problem)
+    st.advance_cycles(1)
+    flat_table(st._state, st._end, st._ws, st._out)  # the stepper's own: accepted
+    wrong = st._ws._replace(ls_i=st._ws.ls_i.astype(np.int32))
+    with pytest.raises(ValueError, match="not those"):
+        flat_table(st._state, st._end, wrong, st._out)
+    flat_config(st._cfg)
+    with pytest.raises(ValueError, match="not the types"):
+        flat_config(st._cfg._replace(sampling=1))
+    with pytest.raises(ValueError, match="C-contiguous"):
+        flat_table(st._state._replace(y=np.zeros(2 * st._y.size)[::2]), st._end, st._ws,
+                   st._out)  # fmt: skip
+
+
+def test_set_elliptical_takes_any_vector_of_numbers(problem):
+    """Directions as a strided view, a column, a tuple or a list, and amplitudes as a
+    float, a numpy scalar or a vector, steer the stage alike."""
+    runs = []
+    strided = np.array([75.0, 0.0, 130.0, 0.0, 20.0, 0.0])[::2]
+    for th, amp in [
+        (strided, 140.0),
+        (np.array([[75.0], [130.0], [20.0]]), np.float64(140.0)),
+        ((75.0, 130.0, 20.0), [140.0, 140.0, 140.0]),
+        ([75, 130, 20], np.full(3, 140.0)[::1]),
+    ]:
+        st = Stepper(problem)
+        st.advance_cycles(1)
+        st.set_elliptical(th, amp)
+        st.advance_cycles(2)
+        runs.append(st)
+    for st in runs[1:]:
+        _same(st, runs[0])
+    assert runs[0].drive.directions_deg == (75.0, 130.0, 20.0)
