@@ -89,16 +89,16 @@ def test_the_table_refuses_arrays_it_would_misread(problem):
     before any compiled code reads it (the stepper then goes through numba's dispatch)."""
     st = Stepper(problem)
     st.advance_cycles(1)
-    flat_table(st._state, st._end, st._ws, st._out)  # the stepper's own: accepted
+    flat_table(st._state, st._end, st._ws, st._out, st._cfg)  # the stepper's own
     wrong = st._ws._replace(ls_i=st._ws.ls_i.astype(np.int32))
     with pytest.raises(ValueError, match="not those"):
-        flat_table(st._state, st._end, wrong, st._out)
+        flat_table(st._state, st._end, wrong, st._out, st._cfg)
     flat_config(st._cfg)
     with pytest.raises(ValueError, match="not the types"):
         flat_config(st._cfg._replace(sampling=1))
     with pytest.raises(ValueError, match="C-contiguous"):
-        flat_table(st._state._replace(y=np.zeros(2 * st._y.size)[::2]), st._end, st._ws,
-                   st._out)  # fmt: skip
+        strided = st._state._replace(y=np.zeros(2 * st._y.size)[::2])
+        flat_table(strided, st._end, st._ws, st._out, st._cfg)
 
 
 def test_set_elliptical_takes_any_vector_of_numbers(problem):

@@ -687,7 +687,7 @@ class Stepper:
             saved = self._loop_state()
             self._backed_up = True
         else:
-            saved = (flat[9], self._t, self._pending, self._n_recorded, len(self._recorded))
+            saved = (flat[8], self._t, self._pending, self._n_recorded, len(self._recorded))
             self._backed_up = False
         try:
             self._advance_to(t_end, sampler, progress, flat)
@@ -698,8 +698,8 @@ class Stepper:
 
     def _flat_call(self) -> tuple | None:
         """``(workspace, configuration, advance_flat, the table of this stepper's arrays,
-        the backup table, the loop's address, the configuration's table, floats and ints,
-        the backup pairs)`` once the loop is loaded for this stepper's arrays, else None
+        the backup table, the loop's address, the configuration's floats and ints, the
+        backup pairs)`` once the loop is loaded for this stepper's arrays, else None
         (the first call goes through numba's dispatch, which loads the loop)."""
         if self._typed.get(False) is None:
             return None
@@ -709,14 +709,14 @@ class Stepper:
         if address is None:
             return None
         try:
-            table = flat_table(self._state, self._end, self._ws, self._out)
-            ctab, cf, ci = flat_config(cfg)
+            table = flat_table(self._state, self._end, self._ws, self._out, cfg)
+            cf, ci = flat_config(cfg)
         except ValueError:
             return None  # not the arrays the table reads: numba's dispatch types them
         pairs = self._loop_state(copy=False)[0]
         btable = backup_table(pairs)
-        fn = self._core.flat_entry((table, btable, self._t, ctab, cf, ci, address))
-        self._flat = (self._ws, cfg, fn, table, btable, address, ctab, cf, ci, pairs)
+        fn = self._core.flat_entry((table, btable, self._t, cf, ci, address))
+        self._flat = (self._ws, cfg, fn, table, btable, address, cf, ci, pairs)
         return self._flat
 
     def _advance_to(
@@ -767,8 +767,7 @@ class Stepper:
                 flat = None  # its configuration has the whole budget
             if flat is not None:
                 self._backed_up = True  # the compiled call copies first
-                status, n_out, n_ev = flat[2](flat[3], backup, t_end, flat[6], flat[7],
-                                              flat[8], flat[5])  # fmt: skip
+                status, n_out, n_ev = flat[2](flat[3], backup, t_end, flat[6], flat[7], flat[5])
                 backup = _NO_BACKUP
             elif advance is None:
                 args = (self._state, self._end, t_end, cfg, self._ws, out)

@@ -55,6 +55,18 @@ def start_cli(*args, slow=None):
     )  # fmt: skip
 
 
+def _signal_masks(pid):
+    """The blocked, ignored and caught signal masks of every thread of ``pid``."""
+    out = {}
+    try:
+        for task in Path(f"/proc/{pid}/task").iterdir():
+            lines = (task / "status").read_text().splitlines()
+            out[task.name] = [x for x in lines if x.startswith(("SigBlk", "SigIgn", "SigCgt"))]
+    except OSError as exc:
+        return f"unreadable: {exc}"
+    return out
+
+
 def wait_for(predicate, timeout, what, proc=None):
     deadline = time.monotonic() + timeout
     while time.monotonic() < deadline:
@@ -326,12 +338,13 @@ def test_ctrl_c_keeps_what_is_finished_and_the_same_command_resumes(tmp_path, sc
     try:
         wait_for(lambda: cases_ok(tmp_path / "s") >= 4, 90, "first results", p)
         family = psutil.Process(p.pid).children(recursive=True)
+        masks = _signal_masks(p.pid)  # what the driver does with SIGINT, if it is ignored
         os.killpg(p.pid, signal.SIGINT)  # as Ctrl-C in a terminal
         out, err = p.communicate(timeout=60)
     finally:
         if p.poll() is None:
             os.killpg(p.pid, signal.SIGKILL)
-    assert p.returncode == 130, err
+    assert p.returncode == 130, f"{err}\ndriver's signal masks when interrupted: {masks}"
     assert "run the same command again to resume" in err
     assert "Traceback" not in err
     assert not gone(family), "processes left behind"

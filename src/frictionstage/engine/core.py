@@ -473,8 +473,8 @@ class Core:
 
     def flat_entry(self, args: tuple) -> Callable[..., Any]:
         """:func:`~frictionstage.engine.integrate.advance_flat` loaded (or compiled) for
-        the types of ``args`` ``(table, backup, t_end, config table, floats, ints,
-        address)``, called without
+        the types of ``args`` ``(table, backup, t_end, floats, ints, address)``, called
+        without
         numba's dispatch (as :meth:`typed_entry`)."""
         fn = self.functions["advance_flat"]
         sig = tuple(numba.typeof(a) for a in args)

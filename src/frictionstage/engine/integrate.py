@@ -603,12 +603,13 @@ def advance(state, end, t_end, cfg, ws, out):  # pragma: no cover - compiled
 
 
 # ---------------------------------------------------------------------------- one table
-def flat_table(state, end, ws, out) -> np.ndarray:
+def flat_table(state, end, ws, out, cfg) -> np.ndarray:
     """The address table (:func:`~frictionstage.engine.kernels.array_at` rows) of every
     array of a call's :data:`State`, :data:`End`, :data:`Workspace` and :data:`Output`, in
-    the order of their fields, which :func:`_unflatten` reads: what :func:`advance_flat`
-    takes instead of the tuples.  The arrays must stay alive and in place while the table
-    is used."""
+    the order of their fields, which :func:`_unflatten` reads, then of the arrays of its
+    :data:`LoopConfig` (``P``, ``FP``, ``DP``, ``atol``): what :func:`advance_flat` takes
+    instead of the tuples.  The arrays must stay alive and in place while the table is
+    used."""
     leaves: list[np.ndarray] = []
 
     def walk(x) -> None:
@@ -618,7 +619,7 @@ def flat_table(state, end, ws, out) -> np.ndarray:
         else:
             leaves.append(x)
 
-    walk((state, end, ws, out))
+    walk((state, end, ws, out, (cfg.P, cfg.FP, cfg.DP, cfg.atol)))
     kinds = [f"{a.dtype.kind}{a.dtype.itemsize}/{a.ndim}" for a in leaves]
     if kinds != FLAT_ROWS:
         raise ValueError(f"the arrays are not those _unflatten reads: {kinds}")
@@ -635,24 +636,25 @@ FLAT_ROWS = (
     "f8/3 f8/3 f8/2 f8/1 c16/1 c16/2 c16/2 c16/2 c16/2 f8/1 f8/1 f8/1 "  # free flight
     "c16/1 c16/1 c16/1 c16/2 c16/2 f8/1 f8/1 f8/1 f8/1 f8/1 f8/1 c16/1 c16/1 f8/1 "
     "f8/1 i8/1 f8/1 i8/1 "  # LastStep, the loop's scalars
-    "f8/1 f8/2 i8/2 f8/1 i8/1 i8/1 i8/1"  # Output
+    "f8/1 f8/2 i8/2 f8/1 i8/1 i8/1 i8/1 "  # Output
+    "f8/1 f8/1 f8/1 f8/1"  # the configuration's P, FP, DP, atol (from CONFIG_ROW on)
 ).split()
+CONFIG_ROW = 59
 
 
 #: The :data:`LoopConfig` members that :func:`flat_config` puts into a float array and
-#: into an int array (the arrays P, FP, DP and atol go into the address table; the
+#: into an int array (its arrays are in the address table, :func:`flat_table`; the
 #: :data:`~frictionstage.engine.kernels.Shape` follows the ints).
 CONFIG_FLOATS = ("rtol", "h_max", "simultaneity", "free_grid", "t0_samples", "dt_samples")
 CONFIG_INTS = ("sampling", "step_budget", "free_exact")
 
 
-def flat_config(cfg) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """A :data:`LoopConfig` as :func:`advance_flat` takes it: the address table of its
-    arrays, its floats and its whole numbers (flags as 0 or 1, then the shape's fields)."""
+def flat_config(cfg) -> tuple[np.ndarray, np.ndarray]:
+    """The numbers of a :data:`LoopConfig` as :func:`advance_flat` takes them: its floats
+    and its whole numbers (flags as 0 or 1, then the shape's fields)."""
     import numba
 
     arrays = (cfg.P, cfg.FP, cfg.DP, cfg.atol)
-    table = np.array([table_row(a) for a in arrays], np.int64)
     floats = np.array([getattr(cfg, k) for k in CONFIG_FLOATS], dtype=np.float64)
     ints = np.array([int(getattr(cfg, k)) for k in CONFIG_INTS] + [int(v) for v in cfg.shape],
                     dtype=np.int64)  # fmt: skip
@@ -660,18 +662,20 @@ def flat_config(cfg) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     i = ints.tolist()
     shape = Shape(*i[3:11], *(bool(v) for v in i[11:14]), *i[14:])
     same = LoopConfig(*arrays, *floats.tolist(), bool(i[0]), i[1], bool(i[2]), shape)
-    if numba.typeof(same) != numba.typeof(cfg) or any(a.ndim != 1 for a in arrays):
+    if numba.typeof(same) != numba.typeof(cfg):
         raise ValueError(f"not the types _config_from makes: {numba.typeof(cfg)}")
-    return table.reshape(-1), floats, ints
+    return floats, ints
 
 
 def _config_from(tab, cf, ci):  # pragma: no cover - compiled
-    """The :data:`LoopConfig` that :func:`flat_config` flattened."""
+    """The :data:`LoopConfig` that :func:`flat_table` and :func:`flat_config` flattened."""
     shape = Shape(ci[3], ci[4], ci[5], ci[6], ci[7], ci[8], ci[9], ci[10], ci[11] != 0,
                   ci[12] != 0, ci[13] != 0, ci[14], ci[15], ci[16], ci[17], ci[18], ci[19],
                   ci[20])  # fmt: skip
-    return LoopConfig(AT_F1(tab, 0), AT_F1(tab, 1), AT_F1(tab, 2), AT_F1(tab, 3), cf[0], cf[1],
-                      cf[2], cf[3], cf[4], cf[5], ci[0] != 0, ci[1], ci[2] != 0, shape)  # fmt: skip
+    r = CONFIG_ROW
+    return LoopConfig(AT_F1(tab, r), AT_F1(tab, r + 1), AT_F1(tab, r + 2), AT_F1(tab, r + 3),
+                      cf[0], cf[1], cf[2], cf[3], cf[4], cf[5], ci[0] != 0, ci[1], ci[2] != 0,
+                      shape)  # fmt: skip
 
 
 def backup_table(pairs) -> np.ndarray:
@@ -713,9 +717,9 @@ def _unflatten(tab):  # pragma: no cover - compiled
     return state, end, ws, out
 
 
-def advance_flat(tab, backup, t_end, ctab, cf, ci, address):  # pragma: no cover - compiled
+def advance_flat(tab, backup, t_end, cf, ci, address):  # pragma: no cover - compiled
     """:func:`advance` (compiled, at ``address``) on the arrays of the table ``tab``
-    (:func:`flat_table`) and the configuration ``ctab, cf, ci`` (:func:`flat_config`), after
+    (:func:`flat_table`) and the configuration's numbers ``cf, ci`` (:func:`flat_config`), after
     copying the pairs of ``backup`` (:func:`backup_table`; empty: none).  A caller that
     calls once per drive cycle unboxes a few arrays here instead of some sixty arrays and
     thirty numbers (about 5.5 us a call)."""
@@ -725,7 +729,7 @@ def advance_flat(tab, backup, t_end, ctab, cf, ci, address):  # pragma: no cover
         for i in range(src.shape[0]):
             dst[i] = src[i]
     state, end, ws, out = _unflatten(tab)
-    cfg = _config_from(ctab, cf, ci)
+    cfg = _config_from(tab, cf, ci)
     return CALL_ADVANCE(address, state, end, t_end, cfg, ws, out)
 
 
