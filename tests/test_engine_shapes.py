@@ -13,6 +13,7 @@ import pytest
 
 from frictionstage import (
     FRICTION_LAWS,
+    DCDrive,
     EllipticalDrive,
     HarmonicDrive,
     Problem,
@@ -120,6 +121,12 @@ def test_one_compiled_loop_runs_every_shape(problem):
     four = {"parameters.actuator_angles_deg": [0, 90, 180, 270],
             "drive.directions_deg": [*COMBINED, 40.0]}  # fmt: skip
     problems = [problem.with_values(c) for c in [*changes, four]]
+    # and every kind of drive (their free-flight buffers are the loop's arrays too)
+    dc = DCDrive((0.0, 0.0, 0.0), lateral_amplitude=20.0, frequency=20.0)
+    problems += [
+        problem.with_values({"model.friction": "stick-slip"}).replace(drive=dc),
+        problem.replace(drive=_as_harmonic(problem)),
+    ]
     steppers = [Stepper(p) for p in problems]
     for s in steppers:
         s.advance(2 * problem.period)
@@ -130,7 +137,7 @@ def test_one_compiled_loop_runs_every_shape(problem):
         for s in steppers
     }
     assert len(types) == 1
-    fast, lugre, stick, exact, preload, n4 = (s._core for s in steppers)
+    fast, lugre, stick, exact, preload, n4 = (s._core for s in steppers[:6])
     assert lugre is stick is exact
     assert len({id(fast), id(lugre), id(preload), id(n4)}) == 4
     # the shape the loop reads is the run's: its layout and its law's stick phase

@@ -88,11 +88,13 @@ def make_free_flight_work(n_actuators: int, harmonic=None, n_states: int = 1) ->
     model of ``n_states`` states."""
     na = n_actuators
     if harmonic is not None:
-        # writable copies: a stepper changes them with the drive
-        h_sin = np.array(harmonic.sin_amplitude, dtype=np.float64)
-        h_cos = np.array(harmonic.cos_amplitude, dtype=np.float64)
-        h_off = np.array(harmonic.offset, dtype=np.float64)
-        h_w = np.array(harmonic.angular_frequency, dtype=np.float64)
+        # writable C-ordered copies: a stepper changes them with the drive, and the loop is
+        # compiled for C-ordered arrays (a DC drive's offsets come transposed: in their own
+        # order they made numba compile the whole loop once more)
+        h_sin = np.array(harmonic.sin_amplitude, dtype=np.float64, order="C")
+        h_cos = np.array(harmonic.cos_amplitude, dtype=np.float64, order="C")
+        h_off = np.array(harmonic.offset, dtype=np.float64, order="C")
+        h_w = np.array(harmonic.angular_frequency, dtype=np.float64, order="C")
     else:
         h_sin = np.zeros((na, 3, 1))
         h_cos = np.zeros((na, 3, 1))
