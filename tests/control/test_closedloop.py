@@ -71,7 +71,14 @@ PLANT_CASES = {
 }
 
 
-@pytest.mark.parametrize("case", list(PLANT_CASES))
+#: The long cases (15-25 s each: a re-fit of the model on the way), run with ``-m slow``.
+_LONG_PLANT_CASES = ("all four low together", "LuGre friction")
+
+
+@pytest.mark.parametrize(
+    "case",
+    [pytest.param(c, marks=pytest.mark.slow) if c in _LONG_PLANT_CASES else c for c in PLANT_CASES],
+)
 def test_standard_move_with_a_plant_unlike_the_model(thesis_problem, case):
     """The controller keeps the thesis model; only the plant differs."""
     plant = thesis_problem.with_values(PLANT_CASES[case])
@@ -103,6 +110,7 @@ def test_standard_move_on_light_bearings(thesis_problem):
     assert s["controller"]["coasting_model"] is True
 
 
+@pytest.mark.slow  # 15-20 s each
 @pytest.mark.parametrize("load", [(0.1, 0.0, 0.0), (0.5, 0.3, 0.01)])
 def test_standard_move_against_a_constant_load(thesis_problem, load):
     """A load the controller's model does not know drifts the stage a window a cycle or

@@ -194,6 +194,7 @@ def test_analyze_prints_report():
     assert "Traceback" not in r.stderr
 
 
+@pytest.mark.slow  # 15-20 s
 def test_analyze_voltages_reports_ranks_for_the_given_drive(tmp_path):
     r = run("analyze", "--voltages", "--directions", "75", "135", "15", "--no-cycle-maps")
     assert r.returncode == 0, r.stderr

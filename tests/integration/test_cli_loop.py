@@ -18,6 +18,7 @@ def summary(out):
     return json.loads((out / "summary.json").read_text())
 
 
+@pytest.mark.slow  # 15-20 s
 def test_plant_flags_change_the_plant_only(tmp_path):
     out = tmp_path / "m"
     r = run(
@@ -123,6 +124,7 @@ def test_bad_input_one_line(tmp_path, args, field):
     assert not out.exists()
 
 
+@pytest.mark.slow  # 15-20 s
 def test_track_says_when_the_reduced_model_is_weak(tmp_path):
     """At the thesis's section-4.1 gap of 1 um the controller's reduced model predicts the
     fine motion with percent-level errors: track says so, and what it limits; at the

@@ -327,7 +327,8 @@ def test_killed_worker_loses_nothing_and_its_case_is_retried(tmp_path):
     assert f"worker process {victim.pid} was killed by SIGKILL while running case" in err
 
 
-@pytest.mark.parametrize("scheduler", ["local", pytest.param("dask-local", marks=pytest.mark.slow)])
+@pytest.mark.slow  # about 40 s: a study long enough that a loaded machine interrupts it
+@pytest.mark.parametrize("scheduler", ["local", "dask-local"])
 def test_ctrl_c_keeps_what_is_finished_and_the_same_command_resumes(tmp_path, scheduler):
     n = 48
     path = study_file(tmp_path, cases=n)
