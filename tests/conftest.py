@@ -26,29 +26,11 @@ def case(request):
     return request.param, EllipticalDrive(THESIS_CASES[request.param])
 
 
-def _byte_compile_package():
-    """Where Python is told not to write bytecode (``PYTHONDONTWRITEBYTECODE``, as on CI
-    machines), compile the package's modules once: the suite's hundreds of processes (its
-    workers, command-line runs, study workers) would otherwise each compile the modules
-    they import from source (0.1-0.3 s a process, tens of seconds in all), as an editable
-    install's sources have no bytecode from pip."""
-    if not sys.dont_write_bytecode:
-        return  # Python writes it itself, at the first import
-    import compileall
-
-    import frictionstage
-
-    compileall.compile_dir(Path(frictionstage.__file__).parent, quiet=1)
-
-
 def pytest_configure(config):
     """A parallel session (pytest-xdist, ``-n``) first compiles the package's core shapes,
     several at once (``frictionstage warmup``), so that its workers load them from the
     disk cache instead of each compiling the same ones."""
-    if os.environ.get("PYTEST_XDIST_WORKER"):
-        return
-    _byte_compile_package()
-    if os.environ.get("FRICTIONSTAGE_NO_WARMUP"):
+    if os.environ.get("PYTEST_XDIST_WORKER") or os.environ.get("FRICTIONSTAGE_NO_WARMUP"):
         return
     workers = getattr(config.option, "numprocesses", None)
     if not workers or config.option.collectonly:
