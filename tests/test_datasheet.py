@@ -165,6 +165,7 @@ def test_element_current_and_reactive_power_of_a_sinusoidal_drive(thesis):
     assert double["peak_element_voltage_V"] == got["peak_element_voltage_V"]
 
 
+@pytest.mark.slow  # 12-21 s: the whole datasheet from the command line
 def test_command_line_writes_the_datasheet(tmp_path):
     out = tmp_path / "sheet"
     args = ["datasheet", "--directions", "4", "--loads", "4", "--settle-cycles", "4",

@@ -8,6 +8,7 @@ import sys
 from pathlib import Path
 
 import numpy as np
+import pytest
 
 EXAMPLE = Path(__file__).resolve().parents[2] / "examples" / "identification"
 HIDDEN = {
@@ -38,6 +39,7 @@ def test_make_data_makes_the_committed_measurements(tmp_path):
             assert np.allclose(made[col], committed[col], rtol=1e-9, atol=1e-18), (name, col)
 
 
+@pytest.mark.slow  # 14-23 s: the documented fit, run in full
 def test_the_documented_fit_recovers_the_hidden_stage(tmp_path):
     out = tmp_path / "fit"
     cmd = [sys.executable, "-m", "frictionstage", "fit", str(EXAMPLE / "experiments.toml"),

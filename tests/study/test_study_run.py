@@ -244,6 +244,7 @@ def test_same_command_again_reuses_and_other_study_is_refused(issue_stores, tmp_
 
 
 # ---------------------------------------------------------------------------- faults, local
+@pytest.mark.slow  # 10-25 s: workers killed and restarted
 def test_case_that_kills_its_worker_fails_and_the_study_goes_on(tmp_path):
     path = study_file(tmp_path, cases=6, hook="kill_poisoned")
     text = path.read_text().replace("[100.0, 102.0, 104.0]", "[100.0, 123.0, 150.0]")
@@ -308,6 +309,7 @@ def test_failed_cases_fail_the_command_with_their_reasons(tmp_path):
     assert again.returncode == 0 and f"{n} of 40 cases failed" in again.stderr
 
 
+@pytest.mark.slow  # 10-25 s: workers killed and restarted
 def test_killed_worker_loses_nothing_and_its_case_is_retried(tmp_path):
     path = study_file(tmp_path, cases=24)
     p = start_cli(path, "--out", tmp_path / "s", "--workers", "2", slow=0.4)  # ~5 s of work
@@ -366,6 +368,7 @@ def test_ctrl_c_keeps_what_is_finished_and_the_same_command_resumes(tmp_path, sc
     np.testing.assert_array_equal(after.x_m.values[finished], before.x_m.values[finished])
 
 
+@pytest.mark.slow  # 10-25 s: a driver killed and resumed
 def test_killed_driver_leaves_no_workers_and_resumes(tmp_path):
     path = study_file(tmp_path, cases=8)
     p = start_cli(path, "--out", tmp_path / "s", "--workers", "2", slow=0.2)
@@ -394,6 +397,7 @@ def dask_cmd(*args):
     return [sys.executable, "-m", "distributed.cli.dask_" + args[0], *args[1:]]
 
 
+@pytest.mark.slow  # a dask scheduler of its own
 def test_no_scheduler_and_no_workers_give_a_clear_message(tmp_path):
     path = study_file(tmp_path, cases=2)
     port = free_port()
