@@ -699,8 +699,11 @@ class Stepper:
     def _flat_call(self) -> tuple | None:
         """``(workspace, configuration, advance_flat, the table of this stepper's arrays,
         the backup table, the loop's address, the configuration's floats and ints, the
-        backup pairs)`` once the loop is loaded for this stepper's arrays, else None
-        (the first call goes through numba's dispatch, which loads the loop)."""
+        backup pairs, the state, end and output tuples)`` once the loop is loaded for this
+        stepper's arrays, else None (the first call goes through numba's dispatch, which
+        loads the loop).  The table holds the arrays' addresses: the tuple keeps every one
+        of them alive, and it is made again when the workspace or the configuration is (the
+        state, end and output arrays are the stepper's for its whole life)."""
         if self._typed.get(False) is None:
             return None
         cfg = self._cfg
@@ -716,7 +719,8 @@ class Stepper:
         pairs = self._loop_state(copy=False)[0]
         btable = backup_table(pairs)
         fn = self._core.flat_entry((table, btable, self._t, cf, ci, address))
-        self._flat = (self._ws, cfg, fn, table, btable, address, cf, ci, pairs)
+        self._flat = (self._ws, cfg, fn, table, btable, address, cf, ci, pairs, self._state,
+                      self._end, self._out)  # fmt: skip
         return self._flat
 
     def _advance_to(

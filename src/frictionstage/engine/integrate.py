@@ -639,7 +639,7 @@ FLAT_ROWS = (
     "f8/1 f8/2 i8/2 f8/1 i8/1 i8/1 i8/1 "  # Output
     "f8/1 f8/1 f8/1 f8/1"  # the configuration's P, FP, DP, atol (from CONFIG_ROW on)
 ).split()
-CONFIG_ROW = 59
+CONFIG_ROW = len(FLAT_ROWS) - 4  # the four arrays of the configuration come last
 
 
 #: The :data:`LoopConfig` members that :func:`flat_config` puts into a float array and
