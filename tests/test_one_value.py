@@ -5,7 +5,8 @@ precedence of the command line's inputs is file, then ``--preset``, then flags."
 import pytest
 
 from frictionstage import Problem, StageParameters
-from frictionstage.cli import _build_parser, load_problem_args
+from frictionstage.cli import load_problem_args
+from frictionstage.cli.parser import _build_parser
 from frictionstage.params import ParameterError
 from frictionstage.problem import load_problem
 

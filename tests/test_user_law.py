@@ -83,7 +83,7 @@ def dahl_problem(thesis):
 
 
 def test_the_law_is_registered_for_the_cli_and_the_docs():
-    from frictionstage.cli import _friction_help
+    from frictionstage.cli.parser import _friction_help
     from frictionstage.friction import laws_table
 
     assert FRICTION_LAWS["dahl"] is DahlFriction

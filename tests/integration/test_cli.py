@@ -536,8 +536,9 @@ def test_a_long_run_at_the_default_interval_does_not_write_gigabytes(tmp_path, m
     """Beyond DEFAULT_MAX_SAMPLES at the default interval, simulate samples more coarsely
     (a 1-2-5 interval) and says so; an interval the user gave is kept."""
     from frictionstage import cli
+    from frictionstage.cli import runs
 
-    monkeypatch.setattr(cli, "DEFAULT_MAX_SAMPLES", 1000)
+    monkeypatch.setattr(runs, "DEFAULT_MAX_SAMPLES", 1000)
     assert cli.main(["simulate", "--duration", "3e-3", "--out", str(tmp_path / "a")]) == 0
     err = capsys.readouterr().err
     assert "3e+03 samples at the default interval" in err and "every 5e-06 s instead" in err
@@ -549,6 +550,6 @@ def test_a_long_run_at_the_default_interval_does_not_write_gigabytes(tmp_path, m
     assert "default interval" not in capsys.readouterr().err
     with open(tmp_path / "b" / "trajectory.csv", newline="") as fh:
         assert sum(1 for _ in fh) == 1 + 3001
-    assert [cli._nice_interval(x) for x in (1e-5, 1.2e-5, 2.5e-6, 7e-6)] == [
+    assert [runs._nice_interval(x) for x in (1e-5, 1.2e-5, 2.5e-6, 7e-6)] == [
         1e-5, 2e-5, 5e-6, 1e-5,
     ]  # fmt: skip

@@ -1,0 +1,7 @@
+"""``python -m frictionstage.cli``: the command line."""
+
+import sys
+
+from frictionstage.cli import main
+
+sys.exit(main())

@@ -1,0 +1,225 @@
+"""The closed-loop commands: ``move`` and ``track``, their plant and model, sensor and
+outputs."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+from pathlib import Path
+
+from frictionstage.cli.parser import EXIT_FAILURE
+from frictionstage.cli.problemargs import _overrides, load_problem_args
+from frictionstage.params import ParameterError
+
+
+def _write_table(path: Path, cols: dict) -> None:
+    """A CSV file of equal-length numeric columns, written in blocks (fast for long runs)."""
+    import numpy as np
+
+    block = np.column_stack([np.asarray(v, dtype=float) for v in cols.values()])
+    row = ",".join(["%.15g"] * block.shape[1]) + "\n"
+    with open(path, "w", encoding="utf-8") as fh:
+        fh.write(",".join(cols) + "\n")
+        for i in range(0, len(block), 20_000):
+            part = block[i : i + 20_000]
+            fh.write((row * len(part)) % tuple(part.ravel().tolist()))
+
+
+def _loop_outputs(ds, tmp: Path, summary_dict: dict) -> None:
+    from frictionstage.plots import plot_loop_drive, plot_loop_error, plot_loop_path
+
+    with open(tmp / "summary.json", "w", encoding="utf-8") as fh:
+        json.dump(summary_dict, fh, indent=2)
+    if "model_refit" in ds.attrs:
+        # the controller's model as re-fitted during the run
+        (tmp / "fitted_model.toml").write_text(json.loads(ds.attrs["model_refit"])["model"])
+    cols = {"cycle": ds.cycle.values, "time_s": ds.time.values}
+    for name, var in (
+        ("true", "true_pose"),
+        ("measured", "measured_pose"),
+        ("target", "target_pose"),
+        ("error", "error"),
+    ):
+        for i, ax in enumerate(("x_m", "y_m", "theta_rad")):
+            cols[f"{name}_{ax}"] = ds[var].values[:, i]
+    for j in range(ds.sizes["actuator"]):
+        cols[f"direction_{j + 1}_deg"] = ds.direction_deg.values[:, j]
+        cols[f"amplitude_{j + 1}_V"] = ds.amplitude_V.values[:, j]
+    cols["phase"] = ds.phase.values
+    _write_table(tmp / "trajectory.csv", cols)
+    plot_loop_error(ds).savefig(tmp / "error.png")
+    plot_loop_drive(ds).savefig(tmp / "drive.png")
+    plot_loop_path(ds).savefig(tmp / "path.png")
+
+
+def _sensor(args: argparse.Namespace):
+    from frictionstage.control.loopsetup import PositionSensor
+
+    return PositionSensor(
+        resolution=args.sensor_resolution,
+        angle_resolution=args.angle_resolution,
+        noise_rms=args.sensor_noise,
+        angle_noise_rms=args.angle_noise,
+        seed=args.seed,
+    )
+
+
+def _loop_settings(args: argparse.Namespace) -> tuple[float | None, float | None]:
+    """``--frequency`` and ``--max-amplitude`` (None: the model's drive decides)."""
+    for name, value in (("frequency", args.frequency), ("max-amplitude", args.max_amplitude)):
+        if value is not None and not (math.isfinite(value) and value > 0):
+            raise ParameterError(f"--{name}: must be positive and finite, got {value}")
+    return args.frequency, args.max_amplitude
+
+
+_PLANT_FLAGS = ("friction", "kinematics", "tripod", "normal_contact", "external_load")
+
+
+def _loop_problems(args: argparse.Namespace):
+    """The controller's model (preset, ``--params``, ``--set``) and the plant (the model, then
+    ``--plant-params``, ``--plant-set`` and the model-option flags)."""
+    from frictionstage.problem import load_problem
+
+    plain = argparse.Namespace(**{**vars(args), **dict.fromkeys(_PLANT_FLAGS)})
+    model, _ = load_problem_args(plain)
+    plant = model
+    if args.plant_params is not None:
+        plant, _ = load_problem(args.plant_params, base=plant)
+    try:
+        plant = _overrides(plant, args.plant_set)
+    except ParameterError as exc:
+        raise ParameterError(f"--plant-set: {exc}") from None
+    changes = {
+        name: getattr(args, name)
+        for name in ("friction", "kinematics", "tripod", "normal_contact")
+        if getattr(args, name, None) is not None
+    }
+    if args.external_load is not None:
+        changes["external_load"] = tuple(args.external_load)
+    if changes:
+        plant = plant.replace(model=plant.model.replace(**changes))
+    return model, plant
+
+
+def _note(command: str):
+    def note(text: str) -> None:
+        print(f"frictionstage {command}: note: {text}", file=sys.stderr)
+
+    return note
+
+
+def _cmd_move(args: argparse.Namespace) -> int:
+    from frictionstage.control.closedloop import move
+    from frictionstage.outputs import output_folder
+
+    model, plant = _loop_problems(args)
+    frequency, amplitude = _loop_settings(args)
+    sensor = _sensor(args)
+    with output_folder(args.out, overwrite=args.overwrite, command="move") as tmp:
+        ds = move(
+            plant,
+            tuple(args.to),
+            model=model,
+            hold_cycles=args.hold_cycles,
+            max_cycles=args.max_cycles,
+            sensor=sensor,
+            frequency=frequency,
+            max_amplitude=amplitude,
+            progress=args.progress,
+            announce=_note("move"),
+            refit=not args.no_refit,
+        )
+        plant.to_toml(tmp / "problem.toml")
+        model.to_toml(tmp / "model.toml")
+        result = json.loads(ds.attrs["summary"])
+        _loop_outputs(ds, tmp, result)
+    fe = result["final_error"]
+    ph = result["phases"]
+    # one word per count: the window's cycles are "in the window", the controller's phases
+    # are named as phases
+    phases = f"phases: {ph['coarse']} coarse, {ph['fine']} fine, {ph['hold']} hold"
+    if result["settled"]:
+        head = (
+            f"settled after {result['settle_cycles']} cycles, then {result['hold_cycles']} in "
+            f"the window ({phases}; the drive's own limit is "
+            f"{result['drive_limit_cycles']:.0f} cycles)"
+        )
+    else:
+        head = f"did not settle within {result['cycles_run']} cycles ({phases})"
+    print(
+        f"{head}; final error x {fe['x_m']:.3e} m, y {fe['y_m']:.3e} m, theta "
+        f"{fe['theta_rad']:.3e} rad; wrote {args.out}/summary.json"
+    )
+    _print_refit("move", result)
+    if result.get("fault"):
+        print(f"frictionstage move: controller fault: {result['fault']}", file=sys.stderr)
+    return 0 if result["settled"] else EXIT_FAILURE
+
+
+def _print_refit(command: str, result: dict) -> None:
+    for fit in result.get("model_fits") or []:
+        changed = ", ".join(
+            f"{name.split('.')[-1]} {c['from']:.4g} -> {c['to']:.4g}"
+            for name, c in fit["changed"].items()
+        )
+        why = fit["reason"].split(":")[0]
+        if fit["taken"]:
+            what = (
+                f"the controller's model was fitted to the run's record ({changed}; mean "
+                f"square residual {fit['chi2_before']:.3g} -> {fit['chi2_after']:.3g} in "
+                f"units of the sensor's noise) and re-identified in {fit['seconds']:.2f} s "
+                "(fitted_model.toml)"
+            )
+        else:
+            what = (
+                f"no candidate parameter explains the run's record (best: {changed or '-'}; "
+                f"mean square residual {fit['chi2_before']:.3g} -> {fit['chi2_after']:.3g}); "
+                "the model was kept"
+            )
+        note = f"frictionstage {command}: note: at cycle {fit['cycle']} {why}; {what}"
+        print(note, file=sys.stderr)
+
+
+def _cmd_track(args: argparse.Namespace) -> int:
+    from frictionstage.control.closedloop import track_circle
+    from frictionstage.outputs import output_folder
+    from frictionstage.plots import plot_track
+
+    model, plant = _loop_problems(args)
+    radius, period = args.circle
+    frequency, amplitude = _loop_settings(args)
+    sensor = _sensor(args)
+    with output_folder(args.out, overwrite=args.overwrite, command="track") as tmp:
+        ds = track_circle(
+            plant,
+            radius,
+            period,
+            n_periods=args.periods,
+            model=model,
+            sensor=sensor,
+            frequency=frequency,
+            max_amplitude=amplitude,
+            max_error=args.max_error,
+            max_angle_error=args.max_angle_error,
+            progress=args.progress,
+            announce=_note("track"),
+            refit=not args.no_refit,
+        )
+        plant.to_toml(tmp / "problem.toml")
+        model.to_toml(tmp / "model.toml")
+        result = json.loads(ds.attrs["summary"])
+        _loop_outputs(ds, tmp, result)
+        plot_track(ds).savefig(tmp / "track.png")
+    line = (
+        f"RMS tracking error {result['rms_error_m']:.3e} m, peak {result['peak_error_m']:.3e} m "
+        f"(theta peak {result['peak_theta_error_rad']:.3e} rad) over {result['cycles']} cycles; "
+        f"wrote {args.out}/summary.json, {args.out}/track.png"
+    )
+    print(line)
+    _print_refit("track", result)
+    if not result["within_max_error"]:
+        print(f"frictionstage track: {result['verdict']}", file=sys.stderr)
+        return EXIT_FAILURE
+    return 0

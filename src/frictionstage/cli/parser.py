@@ -1,0 +1,736 @@
+"""The command line's parser: every command's flags, their help and the types of their
+values (the commands themselves are in the other modules of :mod:`frictionstage.cli`)."""
+
+from __future__ import annotations
+
+import argparse
+import re
+from pathlib import Path
+from typing import Any
+
+from frictionstage.warmup import DEFAULT_SHAPES, SHAPES
+
+EXIT_INPUT = 2
+EXIT_FAILURE = 1
+
+# A number, negative or in e-notation too: argparse otherwise takes "-1e-4" for an option.
+_NUMBER = re.compile(r"^-(\d+\.?\d*|\.\d+)([eE][-+]?\d+)?$|^-(inf|nan)$", re.IGNORECASE)
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse with negative numbers in e-notation taken as values, and errors in one line."""
+
+    def __init__(self, *args: Any, **kwargs: Any) -> None:
+        super().__init__(*args, **kwargs)
+        self._negative_number_matcher = _NUMBER
+
+    def error(self, message: str) -> None:  # type: ignore[override]
+        self.exit(EXIT_INPUT, f"{self.prog}: error: {message} (see --help)\n")
+
+
+def _float(text: str) -> float:
+    try:
+        return float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
+
+
+def _int(text: str) -> int:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a whole number, got {text!r}") from None
+    if not value.is_integer():
+        raise argparse.ArgumentTypeError(f"expected a whole number, got {text!r}")
+    return int(value)
+
+
+def _friction_help() -> str:
+    from frictionstage.friction import FRICTION_LAWS
+
+    return "friction law: " + "; ".join(
+        f"{name} ({cls.summary})" for name, cls in FRICTION_LAWS.items()
+    )
+
+
+def _drive_choices() -> tuple[str, ...]:
+    from frictionstage.drive import DRIVES
+
+    return tuple(DRIVES)
+
+
+def _drive_help() -> str:
+    """Every registered drive kind with its summary, the package's with their flags."""
+    from frictionstage.drive import DRIVES
+
+    flags = {
+        "elliptical": "--amplitude, --frequency, --ellipse-ratio, --phase, --directions",
+        "dc": "--press-voltage, --lateral-amplitude, --frequency, --directions",
+        "harmonic": "give it in the problem file",
+        "samples": "--waveform FILE.csv, --interpolation",
+    }
+    return "; ".join(
+        f"{kind} ({cls.summary}{': ' + flags[kind] if kind in flags else ''})"
+        for kind, cls in DRIVES.items()
+    )
+
+
+def _per_preset(key: str, unit: str) -> str:
+    """The value of a preset's drive setting for each preset, for a help text."""
+    from frictionstage.params import PRESETS
+
+    return ", ".join(f"{name} {p.drive[key]:g} {unit}" for name, p in PRESETS.items())
+
+
+def _default_of(cls: type, name: str, unit: str) -> str:
+    """A dataclass field's default with its unit, for a help text."""
+    import dataclasses
+
+    value = {f.name: f.default for f in dataclasses.fields(cls)}[name]
+    return f"{value:g} {unit}"
+
+
+def _preset_help() -> str:
+    from frictionstage.params import PRESETS
+
+    return "parameter preset: " + "; ".join(p.describe() for p in PRESETS.values())
+
+
+def _build_parser() -> argparse.ArgumentParser:
+    from frictionstage.drive import DCDrive
+    from frictionstage.friction import FRICTION_LAWS
+    from frictionstage.modeloptions import KINEMATICS, NORMAL_CONTACTS, TRIPODS
+
+    parser = _Parser(
+        prog="frictionstage",
+        description="Simulate and analyse friction-drive X-Y-theta positioning stages.",
+    )
+    sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
+
+    sim = sub.add_parser("simulate", help="simulate the stage under a drive")
+    sim.add_argument(
+        "--directions",
+        nargs="+",
+        type=_float,
+        default=None,
+        metavar="DEG",
+        help="ellipse-plane direction of each actuator [deg] (one per actuator)",
+    )
+    sim.add_argument(
+        "--duration",
+        type=_float,
+        default=None,
+        metavar="S",
+        help="simulated time [s] (default: the problem file's [run] duration)",
+    )
+    sim.add_argument(
+        "--schedule",
+        type=Path,
+        default=None,
+        metavar="FILE",
+        help="a drive schedule: [[schedule]] segments, each a duration or a number of cycles "
+        "with its own drive fields or at rest (docs/drive_schedules.md); sets the duration",
+    )
+    sim.add_argument(
+        "--amplitude",
+        type=_float,
+        default=None,
+        metavar="V",
+        help="elliptical drive amplitude [V] (default: the preset's: "
+        f"{_per_preset('amplitude', 'V')})",
+    )
+    sim.add_argument(
+        "--frequency",
+        type=_float,
+        default=None,
+        metavar="HZ",
+        help="drive frequency [Hz] (default: the preset's: "
+        f"{_per_preset('frequency', 'Hz')}; dc drive {_default_of(DCDrive, 'frequency', 'Hz')})",
+    )
+    sim.add_argument(
+        "--ellipse-ratio",
+        type=_float,
+        default=None,
+        metavar="R",
+        help="elliptical drive: horizontal/vertical tip amplitude ratio",
+    )
+    sim.add_argument(
+        "--phase",
+        type=_float,
+        default=None,
+        metavar="DEG",
+        help="elliptical drive: phase of every actuator [deg]",
+    )
+    sim.add_argument(
+        "--drive",
+        choices=_drive_choices(),
+        default=None,
+        help=_drive_help(),
+    )
+    sim.add_argument(
+        "--press-voltage",
+        type=_float,
+        default=None,
+        metavar="V",
+        help="dc drive: common DC voltage pressing the tips up [V] (default "
+        f"{_default_of(DCDrive, 'press_voltage', 'V')})",
+    )
+    sim.add_argument(
+        "--lateral-amplitude",
+        type=_float,
+        default=None,
+        metavar="V",
+        help="dc drive: voltage amplitude of the lateral tip motion [V] (default "
+        f"{_default_of(DCDrive, 'lateral_amplitude', 'V')})",
+    )
+    sim.add_argument(
+        "--waveform",
+        default=None,
+        metavar="FILE.csv",
+        help="samples drive: columns time_s, e_<element>_<actuator> [V], one "
+        "period from t = 0 to T, the last row equal to the first",
+    )
+    sim.add_argument(
+        "--interpolation",
+        default=None,
+        choices=("quintic", "cubic"),
+        help="samples drive: the periodic spline (default quintic)",
+    )
+    sim.add_argument(
+        "--external-load",
+        nargs=3,
+        type=_float,
+        default=None,
+        metavar=("FX", "FY", "TZ"),
+        help="constant load on the stage [N, N, N m]",
+    )
+    _add_model_args(sim, FRICTION_LAWS, KINEMATICS, TRIPODS, NORMAL_CONTACTS)
+    _add_param_args(sim)
+    sim.add_argument(
+        "--rtol",
+        type=_float,
+        default=None,
+        metavar="R",
+        help="relative tolerance (default: the converged default)",
+    )
+    sim.add_argument(
+        "--sample-interval",
+        type=_float,
+        default=None,
+        metavar="S",
+        help="trajectory sample interval [s] (default 1e-6)",
+    )
+    sim.add_argument(
+        "--mat",
+        action="store_true",
+        help="also write trajectory.mat (MATLAB: the d77.m states in its order, the "
+        "parameters as a struct, the units and the event legend)",
+    )
+    sim.add_argument(
+        "--netcdf",
+        action="store_true",
+        help="also write trajectory.nc, the labelled Dataset (xarray.open_dataset reads it)",
+    )
+    sim.add_argument(
+        "--plot",
+        action="store_true",
+        help="also draw quicklook.png: pose, velocities and contact forces against time "
+        "(about a second of CPU for matplotlib, so not by default)",
+    )
+    _add_out_args(sim)
+    _add_progress_args(sim)
+
+    bg = sub.add_parser("bondgraph", help="draw a bond graph and write its derived state equations")
+    bg.add_argument(
+        "--graph",
+        default="stage",
+        metavar="G",
+        help="stage (default), figure7, stage_exact, stage_tip_compliance, or a TOML file",
+    )
+    _add_out_args(bg)
+
+    rep = sub.add_parser("reproduce", help="reproduce chapter 4 of the thesis (figures 9-32)")
+    _add_out_args(rep)
+    _add_progress_args(rep)
+
+    mv = sub.add_parser(
+        "move",
+        help="closed-loop move to a pose on the full hybrid model",
+        description="Closed-loop move on the full hybrid model. The controller has its own "
+        "model (--preset, --params, --set) and calibrates on it; the plant is that model "
+        "changed by --plant-params, --plant-set and the model-option flags (--friction, "
+        "--kinematics, --tripod, --normal-contact, --external-load). Exit status 1 if the "
+        "move does not settle.",
+    )
+    mv.add_argument(
+        "--to",
+        nargs=3,
+        type=_float,
+        required=True,
+        metavar=("X", "Y", "THETA"),
+        help="target pose [m, m, rad]",
+    )
+    mv.add_argument(
+        "--hold-cycles",
+        type=_int,
+        default=20,
+        metavar="N",
+        help="cycles to hold inside the window (default 20)",
+    )
+    mv.add_argument(
+        "--max-cycles",
+        type=_int,
+        default=None,
+        metavar="N",
+        help="give up after this many drive cycles (default: 1.25 times the drive's own limit "
+        "for the travel, plus 400 for the fine approach)",
+    )
+    _add_loop_args(mv, FRICTION_LAWS, KINEMATICS, TRIPODS, NORMAL_CONTACTS)
+    _add_param_args(mv)
+    _add_out_args(mv)
+    _add_progress_args(mv)
+
+    tr = sub.add_parser(
+        "track",
+        help="closed-loop tracking of a circle",
+        description="Closed-loop tracking of a circle on the full hybrid model (plant and "
+        "controller's model as for move). Exit status 1 if the peak tracking error exceeds "
+        "--max-error (or theta's --max-angle-error).",
+    )
+    tr.add_argument(
+        "--circle",
+        nargs=2,
+        type=_float,
+        required=True,
+        metavar=("RADIUS", "PERIOD"),
+        help="circle radius [m] and period [s]",
+    )
+    tr.add_argument(
+        "--periods",
+        type=_float,
+        default=1.0,
+        metavar="N",
+        help="number of periods to track (default 1)",
+    )
+    tr.add_argument(
+        "--max-error",
+        type=_float,
+        default=1e-7,
+        metavar="M",
+        help="largest acceptable x-y tracking error [m] (default 1e-7)",
+    )
+    tr.add_argument(
+        "--max-angle-error",
+        type=_float,
+        default=1e-6,
+        metavar="RAD",
+        help="largest acceptable theta tracking error [rad] (default 1e-6)",
+    )
+    _add_loop_args(tr, FRICTION_LAWS, KINEMATICS, TRIPODS, NORMAL_CONTACTS)
+    _add_param_args(tr)
+    _add_out_args(tr)
+    _add_progress_args(tr)
+
+    ana = sub.add_parser("analyze", help="controllability analysis of an actuator layout")
+    _add_param_args(ana)
+    ana.add_argument(
+        "--layout",
+        nargs="+",
+        type=_float,
+        default=None,
+        metavar="DEG",
+        help="actuator angles on their circle [deg] (one per actuator), or x y pairs [m]",
+    )
+    ana.add_argument(
+        "--pose",
+        nargs=3,
+        type=_float,
+        default=(0.0, 0.0, 0.0),
+        metavar=("X", "Y", "THETA"),
+        help="stage pose [m, m, rad]",
+    )
+    ana.add_argument(
+        "--voltages",
+        action="store_true",
+        help="the thesis's open question (section 3.6): controllability and observability with "
+        "the element voltages as inputs, about in-contact operating points of the hybrid model "
+        "and on the per-cycle map, for the problem's elliptical drive",
+    )
+    ana.add_argument(
+        "--directions", nargs="+", type=_float, default=None, metavar="DEG",
+        help="with --voltages: the drive's ellipse-plane directions [deg] (one per actuator)",
+    )  # fmt: skip
+    ana.add_argument(
+        "--amplitude", type=_float, default=None, metavar="V",
+        help=f"with --voltages: the drive amplitude [V] (default: the preset's: "
+        f"{_per_preset('amplitude', 'V')})",
+    )  # fmt: skip
+    ana.add_argument(
+        "--frequency", type=_float, default=None, metavar="HZ",
+        help=f"with --voltages: the drive frequency [Hz] (default: the preset's: "
+        f"{_per_preset('frequency', 'Hz')})",
+    )  # fmt: skip
+    ana.set_defaults(drive=None)
+    ana.add_argument(
+        "--horizon", type=_float, default=0.25, metavar="PERIODS",
+        help="Gramian horizon for --voltages [drive periods] (default 0.25)",
+    )  # fmt: skip
+    ana.add_argument(
+        "--no-cycle-maps", action="store_true",
+        help="with --voltages: skip the per-cycle maps (some 70 one-period runs)",
+    )  # fmt: skip
+
+    fmu = sub.add_parser(
+        "export-fmu", help="write an FMI 2.0 co-simulation FMU of the stage (needs pythonfmu)"
+    )
+    _add_param_args(fmu)
+    fmu.add_argument("--out", required=True, metavar="FILE.fmu", help="the FMU file to write")
+    fmu.add_argument(
+        "--schedule", default=None, metavar="FILE.toml",
+        help="a drive schedule ([[schedule]] tables) the FMU follows in its default "
+        "experiment (default: the problem file's [[run.schedule]]); its parameter "
+        "follow_schedule = 0 hands the drive to the inputs",
+    )  # fmt: skip
+    fmu.add_argument(
+        "--overwrite", action="store_true", help="replace an existing file that is not an FMU"
+    )
+
+    ds = sub.add_parser(
+        "datasheet",
+        help="the stage's datasheet: velocity, force, holding, resolution, amplifier",
+        description="Compute the figures a piezo-motor vendor publishes from the full hybrid "
+        "model, each with its conditions, and write datasheet.json, datasheet.html, the "
+        "figures (PNG and SVG) and problem.toml.",
+    )
+    _add_param_args(ds)
+    ds.add_argument(
+        "--holding-law", action="append", default=None, choices=tuple(FRICTION_LAWS),
+        metavar="LAW", help="a law whose holding force is stated (repeatable; default: the "
+        "problem's law, stick-slip and lugre)",
+    )  # fmt: skip
+    ds.add_argument("--directions", type=int, default=None, metavar="N",
+                    help="directions of the polar figure (default 24)")  # fmt: skip
+    ds.add_argument("--loads", type=int, default=None, metavar="N",
+                    help="loads of the force-velocity curve (default 9)")  # fmt: skip
+    ds.add_argument("--measure-cycles", type=int, default=None, metavar="N",
+                    help="cycles averaged for every steady figure (default 10)")  # fmt: skip
+    ds.add_argument("--settle-cycles", type=int, default=None, metavar="N",
+                    help="start-up cycles left out (default 10)")  # fmt: skip
+    ds.add_argument("--compare", default=None, metavar="OTHER.toml",
+                    help="a second problem file: its datasheet beside this one")  # fmt: skip
+    _add_scheduler_args(ds, "the runs go")
+    _add_out_args(ds)
+    _add_progress_args(ds)
+
+    wu = sub.add_parser(
+        "warmup",
+        help="compile the simulation cores ahead of time, several at once",
+        description="Compile the cores of the named model shapes (default: "
+        + ", ".join(DEFAULT_SHAPES)
+        + "), each in a process of its own, --jobs at a time.  A core is compiled once per "
+        "shape and cached on disk by numba (where: docs/troubleshooting.md); later "
+        "processes load it in well under a second.",
+    )
+    wu.add_argument(
+        "--shape", action="append", default=None, choices=tuple(SHAPES), metavar="NAME",
+        help="a shape to compile (repeatable): " + "; ".join(
+            f"{name} ({text})" for name, (text, _) in SHAPES.items()
+        ),
+    )  # fmt: skip
+    wu.add_argument("--all", action="store_true", help="every shape")
+    wu.add_argument(
+        "--jobs", type=_int, default=None, metavar="N",
+        help="processes at a time (default: the CPU count)",
+    )  # fmt: skip
+
+    stu = sub.add_parser(
+        "study",
+        help="a sweep or Monte Carlo study into a resumable Zarr store, with a report",
+        description="Run every case of a study file (a [problem], the [axes], the [study] "
+        "sampling) into the Zarr store STORE, written as cases finish; running the same "
+        "command again resumes.  See docs/studies.md.",
+    )
+    stu.add_argument("study_file", metavar="STUDY.toml", help="the study file")
+    stu.add_argument("--out", required=True, metavar="STORE", help="the store (a folder)")
+    stu.add_argument(
+        "--scheduler",
+        default="local",
+        metavar="WHERE",
+        help="local (a process pool, the default), dask-local (a dask LocalCluster), inline "
+        "(in this process, no workers) or the address of a running dask scheduler "
+        "(tcp://HOST:8786)",
+    )
+    stu.add_argument(
+        "--workers", type=_int, default=None, metavar="N",
+        help="worker processes for local and dask-local (default: the CPU count)",
+    )  # fmt: skip
+    stu.add_argument(
+        "--retries", type=_int, default=2, metavar="N",
+        help="times a case whose worker died is run again before it fails (default 2)",
+    )  # fmt: skip
+    stu.add_argument(
+        "--worker-timeout", type=_float, default=60.0, metavar="S",
+        help="give up after this long without any worker [s] (default 60)",
+    )  # fmt: skip
+    stu.add_argument(
+        "--task-seconds", type=_float, default=1.0, metavar="S",
+        help="work per task: cases are batched to about this [s] (default 1)",
+    )  # fmt: skip
+    stu.add_argument(
+        "--retry-failed", action="store_true", help="compute the failed cases of a store again"
+    )
+    stu.add_argument(
+        "--repair",
+        action="store_true",
+        help="compute the cases of a damaged store's unreadable chunks again (otherwise a "
+        "damaged store is refused, naming what is broken)",
+    )
+    stu.add_argument("--no-report", action="store_true", help="do not write STORE/report.html")
+    stu.add_argument(
+        "--allow-failures",
+        action="store_true",
+        help="exit 0 even when cases failed (otherwise 1; the failures are stored either way)",
+    )
+    _add_progress_args(stu)
+    _add_fit_parser(sub)
+    return parser
+
+
+def _add_scheduler_args(p: argparse.ArgumentParser, what: str) -> None:
+    """``--scheduler`` and ``--workers`` of a command whose runs go to the study engine."""
+    from frictionstage.study.schedulers import SCHEDULERS
+
+    p.add_argument(
+        "--scheduler", default="local", metavar="WHERE",
+        help=f"where {what}: {', '.join(SCHEDULERS)} or the address of a running dask "
+        "scheduler (tcp://HOST:8786); default local (a process pool)",
+    )  # fmt: skip
+    p.add_argument(
+        "--workers", type=_int, default=None, metavar="N",
+        help="worker processes for local and dask-local (default: the CPU count)",
+    )  # fmt: skip
+
+
+def _add_fit_parser(sub: Any) -> None:
+    from frictionstage.identify.experiments import ACCEPTED_UNITS, CHANNEL_KINDS
+
+    kinds = "; ".join(
+        f"{k.name} ({', '.join(k.index)} -> {', '.join(k.values)})" for k in CHANNEL_KINDS.values()
+    )
+    fit = sub.add_parser(
+        "fit",
+        help="fit the model's parameters to a stage's measurements (identification)",
+        description="Fit free problem fields to the measured channels of an experiment file "
+        f"by weighted least squares, channels: {kinds}; units SI only "
+        f"({', '.join(ACCEPTED_UNITS)}).  Writes fitted.toml (a problem file every command "
+        "takes), fitted-EXPERIMENT.toml, fit.json, residual plots and fit.html into --out.  "
+        "See docs/identification.md.",
+    )
+    fit.add_argument("experiments", metavar="EXPERIMENTS.toml", help="the experiment file")
+    fit.add_argument(
+        "--free", action="append", required=True, metavar="NAME[=LO:HI[:log|linear]]",
+        help="a free parameter: a stage parameter by name or thesis symbol (kz, mu, gap, "
+        "bearing_damping) or any problem field by dotted path (model.friction.mu_s, "
+        "drive.amplitude); bounds optional; positive quantities are fitted in log scale "
+        "unless :linear; repeatable",
+    )  # fmt: skip
+    fit.add_argument(
+        "--start", action="append", default=[], metavar="NAME=VALUE",
+        help="start a free parameter here instead of at the experiment file's value",
+    )  # fmt: skip
+    fit.add_argument(
+        "--validate", default=None, metavar="EXPERIMENTS.toml",
+        help="held-back experiments, predicted with the fitted values (besides those marked "
+        "validate = true)",
+    )  # fmt: skip
+    fit.add_argument(
+        "--profile", action="append", default=[], metavar="NAME",
+        help="the chi2 profile of a free parameter, the others refitted (repeatable)",
+    )  # fmt: skip
+    fit.add_argument(
+        "--profile-points", type=_int, default=9, metavar="N",
+        help="values of a profile (default 9, over +-3 standard errors)",
+    )  # fmt: skip
+    _add_scheduler_args(fit, "the model runs")
+    fit.add_argument(
+        "--max-evaluations", type=_int, default=50, metavar="N",
+        help="residual evaluations of the optimiser (default 50; a Jacobian costs two runs "
+        "per free parameter and experiment more)",
+    )  # fmt: skip
+    fit.add_argument(
+        "--step", type=_float, default=1e-3, metavar="H",
+        help="finite-difference step in the fit's coordinates (default 1e-3: 0.1 %% of a "
+        "log-scaled value)",
+    )  # fmt: skip
+    _add_out_args(fit)
+    _add_progress_args(fit)
+
+
+def _add_model_args(p, laws, kinematics, tripods, contacts, plant: bool = False) -> None:
+    """The model-option flags; for the closed loop (``plant``) they change the plant only
+    and are named for it (``--plant-friction``, with ``--friction`` kept as an alias)."""
+
+    def names(name: str) -> tuple[str, ...]:
+        return (f"--plant-{name}", f"--{name}") if plant else (f"--{name}",)
+
+    p.add_argument(
+        *names("friction"), dest="friction", default=None, metavar="LAW", choices=tuple(laws),
+        help=_friction_help(),
+    )  # fmt: skip
+    p.add_argument(
+        *names("kinematics"), dest="kinematics", default=None, choices=kinematics,
+        help="thesis (eqs 58-59, 66) or exact (true lever arms)",
+    )  # fmt: skip
+    p.add_argument(
+        *names("tripod"), dest="tripod", default=None, choices=tripods,
+        help="linear (the constant Jacobian) or nonlinear (equations 1-3)",
+    )  # fmt: skip
+    p.add_argument(
+        *names("normal-contact"), dest="normal_contact", default=None, choices=contacts,
+        help="state (Fcz states), algebraic or preload",
+    )  # fmt: skip
+    p.add_argument(
+        *names("model"), dest="equations", default=None, choices=("hand", "bondgraph"),
+        help="the equations: hand (the derivation of frictionstage.engine.model, default) or "
+        "bondgraph (derived from the stage's bond graph)",
+    )  # fmt: skip
+
+
+def _add_param_args(p: argparse.ArgumentParser) -> None:
+    from frictionstage.params import PRESETS
+
+    p.add_argument(
+        "--preset", default=None, metavar="NAME", choices=tuple(PRESETS), help=_preset_help()
+    )
+    p.add_argument(
+        "--plugin",
+        action="append",
+        default=[],
+        metavar="MODULE",
+        help="import a module (or a .py file) that registers friction laws, drives or outputs "
+        "before anything else; repeatable; recorded in the problem (a problem file names "
+        "its own as plugins = [...])",
+    )
+    p.add_argument(
+        "--params",
+        default=None,
+        metavar="FILE.toml",
+        help="problem file: preset, [parameters], [model], [drive], [solver] (--preset replaces "
+        "its preset; --set and the other flags override its values)",
+    )
+    p.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        metavar="NAME=VALUE",
+        help="override a parameter by name or thesis symbol, or any problem field by dotted "
+        "path (drive.amplitude=120, model.friction=lugre); repeatable",
+    )
+
+
+def _add_out_args(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--out", required=True, metavar="DIR", help="output folder")
+    p.add_argument(
+        "--overwrite",
+        action="store_true",
+        help="write into a folder that holds other files (they are kept)",
+    )
+
+
+def _add_loop_args(p: argparse.ArgumentParser, laws, kinematics, tripods, contacts) -> None:
+    """The closed loop's flags: the plant, the sensor and the drive."""
+    plant = p.add_argument_group(
+        "plant (the controller's model is --preset/--params/--set; these change the plant only)"
+    )
+    plant.add_argument(
+        "--plant-set",
+        action="append",
+        default=[],
+        metavar="NAME=VALUE",
+        help="change the plant only: a parameter by name or thesis symbol, or a problem field "
+        "by dotted path (model.friction=lugre); repeatable",
+    )
+    plant.add_argument(
+        "--plant-params",
+        default=None,
+        metavar="FILE.toml",
+        help="problem file applied to the plant only, on top of the model",
+    )
+    _add_model_args(plant, laws, kinematics, tripods, contacts, plant=True)
+    plant.add_argument(
+        "--plant-external-load",
+        "--external-load",
+        dest="external_load",
+        nargs=3,
+        type=_float,
+        default=None,
+        metavar=("FX", "FY", "TZ"),
+        help="constant load on the plant [N, N, N m]",
+    )
+    sensor = p.add_argument_group("sensor")
+    sensor.add_argument(
+        "--sensor-resolution",
+        type=_float,
+        default=1e-10,
+        metavar="M",
+        help="position sensor resolution [m] (default 1e-10)",
+    )
+    sensor.add_argument(
+        "--angle-resolution",
+        type=_float,
+        default=1e-9,
+        metavar="RAD",
+        help="angle sensor resolution [rad] (default 1e-9)",
+    )
+    sensor.add_argument(
+        "--sensor-noise",
+        type=_float,
+        default=0.0,
+        metavar="M_RMS",
+        help="RMS sensor noise on x and y [m] (default 0)",
+    )
+    sensor.add_argument(
+        "--angle-noise",
+        type=_float,
+        default=0.0,
+        metavar="RAD_RMS",
+        help="RMS sensor noise on theta [rad] (default 0)",
+    )
+    sensor.add_argument("--seed", type=_int, default=0, metavar="N", help="sensor noise seed")
+    p.add_argument(
+        "--no-refit",
+        action="store_true",
+        help="keep the controller's model as given: no identification from the run's record "
+        "when the model and the sensor disagree beyond the sensor's noise (a held drive ten "
+        "times off the model then stops the drive; see docs)",
+    )
+    drive = p.add_argument_group("drive")
+    drive.add_argument(
+        "--frequency",
+        type=_float,
+        default=None,
+        metavar="HZ",
+        help="drive frequency [Hz] (default: the model's drive, else its preset's)",
+    )
+    drive.add_argument(
+        "--max-amplitude",
+        type=_float,
+        default=None,
+        metavar="V",
+        help="drive amplitude the controller uses [V] (default: the model's drive, else its "
+        "preset's)",
+    )
+
+
+def _add_progress_args(p: argparse.ArgumentParser) -> None:
+    g = p.add_mutually_exclusive_group()
+    g.add_argument(
+        "--progress", dest="progress", action="store_true", default=None, help="show a progress bar"
+    )
+    g.add_argument(
+        "--no-progress", dest="progress", action="store_false", help="never show a progress bar"
+    )
+    g.add_argument(
+        "--log-progress", dest="progress", action="store_const", const="log",
+        help="a progress line every few seconds instead of a bar (for logs)",
+    )  # fmt: skip
