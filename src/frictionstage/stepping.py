@@ -21,6 +21,12 @@ shortened; the state at the end comes from its dense output), so ten calls of 1 
 same result as one call of 10 ms, to rounding, while the drive is unchanged.  Changing the
 drive restarts the integrator at the end of the last call, with the new drive.
 :func:`frictionstage.simulate` runs on a stepper too.
+
+A call without samples, from its second on, enters the compiled loop through one table of
+the stepper's array addresses (:func:`frictionstage.engine.integrate.advance_flat`), which
+also backs up what a failed call gives back: one ``advance_cycles(1)`` per cycle costs about
+1.1 times a batched cycle, 1.2 with ``set_elliptical`` before it
+(``benchmarks/bench_per_call.py``).
 """
 
 from __future__ import annotations
