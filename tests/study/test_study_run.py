@@ -184,14 +184,24 @@ def check_against_direct_runs(store, study_path):
 
 # ---------------------------------------------------------------------------- the issue's study
 @pytest.fixture(scope="module")
-def issue_stores(tmp_path_factory):
+def issue_local(tmp_path_factory):
+    """The issue's study on the local pool: ``(folder, {"local": its run})``, with the
+    ``study.json`` it wrote kept as ``first_study.json`` (a later test runs it again)."""
     root = tmp_path_factory.mktemp("issue")
-    runs = {
-        "local": cli(ISSUE_STUDY, "--out", root / "local"),
-        "dask-local": cli(
-            ISSUE_STUDY, "--out", root / "dask", "--scheduler", "dask-local", "--workers", "2"
-        ),
-    }
+    run = cli(ISSUE_STUDY, "--out", root / "local")
+    if (root / "local" / "study.json").exists():  # else the tests report the failed run
+        (root / "first_study.json").write_bytes((root / "local" / "study.json").read_bytes())
+    return root, {"local": run}
+
+
+@pytest.fixture(scope="module")
+def issue_stores(issue_local):
+    """The same study on the local pool and on a dask LocalCluster (a slow test's only)."""
+    root, runs = issue_local
+    runs = dict(runs)
+    runs["dask-local"] = cli(
+        ISSUE_STUDY, "--out", root / "dask", "--scheduler", "dask-local", "--workers", "2"
+    )
     return root, runs
 
 
@@ -223,14 +233,14 @@ def test_issue_study_on_local_and_dask_local_is_identical(issue_stores):
     assert [float(sel.x_m), float(sel.y_m), float(sel.theta_rad)] == ref["exact"]
     # with the default 1 us samples: equal to rounding
     assert float(sel.x_m) == pytest.approx(ref["default_x"], rel=1e-12)
-    info = json.loads((root / "local" / "study.json").read_text())
+    info = json.loads((root / "first_study.json").read_text())
     assert info["cases_total"] == 12 and info["cases_computed_this_run"] == 12
     assert info["cases_reused"] == 0 and info["cases_failed"] == 0
     assert "study: 12/12 cases (100.0%)" in runs["local"].stderr  # the log line, no terminal
 
 
-def test_same_command_again_reuses_and_other_study_is_refused(issue_stores, tmp_path):
-    root, _ = issue_stores
+def test_same_command_again_reuses_and_other_study_is_refused(issue_local, tmp_path):
+    root, _ = issue_local
     again = cli(ISSUE_STUDY, "--out", root / "local", "--no-report")
     assert again.returncode == 0, again.stderr
     info = json.loads((root / "local" / "study.json").read_text())
