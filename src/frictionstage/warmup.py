@@ -113,7 +113,7 @@ def warm(
     on_done: Callable[[WarmResult], None] | None = None,
 ) -> list[WarmResult]:
     """Compile the cores of the shapes ``names``, ``jobs`` processes at a time (default:
-    the CPU count), each in a fresh process; returns one :class:`WarmResult` per shape in
+    the CPU count), in processes of their own; returns one :class:`WarmResult` per shape in
     the order they finished (``on_done`` is called with each as it does).
 
     The first shape's process runs it (compiling the loop every shape shares); the others
@@ -133,10 +133,11 @@ def warm(
     out: list[WarmResult] = []
     if not names:
         return out
-    # a fresh interpreter per shape: nothing compiled in this process is shared
+    # fresh interpreters, none of them this process: each compiles what its shapes need
+    # and loads the rest from the disk cache (a worker goes on to the next shape, saving
+    # the start of an interpreter, about a second, a shape)
     ctx = multiprocessing.get_context("spawn")
-    with ProcessPoolExecutor(max_workers=min(jobs, len(names)), mp_context=ctx,
-                             max_tasks_per_child=1) as pool:  # fmt: skip
+    with ProcessPoolExecutor(max_workers=min(jobs, len(names)), mp_context=ctx) as pool:
         futures = [pool.submit(_warm_one, name, k == 0) for k, name in enumerate(names)]
         for fut in as_completed(futures):
             result = fut.result()
