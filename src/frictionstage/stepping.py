@@ -34,6 +34,7 @@ from __future__ import annotations
 import hashlib
 import json
 import math
+from collections import namedtuple
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Any
@@ -284,6 +285,15 @@ _MAX_STEPS_MARGIN = 100.0
 _FREE_PHASE_FIELDS = ("lam", "bt", "a", "gb", "ga", "zc", "q", "gc", "y0")
 _NO_BACKUP = np.zeros(0, dtype=np.int64)
 
+_FlatCall = namedtuple(
+    "_FlatCall",
+    ["ws", "cfg", "fn", "table", "backup", "address", "floats", "ints", "pairs", "keep"],
+)
+"""A stepper's per-cycle entry (:meth:`Stepper._flat_call`): the workspace and configuration
+it was made for, ``advance_flat`` compiled, the table of the stepper's arrays, the backup
+table, the loop's address, the configuration's numbers, the backup pairs, and the tuples
+whose arrays the table points into (kept alive with it)."""
+
 
 @dataclass(frozen=True)
 class Snapshot:
@@ -431,7 +441,7 @@ class Stepper:
         # every argument is an array or tuple this stepper made, so the types are fixed
         self._typed: dict[bool, Any] = {}
         # the loop on one table of this stepper's arrays (for the workspace it was made of)
-        self._flat: tuple | None = None
+        self._flat: _FlatCall | None = None
         self._backed_up = False
         self._tau_min: float | None = None
 
@@ -687,14 +697,13 @@ class Stepper:
         flat = self._flat
         if sampler is not None or self._pending[0].size:
             flat = None
-        elif flat is None or flat[0] is not self._ws or flat[1] is not self._cfg:
+        elif flat is None or flat.ws is not self._ws or flat.cfg is not self._cfg:
             flat = self._flat_call()
         if flat is None:
             saved = self._loop_state()
-            self._backed_up = True
-        else:
-            saved = (flat[8], self._t, self._pending, self._n_recorded, len(self._recorded))
-            self._backed_up = False
+        else:  # what _loop_state returns, without its look-ups (a per-cycle caller's path)
+            saved = (flat.pairs, self._t, self._pending, self._n_recorded, len(self._recorded))
+        self._backed_up = flat is None
         try:
             self._advance_to(t_end, sampler, progress, flat)
         except BaseException:
@@ -702,12 +711,10 @@ class Stepper:
             self._put_loop_state(saved, arrays=self._backed_up)
             raise
 
-    def _flat_call(self) -> tuple | None:
-        """``(workspace, configuration, advance_flat, the table of this stepper's arrays,
-        the backup table, the loop's address, the configuration's floats and ints, the
-        backup pairs, the state, end and output tuples)`` once the loop is loaded for this
+    def _flat_call(self) -> _FlatCall | None:
+        """The per-cycle entry (:data:`_FlatCall`) once the loop is loaded for this
         stepper's arrays, else None (the first call goes through numba's dispatch, which
-        loads the loop).  The table holds the arrays' addresses: the tuple keeps every one
+        loads the loop).  The table holds the arrays' addresses: the entry keeps every one
         of them alive, and it is made again when the workspace or the configuration is (the
         state, end and output arrays are the stepper's for its whole life)."""
         if self._typed.get(False) is None:
@@ -725,8 +732,8 @@ class Stepper:
         pairs = self._loop_state(copy=False)[0]
         btable = backup_table(pairs)
         fn = self._core.flat_entry((table, btable, self._t, cf, ci, address))
-        self._flat = (self._ws, cfg, fn, table, btable, address, cf, ci, pairs, self._state,
-                      self._end, self._out)  # fmt: skip
+        keep = (self._state, self._end, self._out)
+        self._flat = _FlatCall(self._ws, cfg, fn, table, btable, address, cf, ci, pairs, keep)
         return self._flat
 
     def _advance_to(
@@ -734,7 +741,7 @@ class Stepper:
         t_end: float,
         sampler: Sampler | None,
         progress: Any,
-        flat: tuple | None = None,
+        flat: _FlatCall | None = None,
     ) -> None:
         meter = None
         if progress is not None and progress is not False:
@@ -764,7 +771,7 @@ class Stepper:
         advance = self._typed.get(sampling)
         backup = None
         if flat is not None:
-            backup = flat[4] if not self._backed_up else _NO_BACKUP
+            backup = flat.backup if not self._backed_up else _NO_BACKUP
         while True:
             # .item(): Python numbers, cheaper than numpy's scalars for a per-cycle caller
             t_before = ls_f.item(LS_T)
@@ -777,7 +784,8 @@ class Stepper:
                 flat = None  # its configuration has the whole budget
             if flat is not None:
                 self._backed_up = True  # the compiled call copies first
-                status, n_out, n_ev = flat[2](flat[3], backup, t_end, flat[6], flat[7], flat[5])
+                status, n_out, n_ev = flat.fn(flat.table, backup, t_end, flat.floats,
+                                              flat.ints, flat.address)  # fmt: skip
                 backup = _NO_BACKUP
             elif advance is None:
                 args = (self._state, self._end, t_end, cfg, self._ws, out)

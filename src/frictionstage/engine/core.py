@@ -463,13 +463,17 @@ class Core:
         (the same arrays, or arrays of the same dtype, dimensions and layout): the function
         reads them as it was compiled to.
         """
-        fn = self.functions[name]
+        cres = self._overload(name, args)
+        return None if cres is None else cres.entry_point
+
+    def _overload(self, name: str, args: tuple) -> Any:
+        """The compiled overload of entry point ``name`` for the types of ``args``, or None
+        if it is not loaded for those types."""
         try:
             sig = tuple(numba.typeof(a) for a in args)
         except ValueError:
             return None
-        cres = fn.overloads.get(sig)
-        return None if cres is None else cres.entry_point
+        return self.functions[name].overloads.get(sig)
 
     def flat_entry(self, args: tuple) -> Callable[..., Any]:
         """:func:`~frictionstage.engine.integrate.advance_flat` loaded (or compiled) for
@@ -485,11 +489,7 @@ class Core:
         """The machine address of the loop compiled for the types of ``args`` (as
         :meth:`typed_entry`), which :func:`~frictionstage.engine.integrate.advance_flat`
         calls, or None if it is not loaded for those types."""
-        try:
-            sig = tuple(numba.typeof(a) for a in args)
-        except ValueError:
-            return None
-        cres = self.functions["advance"].overloads.get(sig)
+        cres = self._overload("advance", args)
         if cres is None:
             return None
         return int(cres.library.get_pointer_to_function(cres.fndesc.llvm_func_name))
