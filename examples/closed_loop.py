@@ -3,8 +3,6 @@
 python examples/closed_loop.py
 """
 
-import json
-
 from frictionstage import Problem
 from frictionstage.control import PositionSensor, move
 from frictionstage.sweep import grid, simulate_batch
@@ -13,14 +11,14 @@ from frictionstage.sweep import grid, simulate_batch
 # with true stick and a softer contact), and the sensor is noisy.
 model = Problem.from_preset("thesis")
 plant = model.with_values({"model.friction": "stick-slip", "parameters.contact_stiffness": 8e6})
-ds = move(
+run = move(
     plant,
     (20e-6, 10e-6, 1e-4),
     model=model,
     hold_cycles=10,
     sensor=PositionSensor(noise_rms=0.2e-9, seed=1),
 )
-s = json.loads(ds.attrs["summary"])
+s = run.summary()
 if s["settled"]:
     print(
         f"settled: True after {s['settle_cycles']} cycles ({s['phases']['coarse']} coarse, "

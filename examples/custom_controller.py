@@ -14,7 +14,7 @@ import math
 import numpy as np
 
 from frictionstage import Problem, directions_for_twist
-from frictionstage.control import Command, Controller, Window, loop_summary, run_closed_loop
+from frictionstage.control import Command, Controller, Window, run_closed_loop
 from frictionstage.control.drivemap import threshold_amplitude
 
 
@@ -60,6 +60,6 @@ target = (3e-6, -2e-6, 0.0)
 threshold = threshold_amplitude(plant.parameters, 1e3)  # [V]: the tips just reach the stage
 controller = ProportionalSteering(plant, gain=2e7, threshold=threshold, max_amplitude=150.0)
 window = Window(x=20e-9, y=20e-9, theta=1e-6)
-ds = run_closed_loop(plant, target, 400, controller=controller, window=window, hold_cycles=10)
-s = loop_summary(ds, window, 10)
+run = run_closed_loop(plant, target, 400, controller=controller, window=window, hold_cycles=10)
+s = run.summary()  # its outcome: loop_summary(run, 10), whether and when it settled
 print(f"settled: {s['settled']} after {s['settle_cycles']} cycles; final error {s['final_error']}")

@@ -3,16 +3,16 @@ inset of the final approach for long moves."""
 
 from __future__ import annotations
 
-import json
-
 import numpy as np
 import pytest
 import xarray as xr
 
+from frictionstage.control import LoopRun, LoopSettings, PositionSensor, Window
 from frictionstage.plots import plot_loop_error, plot_loop_path
+from frictionstage.problem import Problem
 
 
-def _move(cycles: int, period: float = 1e-3) -> xr.Dataset:
+def _move(cycles: int, period: float = 1e-3) -> LoopRun:
     """A move of ``cycles`` cycles: 2 um a cycle along x to 1 nm, then held."""
     n = cycles + 1
     target = np.array([2e-6 * (cycles - 25), 0.0, 0.0])
@@ -22,7 +22,7 @@ def _move(cycles: int, period: float = 1e-3) -> xr.Dataset:
     phase = np.zeros(n, dtype=np.int8)
     phase[-25:-20] = 1
     phase[-20:] = 2
-    return xr.Dataset(
+    records = xr.Dataset(
         {
             "true_pose": (("cycle", "axis"), pose),
             "target_pose": (("cycle", "axis"), np.tile(target, (n, 1))),
@@ -30,7 +30,19 @@ def _move(cycles: int, period: float = 1e-3) -> xr.Dataset:
             "phase": ("cycle", phase),
         },
         coords={"cycle": np.arange(n), "time": ("cycle", np.arange(n) * period)},
-        attrs={"window": json.dumps({"x": 1e-9, "y": 1e-9, "theta": 1e-7})},
+    )
+    pb = Problem.from_preset("thesis")
+    return LoopRun(
+        records=records,
+        plant=pb,
+        model=pb,
+        settings=LoopSettings(frequency=1.0 / period, max_amplitude=150.0, ellipse_ratio=0.5),
+        window=Window(x=1e-9, y=1e-9, theta=1e-7),
+        sensor=PositionSensor(),
+        controller={},
+        plant_statistics={},
+        step_max_m=0.0,
+        wall_time_s=0.0,
     )
 
 

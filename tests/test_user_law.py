@@ -129,13 +129,11 @@ def test_batch_run_with_dahl(dahl_problem):
 
 @pytest.mark.slow  # compiles the Dahl law's core
 def test_closed_loop_move_on_a_dahl_plant(dahl_problem):
-    import json
-
     from frictionstage.control import move
 
-    ds = move(dahl_problem, (5e-6, 2e-6, 2e-5), hold_cycles=5, max_cycles=150)
-    s = json.loads(ds.attrs["summary"])
-    assert "dahl" in ds.attrs["plant"]
+    run = move(dahl_problem, (5e-6, 2e-6, 2e-5), hold_cycles=5, max_cycles=150)
+    s = run.summary()
+    assert run.plant.model.friction == "dahl"
     assert s["settled"], s
 
 

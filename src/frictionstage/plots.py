@@ -528,26 +528,31 @@ def _shade_phases(ax: Any, ds: xr.Dataset, t: np.ndarray) -> list[Any]:
     return [seen[c] for c in sorted(seen)]
 
 
-def _final_approach(ds: xr.Dataset, err: np.ndarray) -> int:
-    """The first cycle of the final approach: the last one whose x-y error is above a
-    hundred windows (1e-7 m without a window)."""
-    n = err.shape[0]
-    limit = 1e-7
-    window = ds.attrs.get("window")
-    if window:
-        import json
+def _loop_run(run: Any) -> Any:
+    """A closed-loop run (:class:`~frictionstage.control.looprun.LoopRun`), also from the
+    dataset that :meth:`~frictionstage.control.looprun.LoopRun.to_dataset` wrote."""
+    from frictionstage.control.looprun import LoopRun
 
-        limit = 100.0 * json.loads(window)["x"]
+    return LoopRun.from_dataset(run) if isinstance(run, xr.Dataset) else run
+
+
+def _final_approach(window: Any, err: np.ndarray) -> int:
+    """The first cycle of the final approach: the last one whose x-y error is above a
+    hundred windows."""
+    n = err.shape[0]
+    limit = 100.0 * window.x
     big = np.flatnonzero(np.hypot(err[:, 0], err[:, 1]) > limit)
     start = int(big[-1]) if big.size else 0
     return max(0, min(start, n - 2))
 
 
-def plot_loop_error(ds: xr.Dataset, *, title: str | None = None) -> Figure:
+def plot_loop_error(run: Any, *, title: str | None = None) -> Figure:
     """Closed-loop true pose error against time, log scale (x, y in m; theta in rad), with
     the window it must settle in and the phases shaded; the time in s or ms as the move's
     length asks, and a move of more than :data:`_INSET_CYCLES` cycles gets an inset of its
-    final approach in nm."""
+    final approach in nm (``run``: a :class:`~frictionstage.control.looprun.LoopRun`)."""
+    run = _loop_run(run)
+    ds = run.records
     fig = _new_figure((7.0, 5.0))
     ax = fig.add_subplot(1, 1, 1)
     t = ds.time.values
@@ -559,23 +564,18 @@ def plot_loop_error(ds: xr.Dataset, *, title: str | None = None) -> Figure:
     ax.semilogy(tt, np.maximum(err[:, 0], floor), "k-", label="|x error| [m]")
     ax.semilogy(tt, np.maximum(err[:, 1], floor), "k--", label="|y error| [m]")
     ax.semilogy(tt, np.maximum(err[:, 2], floor), "k:", label="|theta error| [rad]")
-    window = ds.attrs.get("window")
-    w = None
-    if window:
-        import json
-
-        w = json.loads(window)
-        ax.axhline(w["x"], color="tab:red", lw=0.9, ls="-", label=f"x, y window {w['x']:.0e} m")
-        ax.axhline(
-            w["theta"], color="tab:red", lw=0.9, ls="-.",
-            label=f"theta window {w['theta']:.0e} rad",
-        )  # fmt: skip
-        # from three decades under the window to 1 cm (or the largest error): the same
-        # scale for every run, so figures compare and cost the same to draw; the decades
-        # of rounding below carry nothing
-        low = 1e-3 * min(w["x"], w["theta"])
-        high = max(1e-2, 3.0 * float(err.max()))
-        ax.set_ylim(low, high)
+    w = {"x": run.window.x, "theta": run.window.theta}
+    ax.axhline(w["x"], color="tab:red", lw=0.9, ls="-", label=f"x, y window {w['x']:.0e} m")
+    ax.axhline(
+        w["theta"], color="tab:red", lw=0.9, ls="-.",
+        label=f"theta window {w['theta']:.0e} rad",
+    )  # fmt: skip
+    # from three decades under the window to 1 cm (or the largest error): the same
+    # scale for every run, so figures compare and cost the same to draw; the decades
+    # of rounding below carry nothing
+    low = 1e-3 * min(w["x"], w["theta"])
+    high = max(1e-2, 3.0 * float(err.max()))
+    ax.set_ylim(low, high)
     from matplotlib.ticker import FuncFormatter, LogLocator, NullFormatter
 
     # decades only, labelled in plain text: minor labels and mathtext labels cost more than
@@ -589,18 +589,17 @@ def plot_loop_error(ds: xr.Dataset, *, title: str | None = None) -> Figure:
     ax.set_title(title or "Closed-loop pose error (true pose minus target)")
     ax.grid(True, which="major", alpha=0.3)
     if t.size > _INSET_CYCLES:
-        k0 = _final_approach(ds, err)
+        k0 = _final_approach(run.window, err)
         ins = ax.inset_axes((0.08, 0.07, 0.42, 0.36))  # under the coarse approach
         ts = (t[k0:] - t[k0]) * 1e3
         near = ds.error.values[k0 + 1 :, :2]
         e_scale, e_unit = _scaled(near if near.size else ds.error.values[-1:, :2], _LENGTH)
         ins.plot(ts, ds.error.values[k0:, 0] * e_scale, "k-", lw=0.9, marker=".", ms=2)
         ins.plot(ts, ds.error.values[k0:, 1] * e_scale, "k--", lw=0.9, marker=".", ms=2)
-        if w is not None:
-            for sign in (1.0, -1.0):
-                ins.axhline(sign * w["x"] * e_scale, color="tab:red", lw=0.8)
+        for sign in (1.0, -1.0):
+            ins.axhline(sign * w["x"] * e_scale, color="tab:red", lw=0.8)
         if near.size:  # the last big step would squash the rest: it runs off the top
-            span = max(float(np.max(np.abs(near))), w["x"] if w is not None else 0.0)
+            span = max(float(np.max(np.abs(near))), w["x"])
             ins.set_ylim(-1.3 * span * e_scale, 1.3 * span * e_scale)
         ins.set_xlabel(f"ms after {t[k0] * t_scale:.4g} {t_unit}", fontsize=7)
         ins.set_ylabel(f"x, y error [{e_unit}]", fontsize=7)
@@ -613,11 +612,13 @@ def plot_loop_error(ds: xr.Dataset, *, title: str | None = None) -> Figure:
     return fig
 
 
-def plot_loop_path(ds: xr.Dataset, *, title: str | None = None) -> Figure:
+def plot_loop_path(run: Any, *, title: str | None = None) -> Figure:
     """The stage's true x-y path of a closed-loop move, coloured by phase, from the start
     (circle) to the target (cross), in the engineering unit that fits it; a move of more
     than :data:`_INSET_CYCLES` cycles gets an inset of its final approach around the target
     in nm."""
+    run = _loop_run(run)
+    ds = run.records
     pose = np.asarray(ds.true_pose.values)
     target = np.asarray(ds.target_pose.values[-1])
     scale, unit = _scaled(np.concatenate([pose[:, :2].ravel(), target[:2]]), _LENGTH)
@@ -642,7 +643,7 @@ def plot_loop_path(ds: xr.Dataset, *, title: str | None = None) -> Figure:
     ax.set_title(title or "Closed-loop path of the stage (true pose)")
     if pose.shape[0] > _INSET_CYCLES:
         err = np.abs(ds.error.values)
-        k0 = _final_approach(ds, err)
+        k0 = _final_approach(run.window, err)
         ins = ax.inset_axes((0.58, 0.08, 0.38, 0.38))
         near = pose[k0 + 1 :, :2] - target[:2]
         n_scale, n_unit = _scaled(near if near.size else pose[-1:, :2] - target[:2], _LENGTH)
@@ -662,8 +663,10 @@ def plot_loop_path(ds: xr.Dataset, *, title: str | None = None) -> Figure:
     return fig
 
 
-def plot_loop_drive(ds: xr.Dataset, *, title: str | None = None) -> Figure:
+def plot_loop_drive(run: Any, *, title: str | None = None) -> Figure:
     """Each actuator's commanded ellipse direction [deg] and amplitude [V] per cycle."""
+    run = _loop_run(run)
+    ds = run.records
     fig = _new_figure((6.4, 5.2))
     ax1 = fig.add_subplot(2, 1, 1)
     ax2 = fig.add_subplot(2, 1, 2, sharex=ax1)
@@ -696,11 +699,13 @@ def plot_loop_drive(ds: xr.Dataset, *, title: str | None = None) -> Figure:
     return fig
 
 
-def plot_track(ds: xr.Dataset, *, title: str | None = None) -> Figure:
+def plot_track(run: Any, *, title: str | None = None) -> Figure:
     """Closed-loop tracking: the path against the reference (in um or mm), and the x-y and
     theta tracking errors against time (log scale) with the acceptance limits."""
-    import json
     import textwrap
+
+    run = _loop_run(run)
+    ds = run.records
 
     fig = _new_figure((6.4, 7.2))
     ax1 = fig.add_subplot(2, 1, 1)
@@ -723,7 +728,7 @@ def plot_track(ds: xr.Dataset, *, title: str | None = None) -> Figure:
     th = np.maximum(np.abs(err[:, 2]), floor)
     ax2.semilogy(t_ms, xy, "k-", label="x-y error [m]")
     ax2.semilogy(t_ms, th, "k:", label="|theta error| [rad]")
-    summary = json.loads(ds.attrs["summary"]) if "summary" in ds.attrs else {}
+    summary = run.outcome
     if "max_error_m" in summary:
         ax2.axhline(summary["max_error_m"], color="0.5", lw=0.8,
                     label=f"max x-y error {summary['max_error_m']:.0e} m")  # fmt: skip

@@ -22,8 +22,10 @@ STANDARD = (1e-4, 5e-5, 5e-4)
 WINDOW = {"x_m": 1e-9, "y_m": 1e-9, "theta_rad": 1e-7}
 
 
-def _summary(ds):
-    return json.loads(ds.attrs["summary"])
+def _summary(run):
+    s = run.summary()
+    assert s == json.loads(run.to_dataset().attrs["summary"]), "the dataset holds the summary"
+    return s
 
 
 def _assert_settled(s, within, hold=20):
@@ -98,7 +100,7 @@ def test_standard_move_with_a_noisy_sensor(thesis_problem, noise, seed):
     _assert_settled(s, 150)
     assert s["sensor"]["noise_rms"] == noise
     # the readings really are noisy: the controller held the true pose, not the reading
-    measured = ds.measured_pose.values[-10:, 0]
+    measured = ds.records.measured_pose.values[-10:, 0]
     assert np.std(measured) > 0.3 * noise
 
 
@@ -133,7 +135,7 @@ def test_a_model_that_does_not_describe_the_plant_stops_the_drive(thesis_problem
     assert "does not describe this plant" in s["fault"]
     assert s["model_refit"] is None
     assert s["phases"]["coarse"] <= 8
-    amps = ds.amplitude_V.values
+    amps = ds.records.amplitude_V.values
     assert np.all(amps[9:] == 0.0)  # off after the fault
 
 
@@ -158,7 +160,7 @@ def test_light_bearings_on_the_plant_only_are_fitted_and_settle(thesis_problem, 
     if damping <= 100.0:
         assert s["controller"]["coasting_model"] is True  # the controller on the fitted model
     # the model of record is still the one given; the fitted one is kept beside it
-    fitted_model = Problem.from_toml_string(json.loads(ds.attrs["model_refit"])["model"])
+    fitted_model = ds.fitted_model
     assert fitted_model.parameters.bearing_damping == pytest.approx(damping, rel=0.02)
 
 
@@ -236,10 +238,10 @@ def test_held_drives_record_the_pose_of_every_cycle(thesis_problem):
     ds = move(thesis_problem, (1e-3, -4e-4, 2e-4))
     s = _summary(ds)
     assert s["settled"] and s["phases"]["coarse"] > 100
-    plant = Problem.from_toml_string(ds.attrs["plant"])
+    plant = ds.plant
     stepper = Stepper(plant)
-    dirs, amps = ds.direction_deg.values, ds.amplitude_V.values
-    true = ds.true_pose.values
+    dirs, amps = ds.records.direction_deg.values, ds.records.amplitude_V.values
+    true = ds.records.true_pose.values
     worst = 0.0
     for k in range(len(true) - 1):
         stepper.set_elliptical(dirs[k], amps[k])
@@ -266,7 +268,7 @@ def test_sideways_and_rotation_far_from_the_actuators(thesis_problem):
         hold_cycles=20,
         initial_state=state,
     )
-    s_err = np.abs(ds.error.values[-1])
+    s_err = np.abs(ds.records.error.values[-1])
     assert s_err[0] <= 1e-9 and s_err[1] <= 1e-9 and s_err[2] <= 1e-7
 
 
@@ -290,12 +292,12 @@ def test_a_controller_of_ones_own(thesis_problem):
     c = PushThenStop()
     ds = run_closed_loop(thesis_problem, (1e-3, 0.0, 0.0), 8, controller=c)
     assert c.calls == [0, 5, 6, 7]  # one call for the five held cycles
-    x = ds.true_pose.values[:, 0]
+    x = ds.records.true_pose.values[:, 0]
     assert np.all(np.diff(x[:6]) > 1e-6)
     # the drive off: the decaying elements touch once more (nanometres), then nothing
     assert 0 < x[6] - x[5] < 1e-8 and np.all(np.abs(np.diff(x[6:])) < 1e-12)
-    assert list(ds.phase.values[:6]) == [0] * 5 + [2]
-    assert json.loads(ds.attrs["controller"])["controller"] == "PushThenStop"
+    assert list(ds.records.phase.values[:6]) == [0] * 5 + [2]
+    assert ds.controller["controller"] == "PushThenStop"
 
 
 def test_the_drive_map_refuses_a_preloaded_stage_at_once():
@@ -367,8 +369,8 @@ def test_a_move_that_runs_out_of_cycles_says_so(thesis_problem):
     s = _summary(ds)
     assert s["cycles_run"] == 3 and not s["settled"] and s["settle_cycles"] is None
     # the last row is the pose the last cycle ended at
-    assert s["final_error"]["x_m"] == pytest.approx(ds.true_pose.values[-1, 0] - 5e-5)
-    assert ds.true_pose.values[-1, 0] > 5e-6
+    assert s["final_error"]["x_m"] == pytest.approx(ds.records.true_pose.values[-1, 0] - 5e-5)
+    assert ds.records.true_pose.values[-1, 0] > 5e-6
 
 
 def test_travel_beyond_the_run_limit_is_refused(thesis_problem):

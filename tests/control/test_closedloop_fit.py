@@ -2,7 +2,6 @@
 record when its replay and the sensor disagree beyond the sensor's noise (the plant and the
 model apart, the plant never seen by the controller)."""
 
-import json
 import math
 
 import numpy as np
@@ -16,7 +15,7 @@ STANDARD = (1e-4, 5e-5, 5e-4)
 
 
 def _summary(ds):
-    return json.loads(ds.attrs["summary"])
+    return ds.summary()
 
 
 @pytest.fixture(scope="module")
@@ -198,7 +197,7 @@ def test_a_tracking_plant_that_coasts_is_fitted_and_tracked(thesis_problem):
     s = _summary(ds)
     fits = _taken(s)
     assert fits[0]["cycle"] <= 4
-    fitted = Problem.from_toml_string(json.loads(ds.attrs["model_refit"])["model"])
+    fitted = ds.fitted_model
     assert fitted.parameters.bearing_damping == pytest.approx(300.0, rel=0.02)
     assert fitted.parameters.rotational_damping == pytest.approx(3.0, rel=0.05)
     assert s["controller"]["coasting_model"] is True

@@ -16,7 +16,7 @@ def test_warm_start_reproduces_the_observer_of_the_run():
     assert ctrl.coasting
     n = 30
     ds = run_closed_loop(plant, (1e-4, 5e-5, 5e-4), n, controller=ctrl, refit=False)
-    readings = ds.measured_pose.values[:n]  # the readings the controller was given
+    readings = ds.records.measured_pose.values[:n]  # the readings the controller was given
     history = ctrl.history
     assert [h[0] for h in history] == list(range(n))  # every cycle's command is kept
     other = ctrl.with_model(ctrl.model)

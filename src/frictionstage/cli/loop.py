@@ -27,14 +27,15 @@ def _write_table(path: Path, cols: dict) -> None:
             fh.write((row * len(part)) % tuple(part.ravel().tolist()))
 
 
-def _loop_outputs(ds, tmp: Path, summary_dict: dict) -> None:
+def _loop_outputs(run, tmp: Path, summary_dict: dict) -> None:
     from frictionstage.plots import plot_loop_drive, plot_loop_error, plot_loop_path
 
     with open(tmp / "summary.json", "w", encoding="utf-8") as fh:
         json.dump(summary_dict, fh, indent=2)
-    if "model_refit" in ds.attrs:
+    if run.refit is not None:
         # the controller's model as re-fitted during the run
-        (tmp / "fitted_model.toml").write_text(json.loads(ds.attrs["model_refit"])["model"])
+        (tmp / "fitted_model.toml").write_text(run.refit["model"])
+    ds = run.records
     cols = {"cycle": ds.cycle.values, "time_s": ds.time.values}
     for name, var in (
         ("true", "true_pose"),
@@ -49,9 +50,9 @@ def _loop_outputs(ds, tmp: Path, summary_dict: dict) -> None:
         cols[f"amplitude_{j + 1}_V"] = ds.amplitude_V.values[:, j]
     cols["phase"] = ds.phase.values
     _write_table(tmp / "trajectory.csv", cols)
-    plot_loop_error(ds).savefig(tmp / "error.png")
-    plot_loop_drive(ds).savefig(tmp / "drive.png")
-    plot_loop_path(ds).savefig(tmp / "path.png")
+    plot_loop_error(run).savefig(tmp / "error.png")
+    plot_loop_drive(run).savefig(tmp / "drive.png")
+    plot_loop_path(run).savefig(tmp / "path.png")
 
 
 def _sensor(args: argparse.Namespace):
@@ -118,7 +119,7 @@ def _cmd_move(args: argparse.Namespace) -> int:
     frequency, amplitude = _loop_settings(args)
     sensor = _sensor(args)
     with output_folder(args.out, overwrite=args.overwrite, command="move") as tmp:
-        ds = move(
+        run = move(
             plant,
             tuple(args.to),
             model=model,
@@ -133,8 +134,8 @@ def _cmd_move(args: argparse.Namespace) -> int:
         )
         plant.to_toml(tmp / "problem.toml")
         model.to_toml(tmp / "model.toml")
-        result = json.loads(ds.attrs["summary"])
-        _loop_outputs(ds, tmp, result)
+        result = run.summary()
+        _loop_outputs(run, tmp, result)
     fe = result["final_error"]
     ph = result["phases"]
     # one word per count: the window's cycles are "in the window", the controller's phases
@@ -192,7 +193,7 @@ def _cmd_track(args: argparse.Namespace) -> int:
     frequency, amplitude = _loop_settings(args)
     sensor = _sensor(args)
     with output_folder(args.out, overwrite=args.overwrite, command="track") as tmp:
-        ds = track_circle(
+        run = track_circle(
             plant,
             radius,
             period,
@@ -209,9 +210,9 @@ def _cmd_track(args: argparse.Namespace) -> int:
         )
         plant.to_toml(tmp / "problem.toml")
         model.to_toml(tmp / "model.toml")
-        result = json.loads(ds.attrs["summary"])
-        _loop_outputs(ds, tmp, result)
-        plot_track(ds).savefig(tmp / "track.png")
+        result = run.summary()
+        _loop_outputs(run, tmp, result)
+        plot_track(run).savefig(tmp / "track.png")
     line = (
         f"RMS tracking error {result['rms_error_m']:.3e} m, peak {result['peak_error_m']:.3e} m "
         f"(theta peak {result['peak_theta_error_rad']:.3e} rad) over {result['cycles']} cycles; "

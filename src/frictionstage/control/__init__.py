@@ -19,7 +19,8 @@ closed loop: :mod:`~frictionstage.control.closedloop` (``move``, ``track_circle`
 :mod:`~frictionstage.control.loopsetup`, :mod:`~frictionstage.control.runloop`,
 :mod:`~frictionstage.control.loopfit` (the model identified inside the loop),
 :mod:`~frictionstage.control.looplimits` and
-:mod:`~frictionstage.control.loopsummary`; the controller in
+:mod:`~frictionstage.control.loopsummary`, each run a
+:class:`~frictionstage.control.looprun.LoopRun`; the controller in
 :mod:`~frictionstage.control.controller` and :mod:`~frictionstage.control.observer`.
 """
 
@@ -36,6 +37,7 @@ _WHERE: dict[str, str] = {
     "Controller": "controller",
     "DirectionAllocator": "directions",
     "DriveMap": "drivemap",
+    "LoopRun": "looprun",
     "LoopSettings": "loopsetup",
     "PoseController": "controller",
     "PositionSensor": "loopsetup",

@@ -16,7 +16,8 @@ for the method).  While it saturates the drive (the coarse phase) it may hold on
 many cycles; the loop then advances the plant in one call and takes the pose at every cycle
 boundary from the integrator's dense output, so the records stay per cycle while the
 per-cycle Python work vanishes.  Every record is kept in preallocated arrays and turned
-into one :class:`xarray.Dataset` at the end.
+into one :class:`xarray.Dataset` at the end, the ``records`` of the run's typed result
+(:class:`~frictionstage.control.looprun.LoopRun`).
 
 The controller's model is identified inside the loop (:mod:`~frictionstage.control.loopfit`):
 at a few cycles of the run and on a controller's fault, the model replays the run's drive;
@@ -31,20 +32,20 @@ window, the drive settings, the problems and the controller),
 :mod:`~frictionstage.control.runloop` (:func:`run_closed_loop`, the cycles and their
 records), :mod:`~frictionstage.control.loopfit` (the model identified from the run),
 :mod:`~frictionstage.control.looplimits` (the drive's limit and the expected wall time) and
-:mod:`~frictionstage.control.loopsummary` (the summary of a run).  This module holds the two
+:mod:`~frictionstage.control.loopsummary` (the summary of a run), and
+:mod:`~frictionstage.control.looprun` (the result).  This module holds the two
 tasks, :func:`move` and :func:`track_circle`, and names the loop's public parts where they
 were always imported from.
 """
 
 from __future__ import annotations
 
-import json
 import math
 from collections.abc import Callable
+from dataclasses import replace
 from typing import Any
 
 import numpy as np
-import xarray as xr
 
 from frictionstage.control.looplimits import (
     ANNOUNCE_SECONDS,
@@ -52,6 +53,7 @@ from frictionstage.control.looplimits import (
     drive_limit,
     expected_seconds,
 )
+from frictionstage.control.looprun import LoopRun
 from frictionstage.control.loopsetup import (
     LoopSettings,
     PositionSensor,
@@ -63,9 +65,6 @@ from frictionstage.control.loopsetup import (
     make_controller,
 )
 from frictionstage.control.loopsummary import (
-    _fit_record,
-    _provenance,
-    _refit_summary,
     loop_summary,
 )
 from frictionstage.control.refit import refit_damping
@@ -115,7 +114,7 @@ def move(
     progress: bool | None | Callable[[int, int], None] = False,
     announce: Callable[[str], None] | None = None,
     refit: bool = True,
-) -> xr.Dataset:
+) -> LoopRun:
     """Move the stage to the pose ``to`` and hold it there for ``hold_cycles`` cycles.
 
     Parameters
@@ -138,9 +137,9 @@ def move(
 
     Returns
     -------
-    xarray.Dataset
-        The result of :func:`run_closed_loop`, with :func:`loop_summary` (and the drive's
-        limit) in ``attrs["summary"]``.
+    LoopRun
+        The result of :func:`run_closed_loop`; its outcome is :func:`loop_summary` with
+        the target, the drive's limit and the most cycles allowed.
 
     Raises
     ------
@@ -172,7 +171,7 @@ def move(
             )
     if announce is not None:
         _announce_move(announce, plant_p, settings, limit, max_cycles)
-    ds = run_closed_loop(
+    run = run_closed_loop(
         plant_p,
         goal,
         max_cycles,
@@ -184,14 +183,13 @@ def move(
         progress=progress,
         refit=refit,
     )
-    summary = loop_summary(ds, window, hold_cycles)
-    summary["target"] = {"x_m": goal[0], "y_m": goal[1], "theta_rad": goal[2]}
-    summary["drive_limit_cycles"] = limit
-    summary["max_cycles"] = max_cycles
-    if summary["settle_cycles"] is not None and limit > 0:
-        summary["settle_over_drive_limit"] = summary["settle_cycles"] / limit
-    ds.attrs["summary"] = json.dumps(summary)
-    return ds
+    outcome = loop_summary(run, hold_cycles)
+    outcome["target"] = {"x_m": float(goal[0]), "y_m": float(goal[1]), "theta_rad": float(goal[2])}
+    outcome["drive_limit_cycles"] = limit
+    outcome["max_cycles"] = max_cycles
+    if outcome["settle_cycles"] is not None and limit > 0:
+        outcome["settle_over_drive_limit"] = outcome["settle_cycles"] / limit
+    return run.with_outcome(**outcome)
 
 
 def _announce_move(
@@ -255,7 +253,7 @@ def track_circle(
     progress: bool | None | Callable[[int, int], None] = False,
     announce: Callable[[str], None] | None = None,
     refit: bool = True,
-) -> xr.Dataset:
+) -> LoopRun:
     """Track a circle of ``radius`` [m] traversed in ``period`` [s], starting at the origin.
 
     The reference is ``x = R (1 - cos(2 pi t / P))``, ``y = R sin(2 pi t / P)``,
@@ -286,11 +284,11 @@ def track_circle(
 
     Returns
     -------
-    xarray.Dataset
+    LoopRun
         The result of :func:`run_closed_loop` (``error`` against the reference, also as
-        ``tracking_error``), with ``attrs["summary"]``: the RMS and peak errors, whether the
-        peaks stayed within the limits (``"within_max_error"``) and, in words, why
-        (``"verdict"``), the plant, the model and the sensor.
+        ``tracking_error`` in its records); its outcome: the RMS and peak errors, whether
+        the peaks stayed within the limits (``"within_max_error"``) and, in words, why
+        (``"verdict"``).
 
     Raises
     ------
@@ -315,7 +313,7 @@ def track_circle(
     k = np.arange(n_cycles + 1)
     ph = 2 * math.pi * k * T / period
     table = np.column_stack([radius * (1 - np.cos(ph)), radius * np.sin(ph), np.zeros_like(ph)])
-    ds = run_closed_loop(
+    run = run_closed_loop(
         plant_p,
         table,
         n_cycles,
@@ -325,11 +323,10 @@ def track_circle(
         progress=progress,
         refit=refit,
     )
-    ds["tracking_error"] = ds["error"]
-    summary = _tracking_summary(ds, radius, period, n_periods, T, max_error, max_angle_error)
-    summary.update(_provenance(ds))
-    ds.attrs["summary"] = json.dumps(summary)
-    return ds
+    records = run.records.assign(tracking_error=run.records["error"])
+    run = replace(run, records=records, outcome={})
+    outcome = _tracking_summary(run, radius, period, n_periods, T, max_error, max_angle_error)
+    return run.with_outcome(**outcome)
 
 
 def _tracking_cycles(
@@ -364,7 +361,7 @@ def _tracking_cycles(
 
 
 def _tracking_summary(
-    ds: xr.Dataset,
+    run: LoopRun,
     radius: float,
     period: float,
     n_periods: float,
@@ -375,7 +372,7 @@ def _tracking_summary(
     """The RMS and peak errors of a tracking run [m, rad], whether the peaks stayed within
     ``max_error`` [m] and ``max_angle_error`` [rad], and why in words (``T``: the drive
     period [s])."""
-    err = ds.error.values
+    err = run.records.error.values
     radial = np.hypot(err[:, 0], err[:, 1])
     peak = float(radial.max())
     peak_theta = float(np.abs(err[:, 2]).max())
@@ -387,7 +384,7 @@ def _tracking_summary(
         )
     else:
         verdict = _tracking_failure(
-            ds, radius, period, T, peak, peak_theta, max_error, max_angle_error
+            run, radius, period, T, peak, peak_theta, max_error, max_angle_error
         )
     return {
         "radius_m": radius,
@@ -406,14 +403,14 @@ def _tracking_summary(
         "within_max_error": bool(within),
         "verdict": verdict,
         "reference_speed_m_s": 2 * math.pi * radius / period,
-        "model_refit": _refit_summary(ds),
-        **_fit_record(ds),
-        "wall_time_s": float(ds.attrs["wall_time_s"]),
+        "model_refit": run.refit_summary(),
+        **run.fit_record(),
+        "wall_time_s": float(run.wall_time_s),
     }
 
 
 def _tracking_failure(
-    ds: xr.Dataset,
+    run: LoopRun,
     radius: float,
     period: float,
     T: float,
@@ -433,7 +430,7 @@ def _tracking_failure(
         )
     speed = 2 * math.pi * radius / period
     verdict = "tracking failed: " + "; ".join(worst)
-    reach = ds.attrs.get("step_max_m")
+    reach = run.step_max_m
     if reach:
         verdict += (
             f" (the reference moves {speed * T:.3g} m a cycle; the drive's largest step "

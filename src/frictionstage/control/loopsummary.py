@@ -1,17 +1,18 @@
 """Summaries of a closed-loop run: whether and when the true error settled in the window,
-the phases, the worst error while holding, the re-fit of the model, and what ran (the
-plant, the model, the sensor, the controller), read from the run's dataset."""
+the phases, the worst error while holding, and the identification inside the loop, from
+the run's typed result (:class:`~frictionstage.control.looprun.LoopRun`)."""
 
 from __future__ import annotations
 
-import json
+from typing import TYPE_CHECKING
 
 import numpy as np
-import xarray as xr
 
 from frictionstage.control.controller import PHASES
 from frictionstage.control.loopsetup import Window
-from frictionstage.problem import Problem
+
+if TYPE_CHECKING:
+    from frictionstage.control.looprun import LoopRun
 
 __all__ = ["loop_summary"]
 
@@ -24,16 +25,18 @@ def _settled_from(errors: np.ndarray, window: Window) -> int | None:
     return int(outside[-1] + 1) if len(outside) else 0
 
 
-def loop_summary(ds: xr.Dataset, window: Window, hold_cycles: int) -> dict:
-    """Final true error, whether and when it settled, the phases, and the worst error while
-    holding; the plant, the model, the sensor and the controller."""
-    errors = ds.error.values
+def loop_summary(run: LoopRun, hold_cycles: int = 0) -> dict:
+    """Final true error [m, m, rad], whether and when it settled in the run's window and
+    stayed there for ``hold_cycles`` cycles, the phases, the worst error while holding, the
+    controller's fault, the identification inside the loop and the wall time [s]."""
+    errors = run.records.error.values
+    window = run.window
     start = _settled_from(errors, window)
     settled = start is not None and len(errors) - 1 - start >= hold_cycles
     hold = errors[start:] if start is not None else errors[-1:]
     final = errors[-1]
-    phase = ds.phase.values[:-1]
-    out = {
+    phase = run.records.phase.values[:-1]
+    return {
         "settled": bool(settled),
         "settle_cycles": int(start) if start is not None else None,
         "hold_cycles": int(len(errors) - 1 - start) if start is not None else 0,
@@ -50,55 +53,8 @@ def loop_summary(ds: xr.Dataset, window: Window, hold_cycles: int) -> dict:
         },
         "window": {"x_m": window.x, "y_m": window.y, "theta_rad": window.theta},
         "phases": {name: int(np.count_nonzero(phase == i)) for i, name in enumerate(PHASES)},
-        "fault": json.loads(ds.attrs["controller"]).get("fault"),
-        "model_refit": _refit_summary(ds),
-        **_fit_record(ds),
-        "wall_time_s": float(ds.attrs.get("wall_time_s", float("nan"))),
-    }
-    out.update(_provenance(ds))
-    return out
-
-
-def _refit_summary(ds: xr.Dataset) -> dict | None:
-    """The re-fit of the controller's model during the run, if any (without its TOML)."""
-    if "model_refit" not in ds.attrs:
-        return None
-    info = json.loads(ds.attrs["model_refit"])
-    info.pop("model", None)
-    return info
-
-
-def _fit_record(ds: xr.Dataset) -> dict:
-    """The identification inside the loop: every check of the record against the model
-    and every fit (without the fitted models' TOML); empty when it was off."""
-    if "model_fits" not in ds.attrs:
-        return {}
-    fits = json.loads(ds.attrs["model_fits"])
-    for f in fits:
-        f.pop("model", None)
-    return {"model_fits": fits, "model_checks": json.loads(ds.attrs["model_checks"])}
-
-
-def _provenance(ds: xr.Dataset) -> dict:
-    """The plant, the model, the sensor and the controller, from the run's attributes."""
-    plant = Problem.from_toml_string(ds.attrs["plant"])
-    model = Problem.from_toml_string(ds.attrs["model"])
-    plant_d = plant.to_dict()
-    model_d = model.to_dict()
-    differ = {
-        f"{sec}.{k}": {"plant": plant_d[sec][k], "model": model_d[sec].get(k)}
-        for sec in ("parameters", "model")
-        for k in plant_d[sec]
-        if plant_d[sec][k] != model_d[sec].get(k)
-    }
-    return {
-        "plant": {"parameters": plant_d["parameters"], "model": plant_d["model"]},
-        "model": {"parameters": model_d["parameters"], "model": model_d["model"]},
-        "plant_differs_from_model": differ,
-        "sensor": json.loads(ds.attrs["sensor"]),
-        "controller": json.loads(ds.attrs["controller"]),
-        "drive": {
-            "frequency_Hz": ds.attrs["drive_frequency_Hz"],
-            "max_amplitude_V": ds.attrs["max_amplitude_V"],
-        },
+        "fault": run.fault,
+        "model_refit": run.refit_summary(),
+        **run.fit_record(),
+        "wall_time_s": float(run.wall_time_s),
     }

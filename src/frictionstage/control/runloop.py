@@ -7,7 +7,6 @@ from __future__ import annotations
 import json
 import time
 from collections.abc import Callable
-from dataclasses import asdict
 from typing import Any
 
 import numpy as np
@@ -15,6 +14,7 @@ import xarray as xr
 
 from frictionstage.control.controller import PHASES, Command, Controller, PoseController
 from frictionstage.control.loopfit import LoopIdentifier
+from frictionstage.control.looprun import LoopRun
 from frictionstage.control.loopsetup import (
     LoopSettings,
     PositionSensor,
@@ -25,6 +25,7 @@ from frictionstage.control.loopsetup import (
     loop_problems,
     make_controller,
 )
+from frictionstage.control.loopsummary import loop_summary
 from frictionstage.engine.integrate import LI_NEXT_SAMPLE
 from frictionstage.params import ParameterError, StageParameters
 from frictionstage.problem import Problem
@@ -143,7 +144,7 @@ def run_closed_loop(
     progress: bool | None | Callable[[int, int], None] = False,
     initial_state: Any = None,
     refit: bool = True,
-) -> xr.Dataset:
+) -> LoopRun:
     """Run the loop for up to ``n_cycles`` drive cycles on the full model.
 
     Parameters
@@ -186,19 +187,19 @@ def run_closed_loop(
         run's drive; where it disagrees with the sensor beyond the sensor's noise, the
         candidate parameters that explain the record are fitted, the reduced model is
         identified again, and the loop goes on with a controller on the fitted model,
-        warm-started from the run so far.  ``attrs["model_fits"]`` records every fit,
-        ``attrs["model_checks"]`` every check, ``attrs["model_refit"]`` the last fit
-        taken (with the fitted model).  Off: the model stays, and a fault switches the
-        drive off.
+        warm-started from the run so far.  The result's ``fits`` records every fit,
+        ``checks`` every check, ``refit`` the last fit taken (``fitted_model``: its
+        model).  Off: the model stays, and a fault switches the drive off.
 
     Returns
     -------
-    xarray.Dataset
-        On dimension ``cycle`` (row k: the start of cycle k; the last row: after the last
-        cycle): true pose, measured pose, target, true error, the commanded directions and
-        amplitudes per actuator, contact periods per cycle and the controller's phase
-        (coarse, fine, hold).  ``attrs`` hold the plant, the model, the sensor, the window,
-        the controller and the wall time.
+    LoopRun
+        Its ``records`` on dimension ``cycle`` (row k: the start of cycle k; the last row:
+        after the last cycle): true pose, measured pose, target, true error, the commanded
+        directions and amplitudes per actuator, contact periods per cycle and the
+        controller's phase (coarse, fine, hold).  With them the plant and the model, the
+        drive, the window, the sensor, the controller and the wall time; its outcome is
+        :func:`~frictionstage.control.loopsummary.loop_summary` (``hold_cycles`` or 0).
     """
     from frictionstage.stepping import Stepper
 
@@ -238,18 +239,26 @@ def run_closed_loop(
     # the last cycle's end: the pose after it (drive off in the record)
     end = None if stopped else (pose, measured, target if target is not None else table[k])
     rec.finish(k, last_dirs, end)
-    ds = _dataset(rec, k + 1, period, n_act)
-    ds.attrs.update(
-        _run_attributes(settings, window, sensor, controller, plant_p, model_p, stepper)
+    run = LoopRun(
+        records=_dataset(rec, k + 1, period, n_act),
+        plant=plant_p,
+        model=model_p,
+        settings=settings,
+        window=window,
+        sensor=sensor,
+        controller=_plain(controller.describe()),
+        plant_statistics=_plain(stepper.statistics),
+        step_max_m=float(getattr(getattr(controller, "model", None), "step_max", 0.0)),
+        wall_time_s=time.perf_counter() - start_wall,
+        checks=None if on_fault is None else tuple(_plain(on_fault.checks)),
+        fits=None if on_fault is None else tuple(_plain(on_fault.fits)),
     )
-    ds.attrs["wall_time_s"] = time.perf_counter() - start_wall
-    if on_fault is not None:
-        ds.attrs["model_checks"] = json.dumps(on_fault.checks, default=float)
-        ds.attrs["model_fits"] = json.dumps(on_fault.fits, default=float)
-        taken = [f for f in on_fault.fits if f["taken"]]
-        if taken:
-            ds.attrs["model_refit"] = json.dumps(taken[-1], default=float)
-    return ds
+    return run.with_outcome(**loop_summary(run, hold_cycles or 0))
+
+
+def _plain(value: Any) -> Any:
+    """``value`` with NumPy numbers as Python floats (JSON-ready)."""
+    return json.loads(json.dumps(value, default=float))
 
 
 def _loop_controller(
@@ -267,32 +276,6 @@ def _loop_controller(
     if not isinstance(controller, Controller):
         raise ParameterError(f"controller: expected a Controller, got {type(controller).__name__}")
     return controller
-
-
-def _run_attributes(
-    settings: LoopSettings,
-    window: Window,
-    sensor: PositionSensor,
-    controller: Controller,
-    plant: Problem,
-    model: Problem,
-    stepper: Any,
-) -> dict[str, Any]:
-    """What ran, for the run's ``attrs``: the drive [s, Hz, V], the window, the sensor and
-    the controller (JSON), the plant and the model (TOML), the plant's solver statistics
-    and the drive's largest step [m]."""
-    return {
-        "drive_period_s": settings.period,
-        "drive_frequency_Hz": settings.frequency,
-        "max_amplitude_V": settings.max_amplitude,
-        "window": json.dumps({"x": window.x, "y": window.y, "theta": window.theta}),
-        "sensor": json.dumps(asdict(sensor)),
-        "controller": json.dumps(controller.describe(), default=float),
-        "plant": plant.to_toml_string(),
-        "model": model.to_toml_string(),
-        "plant_statistics": json.dumps(stepper.statistics),
-        "step_max_m": float(getattr(getattr(controller, "model", None), "step_max", 0.0)),
-    }
 
 
 def _checked_counts(n_cycles: Any, hold_cycles: Any) -> tuple[int, int | None]:

@@ -833,16 +833,12 @@ def _incremental_move(problem: Problem, size: float, k: int, noise: float) -> tu
     """One move of a minimum-incremental-motion series: from rest to ``k`` steps of
     ``size`` [m] along x under a sensor of rms ``noise`` [m] (seed ``k``); whether it
     settled and its final error along x [m]."""
-    import json
-
     from frictionstage.control import PositionSensor, Window, move
 
     sensor = PositionSensor(noise_rms=noise, seed=k)
     window = Window(x=size / 8.0, y=size / 8.0)
-    ds = move(problem, (k * size, 0.0, 0.0), sensor=sensor, window=window, hold_cycles=10)
-    summary = ds.attrs["summary"]
-    summary = json.loads(summary) if isinstance(summary, str) else summary
-    return bool(summary["settled"]), float(summary["final_error"]["x_m"])
+    run = move(problem, (k * size, 0.0, 0.0), sensor=sensor, window=window, hold_cycles=10)
+    return bool(run.outcome["settled"]), float(run.outcome["final_error"]["x_m"])
 
 
 def _incremental_calls(pb, sizes, repeats, noise) -> list[dict[str, Any]]:
