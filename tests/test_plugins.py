@@ -11,9 +11,10 @@ import pickle
 import subprocess
 import sys
 import textwrap
+import tomllib
 from dataclasses import dataclass
 from pathlib import Path
-from typing import ClassVar
+from typing import Any, ClassVar
 
 import numpy as np
 import pytest
@@ -21,6 +22,7 @@ import pytest
 import frictionstage
 from frictionstage import EllipticalDrive, Problem, simulate
 from frictionstage.drive import DRIVES, STEERABLE, DriveSignal, register_drive
+from frictionstage.driveflags import setting
 from frictionstage.params import ParameterError
 from frictionstage.plugins import load, resolve
 
@@ -149,6 +151,26 @@ def test_simulate_with_plugins_and_again_from_its_own_output(tmp_path):
     unknown = cli("simulate", "--friction", "stribeck", "--out", tmp_path / "d")
     assert unknown.returncode == 2 and "stribeck" in unknown.stderr
     assert "Traceback" not in unknown.stderr
+    # the plugin drive's settings are flags of its own, from its fields
+    ramped = cli(
+        "simulate", "--plugin", PLUGIN, "--drive", "ramped", "--directions", "0", "0", "0",
+        "--ramp-time", "2e-3", "--amplitude", "120", "--duration", "1e-3", "--out",
+        tmp_path / "e",
+    )  # fmt: skip
+    assert ramped.returncode == 0, ramped.stderr
+    drive = tomllib.loads((tmp_path / "e" / "problem.toml").read_text())["drive"]
+    assert drive["kind"] == "ramped" and drive["ramp_time"] == 2e-3 and drive["amplitude"] == 120
+    wrong = cli(
+        "simulate", "--plugin", PLUGIN, "--drive", "ramped", "--press-voltage", "50",
+        "--out", tmp_path / "f",
+    )  # fmt: skip
+    assert wrong.returncode == 2
+    assert "--press-voltage: not used by the ramped drive" in wrong.stderr
+    assert "--ramp-time" in wrong.stderr  # its own settings, named
+    shown = cli("simulate", "--plugin", PLUGIN, "--help")
+    assert "ramped drive: duration of the ramp [s] (default 0.001 s)" in " ".join(
+        shown.stdout.split()
+    )
 
 
 @pytest.mark.slow  # compiles the plugin law's and drive's cores
@@ -264,6 +286,17 @@ def test_register_drive_checks_the_contract_and_refuses_to_overwrite():
     with pytest.raises(ParameterError, match="unknown capabilities"):
         register_drive(Claims)
     assert "claims" not in DRIVES
+
+    @dataclass(frozen=True)
+    class Clash(EllipticalDrive):
+        """A drive whose --amplitude would take text where the others' take a number."""
+
+        kind: ClassVar[str] = "clash"
+        amplitude: Any = setting("high", unit="", doc="a level", flag="amplitude", number=False)
+
+    with pytest.raises(ParameterError, match="flag --amplitude takes one value .text."):
+        register_drive(Clash)
+    assert "clash" not in DRIVES
 
 
 def test_an_installed_plugin_is_found_through_its_entry_point(tmp_path, monkeypatch):

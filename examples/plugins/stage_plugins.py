@@ -38,6 +38,7 @@ from frictionstage.drive import (
     register_drive,
     single_harmonic_voltages,
 )
+from frictionstage.driveflags import setting
 from frictionstage.params import ParameterError, StageParameters, check_number
 from frictionstage.study import register_output
 
@@ -138,10 +139,15 @@ class RampedDrive(DriveSignal):
     kind: ClassVar[str] = "ramped"
     summary: ClassVar[str] = "the elliptical drive, its amplitude ramped up from t = 0"
 
-    directions_deg: tuple[float, ...]
-    amplitude: float = 150.0
-    frequency: float = 1e3
-    ramp_time: float = 1e-3
+    # each setting with its unit and meaning; a flag makes it a command-line flag of
+    # ``simulate --drive ramped`` (the help is made from these)
+    directions_deg: tuple[float, ...] = setting(
+        unit="deg", doc="ellipse-plane direction of each actuator", flag="directions",
+        per_actuator=True,
+    )  # fmt: skip
+    amplitude: float = setting(150.0, unit="V", doc="amplitude after the ramp", flag="amplitude")
+    frequency: float = setting(1e3, unit="Hz", doc="frequency", flag="frequency")
+    ramp_time: float = setting(1e-3, unit="s", doc="duration of the ramp", flag="ramp-time")
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "directions_deg", tuple(self.directions_deg))

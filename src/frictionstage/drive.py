@@ -40,6 +40,7 @@ from typing import Any, ClassVar, NamedTuple
 import numpy as np
 from numba import njit
 
+from frictionstage.driveflags import DriveFlag, flags_by_name, setting
 from frictionstage.engine.jitcache import cached_njit
 from frictionstage.engine.layout import MAX_ACTUATORS, MIN_ACTUATORS
 from frictionstage.kinematics import thesis_jacobian
@@ -499,6 +500,10 @@ def register_drive(cls: type[DriveSignal]) -> type[DriveSignal]:
     known = DRIVES.get(kind)
     if known is not None and known.__qualname__ != cls.__qualname__:
         raise ParameterError(f"drive: the kind {kind!r} is taken by {known.__name__}")
+    try:  # its command-line flags agree with the other drives' of the same name
+        flags_by_name({**DRIVES, kind: cls})
+    except ValueError as exc:
+        raise ParameterError(str(exc)) from None
     DRIVES[kind] = cls
     return cls
 
@@ -662,11 +667,23 @@ class EllipticalDrive(DriveSignal):
     summary: ClassVar[str] = "directional elliptical drive, equations 80-82"
     capabilities: ClassVar[frozenset[str]] = frozenset({STEERABLE})
 
-    directions_deg: tuple[float, ...]
-    amplitude: float | tuple[float, ...] = 150.0
-    ellipse_ratio: float | tuple[float, ...] = 2.0
-    frequency: float | tuple[float, ...] = 1e3
-    phase_deg: float | tuple[float, ...] = 0.0
+    directions_deg: tuple[float, ...] = setting(
+        unit="deg", doc="ellipse-plane direction of each actuator", flag="directions",
+        per_actuator=True,
+    )  # fmt: skip
+    amplitude: float | tuple[float, ...] = setting(
+        150.0, unit="V", doc="voltage amplitude", flag="amplitude"
+    )
+    ellipse_ratio: float | tuple[float, ...] = setting(
+        2.0, unit="", doc="horizontal/vertical tip amplitude ratio", flag="ellipse-ratio",
+        metavar="R",
+    )  # fmt: skip
+    frequency: float | tuple[float, ...] = setting(
+        1e3, unit="Hz", doc="frequency", flag="frequency"
+    )
+    phase_deg: float | tuple[float, ...] = setting(
+        0.0, unit="deg", doc="phase of every actuator", flag="phase"
+    )
     _checked: dict = field(default_factory=dict, init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
@@ -824,10 +841,19 @@ class DCDrive(DriveSignal):
     summary: ClassVar[str] = "fine mode: tips pressed by a DC voltage, moved slowly sideways"
     capabilities: ClassVar[frozenset[str]] = frozenset({QUASISTATIC})
 
-    directions_deg: tuple[float, ...]
-    press_voltage: float = 100.0
-    lateral_amplitude: float | tuple[float, ...] = 10.0
-    frequency: float = 10.0
+    directions_deg: tuple[float, ...] = setting(
+        unit="deg", doc="direction of each tip's lateral motion", flag="directions",
+        per_actuator=True,
+    )  # fmt: skip
+    press_voltage: float = setting(
+        100.0, unit="V", doc="common DC voltage pressing the tips up", flag="press-voltage"
+    )
+    lateral_amplitude: float | tuple[float, ...] = setting(
+        10.0, unit="V", doc="voltage amplitude of the lateral tip motion", flag="lateral-amplitude"
+    )
+    frequency: float = setting(
+        10.0, unit="Hz", doc="frequency of the lateral motion", flag="frequency"
+    )
     _checked: dict = field(default_factory=dict, init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
@@ -932,7 +958,9 @@ class HarmonicDrive(DriveSignal):
     sin_amplitudes: Any
     cos_amplitudes: Any = None
     offsets: Any = None
-    frequency: float | tuple[float, ...] = 1e3
+    frequency: float | tuple[float, ...] = setting(
+        1e3, unit="Hz", doc="fundamental frequency", flag="frequency"
+    )
     _coeffs: dict = field(default_factory=dict, init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
@@ -1095,10 +1123,20 @@ class SampledDrive(DriveSignal):
 
     kind: ClassVar[str] = "samples"
     summary: ClassVar[str] = "a sampled periodic waveform from CSV, spline-interpolated"
+    extra_flags: ClassVar[tuple[DriveFlag, ...]] = (
+        DriveFlag(
+            "waveform", "waveform", "", "columns time_s, e_<element>_<actuator> [V], one "
+            "period from t = 0 to T, the last row equal to the first", number=False,
+            metavar="FILE.csv",
+        ),
+    )  # fmt: skip
 
     times: Any
     samples: Any
-    interpolation: str = "quintic"
+    interpolation: str = setting(
+        "quintic", unit="", doc="the periodic spline", flag="interpolation", number=False,
+        choices=("quintic", "cubic"),
+    )  # fmt: skip
     source: str | None = None
     _fit: dict = field(default_factory=dict, init=False, repr=False, compare=False)
 

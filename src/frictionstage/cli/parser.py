@@ -60,34 +60,64 @@ def _drive_choices() -> tuple[str, ...]:
 
 
 def _drive_help() -> str:
-    """Every registered drive kind with its summary, the package's with their flags."""
+    """Every registered drive kind with its summary and its flags."""
     from frictionstage.drive import DRIVES
+    from frictionstage.driveflags import drive_flags
 
-    flags = {
-        "elliptical": "--amplitude, --frequency, --ellipse-ratio, --phase, --directions",
-        "dc": "--press-voltage, --lateral-amplitude, --frequency, --directions",
-        "harmonic": "give it in the problem file",
-        "samples": "--waveform FILE.csv, --interpolation",
-    }
-    return "; ".join(
-        f"{kind} ({cls.summary}{': ' + flags[kind] if kind in flags else ''})"
-        for kind, cls in DRIVES.items()
-    )
+    def flags(cls: type) -> str:
+        names = [f"--{fl.name}" for fl in drive_flags(cls)]
+        return ": " + ", ".join(names) if names else ": give it in the problem file"
+
+    return "; ".join(f"{kind} ({cls.summary}{flags(cls)})" for kind, cls in DRIVES.items())
 
 
-def _per_preset(key: str, unit: str) -> str:
-    """The value of a preset's drive setting for each preset, for a help text."""
-    from frictionstage.params import PRESETS
+def _flag_default(kind: str, fl: Any) -> str:
+    """A drive flag's default for its help: the presets' own for the elliptical drive's
+    settings that a preset sets, else the drive's."""
+    from frictionstage.params import PRESET_DRIVES
 
-    return ", ".join(f"{name} {p.drive[key]:g} {unit}" for name, p in PRESETS.items())
+    unit = f" {fl.unit}" if fl.unit else ""
+    if kind == "elliptical" and all(fl.key in d for d in PRESET_DRIVES.values()):
+        each = ", ".join(f"{name} {d[fl.key]:g}{unit}" for name, d in PRESET_DRIVES.items())
+        return f" (default: the preset's: {each})"
+    if fl.default is None:
+        return ""
+    value = f"{fl.default:g}" if isinstance(fl.default, float) else str(fl.default)
+    return f" (default {value}{unit})"
 
 
-def _default_of(cls: type, name: str, unit: str) -> str:
-    """A dataclass field's default with its unit, for a help text."""
-    import dataclasses
+def _add_drive_flags(
+    p: argparse.ArgumentParser,
+    kinds: tuple[str, ...] | None = None,
+    names: tuple[str, ...] | None = None,
+    prefix: str = "",
+) -> None:
+    """The flags of the registered drives (:func:`~frictionstage.driveflags.drive_flags`:
+    the package's and the plugins'), each with every drive that takes it in its help; only
+    those of ``kinds`` and ``names`` when given."""
+    from frictionstage.drive import DRIVES
+    from frictionstage.driveflags import flags_by_name
 
-    value = {f.name: f.default for f in dataclasses.fields(cls)}[name]
-    return f"{value:g} {unit}"
+    drives = {k: c for k, c in DRIVES.items() if kinds is None or k in kinds}
+    for name, by_kind in flags_by_name(drives).items():
+        if names is not None and name not in names:
+            continue
+        first = next(iter(by_kind.values()))
+        parts = []
+        for kind, fl in by_kind.items():
+            unit = f" [{fl.unit}]" if fl.unit else ""
+            each = " (one per actuator)" if fl.per_actuator else ""
+            parts.append(f"{kind} drive: {fl.doc}{unit}{each}{_flag_default(kind, fl)}")
+        p.add_argument(
+            f"--{name}",
+            dest=first.dest,
+            nargs="+" if first.per_actuator else None,
+            type=_float if first.number and first.choices is None else None,
+            choices=first.choices,
+            default=None,
+            metavar=None if first.choices else first.value_name,
+            help=prefix + "; ".join(parts),
+        )
 
 
 def _preset_help() -> str:
@@ -97,7 +127,6 @@ def _preset_help() -> str:
 
 
 def _build_parser() -> argparse.ArgumentParser:
-    from frictionstage.drive import DCDrive
     from frictionstage.friction import FRICTION_LAWS
     from frictionstage.modeloptions import KINEMATICS, NORMAL_CONTACTS, TRIPODS
 
@@ -108,14 +137,6 @@ def _build_parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
 
     sim = sub.add_parser("simulate", help="simulate the stage under a drive")
-    sim.add_argument(
-        "--directions",
-        nargs="+",
-        type=_float,
-        default=None,
-        metavar="DEG",
-        help="ellipse-plane direction of each actuator [deg] (one per actuator)",
-    )
     sim.add_argument(
         "--duration",
         type=_float,
@@ -132,70 +153,12 @@ def _build_parser() -> argparse.ArgumentParser:
         "with its own drive fields or at rest (docs/drive_schedules.md); sets the duration",
     )
     sim.add_argument(
-        "--amplitude",
-        type=_float,
-        default=None,
-        metavar="V",
-        help="elliptical drive amplitude [V] (default: the preset's: "
-        f"{_per_preset('amplitude', 'V')})",
-    )
-    sim.add_argument(
-        "--frequency",
-        type=_float,
-        default=None,
-        metavar="HZ",
-        help="drive frequency [Hz] (default: the preset's: "
-        f"{_per_preset('frequency', 'Hz')}; dc drive {_default_of(DCDrive, 'frequency', 'Hz')})",
-    )
-    sim.add_argument(
-        "--ellipse-ratio",
-        type=_float,
-        default=None,
-        metavar="R",
-        help="elliptical drive: horizontal/vertical tip amplitude ratio",
-    )
-    sim.add_argument(
-        "--phase",
-        type=_float,
-        default=None,
-        metavar="DEG",
-        help="elliptical drive: phase of every actuator [deg]",
-    )
-    sim.add_argument(
         "--drive",
         choices=_drive_choices(),
         default=None,
         help=_drive_help(),
     )
-    sim.add_argument(
-        "--press-voltage",
-        type=_float,
-        default=None,
-        metavar="V",
-        help="dc drive: common DC voltage pressing the tips up [V] (default "
-        f"{_default_of(DCDrive, 'press_voltage', 'V')})",
-    )
-    sim.add_argument(
-        "--lateral-amplitude",
-        type=_float,
-        default=None,
-        metavar="V",
-        help="dc drive: voltage amplitude of the lateral tip motion [V] (default "
-        f"{_default_of(DCDrive, 'lateral_amplitude', 'V')})",
-    )
-    sim.add_argument(
-        "--waveform",
-        default=None,
-        metavar="FILE.csv",
-        help="samples drive: columns time_s, e_<element>_<actuator> [V], one "
-        "period from t = 0 to T, the last row equal to the first",
-    )
-    sim.add_argument(
-        "--interpolation",
-        default=None,
-        choices=("quintic", "cubic"),
-        help="samples drive: the periodic spline (default quintic)",
-    )
+    _add_drive_flags(sim)
     sim.add_argument(
         "--external-load",
         nargs=3,
@@ -356,19 +319,9 @@ def _build_parser() -> argparse.ArgumentParser:
         "the element voltages as inputs, about in-contact operating points of the hybrid model "
         "and on the per-cycle map, for the problem's elliptical drive",
     )
-    ana.add_argument(
-        "--directions", nargs="+", type=_float, default=None, metavar="DEG",
-        help="with --voltages: the drive's ellipse-plane directions [deg] (one per actuator)",
-    )  # fmt: skip
-    ana.add_argument(
-        "--amplitude", type=_float, default=None, metavar="V",
-        help=f"with --voltages: the drive amplitude [V] (default: the preset's: "
-        f"{_per_preset('amplitude', 'V')})",
-    )  # fmt: skip
-    ana.add_argument(
-        "--frequency", type=_float, default=None, metavar="HZ",
-        help=f"with --voltages: the drive frequency [Hz] (default: the preset's: "
-        f"{_per_preset('frequency', 'Hz')})",
+    _add_drive_flags(
+        ana, kinds=("elliptical",), names=("directions", "amplitude", "frequency"),
+        prefix="with --voltages: ",
     )  # fmt: skip
     ana.set_defaults(drive=None)
     ana.add_argument(

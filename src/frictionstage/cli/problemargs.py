@@ -4,6 +4,7 @@ the flags that name a field, each field given once (see :mod:`frictionstage.cli`
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import sys
 import tomllib
 from collections.abc import Sequence
@@ -83,16 +84,20 @@ _FLAG_FIELDS = {
     "external_load": ("--external-load", "model.external_load"),
     "rtol": ("--rtol", "solver.rtol"),
     "sample_interval": ("--sample-interval", "solver.sample_interval"),
-    "amplitude": ("--amplitude", "drive.amplitude"),
-    "ellipse_ratio": ("--ellipse-ratio", "drive.ellipse_ratio"),
-    "phase": ("--phase", "drive.phase_deg"),
-    "frequency": ("--frequency", "drive.frequency"),
-    "directions": ("--directions", "drive.directions_deg"),
-    "press_voltage": ("--press-voltage", "drive.press_voltage"),
-    "lateral_amplitude": ("--lateral-amplitude", "drive.lateral_amplitude"),
-    "waveform": ("--waveform", "drive.waveform"),
-    "interpolation": ("--interpolation", "drive.interpolation"),
 }
+
+
+def _drive_flag_fields() -> dict[str, tuple[str, str]]:
+    """Every registered drive's flags (``args`` name -> flag, dotted path), as
+    :mod:`frictionstage.driveflags` declares them."""
+    from frictionstage.drive import DRIVES
+    from frictionstage.driveflags import flags_by_name
+
+    out = {}
+    for name, by_kind in flags_by_name(DRIVES).items():
+        fl = next(iter(by_kind.values()))
+        out[fl.dest] = (f"--{name}", f"drive.{fl.key}")
+    return out
 
 
 def _check_one_value(args: argparse.Namespace) -> None:
@@ -107,7 +112,7 @@ def _check_one_value(args: argparse.Namespace) -> None:
         _given_once(given, _field_of(key), f"--set {item.strip()}", _parse_set_value(key, text))
     if getattr(args, "command", None) not in ("simulate", "export-fmu", "analyze"):
         return  # the loop commands' flags change the plant, not the model
-    for name, (flag, path) in _FLAG_FIELDS.items():
+    for name, (flag, path) in {**_FLAG_FIELDS, **_drive_flag_fields()}.items():
         value = getattr(args, name, None)
         if value is not None and path in given:
             shown = " ".join(map(str, value)) if isinstance(value, list) else value
@@ -196,43 +201,25 @@ def load_problem_args(args: argparse.Namespace):
     return problem, run
 
 
-_DRIVE_FLAGS = {
-    "amplitude": ("--amplitude", "amplitude"),
-    "ellipse_ratio": ("--ellipse-ratio", "ellipse_ratio"),
-    "phase": ("--phase", "phase_deg"),
-    "press_voltage": ("--press-voltage", "press_voltage"),
-    "lateral_amplitude": ("--lateral-amplitude", "lateral_amplitude"),
-    "waveform": ("--waveform", "waveform"),
-    "interpolation": ("--interpolation", "interpolation"),
-}
-_FLAGS_OF = {
-    "elliptical": ("amplitude", "ellipse_ratio", "phase", "frequency", "directions"),
-    "dc": ("press_voltage", "lateral_amplitude", "frequency", "directions"),
-    "samples": ("waveform", "interpolation"),
-    "harmonic": ("frequency",),
-}
-
-
 def _drive_from_flags(args: argparse.Namespace, problem):
     """The drive of ``simulate``: the problem's, with the drive flags applied; a flag the
     chosen drive does not use is refused, naming it."""
-    from frictionstage.drive import drive_from_mapping
+    from frictionstage.drive import DRIVES, drive_from_mapping
+    from frictionstage.driveflags import drive_flags
     from frictionstage.params import PRESET_DRIVES
 
     current = problem.drive
     kind = args.drive or current.kind
-    given = {
-        name: getattr(args, name)
-        for name in (*_DRIVE_FLAGS, "frequency", "directions")
-        if getattr(args, name, None) is not None
-    }
-    unused = [n for n in given if n not in _FLAGS_OF.get(kind, ())]
+    every = _drive_flag_fields()
+    own = {fl.dest: fl for fl in drive_flags(DRIVES[kind])} if kind in DRIVES else {}
+    given = {name: getattr(args, name) for name in every if getattr(args, name, None) is not None}
+    unused = [n for n in given if n not in own]
     if unused:
-        flag = _DRIVE_FLAGS.get(unused[0], (f"--{unused[0]}", ""))[0]
+        settings = ", ".join(f"--{fl.name}" for fl in own.values()) or "none on the command line"
         raise ParameterError(
-            f"{flag}: not used by the {kind} drive (its settings: "
-            f"{', '.join('--' + f.replace('_', '-') for f in _FLAGS_OF.get(kind, ()))})"
+            f"{every[unused[0]][0]}: not used by the {kind} drive (its settings: {settings})"
         )
+    given = {own[name].key: value for name, value in given.items()}
     if kind == "samples" == current.kind and "waveform" not in given:
         # the problem's own samples (e.g. simulate --params OUT/problem.toml), in memory
         return problem.with_values({f"drive.{k}": v for k, v in given.items()})
@@ -241,21 +228,22 @@ def _drive_from_flags(args: argparse.Namespace, problem):
     elif kind == "elliptical":
         preset = PRESET_DRIVES.get(problem.preset or "thesis", PRESET_DRIVES["thesis"])
         table = {"kind": kind, **preset}
-    elif kind == "dc":
+    else:  # another kind: its own defaults
         table = {"kind": kind}
-    elif kind == "samples":
-        table = {"kind": kind}
-    else:
-        raise ParameterError(
-            f"--drive {kind}: give the {kind} drive in the problem file ([drive] kind = "
-            f"{kind!r} and its fields)"
-        )
-    if kind in ("elliptical", "dc") and "directions_deg" not in table:
+    fields = {f.name for f in dataclasses.fields(DRIVES[kind])}
+    if "directions_deg" in fields and "directions_deg" not in table:
         table["directions_deg"] = [0.0] * problem.n_actuators
-    for name, value in given.items():
-        field = "directions_deg" if name == "directions" else _DRIVE_FLAGS.get(name, ("", name))[1]
-        table[field] = list(value) if isinstance(value, list) else value
+    for key, value in given.items():
+        table[key] = list(value) if isinstance(value, list) else value
     if kind == "samples" and "waveform" not in table:
         raise ParameterError("--waveform: the samples drive needs a CSV file of the waveform")
-    drive = drive_from_mapping(table, source="drive")
+    if kind == current.kind:
+        return problem.replace(drive=drive_from_mapping(table, source="drive"))
+    try:
+        drive = drive_from_mapping(table, source="drive")
+    except ParameterError as exc:  # a setting its flags do not give
+        raise ParameterError(
+            f"--drive {kind}: give the {kind} drive in the problem file ([drive] kind = "
+            f"{kind!r} and its fields; {exc})"
+        ) from None
     return problem.replace(drive=drive)
