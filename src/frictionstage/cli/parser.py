@@ -127,14 +127,29 @@ def _preset_help() -> str:
 
 
 def _build_parser() -> argparse.ArgumentParser:
-    from frictionstage.friction import FRICTION_LAWS
-    from frictionstage.modeloptions import KINEMATICS, NORMAL_CONTACTS, TRIPODS
-
     parser = _Parser(
         prog="frictionstage",
         description="Simulate and analyse friction-drive X-Y-theta positioning stages.",
     )
     sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
+    _add_simulate_command(sub)
+    _add_bondgraph_command(sub)
+    _add_reproduce_command(sub)
+    _add_move_command(sub)
+    _add_track_command(sub)
+    _add_analyze_command(sub)
+    _add_export_fmu_command(sub)
+    _add_datasheet_command(sub)
+    _add_warmup_command(sub)
+    _add_study_command(sub)
+    _add_fit_parser(sub)
+    return parser
+
+
+def _add_simulate_command(sub: Any) -> None:
+    """The ``simulate`` command and its flags."""
+    from frictionstage.friction import FRICTION_LAWS
+    from frictionstage.modeloptions import KINEMATICS, NORMAL_CONTACTS, TRIPODS
 
     sim = sub.add_parser("simulate", help="simulate the stage under a drive")
     sim.add_argument(
@@ -203,6 +218,9 @@ def _build_parser() -> argparse.ArgumentParser:
     _add_out_args(sim)
     _add_progress_args(sim)
 
+
+def _add_bondgraph_command(sub: Any) -> None:
+    """The ``bondgraph`` command and its flags."""
     bg = sub.add_parser("bondgraph", help="draw a bond graph and write its derived state equations")
     bg.add_argument(
         "--graph",
@@ -212,9 +230,18 @@ def _build_parser() -> argparse.ArgumentParser:
     )
     _add_out_args(bg)
 
+
+def _add_reproduce_command(sub: Any) -> None:
+    """The ``reproduce`` command and its flags."""
     rep = sub.add_parser("reproduce", help="reproduce chapter 4 of the thesis (figures 9-32)")
     _add_out_args(rep)
     _add_progress_args(rep)
+
+
+def _add_move_command(sub: Any) -> None:
+    """The ``move`` command and its flags."""
+    from frictionstage.friction import FRICTION_LAWS
+    from frictionstage.modeloptions import KINEMATICS, NORMAL_CONTACTS, TRIPODS
 
     mv = sub.add_parser(
         "move",
@@ -252,6 +279,12 @@ def _build_parser() -> argparse.ArgumentParser:
     _add_param_args(mv)
     _add_out_args(mv)
     _add_progress_args(mv)
+
+
+def _add_track_command(sub: Any) -> None:
+    """The ``track`` command and its flags."""
+    from frictionstage.friction import FRICTION_LAWS
+    from frictionstage.modeloptions import KINEMATICS, NORMAL_CONTACTS, TRIPODS
 
     tr = sub.add_parser(
         "track",
@@ -294,6 +327,9 @@ def _build_parser() -> argparse.ArgumentParser:
     _add_out_args(tr)
     _add_progress_args(tr)
 
+
+def _add_analyze_command(sub: Any) -> None:
+    """The ``analyze`` command and its flags."""
     ana = sub.add_parser("analyze", help="controllability analysis of an actuator layout")
     _add_param_args(ana)
     ana.add_argument(
@@ -333,6 +369,9 @@ def _build_parser() -> argparse.ArgumentParser:
         help="with --voltages: skip the per-cycle maps (some 70 one-period runs)",
     )  # fmt: skip
 
+
+def _add_export_fmu_command(sub: Any) -> None:
+    """The ``export-fmu`` command and its flags."""
     fmu = sub.add_parser(
         "export-fmu", help="write an FMI 2.0 co-simulation FMU of the stage (needs pythonfmu)"
     )
@@ -347,6 +386,11 @@ def _build_parser() -> argparse.ArgumentParser:
     fmu.add_argument(
         "--overwrite", action="store_true", help="replace an existing file that is not an FMU"
     )
+
+
+def _add_datasheet_command(sub: Any) -> None:
+    """The ``datasheet`` command and its flags."""
+    from frictionstage.friction import FRICTION_LAWS
 
     ds = sub.add_parser(
         "datasheet",
@@ -375,6 +419,9 @@ def _build_parser() -> argparse.ArgumentParser:
     _add_out_args(ds)
     _add_progress_args(ds)
 
+
+def _add_warmup_command(sub: Any) -> None:
+    """The ``warmup`` command and its flags."""
     wu = sub.add_parser(
         "warmup",
         help="compile the simulation cores ahead of time, several at once",
@@ -396,6 +443,9 @@ def _build_parser() -> argparse.ArgumentParser:
         help="processes at a time (default: the CPU count)",
     )  # fmt: skip
 
+
+def _add_study_command(sub: Any) -> None:
+    """The ``study`` command and its flags."""
     stu = sub.add_parser(
         "study",
         help="a sweep or Monte Carlo study into a resumable Zarr store, with a report",
@@ -445,8 +495,6 @@ def _build_parser() -> argparse.ArgumentParser:
         help="exit 0 even when cases failed (otherwise 1; the failures are stored either way)",
     )
     _add_progress_args(stu)
-    _add_fit_parser(sub)
-    return parser
 
 
 def _add_scheduler_args(p: argparse.ArgumentParser, what: str) -> None:
