@@ -171,7 +171,11 @@ def test_cache_hash_covers_every_source_compiled_in(thesis):
     files = {Path(f).name for f in core._sources(stepper._config)}
     for module in (*core.TEMPLATE_MODULES, layout, core):
         assert Path(inspect.getsourcefile(module)).name in files
-    assert {"friction.py", "drive.py"} <= files
+    from frictionstage.drive import harmonic_voltages, sampled_voltages, single_harmonic_voltages
+
+    assert "friction.py" in files
+    for kernel in (harmonic_voltages, sampled_voltages, single_harmonic_voltages):
+        assert Path(inspect.getsourcefile(kernel.py_func)).name in files  # drivebase.py
     assert core.source_hash(stepper._config) is not None
     assert FRICTION_LAWS["thesis"].__module__ == "frictionstage.friction"
 

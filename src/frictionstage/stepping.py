@@ -45,10 +45,10 @@ import numpy as np
 from frictionstage.drive import (
     STEERABLE,
     DriveSignal,
-    _hd_offset,
     _lateral_basis,
     update_elliptical,
 )
+from frictionstage.drivebase import _hd_offset
 from frictionstage.engine.core import (
     Core,
     build,
