@@ -35,7 +35,7 @@ import hashlib
 import json
 import math
 from collections import namedtuple
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -86,6 +86,14 @@ from frictionstage.engine.layout import (
 from frictionstage.engine.model import normal_forces, pack_parameters, tip_heights
 from frictionstage.params import ParameterError, check_number
 from frictionstage.problem import Problem
+from frictionstage.recorder import Recorder, Sampler
+from frictionstage.stepcost import (
+    WARN_STEPS,
+    CostEstimate,
+    estimate_cost,
+    state_scales,
+    time_scales,
+)
 
 __all__ = [
     "Stepper",
@@ -111,162 +119,6 @@ _EVENT_CAPACITY = 4096
 
 class SimulationError(RuntimeError):
     """The integration could not finish; the message says where and why."""
-
-
-def state_scales(problem: Problem, layout) -> np.ndarray:
-    """Characteristic magnitude of every state, for absolute tolerances."""
-    params = problem.parameters
-    drive = problem.drive
-    comp = drive.compiled(params)  # type: ignore[union-attr]
-    if comp.harmonic is not None:
-        h = comp.harmonic
-        amp = float(
-            np.max(
-                np.sum(np.abs(h.sin_amplitude) + np.abs(h.cos_amplitude), axis=-1)
-                + np.abs(h.offset)
-            )
-        )
-        w = drive.fastest_angular_frequency(params)  # type: ignore[union-attr]
-    else:
-        # A waveform: its rate sets the velocity scale (the sample rate's Nyquist frequency
-        # would loosen the velocities' tolerance with every extra sample).
-        t = np.linspace(0.0, drive.period, 4097)  # type: ignore[union-attr]
-        e = drive.voltages(params, t)  # type: ignore[union-attr]
-        amp = float(np.max(np.abs(e)))
-        rate = float(np.max(np.abs(np.diff(e, axis=0)))) / (t[1] - t[0])
-        w = rate / amp if amp > 0.0 else 2.0 * math.pi / drive.period  # type: ignore[union-attr]
-    z = max(params.transformer_modulus * amp * params.element_compliance, params.gap)
-    v = w * z
-    radius = float(np.max(params.radii))
-    # The stage moves far slower and less than the tips (the bearings and the intermittent
-    # contact take most of the motion away), so its states get a thousandth of the tips'
-    # scales: their error, not the elements', is what the results are about.
-    stage = 1e-3
-    n = layout.n_actuators
-    scale = np.ones(layout.n_total)
-    scale[0:2] = stage * v
-    scale[2] = stage * v / radius
-    scale[layout.fcz : layout.fcz + n] = params.contact_stiffness * z
-    scale[layout.element_slice("v")] = v
-    scale[layout.element_slice("fcm")] = z / params.element_compliance
-    scale[layout.element_slice("z")] = z
-    scale[layout.x : layout.x + 2] = stage * z
-    scale[layout.theta] = stage * z / radius
-    scale[layout.n_core :] = stage * z  # stage height (and its rate) and law states
-    return scale
-
-
-def time_scales(problem: Problem) -> dict[str, tuple[float, str]]:
-    """The model's time scales [s] and the parameters that set them.
-
-    Returns a mapping from a description to ``(seconds, parameters)``; the integrator's
-    step cannot be much longer than the shortest of them while a tip is in contact.
-    """
-    p = problem.parameters
-    out: dict[str, tuple[float, str]] = {}
-    out["drive period"] = (problem.period, "drive frequency")
-    out["element resonance"] = (
-        2 * math.pi * math.sqrt(p.element_mass * p.element_compliance),
-        "element_mass, element_compliance",
-    )
-    out["contact on the element"] = (
-        2 * math.pi * math.sqrt(p.element_mass / p.contact_stiffness),
-        "contact_stiffness, element_mass",
-    )
-    out["contact on the stage"] = (
-        2 * math.pi * math.sqrt(p.stage_mass / p.contact_stiffness),
-        "contact_stiffness, stage_mass",
-    )
-    if p.element_damping > 0:
-        out["element damping"] = (
-            p.element_mass / p.element_damping,
-            "element_mass, element_damping",
-        )
-    if p.bearing_damping > 0:
-        out["bearing damping"] = (p.stage_mass / p.bearing_damping, "stage_mass, bearing_damping")
-    if p.rotational_damping > 0:
-        out["rotational damping"] = (
-            p.stage_inertia / p.rotational_damping,
-            "stage_inertia, rotational_damping",
-        )
-    return out
-
-
-#: Above this many estimated steps a run is refused; above WARN_STEPS it gets a note.
-REFUSE_STEPS = 2e10
-WARN_STEPS = 3e7
-#: Steps per second of wall time of the compiled core, for the estimate (this machine's
-#: order of magnitude: it only has to tell seconds from hours).
-STEPS_PER_SECOND = 3e5
-
-
-@dataclass(frozen=True)
-class CostEstimate:
-    """The expected cost of a run, from the model's time scales (see :func:`estimate_cost`).
-
-    Attributes
-    ----------
-    steps : float
-        Estimated integration steps.
-    seconds : float
-        Estimated wall time [s] (order of magnitude).
-    fastest : str
-        The fastest time scale and the parameters that set it.
-    warn, refuse : bool
-        Whether the run deserves a note, or is refused as absurdly long.
-    """
-
-    steps: float
-    seconds: float
-    fastest: str
-    warn: bool
-    refuse: bool
-
-    @property
-    def message(self) -> str:
-        what = "refused: " if self.refuse else ""
-        return (
-            f"{what}about {self.steps:.2g} integration steps (~{_duration_text(self.seconds)}); "
-            f"the fastest time scale is {self.fastest}"
-        )
-
-
-def _duration_text(seconds: float) -> str:
-    if seconds < 120:
-        return f"{seconds:.2g} s"
-    if seconds < 7200:
-        return f"{seconds / 60:.2g} min"
-    if seconds < 2 * 86400:
-        return f"{seconds / 3600:.2g} h"
-    return f"{seconds / 86400:.2g} days"
-
-
-def estimate_cost(problem: Problem, duration: float) -> CostEstimate:
-    """The expected number of steps and wall time of a run of ``duration`` seconds.
-
-    An explicit Runge-Kutta step cannot be much longer than the shortest time scale of the
-    model while a tip is in contact (the contact's and the elements' oscillations, the
-    dampings); at least eight steps are taken per drive period.  Phases with no tip in
-    contact cost nothing when they are solved in closed form.
-    """
-    duration = check_number("duration", duration, "positive")
-    scales = time_scales(problem)
-    name, (tau, which) = min(scales.items(), key=lambda kv: kv[1][0])
-    period = problem.period
-    # about 1.5 steps per unit of the fastest rate (the thesis's stage: 15 steps a cycle)
-    per_second = max(8.0 / period, 1.0 / (1.5 * tau / (2 * math.pi)))
-    fastest = f"the {name}, {tau:.3g} s (set by {which}; the drive period is {period:.3g} s)"
-    h_max = problem.solver.max_step_fraction * period
-    if 1.0 / h_max > per_second:  # the solver's step cap, not the model, sets the cost
-        per_second = 1.0 / h_max
-        fastest = (
-            f"the step cap solver.max_step_fraction = {problem.solver.max_step_fraction:.3g} "
-            f"of the drive period ({h_max:.3g} s), shorter than the model's fastest time "
-            f"scale ({name}, {tau:.3g} s); raise max_step_fraction"
-        )
-    steps = per_second * duration
-    seconds = steps / STEPS_PER_SECOND
-    return CostEstimate(steps, seconds, fastest, steps > WARN_STEPS, steps > REFUSE_STEPS)
 
 
 _NO_EVENTS = (np.empty(0), np.empty(0, dtype=np.int64), np.empty(0, dtype=np.int64))
@@ -1205,129 +1057,3 @@ class Stepper:
         self._h_max = self._problem.solver.max_step_fraction * self._period
         self._free_grid = self._scan_grid()
         self._cfg = self._loop_config(False, 0.0, 1.0)
-
-
-class Sampler:
-    """Samples at ``t0 + k interval`` from the dense output, handed over in chunks.
-
-    Parameters
-    ----------
-    t0 : float
-        Time of sample 0 [s].
-    interval : float
-        Sample interval [s].
-    capacity : int
-        Samples per chunk.
-    on_chunk : callable
-        ``on_chunk(t, y, mode)`` with the chunk's arrays (copies).
-    """
-
-    def __init__(
-        self,
-        t0: float,
-        interval: float,
-        capacity: int,
-        on_chunk: Callable[[np.ndarray, np.ndarray, np.ndarray], None],
-    ) -> None:
-        self.t0 = float(t0)
-        self.interval = float(interval)
-        self.capacity = int(capacity)
-        self.on_chunk = on_chunk
-        self._buffers: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
-
-    def buffers(self, layout) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        if self._buffers is None:
-            self._buffers = (
-                np.empty(self.capacity),
-                np.empty((self.capacity, layout.n_total)),
-                np.empty((self.capacity, layout.n_actuators), dtype=np.int64),
-            )
-        return self._buffers
-
-    def take(self, n: int) -> None:
-        t, y, mode = self._buffers  # type: ignore[misc]
-        self.on_chunk(t[:n].copy(), y[:n].copy(), mode[:n].copy())
-
-
-class Recorder(Sampler):
-    """The trajectory of a :class:`Stepper`'s calls, sampled every ``interval`` from its
-    dense output, as a labelled Dataset (:meth:`to_dataset`).
-
-    Sample 0 is the stepper's state when the recorder is made; each call given
-    ``sampler=recorder`` adds the samples of its span (calls without it leave a gap).
-
-    Examples
-    --------
-    >>> from frictionstage import Problem, Stepper
-    >>> s = Stepper(Problem.from_preset("thesis"))
-    >>> rec = s.recorder(1e-4)
-    >>> for _ in range(3):
-    ...     s.advance_cycles(1, sampler=rec)
-    >>> rec.to_dataset().sizes["time"]
-    31
-    """
-
-    def __init__(self, stepper: Stepper, interval: float, *, capacity: int = 4096) -> None:
-        interval = check_number("interval", interval, "positive")
-        if interval < 1e-12 * max(stepper.period, 1e-300):
-            raise ParameterError(f"interval: {interval} s is too fine for the drive period")
-        super().__init__(stepper.time, interval, capacity, self._keep)
-        self._owner = id(stepper)
-        self._problem = stepper.problem
-        self._parts: list[tuple[np.ndarray, np.ndarray, np.ndarray]] = []
-        self.next_index = 0
-        self._keep(np.array([stepper.time]), stepper._y_end[None, :].copy(),
-                   stepper._mode_end[None, :].copy())  # fmt: skip
-
-    def resume(self, stepper: Stepper) -> None:
-        """Before a call of ``stepper`` that records: refuse another stepper; after a gap
-        (calls that did not record), go on at the first grid time after the stepper's, and
-        take its state now if that lies on the grid."""
-        if id(stepper) != self._owner:
-            raise ParameterError("sampler: this recorder belongs to another stepper")
-        k_now = (stepper.time - self.t0) / self.interval
-        if self.next_index > k_now + 1e-9:
-            return
-        k = math.floor(k_now + 1e-9)
-        if abs(k_now - k) <= 1e-9 * max(1.0, k_now):
-            self.next_index = k
-            self._keep(np.array([self.t0 + k * self.interval]), stepper._y_end[None, :].copy(),
-                       stepper._mode_end[None, :].copy())  # fmt: skip
-        else:
-            self.next_index = k + 1
-
-    def _keep(self, t: np.ndarray, y: np.ndarray, mode: np.ndarray) -> None:
-        self._parts.append((t, y, mode))
-        self.next_index += len(t)
-
-    def to_dataset(self):
-        """The samples so far: time [s], pose, velocities, and per actuator the normal
-        contact forces, tip heights and lateral tip positions, with units and long names
-        (as :func:`frictionstage.simulate.sample_variables`; no element voltages: the drive
-        may have changed between calls), the contact states, and the problem
-        (``attrs["problem"]``)."""
-        import xarray as xr
-
-        from frictionstage.simulate import sample_variables
-
-        t = np.concatenate([p[0] for p in self._parts])
-        y = np.concatenate([p[1] for p in self._parts])
-        mode = np.concatenate([p[2] for p in self._parts])
-        params, model = self._problem.parameters, self._problem.model
-        data = sample_variables(t, y, mode, params, model)
-        data["contact"] = (
-            ("time", "actuator"),
-            mode,
-            {"long_name": "contact: 0 free, 1 slip, 2 stick", "units": "1"},
-        )
-        ds = xr.Dataset(
-            data,
-            coords={
-                "time": ("time", t, {"units": "s", "long_name": "time"}),
-                "actuator": np.arange(1, params.n_actuators + 1),
-                "xy": ["x", "y"],
-            },
-        )
-        ds.attrs["problem"] = self._problem.to_toml_string()
-        ds.attrs["sample_interval_s"] = self.interval
-        return ds

@@ -71,7 +71,7 @@ from frictionstage.control.refit import refit_damping
 from frictionstage.control.runloop import MAX_LOOP_CYCLES, run_closed_loop
 from frictionstage.params import ParameterError, StageParameters, check_number
 from frictionstage.problem import Problem
-from frictionstage.stepping import _duration_text as _duration
+from frictionstage.stepcost import _duration_text as _duration
 
 __all__ = [
     "PositionSensor",
