@@ -23,7 +23,8 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
 from frictionstage.identify.results import ChannelFit, FitResult, Profile
-from frictionstage.study.report import _PAGE, _e, _num, display_unit
+from frictionstage.study.report import _PAGE
+from frictionstage.study.reportsvg import _e, _num, display_unit
 
 __all__ = ["write_fit", "render_html", "residual_figure", "profile_figure", "FIT_FILES"]
 
