@@ -11,8 +11,9 @@ import pytest
 from frictionstage import Problem, energy_balance_of, simulate
 from frictionstage.cli import main
 from frictionstage.datasheet import held_force, steady_motion
+from frictionstage.datasheet.holding import _holding
 from frictionstage.datasheet.measure import axis_directions, element_voltage_peaks
-from frictionstage.datasheet.sheet import _force_curve, _holding
+from frictionstage.datasheet.sheet import _force_curve
 from frictionstage.params import ParameterError
 
 SETTLE, MEASURE = 4, 4
@@ -222,7 +223,7 @@ def test_lugre_holds_by_presliding_up_to_mu_s_times_the_pressed_normal_force(the
     Fz per tip, and while the stage moves one way dz <= dx (1 - sigma0 z / mu_s): the stage
     must have moved at least (mu_s / sigma0) ln((1 - f0) / (1 - f)) from the load fraction
     f0 of the probe to f (the quasi-static presliding of the law)."""
-    from frictionstage.datasheet.sheet import HOLDING_PROBE_LOAD
+    from frictionstage.datasheet.holding import HOLDING_PROBE_LOAD
 
     out = _holding(thesis, ("lugre",), _no_tick)["lugre"]
     dc = out["dc_pressed"]
