@@ -37,6 +37,7 @@ from typing import Any
 
 from frictionstage.outputs import Terminated
 from frictionstage.params import ParameterError
+from frictionstage.study.parse import load_study
 from frictionstage.study.progress import Progress
 from frictionstage.study.results import CaseStatus
 from frictionstage.study.schedulers import (
@@ -48,7 +49,7 @@ from frictionstage.study.schedulers import (
     StudyError,
     make_scheduler,
 )
-from frictionstage.study.spec import Study, load_study
+from frictionstage.study.spec import Study
 from frictionstage.study.store import StudyStore, describe_damage
 from frictionstage.study.worker import Job
 
