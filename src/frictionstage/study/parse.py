@@ -232,8 +232,6 @@ def parse_study(
         One line naming the table and key: an unknown key, a bad axis or value, a missing
         duration, zipped lists of different lengths, a field varied twice.
     """
-    from frictionstage.study.results import resolve_derived
-
     if not isinstance(data, Mapping):
         raise ParameterError(f"{source}: expected a table, got {data!r}")
     unknown = [k for k in data if k not in _TOP_KEYS]
@@ -245,6 +243,44 @@ def parse_study(
     title = data.get("title", "")
     if not isinstance(title, str):
         raise ParameterError(f"{source}: title must be text, got {title!r}")
+    problem, explicit_si = _base_problem(data, base_dir, source)
+    st = data.get("study", {})
+    if not isinstance(st, Mapping):
+        raise ParameterError(f"{source} [study]: must be a table")
+    sampling, n, seed = _sampling(st, source)
+    schedule = _schedule(st, problem, source)
+    groups, seen = _groups(data, problem, sampling, schedule, source)
+    study = Study(
+        problem=problem,
+        groups=tuple(groups),
+        sampling=sampling,
+        n=int(n),
+        seed=int(seed),
+        duration=_duration(st, problem, schedule, seen, source),
+        derived=_derived(st, seen, source),
+        sample_interval_explicit=explicit_si or "solver.sample_interval" in seen,
+        schedule=schedule,
+        title=title,
+        source_text=source_text,
+        source_path="",
+    )
+    if sampling != "grid" and not groups:
+        raise ParameterError(f"{source} [axes]: {sampling} sampling needs at least one axis")
+    if sampling == "grid" and math.prod(g.length for g in groups) > MAX_CASES:
+        sizes = " x ".join(f"{g.axes[0].name} {g.length}" for g in groups)
+        raise ParameterError(
+            f"{source} [axes]: the grid has {math.prod(g.length for g in groups):.3g} cases "
+            f"({sizes}), more than a store holds ({MAX_CASES}); use fewer points, or random "
+            "sampling with n"
+        )
+    return study
+
+
+def _base_problem(
+    data: Mapping[str, Any], base_dir: str | Path | None, source: str
+) -> tuple[Problem, bool]:
+    """The study's base problem (with the study's own plugins), and whether its
+    ``[problem.solver]`` sets the sample interval."""
     table = data.get("problem", {})
     if not isinstance(table, Mapping):
         raise ParameterError(f"{source} [problem]: must be a table")
@@ -256,11 +292,11 @@ def parse_study(
         table = {**table, "plugins": [*own, *(inner if isinstance(inner, list) else [inner])]}
     problem = Problem.from_dict(table, base_dir=base_dir, source=f"{source} [problem]")
     solver_table = table.get("solver", {})
-    explicit_si = isinstance(solver_table, Mapping) and "sample_interval" in solver_table
+    return problem, isinstance(solver_table, Mapping) and "sample_interval" in solver_table
 
-    st = data.get("study", {})
-    if not isinstance(st, Mapping):
-        raise ParameterError(f"{source} [study]: must be a table")
+
+def _sampling(st: Mapping[str, Any], source: str) -> tuple[str, int, int]:
+    """The ``[study]`` table's keys checked, and its sampling, case count and seed."""
     bad = [k for k in st if k not in _STUDY_KEYS]
     if bad:
         raise ParameterError(
@@ -290,20 +326,31 @@ def parse_study(
             raise ParameterError(f"{source} [study] n: at most {MAX_CASES} cases, got {n}")
     if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
         raise ParameterError(f"{source} [study] seed: must be a whole number >= 0, got {seed!r}")
+    return sampling, n, seed
 
-    schedule = None
-    if "schedule" in st:
-        from frictionstage.schedule import DriveSchedule
 
-        where = f"{source} [study] schedule"
-        schedule = DriveSchedule.from_list(st["schedule"], where)
-        if st.get("duration") is not None:
-            raise ParameterError(f"{where}: a schedule sets the duration; leave duration out")
-        try:
-            schedule.plan(problem)
-        except ParameterError as exc:
-            raise ParameterError(f"{where}: {exc}") from None
+def _schedule(st: Mapping[str, Any], problem: Problem, source: str) -> Any:
+    """The ``[study]`` table's drive schedule, checked against the base problem (or None)."""
+    if "schedule" not in st:
+        return None
+    from frictionstage.schedule import DriveSchedule
 
+    where = f"{source} [study] schedule"
+    schedule = DriveSchedule.from_list(st["schedule"], where)
+    if st.get("duration") is not None:
+        raise ParameterError(f"{where}: a schedule sets the duration; leave duration out")
+    try:
+        schedule.plan(problem)
+    except ParameterError as exc:
+        raise ParameterError(f"{where}: {exc}") from None
+    return schedule
+
+
+def _groups(
+    data: Mapping[str, Any], problem: Problem, sampling: str, schedule: Any, source: str
+) -> tuple[list[Group], dict[str, str]]:
+    """The ``[axes]`` (one group each) and ``[[zip]]`` tables (one group each), and what
+    each path is varied by (axis name by path); a field varied twice is refused."""
     groups: list[Group] = []
     seen: dict[str, str] = {}
 
@@ -346,32 +393,42 @@ def parse_study(
                 + ", ".join(f"{k} {v}" for k, v in lengths.items())
             )
         add(Group(members, zipped=True))
+    return groups, seen
 
+
+def _duration(
+    st: Mapping[str, Any], problem: Problem, schedule: Any, seen: dict[str, str], source: str
+) -> float | None:
+    """Each case's simulated time [s]: the ``[study]`` duration, or None when a schedule or
+    an axis named duration sets it."""
     duration = st.get("duration")
     if schedule is not None:
-        duration = None
-    elif DURATION_AXIS in seen:
+        return None
+    if DURATION_AXIS in seen:
         if duration is not None:
             raise ParameterError(
                 f"{source} [study] duration: duration is an axis; leave it out of [study]"
             )
-    else:
-        if duration is None:
-            raise ParameterError(
-                f"{source} [study] duration: missing (the simulated time of each case [s], or "
-                "an axis named duration)"
-            )
-        _check_value(problem, DURATION_AXIS, duration, f"{source} [study]")
-        duration = float(duration)
+        return None
+    if duration is None:
+        raise ParameterError(
+            f"{source} [study] duration: missing (the simulated time of each case [s], or "
+            "an axis named duration)"
+        )
+    _check_value(problem, DURATION_AXIS, duration, f"{source} [study]")
+    return float(duration)
+
+
+def _derived(st: Mapping[str, Any], seen: dict[str, str], source: str) -> tuple[str, ...]:
+    """The derived outputs the ``[study]`` table names, then every registered output, each
+    resolved (a name that has become a built-in output is computed anyway)."""
+    from frictionstage.study.results import OUTPUTS, registered_outputs, resolve_derived
 
     derived = st.get("derived", [])
     if isinstance(derived, str):
         derived = [derived]
     if not isinstance(derived, list) or not all(isinstance(d, str) for d in derived):
         raise ParameterError(f"{source} [study] derived: must be a list of names")
-    from frictionstage.study.results import OUTPUTS, registered_outputs
-
-    # A name that has become a built-in output (per_cycle_step_m) is computed anyway.
     builtin = {o.name for o in OUTPUTS}
     derived = [d for d in derived if d not in builtin]
     derived = [*derived, *(n for n in registered_outputs() if n not in derived)]
@@ -382,30 +439,7 @@ def parse_study(
             raise ParameterError(f"{source} [study] derived: {exc}") from None
         if out.name in seen.values():
             raise ParameterError(f"{source} [study] derived: {out.name!r} is also an axis name")
-    study = Study(
-        problem=problem,
-        groups=tuple(groups),
-        sampling=sampling,
-        n=int(n),
-        seed=int(seed),
-        duration=duration,
-        derived=tuple(derived),
-        sample_interval_explicit=explicit_si or "solver.sample_interval" in seen,
-        schedule=schedule,
-        title=title,
-        source_text=source_text,
-        source_path="",
-    )
-    if sampling != "grid" and not groups:
-        raise ParameterError(f"{source} [axes]: {sampling} sampling needs at least one axis")
-    if sampling == "grid" and math.prod(g.length for g in groups) > MAX_CASES:
-        sizes = " x ".join(f"{g.axes[0].name} {g.length}" for g in groups)
-        raise ParameterError(
-            f"{source} [axes]: the grid has {math.prod(g.length for g in groups):.3g} cases "
-            f"({sizes}), more than a store holds ({MAX_CASES}); use fewer points, or random "
-            "sampling with n"
-        )
-    return study
+    return tuple(derived)
 
 
 def load_study(path: str | Path) -> Study:
