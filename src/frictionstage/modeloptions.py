@@ -30,7 +30,7 @@ from __future__ import annotations
 
 import dataclasses
 from collections.abc import Mapping
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields
 from typing import Any
 
 import numpy as np
@@ -66,6 +66,23 @@ _OPTION_NAMES = (
 )
 
 
+def _option(default: Any, *, doc: str, flag: str | None = None, choices: Any = None) -> Any:
+    """A model option's field with what the command line says of it: its flag (``--flag``,
+    or ``--plant-flag`` where it changes the closed loop's plant), its choices and its
+    help (:func:`option_flags`)."""
+    return field(default=default, metadata={"doc": doc, "flag": flag, "choices": choices})
+
+
+def option_flags() -> tuple[tuple[str, str, tuple[str, ...], str], ...]:
+    """The model options chosen by a flag from a list: ``(field, flag, choices, help)``
+    each, from :class:`ModelOptions`' field metadata."""
+    return tuple(
+        (f.name, f.metadata["flag"], tuple(f.metadata["choices"]), f.metadata["doc"])
+        for f in fields(ModelOptions)
+        if f.metadata.get("flag") and f.metadata.get("choices")
+    )
+
+
 def _choice(name: str, value: Any, valid: tuple[str, ...]) -> str:
     if value not in valid:
         raise ParameterError(f"{name}: unknown option {value!r}; valid: {', '.join(valid)}")
@@ -98,12 +115,25 @@ class ModelOptions:
     """
 
     friction: Any = "thesis"
-    kinematics: str = "thesis"
-    tripod: str = "linear"
-    normal_contact: str = "state"
+    kinematics: str = _option(
+        "thesis", doc="thesis (eqs 58-59, 66) or exact (true lever arms)", flag="kinematics",
+        choices=KINEMATICS,
+    )  # fmt: skip
+    tripod: str = _option(
+        "linear", doc="linear (the constant Jacobian) or nonlinear (equations 1-3)",
+        flag="tripod", choices=TRIPODS,
+    )  # fmt: skip
+    normal_contact: str = _option(
+        "state", doc="state (Fcz states), algebraic or preload", flag="normal-contact",
+        choices=NORMAL_CONTACTS,
+    )  # fmt: skip
     vertical_damping: float = 1e4
     external_load: tuple[float, float, float] = (0.0, 0.0, 0.0)
-    equations: str = "hand"
+    equations: str = _option(
+        "hand", doc="the equations: hand (the derivation of frictionstage.engine.model, "
+        "default) or bondgraph (derived from the stage's bond graph)", flag="model",
+        choices=EQUATIONS,
+    )  # fmt: skip
     _law: dict = field(default_factory=dict, init=False, repr=False, compare=False)
     # The law's class travels with the options when they are pickled (to a worker process),
     # so that a law registered by the user's own module is imported and registered there.

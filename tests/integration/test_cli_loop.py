@@ -46,6 +46,24 @@ def test_plant_flags_change_the_plant_only(tmp_path):
     assert "coarse" in r.stdout and "fine" in r.stdout
 
 
+def test_every_model_option_flag_of_move_changes_the_plant_only(tmp_path):
+    """The option flags come from the model options' own metadata; each changes the plant
+    and leaves the controller's model as it was (--plant-model once changed both)."""
+    from frictionstage.modeloptions import option_flags
+
+    assert {dest for dest, _, _, _ in option_flags()} == {
+        "kinematics", "tripod", "normal_contact", "equations",
+    }  # fmt: skip
+    out = tmp_path / "m"
+    r = run("move", "--to", "1e-5", "0", "0", "--plant-model", "bondgraph", "--out", str(out))
+    assert r.returncode == 0, r.stderr
+    s = summary(out)
+    assert s["plant"]["model"]["equations"] == "bondgraph"
+    assert s["model"]["model"]["equations"] == "hand"
+    assert set(s["plant_differs_from_model"]) == {"model.equations"}
+    assert s["settled"]
+
+
 def test_plant_params_file(tmp_path):
     plant = tmp_path / "plant.toml"
     plant.write_text(

@@ -75,7 +75,12 @@ def _loop_settings(args: argparse.Namespace) -> tuple[float | None, float | None
     return args.frequency, args.max_amplitude
 
 
-_PLANT_FLAGS = ("friction", "kinematics", "tripod", "normal_contact", "external_load")
+def _plant_options() -> tuple[str, ...]:
+    """The model options the plant flags set (``args`` names): the friction law and every
+    option of :func:`~frictionstage.modeloptions.option_flags`."""
+    from frictionstage.modeloptions import option_flags
+
+    return ("friction", *(dest for dest, _, _, _ in option_flags()))
 
 
 def _loop_problems(args: argparse.Namespace):
@@ -83,7 +88,8 @@ def _loop_problems(args: argparse.Namespace):
     ``--plant-params``, ``--plant-set`` and the model-option flags)."""
     from frictionstage.problem import load_problem
 
-    plain = argparse.Namespace(**{**vars(args), **dict.fromkeys(_PLANT_FLAGS)})
+    options = _plant_options()
+    plain = argparse.Namespace(**{**vars(args), **dict.fromkeys((*options, "external_load"))})
     model, _ = load_problem_args(plain)
     plant = model
     if args.plant_params is not None:
@@ -94,7 +100,7 @@ def _loop_problems(args: argparse.Namespace):
         raise ParameterError(f"--plant-set: {exc}") from None
     changes = {
         name: getattr(args, name)
-        for name in ("friction", "kinematics", "tripod", "normal_contact")
+        for name in options
         if getattr(args, name, None) is not None
     }
     if args.external_load is not None:

@@ -149,7 +149,6 @@ def _build_parser() -> argparse.ArgumentParser:
 def _add_simulate_command(sub: Any) -> None:
     """The ``simulate`` command and its flags."""
     from frictionstage.friction import FRICTION_LAWS
-    from frictionstage.modeloptions import KINEMATICS, NORMAL_CONTACTS, TRIPODS
 
     sim = sub.add_parser("simulate", help="simulate the stage under a drive")
     sim.add_argument(
@@ -182,7 +181,7 @@ def _add_simulate_command(sub: Any) -> None:
         metavar=("FX", "FY", "TZ"),
         help="constant load on the stage [N, N, N m]",
     )
-    _add_model_args(sim, FRICTION_LAWS, KINEMATICS, TRIPODS, NORMAL_CONTACTS)
+    _add_model_args(sim, FRICTION_LAWS)
     _add_param_args(sim)
     sim.add_argument(
         "--rtol",
@@ -241,7 +240,6 @@ def _add_reproduce_command(sub: Any) -> None:
 def _add_move_command(sub: Any) -> None:
     """The ``move`` command and its flags."""
     from frictionstage.friction import FRICTION_LAWS
-    from frictionstage.modeloptions import KINEMATICS, NORMAL_CONTACTS, TRIPODS
 
     mv = sub.add_parser(
         "move",
@@ -275,7 +273,7 @@ def _add_move_command(sub: Any) -> None:
         help="give up after this many drive cycles (default: 1.25 times the drive's own limit "
         "for the travel, plus 400 for the fine approach)",
     )
-    _add_loop_args(mv, FRICTION_LAWS, KINEMATICS, TRIPODS, NORMAL_CONTACTS)
+    _add_loop_args(mv, FRICTION_LAWS)
     _add_param_args(mv)
     _add_out_args(mv)
     _add_progress_args(mv)
@@ -284,7 +282,6 @@ def _add_move_command(sub: Any) -> None:
 def _add_track_command(sub: Any) -> None:
     """The ``track`` command and its flags."""
     from frictionstage.friction import FRICTION_LAWS
-    from frictionstage.modeloptions import KINEMATICS, NORMAL_CONTACTS, TRIPODS
 
     tr = sub.add_parser(
         "track",
@@ -322,7 +319,7 @@ def _add_track_command(sub: Any) -> None:
         metavar="RAD",
         help="largest acceptable theta tracking error [rad] (default 1e-6)",
     )
-    _add_loop_args(tr, FRICTION_LAWS, KINEMATICS, TRIPODS, NORMAL_CONTACTS)
+    _add_loop_args(tr, FRICTION_LAWS)
     _add_param_args(tr)
     _add_out_args(tr)
     _add_progress_args(tr)
@@ -567,9 +564,13 @@ def _add_fit_parser(sub: Any) -> None:
     _add_progress_args(fit)
 
 
-def _add_model_args(p, laws, kinematics, tripods, contacts, plant: bool = False) -> None:
-    """The model-option flags; for the closed loop (``plant``) they change the plant only
-    and are named for it (``--plant-friction``, with ``--friction`` kept as an alias)."""
+def _add_model_args(p, laws, plant: bool = False) -> None:
+    """The model-option flags: the friction law from the registry (``laws``), the others from
+    :class:`~frictionstage.modeloptions.ModelOptions`' field metadata
+    (:func:`~frictionstage.modeloptions.option_flags`); for the closed loop (``plant``) they
+    change the plant only and are named for it (``--plant-friction``, with ``--friction``
+    kept as an alias)."""
+    from frictionstage.modeloptions import option_flags
 
     def names(name: str) -> tuple[str, ...]:
         return (f"--plant-{name}", f"--{name}") if plant else (f"--{name}",)
@@ -578,23 +579,8 @@ def _add_model_args(p, laws, kinematics, tripods, contacts, plant: bool = False)
         *names("friction"), dest="friction", default=None, metavar="LAW", choices=tuple(laws),
         help=_friction_help(),
     )  # fmt: skip
-    p.add_argument(
-        *names("kinematics"), dest="kinematics", default=None, choices=kinematics,
-        help="thesis (eqs 58-59, 66) or exact (true lever arms)",
-    )  # fmt: skip
-    p.add_argument(
-        *names("tripod"), dest="tripod", default=None, choices=tripods,
-        help="linear (the constant Jacobian) or nonlinear (equations 1-3)",
-    )  # fmt: skip
-    p.add_argument(
-        *names("normal-contact"), dest="normal_contact", default=None, choices=contacts,
-        help="state (Fcz states), algebraic or preload",
-    )  # fmt: skip
-    p.add_argument(
-        *names("model"), dest="equations", default=None, choices=("hand", "bondgraph"),
-        help="the equations: hand (the derivation of frictionstage.engine.model, default) or "
-        "bondgraph (derived from the stage's bond graph)",
-    )  # fmt: skip
+    for dest, flag, choices, doc in option_flags():
+        p.add_argument(*names(flag), dest=dest, default=None, choices=choices, help=doc)
 
 
 def _add_param_args(p: argparse.ArgumentParser) -> None:
@@ -638,7 +624,7 @@ def _add_out_args(p: argparse.ArgumentParser) -> None:
     )
 
 
-def _add_loop_args(p: argparse.ArgumentParser, laws, kinematics, tripods, contacts) -> None:
+def _add_loop_args(p: argparse.ArgumentParser, laws) -> None:
     """The closed loop's flags: the plant, the sensor and the drive."""
     plant = p.add_argument_group(
         "plant (the controller's model is --preset/--params/--set; these change the plant only)"
@@ -657,7 +643,7 @@ def _add_loop_args(p: argparse.ArgumentParser, laws, kinematics, tripods, contac
         metavar="FILE.toml",
         help="problem file applied to the plant only, on top of the model",
     )
-    _add_model_args(plant, laws, kinematics, tripods, contacts, plant=True)
+    _add_model_args(plant, laws, plant=True)
     plant.add_argument(
         "--plant-external-load",
         "--external-load",

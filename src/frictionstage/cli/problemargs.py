@@ -77,14 +77,18 @@ def _given_once(given: dict[str, tuple[str, Any]], path: str, how: str, value: A
 #: Flags (their ``args`` names) that set one problem field each, by dotted path.
 _FLAG_FIELDS = {
     "friction": ("--friction", "model.friction"),
-    "kinematics": ("--kinematics", "model.kinematics"),
-    "tripod": ("--tripod", "model.tripod"),
-    "normal_contact": ("--normal-contact", "model.normal_contact"),
-    "equations": ("--equations", "model.equations"),
     "external_load": ("--external-load", "model.external_load"),
     "rtol": ("--rtol", "solver.rtol"),
     "sample_interval": ("--sample-interval", "solver.sample_interval"),
 }
+
+
+def _option_flag_fields() -> dict[str, tuple[str, str]]:
+    """The model options' flags (``args`` name -> flag, dotted path), from
+    :func:`~frictionstage.modeloptions.option_flags`."""
+    from frictionstage.modeloptions import option_flags
+
+    return {dest: (f"--{flag}", f"model.{dest}") for dest, flag, _, _ in option_flags()}
 
 
 def _drive_flag_fields() -> dict[str, tuple[str, str]]:
@@ -112,7 +116,8 @@ def _check_one_value(args: argparse.Namespace) -> None:
         _given_once(given, _field_of(key), f"--set {item.strip()}", _parse_set_value(key, text))
     if getattr(args, "command", None) not in ("simulate", "export-fmu", "analyze"):
         return  # the loop commands' flags change the plant, not the model
-    for name, (flag, path) in {**_FLAG_FIELDS, **_drive_flag_fields()}.items():
+    every = {**_FLAG_FIELDS, **_option_flag_fields(), **_drive_flag_fields()}
+    for name, (flag, path) in every.items():
         value = getattr(args, name, None)
         if value is not None and path in given:
             shown = " ".join(map(str, value)) if isinstance(value, list) else value
@@ -187,7 +192,7 @@ def load_problem_args(args: argparse.Namespace):
     problem = _overrides(problem, args.set)
     changes = {
         name: getattr(args, name)
-        for name in ("friction", "kinematics", "tripod", "normal_contact", "equations")
+        for name in ("friction", *_option_flag_fields())
         if getattr(args, name, None) is not None
     }
     if getattr(args, "external_load", None) is not None:
