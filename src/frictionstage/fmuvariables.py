@@ -11,6 +11,7 @@ from typing import Any
 from frictionstage.drive import STEERABLE
 from frictionstage.params import ParameterError, StageParameters
 from frictionstage.problem import Problem
+from frictionstage.quantities import POSE_NAMES, POSE_QUANTITIES
 
 #: Name of the slave module inside the FMU's resources (it must not shadow ``frictionstage``).
 SLAVE_MODULE = "frictionstage_slave"
@@ -26,15 +27,8 @@ SCHEDULE_FILE = "schedule.toml"
 FMU_FORMAT = 1
 
 #: The pose and velocity outputs, in the order of :attr:`StageFmu.outputs`.
-OUTPUT_NAMES = ("x_m", "y_m", "theta_rad", "vx_m_s", "vy_m_s", "omega_rad_s")
-_OUTPUT_DOCS = {
-    "x_m": ("stage position x", "m"),
-    "y_m": ("stage position y", "m"),
-    "theta_rad": ("stage rotation theta", "rad"),
-    "vx_m_s": ("stage velocity vx", "m/s"),
-    "vy_m_s": ("stage velocity vy", "m/s"),
-    "omega_rad_s": ("stage angular velocity omega", "rad/s"),
-}
+OUTPUT_NAMES = POSE_NAMES
+_OUTPUT_DOCS = {q.name: (q.long_name, q.unit) for q in POSE_QUANTITIES}
 
 #: The elliptical drive's settings that are FMU parameters: (variable, per-actuator
 #: property of EllipticalDrive, EllipticalDrive argument, unit, description).

@@ -43,6 +43,7 @@ from frictionstage.drive import DriveSignal
 from frictionstage.modeloptions import ModelOptions
 from frictionstage.params import ParameterError, StageParameters
 from frictionstage.problem import SECTIONS, Problem, SolverOptions
+from frictionstage.quantities import POSE_QUANTITIES
 from frictionstage.simulate import as_problem, simulate, summary
 
 __all__ = [
@@ -62,12 +63,7 @@ BACKENDS = ("local", "dask")
 
 #: Final pose and velocity variables of the result, with units and long names.
 _FINAL_VARIABLES: dict[str, tuple[str, str]] = {
-    "x_m": ("m", "final stage x displacement x_s"),
-    "y_m": ("m", "final stage y displacement y_s"),
-    "theta_rad": ("rad", "final stage rotation theta_s"),
-    "vx_m_s": ("m/s", "final stage x velocity v_sx"),
-    "vy_m_s": ("m/s", "final stage y velocity v_sy"),
-    "omega_rad_s": ("rad/s", "final stage angular velocity v_s_theta"),
+    q.name: (q.unit, f"final {q.long_name}") for q in POSE_QUANTITIES
 }
 
 

@@ -19,6 +19,7 @@ from frictionstage.engine.model import normal_forces, stored_energy, tip_heights
 from frictionstage.modeloptions import ModelOptions
 from frictionstage.params import StageParameters
 from frictionstage.problem import Problem
+from frictionstage.quantities import POSE_QUANTITIES
 
 if TYPE_CHECKING:
     import xarray as xr
@@ -51,24 +52,9 @@ __all__ = [
 
 #: Units of the pose and velocity columns (the per-actuator columns follow, see
 #: :func:`trajectory_units`).
-_POSE_UNITS = {
-    "time_s": "s",
-    "x_m": "m",
-    "y_m": "m",
-    "theta_rad": "rad",
-    "vx_m_s": "m/s",
-    "vy_m_s": "m/s",
-    "omega_rad_s": "rad/s",
-}
+_POSE_UNITS = {"time_s": "s", **{q.name: q.unit for q in POSE_QUANTITIES}}
 
-_LONG_NAMES = {
-    "x_m": "stage x displacement x_s",
-    "y_m": "stage y displacement y_s",
-    "theta_rad": "stage rotation theta_s",
-    "vx_m_s": "stage x velocity v_sx",
-    "vy_m_s": "stage y velocity v_sy",
-    "omega_rad_s": "stage angular velocity v_s_theta",
-}
+_LONG_NAMES = {q.name: q.long_name for q in POSE_QUANTITIES}
 
 ENERGY_TERMS = (
     "input_work_J",

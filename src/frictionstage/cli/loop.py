@@ -99,9 +99,7 @@ def _loop_problems(args: argparse.Namespace):
     except ParameterError as exc:
         raise ParameterError(f"--plant-set: {exc}") from None
     changes = {
-        name: getattr(args, name)
-        for name in options
-        if getattr(args, name, None) is not None
+        name: getattr(args, name) for name in options if getattr(args, name, None) is not None
     }
     if args.external_load is not None:
         changes["external_load"] = tuple(args.external_load)

@@ -43,6 +43,7 @@ import numpy as np
 
 from frictionstage.params import ParameterError
 from frictionstage.problem import Problem
+from frictionstage.quantities import POSE_QUANTITIES
 
 __all__ = [
     "CaseStatus",
@@ -122,12 +123,7 @@ class Output:
 
 #: The outputs of every case, in store order (the derived outputs follow).
 OUTPUTS: tuple[Output, ...] = (
-    Output("x_m", "float", "m", "final stage x displacement x_s"),
-    Output("y_m", "float", "m", "final stage y displacement y_s"),
-    Output("theta_rad", "float", "rad", "final stage rotation theta_s"),
-    Output("vx_m_s", "float", "m/s", "final stage x velocity v_sx"),
-    Output("vy_m_s", "float", "m/s", "final stage y velocity v_sy"),
-    Output("omega_rad_s", "float", "rad/s", "final stage angular velocity"),
+    *(Output(q.name, "float", q.unit, f"final {q.long_name}") for q in POSE_QUANTITIES),
     Output("direction_deg", "float", "deg", "direction of the displacement (NaN: no motion)"),
     Output("displacement_m", "float", "m", "resultant stage displacement |(x, y)|"),
     Output("per_cycle_step_m", "float", "m", "stage displacement per drive cycle |(x, y)|/cycles"),
