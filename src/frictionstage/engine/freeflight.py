@@ -246,6 +246,8 @@ def _int_exp(nu, tau, e_nu):  # pragma: no cover - compiled
     return (e_nu - 1.0) / nu
 
 
+# Long on purpose: the closed-form state, one block per group of states, written out
+# so that numba keeps it in registers.
 def free_state(tau, t0, y0, P, ff, out):  # pragma: no cover - compiled
     """The full state (with quadratures) at ``t0 + tau`` of a free-flight phase."""
     ms = P[P_MS]
@@ -414,6 +416,8 @@ def _gaps_from(ew, e1, e2, ff, g, gd):  # pragma: no cover - compiled
         gd[j] = gdj
 
 
+# Long on purpose: the scan for the first contact start evaluates every tip's height and
+# its rate at every grid point in one loop, with no calls inside it.
 def free_scan(tau_start, tau_max, grid, ff, simultaneity, roots):  # pragma: no cover
     """First contact start within (tau_start, tau_max] of a free-flight phase (times from
     the phase's start).

@@ -363,6 +363,9 @@ def free_flight_phase(at, t_end, state, cfg, ws, out):  # pragma: no cover - com
 
 
 # ---------------------------------------------------------------------------- the loop
+# One function of some 230 lines on purpose: numba inlines the step, the events and the
+# free-flight phases into it, and a call between them would cost a cycle's worth of
+# argument passing per step (the phases compiled apart were merged back by LLVM anyway).
 def advance(state, end, t_end, cfg, ws, out):  # pragma: no cover - compiled
     """Integrate towards ``t_end``; returns ``(status, samples written, events written)``.
 

@@ -307,6 +307,8 @@ def tripod_state(z1, z2, z3, P, jac):  # pragma: no cover - compiled
     return (z1 + z2 + z3) / 3.0 - rp * (a * a + b * b) / (s * (s + 1.0))
 
 
+# Long on purpose: the right-hand side is evaluated some 160 times a cycle, and splitting
+# it into calls would pass its arrays and scalars at every evaluation.
 def rhs_general(t, y, mode, P, FP, DP, out, rw):  # pragma: no cover - compiled
     """Right-hand side with the model options (kinematics, tripod, normal contact, any
     friction law, external load).
