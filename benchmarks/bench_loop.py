@@ -79,7 +79,7 @@ def core_rate(problem: Problem, cycles: int, repeats: int) -> tuple[float, float
 
 def library_rate(problem: Problem, repeats: int) -> dict:
     def cycles(to):
-        return json.loads(move(problem, to).attrs["summary"])["cycles_run"]
+        return move(problem, to).outcome["cycles_run"]
 
     c_long, c_short = cycles(LONG), cycles(SHORT)
     t_long = best(lambda: move(problem, LONG), repeats)
@@ -177,14 +177,14 @@ def cases() -> None:
             model = model.with_values(both)
         plant = model.with_values(plant_only) if plant_only else model
         t = time.perf_counter()
-        s = json.loads(move(plant, (1e-4, 5e-5, 5e-4), model=model, sensor=sensor).attrs["summary"])
+        s = move(plant, (1e-4, 5e-5, 5e-4), model=model, sensor=sensor).summary()
         print(
             f"{name:28s} {str(s['settled']):>8s} {s['settle_cycles']!s:>7s} "
             f"{s['phases']['coarse']:7d} {s['phases']['fine']:5d} {time.perf_counter() - t:9.2f}"
             f"  {_fits(s)}"
         )
     t = time.perf_counter()
-    s = json.loads(move(Problem.from_preset("realistic"), (1e-4, 5e-5, 5e-4)).attrs["summary"])
+    s = move(Problem.from_preset("realistic"), (1e-4, 5e-5, 5e-4)).summary()
     print(
         f"{'realistic preset':28s} {str(s['settled']):>8s} {s['settle_cycles']!s:>7s} "
         f"{s['phases']['coarse']:7d} {s['phases']['fine']:5d} {time.perf_counter() - t:9.2f}"
