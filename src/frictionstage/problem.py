@@ -104,6 +104,23 @@ def _integer(name: str, value: Any) -> int:
     return int(value)
 
 
+def solver_flags() -> tuple[tuple[str, str, str, str, str, float], ...]:
+    """The solver settings given by a flag: ``(field, flag, metavar, unit, help, default)``
+    each, from :class:`SolverOptions`' field metadata."""
+    return tuple(
+        (
+            f.name,
+            f.metadata["flag"],
+            f.metadata["metavar"],
+            f.metadata["unit"],
+            f.metadata["doc"],
+            f.default,
+        )  # fmt: skip
+        for f in dataclasses.fields(SolverOptions)
+        if f.metadata.get("flag")
+    )
+
+
 @dataclass(frozen=True)
 class SolverOptions:
     """Solver and output settings, validated at construction.
@@ -128,8 +145,17 @@ class SolverOptions:
         Safety limit on the number of steps of a run.
     """
 
-    rtol: float = DEFAULT_RTOL
-    sample_interval: float = 1e-6
+    rtol: float = field(
+        default=DEFAULT_RTOL,
+        metadata={"flag": "rtol", "unit": "", "metavar": "R", "doc": "relative tolerance"},
+    )
+    sample_interval: float = field(
+        default=1e-6,
+        metadata={
+            "flag": "sample-interval", "unit": "s", "metavar": "S",
+            "doc": "trajectory sample interval",
+        },
+    )  # fmt: skip
     max_step_fraction: float = 0.125
     simultaneity: float = 1e-13
     free_flight: str = "exact"

@@ -183,20 +183,7 @@ def _add_simulate_command(sub: Any) -> None:
     )
     _add_model_args(sim, FRICTION_LAWS)
     _add_param_args(sim)
-    sim.add_argument(
-        "--rtol",
-        type=_float,
-        default=None,
-        metavar="R",
-        help="relative tolerance (default: the converged default)",
-    )
-    sim.add_argument(
-        "--sample-interval",
-        type=_float,
-        default=None,
-        metavar="S",
-        help="trajectory sample interval [s] (default 1e-6)",
-    )
+    _add_solver_flags(sim)
     sim.add_argument(
         "--mat",
         action="store_true",
@@ -581,6 +568,19 @@ def _add_model_args(p, laws, plant: bool = False) -> None:
     )  # fmt: skip
     for dest, flag, choices, doc in option_flags():
         p.add_argument(*names(flag), dest=dest, default=None, choices=choices, help=doc)
+
+
+def _add_solver_flags(p: argparse.ArgumentParser) -> None:
+    """The solver settings given by a flag, from
+    :func:`~frictionstage.problem.solver_flags` (field metadata)."""
+    from frictionstage.problem import solver_flags
+
+    for dest, flag, metavar, unit, doc, default in solver_flags():
+        shown = f" [{unit}]" if unit else ""
+        p.add_argument(
+            f"--{flag}", dest=dest, type=_float, default=None, metavar=metavar,
+            help=f"{doc}{shown} (default {default:g}{' ' + unit if unit else ''})",
+        )  # fmt: skip
 
 
 def _add_param_args(p: argparse.ArgumentParser) -> None:

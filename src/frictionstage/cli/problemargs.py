@@ -78,8 +78,6 @@ def _given_once(given: dict[str, tuple[str, Any]], path: str, how: str, value: A
 _FLAG_FIELDS = {
     "friction": ("--friction", "model.friction"),
     "external_load": ("--external-load", "model.external_load"),
-    "rtol": ("--rtol", "solver.rtol"),
-    "sample_interval": ("--sample-interval", "solver.sample_interval"),
 }
 
 
@@ -116,7 +114,10 @@ def _check_one_value(args: argparse.Namespace) -> None:
         _given_once(given, _field_of(key), f"--set {item.strip()}", _parse_set_value(key, text))
     if getattr(args, "command", None) not in ("simulate", "export-fmu", "analyze"):
         return  # the loop commands' flags change the plant, not the model
-    every = {**_FLAG_FIELDS, **_option_flag_fields(), **_drive_flag_fields()}
+    from frictionstage.problem import solver_flags
+
+    solver = {d: (f"--{flag}", f"solver.{d}") for d, flag, *_ in solver_flags()}
+    every = {**_FLAG_FIELDS, **_option_flag_fields(), **solver, **_drive_flag_fields()}
     for name, (flag, path) in every.items():
         value = getattr(args, name, None)
         if value is not None and path in given:

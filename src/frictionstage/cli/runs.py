@@ -110,15 +110,16 @@ def _size(n_bytes: float) -> str:
 
 def _cmd_simulate(args: argparse.Namespace) -> int:
     from frictionstage.outputs import output_folder
+    from frictionstage.problem import solver_flags
     from frictionstage.stepping import estimate_cost
 
     problem, run = load_problem_args(args)
     problem = _drive_from_flags(args, problem)
-    solver_changes: dict[str, Any] = {}
-    if args.rtol is not None:
-        solver_changes["rtol"] = args.rtol
-    if args.sample_interval is not None:
-        solver_changes["sample_interval"] = args.sample_interval
+    solver_changes: dict[str, Any] = {
+        dest: getattr(args, dest)
+        for dest, *_ in solver_flags()
+        if getattr(args, dest, None) is not None
+    }
     if solver_changes:
         problem = problem.replace(solver=problem.solver.replace(**solver_changes))
     schedule = run.get("schedule")
