@@ -215,7 +215,7 @@ def test_steps_and_velocity_channels_match_simulate():
 
 def test_a_uniform_pose_grid_and_stepping_to_each_time_agree():
     """Dense sampling (uniform grids) and stepping to each time give the same poses."""
-    from frictionstage.identify import experiments as ex
+    from frictionstage.identify import prediction as ex
 
     rng = np.random.default_rng(0)
     table = pose_experiment("p", (75, 135, 15), rng, interval=2e-5)  # 150 uniform samples

@@ -21,10 +21,10 @@ from frictionstage.identify.experiments import (
     ExperimentSet,
     load_experiments,
     parse_experiments,
-    predict,
 )
 from frictionstage.identify.fit import FitError, fit
 from frictionstage.identify.parameters import FreeParameter, free_parameter, parse_free
+from frictionstage.identify.prediction import predict
 from frictionstage.identify.results import (
     ChannelFit,
     Combination,

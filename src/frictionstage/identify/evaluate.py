@@ -16,7 +16,8 @@ from typing import Any
 
 import numpy as np
 
-from frictionstage.identify.experiments import Experiment, model_vector
+from frictionstage.identify.experiments import Experiment
+from frictionstage.identify.prediction import model_vector
 from frictionstage.params import ParameterError
 from frictionstage.problem import Problem
 from frictionstage.study.batch import Batch
