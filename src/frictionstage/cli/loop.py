@@ -27,9 +27,15 @@ def _write_table(path: Path, cols: dict) -> None:
             fh.write((row * len(part)) % tuple(part.ravel().tolist()))
 
 
-def _loop_outputs(run, tmp: Path, summary_dict: dict) -> None:
+def _loop_outputs(run, tmp: Path, plant, model) -> dict:
+    """A closed-loop command's folder: the plant and the model as given (``problem.toml``,
+    ``model.toml``), ``summary.json``, the re-fitted model, ``trajectory.csv`` and the
+    figures; returns the summary."""
     from frictionstage.plots import plot_loop_drive, plot_loop_error, plot_loop_path
 
+    plant.to_toml(tmp / "problem.toml")
+    model.to_toml(tmp / "model.toml")
+    summary_dict = run.summary()
     with open(tmp / "summary.json", "w", encoding="utf-8") as fh:
         json.dump(summary_dict, fh, indent=2)
     if run.refit is not None:
@@ -53,6 +59,7 @@ def _loop_outputs(run, tmp: Path, summary_dict: dict) -> None:
     plot_loop_error(run).savefig(tmp / "error.png")
     plot_loop_drive(run).savefig(tmp / "drive.png")
     plot_loop_path(run).savefig(tmp / "path.png")
+    return summary_dict
 
 
 def _sensor(args: argparse.Namespace):
@@ -136,10 +143,7 @@ def _cmd_move(args: argparse.Namespace) -> int:
             announce=_note("move"),
             refit=not args.no_refit,
         )
-        plant.to_toml(tmp / "problem.toml")
-        model.to_toml(tmp / "model.toml")
-        result = run.summary()
-        _loop_outputs(run, tmp, result)
+        result = _loop_outputs(run, tmp, plant, model)
     fe = result["final_error"]
     ph = result["phases"]
     # one word per count: the window's cycles are "in the window", the controller's phases
@@ -212,10 +216,7 @@ def _cmd_track(args: argparse.Namespace) -> int:
             announce=_note("track"),
             refit=not args.no_refit,
         )
-        plant.to_toml(tmp / "problem.toml")
-        model.to_toml(tmp / "model.toml")
-        result = run.summary()
-        _loop_outputs(run, tmp, result)
+        result = _loop_outputs(run, tmp, plant, model)
         plot_track(run).savefig(tmp / "track.png")
     line = (
         f"RMS tracking error {result['rms_error_m']:.3e} m, peak {result['peak_error_m']:.3e} m "

@@ -148,7 +148,6 @@ def _build_parser() -> argparse.ArgumentParser:
 
 def _add_simulate_command(sub: Any) -> None:
     """The ``simulate`` command and its flags."""
-    from frictionstage.friction import FRICTION_LAWS
 
     sim = sub.add_parser("simulate", help="simulate the stage under a drive")
     sim.add_argument(
@@ -181,7 +180,7 @@ def _add_simulate_command(sub: Any) -> None:
         metavar=("FX", "FY", "TZ"),
         help="constant load on the stage [N, N, N m]",
     )
-    _add_model_args(sim, FRICTION_LAWS)
+    _add_model_args(sim)
     _add_param_args(sim)
     _add_solver_flags(sim)
     sim.add_argument(
@@ -226,7 +225,6 @@ def _add_reproduce_command(sub: Any) -> None:
 
 def _add_move_command(sub: Any) -> None:
     """The ``move`` command and its flags."""
-    from frictionstage.friction import FRICTION_LAWS
 
     mv = sub.add_parser(
         "move",
@@ -260,7 +258,7 @@ def _add_move_command(sub: Any) -> None:
         help="give up after this many drive cycles (default: 1.25 times the drive's own limit "
         "for the travel, plus 400 for the fine approach)",
     )
-    _add_loop_args(mv, FRICTION_LAWS)
+    _add_loop_args(mv)
     _add_param_args(mv)
     _add_out_args(mv)
     _add_progress_args(mv)
@@ -268,7 +266,6 @@ def _add_move_command(sub: Any) -> None:
 
 def _add_track_command(sub: Any) -> None:
     """The ``track`` command and its flags."""
-    from frictionstage.friction import FRICTION_LAWS
 
     tr = sub.add_parser(
         "track",
@@ -306,7 +303,7 @@ def _add_track_command(sub: Any) -> None:
         metavar="RAD",
         help="largest acceptable theta tracking error [rad] (default 1e-6)",
     )
-    _add_loop_args(tr, FRICTION_LAWS)
+    _add_loop_args(tr)
     _add_param_args(tr)
     _add_out_args(tr)
     _add_progress_args(tr)
@@ -551,19 +548,21 @@ def _add_fit_parser(sub: Any) -> None:
     _add_progress_args(fit)
 
 
-def _add_model_args(p, laws, plant: bool = False) -> None:
-    """The model-option flags: the friction law from the registry (``laws``), the others from
+def _add_model_args(p: argparse.ArgumentParser, plant: bool = False) -> None:
+    """The model-option flags: the friction law from the registry, the others from
     :class:`~frictionstage.modeloptions.ModelOptions`' field metadata
     (:func:`~frictionstage.modeloptions.option_flags`); for the closed loop (``plant``) they
     change the plant only and are named for it (``--plant-friction``, with ``--friction``
     kept as an alias)."""
+    from frictionstage.friction import FRICTION_LAWS
     from frictionstage.modeloptions import option_flags
 
     def names(name: str) -> tuple[str, ...]:
         return (f"--plant-{name}", f"--{name}") if plant else (f"--{name}",)
 
     p.add_argument(
-        *names("friction"), dest="friction", default=None, metavar="LAW", choices=tuple(laws),
+        *names("friction"), dest="friction", default=None, metavar="LAW",
+        choices=tuple(FRICTION_LAWS),
         help=_friction_help(),
     )  # fmt: skip
     for dest, flag, choices, doc in option_flags():
@@ -624,7 +623,7 @@ def _add_out_args(p: argparse.ArgumentParser) -> None:
     )
 
 
-def _add_loop_args(p: argparse.ArgumentParser, laws) -> None:
+def _add_loop_args(p: argparse.ArgumentParser) -> None:
     """The closed loop's flags: the plant, the sensor and the drive."""
     plant = p.add_argument_group(
         "plant (the controller's model is --preset/--params/--set; these change the plant only)"
@@ -643,7 +642,7 @@ def _add_loop_args(p: argparse.ArgumentParser, laws) -> None:
         metavar="FILE.toml",
         help="problem file applied to the plant only, on top of the model",
     )
-    _add_model_args(plant, laws, plant=True)
+    _add_model_args(plant, plant=True)
     plant.add_argument(
         "--plant-external-load",
         "--external-load",

@@ -183,7 +183,7 @@ def move(
         progress=progress,
         refit=refit,
     )
-    outcome = loop_summary(run, hold_cycles)
+    outcome = dict(run.outcome)  # loop_summary(run, hold_cycles): run_closed_loop's own
     outcome["target"] = {"x_m": float(goal[0]), "y_m": float(goal[1]), "theta_rad": float(goal[2])}
     outcome["drive_limit_cycles"] = limit
     outcome["max_cycles"] = max_cycles
