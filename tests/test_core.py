@@ -117,7 +117,7 @@ def test_error_norm_is_the_dop853_estimate():
     err5 = np.sum((e5 / sc)[keep] ** 2)
     err3 = np.sum((e3 / sc)[keep] ** 2)
     expect = h * err5 / np.sqrt((err5 + 0.01 * err3) * keep.size)
-    rk = integrate.RkWork(K, np.zeros(n), ynew, None, None, np.zeros(n), np.zeros(n))
+    rk = integrate.RkWork(K, np.zeros(n), ynew, None, None, e5, e3)  # as the step wrote them
     lay = layout.state_layout(3)
     got = dop853.error_norm(h, y, rk, atol, rtol, (lay.n_physical, lay.n_core))
     assert got == pytest.approx(expect, rel=1e-12)

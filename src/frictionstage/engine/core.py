@@ -2,7 +2,8 @@
 
 The right-hand sides and contact functions (:mod:`frictionstage.engine.model`), the
 free-flight solution (:mod:`frictionstage.engine.freeflight`), the Runge-Kutta method
-(:mod:`frictionstage.engine.dop853`), the events (:mod:`frictionstage.engine.events`) and
+(:mod:`frictionstage.engine.dop853`, its sums written out in
+:mod:`frictionstage.engine.dop853sums`), the events (:mod:`frictionstage.engine.events`) and
 the stepping loop (:mod:`frictionstage.engine.integrate`) are written as plain functions
 for numba.
 
@@ -55,7 +56,16 @@ import numba
 from numba import njit
 
 from frictionstage.engine import config as _config
-from frictionstage.engine import dop853, events, freeflight, integrate, kernels, layout, model
+from frictionstage.engine import (
+    dop853,
+    dop853sums,
+    events,
+    freeflight,
+    integrate,
+    kernels,
+    layout,
+    model,
+)
 from frictionstage.engine.config import (
     BUILTIN_DRIVE_KERNELS,
     BUILTIN_DRIVES,
@@ -115,6 +125,7 @@ TEMPLATE_MODULES = {
         "cone_kernel",
         "slip_kernel",
     ),
+    dop853sums: ("stage_input_fast", "stage_input_full", "new_solution", "dense_rows"),
     dop853: (
         "dense_eval",
         "dense_scalar",
@@ -122,8 +133,6 @@ TEMPLATE_MODULES = {
         "_crosses",
         "_crossing",
         "first_root",
-        "stage_input_fast",
-        "stage_input_full",
         "stage_input",
         "error_norm",
         "dop853_step",
@@ -187,6 +196,8 @@ UNIVERSAL = (
     "first_root",
     "stage_input_fast",
     "stage_input_full",
+    "new_solution",
+    "dense_rows",
     "error_norm",
 )
 

@@ -5,7 +5,9 @@ module of the engine's loop).  :func:`dop853_step` takes one step and returns it
 (:func:`error_norm`, the RMS over the physical states and the model options' own states of
 ``err / (atol + rtol |y|)``; the energy quadratures ride along without error control),
 :func:`dense_coefficients` the coefficients of the accepted step's 7th-order dense output
-(:func:`dense_eval`, :func:`dense_scalar`).  :func:`first_root` finds the first crossing of
+(:func:`dense_eval`, :func:`dense_scalar`).  Their sums over the stages are written out
+in :mod:`frictionstage.engine.dop853sums` (generated from the tableau here by
+:mod:`frictionstage.engine.dop853gen`).  :func:`first_root` finds the first crossing of
 a scalar combination of the states on the dense output, :func:`hermite_extremum` an interior
 extremum of a cubic Hermite estimate (a grazing contact's test before the dense output).
 
@@ -19,6 +21,12 @@ import math
 
 import numpy as np
 
+from frictionstage.engine.dop853sums import (
+    dense_rows,
+    new_solution,
+    stage_input_fast,
+    stage_input_full,
+)
 from frictionstage.engine.kernels import rhs_call
 from frictionstage.engine.layout import SS_DENSE, SS_RHS
 
@@ -64,24 +72,6 @@ _E5 = np.ascontiguousarray(_dop.E5, dtype=np.float64)
 _D = np.ascontiguousarray(_dop.D, dtype=np.float64)  # (4, 16)
 _NEXT = _dop.N_STAGES_EXTENDED  # 16
 _IPOW = _dop.INTERPOLATOR_POWER  # 7
-
-
-def _sparsity(matrix: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Per row, the column indices of the non-zero entries below the diagonal."""
-    rows = matrix.shape[0]
-    idx = np.zeros((rows, rows), dtype=np.int64)
-    cnt = np.zeros(rows, dtype=np.int64)
-    for s in range(rows):
-        nz = [m for m in range(min(s, matrix.shape[1])) if matrix[s, m] != 0.0]
-        idx[s, : len(nz)] = nz
-        cnt[s] = len(nz)
-    return idx, cnt
-
-
-_AIDX, _ACNT = _sparsity(_A)
-_BIDX = np.array([s for s in range(_NS) if _B[s] != 0.0], dtype=np.int64)
-_E5IDX = np.array([s for s in range(_E5.shape[0]) if _E5[s] != 0.0], dtype=np.int64)
-_E3IDX = np.array([s for s in range(_E3.shape[0]) if _E3[s] != 0.0], dtype=np.int64)
 
 
 # ---------------------------------------------------------------------------- dense output
@@ -225,37 +215,6 @@ def first_root(g_old, Fg, gd_old, Fgd, upward, nsub):  # pragma: no cover - comp
 
 
 # ---------------------------------------------------------------------------- the step
-def stage_input_fast(s, y, K, h, tmp, offsets):  # pragma: no cover - compiled
-    """tmp = y + h sum_m A[s, m] K[m] over the non-zero A[s, m], for the states the thesis
-    right-hand side reads (``offsets = (i_z, i_x)``: velocities, contact and element forces
-    below ``i_z``, the stage position x, y at ``i_x``; not the elongations, the angle or the
-    quadratures, whose entries of ``tmp`` are left as they are)."""
-    iz, ix = offsets
-    for k in range(iz):
-        tmp[k] = y[k]
-    tmp[ix] = y[ix]
-    tmp[ix + 1] = y[ix + 1]
-    for q in range(_ACNT[s]):
-        m = _AIDX[s, q]
-        c = h * _A[s, m]
-        for k in range(iz):
-            tmp[k] += c * K[m, k]
-        tmp[ix] += c * K[m, ix]
-        tmp[ix + 1] += c * K[m, ix + 1]
-
-
-def stage_input_full(s, y, K, h, tmp):  # pragma: no cover - compiled
-    """tmp = y + h sum_m A[s, m] K[m] over all states (the general model reads them all)."""
-    n = y.shape[0]
-    for k in range(n):
-        tmp[k] = y[k]
-    for q in range(_ACNT[s]):
-        m = _AIDX[s, q]
-        c = h * _A[s, m]
-        for k in range(n):
-            tmp[k] += c * K[m, k]
-
-
 def stage_input(s, y, K, h, tmp, sh):  # pragma: no cover - compiled
     """The stage inputs of the shape's right-hand side (``sh``: the loop's
     :data:`~frictionstage.engine.kernels.Shape`)."""
@@ -267,30 +226,15 @@ def stage_input(s, y, K, h, tmp, sh):  # pragma: no cover - compiled
 
 def error_norm(h, y, rk, atol, rtol, counts):  # pragma: no cover - compiled
     """DOP853's combined 5th/3rd-order error estimate (as SciPy's) of the step of size h
-    from ``y`` to ``rk.ynew`` with stages ``rk.K``, RMS over the physical states (``counts =
-    (n_phys, n_core)``: the first ``n_phys``) and the model options' states (from
-    ``n_core``; the quadratures between are not controlled); ``rk.e5`` and ``rk.e3`` are its
-    scratch."""
+    from ``y`` to ``rk.ynew``, from the estimates ``rk.e5`` and ``rk.e3`` that
+    :func:`~frictionstage.engine.dop853sums.new_solution` wrote: the RMS over the physical
+    states (``counts = (n_phys, n_core)``: the first ``n_phys``) and the model options'
+    states (from ``n_core``; the quadratures between are not controlled)."""
     n_phys, n_core = counts
-    K = rk.K
     ynew = rk.ynew
     e5 = rk.e5
     e3 = rk.e3
     n = y.shape[0]
-    for k in range(n):
-        e5[k] = 0.0
-        e3[k] = 0.0
-    # stage by stage over contiguous rows (vectorised), then one pass over the states
-    for q in range(_E5IDX.shape[0]):
-        s = _E5IDX[q]
-        c = _E5[s]
-        for k in range(n):
-            e5[k] += c * K[s, k]
-    for q in range(_E3IDX.shape[0]):
-        s = _E3IDX[q]
-        c = _E3[s]
-        for k in range(n):
-            e3[k] += c * K[s, k]
     err5 = 0.0
     err3 = 0.0
     for k in range(n_phys):
@@ -330,13 +274,7 @@ def dop853_step(step, f, cfg, rk, rw, stats):  # pragma: no cover - compiled
     for s in range(1, _NS):
         stage_input(s, y, K, h, tmp, sh)
         rhs_call(t + _C[s] * h, tmp, mode, cfg, K[s], rw)
-    for k in range(n):
-        ynew[k] = y[k]
-    for q in range(_BIDX.shape[0]):
-        m = _BIDX[q]
-        c = h * _B[m]
-        for k in range(n):
-            ynew[k] += c * K[m, k]
+    new_solution(y, K, h, ynew, rk.e5, rk.e3)
     rhs_call(t + h, ynew, mode, cfg, K[_NS], rw)
     stats[SS_RHS] += _NS
     for k in range(n):
@@ -357,19 +295,9 @@ def dense_coefficients(step, cfg, rk, rw, stats):  # pragma: no cover - compiled
     tmp = rk.tmp
     ynew = rk.ynew
     sh = cfg.shape
-    n = y.shape[0]
     for s in range(_NS + 1, _NEXT):
         stage_input(s, y, K, h, tmp, sh)
         rhs_call(t + _C[s] * h, tmp, mode, cfg, K[s], rw)
     stats[SS_RHS] += _NEXT - _NS - 1
     stats[SS_DENSE] += 1
-    for k in range(n):
-        dy = ynew[k] - y[k]
-        F[0, k] = dy
-        F[1, k] = h * K[0, k] - dy
-        F[2, k] = 2.0 * dy - h * (K[_NS, k] + K[0, k])
-        for r in range(_IPOW - 3):
-            acc = 0.0
-            for s in range(_NEXT):
-                acc += _D[r, s] * K[s, k]
-            F[3 + r, k] = h * acc
+    dense_rows(y, K, h, ynew, F)

@@ -30,6 +30,11 @@ At the optimum, with ``J`` the Jacobian of the weighted residuals in ``u``:
   with singular value ``s`` moves by a fraction ``1 / (1 + s^2 prior_sd^2)`` of its
   distance to the start, nothing for any ``s`` worth reporting.  ``chi2``, the Jacobian
   and the errors are the data's alone;
+- the optimiser stops once its steps are small, somewhere along a structurally
+  undetermined direction (where only the prior's weak pull acts); the fitted point is then
+  moved along those directions to the prior's minimum, the point nearest the start, when
+  ``chi2`` is no worse there (:func:`_nearest_the_start`), so the values written do not
+  depend on where the optimiser's path stopped;
 - a parameter is *not identifiable* when a structurally undetermined direction involves it
   (|v_ik| > 0.1) or its own standard error exceeds ``max_error``; its value is then not
   reported as an estimate, and the combinations that are determined are named.
@@ -334,6 +339,36 @@ def _analyse(
     return tuple(estimates), corr, directions, tuple(combos), dof
 
 
+def _nearest_the_start(
+    model: Any, u: np.ndarray, jac: np.ndarray, chi2: float, rank_rtol: float
+) -> tuple[np.ndarray, np.ndarray, float]:
+    """The fitted point moved along the directions the data cannot see (the Jacobian's
+    structural null space, as :func:`_analyse` finds it) to the point nearest the start
+    (``u = 0``: the prior's minimum along them), when ``chi2`` is no worse there: the values
+    written for parameters of which only a combination is determined are the start's,
+    shared out (a product's change split evenly between its factors on the log scale), not
+    wherever the optimiser's path along the flat direction stopped.  Returns ``(u,
+    jacobian, chi2)`` at the point taken."""
+    if u.size == 0:
+        return u, jac, chi2
+    _, s, vt = np.linalg.svd(jac, full_matrices=False)
+    s_max = float(s.max()) if s.size else 0.0
+    if s_max <= 0.0:
+        return u, jac, chi2
+    null = vt[s <= rank_rtol * s_max]
+    if null.size == 0:
+        return u, jac, chi2
+    moved = np.clip(u - null.T @ (null @ u), model.lower, model.upper)
+    if np.linalg.norm(moved - u) <= 1e-12 * max(1.0, float(np.linalg.norm(u))):
+        return u, jac, chi2
+    r = model.residuals(moved)
+    chi2_moved = float(r @ r) if np.all(np.isfinite(r)) else math.inf
+    # no worse than statistically nothing: a chi2 change far below one
+    if chi2_moved > chi2 + 1e-6 * max(chi2, 1.0):
+        return u, jac, chi2
+    return moved, model.jacobian(moved), chi2_moved
+
+
 def _channel_fits(
     experiments: Sequence[Experiment],
     results: Sequence[dict],
@@ -500,6 +535,7 @@ def fit(
             r_best = model.residuals(u_best)
             jac_best = model.jacobian(u_best)
             chi2 = float(r_best @ r_best)
+            u_best, jac_best, chi2 = _nearest_the_start(model, u_best, jac_best, chi2, rank_rtol)
             unused = exps.base.model.unused_parameters()
             estimates, corr, directions, combos, dof = _analyse(
                 jac_best, u_best, params, model.lower, model.upper, chi2,
