@@ -7,7 +7,7 @@ from frictionstage import EllipticalDrive, Problem, simulate_result
 from frictionstage.fmu import fmu_variables
 from frictionstage.quantities import POSE_NAMES, POSE_QUANTITIES
 from frictionstage.study.results import OUTPUTS
-from frictionstage.sweep import _FINAL_VARIABLES
+from frictionstage.sweep import simulate_batch
 
 
 def _problem():
@@ -29,9 +29,9 @@ def test_every_result_names_them_alike():
         assert ds[q.name].attrs["long_name"] == q.long_name
     assert tuple(result.summary()["final"])[:6] == POSE_NAMES
     stored = {o.name: o for o in OUTPUTS}
-    batch = _FINAL_VARIABLES
+    batch = simulate_batch([_problem()], 1e-3, processes=1)
     fmu = {v.name: v for v in fmu_variables(_problem()) if v.causality == "output"}
     for q in POSE_QUANTITIES:
         assert (stored[q.name].units, stored[q.name].long_name) == (q.unit, f"final {q.long_name}")
-        assert batch[q.name] == (q.unit, f"final {q.long_name}")
+        assert batch[q.name].attrs == {"units": q.unit, "long_name": f"final {q.long_name}"}
         assert fmu[q.name].unit == q.unit and q.long_name in fmu[q.name].description

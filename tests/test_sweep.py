@@ -8,7 +8,7 @@ import pytest
 from frictionstage.drive import EllipticalDrive
 from frictionstage.params import ParameterError
 from frictionstage.problem import SolverOptions
-from frictionstage.simulate import simulate
+from frictionstage.simulate import as_problem, simulate
 from frictionstage.sweep import Case, as_grid, grid, simulate_batch
 
 SHORT = 2e-3  # two drive cycles
@@ -200,3 +200,31 @@ def test_model_options_and_dotted_paths_are_axes(thesis):
     direct = simulate(g[1].problem, SHORT, keep_samples=False)
     assert float(ds.x_m[1]) == float(direct.x_m[-1])
     assert float(ds.x_m[0]) != float(ds.x_m[1])
+
+
+def test_a_batch_run_is_a_study_case(thesis):
+    """The batch's numbers are the study engine's for the same case, output for output."""
+    from frictionstage.study.results import OUTPUTS, run_case
+
+    problem = as_problem(thesis, EllipticalDrive((75, 135, 15)))
+    ds = simulate_batch([problem], SHORT, processes=1)
+    case = run_case(problem, {}, SHORT)
+    for out in OUTPUTS:
+        if out.name in ("attempts", "wall_time_s"):
+            continue
+        got = ds[out.name].values[0]
+        want = np.asarray(case[out.name])
+        got = got[: want.size] if want.ndim else got
+        np.testing.assert_array_equal(got, want, err_msg=out.name)
+        assert ds[out.name].attrs.get("units", "") == out.units
+
+
+@pytest.mark.slow  # starts a dask cluster on 127.0.0.1
+def test_dask_backend_gives_the_serial_numbers(thesis):
+    pytest.importorskip("dask.distributed")
+    g = grid(thesis, EllipticalDrive((75, 135, 15)), amplitude=[100.0, 150.0])
+    serial = simulate_batch(g, SHORT, processes=1)
+    on_dask = simulate_batch(g, SHORT, processes=2, backend="dask")
+    assert "dask" in on_dask.attrs["scheduler"]
+    for name in (*FINAL, "contact_periods", "solver_steps", "error"):
+        np.testing.assert_array_equal(serial[name].values, on_dask[name].values, err_msg=name)

@@ -3,11 +3,14 @@
 :func:`grid` builds the Cartesian product of values of any problem fields (dotted paths
 such as ``"model.friction"``, ``"drive.amplitude"``, ``"parameters.contact_stiffness"``, or
 the short names of stage parameters and drive fields); :func:`simulate_batch` runs a list of
-problems (serially, on a local process pool, or on a dask cluster) and returns one
-:class:`xarray.Dataset` with a ``run`` dimension.  Each run keeps only its summary (final
-pose and velocities, contact periods, energy residual, solver statistics), never its
-trajectory.  For studies that outgrow this (resumable, fault tolerant, into a Zarr store),
-see ``frictionstage study``.
+problems and returns one :class:`xarray.Dataset` with a ``run`` dimension.  It is a thin
+layer over the study engine (:mod:`frictionstage.study`): every run is a study case
+(:func:`~frictionstage.study.results.run_case`), with the study's outputs
+(:data:`~frictionstage.study.results.OUTPUTS` and the registered ones), run on the study's
+schedulers (this process, its local process pool or a dask cluster, with the same retries
+of a case whose worker died).  Each run keeps only its outputs, never its trajectory.  For
+studies that outgrow this (resumable, into a Zarr store, with a report), see ``frictionstage
+study``.
 
 Examples
 --------
@@ -31,8 +34,8 @@ import itertools
 import math
 import os
 import time
+import warnings
 from collections.abc import Iterable, Mapping, Sequence
-from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -43,7 +46,6 @@ from frictionstage.drive import DriveSignal
 from frictionstage.modeloptions import ModelOptions
 from frictionstage.params import ParameterError, StageParameters
 from frictionstage.problem import SECTIONS, Problem, SolverOptions
-from frictionstage.quantities import POSE_QUANTITIES
 from frictionstage.simulate import as_problem, simulate, summary
 
 __all__ = [
@@ -60,11 +62,6 @@ __all__ = [
 
 #: Where :func:`simulate_batch` can run the cases.
 BACKENDS = ("local", "dask")
-
-#: Final pose and velocity variables of the result, with units and long names.
-_FINAL_VARIABLES: dict[str, tuple[str, str]] = {
-    q.name: (q.unit, f"final {q.long_name}") for q in POSE_QUANTITIES
-}
 
 
 @dataclass(frozen=True)
@@ -247,10 +244,21 @@ def _short_label(given: str, path: str) -> str:
     return given
 
 
-# ---------------------------------------------------------------------- the worker side
+# ---------------------------------------------------------------------- the runs
 def run_summary(problem: Problem, duration: float) -> dict[str, Any]:
-    """Run one problem and return the numbers a batch keeps (never raises: an error
-    becomes the ``error`` entry)."""
+    """Run one problem and return its summary's numbers (never raises: an error becomes
+    the ``error`` entry).
+
+    Deprecated: a batch's runs are study cases; use
+    :func:`frictionstage.study.run_case` (the outputs of a batch's run) or
+    ``simulate_result(problem, duration).summary()``.
+    """
+    warnings.warn(
+        "run_summary is deprecated: use frictionstage.study.run_case(problem, {}, duration) "
+        "or simulate_result(problem, duration).summary()",
+        DeprecationWarning,
+        stacklevel=2,
+    )
     wall0 = time.perf_counter()
     try:
         run_problem = problem.with_values({"solver.sample_interval": float(duration)})
@@ -273,50 +281,50 @@ def run_summary(problem: Problem, duration: float) -> dict[str, Any]:
     }
 
 
-def _run_case(task: tuple) -> dict[str, Any]:
-    index, problem, duration = task
-    out = run_summary(problem, duration)
-    out["index"] = index
-    return out
+def _scheduler(backend: str, processes: int | None, address: str | None) -> tuple[str, int | None]:
+    """The study scheduler of a backend and its worker count (None: the cluster's own)."""
+    if backend == "dask":
+        if address is not None:
+            return address, None
+        return "dask-local", processes or os.cpu_count() or 1
+    n = processes if processes is not None else (os.cpu_count() or 1)
+    return ("inline", 1) if n <= 1 else ("local", n)
 
 
-def _run_chunk(tasks: list[tuple]) -> list[dict[str, Any]]:
-    """Several cases in one worker call (fewer round trips for short runs)."""
-    return [_run_case(t) for t in tasks]
+def _run_cases(
+    problems: list[Problem],
+    duration: float,
+    backend: str,
+    processes: int | None,
+    address: str | None,
+) -> tuple[list[dict[str, Any]], str, int]:
+    """Every problem's study outputs (or its failure), in order, with the scheduler's
+    description and the workers used."""
+    from frictionstage.study.batch import OK, Batch
+    from frictionstage.study.results import CaseStatus, registered_outputs, run_case
 
-
-def _run_local(tasks: list[tuple], processes: int) -> list[dict[str, Any]]:
-    import multiprocessing as mp
-
-    workers = min(processes, len(tasks))
-    if workers <= 1:
-        return _run_chunk(tasks)
-    size = max(1, math.ceil(len(tasks) / (4 * workers)))
-    chunks = [tasks[i : i + size] for i in range(0, len(tasks), size)]
-    method = mp.get_start_method(allow_none=True) or mp.get_all_start_methods()[0]
-    results: list[dict[str, Any]] = []
-    with ProcessPoolExecutor(max_workers=workers, mp_context=mp.get_context(method)) as pool:
-        futures = [pool.submit(_run_chunk, chunk) for chunk in chunks]
-        for chunk, fut in zip(chunks, futures, strict=True):
-            try:
-                results.extend(fut.result())
-            except Exception as exc:  # noqa: BLE001 - a dead worker, not a bad run
-                message = f"worker process failed: {type(exc).__name__}: {exc}"
-                results.extend({"index": t[0], "error": message} for t in chunk)
-    return results
-
-
-def _run_dask(tasks: list[tuple], processes: int | None, address: str | None) -> list[dict]:
-    from dask.distributed import Client, LocalCluster
-
-    if address is None:
-        with (
-            LocalCluster(n_workers=processes or os.cpu_count(), threads_per_worker=1) as cluster,
-            Client(cluster) as client,
-        ):
-            return client.gather(client.map(_run_case, tasks, pure=False))
-    with Client(address) as client:
-        return client.gather(client.map(_run_case, tasks, pure=False))
+    derived = tuple(registered_outputs().values())
+    name, workers = _scheduler(backend, processes, address)
+    if workers is not None and name == "local":
+        workers = min(workers, len(problems))
+        if workers <= 1:
+            name = "inline"
+    calls = [
+        (run_case, {"base": p, "changes": {}, "duration": duration, "derived": derived})
+        for p in problems
+    ]
+    with Batch(name, workers) as batch:
+        done = batch.run(calls)
+        described = batch.describe()
+        used = batch.n_workers()
+    rows = []
+    for r in done:
+        if r["status"] == OK:
+            rows.append(r["value"])
+        else:  # the call itself failed (its worker died every time, or it could not run)
+            status = CaseStatus.WORKER_LOST if r["status"] != 2 else CaseStatus.ERROR
+            rows.append({"status": int(status), "error": r["error"]})
+    return rows, described, used
 
 
 # ---------------------------------------------------------------------- the API
@@ -445,7 +453,10 @@ def simulate_batch(
     backend: str = "local",
     address: str | None = None,
 ) -> xr.Dataset:
-    """Simulate many problems and return their summaries as one dataset on ``run``.
+    """Simulate many problems and return their outputs as one dataset on ``run``.
+
+    Every problem runs as one case of the study engine (:func:`frictionstage.study.run_case`,
+    on the study's schedulers), so a batch's numbers are a study's.
 
     Parameters
     ----------
@@ -460,24 +471,26 @@ def simulate_batch(
         Worker processes (default ``os.cpu_count()``); ``1`` runs serially in this
         process with no pool.
     backend : {"local", "dask"}
-        ``"local"``: :class:`concurrent.futures.ProcessPoolExecutor`; ``"dask"``:
-        ``dask.distributed`` (``pip install frictionstage[distributed]``), on the
-        scheduler at ``address`` or on a new ``LocalCluster`` of ``processes`` workers.
+        ``"local"``: the study's local process pool; ``"dask"``: ``dask.distributed``
+        (``pip install frictionstage[distributed]``), on the scheduler at ``address`` or on
+        a new local cluster of ``processes`` workers.
     address : str, optional
         Scheduler address of a running dask cluster (``backend="dask"`` only).
 
     Returns
     -------
     xarray.Dataset
-        On ``run``: the final pose and velocities (``x_m`` ... ``omega_rad_s``),
-        ``direction_deg``, ``energy_residual_J``, ``unexplained_energy_residual_J``,
-        ``input_work_J``, ``solver_steps``, ``rhs_evaluations``, ``contact_events``,
-        ``wall_time_s`` and ``error`` (empty if the run succeeded); on (run, actuator):
-        ``contact_periods`` and ``peak_contact_force_N``.  The varied values are
-        coordinates on ``run`` named by their paths, each with its own index
-        (``ds.sel({"drive.amplitude": 150.0})``); ``ds.set_xindex(list(axes)).unstack("run")``
-        gives a grid's shape.  A failed run has NaN numbers and -1 counts.  Writes to
-        NetCDF as it is.
+        On ``run``: the study's outputs (:data:`frictionstage.study.OUTPUTS`: the final
+        pose and velocities ``x_m`` ... ``omega_rad_s``, ``direction_deg``, the
+        displacement and the step per cycle, the energy balance ``energy_residual_J``,
+        ``unexplained_energy_residual_J`` and ``input_work_J``, the solver's counts
+        ``solver_steps``, ``rejected_steps``, ``rhs_evaluations``, ``contact_events``,
+        ``wall_time_s``, ``status`` and ``error``, empty if the run succeeded), then the
+        registered outputs (:func:`frictionstage.study.register_output`); on (run,
+        actuator): ``contact_periods`` and ``peak_contact_force_N``.  The varied values
+        are coordinates on ``run`` named by their paths, each with its own index
+        (``ds.sel({"drive.amplitude": 150.0})``); :func:`as_grid` gives a grid's shape.  A
+        failed run has NaN numbers and -1 counts.  Writes to NetCDF as it is.
     """
     case_list, axes = _check_cases(cases)
     if isinstance(duration, bool) or not isinstance(
@@ -507,30 +520,26 @@ def simulate_batch(
                 "backend='dask': dask.distributed is not installed; "
                 "pip install frictionstage[distributed]"
             ) from None
-    tasks = [(i, c.problem, duration) for i, c in enumerate(case_list)]
-    n_workers = int(processes) if processes is not None else (os.cpu_count() or 1)
     wall0 = time.perf_counter()
-    if backend == "dask":
-        results = _run_dask(tasks, processes, address)
-    else:
-        results = _run_local(tasks, n_workers)
+    rows, described, workers = _run_cases(
+        [c.problem for c in case_list], duration, backend, processes, address
+    )
     wall = time.perf_counter() - wall0
-    by_index = {r["index"]: r for r in results}
-    ordered = [by_index[i] for i in range(len(tasks))]
     if axes is not None:
         values = {name: [c.values[name] for c in case_list] for name in axes}
     else:
         values = _inferred_values(case_list)
     n_act = max(c.problem.n_actuators for c in case_list)
-    ds = _build_dataset(ordered, values, n_act)
+    ds = _build_dataset(rows, values, n_act)
     ds.attrs.update(
         {
             "title": "frictionstage batch",
             "duration_s": duration,
             "backend": backend,
-            "processes": min(n_workers, len(tasks)) if backend == "local" else n_workers,
-            "runs": len(tasks),
-            "failed_runs": int(sum(1 for r in ordered if r["error"])),
+            "scheduler": described,
+            "processes": workers,
+            "runs": len(rows),
+            "failed_runs": int(sum(1 for r in rows if r["error"])),
             "total_wall_time_s": wall,
             "base_problem": case_list[0].problem.to_toml_string(),
             "axes": "\n".join(values),
@@ -539,84 +548,31 @@ def simulate_batch(
     return ds
 
 
-def _padded(values: list, n: int, fill: float) -> list:
-    return list(values) + [fill] * (n - len(values))
-
-
 def _build_dataset(
     results: list[dict[str, Any]], values: dict[str, list[Any]], n_act: int
 ) -> xr.Dataset:
-    n = len(results)
-    ok = [not r["error"] for r in results]
+    """The runs' outputs as variables on ``run`` (and ``actuator``), in the study's order
+    and with its units; what a run lacks (it failed) is the output's fill value."""
+    from frictionstage.study.results import OUTPUTS, registered_outputs
 
-    def floats(get) -> np.ndarray:
-        return np.array(
-            [get(r) if good else np.nan for r, good in zip(results, ok, strict=True)], dtype=float
-        )
-
-    def counts(key: str) -> np.ndarray:
-        return np.array(
-            [r[key] if good else -1 for r, good in zip(results, ok, strict=True)], dtype=np.int64
-        )
-
+    outputs = [o for o in OUTPUTS if o.name != "attempts"]
+    outputs += [d.output for d in registered_outputs().values()]
+    dtypes = {"float": float, "int": np.int64, "str": str}
     data: dict[str, tuple] = {}
-    for name, (unit, long_name) in _FINAL_VARIABLES.items():
-        data[name] = (
-            "run",
-            floats(lambda r, k=name: r["final"][k]),
-            {"units": unit, "long_name": long_name},
-        )
-    data["direction_deg"] = (
-        "run",
-        floats(lambda r: np.nan if r["direction_deg"] is None else r["direction_deg"]),
-        {"units": "deg", "long_name": "direction of the final displacement (NaN: no motion)"},
-    )
-    data["contact_periods"] = (
-        ("run", "actuator"),
-        np.array(
-            [
-                _padded(r["contact_periods"], n_act, -1) if good else [-1] * n_act
-                for r, good in zip(results, ok, strict=True)
-            ],
-            dtype=np.int64,
-        ),
-        {"long_name": "number of contact periods of each actuator"},
-    )
-    data["peak_contact_force_N"] = (
-        ("run", "actuator"),
-        np.array(
-            [
-                _padded(r["peak_contact_force_N"], n_act, np.nan) if good else [np.nan] * n_act
-                for r, good in zip(results, ok, strict=True)
-            ],
-            dtype=float,
-        ),
-        {"units": "N", "long_name": "largest normal contact force of each actuator"},
-    )
-    for key, long_name in (
-        ("energy_residual_J", "input work - dissipated - stored change"),
-        ("unexplained_energy_residual_J", "energy residual less the model's lever-arm mismatch"),
-        ("input_work_J", "work done by the drive"),
-    ):
-        data[key] = ("run", floats(lambda r, k=key: r[k]), {"units": "J", "long_name": long_name})
-    data["solver_steps"] = ("run", counts("steps"), {"long_name": "accepted solver steps"})
-    data["rhs_evaluations"] = (
-        "run",
-        counts("rhs_evaluations"),
-        {"long_name": "right-hand side evaluations"},
-    )
-    data["contact_events"] = ("run", counts("events"), {"long_name": "located contact switches"})
-    data["wall_time_s"] = (
-        "run",
-        np.array([r.get("wall_time_s", np.nan) for r in results], dtype=float),
-        {"units": "s", "long_name": "wall time of the run in its worker"},
-    )
-    data["error"] = (
-        "run",
-        np.array([r["error"] for r in results], dtype=str),
-        {"long_name": "error message of a failed run (empty if it succeeded)"},
-    )
-    coords: dict[str, Any] = {"case": ("run", np.arange(n), {"long_name": "run number"})}
+    for out in outputs:
+        attrs = {"long_name": out.long_name}
+        if out.units:
+            attrs["units"] = out.units
+        if out.per_actuator:
+            rows = []
+            for r in results:
+                got = list(r.get(out.name, ()))
+                rows.append(got + [out.fill] * (n_act - len(got)))
+            data[out.name] = (("run", "actuator"), np.array(rows, dtype=dtypes[out.kind]), attrs)
+        else:
+            column = [r.get(out.name, out.fill) for r in results]
+            data[out.name] = ("run", np.array(column, dtype=dtypes[out.kind]), attrs)
+    coords: dict[str, Any] = {"case": ("run", np.arange(len(results)), {"long_name": "run number"})}
     coords |= _coordinates(values, n_act)
     coords["actuator"] = np.arange(1, n_act + 1)
     ds = xr.Dataset(data, coords=coords)

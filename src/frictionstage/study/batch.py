@@ -132,6 +132,10 @@ class Batch:
             self._scheduler.close(cancel=exc[0] is not None)
             self._scheduler = None
 
+    def n_workers(self) -> int:
+        """The scheduler's workers now (0 before the batch is started)."""
+        return self._scheduler.n_workers() if self._scheduler is not None else 0
+
     def describe(self) -> str:
         """The scheduler in words (with its workers once started)."""
         return self._scheduler.describe() if self._scheduler is not None else self.scheduler_name
