@@ -31,7 +31,7 @@ from __future__ import annotations
 import dataclasses
 from collections.abc import Mapping
 from dataclasses import dataclass, field, fields
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 
@@ -46,7 +46,15 @@ from frictionstage.frozen import freeze, thaw
 from frictionstage.params import ParameterError, StageParameters
 from frictionstage.plugins import lookup
 
-__all__ = ["ModelOptions", "KINEMATICS", "TRIPODS", "NORMAL_CONTACTS", "EQUATIONS"]
+__all__ = [
+    "ModelOptions",
+    "OptionFlag",
+    "option_flags",
+    "KINEMATICS",
+    "TRIPODS",
+    "NORMAL_CONTACTS",
+    "EQUATIONS",
+]
 
 KINEMATICS = ("thesis", "exact")
 #: Where the equations come from: the hand derivation of frictionstage.engine.model, or the
@@ -66,21 +74,46 @@ _OPTION_NAMES = (
 )
 
 
-def _option(default: Any, *, doc: str, flag: str | None = None, choices: Any = None) -> Any:
+def _option(
+    default: Any,
+    *,
+    doc: str,
+    flag: str | None = None,
+    choices: Any = None,
+    metavar: tuple[str, ...] | None = None,
+) -> Any:
     """A model option's field with what the command line says of it: its flag (``--flag``,
-    or ``--plant-flag`` where it changes the closed loop's plant), its choices and its
-    help (:func:`option_flags`)."""
-    return field(default=default, metadata={"doc": doc, "flag": flag, "choices": choices})
-
-
-def option_flags() -> tuple[tuple[str, str, tuple[str, ...], str], ...]:
-    """The model options chosen by a flag from a list: ``(field, flag, choices, help)``
-    each, from :class:`ModelOptions`' field metadata."""
-    return tuple(
-        (f.name, f.metadata["flag"], tuple(f.metadata["choices"]), f.metadata["doc"])
-        for f in fields(ModelOptions)
-        if f.metadata.get("flag") and f.metadata.get("choices")
+    or ``--plant-flag`` where it changes the closed loop's plant), its choices (a word from
+    a list) or its numbers' names (``metavar``: that many numbers), and its help
+    (:func:`option_flags`)."""
+    return field(
+        default=default,
+        metadata={"doc": doc, "flag": flag, "choices": choices, "metavar": metavar},
     )
+
+
+class OptionFlag(NamedTuple):
+    """A model option's command-line flag (from :class:`ModelOptions`' field metadata)."""
+
+    dest: str  #: the field
+    flag: str  #: the flag without its dashes
+    choices: tuple[str, ...] | None  #: the words it takes (None: numbers)
+    doc: str  #: its help
+    metavar: tuple[str, ...] | None  #: the names of its numbers (None: a word)
+
+
+def option_flags() -> tuple[OptionFlag, ...]:
+    """The model options set by a flag, each a word from a list or a fixed count of
+    numbers, from :class:`ModelOptions`' field metadata."""
+    out = []
+    for f in fields(ModelOptions):
+        md = f.metadata
+        if not md.get("flag"):
+            continue
+        choices = tuple(md["choices"]) if md.get("choices") else None
+        metavar = tuple(md["metavar"]) if md.get("metavar") else None
+        out.append(OptionFlag(f.name, md["flag"], choices, md["doc"], metavar))
+    return tuple(out)
 
 
 def _choice(name: str, value: Any, valid: tuple[str, ...]) -> str:
@@ -128,7 +161,10 @@ class ModelOptions:
         choices=NORMAL_CONTACTS,
     )  # fmt: skip
     vertical_damping: float = 1e4
-    external_load: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    external_load: tuple[float, float, float] = _option(
+        (0.0, 0.0, 0.0), doc="constant load on the stage [N, N, N m]", flag="external-load",
+        metavar=("FX", "FY", "TZ"),
+    )  # fmt: skip
     equations: str = _option(
         "hand", doc="the equations: hand (the derivation of frictionstage.engine.model, "
         "default) or bondgraph (derived from the stage's bond graph)", flag="model",

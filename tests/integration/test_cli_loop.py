@@ -51,8 +51,8 @@ def test_every_model_option_flag_of_move_changes_the_plant_only(tmp_path):
     and leaves the controller's model as it was (--plant-model once changed both)."""
     from frictionstage.modeloptions import option_flags
 
-    assert {dest for dest, _, _, _ in option_flags()} == {
-        "kinematics", "tripod", "normal_contact", "equations",
+    assert {o.dest for o in option_flags()} == {
+        "kinematics", "tripod", "normal_contact", "external_load", "equations",
     }  # fmt: skip
     out = tmp_path / "m"
     r = run("move", "--to", "1e-5", "0", "0", "--plant-model", "bondgraph", "--out", str(out))

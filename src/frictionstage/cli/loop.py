@@ -10,7 +10,7 @@ import sys
 from pathlib import Path
 
 from frictionstage.cli.parser import EXIT_FAILURE
-from frictionstage.cli.problemargs import _overrides, load_problem_args
+from frictionstage.cli.problemargs import _flag_value, _overrides, load_problem_args
 from frictionstage.params import ParameterError
 
 
@@ -87,7 +87,7 @@ def _plant_options() -> tuple[str, ...]:
     option of :func:`~frictionstage.modeloptions.option_flags`."""
     from frictionstage.modeloptions import option_flags
 
-    return ("friction", *(dest for dest, _, _, _ in option_flags()))
+    return ("friction", *(o.dest for o in option_flags()))
 
 
 def _loop_problems(args: argparse.Namespace):
@@ -96,7 +96,7 @@ def _loop_problems(args: argparse.Namespace):
     from frictionstage.problem import load_problem
 
     options = _plant_options()
-    plain = argparse.Namespace(**{**vars(args), **dict.fromkeys((*options, "external_load"))})
+    plain = argparse.Namespace(**{**vars(args), **dict.fromkeys(options)})
     model, _ = load_problem_args(plain)
     plant = model
     if args.plant_params is not None:
@@ -106,10 +106,10 @@ def _loop_problems(args: argparse.Namespace):
     except ParameterError as exc:
         raise ParameterError(f"--plant-set: {exc}") from None
     changes = {
-        name: getattr(args, name) for name in options if getattr(args, name, None) is not None
+        name: _flag_value(getattr(args, name))
+        for name in options
+        if getattr(args, name, None) is not None
     }
-    if args.external_load is not None:
-        changes["external_load"] = tuple(args.external_load)
     if changes:
         plant = plant.replace(model=plant.model.replace(**changes))
     return model, plant

@@ -172,14 +172,6 @@ def _add_simulate_command(sub: Any) -> None:
         help=_drive_help(),
     )
     _add_drive_flags(sim)
-    sim.add_argument(
-        "--external-load",
-        nargs=3,
-        type=_float,
-        default=None,
-        metavar=("FX", "FY", "TZ"),
-        help="constant load on the stage [N, N, N m]",
-    )
     _add_model_args(sim)
     _add_param_args(sim)
     _add_solver_flags(sim)
@@ -549,7 +541,8 @@ def _add_fit_parser(sub: Any) -> None:
 
 
 def _add_model_args(p: argparse.ArgumentParser, plant: bool = False) -> None:
-    """The model-option flags: the friction law from the registry, the others from
+    """The model-option flags: the friction law from the registry, the others (a word from
+    a list, or numbers such as the external load's) from
     :class:`~frictionstage.modeloptions.ModelOptions`' field metadata
     (:func:`~frictionstage.modeloptions.option_flags`); for the closed loop (``plant``) they
     change the plant only and are named for it (``--plant-friction``, with ``--friction``
@@ -565,8 +558,16 @@ def _add_model_args(p: argparse.ArgumentParser, plant: bool = False) -> None:
         choices=tuple(FRICTION_LAWS),
         help=_friction_help(),
     )  # fmt: skip
-    for dest, flag, choices, doc in option_flags():
-        p.add_argument(*names(flag), dest=dest, default=None, choices=choices, help=doc)
+    for opt in option_flags():
+        if opt.choices is not None:
+            p.add_argument(
+                *names(opt.flag), dest=opt.dest, default=None, choices=opt.choices, help=opt.doc
+            )
+        else:
+            p.add_argument(
+                *names(opt.flag), dest=opt.dest, default=None, nargs=len(opt.metavar or ()),
+                type=_float, metavar=opt.metavar, help=opt.doc,
+            )  # fmt: skip
 
 
 def _add_solver_flags(p: argparse.ArgumentParser) -> None:
@@ -643,16 +644,6 @@ def _add_loop_args(p: argparse.ArgumentParser) -> None:
         help="problem file applied to the plant only, on top of the model",
     )
     _add_model_args(plant, plant=True)
-    plant.add_argument(
-        "--plant-external-load",
-        "--external-load",
-        dest="external_load",
-        nargs=3,
-        type=_float,
-        default=None,
-        metavar=("FX", "FY", "TZ"),
-        help="constant load on the plant [N, N, N m]",
-    )
     sensor = p.add_argument_group("sensor")
     sensor.add_argument(
         "--sensor-resolution",

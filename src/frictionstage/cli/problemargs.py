@@ -77,8 +77,12 @@ def _given_once(given: dict[str, tuple[str, Any]], path: str, how: str, value: A
 #: Flags (their ``args`` names) that set one problem field each, by dotted path.
 _FLAG_FIELDS = {
     "friction": ("--friction", "model.friction"),
-    "external_load": ("--external-load", "model.external_load"),
 }
+
+
+def _flag_value(value: Any) -> Any:
+    """A flag's value as a field takes it (numbers given as a list: a tuple)."""
+    return tuple(value) if isinstance(value, list) else value
 
 
 def _option_flag_fields() -> dict[str, tuple[str, str]]:
@@ -86,7 +90,7 @@ def _option_flag_fields() -> dict[str, tuple[str, str]]:
     :func:`~frictionstage.modeloptions.option_flags`."""
     from frictionstage.modeloptions import option_flags
 
-    return {dest: (f"--{flag}", f"model.{dest}") for dest, flag, _, _ in option_flags()}
+    return {o.dest: (f"--{o.flag}", f"model.{o.dest}") for o in option_flags()}
 
 
 def _drive_flag_fields() -> dict[str, tuple[str, str]]:
@@ -192,12 +196,10 @@ def load_problem_args(args: argparse.Namespace):
         problem = problem.replace(plugins=tuple(dict.fromkeys((*problem.plugins, *own_plugins))))
     problem = _overrides(problem, args.set)
     changes = {
-        name: getattr(args, name)
+        name: _flag_value(getattr(args, name))
         for name in ("friction", *_option_flag_fields())
         if getattr(args, name, None) is not None
     }
-    if getattr(args, "external_load", None) is not None:
-        changes["external_load"] = tuple(args.external_load)
     if changes:
         problem = problem.replace(model=problem.model.replace(**changes))
     unused = problem.model.unused_parameters()
