@@ -214,6 +214,26 @@ def test_study_with_plugins_on_the_local_pool_and_on_dask(tmp_path):
     assert local.peak_speed_m_s.values[1] > local.peak_speed_m_s.values[0] > 0
 
 
+def test_batch_runs_compute_the_plugin_output_in_their_workers(plugin):
+    """A batch over the plugin's problem on the local pool: its output is computed in the
+    workers (they import the problem's plugins) and is a variable of the result."""
+    from frictionstage.sweep import simulate_batch
+
+    base = Problem.from_preset("thesis").with_values({"drive.directions_deg": [75, 135, 15]})
+    named = base.replace(plugins=(str(PLUGIN),))
+    problems = [named.with_values({"drive.amplitude": a}) for a in (100.0, 150.0)]
+    ds = simulate_batch(problems, 2e-3, processes=2)
+    assert set(ds.error.values) == {""}
+    assert ds["peak_speed_m_s"].attrs["units"] == "m/s"
+    expected = np.hypot(ds.vx_m_s.values, ds.vy_m_s.values)
+    np.testing.assert_allclose(ds["peak_speed_m_s"].values, expected, rtol=1e-15)
+    assert np.all(expected > 0)
+    # a problem that does not name the plugin file still runs on the pool (its workers do
+    # not import the file, so its output is left out rather than failing every run)
+    other = simulate_batch([base, base], 1e-3, processes=2)
+    assert set(other.error.values) == {""} and "peak_speed_m_s" not in other
+
+
 @pytest.mark.slow  # compiles the plugin law's and drive's cores
 def test_move_with_the_plugin_law_as_the_plant(tmp_path):
     run = cli(

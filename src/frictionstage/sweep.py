@@ -291,9 +291,22 @@ def _scheduler(backend: str, processes: int | None, address: str | None) -> tupl
     return ("inline", 1) if n <= 1 else ("local", n)
 
 
+def _portable_outputs(problems: list[Problem], outputs: Iterable[Any]) -> tuple[Any, ...]:
+    """The registered outputs a worker can compute: all but those of plugin files that no
+    case's problem names (a worker imports a problem's plugins before its outputs, and a
+    file is imported by nothing else)."""
+    from frictionstage.plugins import _is_path, loaded
+
+    plugins = loaded()
+    named = {plugins.get(spec) for p in problems for spec in p.plugins}
+    files = {module for spec, module in plugins.items() if _is_path(spec)}
+    return tuple(d for d in outputs if getattr(d.function, "__module__", None) not in files - named)
+
+
 def _run_cases(
     problems: list[Problem],
     duration: float,
+    derived: tuple[Any, ...],
     backend: str,
     processes: int | None,
     address: str | None,
@@ -301,9 +314,8 @@ def _run_cases(
     """Every problem's study outputs (or its failure), in order, with the scheduler's
     description and the workers used."""
     from frictionstage.study.batch import OK, Batch
-    from frictionstage.study.results import CaseStatus, registered_outputs, run_case
+    from frictionstage.study.results import CaseStatus, run_case
 
-    derived = tuple(registered_outputs().values())
     name, workers = _scheduler(backend, processes, address)
     if workers is not None and name == "local":
         workers = min(workers, len(problems))
@@ -520,17 +532,19 @@ def simulate_batch(
                 "backend='dask': dask.distributed is not installed; "
                 "pip install frictionstage[distributed]"
             ) from None
+    from frictionstage.study.results import registered_outputs
+
+    problems = [c.problem for c in case_list]
+    derived = _portable_outputs(problems, registered_outputs().values())
     wall0 = time.perf_counter()
-    rows, described, workers = _run_cases(
-        [c.problem for c in case_list], duration, backend, processes, address
-    )
+    rows, described, workers = _run_cases(problems, duration, derived, backend, processes, address)
     wall = time.perf_counter() - wall0
     if axes is not None:
         values = {name: [c.values[name] for c in case_list] for name in axes}
     else:
         values = _inferred_values(case_list)
     n_act = max(c.problem.n_actuators for c in case_list)
-    ds = _build_dataset(rows, values, n_act)
+    ds = _build_dataset(rows, values, n_act, derived)
     ds.attrs.update(
         {
             "title": "frictionstage batch",
@@ -549,14 +563,17 @@ def simulate_batch(
 
 
 def _build_dataset(
-    results: list[dict[str, Any]], values: dict[str, list[Any]], n_act: int
+    results: list[dict[str, Any]],
+    values: dict[str, list[Any]],
+    n_act: int,
+    derived: tuple[Any, ...],
 ) -> xr.Dataset:
     """The runs' outputs as variables on ``run`` (and ``actuator``), in the study's order
     and with its units; what a run lacks (it failed) is the output's fill value."""
-    from frictionstage.study.results import OUTPUTS, registered_outputs
+    from frictionstage.study.results import OUTPUTS
 
     outputs = [o for o in OUTPUTS if o.name != "attempts"]
-    outputs += [d.output for d in registered_outputs().values()]
+    outputs += [d.output() for d in derived]
     dtypes = {"float": float, "int": np.int64, "str": str}
     data: dict[str, tuple] = {}
     for out in outputs:
