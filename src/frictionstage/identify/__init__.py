@@ -8,6 +8,8 @@
   linear coordinates);
 - :mod:`~frictionstage.identify.fit`: :func:`fit`, weighted least squares with standard
   errors, correlations, the identifiability check, profiles and validation;
+- :mod:`~frictionstage.identify.identifiability`: what the data say at the optimum (the
+  directions they determine, the combinations they do not separate, the estimates);
 - :mod:`~frictionstage.identify.results`: :class:`FitResult` and its parts;
 - :mod:`~frictionstage.identify.report`: ``fitted.toml``, ``fit.json``, the residual plots
   and ``fit.html`` (:func:`write_fit`).

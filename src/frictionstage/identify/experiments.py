@@ -47,7 +47,7 @@ from __future__ import annotations
 
 import csv
 import math
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -311,6 +311,20 @@ def parse_channel(
         Naming the field: an unknown kind or key, a missing or foreign-unit column, a
         column that is not finite, a sigma that is missing or not positive.
     """
+    kind = _channel_kind(data, where)
+    name = data.get("name", default_name)
+    _check_name(name, where)
+    columns, units, source = _channel_columns(data, kind, where, base_dir)
+    _check_units(kind, columns, units, where)
+    index, values = _channel_arrays(kind, columns, where)
+    sigma = _channel_sigma(kind, data.get("sigma"), values, where)
+    for arr in (*index.values(), *values.values()):
+        arr.flags.writeable = False  # a measurement is what it is: frozen all the way down
+    return Channel(name, kind, index, values, sigma, source)
+
+
+def _channel_kind(data: Any, where: str) -> ChannelKind:
+    """The kind of a channel's table, its keys checked against the kind's columns."""
     if not isinstance(data, Mapping):
         raise ParameterError(f"{where}: expected a table, got {data!r}")
     kind_name = data.get("kind")
@@ -333,32 +347,49 @@ def parse_channel(
             f"{where}: {key}: unknown key; valid: {', '.join(_CHANNEL_KEYS)} and the columns "
             f"{', '.join((*kind.index, *kind.values))}"
         )
-    name = data.get("name", default_name)
+    return kind
+
+
+def _check_name(name: Any, where: str) -> None:
+    """Refuse the name of an experiment or a channel that is not a short name."""
     if not isinstance(name, str) or not name.replace("-", "_").isidentifier():
         raise ParameterError(
             f"{where}: name: expected a short name (letters, digits, _ -), got {name!r}"
         )
+
+
+def _channel_columns(
+    data: Mapping[str, Any], kind: ChannelKind, where: str, base_dir: Path | None
+) -> tuple[dict[str, Any], dict[str, str], str]:
+    """A channel's columns, read from its file (CSV or NetCDF, relative to ``base_dir``) or
+    given inline; the units a NetCDF file states; and where they came from."""
     units: dict[str, str] = {}
-    if "file" in data:
-        file = data["file"]
-        if not isinstance(file, str) or not file:
-            raise ParameterError(f"{where}: file: expected a file name, got {file!r}")
-        inline = [k for k in data if k in kind.index or k in kind.values]
-        if inline:
-            raise ParameterError(
-                f"{where}: {inline[0]}: give the columns in the file or inline, not both"
-            )
-        path = Path(file)
-        if not path.is_absolute() and base_dir is not None:
-            path = base_dir / path
-        if path.suffix.lower() in (".nc", ".nc4", ".netcdf"):
-            columns, units = _read_netcdf(path, where)
-        else:
-            columns = _read_csv(path, where)
-        source = str(path)
-    else:
+    if "file" not in data:
         columns = {k: v for k, v in data.items() if k in kind.index or k in kind.values}
-        source = "inline"
+        return columns, units, "inline"
+    file = data["file"]
+    if not isinstance(file, str) or not file:
+        raise ParameterError(f"{where}: file: expected a file name, got {file!r}")
+    inline = [k for k in data if k in kind.index or k in kind.values]
+    if inline:
+        raise ParameterError(
+            f"{where}: {inline[0]}: give the columns in the file or inline, not both"
+        )
+    path = Path(file)
+    if not path.is_absolute() and base_dir is not None:
+        path = base_dir / path
+    if path.suffix.lower() in (".nc", ".nc4", ".netcdf"):
+        columns, units = _read_netcdf(path, where)
+    else:
+        columns = _read_csv(path, where)
+    return columns, units, str(path)
+
+
+def _check_units(
+    kind: ChannelKind, columns: Mapping[str, Any], units: Mapping[str, str], where: str
+) -> None:
+    """Refuse a column whose name carries another unit than the SI one its kind takes, and a
+    NetCDF ``units`` attribute that is not the SI unit."""
     for col in columns:
         if col in kind.index or col in kind.values:
             continue
@@ -375,6 +406,14 @@ def parse_channel(
                 raise ParameterError(
                     f"{where}: column {col}: units {unit!r}; only SI is accepted, {want!r}"
                 )
+
+
+def _channel_arrays(
+    kind: ChannelKind, columns: Mapping[str, Any], where: str
+) -> tuple[dict[str, np.ndarray], dict[str, np.ndarray]]:
+    """A channel's index columns and value columns as arrays, checked: every index column
+    and at least one value column present, all finite, of one length (at least one row),
+    and the index as its kind requires (:func:`_check_index`)."""
     for col in kind.index:
         if col not in columns:
             raise ParameterError(
@@ -396,7 +435,14 @@ def parse_channel(
         if len(arr) != n:
             raise ParameterError(f"{where}: {col}: has {len(arr)} rows, {kind.index[0]} has {n}")
     _check_index(kind, index, where)
-    sigma_table = data.get("sigma")
+    return index, values
+
+
+def _channel_sigma(
+    kind: ChannelKind, sigma_table: Any, values: Mapping[str, np.ndarray], where: str
+) -> dict[str, float]:
+    """The noise standard deviation of each value column [its unit] from the ``sigma``
+    table: one for every value column, positive, and none for another column."""
     if not isinstance(sigma_table, Mapping):
         raise ParameterError(
             f"{where}: sigma: expected a table of the noise standard deviation of each value "
@@ -426,9 +472,7 @@ def parse_channel(
                 f"{where}: sigma.{col}: must be a positive number [{kind.unit(col)}], got {s!r}"
             )
         sigma[col] = float(s)
-    for arr in (*index.values(), *values.values()):
-        arr.flags.writeable = False  # a measurement is what it is: frozen all the way down
-    return Channel(name, kind, index, values, sigma, source)
+    return sigma
 
 
 def _check_index(kind: ChannelKind, index: Mapping[str, np.ndarray], where: str) -> None:
@@ -619,9 +663,7 @@ def parse_experiments(
         from frictionstage.plugins import load
 
         plugins = load(data["plugins"], base_dir, source=f"{source}: plugins")
-    base = _base_problem(data, source, base_dir)
-    if plugins:  # recorded in the problems, so the workers and fitted.toml import them
-        base = base.replace(plugins=tuple(dict.fromkeys((*base.plugins, *plugins))))
+    base = _with_plugins(_base_problem(data, source, base_dir), plugins)
     base = problem_with(base, _set_paths(data.get("set"), source), source)
     tables = data.get("experiment")
     if not isinstance(tables, list) or not tables:
@@ -643,19 +685,12 @@ def parse_experiments(
                     f"{where}: {key}: unknown key; valid: {', '.join(_EXPERIMENT_KEYS)}"
                 )
         name = table.get("name", default)
-        if not isinstance(name, str) or not name.replace("-", "_").isidentifier():
-            raise ParameterError(
-                f"{where}: name: expected a short name (letters, digits, _ -), got {name!r}"
-            )
+        _check_name(name, where)
         if name in names:
             raise ParameterError(f"{where}: name: two experiments are called {name!r}")
         names.add(name)
         if "params" in table or "preset" in table:
-            problem = _base_problem(table, where, base_dir)
-            if plugins:
-                problem = problem.replace(
-                    plugins=tuple(dict.fromkeys((*problem.plugins, *plugins)))
-                )
+            problem = _with_plugins(_base_problem(table, where, base_dir), plugins)
             problem = problem_with(problem, _set_paths(data.get("set"), source), where)
         else:
             problem = base
@@ -664,63 +699,85 @@ def parse_experiments(
         validate = table.get("validate", False)
         if not isinstance(validate, bool):
             raise ParameterError(f"{where}: validate: expected true or false, got {validate!r}")
-        chans = table.get("channel")
-        if not isinstance(chans, list) or not chans:
-            raise ParameterError(
-                f"{where}: no channel; give one or more [[experiment.channel]] tables "
-                f"(kind = {' | '.join(CHANNEL_KINDS)})"
-            )
-        channels: list[Channel] = []
-        counts: dict[str, int] = {}
-        for k, ch in enumerate(chans):
-            kind = ch.get("kind") if isinstance(ch, Mapping) else None
-            counts[str(kind)] = counts.get(str(kind), 0) + 1
-            default_ch = str(kind) if counts[str(kind)] == 1 else f"{kind}-{counts[str(kind)]}"
-            ch_label = ch.get("name", default_ch) if isinstance(ch, Mapping) else k + 1
-            channel = parse_channel(ch, f"{where} channel {ch_label!r}", base_dir, default_ch)
-            if any(c.name == channel.name for c in channels):
-                raise ParameterError(
-                    f"{where} channel {channel.name!r}: name: two channels are called "
-                    f"{channel.name!r}"
-                )
-            channels.append(channel)
-        period = problem.period
-        last = max(c.last_time(period) for c in channels)
-        schedule = None
-        if "schedule" in table:
-            from frictionstage.schedule import DriveSchedule
-
-            if "duration" in table:
-                raise ParameterError(
-                    f"{where}: duration: the schedule sets it; give duration or schedule"
-                )
-            schedule = DriveSchedule.from_list(table["schedule"], f"{where}: schedule")
-            table = {**table, "duration": schedule.duration(problem)}
-        duration = table.get("duration")
-        if duration is None:
-            duration = last
-        if (
-            isinstance(duration, bool)
-            or not isinstance(duration, (int, float))
-            or not (math.isfinite(duration) and duration > 0)
-        ):
-            raise ParameterError(
-                f"{where}: duration: must be a positive number of seconds, got {duration!r}"
-            )
-        for c in channels:
-            end = c.last_time(period)
-            if end > duration * (1 + 1e-12):
-                col = {"pose": "time_s", "steps": "cycle", "velocity": "t_end_s"}[c.kind.name]
-                raise ParameterError(
-                    f"{where} channel {c.name!r}: {col}: reaches {end:g} s, after the "
-                    f"experiment's duration {duration:g} s"
-                )
+        channels = _experiment_channels(table.get("channel"), where, base_dir)
+        duration, schedule = _experiment_duration(table, problem, channels, where)
         experiments.append(
             Experiment(
                 name, problem, float(duration), tuple(channels), validate, tuple(own), schedule
             )
         )
     return ExperimentSet(tuple(experiments), base, source)
+
+
+def _with_plugins(problem: Problem, plugins: tuple[str, ...]) -> Problem:
+    """The problem with the file's plugins added to its own (recorded in the problems, so the
+    workers and ``fitted.toml`` import them)."""
+    if not plugins:
+        return problem
+    return problem.replace(plugins=tuple(dict.fromkeys((*problem.plugins, *plugins))))
+
+
+def _experiment_channels(chans: Any, where: str, base_dir: Path | None) -> list[Channel]:
+    """An experiment's channels from its ``[[experiment.channel]]`` tables, a repeated kind's
+    default names numbered (``pose``, ``pose-2``, ...), no two of one name."""
+    if not isinstance(chans, list) or not chans:
+        raise ParameterError(
+            f"{where}: no channel; give one or more [[experiment.channel]] tables "
+            f"(kind = {' | '.join(CHANNEL_KINDS)})"
+        )
+    channels: list[Channel] = []
+    counts: dict[str, int] = {}
+    for k, ch in enumerate(chans):
+        kind = ch.get("kind") if isinstance(ch, Mapping) else None
+        counts[str(kind)] = counts.get(str(kind), 0) + 1
+        default_ch = str(kind) if counts[str(kind)] == 1 else f"{kind}-{counts[str(kind)]}"
+        ch_label = ch.get("name", default_ch) if isinstance(ch, Mapping) else k + 1
+        channel = parse_channel(ch, f"{where} channel {ch_label!r}", base_dir, default_ch)
+        if any(c.name == channel.name for c in channels):
+            raise ParameterError(
+                f"{where} channel {channel.name!r}: name: two channels are called {channel.name!r}"
+            )
+        channels.append(channel)
+    return channels
+
+
+def _experiment_duration(
+    table: Mapping[str, Any], problem: Problem, channels: Sequence[Channel], where: str
+) -> tuple[float | int, Any]:
+    """An experiment's duration [s] and its drive schedule (or None): the schedule's length,
+    else ``duration``, else the last time a channel needs; every channel within it."""
+    period = problem.period
+    last = max(c.last_time(period) for c in channels)
+    schedule = None
+    if "schedule" in table:
+        from frictionstage.schedule import DriveSchedule
+
+        if "duration" in table:
+            raise ParameterError(
+                f"{where}: duration: the schedule sets it; give duration or schedule"
+            )
+        schedule = DriveSchedule.from_list(table["schedule"], f"{where}: schedule")
+        table = {**table, "duration": schedule.duration(problem)}
+    duration = table.get("duration")
+    if duration is None:
+        duration = last
+    if (
+        isinstance(duration, bool)
+        or not isinstance(duration, (int, float))
+        or not (math.isfinite(duration) and duration > 0)
+    ):
+        raise ParameterError(
+            f"{where}: duration: must be a positive number of seconds, got {duration!r}"
+        )
+    for c in channels:
+        end = c.last_time(period)
+        if end > duration * (1 + 1e-12):
+            col = {"pose": "time_s", "steps": "cycle", "velocity": "t_end_s"}[c.kind.name]
+            raise ParameterError(
+                f"{where} channel {c.name!r}: {col}: reaches {end:g} s, after the "
+                f"experiment's duration {duration:g} s"
+            )
+    return duration, schedule
 
 
 def load_experiments(path: str | Path) -> ExperimentSet:

@@ -45,7 +45,7 @@ from __future__ import annotations
 import dataclasses
 import math
 import time
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from typing import Any
 
 import numpy as np
@@ -56,6 +56,11 @@ from frictionstage.identify.experiments import (
     ExperimentSet,
     load_experiments,
 )
+from frictionstage.identify.identifiability import INVOLVED, MAX_ERROR, RANK_RTOL, _analyse
+
+# the analysis's helpers lived in this module; they are importable from it still
+from frictionstage.identify.identifiability import _exponent_text as _exponent_text
+from frictionstage.identify.identifiability import _name_combination as _name_combination
 from frictionstage.identify.parameters import FreeParameter, canonical_path, parse_free
 from frictionstage.identify.results import (
     LINEAR_REACH,
@@ -72,12 +77,6 @@ from frictionstage.params import ParameterError
 __all__ = ["FitError", "fit", "RANK_RTOL", "MAX_ERROR", "INVOLVED", "FD_STEP", "PRIOR_SD"]
 
 
-#: Singular values below this fraction of the largest are structurally zero.
-RANK_RTOL = 1e-6
-#: A direction (or parameter) with a standard error above this, in u, is not determined.
-MAX_ERROR = 1.0
-#: A component of a direction above this makes the parameter part of it.
-INVOLVED = 0.1
 #: Finite-difference step in u.
 FD_STEP = 1e-3
 #: Standard deviation in u of the weak prior that keeps undetermined combinations near the
@@ -176,167 +175,6 @@ class _Model:
         for c, (_, i_plus, i_minus, span) in enumerate(plan):
             jac[:, c] = (values[i_plus] - values[i_minus]) / span
         return np.where(np.isfinite(jac), jac, 0.0)
-
-
-def _name_combination(
-    v: np.ndarray, free: Sequence[FreeParameter], kind: str, stderr: float
-) -> tuple[str, tuple[int, ...], str, float | None]:
-    """Words for a direction the data do not see: (text, involved indices, the determined
-    combination as a formula, its exponent for two log-scaled parameters)."""
-    order = np.argsort(-np.abs(v))
-    involved = tuple(int(k) for k in order if abs(v[k]) > INVOLVED)
-    names = [free[k].name for k in involved]
-    how = (
-        "change nothing the data see"
-        if kind == "structural"
-        else (f"are determined no better than {stderr:.2g} in the fit's coordinates")
-    )
-    if len(involved) == 1:
-        k = involved[0]
-        if kind == "structural":
-            return (f"the data carry no information about {names[0]}", involved, "", None)
-        factor = math.exp(stderr) if free[k].scale == "log" else None
-        what = f"a factor {factor:.3g}" if factor is not None else f"{stderr:.2g} x its start"
-        return (
-            f"the data determine {names[0]} no better than {what} (1 sigma)",
-            involved,
-            "",
-            None,
-        )
-    if len(involved) == 2 and all(free[k].scale == "log" for k in involved):
-        a, b = involved
-        exponent = -v[a] / v[b]  # the data see a * b^exponent
-        shown = _exponent_text(exponent)
-        if abs(exponent - 1.0) < 0.05:
-            determined, words = f"{names[0]} x {names[1]}", "enter as a product"
-        elif abs(exponent + 1.0) < 0.05:
-            determined, words = f"{names[0]} / {names[1]}", "enter as a ratio"
-        else:
-            determined = f"{names[0]} x {names[1]}^{shown}"
-            words = "enter only as the combination " + determined
-        lead = "only" if kind == "structural" else "mostly"
-        text = f"{names[0]} and {names[1]} {words}: {lead} {determined} is determined"
-        return (text, involved, determined, float(exponent))
-    parts = " ".join(
-        f"{'+' if v[k] >= 0 else '-'} {abs(v[k]):.2f} {'log ' if free[k].scale == 'log' else ''}"
-        f"{free[k].name}"
-        for k in involved
-    )
-    text = f"{', '.join(names)} cannot be separated: moving along ({parts.lstrip('+ ')}) they {how}"
-    return (text, involved, "", None)
-
-
-def _exponent_text(e: float) -> str:
-    for den in (1, 2, 3, 4):
-        if abs(e * den - round(e * den)) < 0.03 * den:
-            num = round(e * den)
-            return f"{num}" if den == 1 else f"({num}/{den})"
-    return f"{e:.3g}"
-
-
-def _analyse(
-    jac: np.ndarray,
-    u: np.ndarray,
-    free: Sequence[FreeParameter],
-    lower: np.ndarray,
-    upper: np.ndarray,
-    chi2: float,
-    n_data: int,
-    rank_rtol: float,
-    max_error: float,
-    unused: Mapping[str, str],
-) -> tuple[
-    tuple[ParameterEstimate, ...], np.ndarray, tuple[Direction, ...], tuple[Combination, ...], int
-]:
-    n = len(free)
-    _, s, vt = (
-        np.linalg.svd(jac, full_matrices=False) if n else (None, np.zeros(0), np.zeros((0, 0)))
-    )
-    s_max = float(s.max()) if s.size else 0.0
-    structural = s <= rank_rtol * s_max if s_max > 0 else np.ones(n, dtype=bool)
-    with np.errstate(divide="ignore"):
-        dir_err = np.where(s > 0, 1.0 / np.where(s > 0, s, 1.0), np.inf)
-    kinds = [
-        "structural" if structural[i] else ("practical" if dir_err[i] > max_error else "determined")
-        for i in range(n)
-    ]
-    directions = tuple(
-        Direction(float(s[i]), tuple(float(x) for x in vt[i]), float(dir_err[i]), kinds[i])
-        for i in range(n)
-    )
-    keep = ~structural
-    rank = int(keep.sum())
-    cov = (vt[keep].T / s[keep] ** 2) @ vt[keep] if rank else np.zeros((n, n))
-    null = vt[structural]
-    dof = n_data - rank
-    scale = math.sqrt(chi2 / dof) if dof > 0 else math.nan
-    combos: list[Combination] = []
-    for i in range(n):
-        if kinds[i] == "determined":
-            continue
-        text, involved, determined, exponent = _name_combination(vt[i], free, kinds[i], dir_err[i])
-        value = err = None
-        if exponent is not None:
-            a, b = involved
-            w = np.zeros(n)
-            w[a], w[b] = 1.0, exponent
-            if null.size == 0 or np.all(np.abs(null @ w) < 1e-3 * np.linalg.norm(w)):
-                value = free[a].from_u(u[a]) * free[b].from_u(u[b]) ** exponent
-                err = abs(value) * math.sqrt(max(float(w @ cov @ w), 0.0))
-        combos.append(
-            Combination(
-                text, kinds[i], tuple(free[k].path for k in involved),
-                tuple(float(vt[i][k]) for k in involved), determined, value, err,
-            )
-        )  # fmt: skip
-    estimates = []
-    std_u = np.sqrt(np.clip(np.diag(cov), 0.0, None)) if n else np.zeros(0)
-    for k, fp in enumerate(free):
-        value = fp.from_u(float(u[k]))
-        in_null = float(np.linalg.norm(null[:, k])) if null.size else 0.0
-        at_bound = bool(
-            np.isclose(u[k], lower[k], atol=1e-9) or np.isclose(u[k], upper[k], atol=1e-9)
-        )
-        note = ""
-        ok = True
-        if in_null > INVOLVED:
-            ok = False
-            mine = [c for c in combos if c.kind == "structural" and fp.path in c.parameters]
-            note = mine[0].text if mine else "only a combination with others is determined"
-            if fp.name in unused:
-                note = f"{fp.name} {unused[fp.name]}"
-        elif std_u[k] > max_error:
-            ok = False
-            factor = (
-                f"a factor {math.exp(std_u[k]):.3g}"
-                if fp.scale == "log"
-                else (f"{std_u[k]:.2g} x its start")
-            )
-            note = f"the data determine it no better than {factor} (1 sigma)"
-        if not ok:
-            estimates.append(
-                ParameterEstimate(fp, value, False, None, None, None, None, at_bound, note)
-            )
-            continue
-        su = float(std_u[k])
-        if fp.scale == "log":
-            stderr = value * su
-            interval = (value * math.exp(-su), value * math.exp(su))
-        else:
-            stderr = fp.typical * su
-            interval = (value - stderr, value + stderr)
-        rel = stderr / abs(value) if value != 0 else None
-        scaled = stderr * scale if math.isfinite(scale) else None
-        estimates.append(
-            ParameterEstimate(fp, value, True, stderr, rel, interval, scaled, at_bound)
-        )
-    corr = np.full((n, n), np.nan)
-    ident = [e.identifiable for e in estimates]
-    for a in range(n):
-        for b in range(n):
-            if ident[a] and ident[b] and std_u[a] > 0 and std_u[b] > 0:
-                corr[a, b] = cov[a, b] / (std_u[a] * std_u[b])
-    return tuple(estimates), corr, directions, tuple(combos), dof
 
 
 def _nearest_the_start(
@@ -450,87 +288,16 @@ def fit(
     FitError
         When the model cannot be run at the start.
     """
-    from scipy.optimize import least_squares
-
-    from frictionstage.progress import LogProgress, progress_meter
-
     t_start = time.perf_counter()
-    exps = experiments if isinstance(experiments, ExperimentSet) else load_experiments(experiments)
-    held = list(exps.held_back)
-    if validate is not None:
-        vs = validate if isinstance(validate, ExperimentSet) else load_experiments(validate)
-        held += list(vs.experiments)
-    fitted_exps = list(exps.fitted)
-    if not fitted_exps:
-        raise ParameterError(f"{exps.source}: every experiment is held back (validate = true)")
-    params = [f if isinstance(f, FreeParameter) else parse_free(exps.base, f, starts) for f in free]
-    if not params:
-        raise ParameterError("--free: name at least one free parameter")
-    for name in starts or {}:
-        if not any(canonical_path(name) == fp.path for fp in params):
-            raise ParameterError(f"--start {name}: not a free parameter (give it --free too)")
-    seen: set[str] = set()
-    for fp in params:
-        if fp.path in seen:
-            raise ParameterError(f"--free {fp.given or fp.path}: given twice")
-        seen.add(fp.path)
-        for e in (*fitted_exps, *held):
-            if fp.path in {canonical_path(p) for p in e.set_paths}:
-                raise ParameterError(
-                    f"--free {fp.given or fp.path}: experiment {e.name!r} sets {fp.path} "
-                    "itself; a free parameter takes one value in every experiment"
-                )
-            try:
-                e.problem.with_values({fp.path: fp.start})
-            except ParameterError as exc:
-                raise ParameterError(f"--free {fp.given}: experiment {e.name!r}: {exc}") from None
-    for name in profile:
-        if not any(canonical_path(name) == fp.path for fp in params):
-            raise ParameterError(f"--profile {name}: not a free parameter")
-    n_free = len(params)
-    per_jac = 2 * n_free * len(fitted_exps)
-    estimate_total = (max_iterations // 4 + 2) * (len(fitted_exps) + per_jac)
-    meter = progress_meter(progress, total=estimate_total, unit="run", desc="fit")
-    done = [0]
-
-    def on_case() -> None:
-        done[0] += 1
-        if done[0] > meter.total:
-            meter.total = done[0] * 1.5
-        meter.update(done[0])
-
+    exps, fitted_exps, held = _experiments_to_fit(experiments, validate)
+    params = _free_parameters(exps, free, starts, profile, (*fitted_exps, *held))
+    meter, on_case = _run_meter(progress, len(params), len(fitted_exps), max_iterations)
     evaluator = Evaluator(scheduler, workers, on_case=on_case)
     try:
         with evaluator:
             model = _Model(fitted_exps, params, evaluator, step)
-            u0 = np.zeros(n_free)
-            r0 = model.residuals_many([u0])[0]
-            if not np.all(np.isfinite(r0)):
-                raise FitError(
-                    "the model cannot be run at the start values: "
-                    + getattr(model, "last_error", "")
-                )
-            iteration = [0]
-
-            weight = np.full(n_free, 0.0 if prior_sd is None else 1.0 / prior_sd)
-
-            def fun(u: np.ndarray) -> np.ndarray:
-                return np.concatenate((model.residuals(u), weight * u))
-
-            def jac(u: np.ndarray) -> np.ndarray:
-                iteration[0] += 1
-                r = model.residuals(u)
-                if isinstance(meter, LogProgress):
-                    meter.note(
-                        f"fit: iteration {iteration[0]}, chi2 = {float(r @ r):.6g} "
-                        f"({model.measured.size} values)"
-                    )
-                return np.vstack((model.jacobian(u), np.diag(weight)))
-
-            sol = least_squares(
-                fun, u0, jac=jac, bounds=(model.lower, model.upper), method="trf",
-                x_scale=1.0, xtol=1e-10, ftol=1e-12, gtol=1e-10, max_nfev=max_iterations,
-            )  # fmt: skip
+            weight = np.full(len(params), 0.0 if prior_sd is None else 1.0 / prior_sd)
+            sol = _optimise(model, weight, max_iterations, meter)
             u_best = np.asarray(sol.x, dtype=float)
             r_best = model.residuals(u_best)
             jac_best = model.jacobian(u_best)
@@ -544,29 +311,11 @@ def fit(
             directions, estimates, combos = _check_linearity(
                 model, u_best, chi2, jac_best, directions, estimates, combos
             )
-            values = model.values(u_best)
-            fitted_problems = [e.problem.with_values(values) for e in fitted_exps]
-            held_problems = [e.problem.with_values(values) for e in held]
-            results = evaluator.run(
-                [*zip(fitted_problems, fitted_exps, strict=True),
-                 *zip(held_problems, held, strict=True)]
-            )  # fmt: skip
-            channels = _channel_fits(fitted_exps, results[: len(fitted_exps)], False)
-            channels += _channel_fits(held, results[len(fitted_exps) :], True)
-            validation = []
-            for e, r in zip(held, results[len(fitted_exps) :], strict=True):
-                if r["status"] != 0:
-                    validation.append(
-                        ValidationResult(e.name, e.n_data, math.nan, math.nan, False, r["error"])
-                    )
-                    continue
-                z = (e.measured() - np.asarray(r["values"])) / e.sigmas()
-                chi2_v = float(z @ z)
-                rms = math.sqrt(chi2_v / z.size)
-                # a prediction within its noise: chi2 of n values within 3 sd of n
-                ok = chi2_v <= z.size + 3.0 * math.sqrt(2.0 * z.size)
-                status = "" if ok else "the prediction misses the data beyond their noise"
-                validation.append(ValidationResult(e.name, e.n_data, chi2_v, rms, ok, status))
+            problems, results = _run_fitted(evaluator, model.values(u_best), (*fitted_exps, *held))
+            n_fitted = len(fitted_exps)
+            channels = _channel_fits(fitted_exps, results[:n_fitted], False)
+            channels += _channel_fits(held, results[n_fitted:], True)
+            validation = _validation(held, results[n_fitted:])
             profiles = []
             for name in profile:
                 k = next(i for i, fp in enumerate(params) if fp.path == canonical_path(name))
@@ -592,8 +341,7 @@ def fit(
         profiles=tuple(profiles),
         problem=base_problem,
         experiment_problems={
-            e.name: p
-            for e, p in zip((*fitted_exps, *held), (*fitted_problems, *held_problems), strict=True)
+            e.name: p for e, p in zip((*fitted_exps, *held), problems, strict=True)
         },
         durations={e.name: e.duration for e in (*fitted_exps, *held)},
         schedules={e.name: e.schedule for e in (*fitted_exps, *held) if e.schedule is not None},
@@ -613,6 +361,148 @@ def fit(
             "experiments_held_back": [e.name for e in held],
         },  # fmt: skip
     )
+
+
+def _experiments_to_fit(
+    experiments: ExperimentSet | str | Any, validate: ExperimentSet | str | Any | None
+) -> tuple[ExperimentSet, list[Experiment], list[Experiment]]:
+    """The experiment set, its experiments to fit, and the experiments held back (the set's
+    own marked ``validate = true``, then every one of ``validate``)."""
+    exps = experiments if isinstance(experiments, ExperimentSet) else load_experiments(experiments)
+    held = list(exps.held_back)
+    if validate is not None:
+        vs = validate if isinstance(validate, ExperimentSet) else load_experiments(validate)
+        held += list(vs.experiments)
+    fitted_exps = list(exps.fitted)
+    if not fitted_exps:
+        raise ParameterError(f"{exps.source}: every experiment is held back (validate = true)")
+    return exps, fitted_exps, held
+
+
+def _free_parameters(
+    exps: ExperimentSet,
+    free: Sequence[str | FreeParameter],
+    starts: Mapping[str, float] | None,
+    profile: Sequence[str],
+    experiments: Sequence[Experiment],
+) -> list[FreeParameter]:
+    """The free parameters, checked: each named once, every start and profile a free one's,
+    and none set by one of the ``experiments`` itself or refused by its problem."""
+    params = [f if isinstance(f, FreeParameter) else parse_free(exps.base, f, starts) for f in free]
+    if not params:
+        raise ParameterError("--free: name at least one free parameter")
+    for name in starts or {}:
+        if not any(canonical_path(name) == fp.path for fp in params):
+            raise ParameterError(f"--start {name}: not a free parameter (give it --free too)")
+    seen: set[str] = set()
+    for fp in params:
+        if fp.path in seen:
+            raise ParameterError(f"--free {fp.given or fp.path}: given twice")
+        seen.add(fp.path)
+        for e in experiments:
+            if fp.path in {canonical_path(p) for p in e.set_paths}:
+                raise ParameterError(
+                    f"--free {fp.given or fp.path}: experiment {e.name!r} sets {fp.path} "
+                    "itself; a free parameter takes one value in every experiment"
+                )
+            try:
+                e.problem.with_values({fp.path: fp.start})
+            except ParameterError as exc:
+                raise ParameterError(f"--free {fp.given}: experiment {e.name!r}: {exc}") from None
+    for name in profile:
+        if not any(canonical_path(name) == fp.path for fp in params):
+            raise ParameterError(f"--profile {name}: not a free parameter")
+    return params
+
+
+def _run_meter(
+    progress: Any, n_free: int, n_fitted: int, max_iterations: int
+) -> tuple[Any, Callable[[], None]]:
+    """The fit's progress meter in model runs, against an estimate of their number that is
+    raised when passed, and the callback that counts one run."""
+    from frictionstage.progress import progress_meter
+
+    per_jac = 2 * n_free * n_fitted
+    estimate_total = (max_iterations // 4 + 2) * (n_fitted + per_jac)
+    meter = progress_meter(progress, total=estimate_total, unit="run", desc="fit")
+    done = [0]
+
+    def on_case() -> None:
+        done[0] += 1
+        if done[0] > meter.total:
+            meter.total = done[0] * 1.5
+        meter.update(done[0])
+
+    return meter, on_case
+
+
+def _optimise(model: _Model, weight: np.ndarray, max_iterations: int, meter: Any) -> Any:
+    """``scipy.optimize.least_squares`` (trust-region reflective, within the bounds) from the
+    start ``u = 0`` on the weighted residuals and the weak prior's ``weight * u``; a log
+    meter notes each iteration's chi2.  Returns the optimiser's result.
+
+    Raises
+    ------
+    FitError
+        When the model cannot be run at the start.
+    """
+    from scipy.optimize import least_squares
+
+    from frictionstage.progress import LogProgress
+
+    u0 = np.zeros(len(model.free))
+    r0 = model.residuals_many([u0])[0]
+    if not np.all(np.isfinite(r0)):
+        raise FitError(
+            "the model cannot be run at the start values: " + getattr(model, "last_error", "")
+        )
+    iteration = [0]
+
+    def fun(u: np.ndarray) -> np.ndarray:
+        return np.concatenate((model.residuals(u), weight * u))
+
+    def jac(u: np.ndarray) -> np.ndarray:
+        iteration[0] += 1
+        r = model.residuals(u)
+        if isinstance(meter, LogProgress):
+            meter.note(
+                f"fit: iteration {iteration[0]}, chi2 = {float(r @ r):.6g} "
+                f"({model.measured.size} values)"
+            )
+        return np.vstack((model.jacobian(u), np.diag(weight)))
+
+    return least_squares(
+        fun, u0, jac=jac, bounds=(model.lower, model.upper), method="trf",
+        x_scale=1.0, xtol=1e-10, ftol=1e-12, gtol=1e-10, max_nfev=max_iterations,
+    )  # fmt: skip
+
+
+def _run_fitted(
+    evaluator: Evaluator, values: Mapping[str, float], experiments: Sequence[Experiment]
+) -> tuple[list, list[dict]]:
+    """The experiments' problems with the fitted values, and their runs."""
+    problems = [e.problem.with_values(values) for e in experiments]
+    return problems, evaluator.run(list(zip(problems, experiments, strict=True)))
+
+
+def _validation(held: Sequence[Experiment], results: Sequence[dict]) -> list[ValidationResult]:
+    """How the fitted model predicts each held-back experiment: chi2 and the RMS of the
+    weighted residuals, and whether chi2 is within the noise."""
+    validation = []
+    for e, r in zip(held, results, strict=True):
+        if r["status"] != 0:
+            validation.append(
+                ValidationResult(e.name, e.n_data, math.nan, math.nan, False, r["error"])
+            )
+            continue
+        z = (e.measured() - np.asarray(r["values"])) / e.sigmas()
+        chi2_v = float(z @ z)
+        rms = math.sqrt(chi2_v / z.size)
+        # a prediction within its noise: chi2 of n values within 3 sd of n
+        ok = chi2_v <= z.size + 3.0 * math.sqrt(2.0 * z.size)
+        status = "" if ok else "the prediction misses the data beyond their noise"
+        validation.append(ValidationResult(e.name, e.n_data, chi2_v, rms, ok, status))
+    return validation
 
 
 def _check_linearity(
