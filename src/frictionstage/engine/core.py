@@ -40,16 +40,12 @@ again with the runtime on its first use (slower, same results).
 
 from __future__ import annotations
 
-import hashlib
-import inspect
-import re
 import sys
 import threading
 import time
 import types
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from pathlib import Path
 from typing import Any
 
 import numba
@@ -66,6 +62,7 @@ from frictionstage.engine import (
     layout,
     model,
 )
+from frictionstage.engine.cachekeys import core_sources, modules_hash, prune_stale, sources_hash
 from frictionstage.engine.config import (
     BUILTIN_DRIVE_KERNELS,
     BUILTIN_DRIVES,
@@ -306,55 +303,20 @@ FASTMATH = {
 }
 
 
-_FILE_HASHES: dict[tuple[str, float, int], str] = {}
-
-
-def _file_digest(path: str) -> str:
-    p = Path(path)
-    st = p.stat()
-    key = (str(p), st.st_mtime, st.st_size)
-    if key not in _FILE_HASHES:
-        _FILE_HASHES[key] = hashlib.sha256(p.read_bytes()).hexdigest()
-    return _FILE_HASHES[key]
+def _template_sources() -> tuple[tuple[Any, ...], tuple[str, str]]:
+    """The template modules and the engine's own files, in the order they are hashed."""
+    return (layout, *TEMPLATE_MODULES), (__file__, _config.__file__)
 
 
 def _sources(config: CoreConfig) -> list[str | None]:
     """The source files compiled into a core (None where one cannot be found)."""
-    files: list[str | None] = [inspect.getsourcefile(m) for m in (layout, *TEMPLATE_MODULES)]
-    files += [__file__, _config.__file__]
-    extra: list[Any] = []
-    if config.graph is not None:
-        extra.append(config.graph.rhs())
-    drives = (
-        BUILTIN_DRIVE_KERNELS if config.drive_kernel is BUILTIN_DRIVES else (config.drive_kernel,)
-    )
-    for law in config.laws:
-        kernels = law.kernels()
-        extra += [kernels.force, kernels.cone, kernels.slip]
-        try:
-            files.append(inspect.getsourcefile(law))
-        except TypeError:
-            files.append(None)
-    for fn in (*drives, *extra):
-        if fn is None:
-            continue
-        try:
-            files.append(inspect.getsourcefile(getattr(fn, "py_func", fn)))
-        except TypeError:
-            files.append(None)
-    return files
+    return core_sources(config, *_template_sources())
 
 
 def source_hash(config: CoreConfig) -> str | None:
     """A hash of every source file compiled into the core (None if one is not on disk,
     e.g. a law defined interactively: that core is then not cached)."""
-    h = hashlib.sha256(numba.__version__.encode())
-    for path in sorted(set(_sources(config)), key=str):
-        if path is None or not Path(path).is_file():
-            return None
-        h.update(path.encode())
-        h.update(_file_digest(path).encode())
-    return h.hexdigest()[:16]
+    return sources_hash(_sources(config))
 
 
 @dataclass
@@ -659,14 +621,7 @@ def _specialise(template: Any, scope: dict, qualname: str, module: Any) -> Any:
 
 def _shared_hash() -> str:
     """A hash of the sources the loop and the shared templates are compiled from."""
-    h = hashlib.sha256(numba.__version__.encode())
-    for m in (layout, *TEMPLATE_MODULES):
-        path = inspect.getsourcefile(m) or ""
-        h.update(path.encode())
-        h.update(_file_digest(path).encode())
-    h.update(_file_digest(__file__).encode())
-    h.update(_file_digest(_config.__file__).encode())
-    return h.hexdigest()[:16]
+    return modules_hash(*_template_sources())
 
 
 _LOOPS: dict[bool, dict[str, Any]] = {}
@@ -796,20 +751,5 @@ def _prune_stale(
     tag: str, digest: str, cache_path: str | None, names: tuple[str, ...] = ENTRY_POINTS
 ) -> None:
     """Remove numba cache files of ``names`` (default: the entry points) cached under
-    ``tag`` by older source versions (in the folder numba caches into: beside the
-    sources, or below ``NUMBA_CACHE_DIR``)."""
-    if not cache_path:
-        return
-    folder = Path(cache_path)
-    if not folder.is_dir():
-        return
-    modules = "|".join(m.__name__.rsplit(".", 1)[-1] for m in TEMPLATE_MODULES)
-    which = "|".join(re.escape(n) for n in names)
-    pattern = re.compile(rf"^({modules})\.({which})__{re.escape(tag)}__(\w+)-")
-    try:
-        for path in folder.iterdir():
-            m = pattern.match(path.name)
-            if m and m.group(3) != digest:
-                path.unlink(missing_ok=True)
-    except OSError:
-        pass  # a read-only install keeps its files; they are never loaded again
+    ``tag`` by older source versions (:func:`~frictionstage.engine.cachekeys.prune_stale`)."""
+    prune_stale(tag, digest, cache_path, names, TEMPLATE_MODULES)
