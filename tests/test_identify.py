@@ -136,6 +136,25 @@ def test_combination_names():
     assert involved == (2,) and "no better than a factor 20.1" in text
 
 
+def test_a_direction_the_data_barely_see_is_reported_without_overflow():
+    """A standard error of thousands in u (a factor beyond any float) on a direction above
+    the rank tolerance: the parameter is not identifiable and the note says how badly,
+    instead of the analysis overflowing in exp."""
+    from frictionstage.identify.identifiability import _analyse
+
+    problem = Problem.from_preset("thesis")
+    free = [free_parameter(problem, "kz"), free_parameter(problem, "mu")]
+    jac = np.array([[1e-4, 0.0], [0.0, 1.0], [0.0, 1.0]])  # s = 1.4, 1e-4: above 1e-9 s_max
+    u = np.zeros(2)
+    estimates, _, directions, combos, _ = _analyse(
+        jac, u, free, np.full(2, -50.0), np.full(2, 50.0), 3.0, 3, 1e-9, 2.0, {}
+    )
+    kz, mu = estimates
+    assert mu.identifiable and not kz.identifiable
+    assert "a factor over 1e300" in kz.note
+    assert any("a factor over 1e300" in c.text for c in combos)
+
+
 def test_validation_predicts_a_held_back_experiment_and_catches_a_different_stage():
     rng = np.random.default_rng(6)
     other = {**HIDDEN, "parameters.friction_coefficient": 0.15}

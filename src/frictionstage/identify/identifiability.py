@@ -43,8 +43,7 @@ def _name_combination(
         k = involved[0]
         if kind == "structural":
             return (f"the data carry no information about {names[0]}", involved, "", None)
-        factor = math.exp(stderr) if free[k].scale == "log" else None
-        what = f"a factor {factor:.3g}" if factor is not None else f"{stderr:.2g} x its start"
+        what = _factor_text(stderr) if free[k].scale == "log" else f"{stderr:.2g} x its start"
         return (
             f"the data determine {names[0]} no better than {what} (1 sigma)",
             involved,
@@ -232,9 +231,7 @@ def _why_not_identifiable(
         mine = [c for c in combos if c.kind == "structural" and fp.path in c.parameters]
         return mine[0].text if mine else "only a combination with others is determined"
     if std_u > max_error:
-        factor = (
-            f"a factor {math.exp(std_u):.3g}" if fp.scale == "log" else (f"{std_u:.2g} x its start")
-        )
+        factor = _factor_text(std_u) if fp.scale == "log" else f"{std_u:.2g} x its start"
         return f"the data determine it no better than {factor} (1 sigma)"
     return None
 
@@ -249,3 +246,11 @@ def _correlation(cov: np.ndarray, std_u: np.ndarray, identifiable: Sequence[bool
             if identifiable[a] and identifiable[b] and std_u[a] > 0 and std_u[b] > 0:
                 corr[a, b] = cov[a, b] / (std_u[a] * std_u[b])
     return corr
+
+
+def _factor_text(std_u: float) -> str:
+    """A log-scaled parameter's standard error in u as the factor it stands for (``e**u``;
+    beyond what a float holds, said so instead of overflowing)."""
+    if std_u > 690.0:
+        return "a factor over 1e300"
+    return f"a factor {math.exp(std_u):.3g}"
