@@ -123,6 +123,119 @@ def _unpack_thesis_run(thesis_run: Any) -> tuple[np.ndarray, np.ndarray]:
     return t, states
 
 
+def _draw_base_frame(ax: Any, stage_radius: float) -> None:
+    """The stage outline, the base frame's X and Y axes and the stage centre."""
+    ax.add_patch(
+        Circle((0.0, 0.0), stage_radius, fill=False, edgecolor="k", linewidth=1.4, zorder=1)
+    )
+    # XY axes of the base frame, through the stage centre.
+    reach = 1.22 * stage_radius
+    for dx, dy, name in ((1.0, 0.0, "X"), (0.0, 1.0, "Y")):
+        ax.annotate(
+            "",
+            xy=(dx * reach, dy * reach),
+            xytext=(0.0, 0.0),
+            arrowprops={"arrowstyle": "-|>", "color": "0.35", "linewidth": 0.9},
+            zorder=1,
+        )
+        ax.text(
+            dx * reach + 0.006 * (1 - dx),
+            dy * reach + 0.006 * (1 - dy),
+            name,
+            color="0.35",
+            ha="left" if dx else "center",
+            va="center" if dx else "bottom",
+        )
+    ax.plot([0.0], [0.0], marker="+", color="k", markersize=10, linestyle="none", zorder=3)
+
+
+def _draw_actuator(
+    ax: Any,
+    number: int,
+    position: tuple[float, float],
+    direction_deg: float,
+    half: float,
+    tripod_radius: float,
+) -> None:
+    """Actuator ``number`` at ``position`` [m]: its tripod, ellipse plane (half-length
+    ``half`` [m]), drive-direction arrow and number."""
+    a, b = position
+    ax.add_patch(
+        Circle(
+            (a, b),
+            tripod_radius,
+            facecolor="0.85",
+            edgecolor="k",
+            linewidth=0.9,
+            zorder=2,
+        )
+    )
+    th = math.radians(direction_deg)
+    ux, uy = math.cos(th), math.sin(th)
+    ax.plot(
+        [a - half * ux, a + half * ux],
+        [b - half * uy, b + half * uy],
+        color="k",
+        linestyle="--",
+        linewidth=0.9,
+        zorder=3,
+    )
+    ax.annotate(
+        "",
+        xy=(a + half * ux, b + half * uy),
+        xytext=(a, b),
+        arrowprops={
+            "arrowstyle": "-|>,head_width=0.35,head_length=0.7",
+            "color": "k",
+            "linewidth": 1.8,
+            "shrinkA": 0,
+            "shrinkB": 0,
+        },
+        zorder=4,
+    )
+    # The number sits beside the arrow, perpendicular to it, inside the tripod circle.
+    side = 0.55 * tripod_radius
+    ax.text(
+        a - side * uy,
+        b + side * ux,
+        str(number),
+        ha="center",
+        va="center",
+        fontsize=9,
+        weight="bold",
+        zorder=5,
+    )
+
+
+def _schematic_legend(stage_radius: float, element_radius: float) -> list[Line2D]:
+    """Legend entries of the schematic: outline, actuator, ellipse plane, drive direction."""
+    return [
+        Line2D(
+            [], [], color="k", linewidth=1.4, label=f"stage outline (radius {stage_radius:g} m)"
+        ),
+        Line2D(
+            [],
+            [],
+            marker="o",
+            markersize=9,
+            markerfacecolor="0.85",
+            markeredgecolor="k",
+            linestyle="none",
+            label=f"actuation system j (tripod, r = {element_radius:g} m)",
+        ),
+        Line2D([], [], color="k", linestyle="--", linewidth=0.9, label="ellipse plane"),
+        Line2D(
+            [],
+            [],
+            color="k",
+            linewidth=1.8,
+            marker=">",
+            markevery=[1],
+            label=r"drive direction $\theta_j$",
+        ),
+    ]
+
+
 def plot_schematic(
     params: StageParameters,
     directions_deg: Sequence[float],
@@ -153,76 +266,11 @@ def plot_schematic(
     ax = fig.add_subplot()
     pos = params.actuator_positions()
     stage_radius = max(0.1, 1.25 * params.actuator_radius)
-    ax.add_patch(
-        Circle((0.0, 0.0), stage_radius, fill=False, edgecolor="k", linewidth=1.4, zorder=1)
-    )
-    # XY axes of the base frame, through the stage centre.
-    reach = 1.22 * stage_radius
-    for dx, dy, name in ((1.0, 0.0, "X"), (0.0, 1.0, "Y")):
-        ax.annotate(
-            "",
-            xy=(dx * reach, dy * reach),
-            xytext=(0.0, 0.0),
-            arrowprops={"arrowstyle": "-|>", "color": "0.35", "linewidth": 0.9},
-            zorder=1,
-        )
-        ax.text(
-            dx * reach + 0.006 * (1 - dx),
-            dy * reach + 0.006 * (1 - dy),
-            name,
-            color="0.35",
-            ha="left" if dx else "center",
-            va="center" if dx else "bottom",
-        )
-    ax.plot([0.0], [0.0], marker="+", color="k", markersize=10, linestyle="none", zorder=3)
+    _draw_base_frame(ax, stage_radius)
     half = 0.45 * stage_radius
     tripod_radius = min(params.element_radius, 0.3 * params.actuator_radius)
     for j, (a, b) in enumerate(pos):
-        ax.add_patch(
-            Circle(
-                (a, b),
-                tripod_radius,
-                facecolor="0.85",
-                edgecolor="k",
-                linewidth=0.9,
-                zorder=2,
-            )
-        )
-        th = math.radians(directions[j])
-        ux, uy = math.cos(th), math.sin(th)
-        ax.plot(
-            [a - half * ux, a + half * ux],
-            [b - half * uy, b + half * uy],
-            color="k",
-            linestyle="--",
-            linewidth=0.9,
-            zorder=3,
-        )
-        ax.annotate(
-            "",
-            xy=(a + half * ux, b + half * uy),
-            xytext=(a, b),
-            arrowprops={
-                "arrowstyle": "-|>,head_width=0.35,head_length=0.7",
-                "color": "k",
-                "linewidth": 1.8,
-                "shrinkA": 0,
-                "shrinkB": 0,
-            },
-            zorder=4,
-        )
-        # The number sits beside the arrow, perpendicular to it, inside the tripod circle.
-        side = 0.55 * tripod_radius
-        ax.text(
-            a - side * uy,
-            b + side * ux,
-            str(j + 1),
-            ha="center",
-            va="center",
-            fontsize=9,
-            weight="bold",
-            zorder=5,
-        )
+        _draw_actuator(ax, j + 1, (a, b), directions[j], half, tripod_radius)
     ax.text(
         0.03,
         0.97,
@@ -233,31 +281,7 @@ def plot_schematic(
         fontsize=9,
         bbox={"boxstyle": "round,pad=0.3", "facecolor": "white", "edgecolor": "0.6"},
     )
-    handles = [
-        Line2D(
-            [], [], color="k", linewidth=1.4, label=f"stage outline (radius {stage_radius:g} m)"
-        ),
-        Line2D(
-            [],
-            [],
-            marker="o",
-            markersize=9,
-            markerfacecolor="0.85",
-            markeredgecolor="k",
-            linestyle="none",
-            label=f"actuation system j (tripod, r = {params.element_radius:g} m)",
-        ),
-        Line2D([], [], color="k", linestyle="--", linewidth=0.9, label="ellipse plane"),
-        Line2D(
-            [],
-            [],
-            color="k",
-            linewidth=1.8,
-            marker=">",
-            markevery=[1],
-            label=r"drive direction $\theta_j$",
-        ),
-    ]
+    handles = _schematic_legend(stage_radius, params.element_radius)
     lim = 1.45 * stage_radius
     ax.set_xlim(-lim, lim)
     ax.set_ylim(-lim, lim)

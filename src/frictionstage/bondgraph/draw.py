@@ -23,9 +23,10 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from frictionstage.bondgraph.causality import Causality, assign_causality
-from frictionstage.bondgraph.graph import BondGraph
+from frictionstage.bondgraph.graph import Bond, BondGraph
 
 if TYPE_CHECKING:
+    from matplotlib.axes import Axes
     from matplotlib.figure import Figure
 
 __all__ = ["draw_graph", "layout"]
@@ -80,6 +81,110 @@ def _clip(p: np.ndarray, u: np.ndarray, size: tuple[float, float]) -> np.ndarray
     return p + u * min(tx, ty)
 
 
+#: Label colour of a node by its role.
+_ROLE_COLORS = {
+    "junction": "#222222",
+    "transformer": "#7a3b00",
+    "storage": "#00397a",
+    "resistor": "#7a0040",
+    "source": "#2f6b00",
+    "detector": "#555555",
+}
+_BARB = 0.32  # half-arrow barb length, layout units
+_STROKE = 0.24  # half-length of a causal stroke, layout units
+
+
+def _draw_nodes(
+    ax: Axes, graph: BondGraph, pos: dict[str, np.ndarray], labels: dict[str, str]
+) -> None:
+    """Each node's label at its position, coloured by its role (SVG id ``node-<name>``)."""
+    for name, el in graph.nodes.items():
+        color = _ROLE_COLORS[el.role]
+        t = ax.text(
+            *pos[name],
+            labels[name],
+            ha="center",
+            va="center",
+            fontsize=_FONT,
+            color=color,
+            fontweight="bold" if el.kind in ("0", "1") else "normal",
+            zorder=3,
+        )
+        t.set_gid(f"node-{name}")
+
+
+def _draw_bond(
+    ax: Axes,
+    graph: BondGraph,
+    bond: Bond,
+    ends: tuple[np.ndarray, np.ndarray],
+    u: np.ndarray,
+    stroke_at_head: bool,
+) -> None:
+    """One bond from ``ends`` (tail, head; on the nodes' label boxes) along the unit vector
+    ``u``: its line, half-arrow, causal stroke, number and switch label."""
+    a, c = ends
+    n = np.array([-u[1], u[0]])
+    detector = graph.nodes[bond.head].kind == "Df" or graph.nodes[bond.tail].kind == "Df"
+    style = "--" if bond.switch else (":" if detector else "-")
+    (line,) = ax.plot([a[0], c[0]], [a[1], c[1]], style, color="black", lw=0.9, zorder=2)
+    line.set_gid(f"bond-{bond.number}")
+    tip = c
+    back = tip - u * _BARB + n * _BARB * 0.55
+    (ha,) = ax.plot([tip[0], back[0]], [tip[1], back[1]], "-", color="black", lw=0.9, zorder=2)
+    ha.set_gid(f"halfarrow-{bond.number}")
+    end = c if stroke_at_head else a
+    s0, s1 = end + n * _STROKE, end - n * _STROKE
+    (st,) = ax.plot([s0[0], s1[0]], [s0[1], s1[1]], "-", color="#c00000", lw=1.4, zorder=2)
+    st.set_gid(f"stroke-{bond.number}")
+    mid = 0.5 * (a + c)
+    off = -n * 0.24
+    tl = ax.text(
+        *(mid + off),
+        str(bond.number),
+        ha="center",
+        va="center",
+        fontsize=_FONT - 2,
+        color="#0050c8",
+        zorder=4,
+    )
+    tl.set_gid(f"bondlabel-{bond.number}")
+    if bond.switch:
+        sl = ax.text(
+            *(mid + n * 0.3),
+            graph.latex_name(bond.switch),
+            ha="center",
+            va="center",
+            fontsize=_FONT - 2.5,
+            color="#777777",
+            zorder=4,
+        )
+        sl.set_gid(f"switchlabel-{bond.number}")
+
+
+def _draw_key(ax: Axes, title: str, x0: float, y0: float, y1: float) -> None:
+    """The key to the drawing's conventions at the bottom left, the title at the top left."""
+    ax.text(
+        x0 + 0.2,
+        y0 + 0.35,
+        "half-arrow: positive power direction; red stroke: the end that receives the effort "
+        "(causality); dashed: switched contact bond; dotted: flow detector (displacement "
+        "state); blue: bond numbers (e<n>, f<n> in the equations)",
+        fontsize=_FONT - 1.5,
+        color="#444444",
+        ha="left",
+        va="bottom",
+    )
+    ax.text(
+        x0 + 0.2,
+        y1 - 0.3,
+        title,
+        fontsize=_FONT + 3,
+        ha="left",
+        va="top",
+    )
+
+
 def draw_graph(
     graph: BondGraph, causality: Causality | None = None, *, title: str | None = None
 ) -> Figure:
@@ -119,28 +224,7 @@ def draw_graph(
     ax.set_aspect("equal")
     ax.axis("off")
     ax.set_gid("bondgraph")
-    for name, el in graph.nodes.items():
-        color = {
-            "junction": "#222222",
-            "transformer": "#7a3b00",
-            "storage": "#00397a",
-            "resistor": "#7a0040",
-            "source": "#2f6b00",
-            "detector": "#555555",
-        }[el.role]
-        t = ax.text(
-            *pos[name],
-            labels[name],
-            ha="center",
-            va="center",
-            fontsize=_FONT,
-            color=color,
-            fontweight="bold" if el.kind in ("0", "1") else "normal",
-            zorder=3,
-        )
-        t.set_gid(f"node-{name}")
-    barb = 0.32
-    stroke = 0.24
+    _draw_nodes(ax, graph, pos, labels)
     for k, b in enumerate(graph.bonds):
         pa, pb = pos[b.tail], pos[b.head]
         d = pb - pa
@@ -148,61 +232,7 @@ def draw_graph(
         if length < 1e-9:
             continue
         u = d / length
-        n = np.array([-u[1], u[0]])
-        a = _clip(pa, u, sizes[b.tail])
-        c = _clip(pb, -u, sizes[b.head])
-        detector = graph.nodes[b.head].kind == "Df" or graph.nodes[b.tail].kind == "Df"
-        style = "--" if b.switch else (":" if detector else "-")
-        (line,) = ax.plot([a[0], c[0]], [a[1], c[1]], style, color="black", lw=0.9, zorder=2)
-        line.set_gid(f"bond-{b.number}")
-        tip = c
-        back = tip - u * barb + n * barb * 0.55
-        (ha,) = ax.plot([tip[0], back[0]], [tip[1], back[1]], "-", color="black", lw=0.9, zorder=2)
-        ha.set_gid(f"halfarrow-{b.number}")
-        end = c if causality.stroke_end(k) == "head" else a
-        s0, s1 = end + n * stroke, end - n * stroke
-        (st,) = ax.plot([s0[0], s1[0]], [s0[1], s1[1]], "-", color="#c00000", lw=1.4, zorder=2)
-        st.set_gid(f"stroke-{b.number}")
-        mid = 0.5 * (a + c)
-        off = -n * 0.24
-        tl = ax.text(
-            *(mid + off),
-            str(b.number),
-            ha="center",
-            va="center",
-            fontsize=_FONT - 2,
-            color="#0050c8",
-            zorder=4,
-        )
-        tl.set_gid(f"bondlabel-{b.number}")
-        if b.switch:
-            sl = ax.text(
-                *(mid + n * 0.3),
-                graph.latex_name(b.switch),
-                ha="center",
-                va="center",
-                fontsize=_FONT - 2.5,
-                color="#777777",
-                zorder=4,
-            )
-            sl.set_gid(f"switchlabel-{b.number}")
-    ax.text(
-        x0 + 0.2,
-        y0 + 0.35,
-        "half-arrow: positive power direction; red stroke: the end that receives the effort "
-        "(causality); dashed: switched contact bond; dotted: flow detector (displacement "
-        "state); blue: bond numbers (e<n>, f<n> in the equations)",
-        fontsize=_FONT - 1.5,
-        color="#444444",
-        ha="left",
-        va="bottom",
-    )
-    ax.text(
-        x0 + 0.2,
-        y1 - 0.3,
-        title if title is not None else graph.title,
-        fontsize=_FONT + 3,
-        ha="left",
-        va="top",
-    )
+        ends = (_clip(pa, u, sizes[b.tail]), _clip(pb, -u, sizes[b.head]))
+        _draw_bond(ax, graph, b, ends, u, causality.stroke_end(k) == "head")
+    _draw_key(ax, title if title is not None else graph.title, x0, y0, y1)
     return fig

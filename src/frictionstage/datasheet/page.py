@@ -192,12 +192,13 @@ def _conditions_text(cond: dict, base: dict | None = None) -> str:
     )
 
 
-def _rows(sheet: Datasheet) -> list[tuple[str, str, str]]:
-    """(figure, value, conditions) rows of the summary table."""
-    f = sheet.figures
+#: A row of the summary table: (figure, value, conditions).
+_Row = tuple[str, str, str]
+
+
+def _velocity_rows(nl: dict, base: dict) -> list[_Row]:
+    """No-load velocity and start-up of each axis measured at the nominal drive."""
     rows = []
-    base = _conditions(sheet.problem)
-    nl = f["no_load_velocity"]
     cond = _conditions_text(nl["conditions"], base)
     for axis, e in nl["axes"].items():
         if "no_load_velocity" not in e:
@@ -219,63 +220,67 @@ def _rows(sheet: Datasheet) -> list[tuple[str, str, str]]:
                 cond,
             )
         )
-    d = f["direction"]
-    rows.append(
+    return rows
+
+
+def _direction_row(d: dict, base: dict) -> _Row:
+    """Speed against direction: isotropic, or the best and the worst direction."""
+    return (
+        "speed against direction",
         (
-            "speed against direction",
-            (
-                f"{d['max_speed_m_s'] * 1e3:.5g} mm/s in every direction (anisotropy "
-                f"{100 * d['anisotropy']:.2g}%): isotropic, no worst direction"
-                if d["isotropic"]
-                else f"max {d['max_speed_m_s'] * 1e3:.5g} mm/s at {d['max_direction_deg']:.0f} "
-                f"deg, min {d['min_speed_m_s'] * 1e3:.5g} mm/s at "
-                f"{d['worst_direction_deg']:.0f} deg (worst); anisotropy "
-                f"{100 * d['anisotropy']:.3g}%"
-            ),
-            _conditions_text(d["conditions"], base),
-        )
+            f"{d['max_speed_m_s'] * 1e3:.5g} mm/s in every direction (anisotropy "
+            f"{100 * d['anisotropy']:.2g}%): isotropic, no worst direction"
+            if d["isotropic"]
+            else f"max {d['max_speed_m_s'] * 1e3:.5g} mm/s at {d['max_direction_deg']:.0f} "
+            f"deg, min {d['min_speed_m_s'] * 1e3:.5g} mm/s at "
+            f"{d['worst_direction_deg']:.0f} deg (worst); anisotropy "
+            f"{100 * d['anisotropy']:.3g}%"
+        ),
+        _conditions_text(d["conditions"], base),
     )
-    for key in ("force_velocity", "torque_speed"):
-        if key not in f:
-            continue
-        c = f[key]
-        u = c["load_unit"]
-        h = c["held_stage"]
-        cond = _conditions_text(c["conditions"], base)
-        label = "stall torque" if key == "torque_speed" else "stall force"
-        rows.append(
-            (
-                label,
-                f"{c['stall']:.5g} {u} (held stage {h['force']:.5g} {u}, "
-                f"{100 * h['relative_difference_to_stall']:+.3g}%)",
-                cond + "; " + h["method"],
-            )
-        )
-        rows.append(
-            (
-                f"maximum output power ({'torque' if key == 'torque_speed' else 'force'})",
-                f"{c['max_output_power_W'] * 1e3:.4g} mW at {c['load_at_max_power']:.4g} {u}",
-                cond,
-            )
-        )
-        rows.append(
-            (
-                f"efficiency, maximum ({key.replace('_', '-')})",
-                f"{c['max_efficiency']:.3e}",
-                c["efficiency_definition"] + "; " + cond,
-            )
-        )
-    if "working_point" in f:
-        w = f["working_point"]
-        rows.append(
-            (
-                "velocity at working load",
-                f"{w['velocity_m_s'] * 1e3:.5g} mm/s at {w['load_N']:.4g} N "
-                f"({100 * w['fraction_of_stall']:.0f}% of stall)",
-                _conditions_text(w["conditions"], base),
-            )
-        )
-    for name, h in f["holding"].items():
+
+
+def _curve_rows(key: str, c: dict, base: dict) -> list[_Row]:
+    """Stall, maximum output power and efficiency of the force-velocity (``key``
+    ``force_velocity``) or torque-speed (``torque_speed``) curve ``c``."""
+    u = c["load_unit"]
+    h = c["held_stage"]
+    cond = _conditions_text(c["conditions"], base)
+    label = "stall torque" if key == "torque_speed" else "stall force"
+    return [
+        (
+            label,
+            f"{c['stall']:.5g} {u} (held stage {h['force']:.5g} {u}, "
+            f"{100 * h['relative_difference_to_stall']:+.3g}%)",
+            cond + "; " + h["method"],
+        ),
+        (
+            f"maximum output power ({'torque' if key == 'torque_speed' else 'force'})",
+            f"{c['max_output_power_W'] * 1e3:.4g} mW at {c['load_at_max_power']:.4g} {u}",
+            cond,
+        ),
+        (
+            f"efficiency, maximum ({key.replace('_', '-')})",
+            f"{c['max_efficiency']:.3e}",
+            c["efficiency_definition"] + "; " + cond,
+        ),
+    ]
+
+
+def _working_row(w: dict, base: dict) -> _Row:
+    """Velocity at the working load."""
+    return (
+        "velocity at working load",
+        f"{w['velocity_m_s'] * 1e3:.5g} mm/s at {w['load_N']:.4g} N "
+        f"({100 * w['fraction_of_stall']:.0f}% of stall)",
+        _conditions_text(w["conditions"], base),
+    )
+
+
+def _holding_rows(holding: dict) -> list[_Row]:
+    """Holding force of each law, drive off and tips pressed (or that it cannot hold)."""
+    rows = []
+    for name, h in holding.items():
         if not h["holds"]:
             rows.append((f"holding force ({name})", "cannot hold", h["statement"]))
             continue
@@ -292,51 +297,54 @@ def _rows(sheet: Datasheet) -> list[tuple[str, str, str]]:
                 )
                 text = "; ".join(t for t in (fig.get("statement", ""), fig["method"]) if t)
             rows.append((f"holding force, {label} ({name})", value, text))
-    r = f["resolution"]
-    rows.append(
+    return rows
+
+
+def _resolution_rows(r: dict, base: dict) -> list[_Row]:
+    """Contact threshold amplitude and the smallest step per cycle measured."""
+    return [
         (
             "contact threshold amplitude",
             f"{r['threshold_amplitude_V']:.5g} V",
             r["threshold_method"],
-        )
-    )
-    rows.append(
+        ),
         (
             "smallest step per cycle measured",
             f"{r['smallest_step_m'] * 1e9:.4g} nm at {r['amplitude_V'][0]:.5g} V",
             _conditions_text(r["conditions"], base),
-        )
+        ),
+    ]
+
+
+def _incremental_row(mim: dict, base: dict) -> _Row:
+    """Minimum incremental motion, with every step size tried."""
+    tried = ", ".join(
+        f"{e['step_m'] * 1e9:g} nm: {'placed' if e['placed'] else 'not placed'} "
+        f"(worst {100 * e['worst_relative_error']:.0f}%)"
+        for e in mim["series"]
     )
-    if "minimum_incremental_motion" in f:
-        mim = f["minimum_incremental_motion"]
-        tried = ", ".join(
-            f"{e['step_m'] * 1e9:g} nm: {'placed' if e['placed'] else 'not placed'} "
-            f"(worst {100 * e['worst_relative_error']:.0f}%)"
-            for e in mim["series"]
-        )
-        rows.append(
-            (
-                "minimum incremental motion",
-                ("at most " if mim["bounded_by_smallest_tried"] else "")
-                + f"{mim['minimum_incremental_motion_m'] * 1e9:.4g} nm",
-                _conditions_text(mim["conditions"], base) + "; " + mim["method"] + "; " + tried,
-            )
-        )
-    a = f["amplifier"]
-    rows.append(
+    return (
+        "minimum incremental motion",
+        ("at most " if mim["bounded_by_smallest_tried"] else "")
+        + f"{mim['minimum_incremental_motion_m'] * 1e9:.4g} nm",
+        _conditions_text(mim["conditions"], base) + "; " + mim["method"] + "; " + tried,
+    )
+
+
+def _amplifier_rows(a: dict, base: dict) -> list[_Row]:
+    """Peak element voltage and voltage rate, and the elements' currents and powers."""
+    rows = [
         (
             "peak element voltage",
             f"{a['peak_element_voltage_V']:.5g} V (drive amplitude {a['drive_amplitude_V']:g} V)",
             a["method"],
-        )
-    )
-    rows.append(
+        ),
         (
             "peak voltage rate",
             f"{a['peak_voltage_rate_V_s'] / 1e6:.5g} V/us",
             a["method"],
-        )
-    )
+        ),
+    ]
     if "peak_element_current_A" in a:
         rows.append(
             (
@@ -357,6 +365,25 @@ def _rows(sheet: Datasheet) -> list[tuple[str, str, str]]:
                 _conditions_text(mv["conditions"], base) + "; " + a["capacitance"],
             )
         )
+    return rows
+
+
+def _rows(sheet: Datasheet) -> list[_Row]:
+    """(figure, value, conditions) rows of the summary table."""
+    f = sheet.figures
+    base = _conditions(sheet.problem)
+    rows = _velocity_rows(f["no_load_velocity"], base)
+    rows.append(_direction_row(f["direction"], base))
+    for key in ("force_velocity", "torque_speed"):
+        if key in f:
+            rows += _curve_rows(key, f[key], base)
+    if "working_point" in f:
+        rows.append(_working_row(f["working_point"], base))
+    rows += _holding_rows(f["holding"])
+    rows += _resolution_rows(f["resolution"], base)
+    if "minimum_incremental_motion" in f:
+        rows.append(_incremental_row(f["minimum_incremental_motion"], base))
+    rows += _amplifier_rows(f["amplifier"], base)
     return rows
 
 

@@ -303,6 +303,79 @@ def _force_curve(problem, axis, n_loads, settle, measure, runner=None) -> dict[s
     return curve.figure()
 
 
+def _check_options(
+    pb: Any,
+    working_fraction: float,
+    directions: int,
+    loads: int,
+    scheduler: str | None,
+    workers: int | None,
+) -> None:
+    """Refuse a bad option of :func:`datasheet`, naming it, before any run."""
+    if not isinstance(pb, Problem):
+        raise ParameterError(f"problem: expected a Problem, got {type(pb).__name__}")
+    if not 0.0 < working_fraction < 1.0:
+        raise ParameterError(f"working_fraction: must lie in (0, 1), got {working_fraction}")
+    if directions < 3:
+        raise ParameterError(f"directions: need at least 3, got {directions}")
+    if loads < 3:
+        raise ParameterError(f"loads: need at least 3, got {loads}")
+    if scheduler is None and workers is not None:
+        raise ParameterError("workers: needs a scheduler (local or dask-local)")
+    pb.model.check(pb.parameters, nominal_drive(pb))
+
+
+def _holding_law_names(pb: Problem, holding_laws: tuple[str, ...] | None) -> tuple[str, ...]:
+    """The laws whose holding force is stated (default: the problem's and
+    :data:`HOLDING_LAWS`), each once; an unknown law is refused."""
+    laws = tuple(
+        dict.fromkeys(holding_laws if holding_laws else (pb.model.friction_name, *HOLDING_LAWS))
+    )
+    for name in laws:
+        pb.model.replace(friction=name).law(pb.parameters)  # a bad law is refused up front
+    return laws
+
+
+def _polar_calls(pb: Problem, n_dirs: int, run_kw: dict[str, Any]) -> list[dict[str, Any]]:
+    """The steady runs of the polar figure, one per steered direction."""
+    return [
+        {"problem": pb, "directions": axis_directions(pb, float(a)), **run_kw}
+        for a in _polar_angles(n_dirs)
+    ]
+
+
+def _resolution_calls(
+    pb: Problem, amplitudes: list[float], run_kw: dict[str, Any]
+) -> list[dict[str, Any]]:
+    """The steady runs along x of the resolution figure, one per amplitude [V]."""
+    return [
+        {"problem": pb, "directions": axis_directions(pb, "x"), "amplitude": a, **run_kw}
+        for a in amplitudes
+    ]
+
+
+def _working_point(
+    pb: Problem, stall: float, working_fraction: float, run_kw: dict[str, Any], runner: Any
+) -> dict[str, Any] | None:
+    """The velocity along x at the working load, ``working_fraction`` of the ``stall``
+    force [N] (one run on ``runner``); None when the stall was not found."""
+    if not math.isfinite(stall):
+        return None
+    working = working_fraction * stall
+    (m,) = runner.map(
+        steady_motion,
+        [{"problem": pb, "directions": axis_directions(pb, "x"),
+          "load": (-working, 0.0, 0.0), **run_kw}],
+    )  # fmt: skip
+    return {
+        "load_N": working,
+        "fraction_of_stall": working_fraction,
+        "velocity_m_s": float(m.velocity[0]),
+        "output_power_W": float(working * m.velocity[0]),
+        "conditions": _conditions(pb, external_load=[-working, 0.0, 0.0], **_cycles(m)),
+    }
+
+
 def datasheet(
     problem: Problem | None = None,
     *,
@@ -372,22 +445,8 @@ def datasheet(
     from frictionstage.control.drivemap import threshold_amplitude
 
     pb = problem if problem is not None else Problem.from_preset("thesis")
-    if not isinstance(pb, Problem):
-        raise ParameterError(f"problem: expected a Problem, got {type(pb).__name__}")
-    if not 0.0 < working_fraction < 1.0:
-        raise ParameterError(f"working_fraction: must lie in (0, 1), got {working_fraction}")
-    if directions < 3:
-        raise ParameterError(f"directions: need at least 3, got {directions}")
-    if loads < 3:
-        raise ParameterError(f"loads: need at least 3, got {loads}")
-    if scheduler is None and workers is not None:
-        raise ParameterError("workers: needs a scheduler (local or dask-local)")
-    pb.model.check(pb.parameters, nominal_drive(pb))
-    laws = tuple(
-        dict.fromkeys(holding_laws if holding_laws else (pb.model.friction_name, *HOLDING_LAWS))
-    )
-    for name in laws:
-        pb.model.replace(friction=name).law(pb.parameters)  # a bad law is refused up front
+    _check_options(pb, working_fraction, directions, loads, scheduler, workers)
+    laws = _holding_law_names(pb, holding_laws)
     drive = nominal_drive(pb)
     amp0, freq0 = drive.amplitudes[0], drive.frequencies[0]
     run_kw = {"settle_cycles": settle_cycles, "measure_cycles": measure_cycles}
@@ -399,15 +458,9 @@ def datasheet(
     # the first round: every run that needs no other result
     velocity = _VelocitySweeps(pb, amp0, freq0, amplitude_fractions, frequency_fractions, run_kw)
     steady = velocity.calls()
-    polar_calls = [
-        {"problem": pb, "directions": axis_directions(pb, float(a)), **run_kw}
-        for a in _polar_angles(directions)
-    ]
+    polar_calls = _polar_calls(pb, directions, run_kw)
     resolution_amps = [a_th * (1.0 + m) for m in threshold_margins]
-    resolution_calls = [
-        {"problem": pb, "directions": axis_directions(pb, "x"), "amplitude": a, **run_kw}
-        for a in resolution_amps
-    ]
+    resolution_calls = _resolution_calls(pb, resolution_amps, run_kw)
     steps = tuple(incremental_steps)
     moves = _incremental_calls(pb, steps, incremental_repeats, sensor_noise)
     first = (
@@ -440,25 +493,12 @@ def datasheet(
             (currents,) = take(1)
             _refine(curves, runner)
             x_curve = curves[0].figure()
-            working = None
-            if math.isfinite(x_curve["stall"]):
-                working = working_fraction * x_curve["stall"]
-                (m,) = runner.map(
-                    steady_motion,
-                    [{"problem": pb, "directions": axis_directions(pb, "x"),
-                      "load": (-working, 0.0, 0.0), **run_kw}],
-                )  # fmt: skip
+            working = _working_point(pb, x_curve["stall"], working_fraction, run_kw, runner)
             figures["no_load_velocity"] = velocity.figure()
             figures["direction"] = _polar_figure(pb, _polar_angles(directions), polar, run_kw)
             figures["force_velocity"] = x_curve
             if working is not None:
-                figures["working_point"] = {
-                    "load_N": working,
-                    "fraction_of_stall": working_fraction,
-                    "velocity_m_s": float(m.velocity[0]),
-                    "output_power_W": float(working * m.velocity[0]),
-                    "conditions": _conditions(pb, external_load=[-working, 0.0, 0.0], **_cycles(m)),
-                }
+                figures["working_point"] = working
             if torque:
                 figures["torque_speed"] = curves[1].figure()
             figures["resolution"] = _resolution_figure(
