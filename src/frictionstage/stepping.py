@@ -27,6 +27,10 @@ the stepper's array addresses (:func:`frictionstage.engine.integrate.advance_fla
 also backs up what a failed call gives back: one ``advance_cycles(1)`` per cycle costs about
 1.1 times a batched cycle, 1.2 with ``set_elliptical`` before it
 (``benchmarks/bench_per_call.py``).
+
+The stepper's read-only state is :class:`~frictionstage.stepreadout.StepperReadout`, its drive
+changes :class:`~frictionstage.stepdrive.StepperDrive` (both inherited), and its initial state
+:mod:`frictionstage.stepstart`.
 """
 
 from __future__ import annotations
@@ -35,20 +39,12 @@ import hashlib
 import json
 import math
 from collections import namedtuple
-from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
 
-import numba
 import numpy as np
 
-from frictionstage.drive import (
-    STEERABLE,
-    DriveSignal,
-    _lateral_basis,
-    update_elliptical,
-)
-from frictionstage.drivebase import _hd_offset
+from frictionstage.drive import DriveSignal
 from frictionstage.engine.core import (
     Core,
     build,
@@ -58,8 +54,6 @@ from frictionstage.engine.core import (
     law_parameters,
 )
 from frictionstage.engine.integrate import (
-    LI_DENSE_VALID,
-    LI_FREE_VALID,
     LI_NEXT_SAMPLE,
     LI_RHS_STALE,
     LS_H,
@@ -75,15 +69,12 @@ from frictionstage.engine.integrate import (
 )
 from frictionstage.engine.layout import (
     EV_CONTACT_START,
-    MODE_SLIP,
-    MODE_STICK,
     SS_REJECTED,
     SS_STEPS,
     STATS,
-    EventKind,
     Status,
 )
-from frictionstage.engine.model import normal_forces, pack_parameters, tip_heights
+from frictionstage.engine.model import pack_parameters
 from frictionstage.params import ParameterError, check_number
 from frictionstage.problem import Problem
 from frictionstage.recorder import Recorder, Sampler
@@ -94,6 +85,9 @@ from frictionstage.stepcost import (
     state_scales,
     time_scales,
 )
+from frictionstage.stepdrive import StepperDrive
+from frictionstage.stepreadout import _NO_EVENTS, StepperReadout
+from frictionstage.stepstart import initial_condition
 
 __all__ = [
     "Stepper",
@@ -120,8 +114,6 @@ _EVENT_CAPACITY = 4096
 class SimulationError(RuntimeError):
     """The integration could not finish; the message says where and why."""
 
-
-_NO_EVENTS = (np.empty(0), np.empty(0, dtype=np.int64), np.empty(0, dtype=np.int64))
 
 #: Calls longer than this many drive periods have their cost estimated first (shorter
 #: ones cannot be absurd, and a per-cycle caller pays nothing for the check).
@@ -187,7 +179,7 @@ def stepper_fingerprint(problem: Problem, layout) -> tuple[tuple[str, str], ...]
     )
 
 
-class Stepper:
+class Stepper(StepperReadout, StepperDrive):
     """The plant, advanced call by call (see the module docstring).
 
     Parameters
@@ -245,7 +237,7 @@ class Stepper:
         self._atol = solver.rtol * state_scales(problem, lay)
         self._h_max = solver.max_step_fraction * period
         self._free_grid = self._scan_grid()
-        y, mode = self._initial(initial_state, initial_mode)
+        y, mode = initial_condition(problem, lay, self._law, initial_state, initial_mode)
         self._y = y
         self._mode = mode
         self._f = np.zeros(n)
@@ -298,67 +290,6 @@ class Stepper:
         self._tau_min: float | None = None
 
     # ------------------------------------------------------------------ set-up
-    def _initial(self, initial_state: Any, initial_mode: Any) -> tuple[np.ndarray, np.ndarray]:
-        lay = self.layout
-        params = self._problem.parameters
-        n_act = lay.n_actuators
-        y = np.zeros(lay.n_total)
-        default_mode = None
-        if initial_state is None and lay.vertical:
-            y, default_mode = self._resting_on_tips()
-        if initial_state is not None:
-            try:
-                s = np.asarray(initial_state, dtype=float)
-            except (TypeError, ValueError):
-                raise ParameterError("initial_state: must be an array of numbers") from None
-            want = lay.n_physical + lay.n_extra
-            if s.shape != (want,):
-                raise ParameterError(f"initial_state: expected {want} values, got shape {s.shape}")
-            if not np.all(np.isfinite(s)):
-                raise ParameterError("initial_state: must be finite")
-            y[: lay.n_physical] = s[: lay.n_physical]
-            y[lay.n_core :] = s[lay.n_physical :]
-        if initial_mode is None:
-            if default_mode is not None:
-                mode = default_mode
-            else:
-                za = tip_heights(y, params, self._problem.model)
-                if lay.vertical:
-                    za = za - y[lay.zs]
-                mode = (za >= params.gap).astype(np.int64) * MODE_SLIP
-        else:
-            try:
-                mode = np.array(initial_mode, dtype=np.int64)
-            except (TypeError, ValueError):
-                raise ParameterError(
-                    f"initial_mode: expected {n_act} values in 0-2, got {initial_mode!r}"
-                ) from None
-            if mode.shape != (n_act,) or not np.all((mode >= 0) & (mode <= MODE_STICK)):
-                raise ParameterError(
-                    f"initial_mode: expected {n_act} values in 0-2, got {initial_mode!r}"
-                )
-            if not self._law.has_stick:
-                mode = np.minimum(mode, MODE_SLIP)
-        return y, np.ascontiguousarray(mode, dtype=np.int64)
-
-    def _resting_on_tips(self) -> tuple[np.ndarray, np.ndarray]:
-        """Initial state with ``preload``: at rest on the tips under ``Ms g + fp``."""
-        lay = self.layout
-        params = self._problem.parameters
-        n = lay.n_actuators
-        y = np.zeros(lay.n_total)
-        load = params.stage_mass * params.gravity + params.preload
-        fz = load / n
-        # Each element carries J3_i fz = fz / 3: z_i = -Cm fz / 3 and Fcm_i = -fz / 3.
-        for j in range(n):
-            y[lay.fcz + j] = fz
-            y[lay.element_slice("fcm", j)] = -fz / 3.0
-            y[lay.element_slice("z", j)] = -params.element_compliance * fz / 3.0
-        za = -params.element_compliance * fz / 3.0
-        y[lay.zs] = za - params.gap - fz / params.contact_stiffness
-        mode = np.full(n, MODE_STICK if self._law.has_stick else MODE_SLIP, dtype=np.int64)
-        return y, mode
-
     def _scan_grid(self) -> float:
         """Scan spacing for contact starts in free flight: 1/8 of the fastest oscillation.
 
@@ -391,102 +322,6 @@ class Stepper:
             self._free_exact,
             self._shape,
         )
-
-    # ------------------------------------------------------------------ reading
-    @property
-    def problem(self) -> Problem:
-        """The problem (with the current drive)."""
-        self._sync_drive()
-        return self._problem
-
-    @property
-    def time(self) -> float:
-        """The time of the state [s]."""
-        return self._t
-
-    @property
-    def period(self) -> float:
-        """The drive period [s]."""
-        return self._period
-
-    @property
-    def full_state(self) -> np.ndarray:
-        """All states at :attr:`time`, with the energy quadratures (a copy)."""
-        return self._y_end.copy()
-
-    @property
-    def state(self) -> np.ndarray:
-        """The model's states at :attr:`time` (``6 + 10 N`` physical ones, then the model
-        options' own; no quadratures), as :class:`Stepper` takes them back (a copy)."""
-        return self._y_end[self.layout.physical_indices()]
-
-    @property
-    def pose(self) -> np.ndarray:
-        """``(x [m], y [m], theta [rad])``."""
-        return self._y_end[self.layout.pose_slice()].copy()
-
-    @property
-    def velocity(self) -> np.ndarray:
-        """``(vx [m/s], vy [m/s], omega [rad/s])``."""
-        return self._y_end[self.layout.velocity_slice()].copy()
-
-    @property
-    def contact(self) -> np.ndarray:
-        """Contact state per actuator: 0 free, 1 slipping, 2 sticking."""
-        return self._mode_end.copy()
-
-    @property
-    def contact_forces(self) -> np.ndarray:
-        """Normal contact force per actuator [N]."""
-        return normal_forces(
-            self._y_end, self._mode_end, self._problem.parameters, self._problem.model
-        )
-
-    @property
-    def tip_heights(self) -> np.ndarray:
-        """Tip height above rest per actuator [m]."""
-        return tip_heights(self._y_end, self._problem.parameters, self._problem.model)
-
-    @property
-    def setup_cpu_s(self) -> float:
-        """CPU time [s] this stepper spent loading the compiled core from numba's disk
-        cache or compiling it (0 when this process had it already)."""
-        return self._setup_cpu_s
-
-    @property
-    def statistics(self) -> dict[str, int]:
-        """Solver statistics so far (steps, rejected steps, right-hand side evaluations,
-        events, dense outputs, free-flight phases)."""
-        return {name: int(v) for name, v in zip(STATS, self._stats, strict=True)}
-
-    @property
-    def contact_starts(self) -> np.ndarray:
-        """Contacts started per actuator so far."""
-        return self._ws.ev.starts.copy()
-
-    @property
-    def events(self) -> list[tuple[float, int, EventKind]]:
-        """Contact events so far, ``(time [s], actuator (0-based), kind)``, if recorded."""
-        t, j, k = self.event_arrays()
-        kinds = {int(e): e for e in EventKind}
-        return [
-            (ti, ji, kinds[ki])
-            for ti, ji, ki in zip(t.tolist(), j.tolist(), k.tolist(), strict=True)
-        ]
-
-    def event_arrays(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """The recorded contact events as arrays: times [s], actuators (0-based) and kinds
-        (:class:`EventKind` values)."""
-        if not self._recorded:
-            return _NO_EVENTS
-        if len(self._recorded) > 1:
-            self._recorded = [tuple(np.concatenate(c) for c in zip(*self._recorded, strict=True))]
-        return tuple(a.copy() for a in self._recorded[0])  # type: ignore[return-value]
-
-    @property
-    def start(self) -> tuple[np.ndarray, np.ndarray]:
-        """The full state and contact state the stepper started from (copies)."""
-        return self._start[0].copy(), self._start[1].copy()
 
     # ------------------------------------------------------------------ advancing
     def advance(self, duration: float) -> None:
@@ -804,150 +639,6 @@ class Stepper:
                     "raise it."
                 )
         return text
-
-    # ------------------------------------------------------------------ the drive
-    @property
-    def drive(self) -> DriveSignal:
-        """The current drive."""
-        self._sync_drive()
-        return self._problem.drive  # type: ignore[return-value]
-
-    def set_drive(self, drive: DriveSignal) -> None:
-        """Use ``drive`` from :attr:`time` on (the same kind of drive, for the same number
-        of actuators; the integrator restarts there unless the voltages are unchanged)."""
-        if not isinstance(drive, DriveSignal):
-            raise ParameterError(f"drive: expected a DriveSignal, got {type(drive).__name__}")
-        self._sync_drive()
-        params = self._problem.parameters
-        comp = drive.compiled(params)
-        if comp.kernel is not self._comp.kernel or (comp.harmonic is None) != (
-            self._comp.harmonic is None
-        ):
-            raise ParameterError(
-                f"drive: a stepper built for a {self.drive.kind!r} drive cannot switch to a "
-                f"{drive.kind!r} drive; make a new Stepper from the state"
-            )
-        self._problem.model.check(params, drive)
-        self._problem = self._problem.replace(drive=drive)
-        self._period = drive.period
-        self._tau_min = None
-        self._basis = None
-        self._last_elliptical = None
-        data = drive_data(self._config, comp)
-        same_shape = data.shape == self._DP.shape
-        if same_shape and np.array_equal(data, self._DP):
-            self._comp = comp
-            return
-        self._comp = comp
-        if comp.harmonic is not None and (
-            comp.harmonic.sin_amplitude.shape != self._ws.ff.h_sin.shape
-        ):
-            starts = self._ws.ev.starts
-            next_sample = int(self._ws.ls_i[LI_NEXT_SAMPLE])  # samples go on on their grid
-            self._ws = make_workspace(self.layout.n_total, self.layout.n_actuators, comp.harmonic)
-            self._ws.ev.starts[...] = starts
-            self._ws.ls_i[LI_NEXT_SAMPLE] = next_sample
-            self._restore_loop_scalars()
-        elif comp.harmonic is not None:
-            self._ws.ff.h_sin[...] = comp.harmonic.sin_amplitude
-            self._ws.ff.h_cos[...] = comp.harmonic.cos_amplitude
-            self._ws.ff.h_off[...] = comp.harmonic.offset
-            self._ws.ff.h_w[...] = comp.harmonic.angular_frequency
-        if same_shape:
-            self._DP[...] = data
-        else:
-            self._DP = data
-        self._h_max = self._problem.solver.max_step_fraction * self._period
-        self._free_grid = self._scan_grid()
-        self._cfg = self._loop_config(False, 0.0, 1.0)
-        self._restart()
-
-    def set_elliptical(
-        self,
-        directions_deg: Sequence[float] | np.ndarray,
-        amplitudes: Sequence[float] | np.ndarray | float,
-    ) -> None:
-        """Set the directions [deg] and amplitudes [V] of an elliptical drive (the current
-        drive's ellipse ratio, frequency and phase), without building a drive object: the
-        fast path for a controller that changes the drive every cycle.  The same values
-        again change nothing (no restart)."""
-        n = self.layout.n_actuators
-        try:
-            # C-contiguous vectors: the compiled update is called for exactly those types
-            th = np.ascontiguousarray(directions_deg, dtype=np.float64)
-            if th.ndim != 1:
-                th = th.reshape(-1)
-            if type(amplitudes) is float:  # one amplitude for all: no array to make
-                amp = self._one_amplitude
-                amp[0] = amplitudes
-            else:
-                amp = np.ascontiguousarray(amplitudes, dtype=np.float64)
-                if amp.ndim != 1:
-                    amp = amp.reshape(-1)
-        except (TypeError, ValueError):
-            raise ParameterError("directions, amplitudes: must be numbers") from None
-        if th.size != n:
-            raise ParameterError(f"directions: expected {n} angles, got {th.size}")
-        if amp.size != n and amp.size != 1:
-            raise ParameterError(f"amplitudes: expected {n} values, got {amp.size}")
-        if self._basis is None:  # the first call for this drive
-            drive = self._problem.drive
-            drive.require(STEERABLE, "set_elliptical")
-            self._basis = np.stack(_lateral_basis(self._problem.parameters))
-            self._ratio = np.ascontiguousarray(drive.ellipse_ratios, dtype=np.float64)
-            ph = np.radians(np.asarray(drive.phases_deg, dtype=np.float64))
-            self._cph = np.cos(ph)
-            self._sph = np.sin(ph)
-            self._last_elliptical = np.full((2, n), np.nan)
-        last = self._last_elliptical
-        steer = self._steer
-        stale = steer is None or steer[0] is not last or steer[1] is not self._DP
-        if stale or steer[2] is not self._ws:
-            steer = self._steer_call(th, amp)
-        changed = steer[3](th, amp, *steer[4])
-        if changed < 0:
-            raise ParameterError("directions, amplitudes: must be finite, amplitudes >= 0")
-        if changed == 0:
-            return
-        self._elliptical = last  # its values: read (and copied) by _sync_drive
-        self._restart()
-
-    def _steer_call(self, th: np.ndarray, amp: np.ndarray) -> tuple:
-        """``(last, DP, workspace, update_elliptical compiled, its other arguments)`` for
-        :meth:`set_elliptical`: the compiled function called without numba's dispatch,
-        which would type its eleven arguments on every call."""
-        ws = self._ws
-        n = self.layout.n_actuators
-        rest = (self._last_elliptical, self._basis, self._ratio, self._cph, self._sph,
-                self._DP, _hd_offset(n), ws.ff.h_sin, ws.ff.h_cos)  # fmt: skip
-        sig = tuple(numba.typeof(a) for a in (th, amp, *rest))
-        update_elliptical.compile(sig)
-        self._steer = (self._last_elliptical, self._DP, ws,
-                       update_elliptical.overloads[sig].entry_point, rest)  # fmt: skip
-        return self._steer
-
-    def _sync_drive(self) -> None:
-        """Make the problem's drive object match what :meth:`set_elliptical` set."""
-        if self._elliptical is None:
-            return
-        th, amp = self._elliptical[0].copy(), self._elliptical[1].copy()
-        self._elliptical = None
-        drive = self._problem.drive.steered(tuple(th.tolist()), tuple(amp.tolist()))  # type: ignore[union-attr]
-        self._problem = self._problem.replace(drive=drive)
-
-    def _restart(self) -> None:
-        """Start the integrator afresh at :attr:`time` from the reported state."""
-        self._y[...] = self._y_end
-        self._mode[...] = self._mode_end
-        self._ws.ls_f[LS_T] = self._t
-        self._ws.ls_i[LI_DENSE_VALID] = 0
-        self._ws.ls_i[LI_FREE_VALID] = 0
-        self._pending = _NO_EVENTS
-        self._ws.ls_i[LI_RHS_STALE] = 1  # the next call of the loop starts with it
-
-    def _restore_loop_scalars(self) -> None:
-        self._ws.ls_f[LS_T] = self._t
-        self._ws.ls_f[LS_H] = min(1e-3 * self._period, self._h_max)
 
     # ------------------------------------------------------------------ snapshots
     def snapshot(self) -> Snapshot:

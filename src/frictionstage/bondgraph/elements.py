@@ -26,12 +26,14 @@ effort (the other end decides the flow); the causal stroke sits at the other end
 
 from __future__ import annotations
 
-import ast
 from dataclasses import dataclass
 from typing import Any, ClassVar
 
 import sympy as sp
 
+# re-exported: _number was defined here (graph.py and older code import it from here)
+from frictionstage.bondgraph.numeric import _number as _number
+from frictionstage.bondgraph.numeric import _position
 from frictionstage.bondgraph.symbols import GraphError, Namespace
 
 __all__ = [
@@ -151,53 +153,6 @@ class Element:
 
     def parameters_only(self, expr: sp.Expr, ns: Namespace) -> bool:
         return all(ns.kind_of(s) in ("parameter", "constant") for s in expr.free_symbols)
-
-
-def _position(value: object, where: str) -> tuple[float, float] | None:
-    if value is None:
-        return None
-    try:
-        x, y = value  # type: ignore[misc]
-        return _number(x), _number(y)
-    except (TypeError, ValueError, SyntaxError):
-        raise GraphError(f"{where}: pos must be two numbers, got {value!r}") from None
-
-
-_SAFE = (
-    ast.Expression,
-    ast.BinOp,
-    ast.UnaryOp,
-    ast.Constant,
-    ast.IfExp,
-    ast.Compare,
-    ast.Add,
-    ast.Sub,
-    ast.Mult,
-    ast.Div,
-    ast.Pow,
-    ast.USub,
-    ast.UAdd,
-    ast.Eq,
-    ast.NotEq,
-    ast.Lt,
-    ast.Gt,
-    ast.LtE,
-    ast.GtE,
-    ast.Mod,
-    ast.Dict,
-    ast.Subscript,
-    ast.Load,
-)
-
-
-def _number(value: object) -> float:
-    """A layout coordinate: a number, or arithmetic (``a if cond else b``, ``{...}[key]``)."""
-    if isinstance(value, (int, float)) and not isinstance(value, bool):
-        return float(value)
-    tree = ast.parse(str(value), mode="eval")
-    if not all(isinstance(n, _SAFE) for n in ast.walk(tree)):
-        raise ValueError(value)
-    return float(eval(compile(tree, "<pos>", "eval"), {"__builtins__": {}}, {}))  # noqa: S307
 
 
 def _sigma_in(ctx, term) -> int:

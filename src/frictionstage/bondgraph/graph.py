@@ -59,7 +59,8 @@ from typing import Any
 import numpy as np
 import sympy as sp
 
-from frictionstage.bondgraph.elements import Element, _number, make_element
+from frictionstage.bondgraph.elements import Element, make_element
+from frictionstage.bondgraph.numeric import _number
 from frictionstage.bondgraph.symbols import GraphError, Namespace
 from frictionstage.kinematics import thesis_jacobian
 from frictionstage.params import StageParameters
