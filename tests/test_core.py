@@ -150,8 +150,9 @@ def test_no_raw_index_into_packed_vectors_in_src():
     tables), never by a bare number."""
     packed = re.compile(r"\b(P|FP|fp|DP|dp)\[\s*-?\d")
     state = re.compile(r"\b(y|y0|yv|out|ynew|tmp|xdot|x)\[\s*(\.\.\.,\s*)?\d+\s*(\]|\+|:)")
-    compiled = {"model.py", "dop853.py", "events.py", "integrate.py", "freeflight.py",
-                "stepping.py", "simulate.py"}  # fmt: skip
+    compiled = {"model.py", "reference.py", "dop853.py", "dop853sums.py", "events.py",
+                "integrate.py", "freeflight.py", "stepping.py", "stepreadout.py", "stepdrive.py",
+                "stepstart.py", "simulate.py"}  # fmt: skip
     offenders = []
     for path in sorted(SRC.rglob("*.py")):
         if path.name == "layout.py":

@@ -42,6 +42,7 @@ the loop, a :data:`Step` ``(t, h, y, mode)`` and the :data:`Progress` of a call.
 
 from __future__ import annotations
 
+import math
 from collections import namedtuple
 
 import numpy as np
@@ -421,7 +422,6 @@ def advance(state, end, t_end, cfg, ws, out):  # pragma: no cover - compiled
     safety = 0.9
     min_factor = 0.2
     max_factor = 10.0
-    exponent = -1.0 / 8.0
     if ls_i[LI_RHS_STALE] != 0:
         # the state was set from outside (a start or a restart): its derivative first
         rhs_call(t, y, mode, cfg, f, rw)
@@ -502,7 +502,8 @@ def advance(state, end, t_end, cfg, ws, out):  # pragma: no cover - compiled
             if not finite and h <= h_min:
                 status = ST_NONFINITE
                 break
-            factor = safety * err**exponent if finite else min_factor
+            # err ** (-1/8), DOP853's step factor, as three square roots (a pow costs more)
+            factor = safety / math.sqrt(math.sqrt(math.sqrt(err))) if finite else min_factor
             if factor < min_factor:
                 factor = min_factor
             if h <= h_min:
@@ -577,7 +578,7 @@ def advance(state, end, t_end, cfg, ws, out):  # pragma: no cover - compiled
             if err == 0.0:
                 factor = max_factor
             else:
-                factor = safety * err**exponent
+                factor = safety / math.sqrt(math.sqrt(math.sqrt(err)))
                 if factor > max_factor:
                     factor = max_factor
             if step_rejected and factor > 1.0:
