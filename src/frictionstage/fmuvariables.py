@@ -8,7 +8,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Any
 
-from frictionstage.drive import STEERABLE
+from frictionstage.drive import STEERABLE, DriveSignal
 from frictionstage.params import ParameterError, StageParameters
 from frictionstage.problem import Problem
 from frictionstage.quantities import POSE_NAMES, POSE_QUANTITIES
@@ -138,7 +138,21 @@ def fmu_variables(problem: Problem, schedule: Any = None) -> tuple[FmuVariable, 
     params = problem.parameters
     n = params.n_actuators
     out: list[FmuVariable] = []
-    for j in range(n if steerable else 0):
+    if steerable:
+        out += _drive_inputs(drive, n)
+    out += _output_variables(n)
+    out += _stage_parameters(params)
+    if steerable:
+        out += _drive_parameters(drive)
+    out += _run_variables(problem, schedule, n)
+    return tuple(out)
+
+
+def _drive_inputs(drive: DriveSignal, n: int) -> list[FmuVariable]:
+    """The inputs of a steerable drive: the ``n`` directions [deg], then the ``n``
+    amplitudes [V], their start values the drive's."""
+    out: list[FmuVariable] = []
+    for j in range(n):
         out.append(
             FmuVariable(
                 f"direction_deg_{j + 1}",
@@ -148,7 +162,7 @@ def fmu_variables(problem: Problem, schedule: Any = None) -> tuple[FmuVariable, 
                 f"drive direction theta_{j + 1} of actuator {j + 1} (equations 80-82) [deg]",
             )
         )
-    for j in range(n if steerable else 0):
+    for j in range(n):
         out.append(
             FmuVariable(
                 f"amplitude_V_{j + 1}",
@@ -158,6 +172,12 @@ def fmu_variables(problem: Problem, schedule: Any = None) -> tuple[FmuVariable, 
                 f"drive voltage amplitude A_{j + 1} of actuator {j + 1}, >= 0 [V]",
             )
         )
+    return out
+
+
+def _output_variables(n: int) -> list[FmuVariable]:
+    """The outputs: the pose and velocities, then the ``n`` normal contact forces [N]."""
+    out: list[FmuVariable] = []
     for name in OUTPUT_NAMES:
         doc, unit = _OUTPUT_DOCS[name]
         out.append(FmuVariable(name, "output", None, unit, f"{doc} [{unit}]"))
@@ -171,6 +191,13 @@ def fmu_variables(problem: Problem, schedule: Any = None) -> tuple[FmuVariable, 
                 f"normal contact force of actuator {j + 1} on the stage [N]",
             )
         )
+    return out
+
+
+def _stage_parameters(params: StageParameters) -> list[FmuVariable]:
+    """A parameter for every field of ``params`` (one per element or actuator for a
+    per-item field), its start value the field's."""
+    out: list[FmuVariable] = []
     for name, meta in StageParameters.describe().items():
         symbol = f" ({meta['symbol']})" if meta["symbol"] != "-" else ""
         doc = f"{meta['doc']}{symbol} [{meta['unit']}]"
@@ -191,7 +218,14 @@ def fmu_variables(problem: Problem, schedule: Any = None) -> tuple[FmuVariable, 
                 )
         else:
             out.append(FmuVariable(name, "parameter", float(value), meta["unit"], doc))
-    for name, prop, _, unit, doc in _DRIVE_PARAMETERS if steerable else ():
+    return out
+
+
+def _drive_parameters(drive: DriveSignal) -> list[FmuVariable]:
+    """The steerable drive's settings of :data:`_DRIVE_PARAMETERS` as parameters: one if
+    every actuator has the same value, else one per actuator."""
+    out: list[FmuVariable] = []
+    for name, prop, _, unit, doc in _DRIVE_PARAMETERS:
         values = getattr(drive, prop)
         if len(set(values)) == 1:
             out.append(FmuVariable(name, "parameter", float(values[0]), unit, f"{doc} [{unit}]"))
@@ -206,7 +240,13 @@ def fmu_variables(problem: Problem, schedule: Any = None) -> tuple[FmuVariable, 
                         f"{doc} of actuator {j + 1} [{unit}]",
                     )
                 )
-    out.append(
+    return out
+
+
+def _run_variables(problem: Problem, schedule: Any, n: int) -> list[FmuVariable]:
+    """The last variables: the parameter ``rtol``, ``follow_schedule`` (with a schedule)
+    and the constant ``n_actuators``."""
+    out = [
         FmuVariable(
             "rtol",
             "parameter",
@@ -214,7 +254,7 @@ def fmu_variables(problem: Problem, schedule: Any = None) -> tuple[FmuVariable, 
             "1",
             "relative tolerance of the integrator (absolute tolerances scale with it) [1]",
         )
-    )
+    ]
     if schedule is not None:
         out.append(
             FmuVariable(
@@ -238,7 +278,7 @@ def fmu_variables(problem: Problem, schedule: Any = None) -> tuple[FmuVariable, 
             kind="integer",
         )
     )
-    return tuple(out)
+    return out
 
 
 def _checked(problem: Problem) -> Problem:

@@ -568,71 +568,10 @@ class SimulationResult:
             mode.astype(np.int8),
             {"long_name": "0 free, 1 in contact (slipping), 2 in contact and sticking", **modes},
         )
-        ev_t, ev_j, ev_k = self.events
-        data_vars["event_time"] = ("event", np.asarray(ev_t, dtype=float), {"units": "s"})
-        data_vars["event_actuator"] = (
-            "event",
-            np.asarray(ev_j, dtype=np.int64) + 1,
-            {"long_name": f"actuator 1-{n}", "units": "1"},
-        )
-        data_vars["event_kind"] = (
-            "event",
-            np.asarray(ev_k, dtype=np.int8),
-            {
-                "long_name": ", ".join(f"{int(k)} {k.description}" for k in EventKind),
-                "units": "1",
-                "flag_values": [int(k) for k in EventKind],
-                "flag_meanings": " ".join(k.description.replace(" ", "_") for k in EventKind),
-            },
-        )
-        final_y = self.final_state
-        data_vars["final_state"] = (
-            "state",
-            final_y[phys],
-            {"long_name": "state at the end", "units": "see state_unit"},
-        )
-        data_vars["final_contact"] = (
-            "actuator",
-            self.final_mode.astype(np.int8),
-            {"long_name": "contact state at the end", **modes},
-        )
-        data_vars["contact_periods"] = (
-            "actuator",
-            self.contact_periods,
-            {"long_name": "contact periods per actuator", "units": "1"},
-        )
-        data_vars["peak_contact_force_N"] = ("actuator", self.peak_contact_force, {"units": "N"})
-        data_vars["direction_deg"] = (
-            (),
-            self.direction_deg,
-            {"units": "deg", "long_name": "direction of the stage's displacement (NaN: none)"},
-        )
-        e = self.energy.as_dict()
-        data_vars["energy"] = ("energy_term", [e[k] for k in ENERGY_TERMS], {"units": "J"})
-        stats = self.statistics
-        s = stats.as_dict()
-        data_vars["solver_statistics"] = (
-            "statistic",
-            [int(s[k]) for k in STATS],
-            {"long_name": "solver counts", "units": "1"},
-        )
-        data_vars["solver_wall_time_s"] = ((), stats.wall_time_s, {"units": "s"})
-        data_vars["solver_setup_cpu_s"] = (
-            (),
-            stats.setup_cpu_s,
-            {"units": "s", "long_name": "CPU time loading or compiling the core"},
-        )
-        tips = self.tips()
-        data_vars["tip_lateral_position_m"] = (
-            ("actuator", "xy"),
-            tips["lateral_position_m"],
-            {"units": "m", "long_name": "lateral tip position at the end"},
-        )
-        data_vars["tip_lateral_change_m"] = (
-            ("actuator", "xy"),
-            tips["lateral_change_m"],
-            {"units": "m", "long_name": "lateral tip displacement over the run"},
-        )
+        data_vars.update(self._event_variables())
+        data_vars.update(self._end_variables(phys, modes))
+        data_vars.update(self._solver_variables())
+        data_vars.update(self._tip_variables())
         ds = xr.Dataset(
             data_vars,
             coords={
@@ -646,7 +585,7 @@ class SimulationResult:
                 "xy": ["x", "y"],
             },
         )
-        drive = pb.drive
+        drive, stats = pb.drive, self.statistics
         ds.attrs.update(
             {
                 "title": "frictionstage simulation",
@@ -666,6 +605,92 @@ class SimulationResult:
             }
         )
         return ds
+
+    def _event_variables(self) -> dict[str, tuple]:
+        """The contact events' variables: their times [s], actuators (1-based) and kinds."""
+        ev_t, ev_j, ev_k = self.events
+        return {
+            "event_time": ("event", np.asarray(ev_t, dtype=float), {"units": "s"}),
+            "event_actuator": (
+                "event",
+                np.asarray(ev_j, dtype=np.int64) + 1,
+                {"long_name": f"actuator 1-{self.layout.n_actuators}", "units": "1"},
+            ),
+            "event_kind": (
+                "event",
+                np.asarray(ev_k, dtype=np.int8),
+                {
+                    "long_name": ", ".join(f"{int(k)} {k.description}" for k in EventKind),
+                    "units": "1",
+                    "flag_values": [int(k) for k in EventKind],
+                    "flag_meanings": " ".join(k.description.replace(" ", "_") for k in EventKind),
+                },
+            ),
+        }
+
+    def _end_variables(self, phys: Any, modes: dict) -> dict[str, tuple]:
+        """What the run ends with: the states (``phys``: the physical ones) and contact
+        states (``modes``: their flag attributes), the contact periods and peak forces per
+        actuator [N] and the direction of the displacement [deg]."""
+        return {
+            "final_state": (
+                "state",
+                self.final_state[phys],
+                {"long_name": "state at the end", "units": "see state_unit"},
+            ),
+            "final_contact": (
+                "actuator",
+                self.final_mode.astype(np.int8),
+                {"long_name": "contact state at the end", **modes},
+            ),
+            "contact_periods": (
+                "actuator",
+                self.contact_periods,
+                {"long_name": "contact periods per actuator", "units": "1"},
+            ),
+            "peak_contact_force_N": ("actuator", self.peak_contact_force, {"units": "N"}),
+            "direction_deg": (
+                (),
+                self.direction_deg,
+                {"units": "deg", "long_name": "direction of the stage's displacement (NaN: none)"},
+            ),
+        }
+
+    def _solver_variables(self) -> dict[str, tuple]:
+        """The energy balance's terms [J] and the solver's counts and times [s]."""
+        e = self.energy.as_dict()
+        stats = self.statistics
+        s = stats.as_dict()
+        return {
+            "energy": ("energy_term", [e[k] for k in ENERGY_TERMS], {"units": "J"}),
+            "solver_statistics": (
+                "statistic",
+                [int(s[k]) for k in STATS],
+                {"long_name": "solver counts", "units": "1"},
+            ),
+            "solver_wall_time_s": ((), stats.wall_time_s, {"units": "s"}),
+            "solver_setup_cpu_s": (
+                (),
+                stats.setup_cpu_s,
+                {"units": "s", "long_name": "CPU time loading or compiling the core"},
+            ),
+        }
+
+    def _tip_variables(self) -> dict[str, tuple]:
+        """The lateral tip positions at the end and their change over the run [m]."""
+        tips = self.tips()
+        return {
+            "tip_lateral_position_m": (
+                ("actuator", "xy"),
+                tips["lateral_position_m"],
+                {"units": "m", "long_name": "lateral tip position at the end"},
+            ),
+            "tip_lateral_change_m": (
+                ("actuator", "xy"),
+                tips["lateral_change_m"],
+                {"units": "m", "long_name": "lateral tip displacement over the run"},
+            ),
+        }
 
 
 def _summary_dict(

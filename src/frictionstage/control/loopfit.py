@@ -238,86 +238,162 @@ def fit_record(
     -------
     RecordFit
     """
-    from scipy.optimize import least_squares
-
     readings = np.asarray(readings, dtype=float)
     sigma = _sigma(sensor, readings)[1:]
-    frequency = 1.0 / period
-    count = [0]
-
-    def residual_of(problem: Problem) -> np.ndarray:
-        count[0] += 1
-        try:
-            poses = replay(problem, dirs, amps, period)
-        except Exception:  # a parameter set the model cannot run: far off
-            return np.full(sigma.size, 1e6)
-        return ((poses[1:] - readings[1:]) / sigma).ravel()
-
-    def chi2(r: np.ndarray) -> float:
-        return float(np.mean(r * r))
-
+    ranges = _fit_ranges(model, candidates, amplitude, 1.0 / period)
+    replays = _Replays(model, dirs, amps, readings, period, sigma, ranges)
     current = start if start is not None else model
-    r0 = residual_of(current)
-    base = chi2(r0)
+    r0 = replays.residual(current)
+    base = _chi2(r0)
+    prefer = tuple(f for f in prefer if f in ranges)
+    refined = _refined(replays, current, prefer) if prefer else None
+    singles = _single_fits(replays) if refined is None else {}
+    if refined is not None:
+        fields, score, sol = list(prefer), _chi2(refined.fun), refined
+        best = fields[0]
+        singles[best] = (score, refined)
+    elif not singles:
+        return RecordFit(
+            model, {}, base, base, _rms(r0, sigma), _rms(r0, sigma), {}, [], replays.evaluations
+        )
+    else:
+        best = min(singles, key=lambda f: singles[f][0])
+        fields = [best]
+        score, sol = singles[best]
+    fields, sol = _more_fields(replays, fields, score, sol, max_fields)
+    fitted = replays.with_logs(fields, sol.x)
+    changes = _changes(current, ranges, fields, sol)
+    fitted = model.with_values({f: c["to"] for f, c in changes.items()})
+    r1 = replays.residual(fitted)
+    alternatives = {f: singles[f][0] for f in singles}
+    single_best = singles[best][0]
+    equally_good = [
+        f for f, (c, _) in singles.items() if f != best and c <= 1.5 * max(single_best, 1.0)
+    ]
+    return RecordFit(
+        fitted,
+        changes,
+        base,
+        _chi2(r1),
+        _rms(r0, sigma),
+        _rms(r1, sigma),
+        alternatives,
+        equally_good,
+        replays.evaluations,
+    )
+
+
+def _chi2(r: np.ndarray) -> float:
+    """Mean square of a weighted residual (per reading, in units of the sensor's RMS error)."""
+    return float(np.mean(r * r))
+
+
+def _fit_ranges(
+    model: Problem, candidates: tuple[Candidate, ...], amplitude: float, frequency: float
+) -> dict[str, tuple[float, float, float]]:
+    """Field: its value in ``model`` and its bounds, for each candidate that can be fitted
+    (:func:`_bounds`; ``amplitude`` [V], ``frequency`` [Hz])."""
     ranges = {}
     for cand in candidates:
         b = _bounds(model, cand, amplitude, frequency)
         if b is not None:
             ranges[cand.field] = b
+    return ranges
 
-    def with_logs(fields: list[str], logs: np.ndarray) -> Problem:
-        return model.with_values({f: float(math.exp(x)) for f, x in zip(fields, logs, strict=True)})
 
-    def solve(fields: list[str], start: np.ndarray):
+class _Replays:
+    """The record's weighted residual under a model's replay, counted, and the least-squares
+    fit of some fields of ``model`` on a log scale within their ``ranges`` (field: value,
+    low, high)."""
+
+    def __init__(
+        self,
+        model: Problem,
+        dirs: np.ndarray,
+        amps: np.ndarray,
+        readings: np.ndarray,
+        period: float,
+        sigma: np.ndarray,
+        ranges: dict[str, tuple[float, float, float]],
+    ) -> None:
+        self.model = model
+        self.dirs, self.amps, self.readings = dirs, amps, readings
+        self.period = period
+        self.sigma = sigma
+        self.ranges = ranges
+        self.evaluations = 0
+
+    def residual(self, problem: Problem) -> np.ndarray:
+        """The readings' disagreement with ``problem``'s replay, in units of ``sigma``."""
+        self.evaluations += 1
+        try:
+            poses = replay(problem, self.dirs, self.amps, self.period)
+        except Exception:  # a parameter set the model cannot run: far off
+            return np.full(self.sigma.size, 1e6)
+        return ((poses[1:] - self.readings[1:]) / self.sigma).ravel()
+
+    def with_logs(self, fields: list[str], logs: np.ndarray) -> Problem:
+        """The model with ``fields`` set to the exponentials of ``logs``."""
+        return self.model.with_values(
+            {f: float(math.exp(x)) for f, x in zip(fields, logs, strict=True)}
+        )
+
+    def solve(self, fields: list[str], start: np.ndarray) -> Any:
+        """The least-squares fit of ``fields`` (their logarithms, from ``start``)."""
+        from scipy.optimize import least_squares
+
+        ranges = self.ranges
         lo = np.array([math.log(ranges[f][1]) for f in fields])
         hi = np.array([math.log(ranges[f][2]) for f in fields])
         x0 = np.clip(start, lo + 1e-9, hi - 1e-9)
 
         def fun(x: np.ndarray) -> np.ndarray:
-            return residual_of(with_logs(fields, x))
+            return self.residual(self.with_logs(fields, x))
 
         sol = least_squares(
             fun, x0, bounds=(lo, hi), method="trf", diff_step=1e-4, xtol=1e-6, max_nfev=40
         )
         return sol
 
+
+def _refined(replays: _Replays, current: Problem, prefer: tuple[str, ...]) -> Any:
+    """A re-fit: the fields fitted before, refined locally from ``current``'s values (a few
+    replays); None if that leaves the record unexplained."""
+    x0 = np.array([math.log(float(current.get(f))) for f in prefer])
+    refined = replays.solve(list(prefer), x0)
+    if _chi2(refined.fun) > CHI2_LIMIT:
+        return None
+    return refined
+
+
+def _single_fits(replays: _Replays) -> dict[str, tuple[float, Any]]:
+    """Field: the mean square residual and the fit of each candidate alone (the best start
+    on a coarse grid, then least squares)."""
     singles: dict[str, tuple[float, Any]] = {}
-    prefer = tuple(f for f in prefer if f in ranges)
-    refined = None
-    if prefer:
-        # a re-fit: the fields fitted before, refined locally (a few replays)
-        x0 = np.array([math.log(float(current.get(f))) for f in prefer])
-        refined = solve(list(prefer), x0)
-        if chi2(refined.fun) > CHI2_LIMIT:
-            refined = None
-    # each candidate alone: the best start on a coarse grid, then least squares
-    for field, (v0, lo, hi) in ranges.items() if refined is None else ():
+    for field, (v0, lo, hi) in replays.ranges.items():
         grid = np.linspace(math.log(lo), math.log(hi), 7)
         grid = np.append(grid, math.log(v0))
-        scores = [chi2(residual_of(with_logs([field], np.array([g])))) for g in grid]
+        scores = [_chi2(replays.residual(replays.with_logs([field], np.array([g])))) for g in grid]
         start = grid[int(np.argmin(scores))]
-        sol = solve([field], np.array([start]))
-        singles[field] = (chi2(sol.fun), sol)
-    if refined is not None:
-        fields, score, sol = list(prefer), chi2(refined.fun), refined
-        best = fields[0]
-        singles[best] = (score, refined)
-    elif not singles:
-        return RecordFit(model, {}, base, base, _rms(r0, sigma), _rms(r0, sigma), {}, [], count[0])
-    else:
-        best = min(singles, key=lambda f: singles[f][0])
-        fields = [best]
-        score, sol = singles[best]
-    # a second parameter, when the first leaves the record unexplained and it explains much
-    # more of it
+        sol = replays.solve([field], np.array([start]))
+        singles[field] = (_chi2(sol.fun), sol)
+    return singles
+
+
+def _more_fields(
+    replays: _Replays, fields: list[str], score: float, sol: Any, max_fields: int
+) -> tuple[list[str], Any]:
+    """The fields and fit after adding parameters (up to ``max_fields``), one at a time,
+    while the record stays unexplained and the next one explains much more of it."""
+    ranges = replays.ranges
     while len(fields) < max_fields and score > CHI2_LIMIT:
         trials = {}
         for field in ranges:
             if field in fields:
                 continue
             start = np.append(sol.x, math.log(ranges[field][0]))
-            s2 = solve([*fields, field], start)
-            trials[field] = (chi2(s2.fun), s2)
+            s2 = replays.solve([*fields, field], start)
+            trials[field] = (_chi2(s2.fun), s2)
         if not trials:
             break
         nxt = min(trials, key=lambda f: trials[f][0])
@@ -325,17 +401,28 @@ def fit_record(
             break
         fields.append(nxt)
         score, sol = trials[nxt]
-    fitted = with_logs(fields, sol.x)
-    # standard errors of the logarithms, from the Jacobian at the optimum
-    rel_sigma = [float("nan")] * len(fields)
+    return fields, sol
+
+
+def _log_sigmas(sol: Any, n_fields: int) -> list[float]:
+    """Standard errors of the fitted logarithms, from the Jacobian at the optimum and the
+    residual's own scale (NaN if they cannot be computed)."""
+    rel_sigma = [float("nan")] * n_fields
     try:
         J = np.asarray(sol.jac)
-        dof = max(1, len(sol.fun) - len(fields))
+        dof = max(1, len(sol.fun) - n_fields)
         s2 = float(np.sum(sol.fun**2)) / dof
         cov = np.linalg.pinv(J.T @ J) * max(s2, 1.0)
-        rel_sigma = [float(math.sqrt(max(cov[i, i], 0.0))) for i in range(len(fields))]
+        rel_sigma = [float(math.sqrt(max(cov[i, i], 0.0))) for i in range(n_fields)]
     except (ValueError, np.linalg.LinAlgError):
         pass
+    return rel_sigma
+
+
+def _changes(current: Problem, ranges: dict, fields: list[str], sol: Any) -> dict[str, dict]:
+    """:attr:`RecordFit.fields`: each fitted field from ``current``'s value to the fit's
+    (6 significant digits), with its bounds and standard error."""
+    rel_sigma = _log_sigmas(sol, len(fields))
     changes = {}
     for i, f in enumerate(fields):
         v0, lo, hi = ranges[f]
@@ -346,24 +433,7 @@ def fit_record(
             "high": hi,
             "relative_sigma": rel_sigma[i],
         }
-    fitted = model.with_values({f: c["to"] for f, c in changes.items()})
-    r1 = residual_of(fitted)
-    alternatives = {f: singles[f][0] for f in singles}
-    single_best = singles[best][0]
-    equally_good = [
-        f for f, (c, _) in singles.items() if f != best and c <= 1.5 * max(single_best, 1.0)
-    ]
-    return RecordFit(
-        fitted,
-        changes,
-        base,
-        chi2(r1),
-        _rms(r0, sigma),
-        _rms(r1, sigma),
-        alternatives,
-        equally_good,
-        count[0],
-    )
+    return changes
 
 
 def _rms(r: np.ndarray, sigma: np.ndarray) -> list[float]:

@@ -49,6 +49,17 @@ class _Records:
         self.contacts = np.zeros((rows, n_act), dtype=np.int64)
         self.phase = np.zeros(rows, dtype=np.int8)
 
+    def held(self, k: int, m: int, dirs: Any, amps: Any, phase: int, contacts: np.ndarray) -> None:
+        """Rows ``k .. k + m - 1``: one drive held for ``m`` cycles (directions [deg],
+        amplitudes [V], the controller's phase) and its ``contacts`` (contact periods per
+        actuator over the hold) spread evenly, the remainder in the first row."""
+        self.dirs[k : k + m] = dirs
+        self.amps[k : k + m] = amps
+        self.phase[k : k + m] = phase
+        per = contacts // m
+        self.contacts[k : k + m] = per
+        self.contacts[k] += contacts - per * m
+
     def finish(self, k: int, last_dirs: np.ndarray, end: tuple | None) -> None:
         """Row ``k``, after the last cycle: the drive off at the directions last given [deg],
         and ``end``, the true pose, the reading and the target there, unless the row holds
@@ -318,12 +329,7 @@ def _loop(stepper, controller, sensor, rng, rec, target, table, horizon, win, n_
     from frictionstage.stepping import Sampler
 
     wx, wy, wt = (float(v) for v in win)
-    chunk_poses: list[np.ndarray] = []
-    pose_slice = stepper.layout.pose_slice()
-
-    def on_chunk(t: np.ndarray, y: np.ndarray, mode: np.ndarray) -> None:
-        chunk_poses.append(y[:, pose_slice])
-
+    chunk_poses, on_chunk = _pose_collector(stepper)
     streak = 0  # cycles the true error has stayed inside the window
     k = 0
     stopped = False
@@ -344,19 +350,18 @@ def _loop(stepper, controller, sensor, rng, rec, target, table, horizon, win, n_
         if on_fault is not None and on_fault.due(k, False):
             replacement = on_fault(controller, k)
             if replacement is not None:
-                controller = replacement
-                shadow = _rebuilt(shadow, on_fault, controller, period, rec, k)
-                # a controller on a fitted model may look further ahead (one that coasts)
-                horizon = max(1, int(getattr(controller, "horizon", 2)))
+                controller, shadow, horizon = _switched(
+                    replacement, shadow, on_fault, period, rec, k
+                )
         rows = target if target is not None else table[k : k + horizon + 1]
         cmd: Command = controller.command(k, measured, rows)
         if getattr(controller, "fault", None) is not None and on_fault is not None:
             replacement = on_fault(controller, k, True) if on_fault.due(k, True) else None
             identifier, on_fault = on_fault, None  # one answer to a fault: the drive stays off
             if replacement is not None:
-                controller = replacement
-                shadow = _rebuilt(shadow, identifier, controller, period, rec, k)
-                horizon = max(1, int(getattr(controller, "horizon", 2)))
+                controller, shadow, horizon = _switched(
+                    replacement, shadow, identifier, period, rec, k
+                )
                 if target is None:
                     rows = table[k : k + horizon + 1]
                 cmd = controller.command(k, measured, rows)
@@ -386,13 +391,7 @@ def _loop(stepper, controller, sensor, rng, rec, target, table, horizon, win, n_
             stepper._ws.ls_i[LI_NEXT_SAMPLE] = 0
             stepper.advance_to(t0 + (k + m) * period, sampler=sampler)
             poses = np.concatenate(chunk_poses)[:m]
-            rec.dirs[k : k + m] = dirs
-            rec.amps[k : k + m] = amps
-            rec.phase[k : k + m] = cmd.phase
-            total = stepper.contact_starts - before
-            per = total // m
-            rec.contacts[k : k + m] = per
-            rec.contacts[k] += total - per * m
+            rec.held(k, m, dirs, amps, cmd.phase, stepper.contact_starts - before)
             # the poses at the starts of cycles k+1 .. k+m-1, then the last one's end
             inner = poses[: m - 1]
             if len(inner):
@@ -420,6 +419,33 @@ def _loop(stepper, controller, sensor, rng, rec, target, table, horizon, win, n_
         if progress is not None:
             progress(k, n_cycles)
     return k, pose, measured, stopped, last_dirs, controller
+
+
+def _pose_collector(stepper: Any) -> tuple[list[np.ndarray], Callable[..., None]]:
+    """A list and an ``on_chunk(t, y, mode)`` for a
+    :class:`~frictionstage.stepping.Sampler` that appends each chunk's poses to it."""
+    chunk_poses: list[np.ndarray] = []
+    pose_slice = stepper.layout.pose_slice()
+
+    def on_chunk(t: np.ndarray, y: np.ndarray, mode: np.ndarray) -> None:
+        chunk_poses.append(y[:, pose_slice])
+
+    return chunk_poses, on_chunk
+
+
+def _switched(
+    controller: Controller,
+    shadow: _Shadow | None,
+    identifier: LoopIdentifier,
+    period: float,
+    rec: _Records,
+    k: int,
+) -> tuple[Controller, _Shadow | None, int]:
+    """The controller a fit at cycle ``k`` gave, the shadow for it (:func:`_rebuilt`) and
+    its horizon [cycles]."""
+    shadow = _rebuilt(shadow, identifier, controller, period, rec, k)
+    # a controller on a fitted model may look further ahead (one that coasts)
+    return controller, shadow, max(1, int(getattr(controller, "horizon", 2)))
 
 
 def _rebuilt(shadow, identifier, controller, period: float, rec: _Records, k: int):

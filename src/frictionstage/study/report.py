@@ -581,6 +581,81 @@ def _ordered(axis: _Axis) -> list[str]:
 
 
 # ---------------------------------------------------------------------------- the page
+def _physics(
+    rep: _Report, ds: Any, outputs_info: dict[str, dict]
+) -> tuple[list[_Output], list[_Output], list[_Output]]:
+    """The physics outputs in the store ``ds`` (then the derived ones of ``outputs_info``)
+    that vary, those that are constant, and the varying ones the scatter matrix shows."""
+    known = {*PHYSICS_OUTPUTS, *DIAGNOSTIC_OUTPUTS, "vx_m_s", "vy_m_s", "omega_rad_s"}
+    known |= {"status", "error"}
+    derived = [name for name in outputs_info if name in ds and name not in known]
+    physics = [rep.output(name, title) for name, title in PHYSICS_OUTPUTS.items() if name in ds]
+    physics += [rep.output(name, name) for name in derived]
+    varying = [o for o in physics if o.constant is None]
+    constant = [o for o in physics if o.constant is not None]
+    # the matrix shows distinct quantities (speed, step and displacement are one here)
+    distinct = [o for o in varying if o.name in MATRIX_OUTPUTS or o.name in derived]
+    return varying, constant, distinct
+
+
+def _output_section(
+    rep: _Report, out: _Output, heat: tuple[_Axis, _Axis, list[_Axis]] | None
+) -> str:
+    """The section of a varying output: its heat maps (``heat``: their axes, or None) and
+    a chart against each axis."""
+    charts = rep.heatmaps(out, *heat) if heat is not None else ""
+    charts += "".join(
+        f'<figure data-axis="{_e(a.name)}">{rep.chart(out, a)}<figcaption>'
+        f"{_e(out.title)} against <b>{_e(a.name)}</b></figcaption></figure>"
+        for a in rep.axes
+        if len(set(a.text.tolist())) > 1  # an axis of one value has nothing to show
+    )
+    return (
+        f'<section class="output" data-output="{_e(out.name)}"><h3>{_e(out.title)}'
+        f'<span class="units">[{_e(out.unit.label)}]</span> <code>{_e(out.name)}</code>'
+        f'</h3><p class="note">{_e(out.long_name)} &middot; {_stats(out)}</p>'
+        f'<div class="charts">{charts}</div></section>'
+    )
+
+
+def _matrix_section(rep: _Report, distinct: list[_Output]) -> str:
+    """A sampled study's scatter matrix of the axes and the ``distinct`` outputs (if it
+    has one), then the sensitivities."""
+    matrix = ""
+    svg = rep.scatter_matrix(distinct)
+    if svg:
+        matrix = (
+            "<h3>Scatter matrix</h3><p class='note'>The numeric axes and the varying "
+            "outputs, each against each (diagonal: the distribution; above it: Pearson's "
+            "r; red crosses: failed cases where the design put them).</p>"
+            f'<div class="wide">{svg}</div>'
+        )
+    return matrix + _sensitivities(rep, distinct)
+
+
+def _counts(n: int, all_status: np.ndarray) -> dict[str, int]:
+    """The cases in all, finished, failed and pending."""
+    return {
+        "total": n,
+        "ok": int(np.count_nonzero(all_status == CaseStatus.OK)),
+        "failed": int(np.count_nonzero(all_status > 0)),
+        "pending": int(np.count_nonzero(all_status == CaseStatus.PENDING)),
+    }
+
+
+def _subset_note(plotted: int, n: int, hover: bool) -> str:
+    """The notes that only ``plotted`` of the ``n`` cases are plotted, and that the points
+    carry no hover text (empty if neither)."""
+    note = (
+        f"<p class='note'>Plotted: {plotted} of the {n} cases, evenly spread.</p>"
+        if plotted < n
+        else ""
+    )
+    if not hover:
+        note += f"<p class='note'>More than {MAX_HOVER} cases: the points carry no hover text.</p>"
+    return note
+
+
 def render_report(store: str | Path) -> str:
     """The report of the store at ``store``, as HTML text."""
     import xarray as xr
@@ -597,65 +672,16 @@ def render_report(store: str | Path) -> str:
     sub = (ds.isel(case=idx) if len(idx) < n else ds).load()
     rep = _Report(sub, idx, axes, sampling)
     all_status = np.asarray(ds["status"].values, dtype=int)
-
-    outputs_info: dict[str, dict] = info.get("outputs", {})
-    known = {*PHYSICS_OUTPUTS, *DIAGNOSTIC_OUTPUTS, "vx_m_s", "vy_m_s", "omega_rad_s"}
-    known |= {"status", "error"}
-    derived = [name for name in outputs_info if name in ds and name not in known]
-    physics = [rep.output(name, title) for name, title in PHYSICS_OUTPUTS.items() if name in ds]
-    physics += [rep.output(name, name) for name in derived]
-    varying = [o for o in physics if o.constant is None]
-    constant = [o for o in physics if o.constant is not None]
-    # the matrix shows distinct quantities (speed, step and displacement are one here)
-    distinct = [o for o in varying if o.name in MATRIX_OUTPUTS or o.name in derived]
-
+    varying, constant, distinct = _physics(rep, ds, info.get("outputs", {}))
     heat = rep.heat_axes() if len(idx) == n else None
-    sections = []
-    for out in varying:
-        charts = rep.heatmaps(out, *heat) if heat is not None else ""
-        charts += "".join(
-            f'<figure data-axis="{_e(a.name)}">{rep.chart(out, a)}<figcaption>'
-            f"{_e(out.title)} against <b>{_e(a.name)}</b></figcaption></figure>"
-            for a in rep.axes
-            if len(set(a.text.tolist())) > 1  # an axis of one value has nothing to show
-        )
-        parts = [f'<div class="charts">{charts}</div>']
-        sections.append(
-            f'<section class="output" data-output="{_e(out.name)}"><h3>{_e(out.title)}'
-            f'<span class="units">[{_e(out.unit.label)}]</span> <code>{_e(out.name)}</code>'
-            f'</h3><p class="note">{_e(out.long_name)} &middot; {_stats(out)}</p>'
-            f"{''.join(parts)}</section>"
-        )
-    matrix = ""
-    if not rep.grid:
-        svg = rep.scatter_matrix(distinct)
-        if svg:
-            matrix = (
-                "<h3>Scatter matrix</h3><p class='note'>The numeric axes and the varying "
-                "outputs, each against each (diagonal: the distribution; above it: Pearson's "
-                "r; red crosses: failed cases where the design put them).</p>"
-                f'<div class="wide">{svg}</div>'
-            )
-        matrix += _sensitivities(rep, distinct)
-    counts = {
-        "total": n,
-        "ok": int(np.count_nonzero(all_status == CaseStatus.OK)),
-        "failed": int(np.count_nonzero(all_status > 0)),
-        "pending": int(np.count_nonzero(all_status == CaseStatus.PENDING)),
-    }
+    sections = [_output_section(rep, out, heat) for out in varying]
+    matrix = "" if rep.grid else _matrix_section(rep, distinct)
+    counts = _counts(n, all_status)
     title = info.get("title") or ds.attrs.get("title") or "frictionstage study"
     study_text = ""
     if (store / STUDY_FILE).is_file():
         study_text = (store / STUDY_FILE).read_text(encoding="utf-8")
-    subset_note = (
-        f"<p class='note'>Plotted: {len(idx)} of the {n} cases, evenly spread.</p>"
-        if len(idx) < n
-        else ""
-    )
-    if not rep.hover:
-        subset_note += (
-            f"<p class='note'>More than {MAX_HOVER} cases: the points carry no hover text.</p>"
-        )
+    subset_note = _subset_note(len(idx), n, rep.hover)
     options = "".join(f'<option value="{_e(o.name)}">{_e(o.title)}</option>' for o in varying)
     axis_list = ", ".join(f"<code>{_e(a.label)}</code>" for a in rep.axes) or "(none)"
     failed_note = ""
