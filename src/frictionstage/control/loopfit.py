@@ -261,7 +261,6 @@ def fit_record(
         fields = [best]
         score, sol = singles[best]
     fields, sol = _more_fields(replays, fields, score, sol, max_fields)
-    fitted = replays.with_logs(fields, sol.x)
     changes = _changes(current, ranges, fields, sol)
     fitted = model.with_values({f: c["to"] for f, c in changes.items()})
     r1 = replays.residual(fitted)
