@@ -91,6 +91,8 @@ def _functions() -> list[str]:
     out = [
         "",
         "",
+        "# Long on purpose, as stage_input_full: one written-out branch per stage, each one pass",
+        "# over the states with the stage's coefficients as literals (the module docstring).",
         "def stage_input_fast(s, y, K, h, tmp, offsets):  # pragma: no cover - compiled",
         f'{i}"""tmp = y + h sum_m A[s, m] K[m] for the states the thesis right-hand side reads',
         f"{i}(``offsets = (i_z, i_x)``: velocities, contact and element forces below ``i_z``, the",

@@ -11,6 +11,8 @@ from __future__ import annotations
 __all__ = ["stage_input_fast", "stage_input_full", "new_solution", "dense_rows"]
 
 
+# Long on purpose, as stage_input_full: one written-out branch per stage, each one pass
+# over the states with the stage's coefficients as literals (the module docstring).
 def stage_input_fast(s, y, K, h, tmp, offsets):  # pragma: no cover - compiled
     """tmp = y + h sum_m A[s, m] K[m] for the states the thesis right-hand side reads
     (``offsets = (i_z, i_x)``: velocities, contact and element forces below ``i_z``, the
