@@ -22,11 +22,7 @@ import numpy as np
 from numba import njit
 
 from frictionstage.engine import dop853 as d
-from frictionstage.engine.dop853sums import (
-    dense_rows,
-    new_solution,
-    stage_input_fast,
-)
+from frictionstage.engine.dop853sums import dense_rows, new_solution, stage_sum
 
 _A, _B, _C, _D, _E3, _E5 = d._A, d._B, d._C, d._D, d._E3, d._E5
 _NS, _NEXT, _IPOW = d._NS, d._NEXT, d._IPOW
@@ -113,7 +109,7 @@ def table_steps(y, K, h, tmp, ynew, e5, e3, F, offsets, reps):
                 F[3 + r, k] = h * acc
 
 
-_stage = njit(fastmath=_FAST)(stage_input_fast)
+_stage = njit(fastmath=_FAST)(stage_sum)
 _solution = njit(new_solution)
 _dense = njit(dense_rows)
 

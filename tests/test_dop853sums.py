@@ -12,7 +12,7 @@ N = 42  # the thesis model's states
 
 def test_the_module_is_what_the_generator_writes():
     assert dop853gen.TARGET.read_text() == dop853gen.generate(), (
-        "engine/dop853sums.py is stale: run python -m frictionstage.engine.dop853gen"
+        "engine/dop853sums.py is stale: run python src/frictionstage/engine/dop853gen.py"
     )
 
 
@@ -36,12 +36,12 @@ def _step(fun, t, y, h):
     F = np.zeros((dop853._IPOW, N))
     K[0] = fun(t, y)
     for s in range(1, dop853._NS):
-        dop853sums.stage_input_full(s, y, K, h, tmp)
+        dop853sums.stage_sum(s, y, K, h, tmp, (N, N - 2))
         K[s] = fun(t + dop853._C[s] * h, tmp)
     dop853sums.new_solution(y, K, h, ynew, e5, e3)
     K[dop853._NS] = fun(t + h, ynew)
     for s in range(dop853._NS + 1, dop853._NEXT):
-        dop853sums.stage_input_full(s, y, K, h, tmp)
+        dop853sums.stage_sum(s, y, K, h, tmp, (N, N - 2))
         K[s] = fun(t + dop853._C[s] * h, tmp)
     dop853sums.dense_rows(y, K, h, ynew, F)
     return K, ynew, e5, e3, F
@@ -77,8 +77,8 @@ def test_the_fast_stage_input_is_the_full_one_on_the_states_it_writes(stage):
     rng = np.random.default_rng(stage)
     y, K = rng.normal(size=N), rng.normal(size=(16, N))
     full, fast = np.zeros(N), np.full(N, 7.0)
-    dop853sums.stage_input_full(stage, y, K, 1e-5, full)
-    dop853sums.stage_input_fast(stage, y, K, 1e-5, fast, (lay.z, lay.x))
+    dop853sums.stage_sum(stage, y, K, 1e-5, full, (N, N - 2))  # every state
+    dop853sums.stage_sum(stage, y, K, 1e-5, fast, (lay.z, lay.x))  # the thesis model's
     written = [*range(lay.z), lay.x, lay.y]
     np.testing.assert_array_equal(fast[written], full[written])
     others = np.setdiff1d(np.arange(N), written)

@@ -122,7 +122,7 @@ TEMPLATE_MODULES = {
         "cone_kernel",
         "slip_kernel",
     ),
-    dop853sums: ("stage_input_fast", "stage_input_full", "new_solution", "dense_rows"),
+    dop853sums: ("stage_sum", "new_solution", "dense_rows"),
     dop853: (
         "dense_eval",
         "dense_scalar",
@@ -191,8 +191,7 @@ UNIVERSAL = (
     "_crosses",
     "_crossing",
     "first_root",
-    "stage_input_fast",
-    "stage_input_full",
+    "stage_sum",
     "new_solution",
     "dense_rows",
     "error_norm",
@@ -292,8 +291,7 @@ class _ShapeBound:
 _FAST = {"reassoc", "contract", "arcp", "nsz"}
 #: fastmath flags of the arithmetic kernels.
 FASTMATH = {
-    "stage_input_fast": _FAST,
-    "stage_input_full": _FAST,
+    "stage_sum": _FAST,
     # not reassoc: with reassoc and contract together, the error norm's reduction compiled
     # in a process and the same function loaded from numba's cache by the next one round
     # differently (the 3 ms thesis run moved in the 14th digit), so a run and its rerun from

@@ -21,12 +21,7 @@ import math
 
 import numpy as np
 
-from frictionstage.engine.dop853sums import (
-    dense_rows,
-    new_solution,
-    stage_input_fast,
-    stage_input_full,
-)
+from frictionstage.engine.dop853sums import dense_rows, new_solution, stage_sum
 from frictionstage.engine.kernels import rhs_call
 from frictionstage.engine.layout import SS_DENSE, SS_RHS
 
@@ -219,9 +214,10 @@ def stage_input(s, y, K, h, tmp, sh):  # pragma: no cover - compiled
     """The stage inputs of the shape's right-hand side (``sh``: the loop's
     :data:`~frictionstage.engine.kernels.Shape`)."""
     if sh.fast:
-        stage_input_fast(s, y, K, h, tmp, (sh.i_z, sh.i_x))
-    else:
-        stage_input_full(s, y, K, h, tmp)
+        stage_sum(s, y, K, h, tmp, (sh.i_z, sh.i_x))
+    else:  # every state (the last two are written twice, alike)
+        n = y.shape[0]
+        stage_sum(s, y, K, h, tmp, (n, n - 2))
 
 
 def error_norm(h, y, rk, atol, rtol, counts):  # pragma: no cover - compiled

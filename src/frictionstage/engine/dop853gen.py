@@ -8,7 +8,7 @@ and each stage's sum one expression, it is one pass over the states per stage
 (``benchmarks/bench_rk.py`` times both).  The sums keep the tableau's order (``y + h a0 K0 +
 h a3 K3 + ...``, left to right).
 
-Run ``python -m frictionstage.engine.dop853gen`` to write the module again; the test suite
+Run ``python src/frictionstage/engine/dop853gen.py`` to write the module again; the test suite
 checks that the file in the tree is what this module writes, and that the step made of it
 is SciPy's.
 """
@@ -18,7 +18,19 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
-from frictionstage.engine.dop853 import _A, _B, _D, _E3, _E5, _IPOW, _NEXT, _NS
+import numpy as np
+from scipy.integrate._ivp import dop853_coefficients as _dop
+
+# SciPy's DOP853 tableau, as frictionstage.engine.dop853 takes it (this module imports
+# nothing of the package, so that it runs while the generated module is missing or stale)
+_A = np.asarray(_dop.A, dtype=np.float64)
+_B = np.asarray(_dop.B, dtype=np.float64)
+_E3 = np.asarray(_dop.E3, dtype=np.float64)
+_E5 = np.asarray(_dop.E5, dtype=np.float64)
+_D = np.asarray(_dop.D, dtype=np.float64)
+_NS = _dop.N_STAGES
+_NEXT = _dop.N_STAGES_EXTENDED
+_IPOW = _dop.INTERPOLATOR_POWER
 
 __all__ = ["generate", "TARGET"]
 
@@ -46,8 +58,8 @@ def _sum(head: str, terms: list[str], indent: str) -> list[str]:
     return lines
 
 
-def _stage_branches(fast: bool) -> list[str]:
-    """The body of ``stage_input_fast`` or ``stage_input_full``: one branch per stage."""
+def _stage_branches() -> list[str]:
+    """The body of ``stage_sum``: one branch per stage."""
     i = "    "
     out = []
     stages = [*range(1, _NS), *range(_NS + 1, _NEXT)]
@@ -57,28 +69,24 @@ def _stage_branches(fast: bool) -> list[str]:
         for m in cols:
             out.append(f"{i}    a{m} = h * {_num(_A[s, m])}")
         terms = ["y[k]", *(f"a{m} * K[{m}, k]" for m in cols)]
-        if fast:
-            out.append(f"{i}    for k in range(iz):")
-            out += _sum("tmp[k] = ", terms, i + "        ")
-            out.append(f"{i}    for k in (ix, ix + 1):")
-            out += _sum("tmp[k] = ", terms, i + "        ")
-        else:
-            out.append(f"{i}    for k in range(y.shape[0]):")
-            out += _sum("tmp[k] = ", terms, i + "        ")
+        out.append(f"{i}    for k in range(below):")
+        out += _sum("tmp[k] = ", terms, i + "        ")
+        out.append(f"{i}    for k in (pair, pair + 1):")
+        out += _sum("tmp[k] = ", terms, i + "        ")
     return out
 
 
 _HEADER = '''"""DOP853's sums, written out (generated: do not edit).
 
 Written by :mod:`frictionstage.engine.dop853gen` from SciPy's DOP853 tableau (Hairer,
-Norsett, Wanner); ``python -m frictionstage.engine.dop853gen`` writes this module again.
+Norsett, Wanner); ``python src/frictionstage/engine/dop853gen.py`` writes it again.
 Templates for numba, compiled with the loop (:mod:`frictionstage.engine.core`) and called
 by the step in :mod:`frictionstage.engine.dop853`.
 """
 
 from __future__ import annotations
 
-__all__ = ["stage_input_fast", "stage_input_full", "new_solution", "dense_rows"]
+__all__ = ["stage_sum", "new_solution", "dense_rows"]
 '''
 
 
@@ -91,20 +99,16 @@ def _functions() -> list[str]:
     out = [
         "",
         "",
-        "# Long on purpose, as stage_input_full: one written-out branch per stage, each one pass",
-        "# over the states with the stage's coefficients as literals (the module docstring).",
-        "def stage_input_fast(s, y, K, h, tmp, offsets):  # pragma: no cover - compiled",
-        f'{i}"""tmp = y + h sum_m A[s, m] K[m] for the states the thesis right-hand side reads',
-        f"{i}(``offsets = (i_z, i_x)``: velocities, contact and element forces below ``i_z``, the",
-        f"{i}stage position x, y at ``i_x``; not the elongations, the angle or the quadratures,",
-        f'{i}whose entries of ``tmp`` are left as they are)."""',
-        f"{i}iz, ix = offsets",
-        *_stage_branches(True),
-        "",
-        "",
-        "def stage_input_full(s, y, K, h, tmp):  # pragma: no cover - compiled",
-        f'{i}"""tmp = y + h sum_m A[s, m] K[m] over all states (the general model reads all)."""',
-        *_stage_branches(False),
+        "# Long on purpose: one written-out branch per stage, each one pass over the states with",
+        "# the stage's coefficients as literals (the module docstring).",
+        "def stage_sum(s, y, K, h, tmp, offsets):  # pragma: no cover - compiled",
+        f'{i}"""The input of stage ``s``, ``tmp = y + h sum_m A[s, m] K[m]``, for the states',
+        f"{i}below ``offsets[0]`` and the two from ``offsets[1]``; the others' entries of ``tmp``",
+        f"{i}are left as they are.  The thesis model's right-hand side reads the velocities,",
+        f"{i}contact and element forces below ``i_z`` and the stage position x, y at ``i_x``:",
+        f'{i}``(i_z, i_x)``; every state is ``(n, n - 2)``."""',
+        f"{i}below, pair = offsets",
+        *_stage_branches(),
         "",
         "",
         "def new_solution(y, K, h, ynew, e5, e3):  # pragma: no cover - compiled",

@@ -156,7 +156,7 @@ def rhs_fast(t, y, mode, P, FP, DP, out, rw):  # pragma: no cover - compiled
     For the thesis's kinematics, linear tripod and ``Fcz`` states, with a memoryless
     friction law (``LAW_FORCE``) and any drive (``DRIVE``); ``mode[j]`` is non-zero while
     actuator ``j`` is in contact.  Reads only the states below ``I_Z`` and the stage
-    position (see :func:`frictionstage.engine.dop853sums.stage_input_fast`).  ``rw`` (the general
+    position (see :func:`frictionstage.engine.dop853sums.stage_sum`).  ``rw`` (the general
     model's workspace) is not used.
     """
     ms = P[P_MS]
