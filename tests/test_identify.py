@@ -153,6 +153,11 @@ def test_a_direction_the_data_barely_see_is_reported_without_overflow():
     assert mu.identifiable and not kz.identifiable
     assert "a factor over 1e300" in kz.note
     assert any("a factor over 1e300" in c.text for c in combos)
+    # with every error accepted, the interval of a factor beyond a float is (0, inf)
+    estimates, *_ = _analyse(
+        jac, u, free, np.full(2, -50.0), np.full(2, 50.0), 3.0, 3, 1e-9, math.inf, {}
+    )
+    assert estimates[0].identifiable and estimates[0].interval == (0.0, math.inf)
 
 
 def test_validation_predicts_a_held_back_experiment_and_catches_a_different_stage():

@@ -232,6 +232,10 @@ def test_batch_runs_compute_the_plugin_output_in_their_workers(plugin):
     # not import the file, so its output is left out rather than failing every run)
     other = simulate_batch([base, base], 1e-3, processes=2)
     assert set(other.error.values) == {""} and "peak_speed_m_s" not in other
+    # and in one batch with a problem that names it: computed for that one, NaN for the other
+    mixed = simulate_batch([base, named], 1e-3, processes=2)
+    assert set(mixed.error.values) == {""}
+    assert np.isnan(mixed["peak_speed_m_s"][0]) and mixed["peak_speed_m_s"][1] > 0
 
 
 @pytest.mark.slow  # compiles the plugin law's and drive's cores

@@ -228,3 +228,31 @@ def test_dask_backend_gives_the_serial_numbers(thesis):
     assert "dask" in on_dask.attrs["scheduler"]
     for name in (*FINAL, "contact_periods", "solver_steps", "error"):
         np.testing.assert_array_equal(serial[name].values, on_dask[name].values, err_msg=name)
+
+
+def test_an_output_a_worker_cannot_load_is_left_out_with_a_warning_not_a_crash(thesis):
+    """A registered output defined inside a function cannot reach a worker process: the
+    pooled batch runs without it and says so; in this process it is computed."""
+    from frictionstage.study import results
+
+    def local_output(case):
+        return 1.5
+
+    results.register_output("local_output_for_the_test", units="1")(local_output)
+    try:
+        problem = as_problem(thesis, EllipticalDrive((60, 60, 60)))
+        with pytest.warns(UserWarning, match="local_output_for_the_test"):
+            pooled = simulate_batch([problem, problem], 1e-3, processes=2)
+        assert set(pooled.error.values) == {""}
+        assert "local_output_for_the_test" not in pooled
+        serial = simulate_batch([problem], 1e-3, processes=1)
+        assert float(serial["local_output_for_the_test"][0]) == 1.5
+    finally:
+        results.DERIVED.pop("local_output_for_the_test", None)
+
+
+def test_a_bad_dask_address_is_named(thesis):
+    drive = EllipticalDrive((60, 60, 60))
+    for bad in ("", "local", "-x"):
+        with pytest.raises(ParameterError, match="address"):
+            simulate_batch([(thesis, drive)], 1e-3, backend="dask", address=bad)

@@ -33,6 +33,7 @@ from __future__ import annotations
 import itertools
 import math
 import os
+import pickle
 import time
 import warnings
 from collections.abc import Iterable, Mapping, Sequence
@@ -281,51 +282,73 @@ def run_summary(problem: Problem, duration: float) -> dict[str, Any]:
     }
 
 
-def _scheduler(backend: str, processes: int | None, address: str | None) -> tuple[str, int | None]:
+def _scheduler(backend: str, processes: int | None, address: str | None, n_cases: int):
     """The study scheduler of a backend and its worker count (None: the cluster's own)."""
     if backend == "dask":
         if address is not None:
             return address, None
         return "dask-local", processes or os.cpu_count() or 1
-    n = processes if processes is not None else (os.cpu_count() or 1)
+    n = min(processes if processes is not None else (os.cpu_count() or 1), n_cases)
     return ("inline", 1) if n <= 1 else ("local", n)
 
 
-def _portable_outputs(problems: list[Problem], outputs: Iterable[Any]) -> tuple[Any, ...]:
-    """The registered outputs a worker can compute: all but those of plugin files that no
-    case's problem names (a worker imports a problem's plugins before its outputs, and a
-    file is imported by nothing else)."""
+def _loadable(outputs: Iterable[Any]) -> tuple[Any, ...]:
+    """The registered outputs a worker process can load (their functions are pickled by
+    name): not one defined in ``__main__`` or inside a function, nor one that does not
+    pickle; each left out is said in a warning."""
+    out = []
+    for d in outputs:
+        fn = d.function
+        module = getattr(fn, "__module__", None)
+        where = f"{module}.{getattr(fn, '__qualname__', fn)!s}"
+        if module == "__main__" or "<locals>" in getattr(fn, "__qualname__", ""):
+            reason = f"its function {where} is not importable by a worker"
+        else:
+            try:
+                pickle.dumps(d)
+            except Exception as exc:  # noqa: BLE001 - any reason it cannot travel
+                reason = f"it does not pickle ({type(exc).__name__}: {exc})"
+            else:
+                out.append(d)
+                continue
+        warnings.warn(
+            f"registered output {d.name!r} is left out of this batch: {reason}; define it "
+            "in a module (a plugin the problems name), or run with processes=1",
+            UserWarning,
+            stacklevel=3,
+        )
+    return tuple(out)
+
+
+def _case_outputs(problem: Problem, outputs: tuple[Any, ...]) -> tuple[Any, ...]:
+    """The registered outputs a worker computes for ``problem``: all but those of plugin
+    files that the problem does not name (a worker imports a problem's plugins before its
+    outputs, and a file is imported by nothing else)."""
     from frictionstage.plugins import _is_path, loaded
 
     plugins = loaded()
-    named = {plugins.get(spec) for p in problems for spec in p.plugins}
-    files = {module for spec, module in plugins.items() if _is_path(spec)}
-    return tuple(d for d in outputs if getattr(d.function, "__module__", None) not in files - named)
+    named = {plugins.get(spec) for spec in problem.plugins}
+    files = {module for spec, module in plugins.items() if _is_path(spec)} - named
+    return tuple(d for d in outputs if getattr(d.function, "__module__", None) not in files)
 
 
 def _run_cases(
     problems: list[Problem],
     duration: float,
-    derived: tuple[Any, ...],
-    backend: str,
-    processes: int | None,
-    address: str | None,
+    derived: list[tuple[Any, ...]],
+    scheduler: str,
+    workers: int | None,
 ) -> tuple[list[dict[str, Any]], str, int]:
-    """Every problem's study outputs (or its failure), in order, with the scheduler's
-    description and the workers used."""
+    """Every problem's study outputs (``derived``: each case's registered outputs) or its
+    failure, in order, with the scheduler's description and the workers used."""
     from frictionstage.study.batch import OK, Batch
     from frictionstage.study.results import CaseStatus, run_case
 
-    name, workers = _scheduler(backend, processes, address)
-    if workers is not None and name == "local":
-        workers = min(workers, len(problems))
-        if workers <= 1:
-            name = "inline"
     calls = [
-        (run_case, {"base": p, "changes": {}, "duration": duration, "derived": derived})
-        for p in problems
+        (run_case, {"base": p, "changes": {}, "duration": duration, "derived": d})
+        for p, d in zip(problems, derived, strict=True)
     ]
-    with Batch(name, workers) as batch:
+    with Batch(scheduler, workers) as batch:
         done = batch.run(calls)
         described = batch.describe()
         used = batch.n_workers()
@@ -524,6 +547,15 @@ def simulate_batch(
         raise ParameterError(f"backend: must be one of {', '.join(BACKENDS)}, got {backend!r}")
     if address is not None and backend != "dask":
         raise ParameterError("address: only used with backend='dask'")
+    if address is not None and (
+        not isinstance(address, str)
+        or address.strip() in ("", "local", "inline", "dask-local")
+        or address.startswith("-")
+    ):
+        raise ParameterError(
+            f"address: expected a dask scheduler's address (tcp://HOST:PORT or HOST:PORT), "
+            f"got {address!r}"
+        )
     if backend == "dask":
         try:
             import dask.distributed  # noqa: F401
@@ -535,16 +567,23 @@ def simulate_batch(
     from frictionstage.study.results import registered_outputs
 
     problems = [c.problem for c in case_list]
-    derived = _portable_outputs(problems, registered_outputs().values())
+    scheduler, n_workers = _scheduler(backend, processes, address, len(problems))
+    derived = tuple(registered_outputs().values())
+    if scheduler == "inline":  # this process: every output it has
+        per_case = [derived] * len(problems)
+    else:
+        derived = _loadable(derived)
+        per_case = [_case_outputs(p, derived) for p in problems]
     wall0 = time.perf_counter()
-    rows, described, workers = _run_cases(problems, duration, derived, backend, processes, address)
+    rows, described, workers = _run_cases(problems, duration, per_case, scheduler, n_workers)
     wall = time.perf_counter() - wall0
     if axes is not None:
         values = {name: [c.values[name] for c in case_list] for name in axes}
     else:
         values = _inferred_values(case_list)
     n_act = max(c.problem.n_actuators for c in case_list)
-    ds = _build_dataset(rows, values, n_act, derived)
+    computed = {d.name: d for outputs in per_case for d in outputs}  # in registry order
+    ds = _build_dataset(rows, values, n_act, tuple(computed.values()))
     ds.attrs.update(
         {
             "title": "frictionstage batch",

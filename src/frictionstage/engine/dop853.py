@@ -6,7 +6,7 @@ module of the engine's loop).  :func:`dop853_step` takes one step and returns it
 ``err / (atol + rtol |y|)``; the energy quadratures ride along without error control),
 :func:`dense_coefficients` the coefficients of the accepted step's 7th-order dense output
 (:func:`dense_eval`, :func:`dense_scalar`).  Their sums over the stages are written out
-in :mod:`frictionstage.engine.dop853sums` (generated from the tableau here by
+in :mod:`frictionstage.engine.dop853sums` (generated from SciPy's tableau, the one here, by
 :mod:`frictionstage.engine.dop853gen`).  :func:`first_root` finds the first crossing of
 a scalar combination of the states on the dense output, :func:`hermite_extremum` an interior
 extremum of a cubic Hermite estimate (a grazing contact's test before the dense output).

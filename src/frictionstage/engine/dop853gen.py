@@ -5,8 +5,9 @@ and the dense output's coefficients) written as loops over the Butcher tableau c
 under numba, to code that reads the tableau and its sparsity pattern at run time and makes
 one pass over the states per non-zero coefficient.  Written out, every coefficient a literal
 and each stage's sum one expression, it is one pass over the states per stage
-(``benchmarks/bench_rk.py`` times both).  The sums keep the tableau's order (``y + h a0 K0 +
-h a3 K3 + ...``, left to right).
+(``benchmarks/bench_rk.py`` times both).  The sums are written in the tableau's order (``y +
+h a0 K0 + h a3 K3 + ...``); the stage inputs are compiled with reassociation allowed, as the
+loops they replace were, so their rounding may differ from that order's.
 
 Run ``python src/frictionstage/engine/dop853gen.py`` to write the module again; the test suite
 checks that the file in the tree is what this module writes, and that the step made of it

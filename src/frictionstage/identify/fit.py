@@ -201,8 +201,9 @@ def _nearest_the_start(
         return u, jac, chi2
     r = model.residuals(moved)
     chi2_moved = float(r @ r) if np.all(np.isfinite(r)) else math.inf
-    # no worse than statistically nothing: a chi2 change far below one
-    if chi2_moved > chi2 + 1e-6 * max(chi2, 1.0):
+    # no worse than statistically nothing: a chi2 change far below one (and far above the
+    # rounding of chi2 itself)
+    if chi2_moved > chi2 + 1e-3:
         return u, jac, chi2
     return moved, model.jacobian(moved), chi2_moved
 

@@ -203,7 +203,10 @@ def _estimates(
         su = float(std_u[k])
         if fp.scale == "log":
             stderr = value * su
-            interval = (value * math.exp(-su), value * math.exp(su))
+            # a factor beyond a float's range (a max_error of inf lets one through)
+            interval = (
+                (value * math.exp(-su), value * math.exp(su)) if su < _LOG_MAX else (0.0, math.inf)
+            )
         else:
             stderr = fp.typical * su
             interval = (value - stderr, value + stderr)
@@ -248,9 +251,13 @@ def _correlation(cov: np.ndarray, std_u: np.ndarray, identifiable: Sequence[bool
     return corr
 
 
+_LOG_1E300 = math.log(1e300)
+_LOG_MAX = math.log(1.7e308)
+
+
 def _factor_text(std_u: float) -> str:
     """A log-scaled parameter's standard error in u as the factor it stands for (``e**u``;
     beyond what a float holds, said so instead of overflowing)."""
-    if std_u > 690.0:
+    if std_u > _LOG_1E300:
         return "a factor over 1e300"
     return f"a factor {math.exp(std_u):.3g}"
