@@ -320,16 +320,21 @@ def _loadable(outputs: Iterable[Any]) -> tuple[Any, ...]:
     return tuple(out)
 
 
-def _case_outputs(problem: Problem, outputs: tuple[Any, ...]) -> tuple[Any, ...]:
-    """The registered outputs a worker computes for ``problem``: all but those of plugin
+def _case_outputs(problems: list[Problem], outputs: tuple[Any, ...]) -> list[tuple[Any, ...]]:
+    """The registered outputs a worker computes for each problem: all but those of plugin
     files that the problem does not name (a worker imports a problem's plugins before its
     outputs, and a file is imported by nothing else)."""
     from frictionstage.plugins import _is_path, loaded
 
     plugins = loaded()
-    named = {plugins.get(spec) for spec in problem.plugins}
-    files = {module for spec, module in plugins.items() if _is_path(spec)} - named
-    return tuple(d for d in outputs if getattr(d.function, "__module__", None) not in files)
+    files = {module for spec, module in plugins.items() if _is_path(spec)}
+    per_case = []
+    for problem in problems:
+        unloaded = files - {plugins.get(spec) for spec in problem.plugins}
+        per_case.append(
+            tuple(d for d in outputs if getattr(d.function, "__module__", None) not in unloaded)
+        )
+    return per_case
 
 
 def _run_cases(
@@ -573,7 +578,7 @@ def simulate_batch(
         per_case = [derived] * len(problems)
     else:
         derived = _loadable(derived)
-        per_case = [_case_outputs(p, derived) for p in problems]
+        per_case = _case_outputs(problems, derived)
     wall0 = time.perf_counter()
     rows, described, workers = _run_cases(problems, duration, per_case, scheduler, n_workers)
     wall = time.perf_counter() - wall0
