@@ -38,6 +38,7 @@ __all__ = [
     "single_harmonic_voltages",
     "sampled_voltages",
     "evaluate_kernel",
+    "sin_cos",
 ]
 
 # ------------------------------------------------------------------ packed data of a harmonic
@@ -65,6 +66,55 @@ SD_UNIFORM = 4
 SD_BREAKS = 5
 
 
+# ------------------------------------------------------------------ sin and cos of one angle
+# fdlibm's medium-range reduction by pi/2 (the first 33 bits of pi/2, then the rest) and its
+# minimax polynomials on [-pi/4, pi/4] (Sun Microsystems' __kernel_sin and __kernel_cos).
+_INV_PIO2 = 6.36619772367581382433e-01
+_PIO2_HI = 1.57079632673412561417e00
+_PIO2_LO = 6.07710050650619224932e-11
+_S1, _S2, _S3 = -1.66666666666666324348e-01, 8.33333333332248946124e-03, -1.98412698298579493134e-04
+_S4, _S5, _S6 = 2.75573137070700676789e-06, -2.50507602534068634195e-08, 1.58969099521155010221e-10
+_C1, _C2, _C3 = 4.16666666666666019037e-02, -1.38888888888741095749e-03, 2.48015872894767294178e-05
+_C4, _C5, _C6 = -2.75573143513906633035e-07, 2.08757232129817482790e-09, -1.13596475577881948265e-11
+#: Below this |x| [rad], :func:`sin_cos` reduces by itself (the multiple of pi/2 then has at
+#: most 20 bits, so its product with the 33-bit part of pi/2 is exact); above, it is libm's.
+SIN_COS_FAST_LIMIT = 8.0e5
+
+
+@njit
+def sin_cos(x):  # pragma: no cover - compiled
+    """``(sin x, cos x)`` for a drive's phase ``x`` [rad], within 2 units of 1e-16 of libm's
+    for |x| below :data:`SIN_COS_FAST_LIMIT` and libm's above it (and for NaN and
+    infinity).
+
+    About half the time of libm's ``sincos`` for the phases of a drive (``w t``, up to
+    about 1e5 rad in a 10 s run at 1 kHz), which every right-hand side evaluation takes
+    (``benchmarks/bench_sincos.py``).  The error is absolute, of the order of the rounding
+    of ``w t`` itself: near a zero of sin or cos the result may differ from libm's in its
+    last 2 bits, relative to its own size.
+    """
+    if not abs(x) < SIN_COS_FAST_LIMIT:
+        return math.sin(x), math.cos(x)
+    if abs(x) < 7.450580596923828e-09:  # 2**-27: sin x = x and cos x = 1 to the last bit
+        return x, 1.0
+    q = math.floor(x * _INV_PIO2 + 0.5)
+    r = (x - q * _PIO2_HI) - q * _PIO2_LO
+    z = r * r
+    s = r + r * z * (_S1 + z * (_S2 + z * (_S3 + z * (_S4 + z * (_S5 + z * _S6)))))
+    hz = 0.5 * z
+    w = 1.0 - hz
+    tail = z * z * (_C1 + z * (_C2 + z * (_C3 + z * (_C4 + z * (_C5 + z * _C6)))))
+    c = w + (((1.0 - w) - hz) + tail)
+    quadrant = int(q) & 3
+    if quadrant == 0:
+        return s, c
+    if quadrant == 1:
+        return c, -s
+    if quadrant == 2:
+        return -s, -c
+    return -c, s
+
+
 @cached_njit
 def harmonic_voltages(t, dp, j, c0, c1, c2):  # pragma: no cover - compiled
     """Voltages ``(e_1j, e_2j, e_3j)`` of actuator ``j`` of a harmonic drive at time ``t``
@@ -80,8 +130,7 @@ def harmonic_voltages(t, dp, j, c0, c1, c2):  # pragma: no cover - compiled
         s1 = c1
         co = c2
     else:
-        s1 = math.sin(w * t)
-        co = math.cos(w * t)
+        s1, co = sin_cos(w * t)
     off_d = HD_W + n
     off_s = off_d + 3 * n
     off_c = off_s + 3 * n * nh
@@ -110,8 +159,7 @@ def single_harmonic_voltages(t, dp, j, c0, c1, c2):  # pragma: no cover - compil
         s1 = c1
         co = c2
     else:
-        s1 = math.sin(w * t)
-        co = math.cos(w * t)
+        s1, co = sin_cos(w * t)
     off_d = HD_W + n + 3 * j
     off_s = off_d + 3 * n
     off_c = off_s + 3 * n
