@@ -127,7 +127,7 @@ def test_compiled_functions_take_at_most_six_arguments():
     """The loop's functions take its state, buffers and work as named tuples (State, End,
     Output, Step, Workspace ...), not as long lists of arrays; only the right-hand sides keep
     the model's contract ``(t, y, mode, P, FP, DP, out, rw)``."""
-    model_contract = {"rhs_fast", "rhs_general", "rhs_bondgraph", "evaluate_rhs"}
+    model_contract = {"rhs_fast", "rhs_general", "rhs_bondgraph", "rhs_entry", "evaluate_rhs"}
     for module, names in core.TEMPLATE_MODULES.items():
         for name in names:
             n = len(inspect.signature(getattr(module, name)).parameters)

@@ -118,6 +118,7 @@ TEMPLATE_MODULES = {
         "contact_gap_fast",
         "contact_gap_general",
         "rhs_bondgraph",
+        "rhs_entry",
         "gap_fast_kernel",
         "cone_kernel",
         "slip_kernel",
@@ -692,6 +693,7 @@ _KERNEL_TEMPLATES = (
     "rhs_fast",
     "rhs_general",
     "rhs_bondgraph",
+    "rhs_entry",
     "gap_fast_kernel",
     "contact_gap_general",
     "cone_kernel",
@@ -734,7 +736,7 @@ def _build(config: CoreConfig, runtime: bool = False) -> Core:
         scope[name] = jitted
         if name == rhs_name:
             scope["RHS"] = jitted
-    compiled["rhs"] = compiled[rhs_name]
+    compiled["rhs"] = compiled["rhs_entry"]
     general = not config.fast and config.graph is None
     compiled["gap"] = compiled["contact_gap_general" if general else "gap_fast_kernel"]
     compiled["cone"] = compiled["cone_kernel"]

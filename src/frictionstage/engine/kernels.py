@@ -8,8 +8,10 @@ layout's offsets, the switches (thesis right-hand side, general events, stick ph
 the machine addresses of the shape's kernels, compiled per shape by
 :mod:`frictionstage.engine.core`:
 
-- the right-hand side ``rhs(t, y, mode, P, FP, DP, out, rw)`` (:data:`RHS_SIG`; ``rw`` is
-  one flat buffer of the general model's per-contact quantities, :data:`RhsWork`);
+- the right-hand side ``rhs(t, y, mode, P, FP, DP, out, rw)`` (``rw`` is one flat buffer of
+  the general model's per-contact quantities, :data:`RhsWork`), called through its entry
+  :func:`~frictionstage.engine.model.rhs_entry`, which takes the arrays as data pointers
+  (:data:`RHS_SIG`);
 - the contact gap ``gap(y, j, P, jac) -> (tip height - gap, rate)`` (:data:`GAP_SIG`);
 - the friction law's cone and slip margins ``cone(FP, fx, fy, fz)``, ``slip(FP, dvx, dvy)``
   (:data:`CONE_SIG`, :data:`SLIP_SIG`);
@@ -41,6 +43,8 @@ from frictionstage.engine.layout import P_GAP, P_J31
 __all__ = [
     "Shape",
     "RHS_SIG",
+    "data_pointer",
+    "pointer_view",
     "GAP_SIG",
     "CONE_SIG",
     "SLIP_SIG",
@@ -194,7 +198,14 @@ _VEC = types.float64[::1]
 _MODE = types.int64[::1]
 #: Every right-hand side: ``(t, y, mode, P, FP, DP, out, rw)``, ``rw`` the flat buffer
 #: (which the thesis model's does not read).
-RHS_SIG = types.void(types.float64, _VEC, _MODE, _VEC, _VEC, _VEC, _VEC, _VEC)
+_FPTR = types.CPointer(types.float64)
+_IPTR = types.CPointer(types.int64)
+#: What the loop calls by address: a shape's right-hand side through its entry
+#: (:func:`~frictionstage.engine.model.rhs_entry`), ``(t, y, mode, P, FP, DP, out, rw)``
+#: with ``mode``, ``P``, ``out`` and ``rw`` as data pointers, the state and the law's and
+#: drive's vectors (whose lengths vary) as arrays: 26 machine words, where seven arrays
+#: would be 49, most of them passed on the stack at each of the 160 evaluations of a cycle.
+RHS_SIG = types.void(types.float64, _VEC, _IPTR, _FPTR, _VEC, _VEC, _FPTR, _FPTR)
 GAP_SIG = types.UniTuple(types.float64, 2)(_VEC, types.int64, _VEC, types.float64[:, ::1])
 CONE_SIG = types.float64(_VEC, types.float64, types.float64, types.float64)
 SLIP_SIG = types.float64(_VEC, types.float64, types.float64)
@@ -331,9 +342,42 @@ CALL_SLIP = caller(SLIP_SIG, 3)
 
 
 # ---------------------------------------------------------------------------- templates
+@intrinsic
+def data_pointer(typingctx, arr):
+    """The address of a C-contiguous array's first element, as a typed pointer (the array
+    must stay alive while it is used)."""
+    sig = types.CPointer(arr.dtype)(arr)
+
+    def codegen(context, builder, signature, args):  # pragma: no cover - compiled
+        return make_array(signature.args[0])(context, builder, args[0]).data
+
+    return sig, codegen
+
+
+@intrinsic
+def pointer_view(typingctx, ptr, n):
+    """The C-contiguous 1-D array of ``n`` elements at the typed pointer ``ptr``, without
+    an owner (as :func:`array_at`: the caller keeps the data alive while it is used), so
+    that a kernel compiled without numba's runtime can take it."""
+    aryty = types.Array(ptr.dtype, 1, "C")
+
+    def codegen(context, builder, signature, args):  # pragma: no cover - compiled
+        data_type = context.get_data_type(ptr.dtype)
+        itemsize = context.get_constant(types.intp, context.get_abi_sizeof(data_type))
+        length = context.cast(builder, args[1], signature.args[1], types.intp)
+        out = make_array(aryty)(context, builder)
+        populate_array(out, data=args[0], shape=[length], strides=[itemsize],
+                       itemsize=itemsize, meminfo=None)  # fmt: skip
+        return out._getvalue()
+
+    return aryty(ptr, n), codegen
+
+
 def rhs_call(t, y, mode, cfg, out, rw):  # pragma: no cover - compiled
-    """``out = RHS(t, y)`` in ``mode``: the shape's right-hand side."""
-    CALL_RHS(cfg.shape.rhs, t, y, mode, cfg.P, cfg.FP, cfg.DP, out, rw)
+    """``out = RHS(t, y)`` in ``mode``: the shape's right-hand side (by its entry,
+    :data:`RHS_SIG`)."""
+    CALL_RHS(cfg.shape.rhs, t, y, data_pointer(mode), data_pointer(cfg.P), cfg.FP, cfg.DP,
+             data_pointer(out), data_pointer(rw))  # fmt: skip
 
 
 def gap_call(y, j, cfg, jac):  # pragma: no cover - compiled

@@ -33,7 +33,7 @@ import math
 import numpy as np
 
 from frictionstage.drive import single_harmonic_voltages
-from frictionstage.engine.kernels import rhs_views
+from frictionstage.engine.kernels import RW_MATRIX, pointer_view, rhs_views
 from frictionstage.engine.layout import (
     CONTACT_ALGEBRAIC,
     CONTACT_PRELOAD,
@@ -256,6 +256,23 @@ def rhs_fast(t, y, mode, P, FP, DP, out, rw):  # pragma: no cover - compiled
 
 #: The right-hand side the loop calls (bound per model configuration, as above).
 RHS = rhs_fast
+
+
+def rhs_entry(t, y, mode, P, FP, DP, out, rw):  # pragma: no cover - compiled
+    """:data:`RHS` with ``mode``, ``P``, ``out`` and ``rw`` given as data pointers
+    (:data:`~frictionstage.engine.kernels.RHS_SIG`): the address the loop calls.  Their
+    lengths are this shape's, and ``out``'s that of the state ``y`` (which the general
+    model's right-hand side reads: its law states are not part of its shape)."""
+    RHS(
+        t,
+        y,
+        pointer_view(mode, N_ACT),
+        pointer_view(P, P_POS + 2 * N_ACT),
+        FP,
+        DP,
+        pointer_view(out, y.shape[0]),
+        pointer_view(rw, RW_MATRIX * N_ACT + 4 * N_ACT * N_ACT),
+    )
 
 
 def rhs_bondgraph(t, y, mode, P, FP, DP, out, rw):  # pragma: no cover - compiled
