@@ -27,7 +27,7 @@ from scipy.integrate import solve_ivp
 from frictionstage.drive import EllipticalDrive
 from frictionstage.engine.model import rhs_reference
 from frictionstage.params import StageParameters
-from frictionstage.problem import DEFAULT_RTOL, SolverOptions
+from frictionstage.problem import DEFAULT_RTOL, Problem, SolverOptions
 from frictionstage.simulate import simulate
 from frictionstage.sweep import grid, simulate_batch
 
@@ -92,11 +92,12 @@ def best_time(fn, repeats: int) -> tuple[float, object]:
 def compiled_run(params, drive, options: SolverOptions, repeats: int = 5):
     """Wall time of 100 cycles and the poses at 3 ms and at 100 cycles."""
     sampled = dataclasses.replace(options, sample_interval=PERIOD)
+    problem = Problem(parameters=params, drive=drive, solver=sampled)
 
     def run():
-        return simulate(params, drive, T_LONG, options=sampled, keep_samples=True)
+        return simulate(problem, T_LONG, keep_samples=True)
 
-    simulate(params, drive, 2 * PERIOD, options=sampled)  # load the compiled core
+    simulate(problem, 2 * PERIOD)  # load the compiled core
     wall, ds = best_time(run, repeats)
     at = ds.sel(time=[T_SHORT, T_LONG], method="nearest")
     p3 = pose(*(float(at[k][0]) for k in ("x_m", "y_m", "theta_rad")))
@@ -169,9 +170,11 @@ import time
 t = time.perf_counter()
 from frictionstage.params import StageParameters
 from frictionstage.drive import EllipticalDrive
+from frictionstage.problem import Problem
 from frictionstage.simulate import simulate
 t_import = time.perf_counter() - t
-ds = simulate(StageParameters.preset("thesis"), EllipticalDrive((75, 135, 15)), 1e-3)
+ds = simulate(Problem(parameters=StageParameters.preset("thesis"),
+                      drive=EllipticalDrive((75, 135, 15))), 1e-3)
 import json
 print(json.dumps({"import_s": t_import, "first_result_s": time.perf_counter() - t}))
 """
@@ -180,10 +183,10 @@ MEMORY = """
 import json, resource, time
 from frictionstage.params import StageParameters
 from frictionstage.drive import EllipticalDrive
-from frictionstage.problem import SolverOptions
+from frictionstage.problem import Problem, SolverOptions
 from frictionstage.simulate import simulate
-params, drive = StageParameters.preset("thesis"), EllipticalDrive((75, 135, 15))
-simulate(params, drive, 1e-3)  # imports and the compiled core loaded: the baseline
+problem = Problem(parameters=StageParameters.preset("thesis"), drive=EllipticalDrive((75, 135, 15)))
+simulate(problem, 1e-3)  # imports and the compiled core loaded: the baseline
 def rss_MB():
     # Linux: VmHWM of this process's own memory map.  ru_maxrss of an exec'd child starts at
     # the RSS of the parent it was forked from, and /proc/self/clear_refs does not reset it.
@@ -206,7 +209,7 @@ samples = [0]
 def sink(chunk):
     samples[0] += len(chunk.time)
 t = time.perf_counter()
-ds = simulate(params, drive, {duration}, options=SolverOptions(sample_interval=1e-3),
+ds = simulate(problem.replace(solver=SolverOptions(sample_interval=1e-3)), {duration},
               keep_samples={keep}, on_chunk=sink)
 print(json.dumps({{"base_MB": base, "peak_MB": rss_MB(), "reset": reset,
                   "samples": samples[0], "events": ds.sizes["event"],
@@ -278,8 +281,9 @@ def main(argv: list[str] | None = None) -> int:
         if kept_1us:
             # The same solution (sampling does not change the steps), timed as a user's
             # default call: 1 us samples, all kept in the returned dataset.
-            simulate(params, drive, 2 * PERIOD)
-            wall, _ = best_time(lambda: simulate(params, drive, T_LONG, options=options), 3)
+            simulate(Problem(parameters=params, drive=drive), 2 * PERIOD)
+            problem = Problem(parameters=params, drive=drive, solver=options)
+            wall, _ = best_time(lambda: simulate(problem, T_LONG), 3)
         rows.append(
             [
                 label,
@@ -337,9 +341,9 @@ def main(argv: list[str] | None = None) -> int:
 
     # ------------------------------------------------------------- scaling and overheads
     print("linearity in simulated time (sample_interval 1 ms, samples kept):")
-    opts = SolverOptions(sample_interval=1e-3)
-    w1, _ = best_time(lambda: simulate(params, drive, 1.0, options=opts), 3)
-    w10, _ = best_time(lambda: simulate(params, drive, 10.0, options=opts), 2)
+    sampled_ms = Problem(parameters=params, drive=drive, solver=SolverOptions(sample_interval=1e-3))
+    w1, _ = best_time(lambda: simulate(sampled_ms, 1.0), 3)
+    w10, _ = best_time(lambda: simulate(sampled_ms, 10.0), 2)
     verdict = "ok" if w10 / w1 <= 11 else "NOT LINEAR"
     print(
         f"  1 s: {w1:.3f} s wall; 10 s: {w10:.3f} s wall; ratio {w10 / w1:.2f} (<= 11: {verdict})"
@@ -386,7 +390,7 @@ def main(argv: list[str] | None = None) -> int:
 
     print("batch throughput, simulate_batch (pool time includes starting the workers):")
     dirs = [(a, (a + 60.0) % 360.0, (a + 120.0) % 360.0) for a in np.arange(0.0, 360.0, 9.0)]
-    sweep = grid(params, drive, directions_deg=dirs)
+    sweep = grid(Problem(parameters=params, drive=drive), directions_deg=dirs)
     for duration in (T_SHORT, 1.0):
         label = f"{len(sweep)} runs of {duration * 1e3:g} ms"
         for processes in (1, 2):

@@ -5,7 +5,7 @@ import math
 import numpy as np
 import pytest
 
-from frictionstage import EllipticalDrive, ParameterError, SolverOptions, simulate
+from frictionstage import EllipticalDrive, ParameterError, Problem, SolverOptions, simulate
 from frictionstage.drive import DCDrive
 from frictionstage.kinematics import jacobian_and_height, thesis_jacobian
 from frictionstage.modeloptions import ModelOptions
@@ -21,8 +21,8 @@ COMBINED = EllipticalDrive((75, 135, 15))
 
 
 def test_default_options_are_the_thesis_model(thesis):
-    a = simulate(thesis, COMBINED, 2e-3)
-    b = simulate(thesis, COMBINED, 2e-3, model=ModelOptions())
+    a = simulate(Problem(parameters=thesis, drive=COMBINED), 2e-3)
+    b = simulate(Problem(parameters=thesis, drive=COMBINED, model=ModelOptions()), 2e-3)
     np.testing.assert_array_equal(a.states.values, b.states.values)
 
 
@@ -33,16 +33,21 @@ def test_general_path_reproduces_the_thesis_model(thesis):
     law = RegularizedFriction(
         mu=thesis.friction_coefficient, Rv=thesis.viscous_friction, v_reg=1e-12
     )
-    a = final(simulate(thesis, COMBINED, 3e-3))
-    b = final(simulate(thesis, COMBINED, 3e-3, model=ModelOptions(friction=law)))
+    a = final(simulate(Problem(parameters=thesis, drive=COMBINED), 3e-3))
+    b = final(
+        simulate(Problem(parameters=thesis, drive=COMBINED, model=ModelOptions(friction=law)), 3e-3)
+    )
     for key in ("x_m", "y_m", "theta_rad"):
         assert b[key] == pytest.approx(a[key], rel=1e-7)
 
 
 def test_algebraic_normal_contact_equals_state_form(thesis):
     """With located events the Fcz state is exactly kz (za - gap) in contact."""
-    a = simulate(thesis, COMBINED, 3e-3)
-    b = simulate(thesis, COMBINED, 3e-3, model=ModelOptions(normal_contact="algebraic"))
+    a = simulate(Problem(parameters=thesis, drive=COMBINED), 3e-3)
+    b = simulate(
+        Problem(parameters=thesis, drive=COMBINED, model=ModelOptions(normal_contact="algebraic")),
+        3e-3,
+    )
     fa, fb = final(a), final(b)
     for key in ("x_m", "y_m", "theta_rad"):
         assert fb[key] == pytest.approx(fa[key], rel=1e-8)
@@ -58,8 +63,13 @@ def test_exact_kinematics_closes_the_energy_balance(thesis):
     # a long, large rotation where the thesis kinematics are visibly inconsistent
     drive = EllipticalDrive((90, 210, 330))
     opts = SolverOptions(sample_interval=1e-3)
-    ex = simulate(thesis, drive, 0.05, model=ModelOptions(kinematics="exact"), options=opts)
-    th = simulate(thesis, drive, 0.05, options=opts)
+    ex = simulate(
+        Problem(
+            parameters=thesis, drive=drive, model=ModelOptions(kinematics="exact"), solver=opts
+        ),
+        0.05,
+    )
+    th = simulate(Problem(parameters=thesis, drive=drive, solver=opts), 0.05)
     e_ex, e_th = energy(ex), energy(th)
     assert abs(e_ex["balance_residual_J"]) < 1e-6 * e_ex["input_work_J"]
     assert e_ex["lever_arm_mismatch_J"] == 0.0
@@ -80,15 +90,21 @@ def test_exact_kinematics_differs_with_travel(thesis):
         start[33] = offset
         ex = final(
             simulate(
-                thesis,
-                drive,
+                Problem(
+                    parameters=thesis,
+                    drive=drive,
+                    model=ModelOptions(kinematics="exact"),
+                    solver=opts,
+                ),
                 0.01,
-                model=ModelOptions(kinematics="exact"),
-                options=opts,
                 initial_state=start,
             )
         )
-        th = final(simulate(thesis, drive, 0.01, options=opts, initial_state=start))
+        th = final(
+            simulate(
+                Problem(parameters=thesis, drive=drive, solver=opts), 0.01, initial_state=start
+            )
+        )
         return abs(ex["theta_rad"] - th["theta_rad"]) / abs(th["theta_rad"])
 
     at_centre, one, two = gap(0.0), gap(0.01), gap(0.02)
@@ -98,11 +114,17 @@ def test_exact_kinematics_differs_with_travel(thesis):
 
 
 def test_nonlinear_tripod_small_but_real(thesis):
-    a = final(simulate(thesis, COMBINED, 3e-3))
-    b = final(simulate(thesis, COMBINED, 3e-3, model=ModelOptions(tripod="nonlinear")))
+    a = final(simulate(Problem(parameters=thesis, drive=COMBINED), 3e-3))
+    b = final(
+        simulate(
+            Problem(parameters=thesis, drive=COMBINED, model=ModelOptions(tripod="nonlinear")), 3e-3
+        )
+    )
     rel = math.hypot(b["x_m"] - a["x_m"], b["y_m"] - a["y_m"]) / math.hypot(a["x_m"], a["y_m"])
     assert 1e-5 < rel < 1e-2  # second-order in the tilt (z / r ~ 1e-3)
-    ds = simulate(thesis, COMBINED, 1e-3, model=ModelOptions(tripod="nonlinear"))
+    ds = simulate(
+        Problem(parameters=thesis, drive=COMBINED, model=ModelOptions(tripod="nonlinear")), 1e-3
+    )
     z = ds.states.values[:, 24:27]
     _, h = jacobian_and_height(thesis.element_positions(), thesis.tip_length, z)
     np.testing.assert_allclose(ds.tip_height_m.values[:, 0], h, rtol=1e-12, atol=1e-18)
@@ -110,16 +132,23 @@ def test_nonlinear_tripod_small_but_real(thesis):
 
 def test_preload_stage_rests_then_is_driven(thesis):
     ds = simulate(
-        thesis,
-        EllipticalDrive((60, 60, 60), amplitude=0.0),
+        Problem(
+            parameters=thesis,
+            drive=EllipticalDrive((60, 60, 60), amplitude=0.0),
+            model=ModelOptions(normal_contact="preload"),
+        ),
         2e-3,
-        model=ModelOptions(normal_contact="preload"),
     )
     fz = ds.contact_force_N.values.sum(axis=1)
     load = thesis.stage_mass * thesis.gravity + thesis.preload
     np.testing.assert_allclose(fz, load, rtol=1e-9)  # it starts and stays at rest
     moving = simulate(
-        thesis, EllipticalDrive((60, 60, 60)), 3e-3, model=ModelOptions(normal_contact="preload")
+        Problem(
+            parameters=thesis,
+            drive=EllipticalDrive((60, 60, 60)),
+            model=ModelOptions(normal_contact="preload"),
+        ),
+        3e-3,
     )
     f = final(moving)
     assert abs(math.degrees(math.atan2(f["y_m"], f["x_m"])) - 60.0) < 1e-6
@@ -133,11 +162,13 @@ def test_below_breakaway_the_stage_stays_put(thesis, law):
     drive = DCDrive((0, 0, 0), press_voltage=100.0, lateral_amplitude=0.0)
     opts = SolverOptions(sample_interval=1e-3)
     ds = simulate(
-        thesis,
-        drive,
+        Problem(
+            parameters=thesis,
+            drive=drive,
+            model=ModelOptions(friction=law, external_load=(5.0, 0.0, 0.0)),
+            solver=opts,
+        ),
         0.02,
-        model=ModelOptions(friction=law, external_load=(5.0, 0.0, 0.0)),
-        options=opts,
     )
     x = ds.x_m.values
     fz = ds.contact_force_N.values[-1, 0]
@@ -152,11 +183,13 @@ def test_the_thesis_law_cannot_hold_a_load(thesis):
     # thesis law, the integrable limit of mu Fz dv/|dv|): creep at v_reg F / sqrt(...)
     drive = DCDrive((0, 0, 0), press_voltage=100.0, lateral_amplitude=0.0)
     ds = simulate(
-        thesis,
-        drive,
+        Problem(
+            parameters=thesis,
+            drive=drive,
+            model=ModelOptions(friction="regularized", external_load=(5.0, 0.0, 0.0)),
+            solver=SolverOptions(sample_interval=1e-3),
+        ),
         0.01,
-        model=ModelOptions(friction="regularized", external_load=(5.0, 0.0, 0.0)),
-        options=SolverOptions(sample_interval=1e-3),
     )
     v = np.diff(ds.x_m.values)[-3:] / 1e-3
     assert np.all(v > 0)
@@ -169,7 +202,7 @@ def test_a_stuck_tip_never_holds_beyond_its_cone():
     too (it cannot hold 47 N with a cone of 31.5 N).  All three then slide at the closed
     form's speed, where bearing and viscous friction take what kinetic friction leaves:
     v = (F - mu_k sum Fz) / (bs + N Rv)."""
-    from frictionstage import Problem, Stepper
+    from frictionstage import Stepper
 
     pb = Problem.from_preset("thesis").with_values({"model.friction": "stick-slip"})
     dc = DCDrive((0.0, 0.0, 0.0), press_voltage=150.0, lateral_amplitude=0.0)
@@ -202,11 +235,13 @@ def test_dc_stick_mode_follows_the_tips(thesis):
     """Stick: the stage moves by exactly the tip's (simulated) lateral displacement."""
     drive = DCDrive((0, 0, 0), press_voltage=100.0, lateral_amplitude=20.0, frequency=20.0)
     ds = simulate(
-        thesis,
-        drive,
+        Problem(
+            parameters=thesis,
+            drive=drive,
+            model=ModelOptions(friction="stick-slip"),
+            solver=SolverOptions(sample_interval=1e-3),
+        ),
         0.025,
-        model=ModelOptions(friction="stick-slip"),
-        options=SolverOptions(sample_interval=1e-3),
     )
     assert ds.final_contact.values.tolist() == [2, 2, 2]  # sticking
     J = thesis_jacobian(thesis.element_positions(), thesis.tip_length)
@@ -218,7 +253,9 @@ def test_dc_stick_mode_follows_the_tips(thesis):
 
 
 def test_lugre_states_reset_each_contact(thesis):
-    ds = simulate(thesis, COMBINED, 3e-3, model=ModelOptions(friction="lugre"))
+    ds = simulate(
+        Problem(parameters=thesis, drive=COMBINED, model=ModelOptions(friction="lugre")), 3e-3
+    )
     assert "bristle_x1" in list(ds.state.values)
     assert ds.contact_periods.values.tolist() == [3, 3, 3]
 
@@ -237,10 +274,12 @@ def test_bad_options():
 def test_preload_needs_a_load(thesis):
     with pytest.raises(ParameterError, match="preload"):
         simulate(
-            thesis.replace(gravity=0.0, preload=0.0),
-            COMBINED,
+            Problem(
+                parameters=thesis.replace(gravity=0.0, preload=0.0),
+                drive=COMBINED,
+                model=ModelOptions(normal_contact="preload"),
+            ),
             1e-3,
-            model=ModelOptions(normal_contact="preload"),
         )
 
 
@@ -261,11 +300,13 @@ def test_options_combine_with_presets(preset, options):
     params = StageParameters.preset(preset)
     drive = EllipticalDrive((75, 135, 15), **PRESET_DRIVES[preset])
     ds = simulate(
-        params,
-        drive,
+        Problem(
+            parameters=params,
+            drive=drive,
+            model=ModelOptions(**options),
+            solver=SolverOptions(sample_interval=drive.period / 10),
+        ),
         5 * drive.period,
-        model=ModelOptions(**options),
-        options=SolverOptions(sample_interval=drive.period / 10),
     )
     e = energy(ds)
     assert all(np.isfinite(list(final(ds).values())))

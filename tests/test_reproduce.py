@@ -11,6 +11,7 @@ from matplotlib.figure import Figure
 
 from frictionstage.params import ParameterError, StageParameters
 from frictionstage.plots import plot_schematic, plot_time_response, plot_voltages, plot_xy
+from frictionstage.problem import Problem
 from frictionstage.reproduce import reproduce
 from frictionstage.scenarios import THESIS_CASES, thesis_case, thesis_solver_run
 from frictionstage.simulate import simulate
@@ -34,7 +35,7 @@ def params():
 @pytest.fixture(scope="module")
 def linear_run(params):
     case = THESIS_CASES["linear"]
-    return simulate(params, case.drive(), case.duration)
+    return simulate(Problem(parameters=params, drive=case.drive()), case.duration)
 
 
 # ---------------------------------------------------------------------------- scenarios

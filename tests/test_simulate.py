@@ -10,6 +10,7 @@ from frictionstage import (
     DEFAULT_RTOL,
     EllipticalDrive,
     ParameterError,
+    Problem,
     SolverOptions,
     energy_balance_of,
     simulate,
@@ -23,6 +24,11 @@ def periods(ds):
     return [int(v) for v in ds.contact_periods.values]
 
 
+def _where(record):
+    """The files named by the deprecation warnings among those recorded."""
+    return [w.filename for w in record if "is deprecated" in str(w.message)]
+
+
 @pytest.mark.parametrize("gap", [10e-6, 1e-6])
 def test_agrees_with_independent_reference(thesis, case, gap):
     """Trajectories against SciPy DOP853 on the plain d77.m transcription, 3 ms."""
@@ -30,7 +36,9 @@ def test_agrees_with_independent_reference(thesis, case, gap):
     _, drive = case
     t_eval = np.linspace(0, 3e-3, 151)
     _, xr, switches = reference_run(params, drive, 3e-3, t_eval=t_eval)
-    ds = simulate(params, drive, 3e-3, options=SolverOptions(sample_interval=2e-5))
+    ds = simulate(
+        Problem(parameters=params, drive=drive, solver=SolverOptions(sample_interval=2e-5)), 3e-3
+    )
     st = ds.states.values
     assert st.shape == xr.shape
     # Relative to the largest motion of the run, rotation taken at the actuator radius: the
@@ -48,7 +56,7 @@ def test_agrees_with_independent_reference(thesis, case, gap):
 
 
 def test_linear_case_moves_at_60_degrees(thesis):
-    ds = simulate(thesis, EllipticalDrive((60, 60, 60)), 3e-3)
+    ds = simulate(Problem(parameters=thesis, drive=EllipticalDrive((60, 60, 60))), 3e-3)
     f = final(ds)
     assert abs(float(ds.direction_deg) - 60.0) < 1e-9
     assert abs(f["theta_rad"]) < 1e-15
@@ -57,7 +65,7 @@ def test_linear_case_moves_at_60_degrees(thesis):
 
 
 def test_rotation_case_has_no_translation(thesis):
-    ds = simulate(thesis, EllipticalDrive((90, 210, 330)), 3e-3)
+    ds = simulate(Problem(parameters=thesis, drive=EllipticalDrive((90, 210, 330))), 3e-3)
     f = final(ds)
     assert f["theta_rad"] > 1e-5
     assert np.abs(ds.x_m.values).max() < 1e-15
@@ -66,7 +74,7 @@ def test_rotation_case_has_no_translation(thesis):
 
 def test_all_tips_switch_together(thesis):
     # The vertical subsystem does not depend on the directions: one instant per switch.
-    ds = simulate(thesis, EllipticalDrive((75, 135, 15)), 3e-3)
+    ds = simulate(Problem(parameters=thesis, drive=EllipticalDrive((75, 135, 15))), 3e-3)
     t = ds.event_time.values.reshape(-1, 3)
     assert np.all(np.ptp(t, axis=1) < 1e-13)
     assert periods(ds) == [3, 3, 3]
@@ -77,8 +85,8 @@ def test_symmetry_120_degrees(thesis):
     base = (75.0, 135.0, 15.0)
     # actuator j+1 (at angle 120 j + 120) gets actuator j's direction + 120
     rotated = tuple((base[(j - 1) % 3] + 120.0) % 360 for j in range(3))
-    a = final(simulate(thesis, EllipticalDrive(base), 3e-3))
-    b = final(simulate(thesis, EllipticalDrive(rotated), 3e-3))
+    a = final(simulate(Problem(parameters=thesis, drive=EllipticalDrive(base)), 3e-3))
+    b = final(simulate(Problem(parameters=thesis, drive=EllipticalDrive(rotated)), 3e-3))
     c, s = math.cos(2 * math.pi / 3), math.sin(2 * math.pi / 3)
     xr, yr = c * a["x_m"] - s * a["y_m"], s * a["x_m"] + c * a["y_m"]
     scale = math.hypot(a["x_m"], a["y_m"])
@@ -90,7 +98,7 @@ def test_symmetry_120_degrees(thesis):
 def test_energy_balance_closes(thesis, case):
     """Input = dissipation + stored change + the model's lever-arm mismatch (eq 58-59 vs 66)."""
     _, drive = case
-    ds = simulate(thesis, drive, 3e-3)
+    ds = simulate(Problem(parameters=thesis, drive=drive), 3e-3)
     e = energy_balance_of(ds).as_dict()
     assert e["input_work_J"] > 1.0
     assert abs(e["unexplained_residual_J"]) < 1e-8 * e["input_work_J"]
@@ -104,8 +112,16 @@ def test_energy_balance_closes(thesis, case):
 def test_exact_free_flight_matches_integration(thesis):
     drive = EllipticalDrive((75, 135, 15))
     opts = dict(rtol=1e-11, sample_interval=1e-4)
-    a = simulate(thesis, drive, 5e-3, options=SolverOptions(free_flight="exact", **opts))
-    b = simulate(thesis, drive, 5e-3, options=SolverOptions(free_flight="integrate", **opts))
+    a = simulate(
+        Problem(parameters=thesis, drive=drive, solver=SolverOptions(free_flight="exact", **opts)),
+        5e-3,
+    )
+    b = simulate(
+        Problem(
+            parameters=thesis, drive=drive, solver=SolverOptions(free_flight="integrate", **opts)
+        ),
+        5e-3,
+    )
     scale = np.abs(b.states.values).max(axis=0)
     np.testing.assert_array_less(
         np.abs(a.states.values - b.states.values).max(axis=0), 1e-8 * scale + 1e-300
@@ -119,24 +135,31 @@ def test_exact_free_flight_matches_integration(thesis):
 def test_grazing_contact_is_found(thesis, free_flight):
     """Tip amplitude 1e-4 above the gap: contacts of a few microseconds inside one step."""
     probe = simulate(
-        thesis,
-        EllipticalDrive((75, 135, 15), amplitude=40.0),
+        Problem(
+            parameters=thesis,
+            drive=EllipticalDrive((75, 135, 15), amplitude=40.0),
+            solver=SolverOptions(sample_interval=2e-7),
+        ),
         20e-3,
-        options=SolverOptions(sample_interval=2e-7),
     )
     peak = float(probe.tip_height_m.sel(actuator=1)[probe.time > 10e-3].max())  # steady oscillation
     assert peak < thesis.gap  # linear, no contact at 40 V
     amp = 40.0 * thesis.gap / peak * (1 + 1e-4)
     drive = EllipticalDrive((75, 135, 15), amplitude=amp)
     opts = SolverOptions(sample_interval=1e-3, free_flight=free_flight)
-    ds = simulate(thesis, drive, 20e-3, options=opts)
+    ds = simulate(Problem(parameters=thesis, drive=drive, solver=opts), 20e-3)
     fine = simulate(
-        thesis,
-        drive,
-        20e-3,
-        options=SolverOptions(
-            sample_interval=1e-3, max_step_fraction=1 / 2000, free_flight="integrate", rtol=1e-10
+        Problem(
+            parameters=thesis,
+            drive=drive,
+            solver=SolverOptions(
+                sample_interval=1e-3,
+                max_step_fraction=1 / 2000,
+                free_flight="integrate",
+                rtol=1e-10,
+            ),
         ),
+        20e-3,
     )
     n_fine = periods(fine)
     assert min(n_fine) >= 5
@@ -149,7 +172,9 @@ def test_grazing_contact_is_found(thesis, free_flight):
 
 
 def test_no_contact_below_threshold(thesis):
-    ds = simulate(thesis, EllipticalDrive((60, 60, 60), amplitude=30.0), 10e-3)
+    ds = simulate(
+        Problem(parameters=thesis, drive=EllipticalDrive((60, 60, 60), amplitude=30.0)), 10e-3
+    )
     assert periods(ds) == [0, 0, 0]
     assert final(ds)["x_m"] == 0.0
     # no motion is reported as such, not as a direction of 0 deg
@@ -163,10 +188,12 @@ def test_no_contact_below_threshold(thesis):
 def test_long_idle_is_fine(thesis):
     # No drive for a long time: states decay to denormals without breaking the step control.
     ds = simulate(
-        thesis,
-        EllipticalDrive((60, 60, 60), amplitude=0.0),
+        Problem(
+            parameters=thesis,
+            drive=EllipticalDrive((60, 60, 60), amplitude=0.0),
+            solver=SolverOptions(sample_interval=0.5),
+        ),
         5.0,
-        options=SolverOptions(sample_interval=0.5),
         initial_state=np.r_[[1e-3, 0, 0], np.zeros(33)],
     )
     assert np.all(np.isfinite(ds.states.values))
@@ -178,9 +205,22 @@ def test_convergence_100_cycles(thesis):
     """Default tolerance converged: tightening it 100x moves the 100-cycle pose < 0.1 nm."""
     drive = EllipticalDrive((75, 135, 15))
     opts = dict(sample_interval=1e-3)
-    a = final(simulate(thesis, drive, 0.1, options=SolverOptions(**opts)))
-    b = final(simulate(thesis, drive, 0.1, options=SolverOptions(rtol=DEFAULT_RTOL / 100, **opts)))
-    c = final(simulate(thesis, drive, 0.1, options=SolverOptions(rtol=1e-13, **opts)))
+    a = final(simulate(Problem(parameters=thesis, drive=drive, solver=SolverOptions(**opts)), 0.1))
+    b = final(
+        simulate(
+            Problem(
+                parameters=thesis,
+                drive=drive,
+                solver=SolverOptions(rtol=DEFAULT_RTOL / 100, **opts),
+            ),
+            0.1,
+        )
+    )
+    c = final(
+        simulate(
+            Problem(parameters=thesis, drive=drive, solver=SolverOptions(rtol=1e-13, **opts)), 0.1
+        )
+    )
     assert math.hypot(a["x_m"] - b["x_m"], a["y_m"] - b["y_m"]) < 1e-10
     assert abs(a["theta_rad"] - b["theta_rad"]) * thesis.actuator_radius < 1e-10
     # and within 1 nm of a tight reference
@@ -188,7 +228,7 @@ def test_convergence_100_cycles(thesis):
 
 
 def test_dataset_is_labelled_and_exports(thesis, tmp_path):
-    ds = simulate(thesis, EllipticalDrive((60, 60, 60)), 1e-3)
+    ds = simulate(Problem(parameters=thesis, drive=EllipticalDrive((60, 60, 60))), 1e-3)
     assert ds.x_m.attrs["units"] == "m"
     assert ds.vx_m_s.attrs["units"] == "m/s"
     assert ds.time.attrs["units"] == "s"
@@ -211,7 +251,7 @@ def test_mat_export_has_the_d77_states(thesis, tmp_path):
 
     from frictionstage import to_mat
 
-    ds = simulate(thesis, EllipticalDrive((75, 135, 15)), 2e-3)
+    ds = simulate(Problem(parameters=thesis, drive=EllipticalDrive((75, 135, 15))), 2e-3)
     to_mat(ds, tmp_path / "run.mat")
     m = loadmat(tmp_path / "run.mat")
     assert m["x"].shape == (ds.sizes["time"], 36)  # d77.m's 36 states, in its order
@@ -229,7 +269,7 @@ def test_per_actuator_quantities_sit_on_actuator_and_element_dimensions(tmp_path
     the parameters."""
     from scipy.io import loadmat
 
-    from frictionstage import Problem, to_mat
+    from frictionstage import to_mat
 
     pb = Problem.from_preset("thesis").replace(drive=EllipticalDrive((75, 135, 15)))
     ds = simulate(pb, 2e-3)
@@ -262,7 +302,6 @@ def test_per_actuator_quantities_sit_on_actuator_and_element_dimensions(tmp_path
 
 
 def test_a_schedules_element_voltages_are_each_segments_own():
-    from frictionstage import Problem
     from frictionstage.schedule import DriveSchedule, simulate_schedule
     from frictionstage.simulate import element_voltages
 
@@ -288,7 +327,7 @@ def test_a_schedules_element_voltages_are_each_segments_own():
 )
 def test_bad_duration(thesis, duration, match):
     with pytest.raises(ParameterError, match=match):
-        simulate(thesis, EllipticalDrive((60, 60, 60)), duration)
+        simulate(Problem(parameters=thesis, drive=EllipticalDrive((60, 60, 60))), duration)
 
 
 @pytest.mark.parametrize("rtol", [0.0, 1.0, -1e-3, 2.0, float("nan")])
@@ -300,7 +339,12 @@ def test_bad_tolerance(rtol):
 def test_last_sample_kept_when_it_rounds_past_the_end(thesis):
     # 3 * 1e-4 = 3.0000000000000003e-4 > 3e-4: the sample at t_end must still be there
     ds = simulate(
-        thesis, EllipticalDrive((60, 60, 60)), 3e-4, options=SolverOptions(sample_interval=1e-4)
+        Problem(
+            parameters=thesis,
+            drive=EllipticalDrive((60, 60, 60)),
+            solver=SolverOptions(sample_interval=1e-4),
+        ),
+        3e-4,
     )
     assert ds.sizes["time"] == 4
     np.testing.assert_allclose(ds.time.values, [0, 1e-4, 2e-4, 3e-4], rtol=1e-12)
@@ -310,26 +354,76 @@ def test_dc_drive_refuses_the_thesis_law(thesis):
     from frictionstage.drive import DCDrive
 
     with pytest.raises(ParameterError, match="friction: the thesis law has no stick state"):
-        simulate(thesis, DCDrive((0, 0, 0)), 1e-3)
+        simulate(Problem(parameters=thesis, drive=DCDrive((0, 0, 0))), 1e-3)
 
 
-def test_the_older_forms_still_work_and_warn(thesis):
-    import frictionstage
-    from frictionstage.drive import DriveCoefficients, HarmonicCoefficients
-    from frictionstage.problem import Problem
+def test_the_older_simulate_forms_warn_at_the_caller_and_run_the_same_problem(thesis):
+    """``simulate(params, drive, duration, options=, model=)``, the same through
+    ``simulate_result`` and ``as_problem``, and ``simulate(problem, drive, duration)`` each
+    warn (naming what to use instead and the line that called them, not the package's) and
+    run exactly what the Problem form runs."""
+    from frictionstage import ModelOptions, simulate_result
+    from frictionstage.simulate import as_problem, problem_of
 
     drive = EllipticalDrive((60, 60, 60))
-    with pytest.warns(DeprecationWarning, match="pass a Problem"):
-        old = simulate(thesis, drive, 2e-4)
-    new = simulate(Problem(parameters=thesis, drive=drive), 2e-4)
-    np.testing.assert_array_equal(old.x_m.values, new.x_m.values)
-    with pytest.warns(DeprecationWarning, match="use frictionstage.SolverOptions"):
+    options = SolverOptions(sample_interval=5e-5)
+    model = ModelOptions(vertical_damping=2e4)  # not the default: it must be carried
+    problem = Problem(parameters=thesis, drive=drive, model=model, solver=options)
+    new = simulate(problem, 2e-4)
+    assert new.sizes["time"] == 5  # the options' sample interval
+
+    legacy = r"simulate\(params, drive, duration, \.\.\.\) is deprecated: pass a Problem"
+    with pytest.warns(DeprecationWarning, match=legacy) as record:
+        old = simulate(thesis, drive, 2e-4, options=options, model=model)
+    assert _where(record) == [__file__]
+    np.testing.assert_array_equal(old.states.values, new.states.values)
+    np.testing.assert_array_equal(old.time.values, new.time.values)
+    assert problem_of(old) == problem_of(new)
+
+    with pytest.warns(DeprecationWarning, match=r"simulate_result\(params, drive") as record:
+        result = simulate_result(thesis, drive, 2e-4, options=options, model=model)
+    assert _where(record) == [__file__]
+    np.testing.assert_array_equal(result.to_dataset().states.values, new.states.values)
+
+    with pytest.warns(DeprecationWarning, match=r"as_problem\(params, drive") as record:
+        assert as_problem(thesis, drive, options=options, model=model) == problem
+    assert _where(record) == [__file__]
+
+    other = problem.replace(drive=EllipticalDrive((75, 135, 15)))
+    with pytest.warns(
+        DeprecationWarning, match=r"use simulate\(problem\.replace\(drive="
+    ) as record:
+        replaced = simulate(other, drive, 2e-4)
+    assert _where(record) == [__file__]
+    np.testing.assert_array_equal(replaced.states.values, new.states.values)
+
+
+def test_the_older_names_warn_at_the_caller_and_are_their_replacements():
+    """``SimulationOptions`` is :class:`SolverOptions`; ``DriveCoefficients(S, C, D, w)`` is
+    ``HarmonicCoefficients(D, S, C, w)`` (another argument order)."""
+    import frictionstage
+    from frictionstage.drive import DriveCoefficients, HarmonicCoefficients
+
+    with pytest.warns(DeprecationWarning, match="use frictionstage.SolverOptions") as record:
         assert frictionstage.SimulationOptions is SolverOptions
-    s, c, d, w = np.ones((3, 3)), np.zeros((3, 3)), np.zeros((3, 3)), np.full(3, 10.0)
-    with pytest.warns(DeprecationWarning, match="use HarmonicCoefficients"):
-        coeffs = DriveCoefficients(s, c, d, w)
+    assert _where(record) == [__file__]
+    with pytest.warns(DeprecationWarning, match="use frictionstage.SolverOptions") as record:
+        from frictionstage.simulate import SimulationOptions
+    assert SimulationOptions is SolverOptions
+    assert _where(record) == [__file__]
+
+    rng = np.random.default_rng(7)
+    s, c, d = (rng.uniform(-50.0, 50.0, (3, 3)) for _ in range(3))
+    omega = np.array([6.0e3, 6.2e3, 6.4e3])
+    with pytest.warns(DeprecationWarning, match=r"use HarmonicCoefficients\(offset, ") as record:
+        coeffs = DriveCoefficients(s, c, d, omega)
+    assert _where(record) == [__file__]
+    want = HarmonicCoefficients(d, s, c, omega)
     assert isinstance(coeffs, HarmonicCoefficients)
+    np.testing.assert_array_equal(coeffs.packed(), want.packed())
+    np.testing.assert_array_equal(coeffs.offset, d)
     np.testing.assert_array_equal(coeffs.sin_amplitude[..., 0], s)
+    np.testing.assert_array_equal(coeffs.cos_amplitude[..., 0], c)
 
 
 def test_every_variable_of_a_run_carries_its_unit_and_each_raw_state_its_own():
@@ -337,7 +431,6 @@ def test_every_variable_of_a_run_carries_its_unit_and_each_raw_state_its_own():
     one unit per state (the ``state_unit`` coordinate), and those units agree with what the
     states are: the pose and velocity states equal the named outputs, the normal force
     states equal the contact forces [N], the LuGre bristle states are displacements."""
-    from frictionstage import Problem
 
     pb = Problem.from_preset("thesis").with_values({"model.friction": "lugre"})
     ds = simulate(pb, 3e-4)
@@ -360,7 +453,6 @@ def test_every_variable_of_a_run_carries_its_unit_and_each_raw_state_its_own():
 def test_the_friction_forces_of_a_run_are_its_laws_kernel_at_each_sample(law):
     """``tangential_force_N`` (the law's array form) equals the compiled kernel called one
     contact at a time on the same samples: zero off contact, NaN while sticking."""
-    from frictionstage import Problem
     from frictionstage.simulate import contact_slip, problem_of
 
     pb = Problem.from_preset("thesis").with_values(

@@ -82,9 +82,12 @@ __version__ = "0.2.0"
 
 
 def __getattr__(name: str):
-    # deprecated names, which warn when used
+    # deprecated names, which warn when used (naming the line that reads them)
     if name == "SimulationOptions":
-        import sys
+        import warnings
 
-        return sys.modules["frictionstage.simulate"].__getattr__(name)
+        from frictionstage.simulate import _SIMULATION_OPTIONS_DEPRECATED
+
+        warnings.warn(_SIMULATION_OPTIONS_DEPRECATED, DeprecationWarning, stacklevel=2)
+        return SolverOptions
     raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

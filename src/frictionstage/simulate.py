@@ -102,14 +102,16 @@ __all__ = [
 ]
 
 
+#: What reading ``SimulationOptions`` (the name used before the problem description) says.
+_SIMULATION_OPTIONS_DEPRECATED = (
+    "frictionstage.SimulationOptions is deprecated: use frictionstage.SolverOptions"
+)
+
+
 def __getattr__(name: str) -> Any:
     # SimulationOptions: the name used before the problem description (SolverOptions)
     if name == "SimulationOptions":
-        warnings.warn(
-            "SimulationOptions is deprecated: use frictionstage.SolverOptions",
-            DeprecationWarning,
-            stacklevel=2,
-        )
+        warnings.warn(_SIMULATION_OPTIONS_DEPRECATED, DeprecationWarning, stacklevel=2)
         return SolverOptions
     raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
@@ -121,8 +123,35 @@ def as_problem(
     options: SolverOptions | None = None,
     model: ModelOptions | None = None,
 ) -> Problem:
-    """A :class:`Problem` from either a problem or the older ``(params, drive, options,
-    model)`` arguments (deprecated: they warn)."""
+    """A :class:`Problem` from a problem, with ``drive``, ``options`` (its solver) and
+    ``model`` replacing the problem's when given.
+
+    The older ``(params, drive, options, model)`` arguments, a :class:`StageParameters`
+    first, are deprecated: they warn (use ``Problem(parameters=params, drive=drive,
+    model=model, solver=options)``)."""
+    return _as_problem(
+        params_or_problem,
+        drive,
+        options,
+        model,
+        legacy="frictionstage.simulate.as_problem(params, drive, ...) is deprecated: use "
+        "Problem(parameters=params, drive=drive, model=..., solver=...)",
+        stacklevel=3,
+    )
+
+
+def _as_problem(
+    params_or_problem: Any,
+    drive: Any,
+    options: SolverOptions | None,
+    model: ModelOptions | None,
+    *,
+    legacy: str | None,
+    stacklevel: int,
+) -> Problem:
+    """:func:`as_problem`, saying ``legacy`` (unless None) in a DeprecationWarning when the
+    first argument is a StageParameters; ``stacklevel`` counts from this function, so that
+    the warning names the line of the caller's code."""
     if isinstance(params_or_problem, Problem):
         if drive is not None or options is not None or model is not None:
             changes: dict[str, Any] = {}
@@ -138,12 +167,8 @@ def as_problem(
         raise ParameterError(
             f"params: expected a Problem or StageParameters, got {type(params_or_problem).__name__}"
         )
-    warnings.warn(
-        "simulate(params, drive, ...) and the other (StageParameters, DriveSignal) forms are "
-        "deprecated: pass a Problem (Problem(parameters=params, drive=drive, ...))",
-        DeprecationWarning,
-        stacklevel=3,
-    )
+    if legacy is not None:
+        warnings.warn(legacy, DeprecationWarning, stacklevel=stacklevel)
     if not isinstance(drive, DriveSignal):
         raise ParameterError(f"drive: expected a DriveSignal, got {type(drive).__name__}")
     if options is not None and not isinstance(options, SolverOptions):
@@ -156,6 +181,19 @@ def as_problem(
         model=model or ModelOptions(),
         solver=options or SolverOptions(),
     )
+
+
+#: What the older call ``simulate(params, drive, duration, ...)`` says (``{name}``: simulate
+#: or simulate_result).
+_SIMULATE_PARAMS_DEPRECATED = (
+    "frictionstage.{name}(params, drive, duration, ...) is deprecated: pass a Problem, "
+    "{name}(Problem(parameters=params, drive=drive, model=model, solver=options), duration)"
+)
+#: What ``simulate(problem, drive, duration)`` (a problem and a drive to replace its own) says.
+_SIMULATE_DRIVE_DEPRECATED = (
+    "frictionstage.{name}(problem, drive, duration) is deprecated: use "
+    "{name}(problem.replace(drive=drive), duration)"
+)
 
 
 def _duration(value: Any) -> float:
@@ -183,18 +221,22 @@ def simulate(
 ) -> xr.Dataset:
     """Simulate the stage for ``duration`` seconds.
 
-    Call it as ``simulate(problem, duration)`` or, equivalently,
-    ``simulate(params, drive, duration, options=..., model=...)``.
+    Call it as ``simulate(problem, duration)``.  The older
+    ``simulate(params, drive, duration, options=..., model=...)`` still runs the same
+    problem but is deprecated (it warns), as is ``simulate(problem, drive, duration)``
+    (use ``problem.replace(drive=drive)``).
 
     Parameters
     ----------
-    problem : Problem or StageParameters
-        The problem (stage, drive, model, solver), or the stage.
-    drive : DriveSignal, optional
-        The drive, when the first argument is the stage (otherwise the duration may be
-        given here).
-    duration : float
-        Simulated time [s], positive.
+    problem : Problem
+        The problem (stage, drive, model, solver).  A StageParameters, with the drive as
+        the second argument, is the deprecated older form.
+    drive : float
+        The duration [s], as the second positional argument: ``simulate(problem, 3e-3)``
+        (the drive in the deprecated forms).
+    duration : float, optional
+        Simulated time [s], positive, when it is not the second argument (the deprecated
+        forms' third).
     options : SolverOptions, optional
         Tolerances and sampling (replacing the problem's).
     model : ModelOptions, optional
@@ -227,7 +269,8 @@ def simulate(
         ``direction_deg``, ``energy`` (energy_term) and ``solver_statistics``
         (statistic); ``attrs`` hold the status, the duration and the problem as TOML.
     """
-    return simulate_result(
+    return _simulate_result(
+        "simulate",
         problem,
         drive,
         duration,
@@ -263,14 +306,50 @@ def simulate_result(
     ``schedule`` (a :class:`~frictionstage.schedule.DriveSchedule`) runs the problem
     through its segments, each with its own drive; the duration is then the schedule's
     (see :func:`frictionstage.schedule.simulate_schedule`, which labels the segments)."""
-    if (
-        isinstance(problem, Problem)
-        and duration is None
-        and drive is not None
-        and not (isinstance(drive, DriveSignal))
-    ):
+    return _simulate_result(
+        "simulate_result",
+        problem,
+        drive,
+        duration,
+        options=options,
+        model=model,
+        initial_state=initial_state,
+        initial_mode=initial_mode,
+        t0=t0,
+        on_chunk=on_chunk,
+        keep_samples=keep_samples,
+        progress=progress,
+        schedule=schedule,
+    )
+
+
+def _simulate_result(
+    name: str,
+    problem: Problem | StageParameters,
+    drive: Any,
+    duration: Any,
+    *,
+    options: SolverOptions | None,
+    model: ModelOptions | None,
+    initial_state: np.ndarray | None,
+    initial_mode: np.ndarray | None,
+    t0: float,
+    on_chunk: Callable[[Chunk], None] | None,
+    keep_samples: bool,
+    progress: Any,
+    schedule: Any = None,
+) -> SimulationResult:
+    """The run of :func:`simulate` and :func:`simulate_result` (``name``, the one called: a
+    deprecated form's warning names it and the line that called it)."""
+    if isinstance(problem, Problem) and duration is None and not isinstance(drive, DriveSignal):
         duration, drive = drive, None
-    pb = as_problem(problem, drive, options=options, model=model)
+    if isinstance(problem, Problem) and isinstance(drive, DriveSignal):
+        # the frames: this function, simulate or simulate_result, the caller
+        message = _SIMULATE_DRIVE_DEPRECATED.format(name=name)
+        warnings.warn(message, DeprecationWarning, stacklevel=3)
+    # the frames: _as_problem, this function, simulate or simulate_result, the caller
+    legacy = _SIMULATE_PARAMS_DEPRECATED.format(name=name)
+    pb = _as_problem(problem, drive, options, model, legacy=legacy, stacklevel=4)
     plan = None
     if schedule is not None:
         from frictionstage.schedule import DriveSchedule

@@ -47,7 +47,7 @@ from frictionstage.drive import DriveSignal
 from frictionstage.modeloptions import ModelOptions
 from frictionstage.params import ParameterError, StageParameters
 from frictionstage.problem import SECTIONS, Problem, SolverOptions
-from frictionstage.simulate import as_problem, simulate, summary
+from frictionstage.simulate import _as_problem, simulate, summary
 
 __all__ = [
     "Case",
@@ -65,9 +65,37 @@ __all__ = [
 BACKENDS = ("local", "dask")
 
 
+#: What the older forms of :class:`Case` and :func:`grid` say.
+_CASE_PARAMS_DEPRECATED = (
+    "frictionstage.sweep.Case(params, drive, ...) is deprecated: use "
+    "Case(Problem(parameters=params, drive=drive), values)"
+)
+_CASE_DRIVE_DEPRECATED = (
+    "frictionstage.sweep.Case(problem, drive, ...) is deprecated: use "
+    "Case(problem.replace(drive=drive), values)"
+)
+_GRID_PARAMS_DEPRECATED = (
+    "frictionstage.sweep.grid(params, drive, ...) is deprecated: use "
+    "grid(Problem(parameters=params, drive=drive), axes)"
+)
+_GRID_DRIVE_DEPRECATED = (
+    "frictionstage.sweep.grid(problem, drive, ...) is deprecated: use "
+    "grid(problem.replace(drive=drive), axes)"
+)
+_PAIRS_DEPRECATED = (
+    "frictionstage.sweep.simulate_batch with (StageParameters, DriveSignal) pairs is "
+    "deprecated: pass Problem(parameters=params, drive=drive) for each case"
+)
+
+
 @dataclass(frozen=True)
 class Case:
-    """One run of a batch: a problem and the values that label it.
+    """One run of a batch: a problem and the values that label it, ``Case(problem,
+    values)``.
+
+    The older ``Case(params, drive, values)`` (a StageParameters and a DriveSignal) and
+    ``Case(problem, drive, values)`` (a drive replacing the problem's) still give the same
+    case but are deprecated: they warn.
 
     Attributes
     ----------
@@ -83,8 +111,11 @@ class Case:
     def __init__(self, problem: Any, drive: Any = None, values: Mapping[str, Any] | None = None):
         if isinstance(drive, Mapping) and values is None:
             drive, values = None, drive
+        if isinstance(problem, Problem) and drive is not None:
+            warnings.warn(_CASE_DRIVE_DEPRECATED, DeprecationWarning, stacklevel=2)
         if not isinstance(problem, Problem) or drive is not None:
-            problem = as_problem(problem, drive)
+            legacy = _CASE_PARAMS_DEPRECATED  # the frames: _as_problem, this method, the caller
+            problem = _as_problem(problem, drive, None, None, legacy=legacy, stacklevel=3)
         object.__setattr__(self, "problem", problem)
         object.__setattr__(self, "values", dict(values or {}))
 
@@ -173,14 +204,19 @@ def grid(
 ) -> Grid:
     """All combinations of the given values, on top of a base problem.
 
+    Call it as ``grid(problem, {path: [values]}, **named_axes)``.  The older
+    ``grid(params, drive, **named_axes)`` (a StageParameters and the base drive) and
+    ``grid(problem, drive, ...)`` (a drive replacing the problem's) still give the same grid
+    but are deprecated: they warn.
+
     Parameters
     ----------
-    base : Problem or StageParameters
-        The values of everything not varied (with ``StageParameters``, give the drive as
-        the second argument).
-    axes_or_drive : mapping or DriveSignal, optional
-        ``{path: [values]}`` (dotted paths, see :meth:`Problem.with_values`), or the base
-        drive when ``base`` is a ``StageParameters``.
+    base : Problem
+        The values of everything not varied (a StageParameters, with the drive as the
+        second argument, is the deprecated older form).
+    axes_or_drive : mapping, optional
+        ``{path: [values]}`` (dotted paths, see :meth:`Problem.with_values`); a DriveSignal
+        here is the deprecated older form's base drive.
     **named_axes : list
         More axes by short name: a stage parameter (field name or thesis symbol), a field of
         the drive (``directions_deg``, ``amplitude``, ...) or a model option
@@ -197,13 +233,15 @@ def grid(
     if isinstance(base, StageParameters):
         if not isinstance(axes_or_drive, DriveSignal):
             raise ParameterError(
-                "base_drive: with StageParameters as the base, give the drive as the second "
-                "argument"
+                "base: expected a Problem (a StageParameters only in the deprecated "
+                "grid(params, drive, ...), with the drive as the second argument)"
             )
+        warnings.warn(_GRID_PARAMS_DEPRECATED, DeprecationWarning, stacklevel=2)
         base = Problem(parameters=base, drive=axes_or_drive)
     elif not isinstance(base, Problem):
         raise ParameterError(f"base: expected a Problem, got {type(base).__name__}")
     elif isinstance(axes_or_drive, DriveSignal):
+        warnings.warn(_GRID_DRIVE_DEPRECATED, DeprecationWarning, stacklevel=2)
         base = base.replace(drive=axes_or_drive)
     elif axes_or_drive is not None:
         if not isinstance(axes_or_drive, Mapping):
@@ -255,7 +293,8 @@ def run_summary(problem: Problem, duration: float) -> dict[str, Any]:
     ``simulate_result(problem, duration).summary()``.
     """
     warnings.warn(
-        "run_summary is deprecated: use frictionstage.study.run_case(problem, {}, duration) "
+        "frictionstage.sweep.run_summary is deprecated: use "
+        "frictionstage.study.run_case(problem, {}, duration) "
         "or simulate_result(problem, duration).summary()",
         DeprecationWarning,
         stacklevel=2,
@@ -369,24 +408,30 @@ def _run_cases(
 
 # ---------------------------------------------------------------------- the API
 def _check_cases(cases: Any) -> tuple[list[Case], dict[str, tuple[Any, ...]] | None]:
+    """The cases of :func:`simulate_batch` (which calls this: a deprecated pair's warning
+    names the line that called it) and a grid's axes."""
     if isinstance(cases, Grid):
         return list(cases.cases), cases.axes
     if isinstance(cases, (str, bytes)) or not isinstance(cases, Iterable):
         raise ParameterError(
-            f"cases: expected a list of problems (or (StageParameters, DriveSignal) pairs) or "
-            f"a grid(), got {type(cases).__name__}"
+            f"cases: expected a list of problems or a grid(), got {type(cases).__name__}"
         )
     out = []
+    warned = False
     for i, item in enumerate(cases):
         if isinstance(item, Case):
             out.append(item)
         elif isinstance(item, Problem):
             out.append(Case(item))
         elif isinstance(item, (tuple, list)) and len(item) == 2:
+            if not warned:  # the frames: this function, simulate_batch, the caller
+                warnings.warn(_PAIRS_DEPRECATED, DeprecationWarning, stacklevel=3)
+                warned = True
             try:
-                out.append(Case(as_problem(item[0], item[1])))
+                pair = _as_problem(item[0], item[1], None, None, legacy=None, stacklevel=1)
             except ParameterError as exc:
                 raise ParameterError(f"cases[{i}]: {exc}") from None
+            out.append(Case(pair))
         else:
             raise ParameterError(f"cases[{i}]: expected a Problem, got {item!r}")
     if not out:
@@ -501,8 +546,8 @@ def simulate_batch(
     Parameters
     ----------
     cases : Grid or list
-        The result of :func:`grid`, or a list of problems (or ``(StageParameters,
-        DriveSignal)`` pairs, or :class:`Case` objects).
+        The result of :func:`grid`, or a list of problems (or of :class:`Case` objects).
+        ``(StageParameters, DriveSignal)`` pairs are the deprecated older form: they warn.
     duration : float
         Simulated time of every run [s].
     options : SolverOptions, optional

@@ -174,7 +174,6 @@ def test_light_bearings_on_the_plant_with_a_noisy_sensor(thesis_problem):
     )
 
 
-@pytest.mark.filterwarnings("ignore:refit_damping is retired:DeprecationWarning")
 def test_refit_damping_refuses_what_no_damping_explains(thesis_problem):
     """A held drive that moved the stage backwards (or a thousand-fold beyond any damping's
     reach) is not fitted: the fault stands.  (The retired damping-only fit, kept for
@@ -191,9 +190,11 @@ def test_refit_damping_refuses_what_no_damping_explains(thesis_problem):
         "ratios": {"translation": 30.0, "rotation": 1.0},
     }
     backwards = dict(hold, end_reading=np.array([-3e-4, -1.5e-4, 6e-5]))
-    assert refit_damping(model, backwards, dirs, amps, settings.period) is None
+    with pytest.warns(DeprecationWarning, match="retired"):
+        assert refit_damping(model, backwards, dirs, amps, settings.period) is None
     far = dict(hold, end_reading=np.array([3.0, 1.5, 6e-5]))
-    assert refit_damping(model, far, dirs, amps, settings.period) is None
+    with pytest.warns(DeprecationWarning, match="retired"):
+        assert refit_damping(model, far, dirs, amps, settings.period) is None
     # the same hold with the motion of a plant on 100 kg/s bearings is fitted
     plant = model.with_values({"parameters.bearing_damping": 100.0})
     st = Stepper(plant)
@@ -403,7 +404,8 @@ def test_threshold_amplitude_is_where_contact_starts(thesis):
     opts = SolverOptions(sample_interval=1e-3)
 
     def contacts(amp):
-        ds = run_simulate(thesis, EllipticalDrive((0, 0, 0), amplitude=amp), 30e-3, options=opts)
+        drive = EllipticalDrive((0, 0, 0), amplitude=amp)
+        ds = run_simulate(Problem(parameters=thesis, drive=drive, solver=opts), 30e-3)
         return int(ds["contact_periods"].values.sum())
 
     # the start transient overshoots, so look only at whether contact persists

@@ -11,7 +11,7 @@ import warnings
 import numpy as np
 import pytest
 
-from frictionstage import EllipticalDrive, SolverOptions, StageParameters, simulate
+from frictionstage import EllipticalDrive, Problem, SolverOptions, StageParameters, simulate
 from frictionstage.control import (
     analyze_voltages,
     cycle_map,
@@ -34,7 +34,14 @@ def trajectory():
         ("in-phase", COMBINED),
         ("staggered", EllipticalDrive((75.0, 135.0, 15.0), phase_deg=(0.0, 120.0, 240.0))),
     ):
-        ds = simulate(THESIS, drive, 2e-3, options=SolverOptions(sample_interval=5e-6, rtol=1e-10))
+        ds = simulate(
+            Problem(
+                parameters=THESIS,
+                drive=drive,
+                solver=SolverOptions(sample_interval=5e-6, rtol=1e-10),
+            ),
+            2e-3,
+        )
         out[name] = (drive, ds.time.values, ds.states.values, ds.contact.values)
     return out
 
@@ -133,12 +140,16 @@ def test_cycle_map_has_full_rank_and_a_converged_jacobian():
     assert result.rank == 3 and np.isfinite(result.condition_number)
     assert result.finite_difference_discrepancy < 1e-4
     # One column checked by an independent run: actuator 2's amplitude raised by 1 V.
-    base = simulate(THESIS, COMBINED, 1e-3, options=SolverOptions(rtol=1e-11))
+    base = simulate(
+        Problem(parameters=THESIS, drive=COMBINED, solver=SolverOptions(rtol=1e-11)), 1e-3
+    )
     bumped = simulate(
-        THESIS,
-        EllipticalDrive((75.0, 135.0, 15.0), amplitude=(150.0, 151.0, 150.0)),
+        Problem(
+            parameters=THESIS,
+            drive=EllipticalDrive((75.0, 135.0, 15.0), amplitude=(150.0, 151.0, 150.0)),
+            solver=SolverOptions(rtol=1e-11),
+        ),
         1e-3,
-        options=SolverOptions(rtol=1e-11),
     )
     one_volt = bumped.final_state.values[33:36] - base.final_state.values[33:36]
     np.testing.assert_allclose(result.jacobian[:, 4], one_volt, rtol=2e-2, atol=1e-12)

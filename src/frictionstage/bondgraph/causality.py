@@ -146,9 +146,6 @@ class _Scap:
         self._propagate(queue, name)
 
     # ---------------------------------------------------------------- errors
-    def _neighbours(self, name: str) -> list[str]:
-        return [self.g.bonds[t.bond].other(name) for t in self.g.terminals[name]]
-
     def _conflict(self, name: str) -> None:
         el = self.g.nodes[name]
         terms = self.g.terminals[name]

@@ -387,11 +387,10 @@ def _build(data: dict, origin: str) -> BondGraph:
             ns.add(item["state"], "state", where=f"element {item.get('name')!r}")
     nodes: dict[str, Element] = {}
     for item in items:
-        if True:
-            el = make_element(item, ns)
-            if el.name in nodes:
-                raise GraphError(f"{origin}: two nodes named {el.name!r}")
-            nodes[el.name] = el
+        el = make_element(item, ns)
+        if el.name in nodes:
+            raise GraphError(f"{origin}: two nodes named {el.name!r}")
+        nodes[el.name] = el
     bonds: list[Bond] = []
     for spec in data.get("bond", []):
         for item in _expand(spec):

@@ -250,7 +250,6 @@ class PoseController(Controller):
         self._accel = [reduced.acceleration(i) for i in range(3)]
         self._speed = [ax.eventual for ax in self.axes]
         self._profile: tuple | None = None
-        self._phase = FINE
         self._held_from = [0.0, 0.0, 0.0]
         self.fault: str | None = None
         #: The held drive that tripped the fault: its start cycle, length, directions,
@@ -304,7 +303,6 @@ class PoseController(Controller):
         self._prev_u = (0.0, 0.0, 0.0)
         self._last_dirs = self.null_deg
         self._profile = None
-        self._phase = FINE
         self.fault = None
         self.fault_hold = None
         self._confirmed = False
@@ -605,7 +603,6 @@ class PoseController(Controller):
         if self._k < self.HISTORY_CYCLES and self.fault is None:
             kept = self._last_u if given is None else tuple(float(v) for v in given)
             self._history.append((self._k, int(hold), kept))
-        self._phase = phase
         if phase == HOLD:
             amplitudes = self.off if self.can_switch_off else self.full
             self._phi = None

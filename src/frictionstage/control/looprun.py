@@ -202,8 +202,9 @@ class LoopRun:
         if not hasattr(dataset, name):
             raise AttributeError(f"{type(self).__name__!r} object has no attribute {name!r}")
         warnings.warn(
-            f"a closed-loop run is a LoopRun now: use .records.{name} (the per-cycle arrays), "
-            ".summary() or the run's attributes instead of the dataset's",
+            f"frictionstage.control: reading .{name} of a closed-loop run as a dataset is "
+            f"deprecated: a closed-loop run is a LoopRun now; use .records.{name} (the "
+            "per-cycle arrays), .summary() or the run's attributes instead of the dataset's",
             DeprecationWarning,
             stacklevel=2,
         )

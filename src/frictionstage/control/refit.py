@@ -83,8 +83,8 @@ def refit_damping(
     from scipy.optimize import brentq
 
     warnings.warn(
-        "refit_damping is retired: the closed loop fits its model to the run's record "
-        "(frictionstage.control.loopfit.fit_record)",
+        "frictionstage.control.refit_damping is deprecated (retired): the closed loop fits "
+        "its model to the run's record; use frictionstage.control.loopfit.fit_record",
         DeprecationWarning,
         stacklevel=2,
     )
