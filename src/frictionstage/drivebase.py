@@ -76,7 +76,7 @@ _S1, _S2, _S3 = -1.66666666666666324348e-01, 8.33333333332248946124e-03, -1.9841
 _S4, _S5, _S6 = 2.75573137070700676789e-06, -2.50507602534068634195e-08, 1.58969099521155010221e-10
 _C1, _C2, _C3 = 4.16666666666666019037e-02, -1.38888888888741095749e-03, 2.48015872894767294178e-05
 _C4, _C5, _C6 = -2.75573143513906633035e-07, 2.08757232129817482790e-09, -1.13596475577881948265e-11
-#: Below this |x| [rad], :func:`sin_cos` reduces by itself (the multiple of pi/2 then has at
+#: Below this abs(x) [rad], :func:`sin_cos` reduces by itself (the multiple of pi/2 then has at
 #: most 20 bits, so its product with the 33-bit part of pi/2 is exact); above, it is libm's.
 SIN_COS_FAST_LIMIT = 8.0e5
 
@@ -84,7 +84,7 @@ SIN_COS_FAST_LIMIT = 8.0e5
 @njit
 def sin_cos(x):  # pragma: no cover - compiled
     """``(sin x, cos x)`` for a drive's phase ``x`` [rad], within 2 units of 1e-16 of libm's
-    for |x| below :data:`SIN_COS_FAST_LIMIT` and libm's above it (and for NaN and
+    for ``abs(x)`` below :data:`SIN_COS_FAST_LIMIT` and libm's above it (and for NaN and
     infinity).
 
     About half the time of libm's ``sincos`` for the phases of a drive (``w t``, up to
