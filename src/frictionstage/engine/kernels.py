@@ -35,6 +35,7 @@ from typing import Any
 import numpy as np
 from numba import njit, types
 from numba.core import cgutils
+from numba.core.errors import TypingError
 from numba.extending import intrinsic
 from numba.np.arrayobj import make_array, populate_array
 
@@ -196,8 +197,6 @@ def contact_slip(w, j, na):  # pragma: no cover - compiled
 
 _VEC = types.float64[::1]
 _MODE = types.int64[::1]
-#: Every right-hand side: ``(t, y, mode, P, FP, DP, out, rw)``, ``rw`` the flat buffer
-#: (which the thesis model's does not read).
 _FPTR = types.CPointer(types.float64)
 _IPTR = types.CPointer(types.int64)
 #: What the loop calls by address: a shape's right-hand side through its entry
@@ -345,7 +344,10 @@ CALL_SLIP = caller(SLIP_SIG, 3)
 @intrinsic
 def data_pointer(typingctx, arr):
     """The address of a C-contiguous array's first element, as a typed pointer (the array
-    must stay alive while it is used)."""
+    must stay alive while it is used); any other array is refused when the caller
+    compiles."""
+    if not isinstance(arr, types.Array) or arr.layout != "C":
+        raise TypingError(f"data_pointer: expected a C-contiguous array, got {arr}")
     sig = types.CPointer(arr.dtype)(arr)
 
     def codegen(context, builder, signature, args):  # pragma: no cover - compiled
