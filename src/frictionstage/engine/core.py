@@ -244,7 +244,10 @@ def _kernel_signature(name: str) -> Any:
 
 #: Templates inlined into their callers (numba's IR inlining): the loop's phases, which take
 #: the workspace tuple, and small helpers called in inner loops.  The others are functions
-#: of their own, taking arrays and scalars.
+#: of their own, taking arrays and scalars.  Not ``tip_gap_free``: called from eight places
+#: of the free flight's root search, each inlined copy was typed and lowered again (the
+#: first compile took 4.6-5.7 s more of CPU, two alternating runs on empty caches), and the
+#: calls cost nothing measurable per cycle (``benchmarks/bench_cycle.py``: 0.99).
 INLINED = (
     "free_flight_phase",
     "dop853_step",
@@ -265,7 +268,6 @@ INLINED = (
     "cone_call",
     "slip_call",
     "_crosses",
-    "tip_gap_free",
     "_gaps_from",
     "free_offsets",
 )
