@@ -120,3 +120,17 @@ def test_set_elliptical_takes_any_vector_of_numbers(problem):
     for st in runs[1:]:
         _same(st, runs[0])
     assert runs[0].drive.directions_deg == (75.0, 130.0, 20.0)
+
+
+def test_a_call_that_fills_the_event_list_goes_on_as_the_dispatched_one(problem):
+    """900 cycles in one call (6 events a cycle: the 4,096-event list fills after about 680)
+    take the per-cycle entry, which stops short of the end when the list is full; the call
+    then goes on and ends where numba's dispatch ends, bit for bit."""
+    fast, slow = Stepper(problem, record_events=True), _dispatched(problem)
+    for st in (fast, slow):
+        for _ in range(3):
+            st.advance_cycles(1)
+        st.advance_cycles(900)
+    assert fast._flat is not None and slow._flat is None
+    assert len(fast.event_arrays()[0]) > 4096
+    _same(fast, slow)

@@ -379,6 +379,8 @@ class Stepper(StepperReadout, StepperDrive):
         span = t_end - self._t
         if span > _COST_CHECK_PERIODS * self._period or span > WARN_STEPS * self._h_max:
             self._check_cost(span)
+        elif sampler is None and progress is None and self._advance_flat_once(t_end):
+            return
         # Without samples and events left from the last call (the common per-cycle call),
         # the compiled call itself backs up the arrays first.
         flat = self._flat
@@ -397,6 +399,41 @@ class Stepper(StepperReadout, StepperDrive):
             # a call that fails leaves the stepper where it was
             self._put_loop_state(saved, arrays=self._backed_up)
             raise
+
+    def _advance_flat_once(self, t_end: float) -> bool:
+        """The per-cycle caller's path of :meth:`_advance_to`: one call of the per-cycle
+        entry, when it is loaded for this stepper's arrays, no events wait from the last
+        call and the step budget has room.  Returns False, having done nothing, when it does
+        not apply; when the call stops short of ``t_end`` (a buffer, the event list or the
+        step budget), :meth:`_advance_to` goes on from there."""
+        flat = self._flat
+        if (
+            flat is None
+            or flat.ws is not self._ws
+            or flat.cfg is not self._cfg
+            or self._pending[0].size
+            or self._problem.solver.max_steps
+            - self._stats.item(SS_STEPS)
+            - self._stats.item(SS_REJECTED)
+            < STEP_BUDGET
+        ):
+            return False
+        saved = (flat.pairs, self._t, self._pending, self._n_recorded, len(self._recorded))
+        self._backed_up = True  # the compiled call copies the arrays first
+        try:
+            status, n_out, n_ev = flat.fn(flat.table, flat.backup, t_end, flat.floats,
+                                          flat.ints, flat.address)  # fmt: skip
+            if n_ev and (self._record or self._ev_t.item(n_ev - 1) > t_end):
+                self._take_events(n_ev, t_end)
+            if status != _DONE:
+                if status < 0:
+                    raise SimulationError(self._failure(Status(status)))
+                self._advance_to(t_end, None, None, flat)
+        except BaseException:
+            self._put_loop_state(saved)
+            raise
+        self._t = t_end
+        return True
 
     def _flat_call(self) -> _FlatCall | None:
         """The per-cycle entry (:data:`_FlatCall`) once the loop is loaded for this
