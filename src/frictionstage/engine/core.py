@@ -704,6 +704,10 @@ _KERNEL_TEMPLATES = (
 )
 
 
+#: The model templates that call the right-hand side (``RHS``).
+_RHS_CALLERS = ("rhs_entry", "evaluate_rhs")
+
+
 def _build(config: CoreConfig, runtime: bool = False) -> Core:
     for law in config.laws:
         if not (isinstance(law, type) and issubclass(law, FrictionLaw)):
@@ -733,11 +737,15 @@ def _build(config: CoreConfig, runtime: bool = False) -> Core:
         qualname = f"{name}__{tag}__{digest}" if digest else f"{name}__{tag}"
         fn = _specialise(getattr(module, name), scope, qualname, module)
         cache = digest is not None and name in _KERNEL_TEMPLATES
-        jitted = njit(cache=cache, fastmath=FASTMATH.get(name, False), _nrt=runtime)(fn)
+        # the entry and evaluate_rhs inline the right-hand side at numba's IR level (one
+        # compile of its body, not one on its own and one more inlined), so they take its
+        # fastmath flags
+        flags = FASTMATH.get(rhs_name if name in _RHS_CALLERS else name, False)
+        jitted = njit(cache=cache, fastmath=flags, _nrt=runtime)(fn)
         compiled[name] = jitted
         scope[name] = jitted
         if name == rhs_name:
-            scope["RHS"] = jitted
+            scope["RHS"] = njit(inline="always", fastmath=flags, _nrt=runtime)(fn)
     compiled["rhs"] = compiled["rhs_entry"]
     general = not config.fast and config.graph is None
     compiled["gap"] = compiled["contact_gap_general" if general else "gap_fast_kernel"]
