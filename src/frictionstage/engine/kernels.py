@@ -196,7 +196,6 @@ def contact_slip(w, j, na):  # pragma: no cover - compiled
 
 
 _VEC = types.float64[::1]
-_MODE = types.int64[::1]
 _FPTR = types.CPointer(types.float64)
 _IPTR = types.CPointer(types.int64)
 #: What the loop calls by address: a shape's right-hand side through its entry
