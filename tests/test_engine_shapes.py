@@ -21,6 +21,7 @@ from frictionstage import (
     simulate,
     summary,
 )
+from frictionstage.drive import single_harmonic_voltages
 from frictionstage.engine import core as core_module
 from frictionstage.simulate import simulate_result
 from frictionstage.stepping import state_scales
@@ -94,16 +95,29 @@ def test_shared_templates_depend_on_the_actuator_count_alone():
     )
 
 
-def test_the_package_laws_drives_and_options_share_cores(problem):
-    """The thesis and regularized laws run on one core, so do every drive of the package;
-    the general model's options share the general core."""
+def test_models_are_shared_by_options_and_laws_and_split_by_drive_kernel(problem):
+    """The general model's options and the package's laws share one model; the thesis's
+    model is compiled for its law, and every model for its drive's kernel (an elliptical
+    and a DC drive, one harmonic each, share one)."""
     fast = Stepper(problem)._core
-    regularized = Stepper(problem.with_values({"model.friction": "regularized"}))._core
-    assert regularized is fast
-    assert Stepper(problem.replace(drive=_as_harmonic(problem)))._core is fast
+    reg = problem.with_values({"model.friction": "regularized"})
+    regularized = Stepper(reg)._core
+    assert regularized is not fast
+    assert regularized.config.laws == (FRICTION_LAWS["regularized"],)
+    dc = DCDrive((0.0, 0.0, 0.0), lateral_amplitude=20.0, frequency=20.0)
+    assert dc.compiled(problem.parameters).kernel is single_harmonic_voltages
+    assert Stepper(reg.replace(drive=dc))._core is regularized
+    harmonic = _as_harmonic(problem)
+    assert harmonic.compiled(problem.parameters).kernel is not single_harmonic_voltages
+    assert Stepper(problem.replace(drive=harmonic))._core is not fast
     general = Stepper(problem.with_values({"model.kinematics": "exact"}))._core
     assert general is not fast
-    for change in ({"model.tripod": "nonlinear"}, {"model.normal_contact": "algebraic"}):
+    for change in (
+        {"model.tripod": "nonlinear"},
+        {"model.normal_contact": "algebraic"},
+        {"model.friction": "lugre"},
+        {"model.friction": "regularized", "model.kinematics": "exact"},
+    ):
         assert Stepper(problem.with_values(change))._core is general
 
 
@@ -285,7 +299,7 @@ def test_the_compile_notice_comes_once_per_core(monkeypatch):
     def evaluate_rhs(x):
         return x * 2.0
 
-    config = core_module.CoreConfig(3, (FRICTION_LAWS["thesis"],), core_module.BUILTIN_DRIVES)
+    config = core_module.CoreConfig(3, (FRICTION_LAWS["thesis"],), single_harmonic_voltages)
     core = core_module.Core(config, {"advance": advance, "evaluate_rhs": evaluate_rhs})
     assert core.advance(1.0) == 2.0
     assert core.evaluate_rhs(1.0) == 2.0

@@ -65,7 +65,7 @@ class StepperDrive:
         self._tau_min = None
         self._basis = None
         self._last_elliptical = None
-        data = drive_data(self._config, comp)
+        data = drive_data(comp)
         same_shape = data.shape == self._DP.shape
         if same_shape and np.array_equal(data, self._DP):
             self._comp = comp

@@ -229,7 +229,7 @@ class Stepper(StepperReadout, StepperDrive):
             self._FP = self._config.graph.parameters(params)
         else:
             self._FP = law_parameters(self._config, self._law)
-        self._DP = drive_data(self._config, self._comp)
+        self._DP = drive_data(self._comp)
         self._free_exact = free_flight_exact(model, self._comp, solver)
         self._ws = make_workspace(n, lay.n_actuators, self._comp.harmonic)
         period = problem.period

@@ -26,8 +26,20 @@ __all__ = ["SHAPES", "WarmResult", "warm", "problem_for"]
 #: The package's core shapes by name: (what it covers, changes to the thesis problem).
 SHAPES: dict[str, tuple[str, dict]] = {
     "thesis": (
-        "3 actuators, the thesis's model: the thesis and regularized laws, every drive",
+        "3 actuators, the thesis's model: the thesis law, an elliptical or DC drive",
         {},
+    ),
+    "regularized": (
+        "3 actuators, the thesis's model with the regularized law",
+        {"model.friction": "regularized"},
+    ),
+    "harmonic": (
+        "3 actuators, the thesis's model with a drive of several harmonics",
+        {"drive": "harmonic"},
+    ),
+    "samples": (
+        "3 actuators, the thesis's model with a sampled drive",
+        {"drive": "samples"},
     ),
     "general": (
         "3 actuators, the general model: every law of the package, exact kinematics, "
@@ -74,11 +86,32 @@ def problem_for(name: str):
     changes = dict(SHAPES[name][1])
     problem = Problem.from_preset("thesis")
     n = changes.pop("n_actuators", 3)
+    drive = changes.pop("drive", None)
+    if drive is not None:
+        problem = problem.replace(drive=_drive_of_kind(drive))
     if n != 3:
         angles = [360.0 * k / n for k in range(n)]
         problem = problem.with_values({"parameters.actuator_angles_deg": angles})
         problem = problem.replace(drive=EllipticalDrive(tuple([60.0] * n)))
     return problem.with_values(changes) if changes else problem
+
+
+def _drive_of_kind(kind: str):
+    """A drive of ``kind`` for 3 actuators at 1 kHz (what its core is compiled for is its
+    kernel, not its values): two harmonics, or one period of a sine in 64 samples."""
+    import numpy as np
+
+    from frictionstage.drive import HarmonicDrive
+    from frictionstage.sampleddrive import SampledDrive
+
+    if kind == "harmonic":
+        sin = [[[60.0, 6.0], [0.0, 0.0], [30.0, 3.0]] for _ in range(3)]
+        return HarmonicDrive(sin, frequency=1e3)
+    t = np.linspace(0.0, 1e-3, 65)
+    wave = 60.0 * np.sin(2.0 * np.pi * 1e3 * t)
+    wave[-1] = wave[0]
+    samples = np.repeat(np.repeat(wave[:, None, None], 3, axis=1), 3, axis=2)
+    return SampledDrive(t, samples)
 
 
 def _warm_one(name: str, loop: bool = True) -> WarmResult:

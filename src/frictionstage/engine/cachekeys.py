@@ -19,7 +19,6 @@ from typing import Any
 
 import numba
 
-from frictionstage.engine.config import BUILTIN_DRIVE_KERNELS, BUILTIN_DRIVES
 
 __all__ = ["file_digest", "core_sources", "sources_hash", "modules_hash", "prune_stale"]
 
@@ -53,9 +52,7 @@ def core_sources(config: Any, modules: Sequence[Any], own_files: Sequence[str]) 
     extra: list[Any] = []
     if config.graph is not None:
         extra.append(config.graph.rhs())
-    drives = (
-        BUILTIN_DRIVE_KERNELS if config.drive_kernel is BUILTIN_DRIVES else (config.drive_kernel,)
-    )
+    drives = (config.drive_kernel,)
     for law in config.laws:
         kernels = law.kernels()
         extra += [kernels.force, kernels.cone, kernels.slip]

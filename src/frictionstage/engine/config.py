@@ -3,10 +3,10 @@
 A configuration of the stage (its parameters, model options and drive) maps to the
 :class:`CoreConfig` of the model that runs it (:func:`config_for`): the number of
 actuators, the right-hand side (the thesis's or the general one, or external equations),
-a vertical degree of freedom, and the laws and drive kernels compiled in, chosen at run
-time by a code appended to their packed vectors (:func:`law_parameters`,
-:func:`drive_data`).  :func:`bindings` gives the compile-time globals a model's templates
-are compiled with (its layout constants, the law and drive switches).
+a vertical degree of freedom, the laws compiled in (the general model's, chosen at run
+time by a code appended to their packed parameters: :func:`law_parameters`) and the
+drive's kernel.  :func:`bindings` gives the compile-time globals a model's templates are
+compiled with (its layout constants, the law switch and the drive kernel).
 """
 
 from __future__ import annotations
@@ -19,13 +19,10 @@ import numpy as np
 from numba import njit
 
 from frictionstage import friction as _friction
-from frictionstage.drive import harmonic_voltages, sampled_voltages, single_harmonic_voltages
 from frictionstage.engine.layout import StateLayout, state_layout
 from frictionstage.friction import FRICTION_LAWS, FrictionLaw
 
 __all__ = [
-    "BUILTIN_DRIVES",
-    "BUILTIN_DRIVE_KERNELS",
     "CoreConfig",
     "bindings",
     "builtin_laws",
@@ -49,23 +46,6 @@ def _no_slip(fp, dvx, dvy):  # pragma: no cover - compiled
     return 1.0
 
 
-#: The package's own drive kernels: one core takes any of them, chosen at run time by a
-#: code appended to the drive's packed data (see :func:`drive_data`).
-BUILTIN_DRIVE_KERNELS = (single_harmonic_voltages, harmonic_voltages, sampled_voltages)
-
-
-class _BuiltinDrives:
-    """The drive kernel of a core that takes every drive of the package (a marker)."""
-
-    __name__ = "builtin_drives"
-
-    def __repr__(self) -> str:
-        return "BUILTIN_DRIVES"
-
-
-BUILTIN_DRIVES = _BuiltinDrives()
-
-
 def builtin_laws() -> tuple[type[FrictionLaw], ...]:
     """The package's own friction laws, in registration order."""
     return tuple(c for c in FRICTION_LAWS.values() if c.__module__ == _friction.__name__)
@@ -73,25 +53,25 @@ def builtin_laws() -> tuple[type[FrictionLaw], ...]:
 
 def law_group(law: type[FrictionLaw], fast: bool = False) -> tuple[type[FrictionLaw], ...]:
     """The laws compiled into the core that runs ``law``, chosen at run time: for the
-    thesis's right-hand side (``fast``) the package's memoryless laws without a stick phase,
-    for the general one every law of the package (the law's states per contact and its
-    stick phase are run-time values there); a user's law alone."""
+    general right-hand side every law of the package (the law's states per contact and its
+    stick phase are run-time values there, and its compile costs several seconds); for the
+    thesis's (``fast``), and for a user's law, the law alone (its right-hand side compiles
+    in about a second, and one law and drive inlined compile in less than a switch over
+    all of them)."""
     own = builtin_laws()
-    if law not in own:
+    if fast or law not in own:
         return (law,)
-    if not fast:
-        return own
-    return tuple(c for c in own if not c.state_names and not c.has_stick)
+    return own
 
 
 @dataclass(frozen=True)
 class CoreConfig:
     """What a compiled core is specialised for: what changes array shapes and control flow.
 
-    The package's laws of one shape, its drives, the kinematics, the tripod and the
-    ``state``/``algebraic`` normal contact are chosen at run time (the law and drive by a
-    code appended to their packed parameters, the options by slots of the stage's), so
-    they share one core.
+    The general model's laws, its kinematics, tripod and ``state``/``algebraic`` normal
+    contact are chosen at run time (the law by a code appended to its packed parameters,
+    the options by slots of the stage's), so they share one model; the thesis's model is
+    compiled for its law, and every model for its drive kernel (each inlined).
 
     Attributes
     ----------
@@ -100,9 +80,9 @@ class CoreConfig:
     laws : tuple of FrictionLaw classes
         The friction laws compiled in (:func:`law_group`); the first stands for their
         shared shape.
-    drive_kernel : numba function or BUILTIN_DRIVES
-        A user's drive kernel (:class:`~frictionstage.drive.CompiledDrive`), or every
-        drive of the package.
+    drive_kernel : numba function
+        The drive's voltage kernel (``CompiledDrive.kernel``,
+        :class:`~frictionstage.drive.CompiledDrive`), inlined into the right-hand side.
     fast : bool
         The thesis's right-hand side (thesis kinematics, linear tripod, ``Fcz`` states, a
         memoryless law without stick).
@@ -142,10 +122,7 @@ class CoreConfig:
         """The configuration in words (for the compile notice)."""
         names = "/".join(c.name for c in self.laws)
         parts = [f"{self.n_actuators} actuators", f"friction law {names}"]
-        if self.drive_kernel is BUILTIN_DRIVES:
-            parts.append("the package's drives")
-        else:
-            parts.append(f"drive kernel {getattr(self.drive_kernel, '__name__', 'a drive')}")
+        parts.append(f"drive kernel {getattr(self.drive_kernel, '__name__', 'a drive')}")
         if self.graph is not None:
             parts.append(f"bond graph {self.graph.name}")
         elif self.fast:
@@ -174,8 +151,7 @@ def config_for(params, model_options, compiled_drive, solver=None) -> CoreConfig
     """The :class:`CoreConfig` of a stage, model options and compiled drive (the solver
     options change nothing of it: they are read at run time)."""
     law = model_options.friction_class
-    kernel = compiled_drive.kernel
-    drive = BUILTIN_DRIVES if kernel in BUILTIN_DRIVE_KERNELS else kernel
+    drive = compiled_drive.kernel
     equations = model_options.external_equations()
     if equations is not None:
         return CoreConfig(
@@ -222,30 +198,23 @@ def law_parameters(config: CoreConfig, law: FrictionLaw) -> np.ndarray:
     return np.append(fp, float(config.laws.index(type(law))))
 
 
-def drive_data(config: CoreConfig, compiled_drive) -> np.ndarray:
-    """The packed data the core reads for a drive: the drive's own, with its kernel's
-    code appended for a core that takes every drive of the package."""
-    dp = np.ascontiguousarray(compiled_drive.data, dtype=np.float64)
-    if config.drive_kernel is not BUILTIN_DRIVES:
-        return dp
-    return np.append(dp, float(BUILTIN_DRIVE_KERNELS.index(compiled_drive.kernel)))
+def drive_data(compiled_drive) -> np.ndarray:
+    """The packed data the core reads for a drive (its kernel's, ``compiled_drive.data``)."""
+    return np.ascontiguousarray(compiled_drive.data, dtype=np.float64)
 
 
-def _switch(kind: str, kernels: tuple, args: str, inline: int | None = None) -> Any:
-    """A kernel that calls one of ``kernels`` by the code in the last element of its
-    packed vector (its first argument is that vector for laws, its second for drives).
-    The first ``inline`` kernels (default: all) are inlined into it; the others are called
-    (compiled once per process, not once per place that calls the switch)."""
-    vec = args.split(",")[1 if kind == "drive" else 0].strip()
-    lines = [f"def {kind}_switch({args}):", f"    code = {vec}[{vec}.shape[0] - 1]"]
+def _law_switch(kernels: tuple, args: str) -> Any:
+    """A law kernel that calls one of ``kernels`` by the code in the last element of the
+    law's packed parameters (its first argument), each inlined into it."""
+    vec = args.split(",")[0].strip()
+    lines = ["def law_switch(" + args + "):", f"    code = {vec}[{vec}.shape[0] - 1]"]
     for i in range(len(kernels) - 1):
         lines.append(f"    if code == {float(i)}:")
         lines.append(f"        return K{i}({args})")
     lines.append(f"    return K{len(kernels) - 1}({args})")
-    n_inline = len(kernels) if inline is None else inline
-    scope = {f"K{i}": _inlined(k) if i < n_inline else k for i, k in enumerate(kernels)}
+    scope = {f"K{i}": _inlined(k) for i, k in enumerate(kernels)}
     exec("\n".join(lines), scope)  # noqa: S102 - our own source, a fixed if-chain
-    return njit(inline="always")(scope[f"{kind}_switch"])
+    return njit(inline="always")(scope["law_switch"])
 
 
 _LAW_ARGS = {
@@ -262,15 +231,7 @@ def _law_kernel(config: CoreConfig, which: str) -> Any:
         return none
     if len(found) == 1:
         return _inlined(found[0])
-    return _switch("law", tuple(none if k is None else k for k in found), _LAW_ARGS[which])
-
-
-def _drive_kernel(config: CoreConfig) -> Any:
-    if config.drive_kernel is BUILTIN_DRIVES:
-        # the elliptical and DC drives' kernel inline (the thesis's fast path), the general
-        # harmonic and the sampled ones called
-        return _switch("drive", BUILTIN_DRIVE_KERNELS, "t, dp, j, c0, c1, c2", inline=1)
-    return _inlined(config.drive_kernel)
+    return _law_switch(tuple(none if k is None else k for k in found), _LAW_ARGS[which])
 
 
 def _inlined(kernel: Any) -> Any:
@@ -294,7 +255,7 @@ def bindings(config: CoreConfig) -> dict[str, Any]:
         LAW_FORCE=_law_kernel(config, "force"),
         LAW_CONE=_law_kernel(config, "cone"),
         LAW_SLIP=_law_kernel(config, "slip"),
-        DRIVE=_drive_kernel(config),
+        DRIVE=_inlined(config.drive_kernel),
         STAGE_FAST=config.fast,
         GENERAL=not config.fast and config.graph is None,
         STICK=any(c.has_stick for c in config.laws),

@@ -64,8 +64,6 @@ from frictionstage.engine import (
 )
 from frictionstage.engine.cachekeys import core_sources, modules_hash, prune_stale, sources_hash
 from frictionstage.engine.config import (
-    BUILTIN_DRIVE_KERNELS,
-    BUILTIN_DRIVES,
     CoreConfig,
     bindings,
     builtin_laws,
@@ -80,8 +78,6 @@ from frictionstage.engine.layout import StateLayout, state_layout
 from frictionstage.friction import FrictionLaw
 
 __all__ = [
-    "BUILTIN_DRIVES",
-    "BUILTIN_DRIVE_KERNELS",
     "CoreConfig",
     "builtin_laws",
     "drive_data",
