@@ -19,7 +19,6 @@ from typing import Any
 
 import numba
 
-
 __all__ = ["file_digest", "core_sources", "sources_hash", "modules_hash", "prune_stale"]
 
 _FILE_HASHES: dict[tuple[str, float, int], str] = {}
