@@ -286,6 +286,13 @@ class _ShapeBound:
         return "<bound per shape: not readable by the loop>"
 
 
+#: numba's error model of every compiled template: NumPy's, where a division by zero gives
+#: infinity or NaN (which the loop's finiteness checks see) instead of a test and an
+#: exception path at every division.  The first compile costs 3-9 % less CPU (three pairs
+#: of concurrent runs on empty caches); the states after 50 cycles of the thesis's, the
+#: LuGre and the stick-slip cases are the same to the bit.
+ERROR_MODEL = "numpy"
+
 # Reassociation and contraction only: NaN and infinity must still be seen.
 _FAST = {"reassoc", "contract", "arcp", "nsz"}
 #: fastmath flags of the arithmetic kernels.
@@ -643,15 +650,22 @@ def _loop(runtime: bool = False) -> dict[str, Any]:
                 continue
             fn = _specialise(getattr(module, name), scope, f"{name}__{tag}__{digest}", module)
             if name in INLINED:
-                jitted = njit(inline="always", _nrt=runtime)(fn)
+                jitted = njit(inline="always", _nrt=runtime, error_model=ERROR_MODEL)(fn)
             elif name in ENTRY_POINTS:
                 # nogil: a streaming consumer (the CLI's CSV writer) can format while the
                 # loop runs
-                jitted = njit(cache=True, nogil=True, _nrt=runtime)(fn)
+                jitted = njit(cache=True, nogil=True, _nrt=runtime, error_model=ERROR_MODEL)(fn)
             elif name in UNIVERSAL or name in ON_DEMAND:
-                jitted = njit(cache=True, fastmath=FASTMATH.get(name, False), _nrt=runtime)(fn)
+                jitted = njit(
+                    cache=True,
+                    fastmath=FASTMATH.get(name, False),
+                    _nrt=runtime,
+                    error_model=ERROR_MODEL,
+                )(fn)
             else:
-                jitted = njit(fastmath=FASTMATH.get(name, False), _nrt=runtime)(fn)
+                jitted = njit(
+                    fastmath=FASTMATH.get(name, False), _nrt=runtime, error_model=ERROR_MODEL
+                )(fn)
             out[name] = jitted
             scope[name] = jitted
     cached = (*ENTRY_POINTS, *ON_DEMAND, *(n for n in UNIVERSAL if n not in INLINED))
@@ -677,7 +691,9 @@ def _shared(n_actuators: int, runtime: bool) -> dict[str, Any]:
     out: dict[str, Any] = {}
     for name in SHARED:
         fn = _specialise(getattr(model, name), scope, f"{name}__{tag}__{digest}", model)
-        jitted = njit(cache=True, fastmath=FASTMATH.get(name, False), _nrt=runtime)(fn)
+        jitted = njit(
+            cache=True, fastmath=FASTMATH.get(name, False), _nrt=runtime, error_model=ERROR_MODEL
+        )(fn)
         out[name] = jitted
         scope[name] = jitted
     _prune_stale(tag, digest, getattr(out[SHARED[0]]._cache, "cache_path", None), SHARED)
@@ -737,11 +753,13 @@ def _build(config: CoreConfig, runtime: bool = False) -> Core:
         # compile of its body, not one on its own and one more inlined), so they take its
         # fastmath flags
         flags = FASTMATH.get(rhs_name if name in _RHS_CALLERS else name, False)
-        jitted = njit(cache=cache, fastmath=flags, _nrt=runtime)(fn)
+        jitted = njit(cache=cache, fastmath=flags, _nrt=runtime, error_model=ERROR_MODEL)(fn)
         compiled[name] = jitted
         scope[name] = jitted
         if name == rhs_name:
-            scope["RHS"] = njit(inline="always", fastmath=flags, _nrt=runtime)(fn)
+            scope["RHS"] = njit(
+                inline="always", fastmath=flags, _nrt=runtime, error_model=ERROR_MODEL
+            )(fn)
     compiled["rhs"] = compiled["rhs_entry"]
     general = not config.fast and config.graph is None
     compiled["gap"] = compiled["contact_gap_general" if general else "gap_fast_kernel"]
