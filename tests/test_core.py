@@ -8,6 +8,7 @@ import sys
 import textwrap
 from pathlib import Path
 
+import numba
 import numpy as np
 import pytest
 
@@ -48,8 +49,13 @@ def test_first_root_on_known_polynomials(compiled, thesis):
         from frictionstage import EllipticalDrive, Problem
         from frictionstage.stepping import Stepper
 
-        first_root = Stepper(Problem(parameters=thesis, drive=EllipticalDrive((0, 0, 0))))
-        first_root = first_root._core.functions["first_root"]
+        stepper = Stepper(Problem(parameters=thesis, drive=EllipticalDrive((0, 0, 0))))
+        compiled_root = stepper._core.functions["first_root"]
+
+        @numba.njit
+        def first_root(g_old, Fg, gd_old, Fgd, upward, nsub):
+            # the loop's own compiled function (only compiled code calls it: no wrapper)
+            return compiled_root(g_old, Fg, gd_old, Fgd, upward, nsub)
     else:
         first_root = dop853.first_root
     # an upward crossing at 0.3 (and a downward one at 0.8)

@@ -292,6 +292,12 @@ class _ShapeBound:
 #: of concurrent runs on empty caches); the states after 50 cycles of the thesis's, the
 #: LuGre and the stick-slip cases are the same to the bit.
 ERROR_MODEL = "numpy"
+#: The model templates called from Python (the others only from compiled code).
+_PYTHON_CALLED = ("evaluate_rhs",)
+#: The options of the templates only compiled code calls (directly or by address): no
+#: Python or C wrapper is built for them (the first compile costs about 7 % less CPU in
+#: four pairs of concurrent runs on empty caches).
+_INTERNAL = {"error_model": ERROR_MODEL, "no_cpython_wrapper": True, "no_cfunc_wrapper": True}
 
 # Reassociation and contraction only: NaN and infinity must still be seen.
 _FAST = {"reassoc", "contract", "arcp", "nsz"}
@@ -657,15 +663,10 @@ def _loop(runtime: bool = False) -> dict[str, Any]:
                 jitted = njit(cache=True, nogil=True, _nrt=runtime, error_model=ERROR_MODEL)(fn)
             elif name in UNIVERSAL or name in ON_DEMAND:
                 jitted = njit(
-                    cache=True,
-                    fastmath=FASTMATH.get(name, False),
-                    _nrt=runtime,
-                    error_model=ERROR_MODEL,
+                    cache=True, fastmath=FASTMATH.get(name, False), _nrt=runtime, **_INTERNAL
                 )(fn)
             else:
-                jitted = njit(
-                    fastmath=FASTMATH.get(name, False), _nrt=runtime, error_model=ERROR_MODEL
-                )(fn)
+                jitted = njit(fastmath=FASTMATH.get(name, False), _nrt=runtime, **_INTERNAL)(fn)
             out[name] = jitted
             scope[name] = jitted
     cached = (*ENTRY_POINTS, *ON_DEMAND, *(n for n in UNIVERSAL if n not in INLINED))
@@ -691,9 +692,7 @@ def _shared(n_actuators: int, runtime: bool) -> dict[str, Any]:
     out: dict[str, Any] = {}
     for name in SHARED:
         fn = _specialise(getattr(model, name), scope, f"{name}__{tag}__{digest}", model)
-        jitted = njit(
-            cache=True, fastmath=FASTMATH.get(name, False), _nrt=runtime, error_model=ERROR_MODEL
-        )(fn)
+        jitted = njit(cache=True, fastmath=FASTMATH.get(name, False), _nrt=runtime, **_INTERNAL)(fn)
         out[name] = jitted
         scope[name] = jitted
     _prune_stale(tag, digest, getattr(out[SHARED[0]]._cache, "cache_path", None), SHARED)
@@ -753,7 +752,8 @@ def _build(config: CoreConfig, runtime: bool = False) -> Core:
         # compile of its body, not one on its own and one more inlined), so they take its
         # fastmath flags
         flags = FASTMATH.get(rhs_name if name in _RHS_CALLERS else name, False)
-        jitted = njit(cache=cache, fastmath=flags, _nrt=runtime, error_model=ERROR_MODEL)(fn)
+        options = {"error_model": ERROR_MODEL} if name in _PYTHON_CALLED else _INTERNAL
+        jitted = njit(cache=cache, fastmath=flags, _nrt=runtime, **options)(fn)
         compiled[name] = jitted
         scope[name] = jitted
         if name == rhs_name:
