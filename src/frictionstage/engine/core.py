@@ -298,6 +298,9 @@ _PYTHON_CALLED = ("evaluate_rhs",)
 #: Python or C wrapper is built for them (the first compile costs about 7 % less CPU in
 #: four pairs of concurrent runs on empty caches).
 _INTERNAL = {"error_model": ERROR_MODEL, "no_cpython_wrapper": True, "no_cfunc_wrapper": True}
+#: The options of the entry points Python calls (no C wrapper: compiled code calls them by
+#: their native address).
+_ENTRY = {"error_model": ERROR_MODEL, "no_cfunc_wrapper": True}
 
 # Reassociation and contraction only: NaN and infinity must still be seen.
 _FAST = {"reassoc", "contract", "arcp", "nsz"}
@@ -370,7 +373,8 @@ class Core:
         config = self.config
         general = not config.fast and config.graph is None
         stick = bool(cls.has_stick)
-        wanted = ["rhs", "gap"]
+        # the thesis's model computes its tip gaps in the loop (kernels.gap_call): no kernel
+        wanted = ["rhs"] if config.fast else ["rhs", "gap"]
         if stick:
             wanted += ["cone", "slip", "fcand", "fswitch", "release"]
         if general:
@@ -382,7 +386,7 @@ class Core:
         got = self._addresses
         return kernels.Shape(
             rhs=got["rhs"],
-            gap=got["gap"],
+            gap=0 if config.fast else got["gap"],
             cone=got.get("cone", 0) if stick else 0,
             slip=got.get("slip", 0) if stick else 0,
             root=got.get("root", 0) if general else 0,
@@ -660,7 +664,7 @@ def _loop(runtime: bool = False) -> dict[str, Any]:
             elif name in ENTRY_POINTS:
                 # nogil: a streaming consumer (the CLI's CSV writer) can format while the
                 # loop runs
-                jitted = njit(cache=True, nogil=True, _nrt=runtime, error_model=ERROR_MODEL)(fn)
+                jitted = njit(cache=True, nogil=True, _nrt=runtime, **_ENTRY)(fn)
             elif name in UNIVERSAL or name in ON_DEMAND:
                 jitted = njit(
                     cache=True, fastmath=FASTMATH.get(name, False), _nrt=runtime, **_INTERNAL
@@ -752,7 +756,7 @@ def _build(config: CoreConfig, runtime: bool = False) -> Core:
         # compile of its body, not one on its own and one more inlined), so they take its
         # fastmath flags
         flags = FASTMATH.get(rhs_name if name in _RHS_CALLERS else name, False)
-        options = {"error_model": ERROR_MODEL} if name in _PYTHON_CALLED else _INTERNAL
+        options = _ENTRY if name in _PYTHON_CALLED else _INTERNAL
         jitted = njit(cache=cache, fastmath=flags, _nrt=runtime, **options)(fn)
         compiled[name] = jitted
         scope[name] = jitted
