@@ -73,7 +73,7 @@ from frictionstage.engine.config import (
     law_group,
     law_parameters,
 )
-from frictionstage.engine.jitcache import load_without_refresh
+from frictionstage.engine.jitcache import load_without_refresh, relaxed_collector
 from frictionstage.engine.layout import StateLayout, state_layout
 from frictionstage.friction import FrictionLaw
 
@@ -432,7 +432,7 @@ class Core:
         watch = _CompileWatch(self, what, dispatchers)
         t0 = time.process_time()
         try:
-            with numba.core.event.install_listener("numba:compile", watch):
+            with numba.core.event.install_listener("numba:compile", watch), relaxed_collector():
                 return work()
         finally:
             spent = time.process_time() - t0

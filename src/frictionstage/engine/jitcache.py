@@ -8,16 +8,54 @@ they are for compiling.  :func:`load_without_refresh` makes a dispatcher try its
 without that refresh (numba's runtime, NRT, is initialised first where the function was
 compiled with it: some 30 ms); on a miss numba compiles as usual, and its compiler
 refreshes the context itself.  :func:`cached_njit` is ``numba.njit(cache=True)`` with it.
+
+numba's compiler makes millions of Python objects that live until a compile ends, and
+Python's cyclic collector walks them again and again meanwhile (at its default thresholds a
+young-generation pass every 700 allocations); :func:`relaxed_collector` raises those
+thresholds while the engine compiles or loads.
 """
 
 from __future__ import annotations
 
-from collections.abc import Callable
+import contextlib
+import gc
+import threading
+from collections.abc import Callable, Iterator
 from typing import Any
 
 from numba import njit
 
-__all__ = ["cached_njit", "load_without_refresh"]
+__all__ = ["cached_njit", "load_without_refresh", "relaxed_collector"]
+
+#: The collector's thresholds while the engine compiles: a young-generation pass every
+#: 50,000 allocations instead of 700 (the first compile of the thesis's case then costs
+#: 7 % less CPU: three pairs of concurrent cold runs, 0.925-0.931).
+COMPILE_GC_THRESHOLDS = (50_000, 50, 1_000)
+
+_GC_LOCK = threading.Lock()
+_gc_state: dict[str, Any] = {"depth": 0, "saved": None}
+
+
+@contextlib.contextmanager
+def relaxed_collector() -> Iterator[None]:
+    """Raise Python's cyclic-collector thresholds (:data:`COMPILE_GC_THRESHOLDS`, never
+    lowering one) for the duration of the block, and restore them when the last of the
+    blocks open in any thread ends."""
+    with _GC_LOCK:
+        if _gc_state["depth"] == 0:
+            saved = gc.get_threshold()
+            _gc_state["saved"] = saved
+            gc.set_threshold(
+                *(max(a, b) for a, b in zip(saved, COMPILE_GC_THRESHOLDS, strict=True))
+            )
+        _gc_state["depth"] += 1
+    try:
+        yield
+    finally:
+        with _GC_LOCK:
+            _gc_state["depth"] -= 1
+            if _gc_state["depth"] == 0:
+                gc.set_threshold(*_gc_state["saved"])
 
 
 def load_without_refresh(dispatcher: Any) -> Any:
