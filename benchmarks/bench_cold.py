@@ -24,7 +24,8 @@ import sys
 import tempfile
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parents[1]
+from revision import ROOT, checked_out, ratio_line
+
 #: The CLI, then its own CPU time on the last line of standard output.
 CLI = (
     "import resource, sys; from frictionstage.cli import main; rc = main(); "
@@ -60,10 +61,7 @@ def main() -> None:
     base_cpu, this_cpu, ratios = [], [], []
     with tempfile.TemporaryDirectory(prefix="bench-cold-") as tmp:
         tmp = Path(tmp)
-        wt = tmp / "baseline"
-        subprocess.run(["git", "-C", str(ROOT), "worktree", "add", "--detach", str(wt),
-                        args.baseline], check=True, capture_output=True)  # fmt: skip
-        try:
+        with checked_out(args.baseline, tmp / "baseline") as wt:
             for k in range(args.pairs):
                 order = [("base", wt / "src"), ("this", ROOT / "src")]
                 if k % 2:
@@ -75,15 +73,10 @@ def main() -> None:
                 ratios.append(cpu["this"] / cpu["base"])
                 print(f"pair {k + 1}: baseline {cpu['base']:.2f} s, this {cpu['this']:.2f} s, "
                       f"ratio {ratios[-1]:.3f}", flush=True)  # fmt: skip
-        finally:
-            subprocess.run(["git", "-C", str(ROOT), "worktree", "remove", "--force", str(wt)],
-                           capture_output=True)  # fmt: skip
     print("cold: the combined case's first result, CPU of the whole process [s]")
     print(f"  baseline {args.baseline}: median {statistics.median(base_cpu):.2f}")
     print(f"  this checkout: median {statistics.median(this_cpu):.2f}")
-    spread = f"range {min(ratios):.3f}-{max(ratios):.3f}"
-    print(f"  ratio (this / baseline), median of {len(ratios)} pairs: "
-          f"{statistics.median(ratios):.3f} ({spread})")  # fmt: skip
+    print(ratio_line(ratios, "pairs"))
 
 
 if __name__ == "__main__":

@@ -21,7 +21,7 @@ import sys
 import tempfile
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parents[1]
+from revision import ROOT, checked_out, ratio_line
 
 BLOCKS = """
 import time
@@ -55,10 +55,7 @@ def main() -> None:
     args = ap.parse_args()
     with tempfile.TemporaryDirectory(prefix="bench-cycle-") as tmp:
         tmp = Path(tmp)
-        wt = tmp / "baseline"
-        subprocess.run(["git", "-C", str(ROOT), "worktree", "add", "--detach", str(wt),
-                        args.baseline], check=True, capture_output=True)  # fmt: skip
-        try:
+        with checked_out(args.baseline, tmp / "baseline") as wt:
             base = (wt / "src", tmp / "cache-baseline")
             this = (ROOT / "src", tmp / "cache-this")
             _cycle_us(*base), _cycle_us(*this)  # compile both first
@@ -68,16 +65,11 @@ def main() -> None:
                 a_runs += [a1, a2]
                 b_runs.append(b)
                 ratios.append(b / (0.5 * (a1 + a2)))
-        finally:
-            subprocess.run(["git", "-C", str(ROOT), "worktree", "remove", "--force", str(wt)],
-                           capture_output=True)  # fmt: skip
     print("per cycle, the loop alone (best of four 0.3 s blocks a process) [us]")
     print(f"  baseline {args.baseline}: median {statistics.median(a_runs):.1f}, "
           f"best {min(a_runs):.1f}")  # fmt: skip
     print(f"  this checkout: median {statistics.median(b_runs):.1f}, best {min(b_runs):.1f}")
-    spread = f"range {min(ratios):.3f}-{max(ratios):.3f}"
-    print(f"  ratio (this / baseline), median of {len(ratios)} triples: "
-          f"{statistics.median(ratios):.3f} ({spread})")  # fmt: skip
+    print(ratio_line(ratios, "triples"))
 
 
 if __name__ == "__main__":

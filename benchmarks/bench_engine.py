@@ -35,7 +35,8 @@ import tempfile
 import textwrap
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parents[1]
+from revision import ROOT, checked_out
+
 CLI = "import sys; from frictionstage.cli import main; sys.exit(main())"
 COMBINED = ["--directions", "75", "135", "15"]
 #: The built-in configurations of the cold measurement, after the combined case.
@@ -197,18 +198,11 @@ def main() -> None:
     with tempfile.TemporaryDirectory(prefix="bench-engine-") as tmp:
         tmp = Path(tmp)
         checkouts: dict[str, Checkout] = {}
-        wt = tmp / "baseline"
-        try:
-            if args.baseline:
-                subprocess.run(["git", "-C", str(ROOT), "worktree", "add", "--detach", str(wt),
-                                args.baseline], check=True, capture_output=True)  # fmt: skip
+        with checked_out(args.baseline, tmp / "baseline") as wt:
+            if wt is not None:
                 checkouts[f"baseline {args.baseline}"] = Checkout(wt / "src", tmp / "b")
             checkouts["this checkout"] = Checkout(ROOT / "src", tmp / "h")
             measure(list(checkouts.values()), args.cold, args.repeats)
-        finally:
-            if args.baseline:
-                subprocess.run(["git", "-C", str(ROOT), "worktree", "remove", "--force",
-                                str(wt)], capture_output=True)  # fmt: skip
         columns = {name: c.res for name, c in checkouts.items()}
     names = list(columns)
     keys = list(columns[names[-1]])

@@ -1,0 +1,35 @@
+"""A baseline revision checked out beside this one, and the same-run ratios' summary line,
+shared by the benchmarks that compare this checkout with a revision."""
+
+from __future__ import annotations
+
+import contextlib
+import statistics
+import subprocess
+from collections.abc import Iterator, Sequence
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+@contextlib.contextmanager
+def checked_out(rev: str | None, folder: Path) -> Iterator[Path | None]:
+    """Revision ``rev`` of this repository as a detached git worktree at ``folder`` for the
+    block (None for no revision); the worktree is removed after it."""
+    if rev is None:
+        yield None
+        return
+    subprocess.run(["git", "-C", str(ROOT), "worktree", "add", "--detach", str(folder), rev],
+                   check=True, capture_output=True)  # fmt: skip
+    try:
+        yield folder
+    finally:
+        subprocess.run(["git", "-C", str(ROOT), "worktree", "remove", "--force", str(folder)],
+                       capture_output=True)  # fmt: skip
+
+
+def ratio_line(ratios: Sequence[float], of: str) -> str:
+    """``ratio (this / baseline), median of N <of>: M (range a-b)``."""
+    spread = f"range {min(ratios):.3f}-{max(ratios):.3f}"
+    return (f"  ratio (this / baseline), median of {len(ratios)} {of}: "
+            f"{statistics.median(ratios):.3f} ({spread})")  # fmt: skip
