@@ -107,6 +107,8 @@ def _drive_of_kind(kind: str):
     if kind == "harmonic":
         sin = [[[60.0, 6.0], [0.0, 0.0], [30.0, 3.0]] for _ in range(3)]
         return HarmonicDrive(sin, frequency=1e3)
+    if kind != "samples":
+        raise ValueError(f"kind: no warm-up drive of kind {kind!r}")
     t = np.linspace(0.0, 1e-3, 65)
     wave = 60.0 * np.sin(2.0 * np.pi * 1e3 * t)
     wave[-1] = wave[0]

@@ -207,7 +207,7 @@ def _law_switch(kernels: tuple, args: str) -> Any:
     """A law kernel that calls one of ``kernels`` by the code in the last element of the
     law's packed parameters (its first argument), each inlined into it."""
     vec = args.split(",")[0].strip()
-    lines = ["def law_switch(" + args + "):", f"    code = {vec}[{vec}.shape[0] - 1]"]
+    lines = [f"def law_switch({args}):", f"    code = {vec}[{vec}.shape[0] - 1]"]
     for i in range(len(kernels) - 1):
         lines.append(f"    if code == {float(i)}:")
         lines.append(f"        return K{i}({args})")
