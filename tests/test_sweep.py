@@ -14,7 +14,7 @@ from frictionstage.sweep import Case, as_grid, grid, simulate_batch
 
 SHORT = 2e-3  # two drive cycles
 FINAL = ("x_m", "y_m", "theta_rad", "vx_m_s", "vy_m_s", "omega_rad_s")
-COMPARED = (*FINAL, "direction_deg", "contact_periods", "solver_steps", "rhs_evaluations", "error")
+COMPARED = (*FINAL, "direction_deg", "contact_periods", "steps", "rhs_evaluations", "error")
 
 
 def _where(record):
@@ -78,9 +78,9 @@ def test_batch_coordinates_select_and_unstack(thesis, tmp_path):
     assert set(ds.error.values) == {""}
     assert (ds.contact_periods.sel(gap=1e-5) > 0).all()
     assert (ds.contact_periods.sel(amplitude=100.0).sel(gap=2e-5) == 0).all()  # out of reach
-    assert (ds.solver_steps.sel(gap=1e-5) > 0).all()  # the others fly free: exact, no steps
+    assert (ds.steps.sel(gap=1e-5) > 0).all()  # the others fly free: exact, no steps
     assert "wall_time_s" in ds  # recorded; its size belongs to benchmarks/
-    assert np.all(np.isfinite(ds.energy_residual_J))
+    assert np.all(np.isfinite(ds.balance_residual_J))
     expected = math.degrees(math.atan2(float(one.y_m), float(one.x_m)))
     assert float(one.direction_deg) == pytest.approx(expected)
 
@@ -105,7 +105,7 @@ def test_serial_and_pool_are_identical(thesis):
     serial = simulate_batch(g, SHORT, processes=1)
     pooled = simulate_batch(g, SHORT, processes=2)
     assert pooled.attrs["processes"] == 2
-    for name in (*FINAL, "contact_periods", "solver_steps", "rhs_evaluations", "error"):
+    for name in (*FINAL, "contact_periods", "steps", "rhs_evaluations", "error"):
         np.testing.assert_array_equal(serial[name].values, pooled[name].values, err_msg=name)
 
 
@@ -128,7 +128,7 @@ def test_failed_run_is_reported_and_others_complete(thesis, processes):
     assert errors == ["", "RuntimeError: broken drive for the test", ""]
     assert ds.attrs["failed_runs"] == 1
     assert np.isnan(ds.x_m[1]) and np.all(ds.contact_periods[1] == -1)
-    assert int(ds.solver_steps[1]) == -1
+    assert int(ds.steps[1]) == -1
     assert float(ds.x_m[0]) > 0 and float(ds.x_m[0]) == float(ds.x_m[2])
 
 
@@ -259,7 +259,7 @@ def test_dask_backend_gives_the_serial_numbers(thesis):
     serial = simulate_batch(g, SHORT, processes=1)
     on_dask = simulate_batch(g, SHORT, processes=2, backend="dask")
     assert "dask" in on_dask.attrs["scheduler"]
-    for name in (*FINAL, "contact_periods", "solver_steps", "error"):
+    for name in (*FINAL, "contact_periods", "steps", "error"):
         np.testing.assert_array_equal(serial[name].values, on_dask[name].values, err_msg=name)
 
 

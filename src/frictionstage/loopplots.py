@@ -205,7 +205,7 @@ def plot_loop_drive(run: Any, *, title: str | None = None) -> Figure:
         style = styles[j % len(styles)]
         ax1.plot(
             t_ms,
-            ds.direction_deg.values[:, j] % 360.0,
+            ds.directions_deg.values[:, j] % 360.0,
             style,
             drawstyle="steps-post",
             label=f"actuator {j + 1}",

@@ -838,8 +838,8 @@ def _registered_outputs(
         **final,
         "direction_deg": direction,
         "contact_periods": list(periods),
-        "energy_residual_J": energy.balance_residual_J,
-        "unexplained_energy_residual_J": energy.unexplained_residual_J,
+        "balance_residual_J": energy.balance_residual_J,
+        "unexplained_residual_J": energy.unexplained_residual_J,
     }
     case = results.CaseResult(problem, float(duration), values)
     out: dict[str, dict[str, Any]] = {}

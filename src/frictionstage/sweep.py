@@ -311,8 +311,8 @@ def run_summary(problem: Problem, duration: float) -> dict[str, Any]:
         "direction_deg": s["direction_deg"],
         "contact_periods": s["contact_periods"],
         "peak_contact_force_N": s["peak_contact_force_N"],
-        "energy_residual_J": s["energy"]["balance_residual_J"],
-        "unexplained_energy_residual_J": s["energy"]["unexplained_residual_J"],
+        "balance_residual_J": s["energy"]["balance_residual_J"],
+        "unexplained_residual_J": s["energy"]["unexplained_residual_J"],
         "input_work_J": s["energy"]["input_work_J"],
         "steps": s["solver"]["steps"],
         "rhs_evaluations": s["solver"]["rhs_evaluations"],
@@ -567,9 +567,9 @@ def simulate_batch(
     xarray.Dataset
         On ``run``: the study's outputs (:data:`frictionstage.study.OUTPUTS`: the final
         pose and velocities ``x_m`` ... ``omega_rad_s``, ``direction_deg``, the
-        displacement and the step per cycle, the energy balance ``energy_residual_J``,
-        ``unexplained_energy_residual_J`` and ``input_work_J``, the solver's counts
-        ``solver_steps``, ``rejected_steps``, ``rhs_evaluations``, ``contact_events``,
+        displacement and the step per cycle, the energy balance ``balance_residual_J``,
+        ``unexplained_residual_J`` and ``input_work_J``, the solver's counts
+        ``steps``, ``rejected_steps``, ``rhs_evaluations``, ``events``,
         ``wall_time_s``, ``status`` and ``error``, empty if the run succeeded), then the
         registered outputs (:func:`frictionstage.study.register_output`); on (run,
         actuator): ``contact_periods`` and ``peak_contact_force_N``.  The varied values

@@ -241,7 +241,7 @@ def test_held_drives_record_the_pose_of_every_cycle(thesis_problem):
     assert s["settled"] and s["phases"]["coarse"] > 100
     plant = ds.plant
     stepper = Stepper(plant)
-    dirs, amps = ds.records.direction_deg.values, ds.records.amplitude_V.values
+    dirs, amps = ds.records.directions_deg.values, ds.records.amplitude_V.values
     true = ds.records.true_pose.values
     worst = 0.0
     for k in range(len(true) - 1):

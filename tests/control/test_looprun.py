@@ -76,3 +76,20 @@ def test_the_old_dataset_access_warns_and_still_answers(run):
         assert run["error"].shape == run.records.error.shape  # indexing is the records'
     with pytest.raises(AttributeError, match="no attribute 'nonsense'"):
         run.nonsense  # noqa: B018
+
+
+def test_the_drive_directions_have_the_drive_fields_name_and_the_old_one_warns(run, tmp_path):
+    """``direction_deg`` is the stage's direction of motion in every result; the records
+    name the actuators' drive directions as the drive does, ``directions_deg``."""
+    assert "direction_deg" not in run.records
+    assert run.records.directions_deg.dims == ("cycle", "actuator")
+    with pytest.warns(DeprecationWarning, match="'direction_deg' is deprecated.*'directions_deg'"):
+        old = run["direction_deg"]
+    xr.testing.assert_identical(old, run.records.directions_deg)
+    with pytest.warns(DeprecationWarning, match="'direction_deg' is deprecated"):
+        xr.testing.assert_identical(run.direction_deg, run.records.directions_deg)
+    # a run written by an earlier version reads back under the current name
+    ds = run.to_dataset().rename({"directions_deg": "direction_deg"})
+    with pytest.warns(DeprecationWarning, match="deprecated names direction_deg .*directions_deg"):
+        back = LoopRun.from_dataset(ds)
+    xr.testing.assert_identical(back.records, run.records)

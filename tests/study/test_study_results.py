@@ -27,11 +27,11 @@ def test_case_equals_simulate_bit_for_bit(law):
         assert out[name] == s["final"][name], name
     assert out["direction_deg"] == s["direction_deg"]
     assert out["contact_periods"] == s["contact_periods"]
-    assert out["energy_residual_J"] == s["energy"]["balance_residual_J"]
-    assert out["unexplained_energy_residual_J"] == s["energy"]["unexplained_residual_J"]
-    assert out["solver_steps"] == s["solver"]["steps"]
+    assert out["balance_residual_J"] == s["energy"]["balance_residual_J"]
+    assert out["unexplained_residual_J"] == s["energy"]["unexplained_residual_J"]
+    assert out["steps"] == s["solver"]["steps"]
     assert out["rhs_evaluations"] == s["solver"]["rhs_evaluations"]
-    assert out["contact_events"] == s["solver"]["events"]
+    assert out["events"] == s["solver"]["events"]
     # The default sampling (1 us) splits the closed-form phases: equal to rounding.
     fine = summary(simulate(BASE.with_values(changes), duration, keep_samples=False))
     for name in ("x_m", "y_m"):

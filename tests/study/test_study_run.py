@@ -23,8 +23,8 @@ from frictionstage.study import CaseStatus, read_study_json
 HERE = Path(__file__).resolve().parent
 ISSUE_STUDY = HERE.parents[1] / "examples" / "study.toml"
 FINAL = ("x_m", "y_m", "theta_rad", "vx_m_s", "vy_m_s", "omega_rad_s")
-COMPARED = (*FINAL, "direction_deg", "contact_periods", "energy_residual_J", "solver_steps",
-            "rhs_evaluations", "contact_events", "status", "error")  # fmt: skip
+COMPARED = (*FINAL, "direction_deg", "contact_periods", "balance_residual_J", "steps",
+            "rhs_evaluations", "events", "status", "error")  # fmt: skip
 
 pytestmark = pytest.mark.filterwarnings("ignore::DeprecationWarning")
 

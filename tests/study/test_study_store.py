@@ -21,7 +21,7 @@ ISSUE_STUDY = Path(__file__).resolve().parents[2] / "examples" / "study.toml"
 def fake(index, x, status=0, error=""):
     out = {"index": index, "status": status, "error": error, "attempts": 1}
     if status == 0:
-        out.update(x_m=x, y_m=2 * x, contact_periods=[index, index + 1, index + 2], solver_steps=7)
+        out.update(x_m=x, y_m=2 * x, contact_periods=[index, index + 1, index + 2], steps=7)
     return out
 
 
@@ -66,7 +66,7 @@ def test_batches_in_any_order_and_status_marks_finished(tmp_path):
     assert np.isnan(ds.x_m.values[4]) and ds.error.values[4] == "boom"
     np.testing.assert_array_equal(ds.contact_periods.values[2], [2, 3, 4])
     np.testing.assert_array_equal(ds.contact_periods.values[4], [-1, -1, -1])
-    assert ds.solver_steps.values[5] == 7 and ds.solver_steps.values[0] == -1
+    assert ds.steps.values[5] == 7 and ds.steps.values[0] == -1
 
 
 def test_same_study_reopens_other_study_is_refused(tmp_path):

@@ -52,7 +52,7 @@ def _loop_outputs(run, tmp: Path, plant, model) -> dict:
         for i, ax in enumerate(("x_m", "y_m", "theta_rad")):
             cols[f"{name}_{ax}"] = ds[var].values[:, i]
     for j in range(ds.sizes["actuator"]):
-        cols[f"direction_{j + 1}_deg"] = ds.direction_deg.values[:, j]
+        cols[f"direction_{j + 1}_deg"] = ds.directions_deg.values[:, j]
         cols[f"amplitude_{j + 1}_V"] = ds.amplitude_V.values[:, j]
     cols["phase"] = ds.phase.values
     _write_table(tmp / "trajectory.csv", cols)

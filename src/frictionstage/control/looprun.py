@@ -16,8 +16,12 @@ import xarray as xr
 
 from frictionstage.control.loopsetup import LoopSettings, PositionSensor, Window
 from frictionstage.problem import Problem
+from frictionstage.quantities import current_name, with_current_names
 
 __all__ = ["LoopRun"]
+
+#: Record names of earlier versions -> now.
+RENAMED_RECORDS = {"direction_deg": "directions_deg"}
 
 
 @dataclass(frozen=True, eq=False)
@@ -31,8 +35,10 @@ class LoopRun:
     records : xarray.Dataset
         On dimension ``cycle`` (row k: the start of cycle k; the last row: after the last
         cycle): ``true_pose``, ``measured_pose``, ``target_pose`` and ``error`` [m, m, rad]
-        on ``axis``, ``direction_deg`` [deg], ``amplitude_V`` [V] and ``contact_periods``
-        per actuator, and the controller's ``phase``; coordinate ``time`` [s].
+        on ``axis``, ``directions_deg`` [deg] (the drive's ``directions_deg`` each cycle;
+        ``direction_deg`` is the stage's direction of motion in summaries and stores),
+        ``amplitude_V`` [V] and ``contact_periods`` per actuator, and the controller's
+        ``phase``; coordinate ``time`` [s].
     plant, model : Problem
         The plant that ran and the controller's model of it.
     settings : LoopSettings
@@ -175,6 +181,9 @@ class LoopRun:
         )
         records = ds.copy()
         records.attrs = {}
+        records = with_current_names(
+            records, "control: a closed-loop run's records", RENAMED_RECORDS
+        )
         return cls(
             records=records,
             plant=Problem.from_toml_string(a["plant"]),
@@ -198,6 +207,10 @@ class LoopRun:
         # warning.
         if name.startswith("_") or name in ("records",):
             raise AttributeError(name)
+        if name in RENAMED_RECORDS:
+            return self.records[
+                current_name(name, "control: a closed-loop run's records", RENAMED_RECORDS)
+            ]
         dataset = self.to_dataset() if name == "attrs" else self.records
         if not hasattr(dataset, name):
             raise AttributeError(f"{type(self).__name__!r} object has no attribute {name!r}")
@@ -211,8 +224,11 @@ class LoopRun:
         return getattr(dataset, name)
 
     def __getitem__(self, name: str) -> xr.DataArray:
-        """A per-cycle variable of :attr:`records`."""
-        return self.records[name]
+        """A per-cycle variable of :attr:`records` (an earlier version's name with a
+        deprecation warning)."""
+        return self.records[
+            current_name(name, "control: a closed-loop run's records", RENAMED_RECORDS)
+        ]
 
 
 def _tuple_or_none(value: list | None) -> tuple | None:

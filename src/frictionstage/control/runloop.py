@@ -464,7 +464,7 @@ def _dataset(rec: _Records, n: int, period: float, n_act: int) -> xr.Dataset:
             "measured_pose": (("cycle", "axis"), rec.meas[:n]),
             "target_pose": (("cycle", "axis"), rec.goal[:n]),
             "error": (("cycle", "axis"), err, {"long_name": "true pose minus target"}),
-            "direction_deg": (("cycle", "actuator"), rec.dirs[:n], {"units": "deg"}),
+            "directions_deg": (("cycle", "actuator"), rec.dirs[:n], {"units": "deg"}),
             "amplitude_V": (("cycle", "actuator"), rec.amps[:n], {"units": "V"}),
             "contact_periods": (("cycle", "actuator"), rec.contacts[:n]),
             "phase": (

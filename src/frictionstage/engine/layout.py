@@ -215,7 +215,16 @@ def parameter_slots() -> dict[str, int]:
 
 # ------------------------------------------------------------------------ state layout
 N_QUADRATURES = 6
-QUADRATURE_NAMES = ("W_input", "D_element", "D_bearing", "D_coulomb", "D_viscous", "W_lever")
+# The energy terms they integrate, named as EnergyBalance and the bond graph name them
+# (input_work_J ... lever_arm_mismatch_J without the unit): one name per quantity.
+QUADRATURE_NAMES = (
+    "input_work",
+    "element_damping",
+    "bearing_damping",
+    "coulomb_friction",
+    "viscous_friction",
+    "lever_arm_mismatch",
+)
 # The quadratures' places after the first (Q_INPUT ... Q_LEVER below are absolute, for N = 3).
 QO_INPUT, QO_ELEMENT, QO_BEARING, QO_COULOMB, QO_VISCOUS, QO_LEVER = range(N_QUADRATURES)
 

@@ -15,6 +15,7 @@ import numpy as np
 
 from frictionstage.params import ParameterError, StageParameters, read_toml
 from frictionstage.problem import SECTIONS, Problem
+from frictionstage.quantities import current_name
 from frictionstage.study.spec import (
     _STUDY_KEYS,
     _TOP_KEYS,
@@ -430,6 +431,7 @@ def _derived(st: Mapping[str, Any], seen: dict[str, str], source: str) -> tuple[
     if not isinstance(derived, list) or not all(isinstance(d, str) for d in derived):
         raise ParameterError(f"{source} [study] derived: must be a list of names")
     builtin = {o.name for o in OUTPUTS}
+    derived = [current_name(d, f"study: {source} [study] derived") for d in derived]
     derived = [d for d in derived if d not in builtin]
     derived = [*derived, *(n for n in registered_outputs() if n not in derived)]
     for ref in derived:

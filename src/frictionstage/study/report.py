@@ -31,6 +31,7 @@ from typing import Any
 
 import numpy as np
 
+from frictionstage.quantities import with_current_names
 from frictionstage.study.reportsvg import (  # the units, ticks and SVG primitives
     _COLORS,
     _H,
@@ -664,7 +665,7 @@ def render_report(store: str | Path) -> str:
 
     store = Path(store)
     info = read_study_json(store) or {}
-    ds = xr.open_zarr(store, chunks=None)
+    ds = with_current_names(xr.open_zarr(store, chunks=None), "study: the report")
     n = int(ds.sizes["case"])
     idx = _subset(n)
     axes: list[str] = [a for a in info.get("axes", ds.attrs.get("axes", [])) if a in ds]

@@ -27,13 +27,13 @@ if TYPE_CHECKING:
 
 #: The solver diagnostics, with their readable names.
 DIAGNOSTIC_OUTPUTS: dict[str, str] = {
-    "energy_residual_J": "energy balance residual",
-    "unexplained_energy_residual_J": "unexplained energy residual",
+    "balance_residual_J": "energy balance residual",
+    "unexplained_residual_J": "unexplained energy residual",
     "input_work_J": "work done by the drive",
-    "solver_steps": "accepted steps",
+    "steps": "accepted steps",
     "rejected_steps": "rejected steps",
     "rhs_evaluations": "right-hand side evaluations",
-    "contact_events": "contact switches",
+    "events": "contact switches",
     "free_flight_phases": "closed-form free-flight phases",
     "contact_periods": "contact periods (all actuators)",
     "wall_time_s": "wall time per case",
@@ -155,8 +155,8 @@ def _diagnostics(rep: _Report, ds: Any) -> str:
             f"<td>{worst}</td></tr>"
         )
     rel = ""
-    if "energy_residual_J" in rep.sub and "input_work_J" in rep.sub:
-        res = np.where(rep.ok, np.abs(rep.sub["energy_residual_J"].values), np.nan)
+    if "balance_residual_J" in rep.sub and "input_work_J" in rep.sub:
+        res = np.where(rep.ok, np.abs(rep.sub["balance_residual_J"].values), np.nan)
         work = np.where(rep.ok, np.abs(rep.sub["input_work_J"].values), np.nan)
         with np.errstate(divide="ignore", invalid="ignore"):
             ratio = res / work

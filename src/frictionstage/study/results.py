@@ -43,7 +43,7 @@ import numpy as np
 
 from frictionstage.params import ParameterError
 from frictionstage.problem import Problem
-from frictionstage.quantities import POSE_QUANTITIES
+from frictionstage.quantities import POSE_QUANTITIES, RenamedKeys
 
 __all__ = [
     "CaseStatus",
@@ -138,18 +138,18 @@ OUTPUTS: tuple[Output, ...] = (
     ),
     Output("peak_element_voltage_V", "float", "V", "peak |voltage| of any element over a period"),
     Output("contact_periods", "int", "", "contact periods of each actuator", per_actuator=True),
-    Output("energy_residual_J", "float", "J", "input work - dissipated - stored change"),
+    Output("balance_residual_J", "float", "J", "input work - dissipated - stored change"),
     Output(
-        "unexplained_energy_residual_J",
+        "unexplained_residual_J",
         "float",
         "J",
         "energy residual less the thesis model's lever-arm mismatch",
     ),
     Output("input_work_J", "float", "J", "work done by the drive"),
-    Output("solver_steps", "int", "", "accepted integration steps"),
+    Output("steps", "int", "", "accepted integration steps"),
     Output("rejected_steps", "int", "", "rejected integration steps"),
     Output("rhs_evaluations", "int", "", "right-hand side evaluations"),
-    Output("contact_events", "int", "", "located contact switches"),
+    Output("events", "int", "", "located contact switches"),
     Output("free_flight_phases", "int", "", "phases solved in closed form (no tip in contact)"),
     Output("wall_time_s", "float", "s", "wall time of the run in its worker"),
     Output("attempts", "int", "", "times the case was started (more than 1: retried)"),
@@ -200,12 +200,17 @@ class CaseResult:
     duration : float
         Its simulated time [s].
     outputs : mapping
-        The outputs of :data:`OUTPUTS` by name (``contact_periods`` as a list).
+        The outputs of :data:`OUTPUTS` by name (``contact_periods`` as a list); the names
+        of earlier versions (:data:`~frictionstage.quantities.RENAMED`) are still answered,
+        with a deprecation warning.
     """
 
     problem: Problem
     duration: float
     outputs: Mapping[str, Any]
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "outputs", RenamedKeys(self.outputs, "study: case.outputs"))
 
     @property
     def cycles(self) -> float:
@@ -405,13 +410,13 @@ def _final_outputs(problem: Problem, duration: float, plan: Any = None) -> dict[
             else max(peak_element_voltage(problem, d) for _, d in plan)
         ),
         "contact_periods": [int(v) for v in periods],
-        "energy_residual_J": energy.balance_residual_J,
-        "unexplained_energy_residual_J": energy.unexplained_residual_J,
+        "balance_residual_J": energy.balance_residual_J,
+        "unexplained_residual_J": energy.unexplained_residual_J,
         "input_work_J": energy.input_work_J,
-        "solver_steps": stats["steps"],
+        "steps": stats["steps"],
         "rejected_steps": stats["rejected_steps"],
         "rhs_evaluations": stats["rhs_evaluations"],
-        "contact_events": stats["events"],
+        "events": stats["events"],
         "free_flight_phases": stats["free_flight_phases"],
         "wall_time_s": wall,
     }

@@ -43,6 +43,7 @@ from frictionstage.outputs import (
     record_files,
 )
 from frictionstage.params import ParameterError
+from frictionstage.quantities import RENAMED
 from frictionstage.study.results import (
     OUTPUTS,
     CaseStatus,
@@ -218,7 +219,7 @@ class StudyStore:
         try:
             with _quiet_zarr():
                 self._group = zarr.open_group(str(path), mode="r+", zarr_format=3)
-                self._arrays = {o.name: self._group[o.name] for o in self.outputs}
+                self._arrays = _output_arrays(self._group, [o.name for o in self.outputs], path)
                 names = ("case", "actuator", *study.axis_names)
                 self._coords = {name: self._group[name] for name in names}
         except Exception as exc:  # unreadable or missing metadata: named, never a traceback
@@ -532,6 +533,25 @@ class Damage:
 
     def __str__(self) -> str:
         return f"{self.array} (cases {self.start}-{self.stop - 1}: {self.reason})"
+
+
+def _output_arrays(group: Any, names: list[str], path: Path) -> dict[str, Any]:
+    """The arrays of the outputs ``names`` in ``group``, by name; in a store of an earlier
+    version, an output's array under its old name (:data:`~frictionstage.quantities.
+    RENAMED`), with one deprecation warning naming them.  A missing array raises (the
+    caller says the store is damaged)."""
+    old_of = {new: old for old, new in RENAMED.items()}
+    found = {n: n if n in group or old_of.get(n) not in group else old_of[n] for n in names}
+    old = [f"{k!r} as {v!r}" for k, v in found.items() if k != v]
+    if old:
+        warnings.warn(
+            f"frictionstage.study: the store {str(path)!r} (written by an earlier version) "
+            f"names outputs by their deprecated names ({', '.join(old)}); they are still read "
+            "and written under those names",
+            DeprecationWarning,
+            stacklevel=4,
+        )
+    return {n: group[k] for n, k in found.items()}
 
 
 def describe_damage(damage: list[Damage], most: int = 3) -> str:
