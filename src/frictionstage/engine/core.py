@@ -272,10 +272,10 @@ INLINED = (
 #: module values stand for three actuators and the thesis's model): each is bound to a
 #: value numba cannot type there, so that a template that reads one fails to compile.
 SHAPE_NAMES = (
-    "N_ACT", "I_V", "I_FCM", "I_Z", "I_X", "I_Y", "I_THETA", "N_PHYS", "Q_INPUT",
-    "Q_ELEMENT", "Q_BEARING", "Q_COULOMB", "Q_VISCOUS", "Q_LEVER", "N_CORE", "I_ZS",
-    "I_VZS", "I_LAW", "N_LAW", "N_ALL", "LAW_FORCE", "LAW_CONE", "LAW_SLIP", "DRIVE",
-    "STAGE_FAST", "GENERAL", "STICK", "RHS", "GRAPH_RHS",
+    "N_ACT", "I_V", "I_FCM", "I_Z", "I_X", "I_Y", "I_THETA", "N_PHYS", "Q_INPUT_WORK",
+    "Q_ELEMENT_DAMPING", "Q_BEARING_DAMPING", "Q_COULOMB_FRICTION", "Q_VISCOUS_FRICTION",
+    "Q_LEVER_ARM_MISMATCH", "N_CORE", "I_ZS", "I_VZS", "I_LAW", "N_LAW", "N_ALL", "LAW_FORCE",
+    "LAW_CONE", "LAW_SLIP", "DRIVE", "STAGE_FAST", "GENERAL", "STICK", "RHS", "GRAPH_RHS",
 )  # fmt: skip
 
 

@@ -44,12 +44,12 @@ from frictionstage.engine.layout import (
     P_MA,
     P_MS,
     P_NMOD,
-    QO_BEARING,
-    QO_COULOMB,
-    QO_ELEMENT,
-    QO_INPUT,
-    QO_LEVER,
-    QO_VISCOUS,
+    QO_BEARING_DAMPING,
+    QO_COULOMB_FRICTION,
+    QO_ELEMENT_DAMPING,
+    QO_INPUT_WORK,
+    QO_LEVER_ARM_MISMATCH,
+    QO_VISCOUS_FRICTION,
 )
 
 __all__ = [
@@ -347,12 +347,12 @@ def free_state(tau, t0, y0, P, ff, out):  # pragma: no cover - compiled
     kin1 = 0.5 * ms * (out[I_VX] ** 2 + out[I_VY] ** 2) + 0.5 * inertia * out[I_OMEGA] ** 2
     for j in range(n_act):
         out[I_FCZ + j] = y0[I_FCZ + j]
-    out[q0 + QO_INPUT] = y0[q0 + QO_INPUT] + d_el + (e_el1 - e_el0) + load_work
-    out[q0 + QO_ELEMENT] = y0[q0 + QO_ELEMENT] + d_el
-    out[q0 + QO_BEARING] = y0[q0 + QO_BEARING] + load_work + (kin0 - kin1)
-    out[q0 + QO_COULOMB] = y0[q0 + QO_COULOMB]
-    out[q0 + QO_VISCOUS] = y0[q0 + QO_VISCOUS]
-    out[q0 + QO_LEVER] = y0[q0 + QO_LEVER]
+    out[q0 + QO_INPUT_WORK] = y0[q0 + QO_INPUT_WORK] + d_el + (e_el1 - e_el0) + load_work
+    out[q0 + QO_ELEMENT_DAMPING] = y0[q0 + QO_ELEMENT_DAMPING] + d_el
+    out[q0 + QO_BEARING_DAMPING] = y0[q0 + QO_BEARING_DAMPING] + load_work + (kin0 - kin1)
+    out[q0 + QO_COULOMB_FRICTION] = y0[q0 + QO_COULOMB_FRICTION]
+    out[q0 + QO_VISCOUS_FRICTION] = y0[q0 + QO_VISCOUS_FRICTION]
+    out[q0 + QO_LEVER_ARM_MISMATCH] = y0[q0 + QO_LEVER_ARM_MISMATCH]
     for k in range(n_core, y0.shape[0]):  # the friction law's states are frozen off contact
         out[k] = y0[k]
 

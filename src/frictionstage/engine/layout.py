@@ -225,8 +225,16 @@ QUADRATURE_NAMES = (
     "viscous_friction",
     "lever_arm_mismatch",
 )
-# The quadratures' places after the first (Q_INPUT ... Q_LEVER below are absolute, for N = 3).
-QO_INPUT, QO_ELEMENT, QO_BEARING, QO_COULOMB, QO_VISCOUS, QO_LEVER = range(N_QUADRATURES)
+# The quadratures' places after the first (Q_INPUT_WORK ... Q_LEVER_ARM_MISMATCH below are
+# absolute, for N = 3).
+(
+    QO_INPUT_WORK,
+    QO_ELEMENT_DAMPING,
+    QO_BEARING_DAMPING,
+    QO_COULOMB_FRICTION,
+    QO_VISCOUS_FRICTION,
+    QO_LEVER_ARM_MISMATCH,
+) = range(N_QUADRATURES)
 
 
 @dataclass(frozen=True)
@@ -377,12 +385,12 @@ class StateLayout:
             "I_Y": self.y,
             "I_THETA": self.theta,
             "N_PHYS": self.n_physical,
-            "Q_INPUT": self.quadratures,
-            "Q_ELEMENT": self.quadratures + 1,
-            "Q_BEARING": self.quadratures + 2,
-            "Q_COULOMB": self.quadratures + 3,
-            "Q_VISCOUS": self.quadratures + 4,
-            "Q_LEVER": self.quadratures + 5,
+            "Q_INPUT_WORK": self.quadratures,
+            "Q_ELEMENT_DAMPING": self.quadratures + 1,
+            "Q_BEARING_DAMPING": self.quadratures + 2,
+            "Q_COULOMB_FRICTION": self.quadratures + 3,
+            "Q_VISCOUS_FRICTION": self.quadratures + 4,
+            "Q_LEVER_ARM_MISMATCH": self.quadratures + 5,
             "N_CORE": self.n_core,
             "I_ZS": self.zs,
             "I_VZS": self.zs + 1 if self.vertical else -1,
@@ -408,7 +416,14 @@ I_FCM = 15
 I_Z = 24
 I_X, I_Y, I_THETA = 33, 34, 35
 N_PHYS = 36
-Q_INPUT, Q_ELEMENT, Q_BEARING, Q_COULOMB, Q_VISCOUS, Q_LEVER = 36, 37, 38, 39, 40, 41
+(
+    Q_INPUT_WORK,
+    Q_ELEMENT_DAMPING,
+    Q_BEARING_DAMPING,
+    Q_COULOMB_FRICTION,
+    Q_VISCOUS_FRICTION,
+    Q_LEVER_ARM_MISMATCH,
+) = 36, 37, 38, 39, 40, 41
 N_CORE = 42
 I_ZS = -1
 I_VZS = -1

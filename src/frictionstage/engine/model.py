@@ -3,12 +3,14 @@
 State layout: :mod:`frictionstage.engine.layout` (``d77.m``'s 36 states for three actuators, then
 six energy quadratures, then the model options' own states)::
 
-    Q_INPUT   electrical input work  sum N e v  (+ the external load's work)     [J]
-    Q_ELEMENT element damping        sum ba v^2                                  [J]
-    Q_BEARING bearing damping        bs (vx^2+vy^2) + b_theta omega^2 (+ bz v_zs^2) [J]
-    Q_COULOMB friction dissipation that is not viscous                           [J]
-    Q_VISCOUS viscous friction                                                   [J]
-    Q_LEVER   lever-arm mismatch     omega sum (lever_j - arm_j) x f_j            [J]
+    Q_INPUT_WORK          electrical input work  sum N e v  (+ the external load's work)  [J]
+    Q_ELEMENT_DAMPING     element damping        sum ba v^2                               [J]
+    Q_BEARING_DAMPING     bearing damping        bs (vx^2+vy^2) + b_theta omega^2 (+ bz v_zs^2)
+    Q_COULOMB_FRICTION    friction dissipation that is not viscous                        [J]
+    Q_VISCOUS_FRICTION    viscous friction                                                [J]
+    Q_LEVER_ARM_MISMATCH  lever-arm mismatch     omega sum (lever_j - arm_j) x f_j         [J]
+
+(each named as the energy term it integrates, ``input_work_J`` ... ``lever_arm_mismatch_J``)
 
 The last is the power lost between equations 58-59 (stage velocity at the fixed actuator
 position) and 66 (torque about the moving centre of mass): the thesis model's own
@@ -78,12 +80,12 @@ from frictionstage.engine.layout import (
     P_PRELOAD,
     P_RP,
     P_TRIPOD_NONLINEAR,
-    Q_BEARING,
-    Q_COULOMB,
-    Q_ELEMENT,
-    Q_INPUT,
-    Q_LEVER,
-    Q_VISCOUS,
+    Q_BEARING_DAMPING,
+    Q_COULOMB_FRICTION,
+    Q_ELEMENT_DAMPING,
+    Q_INPUT_WORK,
+    Q_LEVER_ARM_MISMATCH,
+    Q_VISCOUS_FRICTION,
     ContactKind,
     StateLayout,
     n_packed,
@@ -246,12 +248,12 @@ def rhs_fast(t, y, mode, P, FP, DP, out, rw):  # pragma: no cover - compiled
     out[I_X] = vx
     out[I_Y] = vy
     out[I_THETA] = om
-    out[Q_INPUT] = p_in + load_x * vx + load_y * vy + load_t * om
-    out[Q_ELEMENT] = d_el
-    out[Q_BEARING] = bs * (vx * vx + vy * vy) + bth * om * om
-    out[Q_COULOMB] = d_cou
-    out[Q_VISCOUS] = d_vis
-    out[Q_LEVER] = om * (xs * sum_fy - ys * sum_fx)
+    out[Q_INPUT_WORK] = p_in + load_x * vx + load_y * vy + load_t * om
+    out[Q_ELEMENT_DAMPING] = d_el
+    out[Q_BEARING_DAMPING] = bs * (vx * vx + vy * vy) + bth * om * om
+    out[Q_COULOMB_FRICTION] = d_cou
+    out[Q_VISCOUS_FRICTION] = d_vis
+    out[Q_LEVER_ARM_MISMATCH] = om * (xs * sum_fy - ys * sum_fx)
 
 
 #: The right-hand side the loop calls (bound per model configuration, as above).
@@ -499,8 +501,8 @@ def rhs_general(t, y, mode, P, FP, DP, out, rw):  # pragma: no cover - compiled
     out[I_Y] = vy
     out[I_THETA] = om
     # the external load's work counts as input
-    out[Q_INPUT] = p_in + load_x * vx + load_y * vy + load_t * om
-    out[Q_ELEMENT] = d_el
+    out[Q_INPUT_WORK] = p_in + load_x * vx + load_y * vy + load_t * om
+    out[Q_ELEMENT_DAMPING] = d_el
     bearing = bs * (vx * vx + vy * vy) + bth * om * om
     if contact_kind == CONTACT_PRELOAD:
         bearing += P[P_BZ] * vzs * vzs
@@ -509,10 +511,10 @@ def rhs_general(t, y, mode, P, FP, DP, out, rw):  # pragma: no cover - compiled
         for j in range(N_ACT):
             sum_fz += fz[j]
         out[I_VZS] = (sum_fz - ms * P[P_GRAVITY] - P[P_PRELOAD] - P[P_BZ] * vzs) / ms
-    out[Q_BEARING] = bearing
-    out[Q_COULOMB] = d_fric
-    out[Q_VISCOUS] = d_vis
-    out[Q_LEVER] = om * mismatch
+    out[Q_BEARING_DAMPING] = bearing
+    out[Q_COULOMB_FRICTION] = d_fric
+    out[Q_VISCOUS_FRICTION] = d_vis
+    out[Q_LEVER_ARM_MISMATCH] = om * mismatch
 
 
 def stick_forces(y, mode, P, rw, om):  # pragma: no cover - compiled
