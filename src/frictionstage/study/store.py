@@ -541,7 +541,10 @@ def _output_arrays(group: Any, names: list[str], path: Path) -> dict[str, Any]:
     RENAMED`), with one deprecation warning naming them.  A missing array raises (the
     caller says the store is damaged)."""
     old_of = {new: old for old, new in RENAMED.items()}
-    found = {n: n if n in group or old_of.get(n) not in group else old_of[n] for n in names}
+    found = {}
+    for n in names:
+        old = old_of.get(n)
+        found[n] = old if old is not None and n not in group and old in group else n
     old = [f"{k!r} as {v!r}" for k, v in found.items() if k != v]
     if old:
         warnings.warn(
