@@ -4,10 +4,12 @@ them: the trajectory, summary.json, the study store's outputs, batch runs and th
 from __future__ import annotations
 
 from frictionstage import EllipticalDrive, Problem, simulate_result
+from frictionstage.engine.layout import QUADRATURE_NAMES
 from frictionstage.fmu import fmu_variables
 from frictionstage.quantities import POSE_NAMES, POSE_QUANTITIES
 from frictionstage.study.results import OUTPUTS
 from frictionstage.sweep import simulate_batch
+from frictionstage.trajectory import ENERGY_TERMS, EnergyBalance
 
 
 def _problem():
@@ -35,3 +37,12 @@ def test_every_result_names_them_alike():
         assert (stored[q.name].units, stored[q.name].long_name) == (q.unit, f"final {q.long_name}")
         assert batch[q.name].attrs == {"units": q.unit, "long_name": f"final {q.long_name}"}
         assert fmu[q.name].unit == q.unit and q.long_name in fmu[q.name].description
+
+
+def test_the_energy_quadratures_are_named_as_the_energy_terms_they_integrate():
+    """The engine's six quadratures are the energy balance's input work, four dissipations
+    and the lever-arm mismatch, under the same names (without the unit)."""
+    terms = [f"{name}_J" for name in QUADRATURE_NAMES]
+    assert len(terms) == 6 and set(terms) <= set(ENERGY_TERMS)
+    assert set(terms) <= set(EnergyBalance.__dataclass_fields__)
+    assert terms[0] == "input_work_J" and terms[-1] == "lever_arm_mismatch_J"

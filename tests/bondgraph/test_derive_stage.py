@@ -11,7 +11,7 @@ from coretools import core_rhs
 from frictionstage import EllipticalDrive
 from frictionstage.bondgraph import derive
 from frictionstage.engine.layout import N_PHYS as N_STATES
-from frictionstage.engine.layout import state_layout
+from frictionstage.engine.layout import QUADRATURE_NAMES, state_layout
 from frictionstage.engine.model import rhs_reference
 from frictionstage.modeloptions import ModelOptions
 
@@ -41,14 +41,9 @@ def _symbolic_mismatches(derived, mode):
 
 def test_state_order_is_d77s(stage_model):
     assert stage_model.state_names == STATE_NAMES[:N_STATES]
-    assert stage_model.quadrature_names == (
-        "input_work",
-        "element_damping",
-        "bearing_damping",
-        "coulomb_friction",
-        "viscous_friction",
-        "lever_arm_mismatch",
-    )
+    # the engine's names of the same quadratures (tests/test_quantities.py: the energy
+    # balance's terms)
+    assert stage_model.quadrature_names == QUADRATURE_NAMES
     assert stage_model.input_names[:3] == ("e_1_1", "e_2_1", "e_3_1")
     assert stage_model.input_index[3] == (1, 0)  # e_1_2: element 1 of actuator 2
 
