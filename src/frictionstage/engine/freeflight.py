@@ -225,8 +225,10 @@ def tip_gap_free(tau, j, ff):  # pragma: no cover - compiled
     lam2 = ff.lam[1]
     w = ff.h_w[j]
     ew = cmath.exp(complex(0.0, w * tau))
-    ga1 = ff.ga[j, 0] * cmath.exp(lam1 * tau)
-    ga2 = ff.ga[j, 1] * cmath.exp(lam2 * tau)
+    e1 = cmath.exp(lam1 * tau)
+    e2 = e1.conjugate() if lam2 == lam1.conjugate() else cmath.exp(lam2 * tau)
+    ga1 = ff.ga[j, 0] * e1
+    ga2 = ff.ga[j, 1] * e2
     g = ff.gc[j] + ga1.real + ga2.real
     gd = (lam1 * ga1).real + (lam2 * ga2).real
     ek = ew
@@ -260,7 +262,7 @@ def free_state(tau, t0, y0, P, ff, out):  # pragma: no cover - compiled
     lam1 = ff.lam[0]
     lam2 = ff.lam[1]
     e1 = cmath.exp(lam1 * tau)
-    e2 = cmath.exp(lam2 * tau)
+    e2 = e1.conjugate() if lam2 == lam1.conjugate() else cmath.exp(lam2 * tau)
     nh = ff.h_sin.shape[2]
     nm = nh + 2
     mus = ff.mu
@@ -394,6 +396,16 @@ def _bracket_root(lo, hi, j, ff):  # pragma: no cover - compiled
     return hi
 
 
+def _phase_factors(w, tau, out):  # pragma: no cover - compiled
+    """``out[j] = e^{i w_j tau}``, computed once for consecutive actuators of one
+    frequency."""
+    for j in range(w.shape[0]):
+        if j > 0 and w[j] == w[j - 1]:
+            out[j] = out[j - 1]
+        else:
+            out[j] = cmath.exp(complex(0.0, w[j] * tau))
+
+
 def _gaps_from(ew, e1, e2, ff, g, gd):  # pragma: no cover - compiled
     """Tip heights minus gap and their slopes from the phase factors ``ew[j] = e^{i w_j
     tau}``, ``e1 = e^{l1 tau}``, ``e2 = e^{l2 tau}``."""
@@ -444,13 +456,25 @@ def free_scan(tau_start, tau_max, grid, ff, simultaneity, roots):  # pragma: no 
     mw = ff.mw
     lam1 = ff.lam[0]
     lam2 = ff.lam[1]
-    for j in range(n_act):
-        ew[j] = cmath.exp(complex(0.0, ff.h_w[j] * tau_start))
-        mw[j] = cmath.exp(complex(0.0, ff.h_w[j] * grid))
+    # The factors below are computed once where they repeat: actuators of one frequency
+    # share theirs, and an oscillating element's second transient is the conjugate of its
+    # first (the conjugate of a product is the product of the conjugates, to the bit).
+    conj = lam2 == lam1.conjugate()
+    _phase_factors(ff.h_w, tau_start, ew)
+    _phase_factors(ff.h_w, grid, mw)
     e1 = cmath.exp(lam1 * tau_start)
-    e2 = cmath.exp(lam2 * tau_start)
+    e2 = e1.conjugate() if conj else cmath.exp(lam2 * tau_start)
     m1 = cmath.exp(lam1 * grid)
-    m2 = cmath.exp(lam2 * grid)
+    m2 = m1.conjugate() if conj else cmath.exp(lam2 * grid)
+    # A phase can stop early (see below) only if every tip's steady oscillation stays
+    # below the gap: its peak is fixed for the phase.
+    may_quiet = True
+    for j in range(n_act):
+        peak = ff.gc[j]
+        for kk in range(ff.h_sin.shape[2]):
+            peak += abs(ff.gb[j, kk])
+        if not peak < 0.0:
+            may_quiet = False
     _gaps_from(ew, e1, e2, ff, g_prev, d_prev)
     s_prev = tau_start
     k_first = int(math.floor(tau_start / grid)) + 1
@@ -460,23 +484,21 @@ def free_scan(tau_start, tau_max, grid, ff, simultaneity, roots):  # pragma: no 
     for kstep in range(k_first, nsteps + 1):
         if kstep == nsteps:
             s = tau_max
-            for j in range(n_act):
-                ew[j] = cmath.exp(complex(0.0, ff.h_w[j] * s))
+            _phase_factors(ff.h_w, s, ew)
             e1 = cmath.exp(lam1 * s)
-            e2 = cmath.exp(lam2 * s)
+            e2 = e1.conjugate() if conj else cmath.exp(lam2 * s)
         else:
             s = kstep * grid
             if kstep % 64 == 0 or (kstep == k_first and tau_start > 0.0):
                 # re-anchor against drift of the products (and off the grid's start)
-                for j in range(n_act):
-                    ew[j] = cmath.exp(complex(0.0, ff.h_w[j] * s))
+                _phase_factors(ff.h_w, s, ew)
                 e1 = cmath.exp(lam1 * s)
-                e2 = cmath.exp(lam2 * s)
+                e2 = e1.conjugate() if conj else cmath.exp(lam2 * s)
             else:
                 for j in range(n_act):
                     ew[j] *= mw[j]
                 e1 *= m1
-                e2 *= m2
+                e2 = e1.conjugate() if conj else e2 * m2
         _gaps_from(ew, e1, e2, ff, g_now, d_now)
         found = False
         for j in range(n_act):
@@ -535,6 +557,9 @@ def free_scan(tau_start, tau_max, grid, ff, simultaneity, roots):  # pragma: no 
             return first
         # Nothing can reach the gap any more once the transients have died out and the
         # steady oscillation stays below it: stop scanning.
+        if not may_quiet:
+            s_prev = s
+            continue
         a1 = abs(e1)
         a2 = abs(e2)
         quiet = True
