@@ -135,8 +135,15 @@ def _thesis_force(fp, dvx, dvy, fz, fz_rate, y, iz, out):  # pragma: no cover - 
     speed = math.sqrt(dvx * dvx + dvy * dvy)
     fx = rv * dvx
     fy = rv * dvy
-    if speed > 0.0:  # dv/|dv| is 0/0 at zero slip: the Coulomb part is taken as 0 there
-        # Divide dv first: mu Fz / |dv| overflows for denormal slip (long idle phases).
+    if speed > 1e-150:
+        # one reciprocal for both components (a division costs more than a product)
+        coulomb = mu * fz
+        inv = 1.0 / speed
+        fx += coulomb * (dvx * inv)
+        fy += coulomb * (dvy * inv)
+    elif speed > 0.0:  # dv/|dv| is 0/0 at zero slip: the Coulomb part is taken as 0 there
+        # Divide dv first: 1 / |dv| and mu Fz / |dv| overflow for denormal slip (long idle
+        # phases).
         coulomb = mu * fz
         fx += coulomb * (dvx / speed)
         fy += coulomb * (dvy / speed)

@@ -200,7 +200,12 @@ P_J31 = P_J + 6  # its third row: the tip height per elongation
 P_KIN_EXACT = 27  # stage velocity and torque about the true lever arm r_j - r_s
 P_TRIPOD_NONLINEAR = 28  # configuration-dependent Jacobian and exact tip height (eqs 1-3)
 P_CONTACT_KIND = 29
-P_POS = 30  # actuator positions (a_j, b_j), 2 N values
+# Reciprocals the right-hand side multiplies by (a division at every evaluation costs more).
+P_INV_MS = 30  # 1 / Ms [1/kg]
+P_INV_INERTIA = 31  # 1 / I [1/(kg m^2)]
+P_INV_MA = 32  # 1 / Ma [1/kg]
+P_INV_CM = 33  # 1 / Cm [N/m]
+P_POS = 34  # actuator positions (a_j, b_j), 2 N values
 
 
 def n_packed(n_actuators: int) -> int:

@@ -66,6 +66,10 @@ from frictionstage.engine.layout import (
     P_GAP,
     P_GRAVITY,
     P_INERTIA,
+    P_INV_CM,
+    P_INV_INERTIA,
+    P_INV_MA,
+    P_INV_MS,
     P_J,
     P_J31,
     P_KIN_EXACT,
@@ -140,6 +144,10 @@ def pack_parameters(params: StageParameters, model=None) -> np.ndarray:
     P[P_PRELOAD] = params.preload
     P[P_RP] = params.tip_length
     P[P_BAUMGARTE] = BAUMGARTE_RATE
+    P[P_INV_MS] = 1.0 / params.stage_mass
+    P[P_INV_INERTIA] = 1.0 / params.stage_inertia
+    P[P_INV_MA] = 1.0 / params.element_mass
+    P[P_INV_CM] = 1.0 / params.element_compliance
     if model is not None:
         P[P_BZ] = model.vertical_damping
         P[P_LOAD_X : P_LOAD_T + 1] = model.external_load
@@ -161,10 +169,8 @@ def rhs_fast(t, y, mode, P, FP, DP, out, rw):  # pragma: no cover - compiled
     position (see :func:`frictionstage.engine.dop853sums.stage_sum`).  ``rw`` (the general
     model's workspace) is not used.
     """
-    ms = P[P_MS]
-    inertia = P[P_INERTIA]
-    ma = P[P_MA]
-    cm = P[P_CM]
+    inv_ms = P[P_INV_MS]
+    inv_inertia = P[P_INV_INERTIA]
     nmod = P[P_NMOD]
     kz = P[P_KZ]
     bs = P[P_BS]
@@ -179,8 +185,8 @@ def rhs_fast(t, y, mode, P, FP, DP, out, rw):  # pragma: no cover - compiled
     j31 = P[P_J + 6]
     j32 = P[P_J + 7]
     j33 = P[P_J + 8]
-    inv_ma = 1.0 / ma
-    inv_cm = 1.0 / cm
+    inv_ma = P[P_INV_MA]
+    inv_cm = P[P_INV_CM]
     c0 = math.nan  # the drive kernel's carry between actuators
     c1 = 0.0
     c2 = 0.0
@@ -242,9 +248,9 @@ def rhs_fast(t, y, mode, P, FP, DP, out, rw):  # pragma: no cover - compiled
     load_x = P[P_LOAD_X]
     load_y = P[P_LOAD_Y]
     load_t = P[P_LOAD_T]
-    out[I_VX] = (-bs * vx + sum_fx + load_x) / ms
-    out[I_VY] = (-bs * vy + sum_fy + load_y) / ms
-    out[I_OMEGA] = (-bth * om + (-xs * sum_fy + ys * sum_fx + moment) + load_t) / inertia
+    out[I_VX] = (-bs * vx + sum_fx + load_x) * inv_ms
+    out[I_VY] = (-bs * vy + sum_fy + load_y) * inv_ms
+    out[I_OMEGA] = (-bth * om + (-xs * sum_fy + ys * sum_fx + moment) + load_t) * inv_inertia
     out[I_X] = vx
     out[I_Y] = vy
     out[I_THETA] = om
