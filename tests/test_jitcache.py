@@ -60,3 +60,41 @@ def test_blocks_of_several_threads_restore_when_the_last_ends(thresholds):
     assert seen["after the first closed"] == COMPILE_GC_THRESHOLDS
     assert seen["while the second is open"] == COMPILE_GC_THRESHOLDS
     assert gc.get_threshold() == (700, 10, 10)
+
+
+def test_signature_of_is_numbas_typing_and_tells_apart_what_numba_does():
+    """The remembered signatures equal ``numba.typeof``'s, also for arguments that numba
+    types differently only by layout, writability, dtype, dimensions or a tuple's class."""
+    from collections import namedtuple
+
+    import numba
+    import numpy as np
+
+    from frictionstage.engine.jitcache import signature_of
+
+    Pair = namedtuple("Pair", "a b")
+    Other = namedtuple("Other", "a b")
+    c = np.zeros((3, 4))
+    readonly = np.zeros(4)
+    readonly.flags.writeable = False
+    variants = [
+        (c, 1.0, 2, True),
+        (np.asfortranarray(c), 1.0, 2, True),  # F layout
+        (c[:, ::2], 1.0, 2, True),  # A layout
+        (c.astype(np.float32), 1.0, 2, True),
+        (np.zeros(12), 1.0, 2, True),
+        (c, np.float64(1.0), np.int64(2), np.bool_(True)),
+        (Pair(np.zeros(3), np.zeros(3, np.int64)), 1.0j, 2, False),
+        (Other(np.zeros(3), np.zeros(3, np.int64)), 1.0j, 2, False),
+        (Pair(readonly, np.zeros(3, np.int64)), 1.0j, 2, False),
+        (Pair(np.zeros(3), (np.zeros(2), 3.0)), 1.0j, 2, False),
+    ]
+    seen = set()
+    for args in variants:
+        expected = tuple(numba.typeof(a) for a in args)
+        assert signature_of(args) == expected
+        assert signature_of(args) == expected  # remembered
+        seen.add(expected)
+    # numba types numpy's scalars as Python's: the sixth variant is the first one's
+    # signature; every other variant has a signature of its own
+    assert len(seen) == len(variants) - 1

@@ -73,7 +73,7 @@ from frictionstage.engine.config import (
     law_group,
     law_parameters,
 )
-from frictionstage.engine.jitcache import load_without_refresh, relaxed_collector
+from frictionstage.engine.jitcache import load_without_refresh, relaxed_collector, signature_of
 from frictionstage.engine.layout import StateLayout, state_layout
 from frictionstage.friction import FrictionLaw
 
@@ -459,7 +459,7 @@ class Core:
         """The compiled overload of entry point ``name`` for the types of ``args``, or None
         if it is not loaded for those types."""
         try:
-            sig = tuple(numba.typeof(a) for a in args)
+            sig = signature_of(args)
         except ValueError:
             return None
         return self.functions[name].overloads.get(sig)
@@ -470,7 +470,7 @@ class Core:
         without
         numba's dispatch (as :meth:`typed_entry`)."""
         fn = self.functions["advance_flat"]
-        sig = tuple(numba.typeof(a) for a in args)
+        sig = signature_of(args)
         self._timed("advance_flat", {fn}, lambda: fn.compile(sig))
         return fn.overloads[sig].entry_point
 

@@ -658,6 +658,8 @@ def flat_config(cfg) -> tuple[np.ndarray, np.ndarray]:
     and its whole numbers (flags as 0 or 1, then the shape's fields)."""
     import numba
 
+    from frictionstage.engine.jitcache import signature_of
+
     arrays = (cfg.P, cfg.FP, cfg.DP, cfg.atol)
     floats = np.array([getattr(cfg, k) for k in CONFIG_FLOATS], dtype=np.float64)
     ints = np.array([int(getattr(cfg, k)) for k in CONFIG_INTS] + [int(v) for v in cfg.shape],
@@ -666,7 +668,7 @@ def flat_config(cfg) -> tuple[np.ndarray, np.ndarray]:
     i = ints.tolist()
     shape = Shape(*i[3:11], *(bool(v) for v in i[11:14]), *i[14:])
     same = LoopConfig(*arrays, *floats.tolist(), bool(i[0]), i[1], bool(i[2]), shape)
-    if numba.typeof(same) != numba.typeof(cfg):
+    if signature_of((same,)) != signature_of((cfg,)):
         raise ValueError(f"not the types _config_from makes: {numba.typeof(cfg)}")
     return floats, ints
 

@@ -13,6 +13,11 @@ numba's compiler makes millions of Python objects that live until a compile ends
 Python's cyclic collector walks them again and again meanwhile (at its default thresholds a
 young-generation pass every 700 allocations); :func:`relaxed_collector` raises those
 thresholds while the engine compiles or loads.
+
+``numba.typeof`` of the loop's arguments (some sixty arrays in nested named tuples) costs
+about a millisecond; every new stepper needs the types of its arguments to find the loop
+compiled for them.  :func:`signature_of` keeps the types it found under a key that it
+reads off the arguments in microseconds.
 """
 
 from __future__ import annotations
@@ -23,9 +28,11 @@ import threading
 from collections.abc import Callable, Iterator
 from typing import Any
 
+import numba
+import numpy as np
 from numba import njit
 
-__all__ = ["cached_njit", "load_without_refresh", "relaxed_collector"]
+__all__ = ["cached_njit", "load_without_refresh", "relaxed_collector", "signature_of"]
 
 #: The collector's thresholds while the engine compiles: a young-generation pass every
 #: 50,000 allocations instead of 700 (the first compile of the thesis's case then costs
@@ -94,3 +101,53 @@ def cached_njit(*args: Any, **options: Any) -> Callable[..., Any]:
         return load_without_refresh(njit(*args, cache=True, **options)(fn))
 
     return decorate
+
+
+#: The numba types of the argument tuples met so far, by :func:`_type_key`.
+_SIGNATURES: dict[Any, tuple] = {}
+_SIGNATURES_LOCK = threading.Lock()
+
+
+def _type_key(value: Any) -> Any:
+    """A key that tells apart everything ``numba.typeof`` tells apart for the engine's
+    arguments (arrays: dtype, dimensions, contiguity, writability and alignment; tuples:
+    their class and members; numbers: their type), or None for anything else."""
+    if isinstance(value, np.ndarray):
+        f = value.flags
+        return (
+            value.dtype,
+            value.ndim,
+            f.c_contiguous,
+            f.f_contiguous,
+            f.writeable,
+            f.aligned,
+        )
+    if isinstance(value, tuple):
+        members = tuple(_type_key(v) for v in value)
+        return None if None in members else (type(value), members)
+    if type(value) in (bool, float, complex) or isinstance(value, np.generic):
+        return type(value)
+    if type(value) is int:
+        return int if -(2**63) <= value < 2**63 else None
+    return None
+
+
+def signature_of(args: tuple) -> tuple:
+    """``tuple(numba.typeof(a) for a in args)``, remembered for arguments of the same
+    structure (:func:`_type_key`).
+
+    Raises
+    ------
+    ValueError
+        As ``numba.typeof`` for a value it cannot type.
+    """
+    key = _type_key(args)
+    if key is not None:
+        sig = _SIGNATURES.get(key)
+        if sig is not None:
+            return sig
+    sig = tuple(numba.typeof(a) for a in args)
+    if key is not None:
+        with _SIGNATURES_LOCK:
+            _SIGNATURES[key] = sig
+    return sig
