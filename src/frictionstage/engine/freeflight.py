@@ -396,16 +396,6 @@ def _bracket_root(lo, hi, j, ff):  # pragma: no cover - compiled
     return hi
 
 
-def _phase_factors(w, tau, out):  # pragma: no cover - compiled
-    """``out[j] = e^{i w_j tau}``, computed once for consecutive actuators of one
-    frequency."""
-    for j in range(w.shape[0]):
-        if j > 0 and w[j] == w[j - 1]:
-            out[j] = out[j - 1]
-        else:
-            out[j] = cmath.exp(complex(0.0, w[j] * tau))
-
-
 def _gaps_from(ew, e1, e2, ff, g, gd):  # pragma: no cover - compiled
     """Tip heights minus gap and their slopes from the phase factors ``ew[j] = e^{i w_j
     tau}``, ``e1 = e^{l1 tau}``, ``e2 = e^{l2 tau}``."""
@@ -456,12 +446,13 @@ def free_scan(tau_start, tau_max, grid, ff, simultaneity, roots):  # pragma: no 
     mw = ff.mw
     lam1 = ff.lam[0]
     lam2 = ff.lam[1]
-    # The factors below are computed once where they repeat: actuators of one frequency
-    # share theirs, and an oscillating element's second transient is the conjugate of its
-    # first (the conjugate of a product is the product of the conjugates, to the bit).
+    # An oscillating element's second transient is the conjugate of its first: its factors
+    # are the conjugates of the first's (the conjugate of a product is the product of the
+    # conjugates, to the bit).
     conj = lam2 == lam1.conjugate()
-    _phase_factors(ff.h_w, tau_start, ew)
-    _phase_factors(ff.h_w, grid, mw)
+    for j in range(n_act):
+        ew[j] = cmath.exp(complex(0.0, ff.h_w[j] * tau_start))
+        mw[j] = cmath.exp(complex(0.0, ff.h_w[j] * grid))
     e1 = cmath.exp(lam1 * tau_start)
     e2 = e1.conjugate() if conj else cmath.exp(lam2 * tau_start)
     m1 = cmath.exp(lam1 * grid)
@@ -484,14 +475,16 @@ def free_scan(tau_start, tau_max, grid, ff, simultaneity, roots):  # pragma: no 
     for kstep in range(k_first, nsteps + 1):
         if kstep == nsteps:
             s = tau_max
-            _phase_factors(ff.h_w, s, ew)
+            for j in range(n_act):
+                ew[j] = cmath.exp(complex(0.0, ff.h_w[j] * s))
             e1 = cmath.exp(lam1 * s)
             e2 = e1.conjugate() if conj else cmath.exp(lam2 * s)
         else:
             s = kstep * grid
             if kstep % 64 == 0 or (kstep == k_first and tau_start > 0.0):
                 # re-anchor against drift of the products (and off the grid's start)
-                _phase_factors(ff.h_w, s, ew)
+                for j in range(n_act):
+                    ew[j] = cmath.exp(complex(0.0, ff.h_w[j] * s))
                 e1 = cmath.exp(lam1 * s)
                 e2 = e1.conjugate() if conj else cmath.exp(lam2 * s)
             else:
