@@ -22,6 +22,8 @@ __all__ = ["LoopRun"]
 
 #: Record names of earlier versions -> now.
 RENAMED_RECORDS = {"direction_deg": "directions_deg"}
+#: Where an old record name is met, as its deprecation warning says.
+_RECORDS = "control: a closed-loop run's records"
 
 
 @dataclass(frozen=True, eq=False)
@@ -181,9 +183,7 @@ class LoopRun:
         )
         records = ds.copy()
         records.attrs = {}
-        records = with_current_names(
-            records, "control: a closed-loop run's records", RENAMED_RECORDS
-        )
+        records = with_current_names(records, _RECORDS, RENAMED_RECORDS)
         return cls(
             records=records,
             plant=Problem.from_toml_string(a["plant"]),
@@ -208,9 +208,7 @@ class LoopRun:
         if name.startswith("_") or name in ("records",):
             raise AttributeError(name)
         if name in RENAMED_RECORDS:
-            return self.records[
-                current_name(name, "control: a closed-loop run's records", RENAMED_RECORDS)
-            ]
+            return self.records[current_name(name, _RECORDS, RENAMED_RECORDS)]
         dataset = self.to_dataset() if name == "attrs" else self.records
         if not hasattr(dataset, name):
             raise AttributeError(f"{type(self).__name__!r} object has no attribute {name!r}")
@@ -226,9 +224,7 @@ class LoopRun:
     def __getitem__(self, name: str) -> xr.DataArray:
         """A per-cycle variable of :attr:`records` (an earlier version's name with a
         deprecation warning)."""
-        return self.records[
-            current_name(name, "control: a closed-loop run's records", RENAMED_RECORDS)
-        ]
+        return self.records[current_name(name, _RECORDS, RENAMED_RECORDS)]
 
 
 def _tuple_or_none(value: list | None) -> tuple | None:
