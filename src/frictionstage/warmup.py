@@ -118,8 +118,9 @@ def _drive_of_kind(kind: str):
 
 def _warm_one(name: str, loop: bool = True) -> WarmResult:
     """Run two periods of the shape's problem in this process, a call each (compiling the
-    loop, its per-cycle entry and the model), or with ``loop=False`` compile (or load) its
-    model alone."""
+    loop, its per-cycle entry and the model, and the CSV formatter,
+    :mod:`frictionstage.csvtext`), or with ``loop=False`` compile (or load) its model
+    alone."""
     from frictionstage.engine.core import build, config_for
     from frictionstage.stepping import Stepper
 
@@ -131,6 +132,9 @@ def _warm_one(name: str, loop: bool = True) -> WarmResult:
             stepper = Stepper(problem)
             stepper.advance_cycles(1)
             stepper.advance_cycles(1)
+            from frictionstage.csvtext import format_rows
+
+            format_rows(stepper.state[None, :], compiled=True)
         else:
             params, model = problem.parameters, problem.model
             config = config_for(params, model, problem.drive.compiled(params), problem.solver)

@@ -64,6 +64,23 @@ def test_simulate_writes_summary_and_trajectory(tmp_path):
     assert float(rows[1000]["time_s"]) == pytest.approx(1e-3)
 
 
+def test_long_trajectory_is_written_as_percent_15g(tmp_path):
+    """5,001 samples of 13 columns: the compiled formatter writes them
+    (frictionstage.csvtext.COMPILED_FROM); every number is what "%.15g" writes of it (a
+    15-digit decimal reads back as the double that formats to it again)."""
+    from frictionstage.csvtext import COMPILED_FROM
+
+    out = tmp_path / "run"
+    r = run("simulate", "--directions", "75", "135", "15", "--duration", "5e-3", "--out", str(out))
+    assert r.returncode == 0, r.stderr
+    lines = (out / "trajectory.csv").read_text().splitlines()
+    assert len(lines) == 5002 and (len(lines) - 1) * 13 >= COMPILED_FROM
+    for line in lines[1:]:
+        assert line == ",".join("%.15g" % float(v) for v in line.split(",")), line  # noqa: UP031
+    s = json.loads((out / "summary.json").read_text())
+    assert float(lines[-1].split(",")[1]) == pytest.approx(s["final"]["x_m"], rel=1e-12)
+
+
 def test_params_file_and_preset(tmp_path):
     toml = tmp_path / "p.toml"
     toml.write_text('preset = "thesis"\n[parameters]\ngap = 2e-6\n')

@@ -15,16 +15,18 @@ from frictionstage.params import ParameterError
 
 
 def _write_table(path: Path, cols: dict) -> None:
-    """A CSV file of equal-length numeric columns, written in blocks (fast for long runs)."""
+    """A CSV file of equal-length numeric columns (``%.15g``, :mod:`frictionstage.csvtext`),
+    written in blocks."""
     import numpy as np
 
+    from frictionstage.csvtext import COMPILED_FROM, format_rows
+
     block = np.column_stack([np.asarray(v, dtype=float) for v in cols.values()])
-    row = ",".join(["%.15g"] * block.shape[1]) + "\n"
+    compiled = block.size >= COMPILED_FROM
     with open(path, "w", encoding="utf-8") as fh:
         fh.write(",".join(cols) + "\n")
         for i in range(0, len(block), 20_000):
-            part = block[i : i + 20_000]
-            fh.write((row * len(part)) % tuple(part.ravel().tolist()))
+            fh.write(format_rows(block[i : i + 20_000], compiled=compiled))
 
 
 def _loop_outputs(run, tmp: Path, plant, model) -> dict:

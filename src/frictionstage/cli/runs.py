@@ -22,17 +22,21 @@ class TrajectoryWriter:
     """Streams trajectory chunks to a CSV file from a background thread.
 
     The compiled loop releases the GIL, so formatting one chunk overlaps integrating the
-    next; the queue is bounded, so memory stays bounded however long the run.
+    next; the queue is bounded, so memory stays bounded however long the run.  Numbers are
+    written as ``%.15g`` (:mod:`frictionstage.csvtext`), by the compiled formatter when the
+    run's ``rows`` (expected) make it pay.
     """
 
-    def __init__(self, path: Path, columns) -> None:
+    def __init__(self, path: Path, columns, rows: int = 0) -> None:
         import queue
         import threading
 
+        from frictionstage.csvtext import COMPILED_FROM
+
         self._columns = list(columns)
+        self._compiled = rows * len(self._columns) >= COMPILED_FROM
         self._fh = open(path, "w", encoding="utf-8", newline="")
         self._fh.write(",".join(self._columns) + "\n")
-        self._row = ",".join(["%.15g"] * len(self._columns)) + "\n"
         self._queue: queue.Queue = queue.Queue(maxsize=4)
         self._error: BaseException | None = None
         self._thread = threading.Thread(target=self._run, daemon=True)
@@ -48,6 +52,8 @@ class TrajectoryWriter:
     def _run(self) -> None:
         import numpy as np
 
+        from frictionstage.csvtext import format_rows
+
         while True:
             item = self._queue.get()
             if item is None:
@@ -55,9 +61,7 @@ class TrajectoryWriter:
             if self._error is not None:
                 continue
             try:
-                block = np.column_stack(item)
-                # one formatting call per chunk (np.savetxt formats row by row)
-                self._fh.write((self._row * block.shape[0]) % tuple(block.ravel().tolist()))
+                self._fh.write(format_rows(np.column_stack(item), compiled=self._compiled))
             except BaseException as exc:  # reported on the main thread
                 self._error = exc
 
@@ -248,7 +252,8 @@ def _simulate_into(
     keep = args.mat or args.netcdf
     look = _QuickLook(n_samples) if args.plot else None
     try:
-        with TrajectoryWriter(tmp / "trajectory.csv", trajectory_units(problem.n_actuators)) as w:
+        columns = trajectory_units(problem.n_actuators)
+        with TrajectoryWriter(tmp / "trajectory.csv", columns, rows=int(n_samples) + 1) as w:
 
             def on_chunk(chunk) -> None:
                 w.put(chunk)
