@@ -1,0 +1,102 @@
+"""A warm process's cost per drive cycle, against a baseline revision, the two at once.
+
+Run ``python benchmarks/bench_process.py --baseline REV [--pairs N] [--sample-interval S]``
+from the project folder (REV: a git revision, checked out into a temporary worktree).  The
+measure is the issue's: the CPU time (user + system) of a whole warm ``frictionstage
+simulate`` process of the thesis's combined case (directions (75, 135, 15) deg) over 10 s,
+minus that of the same over 1 ms, per cycle (1 ms; ``--long`` for another length than
+10 s: the difference of two processes whose start-ups alone vary by a tenth of a second is
+noisy); ``trajectory.csv`` is sampled every
+``S`` seconds (default 1e-3: a row a cycle; ``default`` for the command's own choice).
+Each pair runs this checkout's and the baseline's 10 s processes one after the other, then
+their 1 ms processes, the order alternating from pair to pair (``--together``: the two of
+each length at the same moment, one a core); each side has a numba cache of its own,
+warmed before the first pair.  Prints
+every pair, the medians and the range of the ratios (this / baseline).
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import shutil
+import statistics
+import subprocess
+import sys
+import tempfile
+from pathlib import Path
+
+from bench_cold import CLI
+from revision import ROOT, checked_out, ratio_line
+
+FLAGS = ["simulate", "--directions", "75", "135", "15", "--no-progress"]
+SHORT = 1e-3
+PERIOD = 1e-3
+
+
+def _start(src: Path, work: Path, duration: float, interval: str) -> subprocess.Popen:
+    env = dict(os.environ, PYTHONPATH=str(src), NUMBA_CACHE_DIR=str(work / "numba"),
+               XDG_CACHE_HOME=str(work / "xdg"))  # fmt: skip
+    flags = [*FLAGS, "--duration", repr(duration), "--out", str(work / "out"), "--overwrite"]
+    if interval != "default":
+        flags += ["--sample-interval", interval]
+    return subprocess.Popen([sys.executable, "-c", CLI, *flags], env=env, cwd=work,
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                            text=True)  # fmt: skip
+
+
+def _cpu(proc: subprocess.Popen) -> float:
+    out, err = proc.communicate()
+    if proc.returncode != 0:
+        raise RuntimeError(err[-2000:])
+    return float(out.split("cpu")[-1])
+
+
+def _run(sides: list[tuple[str, Path, Path]], duration: float, interval: str,
+         together: bool) -> dict:  # fmt: skip
+    if together:
+        procs = {name: _start(src, work, duration, interval) for name, src, work in sides}
+        return {name: _cpu(p) for name, p in procs.items()}
+    return {name: _cpu(_start(src, work, duration, interval)) for name, src, work in sides}
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--baseline", required=True, help="git revision to compare with")
+    ap.add_argument("--pairs", type=int, default=8, help="pairs of concurrent runs")
+    ap.add_argument("--sample-interval", default="1e-3", help="seconds, or 'default'")
+    ap.add_argument("--together", action="store_true", help="the two sides at once")
+    ap.add_argument("--long", type=float, default=10.0,
+                    help="the long run [s] (longer: less of the start-up's noise)")  # fmt: skip
+    args = ap.parse_args()
+    cycles = (args.long - SHORT) / PERIOD
+    per = {"base": [], "this": []}
+    ratios = []
+    with tempfile.TemporaryDirectory(prefix="bench-process-") as tmp:
+        tmp = Path(tmp)
+        with checked_out(args.baseline, tmp / "baseline") as wt:
+            sides = [("base", wt / "src", tmp / "base"), ("this", ROOT / "src", tmp / "this")]
+            for _, _, work in sides:
+                shutil.rmtree(work, ignore_errors=True)
+                work.mkdir(parents=True)
+            # warm both caches (and formatters)
+            _run(sides, args.long, args.sample_interval, args.together)
+            for k in range(args.pairs):
+                order = sides if k % 2 == 0 else sides[::-1]
+                long = _run(order, args.long, args.sample_interval, args.together)
+                short = _run(order, SHORT, args.sample_interval, args.together)
+                cost = {n: (long[n] - short[n]) / cycles * 1e6 for n in long}
+                for n in cost:
+                    per[n].append(cost[n])
+                ratios.append(cost["this"] / cost["base"])
+                print(f"pair {k + 1}: baseline {cost['base']:.1f} us, this {cost['this']:.1f} "
+                      f"us a cycle, ratio {ratios[-1]:.3f}", flush=True)  # fmt: skip
+    print(f"warm process, ({args.long:g} s - {SHORT:g} s) / cycles, samples every "
+          f"{args.sample_interval} s: CPU per cycle [us]")  # fmt: skip
+    print(f"  baseline {args.baseline}: median {statistics.median(per['base']):.1f}")
+    print(f"  this checkout: median {statistics.median(per['this']):.1f}")
+    print(ratio_line(ratios, "pairs"))
+
+
+if __name__ == "__main__":
+    main()
