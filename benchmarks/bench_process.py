@@ -8,6 +8,9 @@ minus that of the same over 1 ms, per cycle (1 ms; ``--long`` for another length
 10 s: the difference of two processes whose start-ups alone vary by a tenth of a second is
 noisy); ``trajectory.csv`` is sampled every
 ``S`` seconds (default 1e-3: a row a cycle; ``default`` for the command's own choice).
+``--in-process N`` measures each side's difference inside one process instead (the least
+CPU time of N runs of the command at each length, after a first short run): the same
+per-cycle work, without the noise of two interpreters' start-ups.
 Each pair runs this checkout's and the baseline's 10 s processes one after the other, then
 their 1 ms processes, the order alternating from pair to pair (``--together``: the two of
 each length at the same moment, one a core); each side has a numba cache of its own,
@@ -30,17 +33,41 @@ from bench_cold import CLI
 from revision import ROOT, checked_out, ratio_line
 
 FLAGS = ["simulate", "--directions", "75", "135", "15", "--no-progress"]
+#: ``--in-process N``: one process runs the command N times at each length, after one
+#: short run; prints the least CPU time of each length.
+IN_PROCESS = """
+import sys, time
+from frictionstage.cli import main
+n, long, short, out, rest = int(sys.argv[1]), sys.argv[2], sys.argv[3], sys.argv[4], sys.argv[5:]
+def run(duration):
+    t = time.process_time()
+    if main([*rest, "--duration", duration, "--out", out, "--overwrite"]) != 0:
+        raise SystemExit("the command failed")
+    return time.process_time() - t
+run(short)
+times = {"long": [], "short": []}
+for _ in range(n):
+    times["long"].append(run(long))
+    times["short"].append(run(short))
+print("cpu", min(times["long"]) - min(times["short"]))
+"""
 SHORT = 1e-3
 PERIOD = 1e-3
 
 
-def _start(src: Path, work: Path, duration: float, interval: str) -> subprocess.Popen:
+def _start(src: Path, work: Path, duration: float, interval: str,
+           repeats: int = 0) -> subprocess.Popen:  # fmt: skip
     env = dict(os.environ, PYTHONPATH=str(src), NUMBA_CACHE_DIR=str(work / "numba"),
                XDG_CACHE_HOME=str(work / "xdg"))  # fmt: skip
-    flags = [*FLAGS, "--duration", repr(duration), "--out", str(work / "out"), "--overwrite"]
+    flags = list(FLAGS)
     if interval != "default":
         flags += ["--sample-interval", interval]
-    return subprocess.Popen([sys.executable, "-c", CLI, *flags], env=env, cwd=work,
+    if repeats:  # the difference of the two lengths, measured inside one process
+        head = [IN_PROCESS, str(repeats), repr(duration), repr(SHORT), str(work / "out")]
+    else:
+        head = [CLI]
+        flags += ["--duration", repr(duration), "--out", str(work / "out"), "--overwrite"]
+    return subprocess.Popen([sys.executable, "-c", *head, *flags], env=env, cwd=work,
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE,
                             text=True)  # fmt: skip
 
@@ -53,11 +80,11 @@ def _cpu(proc: subprocess.Popen) -> float:
 
 
 def _run(sides: list[tuple[str, Path, Path]], duration: float, interval: str,
-         together: bool) -> dict:  # fmt: skip
+         together: bool, repeats: int = 0) -> dict:  # fmt: skip
     if together:
-        procs = {name: _start(src, work, duration, interval) for name, src, work in sides}
+        procs = {n: _start(src, work, duration, interval, repeats) for n, src, work in sides}
         return {name: _cpu(p) for name, p in procs.items()}
-    return {name: _cpu(_start(src, work, duration, interval)) for name, src, work in sides}
+    return {n: _cpu(_start(src, work, duration, interval, repeats)) for n, src, work in sides}
 
 
 def main() -> None:
@@ -68,6 +95,9 @@ def main() -> None:
     ap.add_argument("--together", action="store_true", help="the two sides at once")
     ap.add_argument("--long", type=float, default=10.0,
                     help="the long run [s] (longer: less of the start-up's noise)")  # fmt: skip
+    ap.add_argument("--in-process", type=int, default=0, metavar="N",
+                    help="each side's difference measured inside one process, the least "
+                         "of N runs of each length")  # fmt: skip
     args = ap.parse_args()
     cycles = (args.long - SHORT) / PERIOD
     per = {"base": [], "this": []}
@@ -83,9 +113,14 @@ def main() -> None:
             _run(sides, args.long, args.sample_interval, args.together)
             for k in range(args.pairs):
                 order = sides if k % 2 == 0 else sides[::-1]
-                long = _run(order, args.long, args.sample_interval, args.together)
-                short = _run(order, SHORT, args.sample_interval, args.together)
-                cost = {n: (long[n] - short[n]) / cycles * 1e6 for n in long}
+                if args.in_process:
+                    diff = _run(order, args.long, args.sample_interval, args.together,
+                                args.in_process)  # fmt: skip
+                else:
+                    long = _run(order, args.long, args.sample_interval, args.together)
+                    short = _run(order, SHORT, args.sample_interval, args.together)
+                    diff = {n: long[n] - short[n] for n in long}
+                cost = {n: diff[n] / cycles * 1e6 for n in diff}
                 for n in cost:
                     per[n].append(cost[n])
                 ratios.append(cost["this"] / cost["base"])
