@@ -98,3 +98,39 @@ def test_signature_of_is_numbas_typing_and_tells_apart_what_numba_does():
     # numba types numpy's scalars as Python's: the sixth variant is the first one's
     # signature; every other variant has a signature of its own
     assert len(seen) == len(variants) - 1
+
+
+def test_a_link_only_function_has_no_machine_code_of_its_own():
+    """A function compiled for linking only (``jitcache.link_only``) runs inside its caller
+    with the caller's result, while the JIT holds machine code for the caller and for an
+    ordinary function compiled alike, not for it."""
+    import types
+
+    from numba import njit
+
+    from frictionstage.engine.jitcache import link_only
+
+    def helper(x):
+        return 2.0 * x + 1.0
+
+    def make(qualname):
+        fn = types.FunctionType(helper.__code__, {}, qualname)
+        fn.__qualname__ = qualname
+        return njit(no_cpython_wrapper=True, no_cfunc_wrapper=True)(fn)
+
+    assert link_only("helper__test_link_only")
+    inner, plain = make("helper__test_link_only"), make("helper__test_ordinary")
+
+    @njit
+    def outer(x):
+        return inner(x) * 3.0 + plain(x)
+
+    assert outer(2.0) == 15.0 + 5.0
+    engine = outer.overloads[outer.signatures[0]].library.codegen._engine
+
+    def address(dispatcher):
+        cres = dispatcher.overloads[dispatcher.signatures[0]]
+        return engine.get_function_address(cres.fndesc.mangled_name)
+
+    assert address(outer) != 0 and address(plain) != 0
+    assert address(inner) == 0

@@ -73,7 +73,12 @@ from frictionstage.engine.config import (
     law_group,
     law_parameters,
 )
-from frictionstage.engine.jitcache import load_without_refresh, relaxed_collector, signature_of
+from frictionstage.engine.jitcache import (
+    link_only,
+    load_without_refresh,
+    relaxed_collector,
+    signature_of,
+)
 from frictionstage.engine.layout import StateLayout, state_layout
 from frictionstage.friction import FrictionLaw
 
@@ -171,8 +176,9 @@ SHARED = ("tripod_state", "solve_in_place", "contact_gap_fast")
 
 #: Templates that depend on nothing of a shape, not even the number of actuators (they take
 #: it from their arrays and the loop's :data:`~frictionstage.engine.kernels.Shape`): the
-#: free flight's closed form, the dense output, the roots on it and the error norm, each
-#: cached on disk on its own.
+#: free flight's closed form, the dense output, the roots on it and the error norm; those
+#: of them the general model's event functions also call are cached on disk on their own,
+#: the rest compiled for linking into the loop only (:data:`LINK_ONLY`).
 UNIVERSAL = (
     "free_offsets",
     "free_prepare",
@@ -188,6 +194,27 @@ UNIVERSAL = (
     "_crosses",
     "_crossing",
     "first_root",
+    "stage_sum",
+    "new_solution",
+    "dense_rows",
+    "error_norm",
+)
+
+#: The :data:`UNIVERSAL` templates only the loop calls (the free flight, the step's sums and
+#: its error norm): compiled for linking into it only
+#: (:func:`~frictionstage.engine.jitcache.link_only`), not into machine code of their own,
+#: nor cached on their own (the loop is).  The others
+#: are also called by the general model's event functions (:data:`ON_DEMAND`), compiled
+#: later: cached, so that those load them.
+LINK_ONLY = (
+    "free_offsets",
+    "free_prepare",
+    "tip_gap_free",
+    "_int_exp",
+    "free_state",
+    "_bracket_root",
+    "_gaps_from",
+    "free_scan",
     "stage_sum",
     "new_solution",
     "dense_rows",
@@ -665,6 +692,8 @@ def _loop(runtime: bool = False) -> dict[str, Any]:
                 # nogil: a streaming consumer (the CLI's CSV writer) can format while the
                 # loop runs
                 jitted = njit(cache=True, nogil=True, _nrt=runtime, **_ENTRY)(fn)
+            elif name in LINK_ONLY and link_only(fn.__qualname__):
+                jitted = njit(fastmath=FASTMATH.get(name, False), _nrt=runtime, **_INTERNAL)(fn)
             elif name in UNIVERSAL or name in ON_DEMAND:
                 jitted = njit(
                     cache=True, fastmath=FASTMATH.get(name, False), _nrt=runtime, **_INTERNAL

@@ -14,6 +14,10 @@ Python's cyclic collector walks them again and again meanwhile (at its default t
 young-generation pass every 700 allocations); :func:`relaxed_collector` raises those
 thresholds while the engine compiles or loads.
 
+numba turns every function it compiles into machine code of its own, even one that only
+compiled code calls and whose callers inline it (they link its IR into their own modules
+and compile it there): :func:`link_only` names functions to compile for linking only.
+
 ``numba.typeof`` of the loop's arguments (some sixty arrays in nested named tuples) costs
 about a millisecond; every new stepper needs the types of its arguments to find the loop
 compiled for them.  :func:`signature_of` keeps the types it found under a key that it
@@ -32,7 +36,13 @@ import numba
 import numpy as np
 from numba import njit
 
-__all__ = ["cached_njit", "load_without_refresh", "relaxed_collector", "signature_of"]
+__all__ = [
+    "cached_njit",
+    "link_only",
+    "load_without_refresh",
+    "relaxed_collector",
+    "signature_of",
+]
 
 #: The collector's thresholds while the engine compiles: a young-generation pass every
 #: 50,000 allocations instead of 700 (the first compile of the thesis's case then costs
@@ -101,6 +111,76 @@ def cached_njit(*args: Any, **options: Any) -> Callable[..., Any]:
         return load_without_refresh(njit(*args, cache=True, **options)(fn))
 
     return decorate
+
+
+#: The qualified names of the functions compiled for linking only (:func:`link_only`).
+_LINK_ONLY: set[str] = set()
+_LINK_ONLY_LOCK = threading.Lock()
+_link_only_state: dict[str, bool] = {}
+
+
+def link_only(qualname: str) -> bool:
+    """Have numba compile the function of ``qualname`` for linking into its callers only.
+
+    numba finishes every function it compiles into machine code of its own, although a
+    function that only compiled code calls, and that its callers inline, never runs as
+    that code: each caller links the function's optimised IR into its own module and
+    compiles it there.  A function named here is optimised as usual but not turned into
+    machine code or registered with the JIT (it cannot be called from Python, nor cached
+    on disk: its callers are).  Returns False, and changes nothing, where numba's code
+    library is not the one this was written for.
+    """
+    with _LINK_ONLY_LOCK:
+        if "installed" not in _link_only_state:
+            _link_only_state["installed"] = _install_link_only()
+        if _link_only_state["installed"]:
+            _LINK_ONLY.add(qualname)
+        return _link_only_state["installed"]
+
+
+def _install_link_only() -> bool:
+    try:
+        from numba.core import codegen
+    except ImportError:  # pragma: no cover - another numba
+        return False
+    library = getattr(codegen, "JITCodeLibrary", None)
+    jit = getattr(codegen, "JITCPUCodegen", None)
+    needed = ("_finalize_final_module", "_finalize_dynamic_globals",
+              "_verify_declare_only_symbols", "get_pointer_to_function")  # fmt: skip
+    if library is None or jit is None or not all(hasattr(library, n) for n in needed):
+        return False  # pragma: no cover - another numba
+    if not hasattr(jit, "set_env"):
+        return False  # pragma: no cover - another numba
+    finalize_final, pointer, set_env = (
+        library._finalize_final_module,
+        library.get_pointer_to_function,
+        jit.set_env,
+    )
+
+    def _finalize_final_module(self: Any) -> None:
+        if self.name not in _LINK_ONLY:
+            return finalize_final(self)
+        # what numba does but adding the module to the JIT and emitting its code
+        self._finalize_dynamic_globals()
+        self._verify_declare_only_symbols()
+        self._finalized = True
+        return None
+
+    def get_pointer_to_function(self: Any, name: str) -> int:
+        if self.name not in _LINK_ONLY:
+            return pointer(self, name)
+        self._ensure_finalized()
+        return 0
+
+    def set_env_if_defined(self: Any, env_name: str, env: Any) -> None:
+        # a link-only function's environment is not in the JIT (its callers' copies are)
+        if self._engine.get_global_value_address(env_name):
+            set_env(self, env_name, env)
+
+    library._finalize_final_module = _finalize_final_module
+    library.get_pointer_to_function = get_pointer_to_function
+    jit.set_env = set_env_if_defined
+    return True
 
 
 #: The numba types of the argument tuples met so far, by :func:`_type_key`.
