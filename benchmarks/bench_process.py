@@ -29,7 +29,7 @@ import sys
 import tempfile
 from pathlib import Path
 
-from bench_cold import CLI
+from bench_cold import CLI, _cpu
 from revision import ROOT, checked_out, ratio_line
 
 FLAGS = ["simulate", "--directions", "75", "135", "15", "--no-progress"]
@@ -70,13 +70,6 @@ def _start(src: Path, work: Path, duration: float, interval: str,
     return subprocess.Popen([sys.executable, "-c", *head, *flags], env=env, cwd=work,
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE,
                             text=True)  # fmt: skip
-
-
-def _cpu(proc: subprocess.Popen) -> float:
-    out, err = proc.communicate()
-    if proc.returncode != 0:
-        raise RuntimeError(err[-2000:])
-    return float(out.split("cpu")[-1])
 
 
 def _run(sides: list[tuple[str, Path, Path]], duration: float, interval: str,

@@ -203,23 +203,10 @@ UNIVERSAL = (
 #: The :data:`UNIVERSAL` templates only the loop calls (the free flight, the step's sums and
 #: its error norm): compiled for linking into it only
 #: (:func:`~frictionstage.engine.jitcache.link_only`), not into machine code of their own,
-#: nor cached on their own (the loop is).  The others
-#: are also called by the general model's event functions (:data:`ON_DEMAND`), compiled
-#: later: cached, so that those load them.
-LINK_ONLY = (
-    "free_offsets",
-    "free_prepare",
-    "tip_gap_free",
-    "_int_exp",
-    "free_state",
-    "_bracket_root",
-    "_gaps_from",
-    "free_scan",
-    "stage_sum",
-    "new_solution",
-    "dense_rows",
-    "error_norm",
-)
+#: nor cached on their own (the loop is).  The others are also called by the general
+#: model's event functions (:data:`ON_DEMAND`), compiled later: cached, so that those load
+#: them.
+LINK_ONLY = (*TEMPLATE_MODULES[freeflight], *TEMPLATE_MODULES[dop853sums], "error_norm")
 
 #: The loop's entry points, compiled once for every shape and cached on disk: the loop
 #: (its phases inlined into it, the :data:`UNIVERSAL` templates linked in), and the same
