@@ -14,8 +14,9 @@ per-cycle work, without the noise of two interpreters' start-ups.
 Each pair runs this checkout's and the baseline's 10 s processes one after the other, then
 their 1 ms processes, the order alternating from pair to pair (``--together``: the two of
 each length at the same moment, one a core); each side has a numba cache of its own,
-warmed before the first pair.  Prints
-every pair, the medians and the range of the ratios (this / baseline).
+warmed before the first pair (with the compiled CSV formatter where the revision has one, as
+``frictionstage warmup`` leaves it, unless ``--no-formatter``).  Prints every pair, the
+medians and the range of the ratios (this / baseline).
 """
 
 from __future__ import annotations
@@ -33,6 +34,12 @@ from bench_cold import CLI, _cpu
 from revision import ROOT, checked_out, ratio_line
 
 FLAGS = ["simulate", "--directions", "75", "135", "15", "--no-progress"]
+#: Compiles (or loads) the CSV formatter where the revision has one.
+WARM_FORMATTER = (
+    "import numpy as np\n"
+    "try:\n    from frictionstage import csvtext\nexcept ImportError:\n    csvtext = None\n"
+    "if csvtext is not None:\n    csvtext.format_rows(np.ones((1, 1)), compiled=True)\n"
+)
 #: ``--in-process N``: one process runs the command N times at each length, after one
 #: short run; prints the least CPU time of each length.
 IN_PROCESS = """
@@ -88,6 +95,8 @@ def main() -> None:
     ap.add_argument("--together", action="store_true", help="the two sides at once")
     ap.add_argument("--long", type=float, default=10.0,
                     help="the long run [s] (longer: less of the start-up's noise)")  # fmt: skip
+    ap.add_argument("--no-formatter", action="store_true",
+                    help="leave the compiled CSV formatter out of the warm-up")  # fmt: skip
     ap.add_argument("--in-process", type=int, default=0, metavar="N",
                     help="each side's difference measured inside one process, the least "
                          "of N runs of each length")  # fmt: skip
@@ -102,8 +111,15 @@ def main() -> None:
             for _, _, work in sides:
                 shutil.rmtree(work, ignore_errors=True)
                 work.mkdir(parents=True)
-            # warm both caches (and formatters)
+            # warm both caches, and (unless --no-formatter) the CSV formatter where there is
+            # one, as `frictionstage warmup` does
             _run(sides, args.long, args.sample_interval, args.together)
+            if not args.no_formatter:
+                for _, src, work in sides:
+                    env = dict(os.environ, PYTHONPATH=str(src),
+                               NUMBA_CACHE_DIR=str(work / "numba"))  # fmt: skip
+                    subprocess.run([sys.executable, "-c", WARM_FORMATTER], env=env,
+                                   capture_output=True, check=True)  # fmt: skip
             for k in range(args.pairs):
                 order = sides if k % 2 == 0 else sides[::-1]
                 if args.in_process:

@@ -16,22 +16,30 @@ infinity or a NaN) is formatted by CPython instead.  The digits are then written
 ``%g`` writes them: positional for ``-4 <= k < 15``, else with a two-digit-or-more
 exponent, trailing zeros removed.
 
-The compiled function is cached on disk like the engine (:mod:`frictionstage.engine.jitcache`);
-small blocks are formatted by CPython, where loading it would cost more than it saves.
+The compiled function is cached on disk like the engine (:mod:`frictionstage.engine.jitcache`).
+Which formatter a run's numbers get (:func:`use_compiled`): CPython's below
+:data:`COMPILED_FROM` numbers, where loading the compiled one would cost more than it
+saves; the compiled one when it is in the cache; and compiled for the run (about 1.5 s of
+CPU, once) only from :data:`COMPILE_FROM` numbers, which CPython would take longer to
+format.  ``frictionstage warmup`` compiles it.
 """
 
 from __future__ import annotations
 
 import math
 import sys
+import threading
 
 import numpy as np
 
-__all__ = ["COMPILED_FROM", "format_rows", "format_rows_python"]
+__all__ = ["COMPILED_FROM", "COMPILE_FROM", "format_rows", "format_rows_python", "use_compiled"]
 
-#: Numbers in a block from which :func:`format_rows` uses the compiled formatter (CPython
-#: formats this many in about 35 ms).
+#: Numbers from which a run uses the compiled formatter when it is in numba's cache
+#: (CPython formats this many in about 35 ms; the cached code loads in about 10 ms).
 COMPILED_FROM = 50_000
+#: Numbers from which a run compiles the formatter when it is not in the cache (CPython
+#: would take about 2 s, more than the compile).
+COMPILE_FROM = 3_000_000
 
 #: The significant digits written (``%.15g``).
 DIGITS = 15
@@ -70,25 +78,50 @@ def _powers() -> tuple[np.ndarray, np.ndarray]:
 
 _tables: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
 _compiled = None
+_dispatcher = None
+_LOCK = threading.Lock()
 
 
-def _kernel():
-    """The compiled formatter, loaded from numba's disk cache or compiled (once: about two
-    seconds of CPU, said on standard error) by its first call here."""
-    global _compiled, _tables
+def _kernel(compile_missing: bool = True):
+    """The compiled formatter, loaded from numba's disk cache or, with ``compile_missing``,
+    compiled (once: about 1.5 s of CPU, said on standard error); None when it is not in the
+    cache and ``compile_missing`` is false."""
+    global _compiled, _tables, _dispatcher
     if _compiled is None:
         import numba
 
-        from frictionstage.engine.jitcache import cached_njit, relaxed_collector
+        from frictionstage.engine.jitcache import cached_njit, load_cached, relaxed_collector
 
-        pairs = np.frombuffer("".join(f"{i:02d}" for i in range(100)).encode(), np.uint8)
-        tables = (*_powers(), pairs)
-        kernel = cached_njit(nogil=True, error_model="numpy", _nrt=False)(_format_block)
-        listener = _CompileNotice(kernel)
-        with numba.core.event.install_listener("numba:compile", listener), relaxed_collector():
-            kernel(np.zeros((1, 1)), *tables, np.empty(DIGITS, np.uint8), np.empty(64, np.uint8))
-        _tables, _compiled = tables, kernel
+        with _LOCK:
+            if _compiled is None:
+                if _dispatcher is None:
+                    _dispatcher = cached_njit(nogil=True, error_model="numpy", _nrt=False)(
+                        _format_block
+                    )
+                kernel = _dispatcher
+                pairs = np.frombuffer("".join(f"{i:02d}" for i in range(100)).encode(), np.uint8)
+                tables = (*_powers(), pairs)
+                scratch = (np.empty(DIGITS, np.uint8), np.empty(64, np.uint8))
+                probe = (np.zeros((1, 1)), *tables, *scratch)
+                if not (compile_missing or load_cached(kernel, probe)):
+                    return None
+                listener = _CompileNotice(kernel)
+                with (
+                    numba.core.event.install_listener("numba:compile", listener),
+                    relaxed_collector(),
+                ):
+                    kernel(*probe)
+                _tables, _compiled = tables, kernel
     return _compiled
+
+
+def use_compiled(numbers: int) -> bool:
+    """Whether a run that writes ``numbers`` numbers should use the compiled formatter:
+    from :data:`COMPILED_FROM` if it is loaded or in numba's cache (it is loaded then),
+    from :data:`COMPILE_FROM` in any case (compiled then)."""
+    if numbers < COMPILED_FROM:
+        return False
+    return _kernel(compile_missing=numbers >= COMPILE_FROM) is not None
 
 
 def _compile_notice_class():
@@ -293,9 +326,9 @@ def format_rows(block: np.ndarray, *, compiled: bool | None = None) -> str:
     block : numpy.ndarray
         Shape (rows, columns); converted to float64.
     compiled : bool, optional
-        Use the compiled formatter (True), CPython (False), or the compiled one for blocks
-        of at least :data:`COMPILED_FROM` numbers (None, the default).  Both give the same
-        text.
+        Use the compiled formatter (True: compiled first if it is not in numba's cache),
+        CPython (False), or as :func:`use_compiled` says for this block's numbers (None,
+        the default).  Both give the same text.
 
     Returns
     -------
@@ -306,7 +339,7 @@ def format_rows(block: np.ndarray, *, compiled: bool | None = None) -> str:
     if block.ndim != 2:
         raise ValueError(f"block: must be 2-D, got {block.ndim} dimensions")
     if compiled is None:
-        compiled = block.size >= COMPILED_FROM
+        compiled = use_compiled(block.size)
     if not compiled or block.size == 0:
         return format_rows_python(block)
     kernel = _kernel()

@@ -19,10 +19,10 @@ def _write_table(path: Path, cols: dict) -> None:
     written in blocks."""
     import numpy as np
 
-    from frictionstage.csvtext import COMPILED_FROM, format_rows
+    from frictionstage.csvtext import format_rows, use_compiled
 
     block = np.column_stack([np.asarray(v, dtype=float) for v in cols.values()])
-    compiled = block.size >= COMPILED_FROM
+    compiled = use_compiled(block.size)
     with open(path, "w", encoding="utf-8") as fh:
         fh.write(",".join(cols) + "\n")
         for i in range(0, len(block), 20_000):

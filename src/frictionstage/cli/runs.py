@@ -24,17 +24,17 @@ class TrajectoryWriter:
     The compiled loop releases the GIL, so formatting one chunk overlaps integrating the
     next; the queue is bounded, so memory stays bounded however long the run.  Numbers are
     written as ``%.15g`` (:mod:`frictionstage.csvtext`), by the compiled formatter when the
-    run's ``rows`` (expected) make it pay.
+    run's ``rows`` (expected) make it pay (:func:`~frictionstage.csvtext.use_compiled`).
     """
 
     def __init__(self, path: Path, columns, rows: int = 0) -> None:
         import queue
         import threading
 
-        from frictionstage.csvtext import COMPILED_FROM
+        from frictionstage.csvtext import use_compiled
 
         self._columns = list(columns)
-        self._compiled = rows * len(self._columns) >= COMPILED_FROM
+        self._compiled = use_compiled(rows * len(self._columns))
         self._fh = open(path, "w", encoding="utf-8", newline="")
         self._fh.write(",".join(self._columns) + "\n")
         self._queue: queue.Queue = queue.Queue(maxsize=4)
