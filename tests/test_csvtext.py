@@ -126,34 +126,28 @@ _POLICY = """
 import sys
 import numpy as np
 from frictionstage import csvtext
-step = sys.argv[1]
-if step == "compile":
-    csvtext.format_rows(np.ones((1, 1)), compiled=True)
-else:
-    numbers = {"below": csvtext.COMPILED_FROM - 1, "between": csvtext.COMPILED_FROM,
-               "above": csvtext.COMPILE_FROM}[step]
-    print(csvtext.use_compiled(numbers), csvtext._compiled is not None)
+numbers = {"below": csvtext.COMPILED_FROM - 1, "from": csvtext.COMPILED_FROM}[sys.argv[1]]
+if csvtext.use_compiled(numbers):
+    csvtext.format_rows(np.ones((numbers, 1)))
+print(csvtext.use_compiled(numbers), csvtext._compiled is not None)
 """
 
 
-def test_a_run_compiles_the_formatter_only_when_that_pays(tmp_path):
-    """On an empty cache a run of fewer than COMPILE_FROM numbers keeps CPython's
-    formatter (no compile), a larger one compiles it (and says so); once it is cached, a
-    run of COMPILED_FROM numbers or more loads it without a word."""
+def test_a_long_run_compiles_the_formatter_once(tmp_path):
+    """On an empty cache a run of fewer than COMPILED_FROM numbers keeps CPython's
+    formatter (no compile); a larger one compiles it and says so; the next one loads it
+    without a word."""
     import os
     import subprocess
     import sys
 
-    def run(step, cache):
-        env = dict(os.environ, NUMBA_CACHE_DIR=str(tmp_path / cache))
+    def run(step):
+        env = dict(os.environ, NUMBA_CACHE_DIR=str(tmp_path / "cache"))
         r = subprocess.run([sys.executable, "-c", _POLICY, step], env=env,
                            capture_output=True, text=True, timeout=300)  # fmt: skip
         assert r.returncode == 0, r.stderr
         return r.stdout.split(), "compiling the CSV number formatter" in r.stderr
 
-    assert run("below", "a") == (["False", "False"], False)
-    assert run("between", "a") == (["False", "False"], False)
-    assert run("above", "a") == (["True", "True"], True)
-    assert run("compile", "b") == ([], True)
-    assert run("below", "b") == (["False", "False"], False)
-    assert run("between", "b") == (["True", "True"], False)
+    assert run("below") == (["False", "False"], False)
+    assert run("from") == (["True", "True"], True)
+    assert run("from") == (["True", "True"], False)

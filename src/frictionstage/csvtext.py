@@ -17,11 +17,10 @@ infinity or a NaN) is formatted by CPython instead.  The digits are then written
 exponent, trailing zeros removed.
 
 The compiled function is cached on disk like the engine (:mod:`frictionstage.engine.jitcache`).
-Which formatter a run's numbers get (:func:`use_compiled`): CPython's below
-:data:`COMPILED_FROM` numbers, where loading the compiled one would cost more than it
-saves; the compiled one when it is in the cache; and compiled for the run (about 1.5 s of
-CPU, once) only from :data:`COMPILE_FROM` numbers, which CPython would take longer to
-format.  ``frictionstage warmup`` compiles it.
+A run that writes at least :data:`COMPILED_FROM` numbers uses the compiled formatter
+(:func:`use_compiled`): loaded in about 10 ms, or compiled on its first use (about 1.5 s of
+CPU, once, said on standard error; ``frictionstage warmup`` compiles it too); a smaller one
+is formatted by CPython, where loading the compiled code would cost more than it saves.
 """
 
 from __future__ import annotations
@@ -32,14 +31,11 @@ import threading
 
 import numpy as np
 
-__all__ = ["COMPILED_FROM", "COMPILE_FROM", "format_rows", "format_rows_python", "use_compiled"]
+__all__ = ["COMPILED_FROM", "format_rows", "format_rows_python", "use_compiled"]
 
-#: Numbers from which a run uses the compiled formatter when it is in numba's cache
-#: (CPython formats this many in about 35 ms; the cached code loads in about 10 ms).
+#: Numbers from which a run uses the compiled formatter (CPython formats this many in about
+#: 35 ms; the cached code loads in about 10 ms).
 COMPILED_FROM = 50_000
-#: Numbers from which a run compiles the formatter when it is not in the cache (CPython
-#: would take about 2 s, more than the compile).
-COMPILE_FROM = 3_000_000
 
 #: The significant digits written (``%.15g``).
 DIGITS = 15
@@ -78,50 +74,38 @@ def _powers() -> tuple[np.ndarray, np.ndarray]:
 
 _tables: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
 _compiled = None
-_dispatcher = None
 _LOCK = threading.Lock()
 
 
-def _kernel(compile_missing: bool = True):
-    """The compiled formatter, loaded from numba's disk cache or, with ``compile_missing``,
-    compiled (once: about 1.5 s of CPU, said on standard error); None when it is not in the
-    cache and ``compile_missing`` is false."""
-    global _compiled, _tables, _dispatcher
+def _kernel():
+    """The compiled formatter, loaded from numba's disk cache or compiled (once: about 1.5 s
+    of CPU, said on standard error) by its first call here."""
+    global _compiled, _tables
     if _compiled is None:
         import numba
 
-        from frictionstage.engine.jitcache import cached_njit, load_cached, relaxed_collector
+        from frictionstage.engine.jitcache import cached_njit, relaxed_collector
 
         with _LOCK:
             if _compiled is None:
-                if _dispatcher is None:
-                    _dispatcher = cached_njit(nogil=True, error_model="numpy", _nrt=False)(
-                        _format_block
-                    )
-                kernel = _dispatcher
+                kernel = cached_njit(nogil=True, error_model="numpy", _nrt=False)(_format_block)
                 pairs = np.frombuffer("".join(f"{i:02d}" for i in range(100)).encode(), np.uint8)
                 tables = (*_powers(), pairs)
                 scratch = (np.empty(DIGITS, np.uint8), np.empty(64, np.uint8))
-                probe = (np.zeros((1, 1)), *tables, *scratch)
-                if not (compile_missing or load_cached(kernel, probe)):
-                    return None
                 listener = _CompileNotice(kernel)
                 with (
                     numba.core.event.install_listener("numba:compile", listener),
                     relaxed_collector(),
                 ):
-                    kernel(*probe)
+                    kernel(np.zeros((1, 1)), *tables, *scratch)
                 _tables, _compiled = tables, kernel
     return _compiled
 
 
 def use_compiled(numbers: int) -> bool:
-    """Whether a run that writes ``numbers`` numbers should use the compiled formatter:
-    from :data:`COMPILED_FROM` if it is loaded or in numba's cache (it is loaded then),
-    from :data:`COMPILE_FROM` in any case (compiled then)."""
-    if numbers < COMPILED_FROM:
-        return False
-    return _kernel(compile_missing=numbers >= COMPILE_FROM) is not None
+    """Whether a run (or a block) of ``numbers`` numbers is formatted by the compiled
+    formatter: from :data:`COMPILED_FROM`."""
+    return numbers >= COMPILED_FROM
 
 
 def _compile_notice_class():
@@ -326,9 +310,8 @@ def format_rows(block: np.ndarray, *, compiled: bool | None = None) -> str:
     block : numpy.ndarray
         Shape (rows, columns); converted to float64.
     compiled : bool, optional
-        Use the compiled formatter (True: compiled first if it is not in numba's cache),
-        CPython (False), or as :func:`use_compiled` says for this block's numbers (None,
-        the default).  Both give the same text.
+        Use the compiled formatter (True), CPython (False), or as :func:`use_compiled`
+        says for this block's numbers (None, the default).  Both give the same text.
 
     Returns
     -------

@@ -65,10 +65,9 @@ def test_simulate_writes_summary_and_trajectory(tmp_path):
 
 
 def test_long_trajectory_is_written_as_percent_15g(tmp_path):
-    """5,001 samples of 13 columns, enough for the compiled formatter when it is in the
-    cache (frictionstage.csvtext.use_compiled; the test session's warm-up compiles it):
-    every number is what "%.15g" writes of it (a 15-digit decimal reads back as the double
-    that formats to it again)."""
+    """5,001 samples of 13 columns: the compiled formatter writes them
+    (frictionstage.csvtext.use_compiled); every number is what "%.15g" writes of it (a
+    15-digit decimal reads back as the double that formats to it again)."""
     from frictionstage.csvtext import COMPILED_FROM
 
     out = tmp_path / "run"

@@ -39,7 +39,6 @@ from numba import njit
 __all__ = [
     "cached_njit",
     "link_only",
-    "load_cached",
     "load_without_refresh",
     "relaxed_collector",
     "signature_of",
@@ -100,30 +99,6 @@ def load_without_refresh(dispatcher: Any) -> Any:
 
     cache.load_overload = load_overload
     return dispatcher
-
-
-def load_cached(dispatcher: Any, args: tuple) -> bool:
-    """Load ``dispatcher``'s code for the types of ``args`` from numba's disk cache,
-    compiling nothing; returns whether it is there (already loaded counts).
-
-    What numba does on a cache hit before it would compile; False where numba's
-    dispatcher or cache is not the one this was written for.
-    """
-    sig = signature_of(args)
-    if sig in getattr(dispatcher, "overloads", {}):
-        return True
-    cache = getattr(dispatcher, "_cache", None)
-    load = getattr(cache, "load_overload", None)
-    context = getattr(dispatcher, "targetctx", None)
-    if load is None or context is None or not hasattr(dispatcher, "add_overload"):
-        return False  # pragma: no cover - another numba
-    cres = load(sig, context)
-    if cres is None:
-        return False
-    if not cres.objectmode:
-        context.insert_user_function(cres.entry_point, cres.fndesc, [cres.library])
-    dispatcher.add_overload(cres)
-    return True
 
 
 def cached_njit(*args: Any, **options: Any) -> Callable[..., Any]:
