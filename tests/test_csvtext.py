@@ -133,6 +133,7 @@ print(csvtext.use_compiled(numbers), csvtext._compiled is not None)
 """
 
 
+@pytest.mark.slow  # compiles in an empty cache, in processes of its own
 def test_a_long_run_compiles_the_formatter_once(tmp_path):
     """On an empty cache a run of fewer than COMPILED_FROM numbers keeps CPython's
     formatter (no compile); a larger one compiles it and says so; the next one loads it
