@@ -4,15 +4,17 @@ Every CSV the commands write (``trajectory.csv`` of ``simulate``, ``move`` and `
 gives each number as ``%.15g``: fifteen significant digits, correctly rounded.  CPython
 formats one such number in about 0.7 us, so a run that writes one sample a drive cycle
 spends as long formatting its CSV as a quarter of its integration.  :func:`format_rows`
-writes the same text from compiled code in a few tens of nanoseconds a number.
+writes the same text from compiled code in about a tenth of that (70-150 ns a number).
 
 How a number is formatted: for a finite non-zero ``x`` with decimal exponent ``k``
 (``10**k <= |x| < 10**(k+1)``), the fifteen digits are ``|x| * 10**(14 - k)`` rounded to
 the nearest integer (ties to even).  That product is formed in double-double arithmetic
 (an exact product by ``fma`` and a power of ten held as the sum of two doubles, exact up to
-``10**22``), which is within 1e-16 of the exact one; a product whose fractional part lies
-within 1e-9 of one half could round either way, so such a block (and any block holding an
-infinity or a NaN) is formatted by CPython instead.  The digits are then written as C's
+``10**22``), which is within 1e-16 of the exact one.  A product whose fractional part lies
+within 1e-9 of one half is decided exactly where the power of ten is exact (a product with
+``10**0`` to ``10**22``, or a division by ``10**1`` to ``10**22`` for numbers from 1e15: the
+sign of an ``fma`` residual); elsewhere such a block, and any block holding an infinity or
+a NaN, is formatted by CPython instead.  The digits are then written as C's
 ``%g`` writes them: positional for ``-4 <= k < 15``, else with a two-digit-or-more
 exponent, trailing zeros removed.
 
