@@ -31,7 +31,11 @@ import math
 import sys
 import threading
 
+import numba
 import numpy as np
+from llvmlite import ir
+from numba.core import cgutils, types
+from numba.extending import intrinsic
 
 __all__ = ["COMPILED_FROM", "format_rows", "format_rows_python", "use_compiled"]
 
@@ -84,8 +88,6 @@ def _kernel():
     of CPU, said on standard error) by its first call here."""
     global _compiled, _tables
     if _compiled is None:
-        import numba
-
         from frictionstage.engine.jitcache import cached_njit, relaxed_collector
 
         with _LOCK:
@@ -110,55 +112,39 @@ def use_compiled(numbers: int) -> bool:
     return numbers >= COMPILED_FROM
 
 
-def _compile_notice_class():
-    import numba
+class _CompileNotice(numba.core.event.Listener):
+    """Says on standard error that the formatter is being compiled, and where to."""
 
-    class CompileNotice(numba.core.event.Listener):
-        """Says on standard error that the formatter is being compiled, and where to."""
+    def __init__(self, dispatcher) -> None:
+        self.dispatcher = dispatcher
 
-        def __init__(self, dispatcher) -> None:
-            self.dispatcher = dispatcher
-
-        def on_start(self, event) -> None:
-            if (event.data or {}).get("dispatcher") is self.dispatcher:
-                folder = getattr(getattr(self.dispatcher, "_cache", None), "cache_path", None)
-                print(
-                    "frictionstage: note: compiling the CSV number formatter; this happens "
-                    f"once and takes a few seconds of CPU; the result is cached in {folder}",
-                    file=sys.stderr,
-                    flush=True,
-                )
-
-        def on_end(self, event) -> None:
-            pass
-
-    return CompileNotice
-
-
-def _fma_intrinsic():
-    from llvmlite import ir
-    from numba.core import cgutils, types
-    from numba.extending import intrinsic
-
-    @intrinsic
-    def fma(typingctx, a, b, c):
-        """``a * b + c`` rounded once (LLVM's ``fma``)."""
-        sig = types.float64(types.float64, types.float64, types.float64)
-
-        def codegen(context, builder, signature, args):
-            double = ir.DoubleType()
-            fn = cgutils.get_or_insert_function(
-                builder.module, ir.FunctionType(double, [double] * 3), "llvm.fma.f64"
+    def on_start(self, event) -> None:
+        if (event.data or {}).get("dispatcher") is self.dispatcher:
+            folder = getattr(getattr(self.dispatcher, "_cache", None), "cache_path", None)
+            print(
+                "frictionstage: note: compiling the CSV number formatter; this happens "
+                f"once and takes a few seconds of CPU; the result is cached in {folder}",
+                file=sys.stderr,
+                flush=True,
             )
-            return builder.call(fn, args)
 
-        return sig, codegen
-
-    return fma
+    def on_end(self, event) -> None:
+        pass
 
 
-_fma = _fma_intrinsic()
-_CompileNotice = _compile_notice_class()
+@intrinsic
+def _fma(typingctx, a, b, c):
+    """``a * b + c`` rounded once (LLVM's ``fma``)."""
+    sig = types.float64(types.float64, types.float64, types.float64)
+
+    def codegen(context, builder, signature, args):
+        double = ir.DoubleType()
+        fn = cgutils.get_or_insert_function(
+            builder.module, ir.FunctionType(double, [double] * 3), "llvm.fma.f64"
+        )
+        return builder.call(fn, args)
+
+    return sig, codegen
 
 
 def _format_block(block, hi, lo, pairs, digits, out):  # pragma: no cover - compiled

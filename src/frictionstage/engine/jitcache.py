@@ -116,7 +116,8 @@ def cached_njit(*args: Any, **options: Any) -> Callable[..., Any]:
 #: The qualified names of the functions compiled for linking only (:func:`link_only`).
 _LINK_ONLY: set[str] = set()
 _LINK_ONLY_LOCK = threading.Lock()
-_link_only_state: dict[str, bool] = {}
+#: Whether numba's code library takes the link-only names (None: not yet tried).
+_link_only_installed: bool | None = None
 
 
 def link_only(qualname: str) -> bool:
@@ -130,12 +131,13 @@ def link_only(qualname: str) -> bool:
     on disk: its callers are).  Returns False, and changes nothing, where numba's code
     library is not the one this was written for.
     """
+    global _link_only_installed
     with _LINK_ONLY_LOCK:
-        if "installed" not in _link_only_state:
-            _link_only_state["installed"] = _install_link_only()
-        if _link_only_state["installed"]:
+        if _link_only_installed is None:
+            _link_only_installed = _install_link_only()
+        if _link_only_installed:
             _LINK_ONLY.add(qualname)
-        return _link_only_state["installed"]
+        return _link_only_installed
 
 
 def _install_link_only() -> bool:
@@ -147,9 +149,8 @@ def _install_link_only() -> bool:
     jit = getattr(codegen, "JITCPUCodegen", None)
     needed = ("_finalize_final_module", "_finalize_dynamic_globals",
               "_verify_declare_only_symbols", "get_pointer_to_function")  # fmt: skip
-    if library is None or jit is None or not all(hasattr(library, n) for n in needed):
-        return False  # pragma: no cover - another numba
-    if not hasattr(jit, "set_env"):
+    if (library is None or jit is None or not hasattr(jit, "set_env")
+            or not all(hasattr(library, n) for n in needed)):  # fmt: skip
         return False  # pragma: no cover - another numba
     finalize_final, pointer, set_env = (
         library._finalize_final_module,
