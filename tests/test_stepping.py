@@ -4,6 +4,7 @@ import numpy as np
 import pytest
 
 from frictionstage import EllipticalDrive, EventKind, ParameterError, Problem, Stepper, simulate
+from frictionstage.engine.integrate import LI_FREE_VALID, LI_SCAN_AHEAD, LS_FREE_NEXT
 from frictionstage.simulate import final_pose
 from frictionstage.stepping import state_scales
 
@@ -41,6 +42,58 @@ def test_calls_ending_inside_a_contact_phase_change_nothing(problem):
     odd.advance(3e-3 - t)
     np.testing.assert_allclose(odd.pose, one.pose, rtol=1e-11, atol=1e-20)
     np.testing.assert_allclose(odd.velocity, one.velocity, rtol=1e-9, atol=1e-15)
+
+
+def test_per_cycle_calls_ending_in_free_flight_are_one_call_to_the_bit(problem):
+    """The combined drive's cycles end in free flight: thirty calls of a cycle give the
+    state, contact modes, events, steps and right-hand sides of one call of thirty cycles,
+    bit for bit.  A phase cut by a call's end goes on in the next call from its closed
+    form, with the contact start its scan found past the end: no second scan, no extra
+    derivative at the cut."""
+    per = Stepper(problem, record_events=True)
+    for _ in range(30):
+        per.advance_cycles(1)
+        assert (per.contact == 0).all()  # free
+    one = Stepper(problem, record_events=True)
+    one.advance_to(per.time)  # thirty additions of the period
+    np.testing.assert_array_equal(per.full_state, one.full_state)
+    for a, b in zip(per.event_arrays(), one.event_arrays(), strict=True):
+        np.testing.assert_array_equal(a, b)
+    a, b = dict(per.statistics), dict(one.statistics)
+    # the end of every call but the last cuts a phase in two
+    assert a.pop("free_flight_phases") == b.pop("free_flight_phases") + 29
+    assert a == b
+    assert per._ws.ls_i[LI_SCAN_AHEAD] == 1
+    # a controller that steers before every call restarts there: no scan past the end
+    for k in range(3):
+        per.set_elliptical((75.0 + k, 135.0, 15.0), 150.0)
+        per.advance_cycles(1)
+    assert per._ws.ls_i[LI_SCAN_AHEAD] == 0
+
+
+def test_a_snapshot_in_a_cut_free_flight_phase_keeps_its_contact_start(problem):
+    """A snapshot taken where a call's end cut a free-flight phase holds the contact start
+    the phase's scan found past that end (when, and which tip): restored after a drive
+    whose phases end with another tip, it replays to the bit."""
+    first = problem.replace(drive=EllipticalDrive(COMBINED, phase_deg=(0.0, 30.0, 60.0)))
+    other = EllipticalDrive(COMBINED, phase_deg=(60.0, 30.0, 0.0))
+    st = Stepper(first)
+    st.advance(5.5e-3)
+    st.advance(0.1e-3)  # inside the free flight that the first call cut
+    ws = st._ws
+    assert ws.ls_i[LI_FREE_VALID] == 1 and ws.ls_f[LS_FREE_NEXT] > 0.0
+    tips = ws.ff.scan_roots >= 0.0
+    snap = st.snapshot()
+    st.advance_cycles(3)
+    after = st.full_state
+    st.set_drive(other)
+    st.advance(0.9e-3)  # to half a period again, in free flight
+    st.advance(0.1e-3)
+    assert ws.ls_i[LI_FREE_VALID] == 1
+    assert not np.array_equal(ws.ff.scan_roots >= 0.0, tips)  # another tip starts
+    st.restore(snap)
+    st.advance_cycles(3)
+    np.testing.assert_array_equal(st.full_state, after)
 
 
 def test_stepper_equals_simulate(problem):

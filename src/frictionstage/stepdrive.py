@@ -22,14 +22,54 @@ from frictionstage.engine.integrate import (
     LI_FREE_VALID,
     LI_NEXT_SAMPLE,
     LI_RHS_STALE,
+    LI_SCAN_AHEAD,
     LS_H,
     LS_T,
     make_workspace,
 )
+from frictionstage.engine.jitcache import cached_njit
+from frictionstage.engine.kernels import AT_F1, AT_F2, AT_F3, AT_I1, TABLE_COLUMNS, table_row
 from frictionstage.params import ParameterError
 from frictionstage.stepreadout import _NO_EVENTS
 
 __all__ = ["StepperDrive"]
+
+#: The rows of :func:`_steer`'s table: the arrays of :func:`update_elliptical` after the
+#: values (``last`` to ``dp``, then ``h_sin``, ``h_cos``), the stepper's state, end and loop
+#: scalars, then a row holding the drive data's offset.
+_STEER_ROWS = 14
+
+
+@cached_njit
+def _steer(th, amp, t, table):  # pragma: no cover - compiled
+    """:func:`update_elliptical` on the arrays of ``table`` and, when the values change,
+    the restart of :meth:`StepperDrive._restart` at the time ``t``: a per-cycle controller's
+    ``set_elliptical`` in one compiled call of four arguments (its fourteen arrays would
+    cost some 80 ns each to pass).  Returns :func:`update_elliptical`'s result."""
+    changed = update_elliptical(
+        th, amp, AT_F2(table, 0), AT_F2(table, 1), AT_F1(table, 2), AT_F1(table, 3),
+        AT_F1(table, 4), AT_F1(table, 5), table[_STEER_ROWS * TABLE_COLUMNS],
+        AT_F3(table, 6), AT_F3(table, 7),
+    )  # fmt: skip
+    if changed <= 0:
+        return changed
+    y = AT_F1(table, 8)
+    y_end = AT_F1(table, 9)
+    mode = AT_I1(table, 10)
+    mode_end = AT_I1(table, 11)
+    ls_f = AT_F1(table, 12)
+    ls_i = AT_I1(table, 13)
+    for k in range(y.shape[0]):
+        y[k] = y_end[k]
+    for j in range(mode.shape[0]):
+        mode[j] = mode_end[j]
+    ls_f[LS_T] = t
+    ls_i[LI_DENSE_VALID] = 0
+    if ls_i[LI_FREE_VALID] != 0:
+        ls_i[LI_SCAN_AHEAD] = 0
+        ls_i[LI_FREE_VALID] = 0
+    ls_i[LI_RHS_STALE] = 1
+    return changed
 
 
 class StepperDrive:
@@ -106,9 +146,14 @@ class StepperDrive:
         n = self.layout.n_actuators
         try:
             # C-contiguous vectors: the compiled update is called for exactly those types
-            th = np.ascontiguousarray(directions_deg, dtype=np.float64)
-            if th.ndim != 1:
-                th = th.reshape(-1)
+            # (a controller's tuple of N numbers is copied into a vector kept for it)
+            if type(directions_deg) is tuple and len(directions_deg) == n:
+                th = self._directions
+                th[:] = directions_deg
+            else:
+                th = np.ascontiguousarray(directions_deg, dtype=np.float64)
+                if th.ndim != 1:
+                    th = th.reshape(-1)
             if type(amplitudes) is float:  # one amplitude for all: no array to make
                 amp = self._one_amplitude
                 amp[0] = amplitudes
@@ -136,26 +181,30 @@ class StepperDrive:
         stale = steer is None or steer[0] is not last or steer[1] is not self._DP
         if stale or steer[2] is not self._ws:
             steer = self._steer_call(th, amp)
-        changed = steer[3](th, amp, *steer[4])
+        changed = steer[3](th, amp, self._t, steer[4])  # restarts the loop if changed
         if changed < 0:
             raise ParameterError("directions, amplitudes: must be finite, amplitudes >= 0")
         if changed == 0:
             return
         self._elliptical = last  # its values: read (and copied) by _sync_drive
-        self._restart()
+        self._pending = _NO_EVENTS  # the rest of _restart
 
     def _steer_call(self, th: np.ndarray, amp: np.ndarray) -> tuple:
-        """``(last, DP, workspace, update_elliptical compiled, its other arguments)`` for
-        :meth:`set_elliptical`: the compiled function called without numba's dispatch,
-        which would type its eleven arguments on every call."""
+        """``(last, DP, workspace, _steer compiled, its table)`` for :meth:`set_elliptical`:
+        the compiled function called without numba's dispatch, on a table of the arrays it
+        changes (:data:`_STEER_ROWS`)."""
         ws = self._ws
-        n = self.layout.n_actuators
-        rest = (self._last_elliptical, self._basis, self._ratio, self._cph, self._sph,
-                self._DP, _hd_offset(n), ws.ff.h_sin, ws.ff.h_cos)  # fmt: skip
-        sig = tuple(numba.typeof(a) for a in (th, amp, *rest))
-        update_elliptical.compile(sig)
-        self._steer = (self._last_elliptical, self._DP, ws,
-                       update_elliptical.overloads[sig].entry_point, rest)  # fmt: skip
+        arrays = (self._last_elliptical, self._basis, self._ratio, self._cph, self._sph,
+                  self._DP, ws.ff.h_sin, ws.ff.h_cos, self._y, self._y_end, self._mode,
+                  self._mode_end, ws.ls_f, ws.ls_i)  # fmt: skip
+        rows = [table_row(a) for a in arrays]
+        rows.append([_hd_offset(self.layout.n_actuators)] + [0] * (TABLE_COLUMNS - 1))
+        table = np.array(rows, dtype=np.int64).reshape(-1)
+        sig = tuple(numba.typeof(a) for a in (th, amp, self._t, table))
+        _steer.compile(sig)
+        # the table holds the arrays' addresses: the tuple keeps them alive
+        self._steer = (self._last_elliptical, self._DP, ws, _steer.overloads[sig].entry_point,
+                       table, arrays)  # fmt: skip
         return self._steer
 
     def _sync_drive(self) -> None:
@@ -173,7 +222,11 @@ class StepperDrive:
         self._mode[...] = self._mode_end
         self._ws.ls_f[LS_T] = self._t
         self._ws.ls_i[LI_DENSE_VALID] = 0
-        self._ws.ls_i[LI_FREE_VALID] = 0
+        if self._ws.ls_i[LI_FREE_VALID]:
+            # a phase cut at the end of the last call ends here: scanning past the end of
+            # the calls does not pay while they restart so (set_elliptical every cycle)
+            self._ws.ls_i[LI_SCAN_AHEAD] = 0
+            self._ws.ls_i[LI_FREE_VALID] = 0
         self._pending = _NO_EVENTS
         self._ws.ls_i[LI_RHS_STALE] = 1  # the next call of the loop starts with it
 

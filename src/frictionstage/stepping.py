@@ -62,9 +62,7 @@ from frictionstage.engine.integrate import (
     LoopConfig,
     Output,
     State,
-    backup_table,
-    flat_config,
-    flat_table,
+    call_table,
     make_workspace,
 )
 from frictionstage.engine.layout import (
@@ -126,17 +124,12 @@ _MAX_STEPS_MARGIN = 100.0
 
 
 #: The free-flight work's arrays that hold an open phase's closed-form solution.
-_FREE_PHASE_FIELDS = ("lam", "bt", "a", "gb", "ga", "zc", "q", "gc", "y0")
-_NO_BACKUP = np.zeros(0, dtype=np.int64)
-
-_FlatCall = namedtuple(
-    "_FlatCall",
-    ["ws", "cfg", "fn", "table", "backup", "address", "floats", "ints", "pairs", "keep"],
-)
+_FREE_PHASE_FIELDS = ("lam", "bt", "a", "gb", "ga", "zc", "q", "gc", "y0", "scan_roots")
+_FlatCall = namedtuple("_FlatCall", ["ws", "cfg", "fn", "table", "result", "pairs", "keep"])
 """A stepper's per-cycle entry (:meth:`Stepper._flat_call`): the workspace and configuration
-it was made for, ``advance_flat`` compiled, the table of the stepper's arrays, the backup
-table, the loop's address, the configuration's numbers, the backup pairs, and the tuples
-whose arrays the table points into (kept alive with it)."""
+it was made for, ``advance_flat`` compiled, the one table of the call
+(:func:`~frictionstage.engine.integrate.call_table`), its result (status, samples, events),
+the backup pairs, and what the table points into (kept alive with it)."""
 
 
 @dataclass(frozen=True)
@@ -271,6 +264,7 @@ class Stepper(StepperReadout, StepperDrive):
         self._last_elliptical: np.ndarray | None = None
         self._steer: tuple | None = None
         self._one_amplitude = np.zeros(1)
+        self._directions = np.zeros(lay.n_actuators)
         # Load (or compile) the loop now, with a call that ends where it starts, so that no
         # run's timing includes it.
         # the integrator's state, the end state and the outputs as the loop takes them (the
@@ -315,6 +309,7 @@ class Stepper(StepperReadout, StepperDrive):
             self._h_max,
             s.simultaneity,
             self._free_grid,
+            self._period,  # the contact scan looks a cycle past a call's end
             float(t0_samples),
             float(dt_samples),
             bool(sampling),
@@ -421,8 +416,8 @@ class Stepper(StepperReadout, StepperDrive):
         saved = (flat.pairs, self._t, self._pending, self._n_recorded, len(self._recorded))
         self._backed_up = True  # the compiled call copies the arrays first
         try:
-            status, n_out, n_ev = flat.fn(flat.table, flat.backup, t_end, flat.floats,
-                                          flat.ints, flat.address)  # fmt: skip
+            status = flat.fn(flat.table, t_end, True)
+            n_ev = flat.result.item(2)
             if n_ev and (self._record or self._ev_t.item(n_ev - 1) > t_end):
                 self._take_events(n_ev, t_end)
             if status != _DONE:
@@ -448,16 +443,14 @@ class Stepper(StepperReadout, StepperDrive):
         address = self._core.loop_address(args)
         if address is None:
             return None
+        pairs = self._loop_state(copy=False)[0]
         try:
-            table = flat_table(self._state, self._end, self._ws, self._out, cfg)
-            cf, ci = flat_config(cfg)
+            call = call_table(self._state, self._end, self._ws, self._out, cfg, address, pairs)
         except ValueError:
             return None  # not the arrays the table reads: numba's dispatch types them
-        pairs = self._loop_state(copy=False)[0]
-        btable = backup_table(pairs)
-        fn = self._core.flat_entry((table, btable, self._t, cf, ci, address))
-        keep = (self._state, self._end, self._out)
-        self._flat = _FlatCall(self._ws, cfg, fn, table, btable, address, cf, ci, pairs, keep)
+        fn = self._core.flat_entry((call.table, self._t, True))
+        keep = (self._state, self._end, self._out, call)
+        self._flat = _FlatCall(self._ws, cfg, fn, call.table, call.result, pairs, keep)
         return self._flat
 
     def _advance_to(
@@ -493,9 +486,7 @@ class Stepper(StepperReadout, StepperDrive):
         ev_t = self._ev_t
         sampling = sampler is not None
         advance = self._typed.get(sampling)
-        backup = None
-        if flat is not None:
-            backup = flat.backup if not self._backed_up else _NO_BACKUP
+        backup = not self._backed_up
         while True:
             # .item(): Python numbers, cheaper than numpy's scalars for a per-cycle caller
             t_before = ls_f.item(LS_T)
@@ -508,9 +499,9 @@ class Stepper(StepperReadout, StepperDrive):
                 flat = None  # its configuration has the whole budget
             if flat is not None:
                 self._backed_up = True  # the compiled call copies first
-                status, n_out, n_ev = flat.fn(flat.table, backup, t_end, flat.floats,
-                                              flat.ints, flat.address)  # fmt: skip
-                backup = _NO_BACKUP
+                status = flat.fn(flat.table, t_end, backup)
+                n_out, n_ev = flat.result.item(1), flat.result.item(2)
+                backup = False
             elif advance is None:
                 args = (self._state, self._end, t_end, cfg, self._ws, out)
                 status, n_out, n_ev = core.advance(*args)

@@ -478,9 +478,8 @@ class Core:
 
     def flat_entry(self, args: tuple) -> Callable[..., Any]:
         """:func:`~frictionstage.engine.integrate.advance_flat` loaded (or compiled) for
-        the types of ``args`` ``(table, backup, t_end, floats, ints, address)``, called
-        without
-        numba's dispatch (as :meth:`typed_entry`)."""
+        the types of ``args`` ``(table, t_end, backup)``, called without numba's dispatch
+        (as :meth:`typed_entry`)."""
         fn = self.functions["advance_flat"]
         sig = signature_of(args)
         self._timed("advance_flat", {fn}, lambda: fn.compile(sig))

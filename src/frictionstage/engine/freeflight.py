@@ -79,6 +79,9 @@ FreeFlightWork = namedtuple(
         # the state at the phase's start (a phase cut by the end of a call goes on from it
         # in the next call)
         "y0",
+        # the scan's contact start: per actuator its time from the phase's start, or -1 (it
+        # is kept while it lies beyond the end of a call: the next call needs no scan)
+        "scan_roots",
     ],
 )  # fmt: skip
 
@@ -129,6 +132,7 @@ def make_free_flight_work(n_actuators: int, harmonic=None, n_states: int = 1) ->
         ew=np.zeros(na, c),
         mw=np.zeros(na, c),
         y0=np.zeros(n_states),
+        scan_roots=np.full(na, -1.0),
     )
 
 
@@ -426,7 +430,8 @@ def free_scan(tau_start, tau_max, grid, ff, simultaneity, roots):  # pragma: no 
 
     Scans the grid ``k grid`` of the phase; between grid points a sign change of ``za -
     gap`` or an interior maximum (sign change of its derivative from + to -) that reaches
-    the gap brackets a root.  Returns the time of the first root (or -1 if none);
+    the gap brackets a root.  Returns the time of the first root, -1 if there is none, or
+    -inf if none can come any more (the transients have died out below the gap, see below);
     ``roots[j]`` receives each actuator's root if it lies within ``simultaneity`` of the
     first (else -1).  The grid's exponentials advance by multiplication (one complex
     product per factor), anchored by direct evaluation at the first and every 64th point.
@@ -565,6 +570,6 @@ def free_scan(tau_start, tau_max, grid, ff, simultaneity, roots):  # pragma: no 
                 quiet = False
                 break
         if quiet:
-            return -1.0
+            return -np.inf
         s_prev = s
     return -1.0

@@ -116,6 +116,8 @@ __all__ = [
     "flat_table",
     "flat_config",
     "backup_table",
+    "call_table",
+    "CallTable",
     "LOOP_FLOATS",
     "LOOP_INTS",
 ]
@@ -123,12 +125,13 @@ __all__ = [
 
 # The loop's own scalars, kept in the workspace between calls (so a run split into calls
 # takes the same steps as one call).
-LS_T, LS_H, LS_H_START, LS_T_PREV, LS_H_PREV, LS_FREE_T0 = range(6)
+LS_T, LS_H, LS_H_START, LS_T_PREV, LS_H_PREV, LS_FREE_T0, LS_FREE_SCANNED, LS_FREE_NEXT = range(8)
 LOOP_FLOATS = ("t", "h", "h_contact_start", "t_previous_step", "h_previous_step",
-               "free_phase_start")  # fmt: skip
-LI_NEXT_SAMPLE, LI_REJECTED, LI_AFTER_START, LI_DENSE_VALID, LI_FREE_VALID, LI_RHS_STALE = range(6)
+               "free_phase_start", "free_scanned_to", "free_next_start")  # fmt: skip
+(LI_NEXT_SAMPLE, LI_REJECTED, LI_AFTER_START, LI_DENSE_VALID, LI_FREE_VALID, LI_RHS_STALE,
+ LI_SCAN_AHEAD) = range(7)  # fmt: skip
 LOOP_INTS = ("next_sample", "step_rejected", "after_contact_start", "dense_valid",
-             "free_phase_open", "rhs_stale")  # fmt: skip
+             "free_phase_open", "rhs_stale", "scan_ahead")  # fmt: skip
 
 LoopConfig = namedtuple(
     "LoopConfig",
@@ -141,6 +144,7 @@ LoopConfig = namedtuple(
         "h_max",  # largest step [s]
         "simultaneity",  # switches closer than this [s] are one instant
         "free_grid",  # scan spacing of the free-flight contact search [s]
+        "scan_ahead",  # how far that search looks past the end of a call [s]
         "t0_samples",  # sample k is at t0_samples + k dt_samples [s]
         "dt_samples",
         "sampling",  # whether to take samples at all
@@ -292,7 +296,15 @@ def free_flight_phase(at, t_end, state, cfg, ws, out):  # pragma: no cover - com
 
     The phase's solution is the closed form from its start (``ls_f[LS_FREE_T0]``, state
     ``ff.y0``): a phase cut at ``t_end`` goes on in the next call from there, without
-    setting it up again."""
+    setting it up again.  While such phases go on in the next call (``ls_i[LI_SCAN_AHEAD]``,
+    set by the loop; a restart, which throws them away, clears it), its scan for the
+    contact start looks ``cfg.scan_ahead`` past ``t_end``: a contact start found there is
+    kept (``ls_f[LS_FREE_NEXT]``, the tips in ``ff.scan_roots``), as is how far the scan has
+    found none (``ls_f[LS_FREE_SCANNED]``), so that a caller who calls once per cycle, its
+    calls ending in free flight, scans each phase once, as one long call does.  A phase
+    cut short of its contact start leaves
+    ``state.f`` as it was: nothing reads it before the phase ends in a contact start, which
+    evaluates it (a restart marks it stale)."""
     t = at.t
     n_out = at.n_out
     n_ev = at.n_ev
@@ -312,7 +324,8 @@ def free_flight_phase(at, t_end, state, cfg, ws, out):  # pragma: no cover - com
     y_phase = ff.y0
     ydense = ws.rk.ydense
     ynew = ws.rk.ynew
-    roots = ws.ev.roots
+    ls_f = ws.ls_f
+    roots = ff.scan_roots
     n = y.shape[0]
     cap_out = out_t.shape[0]
     t_lim = t_end
@@ -322,8 +335,20 @@ def free_flight_phase(at, t_end, state, cfg, ws, out):  # pragma: no cover - com
         )
         if t < last_fit < t_lim:
             t_lim = last_fit
-    first = free_scan(t - t_phase, t_lim - t_phase, cfg.free_grid, ff, cfg.simultaneity, roots)
-    t_stop = t_lim if first < 0.0 else t_phase + first
+    tau_lim = t_lim - t_phase
+    first = ls_f[LS_FREE_NEXT]  # a contact start that an earlier call's scan found
+    scanned = ls_f[LS_FREE_SCANNED]  # none before it, or up to here
+    if first < 0.0 and scanned < tau_lim:
+        tau_from = t - t_phase
+        if scanned > tau_from:
+            tau_from = scanned
+        tau_ahead = tau_lim + cfg.scan_ahead if ls_i[LI_SCAN_AHEAD] != 0 else tau_lim
+        first = free_scan(tau_from, tau_ahead, cfg.free_grid, ff, cfg.simultaneity, roots)
+        if first >= 0.0:
+            ls_f[LS_FREE_NEXT] = first
+        ls_f[LS_FREE_SCANNED] = np.inf if first == -np.inf else tau_ahead
+    started = first >= 0.0 and first <= tau_lim
+    t_stop = t_phase + first if started else t_lim
     if t_stop <= t:
         t_stop = np.nextafter(t, np.inf)
     if cfg.sampling:
@@ -344,23 +369,22 @@ def free_flight_phase(at, t_end, state, cfg, ws, out):  # pragma: no cover - com
     free_state(t_stop - t_phase, t_phase, y_phase, P, ff, ynew)
     for k in range(n):
         y[k] = ynew[k]
-    started = False
-    if first >= 0.0:
-        for j in range(mode.shape[0]):
-            if roots[j] >= 0.0:
-                ev_t[n_ev] = t_stop
-                ev_j[n_ev] = j
-                ev_kind[n_ev] = EV_CONTACT_START
-                ws.ev.starts[j] += 1
-                n_ev += 1
-                mode[j] = MODE_SLIP
-                reset_law_states(y, j, cfg.shape)
-                stats[SS_EVENTS] += 1
-                started = True
+    stats[SS_FREE] += 1
+    if not started:
+        return Progress(t_stop, n_out, n_ev), False
+    for j in range(mode.shape[0]):
+        if roots[j] >= 0.0:
+            ev_t[n_ev] = t_stop
+            ev_j[n_ev] = j
+            ev_kind[n_ev] = EV_CONTACT_START
+            ws.ev.starts[j] += 1
+            n_ev += 1
+            mode[j] = MODE_SLIP
+            reset_law_states(y, j, cfg.shape)
+            stats[SS_EVENTS] += 1
     rhs_call(t_stop, y, mode, cfg, state.f, ws.rw)
     stats[SS_RHS] += 1
-    stats[SS_FREE] += 1
-    return Progress(t_stop, n_out, n_ev), started
+    return Progress(t_stop, n_out, n_ev), True
 
 
 # ---------------------------------------------------------------------------- the loop
@@ -422,6 +446,9 @@ def advance(state, end, t_end, cfg, ws, out):  # pragma: no cover - compiled
     safety = 0.9
     min_factor = 0.2
     max_factor = 10.0
+    if ls_i[LI_FREE_VALID] != 0:
+        # a free-flight phase that the last call cut goes on: its scans look past the end
+        ls_i[LI_SCAN_AHEAD] = 1
     if ls_i[LI_RHS_STALE] != 0:
         # the state was set from outside (a start or a restart): its derivative first
         rhs_call(t, y, mode, cfg, f, rw)
@@ -472,6 +499,8 @@ def advance(state, end, t_end, cfg, ws, out):  # pragma: no cover - compiled
             if ls_i[LI_FREE_VALID] == 0:
                 ls_i[LI_FREE_VALID] = 1
                 ls_f[LS_FREE_T0] = t
+                ls_f[LS_FREE_SCANNED] = -1.0  # not scanned yet
+                ls_f[LS_FREE_NEXT] = -1.0
                 for k in range(n):
                     ws.ff.y0[k] = y[k]
             done, started = free_flight_phase(Progress(t, n_out, n_ev), t_end, state, cfg, ws,
@@ -611,9 +640,9 @@ def flat_table(state, end, ws, out, cfg) -> np.ndarray:
     """The address table (:func:`~frictionstage.engine.kernels.array_at` rows) of every
     array of a call's :data:`State`, :data:`End`, :data:`Workspace` and :data:`Output`, in
     the order of their fields, which :func:`_unflatten` reads, then of the arrays of its
-    :data:`LoopConfig` (``P``, ``FP``, ``DP``, ``atol``): what :func:`advance_flat` takes
-    instead of the tuples.  The arrays must stay alive and in place while the table is
-    used."""
+    :data:`LoopConfig` (``P``, ``FP``, ``DP``, ``atol``): the first rows of the
+    :func:`call_table` that :func:`advance_flat` takes instead of the tuples.  The arrays
+    must stay alive and in place while the table is used."""
     leaves: list[np.ndarray] = []
 
     def walk(x) -> None:
@@ -638,7 +667,7 @@ FLAT_ROWS = (
     "b1/1 f8/1 f8/1 f8/2 f8/2 i8/1 f8/2 f8/1 i8/1 "  # EventWork
     "f8/1 "  # the right-hand side's buffer
     "f8/3 f8/3 f8/2 f8/1 c16/1 c16/2 c16/2 c16/2 c16/2 f8/1 f8/1 f8/1 "  # free flight
-    "c16/1 c16/1 c16/1 c16/2 c16/2 f8/1 f8/1 f8/1 f8/1 f8/1 f8/1 c16/1 c16/1 f8/1 "
+    "c16/1 c16/1 c16/1 c16/2 c16/2 f8/1 f8/1 f8/1 f8/1 f8/1 f8/1 c16/1 c16/1 f8/1 f8/1 "
     "f8/1 i8/1 f8/1 i8/1 "  # LastStep, the loop's scalars
     "f8/1 f8/2 i8/2 f8/1 i8/1 i8/1 i8/1 "  # Output
     "f8/1 f8/1 f8/1 f8/1"  # the configuration's P, FP, DP, atol (from CONFIG_ROW on)
@@ -649,7 +678,8 @@ CONFIG_ROW = len(FLAT_ROWS) - 4  # the four arrays of the configuration come las
 #: The :data:`LoopConfig` members that :func:`flat_config` puts into a float array and
 #: into an int array (its arrays are in the address table, :func:`flat_table`; the
 #: :data:`~frictionstage.engine.kernels.Shape` follows the ints).
-CONFIG_FLOATS = ("rtol", "h_max", "simultaneity", "free_grid", "t0_samples", "dt_samples")
+CONFIG_FLOATS = ("rtol", "h_max", "simultaneity", "free_grid", "scan_ahead", "t0_samples",
+                 "dt_samples")  # fmt: skip
 CONFIG_INTS = ("sampling", "step_budget", "free_exact")
 
 
@@ -680,12 +710,12 @@ def _config_from(tab, cf, ci):  # pragma: no cover - compiled
                   ci[20])  # fmt: skip
     r = CONFIG_ROW
     return LoopConfig(AT_F1(tab, r), AT_F1(tab, r + 1), AT_F1(tab, r + 2), AT_F1(tab, r + 3),
-                      cf[0], cf[1], cf[2], cf[3], cf[4], cf[5], ci[0] != 0, ci[1], ci[2] != 0,
-                      shape)  # fmt: skip
+                      cf[0], cf[1], cf[2], cf[3], cf[4], cf[5], cf[6], ci[0] != 0, ci[1],
+                      ci[2] != 0, shape)  # fmt: skip
 
 
 def backup_table(pairs) -> np.ndarray:
-    """The table of ``(array, its copy)`` pairs that :func:`advance_flat` copies before it
+    """The rows of ``(array, its copy)`` pairs that :func:`advance_flat` copies before it
     integrates: per pair, a row of each as 8-byte words."""
     rows: list[list[int]] = []
     for a, copy in pairs:
@@ -714,29 +744,64 @@ def _unflatten(tab):  # pragma: no cover - compiled
         AT_C1(tab, 34), AT_C1(tab, 35), AT_C1(tab, 36), AT_C2(tab, 37), AT_C2(tab, 38),
         AT_F1(tab, 39), AT_F1(tab, 40), AT_F1(tab, 41), AT_F1(tab, 42),  # the scan
         AT_F1(tab, 43), AT_F1(tab, 44), AT_C1(tab, 45), AT_C1(tab, 46),
-        AT_F1(tab, 47),  # y0
+        AT_F1(tab, 47), AT_F1(tab, 48),  # y0, the scan's roots
     )  # fmt: skip
-    last = LastStep(AT_F1(tab, 48), AT_I1(tab, 49))
-    ws = Workspace(rk, ev, rw, ff, last, AT_F1(tab, 50), AT_I1(tab, 51))
-    out = Output(AT_F1(tab, 52), AT_F2(tab, 53), AT_I2(tab, 54), AT_F1(tab, 55),
-                 AT_I1(tab, 56), AT_I1(tab, 57), AT_I1(tab, 58))  # fmt: skip
+    last = LastStep(AT_F1(tab, 49), AT_I1(tab, 50))
+    ws = Workspace(rk, ev, rw, ff, last, AT_F1(tab, 51), AT_I1(tab, 52))
+    out = Output(AT_F1(tab, 53), AT_F2(tab, 54), AT_I2(tab, 55), AT_F1(tab, 56),
+                 AT_I1(tab, 57), AT_I1(tab, 58), AT_I1(tab, 59))  # fmt: skip
     return state, end, ws, out
 
 
-def advance_flat(tab, backup, t_end, cf, ci, address):  # pragma: no cover - compiled
-    """:func:`advance` (compiled, at ``address``) on the arrays of the table ``tab``
-    (:func:`flat_table`) and the configuration's numbers ``cf, ci`` (:func:`flat_config`), after
-    copying the pairs of ``backup`` (:func:`backup_table`; empty: none).  A caller that
-    calls once per drive cycle unboxes a few arrays here instead of some sixty arrays and
-    thirty numbers (about 5.5 us a call)."""
-    for k in range(backup.shape[0] // (2 * TABLE_COLUMNS)):
-        src = AT_I1(backup, 2 * k)
-        dst = AT_I1(backup, 2 * k + 1)
-        for i in range(src.shape[0]):
-            dst[i] = src[i]
-    state, end, ws, out = _unflatten(tab)
-    cfg = _config_from(tab, cf, ci)
-    return CALL_ADVANCE(address, state, end, t_end, cfg, ws, out)
+#: The rows of a :func:`call_table` after the arrays' (:data:`FLAT_ROWS`): the
+#: configuration's floats and whole numbers (:func:`flat_config`), the call's result
+#: (status, samples and events written), a row of two numbers (the loop's address and the
+#: number of backup pairs), then the backup pairs' rows (:func:`backup_table`).
+CF_ROW = len(FLAT_ROWS)
+CI_ROW = CF_ROW + 1
+RESULT_ROW = CF_ROW + 2
+HEAD_ROW = CF_ROW + 3
+BACKUP_ROW = CF_ROW + 4
+
+CallTable = namedtuple("CallTable", ["table", "floats", "ints", "result"])
+"""What :func:`advance_flat` is called with (``table``), and the arrays of its own that the
+table points into (kept alive with it): the configuration's numbers and the result."""
+
+
+def call_table(state, end, ws, out, cfg, address: int, pairs) -> CallTable:
+    """The one table :func:`advance_flat` takes: the rows of :func:`flat_table`, then
+    those of :data:`CF_ROW` on, for the loop compiled at ``address`` and the backup
+    ``pairs`` (``(array, its copy)``).  The arrays must stay alive and in place while the
+    table is used."""
+    floats, ints = flat_config(cfg)
+    result = np.zeros(3, dtype=np.int64)
+    rows = [flat_table(state, end, ws, out, cfg), table_row(floats), table_row(ints),
+            table_row(result), [address, len(pairs)] + [0] * (TABLE_COLUMNS - 2),
+            backup_table(pairs)]  # fmt: skip
+    table = np.concatenate([np.asarray(r, dtype=np.int64) for r in rows])
+    return CallTable(table, floats, ints, result)
+
+
+def advance_flat(call, t_end, backup):  # pragma: no cover - compiled
+    """:func:`advance` on the arrays of the table ``call`` (:func:`call_table`), after
+    copying its backup pairs if ``backup``; returns the status, and writes it, the samples
+    and the events written into the table's result.  A caller that calls once per drive
+    cycle unboxes one array here instead of some sixty arrays and thirty numbers."""
+    if backup:
+        for k in range(call[HEAD_ROW * TABLE_COLUMNS + 1]):
+            src = AT_I1(call, BACKUP_ROW + 2 * k)
+            dst = AT_I1(call, BACKUP_ROW + 2 * k + 1)
+            for i in range(src.shape[0]):
+                dst[i] = src[i]
+    state, end, ws, out = _unflatten(call)
+    cfg = _config_from(call, AT_F1(call, CF_ROW), AT_I1(call, CI_ROW))
+    status, n_out, n_ev = CALL_ADVANCE(call[HEAD_ROW * TABLE_COLUMNS], state, end, t_end,
+                                       cfg, ws, out)  # fmt: skip
+    result = AT_I1(call, RESULT_ROW)
+    result[0] = status
+    result[1] = n_out
+    result[2] = n_ev
+    return status
 
 
 def evaluate_rhs(t, y, mode, P, FP, DP, out, rw):  # pragma: no cover - compiled
