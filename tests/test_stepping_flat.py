@@ -5,7 +5,7 @@ arrays it reads checked before it reads them."""
 import numpy as np
 import pytest
 
-from frictionstage import EllipticalDrive, Problem, Stepper
+from frictionstage import EllipticalDrive, ParameterError, Problem, Stepper
 from frictionstage.engine.integrate import flat_config, flat_table
 
 COMBINED = (75.0, 135.0, 15.0)
@@ -111,6 +111,7 @@ def test_set_elliptical_takes_any_vector_of_numbers(problem):
         (np.array([[75.0], [130.0], [20.0]]), np.float64(140.0)),
         ((75.0, 130.0, 20.0), [140.0, 140.0, 140.0]),
         ([75, 130, 20], np.full(3, 140.0)[::1]),
+        ((75.0, 130, np.float64(20.0)), (140.0, 140, 140.0)),
     ]:
         st = Stepper(problem)
         st.advance_cycles(1)
@@ -133,4 +134,54 @@ def test_a_call_that_fills_the_event_list_goes_on_as_the_dispatched_one(problem)
         st.advance_cycles(900)
     assert fast._flat is not None and slow._flat is None
     assert len(fast.event_arrays()[0]) > 4096
+    _same(fast, slow)
+
+
+def test_set_elliptical_refuses_bad_values_and_changes_nothing(problem):
+    """Values that are not numbers, of the wrong count, not finite or negative amplitudes
+    are refused with the parameter named, and the stepper goes on as one never asked."""
+    st, twin = Stepper(problem), Stepper(problem)
+    for s in (st, twin):
+        s.advance_cycles(2)
+    bad = [
+        (("a", 130.0, 20.0), 140.0, "must be numbers"),
+        ((75.0, None, 20.0), 140.0, "must be finite"),  # numpy reads None as NaN
+        ((75.0, 130.0), 140.0, "expected 3 angles, got 2"),
+        ([75.0, 130.0, 20.0, 5.0], 140.0, "expected 3 angles, got 4"),
+        ((75.0, 130.0, 20.0), (140.0, 140.0), "expected 3 values, got 2"),
+        ((75.0, np.inf, 20.0), 140.0, "must be finite"),
+        ((75.0, 130.0, 20.0), (140.0, -1.0, 140.0), "amplitudes >= 0"),
+    ]
+    for th, amp, message in bad:
+        with pytest.raises(ParameterError, match=message):
+            st.set_elliptical(th, amp)
+    for s in (st, twin):
+        s.advance_cycles(2)
+    _same(st, twin)
+    assert st.drive == twin.drive
+
+
+def test_per_cycle_calls_stop_at_max_steps_as_the_dispatched_ones(problem):
+    """Near solver.max_steps the per-cycle entry does not start (its budget would run past
+    the limit): the general path caps the budget, and the call that would pass max_steps
+    fails and is undone, at the same cycle and state as through numba's dispatch."""
+    from frictionstage import SimulationError
+    from frictionstage.stepping import STEP_BUDGET
+
+    pb = problem.replace(solver=problem.solver.replace(max_steps=STEP_BUDGET + 200))
+    runs = []
+    for st in (Stepper(pb, record_events=True), _dispatched(pb)):
+        calls = 0
+        with pytest.raises(SimulationError, match="steps"):
+            while calls < 3000:
+                before = st.full_state
+                st.advance_cycles(1)
+                calls += 1
+        np.testing.assert_array_equal(st.full_state, before)  # the failed call undone
+        steps = st.statistics["steps"] + st.statistics["rejected_steps"]
+        assert steps <= pb.solver.max_steps
+        runs.append((st, calls))
+    (fast, n_fast), (slow, n_slow) = runs
+    assert fast._flat is not None and slow._flat is None
+    assert n_fast == n_slow > 200 // 13
     _same(fast, slow)

@@ -157,6 +157,9 @@ class StepperDrive:
             if type(amplitudes) is float:  # one amplitude for all: no array to make
                 amp = self._one_amplitude
                 amp[0] = amplitudes
+            elif type(amplitudes) is tuple and len(amplitudes) == n:
+                amp = self._amplitudes
+                amp[:] = amplitudes
             else:
                 amp = np.ascontiguousarray(amplitudes, dtype=np.float64)
                 if amp.ndim != 1:

@@ -54,6 +54,8 @@ from frictionstage.engine.core import (
     law_parameters,
 )
 from frictionstage.engine.integrate import (
+    FLAT_LOW_BUDGET,
+    FLAT_QUIET,
     LI_NEXT_SAMPLE,
     LI_RHS_STALE,
     LS_H,
@@ -265,6 +267,7 @@ class Stepper(StepperReadout, StepperDrive):
         self._steer: tuple | None = None
         self._one_amplitude = np.zeros(1)
         self._directions = np.zeros(lay.n_actuators)
+        self._amplitudes = np.zeros(lay.n_actuators)
         # Load (or compile) the loop now, with a call that ends where it starts, so that no
         # run's timing includes it.
         # the integrator's state, the end state and the outputs as the loop takes them (the
@@ -333,7 +336,17 @@ class Stepper(StepperReadout, StepperDrive):
             raise ParameterError(f"cycles: must be a positive whole number, got {cycles!r}")
         if cycles < 1:
             raise ParameterError(f"cycles: must be a positive whole number, got {cycles!r}")
-        self._advance_checked(self._t + int(cycles) * self._period, sampler, None)
+        t_end = self._t + int(cycles) * self._period
+        # a controller's one cycle: _advance_checked's path without its checks' arithmetic
+        # (one cycle is never a call to check the cost of, unless the steps are capped so)
+        if (
+            cycles == 1
+            and sampler is None
+            and self._period <= WARN_STEPS * self._h_max
+            and self._advance_flat_once(t_end)
+        ):
+            return
+        self._advance_checked(t_end, sampler, None)
 
     def recorder(self, interval: float, *, capacity: int = 4096) -> Recorder:
         """A :class:`Recorder` of this stepper's trajectory from :attr:`time` on, every
@@ -402,22 +415,23 @@ class Stepper(StepperReadout, StepperDrive):
         not apply; when the call stops short of ``t_end`` (a buffer, the event list or the
         step budget), :meth:`_advance_to` goes on from there."""
         flat = self._flat
-        if (
-            flat is None
-            or flat.ws is not self._ws
-            or flat.cfg is not self._cfg
-            or self._pending[0].size
-            or self._problem.solver.max_steps
-            - self._stats.item(SS_STEPS)
-            - self._stats.item(SS_REJECTED)
-            < STEP_BUDGET
-        ):
+        if flat is None or flat.ws is not self._ws or flat.cfg is not self._cfg:
             return False
+        if self._pending[0].size:
+            return False
+        # The compiled call checks the step budget, backs up the arrays, runs the loop and
+        # says whether anything is left to do here.
+        code = flat.fn(flat.table, t_end, True)
+        if code == FLAT_QUIET:
+            self._t = t_end
+            return True
+        if code == FLAT_LOW_BUDGET:
+            return False
+        # the compiled call changed only the arrays it backed up
         saved = (flat.pairs, self._t, self._pending, self._n_recorded, len(self._recorded))
-        self._backed_up = True  # the compiled call copies the arrays first
+        self._backed_up = True
         try:
-            status = flat.fn(flat.table, t_end, True)
-            n_ev = flat.result.item(2)
+            status, n_ev = flat.result.item(0), flat.result.item(2)
             if n_ev and (self._record or self._ev_t.item(n_ev - 1) > t_end):
                 self._take_events(n_ev, t_end)
             if status != _DONE:
@@ -444,8 +458,10 @@ class Stepper(StepperReadout, StepperDrive):
         if address is None:
             return None
         pairs = self._loop_state(copy=False)[0]
+        head = {"address": address, "step_limit": self._problem.solver.max_steps - STEP_BUDGET,
+                "record": self._record}  # fmt: skip
         try:
-            call = call_table(self._state, self._end, self._ws, self._out, cfg, address, pairs)
+            call = call_table(self._state, self._end, self._ws, self._out, cfg, head, pairs)
         except ValueError:
             return None  # not the arrays the table reads: numba's dispatch types them
         fn = self._core.flat_entry((call.table, self._t, True))
@@ -499,8 +515,8 @@ class Stepper(StepperReadout, StepperDrive):
                 flat = None  # its configuration has the whole budget
             if flat is not None:
                 self._backed_up = True  # the compiled call copies first
-                status = flat.fn(flat.table, t_end, backup)
-                n_out, n_ev = flat.result.item(1), flat.result.item(2)
+                flat.fn(flat.table, t_end, backup)  # the budget has room (above)
+                status, n_out, n_ev = flat.result.tolist()
                 backup = False
             elif advance is None:
                 args = (self._state, self._end, t_end, cfg, self._ws, out)

@@ -118,6 +118,9 @@ __all__ = [
     "backup_table",
     "call_table",
     "CallTable",
+    "HEAD",
+    "FLAT_QUIET",
+    "FLAT_LOW_BUDGET",
     "LOOP_FLOATS",
     "LOOP_INTS",
 ]
@@ -673,6 +676,7 @@ FLAT_ROWS = (
     "f8/1 f8/1 f8/1 f8/1"  # the configuration's P, FP, DP, atol (from CONFIG_ROW on)
 ).split()
 CONFIG_ROW = len(FLAT_ROWS) - 4  # the four arrays of the configuration come last
+_STATS_ROW = CONFIG_ROW - 1  # Output's last array
 
 
 #: The :data:`LoopConfig` members that :func:`flat_config` puts into a float array and
@@ -755,28 +759,40 @@ def _unflatten(tab):  # pragma: no cover - compiled
 
 #: The rows of a :func:`call_table` after the arrays' (:data:`FLAT_ROWS`): the
 #: configuration's floats and whole numbers (:func:`flat_config`), the call's result
-#: (status, samples and events written), a row of two numbers (the loop's address and the
-#: number of backup pairs), then the backup pairs' rows (:func:`backup_table`).
+#: (status, samples and events written), a row of numbers (:data:`HEAD`), then the backup
+#: pairs' rows (:func:`backup_table`).
 CF_ROW = len(FLAT_ROWS)
 CI_ROW = CF_ROW + 1
 RESULT_ROW = CF_ROW + 2
 HEAD_ROW = CF_ROW + 3
 BACKUP_ROW = CF_ROW + 4
+#: The numbers of the row ``HEAD_ROW``: the loop's address, the number of backup pairs, the
+#: most steps (accepted and rejected) a run may have taken for a call to start, and whether
+#: the caller books every event.
+HEAD = ("address", "backup_pairs", "step_limit", "record")
+
+#: What :func:`advance_flat` returns besides the loop's status: the loop reached the end
+#: and left nothing for Python to book (the common per-cycle call), or the call did not
+#: start (too few steps left: the caller's general path caps the budget).
+FLAT_QUIET = 0
+FLAT_LOW_BUDGET = 100
 
 CallTable = namedtuple("CallTable", ["table", "floats", "ints", "result"])
 """What :func:`advance_flat` is called with (``table``), and the arrays of its own that the
 table points into (kept alive with it): the configuration's numbers and the result."""
 
 
-def call_table(state, end, ws, out, cfg, address: int, pairs) -> CallTable:
+def call_table(state, end, ws, out, cfg, head: dict[str, int], pairs) -> CallTable:
     """The one table :func:`advance_flat` takes: the rows of :func:`flat_table`, then
-    those of :data:`CF_ROW` on, for the loop compiled at ``address`` and the backup
+    those of :data:`CF_ROW` on, with the numbers of ``head`` (:data:`HEAD`) and the backup
     ``pairs`` (``(array, its copy)``).  The arrays must stay alive and in place while the
     table is used."""
     floats, ints = flat_config(cfg)
     result = np.zeros(3, dtype=np.int64)
+    numbers = [int(head[k]) for k in HEAD if k != "backup_pairs"]
+    numbers.insert(HEAD.index("backup_pairs"), len(pairs))
     rows = [flat_table(state, end, ws, out, cfg), table_row(floats), table_row(ints),
-            table_row(result), [address, len(pairs)] + [0] * (TABLE_COLUMNS - 2),
+            table_row(result), numbers + [0] * (TABLE_COLUMNS - len(HEAD)),
             backup_table(pairs)]  # fmt: skip
     table = np.concatenate([np.asarray(r, dtype=np.int64) for r in rows])
     return CallTable(table, floats, ints, result)
@@ -784,23 +800,34 @@ def call_table(state, end, ws, out, cfg, address: int, pairs) -> CallTable:
 
 def advance_flat(call, t_end, backup):  # pragma: no cover - compiled
     """:func:`advance` on the arrays of the table ``call`` (:func:`call_table`), after
-    copying its backup pairs if ``backup``; returns the status, and writes it, the samples
-    and the events written into the table's result.  A caller that calls once per drive
-    cycle unboxes one array here instead of some sixty arrays and thirty numbers."""
+    copying its backup pairs if ``backup``; writes the loop's status and the samples and
+    events written into the table's result, and returns :data:`FLAT_QUIET` if the loop
+    reached ``t_end`` leaving no event to book (none recorded, none past ``t_end``), else
+    the status.  It does not start (:data:`FLAT_LOW_BUDGET`) when the run has taken more
+    steps than the table's step limit.  A caller that calls once per drive cycle unboxes
+    one array here instead of some sixty arrays and thirty numbers."""
+    head = HEAD_ROW * TABLE_COLUMNS
+    result = AT_I1(call, RESULT_ROW)
+    stats = AT_I1(call, _STATS_ROW)
+    if stats[SS_STEPS] + stats[SS_REJECTED] > call[head + 2]:
+        result[0] = FLAT_LOW_BUDGET
+        result[1] = 0
+        result[2] = 0
+        return FLAT_LOW_BUDGET
     if backup:
-        for k in range(call[HEAD_ROW * TABLE_COLUMNS + 1]):
+        for k in range(call[head + 1]):
             src = AT_I1(call, BACKUP_ROW + 2 * k)
             dst = AT_I1(call, BACKUP_ROW + 2 * k + 1)
             for i in range(src.shape[0]):
                 dst[i] = src[i]
     state, end, ws, out = _unflatten(call)
     cfg = _config_from(call, AT_F1(call, CF_ROW), AT_I1(call, CI_ROW))
-    status, n_out, n_ev = CALL_ADVANCE(call[HEAD_ROW * TABLE_COLUMNS], state, end, t_end,
-                                       cfg, ws, out)  # fmt: skip
-    result = AT_I1(call, RESULT_ROW)
+    status, n_out, n_ev = CALL_ADVANCE(call[head], state, end, t_end, cfg, ws, out)
     result[0] = status
     result[1] = n_out
     result[2] = n_ev
+    if status == ST_DONE and (n_ev == 0 or (call[head + 3] == 0 and out.ev_t[n_ev - 1] <= t_end)):
+        return FLAT_QUIET
     return status
 
 
