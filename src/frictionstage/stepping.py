@@ -24,9 +24,12 @@ drive restarts the integrator at the end of the last call, with the new drive.
 
 A call without samples, from its second on, enters the compiled loop through one table of
 the stepper's array addresses (:func:`frictionstage.engine.integrate.advance_flat`), which
-also backs up what a failed call gives back: one ``advance_cycles(1)`` per cycle costs about
-1.1 times a batched cycle, 1.2 with ``set_elliptical`` before it
-(``benchmarks/bench_per_call.py``).
+also backs up what a failed call gives back, checks the step budget and says whether Python
+has anything to book: one ``advance_cycles(1)`` per cycle costs about 1.1 times a batched
+cycle, 1.2 with ``set_elliptical`` before it (``benchmarks/bench_per_call.py``).  A call
+that ends in free flight leaves the phase's closed form and the contact start its scan found
+past the end to the next call, so per-cycle calls take the steps and right-hand sides of
+one long call.
 
 The stepper's read-only state is :class:`~frictionstage.stepreadout.StepperReadout`, its drive
 changes :class:`~frictionstage.stepdrive.StepperDrive` (both inherited), and its initial state
