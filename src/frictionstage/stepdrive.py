@@ -220,7 +220,8 @@ class StepperDrive:
         self._problem = self._problem.replace(drive=drive)
 
     def _restart(self) -> None:
-        """Start the integrator afresh at :attr:`time` from the reported state."""
+        """Start the integrator afresh at :attr:`time` from the reported state (what
+        :func:`_steer` does in compiled code for :meth:`set_elliptical`)."""
         self._y[...] = self._y_end
         self._mode[...] = self._mode_end
         self._ws.ls_f[LS_T] = self._t

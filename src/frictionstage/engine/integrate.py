@@ -305,9 +305,8 @@ def free_flight_phase(at, t_end, state, cfg, ws, out):  # pragma: no cover - com
     kept (``ls_f[LS_FREE_NEXT]``, the tips in ``ff.scan_roots``), as is how far the scan has
     found none (``ls_f[LS_FREE_SCANNED]``), so that a caller who calls once per cycle, its
     calls ending in free flight, scans each phase once, as one long call does.  A phase
-    cut short of its contact start leaves
-    ``state.f`` as it was: nothing reads it before the phase ends in a contact start, which
-    evaluates it (a restart marks it stale)."""
+    cut short of its contact start leaves ``state.f`` as it was: nothing reads it before
+    the phase ends in a contact start, which evaluates it (a restart marks it stale)."""
     t = at.t
     n_out = at.n_out
     n_ev = at.n_ev
@@ -676,7 +675,6 @@ FLAT_ROWS = (
     "f8/1 f8/1 f8/1 f8/1"  # the configuration's P, FP, DP, atol (from CONFIG_ROW on)
 ).split()
 CONFIG_ROW = len(FLAT_ROWS) - 4  # the four arrays of the configuration come last
-_STATS_ROW = CONFIG_ROW - 1  # Output's last array
 
 
 #: The :data:`LoopConfig` members that :func:`flat_config` puts into a float array and
@@ -770,6 +768,7 @@ BACKUP_ROW = CF_ROW + 4
 #: most steps (accepted and rejected) a run may have taken for a call to start, and whether
 #: the caller books every event.
 HEAD = ("address", "backup_pairs", "step_limit", "record")
+_H_ADDRESS, _H_PAIRS, _H_LIMIT, _H_RECORD = (HEAD_ROW * TABLE_COLUMNS + k for k in range(4))
 
 #: What :func:`advance_flat` returns besides the loop's status: the loop reached the end
 #: and left nothing for Python to book (the common per-cycle call), or the call did not
@@ -806,27 +805,27 @@ def advance_flat(call, t_end, backup):  # pragma: no cover - compiled
     the status.  It does not start (:data:`FLAT_LOW_BUDGET`) when the run has taken more
     steps than the table's step limit.  A caller that calls once per drive cycle unboxes
     one array here instead of some sixty arrays and thirty numbers."""
-    head = HEAD_ROW * TABLE_COLUMNS
     result = AT_I1(call, RESULT_ROW)
-    stats = AT_I1(call, _STATS_ROW)
-    if stats[SS_STEPS] + stats[SS_REJECTED] > call[head + 2]:
+    state, end, ws, out = _unflatten(call)
+    if out.stats[SS_STEPS] + out.stats[SS_REJECTED] > call[_H_LIMIT]:
         result[0] = FLAT_LOW_BUDGET
         result[1] = 0
         result[2] = 0
         return FLAT_LOW_BUDGET
     if backup:
-        for k in range(call[head + 1]):
+        for k in range(call[_H_PAIRS]):
             src = AT_I1(call, BACKUP_ROW + 2 * k)
             dst = AT_I1(call, BACKUP_ROW + 2 * k + 1)
             for i in range(src.shape[0]):
                 dst[i] = src[i]
-    state, end, ws, out = _unflatten(call)
     cfg = _config_from(call, AT_F1(call, CF_ROW), AT_I1(call, CI_ROW))
-    status, n_out, n_ev = CALL_ADVANCE(call[head], state, end, t_end, cfg, ws, out)
+    status, n_out, n_ev = CALL_ADVANCE(call[_H_ADDRESS], state, end, t_end, cfg, ws, out)
     result[0] = status
     result[1] = n_out
     result[2] = n_ev
-    if status == ST_DONE and (n_ev == 0 or (call[head + 3] == 0 and out.ev_t[n_ev - 1] <= t_end)):
+    if status != ST_DONE:
+        return status
+    if n_ev == 0 or (call[_H_RECORD] == 0 and out.ev_t[n_ev - 1] <= t_end):
         return FLAT_QUIET
     return status
 
