@@ -40,6 +40,17 @@ __all__ = ["StepperDrive"]
 _STEER_ROWS = 14
 
 
+def _vector(values, n: int, kept: np.ndarray) -> np.ndarray:
+    """``values`` as a C-contiguous vector of floats: a controller's tuple of ``n`` numbers
+    copied into the vector ``kept`` (no array made), anything else converted (raises
+    TypeError or ValueError for what is not numbers)."""
+    if type(values) is tuple and len(values) == n:
+        kept[:] = values
+        return kept
+    v = np.ascontiguousarray(values, dtype=np.float64)
+    return v if v.ndim == 1 else v.reshape(-1)
+
+
 @cached_njit
 def _steer(th, amp, t, table):  # pragma: no cover - compiled
     """:func:`update_elliptical` on the arrays of ``table`` and, when the values change,
@@ -146,24 +157,12 @@ class StepperDrive:
         n = self.layout.n_actuators
         try:
             # C-contiguous vectors: the compiled update is called for exactly those types
-            # (a controller's tuple of N numbers is copied into a vector kept for it)
-            if type(directions_deg) is tuple and len(directions_deg) == n:
-                th = self._directions
-                th[:] = directions_deg
-            else:
-                th = np.ascontiguousarray(directions_deg, dtype=np.float64)
-                if th.ndim != 1:
-                    th = th.reshape(-1)
+            th = _vector(directions_deg, n, self._directions)
             if type(amplitudes) is float:  # one amplitude for all: no array to make
                 amp = self._one_amplitude
                 amp[0] = amplitudes
-            elif type(amplitudes) is tuple and len(amplitudes) == n:
-                amp = self._amplitudes
-                amp[:] = amplitudes
             else:
-                amp = np.ascontiguousarray(amplitudes, dtype=np.float64)
-                if amp.ndim != 1:
-                    amp = amp.reshape(-1)
+                amp = _vector(amplitudes, n, self._amplitudes)
         except (TypeError, ValueError):
             raise ParameterError("directions, amplitudes: must be numbers") from None
         if th.size != n:
