@@ -84,6 +84,50 @@ def test_a_per_cycle_call_that_fails_after_the_loop_ran_is_undone(problem):
     _same(st, twin)
 
 
+def test_a_per_cycle_call_interrupted_as_it_returns_is_undone(problem):
+    """Ctrl-C during the compiled call is raised as the call returns: the stepper is left
+    as before the call, and goes on as one never interrupted."""
+    st, twin = Stepper(problem), Stepper(problem)
+    for _ in range(3):
+        for s in (st, twin):
+            s.advance_cycles(1)
+    flat = st._flat
+    assert flat is not None
+
+    def interrupted(*args):
+        flat.fn(*args)  # the loop runs to the end of the cycle
+        raise KeyboardInterrupt
+
+    st._flat = flat._replace(fn=interrupted)
+    before, t = st.full_state, st.time
+    with pytest.raises(KeyboardInterrupt):
+        st.advance_cycles(1)
+    st._flat = flat
+    np.testing.assert_array_equal(st.full_state, before)
+    assert st.time == t
+    for s in (st, twin):
+        for _ in range(4):
+            s.advance_cycles(1)
+    np.testing.assert_array_equal(st.full_state, twin.full_state)
+    assert st.statistics == twin.statistics
+
+
+def test_per_cycle_calls_that_record_no_events_run_as_the_dispatched_ones(problem):
+    """Without recorded events a per-cycle call books nothing in Python (the compiled entry
+    says so); the run, its statistics and contact counts are those of numba's dispatch."""
+    fast, slow = Stepper(problem), Stepper(problem)
+    slow._flat_call = lambda: None
+    for k in range(12):
+        for st in (fast, slow):
+            if k >= 6:
+                st.set_elliptical((75.0 + 0.5 * k, 135.0, 15.0), 150.0)
+            st.advance_cycles(1)
+    assert fast._flat is not None and slow._flat is None
+    np.testing.assert_array_equal(fast.full_state, slow.full_state)
+    np.testing.assert_array_equal(fast.contact_starts, slow.contact_starts)
+    assert fast.statistics == slow.statistics
+
+
 def test_the_table_refuses_arrays_it_would_misread(problem):
     """An array of another kind, or a configuration number of another type, is refused
     before any compiled code reads it (the stepper then goes through numba's dispatch)."""
@@ -112,6 +156,7 @@ def test_set_elliptical_takes_any_vector_of_numbers(problem):
         ((75.0, 130.0, 20.0), [140.0, 140.0, 140.0]),
         ([75, 130, 20], np.full(3, 140.0)[::1]),
         ((75.0, 130, np.float64(20.0)), (140.0, 140, 140.0)),
+        (((75.0,), (130.0,), (20.0,)), ((140.0,), (140.0,), (140.0,))),  # nested tuples
     ]:
         st = Stepper(problem)
         st.advance_cycles(1)

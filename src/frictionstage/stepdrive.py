@@ -45,8 +45,11 @@ def _vector(values, n: int, kept: np.ndarray) -> np.ndarray:
     copied into the vector ``kept`` (no array made), anything else converted (raises
     TypeError or ValueError for what is not numbers)."""
     if type(values) is tuple and len(values) == n:
-        kept[:] = values
-        return kept
+        try:
+            kept[:] = values
+            return kept
+        except (TypeError, ValueError):
+            pass  # nested, say: converted as any other value
     v = np.ascontiguousarray(values, dtype=np.float64)
     return v if v.ndim == 1 else v.reshape(-1)
 
@@ -226,8 +229,9 @@ class StepperDrive:
         self._ws.ls_f[LS_T] = self._t
         self._ws.ls_i[LI_DENSE_VALID] = 0
         if self._ws.ls_i[LI_FREE_VALID]:
-            # a phase cut at the end of the last call ends here: scanning past the end of
-            # the calls does not pay while they restart so (set_elliptical every cycle)
+            # a phase cut at the end of the last call ends here, its scan past that end
+            # thrown away: scanning so does not pay while calls restart (set_elliptical
+            # every cycle); the loop turns it on again when a phase goes on
             self._ws.ls_i[LI_SCAN_AHEAD] = 0
             self._ws.ls_i[LI_FREE_VALID] = 0
         self._pending = _NO_EVENTS

@@ -128,7 +128,8 @@ _DONE = int(Status.DONE)
 _MAX_STEPS_MARGIN = 100.0
 
 
-#: The free-flight work's arrays that hold an open phase's closed-form solution.
+#: The free-flight work's arrays that hold an open phase's closed-form solution (and the
+#: tips of the contact start its scan found).
 _FREE_PHASE_FIELDS = ("lam", "bt", "a", "gb", "ga", "zc", "q", "gc", "y0", "scan_roots")
 _FlatCall = namedtuple("_FlatCall", ["ws", "cfg", "fn", "table", "result", "pairs", "keep"])
 """A stepper's per-cycle entry (:meth:`Stepper._flat_call`): the workspace and configuration
@@ -424,7 +425,14 @@ class Stepper(StepperReadout, StepperDrive):
             return False
         # The compiled call checks the step budget, backs up the arrays, runs the loop and
         # says whether anything is left to do here.
-        code = flat.fn(flat.table, t_end, True)
+        try:
+            code = flat.fn(flat.table, t_end, True)
+        except BaseException:
+            # an interrupt (Ctrl-C during the call) is raised as the compiled call returns:
+            # undo the call, which backed the arrays up first unless it did not start
+            if flat.result.item(0) != FLAT_LOW_BUDGET:
+                self._put_loop_state(self._loop_state(copy=False))
+            raise
         if code == FLAT_QUIET:
             self._t = t_end
             return True

@@ -64,8 +64,9 @@ tuples (about a second each for the loop's whole workspace)."""
 
 State = namedtuple("State", ["y", "f", "mode"])
 """The integrator's own state at ``ls_f[LS_T]``: the state vector, its derivative
-``RHS(t, y)`` and the contact mode per actuator (updated in place by the loop, which may run
-past the end of a call)."""
+``RHS(t, y)`` (not evaluated where a call's end cuts a free-flight phase: nothing reads it
+before that phase ends in a contact start, which evaluates it) and the contact mode per
+actuator (updated in place by the loop, which may run past the end of a call)."""
 
 
 def _event_types() -> tuple:

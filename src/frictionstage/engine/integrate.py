@@ -300,8 +300,9 @@ def free_flight_phase(at, t_end, state, cfg, ws, out):  # pragma: no cover - com
     The phase's solution is the closed form from its start (``ls_f[LS_FREE_T0]``, state
     ``ff.y0``): a phase cut at ``t_end`` goes on in the next call from there, without
     setting it up again.  While such phases go on in the next call (``ls_i[LI_SCAN_AHEAD]``,
-    set by the loop; a restart, which throws them away, clears it), its scan for the
-    contact start looks ``cfg.scan_ahead`` past ``t_end``: a contact start found there is
+    set by the loop; a restart that throws such a phase away clears it), its scan for the
+    contact start looks ``cfg.scan_ahead`` past ``t_end``, to a grid point (so that its
+    brackets are those of one scan over the whole phase): a contact start found there is
     kept (``ls_f[LS_FREE_NEXT]``, the tips in ``ff.scan_roots``), as is how far the scan has
     found none (``ls_f[LS_FREE_SCANNED]``), so that a caller who calls once per cycle, its
     calls ending in free flight, scans each phase once, as one long call does.  A phase
@@ -344,7 +345,10 @@ def free_flight_phase(at, t_end, state, cfg, ws, out):  # pragma: no cover - com
         tau_from = t - t_phase
         if scanned > tau_from:
             tau_from = scanned
-        tau_ahead = tau_lim + cfg.scan_ahead if ls_i[LI_SCAN_AHEAD] != 0 else tau_lim
+        tau_ahead = tau_lim
+        if ls_i[LI_SCAN_AHEAD] != 0:
+            grid = cfg.free_grid
+            tau_ahead = math.ceil((tau_lim + cfg.scan_ahead) / grid) * grid
         first = free_scan(tau_from, tau_ahead, cfg.free_grid, ff, cfg.simultaneity, roots)
         if first >= 0.0:
             ls_f[LS_FREE_NEXT] = first
@@ -396,7 +400,8 @@ def free_flight_phase(at, t_end, state, cfg, ws, out):  # pragma: no cover - com
 def advance(state, end, t_end, cfg, ws, out):  # pragma: no cover - compiled
     """Integrate towards ``t_end``; returns ``(status, samples written, events written)``.
 
-    ``state`` (:data:`State`: ``y``, ``f = RHS(t, y)``, ``mode``) is the integrator's own
+    ``state`` (:data:`State`: ``y``, ``f = RHS(t, y)`` but in a cut free-flight phase,
+    ``mode``) is the integrator's own
     state at ``ws.ls_f[LS_T]`` (updated in place; it may run past ``t_end``, see the module
     docstring); on ``ST_DONE``, ``end`` (:data:`End`) holds the state at ``t_end``.  Samples,
     events and statistics go to ``out`` (:data:`Output`).  A positive status
