@@ -319,6 +319,18 @@ def test_warmup_command(tmp_path):
     assert r.returncode == 2 and "nosuch" in r.stderr
 
 
+def test_the_warm_up_of_a_steerable_shape_readies_set_elliptical(monkeypatch):
+    """A controller's per-cycle drive update is compiled (or loaded) with the shape's loop."""
+    from frictionstage import stepdrive
+    from frictionstage.stepdrive import _steer_compiled
+    from frictionstage.warmup import _warm_one
+
+    monkeypatch.setattr(stepdrive, "_STEER_COMPILED", {})  # as in a fresh process
+    result = _warm_one("thesis")
+    assert not result.error
+    assert _steer_compiled().signatures
+
+
 def test_stale_cache_files_of_shared_templates_are_pruned(tmp_path):
     """Cache files of an older source version of a shared template go; the current ones,
     other templates' and other tags' stay."""

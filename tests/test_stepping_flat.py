@@ -230,3 +230,26 @@ def test_per_cycle_calls_stop_at_max_steps_as_the_dispatched_ones(problem):
     assert fast._flat is not None and slow._flat is None
     assert n_fast == n_slow > 200 // 13
     _same(fast, slow)
+
+
+@pytest.mark.parametrize(
+    "module",
+    ["frictionstage.drive", "frictionstage.engine.integrate", "frictionstage.engine.kernels"],
+)
+def test_set_elliptical_compiled_step_is_cached_under_what_it_is_compiled_from(module, monkeypatch):
+    """numba keys a cache entry by its own file's time stamp only; the compiled update and
+    restart of set_elliptical also compiles in the drive's update, the table's intrinsics
+    and the loop's slots, so a change of any of those files gives it another cache name."""
+    import importlib
+    import inspect
+
+    from frictionstage.engine import cachekeys
+    from frictionstage.stepdrive import _steer_name
+
+    before = _steer_name()
+    changed = inspect.getsourcefile(importlib.import_module(module))
+    real = cachekeys.file_digest
+    monkeypatch.setattr(
+        cachekeys, "file_digest", lambda p: real(p) + ("x" if str(p) == changed else "")
+    )
+    assert _steer_name() != before

@@ -9,13 +9,19 @@ stepper's.
 
 from __future__ import annotations
 
+import inspect
+import sys
+import types
 from collections.abc import Sequence
+from typing import Any
 
 import numba
 import numpy as np
 
 from frictionstage.drive import STEERABLE, DriveSignal, _lateral_basis, update_elliptical
 from frictionstage.drivebase import _hd_offset
+from frictionstage.engine import integrate, kernels
+from frictionstage.engine.cachekeys import prune_stale, sources_hash
 from frictionstage.engine.core import drive_data
 from frictionstage.engine.integrate import (
     LI_DENSE_VALID,
@@ -54,8 +60,7 @@ def _vector(values, n: int, kept: np.ndarray) -> np.ndarray:
     return v if v.ndim == 1 else v.reshape(-1)
 
 
-@cached_njit
-def _steer(th, amp, t, table):  # pragma: no cover - compiled
+def _steer(th, amp, t, table):  # pragma: no cover - compiled (by _steer_compiled)
     """:func:`update_elliptical` on the arrays of ``table`` and, when the values change,
     the restart of :meth:`StepperDrive._restart` at the time ``t``: a per-cycle controller's
     ``set_elliptical`` in one compiled call of four arguments (its fourteen arrays would
@@ -84,6 +89,41 @@ def _steer(th, amp, t, table):  # pragma: no cover - compiled
         ls_i[LI_FREE_VALID] = 0
     ls_i[LI_RHS_STALE] = 1
     return changed
+
+
+def _steer_name() -> str | None:
+    """The name :func:`_steer` is compiled and cached under: with a hash of every file
+    compiled into it (this module, :func:`update_elliptical`'s, the table's intrinsics' and
+    the loop's slots'), as the engine names its functions, since numba keys a cache entry by
+    the time stamp of the function's own file only (None: a file is not on disk)."""
+    files = [inspect.getsourcefile(m) for m in (sys.modules[__name__], integrate, kernels)]
+    files.append(inspect.getsourcefile(update_elliptical.py_func))
+    digest = sources_hash(files)
+    return None if digest is None else f"_steer__steer__{digest}"
+
+
+_STEER_COMPILED: dict[str, Any] = {}
+
+
+def _steer_compiled() -> Any:
+    """:func:`_steer` as a numba dispatcher, cached on disk under :func:`_steer_name` (the
+    entries of older sources removed), made once per process."""
+    fn = _STEER_COMPILED.get("fn")
+    if fn is not None:
+        return fn
+    name = _steer_name()
+    if name is None:
+        fn = numba.njit(_steer)
+    else:
+        template = types.FunctionType(_steer.__code__, _steer.__globals__, name)
+        template.__qualname__ = name
+        template.__module__ = __name__
+        fn = cached_njit(template)
+        digest = name.rsplit("__", 1)[1]
+        folder = getattr(getattr(fn, "_cache", None), "cache_path", None)
+        prune_stale("steer", digest, folder, ["_steer"], [sys.modules[__name__]])
+    _STEER_COMPILED["fn"] = fn
+    return fn
 
 
 class StepperDrive:
@@ -206,9 +246,10 @@ class StepperDrive:
         rows.append([_hd_offset(self.layout.n_actuators)] + [0] * (TABLE_COLUMNS - 1))
         table = np.array(rows, dtype=np.int64).reshape(-1)
         sig = tuple(numba.typeof(a) for a in (th, amp, self._t, table))
-        _steer.compile(sig)
+        steer = _steer_compiled()
+        steer.compile(sig)
         # the table holds the arrays' addresses: the tuple keeps them alive
-        self._steer = (self._last_elliptical, self._DP, ws, _steer.overloads[sig].entry_point,
+        self._steer = (self._last_elliptical, self._DP, ws, steer.overloads[sig].entry_point,
                        table, arrays)  # fmt: skip
         return self._steer
 

@@ -118,9 +118,11 @@ def _drive_of_kind(kind: str):
 
 def _warm_one(name: str, loop: bool = True) -> WarmResult:
     """Run two periods of the shape's problem in this process, a call each (compiling the
-    loop, its per-cycle entry and the model, and the CSV formatter,
+    loop, its per-cycle entry and the model, a steerable drive's per-cycle update, and the
+    CSV formatter,
     :mod:`frictionstage.csvtext`), or with ``loop=False`` compile (or load) its model
     alone."""
+    from frictionstage.drive import STEERABLE
     from frictionstage.engine.core import build, config_for
     from frictionstage.stepping import Stepper
 
@@ -132,6 +134,10 @@ def _warm_one(name: str, loop: bool = True) -> WarmResult:
             stepper = Stepper(problem)
             stepper.advance_cycles(1)
             stepper.advance_cycles(1)
+            drive = problem.drive
+            if drive.supports(STEERABLE):
+                # a controller's per-cycle update (the same values: compiled, no restart)
+                stepper.set_elliptical(drive.directions_deg, drive.amplitudes)
             from frictionstage.csvtext import format_rows
 
             format_rows(stepper.state[None, :], compiled=True)
