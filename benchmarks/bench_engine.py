@@ -55,13 +55,17 @@ STEPPER = textwrap.dedent(
     pb = Problem.from_preset("thesis").replace(drive=EllipticalDrive((75, 135, 15)))
     n = int(sys.argv[1])
     def fresh():
+        # a new stepper, its per-cycle entry and its drive update loaded: none of the timed
+        # calls below loads anything
         s = Stepper(pb)
         s.advance_cycles(5)
+        s.advance_cycles(1)
+        s.set_elliptical((75.0, 135.0, 15.0), 150.0)  # the drive's own values: no restart
         return s
     out = {}
     s = fresh(); t = time.process_time(); s.advance_cycles(n)
     out["batched"] = (time.process_time() - t) / n
-    rhs_per_cycle = s.statistics["rhs_evaluations"] / (n + 5)
+    rhs_per_cycle = s.statistics["rhs_evaluations"] / (n + 6)
     s = fresh(); t = time.process_time()
     for _ in range(n):
         s.advance_cycles(1)
@@ -154,9 +158,13 @@ def measure(checkouts: list[Checkout], cold: bool, repeats: int) -> None:
             args = flags if "--directions" in flags else (*COMBINED, *flags)
             for c in checkouts:
                 c.res[f"cold: + {name} [s]"] = c.run("c", *args, "--duration", "1e-3")[0]
-    for c in checkouts:
-        c.run("w", *short_flags)  # warm the cache
     long_flags = (*COMBINED, "--duration", "10", "--sample-interval", "1e-3")
+    for c in checkouts:
+        # warm the cache: the loop and the model, what a long run compiles besides (the CSV
+        # formatter), the stepping interface's entry and its drive update
+        c.run("w", *short_flags)
+        c.run("w", *long_flags)
+        c.stepper()
     # Each repeat measures a 1 ms run and a 10 s run back to back (their difference is the
     # per-cycle cost of that moment) and the stepper; the medians over repeats are kept,
     # which a drift of the machine's speed moves less than a minimum of each would.
