@@ -16,7 +16,6 @@ range of the ratios.
 from __future__ import annotations
 
 import argparse
-import os
 import shutil
 import statistics
 import subprocess
@@ -24,7 +23,7 @@ import sys
 import tempfile
 from pathlib import Path
 
-from revision import ROOT, checked_out, ratio_line
+from revision import ROOT, checked_out, child_env, ratio_line
 
 #: The CLI, then its own CPU time on the last line of standard output.
 CLI = (
@@ -38,7 +37,7 @@ FLAGS = ["simulate", "--directions", "75", "135", "15", "--duration", "1e-3", "-
 def _start(src: Path, work: Path) -> subprocess.Popen:
     shutil.rmtree(work, ignore_errors=True)
     work.mkdir(parents=True)
-    env = dict(os.environ, PYTHONPATH=str(src), NUMBA_CACHE_DIR=str(work / "numba"),
+    env = child_env(PYTHONPATH=str(src), NUMBA_CACHE_DIR=str(work / "numba"),
                XDG_CACHE_HOME=str(work / "xdg"))  # fmt: skip
     env.pop("FRICTIONSTAGE_NO_COMPILE_NOTE", None)
     return subprocess.Popen([sys.executable, "-c", CLI, *FLAGS, "--out", str(work / "out")],

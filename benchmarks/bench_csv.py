@@ -12,7 +12,6 @@ that has loaded nothing else compiled (what a first call costs there).
 from __future__ import annotations
 
 import argparse
-import os
 import subprocess
 import sys
 import tempfile
@@ -20,6 +19,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+from revision import child_env
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "src"))
@@ -42,7 +42,7 @@ def main() -> None:
         subprocess.run([sys.executable, "-m", "frictionstage.cli", "simulate", "--directions",
                         "75", "135", "15", "--duration", "10", "--sample-interval", "1e-3",
                         "--no-progress", "--out", str(out)], check=True, capture_output=True,
-                       env=dict(os.environ, PYTHONPATH=str(ROOT / "src")))  # fmt: skip
+                       env=child_env(PYTHONPATH=str(ROOT / "src")))  # fmt: skip
         block = np.loadtxt(out / "trajectory.csv", delimiter=",", skiprows=1)
     csvtext.format_rows(block[:2], compiled=True)  # load (or compile) it first
     best = {True: np.inf, False: np.inf}
@@ -58,7 +58,7 @@ def main() -> None:
     print(f"  compiled:      {best[True] / rows * 1e6:.2f} us a row")
     print(f"  ratio (compiled / CPython): {best[True] / best[False]:.3f}")
     print(f"  the same text: {texts[True] == texts[False]}")
-    env = dict(os.environ, PYTHONPATH=str(ROOT / "src"))
+    env = child_env(PYTHONPATH=str(ROOT / "src"))
     load = subprocess.run([sys.executable, "-c", LOAD], capture_output=True, text=True,
                           check=True, env=env)  # fmt: skip
     print(f"  its load in a fresh process: {float(load.stdout) * 1e3:.1f} ms of CPU")

@@ -14,14 +14,13 @@ either number.  Prints the medians and the range of the ratios.
 from __future__ import annotations
 
 import argparse
-import os
 import statistics
 import subprocess
 import sys
 import tempfile
 from pathlib import Path
 
-from revision import ROOT, checked_out, ratio_line
+from revision import ROOT, checked_out, child_env, ratio_line
 
 BLOCKS = """
 import time
@@ -41,7 +40,7 @@ print(best * 1e6)
 
 
 def _cycle_us(src: Path, cache: Path) -> float:
-    env = dict(os.environ, PYTHONPATH=str(src), NUMBA_CACHE_DIR=str(cache))
+    env = child_env(PYTHONPATH=str(src), NUMBA_CACHE_DIR=str(cache))
     r = subprocess.run([sys.executable, "-c", BLOCKS], env=env, capture_output=True, text=True)
     if r.returncode != 0:
         raise RuntimeError(r.stderr[-2000:])

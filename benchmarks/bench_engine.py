@@ -25,7 +25,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
 import resource
 import shutil
 import statistics
@@ -35,7 +34,7 @@ import tempfile
 import textwrap
 from pathlib import Path
 
-from revision import ROOT, checked_out
+from revision import ROOT, checked_out, child_env
 
 CLI = "import sys; from frictionstage.cli import main; sys.exit(main())"
 COMBINED = ["--directions", "75", "135", "15"]
@@ -95,7 +94,7 @@ STEPPER = textwrap.dedent(
 
 
 def _env(src: Path, cache: Path) -> dict[str, str]:
-    env = dict(os.environ)
+    env = child_env()
     env["PYTHONPATH"] = str(src)
     env["NUMBA_CACHE_DIR"] = str(cache)
     env.pop("FRICTIONSTAGE_NO_COMPILE_NOTE", None)

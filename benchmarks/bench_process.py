@@ -22,7 +22,6 @@ medians and the range of the ratios (this / baseline).
 from __future__ import annotations
 
 import argparse
-import os
 import shutil
 import statistics
 import subprocess
@@ -31,7 +30,7 @@ import tempfile
 from pathlib import Path
 
 from bench_cold import CLI, _cpu
-from revision import ROOT, checked_out, ratio_line
+from revision import ROOT, checked_out, child_env, ratio_line
 
 FLAGS = ["simulate", "--directions", "75", "135", "15", "--no-progress"]
 #: Compiles (or loads) the CSV formatter where the revision has one.
@@ -64,7 +63,7 @@ PERIOD = 1e-3
 
 def _start(src: Path, work: Path, duration: float, interval: str,
            repeats: int = 0) -> subprocess.Popen:  # fmt: skip
-    env = dict(os.environ, PYTHONPATH=str(src), NUMBA_CACHE_DIR=str(work / "numba"),
+    env = child_env(PYTHONPATH=str(src), NUMBA_CACHE_DIR=str(work / "numba"),
                XDG_CACHE_HOME=str(work / "xdg"))  # fmt: skip
     flags = list(FLAGS)
     if interval != "default":
@@ -116,7 +115,7 @@ def main() -> None:
             _run(sides, args.long, args.sample_interval, args.together)
             if not args.no_formatter:
                 for _, src, work in sides:
-                    env = dict(os.environ, PYTHONPATH=str(src),
+                    env = child_env(PYTHONPATH=str(src),
                                NUMBA_CACHE_DIR=str(work / "numba"))  # fmt: skip
                     subprocess.run([sys.executable, "-c", WARM_FORMATTER], env=env,
                                    capture_output=True, check=True)  # fmt: skip

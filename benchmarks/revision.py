@@ -4,12 +4,23 @@ shared by the benchmarks that compare this checkout with a revision."""
 from __future__ import annotations
 
 import contextlib
+import os
 import statistics
 import subprocess
 from collections.abc import Iterator, Sequence
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
+
+
+def child_env(**values: str) -> dict[str, str]:
+    """The environment of a measured child process: this one's with ``values`` set, and
+    without ``PYTHONDONTWRITEBYTECODE``, so that a child writes and reuses Python's bytecode
+    as a user's processes do (with it set, every start compiles the package's sixty modules
+    from source again: about 0.2 s of CPU)."""
+    env = {k: v for k, v in os.environ.items() if k != "PYTHONDONTWRITEBYTECODE"}
+    env.update(values)
+    return env
 
 
 @contextlib.contextmanager
