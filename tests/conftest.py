@@ -29,7 +29,14 @@ def case(request):
 def pytest_configure(config):
     """A parallel session (pytest-xdist, ``-n``) first compiles the package's core shapes,
     several at once (``frictionstage warmup``), so that its workers load them from the
-    disk cache instead of each compiling the same ones."""
+    disk cache instead of each compiling the same ones.
+
+    The session's processes (its workers and the command-line runs of the tests) write
+    Python's bytecode even where ``PYTHONDONTWRITEBYTECODE`` is set: on a fresh clone every
+    one of some hundred processes would otherwise compile the package's sources again
+    (about 0.2 s of CPU each)."""
+    if os.environ.pop("PYTHONDONTWRITEBYTECODE", None) is not None:
+        sys.dont_write_bytecode = False
     if os.environ.get("PYTEST_XDIST_WORKER") or os.environ.get("FRICTIONSTAGE_NO_WARMUP"):
         return
     workers = getattr(config.option, "numprocesses", None)
