@@ -16,8 +16,8 @@ ROOT = Path(__file__).resolve().parents[1]
 def child_env(**values: str) -> dict[str, str]:
     """The environment of a measured child process: this one's with ``values`` set, and
     without ``PYTHONDONTWRITEBYTECODE``, so that a child writes and reuses Python's bytecode
-    as a user's processes do (with it set, every start compiles the package's sixty modules
-    from source again: about 0.2 s of CPU)."""
+    as a user's processes do (with it set, a checkout whose bytecode was never written
+    compiles the package's sixty modules from source at every start: about 0.2 s of CPU)."""
     env = {k: v for k, v in os.environ.items() if k != "PYTHONDONTWRITEBYTECODE"}
     env.update(values)
     return env
