@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import inspect
 import sys
-import types
 from collections.abc import Sequence
 from typing import Any
 
@@ -21,7 +20,7 @@ import numpy as np
 from frictionstage.drive import STEERABLE, DriveSignal, _lateral_basis, update_elliptical
 from frictionstage.drivebase import _hd_offset
 from frictionstage.engine import integrate, kernels
-from frictionstage.engine.cachekeys import prune_stale, sources_hash
+from frictionstage.engine.cachekeys import named_copy, prune_stale, sources_hash
 from frictionstage.engine.core import drive_data
 from frictionstage.engine.integrate import (
     LI_DENSE_VALID,
@@ -115,10 +114,7 @@ def _steer_compiled() -> Any:
     if name is None:
         fn = numba.njit(_steer)
     else:
-        template = types.FunctionType(_steer.__code__, _steer.__globals__, name)
-        template.__qualname__ = name
-        template.__module__ = __name__
-        fn = cached_njit(template)
+        fn = cached_njit(named_copy(_steer, name, sys.modules[__name__]))
         digest = name.rsplit("__", 1)[1]
         folder = getattr(getattr(fn, "_cache", None), "cache_path", None)
         prune_stale("steer", digest, folder, ["_steer"], [sys.modules[__name__]])

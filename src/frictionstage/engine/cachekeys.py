@@ -13,13 +13,21 @@ from __future__ import annotations
 import hashlib
 import inspect
 import re
+import types
 from collections.abc import Iterable, Sequence
 from pathlib import Path
 from typing import Any
 
 import numba
 
-__all__ = ["file_digest", "core_sources", "sources_hash", "modules_hash", "prune_stale"]
+__all__ = [
+    "file_digest",
+    "core_sources",
+    "sources_hash",
+    "modules_hash",
+    "prune_stale",
+    "named_copy",
+]
 
 _FILE_HASHES: dict[tuple[str, float, int], str] = {}
 
@@ -84,6 +92,18 @@ def modules_hash(modules: Sequence[Any], own_files: Sequence[str]) -> str:
     for path in own_files:
         h.update(file_digest(path).encode())
     return h.hexdigest()[:16]
+
+
+def named_copy(template: Any, qualname: str, module: Any, scope: dict | None = None) -> Any:
+    """A copy of the function ``template`` named ``qualname`` (numba caches a function
+    under its qualified name: a name holding a hash of its sources keys the cache by them),
+    of ``module``, reading its globals from ``scope`` (default: the template's own)."""
+    fn = types.FunctionType(template.__code__, template.__globals__ if scope is None else scope,
+                            qualname, template.__defaults__)  # fmt: skip
+    fn.__qualname__ = qualname
+    fn.__module__ = module.__name__
+    fn.__doc__ = template.__doc__
+    return fn
 
 
 def prune_stale(

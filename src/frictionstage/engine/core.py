@@ -43,7 +43,6 @@ from __future__ import annotations
 import sys
 import threading
 import time
-import types
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
@@ -62,7 +61,13 @@ from frictionstage.engine import (
     layout,
     model,
 )
-from frictionstage.engine.cachekeys import core_sources, modules_hash, prune_stale, sources_hash
+from frictionstage.engine.cachekeys import (
+    core_sources,
+    modules_hash,
+    named_copy,
+    prune_stale,
+    sources_hash,
+)
 from frictionstage.engine.config import (
     CoreConfig,
     bindings,
@@ -638,14 +643,6 @@ def _template_scope() -> dict[str, Any]:
     return scope
 
 
-def _specialise(template: Any, scope: dict, qualname: str, module: Any) -> Any:
-    fn = types.FunctionType(template.__code__, scope, qualname, template.__defaults__)
-    fn.__qualname__ = qualname
-    fn.__module__ = module.__name__
-    fn.__doc__ = template.__doc__
-    return fn
-
-
 def _shared_hash() -> str:
     """A hash of the sources the loop and the shared templates are compiled from."""
     return modules_hash(*_template_sources())
@@ -671,7 +668,7 @@ def _loop(runtime: bool = False) -> dict[str, Any]:
         for name in names:
             if name in MODEL_TEMPLATES:
                 continue
-            fn = _specialise(getattr(module, name), scope, f"{name}__{tag}__{digest}", module)
+            fn = named_copy(getattr(module, name), f"{name}__{tag}__{digest}", module, scope)
             if name in INLINED:
                 jitted = njit(inline="always", _nrt=runtime, error_model=ERROR_MODEL)(fn)
             elif name in ENTRY_POINTS:
@@ -710,7 +707,7 @@ def _shared(n_actuators: int, runtime: bool) -> dict[str, Any]:
     tag = f"n{n_actuators}" + ("_nrt" if runtime else "")
     out: dict[str, Any] = {}
     for name in SHARED:
-        fn = _specialise(getattr(model, name), scope, f"{name}__{tag}__{digest}", model)
+        fn = named_copy(getattr(model, name), f"{name}__{tag}__{digest}", model, scope)
         jitted = njit(cache=True, fastmath=FASTMATH.get(name, False), _nrt=runtime, **_INTERNAL)(fn)
         out[name] = jitted
         scope[name] = jitted
@@ -765,7 +762,7 @@ def _build(config: CoreConfig, runtime: bool = False) -> Core:
         # different code, and a process that loads both would call one core's function
         # from the other (wrong results, heap corruption).
         qualname = f"{name}__{tag}__{digest}" if digest else f"{name}__{tag}"
-        fn = _specialise(getattr(module, name), scope, qualname, module)
+        fn = named_copy(getattr(module, name), qualname, module, scope)
         cache = digest is not None and name in _KERNEL_TEMPLATES
         # the entry and evaluate_rhs inline the right-hand side at numba's IR level (one
         # compile of its body, not one on its own and one more inlined), so they take its

@@ -773,7 +773,7 @@ BACKUP_ROW = CF_ROW + 4
 #: most steps (accepted and rejected) a run may have taken for a call to start, and whether
 #: the caller books every event.
 HEAD = ("address", "backup_pairs", "step_limit", "record")
-_H_ADDRESS, _H_PAIRS, _H_LIMIT, _H_RECORD = (HEAD_ROW * TABLE_COLUMNS + k for k in range(4))
+_H_ADDRESS, _H_PAIRS, _H_LIMIT, _H_RECORD = (HEAD_ROW * TABLE_COLUMNS + k for k in range(len(HEAD)))
 
 #: What :func:`advance_flat` returns besides the loop's status: the loop reached the end
 #: and left nothing for Python to book (the common per-cycle call), or the call did not
@@ -793,8 +793,7 @@ def call_table(state, end, ws, out, cfg, head: dict[str, int], pairs) -> CallTab
     table is used."""
     floats, ints = flat_config(cfg)
     result = np.zeros(3, dtype=np.int64)
-    numbers = [int(head[k]) for k in HEAD if k != "backup_pairs"]
-    numbers.insert(HEAD.index("backup_pairs"), len(pairs))
+    numbers = [int({**head, "backup_pairs": len(pairs)}[k]) for k in HEAD]
     rows = [flat_table(state, end, ws, out, cfg), table_row(floats), table_row(ints),
             table_row(result), numbers + [0] * (TABLE_COLUMNS - len(HEAD)),
             backup_table(pairs)]  # fmt: skip
